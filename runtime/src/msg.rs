@@ -73,7 +73,12 @@ pub struct Truth {
 
 impl Default for Truth {
     fn default() -> Self {
-        Self { header: Header::default(), count: 0, _pad: 0, robots: [RobotTruth::default(); MAX_ROBOTS] }
+        Self {
+            header: Header::default(),
+            count: 0,
+            _pad: 0,
+            robots: [RobotTruth::default(); MAX_ROBOTS],
+        }
     }
 }
 
@@ -120,7 +125,12 @@ pub struct Neighbors {
 
 impl Default for Neighbors {
     fn default() -> Self {
-        Self { header: Header::default(), count: 0, truncated: 0, rel: [NeighborRel::default(); NEIGHBOR_CAPACITY] }
+        Self {
+            header: Header::default(),
+            count: 0,
+            truncated: 0,
+            rel: [NeighborRel::default(); NEIGHBOR_CAPACITY],
+        }
     }
 }
 
@@ -205,15 +215,21 @@ mod tests {
 
     #[test]
     fn type_names_are_stable() {
-        assert_eq!(<Truth as ZeroCopySend>::type_name(), "swarm::Truth");
-        assert_eq!(<Odometry as ZeroCopySend>::type_name(), "swarm::Odometry");
-        assert_eq!(<Neighbors as ZeroCopySend>::type_name(), "swarm::Neighbors");
-        assert_eq!(<Command as ZeroCopySend>::type_name(), "swarm::Command");
+        // SAFETY: type_name only returns a static string.
+        unsafe {
+            assert_eq!(<Truth as ZeroCopySend>::type_name(), "swarm::Truth");
+            assert_eq!(<Odometry as ZeroCopySend>::type_name(), "swarm::Odometry");
+            assert_eq!(<Neighbors as ZeroCopySend>::type_name(), "swarm::Neighbors");
+            assert_eq!(<Command as ZeroCopySend>::type_name(), "swarm::Command");
+        }
     }
 
     #[test]
     fn neighbors_valid_clamps_count() {
-        let mut n = Neighbors { count: 3, ..Default::default() };
+        let mut n = Neighbors {
+            count: 3,
+            ..Default::default()
+        };
         assert_eq!(n.valid().len(), 3);
         n.count = 1000;
         assert_eq!(n.valid().len(), NEIGHBOR_CAPACITY);

@@ -32,7 +32,9 @@ impl std::str::FromStr for ControllerKind {
         match s {
             "original" => Ok(Self::Original),
             "robust" => Ok(Self::Robust),
-            other => Err(format!("unknown controller `{other}` (expected `original` or `robust`)")),
+            other => Err(format!(
+                "unknown controller `{other}` (expected `original` or `robust`)"
+            )),
         }
     }
 }
@@ -56,7 +58,13 @@ pub struct Terms {
 
 impl Default for Terms {
     fn default() -> Self {
-        Self { u1: true, u2: true, u3: true, u4: true, u5: true }
+        Self {
+            u1: true,
+            u2: true,
+            u3: true,
+            u4: true,
+            u5: true,
+        }
     }
 }
 
@@ -181,7 +189,11 @@ pub struct TubeSpec {
 pub enum StartSpec {
     /// A symmetric rectangular grid in the tube frame: `cols` robots across the tube, rows along
     /// it, `spacing_m` apart, the first row at arc length `s0_m`, the grid centred on the axis.
-    Grid { cols: usize, spacing_m: f64, s0_m: f64 },
+    Grid {
+        cols: usize,
+        spacing_m: f64,
+        s0_m: f64,
+    },
     /// Explicit start positions [x, y] (m), one per robot.
     Positions { positions: Vec<[f64; 2]> },
 }
@@ -223,5 +235,479 @@ impl fmt::Display for ScenarioError {
 impl std::error::Error for ScenarioError {}
 
 fn err(field: impl Into<String>, message: impl Into<String>) -> ScenarioError {
-    ScenarioError { field: field.into(), message: message.into() }
+    ScenarioError {
+        field: field.into(),
+        message: message.into(),
+    }
+}
+
+/// Command-line overrides shared by `swarm sim`, `swarm run` and the process binaries.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Overrides {
+    pub controller: Option<ControllerKind>,
+    pub seed: Option<u64>,
+    pub robots: Option<usize>,
+    pub duration_s: Option<f64>,
+    /// Turn the odometry noise off.
+    pub no_noise: bool,
+}
+
+/// A validated scenario with its tube built and its start positions resolved.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    pub scenario: Scenario,
+    pub tube: CurveTube,
+    /// Start position of each robot (m).
+    pub starts: Vec<Vector2<f64>>,
+}
+
+/// Names of the built-in scenarios; the first is the default.
+pub const BUILTIN_NAMES: [&str; 2] = ["paper-sim", "robotarium"];
+
+impl Scenario {
+    /// The paper's simulation (M = 6, r_t = 1 m, 33 s, σ_p = σ_v = 1) in an S-shaped open tube.
+    pub fn paper_sim() -> Self {
+        Scenario {
+            name: "paper-sim".into(),
+            seed: 1,
+            robots: 6,
+            duration_s: 33.0,
+            timing: Timing {
+                physics_dt_s: 0.001,
+                control_period_s: 0.02,
+                noise_period_s: 0.02,
+            },
+            controller: ControllerParams {
+                kind: ControllerKind::Robust,
+                k2: 1.0,
+                k3: 1.0,
+                k4: 2.0,
+                k5: 1.0,
+                k_v: 2.0,
+                r_s: 0.2,
+                r_a: 0.3,
+                r_c: 1.0,
+                r_d: 2.0,
+                v_m: 1.0,
+                eps_m: 1e-6,
+                eps_t: 1e-6,
+                eps_s: 1e-6,
+                feedforward: true,
+                terms: Terms::default(),
+            },
+            noise: Noise {
+                sigma_p: 1.0,
+                sigma_v: 1.0,
+                enabled: true,
+            },
+            tube: TubeSpec {
+                waypoints: vec![
+                    [0.0, 0.0],
+                    [5.0, 1.2],
+                    [10.0, -0.8],
+                    [15.0, 0.8],
+                    [20.0, 0.0],
+                ],
+                closed: false,
+                half_width: Some(1.0),
+                half_width_profile: None,
+            },
+            start: StartSpec::Grid {
+                cols: 3,
+                spacing_m: 0.6,
+                s0_m: 0.5,
+            },
+        }
+    }
+
+    /// The paper's Robotarium experiment (M = 10, closed tube, r_t = 0.25 m, 70 s) on a closed
+    /// loop that fits the 3.2 m × 2 m arena.
+    pub fn robotarium() -> Self {
+        let waypoints = (0..12)
+            .map(|k| {
+                let th = (k as f64) * std::f64::consts::PI / 6.0;
+                [1.25 * th.cos(), 0.7 * th.sin()]
+            })
+            .collect();
+        Scenario {
+            name: "robotarium".into(),
+            seed: 1,
+            robots: 10,
+            duration_s: 70.0,
+            timing: Timing {
+                physics_dt_s: 0.001,
+                control_period_s: 0.02,
+                noise_period_s: 0.02,
+            },
+            controller: ControllerParams {
+                kind: ControllerKind::Robust,
+                k2: 1.0,
+                k3: 1.0,
+                k4: 2.0,
+                k5: 1.0,
+                k_v: 2.0,
+                r_s: 0.075,
+                r_a: 0.125,
+                r_c: 0.3,
+                r_d: 1.0,
+                v_m: 0.1,
+                eps_m: 1e-6,
+                eps_t: 1e-6,
+                eps_s: 1e-6,
+                feedforward: true,
+                terms: Terms::default(),
+            },
+            noise: Noise {
+                sigma_p: 1e-5,
+                sigma_v: 1e-5,
+                enabled: true,
+            },
+            tube: TubeSpec {
+                waypoints,
+                closed: true,
+                half_width: Some(0.25),
+                half_width_profile: None,
+            },
+            start: StartSpec::Grid {
+                cols: 2,
+                spacing_m: 0.2,
+                s0_m: 0.2,
+            },
+        }
+    }
+
+    /// A built-in scenario by name.
+    pub fn builtin(name: &str) -> Option<Self> {
+        match name {
+            "paper-sim" => Some(Self::paper_sim()),
+            "robotarium" => Some(Self::robotarium()),
+            _ => None,
+        }
+    }
+
+    /// Parses a scenario from TOML (unknown keys are errors).
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
+        toml::from_str::<Scenario>(text).map_err(|e| {
+            let msg = e.message().to_string();
+            let at = e
+                .span()
+                .map(|sp| {
+                    let line = text[..sp.start.min(text.len())].matches('\n').count() + 1;
+                    format!(" (line {line})")
+                })
+                .unwrap_or_default();
+            err(origin, format!("{msg}{at}"))
+        })
+    }
+
+    /// Loads a built-in scenario by name, or a TOML file by path.
+    pub fn load(name_or_path: &str) -> Result<Self, ScenarioError> {
+        if let Some(s) = Self::builtin(name_or_path) {
+            return Ok(s);
+        }
+        let path = std::path::Path::new(name_or_path);
+        if !path.exists() && !name_or_path.contains('/') && !name_or_path.ends_with(".toml") {
+            return Err(err(
+                name_or_path,
+                format!(
+                    "no such built-in scenario or file (built-ins: {})",
+                    BUILTIN_NAMES.join(", ")
+                ),
+            ));
+        }
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| err(name_or_path, format!("cannot read scenario file: {e}")))?;
+        Self::from_toml_str(&text, name_or_path)
+    }
+
+    /// The scenario as TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a scenario always serialises")
+    }
+
+    /// Applies command-line overrides.
+    pub fn apply(&mut self, o: &Overrides) {
+        if let Some(c) = o.controller {
+            self.controller.kind = c;
+        }
+        if let Some(s) = o.seed {
+            self.seed = s;
+        }
+        if let Some(m) = o.robots {
+            self.robots = m;
+        }
+        if let Some(d) = o.duration_s {
+            self.duration_s = d;
+        }
+        if o.no_noise {
+            self.noise.enabled = false;
+        }
+    }
+
+    /// Number of physics steps of the whole run.
+    pub fn total_steps(&self) -> u64 {
+        (self.duration_s / self.timing.physics_dt_s).round() as u64
+    }
+
+    /// Builds the tube (without the curvature check).
+    pub fn build_tube(&self) -> Result<CurveTube, ScenarioError> {
+        let wps: Vec<Vector2<f64>> = self
+            .tube
+            .waypoints
+            .iter()
+            .map(|w| Vector2::new(w[0], w[1]))
+            .collect();
+        let hw = match (&self.tube.half_width, &self.tube.half_width_profile) {
+            (Some(r), None) => HalfWidth::Constant(*r),
+            (None, Some(p)) => HalfWidth::Profile(p.iter().map(|k| (k[0], k[1])).collect()),
+            (Some(_), Some(_)) => {
+                return Err(err(
+                    "tube",
+                    "set either half_width or half_width_profile, not both",
+                ))
+            }
+            (None, None) => {
+                return Err(err(
+                    "tube.half_width",
+                    "missing: set half_width or half_width_profile",
+                ))
+            }
+        };
+        CurveTube::new(&wps, self.tube.closed, hw)
+            .map_err(|e| err(format!("tube.{}", e.field), e.message))
+    }
+
+    /// Validates every parameter, builds the tube and resolves the start positions.
+    pub fn prepare(&self) -> Result<Prepared, ScenarioError> {
+        self.validate_numbers()?;
+        let tube = self.build_tube()?;
+        tube.check_curvature()
+            .map_err(|e| err(format!("tube.{}", e.field), e.message))?;
+        let starts = self.start_positions(&tube)?;
+        let c = &self.controller;
+        for (i, p) in starts.iter().enumerate() {
+            let pr = tube.project(p);
+            if pr.d_t <= c.r_s {
+                return Err(err(
+                    "start",
+                    format!(
+                        "robot {i} starts at ({:.3}, {:.3}), outside the tube: its safety disc must be inside (d_t = {:.3} m, needs > r_s = {} m)",
+                        p.x, p.y, pr.d_t, c.r_s
+                    ),
+                ));
+            }
+            if tube.has_passed(p) {
+                return Err(err(
+                    "start",
+                    format!("robot {i} starts beyond the finishing line"),
+                ));
+            }
+            for (j, q) in starts.iter().enumerate().take(i) {
+                let d = (p - q).norm();
+                if d <= 2.0 * c.r_s {
+                    return Err(err(
+                        "start",
+                        format!("robots {j} and {i} overlap at the start: {d:.3} m apart, needs > 2 r_s = {} m", 2.0 * c.r_s),
+                    ));
+                }
+            }
+        }
+        Ok(Prepared {
+            scenario: self.clone(),
+            tube,
+            starts,
+        })
+    }
+
+    fn start_positions(&self, tube: &CurveTube) -> Result<Vec<Vector2<f64>>, ScenarioError> {
+        match &self.start {
+            StartSpec::Positions { positions } => {
+                if positions.len() < self.robots {
+                    return Err(err(
+                        "start.positions",
+                        format!(
+                            "{} positions given for {} robots",
+                            positions.len(),
+                            self.robots
+                        ),
+                    ));
+                }
+                for (i, p) in positions.iter().enumerate() {
+                    if !p[0].is_finite() || !p[1].is_finite() {
+                        return Err(err(
+                            format!("start.positions[{i}]"),
+                            "must be finite numbers",
+                        ));
+                    }
+                }
+                Ok(positions
+                    .iter()
+                    .take(self.robots)
+                    .map(|p| Vector2::new(p[0], p[1]))
+                    .collect())
+            }
+            StartSpec::Grid {
+                cols,
+                spacing_m,
+                s0_m,
+            } => {
+                if *cols == 0 {
+                    return Err(err("start.cols", "must be at least 1"));
+                }
+                if !(spacing_m.is_finite() && *spacing_m > 0.0) {
+                    return Err(err(
+                        "start.spacing_m",
+                        format!("must be a positive number, got {spacing_m}"),
+                    ));
+                }
+                if !s0_m.is_finite() {
+                    return Err(err("start.s0_m", "must be a finite number"));
+                }
+                let m = self.robots;
+                let rows = m.div_ceil(*cols);
+                let mut out = Vec::with_capacity(m);
+                for r in 0..rows {
+                    let in_row = (*cols).min(m - r * cols);
+                    let s = s0_m + r as f64 * spacing_m;
+                    let (g, n) = (tube.point(s), tube.normal(s));
+                    for c in 0..in_row {
+                        let lateral = (c as f64 - (in_row as f64 - 1.0) / 2.0) * spacing_m;
+                        out.push(g + n * lateral);
+                    }
+                }
+                Ok(out)
+            }
+        }
+    }
+
+    fn validate_numbers(&self) -> Result<(), ScenarioError> {
+        fn pos(field: &str, v: f64) -> Result<(), ScenarioError> {
+            if !v.is_finite() {
+                return Err(err(field, format!("must be a finite number, got {v}")));
+            }
+            if v <= 0.0 {
+                return Err(err(field, format!("must be positive, got {v}")));
+            }
+            Ok(())
+        }
+        fn nonneg(field: &str, v: f64) -> Result<(), ScenarioError> {
+            if !v.is_finite() || v < 0.0 {
+                return Err(err(field, format!("must be a finite number ≥ 0, got {v}")));
+            }
+            Ok(())
+        }
+        if self.name.trim().is_empty() {
+            return Err(err("name", "must not be empty"));
+        }
+        if self.robots == 0 {
+            return Err(err("robots", "must be at least 1"));
+        }
+        if self.robots > crate::msg::MAX_ROBOTS {
+            return Err(err(
+                "robots",
+                format!(
+                    "at most {} robots are supported, got {}",
+                    crate::msg::MAX_ROBOTS,
+                    self.robots
+                ),
+            ));
+        }
+        pos("duration_s", self.duration_s)?;
+        let t = &self.timing;
+        pos("timing.physics_dt_s", t.physics_dt_s)?;
+        pos("timing.control_period_s", t.control_period_s)?;
+        pos("timing.noise_period_s", t.noise_period_s)?;
+        for (field, v) in [
+            ("timing.control_period_s", t.control_period_s),
+            ("timing.noise_period_s", t.noise_period_s),
+        ] {
+            let ratio = v / t.physics_dt_s;
+            if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 {
+                return Err(err(
+                    field,
+                    format!(
+                        "must be a whole multiple of timing.physics_dt_s = {} s, got {v} s",
+                        t.physics_dt_s
+                    ),
+                ));
+            }
+        }
+        if (t.physics_dt_s * 1e9 - (t.physics_dt_s * 1e9).round()).abs() > 1e-3 {
+            return Err(err(
+                "timing.physics_dt_s",
+                "must be a whole number of nanoseconds",
+            ));
+        }
+        let c = &self.controller;
+        for (f, v) in [
+            ("controller.k2", c.k2),
+            ("controller.k3", c.k3),
+            ("controller.k4", c.k4),
+            ("controller.k5", c.k5),
+        ] {
+            nonneg(f, v)?;
+        }
+        for (f, v) in [
+            ("controller.k_v", c.k_v),
+            ("controller.r_s", c.r_s),
+            ("controller.r_a", c.r_a),
+            ("controller.r_c", c.r_c),
+            ("controller.r_d", c.r_d),
+            ("controller.v_m", c.v_m),
+            ("controller.eps_m", c.eps_m),
+            ("controller.eps_t", c.eps_t),
+            ("controller.eps_s", c.eps_s),
+        ] {
+            pos(f, v)?;
+        }
+        if c.r_a <= c.r_s {
+            return Err(err(
+                "controller.r_a",
+                format!("must be greater than r_s = {} m, got {} m", c.r_s, c.r_a),
+            ));
+        }
+        if c.r_d <= c.r_c {
+            return Err(err(
+                "controller.r_d",
+                format!("must be greater than r_c = {} m, got {} m", c.r_c, c.r_d),
+            ));
+        }
+        if c.eps_s >= 0.5 {
+            return Err(err(
+                "controller.eps_s",
+                format!("must be small (< 0.5), got {}", c.eps_s),
+            ));
+        }
+        nonneg("noise.sigma_p", self.noise.sigma_p)?;
+        nonneg("noise.sigma_v", self.noise.sigma_v)?;
+        for (i, w) in self.tube.waypoints.iter().enumerate() {
+            if !w[0].is_finite() || !w[1].is_finite() {
+                return Err(err(
+                    format!("tube.waypoints[{i}]"),
+                    "must be finite numbers",
+                ));
+            }
+        }
+        if let Some(r) = self.tube.half_width {
+            pos("tube.half_width", r)?;
+            if r <= c.r_s {
+                return Err(err(
+                    "tube.half_width",
+                    format!("must exceed r_s = {} m so a robot fits, got {r} m", c.r_s),
+                ));
+            }
+        }
+        if let Some(p) = &self.tube.half_width_profile {
+            for (i, k) in p.iter().enumerate() {
+                if !k[0].is_finite() {
+                    return Err(err(
+                        format!("tube.half_width_profile[{i}]"),
+                        "arc length must be finite",
+                    ));
+                }
+                pos(&format!("tube.half_width_profile[{i}]"), k[1])?;
+            }
+        }
+        Ok(())
+    }
 }

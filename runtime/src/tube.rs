@@ -50,28 +50,59 @@ pub struct CurveTube {
 
 impl CurveTube {
     /// Builds the tube through `waypoints` (≥ 2 distinct for open, ≥ 3 for closed).
-    pub fn new(waypoints: &[Vector2<f64>], closed: bool, half_width: HalfWidth) -> Result<Self, TubeError> {
+    pub fn new(
+        waypoints: &[Vector2<f64>],
+        closed: bool,
+        half_width: HalfWidth,
+    ) -> Result<Self, TubeError> {
         let _ = (waypoints, closed, half_width);
         todo!()
     }
     /// Total arc length L (m).
-    pub fn length(&self) -> f64 { todo!() }
+    pub fn length(&self) -> f64 {
+        todo!()
+    }
     /// Closed loop?
-    pub fn closed(&self) -> bool { todo!() }
+    pub fn closed(&self) -> bool {
+        todo!()
+    }
     /// γ(s) (m); s is wrapped for a closed tube, extended straight beyond an open end.
-    pub fn point(&self, s: f64) -> Vector2<f64> { let _ = s; todo!() }
+    pub fn point(&self, s: f64) -> Vector2<f64> {
+        let _ = s;
+        todo!()
+    }
     /// Unit tangent at s.
-    pub fn tangent(&self, s: f64) -> Vector2<f64> { let _ = s; todo!() }
+    pub fn tangent(&self, s: f64) -> Vector2<f64> {
+        let _ = s;
+        todo!()
+    }
     /// Left unit normal at s.
-    pub fn normal(&self, s: f64) -> Vector2<f64> { let _ = s; todo!() }
+    pub fn normal(&self, s: f64) -> Vector2<f64> {
+        let _ = s;
+        todo!()
+    }
     /// Signed curvature κ_r(s) (1/m, positive turning left).
-    pub fn curvature(&self, s: f64) -> f64 { let _ = s; todo!() }
+    pub fn curvature(&self, s: f64) -> f64 {
+        let _ = s;
+        todo!()
+    }
     /// r_t(s) (m).
-    pub fn half_width(&self, s: f64) -> f64 { let _ = s; todo!() }
+    pub fn half_width(&self, s: f64) -> f64 {
+        let _ = s;
+        todo!()
+    }
     /// Cross-section through p.
-    pub fn project(&self, p: &Vector2<f64>) -> Projection { let _ = p; todo!() }
+    pub fn project(&self, p: &Vector2<f64>) -> Projection {
+        let _ = p;
+        todo!()
+    }
     /// Has a robot at true position p crossed the finishing line (open tubes only; false if closed)?
-    pub fn has_passed(&self, p: &Vector2<f64>) -> bool { let _ = p; todo!() }
+    pub fn has_passed(&self, p: &Vector2<f64>) -> bool {
+        let _ = p;
+        todo!()
+    }
     /// Checks r_t(s) < curvature radius 1/|κ(s)| everywhere; Err names the first s where not.
-    pub fn check_curvature(&self) -> Result<(), TubeError> { todo!() }
+    pub fn check_curvature(&self) -> Result<(), TubeError> {
+        todo!()
+    }
 }

@@ -1,1 +1,4 @@
-// placeholder
+//! Library side of the `swarm` command: the in-process reference simulation and the pieces the
+//! sub-commands share.
+
+pub mod sim;

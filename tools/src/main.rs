@@ -1,1 +1,300 @@
-fn main(){}
+//! `swarm`: run, compare and inspect swarm scenarios.
+
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+use swarm_runtime::scenario::{ControllerKind, Overrides, Scenario, BUILTIN_NAMES};
+use swarm_tools::sim;
+
+#[derive(Parser)]
+#[command(
+    name = "swarm",
+    version,
+    about = "Zero-copy shared-memory runtime for robot swarms in a curve virtual tube"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+/// Scenario selection and overrides shared by every sub-command that runs a swarm.
+#[derive(Args, Clone)]
+struct ScenarioArgs {
+    /// Built-in scenario name (paper-sim, robotarium) or a TOML file.
+    #[arg(default_value = "paper-sim")]
+    scenario: String,
+    /// Controller: original (u1+u2+u3) or robust (u1..u5).
+    #[arg(long)]
+    controller: Option<ControllerKind>,
+    /// Seed of the noise streams.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Number of robots.
+    #[arg(long)]
+    robots: Option<usize>,
+    /// Simulated duration (s).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Turn odometry noise off.
+    #[arg(long)]
+    no_noise: bool,
+}
+
+impl ScenarioArgs {
+    fn load(&self) -> Result<Scenario, String> {
+        let mut sc = Scenario::load(&self.scenario).map_err(|e| e.to_string())?;
+        sc.apply(&Overrides {
+            controller: self.controller,
+            seed: self.seed,
+            robots: self.robots,
+            duration_s: self.duration,
+            no_noise: self.no_noise,
+        });
+        Ok(sc)
+    }
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run a scenario in one process (the reference simulation, canonical step order).
+    Sim {
+        #[command(flatten)]
+        sc: ScenarioArgs,
+        /// Print the summary as one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// Write one CSV row per robot per control tick to this file.
+        #[arg(long, value_name = "FILE.csv")]
+        trace: Option<PathBuf>,
+    },
+    /// Original vs robust over several seeds (the paper's comparison).
+    Compare {
+        #[command(flatten)]
+        sc: ScenarioArgs,
+        /// Number of seeds (seed, seed+1, …).
+        #[arg(long, default_value_t = 10)]
+        seeds: u64,
+        /// Print the per-seed results as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print or check a scenario.
+    Scenario {
+        #[command(subcommand)]
+        cmd: ScenarioCmd,
+    },
+}
+
+#[derive(Subcommand)]
+enum ScenarioCmd {
+    /// Print the resolved scenario as TOML.
+    Show {
+        #[command(flatten)]
+        sc: ScenarioArgs,
+    },
+    /// Check a scenario file (or built-in) and report the first problem.
+    Validate {
+        #[command(flatten)]
+        sc: ScenarioArgs,
+    },
+    /// List the built-in scenarios.
+    List,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("swarm: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<(), String> {
+    match cli.cmd {
+        Cmd::Sim { sc, json, trace } => cmd_sim(&sc, json, trace),
+        Cmd::Compare { sc, seeds, json } => cmd_compare(&sc, seeds, json),
+        Cmd::Scenario { cmd } => match cmd {
+            ScenarioCmd::Show { sc } => {
+                let s = sc.load()?;
+                s.prepare().map_err(|e| e.to_string())?;
+                print!("{}", s.to_toml());
+                Ok(())
+            }
+            ScenarioCmd::Validate { sc } => {
+                let s = sc.load()?;
+                let p = s.prepare().map_err(|e| e.to_string())?;
+                println!(
+                    "{}: ok ({} robots, {} tube of {:.2} m, {} controller, {} s)",
+                    sc.scenario,
+                    s.robots,
+                    if s.tube.closed { "closed" } else { "open" },
+                    p.tube.length(),
+                    s.controller.kind.as_str(),
+                    s.duration_s
+                );
+                Ok(())
+            }
+            ScenarioCmd::List => {
+                for n in BUILTIN_NAMES {
+                    let s = Scenario::builtin(n).expect("built-in");
+                    println!(
+                        "{n}\t{} robots, {} tube, {} s",
+                        s.robots,
+                        if s.tube.closed { "closed" } else { "open" },
+                        s.duration_s
+                    );
+                }
+                Ok(())
+            }
+        },
+    }
+}
+
+fn cmd_sim(args: &ScenarioArgs, json: bool, trace: Option<PathBuf>) -> Result<(), String> {
+    let sc = args.load()?;
+    let prep = sc.prepare().map_err(|e| e.to_string())?;
+    let mut file = match &trace {
+        Some(p) => Some(BufWriter::new(std::fs::File::create(p).map_err(|e| {
+            format!("cannot create trace file {}: {e}", p.display())
+        })?)),
+        None => None,
+    };
+    let started = std::time::Instant::now();
+    let (summary, _) = sim::run(&prep, file.as_mut().map(|f| f as &mut dyn Write), false)
+        .map_err(|e| format!("writing the trace failed: {e}"))?;
+    if let Some(mut f) = file {
+        f.flush()
+            .map_err(|e| format!("writing the trace failed: {e}"))?;
+    }
+    let wall = started.elapsed().as_secs_f64();
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string(&summary).expect("summary serialises")
+        );
+    } else {
+        print_summary(&summary);
+        println!("  wall time           {wall:.3} s");
+    }
+    Ok(())
+}
+
+fn fmt_opt(v: Option<f64>, unit: &str) -> String {
+    v.map(|x| format!("{x:.3} {unit}"))
+        .unwrap_or_else(|| "—".into())
+}
+
+fn print_summary(s: &swarm_runtime::metrics::Summary) {
+    println!(
+        "{} · {} controller · seed {} · {} robots · {} mode",
+        s.scenario, s.controller, s.seed, s.robots, s.mode
+    );
+    println!("  simulated           {:.3} s", s.duration_s);
+    println!(
+        "  passed              {}/{}  (all passed at {})",
+        s.passed,
+        s.robots,
+        fmt_opt(s.all_passed_at_s, "s")
+    );
+    println!("  collisions          {}", s.collisions);
+    println!("  min separation      {}", fmt_opt(s.min_separation_m, "m"));
+    println!("  ∫|d_t,all| dt       {:.4} m·s", s.dt_all_integral);
+    println!("  min d_t,all         {:.4} m", s.dt_all_min);
+    println!(
+        "  boundary violation  {:.2} % of robot-steps",
+        100.0 * s.boundary_violation_fraction
+    );
+    println!("  trajectory digest   {}", s.trajectory_digest);
+}
+
+fn cmd_compare(args: &ScenarioArgs, seeds: u64, json: bool) -> Result<(), String> {
+    if seeds == 0 {
+        return Err("--seeds must be at least 1".into());
+    }
+    let base = args.load()?;
+    base.prepare().map_err(|e| e.to_string())?;
+    let bar = indicatif::ProgressBar::new(seeds * 2);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs  {elapsed} (eta {eta})")
+            .expect("static template"),
+    );
+    let mut rows = Vec::new();
+    for k in 0..seeds {
+        let mut pair = Vec::new();
+        for kind in [ControllerKind::Original, ControllerKind::Robust] {
+            let mut sc = base.clone();
+            sc.seed = base.seed + k;
+            sc.controller.kind = kind;
+            let prep = sc.prepare().map_err(|e| e.to_string())?;
+            let (s, _) = sim::run(&prep, None, false).map_err(|e| e.to_string())?;
+            pair.push(s);
+            bar.inc(1);
+        }
+        rows.push(pair);
+    }
+    bar.finish_and_clear();
+    if json {
+        let v: Vec<_> = rows
+            .iter()
+            .map(|p| serde_json::json!({"original": p[0], "robust": p[1]}))
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&v).expect("serialises"));
+        return Ok(());
+    }
+    println!(
+        "{} · {} seeds · ∫|d_t,all| dt (m·s), collisions, boundary violation %, all passed at (s)",
+        base.name, seeds
+    );
+    println!(
+        "{:>6} | {:>10} {:>4} {:>7} {:>8} | {:>10} {:>4} {:>7} {:>8} | robust better",
+        "seed", "original", "col", "viol%", "passed", "robust", "col", "viol%", "passed"
+    );
+    let mut better = 0;
+    let (mut mo, mut mr) = (0.0, 0.0);
+    for p in &rows {
+        let (o, r) = (&p[0], &p[1]);
+        let b = r.dt_all_integral < o.dt_all_integral;
+        better += b as u64;
+        mo += o.dt_all_integral;
+        mr += r.dt_all_integral;
+        let at = |s: &swarm_runtime::metrics::Summary| {
+            s.all_passed_at_s
+                .map(|x| format!("{x:.2}"))
+                .unwrap_or_else(|| format!("{}/{}", s.passed, s.robots))
+        };
+        println!(
+            "{:>6} | {:>10.4} {:>4} {:>7.2} {:>8} | {:>10.4} {:>4} {:>7.2} {:>8} | {}",
+            o.seed,
+            o.dt_all_integral,
+            o.collisions,
+            100.0 * o.boundary_violation_fraction,
+            at(o),
+            r.dt_all_integral,
+            r.collisions,
+            100.0 * r.boundary_violation_fraction,
+            at(r),
+            if b { "yes" } else { "no" }
+        );
+    }
+    let n = seeds as f64;
+    println!(
+        "{:>6} | {:>10.4} {:>4} {:>7} {:>8} | {:>10.4} {:>4} {:>7} {:>8} | {}/{}",
+        "mean",
+        mo / n,
+        "",
+        "",
+        "",
+        mr / n,
+        "",
+        "",
+        "",
+        better,
+        seeds
+    );
+    Ok(())
+}

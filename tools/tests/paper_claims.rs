@@ -1,0 +1,177 @@
+//! The paper's claims (SPEC §4), reproduced with the in-process reference simulation.
+
+use swarm_runtime::scenario::{ControllerKind, Scenario, StartSpec, Terms};
+use swarm_tools::sim::{self, Sim};
+
+fn paper(kind: ControllerKind, seed: u64, noise: bool) -> Scenario {
+    let mut sc = Scenario::paper_sim();
+    sc.controller.kind = kind;
+    sc.seed = seed;
+    sc.noise.enabled = noise;
+    sc
+}
+
+/// Claim (a), Theorems 1–2: without noise every robot passes, no collision, no boundary contact.
+#[test]
+fn claim_a_no_noise_all_pass_safely() {
+    let mut passed_at = Vec::new();
+    for kind in [ControllerKind::Original, ControllerKind::Robust] {
+        let prep = paper(kind, 1, false).prepare().unwrap();
+        let (s, _) = sim::run(&prep, None, false).unwrap();
+        eprintln!("{kind:?}: {s:?}");
+        assert_eq!(s.collisions, 0, "{kind:?} collided");
+        assert_eq!(
+            s.dt_all_min, 0.0,
+            "{kind:?} touched the boundary: d_t,all reached {}",
+            s.dt_all_min
+        );
+        assert_eq!(s.dt_all_integral, 0.0);
+        assert!(
+            s.min_separation_m.unwrap() >= 2.0 * 0.2,
+            "{kind:?} min separation {:?}",
+            s.min_separation_m
+        );
+        if kind == ControllerKind::Original {
+            assert_eq!(
+                s.passed, 6,
+                "original: only {} of 6 passed within 33 s",
+                s.passed
+            );
+            assert!(s.all_passed_at_s.unwrap() <= 33.0);
+        }
+        passed_at.push(s.all_passed_at_s);
+    }
+    eprintln!(
+        "all passed at: original {:?}, robust {:?}",
+        passed_at[0], passed_at[1]
+    );
+}
+
+/// Claim (b): with the paper's drift, `robust` keeps robots inside better than `original`.
+#[test]
+fn claim_b_robust_keeps_robots_inside_better() {
+    let seeds = 20;
+    let mut better = 0;
+    let (mut sum_o, mut sum_r) = (0.0, 0.0);
+    for seed in 1..=seeds {
+        let o = sim::run(
+            &paper(ControllerKind::Original, seed, true)
+                .prepare()
+                .unwrap(),
+            None,
+            false,
+        )
+        .unwrap()
+        .0;
+        let r = sim::run(
+            &paper(ControllerKind::Robust, seed, true).prepare().unwrap(),
+            None,
+            false,
+        )
+        .unwrap()
+        .0;
+        eprintln!(
+            "seed {seed}: original {:.4} robust {:.4}",
+            o.dt_all_integral, r.dt_all_integral
+        );
+        sum_o += o.dt_all_integral;
+        sum_r += r.dt_all_integral;
+        better += (r.dt_all_integral < o.dt_all_integral) as u32;
+    }
+    eprintln!(
+        "mean original {:.4}, robust {:.4}, robust better on {better}/{seeds}",
+        sum_o / seeds as f64,
+        sum_r / seeds as f64
+    );
+    assert!(
+        sum_r < sum_o,
+        "robust mean ∫|d_t,all| {} is not below original {}",
+        sum_r / 20.0,
+        sum_o / 20.0
+    );
+    assert!(
+        better >= 16,
+        "robust better on only {better} of {seeds} seeds"
+    );
+}
+
+/// Stationary per-axis variance of the true velocities (after `burn_in_s`).
+fn velocity_variance(sc: &Scenario, burn_in_s: f64) -> f64 {
+    let prep = sc.prepare().unwrap();
+    let mut sim = Sim::new(&prep, false);
+    let burn = (burn_in_s / sc.timing.physics_dt_s) as u64;
+    let (mut sum, mut sum2, mut n) = (0.0, 0.0, 0u64);
+    while !sim.done() {
+        sim.step(None).unwrap();
+        if sim.world().step() > burn {
+            for r in sim.world().robots() {
+                for x in [r.v.x, r.v.y] {
+                    sum += x;
+                    sum2 += x * x;
+                    n += 1;
+                }
+            }
+        }
+    }
+    let mean = sum / n as f64;
+    sum2 / n as f64 - mean * mean
+}
+
+/// Claim (c), Lemma 2: with only u5 acting (no feedforward, no position noise, saturation never
+/// engaged), N robots all within r_d: var(robust)/var(original) = (k5+1)/(k5·N+1).
+#[test]
+fn claim_c_lemma2_velocity_variance_ratio() {
+    let n = 6;
+    let mut base = Scenario::paper_sim();
+    base.name = "lemma2".into();
+    base.robots = n;
+    base.duration_s = 400.0;
+    base.noise.sigma_p = 0.0;
+    base.noise.sigma_v = 1.0;
+    base.controller.v_m = 1e6; // saturation never engages
+    base.controller.feedforward = false;
+    // A closed circular tube (no finishing line), robots in a cluster much smaller than r_d.
+    base.tube.waypoints = (0..16)
+        .map(|k| {
+            let th = k as f64 * std::f64::consts::TAU / 16.0;
+            [30.0 * th.cos(), 30.0 * th.sin()]
+        })
+        .collect();
+    base.tube.closed = true;
+    base.tube.half_width = Some(5.0);
+    base.start = StartSpec::Grid {
+        cols: 3,
+        spacing_m: 0.5,
+        s0_m: 0.0,
+    };
+    let mut original = base.clone();
+    original.controller.kind = ControllerKind::Original;
+    original.controller.terms = Terms {
+        u1: false,
+        u2: false,
+        u3: false,
+        u4: false,
+        u5: false,
+    };
+    let mut robust = base.clone();
+    robust.controller.kind = ControllerKind::Robust;
+    robust.controller.terms = Terms {
+        u1: false,
+        u2: false,
+        u3: false,
+        u4: false,
+        u5: true,
+    };
+    let var_o = velocity_variance(&original, 10.0);
+    let var_r = velocity_variance(&robust, 10.0);
+    let k5 = base.controller.k5;
+    let expected = (k5 + 1.0) / (k5 * n as f64 + 1.0);
+    let ratio = var_r / var_o;
+    eprintln!(
+        "var original {var_o:.5}, robust {var_r:.5}, ratio {ratio:.4}, Lemma 2 {expected:.4}"
+    );
+    assert!(
+        (ratio / expected - 1.0).abs() < 0.15,
+        "ratio {ratio} vs Lemma 2 {expected}"
+    );
+}
