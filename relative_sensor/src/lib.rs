@@ -8,13 +8,7 @@ use swarm_runtime::msg::{NeighborRel, Neighbors, RobotTruth, FLAG_ACTIVE, NEIGHB
 /// Fills `out` (count, truncated, table; not the header) with robot i's neighbour set.
 /// `scratch` is reused between calls to avoid allocation in the sensing loop.
 /// An inactive robot i senses nothing.
-pub fn sense(
-    truth: &[RobotTruth],
-    i: usize,
-    r_d: f64,
-    scratch: &mut Vec<(f64, usize)>,
-    out: &mut Neighbors,
-) {
+pub fn sense(truth: &[RobotTruth], i: usize, r_d: f64, scratch: &mut Vec<(f64, usize)>, out: &mut Neighbors) {
     scratch.clear();
     let me = &truth[i];
     if me.active & FLAG_ACTIVE != 0 {
@@ -37,10 +31,7 @@ pub fn sense(
     out.truncated = (scratch.len() - kept) as u32;
     for (slot, &(_, j)) in out.rel.iter_mut().zip(scratch.iter()) {
         let o = &truth[j];
-        *slot = NeighborRel {
-            p: [me.p[0] - o.p[0], me.p[1] - o.p[1]],
-            v: [me.v[0] - o.v[0], me.v[1] - o.v[1]],
-        };
+        *slot = NeighborRel { p: [me.p[0] - o.p[0], me.p[1] - o.p[1]], v: [me.v[0] - o.v[0], me.v[1] - o.v[1]] };
     }
     for slot in out.rel.iter_mut().skip(kept) {
         *slot = NeighborRel::default();
@@ -52,12 +43,7 @@ mod tests {
     use super::*;
 
     fn robot(x: f64, y: f64, vx: f64, active: bool) -> RobotTruth {
-        RobotTruth {
-            p: [x, y],
-            v: [vx, 0.0],
-            active: if active { FLAG_ACTIVE } else { 0 },
-            ..Default::default()
-        }
+        RobotTruth { p: [x, y], v: [vx, 0.0], active: if active { FLAG_ACTIVE } else { 0 }, ..Default::default() }
     }
 
     #[test]
@@ -91,17 +77,13 @@ mod tests {
     #[test]
     fn capped_at_capacity_with_truncation_reported() {
         let n = NEIGHBOR_CAPACITY + 5;
-        let t: Vec<_> = (0..=n)
-            .map(|k| robot(0.01 * k as f64, 0.0, 0.0, true))
-            .collect();
+        let t: Vec<_> = (0..=n).map(|k| robot(0.01 * k as f64, 0.0, 0.0, true)).collect();
         let mut out = Neighbors::default();
         sense(&t, 0, 2.0, &mut Vec::new(), &mut out);
         assert_eq!(out.count as usize, NEIGHBOR_CAPACITY);
         assert_eq!(out.truncated, 5);
         // the kept ones are the nearest
         assert!((out.rel[0].p[0] + 0.01).abs() < 1e-12);
-        assert!(
-            (out.rel[NEIGHBOR_CAPACITY - 1].p[0] + 0.01 * NEIGHBOR_CAPACITY as f64).abs() < 1e-12
-        );
+        assert!((out.rel[NEIGHBOR_CAPACITY - 1].p[0] + 0.01 * NEIGHBOR_CAPACITY as f64).abs() < 1e-12);
     }
 }

@@ -20,10 +20,7 @@ pub fn announce_ready() -> std::io::Result<()> {
 /// Blocks until the launcher sends the start time (CLOCK_MONOTONIC ns).
 pub fn wait_start() -> Result<u64, String> {
     let mut line = String::new();
-    let n = std::io::stdin()
-        .lock()
-        .read_line(&mut line)
-        .map_err(|e| format!("reading the start line: {e}"))?;
+    let n = std::io::stdin().lock().read_line(&mut line).map_err(|e| format!("reading the start line: {e}"))?;
     if n == 0 {
         return Err("the launcher closed stdin before the start (launcher gone?)".into());
     }
@@ -35,10 +32,7 @@ pub fn parse_start(line: &str) -> Result<u64, String> {
     let mut it = line.split_whitespace();
     match (it.next(), it.next().map(str::parse::<u64>), it.next()) {
         (Some("start"), Some(Ok(t0)), None) => Ok(t0),
-        _ => Err(format!(
-            "expected `start <t0_ns>` from the launcher, got {:?}",
-            line.trim_end()
-        )),
+        _ => Err(format!("expected `start <t0_ns>` from the launcher, got {:?}", line.trim_end())),
     }
 }
 
@@ -102,10 +96,7 @@ impl ProcessStats {
         if let Some(d) = path.parent() {
             std::fs::create_dir_all(d)?;
         }
-        std::fs::write(
-            path,
-            serde_json::to_string_pretty(self).expect("stats serialise"),
-        )
+        std::fs::write(path, serde_json::to_string_pretty(self).expect("stats serialise"))
     }
 }
 

@@ -145,21 +145,8 @@ impl Metrics {
     }
 
     /// The summary; `scenario`, `controller`, `seed`, `robots`, `mode` describe the run.
-    pub fn summary(
-        &self,
-        scenario: &str,
-        controller: &str,
-        seed: u64,
-        robots: usize,
-        mode: &str,
-    ) -> Summary {
-        let hex: String = self
-            .digest
-            .clone()
-            .finalize()
-            .iter()
-            .map(|b| format!("{b:02x}"))
-            .collect();
+    pub fn summary(&self, scenario: &str, controller: &str, seed: u64, robots: usize, mode: &str) -> Summary {
+        let hex: String = self.digest.clone().finalize().iter().map(|b| format!("{b:02x}")).collect();
         Summary {
             scenario: scenario.to_string(),
             controller: controller.to_string(),

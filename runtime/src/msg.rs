@@ -73,12 +73,7 @@ pub struct Truth {
 
 impl Default for Truth {
     fn default() -> Self {
-        Self {
-            header: Header::default(),
-            count: 0,
-            _pad: 0,
-            robots: [RobotTruth::default(); MAX_ROBOTS],
-        }
+        Self { header: Header::default(), count: 0, _pad: 0, robots: [RobotTruth::default(); MAX_ROBOTS] }
     }
 }
 
@@ -125,12 +120,7 @@ pub struct Neighbors {
 
 impl Default for Neighbors {
     fn default() -> Self {
-        Self {
-            header: Header::default(),
-            count: 0,
-            truncated: 0,
-            rel: [NeighborRel::default(); NEIGHBOR_CAPACITY],
-        }
+        Self { header: Header::default(), count: 0, truncated: 0, rel: [NeighborRel::default(); NEIGHBOR_CAPACITY] }
     }
 }
 
@@ -226,10 +216,7 @@ mod tests {
 
     #[test]
     fn neighbors_valid_clamps_count() {
-        let mut n = Neighbors {
-            count: 3,
-            ..Default::default()
-        };
+        let mut n = Neighbors { count: 3, ..Default::default() };
         assert_eq!(n.valid().len(), 3);
         n.count = 1000;
         assert_eq!(n.valid().len(), NEIGHBOR_CAPACITY);

@@ -32,9 +32,7 @@ impl std::str::FromStr for ControllerKind {
         match s {
             "original" => Ok(Self::Original),
             "robust" => Ok(Self::Robust),
-            other => Err(format!(
-                "unknown controller `{other}` (expected `original` or `robust`)"
-            )),
+            other => Err(format!("unknown controller `{other}` (expected `original` or `robust`)")),
         }
     }
 }
@@ -58,13 +56,7 @@ pub struct Terms {
 
 impl Default for Terms {
     fn default() -> Self {
-        Self {
-            u1: true,
-            u2: true,
-            u3: true,
-            u4: true,
-            u5: true,
-        }
+        Self { u1: true, u2: true, u3: true, u4: true, u5: true }
     }
 }
 
@@ -189,11 +181,7 @@ pub struct TubeSpec {
 pub enum StartSpec {
     /// A symmetric rectangular grid in the tube frame: `cols` robots across the tube, rows along
     /// it, `spacing_m` apart, the first row at arc length `s0_m`, the grid centred on the axis.
-    Grid {
-        cols: usize,
-        spacing_m: f64,
-        s0_m: f64,
-    },
+    Grid { cols: usize, spacing_m: f64, s0_m: f64 },
     /// Explicit start positions [x, y] (m), one per robot.
     Positions { positions: Vec<[f64; 2]> },
 }
@@ -235,10 +223,7 @@ impl fmt::Display for ScenarioError {
 impl std::error::Error for ScenarioError {}
 
 fn err(field: impl Into<String>, message: impl Into<String>) -> ScenarioError {
-    ScenarioError {
-        field: field.into(),
-        message: message.into(),
-    }
+    ScenarioError { field: field.into(), message: message.into() }
 }
 
 /// Command-line overrides shared by `swarm sim`, `swarm run` and the process binaries.
@@ -272,11 +257,7 @@ impl Scenario {
             seed: 1,
             robots: 6,
             duration_s: 33.0,
-            timing: Timing {
-                physics_dt_s: 0.001,
-                control_period_s: 0.02,
-                noise_period_s: 0.02,
-            },
+            timing: Timing { physics_dt_s: 0.001, control_period_s: 0.02, noise_period_s: 0.02 },
             controller: ControllerParams {
                 kind: ControllerKind::Robust,
                 k2: 1.0,
@@ -295,28 +276,14 @@ impl Scenario {
                 feedforward: true,
                 terms: Terms::default(),
             },
-            noise: Noise {
-                sigma_p: 1.0,
-                sigma_v: 1.0,
-                enabled: true,
-            },
+            noise: Noise { sigma_p: 1.0, sigma_v: 1.0, enabled: true },
             tube: TubeSpec {
-                waypoints: vec![
-                    [0.0, 0.0],
-                    [5.0, 1.2],
-                    [10.0, -0.8],
-                    [15.0, 0.8],
-                    [20.0, 0.0],
-                ],
+                waypoints: vec![[0.0, 0.0], [5.0, 1.2], [10.0, -0.8], [15.0, 0.8], [20.0, 0.0]],
                 closed: false,
                 half_width: Some(1.0),
                 half_width_profile: None,
             },
-            start: StartSpec::Grid {
-                cols: 3,
-                spacing_m: 0.6,
-                s0_m: 0.5,
-            },
+            start: StartSpec::Grid { cols: 3, spacing_m: 0.6, s0_m: 0.5 },
         }
     }
 
@@ -334,11 +301,7 @@ impl Scenario {
             seed: 1,
             robots: 10,
             duration_s: 70.0,
-            timing: Timing {
-                physics_dt_s: 0.001,
-                control_period_s: 0.02,
-                noise_period_s: 0.02,
-            },
+            timing: Timing { physics_dt_s: 0.001, control_period_s: 0.02, noise_period_s: 0.02 },
             controller: ControllerParams {
                 kind: ControllerKind::Robust,
                 k2: 1.0,
@@ -357,22 +320,9 @@ impl Scenario {
                 feedforward: true,
                 terms: Terms::default(),
             },
-            noise: Noise {
-                sigma_p: 1e-5,
-                sigma_v: 1e-5,
-                enabled: true,
-            },
-            tube: TubeSpec {
-                waypoints,
-                closed: true,
-                half_width: Some(0.25),
-                half_width_profile: None,
-            },
-            start: StartSpec::Grid {
-                cols: 2,
-                spacing_m: 0.2,
-                s0_m: 0.2,
-            },
+            noise: Noise { sigma_p: 1e-5, sigma_v: 1e-5, enabled: true },
+            tube: TubeSpec { waypoints, closed: true, half_width: Some(0.25), half_width_profile: None },
+            start: StartSpec::Grid { cols: 2, spacing_m: 0.2, s0_m: 0.2 },
         }
     }
 
@@ -409,14 +359,11 @@ impl Scenario {
         if !path.exists() && !name_or_path.contains('/') && !name_or_path.ends_with(".toml") {
             return Err(err(
                 name_or_path,
-                format!(
-                    "no such built-in scenario or file (built-ins: {})",
-                    BUILTIN_NAMES.join(", ")
-                ),
+                format!("no such built-in scenario or file (built-ins: {})", BUILTIN_NAMES.join(", ")),
             ));
         }
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| err(name_or_path, format!("cannot read scenario file: {e}")))?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| err(name_or_path, format!("cannot read scenario file: {e}")))?;
         Self::from_toml_str(&text, name_or_path)
     }
 
@@ -451,38 +398,21 @@ impl Scenario {
 
     /// Builds the tube (without the curvature check).
     pub fn build_tube(&self) -> Result<CurveTube, ScenarioError> {
-        let wps: Vec<Vector2<f64>> = self
-            .tube
-            .waypoints
-            .iter()
-            .map(|w| Vector2::new(w[0], w[1]))
-            .collect();
+        let wps: Vec<Vector2<f64>> = self.tube.waypoints.iter().map(|w| Vector2::new(w[0], w[1])).collect();
         let hw = match (&self.tube.half_width, &self.tube.half_width_profile) {
             (Some(r), None) => HalfWidth::Constant(*r),
             (None, Some(p)) => HalfWidth::Profile(p.iter().map(|k| (k[0], k[1])).collect()),
-            (Some(_), Some(_)) => {
-                return Err(err(
-                    "tube",
-                    "set either half_width or half_width_profile, not both",
-                ))
-            }
-            (None, None) => {
-                return Err(err(
-                    "tube.half_width",
-                    "missing: set half_width or half_width_profile",
-                ))
-            }
+            (Some(_), Some(_)) => return Err(err("tube", "set either half_width or half_width_profile, not both")),
+            (None, None) => return Err(err("tube.half_width", "missing: set half_width or half_width_profile")),
         };
-        CurveTube::new(&wps, self.tube.closed, hw)
-            .map_err(|e| err(format!("tube.{}", e.field), e.message))
+        CurveTube::new(&wps, self.tube.closed, hw).map_err(|e| err(format!("tube.{}", e.field), e.message))
     }
 
     /// Validates every parameter, builds the tube and resolves the start positions.
     pub fn prepare(&self) -> Result<Prepared, ScenarioError> {
         self.validate_numbers()?;
         let tube = self.build_tube()?;
-        tube.check_curvature()
-            .map_err(|e| err(format!("tube.{}", e.field), e.message))?;
+        tube.check_curvature().map_err(|e| err(format!("tube.{}", e.field), e.message))?;
         let starts = self.start_positions(&tube)?;
         let c = &self.controller;
         for (i, p) in starts.iter().enumerate() {
@@ -497,26 +427,22 @@ impl Scenario {
                 ));
             }
             if tube.has_passed(p) {
-                return Err(err(
-                    "start",
-                    format!("robot {i} starts beyond the finishing line"),
-                ));
+                return Err(err("start", format!("robot {i} starts beyond the finishing line")));
             }
             for (j, q) in starts.iter().enumerate().take(i) {
                 let d = (p - q).norm();
                 if d <= 2.0 * c.r_s {
                     return Err(err(
                         "start",
-                        format!("robots {j} and {i} overlap at the start: {d:.3} m apart, needs > 2 r_s = {} m", 2.0 * c.r_s),
+                        format!(
+                            "robots {j} and {i} overlap at the start: {d:.3} m apart, needs > 2 r_s = {} m",
+                            2.0 * c.r_s
+                        ),
                     ));
                 }
             }
         }
-        Ok(Prepared {
-            scenario: self.clone(),
-            tube,
-            starts,
-        })
+        Ok(Prepared { scenario: self.clone(), tube, starts })
     }
 
     fn start_positions(&self, tube: &CurveTube) -> Result<Vec<Vector2<f64>>, ScenarioError> {
@@ -525,40 +451,22 @@ impl Scenario {
                 if positions.len() < self.robots {
                     return Err(err(
                         "start.positions",
-                        format!(
-                            "{} positions given for {} robots",
-                            positions.len(),
-                            self.robots
-                        ),
+                        format!("{} positions given for {} robots", positions.len(), self.robots),
                     ));
                 }
                 for (i, p) in positions.iter().enumerate() {
                     if !p[0].is_finite() || !p[1].is_finite() {
-                        return Err(err(
-                            format!("start.positions[{i}]"),
-                            "must be finite numbers",
-                        ));
+                        return Err(err(format!("start.positions[{i}]"), "must be finite numbers"));
                     }
                 }
-                Ok(positions
-                    .iter()
-                    .take(self.robots)
-                    .map(|p| Vector2::new(p[0], p[1]))
-                    .collect())
+                Ok(positions.iter().take(self.robots).map(|p| Vector2::new(p[0], p[1])).collect())
             }
-            StartSpec::Grid {
-                cols,
-                spacing_m,
-                s0_m,
-            } => {
+            StartSpec::Grid { cols, spacing_m, s0_m } => {
                 if *cols == 0 {
                     return Err(err("start.cols", "must be at least 1"));
                 }
                 if !(spacing_m.is_finite() && *spacing_m > 0.0) {
-                    return Err(err(
-                        "start.spacing_m",
-                        format!("must be a positive number, got {spacing_m}"),
-                    ));
+                    return Err(err("start.spacing_m", format!("must be a positive number, got {spacing_m}")));
                 }
                 if !s0_m.is_finite() {
                     return Err(err("start.s0_m", "must be a finite number"));
@@ -605,11 +513,7 @@ impl Scenario {
         if self.robots > crate::msg::MAX_ROBOTS {
             return Err(err(
                 "robots",
-                format!(
-                    "at most {} robots are supported, got {}",
-                    crate::msg::MAX_ROBOTS,
-                    self.robots
-                ),
+                format!("at most {} robots are supported, got {}", crate::msg::MAX_ROBOTS, self.robots),
             ));
         }
         pos("duration_s", self.duration_s)?;
@@ -617,34 +521,23 @@ impl Scenario {
         pos("timing.physics_dt_s", t.physics_dt_s)?;
         pos("timing.control_period_s", t.control_period_s)?;
         pos("timing.noise_period_s", t.noise_period_s)?;
-        for (field, v) in [
-            ("timing.control_period_s", t.control_period_s),
-            ("timing.noise_period_s", t.noise_period_s),
-        ] {
+        for (field, v) in [("timing.control_period_s", t.control_period_s), ("timing.noise_period_s", t.noise_period_s)]
+        {
             let ratio = v / t.physics_dt_s;
             if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 {
                 return Err(err(
                     field,
-                    format!(
-                        "must be a whole multiple of timing.physics_dt_s = {} s, got {v} s",
-                        t.physics_dt_s
-                    ),
+                    format!("must be a whole multiple of timing.physics_dt_s = {} s, got {v} s", t.physics_dt_s),
                 ));
             }
         }
         if (t.physics_dt_s * 1e9 - (t.physics_dt_s * 1e9).round()).abs() > 1e-3 {
-            return Err(err(
-                "timing.physics_dt_s",
-                "must be a whole number of nanoseconds",
-            ));
+            return Err(err("timing.physics_dt_s", "must be a whole number of nanoseconds"));
         }
         let c = &self.controller;
-        for (f, v) in [
-            ("controller.k2", c.k2),
-            ("controller.k3", c.k3),
-            ("controller.k4", c.k4),
-            ("controller.k5", c.k5),
-        ] {
+        for (f, v) in
+            [("controller.k2", c.k2), ("controller.k3", c.k3), ("controller.k4", c.k4), ("controller.k5", c.k5)]
+        {
             nonneg(f, v)?;
         }
         for (f, v) in [
@@ -661,31 +554,19 @@ impl Scenario {
             pos(f, v)?;
         }
         if c.r_a <= c.r_s {
-            return Err(err(
-                "controller.r_a",
-                format!("must be greater than r_s = {} m, got {} m", c.r_s, c.r_a),
-            ));
+            return Err(err("controller.r_a", format!("must be greater than r_s = {} m, got {} m", c.r_s, c.r_a)));
         }
         if c.r_d <= c.r_c {
-            return Err(err(
-                "controller.r_d",
-                format!("must be greater than r_c = {} m, got {} m", c.r_c, c.r_d),
-            ));
+            return Err(err("controller.r_d", format!("must be greater than r_c = {} m, got {} m", c.r_c, c.r_d)));
         }
         if c.eps_s >= 0.5 {
-            return Err(err(
-                "controller.eps_s",
-                format!("must be small (< 0.5), got {}", c.eps_s),
-            ));
+            return Err(err("controller.eps_s", format!("must be small (< 0.5), got {}", c.eps_s)));
         }
         nonneg("noise.sigma_p", self.noise.sigma_p)?;
         nonneg("noise.sigma_v", self.noise.sigma_v)?;
         for (i, w) in self.tube.waypoints.iter().enumerate() {
             if !w[0].is_finite() || !w[1].is_finite() {
-                return Err(err(
-                    format!("tube.waypoints[{i}]"),
-                    "must be finite numbers",
-                ));
+                return Err(err(format!("tube.waypoints[{i}]"), "must be finite numbers"));
             }
         }
         if let Some(r) = self.tube.half_width {
@@ -700,10 +581,7 @@ impl Scenario {
         if let Some(p) = &self.tube.half_width_profile {
             for (i, k) in p.iter().enumerate() {
                 if !k[0].is_finite() {
-                    return Err(err(
-                        format!("tube.half_width_profile[{i}]"),
-                        "arc length must be finite",
-                    ));
+                    return Err(err(format!("tube.half_width_profile[{i}]"), "arc length must be finite"));
                 }
                 pos(&format!("tube.half_width_profile[{i}]"), k[1])?;
             }

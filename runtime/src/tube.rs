@@ -50,11 +50,7 @@ pub struct CurveTube {
 
 impl CurveTube {
     /// Builds the tube through `waypoints` (≥ 2 distinct for open, ≥ 3 for closed).
-    pub fn new(
-        waypoints: &[Vector2<f64>],
-        closed: bool,
-        half_width: HalfWidth,
-    ) -> Result<Self, TubeError> {
+    pub fn new(waypoints: &[Vector2<f64>], closed: bool, half_width: HalfWidth) -> Result<Self, TubeError> {
         let _ = (waypoints, closed, half_width);
         todo!()
     }

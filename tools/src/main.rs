@@ -9,11 +9,7 @@ use swarm_runtime::scenario::{ControllerKind, Overrides, Scenario, BUILTIN_NAMES
 use swarm_tools::sim;
 
 #[derive(Parser)]
-#[command(
-    name = "swarm",
-    version,
-    about = "Zero-copy shared-memory runtime for robot swarms in a curve virtual tube"
-)]
+#[command(name = "swarm", version, about = "Zero-copy shared-memory runtime for robot swarms in a curve virtual tube")]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -159,24 +155,20 @@ fn cmd_sim(args: &ScenarioArgs, json: bool, trace: Option<PathBuf>) -> Result<()
     let sc = args.load()?;
     let prep = sc.prepare().map_err(|e| e.to_string())?;
     let mut file = match &trace {
-        Some(p) => Some(BufWriter::new(std::fs::File::create(p).map_err(|e| {
-            format!("cannot create trace file {}: {e}", p.display())
-        })?)),
+        Some(p) => Some(BufWriter::new(
+            std::fs::File::create(p).map_err(|e| format!("cannot create trace file {}: {e}", p.display()))?,
+        )),
         None => None,
     };
     let started = std::time::Instant::now();
     let (summary, _) = sim::run(&prep, file.as_mut().map(|f| f as &mut dyn Write), false)
         .map_err(|e| format!("writing the trace failed: {e}"))?;
     if let Some(mut f) = file {
-        f.flush()
-            .map_err(|e| format!("writing the trace failed: {e}"))?;
+        f.flush().map_err(|e| format!("writing the trace failed: {e}"))?;
     }
     let wall = started.elapsed().as_secs_f64();
     if json {
-        println!(
-            "{}",
-            serde_json::to_string(&summary).expect("summary serialises")
-        );
+        println!("{}", serde_json::to_string(&summary).expect("summary serialises"));
     } else {
         print_summary(&summary);
         println!("  wall time           {wall:.3} s");
@@ -185,30 +177,18 @@ fn cmd_sim(args: &ScenarioArgs, json: bool, trace: Option<PathBuf>) -> Result<()
 }
 
 fn fmt_opt(v: Option<f64>, unit: &str) -> String {
-    v.map(|x| format!("{x:.3} {unit}"))
-        .unwrap_or_else(|| "—".into())
+    v.map(|x| format!("{x:.3} {unit}")).unwrap_or_else(|| "—".into())
 }
 
 fn print_summary(s: &swarm_runtime::metrics::Summary) {
-    println!(
-        "{} · {} controller · seed {} · {} robots · {} mode",
-        s.scenario, s.controller, s.seed, s.robots, s.mode
-    );
+    println!("{} · {} controller · seed {} · {} robots · {} mode", s.scenario, s.controller, s.seed, s.robots, s.mode);
     println!("  simulated           {:.3} s", s.duration_s);
-    println!(
-        "  passed              {}/{}  (all passed at {})",
-        s.passed,
-        s.robots,
-        fmt_opt(s.all_passed_at_s, "s")
-    );
+    println!("  passed              {}/{}  (all passed at {})", s.passed, s.robots, fmt_opt(s.all_passed_at_s, "s"));
     println!("  collisions          {}", s.collisions);
     println!("  min separation      {}", fmt_opt(s.min_separation_m, "m"));
     println!("  ∫|d_t,all| dt       {:.4} m·s", s.dt_all_integral);
     println!("  min d_t,all         {:.4} m", s.dt_all_min);
-    println!(
-        "  boundary violation  {:.2} % of robot-steps",
-        100.0 * s.boundary_violation_fraction
-    );
+    println!("  boundary violation  {:.2} % of robot-steps", 100.0 * s.boundary_violation_fraction);
     println!("  trajectory digest   {}", s.trajectory_digest);
 }
 
@@ -239,10 +219,7 @@ fn cmd_compare(args: &ScenarioArgs, seeds: u64, json: bool) -> Result<(), String
     }
     bar.finish_and_clear();
     if json {
-        let v: Vec<_> = rows
-            .iter()
-            .map(|p| serde_json::json!({"original": p[0], "robust": p[1]}))
-            .collect();
+        let v: Vec<_> = rows.iter().map(|p| serde_json::json!({"original": p[0], "robust": p[1]})).collect();
         println!("{}", serde_json::to_string_pretty(&v).expect("serialises"));
         return Ok(());
     }
@@ -263,9 +240,7 @@ fn cmd_compare(args: &ScenarioArgs, seeds: u64, json: bool) -> Result<(), String
         mo += o.dt_all_integral;
         mr += r.dt_all_integral;
         let at = |s: &swarm_runtime::metrics::Summary| {
-            s.all_passed_at_s
-                .map(|x| format!("{x:.2}"))
-                .unwrap_or_else(|| format!("{}/{}", s.passed, s.robots))
+            s.all_passed_at_s.map(|x| format!("{x:.2}")).unwrap_or_else(|| format!("{}/{}", s.passed, s.robots))
         };
         println!(
             "{:>6} | {:>10.4} {:>4} {:>7.2} {:>8} | {:>10.4} {:>4} {:>7.2} {:>8} | {}",

@@ -11,8 +11,7 @@ use swarm_runtime::scenario::Prepared;
 use swarm_world::World;
 
 /// Header of the `--trace` CSV (one row per robot per control tick).
-pub const TRACE_HEADER: &str =
-    "t,robot,active,px,py,vx,vy,px_hat,py_hat,vx_hat,vy_hat,vcx,vcy,ax,ay,d_t";
+pub const TRACE_HEADER: &str = "t,robot,active,px,py,vx,vy,px_hat,py_hat,vx_hat,vy_hat,vcx,vcy,ax,ay,d_t";
 
 /// A running reference simulation.
 pub struct Sim<'a> {
@@ -34,9 +33,7 @@ impl<'a> Sim<'a> {
         Self {
             prep,
             world: World::new(prep),
-            agents: (0..n)
-                .map(|_| Controller::new(sc.controller, sc.timing.control_period_s))
-                .collect(),
+            agents: (0..n).map(|_| Controller::new(sc.controller, sc.timing.control_period_s)).collect(),
             truth: vec![RobotTruth::default(); n],
             neighbors: Neighbors::default(),
             scratch: Vec::with_capacity(n),
@@ -70,13 +67,7 @@ impl<'a> Sim<'a> {
                 let (p_hat, v_hat) = self.world.odometry(i);
                 let (v_c, a_c) = if active {
                     let frame = tube.project(&p_hat);
-                    sense(
-                        &self.truth,
-                        i,
-                        sc.controller.r_d,
-                        &mut self.scratch,
-                        &mut self.neighbors,
-                    );
+                    sense(&self.truth, i, sc.controller.r_d, &mut self.scratch, &mut self.neighbors);
                     let out = self.agents[i].step(&frame, v_hat, self.neighbors.valid(), active);
                     self.world.set_command(i, out.a_c);
                     (out.v_c, out.a_c)
@@ -121,13 +112,7 @@ impl<'a> Sim<'a> {
     /// The summary of the run so far.
     pub fn summary(&self, mode: &str) -> Summary {
         let sc = &self.prep.scenario;
-        self.metrics.summary(
-            &sc.name,
-            sc.controller.kind.as_str(),
-            sc.seed,
-            self.truth.len(),
-            mode,
-        )
+        self.metrics.summary(&sc.name, sc.controller.kind.as_str(), sc.seed, self.truth.len(), mode)
     }
 }
 

@@ -3,10 +3,7 @@
 use std::process::Command;
 
 fn swarm(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_swarm"))
-        .args(args)
-        .output()
-        .expect("swarm runs")
+    Command::new(env!("CARGO_BIN_EXE_swarm")).args(args).output().expect("swarm runs")
 }
 
 fn tmp(name: &str) -> std::path::PathBuf {
@@ -18,11 +15,7 @@ fn tmp(name: &str) -> std::path::PathBuf {
 #[test]
 fn sim_json_has_exactly_the_summary_fields() {
     let out = swarm(&["sim", "--duration", "2", "--json"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let mut keys: Vec<_> = v.as_object().unwrap().keys().cloned().collect();
     keys.sort();
@@ -52,21 +45,8 @@ fn sim_json_has_exactly_the_summary_fields() {
 fn same_seed_same_trace_and_digest_other_seed_other_digest() {
     let (a, b) = (tmp("a.csv"), tmp("b.csv"));
     let run = |seed: &str, trace: &std::path::Path| {
-        let out = swarm(&[
-            "sim",
-            "--duration",
-            "3",
-            "--seed",
-            seed,
-            "--json",
-            "--trace",
-            trace.to_str().unwrap(),
-        ]);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        let out = swarm(&["sim", "--duration", "3", "--seed", seed, "--json", "--trace", trace.to_str().unwrap()]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         v["trajectory_digest"].as_str().unwrap().to_string()
     };
@@ -74,24 +54,11 @@ fn same_seed_same_trace_and_digest_other_seed_other_digest() {
     let db = run("5", &b);
     assert_eq!(da, db);
     let ta = std::fs::read(&a).unwrap();
-    assert_eq!(
-        ta,
-        std::fs::read(&b).unwrap(),
-        "traces differ for the same seed"
-    );
-    let header = String::from_utf8_lossy(&ta)
-        .lines()
-        .next()
-        .unwrap()
-        .to_string();
-    for col in [
-        "t", "robot", "px", "py", "vx", "vy", "px_hat", "py_hat", "vx_hat", "vy_hat", "vcx", "vcy",
-        "ax", "ay",
-    ] {
-        assert!(
-            header.split(',').any(|c| c == col),
-            "trace lacks column {col}"
-        );
+    assert_eq!(ta, std::fs::read(&b).unwrap(), "traces differ for the same seed");
+    let header = String::from_utf8_lossy(&ta).lines().next().unwrap().to_string();
+    for col in ["t", "robot", "px", "py", "vx", "vy", "px_hat", "py_hat", "vx_hat", "vy_hat", "vcx", "vcy", "ax", "ay"]
+    {
+        assert!(header.split(',').any(|c| c == col), "trace lacks column {col}");
     }
     // 3 s, 20 ms control period, 6 robots, plus the header
     assert_eq!(String::from_utf8_lossy(&ta).lines().count(), 150 * 6 + 1);
@@ -112,9 +79,7 @@ fn validate_edited(edit: impl Fn(String) -> String) -> (bool, String) {
 }
 
 fn rand_name(s: &str) -> u64 {
-    s.bytes().fold(1469598103934665603u64, |h, b| {
-        (h ^ b as u64).wrapping_mul(1099511628211)
-    })
+    s.bytes().fold(1469598103934665603u64, |h, b| (h ^ b as u64).wrapping_mul(1099511628211))
 }
 
 fn replace_line(text: String, key: &str, value: &str) -> String {
@@ -144,69 +109,26 @@ fn shown_scenario_validates_unchanged() {
 #[test]
 fn bad_scenarios_fail_naming_the_field() {
     let cases: Vec<(&str, Box<dyn Fn(String) -> String>, &str)> = vec![
-        (
-            "r_a <= r_s",
-            Box::new(|t| replace_line(t, "r_a", "0.1")),
-            "controller.r_a",
-        ),
-        (
-            "r_d <= r_c",
-            Box::new(|t| replace_line(t, "r_d", "0.5")),
-            "controller.r_d",
-        ),
-        (
-            "negative radius",
-            Box::new(|t| replace_line(t, "r_s", "-0.2")),
-            "controller.r_s",
-        ),
-        (
-            "zero period",
-            Box::new(|t| replace_line(t, "control_period_s", "0.0")),
-            "timing.control_period_s",
-        ),
+        ("r_a <= r_s", Box::new(|t| replace_line(t, "r_a", "0.1")), "controller.r_a"),
+        ("r_d <= r_c", Box::new(|t| replace_line(t, "r_d", "0.5")), "controller.r_d"),
+        ("negative radius", Box::new(|t| replace_line(t, "r_s", "-0.2")), "controller.r_s"),
+        ("zero period", Box::new(|t| replace_line(t, "control_period_s", "0.0")), "timing.control_period_s"),
         (
             "period not a multiple",
             Box::new(|t| replace_line(t, "control_period_s", "0.0205")),
             "timing.control_period_s",
         ),
-        (
-            "NaN",
-            Box::new(|t| replace_line(t, "v_m", "nan")),
-            "controller.v_m",
-        ),
-        (
-            "infinite",
-            Box::new(|t| replace_line(t, "k_v", "inf")),
-            "controller.k_v",
-        ),
-        (
-            "unknown key",
-            Box::new(|t| t.replace("v_m =", "v_max = 1.0\nv_m =")),
-            "v_max",
-        ),
-        (
-            "overlapping starts",
-            Box::new(|t| replace_line(t, "spacing_m", "0.3")),
-            "overlap",
-        ),
-        (
-            "start outside the tube",
-            Box::new(|t| replace_line(t, "spacing_m", "0.9")),
-            "outside the tube",
-        ),
-        (
-            "half-width above curvature radius",
-            Box::new(|t| replace_line(t, "half_width", "6.0")),
-            "tube.half_width",
-        ),
+        ("NaN", Box::new(|t| replace_line(t, "v_m", "nan")), "controller.v_m"),
+        ("infinite", Box::new(|t| replace_line(t, "k_v", "inf")), "controller.k_v"),
+        ("unknown key", Box::new(|t| t.replace("v_m =", "v_max = 1.0\nv_m =")), "v_max"),
+        ("overlapping starts", Box::new(|t| replace_line(t, "spacing_m", "0.3")), "overlap"),
+        ("start outside the tube", Box::new(|t| replace_line(t, "spacing_m", "0.9")), "outside the tube"),
+        ("half-width above curvature radius", Box::new(|t| replace_line(t, "half_width", "6.0")), "tube.half_width"),
     ];
     for (what, edit, needle) in cases {
         let (ok, err) = validate_edited(edit);
         assert!(!ok, "{what}: accepted");
-        assert!(
-            err.contains(needle),
-            "{what}: message does not name `{needle}`: {err}"
-        );
+        assert!(err.contains(needle), "{what}: message does not name `{needle}`: {err}");
     }
 }
 

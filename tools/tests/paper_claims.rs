@@ -20,31 +20,16 @@ fn claim_a_no_noise_all_pass_safely() {
         let (s, _) = sim::run(&prep, None, false).unwrap();
         eprintln!("{kind:?}: {s:?}");
         assert_eq!(s.collisions, 0, "{kind:?} collided");
-        assert_eq!(
-            s.dt_all_min, 0.0,
-            "{kind:?} touched the boundary: d_t,all reached {}",
-            s.dt_all_min
-        );
+        assert_eq!(s.dt_all_min, 0.0, "{kind:?} touched the boundary: d_t,all reached {}", s.dt_all_min);
         assert_eq!(s.dt_all_integral, 0.0);
-        assert!(
-            s.min_separation_m.unwrap() >= 2.0 * 0.2,
-            "{kind:?} min separation {:?}",
-            s.min_separation_m
-        );
+        assert!(s.min_separation_m.unwrap() >= 2.0 * 0.2, "{kind:?} min separation {:?}", s.min_separation_m);
         if kind == ControllerKind::Original {
-            assert_eq!(
-                s.passed, 6,
-                "original: only {} of 6 passed within 33 s",
-                s.passed
-            );
+            assert_eq!(s.passed, 6, "original: only {} of 6 passed within 33 s", s.passed);
             assert!(s.all_passed_at_s.unwrap() <= 33.0);
         }
         passed_at.push(s.all_passed_at_s);
     }
-    eprintln!(
-        "all passed at: original {:?}, robust {:?}",
-        passed_at[0], passed_at[1]
-    );
+    eprintln!("all passed at: original {:?}, robust {:?}", passed_at[0], passed_at[1]);
 }
 
 /// Claim (b): with the paper's drift, `robust` keeps robots inside better than `original`.
@@ -54,26 +39,9 @@ fn claim_b_robust_keeps_robots_inside_better() {
     let mut better = 0;
     let (mut sum_o, mut sum_r) = (0.0, 0.0);
     for seed in 1..=seeds {
-        let o = sim::run(
-            &paper(ControllerKind::Original, seed, true)
-                .prepare()
-                .unwrap(),
-            None,
-            false,
-        )
-        .unwrap()
-        .0;
-        let r = sim::run(
-            &paper(ControllerKind::Robust, seed, true).prepare().unwrap(),
-            None,
-            false,
-        )
-        .unwrap()
-        .0;
-        eprintln!(
-            "seed {seed}: original {:.4} robust {:.4}",
-            o.dt_all_integral, r.dt_all_integral
-        );
+        let o = sim::run(&paper(ControllerKind::Original, seed, true).prepare().unwrap(), None, false).unwrap().0;
+        let r = sim::run(&paper(ControllerKind::Robust, seed, true).prepare().unwrap(), None, false).unwrap().0;
+        eprintln!("seed {seed}: original {:.4} robust {:.4}", o.dt_all_integral, r.dt_all_integral);
         sum_o += o.dt_all_integral;
         sum_r += r.dt_all_integral;
         better += (r.dt_all_integral < o.dt_all_integral) as u32;
@@ -83,16 +51,8 @@ fn claim_b_robust_keeps_robots_inside_better() {
         sum_o / seeds as f64,
         sum_r / seeds as f64
     );
-    assert!(
-        sum_r < sum_o,
-        "robust mean ∫|d_t,all| {} is not below original {}",
-        sum_r / 20.0,
-        sum_o / 20.0
-    );
-    assert!(
-        better >= 16,
-        "robust better on only {better} of {seeds} seeds"
-    );
+    assert!(sum_r < sum_o, "robust mean ∫|d_t,all| {} is not below original {}", sum_r / 20.0, sum_o / 20.0);
+    assert!(better >= 16, "robust better on only {better} of {seeds} seeds");
 }
 
 /// Stationary per-axis variance of the true velocities (after `burn_in_s`).
@@ -139,39 +99,18 @@ fn claim_c_lemma2_velocity_variance_ratio() {
         .collect();
     base.tube.closed = true;
     base.tube.half_width = Some(5.0);
-    base.start = StartSpec::Grid {
-        cols: 3,
-        spacing_m: 0.5,
-        s0_m: 0.0,
-    };
+    base.start = StartSpec::Grid { cols: 3, spacing_m: 0.5, s0_m: 0.0 };
     let mut original = base.clone();
     original.controller.kind = ControllerKind::Original;
-    original.controller.terms = Terms {
-        u1: false,
-        u2: false,
-        u3: false,
-        u4: false,
-        u5: false,
-    };
+    original.controller.terms = Terms { u1: false, u2: false, u3: false, u4: false, u5: false };
     let mut robust = base.clone();
     robust.controller.kind = ControllerKind::Robust;
-    robust.controller.terms = Terms {
-        u1: false,
-        u2: false,
-        u3: false,
-        u4: false,
-        u5: true,
-    };
+    robust.controller.terms = Terms { u1: false, u2: false, u3: false, u4: false, u5: true };
     let var_o = velocity_variance(&original, 10.0);
     let var_r = velocity_variance(&robust, 10.0);
     let k5 = base.controller.k5;
     let expected = (k5 + 1.0) / (k5 * n as f64 + 1.0);
     let ratio = var_r / var_o;
-    eprintln!(
-        "var original {var_o:.5}, robust {var_r:.5}, ratio {ratio:.4}, Lemma 2 {expected:.4}"
-    );
-    assert!(
-        (ratio / expected - 1.0).abs() < 0.15,
-        "ratio {ratio} vs Lemma 2 {expected}"
-    );
+    eprintln!("var original {var_o:.5}, robust {var_r:.5}, ratio {ratio:.4}, Lemma 2 {expected:.4}");
+    assert!((ratio / expected - 1.0).abs() < 0.15, "ratio {ratio} vs Lemma 2 {expected}");
 }

@@ -22,9 +22,7 @@ impl NoiseStream {
         let mut key = [0u8; 32];
         key[..8].copy_from_slice(&seed.to_le_bytes());
         key[8..16].copy_from_slice(&robot.to_le_bytes());
-        Self {
-            rng: ChaCha8Rng::from_seed(key),
-        }
+        Self { rng: ChaCha8Rng::from_seed(key) }
     }
 
     fn uniform(&mut self) -> f64 {
@@ -79,11 +77,8 @@ impl World {
     /// A world at step 0, robots at rest at their start positions, p̂ = p.
     pub fn new(prep: &Prepared) -> Self {
         let sc = &prep.scenario;
-        let (std_p, std_v) = if sc.noise.enabled {
-            (sc.noise.sigma_p.sqrt(), sc.noise.sigma_v.sqrt())
-        } else {
-            (0.0, 0.0)
-        };
+        let (std_p, std_v) =
+            if sc.noise.enabled { (sc.noise.sigma_p.sqrt(), sc.noise.sigma_v.sqrt()) } else { (0.0, 0.0) };
         let robots = prep
             .starts
             .iter()
@@ -97,9 +92,7 @@ impl World {
                 active: true,
             })
             .collect();
-        let noise = (0..prep.starts.len())
-            .map(|i| NoiseStream::new(sc.seed, i as u64))
-            .collect();
+        let noise = (0..prep.starts.len()).map(|i| NoiseStream::new(sc.seed, i as u64)).collect();
         Self {
             robots,
             noise,
@@ -226,10 +219,7 @@ mod tests {
         assert_ne!(a, c);
         // Pin the first value so a change of algorithm or dependency is noticed.
         let first = NoiseStream::new(1, 0).normal2();
-        assert_eq!(
-            (first.x.to_bits(), first.y.to_bits()),
-            (0xbfd179a6c502aaf5, 0x3fee2058ff347ce7)
-        );
+        assert_eq!((first.x.to_bits(), first.y.to_bits()), (0xbfd179a6c502aaf5, 0x3fee2058ff347ce7));
     }
 
     #[test]
