@@ -120,3 +120,106 @@ mod tests {
         assert!(max_rss_kib() > 0);
     }
 }
+
+/// Command line of a process binary (world, relative_sensor, robot_agent), as the launcher
+/// passes it: `--scenario FILE --domain NAME --mode realtime|lockstep --run-dir DIR [--robot I]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChildArgs {
+    /// Resolved scenario TOML (a built-in name works too).
+    pub scenario: String,
+    /// iceoryx2 domain.
+    pub domain: String,
+    /// `true` for lockstep, `false` for realtime.
+    pub lockstep: bool,
+    /// Run directory (statistics go to `<run-dir>/stats/`).
+    pub run_dir: std::path::PathBuf,
+    /// Robot index (robot_agent only).
+    pub robot: Option<usize>,
+    /// Start at once instead of waiting for the launcher's `start` line.
+    pub standalone: bool,
+}
+
+impl ChildArgs {
+    /// Usage text for `program`.
+    pub fn usage(program: &str, needs_robot: bool) -> String {
+        format!(
+            "usage: {program}{} --scenario FILE|NAME [--domain NAME] [--mode realtime|lockstep] [--run-dir DIR] [--standalone]",
+            if needs_robot { " --robot I" } else { "" }
+        )
+    }
+
+    /// Parses `args` (without the program name).
+    pub fn parse(args: impl IntoIterator<Item = String>, needs_robot: bool) -> Result<Self, String> {
+        let mut out = ChildArgs {
+            scenario: String::new(),
+            domain: "swarm".into(),
+            lockstep: false,
+            run_dir: std::path::PathBuf::from("."),
+            robot: None,
+            standalone: false,
+        };
+        let mut it = args.into_iter();
+        while let Some(a) = it.next() {
+            let mut value = |name: &str| it.next().ok_or_else(|| format!("{name} needs a value"));
+            match a.as_str() {
+                "--scenario" => out.scenario = value("--scenario")?,
+                "--domain" => out.domain = value("--domain")?,
+                "--run-dir" => out.run_dir = value("--run-dir")?.into(),
+                "--mode" => {
+                    out.lockstep = match value("--mode")?.as_str() {
+                        "lockstep" => true,
+                        "realtime" => false,
+                        other => return Err(format!("--mode must be realtime or lockstep, got `{other}`")),
+                    }
+                }
+                "--robot" => {
+                    let v = value("--robot")?;
+                    out.robot = Some(v.parse().map_err(|_| format!("--robot needs a robot index, got `{v}`"))?);
+                }
+                "--standalone" => out.standalone = true,
+                other => return Err(format!("unknown argument `{other}`")),
+            }
+        }
+        if out.scenario.is_empty() {
+            return Err("--scenario is required".into());
+        }
+        if needs_robot && out.robot.is_none() {
+            return Err("--robot is required".into());
+        }
+        Ok(out)
+    }
+
+    /// Where this process writes its statistics.
+    pub fn stats_path(&self, name: &str) -> std::path::PathBuf {
+        self.run_dir.join("stats").join(format!("{name}.json"))
+    }
+}
+
+/// Announces readiness and waits for the common start time, or starts now when standalone.
+pub fn ready_and_wait_start(args: &ChildArgs, now_ns: impl Fn() -> u64) -> Result<u64, String> {
+    if args.standalone {
+        return Ok(now_ns());
+    }
+    announce_ready().map_err(|e| format!("cannot tell the launcher we are ready: {e}"))?;
+    wait_start()
+}
+
+#[cfg(test)]
+mod args_tests {
+    use super::*;
+
+    fn v(s: &str) -> Vec<String> {
+        s.split_whitespace().map(String::from).collect()
+    }
+
+    #[test]
+    fn parses_and_rejects() {
+        let a = ChildArgs::parse(v("--scenario x.toml --domain d1 --mode lockstep --robot 3"), true).unwrap();
+        assert_eq!((a.domain.as_str(), a.lockstep, a.robot), ("d1", true, Some(3)));
+        assert!(ChildArgs::parse(v("--scenario x --robot"), true).unwrap_err().contains("--robot needs a value"));
+        assert!(ChildArgs::parse(v("--scenario x"), true).unwrap_err().contains("--robot is required"));
+        assert!(ChildArgs::parse(v("--scenario x --mode fast"), false).unwrap_err().contains("realtime or lockstep"));
+        assert!(ChildArgs::parse(v("--bogus"), false).unwrap_err().contains("unknown argument"));
+        assert!(ChildArgs::parse(v("--robot x --scenario s"), true).unwrap_err().contains("robot index"));
+    }
+}

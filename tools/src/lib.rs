@@ -1,4 +1,5 @@
 //! Library side of the `swarm` command: the in-process reference simulation and the pieces the
 //! sub-commands share.
 
+pub mod launcher;
 pub mod sim;

@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 use swarm_runtime::scenario::{ControllerKind, Overrides, Scenario, BUILTIN_NAMES};
+use swarm_tools::launcher::{self, Mode, RunOptions};
 use swarm_tools::sim;
 
 #[derive(Parser)]
@@ -65,6 +66,25 @@ enum Cmd {
         #[arg(long, value_name = "FILE.csv")]
         trace: Option<PathBuf>,
     },
+    /// Run the swarm as separate processes over iceoryx2 (world, relative_sensor, one
+    /// robot_agent per robot). With no arguments: the built-in default scenario in realtime.
+    Run {
+        #[command(flatten)]
+        sc: ScenarioArgs,
+        /// realtime: wall clock, commands apply when they arrive; lockstep: the world waits
+        /// for every agent each control tick (deterministic, bit-identical to `swarm sim`).
+        #[arg(long, value_enum, default_value_t = Mode::Realtime)]
+        mode: Mode,
+        /// iceoryx2 domain of the run (outside programs join it by this name).
+        #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN)]
+        domain: String,
+        /// Run directory (default: runs/<scenario>-<controller>-<mode>-<unix time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print the summary as one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// Original vs robust over several seeds (the paper's comparison).
     Compare {
         #[command(flatten)]
@@ -114,6 +134,7 @@ fn run(cli: Cli) -> Result<(), String> {
     match cli.cmd {
         Cmd::Sim { sc, json, trace } => cmd_sim(&sc, json, trace),
         Cmd::Compare { sc, seeds, json } => cmd_compare(&sc, seeds, json),
+        Cmd::Run { sc, mode, domain, out, json } => cmd_run(&sc, mode, domain, out, json),
         Cmd::Scenario { cmd } => match cmd {
             ScenarioCmd::Show { sc } => {
                 let s = sc.load()?;
@@ -271,5 +292,45 @@ fn cmd_compare(args: &ScenarioArgs, seeds: u64, json: bool) -> Result<(), String
         better,
         seeds
     );
+    Ok(())
+}
+
+fn cmd_run(args: &ScenarioArgs, mode: Mode, domain: String, out: Option<PathBuf>, json: bool) -> Result<(), String> {
+    let stop = swarm_runtime::ipc::install_stop_handler().map_err(|e| e.to_string())?;
+    let sc = args.load()?;
+    let prep = sc.prepare().map_err(|e| e.to_string())?;
+    let out = out.unwrap_or_else(|| {
+        let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+        PathBuf::from("runs").join(format!("{}-{}-{}-{secs}", sc.name, sc.controller.kind.as_str(), mode.as_str()))
+    });
+    let opts = RunOptions {
+        mode,
+        domain,
+        out,
+        bin_dir: launcher::default_bin_dir(),
+        ready_timeout: std::time::Duration::from_secs(30),
+        stop_grace: std::time::Duration::from_millis(1500),
+    };
+    if !json {
+        eprintln!(
+            "swarm: running {} ({} robots, {} controller) in {} mode, domain `{}`, run directory {}",
+            sc.name,
+            sc.robots,
+            sc.controller.kind.as_str(),
+            mode.as_str(),
+            opts.domain,
+            opts.out.display()
+        );
+    }
+    let outcome = launcher::run(&prep, &opts, stop)?;
+    if json {
+        println!("{}", serde_json::to_string(&outcome.summary).expect("summary serialises"));
+    } else {
+        print_summary(&outcome.summary);
+        println!("  run directory       {}", outcome.run_dir.display());
+        if outcome.interrupted {
+            println!("  (stopped early by a signal)");
+        }
+    }
     Ok(())
 }

@@ -1,0 +1,90 @@
+//! The `relative_sensor` process: woken by each truth sample, publishes every robot's
+//! neighbour set (exact relative states within r_d, nearest first).
+
+use std::process::ExitCode;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use swarm_relative_sensor::sense;
+use swarm_runtime::ipc;
+use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
+use swarm_runtime::msg::{Header, Neighbors};
+use swarm_runtime::scenario::Scenario;
+
+fn main() -> ExitCode {
+    let args = match ChildArgs::parse(std::env::args().skip(1), false) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("relative_sensor: {e}\n{}", ChildArgs::usage("relative_sensor", false));
+            return ExitCode::from(2);
+        }
+    };
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("relative_sensor: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: &ChildArgs) -> Result<(), String> {
+    let stop = ipc::install_stop_handler().map_err(|e| e.to_string())?;
+    let sc = Scenario::load(&args.scenario).map_err(|e| e.to_string())?;
+    sc.prepare().map_err(|e| e.to_string())?;
+    let n = sc.robots;
+    let r_d = sc.controller.r_d;
+    let cfg = ipc::domain_config(&args.domain).map_err(|e| e.to_string())?;
+    let node = ipc::create_node(&cfg, "relative_sensor").map_err(|e| e.to_string())?;
+    let truth_sub = ipc::truth_subscriber(&node).map_err(|e| e.to_string())?;
+    let pubs =
+        (0..n).map(|i| ipc::neighbors_publisher(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+
+    launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    let started = ipc::monotonic_ns();
+    let mut stats = ProcessStats { name: "relative_sensor".into(), ..Default::default() };
+    let mut scratch = Vec::with_capacity(n);
+    let mut out = Neighbors::default();
+    let mut last_t: Option<u64> = None;
+    let (mut lat_sum, mut lat_max) = (0u64, 0u64);
+    let mut skipped = 0u64;
+    while !stop.load(Ordering::SeqCst) {
+        // sleep until a truth sample is announced (or check the stop flag every 100 ms)
+        truth_sub.wait(Duration::from_millis(100)).map_err(|e| e.to_string())?;
+        let mut newest = None;
+        let got = truth_sub
+            .drain(|t| {
+                newest = Some(t.header);
+            })
+            .map_err(|e| e.to_string())?;
+        let Some(h) = newest else { continue };
+        if last_t.is_some_and(|t| h.sample_time_ns <= t) {
+            continue;
+        }
+        skipped += got.saturating_sub(1) as u64;
+        stats.received += got as u64;
+        let truth = truth_sub.last().expect("just received");
+        let woke = ipc::monotonic_ns();
+        let lat = woke.saturating_sub(h.publish_time_ns);
+        lat_sum += lat;
+        lat_max = lat_max.max(lat);
+        let count = (truth.count as usize).min(n);
+        for (i, p) in pubs.iter().enumerate() {
+            sense(&truth.robots[..count], i, r_d, &mut scratch, &mut out);
+            out.header = Header { sample_time_ns: h.sample_time_ns, ..Default::default() };
+            p.publish_with(out, true).map_err(|e| e.to_string())?;
+            stats.published += 1;
+        }
+        last_t = Some(h.sample_time_ns);
+        stats.loops += 1;
+    }
+    let wall = (ipc::monotonic_ns() - started) as f64 * 1e-9;
+    if stats.loops > 0 {
+        stats.jitter_mean_us = lat_sum as f64 / stats.loops as f64 * 1e-3;
+        stats.jitter_max_us = lat_max as f64 * 1e-3;
+    }
+    stats.extra.insert("truth_samples_skipped".into(), skipped as f64);
+    stats.finish(wall);
+    stats.write(&args.stats_path("relative_sensor")).map_err(|e| format!("cannot write statistics: {e}"))?;
+    Ok(())
+}

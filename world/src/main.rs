@@ -1,0 +1,171 @@
+//! The `world` process: plant and drift at the physics step (1 ms), paced by absolute deadlines
+//! (realtime) or as fast as the agents answer (lockstep). Publishes truth and every robot's
+//! odometry each step, applies the newest command of each robot (zero-order hold), computes
+//! the run's metrics and writes `summary.json`.
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use swarm_runtime::ipc::{self, Pacer};
+use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
+use swarm_runtime::metrics::Metrics;
+use swarm_runtime::msg::{Command, Header, Odometry, RobotTruth, Truth, FLAG_ACTIVE, SOURCE_SWARM};
+use swarm_runtime::scenario::Scenario;
+use swarm_world::World;
+
+/// How long lockstep waits for an agent's command before giving up.
+const COMMAND_TIMEOUT: Duration = Duration::from_secs(10);
+
+fn main() -> ExitCode {
+    let args = match ChildArgs::parse(std::env::args().skip(1), false) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("world: {e}\n{}", ChildArgs::usage("world", false));
+            return ExitCode::from(2);
+        }
+    };
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("world: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: &ChildArgs) -> Result<(), String> {
+    let stop = ipc::install_stop_handler().map_err(|e| e.to_string())?;
+    let sc = Scenario::load(&args.scenario).map_err(|e| e.to_string())?;
+    let prep = sc.prepare().map_err(|e| e.to_string())?;
+    let n = sc.robots;
+    let cfg = ipc::domain_config(&args.domain).map_err(|e| e.to_string())?;
+    let node = ipc::create_node(&cfg, "world").map_err(|e| e.to_string())?;
+    let truth_pub = ipc::truth_publisher(&node).map_err(|e| e.to_string())?;
+    let odom_pubs =
+        (0..n).map(|i| ipc::odometry_publisher(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+    let cmd_subs =
+        (0..n).map(|i| ipc::command_subscriber(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+
+    let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    let mode = if args.lockstep { "lockstep" } else { "realtime" };
+    let mut world = World::new(&prep);
+    let mut metrics = Metrics::new(n, sc.controller.r_s, sc.timing.physics_dt_s, false);
+    let mut table = vec![RobotTruth::default(); n];
+    let mut truth = Truth { count: n as u32, ..Default::default() };
+    let mut last_cmd_seq: Vec<Option<u64>> = vec![None; n];
+    let mut stats = ProcessStats { name: "world".into(), ..Default::default() };
+    let dt = Duration::from_nanos(sc.timing.dt_ns());
+    let mut pacer = if args.lockstep { None } else { Some(Pacer::new(t0, dt).map_err(|e| e.to_string())?) };
+    let total = sc.total_steps();
+    let started = ipc::monotonic_ns();
+    let mut jitter_sum = 0u64;
+    let mut stopped_early = false;
+
+    while world.step() < total && world.active_count() > 0 {
+        if let Some(p) = pacer.as_mut() {
+            match p.wait_next() {
+                Some(tick) => jitter_sum += tick.jitter_ns,
+                None => {
+                    stopped_early = true;
+                    break;
+                }
+            }
+        } else if stop.load(std::sync::atomic::Ordering::SeqCst) {
+            stopped_early = true;
+            break;
+        }
+        // 1. noise
+        world.begin_step();
+        let t_ns = world.time_ns();
+        let control_tick = world.is_control_tick();
+        // Lockstep wakes the other processes only when they have work: at control ticks.
+        let notify = !args.lockstep || control_tick;
+        // 2. publish odometry(t) then truth(t) (odometry first: an agent woken by its
+        //    neighbours, which are computed from the truth, finds its odometry already there)
+        for (i, p) in odom_pubs.iter().enumerate() {
+            let (p_hat, v_hat) = world.odometry(i);
+            let r = &world.robots()[i];
+            let odom = Odometry {
+                header: Header { sample_time_ns: t_ns, ..Default::default() },
+                p_hat: [p_hat.x, p_hat.y],
+                v_hat: [v_hat.x, v_hat.y],
+                flags: if r.active { FLAG_ACTIVE } else { 0 },
+                _pad: 0,
+            };
+            p.publish_with(odom, notify).map_err(|e| e.to_string())?;
+            stats.published += 1;
+        }
+        world.truth_table(&mut table);
+        truth.header = Header { sample_time_ns: t_ns, source: SOURCE_SWARM, ..Default::default() };
+        truth.robots[..n].copy_from_slice(&table);
+        truth_pub.publish_with(truth, notify).map_err(|e| e.to_string())?;
+        stats.published += 1;
+
+        if args.lockstep && control_tick {
+            // the world is the clock: every active agent's command for this tick must be in
+            let active: Vec<usize> = (0..n).filter(|&i| world.robots()[i].active).collect();
+            let subs: Vec<_> = active.iter().map(|&i| &cmd_subs[i]).collect();
+            let w = ipc::wait_for_sample_time(&subs, t_ns, COMMAND_TIMEOUT).map_err(|e| e.to_string())?;
+            if w.stopped {
+                stopped_early = true;
+                break;
+            }
+            if w.timed_out {
+                let missing: Vec<String> = w.missing().iter().map(|&k| active[k].to_string()).collect();
+                return Err(format!(
+                    "lockstep: no command for t = {:.3} s from robot(s) {} within {:?}",
+                    t_ns as f64 * 1e-9,
+                    missing.join(", "),
+                    COMMAND_TIMEOUT
+                ));
+            }
+            for &i in &active {
+                let c: Command = cmd_subs[i].last().expect("waited for it");
+                if c.header.sample_time_ns != t_ns {
+                    return Err(format!(
+                        "lockstep: robot {i} answered t = {} ns for tick t = {t_ns} ns",
+                        c.header.sample_time_ns
+                    ));
+                }
+                if last_cmd_seq[i] != Some(c.header.seq) {
+                    last_cmd_seq[i] = Some(c.header.seq);
+                    stats.received += 1;
+                }
+                world.set_command(i, c.a_c.into());
+            }
+        } else if !args.lockstep {
+            // realtime: apply the newest command of each robot as it arrives
+            for (i, s) in cmd_subs.iter().enumerate() {
+                if let Some(c) = s.latest().map_err(|e| e.to_string())? {
+                    if last_cmd_seq[i] != Some(c.header.seq) {
+                        last_cmd_seq[i] = Some(c.header.seq);
+                        stats.received += 1;
+                        world.set_command(i, c.a_c.into());
+                    }
+                }
+            }
+        }
+        // 3. integrate
+        world.integrate(&prep.tube);
+        world.truth_table(&mut table);
+        metrics.observe(&table, &prep.tube);
+        stats.loops += 1;
+    }
+
+    let wall = (ipc::monotonic_ns() - started) as f64 * 1e-9;
+    let summary = metrics.summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, mode);
+    let path = args.run_dir.join("summary.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&summary).expect("summary serialises"))
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    if let Some(p) = &pacer {
+        stats.deadline_misses = p.misses();
+        stats.late = p.late();
+        stats.jitter_max_us = p.max_jitter_ns() as f64 * 1e-3;
+        stats.jitter_mean_us = if stats.loops > 0 { jitter_sum as f64 / stats.loops as f64 * 1e-3 } else { 0.0 };
+    }
+    stats.extra.insert("stopped_early".into(), stopped_early as u8 as f64);
+    stats.extra.insert("simulated_s".into(), world.time_ns() as f64 * 1e-9);
+    stats.finish(wall);
+    stats.write(&args.stats_path("world")).map_err(|e| format!("cannot write statistics: {e}"))?;
+    Ok(())
+}
