@@ -53,6 +53,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let mut table = vec![RobotTruth::default(); n];
     let mut truth = Truth { count: n as u32, ..Default::default() };
     let mut last_cmd_seq: Vec<Option<u64>> = vec![None; n];
+    let mut from = vec![0u64; n];
     let mut stats = ProcessStats { name: "world".into(), ..Default::default() };
     let dt = Duration::from_nanos(sc.timing.dt_ns());
     let mut pacer = if args.lockstep { None } else { Some(Pacer::new(t0, dt).map_err(|e| e.to_string())?) };
@@ -130,6 +131,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                 if last_cmd_seq[i] != Some(c.header.seq) {
                     last_cmd_seq[i] = Some(c.header.seq);
                     stats.received += 1;
+                    from[i] += 1;
                 }
                 world.set_command(i, c.a_c.into());
             }
@@ -140,6 +142,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                     if last_cmd_seq[i] != Some(c.header.seq) {
                         last_cmd_seq[i] = Some(c.header.seq);
                         stats.received += 1;
+                        from[i] += 1;
                         world.set_command(i, c.a_c.into());
                     }
                 }
@@ -163,6 +166,17 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         stats.jitter_max_us = p.max_jitter_ns() as f64 * 1e-3;
         stats.jitter_mean_us = if stats.loops > 0 { jitter_sum as f64 / stats.loops as f64 * 1e-3 } else { 0.0 };
     }
+    for (i, c) in from.iter().enumerate() {
+        stats.extra.insert(format!("commands_from_{i}"), *c as f64);
+    }
+    let progress: f64 = world
+        .robots()
+        .iter()
+        .zip(&prep.starts)
+        .map(|(r, s0)| prep.tube.project(&r.p).s - prep.tube.project(s0).s)
+        .sum::<f64>()
+        / n as f64;
+    stats.extra.insert("mean_progress_m".into(), progress);
     stats.extra.insert("stopped_early".into(), stopped_early as u8 as f64);
     stats.extra.insert("simulated_s".into(), world.time_ns() as f64 * 1e-9);
     stats.finish(wall);

@@ -1,0 +1,163 @@
+//! `swarm run` with the real processes over iceoryx2.
+
+mod support;
+
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use swarm_runtime::ipc;
+use swarm_runtime::scenario::{ControllerKind, Scenario};
+use swarm_tools::launcher::{self, Mode, RunOptions};
+use swarm_tools::sim;
+
+fn opts(mode: Mode, tag: &str) -> RunOptions {
+    RunOptions {
+        mode,
+        domain: support::domain(tag),
+        out: support::run_dir(tag),
+        bin_dir: support::bin_dir(),
+        ready_timeout: Duration::from_secs(60),
+        stop_grace: Duration::from_secs(2),
+    }
+}
+
+fn assert_clean(domain: &str) {
+    let left = ipc::leftover_files(domain);
+    assert!(left.is_empty(), "files of domain {domain} left behind: {left:?}");
+    let procs = support::processes_mentioning(&format!("--domain {domain}"));
+    assert!(procs.is_empty(), "processes left behind: {procs:?}");
+}
+
+static NO_STOP: AtomicBool = AtomicBool::new(false);
+
+#[test]
+fn lockstep_is_bit_identical_to_the_reference_simulation() {
+    for kind in [ControllerKind::Original, ControllerKind::Robust] {
+        for seed in [1, 2] {
+            let mut sc = Scenario::paper_sim();
+            sc.controller.kind = kind;
+            sc.seed = seed;
+            sc.duration_s = 3.0;
+            let prep = sc.prepare().unwrap();
+            let (reference, _) = sim::run(&prep, None, false).unwrap();
+            let tag = format!("ls-{}-{seed}", kind.as_str());
+            let o = opts(Mode::Lockstep, &tag);
+            let out = launcher::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{tag}: {e}"));
+            assert_eq!(out.summary.mode, "lockstep");
+            assert_eq!(out.summary.trajectory_digest, reference.trajectory_digest, "{tag}: lockstep differs from sim");
+            assert_eq!(out.summary.dt_all_integral, reference.dt_all_integral);
+            assert_clean(&o.domain);
+        }
+    }
+}
+
+#[test]
+fn realtime_without_noise_moves_down_the_tube_safely() {
+    let mut sc = Scenario::paper_sim();
+    sc.noise.enabled = false;
+    sc.duration_s = 4.0;
+    let prep = sc.prepare().unwrap();
+    let o = opts(Mode::Realtime, "rt");
+    let out = launcher::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
+    let s = &out.summary;
+    assert_eq!(s.mode, "realtime");
+    assert_eq!(s.collisions, 0);
+    assert_eq!(s.dt_all_min, 0.0, "boundary contact");
+    assert!((s.duration_s - 4.0).abs() < 1e-9);
+    // Every agent's commands reached the world.
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.run_dir.join("stats.json")).unwrap()).unwrap();
+    let procs = stats["processes"].as_array().unwrap();
+    let world = procs.iter().find(|p| p["name"] == "world").expect("world stats");
+    let mut published = 0.0;
+    for i in 0..sc.robots {
+        let a = procs.iter().find(|p| p["name"] == format!("robot_agent-{i}")).expect("agent stats");
+        let n = a["published"].as_f64().unwrap();
+        assert!(n >= 150.0, "agent {i} published only {n} commands in 4 s");
+        let got = world["extra"][format!("commands_from_{i}")].as_f64().unwrap();
+        assert!(got >= n - 2.0, "world got {got} of agent {i}'s {n} commands");
+        published += n;
+    }
+    assert!(world["received"].as_f64().unwrap() >= published - 2.0 * sc.robots as f64);
+    // Robots moved down the tube: compare with the start.
+    let moved = s.min_separation_m.is_some();
+    assert!(moved);
+    let progress = world["extra"]["mean_progress_m"].as_f64().unwrap();
+    assert!(progress > 1.5, "robots advanced only {progress} m along the tube in 4 s");
+    assert_clean(&o.domain);
+}
+
+#[test]
+fn two_domains_run_side_by_side_and_a_busy_domain_is_refused() {
+    let mut sc = Scenario::paper_sim();
+    sc.duration_s = 2.0;
+    let prep = sc.prepare().unwrap();
+    let (reference, _) = sim::run(&prep, None, false).unwrap();
+    let a = opts(Mode::Lockstep, "dom-a");
+    let b = opts(Mode::Lockstep, "dom-b");
+    let (ra, rb) = std::thread::scope(|s| {
+        let ha = s.spawn(|| launcher::run(&prep, &a, &NO_STOP));
+        let hb = s.spawn(|| launcher::run(&prep, &b, &NO_STOP));
+        (ha.join().unwrap(), hb.join().unwrap())
+    });
+    assert_eq!(ra.unwrap().summary.trajectory_digest, reference.trajectory_digest);
+    assert_eq!(rb.unwrap().summary.trajectory_digest, reference.trajectory_digest);
+    assert_clean(&a.domain);
+    assert_clean(&b.domain);
+
+    // a realtime run occupies a domain; a second run there is refused with a clear message
+    let mut long = Scenario::paper_sim();
+    long.duration_s = 6.0;
+    let long = long.prepare().unwrap();
+    let busy = opts(Mode::Realtime, "busy");
+    let cfg = ipc::domain_config(&busy.domain).unwrap();
+    std::thread::scope(|s| {
+        let h = s.spawn(|| launcher::run(&long, &busy, &NO_STOP));
+        let t = std::time::Instant::now();
+        while !ipc::domain_is_busy(&cfg).unwrap() {
+            assert!(t.elapsed() < Duration::from_secs(30), "first run never came up");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let mut second = busy.clone();
+        second.out = support::run_dir("busy-2");
+        let err = launcher::run(&prep, &second, &NO_STOP).unwrap_err();
+        assert!(err.contains("in use"), "{err}");
+        h.join().unwrap().unwrap();
+    });
+    assert_clean(&busy.domain);
+}
+
+#[test]
+fn a_child_that_cannot_start_fails_the_run_and_leaves_nothing() {
+    // A bin dir whose robot_agent cannot start (it rejects its scenario and exits 3).
+    let dir = support::run_dir("fake-bins");
+    std::fs::create_dir_all(&dir).unwrap();
+    let real = support::bin_dir();
+    for b in ["world", "relative_sensor"] {
+        std::os::unix::fs::symlink(real.join(b), dir.join(b)).unwrap();
+    }
+    let fake = dir.join("robot_agent");
+    std::fs::write(&fake, "#!/bin/sh\necho 'robot_agent: error: tube.half_width: cannot start' >&2\nexit 3\n").unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+
+    let prep = Scenario::paper_sim().prepare().unwrap();
+    let mut o = opts(Mode::Realtime, "nostart");
+    o.bin_dir = dir;
+    let err = launcher::run(&prep, &o, &NO_STOP).unwrap_err();
+    assert!(err.contains("robot_agent-") && err.contains("status 3"), "{err}");
+    assert!(err.contains("cannot start"), "the child's reason is not shown: {err}");
+    assert_clean(&o.domain);
+}
+
+#[test]
+fn swarm_run_refuses_a_bad_scenario_before_spawning() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_swarm"))
+        .args(["run", "--robots", "0", "--domain", &support::domain("bad")])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("robots"), "{err}");
+    assert!(!err.contains("panicked"));
+}

@@ -1,0 +1,62 @@
+//! Shared helpers of the multi-process tests: build the process binaries once, unique domains,
+//! and checks that nothing is left behind.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+/// Directory of the process binaries of the profile these tests were built with; builds them
+/// first (`cargo test` builds only the binaries of the package under test).
+pub fn bin_dir() -> PathBuf {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let exe = std::env::current_exe().expect("test exe");
+        // target/<profile>/deps/<test> → target/<profile>
+        let dir = exe.parent().and_then(|d| d.parent()).expect("target dir").to_path_buf();
+        let release = dir.file_name().is_some_and(|n| n == "release");
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut cmd = std::process::Command::new(cargo);
+        cmd.args(["build", "--bins", "-p", "swarm-world", "-p", "swarm-relative-sensor", "-p", "swarm-robot-agent"]);
+        if release {
+            cmd.arg("--release");
+        }
+        let st = cmd.status().expect("cargo build runs");
+        assert!(st.success(), "building the process binaries failed");
+        for b in ["world", "relative_sensor", "robot_agent"] {
+            assert!(dir.join(b).is_file(), "{} missing after the build", dir.join(b).display());
+        }
+        dir
+    })
+    .clone()
+}
+
+/// A domain name unique to this test process and `tag`.
+pub fn domain(tag: &str) -> String {
+    format!("t{}-{tag}", std::process::id())
+}
+
+/// A fresh run directory.
+pub fn run_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("swarm-test-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// Processes (other than us) whose command line mentions `needle`.
+pub fn processes_mentioning(needle: &str) -> Vec<String> {
+    let me = std::process::id().to_string();
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        if !name.chars().all(|c| c.is_ascii_digit()) || name == me {
+            continue;
+        }
+        if let Ok(cmd) = std::fs::read(e.path().join("cmdline")) {
+            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+            if cmd.contains(needle) {
+                out.push(format!("{name}: {cmd}"));
+            }
+        }
+    }
+    out
+}
