@@ -1,7 +1,13 @@
 //! The paper's original and robust vector-field controllers (SPEC §4).
 //!
-//! - [`smooth`]: δ, σ, s, sat and their derivatives.
+//! - [`smooth`]: δ, σ, s, sat and their derivatives;
+//! - [`potential`]: the potentials V_m, V_t, V_a and their derivatives.
 
+pub mod potential;
 pub mod smooth;
 
+#[cfg(test)]
+mod test_support;
+
+pub use potential::{dv_a_ij, dv_m_ij, dv_t_i, v_a_ij, v_m_ij, v_t_i, Barrier};
 pub use smooth::{ddelta, delta, ds, dsigma, s, sat, sigma};
