@@ -1,13 +1,18 @@
 //! The paper's original and robust vector-field controllers (SPEC §4).
 //!
 //! - [`smooth`]: δ, σ, s, sat and their derivatives;
-//! - [`potential`]: the potentials V_m, V_t, V_a and their derivatives.
+//! - [`potential`]: the potentials V_m, V_t, V_a and their derivatives;
+//! - [`terms`]: the terms u1..u5, the floors of the singular regions, v_c.
 
 pub mod potential;
 pub mod smooth;
+pub mod terms;
 
 #[cfg(test)]
 mod test_support;
 
 pub use potential::{dv_a_ij, dv_m_ij, dv_t_i, v_a_ij, v_m_ij, v_t_i, Barrier};
 pub use smooth::{ddelta, delta, ds, dsigma, s, sat, sigma};
+pub use terms::{
+    d_t_floor, dist_floor, terms, velocity_command, TermValues, DIST_FLOOR_REL, D_T_FLOOR_REL,
+};
