@@ -2,8 +2,13 @@
 //!
 //! - [`smooth`]: δ, σ, s, sat and their derivatives;
 //! - [`potential`]: the potentials V_m, V_t, V_a and their derivatives;
-//! - [`terms`]: the terms u1..u5, the floors of the singular regions, v_c.
+//! - [`terms`]: the terms u1..u5, the floors of the singular regions, v_c;
+//! - [`controller`]: the acceleration law a_c = k_v·(v_c − v̂) + v̇_c (eq. AccNoVA).
+//!
+//! Robot i evaluates the tube terms at its own estimate p̂_i (the caller passes the tube
+//! projection of p̂_i) and the relative terms from the relative sensor's (p̃_ij, ṽ_ij).
 
+pub mod controller;
 pub mod potential;
 pub mod smooth;
 pub mod terms;
@@ -11,6 +16,7 @@ pub mod terms;
 #[cfg(test)]
 mod test_support;
 
+pub use controller::{ControlOutput, Controller};
 pub use potential::{dv_a_ij, dv_m_ij, dv_t_i, v_a_ij, v_m_ij, v_t_i, Barrier};
 pub use smooth::{ddelta, delta, ds, dsigma, s, sat, sigma};
 pub use terms::{
