@@ -1,0 +1,59 @@
+//! One `Controller::step` with 10 neighbours, paper-sim parameters, robust controller.
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use nalgebra::Vector2;
+use swarm_robot_agent::Controller;
+use swarm_runtime::msg::NeighborRel;
+use swarm_runtime::scenario::{ControllerKind, ControllerParams, Terms};
+use swarm_runtime::tube::Projection;
+
+fn paper_sim() -> ControllerParams {
+    ControllerParams {
+        kind: ControllerKind::Robust,
+        k2: 1.0,
+        k3: 1.0,
+        k4: 2.0,
+        k5: 1.0,
+        k_v: 2.0,
+        r_s: 0.2,
+        r_a: 0.3,
+        r_c: 1.0,
+        r_d: 2.0,
+        v_m: 1.0,
+        eps_m: 1e-6,
+        eps_t: 1e-6,
+        eps_s: 1e-6,
+        feedforward: true,
+        terms: Terms::default(),
+    }
+}
+
+fn bench_step(c: &mut Criterion) {
+    // p̂ near the wall of a straight tube (u3 active), 10 neighbours spread over all bands
+    let p_hat = Vector2::new(2.0, 0.75);
+    let m = Vector2::new(2.0, 0.0);
+    let frame = Projection {
+        s: 2.0,
+        t_c: Vector2::new(1.0, 0.0),
+        n: Vector2::new(0.0, 1.0),
+        m,
+        r_t: 1.0,
+        offset: p_hat - m,
+        d_t: 1.0 - 0.75,
+    };
+    let neighbors: Vec<NeighborRel> = (0..10)
+        .map(|k| {
+            let a = 0.63 * k as f64;
+            let r = 0.35 + 0.16 * k as f64; // 0.35 … 1.79 m: avoidance, gap and cohesion bands
+            NeighborRel { p: [r * a.cos(), r * a.sin()], v: [0.1 * a.sin(), -0.05 * a.cos()] }
+        })
+        .collect();
+    let mut ctrl = Controller::new(paper_sim(), 0.02);
+    let v_hat = Vector2::new(0.8, -0.1);
+    c.bench_function("controller_step_10_neighbors", |b| {
+        b.iter(|| ctrl.step(black_box(&frame), black_box(v_hat), black_box(&neighbors), black_box(true)))
+    });
+}
+
+criterion_group!(benches, bench_step);
+criterion_main!(benches);
