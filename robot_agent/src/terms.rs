@@ -84,7 +84,7 @@ impl TermValues {
 #[inline]
 fn tube_term(params: &ControllerParams, frame: &Projection) -> Vector2<f64> {
     let b = Barrier::tube(params);
-    if !(frame.d_t < b.d2) {
+    if frame.d_t >= b.d2 || frame.d_t.is_nan() {
         return Vector2::zeros(); // wall beyond the avoidance band: ∂V_t/∂d_t = 0
     }
     match unit(&frame.offset) {
@@ -116,8 +116,8 @@ pub fn terms(params: &ControllerParams, frame: &Projection, neighbors: &[Neighbo
             let p = Vector2::new(nb.p[0], nb.p[1]);
             let v = Vector2::new(nb.v[0], nb.v[1]);
             let dist = norm(&p);
-            if !(dist <= params.r_d) {
-                continue; // not in N_m,i, or not finite
+            if dist > params.r_d || dist.is_nan() {
+                continue; // not in N_m,i, or not finite (an infinite p̃ has dist = ∞)
             }
             let dir = if dist > 0.0 { Some(p / dist) } else { unit(&v).map(|(e, _)| e) };
             if let Some(e) = dir {
