@@ -23,7 +23,8 @@
 //!
 //! Neighbours are those of the paper's set N_m,i (‖p̃_ij‖ ≤ r_d), summed in the given order;
 //! a record whose p̃ is not finite is skipped, and its ṽ too if that is not finite. For finite
-//! inputs every term is finite (ε_m, ε_t > 0 assumed).
+//! inputs every term is finite (ε_m, ε_t > 0 assumed; u5 = k5·Σṽ overflows only if that sum
+//! exceeds ~1e308), and v_c is finite with ‖v_c‖ ≤ v_m.
 
 use nalgebra::Vector2;
 use swarm_runtime::msg::NeighborRel;
@@ -301,6 +302,29 @@ mod tests {
         let a = terms(&p, &straight_frame(v2(0.0, 1.0 - f * (1.0 + 1e-12)), 1.0), &[], true).u3;
         let b = terms(&p, &straight_frame(v2(0.0, 1.0 - f * (1.0 - 1e-12)), 1.0), &[], true).u3;
         assert!(close(a, b, 1e-9), "{a:?} {b:?}");
+    }
+
+    #[test]
+    fn floored_gradient_is_the_strongest_push() {
+        // the module doc's claim: with ε = 1e-6 the push at the floor is at least the peak push
+        // just before contact, so the undefined region never pushes less than the defined one
+        for p in [paper_sim(), robotarium(), sources_sanity()] {
+            for (b, floor) in [(Barrier::robot(&p), dist_floor(&p)), (Barrier::tube(&p), d_t_floor(&p))] {
+                let at_floor = b.deriv(floor).abs();
+                let (x1, _) = crate::smooth::s_knots(p.eps_s);
+                // peak over contact and the band (below contact |∂V| = k/(ε·x²) falls from the
+                // floor value monotonically): dense over the fillet and beyond it, coarse after
+                let mut peak: f64 = 0.0;
+                for j in 0..=20000 {
+                    let x = b.r * (x1 + j as f64 * p.eps_s / 1000.0);
+                    peak = peak.max(b.deriv(x).abs());
+                    let x = b.r * x1 + (b.d2 - b.r * x1) * j as f64 / 20000.0;
+                    peak = peak.max(b.deriv(x).abs());
+                }
+                assert!(at_floor >= peak, "{b:?}: floor {at_floor:e} < peak {peak:e}");
+                assert!(at_floor < 4.0 * peak, "{b:?}: floor {at_floor:e} ≫ peak {peak:e}");
+            }
+        }
     }
 
     #[test]
