@@ -22,3 +22,21 @@ pub use smooth::{ddelta, delta, ds, dsigma, s, sat, sigma};
 pub use terms::{
     d_t_floor, dist_floor, terms, velocity_command, TermValues, DIST_FLOOR_REL, D_T_FLOOR_REL,
 };
+
+use swarm_runtime::msg::NeighborRel;
+use swarm_runtime::tube::CurveTube;
+use swarm_runtime::Vector2;
+
+/// One control tick of robot i, as both the `robot_agent` process and the reference simulation
+/// run it: project the robot's own estimate p̂ onto the tube, then step the controller.
+pub fn control_tick(
+    ctrl: &mut Controller,
+    tube: &CurveTube,
+    p_hat: Vector2<f64>,
+    v_hat: Vector2<f64>,
+    neighbors: &[NeighborRel],
+    active: bool,
+) -> ControlOutput {
+    let frame = tube.project(&p_hat);
+    ctrl.step(&frame, v_hat, neighbors, active)
+}

@@ -559,6 +559,12 @@ impl Scenario {
         if c.r_d <= c.r_c {
             return Err(err("controller.r_d", format!("must be greater than r_c = {} m, got {} m", c.r_c, c.r_d)));
         }
+        if c.r_d < c.r_s + c.r_a {
+            return Err(err(
+                "controller.r_d",
+                format!("must be at least r_s + r_a = {} m so every robot in avoidance range is sensed, got {} m", c.r_s + c.r_a, c.r_d),
+            ));
+        }
         if c.eps_s >= 0.5 {
             return Err(err("controller.eps_s", format!("must be small (< 0.5), got {}", c.eps_s)));
         }

@@ -4,7 +4,7 @@
 use std::io::Write;
 
 use swarm_relative_sensor::sense;
-use swarm_robot_agent::Controller;
+use swarm_robot_agent::{control_tick, Controller};
 use swarm_runtime::metrics::{Metrics, Summary};
 use swarm_runtime::msg::{Neighbors, RobotTruth};
 use swarm_runtime::scenario::Prepared;
@@ -66,9 +66,8 @@ impl<'a> Sim<'a> {
                 let active = self.world.robots()[i].active;
                 let (p_hat, v_hat) = self.world.odometry(i);
                 let (v_c, a_c) = if active {
-                    let frame = tube.project(&p_hat);
                     sense(&self.truth, i, sc.controller.r_d, &mut self.scratch, &mut self.neighbors);
-                    let out = self.agents[i].step(&frame, v_hat, self.neighbors.valid(), active);
+                    let out = control_tick(&mut self.agents[i], tube, p_hat, v_hat, self.neighbors.valid(), active);
                     self.world.set_command(i, out.a_c);
                     (out.v_c, out.a_c)
                 } else {
