@@ -1,0 +1,52 @@
+//! `CurveTube::project` on the `paper-sim` tube (open, r_t = 1 m, ≈ 21 m), for points spread
+//! inside the tube (s uniform on [0, L], lateral offset uniform on ±0.95 r_t).
+//! Run: `cargo bench -p swarm-runtime --bench tube`.
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use swarm_runtime::tube::{CurveTube, HalfWidth};
+use swarm_runtime::Vector2;
+
+fn paper_sim() -> CurveTube {
+    let wp = [(0.0, 0.0), (5.0, 1.2), (10.0, -0.8), (15.0, 0.8), (20.0, 0.0)];
+    let wp: Vec<_> = wp.iter().map(|&(x, y)| Vector2::new(x, y)).collect();
+    CurveTube::new(&wp, false, HalfWidth::Constant(1.0)).expect("paper-sim tube")
+}
+
+/// 1024 points inside the tube, from a fixed-seed LCG (deterministic).
+fn points(t: &CurveTube) -> Vec<Vector2<f64>> {
+    let mut state: u64 = 0x2545_f491_4f6c_dd1d;
+    let mut next = move || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..1024)
+        .map(|_| {
+            let s = t.length() * next();
+            let off = 0.95 * (2.0 * next() - 1.0);
+            t.point(s) + t.normal(s) * off
+        })
+        .collect()
+}
+
+fn bench_project(c: &mut Criterion) {
+    let tube = paper_sim();
+    let pts = points(&tube);
+    let mut i = 0usize;
+    c.bench_function("project/paper-sim/inside", |b| {
+        b.iter(|| {
+            i = (i + 1) & 1023;
+            black_box(tube.project(black_box(&pts[i])))
+        })
+    });
+    let far: Vec<_> = pts.iter().map(|p| p * 3.0 + Vector2::new(-20.0, 15.0)).collect();
+    c.bench_function("project/paper-sim/outside-grid", |b| {
+        b.iter(|| {
+            i = (i + 1) & 1023;
+            black_box(tube.project(black_box(&far[i])))
+        })
+    });
+    c.bench_function("new/paper-sim", |b| b.iter(|| black_box(paper_sim())));
+}
+
+criterion_group!(benches, bench_project);
+criterion_main!(benches);
