@@ -56,7 +56,13 @@ impl Controller {
 
     /// One control tick: frame = tube projection of p̂, v_hat = odometry velocity v̂ (m/s),
     /// neighbours = relative-sensor records, active = not yet past the finishing line.
-    pub fn step(&mut self, frame: &Projection, v_hat: Vector2<f64>, neighbors: &[NeighborRel], active: bool) -> ControlOutput {
+    pub fn step(
+        &mut self,
+        frame: &Projection,
+        v_hat: Vector2<f64>,
+        neighbors: &[NeighborRel],
+        active: bool,
+    ) -> ControlOutput {
         let terms = terms(&self.params, frame, neighbors, active);
         let v_c = velocity_command(&self.params, &terms);
         let v_c_dot = match self.prev_v_c {

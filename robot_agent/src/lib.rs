@@ -19,9 +19,7 @@ mod test_support;
 pub use controller::{ControlOutput, Controller};
 pub use potential::{dv_a_ij, dv_m_ij, dv_t_i, v_a_ij, v_m_ij, v_t_i, Barrier};
 pub use smooth::{ddelta, delta, ds, dsigma, s, sat, sigma};
-pub use terms::{
-    d_t_floor, dist_floor, terms, velocity_command, TermValues, DIST_FLOOR_REL, D_T_FLOOR_REL,
-};
+pub use terms::{d_t_floor, dist_floor, terms, velocity_command, TermValues, DIST_FLOOR_REL, D_T_FLOOR_REL};
 
 use swarm_runtime::msg::NeighborRel;
 use swarm_runtime::tube::CurveTube;

@@ -104,7 +104,8 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                 od
             } else {
                 // the odometry of this tick is published before the truth; wait briefly for it
-                let w = ipc::wait_for_sample_time(&[&odom_sub], t, Duration::from_secs(1)).map_err(|e| e.to_string())?;
+                let w =
+                    ipc::wait_for_sample_time(&[&odom_sub], t, Duration::from_secs(1)).map_err(|e| e.to_string())?;
                 match odom_sub.last() {
                     Some(o) if !w.timed_out && o.header.sample_time_ns == t => o,
                     _ => {
@@ -119,17 +120,16 @@ fn run(args: &ChildArgs) -> Result<(), String> {
             stats.loops += 1;
         }
     } else {
-        let mut pacer = Pacer::new(t0, Duration::from_nanos(period_ns))
-            .map_err(|e| e.to_string())?
-            .with_policy(LatePolicy::Skip);
+        let mut pacer =
+            Pacer::new(t0, Duration::from_nanos(period_ns)).map_err(|e| e.to_string())?.with_policy(LatePolicy::Skip);
         let mut jitter_sum = 0u64;
         while let Some(tick) = pacer.wait_next() {
             jitter_sum += tick.jitter_ns;
             // the world publishes step k·T at this wake-up; wait (≤ 2 physics steps) for the
             // neighbours computed from it, then act on the newest inputs
             let t = tick.index * period_ns;
-            let w =
-                ipc::wait_for_sample_time(&[&nbr_sub], t, Duration::from_nanos(2 * dt_ns)).map_err(|e| e.to_string())?;
+            let w = ipc::wait_for_sample_time(&[&nbr_sub], t, Duration::from_nanos(2 * dt_ns))
+                .map_err(|e| e.to_string())?;
             if w.stopped {
                 break;
             }

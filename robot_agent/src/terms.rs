@@ -158,13 +158,8 @@ mod tests {
     }
 
     fn only(mut p: ControllerParams, which: &str) -> ControllerParams {
-        p.terms = Terms {
-            u1: which == "u1",
-            u2: which == "u2",
-            u3: which == "u3",
-            u4: which == "u4",
-            u5: which == "u5",
-        };
+        p.terms =
+            Terms { u1: which == "u1", u2: which == "u2", u3: which == "u3", u4: which == "u4", u5: which == "u5" };
         p
     }
 
@@ -423,7 +418,10 @@ mod tests {
                     let t = terms(&p, frame, nbs, active);
                     assert_finite(&t, what);
                     let v_c = velocity_command(&p, &t);
-                    assert!(v_c.x.is_finite() && v_c.y.is_finite() && v_c.norm() <= p.v_m * (1.0 + 1e-15), "{what}: {v_c:?}");
+                    assert!(
+                        v_c.x.is_finite() && v_c.y.is_finite() && v_c.norm() <= p.v_m * (1.0 + 1e-15),
+                        "{what}: {v_c:?}"
+                    );
                 }
             };
             // d_t from −10 to +10 on both sides of the axis
@@ -466,7 +464,11 @@ mod tests {
             frame.offset = v2(1e300, 1e300);
             check(&frame, &[rel(v2(1e300, 0.0), v2(1e300, 0.0)), rel(v2(1e-300, 0.0), v2(1e300, 0.0))], "1e300");
             // garbage neighbour records are skipped
-            let bad = [rel(v2(f64::NAN, 0.0), v2(1.0, 0.0)), rel(v2(0.3, f64::INFINITY), v2(0.0, 0.0)), rel(v2(0.3, 0.0), v2(f64::NAN, 1.0))];
+            let bad = [
+                rel(v2(f64::NAN, 0.0), v2(1.0, 0.0)),
+                rel(v2(0.3, f64::INFINITY), v2(0.0, 0.0)),
+                rel(v2(0.3, 0.0), v2(f64::NAN, 1.0)),
+            ];
             check(&axis_frame(), &bad, "non-finite neighbours");
         }
     }

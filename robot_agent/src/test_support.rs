@@ -34,7 +34,18 @@ pub fn robotarium() -> ControllerParams {
 
 /// The sources' §9 sanity set: r_s = 0.5, r_a = 0.7, ε = 1e-6, all gains 1.
 pub fn sources_sanity() -> ControllerParams {
-    ControllerParams { k2: 1.0, k3: 1.0, k4: 1.0, k5: 1.0, r_s: 0.5, r_a: 0.7, r_c: 1.5, r_d: 3.0, v_m: 3.0, ..paper_sim() }
+    ControllerParams {
+        k2: 1.0,
+        k3: 1.0,
+        k4: 1.0,
+        k5: 1.0,
+        r_s: 0.5,
+        r_a: 0.7,
+        r_c: 1.5,
+        r_d: 3.0,
+        v_m: 3.0,
+        ..paper_sim()
+    }
 }
 
 /// Frame of a point p in a straight tube along +x with axis y = 0 and half-width r_t.

@@ -250,7 +250,10 @@ pub struct Prepared {
 pub const BUILTIN_NAMES: [&str; 2] = ["paper-sim", "robotarium"];
 
 impl Scenario {
-    /// The paper's simulation (M = 6, r_t = 1 m, 33 s, σ_p = σ_v = 1) in an S-shaped open tube.
+    /// The paper's simulation (M = 6, r_t = 1 m, 33 s, σ_p = σ_v = 1) in an S-shaped open tube
+    /// of 26.8 m. Feed-forward is off: with v̇_c taken by backward difference over the control
+    /// period, u5 feeds −k5·N·a back into a_c, a discrete recursion with gain k5·N ≥ 1 that makes
+    /// the robust controller chatter (see the README).
     pub fn paper_sim() -> Self {
         Scenario {
             name: "paper-sim".into(),
@@ -273,12 +276,12 @@ impl Scenario {
                 eps_m: 1e-6,
                 eps_t: 1e-6,
                 eps_s: 1e-6,
-                feedforward: true,
+                feedforward: false,
                 terms: Terms::default(),
             },
             noise: Noise { sigma_p: 1.0, sigma_v: 1.0, enabled: true },
             tube: TubeSpec {
-                waypoints: vec![[0.0, 0.0], [5.0, 1.2], [10.0, -0.8], [15.0, 0.8], [20.0, 0.0]],
+                waypoints: vec![[0.0, 0.0], [6.5, 1.2], [13.0, -0.8], [19.5, 0.8], [26.0, 0.0]],
                 closed: false,
                 half_width: Some(1.0),
                 half_width_profile: None,
@@ -317,7 +320,7 @@ impl Scenario {
                 eps_m: 1e-6,
                 eps_t: 1e-6,
                 eps_s: 1e-6,
-                feedforward: true,
+                feedforward: false,
                 terms: Terms::default(),
             },
             noise: Noise { sigma_p: 1e-5, sigma_v: 1e-5, enabled: true },
@@ -369,7 +372,7 @@ impl Scenario {
 
     /// The scenario as TOML.
     pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).expect("a scenario always serialises")
+        toml::to_string(self).expect("a scenario always serialises")
     }
 
     /// Applies command-line overrides.
@@ -562,7 +565,11 @@ impl Scenario {
         if c.r_d < c.r_s + c.r_a {
             return Err(err(
                 "controller.r_d",
-                format!("must be at least r_s + r_a = {} m so every robot in avoidance range is sensed, got {} m", c.r_s + c.r_a, c.r_d),
+                format!(
+                    "must be at least r_s + r_a = {} m so every robot in avoidance range is sensed, got {} m",
+                    c.r_s + c.r_a,
+                    c.r_d
+                ),
             ));
         }
         if c.eps_s >= 0.5 {

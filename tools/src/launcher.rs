@@ -118,14 +118,22 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
         }
     }
     let dir = &opts.out;
-    std::fs::create_dir_all(dir.join("logs")).map_err(|e| format!("cannot create run directory {}: {e}", dir.display()))?;
-    std::fs::create_dir_all(dir.join("stats")).map_err(|e| format!("cannot create {}: {e}", dir.join("stats").display()))?;
+    std::fs::create_dir_all(dir.join("logs"))
+        .map_err(|e| format!("cannot create run directory {}: {e}", dir.display()))?;
+    std::fs::create_dir_all(dir.join("stats"))
+        .map_err(|e| format!("cannot create {}: {e}", dir.join("stats").display()))?;
     let scenario_path = dir.join("scenario.toml");
-    std::fs::write(&scenario_path, sc.to_toml()).map_err(|e| format!("cannot write {}: {e}", scenario_path.display()))?;
+    std::fs::write(&scenario_path, sc.to_toml())
+        .map_err(|e| format!("cannot write {}: {e}", scenario_path.display()))?;
     let _ = std::fs::remove_file(dir.join("summary.json"));
 
     let common = |cmd: &mut Command| {
-        cmd.arg("--scenario").arg(&scenario_path).arg("--domain").arg(&opts.domain).arg("--mode").arg(opts.mode.as_str());
+        cmd.arg("--scenario")
+            .arg(&scenario_path)
+            .arg("--domain")
+            .arg(&opts.domain)
+            .arg("--mode")
+            .arg(opts.mode.as_str());
         cmd.arg("--run-dir").arg(dir);
     };
     let mut specs: Vec<(String, Command)> = Vec::new();

@@ -126,7 +126,7 @@ pub fn run(
     }
     let mut sim = Sim::new(prep, keep_series);
     while !sim.done() {
-        sim.step(trace.as_deref_mut())?;
+        sim.step(trace.as_mut().map(|w| &mut **w as &mut dyn Write))?;
     }
     let series = sim.metrics().series().map(|s| s.to_vec());
     Ok((sim.summary("sim"), series))
