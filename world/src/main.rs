@@ -138,13 +138,13 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         } else if !args.lockstep {
             // realtime: apply the newest command of each robot as it arrives
             for (i, s) in cmd_subs.iter().enumerate() {
-                if let Some(c) = s.latest().map_err(|e| e.to_string())? {
-                    if last_cmd_seq[i] != Some(c.header.seq) {
-                        last_cmd_seq[i] = Some(c.header.seq);
-                        stats.received += 1;
-                        from[i] += 1;
-                        world.set_command(i, c.a_c.into());
-                    }
+                let mut newest: Option<Command> = None;
+                let got = s.drain(|c| newest = Some(*c)).map_err(|e| e.to_string())?;
+                stats.received += got as u64;
+                from[i] += got as u64;
+                if let Some(c) = newest {
+                    last_cmd_seq[i] = Some(c.header.seq);
+                    world.set_command(i, c.a_c.into());
                 }
             }
         }

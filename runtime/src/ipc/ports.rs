@@ -231,11 +231,12 @@ impl<T: Message> TopicSubscriber<T> {
     /// Waits up to `timeout` for a wake-up notification on this topic (returns at once if one is
     /// pending) and consumes all pending ones. Returns whether any arrived. Does not receive data.
     pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
-        let n = self
-            .listener
-            .timed_wait(|_| {}, timeout)
-            .map_err(|e| self.err(IpcErrorKind::Wait, "waiting for a notification", e))?;
-        Ok(n > 0)
+        // A signal (the stop request) interrupts the wait: that is a wake-up, not an error.
+        match self.listener.timed_wait(|_| {}, timeout) {
+            Ok(n) => Ok(n > 0),
+            Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(false),
+            Err(e) => Err(self.err(IpcErrorKind::Wait, "waiting for a notification", e)),
+        }
     }
 
     /// The listener, to wait with [`super::wait_until_all`], [`super::wait_any`] or a WaitSet.
