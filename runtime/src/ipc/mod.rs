@@ -1,0 +1,54 @@
+//! The inter-process communication layer: iceoryx2 0.10 (`ipc::Service`, zero-copy shared
+//! memory) domains, nodes, the swarm's services and their QoS, port bundles, pacing and waiting.
+//!
+//! # Domains
+//! A run lives in one *domain* ([`domain_config`]): its own shm prefix (`swarm_<domain>.`) and
+//! root directory (`/tmp/iceoryx2/swarm_<domain>/`), so two runs never see each other even with
+//! the same service names. [`domain_is_busy`] / [`cleanup_stale`] deal with living and dead
+//! nodes; [`remove_domain_files`] / [`leftover_files`] clean up after all processes exited.
+//!
+//! # Signal policy (one for the whole project)
+//! * Every `NodeBuilder` and `WaitSetBuilder` uses `SignalHandlingMode::Disabled`
+//!   ([`create_node`], [`wait_any`]): iceoryx2 never installs its own signal handler (which
+//!   would otherwise, on the first `wait`, capture SIGINT/SIGTERM and also swallow SIGTSTP,
+//!   SIGCONT, SIGUSR1 …, and fight with `ctrlc`).
+//! * `ctrlc` (feature `termination`: SIGINT, SIGTERM, SIGHUP) is the single owner of signals:
+//!   [`install_stop_handler`] sets a process-global flag, read with [`stop_requested`].
+//!   Binaries call it first thing in `main`. Nothing else in the project may install signal
+//!   handlers. Other signals keep their default action (Ctrl-Z suspends, SIGKILL kills).
+//! * Loops check the flag: [`Pacer::wait_next`] returns `None`, the wait helpers return with
+//!   `stopped`, and every blocking sleep or wait is cut into slices of at most [`STOP_POLL`]
+//!   (the signal may land on another thread and not interrupt it). An interrupted wait
+//!   (EINTR, iceoryx2 `Interrupt`) is treated as "check the flag", never as an error.
+//! * On stop, a process returns from its loop and drops its ports and node, which removes its
+//!   resources; a process that is killed (SIGKILL) leaves stale resources that the next
+//!   [`cleanup_stale`] / [`domain_is_busy`] / node creation in the domain removes.
+//!
+//! # Services
+//! SPEC §6 names (`swarm/world/truth`, `swarm/robot/{i}/{odometry,neighbors,command}`), each
+//! with a same-named event service for wake-ups. QoS is set only in [`services`]
+//! ([`open_truth`], [`open_odometry`], [`open_neighbors`], [`open_command`], [`open_event`]):
+//! one publisher per service, history 1, buffer 16, safe overflow (latest value, a publisher
+//! never blocks). See [`TRUTH_QOS`], [`ROBOT_TOPIC_QOS`], [`EVENT_QOS`].
+//!
+//! # Ports
+//! [`TopicPublisher`] (publisher + notifier: stamp, send, notify) and [`TopicSubscriber`]
+//! (subscriber + listener: newest copy, drain, wait). `ipc::Service` ports are `!Send` and
+//! `!Sync`: create them on the thread that uses them.
+//!
+//! # Time
+//! [`monotonic_ns`] (CLOCK_MONOTONIC) and [`Pacer`] (absolute deadlines with
+//! `clock_nanosleep(TIMER_ABSTIME)`, deadline-miss counting, [`LatePolicy`]).
+
+#![warn(missing_docs)]
+
+mod domain;
+mod error;
+mod node;
+
+pub use domain::{
+    cleanup_stale, domain_config, domain_is_busy, domain_prefix, domain_root, leftover_files, remove_domain_files,
+    validate_domain, CleanupReport, DEFAULT_DOMAIN, DOMAIN_ROOT_BASE, MAX_DOMAIN_LEN, SHM_DIR,
+};
+pub use error::{IpcError, IpcErrorKind};
+pub use node::{create_node, install_stop_handler, request_stop, stop_flag, stop_requested};
