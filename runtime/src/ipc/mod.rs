@@ -45,6 +45,7 @@
 mod domain;
 mod error;
 mod node;
+mod pacing;
 
 pub use domain::{
     cleanup_stale, domain_config, domain_is_busy, domain_prefix, domain_root, leftover_files, remove_domain_files,
@@ -52,3 +53,4 @@ pub use domain::{
 };
 pub use error::{IpcError, IpcErrorKind};
 pub use node::{create_node, install_stop_handler, request_stop, stop_flag, stop_requested};
+pub use pacing::{monotonic_ns, sleep_until, LatePolicy, Pacer, Sleep, Tick, STOP_POLL};
