@@ -46,6 +46,9 @@ mod domain;
 mod error;
 mod node;
 mod pacing;
+mod ports;
+pub mod services;
+mod wait;
 
 pub use domain::{
     cleanup_stale, domain_config, domain_is_busy, domain_prefix, domain_root, leftover_files, remove_domain_files,
@@ -54,3 +57,17 @@ pub use domain::{
 pub use error::{IpcError, IpcErrorKind};
 pub use node::{create_node, install_stop_handler, request_stop, stop_flag, stop_requested};
 pub use pacing::{monotonic_ns, sleep_until, LatePolicy, Pacer, Sleep, Tick, STOP_POLL};
+pub use ports::{
+    command_publisher, command_subscriber, neighbors_publisher, neighbors_subscriber, odometry_publisher,
+    odometry_subscriber, truth_publisher, truth_subscriber, Message, TopicPublisher, TopicSubscriber,
+};
+pub use services::{
+    command_service, data_segment_bytes, estimated_shm_bytes, neighbors_service, odometry_service, open_command,
+    open_event, open_neighbors, open_odometry, open_truth, robot_service, sample_bytes, truth_service, EventFactory,
+    EventQos, PubSubFactory, PubSubQos, RobotTopic, EVENT_QOS, ROBOT_TOPIC_QOS, TRUTH_QOS, TRUTH_SERVICE,
+};
+pub use wait::{
+    listener_timed_wait, wait_all_fired, wait_any, wait_for_sample_time, wait_until_all, wait_until_all_with_stop,
+    WaitAll,
+};
+

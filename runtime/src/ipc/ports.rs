@@ -1,0 +1,310 @@
+//! Port bundles: a topic's publisher paired with its wake-up notifier, and its subscriber paired
+//! with its wake-up listener.
+//!
+//! `ipc::Service` ports are `!Send` and `!Sync` (iceoryx2 keeps them in `Rc`): create a bundle
+//! on the thread that uses it. The [`iceoryx2::prelude::Node`] itself is `Send`.
+
+use std::cell::Cell;
+use std::fmt::Debug;
+use std::time::Duration;
+
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+
+use super::error::{IpcError, IpcErrorKind};
+use super::pacing::monotonic_ns;
+use super::services::{self, EventFactory, PubSubFactory};
+use crate::msg::{Command, Header, Neighbors, Odometry, Truth, SOURCE_SWARM};
+
+/// A payload of the message contract: starts with a [`Header`]. Implemented for
+/// [`Truth`], [`Odometry`], [`Neighbors`] and [`Command`].
+pub trait Message: Debug + Copy + ZeroCopySend + 'static {
+    /// The header.
+    fn header(&self) -> &Header;
+    /// The header, writable.
+    fn header_mut(&mut self) -> &mut Header;
+}
+
+macro_rules! impl_message {
+    ($($t:ty),*) => {$(
+        impl Message for $t {
+            fn header(&self) -> &Header { &self.header }
+            fn header_mut(&mut self) -> &mut Header { &mut self.header }
+        }
+    )*};
+}
+impl_message!(Truth, Odometry, Neighbors, Command);
+
+/// Publisher + notifier of one topic. [`TopicPublisher::publish`] stamps the header, sends,
+/// then wakes the topic's listeners.
+#[derive(Debug)]
+pub struct TopicPublisher<T: Message> {
+    publisher: Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+    service: String,
+    robot: Option<usize>,
+    seq: Cell<u64>,
+}
+
+impl<T: Message> TopicPublisher<T> {
+    /// Creates the publisher on `topic` and a notifier on `event` (the same-named event
+    /// service). `robot` is used for the header's `source` (`None`: [`SOURCE_SWARM`]) and for
+    /// error context. Fails with [`IpcErrorKind::Port`] (naming the service) if the topic already
+    /// has its one publisher.
+    pub fn create(topic: &PubSubFactory<T>, event: &EventFactory, robot: Option<usize>) -> Result<Self, IpcError> {
+        let service = topic.name().as_str().to_string();
+        let publisher = topic
+            .publisher_builder()
+            .max_loaned_samples(services::PUBLISHER_MAX_LOANED_SAMPLES)
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|e| {
+                IpcError::new(IpcErrorKind::Port, "creating the publisher")
+                    .on_service(&service)
+                    .for_robot(robot)
+                    .caused_by(e)
+            })?;
+        let notifier = event.notifier_builder().create().map_err(|e| {
+            IpcError::new(IpcErrorKind::Port, "creating the notifier")
+                .on_service(&service)
+                .for_robot(robot)
+                .caused_by(e)
+        })?;
+        Ok(Self { publisher, notifier, service, robot, seq: Cell::new(0) })
+    }
+
+    /// Publishes `value` with its header stamped: `seq` (this publisher's counter, from 0),
+    /// `publish_time_ns` (CLOCK_MONOTONIC now) and `source` (the robot index, or
+    /// [`SOURCE_SWARM`]); `sample_time_ns` is the caller's. Loans a chunk, writes, sends, then
+    /// notifies. Returns how many subscribers got the sample. Never blocks (safe overflow).
+    pub fn publish(&self, value: T) -> Result<usize, IpcError> {
+        self.publish_with(value, true)
+    }
+
+    /// [`Self::publish`], waking the listeners only if `notify` (a lock-step world publishes
+    /// every physics step but wakes the other processes only at control ticks). The data is
+    /// sent either way; a later notification makes it visible to waiters.
+    pub fn publish_with(&self, mut value: T, notify: bool) -> Result<usize, IpcError> {
+        let seq = self.seq.get();
+        {
+            let h = value.header_mut();
+            h.seq = seq;
+            h.source = self.robot.map_or(SOURCE_SWARM, |r| r as u32);
+            h.publish_time_ns = monotonic_ns();
+        }
+        let n = self.send(value)?;
+        self.seq.set(seq + 1);
+        if notify {
+            self.notify()?;
+        }
+        Ok(n)
+    }
+
+    /// Publishes `value` exactly as given (no stamping; for replays, foreign-publisher tests and
+    /// tools), then notifies. Returns how many subscribers got it.
+    pub fn publish_raw(&self, value: T) -> Result<usize, IpcError> {
+        let n = self.send(value)?;
+        self.notify()?;
+        Ok(n)
+    }
+
+    fn send(&self, value: T) -> Result<usize, IpcError> {
+        let sample = self.publisher.loan_uninit().map_err(|e| self.err(IpcErrorKind::Send, "loaning a sample", e))?;
+        sample.write_payload(value).send().map_err(|e| self.err(IpcErrorKind::Send, "sending a sample", e))
+    }
+
+    /// Wakes the topic's listeners without sending data. Returns how many were notified.
+    pub fn notify(&self) -> Result<usize, IpcError> {
+        self.notifier.notify().map_err(|e| self.err(IpcErrorKind::Notify, "notifying the listeners", e))
+    }
+
+    /// Connects subscribers that joined since the last send and delivers their history sample
+    /// (done implicitly by every send).
+    pub fn update_connections(&self) -> Result<(), IpcError> {
+        self.publisher.update_connections().map_err(|e| self.err(IpcErrorKind::Send, "updating the connections", e))
+    }
+
+    /// Sequence number the next [`TopicPublisher::publish`] will stamp.
+    pub fn next_seq(&self) -> u64 {
+        self.seq.get()
+    }
+
+    /// The service name.
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+
+    /// The underlying publisher.
+    pub fn publisher(&self) -> &Publisher<ipc::Service, T, ()> {
+        &self.publisher
+    }
+
+    fn err(&self, kind: IpcErrorKind, what: &str, e: impl Debug) -> IpcError {
+        IpcError::new(kind, what).on_service(&self.service).for_robot(self.robot).caused_by(e)
+    }
+}
+
+/// Subscriber + listener of one topic, keeping a copy of the newest sample it received.
+#[derive(Debug)]
+pub struct TopicSubscriber<T: Message> {
+    subscriber: Subscriber<ipc::Service, T, ()>,
+    listener: Listener<ipc::Service>,
+    service: String,
+    robot: Option<usize>,
+    last: Cell<Option<T>>,
+}
+
+impl<T: Message> TopicSubscriber<T> {
+    /// Creates the subscriber on `topic` (buffer: the service maximum, history: the service's)
+    /// and a listener on `event` (the same-named event service).
+    pub fn create(topic: &PubSubFactory<T>, event: &EventFactory, robot: Option<usize>) -> Result<Self, IpcError> {
+        let service = topic.name().as_str().to_string();
+        let subscriber = topic.subscriber_builder().create().map_err(|e| {
+            IpcError::new(IpcErrorKind::Port, "creating the subscriber")
+                .on_service(&service)
+                .for_robot(robot)
+                .caused_by(e)
+        })?;
+        let listener = event.listener_builder().create().map_err(|e| {
+            IpcError::new(IpcErrorKind::Port, "creating the listener")
+                .on_service(&service)
+                .for_robot(robot)
+                .caused_by(e)
+        })?;
+        Ok(Self { subscriber, listener, service, robot, last: Cell::new(None) })
+    }
+
+    /// Receives every available sample and returns a copy of the newest one, or `None` if no
+    /// new sample arrived since the last call. Only the newest is copied (it holds at most two
+    /// samples at once, within `subscriber_max_borrowed_samples`). Does not touch the listener.
+    pub fn latest(&self) -> Result<Option<T>, IpcError> {
+        let mut newest = None;
+        loop {
+            match self.subscriber.receive() {
+                Ok(Some(s)) => newest = Some(s),
+                Ok(None) => break,
+                Err(e) => return Err(self.err(IpcErrorKind::Receive, "receiving a sample", e)),
+            }
+        }
+        let v = newest.map(|s| *s.payload());
+        if v.is_some() {
+            self.last.set(v);
+        }
+        Ok(v)
+    }
+
+    /// Calls `f` with every available sample, oldest first; returns how many there were. The
+    /// subscriber queue holds at most `subscriber_max_buffer_size` samples: older ones were
+    /// overwritten (safe overflow).
+    pub fn drain<F: FnMut(&T)>(&self, mut f: F) -> Result<usize, IpcError> {
+        let mut n = 0;
+        loop {
+            match self.subscriber.receive() {
+                Ok(Some(s)) => {
+                    f(s.payload());
+                    self.last.set(Some(*s.payload()));
+                    n += 1;
+                }
+                Ok(None) => return Ok(n),
+                Err(e) => return Err(self.err(IpcErrorKind::Receive, "receiving a sample", e)),
+            }
+        }
+    }
+
+    /// Copy of the newest sample ever received through [`Self::latest`] / [`Self::drain`]
+    /// (does not receive).
+    pub fn last(&self) -> Option<T> {
+        self.last.get()
+    }
+
+    /// Receives what is available, then tells whether the newest sample so far has
+    /// `header.sample_time_ns >= t_ns`.
+    pub fn has_sample_time(&self, t_ns: u64) -> Result<bool, IpcError> {
+        self.latest()?;
+        Ok(self.last.get().is_some_and(|v| v.header().sample_time_ns >= t_ns))
+    }
+
+    /// Waits up to `timeout` for a wake-up notification on this topic (returns at once if one is
+    /// pending) and consumes all pending ones. Returns whether any arrived. Does not receive data.
+    /// A zero timeout only polls. An interrupting signal counts as "nothing arrived".
+    pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
+        match super::wait::listener_timed_wait(&self.listener, timeout) {
+            Ok(n) => Ok(n > 0),
+            Err(ListenerWaitError::InterruptSignal) => Ok(false),
+            Err(e) => Err(self.err(IpcErrorKind::Wait, "waiting for a notification", e)),
+        }
+    }
+
+    /// The listener, to wait with [`super::wait_until_all`], [`super::wait_any`] or a WaitSet.
+    pub fn listener(&self) -> &Listener<ipc::Service> {
+        &self.listener
+    }
+
+    /// The underlying subscriber.
+    pub fn subscriber(&self) -> &Subscriber<ipc::Service, T, ()> {
+        &self.subscriber
+    }
+
+    /// The service name.
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+
+    fn err(&self, kind: IpcErrorKind, what: &str, e: impl Debug) -> IpcError {
+        IpcError::new(kind, what).on_service(&self.service).for_robot(self.robot).caused_by(e)
+    }
+}
+
+fn event_of(node: &Node<ipc::Service>, name: &ServiceName) -> Result<EventFactory, IpcError> {
+    services::open_event(node, name)
+}
+
+/// Publisher bundle of `swarm/world/truth` (the world).
+pub fn truth_publisher(node: &Node<ipc::Service>) -> Result<TopicPublisher<Truth>, IpcError> {
+    TopicPublisher::create(&services::open_truth(node)?, &event_of(node, &services::truth_service()?)?, None)
+}
+
+/// Subscriber bundle of `swarm/world/truth`.
+pub fn truth_subscriber(node: &Node<ipc::Service>) -> Result<TopicSubscriber<Truth>, IpcError> {
+    TopicSubscriber::create(&services::open_truth(node)?, &event_of(node, &services::truth_service()?)?, None)
+}
+
+/// Publisher bundle of `swarm/robot/{i}/odometry` (the world, or a real odometry).
+pub fn odometry_publisher(node: &Node<ipc::Service>, robot: usize) -> Result<TopicPublisher<Odometry>, IpcError> {
+    let ev = event_of(node, &services::odometry_service(robot)?)?;
+    TopicPublisher::create(&services::open_odometry(node, robot)?, &ev, Some(robot))
+}
+
+/// Subscriber bundle of `swarm/robot/{i}/odometry`.
+pub fn odometry_subscriber(node: &Node<ipc::Service>, robot: usize) -> Result<TopicSubscriber<Odometry>, IpcError> {
+    let ev = event_of(node, &services::odometry_service(robot)?)?;
+    TopicSubscriber::create(&services::open_odometry(node, robot)?, &ev, Some(robot))
+}
+
+/// Publisher bundle of `swarm/robot/{i}/neighbors` (the relative sensor, or a real sensor).
+pub fn neighbors_publisher(node: &Node<ipc::Service>, robot: usize) -> Result<TopicPublisher<Neighbors>, IpcError> {
+    let ev = event_of(node, &services::neighbors_service(robot)?)?;
+    TopicPublisher::create(&services::open_neighbors(node, robot)?, &ev, Some(robot))
+}
+
+/// Subscriber bundle of `swarm/robot/{i}/neighbors`.
+pub fn neighbors_subscriber(node: &Node<ipc::Service>, robot: usize) -> Result<TopicSubscriber<Neighbors>, IpcError> {
+    let ev = event_of(node, &services::neighbors_service(robot)?)?;
+    TopicSubscriber::create(&services::open_neighbors(node, robot)?, &ev, Some(robot))
+}
+
+/// Publisher bundle of `swarm/robot/{i}/command` (robot_agent i).
+pub fn command_publisher(node: &Node<ipc::Service>, robot: usize) -> Result<TopicPublisher<Command>, IpcError> {
+    let ev = event_of(node, &services::command_service(robot)?)?;
+    TopicPublisher::create(&services::open_command(node, robot)?, &ev, Some(robot))
+}
+
+/// Subscriber bundle of `swarm/robot/{i}/command` (the world).
+pub fn command_subscriber(node: &Node<ipc::Service>, robot: usize) -> Result<TopicSubscriber<Command>, IpcError> {
+    let ev = event_of(node, &services::command_service(robot)?)?;
+    TopicSubscriber::create(&services::open_command(node, robot)?, &ev, Some(robot))
+}

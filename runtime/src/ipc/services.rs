@@ -1,0 +1,266 @@
+//! Service names (SPEC §6) and the one place where their QoS is set.
+//!
+//! Every process opens a service through the function here, so creator and openers always
+//! request identical QoS whoever comes first (iceoryx2 checks an opener's values as minimums
+//! against the creator's, and safe overflow must match exactly). A foreign participant (C, C++,
+//! Python) must request the same numbers: they are public constants.
+
+use std::fmt::Debug;
+
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+
+use super::error::{IpcError, IpcErrorKind};
+use crate::msg::{Command, Neighbors, Odometry, Truth, MAX_ROBOTS};
+
+/// Port factory of a publish-subscribe service of payload `T` (no user header).
+pub type PubSubFactory<T> = publish_subscribe::PortFactory<ipc::Service, T, ()>;
+/// Port factory of an event service.
+pub type EventFactory = event::PortFactory<ipc::Service>;
+
+/// QoS of a publish-subscribe service (what the creator fixes; see the iceoryx2 builder).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PubSubQos {
+    /// Publishers at once (1: a second one is refused).
+    pub max_publishers: usize,
+    /// Subscribers at once.
+    pub max_subscribers: usize,
+    /// Nodes (≈ processes) that may have the service open at once.
+    pub max_nodes: usize,
+    /// Samples a late-joining subscriber gets from the publisher (delivered on the publisher's
+    /// next send).
+    pub history_size: usize,
+    /// Largest subscriber queue (samples not yet received).
+    pub subscriber_max_buffer_size: usize,
+    /// Samples a subscriber may hold at once.
+    pub subscriber_max_borrowed_samples: usize,
+    /// Samples a publisher may have loaned at once (a port setting, the same for all).
+    pub publisher_max_loaned_samples: usize,
+    /// Safe overflow: a full subscriber queue drops its oldest sample; the publisher never blocks.
+    pub safe_overflow: bool,
+}
+
+impl PubSubQos {
+    /// Samples preallocated per publisher (iceoryx2 0.10
+    /// `required_amount_of_samples_per_data_segment`):
+    /// `max_subscribers · (buffer + borrowed) + history + loaned`.
+    pub const fn samples_per_publisher(&self) -> usize {
+        self.max_subscribers * (self.subscriber_max_buffer_size + self.subscriber_max_borrowed_samples)
+            + self.history_size
+            + self.publisher_max_loaned_samples
+    }
+}
+
+/// Samples one publisher may have loaned at once (the bundles loan one at a time).
+pub const PUBLISHER_MAX_LOANED_SAMPLES: usize = 2;
+
+/// Nodes of a full run: one agent per robot plus world, relative sensor, launcher, recorder and
+/// tools (margin 16).
+pub const RUN_MAX_NODES: usize = MAX_ROBOTS + 16;
+
+/// QoS of `swarm/world/truth`: one publisher (the world); subscribed by the relative sensor, a
+/// recorder, the launcher and inspection tools; any process of a run may open it.
+pub const TRUTH_QOS: PubSubQos = PubSubQos {
+    max_publishers: 1,
+    max_subscribers: 16,
+    max_nodes: RUN_MAX_NODES,
+    history_size: 1,
+    subscriber_max_buffer_size: 16,
+    subscriber_max_borrowed_samples: 2,
+    publisher_max_loaned_samples: PUBLISHER_MAX_LOANED_SAMPLES,
+    safe_overflow: true,
+};
+
+/// QoS of every per-robot topic (`odometry`, `neighbors`, `command`): exactly one publisher;
+/// subscribed by the agent or the world, a recorder and echo/inspection tools.
+pub const ROBOT_TOPIC_QOS: PubSubQos = PubSubQos {
+    max_publishers: 1,
+    max_subscribers: 8,
+    max_nodes: 16,
+    history_size: 1,
+    subscriber_max_buffer_size: 16,
+    subscriber_max_borrowed_samples: 2,
+    publisher_max_loaned_samples: PUBLISHER_MAX_LOANED_SAMPLES,
+    safe_overflow: true,
+};
+
+/// QoS of an event (wake-up) service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EventQos {
+    /// Notifiers at once.
+    pub max_notifiers: usize,
+    /// Listeners at once.
+    pub max_listeners: usize,
+    /// Nodes that may have the service open at once.
+    pub max_nodes: usize,
+    /// Largest event id.
+    pub event_id_max_value: usize,
+}
+
+/// QoS of every event service (one beside each topic, same name): the same for all so that
+/// [`open_event`] needs only the name.
+pub const EVENT_QOS: EventQos =
+    EventQos { max_notifiers: 8, max_listeners: 16, max_nodes: RUN_MAX_NODES, event_id_max_value: 255 };
+
+/// Name of the truth topic.
+pub const TRUTH_SERVICE: &str = "swarm/world/truth";
+
+/// Which per-robot topic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RobotTopic {
+    /// `swarm/robot/{i}/odometry`
+    Odometry,
+    /// `swarm/robot/{i}/neighbors`
+    Neighbors,
+    /// `swarm/robot/{i}/command`
+    Command,
+}
+
+impl RobotTopic {
+    /// Last path element of the service name.
+    pub const fn suffix(self) -> &'static str {
+        match self {
+            RobotTopic::Odometry => "odometry",
+            RobotTopic::Neighbors => "neighbors",
+            RobotTopic::Command => "command",
+        }
+    }
+}
+
+/// `swarm/robot/{robot}/{topic}` as text (no range check).
+pub fn robot_service_str(topic: RobotTopic, robot: usize) -> String {
+    format!("swarm/robot/{robot}/{}", topic.suffix())
+}
+
+fn check_robot(robot: usize, service: &str) -> Result<(), IpcError> {
+    if robot >= MAX_ROBOTS {
+        return Err(IpcError::new(IpcErrorKind::InvalidArgument, "checking the robot index")
+            .on_service(service)
+            .for_robot(Some(robot))
+            .detail(format!("robot index {robot} is out of range (MAX_ROBOTS = {MAX_ROBOTS})")));
+    }
+    Ok(())
+}
+
+fn service_name(name: &str, robot: Option<usize>) -> Result<ServiceName, IpcError> {
+    ServiceName::new(name).map_err(|e| {
+        IpcError::new(IpcErrorKind::InvalidArgument, "building the service name")
+            .on_service(name)
+            .for_robot(robot)
+            .caused_by(e)
+    })
+}
+
+/// `swarm/world/truth`.
+pub fn truth_service() -> Result<ServiceName, IpcError> {
+    service_name(TRUTH_SERVICE, None)
+}
+
+/// `swarm/robot/{i}/{topic}`; fails if `robot >= MAX_ROBOTS`.
+pub fn robot_service(topic: RobotTopic, robot: usize) -> Result<ServiceName, IpcError> {
+    let s = robot_service_str(topic, robot);
+    check_robot(robot, &s)?;
+    service_name(&s, Some(robot))
+}
+
+/// `swarm/robot/{i}/odometry`.
+pub fn odometry_service(robot: usize) -> Result<ServiceName, IpcError> {
+    robot_service(RobotTopic::Odometry, robot)
+}
+
+/// `swarm/robot/{i}/neighbors`.
+pub fn neighbors_service(robot: usize) -> Result<ServiceName, IpcError> {
+    robot_service(RobotTopic::Neighbors, robot)
+}
+
+/// `swarm/robot/{i}/command`.
+pub fn command_service(robot: usize) -> Result<ServiceName, IpcError> {
+    robot_service(RobotTopic::Command, robot)
+}
+
+/// Opens (or creates) the publish-subscribe service `name` of payload `T` with `qos`.
+/// The typed `open_*` functions below are the ones processes use.
+pub fn open_pubsub<T: Debug + ZeroCopySend>(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+    qos: &PubSubQos,
+    robot: Option<usize>,
+) -> Result<PubSubFactory<T>, IpcError> {
+    node.service_builder(name)
+        .publish_subscribe::<T>()
+        .max_publishers(qos.max_publishers)
+        .max_subscribers(qos.max_subscribers)
+        .max_nodes(qos.max_nodes)
+        .history_size(qos.history_size)
+        .subscriber_max_buffer_size(qos.subscriber_max_buffer_size)
+        .subscriber_max_borrowed_samples(qos.subscriber_max_borrowed_samples)
+        .enable_safe_overflow(qos.safe_overflow)
+        .open_or_create()
+        .map_err(|e| {
+            IpcError::new(IpcErrorKind::Service, "opening the publish-subscribe service")
+                .on_service(name.as_str())
+                .for_robot(robot)
+                .caused_by(e)
+        })
+}
+
+/// Opens `swarm/world/truth` ([`TRUTH_QOS`]).
+pub fn open_truth(node: &Node<ipc::Service>) -> Result<PubSubFactory<Truth>, IpcError> {
+    open_pubsub::<Truth>(node, &truth_service()?, &TRUTH_QOS, None)
+}
+
+/// Opens `swarm/robot/{i}/odometry` ([`ROBOT_TOPIC_QOS`]).
+pub fn open_odometry(node: &Node<ipc::Service>, robot: usize) -> Result<PubSubFactory<Odometry>, IpcError> {
+    open_pubsub::<Odometry>(node, &odometry_service(robot)?, &ROBOT_TOPIC_QOS, Some(robot))
+}
+
+/// Opens `swarm/robot/{i}/neighbors` ([`ROBOT_TOPIC_QOS`]).
+pub fn open_neighbors(node: &Node<ipc::Service>, robot: usize) -> Result<PubSubFactory<Neighbors>, IpcError> {
+    open_pubsub::<Neighbors>(node, &neighbors_service(robot)?, &ROBOT_TOPIC_QOS, Some(robot))
+}
+
+/// Opens `swarm/robot/{i}/command` ([`ROBOT_TOPIC_QOS`]).
+pub fn open_command(node: &Node<ipc::Service>, robot: usize) -> Result<PubSubFactory<Command>, IpcError> {
+    open_pubsub::<Command>(node, &command_service(robot)?, &ROBOT_TOPIC_QOS, Some(robot))
+}
+
+/// Opens (or creates) the event service `name` ([`EVENT_QOS`]): the wake-up channel beside the
+/// topic of the same name (a different messaging pattern, hence a different service).
+pub fn open_event(node: &Node<ipc::Service>, name: &ServiceName) -> Result<EventFactory, IpcError> {
+    node.service_builder(name)
+        .event()
+        .max_notifiers(EVENT_QOS.max_notifiers)
+        .max_listeners(EVENT_QOS.max_listeners)
+        .max_nodes(EVENT_QOS.max_nodes)
+        .event_id_max_value(EVENT_QOS.event_id_max_value)
+        .open_or_create()
+        .map_err(|e| {
+            IpcError::new(IpcErrorKind::Service, "opening the event service").on_service(name.as_str()).caused_by(e)
+        })
+}
+
+/// Bytes one sample of payload `T` takes in a publisher's data segment, as measured with
+/// iceoryx2 0.10.0: its 48-byte sample header (node id, publisher id, element count, payload
+/// offset) plus the payload, rounded up to 8, plus 4 bytes of pool management.
+pub const fn sample_bytes(payload_size: usize) -> usize {
+    (48 + payload_size).div_ceil(8) * 8 + 4
+}
+
+/// Bytes of one publisher's data segment: `samples_per_publisher · sample_bytes + 150`
+/// (matches iceoryx2 0.10.0 byte for byte for the four payloads, see the tests).
+pub const fn data_segment_bytes(qos: &PubSubQos, payload_size: usize) -> usize {
+    qos.samples_per_publisher() * sample_bytes(payload_size) + 150
+}
+
+/// Shared memory of the data segments of a run of `robots` robots: one publisher each on truth
+/// and on every robot's odometry, neighbors and command. The data segments dominate; the
+/// management objects (per service, port and connection, ≈ 15 % on top for 100 robots) are not
+/// included.
+pub const fn estimated_shm_bytes(robots: usize) -> usize {
+    use core::mem::size_of;
+    data_segment_bytes(&TRUTH_QOS, size_of::<Truth>())
+        + robots
+            * (data_segment_bytes(&ROBOT_TOPIC_QOS, size_of::<Odometry>())
+                + data_segment_bytes(&ROBOT_TOPIC_QOS, size_of::<Neighbors>())
+                + data_segment_bytes(&ROBOT_TOPIC_QOS, size_of::<Command>()))
+}
