@@ -71,3 +71,5 @@ pub use wait::{
     WaitAll,
 };
 
+#[cfg(test)]
+mod tests;
