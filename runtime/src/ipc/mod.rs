@@ -40,6 +40,8 @@
 //! [`monotonic_ns`] (CLOCK_MONOTONIC) and [`Pacer`] (absolute deadlines with
 //! `clock_nanosleep(TIMER_ABSTIME)`, deadline-miss counting, [`LatePolicy`]).
 
+#![warn(missing_docs)]
+
 mod domain;
 mod error;
 mod node;
@@ -60,11 +62,14 @@ pub use ports::{
     odometry_subscriber, truth_publisher, truth_subscriber, Message, TopicPublisher, TopicSubscriber,
 };
 pub use services::{
-    command_service, estimated_shm_bytes, neighbors_service, odometry_service, open_command, open_event,
-    open_neighbors, open_odometry, open_truth, robot_service, truth_service, EventFactory, EventQos, PubSubFactory,
-    PubSubQos, RobotTopic, EVENT_QOS, ROBOT_TOPIC_QOS, TRUTH_QOS, TRUTH_SERVICE,
+    command_service, data_segment_bytes, estimated_shm_bytes, neighbors_service, odometry_service, open_command,
+    open_event, open_neighbors, open_odometry, open_truth, robot_service, sample_bytes, truth_service, EventFactory,
+    EventQos, PubSubFactory, PubSubQos, RobotTopic, EVENT_QOS, ROBOT_TOPIC_QOS, TRUTH_QOS, TRUTH_SERVICE,
 };
-pub use wait::{wait_all_fired, wait_any, wait_for_sample_time, wait_until_all, wait_until_all_with_stop, WaitAll};
+pub use wait::{
+    listener_timed_wait, wait_all_fired, wait_any, wait_for_sample_time, wait_until_all, wait_until_all_with_stop,
+    WaitAll,
+};
 
 #[cfg(test)]
 mod tests;

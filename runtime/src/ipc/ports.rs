@@ -8,7 +8,7 @@ use std::cell::Cell;
 use std::fmt::Debug;
 use std::time::Duration;
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -230,11 +230,11 @@ impl<T: Message> TopicSubscriber<T> {
 
     /// Waits up to `timeout` for a wake-up notification on this topic (returns at once if one is
     /// pending) and consumes all pending ones. Returns whether any arrived. Does not receive data.
+    /// A zero timeout only polls. An interrupting signal counts as "nothing arrived".
     pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
-        // A signal (the stop request) interrupts the wait: that is a wake-up, not an error.
-        match self.listener.timed_wait(|_| {}, timeout) {
+        match super::wait::listener_timed_wait(&self.listener, timeout) {
             Ok(n) => Ok(n > 0),
-            Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(false),
+            Err(ListenerWaitError::InterruptSignal) => Ok(false),
             Err(e) => Err(self.err(IpcErrorKind::Wait, "waiting for a notification", e)),
         }
     }

@@ -239,22 +239,28 @@ pub fn open_event(node: &Node<ipc::Service>, name: &ServiceName) -> Result<Event
         })
 }
 
-/// Bytes of one sample chunk of payload `T` in a data segment: iceoryx2's 48-byte sample header
-/// (node id, publisher id, element count, payload offset) followed by the payload, rounded up to
-/// the larger alignment (16). An estimate from the 0.10 layout, used for [`estimated_shm_bytes`].
-pub const fn chunk_bytes(payload_size: usize) -> usize {
-    let raw = 48 + payload_size;
-    raw.div_ceil(16) * 16
+/// Bytes one sample of payload `T` takes in a publisher's data segment, as measured with
+/// iceoryx2 0.10.0: its 48-byte sample header (node id, publisher id, element count, payload
+/// offset) plus the payload, rounded up to 8, plus 4 bytes of pool management.
+pub const fn sample_bytes(payload_size: usize) -> usize {
+    (48 + payload_size).div_ceil(8) * 8 + 4
 }
 
-/// Estimated shared memory of the data segments of one run of `robots` robots (one publisher
-/// per service: truth plus odometry, neighbors and command per robot). The data segments
-/// dominate; management segments (per service, per port, per connection) add a few kB each.
+/// Bytes of one publisher's data segment: `samples_per_publisher · sample_bytes + 150`
+/// (matches iceoryx2 0.10.0 byte for byte for the four payloads, see the tests).
+pub const fn data_segment_bytes(qos: &PubSubQos, payload_size: usize) -> usize {
+    qos.samples_per_publisher() * sample_bytes(payload_size) + 150
+}
+
+/// Shared memory of the data segments of a run of `robots` robots: one publisher each on truth
+/// and on every robot's odometry, neighbors and command. The data segments dominate; the
+/// management objects (per service, port and connection, ≈ 15 % on top for 100 robots) are not
+/// included.
 pub const fn estimated_shm_bytes(robots: usize) -> usize {
-    let truth = TRUTH_QOS.samples_per_publisher() * chunk_bytes(core::mem::size_of::<Truth>());
-    let per_robot = ROBOT_TOPIC_QOS.samples_per_publisher()
-        * (chunk_bytes(core::mem::size_of::<Odometry>())
-            + chunk_bytes(core::mem::size_of::<Neighbors>())
-            + chunk_bytes(core::mem::size_of::<Command>()));
-    truth + robots * per_robot
+    use core::mem::size_of;
+    data_segment_bytes(&TRUTH_QOS, size_of::<Truth>())
+        + robots
+            * (data_segment_bytes(&ROBOT_TOPIC_QOS, size_of::<Odometry>())
+                + data_segment_bytes(&ROBOT_TOPIC_QOS, size_of::<Neighbors>())
+                + data_segment_bytes(&ROBOT_TOPIC_QOS, size_of::<Command>()))
 }

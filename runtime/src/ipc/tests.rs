@@ -355,19 +355,27 @@ fn waiting_times_out_or_returns_when_data_arrives() {
 
         // agents in another thread (own node: ports are !Send) publish step 20 ms
         let cfg = d.cfg.clone();
+        let (go_tx, go_rx) = std::sync::mpsc::channel::<()>();
         let agents = std::thread::spawn(move || {
             let node = create_node(&cfg, "agents").unwrap();
             let pubs: Vec<_> = (0..3).map(|i| command_publisher(&node, i).unwrap()).collect();
+            let cmd = |i: usize, t: u64| {
+                let mut c = Command::default();
+                c.header.sample_time_ns = t;
+                c.a_c = [i as f64, 0.0];
+                c
+            };
             std::thread::sleep(Duration::from_millis(20));
             for (i, p) in pubs.iter().enumerate() {
-                let mut c = Command::default();
-                c.header.sample_time_ns = 20_000_000;
-                c.a_c = [i as f64, 0.0];
-                p.publish(c).unwrap();
+                p.publish(cmd(i, 20_000_000)).unwrap();
                 std::thread::sleep(Duration::from_millis(5));
             }
-            // keep the publishers until the waiter has read
-            std::thread::sleep(Duration::from_millis(300));
+            // second round: only robot 1, when told
+            go_rx.recv().unwrap();
+            std::thread::sleep(Duration::from_millis(20));
+            pubs[1].publish(cmd(1, 40_000_000)).unwrap();
+            // keep the publishers until the waiter is done
+            let _ = go_rx.recv();
         });
         let r = wait_for_sample_time(&refs, 20_000_000, Duration::from_secs(20)).unwrap();
         assert!(r.all_ready() && !r.timed_out, "{r:?}");
@@ -375,9 +383,14 @@ fn waiting_times_out_or_returns_when_data_arrives() {
             let c = s.last().unwrap();
             assert_eq!((c.header.source as usize, c.a_c[0]), (i, i as f64));
         }
-        // notifications were pending too: wait_any/wait_all_fired see them without blocking long
+        // consume whatever notifications are still pending (zero timeout: polls, never blocks)
+        wait_all_fired(&ls, Duration::ZERO).unwrap();
+        assert!(!cmds[0].wait(Duration::ZERO).unwrap());
+        go_tx.send(()).unwrap();
         let fired = wait_any(&ls, Duration::from_secs(20)).unwrap();
-        assert!(!fired.is_empty());
+        assert_eq!(fired, vec![1], "only robot 1 published");
+        assert_eq!(cmds[1].latest().unwrap().unwrap().header.sample_time_ns, 40_000_000);
+        drop(go_tx);
         agents.join().unwrap();
     }
     d.finish();
@@ -435,6 +448,11 @@ fn child_process_entry() {
     match role {
         "publish" => {
             let p = odometry_publisher(&node, 0).unwrap();
+            // A WaitSet wait and a node wait before the signal: with SignalHandlingMode::Disabled
+            // iceoryx2 installs no handler of its own, so the signal still reaches ctrlc.
+            let own = command_subscriber(&node, 0).unwrap();
+            assert!(wait_any(&[own.listener()], Duration::from_millis(2)).unwrap().is_empty());
+            node.wait(Duration::from_millis(1)).unwrap();
             let mut pacer = Pacer::starting_now(Duration::from_millis(1)).unwrap();
             while let Some(t) = pacer.wait_next() {
                 p.publish(odom(t.index + 1, 1.0)).unwrap();
@@ -469,7 +487,7 @@ fn cross_process_publish_and_clean_stop_on_each_signal() {
     for (k, sig) in [libc::SIGTERM, libc::SIGINT, libc::SIGHUP].into_iter().enumerate() {
         let node = create_node(&d.cfg, "parent").unwrap();
         let sub = odometry_subscriber(&node, 0).unwrap();
-        let mut child = spawn_child("publish", &d.name);
+        let child = spawn_child("publish", &d.name);
         let r = wait_for_sample_time(&[&sub], 5, Duration::from_secs(30)).unwrap();
         assert!(r.all_ready(), "no sample from the child process (signal #{k})");
         let o = sub.last().unwrap();
@@ -530,6 +548,77 @@ fn killed_process_resources_are_cleaned() {
     {
         let node = create_node(&d.cfg, "successor").unwrap();
         let _p = odometry_publisher(&node, 1).expect("dead publisher's slot is free again");
+    }
+    d.finish();
+}
+
+/// Shared memory of a full 100-robot layout (world, sensor and 100 agents, every port of a run,
+/// all in this process): printed, and checked against the data-segment estimate.
+#[test]
+fn shm_of_a_100_robot_run() {
+    const N: usize = 100;
+    let d = Domain::new("shm100");
+    {
+        let world = create_node(&d.cfg, "world").unwrap();
+        let sensor = create_node(&d.cfg, "relative_sensor").unwrap();
+        let truth_pub = truth_publisher(&world).unwrap();
+        let odom_pubs: Vec<_> = (0..N).map(|i| odometry_publisher(&world, i).unwrap()).collect();
+        let cmd_subs: Vec<_> = (0..N).map(|i| command_subscriber(&world, i).unwrap()).collect();
+        let truth_sub = truth_subscriber(&sensor).unwrap();
+        let nbr_pubs: Vec<_> = (0..N).map(|i| neighbors_publisher(&sensor, i).unwrap()).collect();
+        let agents: Vec<_> = (0..N)
+            .map(|i| {
+                let node = create_node(&d.cfg, &format!("robot_agent-{i}")).unwrap();
+                let o = odometry_subscriber(&node, i).unwrap();
+                let n = neighbors_subscriber(&node, i).unwrap();
+                let c = command_publisher(&node, i).unwrap();
+                (o, n, c, node)
+            })
+            .collect();
+        // one sample everywhere, so every connection is established
+        truth_pub.publish(Truth::default()).unwrap();
+        for p in &odom_pubs {
+            p.publish(Odometry::default()).unwrap();
+        }
+        for p in &nbr_pubs {
+            p.publish(Neighbors::default()).unwrap();
+        }
+        for (o, n, c, _) in &agents {
+            assert!(o.latest().unwrap().is_some() && n.latest().unwrap().is_some());
+            c.publish(Command::default()).unwrap();
+        }
+        for s in &cmd_subs {
+            assert!(s.latest().unwrap().is_some());
+        }
+        assert!(truth_sub.latest().unwrap().is_some());
+
+        let files = leftover_files(&d.name);
+        let prefix = domain_prefix(&d.name);
+        let mut by_kind = std::collections::BTreeMap::<String, (usize, u64)>::new();
+        let (mut shm_bytes, mut shm_files) = (0u64, 0usize);
+        for f in files.iter().filter(|f| f.starts_with(SHM_DIR)) {
+            let name = f.file_name().unwrap().to_string_lossy().to_string();
+            assert!(name.starts_with(&prefix));
+            let len = std::fs::metadata(f).unwrap().len();
+            let kind = name.rsplit('.').next().unwrap_or("").to_string();
+            let e = by_kind.entry(kind).or_default();
+            e.0 += 1;
+            e.1 += len;
+            shm_bytes += len;
+            shm_files += 1;
+        }
+        let (data_files, data_bytes) = by_kind.get("data").copied().unwrap_or_default();
+        let est = estimated_shm_bytes(N) as u64;
+        println!(
+            "{N} robots: {shm_files} shm objects, {shm_bytes} B ({:.1} MiB); {data_files} data segments {data_bytes} B \
+             ({:.1} MiB), estimate {est} B; {} files under the root\nshm by kind: {by_kind:?}",
+            shm_bytes as f64 / 1048576.0,
+            data_bytes as f64 / 1048576.0,
+            files.len() - shm_files
+        );
+        assert_eq!(data_files, 1 + 3 * N, "one data segment per publisher");
+        assert_eq!(data_bytes, est, "data segment model of iceoryx2 0.10.0");
+        assert!(shm_bytes < 64 << 20, "more than Docker's default /dev/shm");
     }
     d.finish();
 }

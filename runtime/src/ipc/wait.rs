@@ -44,10 +44,22 @@ fn wait_err(i: usize, e: impl std::fmt::Debug) -> IpcError {
     IpcError::new(IpcErrorKind::Wait, format!("waiting on listener #{i}")).caused_by(e)
 }
 
+/// `Listener::timed_wait` made safe for tiny timeouts: iceoryx2 0.10 turns the timeout into
+/// `SO_RCVTIMEO` with microsecond resolution, and a timeout below 1 µs (including
+/// `Duration::ZERO`) becomes `{0, 0}`, which means *block forever*. Below 1 µs this does a
+/// non-blocking `try_wait` instead. Consumes pending notifications; returns how many.
+pub fn listener_timed_wait(l: &Listener<ipc::Service>, timeout: Duration) -> Result<u64, ListenerWaitError> {
+    if timeout < Duration::from_micros(1) {
+        l.try_wait(|_| {})
+    } else {
+        l.timed_wait(|_| {}, timeout)
+    }
+}
+
 /// One bounded wait on `l`: returns the number of notifications consumed (0 on timeout or an
 /// interrupting signal).
 fn timed_wait_slice(l: &Listener<ipc::Service>, i: usize, slice: Duration) -> Result<u64, IpcError> {
-    match l.timed_wait(|_| {}, slice) {
+    match listener_timed_wait(l, slice) {
         Ok(n) => Ok(n),
         Err(ListenerWaitError::InterruptSignal) => Ok(0),
         Err(e) => Err(wait_err(i, e)),
