@@ -5,10 +5,16 @@
 //! child's stdin; every loop then starts on that common start time. End of stdin before the
 //! start line means the launcher is gone: the child exits. During the run the launcher stops a
 //! child with SIGTERM; the child finishes its loop, writes its statistics and exits 0.
+//!
+//! After the start line the launcher may write [`Control`] lines (an agent died or was
+//! restarted); a child reads them with [`ControlInbox`], which also turns the end of stdin
+//! (the launcher is gone) into a stop request.
 
 use std::io::{BufRead, Write};
 
 use serde::{Deserialize, Serialize};
+
+use crate::faults::{FaultCounters, FaultEvent};
 
 /// Tells the launcher this process is connected and waiting for the start time.
 pub fn announce_ready() -> std::io::Result<()> {
@@ -79,6 +85,12 @@ pub struct ProcessStats {
     /// Free-form counters specific to the process.
     #[serde(default)]
     pub extra: std::collections::BTreeMap<String, f64>,
+    /// Fault counters of this process (omitted when all are 0).
+    #[serde(default, skip_serializing_if = "FaultCounters::is_zero")]
+    pub faults: FaultCounters,
+    /// Fault events this process saw (omitted when none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub events: Vec<FaultEvent>,
 }
 
 impl ProcessStats {
@@ -91,13 +103,201 @@ impl ProcessStats {
         self.max_rss_kib = max_rss_kib();
     }
 
-    /// Writes the statistics as JSON to `path` (directories created).
+    /// Writes the statistics as JSON to `path` (directories created), atomically.
     pub fn write(&self, path: &std::path::Path) -> std::io::Result<()> {
-        if let Some(d) = path.parent() {
+        write_atomic(path, self.to_json().as_bytes())
+    }
+
+    /// The statistics as pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("stats serialise")
+    }
+}
+
+/// Writes `bytes` to `path` atomically (a temporary file in the same directory, then rename):
+/// a reader never sees a half-written file, even if the writer is killed. Creates the parent.
+pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
+    if let Some(d) = path.parent() {
+        if !d.as_os_str().is_empty() {
             std::fs::create_dir_all(d)?;
         }
-        std::fs::write(path, serde_json::to_string_pretty(self).expect("stats serialise"))
     }
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(format!(".tmp{}", std::process::id()));
+    let tmp = std::path::PathBuf::from(tmp);
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(&tmp, path).inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })
+}
+
+/// Writes files on a background thread, so a realtime loop can save snapshots without blocking
+/// on the file system. Each write is atomic ([`write_atomic`]); of several writes to one path
+/// queued meanwhile only the newest is written. The caller serialises into a buffer kept per
+/// path, and the buffers only change hands between the threads, so in the steady state nothing
+/// is allocated on one thread and freed on the other (which makes glibc's per-thread caches
+/// grow the resident memory of a long run).
+pub struct FileWriter {
+    shared: std::sync::Arc<(std::sync::Mutex<WriterSlots>, std::sync::Condvar)>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+#[derive(Default)]
+struct WriterSlots {
+    slots: Vec<(std::path::PathBuf, Vec<u8>, bool)>,
+    closed: bool,
+}
+
+impl FileWriter {
+    /// Starts the writer thread.
+    pub fn spawn() -> Self {
+        let shared = std::sync::Arc::new((std::sync::Mutex::new(WriterSlots::default()), std::sync::Condvar::new()));
+        let theirs = shared.clone();
+        let thread = std::thread::Builder::new()
+            .name("file-writer".into())
+            .spawn(move || {
+                let (lock, cv) = &*theirs;
+                let mut local: Vec<u8> = Vec::new();
+                let mut path = std::path::PathBuf::new();
+                loop {
+                    {
+                        let Ok(mut g) = lock.lock() else { return };
+                        loop {
+                            if let Some(slot) = g.slots.iter_mut().find(|s| s.2) {
+                                std::mem::swap(&mut slot.1, &mut local);
+                                slot.2 = false;
+                                path.clone_from(&slot.0);
+                                break;
+                            }
+                            if g.closed {
+                                return;
+                            }
+                            g = match cv.wait(g) {
+                                Ok(g) => g,
+                                Err(_) => return,
+                            };
+                        }
+                    }
+                    if let Err(e) = write_atomic(&path, &local) {
+                        eprintln!("warning: cannot write {}: {e}", path.display());
+                    }
+                }
+            })
+            .ok();
+        Self { shared, thread }
+    }
+
+    /// Queues `value` as pretty JSON for `path` (serialised now, written in the background).
+    pub fn write_json<T: Serialize>(&self, path: &std::path::Path, value: &T) {
+        let (lock, cv) = &*self.shared;
+        let Ok(mut g) = lock.lock() else { return };
+        let k = match g.slots.iter().position(|s| s.0 == path) {
+            Some(k) => k,
+            None => {
+                g.slots.push((path.to_path_buf(), Vec::new(), false));
+                g.slots.len() - 1
+            }
+        };
+        let slot = &mut g.slots[k];
+        slot.1.clear();
+        if serde_json::to_writer_pretty(&mut slot.1, value).is_ok() {
+            slot.2 = true;
+            cv.notify_one();
+        }
+    }
+
+    /// Waits until everything queued is written.
+    pub fn finish(mut self) {
+        {
+            let (lock, cv) = &*self.shared;
+            if let Ok(mut g) = lock.lock() {
+                g.closed = true;
+            }
+            cv.notify_one();
+        }
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// A message from the launcher to a running child, one line on the child's stdin.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Control {
+    /// `agent-died <robot> <how>`: robot's agent process ended (how: e.g. "killed by signal 9").
+    AgentDied { robot: usize, how: String },
+    /// `agent-restarted <robot>`: a new agent process for the robot is running.
+    AgentRestarted { robot: usize },
+}
+
+impl Control {
+    /// The line (without newline).
+    pub fn to_line(&self) -> String {
+        match self {
+            Control::AgentDied { robot, how } => format!("agent-died {robot} {}", how.replace('\n', " ")),
+            Control::AgentRestarted { robot } => format!("agent-restarted {robot}"),
+        }
+    }
+
+    /// Parses a line written by [`Control::to_line`].
+    pub fn parse(line: &str) -> Result<Self, String> {
+        let line = line.trim_end();
+        let mut it = line.splitn(3, ' ');
+        let word = it.next().unwrap_or("");
+        let robot = it.next().and_then(|r| r.parse::<usize>().ok());
+        match (word, robot) {
+            ("agent-died", Some(robot)) => Ok(Control::AgentDied { robot, how: it.next().unwrap_or("").to_string() }),
+            ("agent-restarted", Some(robot)) if it.next().is_none() => Ok(Control::AgentRestarted { robot }),
+            _ => Err(format!("unknown control line from the launcher: {line:?}")),
+        }
+    }
+}
+
+/// The child's end of the launcher's control lines: a thread reads stdin after the start line.
+/// End of stdin means the launcher is gone: the thread requests a stop
+/// ([`crate::ipc::request_stop`]).
+pub struct ControlInbox {
+    rx: std::sync::mpsc::Receiver<Control>,
+}
+
+impl ControlInbox {
+    /// Starts reading stdin. Call after [`ready_and_wait_start`], and only when launched (not
+    /// standalone).
+    pub fn spawn() -> Self {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let _ = std::thread::Builder::new().name("control".into()).spawn(move || {
+            let stdin = std::io::stdin();
+            let mut line = String::new();
+            loop {
+                line.clear();
+                match stdin.lock().read_line(&mut line) {
+                    Ok(0) | Err(_) => {
+                        crate::ipc::request_stop();
+                        return;
+                    }
+                    Ok(_) => match Control::parse(&line) {
+                        Ok(c) => {
+                            if tx.send(c).is_err() {
+                                return;
+                            }
+                        }
+                        Err(e) => eprintln!("warning: {e}"),
+                    },
+                }
+            }
+        });
+        Self { rx }
+    }
+
+    /// A control message that is waiting, if any (never blocks).
+    pub fn try_recv(&self) -> Option<Control> {
+        self.rx.try_recv().ok()
+    }
+}
+
+/// True if the arguments ask for help (`-h`, `--help`).
+pub fn wants_help(args: &[String]) -> bool {
+    args.iter().any(|a| a == "-h" || a == "--help")
 }
 
 #[cfg(test)]
@@ -111,6 +311,35 @@ mod tests {
         assert!(parse_start("go 1\n").is_err());
         assert!(parse_start("start 1 2\n").is_err());
         assert!(parse_start("start -5").is_err());
+    }
+
+    #[test]
+    fn control_lines_round_trip_and_reject_garbage() {
+        for c in
+            [Control::AgentDied { robot: 3, how: "killed by signal 9".into() }, Control::AgentRestarted { robot: 0 }]
+        {
+            assert_eq!(Control::parse(&format!("{}\n", c.to_line())), Ok(c));
+        }
+        assert!(Control::parse("agent-died x y").is_err());
+        assert!(Control::parse("agent-restarted 1 2").is_err());
+        assert!(Control::parse("hello").is_err());
+    }
+
+    #[test]
+    fn atomic_write_replaces_the_file() {
+        let d = std::env::temp_dir().join(format!("swarm-atomic-{}", std::process::id()));
+        let f = d.join("sub").join("x.json");
+        write_atomic(&f, b"one").unwrap();
+        write_atomic(&f, b"two").unwrap();
+        assert_eq!(std::fs::read(&f).unwrap(), b"two");
+        assert_eq!(std::fs::read_dir(f.parent().unwrap()).unwrap().count(), 1, "no temporary file left");
+        let w = FileWriter::spawn();
+        for k in 0..100 {
+            w.write_json(&f, &k);
+        }
+        w.finish();
+        assert_eq!(std::fs::read(&f).unwrap(), b"99");
+        std::fs::remove_dir_all(&d).unwrap();
     }
 
     #[test]
@@ -160,7 +389,10 @@ impl ChildArgs {
         };
         let mut it = args.into_iter();
         while let Some(a) = it.next() {
-            let mut value = |name: &str| it.next().ok_or_else(|| format!("{name} needs a value"));
+            let mut value = |name: &str| match it.next() {
+                Some(v) if !v.starts_with("--") => Ok(v),
+                _ => Err(format!("{name} needs a value")),
+            };
             match a.as_str() {
                 "--scenario" => out.scenario = value("--scenario")?,
                 "--domain" => out.domain = value("--domain")?,

@@ -17,6 +17,10 @@ pub const NEIGHBOR_CAPACITY: usize = 32;
 pub const FLAG_ACTIVE: u32 = 1;
 /// `Command::flags`: the agent idles (its robot has passed); the command is zero.
 pub const FLAG_IDLE: u32 = 2;
+/// `Command::flags`: the agent has no command for this tick (it is stalled); the world keeps the
+/// held command, whose age grows towards the command timeout. Lockstep agents send it so the
+/// world need not wait for them.
+pub const FLAG_NO_COMMAND: u32 = 4;
 
 /// Header at the start of every payload.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -157,7 +161,7 @@ pub struct Command {
     pub nbr_publish_time_ns: u64,
     /// Wall time the controller step took (ns).
     pub compute_ns: u64,
-    /// [`FLAG_IDLE`] when the agent idles.
+    /// [`FLAG_IDLE`] when the agent idles, [`FLAG_NO_COMMAND`] when it has no command.
     pub flags: u32,
     /// Explicit padding, always 0.
     pub _pad: u32,

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
+use crate::faults::{FaultSpec, WatchdogSpec};
 use crate::tube::{CurveTube, HalfWidth};
 use nalgebra::Vector2;
 
@@ -203,6 +204,12 @@ pub struct Scenario {
     pub noise: Noise,
     pub tube: TubeSpec,
     pub start: StartSpec,
+    /// Command timeout and fallback of the world (`[watchdog]`).
+    #[serde(default)]
+    pub watchdog: WatchdogSpec,
+    /// Fault injection (`[faults]`, all off by default).
+    #[serde(default)]
+    pub faults: FaultSpec,
 }
 
 /// A scenario that failed to load or validate; `field` names the offending key.
@@ -246,6 +253,11 @@ pub struct Prepared {
     pub starts: Vec<Vector2<f64>>,
 }
 
+/// Longest simulated duration a scenario may ask for (s, ≈ 116 days).
+pub const MAX_DURATION_S: f64 = 1e7;
+/// Shortest physics step (s): the realtime world is paced on absolute deadlines, not below 1 µs.
+pub const MIN_PHYSICS_DT_S: f64 = 1e-6;
+
 /// Names of the built-in scenarios; the first is the default.
 pub const BUILTIN_NAMES: [&str; 2] = ["paper-sim", "robotarium"];
 
@@ -287,6 +299,8 @@ impl Scenario {
                 half_width_profile: None,
             },
             start: StartSpec::Grid { cols: 3, spacing_m: 0.6, s0_m: 0.5 },
+            watchdog: WatchdogSpec::default(),
+            faults: FaultSpec::default(),
         }
     }
 
@@ -326,6 +340,8 @@ impl Scenario {
             noise: Noise { sigma_p: 1e-5, sigma_v: 1e-5, enabled: true },
             tube: TubeSpec { waypoints, closed: true, half_width: Some(0.25), half_width_profile: None },
             start: StartSpec::Grid { cols: 2, spacing_m: 0.2, s0_m: 0.2 },
+            watchdog: WatchdogSpec::default(),
+            faults: FaultSpec::default(),
         }
     }
 
@@ -519,9 +535,21 @@ impl Scenario {
                 format!("at most {} robots are supported, got {}", crate::msg::MAX_ROBOTS, self.robots),
             ));
         }
+        if self.seed > i64::MAX as u64 {
+            return Err(err("seed", format!("must be at most {} (a TOML integer), got {}", i64::MAX, self.seed)));
+        }
         pos("duration_s", self.duration_s)?;
+        if self.duration_s > MAX_DURATION_S {
+            return Err(err("duration_s", format!("must be at most {MAX_DURATION_S} s, got {} s", self.duration_s)));
+        }
         let t = &self.timing;
         pos("timing.physics_dt_s", t.physics_dt_s)?;
+        if t.physics_dt_s < MIN_PHYSICS_DT_S {
+            return Err(err(
+                "timing.physics_dt_s",
+                format!("must be at least {MIN_PHYSICS_DT_S} s (1 µs), got {} s", t.physics_dt_s),
+            ));
+        }
         pos("timing.control_period_s", t.control_period_s)?;
         pos("timing.noise_period_s", t.noise_period_s)?;
         for (field, v) in [("timing.control_period_s", t.control_period_s), ("timing.noise_period_s", t.noise_period_s)]
@@ -599,6 +627,8 @@ impl Scenario {
                 pos(&format!("tube.half_width_profile[{i}]"), k[1])?;
             }
         }
+        crate::faults::validate_watchdog(&self.watchdog).map_err(|(f, m)| err(f, m))?;
+        crate::faults::validate_faults(&self.faults, self.robots, &self.timing).map_err(|(f, m)| err(f, m))?;
         Ok(())
     }
 }

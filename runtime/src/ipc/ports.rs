@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
@@ -63,10 +63,15 @@ impl<T: Message> TopicPublisher<T> {
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
             .map_err(|e| {
-                IpcError::new(IpcErrorKind::Port, "creating the publisher")
-                    .on_service(&service)
-                    .for_robot(robot)
-                    .caused_by(e)
+                let err = IpcError::new(IpcErrorKind::Port, "creating the publisher").on_service(&service).for_robot(robot);
+                if matches!(e, PublisherCreateError::ExceedsMaxSupportedPublishers) {
+                    // the exclusive-publisher rule: a second one (misconfiguration or intruder)
+                    err.detail(
+                        "another process already publishes on it (ExceedsMaxSupportedPublishers): each swarm service accepts one publisher",
+                    )
+                } else {
+                    err.caused_by(e)
+                }
             })?;
         let notifier = event.notifier_builder().create().map_err(|e| {
             IpcError::new(IpcErrorKind::Port, "creating the notifier")
