@@ -3,7 +3,34 @@
 //! p̃_ij = p_i − p_j and velocity ṽ_ij = v_i − v_j (world frame), no identity of j, nearest first,
 //! capped at [`NEIGHBOR_CAPACITY`] with the number left out reported.
 
+use swarm_runtime::faults::SensorFaults;
 use swarm_runtime::msg::{NeighborRel, Neighbors, RobotTruth, FLAG_ACTIVE, NEIGHBOR_CAPACITY};
+
+/// Robot i's neighbour sample at time `t_ns` under the sensor faults (dropout, delay, noise):
+/// `false` if the sample is dropped (nothing to deliver); else `out` is filled from the delayed
+/// truth (`faults.source()`, or `truth` without a delay) with the extra noise added. Call
+/// `faults.push_truth(t_ns, truth)` first for this time. `truth` is the current truth (whose
+/// active flags say which robots count). The process and `swarm sim` both call this.
+pub fn sense_faulty(
+    faults: &mut SensorFaults,
+    truth: &[RobotTruth],
+    i: usize,
+    t_ns: u64,
+    r_d: f64,
+    scratch: &mut Vec<(f64, usize)>,
+    out: &mut Neighbors,
+) -> bool {
+    let active = truth[i].active & FLAG_ACTIVE != 0;
+    if faults.dropped(i, t_ns, active) {
+        return false;
+    }
+    match faults.source() {
+        Some(old) => sense(old, i, r_d, scratch, out),
+        None => sense(truth, i, r_d, scratch, out),
+    }
+    faults.perturb(i, t_ns, active, out);
+    true
+}
 
 /// Fills `out` (count, truncated, table; not the header) with robot i's neighbour set.
 /// `scratch` is reused between calls to avoid allocation in the sensing loop.

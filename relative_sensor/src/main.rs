@@ -5,14 +5,20 @@ use std::process::ExitCode;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-use swarm_relative_sensor::sense;
+use swarm_relative_sensor::sense_faulty;
+use swarm_runtime::faults::SensorFaults;
 use swarm_runtime::ipc;
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::msg::{Header, Neighbors};
 use swarm_runtime::scenario::Scenario;
 
 fn main() -> ExitCode {
-    let args = match ChildArgs::parse(std::env::args().skip(1), false) {
+    let argv: Vec<String> = std::env::args().skip(1).collect();
+    if launch::wants_help(&argv) {
+        println!("{}", ChildArgs::usage("relative_sensor", false));
+        return ExitCode::SUCCESS;
+    }
+    let args = match ChildArgs::parse(argv, false) {
         Ok(a) => a,
         Err(e) => {
             eprintln!("relative_sensor: {e}\n{}", ChildArgs::usage("relative_sensor", false));
@@ -41,6 +47,9 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         (0..n).map(|i| ipc::neighbors_publisher(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
 
     launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    let _inbox = (!args.standalone).then(launch::ControlInbox::spawn);
+    let mut faults = SensorFaults::new(&sc.faults, sc.seed, &sc.timing);
+    let period_ns = ((sc.timing.control_period_s * 1e9).round() as u64).max(1);
     let started = ipc::monotonic_ns();
     let mut stats = ProcessStats { name: "relative_sensor".into(), ..Default::default() };
     let mut scratch = Vec::with_capacity(n);
@@ -58,7 +67,8 @@ fn run(args: &ChildArgs) -> Result<(), String> {
             })
             .map_err(|e| e.to_string())?;
         let Some(h) = newest else { continue };
-        if last_t.is_some_and(|t| h.sample_time_ns <= t) {
+        // lockstep: only control ticks count (a timed-out wait may find a sample in between)
+        if last_t.is_some_and(|t| h.sample_time_ns <= t) || (args.lockstep && h.sample_time_ns % period_ns != 0) {
             continue;
         }
         skipped += got.saturating_sub(1) as u64;
@@ -69,9 +79,15 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         lat_sum += lat;
         lat_max = lat_max.max(lat);
         let count = (truth.count as usize).min(n);
-        for (i, p) in pubs.iter().enumerate() {
-            sense(&truth.robots[..count], i, r_d, &mut scratch, &mut out);
-            out.header = Header { sample_time_ns: h.sample_time_ns, ..Default::default() };
+        let table = &truth.robots[..count];
+        let source_t = faults.push_truth(h.sample_time_ns, table);
+        for (i, p) in pubs.iter().enumerate().take(count) {
+            if !sense_faulty(&mut faults, table, i, h.sample_time_ns, r_d, &mut scratch, &mut out) {
+                // dropped: no data, but wake the agent so that it knows this tick passed
+                p.notify().map_err(|e| e.to_string())?;
+                continue;
+            }
+            out.header = Header { sample_time_ns: source_t, ..Default::default() };
             p.publish_with(out, true).map_err(|e| e.to_string())?;
             stats.published += 1;
         }
@@ -84,6 +100,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         stats.jitter_max_us = lat_max as f64 * 1e-3;
     }
     stats.extra.insert("truth_samples_skipped".into(), skipped as f64);
+    stats.faults = *faults.counters();
     stats.finish(wall);
     stats.write(&args.stats_path("relative_sensor")).map_err(|e| format!("cannot write statistics: {e}"))?;
     Ok(())

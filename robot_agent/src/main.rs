@@ -8,13 +8,19 @@ use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use swarm_robot_agent::{control_tick, Controller};
+use swarm_runtime::faults::Windows;
 use swarm_runtime::ipc::{self, LatePolicy, Pacer};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
-use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, FLAG_ACTIVE};
+use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, FLAG_ACTIVE, FLAG_NO_COMMAND};
 use swarm_runtime::scenario::Scenario;
 
 fn main() -> ExitCode {
-    let args = match ChildArgs::parse(std::env::args().skip(1), true) {
+    let argv: Vec<String> = std::env::args().skip(1).collect();
+    if launch::wants_help(&argv) {
+        println!("{}", ChildArgs::usage("robot_agent", true));
+        return ExitCode::SUCCESS;
+    }
+    let args = match ChildArgs::parse(argv, true) {
         Ok(a) => a,
         Err(e) => {
             eprintln!("robot_agent: {e}\n{}", ChildArgs::usage("robot_agent", true));
@@ -46,6 +52,12 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let cmd_pub = ipc::command_publisher(&node, i).map_err(|e| e.to_string())?;
 
     let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    let _inbox = (!args.standalone).then(launch::ControlInbox::spawn);
+    // injected stalls: the agent computes and sends nothing during them
+    let mut stalls = Windows::agent_stalls(&sc.faults, sc.robots);
+    let mut events = Vec::new();
+    let mut stalled_ticks = 0u64;
+    let sensor_delay_ns = (sc.faults.sensor_delay_s * 1e9).round() as u64;
     let period_ns = (sc.timing.control_period_s * 1e9).round() as u64;
     let dt_ns = sc.timing.dt_ns();
     let mut ctrl = Controller::new(sc.controller, sc.timing.control_period_s);
@@ -88,34 +100,39 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     };
 
     if args.lockstep {
-        // Event driven: act once per control tick, when odometry and neighbours of that tick are in.
+        // Event driven: the sensor's wake-up for tick t (with or without new neighbours: a
+        // dropped sample still wakes us) says tick t is ready; t is the odometry's, which the
+        // world publishes before the truth the sensor works from. Act once per control period.
+        let mut signalled = false;
         while !stop.load(Ordering::SeqCst) {
-            nbr_sub.wait(Duration::from_millis(100)).map_err(|e| e.to_string())?;
-            let (Some(nb), Some(od)) =
-                (nbr_sub.latest().map_err(|e| e.to_string())?.or(nbr_sub.last()), odom_latest(&odom_sub)?)
-            else {
-                continue;
-            };
-            let t = nb.header.sample_time_ns;
-            if t % period_ns != 0 || last_tick_t.is_some_and(|l| t <= l) {
+            signalled |= nbr_sub.wait(Duration::from_millis(100)).map_err(|e| e.to_string())?;
+            if !signalled {
                 continue;
             }
-            let od = if od.header.sample_time_ns == t {
-                od
-            } else {
-                // the odometry of this tick is published before the truth; wait briefly for it
-                let w =
-                    ipc::wait_for_sample_time(&[&odom_sub], t, Duration::from_secs(1)).map_err(|e| e.to_string())?;
-                match odom_sub.last() {
-                    Some(o) if !w.timed_out && o.header.sample_time_ns == t => o,
-                    _ => {
-                        stale += 1;
-                        continue;
-                    }
-                }
-            };
-            stats.received += 2;
+            signalled = false;
+            let Some(od) = odom_latest(&odom_sub)? else { continue };
+            let t = od.header.sample_time_ns;
+            if last_tick_t.is_some_and(|l| t / period_ns <= l / period_ns) {
+                continue;
+            }
+            let fresh = nbr_sub.latest().map_err(|e| e.to_string())?;
+            if fresh.is_none() {
+                stale += 1;
+            }
+            let nb = fresh.or(nbr_sub.last()).unwrap_or_default();
+            stats.received += 1 + fresh.is_some() as u64;
             last_tick_t = Some(t);
+            if od.flags & FLAG_ACTIVE != 0 && stalls.observe(i, t, &mut events) {
+                stalled_ticks += 1;
+                // tell the world there is no command for this tick (it keeps ageing the old one)
+                let none = Command {
+                    header: Header { sample_time_ns: t, ..Default::default() },
+                    flags: FLAG_NO_COMMAND,
+                    ..Default::default()
+                };
+                cmd_pub.publish_with(none, true).map_err(|e| e.to_string())?;
+                continue;
+            }
             act(&od, &nb, &mut stats)?;
             stats.loops += 1;
         }
@@ -128,8 +145,17 @@ fn run(args: &ChildArgs) -> Result<(), String> {
             // the world publishes step k·T at this wake-up; wait (≤ 2 physics steps) for the
             // neighbours computed from it, then act on the newest inputs
             let t = tick.index * period_ns;
-            let w = ipc::wait_for_sample_time(&[&nbr_sub], t, Duration::from_nanos(2 * dt_ns))
-                .map_err(|e| e.to_string())?;
+            if stalls.observe(i, t, &mut events) {
+                stalled_ticks += 1;
+                continue;
+            }
+            // with an added sensor delay the newest neighbours are those of t − delay
+            let w = ipc::wait_for_sample_time(
+                &[&nbr_sub],
+                t.saturating_sub(sensor_delay_ns),
+                Duration::from_nanos(2 * dt_ns),
+            )
+            .map_err(|e| e.to_string())?;
             if w.stopped {
                 break;
             }
@@ -156,6 +182,8 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     stats.extra.insert("compute_max_us".into(), compute_max as f64 * 1e-3);
     stats.extra.insert("stale_inputs".into(), stale as f64);
     stats.extra.insert("idle_at_end".into(), idle as u8 as f64);
+    stats.faults.agent_stalled_ticks = stalled_ticks;
+    stats.events = events;
     stats.finish(wall);
     stats.write(&args.stats_path(&name)).map_err(|e| format!("cannot write statistics: {e}"))?;
     Ok(())

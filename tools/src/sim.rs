@@ -3,11 +3,15 @@
 
 use std::io::Write;
 
-use swarm_relative_sensor::sense;
+use swarm_relative_sensor::sense_faulty;
 use swarm_robot_agent::{control_tick, Controller};
+use swarm_runtime::faults::{
+    sort_events, CommandWatchdog, FaultCounters, FaultEvent, OdometryFaults, SensorFaults, Windows,
+};
 use swarm_runtime::metrics::{Metrics, Summary};
 use swarm_runtime::msg::{Neighbors, RobotTruth};
 use swarm_runtime::scenario::Prepared;
+use swarm_runtime::Vector2;
 use swarm_world::World;
 
 /// Header of the `--trace` CSV (one row per robot per control tick).
@@ -19,10 +23,27 @@ pub struct Sim<'a> {
     world: World,
     agents: Vec<Controller>,
     truth: Vec<RobotTruth>,
-    neighbors: Neighbors,
+    /// Per robot: the last neighbour set delivered to its agent.
+    neighbors: Vec<Neighbors>,
+    /// Per robot: its odometry (p̂, v̂) at the current step, as the world publishes it.
+    odom: Vec<([f64; 2], [f64; 2])>,
     scratch: Vec<(f64, usize)>,
     metrics: Metrics,
     total_steps: u64,
+    watchdog: CommandWatchdog,
+    sensor_faults: SensorFaults,
+    odometry_faults: OdometryFaults,
+    stalls: Windows,
+    stalled_ticks: u64,
+    events: Vec<FaultEvent>,
+}
+
+/// What the faults did during a run: counters (as in `stats.json`) and events (as in
+/// `events.json`, sorted).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FaultReport {
+    pub counters: FaultCounters,
+    pub events: Vec<FaultEvent>,
 }
 
 impl<'a> Sim<'a> {
@@ -35,10 +56,17 @@ impl<'a> Sim<'a> {
             world: World::new(prep),
             agents: (0..n).map(|_| Controller::new(sc.controller, sc.timing.control_period_s)).collect(),
             truth: vec![RobotTruth::default(); n],
-            neighbors: Neighbors::default(),
+            neighbors: vec![Neighbors::default(); n],
+            odom: vec![([0.0; 2], [0.0; 2]); n],
             scratch: Vec::with_capacity(n),
             metrics: Metrics::new(n, sc.controller.r_s, sc.timing.physics_dt_s, keep_series),
             total_steps: sc.total_steps(),
+            watchdog: CommandWatchdog::new(&sc.watchdog, &sc.timing, sc.controller.k_v, n),
+            sensor_faults: SensorFaults::new(&sc.faults, sc.seed, &sc.timing),
+            odometry_faults: OdometryFaults::new(&sc.faults, n),
+            stalls: Windows::agent_stalls(&sc.faults, n),
+            stalled_ticks: 0,
+            events: Vec::new(),
         }
     }
 
@@ -58,18 +86,42 @@ impl<'a> Sim<'a> {
         let tube = &self.prep.tube;
         // 1. noise
         self.world.begin_step();
+        let t_ns = self.world.time_ns();
+        // the odometry every robot's agent would read now (faults: freeze)
+        for i in 0..self.odom.len() {
+            let (p, v) = self.world.odometry(i);
+            self.odom[i] = self.odometry_faults.apply(i, t_ns, [p.x, p.y], [v.x, v.y], &mut self.events);
+        }
         // 2. sense truth(t), agents compute from odometry(t) and neighbours(t); commands apply now
         if self.world.is_control_tick() {
             self.world.truth_table(&mut self.truth);
-            let t = self.world.time_ns() as f64 * 1e-9;
+            self.sensor_faults.push_truth(t_ns, &self.truth);
+            let t = t_ns as f64 * 1e-9;
             for i in 0..self.truth.len() {
                 let active = self.world.robots()[i].active;
-                let (p_hat, v_hat) = self.world.odometry(i);
+                let (p_hat, v_hat) = (Vector2::from(self.odom[i].0), Vector2::from(self.odom[i].1));
                 let (v_c, a_c) = if active {
-                    sense(&self.truth, i, sc.controller.r_d, &mut self.scratch, &mut self.neighbors);
-                    let out = control_tick(&mut self.agents[i], tube, p_hat, v_hat, self.neighbors.valid(), active);
-                    self.world.set_command(i, out.a_c);
-                    (out.v_c, out.a_c)
+                    // a dropped sample leaves the agent with the last neighbour set it got
+                    sense_faulty(
+                        &mut self.sensor_faults,
+                        &self.truth,
+                        i,
+                        t_ns,
+                        sc.controller.r_d,
+                        &mut self.scratch,
+                        &mut self.neighbors[i],
+                    );
+                    if self.stalls.observe(i, t_ns, &mut self.events) {
+                        self.stalled_ticks += 1;
+                        (Default::default(), self.world.robots()[i].a)
+                    } else {
+                        let out =
+                            control_tick(&mut self.agents[i], tube, p_hat, v_hat, self.neighbors[i].valid(), active);
+                        if self.watchdog.command(i, t_ns, t_ns, &mut self.events) {
+                            self.world.set_command(i, out.a_c);
+                        }
+                        (out.v_c, out.a_c)
+                    }
                 } else {
                     (Default::default(), Default::default())
                 };
@@ -96,6 +148,8 @@ impl<'a> Sim<'a> {
                 }
             }
         }
+        // command timeout → fallback, as the world does after the commands of a step
+        self.world.watchdog_step(&mut self.watchdog, &mut self.events);
         // 3. integrate plant and drift, retire robots that crossed the finishing line
         self.world.integrate(tube);
         self.world.truth_table(&mut self.truth);
@@ -108,6 +162,17 @@ impl<'a> Sim<'a> {
         &self.metrics
     }
 
+    /// What the faults did so far (counters and sorted events).
+    pub fn fault_report(&self) -> FaultReport {
+        let mut counters = *self.watchdog.counters();
+        counters.add(self.sensor_faults.counters());
+        counters.odometry_frozen_steps = self.odometry_faults.frozen_steps();
+        counters.agent_stalled_ticks = self.stalled_ticks;
+        let mut events = self.events.clone();
+        sort_events(&mut events);
+        FaultReport { counters, events }
+    }
+
     /// The summary of the run so far.
     pub fn summary(&self, mode: &str) -> Summary {
         let sc = &self.prep.scenario;
@@ -118,9 +183,18 @@ impl<'a> Sim<'a> {
 /// Runs a prepared scenario to its end; returns the summary and the d_t,all series if asked for.
 pub fn run(
     prep: &Prepared,
-    mut trace: Option<&mut dyn Write>,
+    trace: Option<&mut dyn Write>,
     keep_series: bool,
 ) -> std::io::Result<(Summary, Option<Vec<f64>>)> {
+    run_report(prep, trace, keep_series).map(|(s, series, _)| (s, series))
+}
+
+/// [`run`], also returning what the faults did.
+pub fn run_report(
+    prep: &Prepared,
+    mut trace: Option<&mut dyn Write>,
+    keep_series: bool,
+) -> std::io::Result<(Summary, Option<Vec<f64>>, FaultReport)> {
     if let Some(w) = trace.as_deref_mut() {
         writeln!(w, "{TRACE_HEADER}")?;
     }
@@ -129,5 +203,5 @@ pub fn run(
         sim.step(trace.as_mut().map(|w| &mut **w as &mut dyn Write))?;
     }
     let series = sim.metrics().series().map(|s| s.to_vec());
-    Ok((sim.summary("sim"), series))
+    Ok((sim.summary("sim"), series, sim.fault_report()))
 }

@@ -3,6 +3,7 @@
 
 use rand_chacha::rand_core::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use swarm_runtime::faults::{CommandWatchdog, FaultEvent};
 use swarm_runtime::msg::{RobotTruth, FLAG_ACTIVE};
 use swarm_runtime::scenario::Prepared;
 use swarm_runtime::tube::CurveTube;
@@ -151,6 +152,21 @@ impl World {
         let r = &mut self.robots[i];
         if r.active {
             r.a = a_c;
+        }
+    }
+
+    /// After the commands of a step (canonical step 2): runs the command watchdog at the current
+    /// time and applies its fallback acceleration to every active robot under fallback.
+    pub fn watchdog_step(&mut self, wd: &mut CommandWatchdog, events: &mut Vec<FaultEvent>) {
+        let t = self.time_ns();
+        let robots = &self.robots;
+        wd.check(t, |i| robots[i].active, events);
+        for (i, r) in self.robots.iter_mut().enumerate() {
+            if r.active && wd.engaged(i) {
+                if let Some(a) = wd.fallback_accel([r.v.x, r.v.y]) {
+                    r.a = Vector2::new(a[0], a[1]);
+                }
+            }
         }
     }
 
