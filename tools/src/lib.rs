@@ -3,3 +3,4 @@
 
 pub mod launcher;
 pub mod sim;
+pub mod soak;

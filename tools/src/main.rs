@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
+use swarm_runtime::faults::{FaultCounters, FaultEvent};
 use swarm_runtime::scenario::{ControllerKind, Overrides, Scenario, BUILTIN_NAMES};
 use swarm_tools::launcher::{self, Mode, RunOptions};
 use swarm_tools::sim;
@@ -84,6 +85,48 @@ enum Cmd {
         /// Print the summary as one JSON object.
         #[arg(long)]
         json: bool,
+        /// Restart a robot's agent when its process dies (the new one resumes control on the
+        /// newest inputs); without it the robot stays on the world's fallback.
+        #[arg(long)]
+        restart: bool,
+        /// With --restart: restarts per robot at most.
+        #[arg(long, default_value_t = 3, value_name = "N")]
+        max_restarts: u32,
+    },
+    /// A long realtime run (default: robotarium, 10 robots, 600 s) that reports every child's
+    /// memory and the controllers' latency and schedule lag window by window, and whether
+    /// memory grew or latency drifted (soak.json, soak.csv in the run directory).
+    Soak {
+        /// Built-in scenario name or a TOML file (a closed tube keeps every robot running).
+        #[arg(default_value = "robotarium")]
+        scenario: String,
+        /// Controller: original or robust.
+        #[arg(long)]
+        controller: Option<ControllerKind>,
+        /// Seed of the noise streams.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Number of robots.
+        #[arg(long)]
+        robots: Option<usize>,
+        /// Length of the soak (s).
+        #[arg(long, default_value_t = 600.0)]
+        duration: f64,
+        /// Turn odometry noise off.
+        #[arg(long)]
+        no_noise: bool,
+        /// Length of one reporting window (s).
+        #[arg(long, default_value_t = 10.0)]
+        every: f64,
+        /// iceoryx2 domain of the run.
+        #[arg(long, default_value = "soak")]
+        domain: String,
+        /// Run directory (default: runs/soak-<unix time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Original vs robust over several seeds (the paper's comparison).
     Compare {
@@ -134,7 +177,13 @@ fn run(cli: Cli) -> Result<(), String> {
     match cli.cmd {
         Cmd::Sim { sc, json, trace } => cmd_sim(&sc, json, trace),
         Cmd::Compare { sc, seeds, json } => cmd_compare(&sc, seeds, json),
-        Cmd::Run { sc, mode, domain, out, json } => cmd_run(&sc, mode, domain, out, json),
+        Cmd::Run { sc, mode, domain, out, json, restart, max_restarts } => {
+            cmd_run(&sc, mode, domain, out, json, if restart { max_restarts } else { 0 })
+        }
+        Cmd::Soak { scenario, controller, seed, robots, duration, no_noise, every, domain, out, json } => {
+            let sc = ScenarioArgs { scenario, controller, seed, robots, duration: Some(duration), no_noise };
+            cmd_soak(&sc, every, domain, out, json)
+        }
         Cmd::Scenario { cmd } => match cmd {
             ScenarioCmd::Show { sc } => {
                 let s = sc.load()?;
@@ -182,7 +231,7 @@ fn cmd_sim(args: &ScenarioArgs, json: bool, trace: Option<PathBuf>) -> Result<()
         None => None,
     };
     let started = std::time::Instant::now();
-    let (summary, _) = sim::run(&prep, file.as_mut().map(|f| f as &mut dyn Write), false)
+    let (summary, _, report) = sim::run_report(&prep, file.as_mut().map(|f| f as &mut dyn Write), false)
         .map_err(|e| format!("writing the trace failed: {e}"))?;
     if let Some(mut f) = file {
         f.flush().map_err(|e| format!("writing the trace failed: {e}"))?;
@@ -192,6 +241,7 @@ fn cmd_sim(args: &ScenarioArgs, json: bool, trace: Option<PathBuf>) -> Result<()
         println!("{}", serde_json::to_string(&summary).expect("summary serialises"));
     } else {
         print_summary(&summary);
+        print_faults(&report.counters, &report.events);
         println!("  wall time           {wall:.3} s");
     }
     Ok(())
@@ -211,6 +261,101 @@ fn print_summary(s: &swarm_runtime::metrics::Summary) {
     println!("  min d_t,all         {:.4} m", s.dt_all_min);
     println!("  boundary violation  {:.2} % of robot-steps", 100.0 * s.boundary_violation_fraction);
     println!("  trajectory digest   {}", s.trajectory_digest);
+}
+
+fn cmd_soak(args: &ScenarioArgs, every: f64, domain: String, out: Option<PathBuf>, json: bool) -> Result<(), String> {
+    if !(every.is_finite() && every > 0.0) {
+        return Err(format!("--every must be a positive number of seconds, got {every}"));
+    }
+    let stop = swarm_runtime::ipc::install_stop_handler().map_err(|e| e.to_string())?;
+    let sc = args.load()?;
+    let prep = sc.prepare().map_err(|e| e.to_string())?;
+    let out = out.unwrap_or_else(|| {
+        let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+        PathBuf::from("runs").join(format!("soak-{secs}"))
+    });
+    let opts = RunOptions {
+        mode: Mode::Realtime,
+        domain,
+        out,
+        bin_dir: launcher::default_bin_dir(),
+        ready_timeout: std::time::Duration::from_secs(30),
+        stop_grace: std::time::Duration::from_millis(1000),
+        restarts: 0,
+    };
+    if !json {
+        eprintln!(
+            "swarm: soak of {} ({} robots) for {} s in realtime, domain `{}`, run directory {}",
+            sc.name,
+            sc.robots,
+            sc.duration_s,
+            opts.domain,
+            opts.out.display()
+        );
+        println!(
+            "{:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>6} {:>10} {:>10}  (latency, lag in µs)",
+            "t (s)", "cmds", "lat p50", "lat p99", "lag p50", "lag max", "cpu %", "misses", "rss MiB", "anon MiB"
+        );
+    }
+    let (report, outcome) =
+        swarm_tools::soak::soak(&prep, &opts, stop, std::time::Duration::from_secs_f64(every), |w| {
+            if !json {
+                let rss: u64 = w.memory.values().map(|m| m.rss_kib).sum();
+                let anon: u64 = w.memory.values().map(|m| m.anon_kib).sum();
+                println!(
+                    "{:>8.1} {:>4}/{:<4} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>7.1} {:>6} {:>10.1} {:>10.1}",
+                    w.t_s,
+                    w.commands,
+                    w.expected,
+                    w.latency_p50_us,
+                    w.latency_p99_us,
+                    w.lag_p50_us,
+                    w.lag_max_us,
+                    w.cpu_percent,
+                    w.world_misses,
+                    rss as f64 / 1024.0,
+                    anon as f64 / 1024.0
+                );
+            }
+        })?;
+    if json {
+        println!("{}", serde_json::to_string(&report).expect("report serialises"));
+        return Ok(());
+    }
+    println!("memory growth (RssAnon, first → last window):");
+    for (name, g) in &report.anon_growth_kib {
+        println!("  {name:<18} {g:+} KiB");
+    }
+    println!(
+        "latency drift {:+.2} µs/min, lag drift {:+.2} µs/min, commands delivered {:.2} %",
+        report.latency_slope_us_per_min,
+        report.lag_slope_us_per_min,
+        100.0 * report.delivery
+    );
+    println!("verdict: {}", report.verdict);
+    println!("run directory {} (soak.json, soak.csv)", outcome.run_dir.display());
+    if outcome.interrupted {
+        println!("(stopped early by a signal)");
+    }
+    Ok(())
+}
+
+/// Prints the non-zero fault counters and the fault events (at most 40 of them).
+fn print_faults(faults: &FaultCounters, events: &[FaultEvent]) {
+    if !faults.is_zero() {
+        let parts: Vec<String> =
+            faults.entries().iter().filter(|(_, v)| *v > 0).map(|(k, v)| format!("{k} {v}")).collect();
+        println!("  faults              {}", parts.join(", "));
+    }
+    if !events.is_empty() {
+        println!("  events ({}, see events.json):", events.len());
+        for e in events.iter().take(40) {
+            println!("    {e}");
+        }
+        if events.len() > 40 {
+            println!("    … {} more", events.len() - 40);
+        }
+    }
 }
 
 fn cmd_compare(args: &ScenarioArgs, seeds: u64, json: bool) -> Result<(), String> {
@@ -295,7 +440,14 @@ fn cmd_compare(args: &ScenarioArgs, seeds: u64, json: bool) -> Result<(), String
     Ok(())
 }
 
-fn cmd_run(args: &ScenarioArgs, mode: Mode, domain: String, out: Option<PathBuf>, json: bool) -> Result<(), String> {
+fn cmd_run(
+    args: &ScenarioArgs,
+    mode: Mode,
+    domain: String,
+    out: Option<PathBuf>,
+    json: bool,
+    restarts: u32,
+) -> Result<(), String> {
     let stop = swarm_runtime::ipc::install_stop_handler().map_err(|e| e.to_string())?;
     let sc = args.load()?;
     let prep = sc.prepare().map_err(|e| e.to_string())?;
@@ -309,7 +461,8 @@ fn cmd_run(args: &ScenarioArgs, mode: Mode, domain: String, out: Option<PathBuf>
         out,
         bin_dir: launcher::default_bin_dir(),
         ready_timeout: std::time::Duration::from_secs(30),
-        stop_grace: std::time::Duration::from_millis(1500),
+        stop_grace: std::time::Duration::from_millis(1000),
+        restarts,
     };
     if !json {
         eprintln!(
@@ -327,6 +480,7 @@ fn cmd_run(args: &ScenarioArgs, mode: Mode, domain: String, out: Option<PathBuf>
         println!("{}", serde_json::to_string(&outcome.summary).expect("summary serialises"));
     } else {
         print_summary(&outcome.summary);
+        print_faults(&outcome.faults, &outcome.events);
         println!("  run directory       {}", outcome.run_dir.display());
         if outcome.interrupted {
             println!("  (stopped early by a signal)");
