@@ -1,0 +1,470 @@
+//! Surviving faults with the real processes and real signals: a killed agent (fallback, run goes
+//! on, restart), a killed world or sensor (clear error, results kept), SIGINT/SIGTERM and SIGKILL
+//! of the launcher (clean stop, clean next run), injected faults (identical in lockstep and in
+//! the simulation), and intruding publishers (refused, run unaffected). Every test asserts that
+//! no process of its domain and no file of its domain is left.
+
+mod support;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use swarm_runtime::faults::{FaultCounters, FaultEvent, Window};
+use swarm_runtime::ipc;
+use swarm_runtime::metrics::Summary;
+use swarm_runtime::scenario::Scenario;
+use swarm_tools::launcher::{self, Mode, RunOptions, RunRecord};
+use swarm_tools::sim;
+
+fn opts(mode: Mode, tag: &str) -> RunOptions {
+    RunOptions {
+        mode,
+        domain: support::domain(tag),
+        out: support::run_dir(tag),
+        bin_dir: support::bin_dir(),
+        ready_timeout: Duration::from_secs(60),
+        stop_grace: Duration::from_secs(1),
+        restarts: 0,
+    }
+}
+
+fn assert_clean(domain: &str) {
+    let left = ipc::leftover_files(domain);
+    assert!(left.is_empty(), "files of domain {domain} left behind: {left:?}");
+    let procs = support::processes_mentioning(&format!("--domain {domain}"));
+    assert!(procs.is_empty(), "processes left behind: {procs:?}");
+}
+
+/// Polls `cond` every 20 ms; panics (naming `what`) after `limit` — a guard against a hang,
+/// not a timing assertion.
+fn wait_for<T>(what: &str, limit: Duration, mut cond: impl FnMut() -> Option<T>) -> T {
+    let t = Instant::now();
+    loop {
+        if let Some(v) = cond() {
+            return v;
+        }
+        assert!(t.elapsed() < limit, "gave up waiting for {what} after {limit:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn events(dir: &Path) -> Vec<FaultEvent> {
+    serde_json::from_value(json(&dir.join("events.json"))).unwrap()
+}
+
+fn faults(dir: &Path) -> FaultCounters {
+    serde_json::from_value(json(&dir.join("stats.json"))["faults"].clone()).unwrap()
+}
+
+fn world_stats(dir: &Path) -> serde_json::Value {
+    json(&dir.join("stats").join("world.json"))
+}
+
+/// Simulated time the world reached so far, from its periodic snapshot.
+fn simulated_so_far(dir: &Path) -> Option<f64> {
+    let text = std::fs::read_to_string(dir.join("summary.partial.json")).ok()?;
+    serde_json::from_str::<Summary>(&text).ok().map(|s| s.duration_s)
+}
+
+/// Pid of the running child `name` (`world`, `relative_sensor`, `robot_agent-3`) from run.json.
+fn child_pid(dir: &Path, name: &str) -> Option<u32> {
+    let r = RunRecord::read(dir).ok()?;
+    if r.status != "running" {
+        return None;
+    }
+    r.children.iter().find(|c| c.name == name).map(|c| c.pid)
+}
+
+fn kill(pid: u32, sig: i32) {
+    // SAFETY: kill(2) on a pid we looked up.
+    unsafe { libc::kill(pid as i32, sig) };
+}
+
+fn find<'a>(ev: &'a [FaultEvent], robot: usize, what: &str) -> Option<&'a FaultEvent> {
+    ev.iter().find(|e| e.robot == Some(robot) && e.event == what)
+}
+
+/// Makes this test process the reaper of orphaned descendants (the children of a launcher we
+/// SIGKILL), so that they do not linger as zombies.
+fn become_subreaper() {
+    // SAFETY: prctl with integer arguments.
+    unsafe { libc::prctl(libc::PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0) };
+}
+
+fn reap(pid: u32) {
+    let mut st = 0;
+    // SAFETY: waitpid on a pid that is (at most) our orphaned descendant.
+    unsafe { libc::waitpid(pid as i32, &mut st, libc::WNOHANG) };
+}
+
+#[test]
+fn a_killed_agent_in_lockstep_gets_the_fallback_and_the_run_goes_on() {
+    // a closed tube: no robot finishes, so every live agent answers every tick to the end
+    let mut sc = Scenario::robotarium();
+    sc.duration_s = 120.0;
+    let prep = sc.prepare().unwrap();
+    let o = opts(Mode::Lockstep, "agent-ls");
+    let dir = o.out.clone();
+    let out = std::thread::scope(|s| {
+        let h = s.spawn(|| launcher::run(&prep, &o, &AtomicBool::new(false)));
+        // mid-run: once the world has saved a snapshot
+        wait_for("the first snapshot", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t > 0.0));
+        let pid = wait_for("agent 2", Duration::from_secs(10), || child_pid(&dir, "robot_agent-2"));
+        kill(pid, libc::SIGKILL);
+        h.join().unwrap()
+    })
+    .unwrap_or_else(|e| panic!("the run did not survive the agent's death: {e}"));
+    // the world neither hung nor stopped early
+    assert_eq!(out.summary.duration_s, 120.0);
+    let ev = events(&dir);
+    let died = find(&ev, 2, "agent_died").expect("agent_died event");
+    assert!(died.detail.contains("signal 9"), "{died:?}");
+    let fb = find(&ev, 2, "fallback").expect("fallback event");
+    assert!(fb.detail.starts_with("brake"), "{fb:?}");
+    // the fallback engages one command timeout (5 control periods) after the last command
+    assert!(fb.t_s >= died.t_s - 1e-9 && fb.t_s <= died.t_s + 5.0 * 0.02 + 1e-9, "died {died:?}, fallback {fb:?}");
+    assert!(find(&ev, 2, "command_resumed").is_none());
+    let f = faults(&dir);
+    assert_eq!((f.agent_deaths, f.fallbacks, f.agent_restarts), (1, 1, 0));
+    assert!(f.fallback_steps > 0);
+    assert_eq!(out.faults, f);
+    // robot 2 braked to a standstill; every other agent answered every tick to the end
+    let w = world_stats(&dir);
+    assert!(w["extra"]["speed_final_2"].as_f64().unwrap() < 1e-6, "robot 2 still moves: {}", w["extra"]);
+    let ticks = (120.0f64 / 0.02).round();
+    for j in (0..10).filter(|&j| j != 2) {
+        assert_eq!(w["extra"][format!("commands_from_{j}")].as_f64().unwrap(), ticks, "agent {j}");
+    }
+    assert!(w["extra"]["commands_from_2"].as_f64().unwrap() < ticks);
+    let rec = RunRecord::read(&dir).unwrap();
+    assert_eq!(rec.status, "finished");
+    assert_clean(&o.domain);
+}
+
+#[test]
+fn a_killed_agent_in_realtime_is_restarted_and_resumes_control() {
+    let mut sc = Scenario::paper_sim();
+    sc.noise.enabled = false;
+    sc.duration_s = 6.0;
+    let prep = sc.prepare().unwrap();
+    let mut o = opts(Mode::Realtime, "agent-rt");
+    o.restarts = 2;
+    let dir = o.out.clone();
+    let out = std::thread::scope(|s| {
+        let h = s.spawn(|| launcher::run(&prep, &o, &AtomicBool::new(false)));
+        wait_for("the world to reach 1 s", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t >= 1.0));
+        let pid = wait_for("agent 1", Duration::from_secs(10), || child_pid(&dir, "robot_agent-1"));
+        kill(pid, libc::SIGKILL);
+        h.join().unwrap()
+    })
+    .unwrap_or_else(|e| panic!("the run did not survive the agent's death: {e}"));
+    assert_eq!(out.summary.duration_s, 6.0);
+    let ev = events(&dir);
+    let died = find(&ev, 1, "agent_died").expect("agent_died");
+    let restarted = find(&ev, 1, "agent_restarted").expect("agent_restarted");
+    let resumed = find(&ev, 1, "command_resumed").expect("command_resumed: the new agent's commands reached the world");
+    assert!(restarted.t_s >= died.t_s && resumed.t_s >= died.t_s, "{ev:?}");
+    let f = faults(&dir);
+    assert_eq!((f.agent_deaths, f.agent_restarts, f.commands_resumed), (1, 1, 1));
+    // the new agent ran to the end and wrote its statistics
+    let a = json(&dir.join("stats").join("robot_agent-1.json"));
+    assert!(a["published"].as_f64().unwrap() > 0.0);
+    let log = std::fs::read_to_string(dir.join("logs").join("robot_agent-1.log")).unwrap();
+    assert!(log.contains("restarting it"), "{log}");
+    assert_clean(&o.domain);
+}
+
+#[test]
+fn a_killed_world_stops_the_run_and_keeps_the_results_so_far() {
+    let mut sc = Scenario::paper_sim();
+    sc.duration_s = 60.0;
+    let prep = sc.prepare().unwrap();
+    let o = opts(Mode::Realtime, "world-kill");
+    let dir = o.out.clone();
+    let err = std::thread::scope(|s| {
+        let h = s.spawn(|| launcher::run(&prep, &o, &AtomicBool::new(false)));
+        wait_for("the world to reach 1 s", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t >= 1.0));
+        kill(child_pid(&dir, "world").unwrap(), libc::SIGKILL);
+        h.join().unwrap()
+    })
+    .expect_err("a run whose world died must fail");
+    assert!(err.contains("world was killed by signal 9"), "{err}");
+    assert!(err.contains("summary.partial.json"), "the error does not say where the results are: {err}");
+    let rec = RunRecord::read(&dir).unwrap();
+    assert!(rec.status.starts_with("failed: ") && rec.status.contains("world"), "{rec:?}");
+    assert_eq!(rec.summary.as_deref(), Some("summary.partial.json"));
+    let partial: Summary = serde_json::from_value(json(&dir.join("summary.partial.json"))).unwrap();
+    assert!(partial.duration_s >= 1.0 && partial.duration_s < 60.0, "{partial:?}");
+    // the others stopped cleanly and wrote their statistics
+    let stats = json(&dir.join("stats.json"));
+    let names: Vec<&str> = stats["processes"].as_array().unwrap().iter().map(|p| p["name"].as_str().unwrap()).collect();
+    assert!(names.contains(&"relative_sensor") && names.contains(&"robot_agent-0"), "{names:?}");
+    let ev = events(&dir);
+    assert!(ev.iter().any(|e| e.event == "process_failed" && e.detail.contains("world")), "{ev:?}");
+    assert_clean(&o.domain);
+}
+
+#[test]
+fn a_killed_sensor_in_lockstep_stops_the_run_and_the_world_writes_its_summary() {
+    let mut sc = Scenario::robotarium();
+    sc.duration_s = 200.0;
+    let prep = sc.prepare().unwrap();
+    let o = opts(Mode::Lockstep, "sensor-kill");
+    let dir = o.out.clone();
+    let err = std::thread::scope(|s| {
+        let h = s.spawn(|| launcher::run(&prep, &o, &AtomicBool::new(false)));
+        wait_for("the first snapshot", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t > 0.0));
+        kill(child_pid(&dir, "relative_sensor").unwrap(), libc::SIGKILL);
+        h.join().unwrap()
+    })
+    .expect_err("a run whose sensor died must fail");
+    assert!(err.contains("relative_sensor was killed by signal 9"), "{err}");
+    let rec = RunRecord::read(&dir).unwrap();
+    assert!(rec.status.starts_with("failed: ") && rec.status.contains("relative_sensor"), "{rec:?}");
+    assert_eq!(rec.summary.as_deref(), Some("summary.json"));
+    // the world was stopped while it waited for commands that could not come, and saved its summary
+    let s: Summary = serde_json::from_value(json(&dir.join("summary.json"))).unwrap();
+    assert!(s.duration_s > 0.0 && s.duration_s < 200.0, "{s:?}");
+    assert_eq!(world_stats(&dir)["extra"]["stopped_early"], 1.0);
+    assert!(!dir.join("summary.partial.json").exists());
+    assert_clean(&o.domain);
+}
+
+fn swarm_run(domain: &str, dir: &Path, extra: &[&str]) -> std::process::Child {
+    support::bin_dir();
+    Command::new(env!("CARGO_BIN_EXE_swarm"))
+        .args(["run", "--duration", "60", "--domain", domain, "--out"])
+        .arg(dir)
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn wait_exit(child: &mut std::process::Child, limit: Duration) -> std::process::ExitStatus {
+    wait_for("swarm to exit", limit, || child.try_wait().unwrap())
+}
+
+#[test]
+fn sigint_and_sigterm_end_every_child_and_finish_the_files() {
+    for (sig, tag) in [(libc::SIGINT, "sigint"), (libc::SIGTERM, "sigterm")] {
+        let domain = support::domain(tag);
+        let dir = support::run_dir(tag);
+        let mut child = swarm_run(&domain, &dir, &[]);
+        wait_for("the run to be under way", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t > 0.0));
+        let pids: Vec<u32> = RunRecord::read(&dir).unwrap().children.iter().map(|c| c.pid).collect();
+        assert_eq!(pids.len(), 8);
+        kill(child.id(), sig);
+        let st = wait_exit(&mut child, Duration::from_secs(30));
+        let out = child.wait_with_output().unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(st.success(), "{tag}: {st:?}\n{}", String::from_utf8_lossy(&out.stderr));
+        assert!(stdout.contains("stopped early by a signal"), "{stdout}");
+        let rec = RunRecord::read(&dir).unwrap();
+        assert_eq!(rec.status, "interrupted");
+        // the bound: every child ended within 2 s of the stop (measured by the launcher)
+        let stop_s = rec.stop_s.unwrap();
+        assert!(stop_s <= 2.0, "{tag}: children took {stop_s} s to stop");
+        let s: Summary = serde_json::from_value(json(&dir.join("summary.json"))).unwrap();
+        assert!(s.duration_s > 0.0 && s.duration_s < 60.0);
+        let stats = json(&dir.join("stats.json"));
+        assert_eq!(stats["processes"].as_array().unwrap().len(), 8, "every child wrote its statistics");
+        for pid in pids {
+            assert!(!Path::new(&format!("/proc/{pid}")).exists(), "{tag}: child {pid} still exists");
+        }
+        assert_clean(&domain);
+    }
+}
+
+#[test]
+fn after_sigkill_of_the_launcher_the_children_go_and_the_next_run_starts_cleanly() {
+    become_subreaper();
+    let mut sc = Scenario::paper_sim();
+    sc.duration_s = 2.0;
+    let prep = sc.prepare().unwrap();
+    let (reference, _) = sim::run(&prep, None, false).unwrap();
+    // (a) the children die with the launcher (PR_SET_PDEATHSIG); (b) they are frozen and killed
+    // too, leaving stale nodes and files that the next run must clean up
+    for (tag, freeze) in [("lk-a", false), ("lk-b", true)] {
+        let domain = support::domain(tag);
+        let dir = support::run_dir(tag);
+        let mut child = swarm_run(&domain, &dir, &[]);
+        wait_for("the run to be under way", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t > 0.0));
+        let pids: Vec<u32> = RunRecord::read(&dir).unwrap().children.iter().map(|c| c.pid).collect();
+        if freeze {
+            pids.iter().for_each(|&p| kill(p, libc::SIGSTOP));
+        }
+        kill(child.id(), libc::SIGKILL);
+        child.wait().unwrap();
+        if freeze {
+            pids.iter().for_each(|&p| kill(p, libc::SIGKILL));
+        }
+        wait_for("the children to end", Duration::from_secs(30), || {
+            pids.iter().for_each(|&p| reap(p));
+            support::processes_mentioning(&format!("--domain {domain}")).is_empty().then_some(())
+        });
+        let cfg = ipc::domain_config(&domain).unwrap();
+        if freeze {
+            assert!(!ipc::leftover_files(&domain).is_empty(), "a killed run leaves files behind");
+            let r = ipc::cleanup_stale(&cfg).unwrap();
+            assert_eq!(r.alive, 0);
+        }
+        // the next run in the same domain starts and is exact
+        let mut o = opts(Mode::Lockstep, &format!("{tag}-next"));
+        o.domain = domain.clone();
+        let out = launcher::run(&prep, &o, &AtomicBool::new(false)).unwrap_or_else(|e| panic!("{tag}: {e}"));
+        assert_eq!(out.summary.trajectory_digest, reference.trajectory_digest);
+        let rec = RunRecord::read(&o.out).unwrap();
+        assert!(rec.cleaned_files > 0, "{tag}: the next run found nothing to clean: {rec:?}");
+        assert_clean(&domain);
+    }
+}
+
+fn faulty_scenario() -> Scenario {
+    let mut sc = Scenario::paper_sim();
+    sc.duration_s = 6.0;
+    sc.faults.sensor_dropout = 0.2;
+    sc.faults.sensor_delay_s = 0.04;
+    sc.faults.neighbor_noise_p_m = 0.02;
+    sc.faults.neighbor_noise_v_mps = 0.02;
+    sc.faults.odometry_freeze = vec![Window { robot: 1, start_s: 1.0, duration_s: 0.5 }];
+    sc.faults.agent_stall = vec![Window { robot: 2, start_s: 2.0, duration_s: 0.3 }];
+    sc
+}
+
+#[test]
+fn injected_faults_are_bit_identical_in_lockstep_and_sim_and_counted() {
+    let prep = faulty_scenario().prepare().unwrap();
+    let (reference, _, report) = sim::run_report(&prep, None, false).unwrap();
+    let (clean, _) =
+        sim::run(&Scenario { duration_s: 6.0, ..Scenario::paper_sim() }.prepare().unwrap(), None, false).unwrap();
+    assert_ne!(reference.trajectory_digest, clean.trajectory_digest, "the faults changed nothing");
+    let c = &report.counters;
+    assert!(c.neighbor_samples_dropped > 0 && c.neighbor_samples_delayed > 0 && c.neighbor_samples_noised > 0, "{c:?}");
+    assert_eq!(c.odometry_frozen_steps, 500, "robot 1 frozen for 0.5 s of 1 ms steps");
+    assert_eq!(c.agent_stalled_ticks, 15, "robot 2 stalled for 0.3 s of 20 ms ticks");
+    assert_eq!((c.fallbacks, c.commands_resumed), (1, 1), "a 15-tick stall exceeds the 5-tick timeout");
+    let names: Vec<(&str, Option<usize>)> = report.events.iter().map(|e| (e.event.as_str(), e.robot)).collect();
+    for want in [
+        ("odometry_frozen", Some(1)),
+        ("odometry_resumed", Some(1)),
+        ("agent_stalled", Some(2)),
+        ("fallback", Some(2)),
+        ("agent_resumed", Some(2)),
+        ("command_resumed", Some(2)),
+    ] {
+        assert!(names.contains(&want), "{want:?} missing from {names:?}");
+    }
+
+    let o = opts(Mode::Lockstep, "faults-ls");
+    let out = launcher::run(&prep, &o, &AtomicBool::new(false)).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.summary.trajectory_digest, reference.trajectory_digest, "lockstep with faults differs from sim");
+    assert_eq!(out.summary.dt_all_integral, reference.dt_all_integral);
+    assert_eq!(&out.faults, c, "counters differ between the processes and sim");
+    assert_eq!(out.events, report.events, "events differ between the processes and sim");
+    assert_eq!(events(&o.out), report.events);
+    assert_clean(&o.domain);
+}
+
+#[test]
+fn injected_faults_show_in_a_realtime_run() {
+    let mut sc = faulty_scenario();
+    sc.duration_s = 4.0;
+    let prep = sc.prepare().unwrap();
+    let o = opts(Mode::Realtime, "faults-rt");
+    let out = launcher::run(&prep, &o, &AtomicBool::new(false)).unwrap_or_else(|e| panic!("{e}"));
+    let f = faults(&o.out);
+    assert_eq!(out.faults, f);
+    assert!(f.neighbor_samples_dropped > 0 && f.neighbor_samples_delayed > 0 && f.neighbor_samples_noised > 0, "{f:?}");
+    assert_eq!(f.odometry_frozen_steps, 500);
+    assert!(f.agent_stalled_ticks > 0 && f.fallbacks >= 1, "{f:?}");
+    let ev = events(&o.out);
+    for (what, robot) in [("odometry_frozen", 1), ("odometry_resumed", 1), ("agent_stalled", 2), ("fallback", 2)] {
+        assert!(find(&ev, robot, what).is_some(), "{what} of robot {robot} missing: {ev:?}");
+    }
+    // the sensor's own statistics carry its counters
+    let sensor = json(&o.out.join("stats").join("relative_sensor.json"));
+    assert!(sensor["faults"]["neighbor_samples_dropped"].as_u64().unwrap() > 0);
+    assert_clean(&o.domain);
+}
+
+fn intruder(program: &str, scenario: &Path, domain: &str, extra: &[&str]) -> (bool, String) {
+    let run_dir: PathBuf = support::run_dir(&format!("intruder-{program}"));
+    let out = Command::new(support::bin_dir().join(program))
+        .arg("--scenario")
+        .arg(scenario)
+        .args(["--domain", domain, "--mode", "lockstep", "--standalone", "--run-dir"])
+        .arg(&run_dir)
+        .args(extra)
+        .env("RUST_BACKTRACE", "1")
+        .output()
+        .unwrap();
+    (out.status.success(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+#[test]
+fn a_second_publisher_is_refused_and_the_run_is_unaffected() {
+    let mut sc = Scenario::robotarium();
+    sc.duration_s = 600.0;
+    let prep = sc.prepare().unwrap();
+    let n = sc.robots;
+    let o = opts(Mode::Lockstep, "intruder");
+    let dir = o.out.clone();
+    let stop = AtomicBool::new(false);
+    let out = std::thread::scope(|s| {
+        let h = s.spawn(|| launcher::run(&prep, &o, &stop));
+        wait_for("the run to be under way", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t > 0.0));
+        {
+            // in-process: a node of our own in the running domain
+            let cfg = ipc::domain_config(&o.domain).unwrap();
+            let node = ipc::create_node(&cfg, "intruder").unwrap();
+            for i in 0..n {
+                for (what, r) in [
+                    ("command", ipc::command_publisher(&node, i).map(|_| ())),
+                    ("neighbors", ipc::neighbors_publisher(&node, i).map(|_| ())),
+                    ("odometry", ipc::odometry_publisher(&node, i).map(|_| ())),
+                ] {
+                    let e = r.expect_err("a second publisher was accepted");
+                    assert_eq!(e.kind(), ipc::IpcErrorKind::Port);
+                    let msg = e.to_string();
+                    assert!(msg.contains(&format!("swarm/robot/{i}/{what}")) && msg.contains("one publisher"), "{msg}");
+                }
+            }
+            let e = ipc::truth_publisher(&node).expect_err("a second truth publisher was accepted");
+            assert!(e.to_string().contains("swarm/world/truth"), "{e}");
+        }
+        // the process binaries, misconfigured to join the running swarm
+        let scenario = dir.join("scenario.toml");
+        for (program, extra, service) in [
+            ("robot_agent", &["--robot", "3"][..], "swarm/robot/3/command"),
+            ("relative_sensor", &[][..], "swarm/robot/0/neighbors"),
+            ("world", &[][..], "swarm/world/truth"),
+        ] {
+            let (ok, err) = intruder(program, &scenario, &o.domain, extra);
+            assert!(!ok, "{program} joined a running swarm as a second publisher");
+            assert!(err.contains(service) && err.contains("one publisher"), "{program}: {err}");
+            assert!(!err.contains("panicked"), "{program}: {err}");
+        }
+        // the run is still going
+        assert!(!dir.join("summary.json").exists(), "the run ended before the intruders were done");
+        stop.store(true, Ordering::SeqCst);
+        h.join().unwrap()
+    })
+    .unwrap_or_else(|e| panic!("the run was disturbed: {e}"));
+    assert!(out.interrupted);
+    assert!(out.events.is_empty(), "{:?}", out.events);
+    // unaffected: bit-identical to the simulation of the same length
+    let mut same = prep.scenario.clone();
+    same.duration_s = out.summary.duration_s;
+    let (reference, _) = sim::run(&same.prepare().unwrap(), None, false).unwrap();
+    assert_eq!(out.summary.trajectory_digest, reference.trajectory_digest);
+    assert_clean(&o.domain);
+}
