@@ -243,7 +243,7 @@ pub struct FaultEvent {
     pub robot: Option<usize>,
     /// What happened: `agent_died`, `agent_restarted`, `agent_unresponsive`, `fallback`,
     /// `command_resumed`, `odometry_frozen`, `odometry_resumed`, `agent_stalled`,
-    /// `agent_resumed`, `process_failed`, `restart_failed`.
+    /// `agent_resumed`, `process_failed`, `restart_failed`, `launcher_gone`.
     pub event: String,
     /// Details for people.
     #[serde(default, skip_serializing_if = "String::is_empty")]

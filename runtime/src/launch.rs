@@ -258,6 +258,8 @@ impl Control {
 /// ([`crate::ipc::request_stop`]).
 pub struct ControlInbox {
     rx: std::sync::mpsc::Receiver<Control>,
+    gone: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    parent: libc::pid_t,
 }
 
 impl ControlInbox {
@@ -265,6 +267,8 @@ impl ControlInbox {
     /// standalone).
     pub fn spawn() -> Self {
         let (tx, rx) = std::sync::mpsc::channel();
+        let gone = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let flag = gone.clone();
         let _ = std::thread::Builder::new().name("control".into()).spawn(move || {
             let stdin = std::io::stdin();
             let mut line = String::new();
@@ -272,6 +276,7 @@ impl ControlInbox {
                 line.clear();
                 match stdin.lock().read_line(&mut line) {
                     Ok(0) | Err(_) => {
+                        flag.store(true, std::sync::atomic::Ordering::SeqCst);
                         crate::ipc::request_stop();
                         return;
                     }
@@ -286,7 +291,15 @@ impl ControlInbox {
                 }
             }
         });
-        Self { rx }
+        // SAFETY: getppid has no preconditions.
+        Self { rx, gone, parent: unsafe { libc::getppid() } }
+    }
+
+    /// True once the launcher is gone: stdin ended, or this process was re-parented (the
+    /// kernel does that before it delivers the launcher's death signal).
+    pub fn launcher_gone(&self) -> bool {
+        // SAFETY: as above.
+        self.gone.load(std::sync::atomic::Ordering::SeqCst) || unsafe { libc::getppid() } != self.parent
     }
 
     /// A control message that is waiting, if any (never blocks).

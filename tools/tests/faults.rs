@@ -149,6 +149,45 @@ fn a_killed_agent_in_lockstep_gets_the_fallback_and_the_run_goes_on() {
 }
 
 #[test]
+fn a_frozen_agent_in_lockstep_is_given_up_after_the_wall_time_cap_and_taken_back() {
+    // no launcher report this time: the agent lives but does not answer (SIGSTOP)
+    let mut sc = Scenario::robotarium();
+    sc.duration_s = 300.0;
+    sc.watchdog.lockstep_wait_s = 0.3;
+    let prep = sc.prepare().unwrap();
+    let o = opts(Mode::Lockstep, "agent-stop");
+    let dir = o.out.clone();
+    let out = std::thread::scope(|s| {
+        let h = s.spawn(|| launcher::run(&prep, &o, &AtomicBool::new(false)));
+        let t_stop =
+            wait_for("the first snapshot", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t > 0.0));
+        let pid = wait_for("agent 4", Duration::from_secs(10), || child_pid(&dir, "robot_agent-4"));
+        kill(pid, libc::SIGSTOP);
+        // the world goes on without it
+        wait_for("the world to go on", Duration::from_secs(60), || {
+            simulated_so_far(&dir).filter(|t| *t > t_stop + 20.0)
+        });
+        kill(pid, libc::SIGCONT);
+        h.join().unwrap()
+    })
+    .unwrap_or_else(|e| panic!("the run did not survive a frozen agent: {e}"));
+    assert_eq!(out.summary.duration_s, 300.0);
+    let ev = &out.events;
+    let gone = find(ev, 4, "agent_unresponsive").expect("agent_unresponsive");
+    let fb = find(ev, 4, "fallback").expect("fallback");
+    let back = find(ev, 4, "command_resumed").expect("command_resumed after SIGCONT");
+    assert!(gone.t_s <= fb.t_s && fb.t_s < back.t_s, "{ev:?}");
+    assert!(find(ev, 4, "agent_died").is_none());
+    assert_eq!((out.faults.fallbacks, out.faults.commands_resumed, out.faults.agent_deaths), (1, 1, 0));
+    let w = world_stats(&dir);
+    let ticks = (300.0f64 / 0.02).round();
+    for j in (0..10).filter(|&j| j != 4) {
+        assert_eq!(w["extra"][format!("commands_from_{j}")].as_f64().unwrap(), ticks, "agent {j}");
+    }
+    assert_clean(&o.domain);
+}
+
+#[test]
 fn a_killed_agent_in_realtime_is_restarted_and_resumes_control() {
     let mut sc = Scenario::paper_sim();
     sc.noise.enabled = false;
@@ -311,6 +350,12 @@ fn after_sigkill_of_the_launcher_the_children_go_and_the_next_run_starts_cleanly
             pids.iter().for_each(|&p| reap(p));
             support::processes_mentioning(&format!("--domain {domain}")).is_empty().then_some(())
         });
+        if !freeze {
+            // the world noticed and stopped cleanly, saying why
+            let w = world_stats(&dir);
+            assert!(w["events"].as_array().unwrap().iter().any(|e| e["event"] == "launcher_gone"), "{w}");
+            assert!(dir.join("summary.json").exists());
+        }
         let cfg = ipc::domain_config(&domain).unwrap();
         if freeze {
             assert!(!ipc::leftover_files(&domain).is_empty(), "a killed run leaves files behind");
@@ -467,4 +512,33 @@ fn a_second_publisher_is_refused_and_the_run_is_unaffected() {
     let (reference, _) = sim::run(&same.prepare().unwrap(), None, false).unwrap();
     assert_eq!(out.summary.trajectory_digest, reference.trajectory_digest);
     assert_clean(&o.domain);
+}
+
+#[test]
+fn a_short_soak_reports_memory_and_latency_per_window() {
+    support::bin_dir();
+    let domain = support::domain("soak");
+    let dir = support::run_dir("soak");
+    let out = Command::new(env!("CARGO_BIN_EXE_swarm"))
+        .args(["soak", "--robots", "4", "--duration", "5", "--every", "1", "--json", "--domain", &domain, "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: swarm_tools::soak::SoakReport = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report, serde_json::from_value(json(&dir.join("soak.json"))).unwrap());
+    assert!(report.windows.len() >= 3, "{} windows", report.windows.len());
+    for w in &report.windows {
+        assert_eq!(w.memory.len(), 6, "memory of world, relative_sensor and 4 agents: {:?}", w.memory.keys());
+        assert!(w.memory.values().all(|m| m.rss_kib > 0 && m.anon_kib > 0));
+        assert!(w.commands > 0 && w.expected > 0);
+        assert!(w.latency_p50_us > 0.0 && w.latency_max_us >= w.latency_p99_us);
+    }
+    assert!(report.delivery > 0.5, "{}", report.delivery);
+    assert_eq!(report.anon_growth_kib.len(), 6);
+    assert!(!report.verdict.is_empty());
+    let csv = std::fs::read_to_string(dir.join("soak.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 6 * report.windows.len());
+    assert_eq!(RunRecord::read(&dir).unwrap().status, "finished");
+    assert_clean(&domain);
 }

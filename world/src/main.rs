@@ -285,6 +285,14 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         }
     }
     writer.finish();
+    if inbox.as_ref().is_some_and(|i| i.launcher_gone()) {
+        events.push(FaultEvent::at(
+            world.time_ns(),
+            None,
+            "launcher_gone",
+            "the launcher's pipe closed; the world stopped",
+        ));
+    }
 
     let summary = metrics.summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, mode);
     let path = args.run_dir.join("summary.json");
