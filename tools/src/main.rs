@@ -241,7 +241,7 @@ fn cmd_sim(args: &ScenarioArgs, json: bool, trace: Option<PathBuf>) -> Result<()
         println!("{}", serde_json::to_string(&summary).expect("summary serialises"));
     } else {
         print_summary(&summary);
-        print_faults(&report.counters, &report.events);
+        print_faults(&report.counters, &report.events, "");
         println!("  wall time           {wall:.3} s");
     }
     Ok(())
@@ -341,14 +341,14 @@ fn cmd_soak(args: &ScenarioArgs, every: f64, domain: String, out: Option<PathBuf
 }
 
 /// Prints the non-zero fault counters and the fault events (at most 40 of them).
-fn print_faults(faults: &FaultCounters, events: &[FaultEvent]) {
+fn print_faults(faults: &FaultCounters, events: &[FaultEvent], file: &str) {
     if !faults.is_zero() {
         let parts: Vec<String> =
             faults.entries().iter().filter(|(_, v)| *v > 0).map(|(k, v)| format!("{k} {v}")).collect();
         println!("  faults              {}", parts.join(", "));
     }
     if !events.is_empty() {
-        println!("  events ({}, see events.json):", events.len());
+        println!("  events ({}{file}):", events.len());
         for e in events.iter().take(40) {
             println!("    {e}");
         }
@@ -480,7 +480,7 @@ fn cmd_run(
         println!("{}", serde_json::to_string(&outcome.summary).expect("summary serialises"));
     } else {
         print_summary(&outcome.summary);
-        print_faults(&outcome.faults, &outcome.events);
+        print_faults(&outcome.faults, &outcome.events, ", see events.json");
         println!("  run directory       {}", outcome.run_dir.display());
         if outcome.interrupted {
             println!("  (stopped early by a signal)");
