@@ -9,6 +9,7 @@ use std::time::Duration;
 
 use swarm_robot_agent::{control_tick, Controller};
 use swarm_runtime::ipc::{self, LatePolicy, Pacer};
+use swarm_runtime::latency::{ProcessLatency, WakeJitter};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, FLAG_ACTIVE};
 use swarm_runtime::scenario::Scenario;
@@ -55,6 +56,9 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let (mut compute_sum, mut compute_max) = (0u64, 0u64);
     let mut idle = false;
     let mut stale = 0u64;
+    // loop jitter for latency.json (swarm_runtime::latency: paced wake − grid time in realtime,
+    // wake − neighbours' publish time in lockstep)
+    let mut wake = WakeJitter::new(period_ns);
 
     // One control step from the newest inputs; returns false when there is nothing to do.
     let mut act = |odom: &Odometry, nbrs: &Neighbors, stats: &mut ProcessStats| -> Result<(), String> {
@@ -91,6 +95,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         // Event driven: act once per control tick, when odometry and neighbours of that tick are in.
         while !stop.load(Ordering::SeqCst) {
             nbr_sub.wait(Duration::from_millis(100)).map_err(|e| e.to_string())?;
+            let woke = ipc::monotonic_ns();
             let (Some(nb), Some(od)) =
                 (nbr_sub.latest().map_err(|e| e.to_string())?.or(nbr_sub.last()), odom_latest(&odom_sub)?)
             else {
@@ -115,6 +120,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                 }
             };
             stats.received += 2;
+            wake.woke(nb.header.publish_time_ns, woke);
             last_tick_t = Some(t);
             act(&od, &nb, &mut stats)?;
             stats.loops += 1;
@@ -125,6 +131,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         let mut jitter_sum = 0u64;
         while let Some(tick) = pacer.wait_next() {
             jitter_sum += tick.jitter_ns;
+            wake.hist.record_ns(tick.jitter_ns);
             // the world publishes step k·T at this wake-up; wait (≤ 2 physics steps) for the
             // neighbours computed from it, then act on the newest inputs
             let t = tick.index * period_ns;
@@ -142,6 +149,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
             stats.loops += 1;
         }
         stats.deadline_misses = pacer.misses();
+        wake.misses = pacer.misses();
         stats.late = pacer.late();
         stats.jitter_max_us = pacer.max_jitter_ns() as f64 * 1e-3;
         if pacer.ticks() > 0 {
@@ -156,6 +164,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     stats.extra.insert("compute_max_us".into(), compute_max as f64 * 1e-3);
     stats.extra.insert("stale_inputs".into(), stale as f64);
     stats.extra.insert("idle_at_end".into(), idle as u8 as f64);
+    ProcessLatency::new(&name, &wake.hist, wake.misses).write(&args.run_dir)?;
     stats.finish(wall);
     stats.write(&args.stats_path(&name)).map_err(|e| format!("cannot write statistics: {e}"))?;
     Ok(())

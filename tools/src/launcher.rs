@@ -126,6 +126,7 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
     std::fs::write(&scenario_path, sc.to_toml())
         .map_err(|e| format!("cannot write {}: {e}", scenario_path.display()))?;
     let _ = std::fs::remove_file(dir.join("summary.json"));
+    swarm_runtime::latency::clear_run(dir);
 
     let common = |cmd: &mut Command| {
         cmd.arg("--scenario")
@@ -306,7 +307,10 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
         dir.join("stats.json"),
         serde_json::to_string_pretty(&serde_json::json!({ "wall_s": wall, "processes": all_stats })).expect("json"),
     );
+    // Merge the processes' latency histograms into latency.json.
+    let latency = swarm_runtime::latency::write_report(dir, sc.robots);
     result?;
+    latency?;
     let summary_path = dir.join("summary.json");
     let text = std::fs::read_to_string(&summary_path)
         .map_err(|e| format!("the world wrote no summary ({}): {e}", summary_path.display()))?;

@@ -1,6 +1,9 @@
 //! The world: plant (double integrator, SPEC §2) and odometry drift model, as pure computation.
 //! The `world` process and the in-process reference simulation both drive this same code.
 
+mod deferred;
+pub use deferred::DeferredMetrics;
+
 use rand_chacha::rand_core::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use swarm_runtime::msg::{RobotTruth, FLAG_ACTIVE};

@@ -7,11 +7,12 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use swarm_runtime::ipc::{self, Pacer};
+use swarm_runtime::latency::{ActuationLog, Histogram, ProcessLatency};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::metrics::Metrics;
 use swarm_runtime::msg::{Command, Header, Odometry, RobotTruth, Truth, FLAG_ACTIVE, SOURCE_SWARM};
 use swarm_runtime::scenario::Scenario;
-use swarm_world::World;
+use swarm_world::{DeferredMetrics, World};
 
 /// How long lockstep waits for an agent's command before giving up.
 const COMMAND_TIMEOUT: Duration = Duration::from_secs(10);
@@ -49,7 +50,8 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
     let mode = if args.lockstep { "lockstep" } else { "realtime" };
     let mut world = World::new(&prep);
-    let mut metrics = Metrics::new(n, sc.controller.r_s, sc.timing.physics_dt_s, false);
+    // lockstep observes the metrics of the steps between two ticks while it waits for commands
+    let mut metrics = DeferredMetrics::new(Metrics::new(n, sc.controller.r_s, sc.timing.physics_dt_s, false), n);
     let mut table = vec![RobotTruth::default(); n];
     let mut truth = Truth { count: n as u32, ..Default::default() };
     let mut last_cmd_seq: Vec<Option<u64>> = vec![None; n];
@@ -61,11 +63,17 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let started = ipc::monotonic_ns();
     let mut jitter_sum = 0u64;
     let mut stopped_early = false;
+    // latency figures (swarm_runtime::latency): step clock, applied commands, loop jitter
+    let mut actuation = ActuationLog::new(n, sc.timing.dt_ns(), Some(&args.run_dir.join("applied_commands.csv")))?;
+    let mut jitter = Histogram::new();
 
     while world.step() < total && world.active_count() > 0 {
         if let Some(p) = pacer.as_mut() {
             match p.wait_next() {
-                Some(tick) => jitter_sum += tick.jitter_ns,
+                Some(tick) => {
+                    jitter_sum += tick.jitter_ns;
+                    jitter.record_ns(tick.jitter_ns);
+                }
                 None => {
                     stopped_early = true;
                     break;
@@ -81,6 +89,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         let control_tick = world.is_control_tick();
         // Lockstep wakes the other processes only when they have work: at control ticks.
         let notify = !args.lockstep || control_tick;
+        actuation.step_published(world.step(), ipc::monotonic_ns());
         // 2. publish odometry(t) then truth(t) (odometry first: an agent woken by its
         //    neighbours, which are computed from the truth, finds its odometry already there)
         for (i, p) in odom_pubs.iter().enumerate() {
@@ -103,6 +112,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         stats.published += 1;
 
         if args.lockstep && control_tick {
+            metrics.flush(&prep.tube);
             // the world is the clock: every active agent's command for this tick must be in
             let active: Vec<usize> = (0..n).filter(|&i| world.robots()[i].active).collect();
             let subs: Vec<_> = active.iter().map(|&i| &cmd_subs[i]).collect();
@@ -120,6 +130,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                     COMMAND_TIMEOUT
                 ));
             }
+            let applied_ns = ipc::monotonic_ns();
             for &i in &active {
                 let c: Command = cmd_subs[i].last().expect("waited for it");
                 if c.header.sample_time_ns != t_ns {
@@ -132,6 +143,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                     last_cmd_seq[i] = Some(c.header.seq);
                     stats.received += 1;
                     from[i] += 1;
+                    actuation.applied(i, &c, world.step(), applied_ns);
                 }
                 world.set_command(i, c.a_c.into());
             }
@@ -143,6 +155,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                 stats.received += got as u64;
                 from[i] += got as u64;
                 if let Some(c) = newest {
+                    actuation.applied(i, &c, world.step(), ipc::monotonic_ns());
                     last_cmd_seq[i] = Some(c.header.seq);
                     world.set_command(i, c.a_c.into());
                 }
@@ -151,12 +164,15 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         // 3. integrate
         world.integrate(&prep.tube);
         world.truth_table(&mut table);
-        metrics.observe(&table, &prep.tube);
+        metrics.push(&table);
+        if !args.lockstep {
+            metrics.flush(&prep.tube);
+        }
         stats.loops += 1;
     }
 
     let wall = (ipc::monotonic_ns() - started) as f64 * 1e-9;
-    let summary = metrics.summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, mode);
+    let summary = metrics.finish(&prep.tube).summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, mode);
     let path = args.run_dir.join("summary.json");
     std::fs::write(&path, serde_json::to_string_pretty(&summary).expect("summary serialises"))
         .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
@@ -177,6 +193,10 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         .sum::<f64>()
         / n as f64;
     stats.extra.insert("mean_progress_m".into(), progress);
+    stats.extra.insert("commands_applied".into(), actuation.applied_counts().iter().sum::<u64>() as f64);
+    let mut lat = ProcessLatency::new("world", &jitter, stats.deadline_misses);
+    actuation.finish(&mut lat)?;
+    lat.write(&args.run_dir)?;
     stats.extra.insert("stopped_early".into(), stopped_early as u8 as f64);
     stats.extra.insert("simulated_s".into(), world.time_ns() as f64 * 1e-9);
     stats.finish(wall);

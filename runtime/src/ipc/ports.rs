@@ -202,17 +202,24 @@ impl<T: Message> TopicSubscriber<T> {
     /// overwritten (safe overflow).
     pub fn drain<F: FnMut(&T)>(&self, mut f: F) -> Result<usize, IpcError> {
         let mut n = 0;
+        // Only the newest is copied into `last` (a truth sample is 9 KB): hold the previous
+        // sample until the next arrives, at most two borrowed at once.
+        let mut newest = None;
         loop {
             match self.subscriber.receive() {
                 Ok(Some(s)) => {
                     f(s.payload());
-                    self.last.set(Some(*s.payload()));
+                    newest = Some(s);
                     n += 1;
                 }
-                Ok(None) => return Ok(n),
+                Ok(None) => break,
                 Err(e) => return Err(self.err(IpcErrorKind::Receive, "receiving a sample", e)),
             }
         }
+        if let Some(s) = newest {
+            self.last.set(Some(*s.payload()));
+        }
+        Ok(n)
     }
 
     /// Copy of the newest sample ever received through [`Self::latest`] / [`Self::drain`]

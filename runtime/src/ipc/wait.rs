@@ -2,9 +2,9 @@
 //!
 //! [`wait_until_all`] / [`wait_all_fired`] / [`wait_for_sample_time`] wait for *every* listener
 //! (the lock-step world: all N commands of step k; an agent: odometry and neighbours of sample
-//! time T). They wait on one listener at a time with `Listener::timed_wait` against one common
-//! deadline: the total wait is that of the last arrival, since waiting for all needs no
-//! multiplexing. [`wait_any`] returns as soon as *one* fires (a WaitSet over all of them).
+//! time T). They block on one listener at a time with `Listener::timed_wait` against one common
+//! deadline (the last one not ready yet, re-checking all after each wake-up): the total wait is
+//! that of the last arrival, since waiting for all needs no multiplexing. [`wait_any`] returns as soon as *one* fires (a WaitSet over all of them).
 //! Every blocking wait is cut into slices of at most [`STOP_POLL`] to check the stop flag.
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -97,35 +97,33 @@ where
 {
     let deadline = monotonic_ns().saturating_add(u64::try_from(timeout.as_nanos()).unwrap_or(u64::MAX));
     let mut out = WaitAll { ready: vec![false; listeners.len()], timed_out: false, stopped: false };
-    for (i, l) in listeners.iter().enumerate() {
-        loop {
-            if ready(i)? {
-                out.ready[i] = true;
-                break;
-            }
-            if stop.load(Ordering::SeqCst) {
-                out.stopped = true;
-                return Ok(out);
-            }
-            let now = monotonic_ns();
-            if now >= deadline {
-                out.timed_out = true;
-                break;
-            }
-            let slice = Duration::from_nanos(deadline - now).min(STOP_POLL);
-            timed_wait_slice(l, i, slice)?;
-        }
-    }
-    // Listeners given up on after the deadline: one last non-blocking check each.
-    if out.timed_out {
+    loop {
+        // Check every listener not ready yet; block only on the last of those. Arrivals tend to
+        // come in index order (the sensor wakes agents 0, 1, …), so this wakes the waiter about
+        // once instead of once per listener; the ones that arrive meanwhile are found here.
+        let mut blocking_on = None;
         for i in 0..listeners.len() {
-            if !out.ready[i] && ready(i)? {
-                out.ready[i] = true;
+            if !out.ready[i] {
+                if ready(i)? {
+                    out.ready[i] = true;
+                } else {
+                    blocking_on = Some(i);
+                }
             }
         }
-        out.timed_out = !out.all_ready();
+        let Some(i) = blocking_on else { return Ok(out) };
+        if stop.load(Ordering::SeqCst) {
+            out.stopped = true;
+            return Ok(out);
+        }
+        let now = monotonic_ns();
+        if now >= deadline {
+            out.timed_out = true;
+            return Ok(out);
+        }
+        let slice = Duration::from_nanos(deadline - now).min(STOP_POLL);
+        timed_wait_slice(listeners[i], i, slice)?;
     }
-    Ok(out)
 }
 
 /// Waits until every listener has received at least one notification during this call (a

@@ -1,0 +1,652 @@
+//! Latency figures of a run, from the stamps the messages carry (SPEC §6 header, the command's
+//! input stamps and compute time) and the step clock of the world. The formulas live here once;
+//! the processes only call them.
+//!
+//! # Definitions (all times CLOCK_MONOTONIC of the host, figures in µs)
+//! For every command the world **applies** (realtime: the newest command of a robot drained at a
+//! step; lockstep: the command of a control tick; a command superseded before any step applied it
+//! is not counted):
+//! * `sensor_to_command` = command publish − the publish time of the newest input it used
+//!   (max of `odom_publish_time_ns`, `nbr_publish_time_ns`): sensing → controller output;
+//! * `command_to_actuation` = the world's step time when it applied the command − command
+//!   publish. The step time is CLOCK_MONOTONIC taken right after the world received the command,
+//!   before it integrates; the step index is noted with it;
+//! * `end_to_end` = that same step time − the wall time of the physical state the command was
+//!   computed from. That state is the *oldest* input sample (`min(odom_sample_time_ns,
+//!   nbr_sample_time_ns)`, step k = sample time / dt), and its wall time is the world's step
+//!   clock: the CLOCK_MONOTONIC time at which the world started publishing step k (just before
+//!   the odometry of step k went out; [`StepClock`]). Every input of step ≥ k is published after
+//!   it, so per sample `end_to_end ≥ sensor_to_command + command_to_actuation`. A sample older
+//!   than the clock's window falls back to the command's `odom_publish_time_ns`;
+//! * `compute` = the controller step time the agent measured (`Command::compute_ns`), of the
+//!   same applied commands (so the four counts agree);
+//! * `jitter` = actual wake − scheduled wake of a loop. Paced loops (realtime world, realtime
+//!   agents): `clock_nanosleep` wake − grid time. Event-driven loops (relative_sensor; agents in
+//!   lockstep): wake − publish time of the sample whose notification woke it. The lockstep world
+//!   has no schedule: its jitter histogram is empty;
+//! * `deadline_misses`: paced loops: ticks that woke more than one period late plus dropped
+//!   slots ([`crate::ipc::Pacer::misses`]); the relative_sensor: wakes more than one physics step
+//!   after the truth was published.
+//!
+//! In lockstep the world waits for the agents, so these are the real wall-clock latencies of the
+//! lock-step exchange (compute is real in both modes).
+//!
+//! # Files
+//! Each process writes `<run>/latency/<process>.json` ([`ProcessLatency`]: its histograms as
+//! HdrHistogram V2 + DEFLATE, base64); the world also writes one row per applied command to
+//! `<run>/applied_commands.csv` ([`APPLIED_HEADER`]). The launcher merges the process files into
+//! `<run>/latency.json` ([`LatencyReport`], [`write_report`]).
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use base64::Engine;
+use hdrhistogram::serialization::{Deserializer, Serializer, V2DeflateSerializer};
+use serde::{Deserialize, Serialize};
+
+use crate::msg::Command;
+
+/// Significant decimal digits every histogram keeps (0.1 % resolution).
+pub const SIGFIG: u8 = 3;
+/// Values a histogram covers without growing (ns); larger ones grow it.
+const PRESIZED_MAX_NS: u64 = 10_000_000;
+
+/// Latency kinds measured per applied command, in report order.
+pub const COMMAND_KINDS: [&str; 4] = ["sensor_to_command", "command_to_actuation", "end_to_end", "compute"];
+
+/// Top-level keys of `latency.json`, in order.
+pub const REPORT_KEYS: [&str; 7] =
+    ["sensor_to_command", "command_to_actuation", "end_to_end", "compute", "jitter", "deadline_misses", "robots"];
+
+/// Header of `applied_commands.csv`: one row per command the world applied.
+pub const APPLIED_HEADER: &str = "robot,cmd_seq,odom_seq,nbr_seq,odom_sample_ns,nbr_sample_ns,odom_publish_ns,\
+nbr_publish_ns,command_publish_ns,compute_ns,state_wall_ns,applied_step,applied_ns,\
+sensor_to_command_ns,command_to_actuation_ns,end_to_end_ns";
+
+/// A latency histogram of nanosecond values (HdrHistogram, [`SIGFIG`] digits, grows as needed).
+#[derive(Debug, Clone)]
+pub struct Histogram {
+    h: hdrhistogram::Histogram<u64>,
+}
+
+impl Default for Histogram {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl PartialEq for Histogram {
+    fn eq(&self, other: &Self) -> bool {
+        self.h == other.h
+    }
+}
+
+impl Histogram {
+    /// An empty histogram.
+    pub fn new() -> Self {
+        let mut h = hdrhistogram::Histogram::new_with_bounds(1, PRESIZED_MAX_NS, SIGFIG).expect("static bounds");
+        h.auto(true);
+        Self { h }
+    }
+
+    /// Records one value (ns).
+    pub fn record_ns(&mut self, ns: u64) {
+        if self.h.record(ns).is_err() {
+            self.h.saturating_record(ns);
+        }
+    }
+
+    /// Number of values recorded.
+    pub fn count(&self) -> u64 {
+        self.h.len()
+    }
+
+    /// Adds every value of `other`.
+    pub fn merge(&mut self, other: &Histogram) {
+        self.h.add(&other.h).expect("auto-resizing histograms always add");
+    }
+
+    /// Value at quantile `q` ∈ [0, 1] (ns; the highest value equivalent to it); 0 when empty.
+    pub fn quantile_ns(&self, q: f64) -> u64 {
+        if self.h.is_empty() {
+            0
+        } else {
+            self.h.value_at_quantile(q)
+        }
+    }
+
+    /// Largest value (ns, the highest equivalent of the largest recorded); 0 when empty.
+    pub fn max_ns(&self) -> u64 {
+        if self.h.is_empty() {
+            0
+        } else {
+            self.h.max()
+        }
+    }
+
+    /// Mean (ns); 0 when empty.
+    pub fn mean_ns(&self) -> f64 {
+        if self.h.is_empty() {
+            0.0
+        } else {
+            self.h.mean()
+        }
+    }
+
+    /// The figures of the report.
+    pub fn figures(&self) -> Figures {
+        let us = |ns: u64| ns as f64 / 1e3;
+        Figures {
+            p50_us: us(self.quantile_ns(0.50)),
+            p90_us: us(self.quantile_ns(0.90)),
+            p99_us: us(self.quantile_ns(0.99)),
+            p999_us: us(self.quantile_ns(0.999)),
+            max_us: us(self.max_ns()),
+            count: self.count(),
+            hdr: self.encode(),
+        }
+    }
+
+    /// HdrHistogram V2 + DEFLATE, base64 (standard alphabet): readable by any HdrHistogram port.
+    pub fn encode(&self) -> String {
+        let mut bytes = Vec::new();
+        V2DeflateSerializer::new().serialize(&self.h, &mut bytes).expect("serialising into memory");
+        base64::engine::general_purpose::STANDARD.encode(bytes)
+    }
+
+    /// Reads [`Histogram::encode`]'s text (also plain V2).
+    pub fn decode(text: &str) -> Result<Self, String> {
+        let bytes = base64::engine::general_purpose::STANDARD
+            .decode(text.trim())
+            .map_err(|e| format!("histogram is not base64: {e}"))?;
+        let mut h: hdrhistogram::Histogram<u64> = Deserializer::new()
+            .deserialize(&mut bytes.as_slice())
+            .map_err(|e| format!("histogram does not decode: {e:?}"))?;
+        h.auto(true);
+        Ok(Self { h })
+    }
+}
+
+/// One latency figure of the report (µs) with the histogram it comes from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Figures {
+    pub p50_us: f64,
+    pub p90_us: f64,
+    pub p99_us: f64,
+    pub p999_us: f64,
+    pub max_us: f64,
+    pub count: u64,
+    /// The whole histogram ([`Histogram::encode`]), for plots and further merging.
+    pub hdr: String,
+}
+
+/// The latencies of one applied command (ns), from its stamps: the formulas of the module doc.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CommandLatency {
+    pub sensor_to_command_ns: u64,
+    pub command_to_actuation_ns: u64,
+    pub end_to_end_ns: u64,
+    pub compute_ns: u64,
+}
+
+impl CommandLatency {
+    /// `state_wall_ns`: wall time of the oldest input's state ([`StepClock`]); `applied_ns`: the
+    /// step time at which the world applied `cmd`.
+    pub fn of(cmd: &Command, state_wall_ns: u64, applied_ns: u64) -> Self {
+        let newest_input = cmd.odom_publish_time_ns.max(cmd.nbr_publish_time_ns);
+        Self {
+            sensor_to_command_ns: cmd.header.publish_time_ns.saturating_sub(newest_input),
+            command_to_actuation_ns: applied_ns.saturating_sub(cmd.header.publish_time_ns),
+            end_to_end_ns: applied_ns.saturating_sub(state_wall_ns),
+            compute_ns: cmd.compute_ns,
+        }
+    }
+
+    /// Sample time of the physical state a command was computed from: its oldest input.
+    pub fn state_sample_time_ns(cmd: &Command) -> u64 {
+        cmd.odom_sample_time_ns.min(cmd.nbr_sample_time_ns)
+    }
+}
+
+/// The world's step clock: step k ↦ the CLOCK_MONOTONIC time at which the world started
+/// publishing step k, for the newest [`StepClock::WINDOW`] steps.
+#[derive(Debug, Clone)]
+pub struct StepClock {
+    dt_ns: u64,
+    ring: Vec<(u64, u64)>,
+}
+
+impl StepClock {
+    /// Steps remembered (65 s at 1 ms).
+    pub const WINDOW: usize = 1 << 16;
+
+    /// A clock for physics step `dt_ns`.
+    pub fn new(dt_ns: u64) -> Self {
+        Self { dt_ns: dt_ns.max(1), ring: vec![(u64::MAX, 0); Self::WINDOW] }
+    }
+
+    /// Notes that step `step` was published from `wall_ns` on.
+    pub fn note(&mut self, step: u64, wall_ns: u64) {
+        self.ring[step as usize % Self::WINDOW] = (step, wall_ns);
+    }
+
+    /// Wall time of the state with sample time `sample_time_ns`, if that step is remembered.
+    pub fn wall_of(&self, sample_time_ns: u64) -> Option<u64> {
+        if !sample_time_ns.is_multiple_of(self.dt_ns) {
+            return None;
+        }
+        let step = sample_time_ns / self.dt_ns;
+        let (s, w) = self.ring[step as usize % Self::WINDOW];
+        (s == step).then_some(w)
+    }
+
+    /// Wall time of the state `cmd` was computed from (see the module doc).
+    pub fn state_wall_of(&self, cmd: &Command) -> u64 {
+        self.wall_of(CommandLatency::state_sample_time_ns(cmd)).unwrap_or(cmd.odom_publish_time_ns)
+    }
+}
+
+/// The world's side: notes every applied command, keeps per-robot histograms of the four
+/// command latencies and writes `applied_commands.csv`.
+#[derive(Debug)]
+pub struct ActuationLog {
+    clock: StepClock,
+    per_robot: Vec<[Histogram; 4]>,
+    applied: Vec<u64>,
+    csv: Option<std::io::BufWriter<std::fs::File>>,
+    csv_error: Option<String>,
+}
+
+impl ActuationLog {
+    /// A log for `robots` robots and physics step `dt_ns`; rows go to `csv` (header written now),
+    /// or nowhere when `None`.
+    pub fn new(robots: usize, dt_ns: u64, csv: Option<&Path>) -> Result<Self, String> {
+        let csv = match csv {
+            Some(p) => {
+                let f = std::fs::File::create(p).map_err(|e| format!("cannot create {}: {e}", p.display()))?;
+                let mut w = std::io::BufWriter::with_capacity(1 << 16, f);
+                writeln!(w, "{APPLIED_HEADER}").map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+                Some(w)
+            }
+            None => None,
+        };
+        Ok(Self {
+            clock: StepClock::new(dt_ns),
+            per_robot: (0..robots).map(|_| Default::default()).collect(),
+            applied: vec![0; robots],
+            csv,
+            csv_error: None,
+        })
+    }
+
+    /// The world is about to publish step `step` (call right before its first publish).
+    pub fn step_published(&mut self, step: u64, wall_ns: u64) {
+        self.clock.note(step, wall_ns);
+    }
+
+    /// The world applied `cmd` of `robot` at step `step`, step time `applied_ns` (taken after
+    /// the command was received). Records its latencies and returns them.
+    pub fn applied(&mut self, robot: usize, cmd: &Command, step: u64, applied_ns: u64) -> CommandLatency {
+        let state_wall = self.clock.state_wall_of(cmd);
+        let l = CommandLatency::of(cmd, state_wall, applied_ns);
+        let h = &mut self.per_robot[robot];
+        h[0].record_ns(l.sensor_to_command_ns);
+        h[1].record_ns(l.command_to_actuation_ns);
+        h[2].record_ns(l.end_to_end_ns);
+        h[3].record_ns(l.compute_ns);
+        self.applied[robot] += 1;
+        if let Some(w) = self.csv.as_mut() {
+            let r = writeln!(
+                w,
+                "{robot},{},{},{},{},{},{},{},{},{},{state_wall},{step},{applied_ns},{},{},{}",
+                cmd.header.seq,
+                cmd.odom_seq,
+                cmd.nbr_seq,
+                cmd.odom_sample_time_ns,
+                cmd.nbr_sample_time_ns,
+                cmd.odom_publish_time_ns,
+                cmd.nbr_publish_time_ns,
+                cmd.header.publish_time_ns,
+                cmd.compute_ns,
+                l.sensor_to_command_ns,
+                l.command_to_actuation_ns,
+                l.end_to_end_ns
+            );
+            if let Err(e) = r {
+                self.csv_error.get_or_insert(e.to_string());
+                self.csv = None;
+            }
+        }
+        l
+    }
+
+    /// Commands applied per robot.
+    pub fn applied_counts(&self) -> &[u64] {
+        &self.applied
+    }
+
+    /// The histograms of robot `robot`, in [`COMMAND_KINDS`] order.
+    pub fn histograms(&self, robot: usize) -> &[Histogram; 4] {
+        &self.per_robot[robot]
+    }
+
+    /// Flushes the CSV and adds the per-robot histograms to `out` (keys `robot/{i}/{kind}`).
+    pub fn finish(mut self, out: &mut ProcessLatency) -> Result<(), String> {
+        for (i, hs) in self.per_robot.iter().enumerate() {
+            for (kind, h) in COMMAND_KINDS.iter().zip(hs) {
+                out.histograms.insert(format!("robot/{i}/{kind}"), h.encode());
+            }
+        }
+        if let Some(mut w) = self.csv.take() {
+            w.flush().map_err(|e| format!("cannot write applied_commands.csv: {e}"))?;
+        }
+        match self.csv_error {
+            Some(e) => Err(format!("cannot write applied_commands.csv: {e}")),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Jitter and deadline misses of an event-driven loop: woken by a sample published at
+/// `published_ns`, it is late when it woke more than `period_ns` after that.
+#[derive(Debug, Clone)]
+pub struct WakeJitter {
+    period_ns: u64,
+    pub hist: Histogram,
+    pub misses: u64,
+}
+
+impl WakeJitter {
+    /// A tracker whose deadline is one `period_ns` after the publish.
+    pub fn new(period_ns: u64) -> Self {
+        Self { period_ns, hist: Histogram::new(), misses: 0 }
+    }
+
+    /// The loop woke at `woke_ns` for a sample published at `published_ns`.
+    pub fn woke(&mut self, published_ns: u64, woke_ns: u64) -> u64 {
+        let j = woke_ns.saturating_sub(published_ns);
+        self.hist.record_ns(j);
+        self.misses += (j > self.period_ns) as u64;
+        j
+    }
+}
+
+/// What one process writes to `<run>/latency/<process>.json`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ProcessLatency {
+    /// `world`, `relative_sensor` or `robot_agent-<i>` (as in the statistics).
+    pub process: String,
+    /// Deadline misses of its loop (module doc).
+    pub deadline_misses: u64,
+    /// Histograms by name ([`Histogram::encode`]): `jitter`, and from the world
+    /// `robot/{i}/{kind}` for each of [`COMMAND_KINDS`].
+    pub histograms: BTreeMap<String, String>,
+}
+
+impl ProcessLatency {
+    /// A record for `process` with its loop's `jitter` and `deadline_misses`.
+    pub fn new(process: &str, jitter: &Histogram, deadline_misses: u64) -> Self {
+        let mut histograms = BTreeMap::new();
+        histograms.insert("jitter".to_string(), jitter.encode());
+        Self { process: process.to_string(), deadline_misses, histograms }
+    }
+
+    /// Where `process` writes in `run_dir`.
+    pub fn path(run_dir: &Path, process: &str) -> PathBuf {
+        run_dir.join("latency").join(format!("{process}.json"))
+    }
+
+    /// Writes it to [`ProcessLatency::path`] (directory created).
+    pub fn write(&self, run_dir: &Path) -> Result<(), String> {
+        let p = Self::path(run_dir, &self.process);
+        if let Some(d) = p.parent() {
+            std::fs::create_dir_all(d).map_err(|e| format!("cannot create {}: {e}", d.display()))?;
+        }
+        std::fs::write(&p, serde_json::to_string(self).expect("serialises"))
+            .map_err(|e| format!("cannot write {}: {e}", p.display()))
+    }
+
+    fn hist(&self, key: &str) -> Result<Option<Histogram>, String> {
+        self.histograms
+            .get(key)
+            .map(|t| Histogram::decode(t).map_err(|e| format!("{} `{key}`: {e}", self.process)))
+            .transpose()
+    }
+}
+
+/// Latency figures of one robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotLatency {
+    pub robot: usize,
+    pub sensor_to_command: Figures,
+    pub command_to_actuation: Figures,
+    pub end_to_end: Figures,
+    pub compute: Figures,
+    /// Its agent's loop jitter.
+    pub jitter: Figures,
+    /// Its agent's deadline misses.
+    pub deadline_misses: u64,
+}
+
+/// `latency.json`: the whole swarm's figures (merged over robots), each loop's jitter and each
+/// process's deadline misses (`world`, `relative_sensor`, `robot_agent` = all agents merged),
+/// and per robot under `robots`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LatencyReport {
+    pub sensor_to_command: Figures,
+    pub command_to_actuation: Figures,
+    pub end_to_end: Figures,
+    pub compute: Figures,
+    pub jitter: BTreeMap<String, Figures>,
+    pub deadline_misses: BTreeMap<String, u64>,
+    pub robots: Vec<RobotLatency>,
+}
+
+/// Name under which all agents are merged in [`LatencyReport::jitter`] and `deadline_misses`.
+pub const AGENTS: &str = "robot_agent";
+
+/// Builds the report of a run with `robots` robots from `<run>/latency/*.json`. A process that
+/// wrote nothing (it was killed) contributes empty histograms.
+pub fn build_report(run_dir: &Path, robots: usize) -> Result<LatencyReport, String> {
+    let dir = run_dir.join("latency");
+    let mut files = BTreeMap::new();
+    let entries = std::fs::read_dir(&dir).map_err(|e| format!("cannot read {}: {e}", dir.display()))?;
+    for e in entries.flatten() {
+        let p = e.path();
+        if p.extension().is_some_and(|x| x == "json") {
+            let text = std::fs::read_to_string(&p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+            let pl: ProcessLatency =
+                serde_json::from_str(&text).map_err(|e| format!("{} is not a latency record: {e}", p.display()))?;
+            files.insert(pl.process.clone(), pl);
+        }
+    }
+    let empty = ProcessLatency::default();
+    let world = files.get("world").unwrap_or(&empty);
+    let mut totals: [Histogram; 4] = Default::default();
+    let mut agents_jitter = Histogram::new();
+    let mut agents_misses = 0;
+    let mut per_robot = Vec::with_capacity(robots);
+    for i in 0..robots {
+        let mut hs: [Histogram; 4] = Default::default();
+        for (k, kind) in COMMAND_KINDS.iter().enumerate() {
+            if let Some(h) = world.hist(&format!("robot/{i}/{kind}"))? {
+                hs[k] = h;
+            }
+            totals[k].merge(&hs[k]);
+        }
+        let agent = files.get(&format!("robot_agent-{i}")).unwrap_or(&empty);
+        let jitter = agent.hist("jitter")?.unwrap_or_default();
+        agents_jitter.merge(&jitter);
+        agents_misses += agent.deadline_misses;
+        per_robot.push(RobotLatency {
+            robot: i,
+            sensor_to_command: hs[0].figures(),
+            command_to_actuation: hs[1].figures(),
+            end_to_end: hs[2].figures(),
+            compute: hs[3].figures(),
+            jitter: jitter.figures(),
+            deadline_misses: agent.deadline_misses,
+        });
+    }
+    let mut jitter = BTreeMap::new();
+    let mut misses = BTreeMap::new();
+    for p in ["world", "relative_sensor"] {
+        let f = files.get(p).unwrap_or(&empty);
+        jitter.insert(p.to_string(), f.hist("jitter")?.unwrap_or_default().figures());
+        misses.insert(p.to_string(), f.deadline_misses);
+    }
+    jitter.insert(AGENTS.to_string(), agents_jitter.figures());
+    misses.insert(AGENTS.to_string(), agents_misses);
+    let [s2c, c2a, e2e, compute] = totals;
+    Ok(LatencyReport {
+        sensor_to_command: s2c.figures(),
+        command_to_actuation: c2a.figures(),
+        end_to_end: e2e.figures(),
+        compute: compute.figures(),
+        jitter,
+        deadline_misses: misses,
+        robots: per_robot,
+    })
+}
+
+/// Removes the latency files of an earlier run from `run_dir` (before a new run uses it).
+pub fn clear_run(run_dir: &Path) {
+    let _ = std::fs::remove_dir_all(run_dir.join("latency"));
+    let _ = std::fs::remove_file(run_dir.join("latency.json"));
+    let _ = std::fs::remove_file(run_dir.join("applied_commands.csv"));
+}
+
+/// Builds the report and writes it to `<run>/latency.json`.
+pub fn write_report(run_dir: &Path, robots: usize) -> Result<LatencyReport, String> {
+    let r = build_report(run_dir, robots)?;
+    let p = run_dir.join("latency.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&r).expect("serialises"))
+        .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+    Ok(r)
+}
+
+/// Reads `<run>/latency.json`.
+pub fn read_report(run_dir: &Path) -> Result<LatencyReport, String> {
+    let p = run_dir.join("latency.json");
+    let text = std::fs::read_to_string(&p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+    serde_json::from_str(&text).map_err(|e| format!("{} is not a latency report: {e}", p.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::Header;
+
+    #[test]
+    fn figures_are_ordered_and_exact_enough() {
+        let mut h = Histogram::new();
+        for v in 1..=10_000u64 {
+            h.record_ns(v * 1000); // 1 µs … 10 ms
+        }
+        let f = h.figures();
+        assert_eq!(f.count, 10_000);
+        assert!(f.p50_us <= f.p90_us && f.p90_us <= f.p99_us && f.p99_us <= f.p999_us && f.p999_us <= f.max_us);
+        let close = |a: f64, b: f64| (a - b).abs() <= b * 1e-3 + 1e-3;
+        assert!(close(f.p50_us, 5000.0), "{}", f.p50_us);
+        assert!(close(f.p99_us, 9900.0), "{}", f.p99_us);
+        assert!(close(f.max_us, 10_000.0), "{}", f.max_us);
+        // beyond the pre-sized range it grows
+        h.record_ns(60_000_000_000);
+        assert!(close(h.figures().max_us, 60e6), "{}", h.figures().max_us);
+    }
+
+    #[test]
+    fn empty_histogram_reports_zeros() {
+        let f = Histogram::new().figures();
+        assert_eq!((f.count, f.p50_us, f.max_us), (0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn encode_decode_merge_roundtrip() {
+        let (mut a, mut b) = (Histogram::new(), Histogram::new());
+        for v in [0, 5, 1_000, 123_456, 20_000_000] {
+            a.record_ns(v);
+            b.record_ns(v + 7);
+        }
+        let a2 = Histogram::decode(&a.encode()).unwrap();
+        assert_eq!(a2.figures(), a.figures());
+        a.merge(&b);
+        assert_eq!(a.count(), 10);
+        assert!(Histogram::decode("not base64!").is_err());
+        assert!(Histogram::decode("AAAA").is_err());
+    }
+
+    fn cmd(odom_sample: u64, nbr_sample: u64, odom_pub: u64, nbr_pub: u64, pub_ns: u64) -> Command {
+        Command {
+            header: Header { publish_time_ns: pub_ns, sample_time_ns: odom_sample, ..Default::default() },
+            odom_sample_time_ns: odom_sample,
+            nbr_sample_time_ns: nbr_sample,
+            odom_publish_time_ns: odom_pub,
+            nbr_publish_time_ns: nbr_pub,
+            compute_ns: 7,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn command_latencies_follow_the_definitions() {
+        let mut clock = StepClock::new(1_000_000);
+        clock.note(20, 5_000);
+        clock.note(21, 6_000);
+        // odometry of step 21, neighbours of step 20: the state is step 20's
+        let c = cmd(21_000_000, 20_000_000, 6_010, 5_300, 6_500);
+        let wall = clock.state_wall_of(&c);
+        assert_eq!(wall, 5_000);
+        let l = CommandLatency::of(&c, wall, 7_000);
+        assert_eq!(l.sensor_to_command_ns, 6_500 - 6_010);
+        assert_eq!(l.command_to_actuation_ns, 500);
+        assert_eq!(l.end_to_end_ns, 2_000);
+        assert_eq!(l.compute_ns, 7);
+        assert!(l.end_to_end_ns >= l.sensor_to_command_ns + l.command_to_actuation_ns);
+        // unknown step: falls back to the odometry publish time
+        let old = cmd(3_000_000, 3_000_000, 100, 150, 200);
+        assert_eq!(clock.state_wall_of(&old), 100);
+        // the ring forgets steps a window ago
+        clock.note(20 + StepClock::WINDOW as u64, 9_000);
+        assert_eq!(clock.wall_of(20_000_000), None);
+    }
+
+    #[test]
+    fn actuation_log_counts_and_writes_rows() {
+        let dir = std::env::temp_dir().join(format!("swarm-latency-unit-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let csv = dir.join("applied_commands.csv");
+        let mut log = ActuationLog::new(2, 1_000_000, Some(&csv)).unwrap();
+        log.step_published(0, 1_000);
+        log.applied(1, &cmd(0, 0, 1_010, 1_050, 1_200), 1, 2_000);
+        log.applied(1, &cmd(0, 0, 1_010, 1_050, 1_300), 2, 3_000);
+        assert_eq!(log.applied_counts(), &[0, 2]);
+        let mut out = ProcessLatency::new("world", &Histogram::new(), 0);
+        log.finish(&mut out).unwrap();
+        out.write(&dir).unwrap();
+        let text = std::fs::read_to_string(&csv).unwrap();
+        assert_eq!(text.lines().count(), 3);
+        assert_eq!(text.lines().next().unwrap(), APPLIED_HEADER);
+        let r = build_report(&dir, 2).unwrap();
+        assert_eq!(r.end_to_end.count, 2);
+        assert_eq!(r.robots[0].end_to_end.count, 0);
+        assert_eq!(r.robots[1].compute.count, 2);
+        assert_eq!(r.deadline_misses["world"], 0);
+        let v = serde_json::to_value(&r).unwrap();
+        let keys: Vec<_> = v.as_object().unwrap().keys().cloned().collect();
+        let mut want: Vec<_> = REPORT_KEYS.iter().map(|s| s.to_string()).collect();
+        want.sort();
+        assert_eq!(keys, want);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn wake_jitter_counts_late_wakes() {
+        let mut w = WakeJitter::new(1_000);
+        assert_eq!(w.woke(100, 150), 50);
+        w.woke(100, 1_200);
+        w.woke(500, 400); // clock skew never goes negative
+        assert_eq!((w.hist.count(), w.misses), (3, 1));
+    }
+}
