@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use swarm_relative_sensor::sense;
 use swarm_runtime::ipc;
+use swarm_runtime::latency::{ProcessLatency, WakeJitter};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::msg::{Header, Neighbors};
 use swarm_runtime::scenario::Scenario;
@@ -41,6 +42,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         (0..n).map(|i| ipc::neighbors_publisher(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
 
     launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    let loop_cpu = launch::cpu_times();
     let started = ipc::monotonic_ns();
     let mut stats = ProcessStats { name: "relative_sensor".into(), ..Default::default() };
     let mut scratch = Vec::with_capacity(n);
@@ -48,9 +50,12 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let mut last_t: Option<u64> = None;
     let (mut lat_sum, mut lat_max) = (0u64, 0u64);
     let mut skipped = 0u64;
+    // wake − truth publish time, late after one physics step (swarm_runtime::latency)
+    let mut wake = WakeJitter::new(sc.timing.dt_ns());
     while !stop.load(Ordering::SeqCst) {
         // sleep until a truth sample is announced (or check the stop flag every 100 ms)
         truth_sub.wait(Duration::from_millis(100)).map_err(|e| e.to_string())?;
+        let woke = ipc::monotonic_ns();
         let mut newest = None;
         let got = truth_sub
             .drain(|t| {
@@ -64,8 +69,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         skipped += got.saturating_sub(1) as u64;
         stats.received += got as u64;
         let truth = truth_sub.last().expect("just received");
-        let woke = ipc::monotonic_ns();
-        let lat = woke.saturating_sub(h.publish_time_ns);
+        let lat = wake.woke(h.publish_time_ns, woke);
         lat_sum += lat;
         lat_max = lat_max.max(lat);
         let count = (truth.count as usize).min(n);
@@ -84,6 +88,9 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         stats.jitter_max_us = lat_max as f64 * 1e-3;
     }
     stats.extra.insert("truth_samples_skipped".into(), skipped as f64);
+    stats.extra.insert("loop_cpu_s".into(), launch::cpu_since(loop_cpu));
+    stats.deadline_misses = wake.misses;
+    ProcessLatency::new("relative_sensor", &wake.hist, wake.misses).write(&args.run_dir)?;
     stats.finish(wall);
     stats.write(&args.stats_path("relative_sensor")).map_err(|e| format!("cannot write statistics: {e}"))?;
     Ok(())

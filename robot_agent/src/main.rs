@@ -47,6 +47,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let cmd_pub = ipc::command_publisher(&node, i).map_err(|e| e.to_string())?;
 
     let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    let loop_cpu = launch::cpu_times();
     let period_ns = (sc.timing.control_period_s * 1e9).round() as u64;
     let dt_ns = sc.timing.dt_ns();
     let mut ctrl = Controller::new(sc.controller, sc.timing.control_period_s);
@@ -165,6 +166,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     stats.extra.insert("stale_inputs".into(), stale as f64);
     stats.extra.insert("idle_at_end".into(), idle as u8 as f64);
     ProcessLatency::new(&name, &wake.hist, wake.misses).write(&args.run_dir)?;
+    stats.extra.insert("loop_cpu_s".into(), launch::cpu_since(loop_cpu));
     stats.finish(wall);
     stats.write(&args.stats_path(&name)).map_err(|e| format!("cannot write statistics: {e}"))?;
     Ok(())

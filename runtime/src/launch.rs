@@ -45,6 +45,12 @@ pub fn cpu_times() -> (f64, f64) {
     (tv(ru.ru_utime), tv(ru.ru_stime))
 }
 
+/// CPU seconds (user + system) this process used since `start` (a [`cpu_times`] reading).
+pub fn cpu_since(start: (f64, f64)) -> f64 {
+    let (u, s) = cpu_times();
+    (u - start.0) + (s - start.1)
+}
+
 /// Peak resident set size of this process (KiB).
 pub fn max_rss_kib() -> u64 {
     // SAFETY: as above.

@@ -1,5 +1,7 @@
 //! Library side of the `swarm` command: the in-process reference simulation and the pieces the
 //! sub-commands share.
 
+pub mod bench;
 pub mod launcher;
+pub mod report;
 pub mod sim;

@@ -96,11 +96,40 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Show a run directory: swarm metrics, latency table, per-process statistics.
+    Report {
+        /// A run directory written by `swarm run`.
+        run_dir: PathBuf,
+    },
+    /// Realtime swarms of M robots (latency, deadline misses, CPU) and the lock-step speed.
+    Bench(BenchArgs),
     /// Print or check a scenario.
     Scenario {
         #[command(subcommand)]
         cmd: ScenarioCmd,
     },
+}
+
+#[derive(Args)]
+struct BenchArgs {
+    /// Swarm sizes of the realtime runs.
+    #[arg(long, value_delimiter = ',', default_values_t = swarm_tools::bench::DEFAULT_ROBOTS)]
+    robots: Vec<usize>,
+    /// Seconds of each realtime run.
+    #[arg(long, default_value_t = 3.0)]
+    duration: f64,
+    /// Simulated seconds of the lock-step comparison (default: paper-sim's 33 s).
+    #[arg(long)]
+    lockstep_duration: Option<f64>,
+    /// Repeats of the lock-step comparison (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    repeats: usize,
+    /// Directory of the runs and bench.json (default: runs/bench-<unix time>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Prefix of the runs' iceoryx2 domains.
+    #[arg(long, default_value = "swarm-bench")]
+    domain: String,
 }
 
 #[derive(Subcommand)]
@@ -135,6 +164,13 @@ fn run(cli: Cli) -> Result<(), String> {
         Cmd::Sim { sc, json, trace } => cmd_sim(&sc, json, trace),
         Cmd::Compare { sc, seeds, json } => cmd_compare(&sc, seeds, json),
         Cmd::Run { sc, mode, domain, out, json } => cmd_run(&sc, mode, domain, out, json),
+        Cmd::Report { run_dir } => {
+            let run = swarm_tools::report::load(&run_dir)?;
+            print_summary(&run.summary);
+            print!("{}", swarm_tools::report::render(&run));
+            Ok(())
+        }
+        Cmd::Bench(b) => cmd_bench(b),
         Cmd::Scenario { cmd } => match cmd {
             ScenarioCmd::Show { sc } => {
                 let s = sc.load()?;
@@ -292,6 +328,27 @@ fn cmd_compare(args: &ScenarioArgs, seeds: u64, json: bool) -> Result<(), String
         better,
         seeds
     );
+    Ok(())
+}
+
+fn cmd_bench(b: BenchArgs) -> Result<(), String> {
+    let stop = swarm_runtime::ipc::install_stop_handler().map_err(|e| e.to_string())?;
+    let out = b.out.unwrap_or_else(|| {
+        let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+        PathBuf::from("runs").join(format!("bench-{secs}"))
+    });
+    let o = swarm_tools::bench::BenchOptions {
+        robots: b.robots,
+        duration_s: b.duration,
+        lockstep_duration_s: b.lockstep_duration,
+        repeats: b.repeats,
+        out,
+        domain: b.domain,
+        bin_dir: launcher::default_bin_dir(),
+    };
+    let r = swarm_tools::bench::run(&o, stop)?;
+    print!("{}", swarm_tools::bench::table(&r));
+    println!("\nwritten: {}", o.out.join("bench.json").display());
     Ok(())
 }
 

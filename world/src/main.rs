@@ -48,6 +48,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         (0..n).map(|i| ipc::command_subscriber(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
 
     let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    let loop_cpu = launch::cpu_times();
     let mode = if args.lockstep { "lockstep" } else { "realtime" };
     let mut world = World::new(&prep);
     // lockstep observes the metrics of the steps between two ticks while it waits for commands
@@ -199,6 +200,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     lat.write(&args.run_dir)?;
     stats.extra.insert("stopped_early".into(), stopped_early as u8 as f64);
     stats.extra.insert("simulated_s".into(), world.time_ns() as f64 * 1e-9);
+    stats.extra.insert("loop_cpu_s".into(), launch::cpu_since(loop_cpu));
     stats.finish(wall);
     stats.write(&args.stats_path("world")).map_err(|e| format!("cannot write statistics: {e}"))?;
     Ok(())

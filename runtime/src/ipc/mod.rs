@@ -56,7 +56,7 @@ pub use domain::{
 };
 pub use error::{IpcError, IpcErrorKind};
 pub use node::{create_node, install_stop_handler, request_stop, stop_flag, stop_requested};
-pub use pacing::{monotonic_ns, sleep_until, LatePolicy, Pacer, Sleep, Tick, STOP_POLL};
+pub use pacing::{monotonic_ns, set_min_timer_slack, sleep_until, LatePolicy, Pacer, Sleep, Tick, STOP_POLL};
 pub use ports::{
     command_publisher, command_subscriber, neighbors_publisher, neighbors_subscriber, odometry_publisher,
     odometry_subscriber, truth_publisher, truth_subscriber, Message, TopicPublisher, TopicSubscriber,

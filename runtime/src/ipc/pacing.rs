@@ -59,6 +59,15 @@ pub fn sleep_until(deadline_ns: u64, stop: &AtomicBool) -> Sleep {
     }
 }
 
+/// Sets the calling thread's timer slack to 1 ns (`PR_SET_TIMERSLACK`). Linux lets a normal
+/// thread's timers fire up to 50 µs late by default, to batch wake-ups; on a 1 ms loop that is
+/// 5 % of the period of pure added jitter. A [`Pacer`] sets it for the thread that creates it
+/// (the thread that paces). Failure is harmless (the default slack stays).
+pub fn set_min_timer_slack() {
+    // SAFETY: prctl with PR_SET_TIMERSLACK only changes this thread's timer slack.
+    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) };
+}
+
 /// What a periodic loop does when it wakes more than one period late.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LatePolicy {
@@ -119,6 +128,7 @@ impl Pacer {
         if period_ns == 0 {
             return Err(IpcError::new(IpcErrorKind::InvalidArgument, "creating a pacer").detail("the period is zero"));
         }
+        set_min_timer_slack();
         Ok(Self {
             start_ns,
             period_ns,
