@@ -157,6 +157,8 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
+/// Run `tag` (`rt<M>`, `ls<k>`) goes to domain `<prefix>-<tag>` (kept short: iceoryx2's event
+/// socket paths grow with the domain name) and directory `<out>/<tag>`.
 fn run_opts(o: &BenchOptions, mode: Mode, tag: &str) -> RunOptions {
     RunOptions {
         mode,
@@ -175,7 +177,7 @@ fn extra(p: &swarm_runtime::launch::ProcessStats, key: &str) -> f64 {
 /// One realtime run of `m` robots.
 pub fn realtime_row(o: &BenchOptions, m: usize, stop: &AtomicBool) -> Result<RealtimeRow, String> {
     let prep = bench_scenario(m, o.duration_s)?;
-    let opts = run_opts(o, Mode::Realtime, &format!("realtime-m{m}"));
+    let opts = run_opts(o, Mode::Realtime, &format!("rt{m}"));
     let t = Instant::now();
     let out = launcher::run(&prep, &opts, stop).map_err(|e| format!("realtime run with {m} robots: {e}"))?;
     let wall_s = t.elapsed().as_secs_f64();
@@ -223,7 +225,7 @@ pub fn lockstep_speed(o: &BenchOptions, stop: &AtomicBool) -> Result<LockstepSpe
         let t = Instant::now();
         let (reference, _) = sim::run(&prep, None, false).map_err(|e| e.to_string())?;
         sim_walls.push(t.elapsed().as_secs_f64());
-        let opts = run_opts(o, Mode::Lockstep, &format!("lockstep-{k}"));
+        let opts = run_opts(o, Mode::Lockstep, &format!("ls{k}"));
         let t = Instant::now();
         let out = launcher::run(&prep, &opts, stop).map_err(|e| format!("lockstep run: {e}"))?;
         run_walls.push(t.elapsed().as_secs_f64());

@@ -128,7 +128,7 @@ struct BenchArgs {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Prefix of the runs' iceoryx2 domains.
-    #[arg(long, default_value = "swarm-bench")]
+    #[arg(long, default_value = "bench")]
     domain: String,
 }
 

@@ -142,7 +142,8 @@ pub fn process_table(processes: &[ProcessStats], wall_s: Option<f64>) -> String 
             p.received
         );
     }
-    let wall = wall_s.map(|w| format!(" over {w:.2} s of wall time ({:.1} % of one core)", 100.0 * total / w.max(1e-9)));
+    let wall =
+        wall_s.map(|w| format!(" over {w:.2} s of wall time ({:.1} % of one core)", 100.0 * total / w.max(1e-9)));
     let _ = writeln!(out, "  all processes: {total:.3} CPU s{}", wall.unwrap_or_default());
     out
 }
@@ -153,7 +154,8 @@ pub fn render(run: &Run) -> String {
     match &run.latency {
         Some(l) => out.push_str(&latency_table(l)),
         None => {
-            let _ = writeln!(out, "latency: no latency.json in {} (a run from before latency figures?)", run.dir.display());
+            let _ =
+                writeln!(out, "latency: no latency.json in {} (a run from before latency figures?)", run.dir.display());
         }
     }
     if run.processes.is_empty() {
