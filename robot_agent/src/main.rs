@@ -130,7 +130,13 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         let mut pacer =
             Pacer::new(t0, Duration::from_nanos(period_ns)).map_err(|e| e.to_string())?.with_policy(LatePolicy::Skip);
         let mut jitter_sum = 0u64;
+        // the world's last step is total_steps − 1: a tick at or past the end has no step to act
+        // on, so the agent idles there until the launcher stops it
+        let end_ns = sc.total_steps() * dt_ns;
         while let Some(tick) = pacer.wait_next() {
+            if tick.index * period_ns >= end_ns {
+                continue;
+            }
             jitter_sum += tick.jitter_ns;
             wake.hist.record_ns(tick.jitter_ns);
             // the world publishes step k·T at this wake-up; wait (≤ 2 physics steps) for the

@@ -33,7 +33,7 @@
 //!
 //! # Files
 //! Each process writes `<run>/latency/<process>.json` ([`ProcessLatency`]: its histograms as
-//! HdrHistogram V2 + DEFLATE, base64); the world also writes one row per applied command to
+//! HdrHistogram V2, base64); the world also writes one row per applied command to
 //! `<run>/applied_commands.csv` ([`APPLIED_HEADER`]). The launcher merges the process files into
 //! `<run>/latency.json` ([`LatencyReport`], [`write_report`]).
 
@@ -42,7 +42,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use base64::Engine;
-use hdrhistogram::serialization::{Deserializer, Serializer, V2DeflateSerializer};
+use hdrhistogram::serialization::{Deserializer, Serializer, V2Serializer};
 use serde::{Deserialize, Serialize};
 
 use crate::msg::Command;
@@ -148,10 +148,10 @@ impl Histogram {
         }
     }
 
-    /// HdrHistogram V2 + DEFLATE, base64 (standard alphabet): readable by any HdrHistogram port.
+    /// HdrHistogram V2, base64 (standard alphabet): readable by any HdrHistogram port.
     pub fn encode(&self) -> String {
         let mut bytes = Vec::new();
-        V2DeflateSerializer::new().serialize(&self.h, &mut bytes).expect("serialising into memory");
+        V2Serializer::new().serialize(&self.h, &mut bytes).expect("serialising into memory");
         base64::engine::general_purpose::STANDARD.encode(bytes)
     }
 
