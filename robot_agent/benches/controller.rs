@@ -4,28 +4,11 @@ use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::Vector2;
 use swarm_robot_agent::Controller;
 use swarm_runtime::msg::NeighborRel;
-use swarm_runtime::scenario::{ControllerKind, ControllerParams, Terms};
+use swarm_runtime::scenario::{ControllerParams, Scenario};
 use swarm_runtime::tube::Projection;
 
 fn paper_sim() -> ControllerParams {
-    ControllerParams {
-        kind: ControllerKind::Robust,
-        k2: 1.0,
-        k3: 1.0,
-        k4: 2.0,
-        k5: 1.0,
-        k_v: 2.0,
-        r_s: 0.2,
-        r_a: 0.3,
-        r_c: 1.0,
-        r_d: 2.0,
-        v_m: 1.0,
-        eps_m: 1e-6,
-        eps_t: 1e-6,
-        eps_s: 1e-6,
-        feedforward: true,
-        terms: Terms::default(),
-    }
+    Scenario::paper_sim().controller
 }
 
 fn bench_step(c: &mut Criterion) {

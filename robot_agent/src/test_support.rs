@@ -2,34 +2,18 @@
 
 use nalgebra::Vector2;
 use swarm_runtime::msg::NeighborRel;
-use swarm_runtime::scenario::{ControllerKind, ControllerParams, Terms};
+use swarm_runtime::scenario::{ControllerParams, Scenario};
 use swarm_runtime::tube::Projection;
 
-/// The paper's simulation parameters (SPEC §4), robust controller, k_v = 2.
+/// The paper's simulation parameters (SPEC §4) from the built-in scenario, robust controller,
+/// k_v = 2, with the feed-forward on (the tests exercise it).
 pub fn paper_sim() -> ControllerParams {
-    ControllerParams {
-        kind: ControllerKind::Robust,
-        k2: 1.0,
-        k3: 1.0,
-        k4: 2.0,
-        k5: 1.0,
-        k_v: 2.0,
-        r_s: 0.2,
-        r_a: 0.3,
-        r_c: 1.0,
-        r_d: 2.0,
-        v_m: 1.0,
-        eps_m: 1e-6,
-        eps_t: 1e-6,
-        eps_s: 1e-6,
-        feedforward: true,
-        terms: Terms::default(),
-    }
+    ControllerParams { feedforward: true, ..Scenario::paper_sim().controller }
 }
 
-/// The paper's Robotarium parameters (SPEC §4), robust controller.
+/// The paper's Robotarium parameters (SPEC §4) from the built-in scenario, feed-forward on.
 pub fn robotarium() -> ControllerParams {
-    ControllerParams { r_s: 0.075, r_a: 0.125, r_c: 0.3, r_d: 1.0, v_m: 0.1, ..paper_sim() }
+    ControllerParams { feedforward: true, ..Scenario::robotarium().controller }
 }
 
 /// The sources' §9 sanity set: r_s = 0.5, r_a = 0.7, ε = 1e-6, all gains 1.
