@@ -34,6 +34,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     sc.prepare().map_err(|e| e.to_string())?;
     let n = sc.robots;
     let r_d = sc.controller.r_d;
+    let control_period_ns = sc.timing.dt_ns() * sc.timing.control_every();
     let cfg = ipc::domain_config(&args.domain).map_err(|e| e.to_string())?;
     let node = ipc::create_node(&cfg, "relative_sensor").map_err(|e| e.to_string())?;
     let truth_sub = ipc::truth_subscriber(&node).map_err(|e| e.to_string())?;
@@ -69,10 +70,12 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         lat_sum += lat;
         lat_max = lat_max.max(lat);
         let count = (truth.count as usize).min(n);
+        // neighbours go out for every truth sample; the agents are woken at their control ticks
+        let notify = h.sample_time_ns % control_period_ns == 0;
         for (i, p) in pubs.iter().enumerate() {
             sense(&truth.robots[..count], i, r_d, &mut scratch, &mut out);
             out.header = Header { sample_time_ns: h.sample_time_ns, ..Default::default() };
-            p.publish_with(out, true).map_err(|e| e.to_string())?;
+            p.publish_with(out, notify).map_err(|e| e.to_string())?;
             stats.published += 1;
         }
         last_t = Some(h.sample_time_ns);

@@ -79,8 +79,11 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         world.begin_step();
         let t_ns = world.time_ns();
         let control_tick = world.is_control_tick();
-        // Lockstep wakes the other processes only when they have work: at control ticks.
-        let notify = !args.lockstep || control_tick;
+        // Wake-ups: the relative sensor is woken by every truth sample in realtime (only at
+        // control ticks in lockstep, where nobody needs the steps between); odometry readers
+        // (the agents) only at control ticks, the rate they run at. Data goes out every step.
+        let notify_truth = !args.lockstep || control_tick;
+        let notify_odom = control_tick;
         // 2. publish odometry(t) then truth(t) (odometry first: an agent woken by its
         //    neighbours, which are computed from the truth, finds its odometry already there)
         for (i, p) in odom_pubs.iter().enumerate() {
@@ -93,13 +96,13 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                 flags: if r.active { FLAG_ACTIVE } else { 0 },
                 _pad: 0,
             };
-            p.publish_with(odom, notify).map_err(|e| e.to_string())?;
+            p.publish_with(odom, notify_odom).map_err(|e| e.to_string())?;
             stats.published += 1;
         }
         world.truth_table(&mut table);
         truth.header = Header { sample_time_ns: t_ns, source: SOURCE_SWARM, ..Default::default() };
         truth.robots[..n].copy_from_slice(&table);
-        truth_pub.publish_with(truth, notify).map_err(|e| e.to_string())?;
+        truth_pub.publish_with(truth, notify_truth).map_err(|e| e.to_string())?;
         stats.published += 1;
 
         if args.lockstep && control_tick {
