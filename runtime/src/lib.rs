@@ -6,6 +6,7 @@ pub mod launch;
 pub mod metrics;
 pub mod msg;
 pub mod scenario;
+pub mod schema;
 pub mod tube;
 
 pub use nalgebra::Vector2;

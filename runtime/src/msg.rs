@@ -163,6 +163,23 @@ pub struct Command {
     pub _pad: u32,
 }
 
+/// `swarm/recorder/progress`: the recorder's report of how far it has recorded. In lockstep the
+/// world waits on it so that no subscriber queue of the recorder can overflow.
+///
+/// `header.sample_time_ns` is the sample time of the newest truth sample the recorder received
+/// before its last pass over every queue: everything published before that truth sample is
+/// recorded.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("swarm::RecorderProgress")]
+pub struct RecorderProgress {
+    pub header: Header,
+    /// Messages written to the recording so far.
+    pub messages: u64,
+    /// Messages found missing so far (gaps in a publisher's sequence numbers).
+    pub lost: u64,
+}
+
 // ---- layout guards: the contract's sizes and offsets, checked at compile time ----
 use core::mem::{offset_of, size_of};
 const _: () = assert!(size_of::<Header>() == 32);
@@ -198,6 +215,9 @@ const _: () = assert!(offset_of!(Command, nbr_sample_time_ns) == 96);
 const _: () = assert!(offset_of!(Command, nbr_publish_time_ns) == 104);
 const _: () = assert!(offset_of!(Command, compute_ns) == 112);
 const _: () = assert!(offset_of!(Command, flags) == 120);
+const _: () = assert!(size_of::<RecorderProgress>() == 48);
+const _: () = assert!(offset_of!(RecorderProgress, messages) == 32);
+const _: () = assert!(offset_of!(RecorderProgress, lost) == 40);
 
 #[cfg(test)]
 mod tests {
@@ -211,6 +231,7 @@ mod tests {
             assert_eq!(<Odometry as ZeroCopySend>::type_name(), "swarm::Odometry");
             assert_eq!(<Neighbors as ZeroCopySend>::type_name(), "swarm::Neighbors");
             assert_eq!(<Command as ZeroCopySend>::type_name(), "swarm::Command");
+            assert_eq!(<RecorderProgress as ZeroCopySend>::type_name(), "swarm::RecorderProgress");
         }
     }
 

@@ -47,7 +47,12 @@ pub struct RunOptions {
     pub ready_timeout: Duration,
     /// How long children get to stop after SIGTERM before SIGKILL.
     pub stop_grace: Duration,
+    /// Record every topic to `record.mcap` (`swarm record` as one more child, stopped last).
+    pub record: bool,
 }
+
+/// Process name of the recorder child.
+pub const RECORDER: &str = "recorder";
 
 /// What a launch produced.
 #[derive(Debug, Clone)]
@@ -108,8 +113,8 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
             opts.domain
         ));
     }
-    let bins = ["world", "relative_sensor", "robot_agent"];
-    for b in bins {
+    let bins = ["world", "relative_sensor", "robot_agent", "swarm"];
+    for b in bins.into_iter().filter(|b| opts.record || *b != "swarm") {
         if !opts.bin_dir.join(b).is_file() {
             return Err(format!(
                 "cannot find the `{b}` binary in {}; build the workspace first: cargo build --release --workspace",
@@ -126,6 +131,7 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
     std::fs::write(&scenario_path, sc.to_toml())
         .map_err(|e| format!("cannot write {}: {e}", scenario_path.display()))?;
     let _ = std::fs::remove_file(dir.join("summary.json"));
+    let _ = std::fs::remove_file(dir.join(crate::record::RECORD_FILE));
 
     let common = |cmd: &mut Command| {
         cmd.arg("--scenario")
@@ -148,6 +154,12 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
         a.arg("--robot").arg(i.to_string());
         common(&mut a);
         specs.push((format!("robot_agent-{i}"), a));
+    }
+    if opts.record {
+        let mut r = Command::new(opts.bin_dir.join("swarm"));
+        r.arg("record");
+        common(&mut r);
+        specs.push((RECORDER.into(), r));
     }
 
     let (tx, rx) = mpsc::channel();
@@ -315,7 +327,13 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
     Ok(RunOutcome { summary, run_dir: dir.clone(), interrupted })
 }
 
+/// Stops every child, the recorder last: it then has every sample the others published.
 fn stop_all(procs: &mut [Proc], grace: Duration) {
+    stop_some(procs, grace, |p| p.name != RECORDER);
+    stop_some(procs, grace, |p| p.name == RECORDER);
+}
+
+fn stop_some(procs: &mut [Proc], grace: Duration, which: impl Fn(&Proc) -> bool) {
     let signal = |p: &Proc, sig: i32| {
         // SAFETY: plain kill(2) on our own child's pid.
         unsafe { libc::kill(p.child.id() as i32, sig) };
@@ -323,14 +341,14 @@ fn stop_all(procs: &mut [Proc], grace: Duration) {
     // world first, so it can finish its summary while the others still run
     let order: Vec<usize> = (0..procs.len()).collect();
     for &i in &order {
-        if procs[i].status.is_none() {
+        if procs[i].status.is_none() && which(&procs[i]) {
             signal(&procs[i], libc::SIGTERM);
         }
     }
     let deadline = Instant::now() + grace;
     loop {
         let mut alive = false;
-        for p in procs.iter_mut() {
+        for p in procs.iter_mut().filter(|p| which(p)) {
             if p.status.is_none() {
                 match p.child.try_wait() {
                     Ok(Some(st)) => p.status = Some(st),
@@ -343,7 +361,7 @@ fn stop_all(procs: &mut [Proc], grace: Duration) {
             break;
         }
         if Instant::now() > deadline {
-            for p in procs.iter_mut() {
+            for p in procs.iter_mut().filter(|p| which(p)) {
                 if p.status.is_none() {
                     eprintln!("swarm: {} did not stop within {:?}; killing it", p.name, grace);
                     signal(p, libc::SIGKILL);
@@ -354,7 +372,7 @@ fn stop_all(procs: &mut [Proc], grace: Duration) {
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    for p in procs.iter_mut() {
+    for p in procs.iter_mut().filter(|p| which(p)) {
         p.stdin = None;
         if p.status.is_none() {
             p.status = p.child.wait().ok();

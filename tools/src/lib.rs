@@ -1,5 +1,8 @@
 //! Library side of the `swarm` command: the in-process reference simulation and the pieces the
 //! sub-commands share.
 
+pub mod export;
 pub mod launcher;
+pub mod plot;
+pub mod record;
 pub mod sim;

@@ -84,6 +84,9 @@ enum Cmd {
         /// Print the summary as one JSON object.
         #[arg(long)]
         json: bool,
+        /// Do not record the run's topics to <run directory>/record.mcap.
+        #[arg(long)]
+        no_record: bool,
     },
     /// Original vs robust over several seeds (the paper's comparison).
     Compare {
@@ -95,6 +98,40 @@ enum Cmd {
         /// Print the per-seed results as JSON.
         #[arg(long)]
         json: bool,
+        /// Draw d_t,all over time of both controllers (first seed) into DIR as
+        /// compare_dt_all.png and .svg.
+        #[arg(long, value_name = "DIR")]
+        plot: Option<PathBuf>,
+    },
+    /// Draw a run's figures (PNG and SVG) from its record.mcap and scenario.toml: snapshots of
+    /// the tube with trajectories and safety circles, d_t,all, drift, latency.
+    Plot {
+        /// The run directory.
+        run_dir: PathBuf,
+        /// Where the figures go (default: RUN_DIR/plots).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Snapshot times in seconds (three, comma-separated; default: 1/6, 1/2, 5/6 of the run).
+        #[arg(long, value_delimiter = ',', num_args = 3)]
+        snapshots: Option<Vec<f64>>,
+    },
+    /// Export a run's recording.
+    Export {
+        /// The run directory.
+        run_dir: PathBuf,
+        /// One CSV per channel (header row of field names).
+        #[arg(long)]
+        csv: bool,
+        /// Where the files go (default: RUN_DIR/csv).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Record a run's topics to <run-dir>/record.mcap (started by `swarm run`; takes the
+    /// process arguments --scenario --domain --mode --run-dir [--standalone]).
+    #[command(hide = true)]
+    Record {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
     },
     /// Print or check a scenario.
     Scenario {
@@ -133,8 +170,15 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<(), String> {
     match cli.cmd {
         Cmd::Sim { sc, json, trace } => cmd_sim(&sc, json, trace),
-        Cmd::Compare { sc, seeds, json } => cmd_compare(&sc, seeds, json),
-        Cmd::Run { sc, mode, domain, out, json } => cmd_run(&sc, mode, domain, out, json),
+        Cmd::Compare { sc, seeds, json, plot } => cmd_compare(&sc, seeds, json, plot),
+        Cmd::Plot { run_dir, out, snapshots } => cmd_plot(&run_dir, out, snapshots),
+        Cmd::Export { run_dir, csv, out } => cmd_export(&run_dir, csv, out),
+        Cmd::Run { sc, mode, domain, out, json, no_record } => cmd_run(&sc, mode, domain, out, json, !no_record),
+        Cmd::Record { args } => {
+            let a = swarm_runtime::launch::ChildArgs::parse(args, false)
+                .map_err(|e| format!("{e}\n{}", swarm_runtime::launch::ChildArgs::usage("swarm record", false)))?;
+            swarm_tools::record::run_recorder(&a)
+        }
         Cmd::Scenario { cmd } => match cmd {
             ScenarioCmd::Show { sc } => {
                 let s = sc.load()?;
@@ -213,7 +257,7 @@ fn print_summary(s: &swarm_runtime::metrics::Summary) {
     println!("  trajectory digest   {}", s.trajectory_digest);
 }
 
-fn cmd_compare(args: &ScenarioArgs, seeds: u64, json: bool) -> Result<(), String> {
+fn cmd_compare(args: &ScenarioArgs, seeds: u64, json: bool, plot: Option<PathBuf>) -> Result<(), String> {
     if seeds == 0 {
         return Err("--seeds must be at least 1".into());
     }
@@ -225,6 +269,7 @@ fn cmd_compare(args: &ScenarioArgs, seeds: u64, json: bool) -> Result<(), String
             .expect("static template"),
     );
     let mut rows = Vec::new();
+    let mut series = Vec::new();
     for k in 0..seeds {
         let mut pair = Vec::new();
         for kind in [ControllerKind::Original, ControllerKind::Robust] {
@@ -232,13 +277,22 @@ fn cmd_compare(args: &ScenarioArgs, seeds: u64, json: bool) -> Result<(), String
             sc.seed = base.seed + k;
             sc.controller.kind = kind;
             let prep = sc.prepare().map_err(|e| e.to_string())?;
-            let (s, _) = sim::run(&prep, None, false).map_err(|e| e.to_string())?;
+            let (s, d) = sim::run(&prep, None, plot.is_some() && k == 0).map_err(|e| e.to_string())?;
+            series.extend(d);
             pair.push(s);
             bar.inc(1);
         }
         rows.push(pair);
     }
     bar.finish_and_clear();
+    if let (Some(dir), [o, r]) = (&plot, &series[..]) {
+        let title = format!("{} · seed {} · {} robots", base.name, base.seed, base.robots);
+        let files =
+            swarm_tools::plot::plot_compare((o, &rows[0][0]), (r, &rows[0][1]), base.timing.physics_dt_s, &title, dir)?;
+        for f in files {
+            eprintln!("swarm: wrote {}", f.display());
+        }
+    }
     if json {
         let v: Vec<_> = rows.iter().map(|p| serde_json::json!({"original": p[0], "robust": p[1]})).collect();
         println!("{}", serde_json::to_string_pretty(&v).expect("serialises"));
@@ -295,7 +349,14 @@ fn cmd_compare(args: &ScenarioArgs, seeds: u64, json: bool) -> Result<(), String
     Ok(())
 }
 
-fn cmd_run(args: &ScenarioArgs, mode: Mode, domain: String, out: Option<PathBuf>, json: bool) -> Result<(), String> {
+fn cmd_run(
+    args: &ScenarioArgs,
+    mode: Mode,
+    domain: String,
+    out: Option<PathBuf>,
+    json: bool,
+    record: bool,
+) -> Result<(), String> {
     let stop = swarm_runtime::ipc::install_stop_handler().map_err(|e| e.to_string())?;
     let sc = args.load()?;
     let prep = sc.prepare().map_err(|e| e.to_string())?;
@@ -310,6 +371,7 @@ fn cmd_run(args: &ScenarioArgs, mode: Mode, domain: String, out: Option<PathBuf>
         bin_dir: launcher::default_bin_dir(),
         ready_timeout: std::time::Duration::from_secs(30),
         stop_grace: std::time::Duration::from_millis(1500),
+        record,
     };
     if !json {
         eprintln!(
@@ -328,9 +390,81 @@ fn cmd_run(args: &ScenarioArgs, mode: Mode, domain: String, out: Option<PathBuf>
     } else {
         print_summary(&outcome.summary);
         println!("  run directory       {}", outcome.run_dir.display());
+        let rec = outcome.run_dir.join(swarm_tools::record::RECORD_FILE);
+        if let Ok(m) = std::fs::metadata(&rec) {
+            println!("  recording           {} ({:.1} MB)", rec.display(), m.len() as f64 * 1e-6);
+        }
         if outcome.interrupted {
             println!("  (stopped early by a signal)");
         }
+    }
+    Ok(())
+}
+
+fn cmd_plot(run_dir: &std::path::Path, out: Option<PathBuf>, snapshots: Option<Vec<f64>>) -> Result<(), String> {
+    use swarm_tools::plot;
+    let rec_path = run_dir.join(swarm_tools::record::RECORD_FILE);
+    if !rec_path.is_file() {
+        return Err(format!(
+            "{} has no {} (was the run made with --no-record?)",
+            run_dir.display(),
+            swarm_tools::record::RECORD_FILE
+        ));
+    }
+    let sc_path = run_dir.join("scenario.toml");
+    let bar = indicatif::ProgressBar::new(6);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} {msg}  {elapsed}").expect("static template"),
+    );
+    bar.set_message("reading the recording");
+    let rec = swarm_tools::record::Recording::read(&rec_path, |_, _| bar.tick())?;
+    bar.inc(1);
+    let sc = match Scenario::load(&sc_path.to_string_lossy()) {
+        Ok(s) => s,
+        Err(e) => match &rec.scenario_toml {
+            Some(t) => Scenario::from_toml_str(t, "record.mcap attachment").map_err(|e| e.to_string())?,
+            None => return Err(e.to_string()),
+        },
+    };
+    let prep = sc.prepare().map_err(|e| e.to_string())?;
+    if rec.truth.is_empty() {
+        return Err(format!("{} holds no truth samples", rec_path.display()));
+    }
+    bar.set_message("computing d_t,all");
+    let data = plot::RunData::new(&rec, &prep);
+    bar.inc(1);
+    let at = match snapshots {
+        None => None,
+        Some(v) => {
+            let idx = |t: f64| data.t.iter().position(|&x| x >= t - 1e-9).unwrap_or(data.t.len() - 1);
+            Some([idx(v[0]), idx(v[1]), idx(v[2])])
+        }
+    };
+    let out = out.unwrap_or_else(|| run_dir.join("plots"));
+    let files = plot::plot_run(&data, &prep.tube, &out, at, |what| {
+        bar.set_message(format!("drew {what}"));
+        bar.inc(1);
+    })?;
+    bar.finish_and_clear();
+    for f in files {
+        println!("{}", f.display());
+    }
+    Ok(())
+}
+
+fn cmd_export(run_dir: &std::path::Path, csv: bool, out: Option<PathBuf>) -> Result<(), String> {
+    if !csv {
+        return Err("choose a format: --csv".into());
+    }
+    let out = out.unwrap_or_else(|| run_dir.join("csv"));
+    let bar = indicatif::ProgressBar::new_spinner();
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} {pos} messages  {elapsed}").expect("static template"),
+    );
+    let files = swarm_tools::export::export_csv(run_dir, &out, |n| bar.set_position(n))?;
+    bar.finish_and_clear();
+    for (f, rows) in files {
+        println!("{}\t{rows} rows", f.display());
     }
     Ok(())
 }

@@ -18,6 +18,7 @@ fn opts(mode: Mode, tag: &str) -> RunOptions {
         bin_dir: support::bin_dir(),
         ready_timeout: Duration::from_secs(60),
         stop_grace: Duration::from_secs(2),
+        record: true,
     }
 }
 
@@ -134,7 +135,7 @@ fn a_child_that_cannot_start_fails_the_run_and_leaves_nothing() {
     let dir = support::run_dir("fake-bins");
     std::fs::create_dir_all(&dir).unwrap();
     let real = support::bin_dir();
-    for b in ["world", "relative_sensor"] {
+    for b in ["world", "relative_sensor", "swarm"] {
         std::os::unix::fs::symlink(real.join(b), dir.join(b)).unwrap();
     }
     let fake = dir.join("robot_agent");

@@ -45,9 +45,13 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         (0..n).map(|i| ipc::odometry_publisher(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
     let cmd_subs =
         (0..n).map(|i| ipc::command_subscriber(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+    let mut gate = ipc::RecorderGate::create(&node, sc.timing.dt_ns()).map_err(|e| e.to_string())?;
 
     let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
     let mode = if args.lockstep { "lockstep" } else { "realtime" };
+    // lockstep: a recorder (if one started with us) must receive every sample
+    let recording = args.lockstep && gate.detect();
+    let mut last_truth_ns = None;
     let mut world = World::new(&prep);
     let mut metrics = Metrics::new(n, sc.controller.r_s, sc.timing.physics_dt_s, false);
     let mut table = vec![RobotTruth::default(); n];
@@ -101,6 +105,11 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         truth.robots[..n].copy_from_slice(&table);
         truth_pub.publish_with(truth, notify).map_err(|e| e.to_string())?;
         stats.published += 1;
+        last_truth_ns = Some(t_ns);
+        if recording && gate.sync(t_ns, control_tick).map_err(|e| e.to_string())? == ipc::GateSync::Stopped {
+            stopped_early = true;
+            break;
+        }
 
         if args.lockstep && control_tick {
             // the world is the clock: every active agent's command for this tick must be in
@@ -155,6 +164,18 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         stats.loops += 1;
     }
 
+    // The state after the last step goes out too, so that a recording holds every state the
+    // metrics observed (no wake-up in lockstep: the recorder is asked directly).
+    if last_truth_ns != Some(world.time_ns()) {
+        truth.header = Header { sample_time_ns: world.time_ns(), source: SOURCE_SWARM, ..Default::default() };
+        truth.robots[..n].copy_from_slice(&table);
+        truth_pub.publish_with(truth, !args.lockstep).map_err(|e| e.to_string())?;
+        stats.published += 1;
+        if recording {
+            gate.sync(world.time_ns(), true).map_err(|e| e.to_string())?;
+        }
+    }
+    stats.extra.insert("recorder_waits".into(), gate.waits() as f64);
     let wall = (ipc::monotonic_ns() - started) as f64 * 1e-9;
     let summary = metrics.summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, mode);
     let path = args.run_dir.join("summary.json");

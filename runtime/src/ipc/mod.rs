@@ -28,8 +28,10 @@
 //! SPEC §6 names (`swarm/world/truth`, `swarm/robot/{i}/{odometry,neighbors,command}`), each
 //! with a same-named event service for wake-ups. QoS is set only in [`services`]
 //! ([`open_truth`], [`open_odometry`], [`open_neighbors`], [`open_command`], [`open_event`]):
-//! one publisher per service, history 1, buffer 16, safe overflow (latest value, a publisher
-//! never blocks). See [`TRUTH_QOS`], [`ROBOT_TOPIC_QOS`], [`EVENT_QOS`].
+//! one publisher per service, history 1, safe overflow (latest value, a publisher never blocks),
+//! queues of 64 on the per-step topics (truth, odometry, neighbours) and 16 on commands. See
+//! [`TRUTH_QOS`], [`ODOMETRY_QOS`], [`NEIGHBORS_QOS`], [`ROBOT_TOPIC_QOS`], [`EVENT_QOS`]. A recorder reports its
+//! progress on `swarm/recorder/progress`, on which a lockstep world waits ([`RecorderGate`]).
 //!
 //! # Ports
 //! [`TopicPublisher`] (publisher + notifier: stamp, send, notify) and [`TopicSubscriber`]
@@ -47,6 +49,7 @@ mod error;
 mod node;
 mod pacing;
 mod ports;
+mod record_gate;
 pub mod services;
 mod wait;
 
@@ -59,12 +62,16 @@ pub use node::{create_node, install_stop_handler, request_stop, stop_flag, stop_
 pub use pacing::{monotonic_ns, sleep_until, LatePolicy, Pacer, Sleep, Tick, STOP_POLL};
 pub use ports::{
     command_publisher, command_subscriber, neighbors_publisher, neighbors_subscriber, odometry_publisher,
-    odometry_subscriber, truth_publisher, truth_subscriber, Message, TopicPublisher, TopicSubscriber,
+    odometry_subscriber, recorder_progress_publisher, recorder_progress_subscriber, truth_publisher, truth_subscriber,
+    Message, TopicPublisher, TopicSubscriber,
 };
+pub use record_gate::{GateSync, RecorderGate, RECORDER_TIMEOUT};
 pub use services::{
     command_service, data_segment_bytes, estimated_shm_bytes, neighbors_service, odometry_service, open_command,
-    open_event, open_neighbors, open_odometry, open_truth, robot_service, sample_bytes, truth_service, EventFactory,
-    EventQos, PubSubFactory, PubSubQos, RobotTopic, EVENT_QOS, ROBOT_TOPIC_QOS, TRUTH_QOS, TRUTH_SERVICE,
+    open_event, open_neighbors, open_odometry, open_recorder_progress, open_truth, recorder_progress_service,
+    recorder_wake_service, robot_service, sample_bytes, truth_service, EventFactory, EventQos, PubSubFactory,
+    PubSubQos, RobotTopic, EVENT_QOS, NEIGHBORS_QOS, ODOMETRY_QOS, RECORDER_PROGRESS_QOS, RECORDER_PROGRESS_SERVICE,
+    RECORDER_WAKE_SERVICE, RECORDER_WINDOW_STEPS, ROBOT_TOPIC_QOS, STEP_TOPIC_BUFFER, TRUTH_QOS, TRUTH_SERVICE,
 };
 pub use wait::{
     listener_timed_wait, wait_all_fired, wait_any, wait_for_sample_time, wait_until_all, wait_until_all_with_stop,

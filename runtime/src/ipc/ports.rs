@@ -18,10 +18,10 @@ use iceoryx2::prelude::*;
 use super::error::{IpcError, IpcErrorKind};
 use super::pacing::monotonic_ns;
 use super::services::{self, EventFactory, PubSubFactory};
-use crate::msg::{Command, Header, Neighbors, Odometry, Truth, SOURCE_SWARM};
+use crate::msg::{Command, Header, Neighbors, Odometry, RecorderProgress, Truth, SOURCE_SWARM};
 
 /// A payload of the message contract: starts with a [`Header`]. Implemented for
-/// [`Truth`], [`Odometry`], [`Neighbors`] and [`Command`].
+/// [`Truth`], [`Odometry`], [`Neighbors`], [`Command`] and [`RecorderProgress`].
 pub trait Message: Debug + Copy + ZeroCopySend + 'static {
     /// The header.
     fn header(&self) -> &Header;
@@ -37,7 +37,7 @@ macro_rules! impl_message {
         }
     )*};
 }
-impl_message!(Truth, Odometry, Neighbors, Command);
+impl_message!(Truth, Odometry, Neighbors, Command, RecorderProgress);
 
 /// Publisher + notifier of one topic. [`TopicPublisher::publish`] stamps the header, sends,
 /// then wakes the topic's listeners.
@@ -307,4 +307,16 @@ pub fn command_publisher(node: &Node<ipc::Service>, robot: usize) -> Result<Topi
 pub fn command_subscriber(node: &Node<ipc::Service>, robot: usize) -> Result<TopicSubscriber<Command>, IpcError> {
     let ev = event_of(node, &services::command_service(robot)?)?;
     TopicSubscriber::create(&services::open_command(node, robot)?, &ev, Some(robot))
+}
+
+/// Publisher bundle of `swarm/recorder/progress` (the recorder).
+pub fn recorder_progress_publisher(node: &Node<ipc::Service>) -> Result<TopicPublisher<RecorderProgress>, IpcError> {
+    let ev = event_of(node, &services::recorder_progress_service()?)?;
+    TopicPublisher::create(&services::open_recorder_progress(node)?, &ev, None)
+}
+
+/// Subscriber bundle of `swarm/recorder/progress` (a lockstep world).
+pub fn recorder_progress_subscriber(node: &Node<ipc::Service>) -> Result<TopicSubscriber<RecorderProgress>, IpcError> {
+    let ev = event_of(node, &services::recorder_progress_service()?)?;
+    TopicSubscriber::create(&services::open_recorder_progress(node)?, &ev, None)
 }

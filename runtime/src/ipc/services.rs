@@ -11,7 +11,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use super::error::{IpcError, IpcErrorKind};
-use crate::msg::{Command, Neighbors, Odometry, Truth, MAX_ROBOTS};
+use crate::msg::{Command, Neighbors, Odometry, RecorderProgress, Truth, MAX_ROBOTS};
 
 /// Port factory of a publish-subscribe service of payload `T` (no user header).
 pub type PubSubFactory<T> = publish_subscribe::PortFactory<ipc::Service, T, ()>;
@@ -58,12 +58,35 @@ pub const PUBLISHER_MAX_LOANED_SAMPLES: usize = 2;
 /// tools (margin 16).
 pub const RUN_MAX_NODES: usize = MAX_ROBOTS + 16;
 
+/// Subscriber queue of the per-step topics (truth, odometry, and neighbours, which a realtime
+/// sensor publishes every step): the samples a recorder can fall behind by without losing one. A lockstep world publishes up to this many steps between two
+/// recorder reports ([`RECORDER_WINDOW_STEPS`]); a realtime recorder drains every
+/// 10 ms, well inside it.
+pub const STEP_TOPIC_BUFFER: usize = 64;
+
+/// Steps a lockstep world may publish beyond the recorder's last report before it waits for the
+/// next one (one less than the queue, for the final truth sample).
+pub const RECORDER_WINDOW_STEPS: u64 = STEP_TOPIC_BUFFER as u64 - 1;
+
 /// QoS of `swarm/world/truth`: one publisher (the world); subscribed by the relative sensor, a
 /// recorder, the launcher and inspection tools; any process of a run may open it.
 pub const TRUTH_QOS: PubSubQos = PubSubQos {
     max_publishers: 1,
-    max_subscribers: 16,
+    max_subscribers: 8,
     max_nodes: RUN_MAX_NODES,
+    history_size: 1,
+    subscriber_max_buffer_size: STEP_TOPIC_BUFFER,
+    subscriber_max_borrowed_samples: 2,
+    publisher_max_loaned_samples: PUBLISHER_MAX_LOANED_SAMPLES,
+    safe_overflow: true,
+};
+
+/// QoS of `swarm/robot/{i}/command` (and the base of the other per-robot topics): exactly one
+/// publisher; subscribed by the world, a recorder and echo/inspection tools.
+pub const ROBOT_TOPIC_QOS: PubSubQos = PubSubQos {
+    max_publishers: 1,
+    max_subscribers: 8,
+    max_nodes: 16,
     history_size: 1,
     subscriber_max_buffer_size: 16,
     subscriber_max_borrowed_samples: 2,
@@ -71,14 +94,25 @@ pub const TRUTH_QOS: PubSubQos = PubSubQos {
     safe_overflow: true,
 };
 
-/// QoS of every per-robot topic (`odometry`, `neighbors`, `command`): exactly one publisher;
-/// subscribed by the agent or the world, a recorder and echo/inspection tools.
-pub const ROBOT_TOPIC_QOS: PubSubQos = PubSubQos {
+/// QoS of `swarm/robot/{i}/odometry` (published every physics step): [`ROBOT_TOPIC_QOS`] with
+/// the queue of the per-step topics, so that a recorder can fall [`STEP_TOPIC_BUFFER`] steps
+/// behind.
+pub const ODOMETRY_QOS: PubSubQos = PubSubQos { subscriber_max_buffer_size: STEP_TOPIC_BUFFER, ..ROBOT_TOPIC_QOS };
+
+/// QoS of `swarm/robot/{i}/neighbors` (published every physics step in realtime): the queue of
+/// the per-step topics; 4 subscribers (the agent, a recorder, two tools) keep the shared memory of
+/// a 100-robot run small.
+pub const NEIGHBORS_QOS: PubSubQos =
+    PubSubQos { subscriber_max_buffer_size: STEP_TOPIC_BUFFER, max_subscribers: 4, ..ROBOT_TOPIC_QOS };
+
+/// QoS of `swarm/recorder/progress`: one publisher (the recorder); read by the world (lockstep)
+/// and tools. Latest value matters only.
+pub const RECORDER_PROGRESS_QOS: PubSubQos = PubSubQos {
     max_publishers: 1,
-    max_subscribers: 8,
+    max_subscribers: 4,
     max_nodes: 16,
     history_size: 1,
-    subscriber_max_buffer_size: 16,
+    subscriber_max_buffer_size: 4,
     subscriber_max_borrowed_samples: 2,
     publisher_max_loaned_samples: PUBLISHER_MAX_LOANED_SAMPLES,
     safe_overflow: true,
@@ -104,6 +138,10 @@ pub const EVENT_QOS: EventQos =
 
 /// Name of the truth topic.
 pub const TRUTH_SERVICE: &str = "swarm/world/truth";
+/// Name of the recorder's progress topic.
+pub const RECORDER_PROGRESS_SERVICE: &str = "swarm/recorder/progress";
+/// Name of the event service on which a lockstep world asks the recorder to catch up.
+pub const RECORDER_WAKE_SERVICE: &str = "swarm/recorder/wake";
 
 /// Which per-robot topic.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -154,6 +192,16 @@ fn service_name(name: &str, robot: Option<usize>) -> Result<ServiceName, IpcErro
 /// `swarm/world/truth`.
 pub fn truth_service() -> Result<ServiceName, IpcError> {
     service_name(TRUTH_SERVICE, None)
+}
+
+/// `swarm/recorder/progress`.
+pub fn recorder_progress_service() -> Result<ServiceName, IpcError> {
+    service_name(RECORDER_PROGRESS_SERVICE, None)
+}
+
+/// `swarm/recorder/wake`.
+pub fn recorder_wake_service() -> Result<ServiceName, IpcError> {
+    service_name(RECORDER_WAKE_SERVICE, None)
 }
 
 /// `swarm/robot/{i}/{topic}`; fails if `robot >= MAX_ROBOTS`.
@@ -209,19 +257,24 @@ pub fn open_truth(node: &Node<ipc::Service>) -> Result<PubSubFactory<Truth>, Ipc
     open_pubsub::<Truth>(node, &truth_service()?, &TRUTH_QOS, None)
 }
 
-/// Opens `swarm/robot/{i}/odometry` ([`ROBOT_TOPIC_QOS`]).
+/// Opens `swarm/robot/{i}/odometry` ([`ODOMETRY_QOS`]).
 pub fn open_odometry(node: &Node<ipc::Service>, robot: usize) -> Result<PubSubFactory<Odometry>, IpcError> {
-    open_pubsub::<Odometry>(node, &odometry_service(robot)?, &ROBOT_TOPIC_QOS, Some(robot))
+    open_pubsub::<Odometry>(node, &odometry_service(robot)?, &ODOMETRY_QOS, Some(robot))
 }
 
-/// Opens `swarm/robot/{i}/neighbors` ([`ROBOT_TOPIC_QOS`]).
+/// Opens `swarm/robot/{i}/neighbors` ([`NEIGHBORS_QOS`]).
 pub fn open_neighbors(node: &Node<ipc::Service>, robot: usize) -> Result<PubSubFactory<Neighbors>, IpcError> {
-    open_pubsub::<Neighbors>(node, &neighbors_service(robot)?, &ROBOT_TOPIC_QOS, Some(robot))
+    open_pubsub::<Neighbors>(node, &neighbors_service(robot)?, &NEIGHBORS_QOS, Some(robot))
 }
 
 /// Opens `swarm/robot/{i}/command` ([`ROBOT_TOPIC_QOS`]).
 pub fn open_command(node: &Node<ipc::Service>, robot: usize) -> Result<PubSubFactory<Command>, IpcError> {
     open_pubsub::<Command>(node, &command_service(robot)?, &ROBOT_TOPIC_QOS, Some(robot))
+}
+
+/// Opens `swarm/recorder/progress` ([`RECORDER_PROGRESS_QOS`]).
+pub fn open_recorder_progress(node: &Node<ipc::Service>) -> Result<PubSubFactory<RecorderProgress>, IpcError> {
+    open_pubsub::<RecorderProgress>(node, &recorder_progress_service()?, &RECORDER_PROGRESS_QOS, None)
 }
 
 /// Opens (or creates) the event service `name` ([`EVENT_QOS`]): the wake-up channel beside the
@@ -260,7 +313,7 @@ pub const fn estimated_shm_bytes(robots: usize) -> usize {
     use core::mem::size_of;
     data_segment_bytes(&TRUTH_QOS, size_of::<Truth>())
         + robots
-            * (data_segment_bytes(&ROBOT_TOPIC_QOS, size_of::<Odometry>())
-                + data_segment_bytes(&ROBOT_TOPIC_QOS, size_of::<Neighbors>())
+            * (data_segment_bytes(&ODOMETRY_QOS, size_of::<Odometry>())
+                + data_segment_bytes(&NEIGHBORS_QOS, size_of::<Neighbors>())
                 + data_segment_bytes(&ROBOT_TOPIC_QOS, size_of::<Command>()))
 }

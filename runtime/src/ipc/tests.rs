@@ -158,7 +158,7 @@ fn latest_keeps_only_the_newest_of_many() {
         let p = odometry_publisher(&node, 1).unwrap();
         let s = odometry_subscriber(&node, 1).unwrap();
         // more than the subscriber buffer: safe overflow drops the oldest, never blocks
-        let n = ROBOT_TOPIC_QOS.subscriber_max_buffer_size as u64 * 3;
+        let n = ODOMETRY_QOS.subscriber_max_buffer_size as u64 * 3;
         for k in 0..n {
             p.publish(odom(k, k as f64)).unwrap();
         }
