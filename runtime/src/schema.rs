@@ -46,7 +46,7 @@ pub enum Kind {
 /// One field of a message definition.
 #[derive(Debug, Clone, Copy)]
 pub struct Field {
-    /// Field name, equal to the Rust field name.
+    /// The Rust field name ([`Field::ros_name`] is the name in the definition).
     pub name: &'static str,
     /// Its type.
     pub kind: Kind,
@@ -146,6 +146,14 @@ def!(RECORDER_PROGRESS, RecorderProgress, "swarm/RecorderProgress", {
 /// Every top-level definition that is recorded, with its nested ones.
 pub static RECORDED: [&MsgDef; 4] = [&TRUTH, &ODOMETRY, &NEIGHBORS, &COMMAND];
 
+impl Field {
+    /// The name in the definition: the Rust name without a leading `_` (ROS 1 field names start
+    /// with a letter), so `_pad` is `pad`.
+    pub fn ros_name(&self) -> &'static str {
+        self.name.trim_start_matches('_')
+    }
+}
+
 impl Kind {
     /// The ROS 1 type text.
     pub fn ros_type(&self) -> String {
@@ -190,7 +198,7 @@ impl MsgDef {
 
     fn write_fields(&self, out: &mut String) {
         for f in self.fields {
-            out.push_str(&format!("{} {}  # {}\n", f.kind.ros_type(), f.name, f.doc));
+            out.push_str(&format!("{} {}  # {}\n", f.kind.ros_type(), f.ros_name(), f.doc));
         }
     }
 
@@ -326,7 +334,7 @@ fn suffix(n: usize, i: usize) -> String {
 /// Column names of the primitive fields of `def` (the names [`flatten`] gives).
 pub fn column_names(def: &MsgDef, prefix: &str, out: &mut Vec<String>) {
     for f in def.fields {
-        let name = if prefix.is_empty() { f.name.to_string() } else { format!("{prefix}.{}", f.name) };
+        let name = if prefix.is_empty() { f.ros_name().to_string() } else { format!("{prefix}.{}", f.ros_name()) };
         match f.kind {
             Kind::U32 | Kind::U64 => out.push(name),
             Kind::F64Array(n) => out.extend((0..n).map(|i| format!("{name}_{}", suffix(n, i)))),
@@ -338,7 +346,7 @@ pub fn column_names(def: &MsgDef, prefix: &str, out: &mut Vec<String>) {
 
 fn prim_columns(def: &MsgDef, prefix: &str, r: &mut Reader<'_>, out: &mut Vec<(String, Value)>) -> Result<(), String> {
     for f in def.fields {
-        let name = if prefix.is_empty() { f.name.to_string() } else { format!("{prefix}.{}", f.name) };
+        let name = if prefix.is_empty() { f.ros_name().to_string() } else { format!("{prefix}.{}", f.ros_name()) };
         match f.kind {
             Kind::U32 => out.push((name, Value::U32(r.u32()?))),
             Kind::U64 => out.push((name, Value::U64(u64::from_le_bytes(r.take()?)))),
@@ -372,7 +380,7 @@ pub fn flatten(def: &MsgDef, bytes: &[u8]) -> Result<Flat, String> {
                     .and_then(|(_, v)| if let Value::U32(c) = v { Some(*c as usize) } else { None })
                     .unwrap_or(n)
                     .min(n);
-                flat.array = Some(f.name.to_string());
+                flat.array = Some(f.ros_name().to_string());
                 column_names(d, "", &mut flat.element_columns);
                 for i in 0..n {
                     let mut row = Vec::new();

@@ -2,7 +2,7 @@
 //!
 //! Every message is decoded through its channel's `ros1msg` definition (the path a foreign reader
 //! takes). Columns are the primitive fields in order, nested fields joined with `.`
-//! (`header.seq`), 2-vectors split into `_x`/`_y`, padding left out. A message with an array of
+//! (`header.seq`), 2-vectors split into `_x`/`_y`, padding (`pad`) left out. A message with an array of
 //! nested messages (truth's robots, neighbours' table) gives one row per valid element, with
 //! `<array>.index` and the element's fields after the message's own columns (a message whose
 //! array is empty gives one row with those cells empty). File names: the topic without `swarm/`,
@@ -27,7 +27,7 @@ fn io(p: &Path) -> impl Fn(std::io::Error) -> String + '_ {
 }
 
 fn keep(name: &str) -> bool {
-    !(name == "_pad" || name.ends_with("._pad"))
+    !(name == "pad" || name.ends_with(".pad"))
 }
 
 struct Sheet {

@@ -112,7 +112,7 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
         /// Snapshot times in seconds (three, comma-separated; default: 1/6, 1/2, 5/6 of the run).
-        #[arg(long, value_delimiter = ',', num_args = 3)]
+        #[arg(long, value_delimiter = ',', value_name = "T1,T2,T3")]
         snapshots: Option<Vec<f64>>,
     },
     /// Export a run's recording.
@@ -435,6 +435,9 @@ fn cmd_plot(run_dir: &std::path::Path, out: Option<PathBuf>, snapshots: Option<V
     bar.inc(1);
     let at = match snapshots {
         None => None,
+        Some(v) if v.len() != 3 || v.iter().any(|t| !t.is_finite()) => {
+            return Err(format!("--snapshots takes three times in seconds, like 5,15,25; got {v:?}"))
+        }
         Some(v) => {
             let idx = |t: f64| data.t.iter().position(|&x| x >= t - 1e-9).unwrap_or(data.t.len() - 1);
             Some([idx(v[0]), idx(v[1]), idx(v[2])])
