@@ -512,7 +512,7 @@ pub fn plot_run(
         })
         .collect();
     let fig = TimeSeries {
-        title: format!("odometry drift ‖p̂ − p‖ — {}", data.title),
+        title: format!("odometry drift ‖p_hat − p‖ — {}", data.title),
         y_desc: "drift (m)".into(),
         lines,
         note: None,
