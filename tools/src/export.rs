@@ -101,7 +101,7 @@ pub fn export_csv(run_dir: &Path, out: &Path, mut progress: impl FnMut(u64)) -> 
             sheet.rows += 1;
         }
         n += 1;
-        if n % 10_000 == 0 {
+        if n.is_multiple_of(10_000) {
             progress(n);
         }
         Ok(())

@@ -247,12 +247,14 @@ impl Figure for Snapshots<'_> {
     }
 }
 
+/// One labelled line: (label, colour, points).
+pub type Line = (String, RGBColor, Vec<(f64, f64)>);
+
 /// Lines over time on one chart.
 pub struct TimeSeries<'a> {
     pub title: String,
     pub y_desc: String,
-    /// (label, colour, points)
-    pub lines: Vec<(String, RGBColor, Vec<(f64, f64)>)>,
+    pub lines: Vec<Line>,
     pub note: Option<&'a str>,
 }
 

@@ -39,7 +39,8 @@ fn assert_clean(domain: &str) {
 }
 
 fn stats(run_dir: &Path) -> Vec<serde_json::Value> {
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("stats.json")).unwrap()).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run_dir.join("stats.json")).unwrap()).unwrap();
     v["processes"].as_array().unwrap().clone()
 }
 
@@ -242,7 +243,8 @@ fn csv_export_writes_one_plain_csv_per_channel() {
     let r = swarm(&["export", f.run_dir.to_str().unwrap(), "--csv", "--out", out.to_str().unwrap()]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let n = f.prep.scenario.robots;
-    let files: Vec<_> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    let files: Vec<_> =
+        std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
     assert_eq!(files.len(), 1 + 3 * n, "{files:?}");
 
     let truth = std::fs::read_to_string(out.join("world_truth.csv")).unwrap();
