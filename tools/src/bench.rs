@@ -35,6 +35,8 @@ pub struct BenchOptions {
     pub domain: String,
     /// Where the process binaries are.
     pub bin_dir: PathBuf,
+    /// Record every run to `record.mcap` (as `swarm run` does by default).
+    pub record: bool,
 }
 
 /// The machine the figures come from.
@@ -134,6 +136,8 @@ pub struct LockstepSpeed {
 pub struct BenchReport {
     pub machine: Machine,
     pub scenario: String,
+    /// The runs were recorded to MCAP.
+    pub record: bool,
     pub realtime_duration_s: f64,
     pub realtime: Vec<RealtimeRow>,
     pub lockstep: LockstepSpeed,
@@ -167,6 +171,7 @@ fn run_opts(o: &BenchOptions, mode: Mode, tag: &str) -> RunOptions {
         bin_dir: o.bin_dir.clone(),
         ready_timeout: Duration::from_secs(120),
         stop_grace: Duration::from_secs(5),
+        record: o.record,
     }
 }
 
@@ -279,6 +284,7 @@ pub fn run(o: &BenchOptions, stop: &AtomicBool) -> Result<BenchReport, String> {
     let r = BenchReport {
         machine,
         scenario: "paper-sim".into(),
+        record: o.record,
         realtime_duration_s: o.duration_s,
         realtime: rows,
         lockstep,
@@ -298,7 +304,13 @@ pub fn table(r: &BenchReport) -> String {
         "Machine: {}, {} cores, {:.0} GiB, Linux {} (load average {:.2} at start)\n",
         m.cpu_model, m.cores, m.memory_gib, m.kernel, m.load_average_at_start
     );
-    let _ = writeln!(out, "Realtime {}, {} s per swarm size:\n", r.scenario, r.realtime_duration_s);
+    let _ = writeln!(
+        out,
+        "Realtime {}, {} s per swarm size, recording {}:\n",
+        r.scenario,
+        r.realtime_duration_s,
+        if r.record { "on" } else { "off" }
+    );
     let _ = writeln!(
         out,
         "| M | end-to-end p50 µs | p99 µs | max µs | s→c p99 µs | c→a p99 µs | world misses | sensor misses | agent misses | CPU s / sim s (loops) | CPU s / sim s (all) |"

@@ -2,6 +2,9 @@
 //! sub-commands share.
 
 pub mod bench;
+pub mod export;
 pub mod launcher;
+pub mod plot;
+pub mod record;
 pub mod report;
 pub mod sim;

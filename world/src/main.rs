@@ -46,10 +46,14 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         (0..n).map(|i| ipc::odometry_publisher(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
     let cmd_subs =
         (0..n).map(|i| ipc::command_subscriber(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+    let mut gate = ipc::RecorderGate::create(&node, sc.timing.dt_ns()).map_err(|e| e.to_string())?;
 
     let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
     let loop_cpu = launch::cpu_times();
     let mode = if args.lockstep { "lockstep" } else { "realtime" };
+    // lockstep: a recorder (if one started with us) must receive every sample
+    let recording = args.lockstep && gate.detect();
+    let mut last_truth_ns = None;
     let mut world = World::new(&prep);
     // lockstep observes the metrics of the steps between two ticks while it waits for commands
     let mut metrics = DeferredMetrics::new(Metrics::new(n, sc.controller.r_s, sc.timing.physics_dt_s, false), n);
@@ -114,9 +118,17 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         truth.robots[..n].copy_from_slice(&table);
         truth_pub.publish_with(truth, notify_truth).map_err(|e| e.to_string())?;
         stats.published += 1;
+        last_truth_ns = Some(t_ns);
+        if args.lockstep && control_tick {
+            // observe the metrics of the steps since the last tick while the others work
+            metrics.flush(&prep.tube);
+        }
+        if recording && gate.sync(t_ns, control_tick).map_err(|e| e.to_string())? == ipc::GateSync::Stopped {
+            stopped_early = true;
+            break;
+        }
 
         if args.lockstep && control_tick {
-            metrics.flush(&prep.tube);
             // the world is the clock: every active agent's command for this tick must be in
             let active: Vec<usize> = (0..n).filter(|&i| world.robots()[i].active).collect();
             let subs: Vec<_> = active.iter().map(|&i| &cmd_subs[i]).collect();
@@ -175,6 +187,18 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         stats.loops += 1;
     }
 
+    // The state after the last step goes out too, so that a recording holds every state the
+    // metrics observed (no wake-up in lockstep: the recorder is asked directly).
+    if last_truth_ns != Some(world.time_ns()) {
+        truth.header = Header { sample_time_ns: world.time_ns(), source: SOURCE_SWARM, ..Default::default() };
+        truth.robots[..n].copy_from_slice(&table);
+        truth_pub.publish_with(truth, !args.lockstep).map_err(|e| e.to_string())?;
+        stats.published += 1;
+        if recording {
+            gate.sync(world.time_ns(), true).map_err(|e| e.to_string())?;
+        }
+    }
+    stats.extra.insert("recorder_waits".into(), gate.waits() as f64);
     let wall = (ipc::monotonic_ns() - started) as f64 * 1e-9;
     let summary = metrics.finish(&prep.tube).summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, mode);
     let path = args.run_dir.join("summary.json");
