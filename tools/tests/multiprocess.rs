@@ -70,17 +70,17 @@ fn realtime_without_noise_moves_down_the_tube_safely() {
         serde_json::from_str(&std::fs::read_to_string(out.run_dir.join("stats.json")).unwrap()).unwrap();
     let procs = stats["processes"].as_array().unwrap();
     let world = procs.iter().find(|p| p["name"] == "world").expect("world stats");
-    let mut published = 0.0;
     for i in 0..sc.robots {
         let a = procs.iter().find(|p| p["name"] == format!("robot_agent-{i}")).expect("agent stats");
         let n = a["published"].as_f64().unwrap();
-        assert!(n > 0.0, "agent {i} published no command");
         let got = world["extra"][format!("commands_from_{i}")].as_f64().unwrap();
-        // the last command may be published after the world's final step
-        assert!(got >= n - 1.0 && got <= n, "world got {got} of agent {i}'s {n} commands");
-        published += n;
+        let last = world["extra"][format!("last_command_seq_from_{i}")].as_f64().expect("world got commands");
+        // Every command from the first to the last one the world saw arrived (sequence numbers
+        // 0..=last, no gap); the agent may publish a few more after the world's final step.
+        assert!(got >= 1.0, "world got no command from agent {i}");
+        assert_eq!(got, last + 1.0, "world missed commands of agent {i}: got {got}, last seq {last}");
+        assert!(got <= n, "world got {got} commands but agent {i} published {n}");
     }
-    assert!(world["received"].as_f64().unwrap() >= published - sc.robots as f64);
     // Robots moved down the tube: compare with the start.
     let moved = s.min_separation_m.is_some();
     assert!(moved);

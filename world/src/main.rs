@@ -192,6 +192,9 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     }
     for (i, c) in from.iter().enumerate() {
         stats.extra.insert(format!("commands_from_{i}"), *c as f64);
+        if let Some(seq) = last_cmd_seq[i] {
+            stats.extra.insert(format!("last_command_seq_from_{i}"), seq as f64);
+        }
     }
     let progress: f64 = world
         .robots()
