@@ -12,8 +12,10 @@ use super::error::{IpcError, IpcErrorKind};
 /// Domain of a run when none is given.
 pub const DEFAULT_DOMAIN: &str = "swarm";
 
-/// Longest allowed domain name.
-pub const MAX_DOMAIN_LEN: usize = 32;
+/// Longest domain name. The name goes into the iceoryx2 root path, and the event services'
+/// Unix-socket paths under it must stay within the kernel's 108-byte limit: measured, 21
+/// characters work and 22 fail with `ResourceCreationFailed` on the listener.
+pub const MAX_DOMAIN_LEN: usize = 20;
 
 /// Directory under which every domain's iceoryx2 root directory lives.
 pub const DOMAIN_ROOT_BASE: &str = "/tmp/iceoryx2/";
@@ -30,7 +32,10 @@ pub fn validate_domain(domain: &str) -> Result<(), IpcError> {
         return bad("the name is empty (use 1 to 32 characters: ASCII letters, digits, '-', '_')".into());
     }
     if domain.len() > MAX_DOMAIN_LEN {
-        return bad(format!("the name has {} characters, at most {MAX_DOMAIN_LEN} are allowed", domain.len()));
+        return bad(format!(
+            "the name has {} characters, at most {MAX_DOMAIN_LEN} are allowed (the event sockets' paths must fit the Unix limit)",
+            domain.len()
+        ));
     }
     if let Some(c) = domain.chars().find(|c| !(c.is_ascii_alphanumeric() || *c == '-' || *c == '_')) {
         return bad(format!("character {c:?} is not allowed (only ASCII letters, digits, '-', '_')"));

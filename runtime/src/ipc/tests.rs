@@ -10,7 +10,9 @@ use crate::msg::{Command, Neighbors, Odometry, Truth, FLAG_ACTIVE, MAX_ROBOTS, S
 
 /// A domain name unique to this test process and test.
 fn test_domain(tag: &str) -> String {
-    let d = format!("t{}-{tag}", std::process::id());
+    // short whatever the pid and tag: names are limited to MAX_DOMAIN_LEN characters
+    let h = tag.bytes().fold(0xcbf29ce484222325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100000001b3));
+    let d = format!("t{}-{:08x}", std::process::id(), h as u32);
     assert!(validate_domain(&d).is_ok(), "test domain {d:?} invalid");
     d
 }
@@ -46,11 +48,11 @@ impl Drop for Domain {
 
 #[test]
 fn domain_names_are_validated() {
-    for ok in ["swarm", "run-1_X", "a", &"x".repeat(32)] {
+    for ok in ["swarm", "run-1_X", "a", &"x".repeat(MAX_DOMAIN_LEN)] {
         assert!(validate_domain(ok).is_ok(), "{ok:?} should be valid");
         assert!(domain_config(ok).is_ok());
     }
-    for bad in ["", "a.b", "a/b", "with space", "é", &"x".repeat(33)] {
+    for bad in ["", "a.b", "a/b", "with space", "é", &"x".repeat(MAX_DOMAIN_LEN + 1)] {
         let e = domain_config(bad).expect_err(bad);
         assert_eq!(e.kind(), IpcErrorKind::InvalidDomain);
         assert!(e.to_string().contains("domain name"), "{e}");

@@ -32,7 +32,9 @@ pub fn bin_dir() -> PathBuf {
 
 /// A domain name unique to this test process and `tag`.
 pub fn domain(tag: &str) -> String {
-    format!("t{}-{tag}", std::process::id())
+    // short: domain names are limited (ipc::MAX_DOMAIN_LEN) by the Unix socket path length
+    let h = tag.bytes().fold(0xcbf29ce484222325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100000001b3));
+    format!("t{}-{:08x}", std::process::id(), h as u32)
 }
 
 /// A fresh run directory.
