@@ -10,6 +10,7 @@ use std::time::Duration;
 use swarm_robot_agent::{control_tick, Controller};
 use swarm_runtime::faults::Windows;
 use swarm_runtime::ipc::{self, LatePolicy, Pacer};
+use swarm_runtime::latency::{ProcessLatency, WakeJitter};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, FLAG_ACTIVE, FLAG_NO_COMMAND};
 use swarm_runtime::scenario::Scenario;
@@ -53,6 +54,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
 
     let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
     let _inbox = (!args.standalone).then(launch::ControlInbox::spawn);
+    let loop_cpu = launch::cpu_times();
     // injected stalls: the agent computes and sends nothing during them
     let mut stalls = Windows::agent_stalls(&sc.faults, sc.robots);
     let mut events = Vec::new();
@@ -67,6 +69,9 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let (mut compute_sum, mut compute_max) = (0u64, 0u64);
     let mut idle = false;
     let mut stale = 0u64;
+    // loop jitter for latency.json (swarm_runtime::latency: paced wake − grid time in realtime,
+    // wake − neighbours' publish time in lockstep)
+    let mut wake = WakeJitter::new(period_ns);
 
     // One control step from the newest inputs; returns false when there is nothing to do.
     let mut act = |odom: &Odometry, nbrs: &Neighbors, stats: &mut ProcessStats| -> Result<(), String> {
@@ -109,6 +114,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
             if !signalled {
                 continue;
             }
+            let woke = ipc::monotonic_ns();
             signalled = false;
             let Some(od) = odom_latest(&odom_sub)? else { continue };
             let t = od.header.sample_time_ns;
@@ -116,9 +122,13 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                 continue;
             }
             let fresh = nbr_sub.latest().map_err(|e| e.to_string())?;
-            if fresh.is_none() {
-                stale += 1;
-            }
+            match &fresh {
+                Some(nb) => wake.woke(nb.header.publish_time_ns, woke),
+                None => {
+                    stale += 1;
+                    0
+                }
+            };
             let nb = fresh.or(nbr_sub.last()).unwrap_or_default();
             stats.received += 1 + fresh.is_some() as u64;
             last_tick_t = Some(t);
@@ -140,8 +150,15 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         let mut pacer =
             Pacer::new(t0, Duration::from_nanos(period_ns)).map_err(|e| e.to_string())?.with_policy(LatePolicy::Skip);
         let mut jitter_sum = 0u64;
+        // the world's last step is total_steps − 1: a tick at or past the end has no step to act
+        // on, so the agent idles there until the launcher stops it
+        let end_ns = sc.total_steps() * dt_ns;
         while let Some(tick) = pacer.wait_next() {
+            if tick.index * period_ns >= end_ns {
+                continue;
+            }
             jitter_sum += tick.jitter_ns;
+            wake.hist.record_ns(tick.jitter_ns);
             // the world publishes step k·T at this wake-up; wait (≤ 2 physics steps) for the
             // neighbours computed from it, then act on the newest inputs
             let t = tick.index * period_ns;
@@ -168,6 +185,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
             stats.loops += 1;
         }
         stats.deadline_misses = pacer.misses();
+        wake.misses = pacer.misses();
         stats.late = pacer.late();
         stats.jitter_max_us = pacer.max_jitter_ns() as f64 * 1e-3;
         if pacer.ticks() > 0 {
@@ -184,6 +202,8 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     stats.extra.insert("idle_at_end".into(), idle as u8 as f64);
     stats.faults.agent_stalled_ticks = stalled_ticks;
     stats.events = events;
+    ProcessLatency::new(&name, &wake.hist, wake.misses).write(&args.run_dir)?;
+    stats.extra.insert("loop_cpu_s".into(), launch::cpu_since(loop_cpu));
     stats.finish(wall);
     stats.write(&args.stats_path(&name)).map_err(|e| format!("cannot write statistics: {e}"))?;
     Ok(())

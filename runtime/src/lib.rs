@@ -3,10 +3,12 @@
 
 pub mod faults;
 pub mod ipc;
+pub mod latency;
 pub mod launch;
 pub mod metrics;
 pub mod msg;
 pub mod scenario;
+pub mod schema;
 pub mod tube;
 
 pub use nalgebra::Vector2;

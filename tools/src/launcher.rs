@@ -56,10 +56,15 @@ pub struct RunOptions {
     pub ready_timeout: Duration,
     /// How long children get to stop after SIGTERM before SIGKILL.
     pub stop_grace: Duration,
+    /// Record every topic to `record.mcap` (`swarm record` as one more child, stopped last).
+    pub record: bool,
     /// How many times a robot's agent is restarted after it died (0: never; the world keeps the
     /// robot on the fallback).
     pub restarts: u32,
 }
+
+/// Process name of the recorder child.
+pub const RECORDER: &str = "recorder";
 
 /// What a launch produced.
 #[derive(Debug, Clone)]
@@ -144,6 +149,7 @@ enum Role {
     World,
     Sensor,
     Agent(usize),
+    Recorder,
 }
 
 struct Proc {
@@ -293,8 +299,8 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
             opts.domain
         ));
     }
-    let bins = ["world", "relative_sensor", "robot_agent"];
-    for b in bins {
+    let bins = ["world", "relative_sensor", "robot_agent", "swarm"];
+    for b in bins.into_iter().filter(|b| opts.record || *b != "swarm") {
         if !opts.bin_dir.join(b).is_file() {
             return Err(format!(
                 "cannot find the `{b}` binary in {}; build the workspace first: cargo build --release --workspace",
@@ -319,6 +325,8 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
     let scenario_path = dir.join("scenario.toml");
     std::fs::write(&scenario_path, sc.to_toml())
         .map_err(|e| format!("cannot write {}: {e}", scenario_path.display()))?;
+    swarm_runtime::latency::clear_run(dir);
+    let _ = std::fs::remove_file(dir.join(crate::record::RECORD_FILE));
     for f in ["summary.json", "summary.partial.json", "events.json", "stats.json"] {
         let _ = std::fs::remove_file(dir.join(f));
     }
@@ -327,7 +335,7 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
             let _ = std::fs::remove_file(e.path());
         }
     }
-    let mut record = RunRecord {
+    let mut run_rec = RunRecord {
         status: "starting".into(),
         scenario: sc.name.clone(),
         mode: opts.mode.as_str().into(),
@@ -342,7 +350,7 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
         cleaned_files,
         ..Default::default()
     };
-    record.write(dir);
+    run_rec.write(dir);
 
     let command_for = |role: Role| {
         let mut cmd = match role {
@@ -352,6 +360,11 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
                 let mut a = Command::new(opts.bin_dir.join("robot_agent"));
                 a.arg("--robot").arg(i.to_string());
                 a
+            }
+            Role::Recorder => {
+                let mut r = Command::new(opts.bin_dir.join("swarm"));
+                r.arg("record");
+                r
             }
         };
         cmd.arg("--scenario")
@@ -368,9 +381,13 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
         Role::World => "world".to_string(),
         Role::Sensor => "relative_sensor".to_string(),
         Role::Agent(i) => format!("robot_agent-{i}"),
+        Role::Recorder => RECORDER.to_string(),
     };
     let mut roles = vec![Role::World, Role::Sensor];
     roles.extend((0..sc.robots).map(Role::Agent));
+    if opts.record {
+        roles.push(Role::Recorder);
+    }
 
     let (tx, rx) = mpsc::channel();
     let mut procs: Vec<Proc> = Vec::new();
@@ -398,8 +415,8 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
             }
         }
     }
-    record.children = children_record(&procs);
-    record.write(dir);
+    run_rec.children = children_record(&procs);
+    run_rec.write(dir);
 
     // Wait until every child is connected.
     if result.is_ok() {
@@ -450,9 +467,9 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
                 // keep the pipe open: a child sees EOF only if the launcher dies
             }
         }
-        record.status = "running".into();
-        record.t0_ns = Some(t0);
-        record.write(dir);
+        run_rec.status = "running".into();
+        run_rec.t0_ns = Some(t0);
+        run_rec.write(dir);
     }
     let since_start = || started.elapsed().as_secs_f64();
 
@@ -497,7 +514,7 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
             changed = true;
             match procs[idx].role {
                 Role::World if st.success() => world_done = true,
-                Role::World | Role::Sensor => {
+                Role::World | Role::Sensor | Role::Recorder => {
                     let msg = describe(&procs[idx], st);
                     launcher_events.push(FaultEvent {
                         t_s: since_start(),
@@ -547,8 +564,8 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
             }
         }
         if changed {
-            record.children = children_record(&procs);
-            record.write(dir);
+            run_rec.children = children_record(&procs);
+            run_rec.write(dir);
         }
         if world_done {
             break;
@@ -558,7 +575,7 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
     // Stop: every child at once (SIGTERM; the world writes its summary), SIGKILL after the grace.
     // A child still waiting for its start line sees the end of stdin instead.
     let stop_began = Instant::now();
-    let before_start = record.t0_ns.is_none();
+    let before_start = run_rec.t0_ns.is_none();
     for p in procs.iter_mut() {
         if before_start || p.pending_since.is_some() {
             p.stdin = None;
@@ -613,26 +630,29 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
             .expect("json")
             .as_bytes(),
     );
+    // Merge the processes' latency histograms into latency.json.
+    let latency = swarm_runtime::latency::write_report(dir, sc.robots);
     let _ = launch::write_atomic(
         &dir.join("events.json"),
         serde_json::to_string_pretty(&events).expect("events serialise").as_bytes(),
     );
     let (summary_file, note) = results_note(dir);
-    record.children = children_record(&procs);
-    record.stop_s = Some(stop_s);
-    record.wall_s = Some(wall);
-    record.summary = summary_file;
-    record.events = events.len();
+    run_rec.children = children_record(&procs);
+    run_rec.stop_s = Some(stop_s);
+    run_rec.wall_s = Some(wall);
+    run_rec.summary = summary_file;
+    run_rec.events = events.len();
     match &result {
         Err(e) => {
-            record.status = format!("failed: {}", e.lines().next().unwrap_or(e));
-            record.error = Some(e.clone());
+            run_rec.status = format!("failed: {}", e.lines().next().unwrap_or(e));
+            run_rec.error = Some(e.clone());
         }
-        Ok(()) if interrupted => record.status = "interrupted".into(),
-        Ok(()) => record.status = "finished".into(),
+        Ok(()) if interrupted => run_rec.status = "interrupted".into(),
+        Ok(()) => run_rec.status = "finished".into(),
     }
-    record.write(dir);
+    run_rec.write(dir);
     result.map_err(|e| format!("{e}\n{note}"))?;
+    latency?;
     let summary_path = dir.join("summary.json");
     let text = std::fs::read_to_string(&summary_path)
         .map_err(|e| format!("the world wrote no summary ({}): {e}", summary_path.display()))?;
@@ -641,20 +661,26 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
     Ok(RunOutcome { summary, run_dir: dir.clone(), interrupted, events, faults })
 }
 
+/// Stops every child, the recorder last: it then has every sample the others published.
 fn stop_all(procs: &mut [Proc], grace: Duration) {
+    stop_some(procs, grace, |p| p.name != RECORDER);
+    stop_some(procs, grace, |p| p.name == RECORDER);
+}
+
+fn stop_some(procs: &mut [Proc], grace: Duration, which: impl Fn(&Proc) -> bool) {
     let signal = |p: &Proc, sig: i32| {
         // SAFETY: plain kill(2) on our own child's pid.
         unsafe { libc::kill(p.child.id() as i32, sig) };
     };
     for p in procs.iter() {
-        if p.status.is_none() {
+        if p.status.is_none() && which(p) {
             signal(p, libc::SIGTERM);
         }
     }
     let deadline = Instant::now() + grace;
     loop {
         let mut alive = false;
-        for p in procs.iter_mut() {
+        for p in procs.iter_mut().filter(|p| which(p)) {
             if p.status.is_none() {
                 match p.child.try_wait() {
                     Ok(Some(st)) => p.status = Some(st),
@@ -667,7 +693,7 @@ fn stop_all(procs: &mut [Proc], grace: Duration) {
             break;
         }
         if Instant::now() > deadline {
-            for p in procs.iter_mut() {
+            for p in procs.iter_mut().filter(|p| which(p)) {
                 if p.status.is_none() {
                     eprintln!("swarm: {} did not stop within {:?}; killing it", p.name, grace);
                     signal(p, libc::SIGKILL);
@@ -678,7 +704,7 @@ fn stop_all(procs: &mut [Proc], grace: Duration) {
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    for p in procs.iter_mut() {
+    for p in procs.iter_mut().filter(|p| which(p)) {
         p.stdin = None;
         if p.status.is_none() {
             p.status = p.child.wait().ok();

@@ -16,6 +16,7 @@ use swarm_runtime::ipc;
 use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::Scenario;
 use swarm_tools::launcher::{self, Mode, RunOptions, RunRecord};
+use swarm_tools::record::{Recording, RECORD_FILE};
 use swarm_tools::sim;
 
 fn opts(mode: Mode, tag: &str) -> RunOptions {
@@ -26,6 +27,7 @@ fn opts(mode: Mode, tag: &str) -> RunOptions {
         bin_dir: support::bin_dir(),
         ready_timeout: Duration::from_secs(60),
         stop_grace: Duration::from_secs(1),
+        record: false,
         restarts: 0,
     }
 }
@@ -300,7 +302,7 @@ fn sigint_and_sigterm_end_every_child_and_finish_the_files() {
         let mut child = swarm_run(&domain, &dir, &[]);
         wait_for("the run to be under way", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t > 0.0));
         let pids: Vec<u32> = RunRecord::read(&dir).unwrap().children.iter().map(|c| c.pid).collect();
-        assert_eq!(pids.len(), 8);
+        assert_eq!(pids.len(), 9, "world, relative_sensor, 6 agents, recorder");
         kill(child.id(), sig);
         let st = wait_exit(&mut child, Duration::from_secs(30));
         let out = child.wait_with_output().unwrap();
@@ -315,7 +317,10 @@ fn sigint_and_sigterm_end_every_child_and_finish_the_files() {
         let s: Summary = serde_json::from_value(json(&dir.join("summary.json"))).unwrap();
         assert!(s.duration_s > 0.0 && s.duration_s < 60.0);
         let stats = json(&dir.join("stats.json"));
-        assert_eq!(stats["processes"].as_array().unwrap().len(), 8, "every child wrote its statistics");
+        assert_eq!(stats["processes"].as_array().unwrap().len(), 9, "every child wrote its statistics");
+        // the recording was finished and reads back
+        let rec = Recording::read(&dir.join(RECORD_FILE), |_, _| {}).unwrap_or_else(|e| panic!("{tag}: {e}"));
+        assert!(!rec.truth.is_empty() && rec.commands.len() == 6, "{tag}: {} truth samples", rec.truth.len());
         for pid in pids {
             assert!(!Path::new(&format!("/proc/{pid}")).exists(), "{tag}: child {pid} still exists");
         }

@@ -9,11 +9,12 @@ use std::time::Duration;
 
 use swarm_runtime::faults::{CommandWatchdog, FaultEvent, OdometryFaults};
 use swarm_runtime::ipc::{self, Pacer};
+use swarm_runtime::latency::{ActuationLog, Histogram, ProcessLatency};
 use swarm_runtime::launch::{self, ChildArgs, Control, ControlInbox, FileWriter, ProcessStats};
 use swarm_runtime::metrics::Metrics;
 use swarm_runtime::msg::{Command, Header, Odometry, RobotTruth, Truth, FLAG_ACTIVE, FLAG_NO_COMMAND, SOURCE_SWARM};
 use swarm_runtime::scenario::Scenario;
-use swarm_world::World;
+use swarm_world::{DeferredMetrics, World};
 
 /// How often the world saves its results so far (wall time).
 const SNAPSHOT_EVERY: Duration = Duration::from_millis(500);
@@ -86,12 +87,18 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         (0..n).map(|i| ipc::odometry_publisher(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
     let cmd_subs =
         (0..n).map(|i| ipc::command_subscriber(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+    let mut gate = ipc::RecorderGate::create(&node, sc.timing.dt_ns()).map_err(|e| e.to_string())?;
 
     let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
     let inbox = (!args.standalone).then(ControlInbox::spawn);
+    let loop_cpu = launch::cpu_times();
     let mode = if args.lockstep { "lockstep" } else { "realtime" };
+    // lockstep: a recorder (if one started with us) must receive every sample
+    let recording = args.lockstep && gate.detect();
+    let mut last_truth_ns = None;
     let mut world = World::new(&prep);
-    let mut metrics = Metrics::new(n, sc.controller.r_s, sc.timing.physics_dt_s, false);
+    // lockstep observes the metrics of the steps between two ticks while it waits for commands
+    let mut metrics = DeferredMetrics::new(Metrics::new(n, sc.controller.r_s, sc.timing.physics_dt_s, false), n);
     let mut wd = CommandWatchdog::new(&sc.watchdog, &sc.timing, sc.controller.k_v, n);
     let mut odo_faults = OdometryFaults::new(&sc.faults, n);
     let mut events: Vec<FaultEvent> = Vec::new();
@@ -113,6 +120,9 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let partial_path = args.run_dir.join("summary.partial.json");
     let stats_path = args.stats_path("world");
     let mut next_snapshot = started + SNAPSHOT_EVERY.as_nanos() as u64;
+    // latency figures (swarm_runtime::latency): step clock, applied commands, loop jitter
+    let mut actuation = ActuationLog::new(n, sc.timing.dt_ns(), Some(&args.run_dir.join("applied_commands.csv")))?;
+    let mut jitter = Histogram::new();
 
     let fill_stats = |stats: &mut ProcessStats,
                       world: &World,
@@ -122,7 +132,8 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                       pacer: &Option<Pacer>,
                       jitter_sum: u64,
                       stopped_early: bool,
-                      from: &[u64]| {
+                      from: &[u64],
+                      last_cmd_id: &[Option<(u64, u64)>]| {
         if let Some(p) = pacer {
             stats.deadline_misses = p.misses();
             stats.late = p.late();
@@ -131,6 +142,9 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         }
         for (i, c) in from.iter().enumerate() {
             stats.extra.insert(format!("commands_from_{i}"), *c as f64);
+            if let Some((seq, _)) = last_cmd_id[i] {
+                stats.extra.insert(format!("last_command_seq_from_{i}"), seq as f64);
+            }
         }
         for (i, r) in world.robots().iter().enumerate() {
             stats.extra.insert(format!("speed_final_{i}"), r.v.norm());
@@ -155,7 +169,10 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     'steps: while world.step() < total && world.active_count() > 0 {
         if let Some(p) = pacer.as_mut() {
             match p.wait_next() {
-                Some(tick) => jitter_sum += tick.jitter_ns,
+                Some(tick) => {
+                    jitter_sum += tick.jitter_ns;
+                    jitter.record_ns(tick.jitter_ns);
+                }
                 None => {
                     stopped_early = true;
                     break;
@@ -170,8 +187,12 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         world.begin_step();
         let t_ns = world.time_ns();
         let control_tick = world.is_control_tick();
-        // Lockstep wakes the other processes only when they have work: at control ticks.
-        let notify = !args.lockstep || control_tick;
+        // Wake-ups: the relative sensor is woken by every truth sample in realtime (only at
+        // control ticks in lockstep, where nobody needs the steps between); odometry readers
+        // (the agents) only at control ticks, the rate they run at. Data goes out every step.
+        let notify_truth = !args.lockstep || control_tick;
+        let notify_odom = control_tick;
+        actuation.step_published(world.step(), ipc::monotonic_ns());
         // 2. publish odometry(t) then truth(t) (odometry first: an agent woken by its
         //    neighbours, which are computed from the truth, finds its odometry already there)
         for (i, p) in odom_pubs.iter().enumerate() {
@@ -185,14 +206,23 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                 flags: if r.active { FLAG_ACTIVE } else { 0 },
                 _pad: 0,
             };
-            p.publish_with(odom, notify).map_err(|e| e.to_string())?;
+            p.publish_with(odom, notify_odom).map_err(|e| e.to_string())?;
             stats.published += 1;
         }
         world.truth_table(&mut table);
         truth.header = Header { sample_time_ns: t_ns, source: SOURCE_SWARM, ..Default::default() };
         truth.robots[..n].copy_from_slice(&table);
-        truth_pub.publish_with(truth, notify).map_err(|e| e.to_string())?;
+        truth_pub.publish_with(truth, notify_truth).map_err(|e| e.to_string())?;
         stats.published += 1;
+        last_truth_ns = Some(t_ns);
+        if args.lockstep && control_tick {
+            // observe the metrics of the steps since the last tick while the others work
+            metrics.flush(&prep.tube);
+        }
+        if recording && gate.sync(t_ns, control_tick).map_err(|e| e.to_string())? == ipc::GateSync::Stopped {
+            stopped_early = true;
+            break;
+        }
 
         if args.lockstep && control_tick {
             // the world is the clock: every active agent's command for this tick must be in,
@@ -230,6 +260,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                     break;
                 }
             }
+            let applied_ns = ipc::monotonic_ns();
             for &i in &active {
                 let c = if gone[i] {
                     // not waited for: take what is there (a restarted agent answers again)
@@ -252,6 +283,9 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                 last_cmd_id[i] = Some(id);
                 stats.received += 1;
                 from[i] += 1;
+                if c.flags & FLAG_NO_COMMAND == 0 {
+                    actuation.applied(i, &c, world.step(), applied_ns);
+                }
                 take_command(&mut world, &mut wd, &mut events, i, &c);
             }
         } else if !args.lockstep {
@@ -262,6 +296,9 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                 stats.received += got as u64;
                 from[i] += got as u64;
                 if let Some(c) = newest {
+                    if c.flags & FLAG_NO_COMMAND == 0 {
+                        actuation.applied(i, &c, world.step(), ipc::monotonic_ns());
+                    }
                     last_cmd_id[i] = Some((c.header.seq, c.header.publish_time_ns));
                     take_command(&mut world, &mut wd, &mut events, i, &c);
                 }
@@ -272,19 +309,34 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         // 3. integrate
         world.integrate(&prep.tube);
         world.truth_table(&mut table);
-        metrics.observe(&table, &prep.tube);
+        metrics.push(&table);
+        if !args.lockstep {
+            metrics.flush(&prep.tube);
+        }
         stats.loops += 1;
 
         if ipc::monotonic_ns() >= next_snapshot {
             next_snapshot = ipc::monotonic_ns() + SNAPSHOT_EVERY.as_nanos() as u64;
-            let summary = metrics.summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, mode);
+            let summary = metrics.observed().summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, mode);
             writer.write_json(&partial_path, &summary);
             let mut snap = stats.clone();
-            fill_stats(&mut snap, &world, &wd, &odo_faults, &events, &pacer, jitter_sum, false, &from);
+            fill_stats(&mut snap, &world, &wd, &odo_faults, &events, &pacer, jitter_sum, false, &from, &last_cmd_id);
             writer.write_json(&stats_path, &snap);
         }
     }
     writer.finish();
+    // The state after the last step goes out too, so that a recording holds every state the
+    // metrics observed (no wake-up in lockstep: the recorder is asked directly).
+    if last_truth_ns != Some(world.time_ns()) {
+        truth.header = Header { sample_time_ns: world.time_ns(), source: SOURCE_SWARM, ..Default::default() };
+        truth.robots[..n].copy_from_slice(&table);
+        truth_pub.publish_with(truth, !args.lockstep).map_err(|e| e.to_string())?;
+        stats.published += 1;
+        if recording {
+            gate.sync(world.time_ns(), true).map_err(|e| e.to_string())?;
+        }
+    }
+    stats.extra.insert("recorder_waits".into(), gate.waits() as f64);
     if inbox.as_ref().is_some_and(|i| i.launcher_gone()) {
         events.push(FaultEvent::at(
             world.time_ns(),
@@ -294,12 +346,17 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         ));
     }
 
-    let summary = metrics.summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, mode);
+    let summary = metrics.finish(&prep.tube).summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, mode);
     let path = args.run_dir.join("summary.json");
     launch::write_atomic(&path, serde_json::to_string_pretty(&summary).expect("summary serialises").as_bytes())
         .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     let _ = std::fs::remove_file(&partial_path);
-    fill_stats(&mut stats, &world, &wd, &odo_faults, &events, &pacer, jitter_sum, stopped_early, &from);
+    fill_stats(&mut stats, &world, &wd, &odo_faults, &events, &pacer, jitter_sum, stopped_early, &from, &last_cmd_id);
+    stats.extra.insert("commands_applied".into(), actuation.applied_counts().iter().sum::<u64>() as f64);
+    let mut lat = ProcessLatency::new("world", &jitter, stats.deadline_misses);
+    actuation.finish(&mut lat)?;
+    lat.write(&args.run_dir)?;
+    stats.extra.insert("loop_cpu_s".into(), launch::cpu_since(loop_cpu));
     stats.write(&args.stats_path("world")).map_err(|e| format!("cannot write statistics: {e}"))?;
     Ok(())
 }

@@ -18,10 +18,10 @@ use iceoryx2::prelude::*;
 use super::error::{IpcError, IpcErrorKind};
 use super::pacing::monotonic_ns;
 use super::services::{self, EventFactory, PubSubFactory};
-use crate::msg::{Command, Header, Neighbors, Odometry, Truth, SOURCE_SWARM};
+use crate::msg::{Command, Header, Neighbors, Odometry, RecorderProgress, Truth, SOURCE_SWARM};
 
 /// A payload of the message contract: starts with a [`Header`]. Implemented for
-/// [`Truth`], [`Odometry`], [`Neighbors`] and [`Command`].
+/// [`Truth`], [`Odometry`], [`Neighbors`], [`Command`] and [`RecorderProgress`].
 pub trait Message: Debug + Copy + ZeroCopySend + 'static {
     /// The header.
     fn header(&self) -> &Header;
@@ -37,7 +37,7 @@ macro_rules! impl_message {
         }
     )*};
 }
-impl_message!(Truth, Odometry, Neighbors, Command);
+impl_message!(Truth, Odometry, Neighbors, Command, RecorderProgress);
 
 /// Publisher + notifier of one topic. [`TopicPublisher::publish`] stamps the header, sends,
 /// then wakes the topic's listeners.
@@ -207,17 +207,24 @@ impl<T: Message> TopicSubscriber<T> {
     /// overwritten (safe overflow).
     pub fn drain<F: FnMut(&T)>(&self, mut f: F) -> Result<usize, IpcError> {
         let mut n = 0;
+        // Only the newest is copied into `last` (a truth sample is 9 KB): hold the previous
+        // sample until the next arrives, at most two borrowed at once.
+        let mut newest = None;
         loop {
             match self.subscriber.receive() {
                 Ok(Some(s)) => {
                     f(s.payload());
-                    self.last.set(Some(*s.payload()));
+                    newest = Some(s);
                     n += 1;
                 }
-                Ok(None) => return Ok(n),
+                Ok(None) => break,
                 Err(e) => return Err(self.err(IpcErrorKind::Receive, "receiving a sample", e)),
             }
         }
+        if let Some(s) = newest {
+            self.last.set(Some(*s.payload()));
+        }
+        Ok(n)
     }
 
     /// Copy of the newest sample ever received through [`Self::latest`] / [`Self::drain`]
@@ -312,4 +319,16 @@ pub fn command_publisher(node: &Node<ipc::Service>, robot: usize) -> Result<Topi
 pub fn command_subscriber(node: &Node<ipc::Service>, robot: usize) -> Result<TopicSubscriber<Command>, IpcError> {
     let ev = event_of(node, &services::command_service(robot)?)?;
     TopicSubscriber::create(&services::open_command(node, robot)?, &ev, Some(robot))
+}
+
+/// Publisher bundle of `swarm/recorder/progress` (the recorder).
+pub fn recorder_progress_publisher(node: &Node<ipc::Service>) -> Result<TopicPublisher<RecorderProgress>, IpcError> {
+    let ev = event_of(node, &services::recorder_progress_service()?)?;
+    TopicPublisher::create(&services::open_recorder_progress(node)?, &ev, None)
+}
+
+/// Subscriber bundle of `swarm/recorder/progress` (a lockstep world).
+pub fn recorder_progress_subscriber(node: &Node<ipc::Service>) -> Result<TopicSubscriber<RecorderProgress>, IpcError> {
+    let ev = event_of(node, &services::recorder_progress_service()?)?;
+    TopicSubscriber::create(&services::open_recorder_progress(node)?, &ev, None)
 }
