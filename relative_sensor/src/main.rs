@@ -9,7 +9,7 @@ use swarm_relative_sensor::sense;
 use swarm_runtime::ipc;
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::msg::{Header, Neighbors};
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::scenario::{RobotTopic, Scenario};
 
 fn main() -> ExitCode {
     let args = match ChildArgs::parse(std::env::args().skip(1), false) {
@@ -37,8 +37,11 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let cfg = ipc::domain_config(&args.domain).map_err(|e| e.to_string())?;
     let node = ipc::create_node(&cfg, "relative_sensor").map_err(|e| e.to_string())?;
     let truth_sub = ipc::truth_subscriber(&node).map_err(|e| e.to_string())?;
-    let pubs =
-        (0..n).map(|i| ipc::neighbors_publisher(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+    // robots whose neighbours are external are skipped (the outside sensor owns their service)
+    let pubs = (0..n)
+        .map(|i| (!sc.is_external(RobotTopic::Neighbors, i)).then(|| ipc::neighbors_publisher(&node, i)).transpose())
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| e.to_string())?;
 
     launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
     let started = ipc::monotonic_ns();
@@ -69,7 +72,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         lat_sum += lat;
         lat_max = lat_max.max(lat);
         let count = (truth.count as usize).min(n);
-        for (i, p) in pubs.iter().enumerate() {
+        for (i, p) in pubs.iter().enumerate().filter_map(|(i, p)| p.as_ref().map(|p| (i, p))) {
             sense(&truth.robots[..count], i, r_d, &mut scratch, &mut out);
             out.header = Header { sample_time_ns: h.sample_time_ns, ..Default::default() };
             p.publish_with(out, true).map_err(|e| e.to_string())?;

@@ -9,6 +9,7 @@
 //! projection of p̂_i) and the relative terms from the relative sensor's (p̃_ij, ṽ_ij).
 
 pub mod controller;
+pub mod inputs;
 pub mod potential;
 pub mod smooth;
 pub mod terms;

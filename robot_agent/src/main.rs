@@ -7,11 +7,20 @@ use std::process::ExitCode;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
+use swarm_robot_agent::inputs::{self, Decision, Input, StreamGuard, StreamState};
 use swarm_robot_agent::{control_tick, Controller};
 use swarm_runtime::ipc::{self, LatePolicy, Pacer};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
-use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, FLAG_ACTIVE};
+use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE, FLAG_FALLBACK_HOLD};
 use swarm_runtime::scenario::Scenario;
+
+/// Lock-step: how long (wall clock) the agent waits for a stream's sample of the current tick
+/// before it counts the tick as missed (stale, then silent after
+/// [`inputs::SILENT_AFTER_PERIODS`] ticks).
+const LOCKSTEP_INPUT_TIMEOUT: Duration = Duration::from_secs(1);
+/// Lock-step: the wait for a stream that is silent (so a dead sensor does not slow the run to
+/// one tick per second; it comes back as soon as it publishes again).
+const SILENT_INPUT_WAIT: Duration = Duration::from_millis(20);
 
 fn main() -> ExitCode {
     let args = match ChildArgs::parse(std::env::args().skip(1), true) {
@@ -48,38 +57,70 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
     let period_ns = (sc.timing.control_period_s * 1e9).round() as u64;
     let dt_ns = sc.timing.dt_ns();
+    let k_v = sc.controller.k_v;
     let mut ctrl = Controller::new(sc.controller, sc.timing.control_period_s);
     let mut stats = ProcessStats { name: name.clone(), ..Default::default() };
     let started = ipc::monotonic_ns();
     let mut last_tick_t: Option<u64> = None;
     let (mut compute_sum, mut compute_max) = (0u64, 0u64);
     let mut idle = false;
-    let mut stale = 0u64;
+    // every received sample is validated; the guards keep the newest valid one (inputs.rs)
+    let mut og = StreamGuard::<Odometry>::new(i);
+    let mut ng = StreamGuard::<Neighbors>::new(i);
+    let (mut brakes, mut holds) = (0u64, 0u64);
 
-    // One control step from the newest inputs; returns false when there is nothing to do.
-    let mut act = |odom: &Odometry, nbrs: &Neighbors, stats: &mut ProcessStats| -> Result<(), String> {
-        let active = odom.flags & FLAG_ACTIVE != 0;
-        if !active {
+    // One control tick at time t: the controller on the newest valid inputs, or the fallback.
+    let mut act = |t: u64, lockstep: bool, og: &mut StreamGuard<Odometry>, ng: &mut StreamGuard<Neighbors>,
+                   stats: &mut ProcessStats|
+     -> Result<(), String> {
+        let need = lockstep.then_some(t);
+        let (os, ns) = (og.end_tick(t, need), ng.end_tick(t, need));
+        if !lockstep && (os == StreamState::Missing || ns == StreamState::Missing) {
+            // realtime start-up: nothing arrived yet on a stream (for less than the silence
+            // deadline); no command, the world holds zero
+            return Ok(());
+        }
+        let decision = inputs::decide(os, ns);
+        let (od, nb) = (og.newest().copied().unwrap_or_default(), ng.newest().copied().unwrap_or_default());
+        let active = od.flags & FLAG_ACTIVE != 0;
+        if decision != Decision::Hold && !active {
             idle = true;
             return Ok(());
         }
         let begin = ipc::monotonic_ns();
-        let out = control_tick(&mut ctrl, &prep.tube, odom.p_hat.into(), odom.v_hat.into(), nbrs.valid(), active);
+        let (out, flags) = match decision {
+            Decision::Control => {
+                (control_tick(&mut ctrl, &prep.tube, od.p_hat.into(), od.v_hat.into(), nb.valid(), active), 0)
+            }
+            Decision::Brake => {
+                brakes += 1;
+                ctrl.reset();
+                (inputs::brake(k_v, od.v_hat.into()), FLAG_FALLBACK_BRAKE)
+            }
+            Decision::Hold => {
+                holds += 1;
+                ctrl.reset();
+                (inputs::hold(), FLAG_FALLBACK_HOLD)
+            }
+        };
         let compute = ipc::monotonic_ns() - begin;
         compute_sum += compute;
         compute_max = compute_max.max(compute);
+        // lock-step: the world waits for the command of tick t; realtime: stamped with the
+        // odometry it was computed from
+        let sample_time = if lockstep || decision == Decision::Hold { t } else { od.header.sample_time_ns };
         let cmd = Command {
-            header: Header { sample_time_ns: odom.header.sample_time_ns, ..Default::default() },
+            header: Header { sample_time_ns: sample_time, ..Default::default() },
             a_c: [out.a_c.x, out.a_c.y],
             v_c: [out.v_c.x, out.v_c.y],
-            odom_seq: odom.header.seq,
-            odom_sample_time_ns: odom.header.sample_time_ns,
-            odom_publish_time_ns: odom.header.publish_time_ns,
-            nbr_seq: nbrs.header.seq,
-            nbr_sample_time_ns: nbrs.header.sample_time_ns,
-            nbr_publish_time_ns: nbrs.header.publish_time_ns,
+            odom_seq: od.header.seq,
+            odom_sample_time_ns: od.header.sample_time_ns,
+            odom_publish_time_ns: od.header.publish_time_ns,
+            nbr_seq: nb.header.seq,
+            nbr_sample_time_ns: nb.header.sample_time_ns,
+            nbr_publish_time_ns: nb.header.publish_time_ns,
             compute_ns: compute,
-            flags: 0,
+            flags,
             _pad: 0,
         };
         cmd_pub.publish_with(cmd, true).map_err(|e| e.to_string())?;
@@ -88,35 +129,19 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     };
 
     if args.lockstep {
-        // Event driven: act once per control tick, when odometry and neighbours of that tick are in.
+        // Event driven: a control tick starts when either stream brings a valid sample of a new
+        // tick time t; then the other stream gets until the timeout to bring its sample of t.
+        let listeners = [odom_sub.listener(), nbr_sub.listener()];
         while !stop.load(Ordering::SeqCst) {
-            nbr_sub.wait(Duration::from_millis(100)).map_err(|e| e.to_string())?;
-            let (Some(nb), Some(od)) =
-                (nbr_sub.latest().map_err(|e| e.to_string())?.or(nbr_sub.last()), odom_latest(&odom_sub)?)
-            else {
+            ipc::wait_any(&listeners, Duration::from_millis(100)).map_err(|e| e.to_string())?;
+            stats.received += ingest(&odom_sub, &mut og)? + ingest(&nbr_sub, &mut ng)?;
+            let is_new = |t: &u64| t % period_ns == 0 && last_tick_t.is_none_or(|l| *t > l);
+            let Some(t) = [og.newest_time(), ng.newest_time()].into_iter().flatten().filter(is_new).max() else {
                 continue;
             };
-            let t = nb.header.sample_time_ns;
-            if t % period_ns != 0 || last_tick_t.is_some_and(|l| t <= l) {
-                continue;
-            }
-            let od = if od.header.sample_time_ns == t {
-                od
-            } else {
-                // the odometry of this tick is published before the truth; wait briefly for it
-                let w =
-                    ipc::wait_for_sample_time(&[&odom_sub], t, Duration::from_secs(1)).map_err(|e| e.to_string())?;
-                match odom_sub.last() {
-                    Some(o) if !w.timed_out && o.header.sample_time_ns == t => o,
-                    _ => {
-                        stale += 1;
-                        continue;
-                    }
-                }
-            };
-            stats.received += 2;
+            stats.received += wait_stream(&odom_sub, &mut og, t)? + wait_stream(&nbr_sub, &mut ng, t)?;
             last_tick_t = Some(t);
-            act(&od, &nb, &mut stats)?;
+            act(t, true, &mut og, &mut ng, &mut stats)?;
             stats.loops += 1;
         }
     } else {
@@ -126,19 +151,19 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         while let Some(tick) = pacer.wait_next() {
             jitter_sum += tick.jitter_ns;
             // the world publishes step k·T at this wake-up; wait (≤ 2 physics steps) for the
-            // neighbours computed from it, then act on the newest inputs
+            // neighbours computed from it, then act on the newest valid inputs
             let t = tick.index * period_ns;
-            let w = ipc::wait_for_sample_time(&[&nbr_sub], t, Duration::from_nanos(2 * dt_ns))
-                .map_err(|e| e.to_string())?;
+            let mut got = 0;
+            let w = ipc::wait_until_all(&[nbr_sub.listener()], Duration::from_nanos(2 * dt_ns), |_| {
+                got += ingest(&nbr_sub, &mut ng).map_err(|e| ipc::IpcError::new(ipc::IpcErrorKind::Receive, e))?;
+                Ok(ng.has_time(t) || ng.rejected_since_tick())
+            })
+            .map_err(|e| e.to_string())?;
             if w.stopped {
                 break;
             }
-            if w.timed_out {
-                stale += 1;
-            }
-            let (Some(nb), Some(od)) = (nbr_sub.last(), odom_latest(&odom_sub)?) else { continue };
-            stats.received += 2;
-            act(&od, &nb, &mut stats)?;
+            stats.received += got + ingest(&odom_sub, &mut og)?;
+            act(t, false, &mut og, &mut ng, &mut stats)?;
             stats.loops += 1;
         }
         stats.deadline_misses = pacer.misses();
@@ -154,13 +179,36 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         stats.extra.insert("compute_mean_us".into(), compute_sum as f64 / stats.published as f64 * 1e-3);
     }
     stats.extra.insert("compute_max_us".into(), compute_max as f64 * 1e-3);
-    stats.extra.insert("stale_inputs".into(), stale as f64);
+    stats.extra.insert("stale_inputs".into(), (og.stale_ticks + ng.stale_ticks) as f64);
+    stats.extra.insert("fallback_brake_ticks".into(), brakes as f64);
+    stats.extra.insert("fallback_hold_ticks".into(), holds as f64);
+    og.write_stats(&mut stats.extra);
+    ng.write_stats(&mut stats.extra);
     stats.extra.insert("idle_at_end".into(), idle as u8 as f64);
     stats.finish(wall);
     stats.write(&args.stats_path(&name)).map_err(|e| format!("cannot write statistics: {e}"))?;
     Ok(())
 }
 
-fn odom_latest(sub: &ipc::TopicSubscriber<Odometry>) -> Result<Option<Odometry>, String> {
-    Ok(sub.latest().map_err(|e| e.to_string())?.or(sub.last()))
+/// Offers every newly received sample of `sub` to its guard; returns how many there were.
+fn ingest<T: Input>(sub: &ipc::TopicSubscriber<T>, guard: &mut StreamGuard<T>) -> Result<u64, String> {
+    let n = sub
+        .drain(|s| {
+            let _ = guard.offer(s);
+        })
+        .map_err(|e| e.to_string())?;
+    Ok(n as u64)
+}
+
+/// Lock-step: waits until `guard`'s stream brings a sample of tick time `t` (or a rejected one),
+/// for at most [`LOCKSTEP_INPUT_TIMEOUT`] — [`SILENT_INPUT_WAIT`] while the stream is silent.
+fn wait_stream<T: Input>(sub: &ipc::TopicSubscriber<T>, guard: &mut StreamGuard<T>, t: u64) -> Result<u64, String> {
+    let timeout = if guard.is_silent() { SILENT_INPUT_WAIT } else { LOCKSTEP_INPUT_TIMEOUT };
+    let mut got = 0;
+    ipc::wait_until_all(&[sub.listener()], timeout, |_| {
+        got += ingest(sub, guard).map_err(|e| ipc::IpcError::new(ipc::IpcErrorKind::Receive, e))?;
+        Ok(guard.has_time(t) || guard.rejected_since_tick())
+    })
+    .map_err(|e| e.to_string())?;
+    Ok(got)
 }

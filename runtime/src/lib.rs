@@ -2,6 +2,7 @@
 //! and the run metrics. Every process links it; formulas live here exactly once.
 
 pub mod ipc;
+pub mod contract;
 pub mod launch;
 pub mod metrics;
 pub mod msg;

@@ -17,6 +17,12 @@ pub const NEIGHBOR_CAPACITY: usize = 32;
 pub const FLAG_ACTIVE: u32 = 1;
 /// `Command::flags`: the agent idles (its robot has passed); the command is zero.
 pub const FLAG_IDLE: u32 = 2;
+/// `Command::flags`: a safe fallback, not the controller's output: the neighbour set of this
+/// tick was rejected, missing or silent, so the agent brakes (v_c = 0, a_c = −k_v·v̂).
+pub const FLAG_FALLBACK_BRAKE: u32 = 4;
+/// `Command::flags`: a safe fallback: the odometry of this tick was rejected, missing or silent
+/// (no trustworthy v̂ to brake against), so the agent holds zero acceleration (a_c = 0, v_c = 0).
+pub const FLAG_FALLBACK_HOLD: u32 = 8;
 
 /// Header at the start of every payload.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
+pub use crate::ipc::RobotTopic;
 use crate::tube::{CurveTube, HalfWidth};
 use nalgebra::Vector2;
 
@@ -203,6 +204,118 @@ pub struct Scenario {
     pub noise: Noise,
     pub tube: TubeSpec,
     pub start: StartSpec,
+    /// Per-robot stream sources (`[[streams]]`): which of robot i's odometry, neighbours and
+    /// command come from an outside publisher instead of the simulation. Robots not listed are
+    /// all `sim`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub streams: Vec<StreamSpec>,
+}
+
+/// Where one per-robot stream comes from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Source {
+    /// The simulation publishes it (world: odometry, relative_sensor: neighbours, robot_agent:
+    /// command).
+    #[default]
+    Sim,
+    /// An outside program publishes it (a real sensor driver, a HIL test, a controller of your
+    /// own); the simulated publisher stands aside for that robot and the launcher waits for the
+    /// outside one at start.
+    External,
+}
+
+impl Source {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Source::Sim => "sim",
+            Source::External => "external",
+        }
+    }
+}
+
+/// One `[[streams]]` entry: the sources of robot `robot`'s streams.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StreamSpec {
+    /// Robot index (0-based, < robots).
+    pub robot: usize,
+    /// `swarm/robot/{i}/odometry`: the world (`sim`) or an outside odometry.
+    #[serde(default)]
+    pub odometry: Source,
+    /// `swarm/robot/{i}/neighbors`: the relative_sensor (`sim`) or an outside sensor.
+    #[serde(default)]
+    pub neighbors: Source,
+    /// `swarm/robot/{i}/command`: robot_agent i (`sim`) or an outside controller (the launcher
+    /// then starts no robot_agent for robot i).
+    #[serde(default)]
+    pub command: Source,
+}
+
+impl StreamSpec {
+    fn get(&self, topic: RobotTopic) -> Source {
+        match topic {
+            RobotTopic::Odometry => self.odometry,
+            RobotTopic::Neighbors => self.neighbors,
+            RobotTopic::Command => self.command,
+        }
+    }
+
+    fn set(&mut self, topic: RobotTopic, source: Source) {
+        match topic {
+            RobotTopic::Odometry => self.odometry = source,
+            RobotTopic::Neighbors => self.neighbors = source,
+            RobotTopic::Command => self.command = source,
+        }
+    }
+}
+
+/// Which robots an `--external STREAM:ROBOTS` override names.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RobotSet {
+    /// Every robot of the scenario.
+    All,
+    /// These robot indices.
+    List(Vec<usize>),
+}
+
+/// One `--external STREAM:ROBOTS` override: make `stream` of those robots external.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ExternalOverride {
+    pub stream: RobotTopic,
+    pub robots: RobotSet,
+}
+
+impl std::str::FromStr for ExternalOverride {
+    type Err = String;
+    /// `odometry:0`, `neighbors:0,2,5`, `neighbors:1-3`, `command:all`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        let usage = "expected STREAM:ROBOTS with STREAM = odometry, neighbors or command and ROBOTS = all, an index, a list (0,2) or a range (1-3), e.g. neighbors:0";
+        let (stream, robots) = s.split_once(':').ok_or_else(|| format!("`{s}`: {usage}"))?;
+        let stream = match stream {
+            "odometry" => RobotTopic::Odometry,
+            "neighbors" => RobotTopic::Neighbors,
+            "command" => RobotTopic::Command,
+            other => return Err(format!("`{s}`: unknown stream `{other}` ({usage})")),
+        };
+        if robots == "all" {
+            return Ok(Self { stream, robots: RobotSet::All });
+        }
+        let mut list = Vec::new();
+        for part in robots.split(',') {
+            let bad = || format!("`{s}`: `{part}` is not a robot index or range ({usage})");
+            if let Some((a, b)) = part.split_once('-') {
+                let (a, b): (usize, usize) = (a.parse().map_err(|_| bad())?, b.parse().map_err(|_| bad())?);
+                if a > b {
+                    return Err(bad());
+                }
+                list.extend(a..=b);
+            } else {
+                list.push(part.parse().map_err(|_| bad())?);
+            }
+        }
+        Ok(Self { stream, robots: RobotSet::List(list) })
+    }
 }
 
 /// A scenario that failed to load or validate; `field` names the offending key.
@@ -235,6 +348,8 @@ pub struct Overrides {
     pub duration_s: Option<f64>,
     /// Turn the odometry noise off.
     pub no_noise: bool,
+    /// Streams to take from outside publishers (`--external STREAM:ROBOTS`).
+    pub external: Vec<ExternalOverride>,
 }
 
 /// A validated scenario with its tube built and its start positions resolved.
@@ -287,6 +402,7 @@ impl Scenario {
                 half_width_profile: None,
             },
             start: StartSpec::Grid { cols: 3, spacing_m: 0.6, s0_m: 0.5 },
+            streams: Vec::new(),
         }
     }
 
@@ -326,6 +442,7 @@ impl Scenario {
             noise: Noise { sigma_p: 1e-5, sigma_v: 1e-5, enabled: true },
             tube: TubeSpec { waypoints, closed: true, half_width: Some(0.25), half_width_profile: None },
             start: StartSpec::Grid { cols: 2, spacing_m: 0.2, s0_m: 0.2 },
+            streams: Vec::new(),
         }
     }
 
@@ -392,6 +509,55 @@ impl Scenario {
         if o.no_noise {
             self.noise.enabled = false;
         }
+        for e in &o.external {
+            let robots = match &e.robots {
+                RobotSet::All => (0..self.robots).collect(),
+                RobotSet::List(l) => l.clone(),
+            };
+            for r in robots {
+                self.set_source(e.stream, r, Source::External);
+            }
+        }
+    }
+
+    /// Where robot `robot`'s `stream` comes from.
+    pub fn source(&self, stream: RobotTopic, robot: usize) -> Source {
+        self.streams.iter().find(|s| s.robot == robot).map_or(Source::Sim, |s| s.get(stream))
+    }
+
+    /// True if robot `robot`'s `stream` comes from an outside publisher.
+    pub fn is_external(&self, stream: RobotTopic, robot: usize) -> bool {
+        self.source(stream, robot) == Source::External
+    }
+
+    /// Sets where robot `robot`'s `stream` comes from (adds or edits its `[[streams]]` entry).
+    pub fn set_source(&mut self, stream: RobotTopic, robot: usize, source: Source) {
+        if let Some(s) = self.streams.iter_mut().find(|s| s.robot == robot) {
+            s.set(stream, source);
+        } else {
+            let mut s = StreamSpec {
+                robot,
+                odometry: Source::Sim,
+                neighbors: Source::Sim,
+                command: Source::Sim,
+            };
+            s.set(stream, source);
+            self.streams.push(s);
+            self.streams.sort_by_key(|s| s.robot);
+        }
+    }
+
+    /// Every external stream of the scenario as (stream, robot), robots in order.
+    pub fn external_streams(&self) -> Vec<(RobotTopic, usize)> {
+        let mut out = Vec::new();
+        for s in &self.streams {
+            for t in [RobotTopic::Odometry, RobotTopic::Neighbors, RobotTopic::Command] {
+                if s.get(t) == Source::External {
+                    out.push((t, s.robot));
+                }
+            }
+        }
+        out
     }
 
     /// Number of physics steps of the whole run.
@@ -520,6 +686,20 @@ impl Scenario {
             ));
         }
         pos("duration_s", self.duration_s)?;
+        for (k, st) in self.streams.iter().enumerate() {
+            if st.robot >= self.robots {
+                return Err(err(
+                    format!("streams[{k}].robot"),
+                    format!("robot {} does not exist: the scenario has {} robots (0..{})", st.robot, self.robots, self.robots - 1),
+                ));
+            }
+            if let Some(j) = self.streams[..k].iter().position(|o| o.robot == st.robot) {
+                return Err(err(
+                    format!("streams[{k}].robot"),
+                    format!("robot {} is already listed in streams[{j}]; give each robot one entry", st.robot),
+                ));
+            }
+        }
         let t = &self.timing;
         pos("timing.physics_dt_s", t.physics_dt_s)?;
         pos("timing.control_period_s", t.control_period_s)?;
@@ -600,5 +780,83 @@ impl Scenario {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod stream_tests {
+    use super::*;
+
+    #[test]
+    fn streams_parse_from_toml_and_round_trip() {
+        let mut sc = Scenario::paper_sim();
+        let text = format!(
+            "{}\n[[streams]]\nrobot = 0\nneighbors = \"external\"\n\n[[streams]]\nrobot = 2\nodometry = \"external\"\ncommand = \"external\"\n",
+            sc.to_toml()
+        );
+        let parsed = Scenario::from_toml_str(&text, "x.toml").unwrap();
+        assert!(parsed.is_external(RobotTopic::Neighbors, 0));
+        assert!(!parsed.is_external(RobotTopic::Odometry, 0));
+        assert!(parsed.is_external(RobotTopic::Odometry, 2));
+        assert!(parsed.is_external(RobotTopic::Command, 2));
+        assert!(!parsed.is_external(RobotTopic::Neighbors, 1));
+        assert_eq!(
+            parsed.external_streams(),
+            vec![(RobotTopic::Neighbors, 0), (RobotTopic::Odometry, 2), (RobotTopic::Command, 2)]
+        );
+        parsed.prepare().unwrap();
+        // the resolved TOML carries the streams
+        assert_eq!(Scenario::from_toml_str(&parsed.to_toml(), "y").unwrap(), parsed);
+        // no streams: nothing is written
+        sc.streams.clear();
+        assert!(!sc.to_toml().contains("streams"));
+    }
+
+    #[test]
+    fn bad_streams_name_the_field() {
+        let base = Scenario::paper_sim().to_toml();
+        let e = Scenario::from_toml_str(&format!("{base}\n[[streams]]\nrobot = 0\nneighbors = \"real\"\n"), "f").unwrap_err();
+        assert!(e.message.contains("real"), "{e}");
+        let e = Scenario::from_toml_str(&format!("{base}\n[[streams]]\nrobot = 0\nlidar = \"external\"\n"), "f")
+            .unwrap_err();
+        assert!(e.message.contains("lidar"), "{e}");
+        let sc = Scenario::from_toml_str(&format!("{base}\n[[streams]]\nrobot = 6\nneighbors = \"external\"\n"), "f")
+            .unwrap();
+        let e = sc.prepare().unwrap_err();
+        assert_eq!(e.field, "streams[0].robot", "{e}");
+        let sc = Scenario::from_toml_str(
+            &format!("{base}\n[[streams]]\nrobot = 1\n\n[[streams]]\nrobot = 1\nodometry = \"external\"\n"),
+            "f",
+        )
+        .unwrap();
+        let e = sc.prepare().unwrap_err();
+        assert_eq!(e.field, "streams[1].robot", "{e}");
+        assert!(e.message.contains("streams[0]"), "{e}");
+    }
+
+    #[test]
+    fn external_overrides_parse_and_apply() {
+        let o: ExternalOverride = "neighbors:0".parse().unwrap();
+        assert_eq!(o, ExternalOverride { stream: RobotTopic::Neighbors, robots: RobotSet::List(vec![0]) });
+        let o: ExternalOverride = "odometry:1-3,5".parse().unwrap();
+        assert_eq!(o.robots, RobotSet::List(vec![1, 2, 3, 5]));
+        assert_eq!("command:all".parse::<ExternalOverride>().unwrap().robots, RobotSet::All);
+        for bad in ["neighbors", "lidar:0", "neighbors:x", "neighbors:3-1", "neighbors:"] {
+            let e = bad.parse::<ExternalOverride>().unwrap_err();
+            assert!(e.contains("STREAM:ROBOTS"), "{bad}: {e}");
+        }
+        let mut sc = Scenario::paper_sim();
+        sc.apply(&Overrides {
+            external: vec!["neighbors:0".parse().unwrap(), "odometry:all".parse().unwrap()],
+            ..Default::default()
+        });
+        assert!(sc.is_external(RobotTopic::Neighbors, 0));
+        assert!((0..6).all(|i| sc.is_external(RobotTopic::Odometry, i)));
+        assert!(!sc.is_external(RobotTopic::Neighbors, 1));
+        assert_eq!(sc.streams.len(), 6);
+        sc.prepare().unwrap();
+        let mut sc = Scenario::paper_sim();
+        sc.apply(&Overrides { external: vec!["neighbors:9".parse().unwrap()], ..Default::default() });
+        assert_eq!(sc.prepare().unwrap_err().field, "streams[0].robot");
     }
 }

@@ -15,6 +15,8 @@ use swarm_runtime::launch::ProcessStats;
 use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::Prepared;
 
+use crate::external;
+
 /// How the world is clocked.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Mode {
@@ -47,6 +49,8 @@ pub struct RunOptions {
     pub ready_timeout: Duration,
     /// How long children get to stop after SIGTERM before SIGKILL.
     pub stop_grace: Duration,
+    /// How long the start waits for each outside publisher of the scenario's external streams.
+    pub external_timeout: Duration,
 }
 
 /// What a launch produced.
@@ -56,6 +60,9 @@ pub struct RunOutcome {
     pub run_dir: PathBuf,
     /// `true` when the run was stopped early by a signal.
     pub interrupted: bool,
+    /// Input problems the agents reported (rejected samples, silent streams, fallback ticks),
+    /// one line per robot; empty when every input was fine.
+    pub input_report: Vec<String>,
 }
 
 /// The directory of the running executable (where `swarm` finds its sibling binaries).
@@ -102,9 +109,9 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
     let sc = &prep.scenario;
     let cfg = ipc::domain_config(&opts.domain).map_err(|e| e.to_string())?;
     ipc::cleanup_stale(&cfg).map_err(|e| e.to_string())?;
-    if ipc::domain_is_busy(&cfg).map_err(|e| e.to_string())? {
+    if let Some(why) = external::domain_taken(&cfg, sc)? {
         return Err(format!(
-            "iceoryx2 domain `{}` is in use by another run (live nodes found); wait for it to end or pick another with --domain NAME",
+            "iceoryx2 domain `{}` is in use by another run ({why}); wait for it to end or pick another with --domain NAME",
             opts.domain
         ));
     }
@@ -143,7 +150,7 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
     let mut s = Command::new(opts.bin_dir.join("relative_sensor"));
     common(&mut s);
     specs.push(("relative_sensor".into(), s));
-    for i in 0..sc.robots {
+    for i in (0..sc.robots).filter(|&i| !sc.is_external(ipc::RobotTopic::Command, i)) {
         let mut a = Command::new(opts.bin_dir.join("robot_agent"));
         a.arg("--robot").arg(i.to_string());
         common(&mut a);
@@ -240,6 +247,11 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
         }
     }
 
+    // Outside publishers of external streams must be there before the start.
+    if result.is_ok() {
+        result = external::wait_for_publishers(&opts.domain, sc, opts.external_timeout, stop);
+    }
+
     // Common start time, a little ahead so every child is waiting on it.
     let started = Instant::now();
     if result.is_ok() {
@@ -287,7 +299,18 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
     // Stop: the world first (it writes the summary), then everyone else.
     stop_all(&mut procs, opts.stop_grace);
     let wall = started.elapsed().as_secs_f64();
-    let removed = ipc::remove_domain_files(&opts.domain);
+    // outside programs leave once the world is gone; never remove files under a living node
+    let staying = if sc.external_streams().is_empty() {
+        Vec::new()
+    } else {
+        external::wait_until_domain_empty(&opts.domain, opts.stop_grace.max(Duration::from_secs(5)))
+    };
+    let removed = if staying.is_empty() {
+        ipc::remove_domain_files(&opts.domain)
+    } else {
+        let who: Vec<String> = staying.iter().map(|n| format!("{} (pid {})", n.name, n.pid)).collect();
+        Err(std::io::Error::other(format!("outside node(s) {} still in the domain; their files were left", who.join(", "))))
+    };
     if let Err(e) = removed {
         eprintln!("swarm: warning: could not remove every file of domain `{}`: {e}", opts.domain);
     }
@@ -307,12 +330,13 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
         serde_json::to_string_pretty(&serde_json::json!({ "wall_s": wall, "processes": all_stats })).expect("json"),
     );
     result?;
+    let input_report = external::input_report(&all_stats);
     let summary_path = dir.join("summary.json");
     let text = std::fs::read_to_string(&summary_path)
         .map_err(|e| format!("the world wrote no summary ({}): {e}", summary_path.display()))?;
     let summary: Summary =
         serde_json::from_str(&text).map_err(|e| format!("cannot read {}: {e}", summary_path.display()))?;
-    Ok(RunOutcome { summary, run_dir: dir.clone(), interrupted })
+    Ok(RunOutcome { summary, run_dir: dir.clone(), interrupted, input_report })
 }
 
 fn stop_all(procs: &mut [Proc], grace: Duration) {
@@ -320,6 +344,10 @@ fn stop_all(procs: &mut [Proc], grace: Duration) {
         // SAFETY: plain kill(2) on our own child's pid.
         unsafe { libc::kill(p.child.id() as i32, sig) };
     };
+    // a child still waiting for its start line sees end of input and exits at once
+    for p in procs.iter_mut() {
+        p.stdin = None;
+    }
     // world first, so it can finish its summary while the others still run
     let order: Vec<usize> = (0..procs.len()).collect();
     for &i in &order {

@@ -1,5 +1,6 @@
 //! Library side of the `swarm` command: the in-process reference simulation and the pieces the
 //! sub-commands share.
 
+pub mod external;
 pub mod launcher;
 pub mod sim;

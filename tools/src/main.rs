@@ -37,6 +37,12 @@ struct ScenarioArgs {
     /// Turn odometry noise off.
     #[arg(long)]
     no_noise: bool,
+    /// Take a stream from an outside publisher instead of the simulation (repeatable):
+    /// STREAM:ROBOTS with STREAM = odometry | neighbors | command and ROBOTS = 0 | 0,2 | 1-3 | all,
+    /// e.g. `--external neighbors:0`. Same as `[[streams]]` in the scenario. `swarm sim` has no
+    /// outside publishers and ignores it.
+    #[arg(long, value_name = "STREAM:ROBOTS")]
+    external: Vec<swarm_runtime::scenario::ExternalOverride>,
 }
 
 impl ScenarioArgs {
@@ -48,6 +54,7 @@ impl ScenarioArgs {
             robots: self.robots,
             duration_s: self.duration,
             no_noise: self.no_noise,
+            external: self.external.clone(),
         });
         Ok(sc)
     }
@@ -84,6 +91,9 @@ enum Cmd {
         /// Print the summary as one JSON object.
         #[arg(long)]
         json: bool,
+        /// Seconds the start waits for the outside publisher of each external stream.
+        #[arg(long, value_name = "S", default_value_t = 30.0)]
+        external_timeout: f64,
     },
     /// Original vs robust over several seeds (the paper's comparison).
     Compare {
@@ -95,6 +105,19 @@ enum Cmd {
         /// Print the per-seed results as JSON.
         #[arg(long)]
         json: bool,
+    },
+    /// Print the message contract generated from the Rust types: the C header, the Python ctypes
+    /// module or the tables of docs/CONTRACT.md.
+    Contract {
+        /// The C/C++ header (contract/swarm_msgs.h).
+        #[arg(long = "c", group = "format")]
+        c: bool,
+        /// The Python ctypes module (examples/python/swarm_msgs.py).
+        #[arg(long, group = "format")]
+        python: bool,
+        /// The tables of docs/CONTRACT.md.
+        #[arg(long, group = "format")]
+        markdown: bool,
     },
     /// Print or check a scenario.
     Scenario {
@@ -134,7 +157,20 @@ fn run(cli: Cli) -> Result<(), String> {
     match cli.cmd {
         Cmd::Sim { sc, json, trace } => cmd_sim(&sc, json, trace),
         Cmd::Compare { sc, seeds, json } => cmd_compare(&sc, seeds, json),
-        Cmd::Run { sc, mode, domain, out, json } => cmd_run(&sc, mode, domain, out, json),
+        Cmd::Run { sc, mode, domain, out, json, external_timeout } => {
+            cmd_run(&sc, mode, domain, out, json, external_timeout)
+        }
+        Cmd::Contract { c, python, markdown } => {
+            use swarm_runtime::contract;
+            let text = match (c, python, markdown) {
+                (true, _, _) => contract::c_header(),
+                (_, true, _) => contract::python_module(),
+                (_, _, true) => contract::markdown(),
+                _ => return Err("say which: swarm contract --c | --python | --markdown".into()),
+            };
+            print!("{text}");
+            Ok(())
+        }
         Cmd::Scenario { cmd } => match cmd {
             ScenarioCmd::Show { sc } => {
                 let s = sc.load()?;
@@ -295,7 +331,17 @@ fn cmd_compare(args: &ScenarioArgs, seeds: u64, json: bool) -> Result<(), String
     Ok(())
 }
 
-fn cmd_run(args: &ScenarioArgs, mode: Mode, domain: String, out: Option<PathBuf>, json: bool) -> Result<(), String> {
+fn cmd_run(
+    args: &ScenarioArgs,
+    mode: Mode,
+    domain: String,
+    out: Option<PathBuf>,
+    json: bool,
+    external_timeout_s: f64,
+) -> Result<(), String> {
+    if !(external_timeout_s.is_finite() && external_timeout_s > 0.0) {
+        return Err(format!("--external-timeout must be a positive number of seconds, got {external_timeout_s}"));
+    }
     let stop = swarm_runtime::ipc::install_stop_handler().map_err(|e| e.to_string())?;
     let sc = args.load()?;
     let prep = sc.prepare().map_err(|e| e.to_string())?;
@@ -310,6 +356,7 @@ fn cmd_run(args: &ScenarioArgs, mode: Mode, domain: String, out: Option<PathBuf>
         bin_dir: launcher::default_bin_dir(),
         ready_timeout: std::time::Duration::from_secs(30),
         stop_grace: std::time::Duration::from_millis(1500),
+        external_timeout: std::time::Duration::from_secs_f64(external_timeout_s),
     };
     if !json {
         eprintln!(
@@ -330,6 +377,9 @@ fn cmd_run(args: &ScenarioArgs, mode: Mode, domain: String, out: Option<PathBuf>
         println!("  run directory       {}", outcome.run_dir.display());
         if outcome.interrupted {
             println!("  (stopped early by a signal)");
+        }
+        for line in &outcome.input_report {
+            println!("  inputs              {line}");
         }
     }
     Ok(())

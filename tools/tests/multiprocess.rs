@@ -18,6 +18,7 @@ fn opts(mode: Mode, tag: &str) -> RunOptions {
         bin_dir: support::bin_dir(),
         ready_timeout: Duration::from_secs(60),
         stop_grace: Duration::from_secs(2),
+        external_timeout: Duration::from_secs(30),
     }
 }
 

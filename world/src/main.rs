@@ -10,7 +10,7 @@ use swarm_runtime::ipc::{self, Pacer};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::metrics::Metrics;
 use swarm_runtime::msg::{Command, Header, Odometry, RobotTruth, Truth, FLAG_ACTIVE, SOURCE_SWARM};
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::scenario::{RobotTopic, Scenario};
 use swarm_world::World;
 
 /// How long lockstep waits for an agent's command before giving up.
@@ -41,8 +41,11 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let cfg = ipc::domain_config(&args.domain).map_err(|e| e.to_string())?;
     let node = ipc::create_node(&cfg, "world").map_err(|e| e.to_string())?;
     let truth_pub = ipc::truth_publisher(&node).map_err(|e| e.to_string())?;
-    let odom_pubs =
-        (0..n).map(|i| ipc::odometry_publisher(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+    // robots whose odometry is external get none from the world (the outside publisher owns it)
+    let odom_pubs = (0..n)
+        .map(|i| (!sc.is_external(RobotTopic::Odometry, i)).then(|| ipc::odometry_publisher(&node, i)).transpose())
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| e.to_string())?;
     let cmd_subs =
         (0..n).map(|i| ipc::command_subscriber(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
 
@@ -83,7 +86,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         let notify = !args.lockstep || control_tick;
         // 2. publish odometry(t) then truth(t) (odometry first: an agent woken by its
         //    neighbours, which are computed from the truth, finds its odometry already there)
-        for (i, p) in odom_pubs.iter().enumerate() {
+        for (i, p) in odom_pubs.iter().enumerate().filter_map(|(i, p)| p.as_ref().map(|p| (i, p))) {
             let (p_hat, v_hat) = world.odometry(i);
             let r = &world.robots()[i];
             let odom = Odometry {

@@ -217,3 +217,41 @@ pub fn remove_domain_files(domain: &str) -> io::Result<usize> {
     }
     Ok(removed)
 }
+
+/// A living node of a domain, as [`alive_nodes`] lists it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AliveNode {
+    /// The node's name (`world`, `robot_agent-3`, a foreign program's own name; not unique).
+    pub name: String,
+    /// Process id of its owner (0 if iceoryx2 could not read the details).
+    pub pid: i32,
+    /// File name of the owner's executable.
+    pub executable: String,
+}
+
+/// The living nodes of the domain of `cfg`, after removing dead nodes' stale resources
+/// ([`cleanup_stale`]). Nodes whose details cannot be read are listed with an empty name.
+pub fn alive_nodes(cfg: &Config) -> Result<Vec<AliveNode>, IpcError> {
+    cleanup_stale(cfg)?;
+    let mut out = Vec::new();
+    let root = String::from_utf8_lossy(cfg.global.root_path().as_bytes()).into_owned();
+    if !StdPath::new(&root).exists() {
+        return Ok(out);
+    }
+    Node::<ipc::Service>::list(cfg, |state| {
+        if let NodeState::Alive(view) = state {
+            let (name, pid, executable) = match view.details() {
+                Some(d) => (
+                    d.name().as_str().to_string(),
+                    d.process_id().value(),
+                    String::from_utf8_lossy(d.executable().as_bytes()).into_owned(),
+                ),
+                None => (String::new(), 0, String::new()),
+            };
+            out.push(AliveNode { name, pid, executable });
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::new(IpcErrorKind::NodeList, format!("listing the nodes under {root}")).caused_by(e))?;
+    Ok(out)
+}

@@ -204,6 +204,45 @@ pub fn open_pubsub<T: Debug + ZeroCopySend>(
         })
 }
 
+/// Opens the existing publish-subscribe service `name` of payload `T`, requesting `qos` (for
+/// inspection tools, which must not create services): fails with [`IpcErrorKind::Service`] if
+/// it does not exist.
+pub fn open_existing_pubsub<T: Debug + ZeroCopySend>(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+    qos: &PubSubQos,
+) -> Result<PubSubFactory<T>, IpcError> {
+    node.service_builder(name)
+        .publish_subscribe::<T>()
+        .max_publishers(qos.max_publishers)
+        .max_subscribers(qos.max_subscribers)
+        .max_nodes(qos.max_nodes)
+        .history_size(qos.history_size)
+        .subscriber_max_buffer_size(qos.subscriber_max_buffer_size)
+        .subscriber_max_borrowed_samples(qos.subscriber_max_borrowed_samples)
+        .enable_safe_overflow(qos.safe_overflow)
+        .open()
+        .map_err(|e| {
+            IpcError::new(IpcErrorKind::Service, "opening the existing publish-subscribe service")
+                .on_service(name.as_str())
+                .caused_by(e)
+        })
+}
+
+/// Opens the existing event service `name` ([`EVENT_QOS`]); fails if it does not exist.
+pub fn open_existing_event(node: &Node<ipc::Service>, name: &ServiceName) -> Result<EventFactory, IpcError> {
+    node.service_builder(name)
+        .event()
+        .max_notifiers(EVENT_QOS.max_notifiers)
+        .max_listeners(EVENT_QOS.max_listeners)
+        .max_nodes(EVENT_QOS.max_nodes)
+        .event_id_max_value(EVENT_QOS.event_id_max_value)
+        .open()
+        .map_err(|e| {
+            IpcError::new(IpcErrorKind::Service, "opening the existing event service").on_service(name.as_str()).caused_by(e)
+        })
+}
+
 /// Opens `swarm/world/truth` ([`TRUTH_QOS`]).
 pub fn open_truth(node: &Node<ipc::Service>) -> Result<PubSubFactory<Truth>, IpcError> {
     open_pubsub::<Truth>(node, &truth_service()?, &TRUTH_QOS, None)

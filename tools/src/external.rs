@@ -1,0 +1,194 @@
+//! Outside publishers in a run (scenario `[[streams]]`, `swarm run --external`): the launcher's
+//! wait for them at start, its domain checks, and the report of what the agents saw of their
+//! inputs (rejected samples, silent streams, fallback ticks).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::Node;
+use iceoryx2::service::ipc::Service as IpcService;
+use swarm_runtime::ipc::{self, RobotTopic};
+use swarm_runtime::launch::ProcessStats;
+use swarm_runtime::scenario::Scenario;
+
+/// How long `swarm run` waits by default for each outside publisher at start.
+pub const DEFAULT_EXTERNAL_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// Name of the launcher's own node (while it waits for outside publishers).
+pub const LAUNCHER_NODE: &str = "swarm-launcher";
+
+/// True if `name` is the node name of a process `swarm run` starts (or of the launcher).
+pub fn is_run_node(name: &str) -> bool {
+    matches!(name, "world" | "relative_sensor" | LAUNCHER_NODE)
+        || name.strip_prefix("robot_agent-").is_some_and(|i| !i.is_empty() && i.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// Is the domain taken by another run? Without outside streams any living node counts (as
+/// [`ipc::domain_is_busy`]); with them only the nodes of a run's own processes do, so an outside
+/// program may join the domain before `swarm run` starts.
+pub fn domain_taken(cfg: &iceoryx2::config::Config, scenario: &Scenario) -> Result<Option<String>, String> {
+    if scenario.external_streams().is_empty() {
+        return Ok(ipc::domain_is_busy(cfg).map_err(|e| e.to_string())?.then(|| "live nodes found".to_string()));
+    }
+    let run: Vec<String> = ipc::alive_nodes(cfg)
+        .map_err(|e| e.to_string())?
+        .into_iter()
+        .filter(|n| is_run_node(&n.name))
+        .map(|n| format!("{} (pid {})", n.name, n.pid))
+        .collect();
+    Ok((!run.is_empty()).then(|| format!("live nodes of a run found: {}", run.join(", "))))
+}
+
+/// The service name of robot `robot`'s `stream`.
+pub fn service_of(stream: RobotTopic, robot: usize) -> String {
+    ipc::services::robot_service_str(stream, robot)
+}
+
+fn publishers(node: &Node<IpcService>, stream: RobotTopic, robot: usize) -> Result<usize, String> {
+    use iceoryx2::service::port_factory::PortFactory;
+    let n = match stream {
+        RobotTopic::Odometry => ipc::open_odometry(node, robot).map(|f| f.dynamic_config().number_of_publishers()),
+        RobotTopic::Neighbors => ipc::open_neighbors(node, robot).map(|f| f.dynamic_config().number_of_publishers()),
+        RobotTopic::Command => ipc::open_command(node, robot).map(|f| f.dynamic_config().number_of_publishers()),
+    };
+    n.map_err(|e| e.to_string())
+}
+
+/// Waits until every external stream of `scenario` has its publisher in `domain`, at most
+/// `timeout` for all of them (polling every 20 ms; the launcher's stop flag ends the wait).
+/// The error names every service still without a publisher.
+pub fn wait_for_publishers(
+    domain: &str,
+    scenario: &Scenario,
+    timeout: Duration,
+    stop: &AtomicBool,
+) -> Result<(), String> {
+    let streams = scenario.external_streams();
+    if streams.is_empty() {
+        return Ok(());
+    }
+    let cfg = ipc::domain_config(domain).map_err(|e| e.to_string())?;
+    let node = ipc::create_node(&cfg, LAUNCHER_NODE).map_err(|e| e.to_string())?;
+    let names: Vec<String> = streams.iter().map(|&(s, r)| service_of(s, r)).collect();
+    eprintln!(
+        "swarm: waiting up to {:.0} s for the external publisher(s) of {} in domain `{domain}`",
+        timeout.as_secs_f64(),
+        names.join(", ")
+    );
+    let deadline = Instant::now() + timeout;
+    loop {
+        let mut missing = Vec::new();
+        for (k, &(s, r)) in streams.iter().enumerate() {
+            if publishers(&node, s, r)? == 0 {
+                missing.push(k);
+            }
+        }
+        if missing.is_empty() {
+            return Ok(());
+        }
+        if stop.load(Ordering::SeqCst) {
+            return Err("interrupted while waiting for the external publishers".into());
+        }
+        if Instant::now() >= deadline {
+            let list: Vec<String> = missing
+                .iter()
+                .map(|&k| {
+                    let (s, r) = streams[k];
+                    format!("{} (robot {r}'s {} stream is external)", names[k], s.suffix())
+                })
+                .collect();
+            return Err(format!(
+                "no publisher appeared on {} within {:.0} s: start the outside publisher in domain `{domain}` (prefix `{}`, root `{}`) or make the stream `sim` again (scenario [[streams]], swarm run --external)",
+                list.join(", "),
+                timeout.as_secs_f64(),
+                ipc::domain_prefix(domain),
+                ipc::domain_root(domain).display()
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// After the run's processes ended: waits up to `timeout` for the outside programs to leave the
+/// domain. Returns the nodes still alive (their files must not be removed under them).
+pub fn wait_until_domain_empty(domain: &str, timeout: Duration) -> Vec<ipc::AliveNode> {
+    let Ok(cfg) = ipc::domain_config(domain) else { return Vec::new() };
+    let deadline = Instant::now() + timeout;
+    loop {
+        let alive = ipc::alive_nodes(&cfg).unwrap_or_default();
+        if alive.is_empty() || Instant::now() >= deadline {
+            return alive;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// What the agents reported about their inputs, one line per robot with a problem: rejected
+/// samples per stream and reason, silent streams (and when), fallback ticks.
+pub fn input_report(stats: &[ProcessStats]) -> Vec<String> {
+    let mut out = Vec::new();
+    for s in stats {
+        let Some(robot) = s.name.strip_prefix("robot_agent-") else { continue };
+        let get = |k: &str| s.extra.get(k).copied().unwrap_or(0.0);
+        let mut parts = Vec::new();
+        for stream in ["odometry", "neighbors"] {
+            let rejected = get(&format!("rejected_{stream}"));
+            if rejected > 0.0 {
+                let why: Vec<String> = ["nonfinite", "over_capacity", "backwards", "wrong_source"]
+                    .iter()
+                    .filter_map(|r| {
+                        let n = get(&format!("rejected_{stream}_{r}"));
+                        (n > 0.0).then(|| format!("{n} {}", r.replace('_', " ")))
+                    })
+                    .collect();
+                parts.push(format!("{rejected} {stream} sample(s) rejected ({})", why.join(", ")));
+            }
+            let silent = get(&format!("silent_{stream}"));
+            if silent > 0.0 {
+                let first = s.extra.get(&format!("silent_{stream}_first_s")).copied().unwrap_or(f64::NAN);
+                parts.push(format!("{stream} went silent {silent}× (first at t = {first:.3} s)"));
+            }
+        }
+        let (brake, hold) = (get("fallback_brake_ticks"), get("fallback_hold_ticks"));
+        if brake > 0.0 || hold > 0.0 {
+            parts.push(format!("{brake} braking and {hold} holding fallback tick(s)"));
+        }
+        if !parts.is_empty() {
+            out.push(format!("robot {robot}: {}", parts.join("; ")));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_node_names() {
+        for n in ["world", "relative_sensor", "robot_agent-0", "robot_agent-127", LAUNCHER_NODE] {
+            assert!(is_run_node(n), "{n}");
+        }
+        for n in ["robot_agent-", "robot_agent-x", "neighbor_sensor", "hil", ""] {
+            assert!(!is_run_node(n), "{n}");
+        }
+    }
+
+    #[test]
+    fn report_names_robot_stream_and_reason() {
+        let mut s = ProcessStats { name: "robot_agent-0".into(), ..Default::default() };
+        s.extra.insert("rejected_neighbors".into(), 3.0);
+        s.extra.insert("rejected_neighbors_nonfinite".into(), 2.0);
+        s.extra.insert("rejected_neighbors_backwards".into(), 1.0);
+        s.extra.insert("silent_odometry".into(), 1.0);
+        s.extra.insert("silent_odometry_first_s".into(), 0.5);
+        s.extra.insert("fallback_brake_ticks".into(), 4.0);
+        let quiet = ProcessStats { name: "robot_agent-1".into(), ..Default::default() };
+        let world = ProcessStats { name: "world".into(), ..Default::default() };
+        let r = input_report(&[world, s, quiet]);
+        assert_eq!(r.len(), 1, "{r:?}");
+        assert!(r[0].starts_with("robot 0: 3 neighbors sample(s) rejected (2 nonfinite, 1 backwards)"), "{}", r[0]);
+        assert!(r[0].contains("odometry went silent 1× (first at t = 0.500 s)"), "{}", r[0]);
+        assert!(r[0].contains("4 braking and 0 holding"), "{}", r[0]);
+    }
+}
