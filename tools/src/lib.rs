@@ -2,5 +2,6 @@
 //! sub-commands share.
 
 pub mod external;
+pub mod inspect;
 pub mod launcher;
 pub mod sim;

@@ -106,6 +106,31 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// List the services of a domain with their publishers and subscribers (like
+    /// `ros2 topic list -v`).
+    List {
+        /// The run's domain.
+        #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN)]
+        domain: String,
+        /// Print the list as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the decoded samples of a service as they arrive (like `ros2 topic echo`), until
+    /// --count samples, Ctrl-C, or its publisher leaves.
+    Echo {
+        /// swarm/world/truth or swarm/robot/I/odometry|neighbors|command.
+        service: String,
+        /// The run's domain.
+        #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN)]
+        domain: String,
+        /// Stop after N samples.
+        #[arg(long, value_name = "N")]
+        count: Option<u64>,
+        /// One JSON object per line.
+        #[arg(long)]
+        json: bool,
+    },
     /// Print the message contract generated from the Rust types: the C header, the Python ctypes
     /// module or the tables of docs/CONTRACT.md.
     Contract {
@@ -159,6 +184,23 @@ fn run(cli: Cli) -> Result<(), String> {
         Cmd::Compare { sc, seeds, json } => cmd_compare(&sc, seeds, json),
         Cmd::Run { sc, mode, domain, out, json, external_timeout } => {
             cmd_run(&sc, mode, domain, out, json, external_timeout)
+        }
+        Cmd::List { domain, json } => {
+            let rows = swarm_tools::inspect::list_services(&domain)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rows).expect("serialises"));
+            } else if rows.is_empty() {
+                println!("no services in domain `{domain}` (no run there?)");
+            } else {
+                print!("{}", swarm_tools::inspect::format_list(&rows));
+            }
+            Ok(())
+        }
+        Cmd::Echo { service, domain, count, json } => {
+            let stop = swarm_runtime::ipc::install_stop_handler().map_err(|e| e.to_string())?;
+            let o = swarm_tools::inspect::EchoOptions { domain, count, json };
+            swarm_tools::inspect::echo(&service, &o, stop, &mut std::io::stdout().lock())?;
+            Ok(())
         }
         Cmd::Contract { c, python, markdown } => {
             use swarm_runtime::contract;

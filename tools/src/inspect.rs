@@ -1,0 +1,358 @@
+//! Inspection of a running domain, like `ros2 topic list -v` / `ros2 topic echo`:
+//! `swarm list` (every service with its publishers and subscribers, or notifiers and listeners)
+//! and `swarm echo SERVICE` (decoded samples as they arrive). Neither creates a service.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use iceoryx2::node::Node;
+use iceoryx2::service::ipc::Service as IpcService;
+use iceoryx2::service::static_config::messaging_pattern::MessagingPattern;
+use iceoryx2::service::port_factory::PortFactory;
+use iceoryx2::service::Service as _;
+use iceoryx2::prelude::{CallbackProgression, ServiceName};
+use serde::Serialize;
+use serde_json::{json, Value};
+use swarm_runtime::ipc::services::{self, PubSubQos};
+use swarm_runtime::ipc::{self, Message, TopicSubscriber, ROBOT_TOPIC_QOS, TRUTH_QOS};
+use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, Truth, MAX_ROBOTS, NEIGHBOR_CAPACITY};
+
+/// One service of a domain.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct ServiceRow {
+    pub name: String,
+    /// `publish-subscribe`, `event`, `request-response` or `blackboard`.
+    pub pattern: String,
+    /// Payload type name (publish-subscribe only).
+    pub type_name: Option<String>,
+    /// Publishers (publish-subscribe) or notifiers (event); `None` if it could not be opened.
+    pub publishers: Option<usize>,
+    /// Subscribers (publish-subscribe) or listeners (event).
+    pub subscribers: Option<usize>,
+    /// Nodes that have the service open.
+    pub nodes: usize,
+}
+
+fn pattern_name(p: &MessagingPattern) -> &'static str {
+    match p {
+        MessagingPattern::PublishSubscribe(_) => "publish-subscribe",
+        MessagingPattern::Event(_) => "event",
+        MessagingPattern::RequestResponse(_) => "request-response",
+        MessagingPattern::Blackboard(_) => "blackboard",
+        _ => "other",
+    }
+}
+
+fn pubsub_counts<T: Message>(node: &Node<IpcService>, name: &ServiceName, qos: &PubSubQos) -> Option<(usize, usize)> {
+    let f = services::open_existing_pubsub::<T>(node, name, qos).ok()?;
+    let d = f.dynamic_config();
+    Some((d.number_of_publishers(), d.number_of_subscribers()))
+}
+
+fn qos_for(name: &str) -> PubSubQos {
+    if name == ipc::TRUTH_SERVICE {
+        TRUTH_QOS
+    } else {
+        ROBOT_TOPIC_QOS
+    }
+}
+
+/// Every service of `domain`, sorted by name then pattern.
+pub fn list_services(domain: &str) -> Result<Vec<ServiceRow>, String> {
+    let cfg = ipc::domain_config(domain).map_err(|e| e.to_string())?;
+    let root = ipc::domain_root(domain);
+    if !root.exists() {
+        return Ok(Vec::new());
+    }
+    let node = ipc::create_node(&cfg, "swarm-list").map_err(|e| e.to_string())?;
+    let mut found = Vec::new();
+    IpcService::list(&cfg, |d| {
+        let s = &d.static_details;
+        let pattern = s.messaging_pattern().clone();
+        let type_name = match &pattern {
+            MessagingPattern::PublishSubscribe(p) => Some(p.message_type_details().payload.type_name().to_string()),
+            _ => None,
+        };
+        let nodes = d.dynamic_details.as_ref().map_or(0, |dd| dd.nodes.len());
+        found.push((s.name().clone(), pattern, type_name, nodes));
+        CallbackProgression::Continue
+    })
+    .map_err(|e| format!("listing the services of domain `{domain}`: {e:?}"))?;
+    let mut rows = Vec::new();
+    for (name, pattern, type_name, nodes) in found {
+        let n = name.as_str();
+        let counts = match (&pattern, type_name.as_deref()) {
+            (MessagingPattern::PublishSubscribe(_), Some(t)) => match t {
+                "swarm::Truth" => pubsub_counts::<Truth>(&node, &name, &qos_for(n)),
+                "swarm::Odometry" => pubsub_counts::<Odometry>(&node, &name, &qos_for(n)),
+                "swarm::Neighbors" => pubsub_counts::<Neighbors>(&node, &name, &qos_for(n)),
+                "swarm::Command" => pubsub_counts::<Command>(&node, &name, &qos_for(n)),
+                _ => None,
+            },
+            (MessagingPattern::Event(_), _) => services::open_existing_event(&node, &name).ok().map(|f| {
+                let d = f.dynamic_config();
+                (d.number_of_notifiers(), d.number_of_listeners())
+            }),
+            _ => None,
+        };
+        rows.push(ServiceRow {
+            name: n.to_string(),
+            pattern: pattern_name(&pattern).into(),
+            type_name,
+            publishers: counts.map(|c| c.0),
+            subscribers: counts.map(|c| c.1),
+            nodes,
+        });
+    }
+    rows.sort_by(|a, b| (&a.name, &a.pattern).cmp(&(&b.name, &b.pattern)));
+    Ok(rows)
+}
+
+/// `swarm list` as text: one line per service.
+pub fn format_list(rows: &[ServiceRow]) -> String {
+    let w = rows.iter().map(|r| r.name.len()).max().unwrap_or(7).max(7);
+    let mut out = format!("{:<w$}  {:<17}  {:<16}  {:>4}  {:>4}  {:>5}\n", "SERVICE", "PATTERN", "TYPE", "PUB", "SUB", "NODES");
+    let opt = |v: Option<usize>| v.map_or("?".to_string(), |n| n.to_string());
+    for r in rows {
+        out.push_str(&format!(
+            "{:<w$}  {:<17}  {:<16}  {:>4}  {:>4}  {:>5}\n",
+            r.name,
+            r.pattern,
+            r.type_name.as_deref().unwrap_or("-"),
+            opt(r.publishers),
+            opt(r.subscribers),
+            r.nodes
+        ));
+    }
+    out.push_str("(event services: PUB = notifiers, SUB = listeners)\n");
+    out
+}
+
+/// The payload a swarm service carries, from its name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ServiceKind {
+    Truth,
+    Odometry(usize),
+    Neighbors(usize),
+    Command(usize),
+}
+
+impl ServiceKind {
+    /// `swarm/world/truth` or `swarm/robot/{i}/{odometry,neighbors,command}`.
+    pub fn of(service: &str) -> Result<Self, String> {
+        let unknown = || {
+            format!(
+                "`{service}` is not a swarm service: `swarm echo` decodes {} and swarm/robot/I/odometry|neighbors|command",
+                ipc::TRUTH_SERVICE
+            )
+        };
+        if service == ipc::TRUTH_SERVICE {
+            return Ok(Self::Truth);
+        }
+        let rest = service.strip_prefix("swarm/robot/").ok_or_else(unknown)?;
+        let (i, topic) = rest.split_once('/').ok_or_else(unknown)?;
+        let i: usize = i.parse().map_err(|_| unknown())?;
+        if i >= MAX_ROBOTS {
+            return Err(format!("`{service}`: robot index {i} is out of range (MAX_ROBOTS = {MAX_ROBOTS})"));
+        }
+        match topic {
+            "odometry" => Ok(Self::Odometry(i)),
+            "neighbors" => Ok(Self::Neighbors(i)),
+            "command" => Ok(Self::Command(i)),
+            _ => Err(unknown()),
+        }
+    }
+}
+
+fn header(h: &Header) -> Value {
+    json!({"seq": h.seq, "sample_time_ns": h.sample_time_ns, "publish_time_ns": h.publish_time_ns, "source": h.source})
+}
+
+/// A payload as JSON (valid entries only).
+pub trait Decode: Message {
+    fn decode(&self) -> Value;
+}
+
+impl Decode for Truth {
+    fn decode(&self) -> Value {
+        let n = (self.count as usize).min(MAX_ROBOTS);
+        let robots: Vec<Value> = self.robots[..n]
+            .iter()
+            .map(|r| json!({"p": r.p, "v": r.v, "a": r.a, "drift": r.drift, "active": r.active}))
+            .collect();
+        json!({"header": header(&self.header), "count": self.count, "robots": robots})
+    }
+}
+
+impl Decode for Odometry {
+    fn decode(&self) -> Value {
+        json!({"header": header(&self.header), "p_hat": self.p_hat, "v_hat": self.v_hat, "flags": self.flags})
+    }
+}
+
+impl Decode for Neighbors {
+    fn decode(&self) -> Value {
+        let n = (self.count as usize).min(NEIGHBOR_CAPACITY);
+        let rel: Vec<Value> = self.rel[..n].iter().map(|r| json!({"p": r.p, "v": r.v})).collect();
+        json!({"header": header(&self.header), "count": self.count, "truncated": self.truncated, "rel": rel})
+    }
+}
+
+impl Decode for Command {
+    fn decode(&self) -> Value {
+        json!({
+            "header": header(&self.header), "a_c": self.a_c, "v_c": self.v_c,
+            "odom_seq": self.odom_seq, "odom_sample_time_ns": self.odom_sample_time_ns,
+            "odom_publish_time_ns": self.odom_publish_time_ns, "nbr_seq": self.nbr_seq,
+            "nbr_sample_time_ns": self.nbr_sample_time_ns, "nbr_publish_time_ns": self.nbr_publish_time_ns,
+            "compute_ns": self.compute_ns, "flags": self.flags,
+        })
+    }
+}
+
+fn inline(v: &Value) -> String {
+    match v {
+        Value::Array(a) => format!("[{}]", a.iter().map(inline).collect::<Vec<_>>().join(", ")),
+        Value::Object(o) => format!("{{{}}}", o.iter().map(|(k, v)| format!("{k}: {}", inline(v))).collect::<Vec<_>>().join(", ")),
+        other => other.to_string(),
+    }
+}
+
+/// A decoded sample as YAML-like text (`ros2 topic echo` style): one key per line, nested
+/// records indented, table rows as `- {…}`.
+pub fn yaml(v: &Value, indent: usize) -> String {
+    let pad = " ".repeat(indent);
+    let mut out = String::new();
+    if let Value::Object(o) = v {
+        for (k, val) in o {
+            match val {
+                Value::Object(_) => out.push_str(&format!("{pad}{k}:\n{}", yaml(val, indent + 2))),
+                Value::Array(a) if a.iter().any(Value::is_object) => {
+                    out.push_str(&format!("{pad}{k}:\n"));
+                    for row in a {
+                        out.push_str(&format!("{pad}  - {}\n", inline(row)));
+                    }
+                }
+                _ => out.push_str(&format!("{pad}{k}: {}\n", inline(val))),
+            }
+        }
+    }
+    out
+}
+
+/// Options of `swarm echo`.
+#[derive(Debug, Clone)]
+pub struct EchoOptions {
+    pub domain: String,
+    /// Stop after this many samples.
+    pub count: Option<u64>,
+    /// One JSON object per line instead of `---`-separated pretty JSON.
+    pub json: bool,
+}
+
+fn open_sub<T: Message>(
+    node: &Node<IpcService>,
+    service: &str,
+    domain: &str,
+    robot: Option<usize>,
+) -> Result<TopicSubscriber<T>, String> {
+    let name = ServiceName::new(service).map_err(|e| format!("`{service}` is not a valid service name: {e:?}"))?;
+    let missing = |e: ipc::IpcError| {
+        format!("cannot open {service} in domain `{domain}` ({e}); is a run going there? see `swarm list --domain {domain}`")
+    };
+    let topic = services::open_existing_pubsub::<T>(node, &name, &qos_for(service)).map_err(missing)?;
+    let event = services::open_existing_event(node, &name).map_err(missing)?;
+    TopicSubscriber::create(&topic, &event, robot).map_err(|e| e.to_string())
+}
+
+fn echo_loop<T: Decode>(
+    node: &Node<IpcService>,
+    service: &str,
+    robot: Option<usize>,
+    o: &EchoOptions,
+    stop: &AtomicBool,
+    out: &mut dyn std::io::Write,
+) -> Result<u64, String> {
+    let sub = open_sub::<T>(node, service, &o.domain, robot)?;
+    let name = ServiceName::new(service).expect("checked");
+    let topic = services::open_existing_pubsub::<T>(node, &name, &qos_for(service)).map_err(|e| e.to_string())?;
+    let mut printed = 0u64;
+    let mut had_publisher = false;
+    while !stop.load(Ordering::SeqCst) && o.count.is_none_or(|c| printed < c) {
+        sub.wait(Duration::from_millis(100)).map_err(|e| e.to_string())?;
+        let mut err = None;
+        sub.drain(|s| {
+            if o.count.is_some_and(|c| printed >= c) || err.is_some() {
+                return;
+            }
+            let mut v = s.decode();
+            v.as_object_mut().expect("object").insert("service".into(), service.into());
+            let text = if o.json { v.to_string() } else { format!("---\n{}", yaml(&v, 0)) };
+            if let Err(e) = write!(out, "{text}{}", if o.json { "\n" } else { "" }) {
+                err = Some(e);
+            }
+            printed += 1;
+        })
+        .map_err(|e| e.to_string())?;
+        if let Some(e) = err {
+            // a closed pipe (`swarm echo … | head`) ends the echo quietly
+            return if e.kind() == std::io::ErrorKind::BrokenPipe { Ok(printed) } else { Err(e.to_string()) };
+        }
+        let publishers = topic.dynamic_config().number_of_publishers();
+        had_publisher |= publishers > 0;
+        if had_publisher && publishers == 0 {
+            eprintln!("swarm echo: the publisher of {service} left");
+            break;
+        }
+    }
+    let _ = out.flush();
+    Ok(printed)
+}
+
+/// `swarm echo SERVICE`: prints the decoded samples of a swarm service as they arrive (until
+/// `count` samples, the stop flag, or the publisher leaves). Returns how many were printed.
+///
+/// A lock-step world publishes truth and odometry every physics step but wakes its listeners
+/// only at control ticks; a subscriber's queue holds 16 samples, so older steps may be dropped
+/// (safe overflow) — echo shows what arrives.
+pub fn echo(service: &str, o: &EchoOptions, stop: &AtomicBool, out: &mut dyn std::io::Write) -> Result<u64, String> {
+    let kind = ServiceKind::of(service)?;
+    let cfg = ipc::domain_config(&o.domain).map_err(|e| e.to_string())?;
+    let node = ipc::create_node(&cfg, "swarm-echo").map_err(|e| e.to_string())?;
+    match kind {
+        ServiceKind::Truth => echo_loop::<Truth>(&node, service, None, o, stop, out),
+        ServiceKind::Odometry(i) => echo_loop::<Odometry>(&node, service, Some(i), o, stop, out),
+        ServiceKind::Neighbors(i) => echo_loop::<Neighbors>(&node, service, Some(i), o, stop, out),
+        ServiceKind::Command(i) => echo_loop::<Command>(&node, service, Some(i), o, stop, out),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn service_kinds_from_names() {
+        assert_eq!(ServiceKind::of("swarm/world/truth"), Ok(ServiceKind::Truth));
+        assert_eq!(ServiceKind::of("swarm/robot/3/neighbors"), Ok(ServiceKind::Neighbors(3)));
+        assert_eq!(ServiceKind::of("swarm/robot/0/odometry"), Ok(ServiceKind::Odometry(0)));
+        assert_eq!(ServiceKind::of("swarm/robot/12/command"), Ok(ServiceKind::Command(12)));
+        for bad in ["swarm/robot/x/command", "swarm/robot/1/lidar", "foo", "swarm/robot/1"] {
+            assert!(ServiceKind::of(bad).unwrap_err().contains("not a swarm service"), "{bad}");
+        }
+        assert!(ServiceKind::of("swarm/robot/128/odometry").unwrap_err().contains("out of range"));
+    }
+
+    #[test]
+    fn decoding_shows_only_valid_entries() {
+        let mut n = Neighbors { count: 2, ..Default::default() };
+        n.rel[0].p = [0.5, -0.25];
+        let v = n.decode();
+        assert_eq!(v["rel"].as_array().unwrap().len(), 2);
+        assert_eq!(v["rel"][0]["p"][1], -0.25);
+        n.count = 1000;
+        assert_eq!(n.decode()["rel"].as_array().unwrap().len(), NEIGHBOR_CAPACITY);
+        let t = Truth { count: 3, ..Default::default() };
+        assert_eq!(t.decode()["robots"].as_array().unwrap().len(), 3);
+    }
+}
