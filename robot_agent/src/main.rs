@@ -12,15 +12,11 @@ use swarm_robot_agent::{control_tick, Controller};
 use swarm_runtime::ipc::{self, LatePolicy, Pacer};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE, FLAG_FALLBACK_HOLD};
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::scenario::{RobotTopic, Scenario};
 
-/// Lock-step: how long (wall clock) the agent waits for a stream's sample of the current tick
-/// before it counts the tick as missed (stale, then silent after
-/// [`inputs::SILENT_AFTER_PERIODS`] ticks).
-const LOCKSTEP_INPUT_TIMEOUT: Duration = Duration::from_secs(1);
-/// Lock-step: the wait for a stream that is silent (so a dead sensor does not slow the run to
-/// one tick per second; it comes back as soon as it publishes again).
-const SILENT_INPUT_WAIT: Duration = Duration::from_millis(20);
+/// Lock-step: the wait for a simulated stream, which always comes (the world is the clock;
+/// the wait still ends on a stop request).
+const NO_DEADLINE: Duration = Duration::from_secs(24 * 3600);
 
 fn main() -> ExitCode {
     let args = match ChildArgs::parse(std::env::args().skip(1), true) {
@@ -70,7 +66,10 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let (mut brakes, mut holds) = (0u64, 0u64);
 
     // One control tick at time t: the controller on the newest valid inputs, or the fallback.
-    let mut act = |t: u64, lockstep: bool, og: &mut StreamGuard<Odometry>, ng: &mut StreamGuard<Neighbors>,
+    let mut act = |t: u64,
+                   lockstep: bool,
+                   og: &mut StreamGuard<Odometry>,
+                   ng: &mut StreamGuard<Neighbors>,
                    stats: &mut ProcessStats|
      -> Result<(), String> {
         let need = lockstep.then_some(t);
@@ -132,6 +131,9 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         // Event driven: a control tick starts when either stream brings a valid sample of a new
         // tick time t; then the other stream gets until the timeout to bring its sample of t.
         let listeners = [odom_sub.listener(), nbr_sub.listener()];
+        // external streams (a real sensor may die) get a wall-clock deadline; simulated ones none
+        let timeout = Duration::from_secs_f64(sc.timing.lockstep_input_timeout_s);
+        let deadline = |s| if sc.is_external(s, i) { Some(timeout) } else { None };
         while !stop.load(Ordering::SeqCst) {
             ipc::wait_any(&listeners, Duration::from_millis(100)).map_err(|e| e.to_string())?;
             stats.received += ingest(&odom_sub, &mut og)? + ingest(&nbr_sub, &mut ng)?;
@@ -139,7 +141,12 @@ fn run(args: &ChildArgs) -> Result<(), String> {
             let Some(t) = [og.newest_time(), ng.newest_time()].into_iter().flatten().filter(is_new).max() else {
                 continue;
             };
-            stats.received += wait_stream(&odom_sub, &mut og, t)? + wait_stream(&nbr_sub, &mut ng, t)?;
+            let (n_o, stop_o) = wait_stream(&odom_sub, &mut og, t, deadline(RobotTopic::Odometry))?;
+            let (n_n, stop_n) = wait_stream(&nbr_sub, &mut ng, t, deadline(RobotTopic::Neighbors))?;
+            stats.received += n_o + n_n;
+            if stop_o || stop_n {
+                break;
+            }
             last_tick_t = Some(t);
             act(t, true, &mut og, &mut ng, &mut stats)?;
             stats.loops += 1;
@@ -201,14 +208,21 @@ fn ingest<T: Input>(sub: &ipc::TopicSubscriber<T>, guard: &mut StreamGuard<T>) -
 }
 
 /// Lock-step: waits until `guard`'s stream brings a sample of tick time `t` (or a rejected one),
-/// for at most [`LOCKSTEP_INPUT_TIMEOUT`] — [`SILENT_INPUT_WAIT`] while the stream is silent.
-fn wait_stream<T: Input>(sub: &ipc::TopicSubscriber<T>, guard: &mut StreamGuard<T>, t: u64) -> Result<u64, String> {
-    let timeout = if guard.is_silent() { SILENT_INPUT_WAIT } else { LOCKSTEP_INPUT_TIMEOUT };
+/// for at most `deadline` (`None`: until it comes; a silent stream gets the full deadline too,
+/// so a slow publisher is never skipped for being slow). Returns the samples received and
+/// whether a stop was requested meanwhile.
+fn wait_stream<T: Input>(
+    sub: &ipc::TopicSubscriber<T>,
+    guard: &mut StreamGuard<T>,
+    t: u64,
+    deadline: Option<Duration>,
+) -> Result<(u64, bool), String> {
+    let timeout = deadline.unwrap_or(NO_DEADLINE);
     let mut got = 0;
-    ipc::wait_until_all(&[sub.listener()], timeout, |_| {
+    let w = ipc::wait_until_all(&[sub.listener()], timeout, |_| {
         got += ingest(sub, guard).map_err(|e| ipc::IpcError::new(ipc::IpcErrorKind::Receive, e))?;
         Ok(guard.has_time(t) || guard.rejected_since_tick())
     })
     .map_err(|e| e.to_string())?;
-    Ok(got)
+    Ok((got, w.stopped))
 }

@@ -270,7 +270,11 @@ pub fn constants() -> Vec<(&'static str, u64, &'static str)> {
         ("NEIGHBOR_CAPACITY", NEIGHBOR_CAPACITY as u64, "neighbours a Neighbors sample can carry"),
         ("FLAG_ACTIVE", FLAG_ACTIVE as u64, "RobotTruth.active / Odometry.flags: not yet passed the finishing line"),
         ("FLAG_IDLE", FLAG_IDLE as u64, "Command.flags: the agent idles (its robot passed)"),
-        ("FLAG_FALLBACK_BRAKE", FLAG_FALLBACK_BRAKE as u64, "Command.flags: fallback, neighbours unusable: v_c = 0, a_c = -k_v*v_hat"),
+        (
+            "FLAG_FALLBACK_BRAKE",
+            FLAG_FALLBACK_BRAKE as u64,
+            "Command.flags: fallback, neighbours unusable: v_c = 0, a_c = -k_v*v_hat",
+        ),
         ("FLAG_FALLBACK_HOLD", FLAG_FALLBACK_HOLD as u64, "Command.flags: fallback, odometry unusable: a_c = 0"),
         ("SOURCE_SWARM", SOURCE_SWARM as u64, "Header.source of swarm-wide samples (truth)"),
     ]
@@ -313,7 +317,10 @@ pub fn c_header() -> String {
     let w = &mut o;
     let _ = writeln!(w, "/* swarm message contract for C and C++ participants (iceoryx2 {ICEORYX2_VERSION}).");
     let _ = writeln!(w, " * {GENERATED}");
-    let _ = writeln!(w, " * Units SI, vectors [x, y] in the world frame, times integer nanoseconds. See docs/CONTRACT.md. */");
+    let _ = writeln!(
+        w,
+        " * Units SI, vectors [x, y] in the world frame, times integer nanoseconds. See docs/CONTRACT.md. */"
+    );
     let _ = writeln!(w, "#ifndef SWARM_MSGS_H\n#define SWARM_MSGS_H\n");
     let _ = writeln!(w, "#include <stddef.h>\n#include <stdint.h>\n#ifndef __cplusplus\n#include <assert.h>\n#endif\n");
     let _ = writeln!(w, "#ifdef __cplusplus\n#define SWARM_ALIGNOF(t) alignof(t)\n#else\n#define SWARM_ALIGNOF(t) _Alignof(t)\n#endif\n");
@@ -323,8 +330,14 @@ pub fn c_header() -> String {
     }
     let _ = writeln!(w, "\n/* Services (an event service of the same name sits beside each topic for wake-ups). */");
     let _ = writeln!(w, "#define SWARM_TRUTH_SERVICE \"{TRUTH_SERVICE}\"");
-    let _ = writeln!(w, "#define SWARM_ROBOT_SERVICE_FMT \"swarm/robot/%u/%s\" /* robot index, odometry|neighbors|command */");
-    let _ = writeln!(w, "\n/* Domain: every process of a run sets iceoryx2 global.prefix and global.root-path to these. */");
+    let _ = writeln!(
+        w,
+        "#define SWARM_ROBOT_SERVICE_FMT \"swarm/robot/%u/%s\" /* robot index, odometry|neighbors|command */"
+    );
+    let _ = writeln!(
+        w,
+        "\n/* Domain: every process of a run sets iceoryx2 global.prefix and global.root-path to these. */"
+    );
     let _ = writeln!(w, "#define SWARM_DEFAULT_DOMAIN \"{DEFAULT_DOMAIN}\"");
     let _ = writeln!(w, "#define SWARM_MAX_DOMAIN_LEN {MAX_DOMAIN_LEN}u");
     let _ = writeln!(w, "#define SWARM_DOMAIN_PREFIX_FMT \"swarm_%s.\" /* domain name */");
@@ -332,7 +345,13 @@ pub fn c_header() -> String {
     let _ = writeln!(w, "\n/* QoS: request exactly these (openers' values are minimums; safe overflow must match). */");
     for (name, q) in pubsub_qos() {
         for (f, v) in qos_fields(&q) {
-            let v = if v == "true" { "1".to_string() } else if v == "false" { "0".to_string() } else { v };
+            let v = if v == "true" {
+                "1".to_string()
+            } else if v == "false" {
+                "0".to_string()
+            } else {
+                v
+            };
             let _ = writeln!(w, "#define SWARM_{name}_{} {v}u", f.to_uppercase());
         }
     }
@@ -345,7 +364,11 @@ pub fn c_header() -> String {
         let _ = writeln!(w, "\n/* {} */", p.doc);
         let _ = writeln!(w, "#define SWARM_{}_TYPE_NAME \"{}\"", p.name.to_uppercase(), p.type_name);
         let _ = writeln!(w, "typedef struct {} {{", p.c_name());
-        let _ = writeln!(w, "#ifdef __cplusplus\n    static constexpr const char* IOX2_TYPE_NAME = \"{}\";\n#endif", p.type_name);
+        let _ = writeln!(
+            w,
+            "#ifdef __cplusplus\n    static constexpr const char* IOX2_TYPE_NAME = \"{}\";\n#endif",
+            p.type_name
+        );
         for f in &p.fields {
             let decl = match f.ty {
                 FieldType::Scalar(s) => format!("{} {}", s.c(), f.name),
@@ -375,7 +398,13 @@ pub fn c_header() -> String {
             p.align
         );
         for f in &p.fields {
-            let _ = writeln!(w, "static_assert(offsetof({0}, {1}) == {2}, \"{0}.{1}: offset\");", p.c_name(), f.name, f.offset);
+            let _ = writeln!(
+                w,
+                "static_assert(offsetof({0}, {1}) == {2}, \"{0}.{1}: offset\");",
+                p.c_name(),
+                f.name,
+                f.offset
+            );
         }
     }
     let _ = writeln!(w, "\n#endif /* SWARM_MSGS_H */");
@@ -388,9 +417,13 @@ pub fn c_header() -> String {
 pub fn python_module() -> String {
     let mut o = String::new();
     let w = &mut o;
-    let _ = writeln!(w, "\"\"\"swarm message contract for Python participants (iceoryx2 {ICEORYX2_VERSION} from PyPI).\n");
+    let _ =
+        writeln!(w, "\"\"\"swarm message contract for Python participants (iceoryx2 {ICEORYX2_VERSION} from PyPI).\n");
     let _ = writeln!(w, "{GENERATED}");
-    let _ = writeln!(w, "Units SI, vectors [x, y] in the world frame, times integer nanoseconds. See docs/CONTRACT.md.\n\"\"\"\n");
+    let _ = writeln!(
+        w,
+        "Units SI, vectors [x, y] in the world frame, times integer nanoseconds. See docs/CONTRACT.md.\n\"\"\"\n"
+    );
     let _ = writeln!(w, "import ctypes\nimport re\n");
     let _ = writeln!(w, "ICEORYX2_VERSION = \"{ICEORYX2_VERSION}\"");
     for (n, v, d) in constants() {
@@ -407,7 +440,13 @@ pub fn python_module() -> String {
     for (name, q) in pubsub_qos() {
         let _ = writeln!(w, "{name} = dict(");
         for (f, v) in qos_fields(&q) {
-            let v = if v == "true" { "True".into() } else if v == "false" { "False".into() } else { v };
+            let v = if v == "true" {
+                "True".into()
+            } else if v == "false" {
+                "False".into()
+            } else {
+                v
+            };
             let _ = writeln!(w, "    {f}={v},");
         }
         let _ = writeln!(w, ")");
@@ -441,12 +480,17 @@ pub fn python_module() -> String {
             notes.push(f.doc.to_string());
             let _ = writeln!(w, "        (\"{}\", {ty}),  # {}", f.name, notes.join("; "));
         }
-        let _ = writeln!(w, "    ]\n\n    @staticmethod\n    def type_name() -> str:\n        return \"{}\"\n", p.type_name);
+        let _ = writeln!(
+            w,
+            "    ]\n\n    @staticmethod\n    def type_name() -> str:\n        return \"{}\"\n",
+            p.type_name
+        );
     }
     let _ = writeln!(w, "\n# Layout of every payload: name -> (size, alignment, {{field: (offset, size)}}).");
     let _ = writeln!(w, "LAYOUT = {{");
     for p in payloads() {
-        let fields: Vec<String> = p.fields.iter().map(|f| format!("\"{}\": ({}, {})", f.name, f.offset, f.size)).collect();
+        let fields: Vec<String> =
+            p.fields.iter().map(|f| format!("\"{}\": ({}, {})", f.name, f.offset, f.size)).collect();
         let _ = writeln!(w, "    \"{}\": ({}, {}, {{{}}}),", p.name, p.size, p.align, fields.join(", "));
     }
     let _ = writeln!(w, "}}\n");
@@ -557,7 +601,8 @@ pub fn markdown() -> String {
     let mut o = String::new();
     let w = &mut o;
     for p in payloads() {
-        let _ = writeln!(w, "### `{}` — type name `{}`, {} bytes, alignment {}\n", p.name, p.type_name, p.size, p.align);
+        let _ =
+            writeln!(w, "### `{}` — type name `{}`, {} bytes, alignment {}\n", p.name, p.type_name, p.size, p.align);
         let _ = writeln!(w, "{}\n", p.doc);
         let _ = writeln!(w, "| field | type | offset | size | unit | frame | clock | meaning |");
         let _ = writeln!(w, "|---|---|---:|---:|---|---|---|---|");
@@ -586,7 +631,8 @@ pub fn markdown() -> String {
     for ((f, a), (_, b)) in qos_fields(&TRUTH_QOS).into_iter().zip(qos_fields(&ROBOT_TOPIC_QOS)) {
         let _ = writeln!(w, "| `{f}` | {a} | {b} |");
     }
-    let _ = writeln!(w, "\nEvent services (every topic's wake-up channel, same name):\n\n| setting | value |\n|---|---:|");
+    let _ =
+        writeln!(w, "\nEvent services (every topic's wake-up channel, same name):\n\n| setting | value |\n|---|---:|");
     for (f, v) in event_fields() {
         let _ = writeln!(w, "| `{f}` | {v} |");
     }

@@ -1,8 +1,8 @@
 //! Shared library of the swarm runtime: the message contract, scenarios, the curve virtual tube
 //! and the run metrics. Every process links it; formulas live here exactly once.
 
-pub mod ipc;
 pub mod contract;
+pub mod ipc;
 pub mod launch;
 pub mod metrics;
 pub mod msg;

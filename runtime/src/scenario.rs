@@ -129,6 +129,16 @@ pub struct Timing {
     pub control_period_s: f64,
     /// Period at which new odometry noise is drawn (s), paper: 0.02.
     pub noise_period_s: f64,
+    /// Lock-step only: how long (wall clock, s) an agent waits for an *external* stream's
+    /// sample of the current tick before it counts the tick as missed (stale, then silent after
+    /// 3 missed ticks: brake). Simulated streams are waited for without a deadline (the world is
+    /// the clock). Realtime has its own deadline: 3 control periods without a new sample.
+    #[serde(default = "default_input_timeout")]
+    pub lockstep_input_timeout_s: f64,
+}
+
+fn default_input_timeout() -> f64 {
+    5.0
 }
 
 impl Timing {
@@ -139,6 +149,11 @@ impl Timing {
     /// Physics steps per control period.
     pub fn control_every(&self) -> u64 {
         (self.control_period_s / self.physics_dt_s).round() as u64
+    }
+    /// How long (wall clock) the lock-step world waits for an agent's command before it gives
+    /// up: 10 s, or longer than an agent may spend waiting for two external input streams.
+    pub fn lockstep_command_timeout(&self) -> std::time::Duration {
+        std::time::Duration::from_secs_f64((2.0 * self.lockstep_input_timeout_s + 5.0).max(10.0))
     }
     /// Physics steps per noise period.
     pub fn noise_every(&self) -> u64 {
@@ -375,7 +390,12 @@ impl Scenario {
             seed: 1,
             robots: 6,
             duration_s: 33.0,
-            timing: Timing { physics_dt_s: 0.001, control_period_s: 0.02, noise_period_s: 0.02 },
+            timing: Timing {
+                physics_dt_s: 0.001,
+                control_period_s: 0.02,
+                noise_period_s: 0.02,
+                lockstep_input_timeout_s: default_input_timeout(),
+            },
             controller: ControllerParams {
                 kind: ControllerKind::Robust,
                 k2: 1.0,
@@ -420,7 +440,12 @@ impl Scenario {
             seed: 1,
             robots: 10,
             duration_s: 70.0,
-            timing: Timing { physics_dt_s: 0.001, control_period_s: 0.02, noise_period_s: 0.02 },
+            timing: Timing {
+                physics_dt_s: 0.001,
+                control_period_s: 0.02,
+                noise_period_s: 0.02,
+                lockstep_input_timeout_s: default_input_timeout(),
+            },
             controller: ControllerParams {
                 kind: ControllerKind::Robust,
                 k2: 1.0,
@@ -535,12 +560,7 @@ impl Scenario {
         if let Some(s) = self.streams.iter_mut().find(|s| s.robot == robot) {
             s.set(stream, source);
         } else {
-            let mut s = StreamSpec {
-                robot,
-                odometry: Source::Sim,
-                neighbors: Source::Sim,
-                command: Source::Sim,
-            };
+            let mut s = StreamSpec { robot, odometry: Source::Sim, neighbors: Source::Sim, command: Source::Sim };
             s.set(stream, source);
             self.streams.push(s);
             self.streams.sort_by_key(|s| s.robot);
@@ -690,7 +710,12 @@ impl Scenario {
             if st.robot >= self.robots {
                 return Err(err(
                     format!("streams[{k}].robot"),
-                    format!("robot {} does not exist: the scenario has {} robots (0..{})", st.robot, self.robots, self.robots - 1),
+                    format!(
+                        "robot {} does not exist: the scenario has {} robots (0..{})",
+                        st.robot,
+                        self.robots,
+                        self.robots - 1
+                    ),
                 ));
             }
             if let Some(j) = self.streams[..k].iter().position(|o| o.robot == st.robot) {
@@ -704,6 +729,7 @@ impl Scenario {
         pos("timing.physics_dt_s", t.physics_dt_s)?;
         pos("timing.control_period_s", t.control_period_s)?;
         pos("timing.noise_period_s", t.noise_period_s)?;
+        pos("timing.lockstep_input_timeout_s", t.lockstep_input_timeout_s)?;
         for (field, v) in [("timing.control_period_s", t.control_period_s), ("timing.noise_period_s", t.noise_period_s)]
         {
             let ratio = v / t.physics_dt_s;
@@ -815,7 +841,8 @@ mod stream_tests {
     #[test]
     fn bad_streams_name_the_field() {
         let base = Scenario::paper_sim().to_toml();
-        let e = Scenario::from_toml_str(&format!("{base}\n[[streams]]\nrobot = 0\nneighbors = \"real\"\n"), "f").unwrap_err();
+        let e = Scenario::from_toml_str(&format!("{base}\n[[streams]]\nrobot = 0\nneighbors = \"real\"\n"), "f")
+            .unwrap_err();
         assert!(e.message.contains("real"), "{e}");
         let e = Scenario::from_toml_str(&format!("{base}\n[[streams]]\nrobot = 0\nlidar = \"external\"\n"), "f")
             .unwrap_err();

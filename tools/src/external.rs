@@ -44,7 +44,8 @@ pub fn service_of(stream: RobotTopic, robot: usize) -> String {
     ipc::services::robot_service_str(stream, robot)
 }
 
-fn publishers(node: &Node<IpcService>, stream: RobotTopic, robot: usize) -> Result<usize, String> {
+/// Publishers on robot `robot`'s `stream` right now (opens the service with `node`).
+pub fn publisher_count(node: &Node<IpcService>, stream: RobotTopic, robot: usize) -> Result<usize, String> {
     use iceoryx2::service::port_factory::PortFactory;
     let n = match stream {
         RobotTopic::Odometry => ipc::open_odometry(node, robot).map(|f| f.dynamic_config().number_of_publishers()),
@@ -79,7 +80,7 @@ pub fn wait_for_publishers(
     loop {
         let mut missing = Vec::new();
         for (k, &(s, r)) in streams.iter().enumerate() {
-            if publishers(&node, s, r)? == 0 {
+            if publisher_count(&node, s, r)? == 0 {
                 missing.push(k);
             }
         }

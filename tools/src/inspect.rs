@@ -6,11 +6,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use iceoryx2::node::Node;
-use iceoryx2::service::ipc::Service as IpcService;
-use iceoryx2::service::static_config::messaging_pattern::MessagingPattern;
-use iceoryx2::service::port_factory::PortFactory;
-use iceoryx2::service::Service as _;
 use iceoryx2::prelude::{CallbackProgression, ServiceName};
+use iceoryx2::service::ipc::Service as IpcService;
+use iceoryx2::service::port_factory::PortFactory;
+use iceoryx2::service::static_config::messaging_pattern::MessagingPattern;
+use iceoryx2::service::Service as _;
 use serde::Serialize;
 use serde_json::{json, Value};
 use swarm_runtime::ipc::services::{self, PubSubQos};
@@ -111,7 +111,8 @@ pub fn list_services(domain: &str) -> Result<Vec<ServiceRow>, String> {
 /// `swarm list` as text: one line per service.
 pub fn format_list(rows: &[ServiceRow]) -> String {
     let w = rows.iter().map(|r| r.name.len()).max().unwrap_or(7).max(7);
-    let mut out = format!("{:<w$}  {:<17}  {:<16}  {:>4}  {:>4}  {:>5}\n", "SERVICE", "PATTERN", "TYPE", "PUB", "SUB", "NODES");
+    let mut out =
+        format!("{:<w$}  {:<17}  {:<16}  {:>4}  {:>4}  {:>5}\n", "SERVICE", "PATTERN", "TYPE", "PUB", "SUB", "NODES");
     let opt = |v: Option<usize>| v.map_or("?".to_string(), |n| n.to_string());
     for r in rows {
         out.push_str(&format!(
@@ -213,7 +214,9 @@ impl Decode for Command {
 fn inline(v: &Value) -> String {
     match v {
         Value::Array(a) => format!("[{}]", a.iter().map(inline).collect::<Vec<_>>().join(", ")),
-        Value::Object(o) => format!("{{{}}}", o.iter().map(|(k, v)| format!("{k}: {}", inline(v))).collect::<Vec<_>>().join(", ")),
+        Value::Object(o) => {
+            format!("{{{}}}", o.iter().map(|(k, v)| format!("{k}: {}", inline(v))).collect::<Vec<_>>().join(", "))
+        }
         other => other.to_string(),
     }
 }

@@ -309,7 +309,10 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
         ipc::remove_domain_files(&opts.domain)
     } else {
         let who: Vec<String> = staying.iter().map(|n| format!("{} (pid {})", n.name, n.pid)).collect();
-        Err(std::io::Error::other(format!("outside node(s) {} still in the domain; their files were left", who.join(", "))))
+        Err(std::io::Error::other(format!(
+            "outside node(s) {} still in the domain; their files were left",
+            who.join(", ")
+        )))
     };
     if let Err(e) = removed {
         eprintln!("swarm: warning: could not remove every file of domain `{}`: {e}", opts.domain);

@@ -2,6 +2,7 @@
 //! sub-commands share.
 
 pub mod external;
+pub mod hil;
 pub mod inspect;
 pub mod launcher;
 pub mod sim;

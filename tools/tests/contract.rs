@@ -21,7 +21,10 @@ fn scratch(tag: &str) -> PathBuf {
 #[test]
 fn committed_files_are_the_generators_output() {
     let h = std::fs::read_to_string(repo().join("contract/swarm_msgs.h")).unwrap();
-    assert!(h == contract::c_header(), "contract/swarm_msgs.h is stale: run `swarm contract --c > contract/swarm_msgs.h`");
+    assert!(
+        h == contract::c_header(),
+        "contract/swarm_msgs.h is stale: run `swarm contract --c > contract/swarm_msgs.h`"
+    );
     let py = std::fs::read_to_string(repo().join("examples/python/swarm_msgs.py")).unwrap();
     assert!(
         py == contract::python_module(),
@@ -37,7 +40,12 @@ fn committed_files_are_the_generators_output() {
 }
 
 fn lines(out: std::process::Output, what: &str) -> Vec<String> {
-    assert!(out.status.success(), "{what} failed: {}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{what} failed: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8(out.stdout).unwrap().lines().map(str::to_string).collect()
 }
 
@@ -98,7 +106,10 @@ fn python_ctypes_sees_the_rust_layout() {
         .env("PYTHONDONTWRITEBYTECODE", "1")
         .output()
         .unwrap();
-    assert_eq!(lines(out, "check_layout"), vec!["swarm::Truth swarm::Neighbors swarm::Odometry swarm::Command".to_string()]);
+    assert_eq!(
+        lines(out, "check_layout"),
+        vec!["swarm::Truth swarm::Neighbors swarm::Odometry swarm::Command".to_string()]
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

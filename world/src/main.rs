@@ -13,9 +13,6 @@ use swarm_runtime::msg::{Command, Header, Odometry, RobotTruth, Truth, FLAG_ACTI
 use swarm_runtime::scenario::{RobotTopic, Scenario};
 use swarm_world::World;
 
-/// How long lockstep waits for an agent's command before giving up.
-const COMMAND_TIMEOUT: Duration = Duration::from_secs(10);
-
 fn main() -> ExitCode {
     let args = match ChildArgs::parse(std::env::args().skip(1), false) {
         Ok(a) => a,
@@ -61,6 +58,8 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let dt = Duration::from_nanos(sc.timing.dt_ns());
     let mut pacer = if args.lockstep { None } else { Some(Pacer::new(t0, dt).map_err(|e| e.to_string())?) };
     let total = sc.total_steps();
+    // how long lockstep waits for an agent's command before giving up (scenario.rs)
+    let command_timeout = sc.timing.lockstep_command_timeout();
     let started = ipc::monotonic_ns();
     let mut jitter_sum = 0u64;
     let mut stopped_early = false;
@@ -109,7 +108,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
             // the world is the clock: every active agent's command for this tick must be in
             let active: Vec<usize> = (0..n).filter(|&i| world.robots()[i].active).collect();
             let subs: Vec<_> = active.iter().map(|&i| &cmd_subs[i]).collect();
-            let w = ipc::wait_for_sample_time(&subs, t_ns, COMMAND_TIMEOUT).map_err(|e| e.to_string())?;
+            let w = ipc::wait_for_sample_time(&subs, t_ns, command_timeout).map_err(|e| e.to_string())?;
             if w.stopped {
                 stopped_early = true;
                 break;
@@ -120,7 +119,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                     "lockstep: no command for t = {:.3} s from robot(s) {} within {:?}",
                     t_ns as f64 * 1e-9,
                     missing.join(", "),
-                    COMMAND_TIMEOUT
+                    command_timeout
                 ));
             }
             for &i in &active {

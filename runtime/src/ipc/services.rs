@@ -239,7 +239,9 @@ pub fn open_existing_event(node: &Node<ipc::Service>, name: &ServiceName) -> Res
         .event_id_max_value(EVENT_QOS.event_id_max_value)
         .open()
         .map_err(|e| {
-            IpcError::new(IpcErrorKind::Service, "opening the existing event service").on_service(name.as_str()).caused_by(e)
+            IpcError::new(IpcErrorKind::Service, "opening the existing event service")
+                .on_service(name.as_str())
+                .caused_by(e)
         })
 }
 

@@ -60,3 +60,45 @@ pub fn processes_mentioning(needle: &str) -> Vec<String> {
     }
     out
 }
+
+/// A Python interpreter with the `iceoryx2` package at the runtime's exact version, in a venv
+/// under `target/` made on first use: `python3 -m venv` (installing Debian's `python3-venv` with
+/// apt-get if the module is missing) and `pip install iceoryx2==0.10.0` from PyPI.
+pub fn python_with_iceoryx2() -> PathBuf {
+    static PY: OnceLock<PathBuf> = OnceLock::new();
+    PY.get_or_init(|| {
+        use std::process::Command;
+        let version = swarm_runtime::contract::ICEORYX2_VERSION;
+        let target = bin_dir().parent().expect("target dir").to_path_buf();
+        let venv = target.join(format!("py-iceoryx2-{version}"));
+        let py = venv.join("bin").join("python");
+        let check = |py: &std::path::Path| {
+            Command::new(py)
+                .args([
+                    "-c",
+                    &format!("import iceoryx2, importlib.metadata as m; assert m.version('iceoryx2') == '{version}'"),
+                ])
+                .output()
+                .is_ok_and(|o| o.status.success())
+        };
+        if check(&py) {
+            return py;
+        }
+        let make_venv = || Command::new("python3").arg("-m").arg("venv").arg(&venv).status().is_ok_and(|s| s.success());
+        if !make_venv() {
+            // Debian ships the venv module separately
+            let _ = Command::new("apt-get").arg("update").status();
+            let st = Command::new("apt-get").args(["install", "-y", "python3-venv"]).status();
+            assert!(st.is_ok_and(|s| s.success()), "python3 -m venv failed and apt-get install python3-venv too");
+            assert!(make_venv(), "python3 -m venv {} failed", venv.display());
+        }
+        let st = Command::new(&py)
+            .args(["-m", "pip", "install", "--disable-pip-version-check", "-q", &format!("iceoryx2=={version}")])
+            .status()
+            .expect("pip runs");
+        assert!(st.success(), "pip install iceoryx2=={version} failed");
+        assert!(check(&py), "iceoryx2 {version} is not importable from {}", py.display());
+        py
+    })
+    .clone()
+}

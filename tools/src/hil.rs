@@ -1,0 +1,547 @@
+//! Hardware-in-the-loop test harness: from a Rust test, launch a scenario as real processes in
+//! a domain of its own, take over some publishers (be robot i's neighbour sensor, its odometry,
+//! or its agent), step the run tick by tick in lock-step, read any service, assert, tear down.
+//!
+//! ```no_run
+//! use swarm_runtime::ipc::RobotTopic;
+//! use swarm_runtime::msg::FLAG_FALLBACK_BRAKE;
+//! use swarm_runtime::scenario::Scenario;
+//! use swarm_tools::hil::Hil;
+//!
+//! let hil = Hil::builder(Scenario::paper_sim())
+//!     .replace(RobotTopic::Neighbors, 0) // the test is robot 0's neighbour sensor
+//!     .launch()
+//!     .unwrap();
+//! let commands = hil.command_subscriber(0).unwrap();
+//! for _ in 0..10 {
+//!     let truth = hil.next_tick().unwrap(); // the world at the next control tick
+//!     let nb = hil.sense(&truth, 0); // what the simulated sensor would say
+//!     hil.publish_neighbors(0, nb).unwrap();
+//!     let cmd = hil.wait_for(&commands, truth.header.sample_time_ns).unwrap();
+//!     assert_eq!(cmd.flags & FLAG_FALLBACK_BRAKE, 0);
+//! }
+//! drop(commands); // subscribers borrow the harness
+//! let out = hil.finish().unwrap(); // stops the run, reaps every process, removes the domain
+//! assert_eq!(out.stats("robot_agent-0").unwrap().extra["rejected_neighbors"], 0.0);
+//! ```
+//!
+//! The harness runs [`launcher::run`] on a thread of its own with the replaced streams set to
+//! `external` in the scenario, so the run is exactly what `swarm run --external` starts.
+//! [`HilBuilder::launch`] returns once every simulated process is connected; the harness's own
+//! node (`hil`) creates the replacing publishers at [`Hil::start`] (or the first `next_tick` /
+//! publish), and the launcher, which waits for them, then starts the run — so subscribers made
+//! between launch and start see every sample (a subscriber that joins later gets the newest
+//! sample only with the publisher's next one). In lock-step a replaced stream of an active robot
+//! gates the world: it cannot pass a control tick before the test has published that tick's
+//! sample (or command), which is what makes stepping possible. In realtime the harness observes
+//! (`next_tick` returns the newest truth at or past the next tick).
+//!
+//! [`Drop`] (and [`Hil::finish`]) stop the run, reap every child, and leave no file of the
+//! domain; the default run directory (under the system temp dir) is removed too.
+
+use std::cell::{Cell, RefCell};
+use std::marker::PhantomData;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::Node;
+use iceoryx2::service::ipc::Service as IpcService;
+use swarm_runtime::ipc::{self, Message, RobotTopic, TopicPublisher, TopicSubscriber};
+use swarm_runtime::launch::ProcessStats;
+use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, Truth};
+use swarm_runtime::scenario::{Prepared, Scenario, Source};
+
+use crate::launcher::{self, Mode, RunOptions, RunOutcome};
+
+/// Builder of a [`Hil`] run.
+#[derive(Debug, Clone)]
+pub struct HilBuilder {
+    scenario: Scenario,
+    mode: Mode,
+    domain: Option<String>,
+    out: Option<PathBuf>,
+    bin_dir: Option<PathBuf>,
+    replaced: Vec<(RobotTopic, usize)>,
+    timeout: Duration,
+}
+
+impl HilBuilder {
+    /// Lock-step (the default) or realtime.
+    pub fn mode(mut self, mode: Mode) -> Self {
+        self.mode = mode;
+        self
+    }
+
+    /// The iceoryx2 domain (default: `hil-<pid>-<n>`, unique in the process).
+    pub fn domain(mut self, domain: impl Into<String>) -> Self {
+        self.domain = Some(domain.into());
+        self
+    }
+
+    /// Keep the run directory here (default: a temporary one, removed on drop).
+    pub fn out(mut self, dir: impl Into<PathBuf>) -> Self {
+        self.out = Some(dir.into());
+        self
+    }
+
+    /// Where the world, relative_sensor and robot_agent binaries are (default: next to the
+    /// running executable, or its parent directory — `target/<profile>/` for a test).
+    pub fn bin_dir(mut self, dir: impl Into<PathBuf>) -> Self {
+        self.bin_dir = Some(dir.into());
+        self
+    }
+
+    /// The test publishes robot `robot`'s `stream` itself: neighbours (instead of the
+    /// relative_sensor), odometry (instead of the world) or command (instead of robot_agent
+    /// `robot`, which is then not started).
+    pub fn replace(mut self, stream: RobotTopic, robot: usize) -> Self {
+        self.replaced.push((stream, robot));
+        self
+    }
+
+    /// How long a start-up, a tick or a wait may take before it is an error (default 60 s).
+    pub fn timeout(mut self, t: Duration) -> Self {
+        self.timeout = t;
+        self
+    }
+
+    /// Launches the run and waits until every process is connected; the run starts at the
+    /// first [`Hil::start`], [`Hil::next_tick`] or publish (the launcher waits for the replacing
+    /// publishers, which the harness creates then), so subscribers made before it miss nothing.
+    pub fn launch(self) -> Result<Hil, String> {
+        static N: AtomicUsize = AtomicUsize::new(0);
+        let domain =
+            self.domain.unwrap_or_else(|| format!("hil-{}-{}", std::process::id(), N.fetch_add(1, Ordering::SeqCst)));
+        let mut sc = self.scenario;
+        for &(stream, robot) in &self.replaced {
+            sc.set_source(stream, robot, Source::External);
+        }
+        let prep = sc.prepare().map_err(|e| e.to_string())?;
+        let cfg = ipc::domain_config(&domain).map_err(|e| e.to_string())?;
+        if ipc::domain_is_busy(&cfg).map_err(|e| e.to_string())? {
+            return Err(format!("domain `{domain}` is in use; pick another with HilBuilder::domain"));
+        }
+        let (out, temp_out) = match self.out {
+            Some(d) => (d, false),
+            None => (std::env::temp_dir().join(format!("swarm-hil-{domain}")), true),
+        };
+        let bin_dir = self.bin_dir.unwrap_or_else(default_bin_dir);
+        let node = ipc::create_node(&cfg, "hil").map_err(|e| e.to_string())?;
+        let ports =
+            Ports { truth: Some(ipc::truth_subscriber(&node).map_err(|e| e.to_string())?), ..Default::default() };
+        let opts = RunOptions {
+            mode: self.mode,
+            domain: domain.clone(),
+            out: out.clone(),
+            bin_dir,
+            ready_timeout: self.timeout,
+            stop_grace: Duration::from_secs(3),
+            external_timeout: self.timeout,
+        };
+        let stop = Arc::new(AtomicBool::new(false));
+        let run = {
+            let (prep, stop) = (prep.clone(), stop.clone());
+            std::thread::spawn(move || launcher::run(&prep, &opts, &stop))
+        };
+        let hil = Hil {
+            domain,
+            out,
+            temp_out,
+            prep,
+            lockstep: self.mode == Mode::Lockstep,
+            timeout: self.timeout,
+            ports: Some(ports),
+            node: Some(node),
+            stop,
+            run: RefCell::new(Some(run)),
+            last_tick: Cell::new(None),
+            replaced: self.replaced,
+            started: Cell::new(false),
+        };
+        // connected once every simulated publisher is there
+        let deadline = Instant::now() + hil.timeout;
+        loop {
+            if hil.connected()? {
+                return Ok(hil);
+            }
+            if hil.run_finished() {
+                return Err(hil.run_error("the run ended before it was connected"));
+            }
+            if Instant::now() > deadline {
+                return Err(format!("the run in domain `{}` was not connected within {:?}", hil.domain, hil.timeout));
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+fn default_bin_dir() -> PathBuf {
+    let here = launcher::default_bin_dir();
+    // a test binary lives in target/<profile>/deps/, the process binaries in target/<profile>/
+    if here.file_name().is_some_and(|n| n == "deps") && !here.join("world").is_file() {
+        here.parent().map(Path::to_path_buf).unwrap_or(here)
+    } else {
+        here
+    }
+}
+
+type Publishers<T> = RefCell<Vec<(usize, TopicPublisher<T>)>>;
+
+#[derive(Default)]
+struct Ports {
+    truth: Option<TopicSubscriber<Truth>>,
+    neighbors: Publishers<Neighbors>,
+    odometry: Publishers<Odometry>,
+    command: Publishers<Command>,
+}
+
+/// A running HIL scenario. Not `Send` (iceoryx2 ports belong to the thread that made them).
+pub struct Hil {
+    domain: String,
+    out: PathBuf,
+    temp_out: bool,
+    prep: Prepared,
+    lockstep: bool,
+    timeout: Duration,
+    ports: Option<Ports>,
+    node: Option<Node<IpcService>>,
+    stop: Arc<AtomicBool>,
+    run: RefCell<Option<JoinHandle<Result<RunOutcome, String>>>>,
+    last_tick: Cell<Option<u64>>,
+    replaced: Vec<(RobotTopic, usize)>,
+    started: Cell<bool>,
+}
+
+/// A subscriber the harness made; it borrows the [`Hil`], so it is gone before the run is torn
+/// down (drop it before [`Hil::finish`]). Derefs to [`TopicSubscriber`].
+pub struct HilSubscriber<'h, T: Message> {
+    inner: TopicSubscriber<T>,
+    _hil: PhantomData<&'h Hil>,
+}
+
+impl<T: Message> std::ops::Deref for HilSubscriber<'_, T> {
+    type Target = TopicSubscriber<T>;
+    fn deref(&self) -> &TopicSubscriber<T> {
+        &self.inner
+    }
+}
+
+/// What a finished HIL run left: the launcher's outcome and every process's statistics.
+#[derive(Debug, Clone)]
+pub struct HilOutcome {
+    pub run: RunOutcome,
+    pub stats: Vec<ProcessStats>,
+}
+
+impl HilOutcome {
+    /// The statistics of process `name` (`world`, `relative_sensor`, `robot_agent-3`).
+    pub fn stats(&self, name: &str) -> Option<&ProcessStats> {
+        self.stats.iter().find(|s| s.name == name)
+    }
+}
+
+impl Hil {
+    /// A builder for `scenario` (lock-step, nothing replaced yet).
+    pub fn builder(scenario: Scenario) -> HilBuilder {
+        HilBuilder {
+            scenario,
+            mode: Mode::Lockstep,
+            domain: None,
+            out: None,
+            bin_dir: None,
+            replaced: Vec::new(),
+            timeout: Duration::from_secs(60),
+        }
+    }
+
+    /// The run's domain.
+    pub fn domain(&self) -> &str {
+        &self.domain
+    }
+
+    /// The run directory.
+    pub fn run_dir(&self) -> &Path {
+        &self.out
+    }
+
+    /// The scenario as run (replaced streams external), its tube and start positions.
+    pub fn prepared(&self) -> &Prepared {
+        &self.prep
+    }
+
+    fn node(&self) -> &Node<IpcService> {
+        self.node.as_ref().expect("node lives until drop")
+    }
+
+    fn run_finished(&self) -> bool {
+        self.run.borrow().as_ref().is_some_and(|r| r.is_finished())
+    }
+
+    fn ports(&self) -> &Ports {
+        self.ports.as_ref().expect("ports live until drop")
+    }
+
+    /// Every simulated publisher of the run exists (truth, and each robot's streams that are
+    /// not replaced).
+    fn connected(&self) -> Result<bool, String> {
+        use iceoryx2::service::port_factory::PortFactory;
+        let node = self.node();
+        let truth = ipc::open_truth(node).map_err(|e| e.to_string())?;
+        if truth.dynamic_config().number_of_publishers() == 0 {
+            return Ok(false);
+        }
+        for robot in 0..self.prep.scenario.robots {
+            for stream in [RobotTopic::Odometry, RobotTopic::Neighbors, RobotTopic::Command] {
+                if !self.replaced.contains(&(stream, robot))
+                    && crate::external::publisher_count(node, stream, robot)? == 0
+                {
+                    return Ok(false);
+                }
+            }
+        }
+        Ok(true)
+    }
+
+    /// Starts the run (once; later calls do nothing): creates the replacing publishers — the
+    /// launcher then sends the common start time — and waits for the world's first truth.
+    pub fn start(&self) -> Result<(), String> {
+        if self.started.replace(true) {
+            return Ok(());
+        }
+        {
+            let node = self.node();
+            let ports = self.ports.as_ref().expect("ports");
+            let e = |e: ipc::IpcError| e.to_string();
+            for &(stream, robot) in &self.replaced {
+                match stream {
+                    RobotTopic::Neighbors => {
+                        ports.neighbors.borrow_mut().push((robot, ipc::neighbors_publisher(node, robot).map_err(e)?))
+                    }
+                    RobotTopic::Odometry => {
+                        ports.odometry.borrow_mut().push((robot, ipc::odometry_publisher(node, robot).map_err(e)?))
+                    }
+                    RobotTopic::Command => {
+                        ports.command.borrow_mut().push((robot, ipc::command_publisher(node, robot).map_err(e)?))
+                    }
+                }
+            }
+        }
+        let deadline = Instant::now() + self.timeout;
+        let truth = self.ports().truth.as_ref().expect("truth");
+        loop {
+            if truth.has_sample_time(0).map_err(|e| e.to_string())? {
+                return Ok(());
+            }
+            if self.run_finished() {
+                return Err(self.run_error("the run ended before it started"));
+            }
+            if Instant::now() > deadline {
+                return Err(format!("the run in domain `{}` did not start within {:?}", self.domain, self.timeout));
+            }
+            truth.wait(Duration::from_millis(50)).map_err(|e| e.to_string())?;
+        }
+    }
+
+    fn run_error(&self, what: &str) -> String {
+        let handle = self.run.borrow_mut().take();
+        match handle.map(|h| h.join()) {
+            Some(Ok(Err(e))) => format!("{what}: {e}"),
+            Some(Ok(Ok(_))) => format!("{what} (the run ended normally)"),
+            Some(Err(_)) => format!("{what}: the launcher thread panicked"),
+            None => what.to_string(),
+        }
+    }
+
+    /// Control period (ns).
+    pub fn period_ns(&self) -> u64 {
+        (self.prep.scenario.timing.control_period_s * 1e9).round() as u64
+    }
+
+    /// Waits for the truth of the next control tick (t = 0 first, then +1 control period) and
+    /// returns it. Lock-step: exactly that tick's sample (the world waits there for the replaced
+    /// streams); realtime: the newest sample at or past it. Fails if the run ended or nothing
+    /// came within the timeout.
+    pub fn next_tick(&self) -> Result<Truth, String> {
+        self.start()?;
+        let period = self.period_ns();
+        let want = self.last_tick.get().map_or(0, |t| t + period);
+        let deadline = Instant::now() + self.timeout;
+        loop {
+            let truth = self.ports().truth.as_ref().expect("truth");
+            if truth.has_sample_time(want).map_err(|e| e.to_string())? {
+                let t = truth.last().expect("has a sample");
+                let at = t.header.sample_time_ns;
+                if self.lockstep && at != want {
+                    return Err(format!("lock-step truth jumped from tick {want} ns to {at} ns"));
+                }
+                self.last_tick.set(Some(at / period * period));
+                return Ok(t);
+            }
+            if self.run_finished() {
+                return Err(self.run_error(&format!("the run ended before tick t = {want} ns")));
+            }
+            if Instant::now() > deadline {
+                return Err(format!("no truth of tick t = {want} ns within {:?}", self.timeout));
+            }
+            truth.wait(Duration::from_millis(50)).map_err(|e| e.to_string())?;
+        }
+    }
+
+    /// Robot `robot`'s neighbour set in `truth`, as the simulated relative sensor computes it
+    /// (header: sample time of the truth, source robot).
+    pub fn sense(&self, truth: &Truth, robot: usize) -> Neighbors {
+        let mut out = Neighbors::default();
+        let n = (truth.count as usize).min(self.prep.scenario.robots);
+        swarm_relative_sensor::sense(
+            &truth.robots[..n],
+            robot,
+            self.prep.scenario.controller.r_d,
+            &mut Vec::new(),
+            &mut out,
+        );
+        out.header = Header { sample_time_ns: truth.header.sample_time_ns, source: robot as u32, ..Default::default() };
+        out
+    }
+
+    fn with_publisher<T: Message>(
+        &self,
+        list: &Publishers<T>,
+        robot: usize,
+        what: &str,
+        f: impl FnOnce(&TopicPublisher<T>) -> Result<usize, ipc::IpcError>,
+    ) -> Result<(), String> {
+        self.start()?;
+        let list = list.borrow();
+        let p = list.iter().find(|(r, _)| *r == robot).map(|(_, p)| p).ok_or_else(|| {
+            format!("robot {robot}'s {what} is not replaced: use HilBuilder::replace(RobotTopic::{what}, {robot})")
+        })?;
+        f(p).map(|_| ()).map_err(|e| e.to_string())
+    }
+
+    /// Publishes robot `robot`'s neighbours (replaced stream): `seq`, `source` and publish time
+    /// are stamped, `header.sample_time_ns` is yours; then wakes the agent.
+    pub fn publish_neighbors(&self, robot: usize, n: Neighbors) -> Result<(), String> {
+        self.with_publisher(&self.ports().neighbors, robot, "Neighbors", |p| p.publish(n))
+    }
+
+    /// Publishes robot `robot`'s neighbours exactly as given (no stamping: wrong sources, times
+    /// going backwards, …).
+    pub fn publish_neighbors_raw(&self, robot: usize, n: Neighbors) -> Result<(), String> {
+        self.with_publisher(&self.ports().neighbors, robot, "Neighbors", |p| p.publish_raw(n))
+    }
+
+    /// Publishes robot `robot`'s odometry (replaced stream), stamped like
+    /// [`Hil::publish_neighbors`].
+    pub fn publish_odometry(&self, robot: usize, o: Odometry) -> Result<(), String> {
+        self.with_publisher(&self.ports().odometry, robot, "Odometry", |p| p.publish(o))
+    }
+
+    /// Publishes robot `robot`'s odometry exactly as given.
+    pub fn publish_odometry_raw(&self, robot: usize, o: Odometry) -> Result<(), String> {
+        self.with_publisher(&self.ports().odometry, robot, "Odometry", |p| p.publish_raw(o))
+    }
+
+    /// Publishes robot `robot`'s command (replaced agent). In lock-step the world applies it to
+    /// the tick `header.sample_time_ns` names, which must be the current tick.
+    pub fn publish_command(&self, robot: usize, c: Command) -> Result<(), String> {
+        self.with_publisher(&self.ports().command, robot, "Command", |p| p.publish(c))
+    }
+
+    fn wrap<T: Message>(&self, r: Result<TopicSubscriber<T>, ipc::IpcError>) -> Result<HilSubscriber<'_, T>, String> {
+        r.map(|inner| HilSubscriber { inner, _hil: PhantomData }).map_err(|e| e.to_string())
+    }
+
+    /// A subscriber to robot `robot`'s commands.
+    pub fn command_subscriber(&self, robot: usize) -> Result<HilSubscriber<'_, Command>, String> {
+        self.wrap(ipc::command_subscriber(self.node(), robot))
+    }
+
+    /// A subscriber to robot `robot`'s odometry.
+    pub fn odometry_subscriber(&self, robot: usize) -> Result<HilSubscriber<'_, Odometry>, String> {
+        self.wrap(ipc::odometry_subscriber(self.node(), robot))
+    }
+
+    /// A subscriber to robot `robot`'s neighbours.
+    pub fn neighbors_subscriber(&self, robot: usize) -> Result<HilSubscriber<'_, Neighbors>, String> {
+        self.wrap(ipc::neighbors_subscriber(self.node(), robot))
+    }
+
+    /// Another subscriber to the world's truth.
+    pub fn truth_subscriber(&self) -> Result<HilSubscriber<'_, Truth>, String> {
+        self.wrap(ipc::truth_subscriber(self.node()))
+    }
+
+    /// Tries to create a second publisher on robot `robot`'s `stream` (from a node of its own,
+    /// as a misconfigured or intruding program would): every per-robot service takes exactly
+    /// one, so this fails with an error naming the service while the run goes on.
+    pub fn try_second_publisher(&self, stream: RobotTopic, robot: usize) -> Result<(), String> {
+        let cfg = ipc::domain_config(&self.domain).map_err(|e| e.to_string())?;
+        let node = ipc::create_node(&cfg, "hil-intruder").map_err(|e| e.to_string())?;
+        let r = match stream {
+            RobotTopic::Odometry => ipc::odometry_publisher(&node, robot).map(drop),
+            RobotTopic::Neighbors => ipc::neighbors_publisher(&node, robot).map(drop),
+            RobotTopic::Command => ipc::command_publisher(&node, robot).map(drop),
+        };
+        r.map_err(|e| e.to_string())
+    }
+
+    /// Waits (up to the timeout) until `sub` has a sample of time `t_ns` or later and returns
+    /// the newest one.
+    pub fn wait_for<T: Message>(&self, sub: &TopicSubscriber<T>, t_ns: u64) -> Result<T, String> {
+        let w = ipc::wait_for_sample_time(&[sub], t_ns, self.timeout).map_err(|e| e.to_string())?;
+        if w.timed_out {
+            return Err(format!("no sample of t = {t_ns} ns on {} within {:?}", sub.service(), self.timeout));
+        }
+        Ok(sub.last().expect("waited for it"))
+    }
+
+    /// Stops the run now (the world writes its summary of the time so far), reaps every
+    /// process, removes the domain's files and returns the outcome with every process's
+    /// statistics.
+    pub fn finish(mut self) -> Result<HilOutcome, String> {
+        let out = self.teardown()?;
+        let mut stats = Vec::new();
+        if let Ok(rd) = std::fs::read_dir(out.run_dir.join("stats")) {
+            for e in rd.flatten() {
+                if let Ok(s) = std::fs::read_to_string(e.path())
+                    .map_err(|e| e.to_string())
+                    .and_then(|t| serde_json::from_str::<ProcessStats>(&t).map_err(|e| e.to_string()))
+                {
+                    stats.push(s);
+                }
+            }
+        }
+        stats.sort_by(|a, b| a.name.cmp(&b.name));
+        Ok(HilOutcome { run: out, stats })
+    }
+
+    fn teardown(&mut self) -> Result<RunOutcome, String> {
+        self.stop.store(true, Ordering::SeqCst);
+        // our ports and node leave the domain first: the launcher removes its files only once
+        // no outside node is left
+        self.ports = None;
+        self.node = None;
+        let handle = self.run.get_mut().take();
+        let result = match handle.map(|h| h.join()) {
+            Some(Ok(r)) => r,
+            Some(Err(_)) => Err("the launcher thread panicked".into()),
+            None => Err("the run was already torn down".into()),
+        };
+        let _ = ipc::remove_domain_files(&self.domain);
+        result
+    }
+}
+
+impl Drop for Hil {
+    fn drop(&mut self) {
+        if self.run.get_mut().is_some() {
+            let _ = self.teardown();
+        }
+        if self.temp_out {
+            let _ = std::fs::remove_dir_all(&self.out);
+        }
+    }
+}
