@@ -415,3 +415,31 @@ fn hil_can_be_robot_0s_agent() {
     assert!(out.stats("robot_agent-1").is_some());
     assert_clean(&domain);
 }
+
+#[test]
+fn readme_hil_example() {
+    // the README's example, with this suite's binaries and a domain of its own
+    let hil = Hil::builder(Scenario::paper_sim())
+        .replace(RobotTopic::Neighbors, 0)
+        .bin_dir(support::bin_dir())
+        .domain(support::domain("readme"))
+        .launch()
+        .unwrap();
+    let commands = hil.command_subscriber(0).unwrap(); // before the start: sees every sample
+    for k in 0..10 {
+        let truth = hil.next_tick().unwrap(); // the world waits at this tick for us
+        let mut nb = hil.sense(&truth, 0); // what the simulated sensor would publish
+        if k == 5 {
+            nb.count = 1;
+            nb.rel[0].p[0] = f64::NAN;
+        }
+        hil.publish_neighbors(0, nb).unwrap();
+        let cmd = hil.wait_for(&commands, truth.header.sample_time_ns).unwrap();
+        assert_eq!(cmd.flags == FLAG_FALLBACK_BRAKE, k == 5);
+    }
+    drop(commands);
+    let domain = hil.domain().to_string();
+    let out = hil.finish().unwrap(); // summary so far + every process's statistics
+    assert_eq!(out.stats("robot_agent-0").unwrap().extra["rejected_neighbors_nonfinite"], 1.0);
+    assert_clean(&domain);
+}
