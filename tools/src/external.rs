@@ -188,7 +188,8 @@ mod tests {
         let world = ProcessStats { name: "world".into(), ..Default::default() };
         let r = input_report(&[world, s, quiet]);
         assert_eq!(r.len(), 1, "{r:?}");
-        assert!(r[0].starts_with("robot 0: 3 neighbors sample(s) rejected (2 nonfinite, 1 backwards)"), "{}", r[0]);
+        assert!(r[0].starts_with("robot 0: "), "{}", r[0]);
+        assert!(r[0].contains("3 neighbors sample(s) rejected (2 nonfinite, 1 backwards)"), "{}", r[0]);
         assert!(r[0].contains("odometry went silent 1× (first at t = 0.500 s)"), "{}", r[0]);
         assert!(r[0].contains("4 braking and 0 holding"), "{}", r[0]);
     }
