@@ -137,7 +137,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         while !stop.load(Ordering::SeqCst) {
             ipc::wait_any(&listeners, Duration::from_millis(100)).map_err(|e| e.to_string())?;
             stats.received += ingest(&odom_sub, &mut og)? + ingest(&nbr_sub, &mut ng)?;
-            let is_new = |t: &u64| t % period_ns == 0 && last_tick_t.is_none_or(|l| *t > l);
+            let is_new = |t: &u64| t.is_multiple_of(period_ns) && last_tick_t.is_none_or(|l| *t > l);
             let Some(t) = [og.newest_time(), ng.newest_time()].into_iter().flatten().filter(is_new).max() else {
                 continue;
             };

@@ -68,13 +68,13 @@ pub fn list_services(domain: &str) -> Result<Vec<ServiceRow>, String> {
     let mut found = Vec::new();
     IpcService::list(&cfg, |d| {
         let s = &d.static_details;
-        let pattern = s.messaging_pattern().clone();
+        let pattern = *s.messaging_pattern();
         let type_name = match &pattern {
             MessagingPattern::PublishSubscribe(p) => Some(p.message_type_details().payload.type_name().to_string()),
             _ => None,
         };
         let nodes = d.dynamic_details.as_ref().map_or(0, |dd| dd.nodes.len());
-        found.push((s.name().clone(), pattern, type_name, nodes));
+        found.push((*s.name(), pattern, type_name, nodes));
         CallbackProgression::Continue
     })
     .map_err(|e| format!("listing the services of domain `{domain}`: {e:?}"))?;
