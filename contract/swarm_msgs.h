@@ -28,6 +28,8 @@
 /* Services (an event service of the same name sits beside each topic for wake-ups). */
 #define SWARM_TRUTH_SERVICE "swarm/world/truth"
 #define SWARM_ROBOT_SERVICE_FMT "swarm/robot/%u/%s" /* robot index, odometry|neighbors|command */
+#define SWARM_RECORDER_PROGRESS_SERVICE "swarm/recorder/progress"
+#define SWARM_RECORDER_WAKE_SERVICE "swarm/recorder/wake" /* event only */
 
 /* Domain: every process of a run sets iceoryx2 global.prefix and global.root-path to these. */
 #define SWARM_DEFAULT_DOMAIN "swarm"
@@ -37,21 +39,45 @@
 
 /* QoS: request exactly these (openers' values are minimums; safe overflow must match). */
 #define SWARM_TRUTH_QOS_MAX_PUBLISHERS 1u
-#define SWARM_TRUTH_QOS_MAX_SUBSCRIBERS 16u
+#define SWARM_TRUTH_QOS_MAX_SUBSCRIBERS 8u
 #define SWARM_TRUTH_QOS_MAX_NODES 144u
 #define SWARM_TRUTH_QOS_HISTORY_SIZE 1u
-#define SWARM_TRUTH_QOS_SUBSCRIBER_MAX_BUFFER_SIZE 16u
+#define SWARM_TRUTH_QOS_SUBSCRIBER_MAX_BUFFER_SIZE 64u
 #define SWARM_TRUTH_QOS_SUBSCRIBER_MAX_BORROWED_SAMPLES 2u
 #define SWARM_TRUTH_QOS_PUBLISHER_MAX_LOANED_SAMPLES 2u
 #define SWARM_TRUTH_QOS_SAFE_OVERFLOW 1u
-#define SWARM_ROBOT_TOPIC_QOS_MAX_PUBLISHERS 1u
-#define SWARM_ROBOT_TOPIC_QOS_MAX_SUBSCRIBERS 8u
-#define SWARM_ROBOT_TOPIC_QOS_MAX_NODES 16u
-#define SWARM_ROBOT_TOPIC_QOS_HISTORY_SIZE 1u
-#define SWARM_ROBOT_TOPIC_QOS_SUBSCRIBER_MAX_BUFFER_SIZE 16u
-#define SWARM_ROBOT_TOPIC_QOS_SUBSCRIBER_MAX_BORROWED_SAMPLES 2u
-#define SWARM_ROBOT_TOPIC_QOS_PUBLISHER_MAX_LOANED_SAMPLES 2u
-#define SWARM_ROBOT_TOPIC_QOS_SAFE_OVERFLOW 1u
+#define SWARM_ODOMETRY_QOS_MAX_PUBLISHERS 1u
+#define SWARM_ODOMETRY_QOS_MAX_SUBSCRIBERS 8u
+#define SWARM_ODOMETRY_QOS_MAX_NODES 16u
+#define SWARM_ODOMETRY_QOS_HISTORY_SIZE 1u
+#define SWARM_ODOMETRY_QOS_SUBSCRIBER_MAX_BUFFER_SIZE 64u
+#define SWARM_ODOMETRY_QOS_SUBSCRIBER_MAX_BORROWED_SAMPLES 2u
+#define SWARM_ODOMETRY_QOS_PUBLISHER_MAX_LOANED_SAMPLES 2u
+#define SWARM_ODOMETRY_QOS_SAFE_OVERFLOW 1u
+#define SWARM_NEIGHBORS_QOS_MAX_PUBLISHERS 1u
+#define SWARM_NEIGHBORS_QOS_MAX_SUBSCRIBERS 4u
+#define SWARM_NEIGHBORS_QOS_MAX_NODES 16u
+#define SWARM_NEIGHBORS_QOS_HISTORY_SIZE 1u
+#define SWARM_NEIGHBORS_QOS_SUBSCRIBER_MAX_BUFFER_SIZE 64u
+#define SWARM_NEIGHBORS_QOS_SUBSCRIBER_MAX_BORROWED_SAMPLES 2u
+#define SWARM_NEIGHBORS_QOS_PUBLISHER_MAX_LOANED_SAMPLES 2u
+#define SWARM_NEIGHBORS_QOS_SAFE_OVERFLOW 1u
+#define SWARM_COMMAND_QOS_MAX_PUBLISHERS 1u
+#define SWARM_COMMAND_QOS_MAX_SUBSCRIBERS 8u
+#define SWARM_COMMAND_QOS_MAX_NODES 16u
+#define SWARM_COMMAND_QOS_HISTORY_SIZE 1u
+#define SWARM_COMMAND_QOS_SUBSCRIBER_MAX_BUFFER_SIZE 16u
+#define SWARM_COMMAND_QOS_SUBSCRIBER_MAX_BORROWED_SAMPLES 2u
+#define SWARM_COMMAND_QOS_PUBLISHER_MAX_LOANED_SAMPLES 2u
+#define SWARM_COMMAND_QOS_SAFE_OVERFLOW 1u
+#define SWARM_RECORDER_PROGRESS_QOS_MAX_PUBLISHERS 1u
+#define SWARM_RECORDER_PROGRESS_QOS_MAX_SUBSCRIBERS 4u
+#define SWARM_RECORDER_PROGRESS_QOS_MAX_NODES 16u
+#define SWARM_RECORDER_PROGRESS_QOS_HISTORY_SIZE 1u
+#define SWARM_RECORDER_PROGRESS_QOS_SUBSCRIBER_MAX_BUFFER_SIZE 4u
+#define SWARM_RECORDER_PROGRESS_QOS_SUBSCRIBER_MAX_BORROWED_SAMPLES 2u
+#define SWARM_RECORDER_PROGRESS_QOS_PUBLISHER_MAX_LOANED_SAMPLES 2u
+#define SWARM_RECORDER_PROGRESS_QOS_SAFE_OVERFLOW 1u
 #define SWARM_EVENT_QOS_MAX_NOTIFIERS 8u
 #define SWARM_EVENT_QOS_MAX_LISTENERS 16u
 #define SWARM_EVENT_QOS_MAX_NODES 144u
@@ -204,5 +230,21 @@ static_assert(offsetof(SwarmCommand, nbr_publish_time_ns) == 104, "SwarmCommand.
 static_assert(offsetof(SwarmCommand, compute_ns) == 112, "SwarmCommand.compute_ns: offset");
 static_assert(offsetof(SwarmCommand, flags) == 120, "SwarmCommand.flags: offset");
 static_assert(offsetof(SwarmCommand, _pad) == 124, "SwarmCommand._pad: offset");
+
+/* swarm/recorder/progress: how far the recorder has recorded (a lock-step world waits on it). */
+#define SWARM_RECORDERPROGRESS_TYPE_NAME "swarm::RecorderProgress"
+typedef struct SwarmRecorderProgress {
+#ifdef __cplusplus
+    static constexpr const char* IOX2_TYPE_NAME = "swarm::RecorderProgress";
+#endif
+    SwarmHeader header; /* sample_time_ns = newest truth sample time before the recorder's last pass: all published before it is recorded */
+    uint64_t messages; /* messages written to the recording so far */
+    uint64_t lost; /* messages found missing so far (gaps in a publisher's sequence numbers) */
+} SwarmRecorderProgress;
+static_assert(sizeof(SwarmRecorderProgress) == 48, "SwarmRecorderProgress: size");
+static_assert(SWARM_ALIGNOF(SwarmRecorderProgress) == 8, "SwarmRecorderProgress: alignment");
+static_assert(offsetof(SwarmRecorderProgress, header) == 0, "SwarmRecorderProgress.header: offset");
+static_assert(offsetof(SwarmRecorderProgress, messages) == 32, "SwarmRecorderProgress.messages: offset");
+static_assert(offsetof(SwarmRecorderProgress, lost) == 40, "SwarmRecorderProgress.lost: offset");
 
 #endif /* SWARM_MSGS_H */

@@ -90,7 +90,7 @@ def main() -> int:
     truth_sub = truth_svc.subscriber_builder().create()
     truth_wake = m.open_event(node, m.TRUTH_SERVICE).listener_builder().create()
     service = m.robot_service(args.robot, "neighbors")
-    nbr_svc = m.open_pubsub(node, service, m.Neighbors, m.ROBOT_TOPIC_QOS)
+    nbr_svc = m.open_pubsub(node, service, m.Neighbors, m.NEIGHBORS_QOS)
     try:
         publisher = m.create_publisher(nbr_svc)
     except iox2.PublisherCreateError as e:

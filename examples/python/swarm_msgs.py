@@ -17,6 +17,8 @@ FLAG_FALLBACK_HOLD = 8  # Command.flags: fallback, odometry unusable: a_c = 0
 SOURCE_SWARM = 0xFFFFFFFF  # Header.source of swarm-wide samples (truth)
 
 TRUTH_SERVICE = "swarm/world/truth"
+RECORDER_PROGRESS_SERVICE = "swarm/recorder/progress"
+RECORDER_WAKE_SERVICE = "swarm/recorder/wake"  # event only
 DEFAULT_DOMAIN = "swarm"
 MAX_DOMAIN_LEN = 32
 
@@ -33,20 +35,50 @@ def robot_service(robot: int, topic: str) -> str:
 # QoS: request exactly these (openers' values are minimums; safe overflow must match).
 TRUTH_QOS = dict(
     max_publishers=1,
-    max_subscribers=16,
+    max_subscribers=8,
     max_nodes=144,
+    history_size=1,
+    subscriber_max_buffer_size=64,
+    subscriber_max_borrowed_samples=2,
+    publisher_max_loaned_samples=2,
+    safe_overflow=True,
+)
+ODOMETRY_QOS = dict(
+    max_publishers=1,
+    max_subscribers=8,
+    max_nodes=16,
+    history_size=1,
+    subscriber_max_buffer_size=64,
+    subscriber_max_borrowed_samples=2,
+    publisher_max_loaned_samples=2,
+    safe_overflow=True,
+)
+NEIGHBORS_QOS = dict(
+    max_publishers=1,
+    max_subscribers=4,
+    max_nodes=16,
+    history_size=1,
+    subscriber_max_buffer_size=64,
+    subscriber_max_borrowed_samples=2,
+    publisher_max_loaned_samples=2,
+    safe_overflow=True,
+)
+COMMAND_QOS = dict(
+    max_publishers=1,
+    max_subscribers=8,
+    max_nodes=16,
     history_size=1,
     subscriber_max_buffer_size=16,
     subscriber_max_borrowed_samples=2,
     publisher_max_loaned_samples=2,
     safe_overflow=True,
 )
-ROBOT_TOPIC_QOS = dict(
+RECORDER_PROGRESS_QOS = dict(
     max_publishers=1,
-    max_subscribers=8,
+    max_subscribers=4,
     max_nodes=16,
     history_size=1,
-    subscriber_max_buffer_size=16,
+    subscriber_max_buffer_size=4,
     subscriber_max_borrowed_samples=2,
     publisher_max_loaned_samples=2,
     safe_overflow=True,
@@ -57,6 +89,8 @@ EVENT_QOS = dict(
     max_nodes=144,
     event_id_max_value=255,
 )
+# QoS by per-robot topic (last element of the service name)
+ROBOT_TOPIC_QOS = dict(odometry=ODOMETRY_QOS, neighbors=NEIGHBORS_QOS, command=COMMAND_QOS)
 
 
 class Header(ctypes.Structure):
@@ -174,6 +208,20 @@ class Command(ctypes.Structure):
         return "swarm::Command"
 
 
+class RecorderProgress(ctypes.Structure):
+    """swarm/recorder/progress: how far the recorder has recorded (a lock-step world waits on it)."""
+
+    _fields_ = [
+        ("header", Header),  # sample_time_ns = newest truth sample time before the recorder's last pass: all published before it is recorded
+        ("messages", ctypes.c_uint64),  # messages written to the recording so far
+        ("lost", ctypes.c_uint64),  # messages found missing so far (gaps in a publisher's sequence numbers)
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "swarm::RecorderProgress"
+
+
 # Layout of every payload: name -> (size, alignment, {field: (offset, size)}).
 LAYOUT = {
     "Header": (32, 8, {"seq": (0, 8), "sample_time_ns": (8, 8), "publish_time_ns": (16, 8), "source": (24, 4), "_pad": (28, 4)}),
@@ -183,6 +231,7 @@ LAYOUT = {
     "NeighborRel": (32, 8, {"p": (0, 16), "v": (16, 16)}),
     "Neighbors": (1064, 8, {"header": (0, 32), "count": (32, 4), "truncated": (36, 4), "rel": (40, 1024)}),
     "Command": (128, 8, {"header": (0, 32), "a_c": (32, 16), "v_c": (48, 16), "odom_seq": (64, 8), "odom_sample_time_ns": (72, 8), "odom_publish_time_ns": (80, 8), "nbr_seq": (88, 8), "nbr_sample_time_ns": (96, 8), "nbr_publish_time_ns": (104, 8), "compute_ns": (112, 8), "flags": (120, 4), "_pad": (124, 4)}),
+    "RecorderProgress": (48, 8, {"header": (0, 32), "messages": (32, 8), "lost": (40, 8)}),
 }
 
 
@@ -278,7 +327,7 @@ def create_publisher(pubsub):
 
     return (
         pubsub.publisher_builder()
-        .max_loaned_samples(ROBOT_TOPIC_QOS["publisher_max_loaned_samples"])
+        .max_loaned_samples(COMMAND_QOS["publisher_max_loaned_samples"])
         .backpressure_strategy(iox2.BackpressureStrategy.DiscardData)
         .create()
     )

@@ -12,7 +12,10 @@ use std::fmt::Write as _;
 
 use iceoryx2::prelude::ZeroCopySend;
 
-use crate::ipc::services::{PubSubQos, EVENT_QOS, PUBLISHER_MAX_LOANED_SAMPLES, ROBOT_TOPIC_QOS, TRUTH_QOS};
+use crate::ipc::services::{
+    PubSubQos, EVENT_QOS, NEIGHBORS_QOS, ODOMETRY_QOS, PUBLISHER_MAX_LOANED_SAMPLES, RECORDER_PROGRESS_QOS,
+    RECORDER_PROGRESS_SERVICE, RECORDER_WAKE_SERVICE, ROBOT_TOPIC_QOS, TRUTH_QOS,
+};
 use crate::ipc::{DEFAULT_DOMAIN, DOMAIN_ROOT_BASE, MAX_DOMAIN_LEN, TRUTH_SERVICE};
 use crate::msg::*;
 
@@ -260,6 +263,18 @@ pub fn payloads() -> Vec<Payload> {
                 field!(Command, _pad, One(U32), NONE, NONE, NONE, "padding, 0"),
             ],
         },
+        Payload {
+            name: "RecorderProgress",
+            type_name: type_name::<RecorderProgress>(),
+            size: size_of::<RecorderProgress>(),
+            align: align_of::<RecorderProgress>(),
+            doc: "swarm/recorder/progress: how far the recorder has recorded (a lock-step world waits on it).",
+            fields: vec![
+                header("sample_time_ns = newest truth sample time before the recorder's last pass: all published before it is recorded"),
+                field!(RecorderProgress, messages, One(U64), NONE, NONE, NONE, "messages written to the recording so far"),
+                field!(RecorderProgress, lost, One(U64), NONE, NONE, NONE, "messages found missing so far (gaps in a publisher's sequence numbers)"),
+            ],
+        },
     ]
 }
 
@@ -280,9 +295,15 @@ pub fn constants() -> Vec<(&'static str, u64, &'static str)> {
     ]
 }
 
-/// One service QoS row: (C/Python name prefix, QoS).
-fn pubsub_qos() -> [(&'static str, PubSubQos); 2] {
-    [("TRUTH_QOS", TRUTH_QOS), ("ROBOT_TOPIC_QOS", ROBOT_TOPIC_QOS)]
+/// The QoS of every publish-subscribe service: (C/Python name, services it applies to, QoS).
+fn pubsub_qos() -> [(&'static str, &'static str, PubSubQos); 5] {
+    [
+        ("TRUTH_QOS", "`swarm/world/truth`", TRUTH_QOS),
+        ("ODOMETRY_QOS", "`…/odometry`", ODOMETRY_QOS),
+        ("NEIGHBORS_QOS", "`…/neighbors`", NEIGHBORS_QOS),
+        ("COMMAND_QOS", "`…/command`", ROBOT_TOPIC_QOS),
+        ("RECORDER_PROGRESS_QOS", "`swarm/recorder/progress`", RECORDER_PROGRESS_QOS),
+    ]
 }
 
 fn qos_fields(q: &PubSubQos) -> [(&'static str, String); 8] {
@@ -334,6 +355,8 @@ pub fn c_header() -> String {
         w,
         "#define SWARM_ROBOT_SERVICE_FMT \"swarm/robot/%u/%s\" /* robot index, odometry|neighbors|command */"
     );
+    let _ = writeln!(w, "#define SWARM_RECORDER_PROGRESS_SERVICE \"{RECORDER_PROGRESS_SERVICE}\"");
+    let _ = writeln!(w, "#define SWARM_RECORDER_WAKE_SERVICE \"{RECORDER_WAKE_SERVICE}\" /* event only */");
     let _ = writeln!(
         w,
         "\n/* Domain: every process of a run sets iceoryx2 global.prefix and global.root-path to these. */"
@@ -343,7 +366,7 @@ pub fn c_header() -> String {
     let _ = writeln!(w, "#define SWARM_DOMAIN_PREFIX_FMT \"swarm_%s.\" /* domain name */");
     let _ = writeln!(w, "#define SWARM_DOMAIN_ROOT_FMT \"{DOMAIN_ROOT_BASE}swarm_%s/\" /* domain name */");
     let _ = writeln!(w, "\n/* QoS: request exactly these (openers' values are minimums; safe overflow must match). */");
-    for (name, q) in pubsub_qos() {
+    for (name, _, q) in pubsub_qos() {
         for (f, v) in qos_fields(&q) {
             let v = if v == "true" {
                 "1".to_string()
@@ -430,14 +453,19 @@ pub fn python_module() -> String {
         let v = if n == "SOURCE_SWARM" { format!("0x{v:08X}") } else { v.to_string() };
         let _ = writeln!(w, "{n} = {v}  # {d}");
     }
-    let _ = writeln!(w, "\nTRUTH_SERVICE = \"{TRUTH_SERVICE}\"\nDEFAULT_DOMAIN = \"{DEFAULT_DOMAIN}\"\nMAX_DOMAIN_LEN = {MAX_DOMAIN_LEN}");
+    let _ = writeln!(
+        w,
+        "\nTRUTH_SERVICE = \"{TRUTH_SERVICE}\"\nRECORDER_PROGRESS_SERVICE = \"{RECORDER_PROGRESS_SERVICE}\""
+    );
+    let _ = writeln!(w, "RECORDER_WAKE_SERVICE = \"{RECORDER_WAKE_SERVICE}\"  # event only");
+    let _ = writeln!(w, "DEFAULT_DOMAIN = \"{DEFAULT_DOMAIN}\"\nMAX_DOMAIN_LEN = {MAX_DOMAIN_LEN}");
     let _ = writeln!(w, "\n\ndef robot_service(robot: int, topic: str) -> str:");
     let _ = writeln!(w, "    \"\"\"`swarm/robot/{{robot}}/{{topic}}`, topic = odometry | neighbors | command.\"\"\"");
     let _ = writeln!(w, "    if topic not in (\"odometry\", \"neighbors\", \"command\"):\n        raise ValueError(f\"unknown topic {{topic!r}}\")");
     let _ = writeln!(w, "    if not 0 <= robot < MAX_ROBOTS:\n        raise ValueError(f\"robot index {{robot}} out of range (MAX_ROBOTS = {{MAX_ROBOTS}})\")");
     let _ = writeln!(w, "    return f\"swarm/robot/{{robot}}/{{topic}}\"\n");
     let _ = writeln!(w, "\n# QoS: request exactly these (openers' values are minimums; safe overflow must match).");
-    for (name, q) in pubsub_qos() {
+    for (name, _, q) in pubsub_qos() {
         let _ = writeln!(w, "{name} = dict(");
         for (f, v) in qos_fields(&q) {
             let v = if v == "true" {
@@ -455,7 +483,10 @@ pub fn python_module() -> String {
     for (f, v) in event_fields() {
         let _ = writeln!(w, "    {f}={v},");
     }
-    let _ = writeln!(w, ")\n");
+    let _ = writeln!(w, ")");
+    let _ = writeln!(w, "# QoS by per-robot topic (last element of the service name)");
+    let _ =
+        writeln!(w, "ROBOT_TOPIC_QOS = dict(odometry=ODOMETRY_QOS, neighbors=NEIGHBORS_QOS, command=COMMAND_QOS)\n");
     for p in payloads() {
         let _ = writeln!(w, "\nclass {}(ctypes.Structure):", p.name);
         let _ = writeln!(w, "    \"\"\"{}\"\"\"\n", p.doc);
@@ -591,7 +622,7 @@ def create_publisher(pubsub):
 
     return (
         pubsub.publisher_builder()
-        .max_loaned_samples(ROBOT_TOPIC_QOS["publisher_max_loaned_samples"])
+        .max_loaned_samples(COMMAND_QOS["publisher_max_loaned_samples"])
         .backpressure_strategy(iox2.BackpressureStrategy.DiscardData)
         .create()
     )"#;
@@ -627,9 +658,14 @@ pub fn markdown() -> String {
         let v = if n == "SOURCE_SWARM" { format!("0x{v:08X}") } else { v.to_string() };
         let _ = writeln!(w, "| `{n}` | {v} | {d} |");
     }
-    let _ = writeln!(w, "\n### QoS\n\n| setting | `swarm/world/truth` | per-robot topics |\n|---|---:|---:|");
-    for ((f, a), (_, b)) in qos_fields(&TRUTH_QOS).into_iter().zip(qos_fields(&ROBOT_TOPIC_QOS)) {
-        let _ = writeln!(w, "| `{f}` | {a} | {b} |");
+    let qos = pubsub_qos();
+    let _ = writeln!(w, "\n### QoS\n");
+    let _ = writeln!(w, "| setting | {} |", qos.iter().map(|q| q.1).collect::<Vec<_>>().join(" | "));
+    let _ = writeln!(w, "|---|{}", "---:|".repeat(qos.len()));
+    let cols: Vec<_> = qos.iter().map(|q| qos_fields(&q.2)).collect();
+    for (k, (f, _)) in cols[0].iter().enumerate() {
+        let vals: Vec<&str> = cols.iter().map(|c| c[k].1.as_str()).collect();
+        let _ = writeln!(w, "| `{f}` | {} |", vals.join(" | "));
     }
     let _ =
         writeln!(w, "\nEvent services (every topic's wake-up channel, same name):\n\n| setting | value |\n|---|---:|");

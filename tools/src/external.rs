@@ -19,7 +19,7 @@ pub const LAUNCHER_NODE: &str = "swarm-launcher";
 
 /// True if `name` is the node name of a process `swarm run` starts (or of the launcher).
 pub fn is_run_node(name: &str) -> bool {
-    matches!(name, "world" | "relative_sensor" | LAUNCHER_NODE)
+    matches!(name, "world" | "relative_sensor" | crate::launcher::RECORDER | LAUNCHER_NODE)
         || name.strip_prefix("robot_agent-").is_some_and(|i| !i.is_empty() && i.bytes().all(|b| b.is_ascii_digit()))
 }
 
@@ -167,7 +167,7 @@ mod tests {
 
     #[test]
     fn run_node_names() {
-        for n in ["world", "relative_sensor", "robot_agent-0", "robot_agent-127", LAUNCHER_NODE] {
+        for n in ["world", "relative_sensor", "robot_agent-0", "robot_agent-127", "recorder", LAUNCHER_NODE] {
             assert!(is_run_node(n), "{n}");
         }
         for n in ["robot_agent-", "robot_agent-x", "neighbor_sensor", "hil", ""] {

@@ -66,9 +66,16 @@ pub struct HilBuilder {
     bin_dir: Option<PathBuf>,
     replaced: Vec<(RobotTopic, usize)>,
     timeout: Duration,
+    record: bool,
 }
 
 impl HilBuilder {
+    /// Also record the run to `record.mcap` in the run directory (off by default).
+    pub fn record(mut self, on: bool) -> Self {
+        self.record = on;
+        self
+    }
+
     /// Lock-step (the default) or realtime.
     pub fn mode(mut self, mode: Mode) -> Self {
         self.mode = mode;
@@ -140,6 +147,7 @@ impl HilBuilder {
             ready_timeout: self.timeout,
             stop_grace: Duration::from_secs(3),
             external_timeout: self.timeout,
+            record: self.record,
         };
         let stop = Arc::new(AtomicBool::new(false));
         let run = {
@@ -254,6 +262,7 @@ impl Hil {
             bin_dir: None,
             replaced: Vec::new(),
             timeout: Duration::from_secs(60),
+            record: false,
         }
     }
 

@@ -15,7 +15,9 @@ use serde::Serialize;
 use serde_json::{json, Value};
 use swarm_runtime::ipc::services::{self, PubSubQos};
 use swarm_runtime::ipc::{self, Message, TopicSubscriber, ROBOT_TOPIC_QOS, TRUTH_QOS};
-use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, Truth, MAX_ROBOTS, NEIGHBOR_CAPACITY};
+use swarm_runtime::msg::{
+    Command, Header, Neighbors, Odometry, RecorderProgress, Truth, MAX_ROBOTS, NEIGHBOR_CAPACITY,
+};
 
 /// One service of a domain.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -49,9 +51,16 @@ fn pubsub_counts<T: Message>(node: &Node<IpcService>, name: &ServiceName, qos: &
     Some((d.number_of_publishers(), d.number_of_subscribers()))
 }
 
+/// The QoS a swarm service was created with, from its name.
 fn qos_for(name: &str) -> PubSubQos {
     if name == ipc::TRUTH_SERVICE {
         TRUTH_QOS
+    } else if name == services::RECORDER_PROGRESS_SERVICE {
+        services::RECORDER_PROGRESS_QOS
+    } else if name.ends_with("/odometry") {
+        services::ODOMETRY_QOS
+    } else if name.ends_with("/neighbors") {
+        services::NEIGHBORS_QOS
     } else {
         ROBOT_TOPIC_QOS
     }
@@ -87,6 +96,7 @@ pub fn list_services(domain: &str) -> Result<Vec<ServiceRow>, String> {
                 "swarm::Odometry" => pubsub_counts::<Odometry>(&node, &name, &qos_for(n)),
                 "swarm::Neighbors" => pubsub_counts::<Neighbors>(&node, &name, &qos_for(n)),
                 "swarm::Command" => pubsub_counts::<Command>(&node, &name, &qos_for(n)),
+                "swarm::RecorderProgress" => pubsub_counts::<RecorderProgress>(&node, &name, &qos_for(n)),
                 _ => None,
             },
             (MessagingPattern::Event(_), _) => services::open_existing_event(&node, &name).ok().map(|f| {

@@ -34,6 +34,7 @@ fn opts(mode: Mode, tag: &str) -> RunOptions {
         ready_timeout: Duration::from_secs(60),
         stop_grace: Duration::from_secs(2),
         external_timeout: Duration::from_secs(60),
+        record: false,
     }
 }
 
@@ -69,8 +70,9 @@ fn python_sensor_drives_robot_0s_neighbours_in_lockstep_as_the_simulation_would(
     let (reference, _) = sim::run(&sc.prepare().unwrap(), None, false).unwrap();
     sc.set_source(RobotTopic::Neighbors, 0, Source::External);
     let prep = sc.prepare().unwrap();
-    let o = opts(Mode::Lockstep, "py-ls");
-    // the sensor may come first: it waits for the world
+    let mut o = opts(Mode::Lockstep, "py-ls");
+    o.record = true; // the recorder takes the Python sensor's samples like any other
+                     // the sensor may come first: it waits for the world
     let mut sensor = python_sensor(&o.domain, 0);
     let out = launcher::run(&prep, &o, &NO_STOP);
     let st = sensor.wait().unwrap(); // it leaves when the world's truth publisher does
@@ -96,6 +98,9 @@ fn python_sensor_drives_robot_0s_neighbours_in_lockstep_as_the_simulation_would(
     let rs = stats(&out.run_dir, "relative_sensor");
     assert_eq!(rs["published"].as_f64().unwrap(), 5.0 * rs["loops"].as_f64().unwrap());
     assert!(err.contains("published"), "{err}");
+    let rec = stats(&out.run_dir, "recorder");
+    assert_eq!(rec["extra"]["lost"], 0.0, "{rec}");
+    assert!(std::fs::metadata(out.run_dir.join("record.mcap")).unwrap().len() > 0);
     assert_clean(&o.domain);
 }
 
