@@ -350,7 +350,9 @@ fn a_second_publisher_is_refused_and_list_and_echo_show_the_run() {
     assert_eq!((n0["type_name"].as_str(), n0["publishers"].as_u64()), (Some("swarm::Neighbors"), Some(1)));
     assert!(n0["subscribers"].as_u64().unwrap() >= 1);
     assert_eq!(row("swarm/world/truth", "publish-subscribe")["publishers"], 1);
-    assert_eq!(rows.as_array().unwrap().len(), 2 * (1 + 3 * 6));
+    let topics =
+        rows.as_array().unwrap().iter().filter(|r| !r["name"].as_str().unwrap().starts_with("swarm/recorder/"));
+    assert_eq!(topics.count(), 2 * (1 + 3 * 6), "{rows}");
     // swarm echo prints robot 0's commands as the run steps
     let mut echo = Command::new(env!("CARGO_BIN_EXE_swarm"))
         .args(["echo", "swarm/robot/0/command", "--count", "3", "--json", "--domain", &domain])

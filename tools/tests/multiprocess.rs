@@ -77,11 +77,12 @@ fn realtime_without_noise_moves_down_the_tube_safely() {
         let n = a["published"].as_f64().unwrap();
         assert!(n > 0.0, "agent {i} published no command");
         let got = world["extra"][format!("commands_from_{i}")].as_f64().unwrap();
-        // the last command may be published after the world's final step
-        assert!(got >= n - 1.0 && got <= n, "world got {got} of agent {i}'s {n} commands");
+        // the agents run until the launcher's SIGTERM, which on a loaded machine comes a few
+        // control ticks after the world's final step: those last commands have no world
+        assert!(got >= n - 3.0 && got <= n, "world got {got} of agent {i}'s {n} commands");
         published += n;
     }
-    assert!(world["received"].as_f64().unwrap() >= published - sc.robots as f64);
+    assert!(world["received"].as_f64().unwrap() >= published - 3.0 * sc.robots as f64);
     // Robots moved down the tube: compare with the start.
     let moved = s.min_separation_m.is_some();
     assert!(moved);

@@ -27,6 +27,7 @@ fn opts(mode: Mode, tag: &str) -> RunOptions {
         bin_dir: support::bin_dir(),
         ready_timeout: Duration::from_secs(60),
         stop_grace: Duration::from_secs(5),
+        external_timeout: Duration::from_secs(30),
         record: true,
     }
 }
