@@ -10,6 +10,7 @@ use std::time::Duration;
 use swarm_robot_agent::inputs::{self, Decision, Input, StreamGuard, StreamState};
 use swarm_robot_agent::{control_tick, Controller};
 use swarm_runtime::ipc::{self, LatePolicy, Pacer};
+use swarm_runtime::latency::{ProcessLatency, WakeJitter};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE, FLAG_FALLBACK_HOLD};
 use swarm_runtime::scenario::{RobotTopic, Scenario};
@@ -51,6 +52,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let cmd_pub = ipc::command_publisher(&node, i).map_err(|e| e.to_string())?;
 
     let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    let loop_cpu = launch::cpu_times();
     let period_ns = (sc.timing.control_period_s * 1e9).round() as u64;
     let dt_ns = sc.timing.dt_ns();
     let k_v = sc.controller.k_v;
@@ -64,6 +66,9 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let mut og = StreamGuard::<Odometry>::new(i);
     let mut ng = StreamGuard::<Neighbors>::new(i);
     let (mut brakes, mut holds) = (0u64, 0u64);
+    // loop jitter for latency.json (swarm_runtime::latency: paced wake − grid time in realtime,
+    // wake − neighbours' publish time in lockstep)
+    let mut wake = WakeJitter::new(period_ns);
 
     // One control tick at time t: the controller on the newest valid inputs, or the fallback.
     let mut act = |t: u64,
@@ -136,6 +141,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         let deadline = |s| if sc.is_external(s, i) { Some(timeout) } else { None };
         while !stop.load(Ordering::SeqCst) {
             ipc::wait_any(&listeners, Duration::from_millis(100)).map_err(|e| e.to_string())?;
+            let woke = ipc::monotonic_ns();
             stats.received += ingest(&odom_sub, &mut og)? + ingest(&nbr_sub, &mut ng)?;
             let is_new = |t: &u64| t.is_multiple_of(period_ns) && last_tick_t.is_none_or(|l| *t > l);
             let Some(t) = [og.newest_time(), ng.newest_time()].into_iter().flatten().filter(is_new).max() else {
@@ -147,6 +153,9 @@ fn run(args: &ChildArgs) -> Result<(), String> {
             if stop_o || stop_n {
                 break;
             }
+            if let Some(nb) = ng.newest().filter(|n| n.header.sample_time_ns == t) {
+                wake.woke(nb.header.publish_time_ns, woke);
+            }
             last_tick_t = Some(t);
             act(t, true, &mut og, &mut ng, &mut stats)?;
             stats.loops += 1;
@@ -155,8 +164,15 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         let mut pacer =
             Pacer::new(t0, Duration::from_nanos(period_ns)).map_err(|e| e.to_string())?.with_policy(LatePolicy::Skip);
         let mut jitter_sum = 0u64;
+        // the world's last step is total_steps − 1: a tick at or past the end has no step to act
+        // on, so the agent idles there until the launcher stops it
+        let end_ns = sc.total_steps() * dt_ns;
         while let Some(tick) = pacer.wait_next() {
+            if tick.index * period_ns >= end_ns {
+                continue;
+            }
             jitter_sum += tick.jitter_ns;
+            wake.hist.record_ns(tick.jitter_ns);
             // the world publishes step k·T at this wake-up; wait (≤ 2 physics steps) for the
             // neighbours computed from it, then act on the newest valid inputs
             let t = tick.index * period_ns;
@@ -174,6 +190,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
             stats.loops += 1;
         }
         stats.deadline_misses = pacer.misses();
+        wake.misses = pacer.misses();
         stats.late = pacer.late();
         stats.jitter_max_us = pacer.max_jitter_ns() as f64 * 1e-3;
         if pacer.ticks() > 0 {
@@ -191,6 +208,8 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     stats.extra.insert("fallback_hold_ticks".into(), holds as f64);
     og.write_stats(&mut stats.extra);
     ng.write_stats(&mut stats.extra);
+    ProcessLatency::new(&name, &wake.hist, wake.misses).write(&args.run_dir)?;
+    stats.extra.insert("loop_cpu_s".into(), launch::cpu_since(loop_cpu));
     stats.extra.insert("idle_at_end".into(), idle as u8 as f64);
     stats.finish(wall);
     stats.write(&args.stats_path(&name)).map_err(|e| format!("cannot write statistics: {e}"))?;

@@ -3,6 +3,7 @@
 
 pub mod contract;
 pub mod ipc;
+pub mod latency;
 pub mod launch;
 pub mod metrics;
 pub mod msg;

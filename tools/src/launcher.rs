@@ -138,6 +138,7 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
     std::fs::write(&scenario_path, sc.to_toml())
         .map_err(|e| format!("cannot write {}: {e}", scenario_path.display()))?;
     let _ = std::fs::remove_file(dir.join("summary.json"));
+    swarm_runtime::latency::clear_run(dir);
     let _ = std::fs::remove_file(dir.join(crate::record::RECORD_FILE));
 
     let common = |cmd: &mut Command| {
@@ -344,7 +345,10 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
         dir.join("stats.json"),
         serde_json::to_string_pretty(&serde_json::json!({ "wall_s": wall, "processes": all_stats })).expect("json"),
     );
+    // Merge the processes' latency histograms into latency.json.
+    let latency = swarm_runtime::latency::write_report(dir, sc.robots);
     result?;
+    latency?;
     let input_report = external::input_report(&all_stats);
     let summary_path = dir.join("summary.json");
     let text = std::fs::read_to_string(&summary_path)

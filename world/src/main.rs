@@ -7,11 +7,12 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use swarm_runtime::ipc::{self, Pacer};
+use swarm_runtime::latency::{ActuationLog, Histogram, ProcessLatency};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::metrics::Metrics;
 use swarm_runtime::msg::{Command, Header, Odometry, RobotTruth, Truth, FLAG_ACTIVE, SOURCE_SWARM};
 use swarm_runtime::scenario::{RobotTopic, Scenario};
-use swarm_world::World;
+use swarm_world::{DeferredMetrics, World};
 
 fn main() -> ExitCode {
     let args = match ChildArgs::parse(std::env::args().skip(1), false) {
@@ -48,12 +49,14 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let mut gate = ipc::RecorderGate::create(&node, sc.timing.dt_ns()).map_err(|e| e.to_string())?;
 
     let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    let loop_cpu = launch::cpu_times();
     let mode = if args.lockstep { "lockstep" } else { "realtime" };
     // lockstep: a recorder (if one started with us) must receive every sample
     let recording = args.lockstep && gate.detect();
     let mut last_truth_ns = None;
     let mut world = World::new(&prep);
-    let mut metrics = Metrics::new(n, sc.controller.r_s, sc.timing.physics_dt_s, false);
+    // lockstep observes the metrics of the steps between two ticks while it waits for commands
+    let mut metrics = DeferredMetrics::new(Metrics::new(n, sc.controller.r_s, sc.timing.physics_dt_s, false), n);
     let mut table = vec![RobotTruth::default(); n];
     let mut truth = Truth { count: n as u32, ..Default::default() };
     let mut last_cmd_seq: Vec<Option<u64>> = vec![None; n];
@@ -67,11 +70,17 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let started = ipc::monotonic_ns();
     let mut jitter_sum = 0u64;
     let mut stopped_early = false;
+    // latency figures (swarm_runtime::latency): step clock, applied commands, loop jitter
+    let mut actuation = ActuationLog::new(n, sc.timing.dt_ns(), Some(&args.run_dir.join("applied_commands.csv")))?;
+    let mut jitter = Histogram::new();
 
     while world.step() < total && world.active_count() > 0 {
         if let Some(p) = pacer.as_mut() {
             match p.wait_next() {
-                Some(tick) => jitter_sum += tick.jitter_ns,
+                Some(tick) => {
+                    jitter_sum += tick.jitter_ns;
+                    jitter.record_ns(tick.jitter_ns);
+                }
                 None => {
                     stopped_early = true;
                     break;
@@ -90,6 +99,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         // (the agents) only at control ticks, the rate they run at. Data goes out every step.
         let notify_truth = !args.lockstep || control_tick;
         let notify_odom = control_tick;
+        actuation.step_published(world.step(), ipc::monotonic_ns());
         // 2. publish odometry(t) then truth(t) (odometry first: an agent woken by its
         //    neighbours, which are computed from the truth, finds its odometry already there)
         for (i, p) in odom_pubs.iter().enumerate().filter_map(|(i, p)| p.as_ref().map(|p| (i, p))) {
@@ -111,6 +121,10 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         truth_pub.publish_with(truth, notify_truth).map_err(|e| e.to_string())?;
         stats.published += 1;
         last_truth_ns = Some(t_ns);
+        if args.lockstep && control_tick {
+            // observe the metrics of the steps since the last tick while the others work
+            metrics.flush(&prep.tube);
+        }
         if recording && gate.sync(t_ns, control_tick).map_err(|e| e.to_string())? == ipc::GateSync::Stopped {
             stopped_early = true;
             break;
@@ -134,6 +148,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                     command_timeout
                 ));
             }
+            let applied_ns = ipc::monotonic_ns();
             for &i in &active {
                 let c: Command = cmd_subs[i].last().expect("waited for it");
                 if c.header.sample_time_ns != t_ns {
@@ -146,6 +161,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                     last_cmd_seq[i] = Some(c.header.seq);
                     stats.received += 1;
                     from[i] += 1;
+                    actuation.applied(i, &c, world.step(), applied_ns);
                 }
                 world.set_command(i, c.a_c.into());
             }
@@ -157,6 +173,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                 stats.received += got as u64;
                 from[i] += got as u64;
                 if let Some(c) = newest {
+                    actuation.applied(i, &c, world.step(), ipc::monotonic_ns());
                     last_cmd_seq[i] = Some(c.header.seq);
                     world.set_command(i, c.a_c.into());
                 }
@@ -165,7 +182,10 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         // 3. integrate
         world.integrate(&prep.tube);
         world.truth_table(&mut table);
-        metrics.observe(&table, &prep.tube);
+        metrics.push(&table);
+        if !args.lockstep {
+            metrics.flush(&prep.tube);
+        }
         stats.loops += 1;
     }
 
@@ -182,7 +202,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     }
     stats.extra.insert("recorder_waits".into(), gate.waits() as f64);
     let wall = (ipc::monotonic_ns() - started) as f64 * 1e-9;
-    let summary = metrics.summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, mode);
+    let summary = metrics.finish(&prep.tube).summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, mode);
     let path = args.run_dir.join("summary.json");
     std::fs::write(&path, serde_json::to_string_pretty(&summary).expect("summary serialises"))
         .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
@@ -194,6 +214,9 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     }
     for (i, c) in from.iter().enumerate() {
         stats.extra.insert(format!("commands_from_{i}"), *c as f64);
+        if let Some(seq) = last_cmd_seq[i] {
+            stats.extra.insert(format!("last_command_seq_from_{i}"), seq as f64);
+        }
     }
     let progress: f64 = world
         .robots()
@@ -203,8 +226,13 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         .sum::<f64>()
         / n as f64;
     stats.extra.insert("mean_progress_m".into(), progress);
+    stats.extra.insert("commands_applied".into(), actuation.applied_counts().iter().sum::<u64>() as f64);
+    let mut lat = ProcessLatency::new("world", &jitter, stats.deadline_misses);
+    actuation.finish(&mut lat)?;
+    lat.write(&args.run_dir)?;
     stats.extra.insert("stopped_early".into(), stopped_early as u8 as f64);
     stats.extra.insert("simulated_s".into(), world.time_ns() as f64 * 1e-9);
+    stats.extra.insert("loop_cpu_s".into(), launch::cpu_since(loop_cpu));
     stats.finish(wall);
     stats.write(&args.stats_path("world")).map_err(|e| format!("cannot write statistics: {e}"))?;
     Ok(())
