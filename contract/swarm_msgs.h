@@ -33,7 +33,7 @@
 
 /* Domain: every process of a run sets iceoryx2 global.prefix and global.root-path to these. */
 #define SWARM_DEFAULT_DOMAIN "swarm"
-#define SWARM_MAX_DOMAIN_LEN 32u
+#define SWARM_MAX_DOMAIN_LEN 20u
 #define SWARM_DOMAIN_PREFIX_FMT "swarm_%s." /* domain name */
 #define SWARM_DOMAIN_ROOT_FMT "/tmp/iceoryx2/swarm_%s/" /* domain name */
 

@@ -20,7 +20,7 @@ TRUTH_SERVICE = "swarm/world/truth"
 RECORDER_PROGRESS_SERVICE = "swarm/recorder/progress"
 RECORDER_WAKE_SERVICE = "swarm/recorder/wake"  # event only
 DEFAULT_DOMAIN = "swarm"
-MAX_DOMAIN_LEN = 32
+MAX_DOMAIN_LEN = 20
 
 
 def robot_service(robot: int, topic: str) -> str:
