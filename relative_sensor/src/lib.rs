@@ -7,7 +7,8 @@ use swarm_runtime::faults::SensorFaults;
 use swarm_runtime::msg::{NeighborRel, Neighbors, RobotTruth, FLAG_ACTIVE, NEIGHBOR_CAPACITY};
 
 /// Robot i's neighbour sample at time `t_ns` under the sensor faults (dropout, delay, noise):
-/// `false` if the sample is dropped (nothing to deliver); else `out` is filled from the delayed
+/// `false` if nothing is delivered (dropped, or `t_ns` is before the delay); else `out` is filled
+/// from the delayed
 /// truth (`faults.source()`, or `truth` without a delay) with the extra noise added. Call
 /// `faults.push_truth(t_ns, truth)` first for this time. `truth` is the current truth (whose
 /// active flags say which robots count). The process and `swarm sim` both call this.
@@ -21,6 +22,10 @@ pub fn sense_faulty(
     out: &mut Neighbors,
 ) -> bool {
     let active = truth[i].active & FLAG_ACTIVE != 0;
+    if t_ns < faults.delay_ns() {
+        // nothing is old enough yet
+        return false;
+    }
     if faults.dropped(i, t_ns, active) {
         return false;
     }

@@ -11,7 +11,7 @@ use swarm_runtime::ipc;
 use swarm_runtime::latency::{ProcessLatency, WakeJitter};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::msg::{Header, Neighbors};
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::scenario::{RobotTopic, Scenario};
 
 fn main() -> ExitCode {
     let argv: Vec<String> = std::env::args().skip(1).collect();
@@ -46,8 +46,11 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let cfg = ipc::domain_config(&args.domain).map_err(|e| e.to_string())?;
     let node = ipc::create_node(&cfg, "relative_sensor").map_err(|e| e.to_string())?;
     let truth_sub = ipc::truth_subscriber(&node).map_err(|e| e.to_string())?;
-    let pubs =
-        (0..n).map(|i| ipc::neighbors_publisher(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+    // robots whose neighbours are external are skipped (the outside sensor owns their service)
+    let pubs = (0..n)
+        .map(|i| (!sc.is_external(RobotTopic::Neighbors, i)).then(|| ipc::neighbors_publisher(&node, i)).transpose())
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| e.to_string())?;
 
     launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
     let _inbox = (!args.standalone).then(launch::ControlInbox::spawn);
@@ -90,15 +93,17 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         let source_t = faults.push_truth(h.sample_time_ns, table);
         // neighbours go out for every truth sample; the agents are woken at their control ticks
         let notify = h.sample_time_ns % control_period_ns == 0;
-        for (i, p) in pubs.iter().enumerate().take(count) {
+        for (i, p) in pubs.iter().enumerate().take(count).filter_map(|(i, p)| p.as_ref().map(|p| (i, p))) {
             if !sense_faulty(&mut faults, table, i, h.sample_time_ns, r_d, &mut scratch, &mut out) {
-                // dropped: no data, but (at a tick) wake the agent so that it knows the tick passed
-                if notify {
-                    p.notify().map_err(|e| e.to_string())?;
+                // dropped or not due yet: lock-step sends a placeholder, so that the agent knows
+                // this tick has passed (and the world waits for the sensor at every tick)
+                if args.lockstep {
+                    p.publish_with(Neighbors::placeholder(h.sample_time_ns), notify).map_err(|e| e.to_string())?;
+                    stats.published += 1;
                 }
                 continue;
             }
-            out.header = Header { sample_time_ns: source_t, ..Default::default() };
+            out.header = Header { sample_time_ns: source_t.unwrap_or(h.sample_time_ns), ..Default::default() };
             p.publish_with(out, notify).map_err(|e| e.to_string())?;
             stats.published += 1;
         }

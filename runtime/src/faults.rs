@@ -624,24 +624,25 @@ impl SensorFaults {
     }
 
     /// Records the truth of `t_ns` and returns the sample time the neighbours sent now are
-    /// sensed from: `t − delay`, or the oldest truth kept at the start of the run. Without a
-    /// delay this is `t_ns` and nothing is copied; with one, [`Self::source`] holds the table.
-    pub fn push_truth(&mut self, t_ns: u64, table: &[RobotTruth]) -> u64 {
+    /// sensed from: `t − delay` (or the newest truth kept before it, if a sample was skipped);
+    /// `None` while `t < delay` (nothing is old enough yet: the sensor delivers nothing). Without
+    /// a delay this is `t_ns` and nothing is copied; with one, [`Self::source`] holds the table.
+    pub fn push_truth(&mut self, t_ns: u64, table: &[RobotTruth]) -> Option<u64> {
         if self.delay_ns == 0 {
-            return t_ns;
+            return Some(t_ns);
         }
         let mut buf = self.spare.pop().unwrap_or_default();
         buf.clear();
         buf.extend_from_slice(table);
         self.ring.push_back((t_ns, buf));
-        let want = t_ns.saturating_sub(self.delay_ns);
+        let want = t_ns.checked_sub(self.delay_ns)?;
         // drop what is older than the newest entry at or before `want`
         while self.ring.len() > 1 && self.ring[1].0 <= want {
             if let Some((_, b)) = self.ring.pop_front() {
                 self.spare.push(b);
             }
         }
-        self.ring[0].0
+        Some(self.ring[0].0)
     }
 
     /// The truth table chosen by the last [`Self::push_truth`] when there is a delay, else
@@ -654,19 +655,30 @@ impl SensorFaults {
         }
     }
 
-    /// Does robot `i` get nothing from the sample of time `t_ns`? One draw per robot and
-    /// control period: period k covers sample times in ((k−1)·T, k·T]. Counts drops of active
-    /// robots.
-    pub fn dropped(&mut self, i: usize, t_ns: u64, active: bool) -> bool {
+    fn draw_dropped(&self, i: usize, t_ns: u64) -> bool {
         if self.dropout <= 0.0 {
             return false;
         }
         let k = t_ns.div_ceil(self.period_ns);
-        let d = uniform(hash(&[self.seed, STREAM_DROPOUT, i as u64, k])) < self.dropout;
+        uniform(hash(&[self.seed, STREAM_DROPOUT, i as u64, k])) < self.dropout
+    }
+
+    /// Does robot `i` get nothing from the sample of time `t_ns`? One draw per robot and
+    /// control period: period k covers sample times in ((k−1)·T, k·T]. Counts drops of active
+    /// robots.
+    pub fn dropped(&mut self, i: usize, t_ns: u64, active: bool) -> bool {
+        let d = self.draw_dropped(i, t_ns);
         if d && active {
             self.counters.neighbor_samples_dropped += 1;
         }
         d
+    }
+
+    /// Will robot `i` get a neighbour sample for (the truth of) time `t_ns`? Not while
+    /// `t_ns < delay` and not when the sample is dropped. Pure: a lock-step agent asks it so as
+    /// not to wait for a sample that will not come.
+    pub fn delivers(&self, i: usize, t_ns: u64) -> bool {
+        t_ns >= self.delay_ns && !self.draw_dropped(i, t_ns)
     }
 
     /// Adds the extra noise to the neighbour table of robot `i`'s sample of time `t_ns` and
@@ -712,7 +724,7 @@ mod tests {
     use crate::msg::NeighborRel;
 
     fn timing() -> Timing {
-        Timing { physics_dt_s: 0.001, control_period_s: 0.02, noise_period_s: 0.02 }
+        Timing { physics_dt_s: 0.001, control_period_s: 0.02, noise_period_s: 0.02, lockstep_input_timeout_s: 1.0 }
     }
 
     #[test]
@@ -759,6 +771,7 @@ mod tests {
         let mut b = SensorFaults::new(&f, 7, &timing());
         let mut c = SensorFaults::new(&f, 8, &timing());
         let period = 20_000_000u64;
+        assert!((0..100u64).all(|k| a.delivers(3, k * period) != b.clone().dropped(3, k * period, false)));
         let (mut drops, mut differ) = (0, 0);
         for k in 0..20_000u64 {
             let t = k * period;
@@ -786,19 +799,23 @@ mod tests {
         let f = FaultSpec { sensor_delay_s: 0.04, ..Default::default() };
         let mut s = SensorFaults::new(&f, 1, &timing());
         let table = |x: f64| vec![RobotTruth { p: [x, 0.0], ..Default::default() }];
-        // lockstep: only control ticks
+        // lockstep: only control ticks; nothing before the delay has passed
         for k in 0..10u64 {
             let t = k * 20_000_000;
             let src = s.push_truth(t, &table(k as f64));
-            let want = t.saturating_sub(40_000_000);
-            assert_eq!(src, want);
+            assert_eq!(s.delivers(0, t), k >= 2);
+            let Some(want) = t.checked_sub(40_000_000) else {
+                assert_eq!(src, None);
+                continue;
+            };
+            assert_eq!(src, Some(want));
             assert_eq!(s.source().unwrap()[0].p[0], (want / 20_000_000) as f64);
         }
         // realtime: every physics step
         let mut s = SensorFaults::new(&f, 1, &timing());
         for k in 0..200u64 {
             let t = k * 1_000_000;
-            assert_eq!(s.push_truth(t, &table(k as f64)), t.saturating_sub(40_000_000));
+            assert_eq!(s.push_truth(t, &table(k as f64)), t.checked_sub(40_000_000));
         }
         assert!(s.ring.len() <= 42);
         let none = SensorFaults::new(&FaultSpec::default(), 1, &timing());

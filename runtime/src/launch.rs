@@ -30,6 +30,9 @@ pub fn wait_start() -> Result<u64, String> {
     if n == 0 {
         return Err("the launcher closed stdin before the start (launcher gone?)".into());
     }
+    if Control::parse(&line) == Ok(Control::Stop) {
+        return Err("the launcher stopped the run before the start".into());
+    }
     parse_start(&line)
 }
 
@@ -234,6 +237,9 @@ pub enum Control {
     AgentDied { robot: usize, how: String },
     /// `agent-restarted <robot>`: a new agent process for the robot is running.
     AgentRestarted { robot: usize },
+    /// `stop`: the launcher ends the run (it closes stdin next). Without it, the end of stdin
+    /// means the launcher died.
+    Stop,
 }
 
 impl Control {
@@ -242,6 +248,7 @@ impl Control {
         match self {
             Control::AgentDied { robot, how } => format!("agent-died {robot} {}", how.replace('\n', " ")),
             Control::AgentRestarted { robot } => format!("agent-restarted {robot}"),
+            Control::Stop => "stop".into(),
         }
     }
 
@@ -254,17 +261,19 @@ impl Control {
         match (word, robot) {
             ("agent-died", Some(robot)) => Ok(Control::AgentDied { robot, how: it.next().unwrap_or("").to_string() }),
             ("agent-restarted", Some(robot)) if it.next().is_none() => Ok(Control::AgentRestarted { robot }),
+            ("stop", None) if line == "stop" => Ok(Control::Stop),
             _ => Err(format!("unknown control line from the launcher: {line:?}")),
         }
     }
 }
 
 /// The child's end of the launcher's control lines: a thread reads stdin after the start line.
-/// End of stdin means the launcher is gone: the thread requests a stop
+/// End of stdin (the launcher stops the run, or it is gone) requests a stop
 /// ([`crate::ipc::request_stop`]).
 pub struct ControlInbox {
     rx: std::sync::mpsc::Receiver<Control>,
     gone: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    announced: std::sync::Arc<std::sync::atomic::AtomicBool>,
     parent: libc::pid_t,
 }
 
@@ -275,6 +284,8 @@ impl ControlInbox {
         let (tx, rx) = std::sync::mpsc::channel();
         let gone = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         let flag = gone.clone();
+        let announced = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let stop_line = announced.clone();
         let _ = std::thread::Builder::new().name("control".into()).spawn(move || {
             let stdin = std::io::stdin();
             let mut line = String::new();
@@ -282,7 +293,13 @@ impl ControlInbox {
                 line.clear();
                 match stdin.lock().read_line(&mut line) {
                     Ok(0) | Err(_) => {
+                        // the end of stdin without a `stop` line: the launcher died
                         flag.store(true, std::sync::atomic::Ordering::SeqCst);
+                        crate::ipc::request_stop();
+                        return;
+                    }
+                    Ok(_) if Control::parse(&line) == Ok(Control::Stop) => {
+                        stop_line.store(true, std::sync::atomic::Ordering::SeqCst);
                         crate::ipc::request_stop();
                         return;
                     }
@@ -298,14 +315,30 @@ impl ControlInbox {
             }
         });
         // SAFETY: getppid has no preconditions.
-        Self { rx, gone, parent: unsafe { libc::getppid() } }
+        Self { rx, gone, announced, parent: unsafe { libc::getppid() } }
     }
 
-    /// True once the launcher is gone: stdin ended, or this process was re-parented (the
-    /// kernel does that before it delivers the launcher's death signal).
-    pub fn launcher_gone(&self) -> bool {
-        // SAFETY: as above.
-        self.gone.load(std::sync::atomic::Ordering::SeqCst) || unsafe { libc::getppid() } != self.parent
+    /// After a stop request: was it because the launcher died? True once stdin ended without a
+    /// `stop` line or this process was re-parented; false once the `stop` line came. Neither
+    /// may be visible yet when the death signal arrives (`PR_SET_PDEATHSIG` fires when the
+    /// launcher's *thread* exits, before its other threads, the pipe and the re-parenting), so
+    /// this waits up to `wait` for one of them.
+    pub fn launcher_gone(&self, wait: std::time::Duration) -> bool {
+        use std::sync::atomic::Ordering::SeqCst;
+        let deadline = std::time::Instant::now() + wait;
+        loop {
+            if self.announced.load(SeqCst) {
+                return false;
+            }
+            // SAFETY: as above.
+            if self.gone.load(SeqCst) || (unsafe { libc::getppid() }) != self.parent {
+                return true;
+            }
+            if std::time::Instant::now() >= deadline {
+                return false;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
     }
 
     /// A control message that is waiting, if any (never blocks).
@@ -334,9 +367,11 @@ mod tests {
 
     #[test]
     fn control_lines_round_trip_and_reject_garbage() {
-        for c in
-            [Control::AgentDied { robot: 3, how: "killed by signal 9".into() }, Control::AgentRestarted { robot: 0 }]
-        {
+        for c in [
+            Control::AgentDied { robot: 3, how: "killed by signal 9".into() },
+            Control::AgentRestarted { robot: 0 },
+            Control::Stop,
+        ] {
             assert_eq!(Control::parse(&format!("{}\n", c.to_line())), Ok(c));
         }
         assert!(Control::parse("agent-died x y").is_err());

@@ -17,10 +17,22 @@ pub const NEIGHBOR_CAPACITY: usize = 32;
 pub const FLAG_ACTIVE: u32 = 1;
 /// `Command::flags`: the agent idles (its robot has passed); the command is zero.
 pub const FLAG_IDLE: u32 = 2;
+/// `Command::flags`: a safe fallback, not the controller's output: the neighbour set of this
+/// tick was rejected, missing or silent, so the agent brakes (v_c = 0, a_c = −k_v·v̂).
+pub const FLAG_FALLBACK_BRAKE: u32 = 4;
+/// `Command::flags`: a safe fallback: the odometry of this tick was rejected, missing or silent
+/// (no trustworthy v̂ to brake against), so the agent holds zero acceleration (a_c = 0, v_c = 0).
+pub const FLAG_FALLBACK_HOLD: u32 = 8;
 /// `Command::flags`: the agent has no command for this tick (it is stalled); the world keeps the
 /// held command, whose age grows towards the command timeout. Lockstep agents send it so the
 /// world need not wait for them.
-pub const FLAG_NO_COMMAND: u32 = 4;
+pub const FLAG_NO_COMMAND: u32 = 16;
+
+/// `Neighbors::truncated` of a lock-step placeholder: the simulated relative sensor dropped the
+/// sample of `header.sample_time_ns` (fault injection) or has none yet (an added delay at the
+/// start), and sends this instead (`count` = 0) so that the agent knows the tick has passed. An
+/// agent never uses it as a neighbour set.
+pub const NEIGHBORS_PLACEHOLDER: u32 = u32::MAX;
 
 /// Header at the start of every payload.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -132,6 +144,20 @@ impl Neighbors {
     /// The valid part of the neighbour table.
     pub fn valid(&self) -> &[NeighborRel] {
         &self.rel[..(self.count as usize).min(NEIGHBOR_CAPACITY)]
+    }
+
+    /// The lock-step placeholder for tick `t_ns` ([`NEIGHBORS_PLACEHOLDER`]).
+    pub fn placeholder(t_ns: u64) -> Self {
+        Self {
+            header: Header { sample_time_ns: t_ns, ..Default::default() },
+            truncated: NEIGHBORS_PLACEHOLDER,
+            ..Default::default()
+        }
+    }
+
+    /// Is this a lock-step placeholder rather than a neighbour set?
+    pub fn is_placeholder(&self) -> bool {
+        self.count == 0 && self.truncated == NEIGHBORS_PLACEHOLDER
     }
 }
 

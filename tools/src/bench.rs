@@ -171,6 +171,7 @@ fn run_opts(o: &BenchOptions, mode: Mode, tag: &str) -> RunOptions {
         bin_dir: o.bin_dir.clone(),
         ready_timeout: Duration::from_secs(120),
         stop_grace: Duration::from_secs(5),
+        external_timeout: Duration::from_secs(30),
         record: o.record,
         restarts: 0,
     }

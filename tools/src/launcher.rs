@@ -24,6 +24,8 @@ use swarm_runtime::launch::{self, Control, ProcessStats};
 use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::Prepared;
 
+use crate::external;
+
 /// How the world is clocked.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Mode {
@@ -56,6 +58,8 @@ pub struct RunOptions {
     pub ready_timeout: Duration,
     /// How long children get to stop after SIGTERM before SIGKILL.
     pub stop_grace: Duration,
+    /// How long the start waits for each outside publisher of the scenario's external streams.
+    pub external_timeout: Duration,
     /// Record every topic to `record.mcap` (`swarm record` as one more child, stopped last).
     pub record: bool,
     /// How many times a robot's agent is restarted after it died (0: never; the world keeps the
@@ -73,6 +77,9 @@ pub struct RunOutcome {
     pub run_dir: PathBuf,
     /// `true` when the run was stopped early by a signal.
     pub interrupted: bool,
+    /// Input problems the agents reported (rejected samples, silent streams, fallback ticks),
+    /// one line per robot; empty when every input was fine.
+    pub input_report: Vec<String>,
     /// Fault events of the run (also in `events.json`), sorted by time.
     pub events: Vec<FaultEvent>,
     /// Fault counters summed over the processes and the launcher (also in `stats.json`).
@@ -293,9 +300,9 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
     let sc = &prep.scenario;
     let cfg = ipc::domain_config(&opts.domain).map_err(|e| e.to_string())?;
     let stale = ipc::cleanup_stale(&cfg).map_err(|e| e.to_string())?;
-    if ipc::domain_is_busy(&cfg).map_err(|e| e.to_string())? {
+    if let Some(why) = external::domain_taken(&cfg, sc)? {
         return Err(format!(
-            "iceoryx2 domain `{}` is in use by another run (live nodes found); wait for it to end or pick another with --domain NAME",
+            "iceoryx2 domain `{}` is in use by another run ({why}); wait for it to end or pick another with --domain NAME",
             opts.domain
         ));
     }
@@ -309,8 +316,13 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
         }
     }
     // Nobody lives in the domain: whatever files it has are left from a run that crashed.
-    let cleaned_files = ipc::remove_domain_files(&opts.domain)
-        .map_err(|e| format!("cannot remove the stale files of domain `{}`: {e}", opts.domain))?;
+    // (Outside programs of external streams may already be there: then nothing is removed.)
+    let cleaned_files = if ipc::domain_is_busy(&cfg).map_err(|e| e.to_string())? {
+        0
+    } else {
+        ipc::remove_domain_files(&opts.domain)
+            .map_err(|e| format!("cannot remove the stale files of domain `{}`: {e}", opts.domain))?
+    };
     if stale.cleaned > 0 || cleaned_files > 0 {
         eprintln!(
             "swarm: domain `{}`: removed {} stale node(s) and {cleaned_files} leftover file(s) of an earlier run",
@@ -384,7 +396,8 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
         Role::Recorder => RECORDER.to_string(),
     };
     let mut roles = vec![Role::World, Role::Sensor];
-    roles.extend((0..sc.robots).map(Role::Agent));
+    // an external command means an outside controller: no robot_agent for that robot
+    roles.extend((0..sc.robots).filter(|&i| !sc.is_external(ipc::RobotTopic::Command, i)).map(Role::Agent));
     if opts.record {
         roles.push(Role::Recorder);
     }
@@ -452,6 +465,11 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
                 Err(mpsc::RecvTimeoutError::Disconnected) => result = Err("lost the children's output".into()),
             }
         }
+    }
+
+    // Outside publishers of external streams must be there before the start.
+    if result.is_ok() {
+        result = external::wait_for_publishers(&opts.domain, sc, opts.external_timeout, stop);
     }
 
     // Common start time, a little ahead so every child is waiting on it.
@@ -575,34 +593,29 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
     // Stop: every child at once (SIGTERM; the world writes its summary), SIGKILL after the grace.
     // A child still waiting for its start line sees the end of stdin instead.
     let stop_began = Instant::now();
-    let before_start = run_rec.t0_ns.is_none();
-    for p in procs.iter_mut() {
-        if before_start || p.pending_since.is_some() {
-            p.stdin = None;
-        }
-    }
+
     stop_all(&mut procs, opts.stop_grace);
     let stop_s = stop_began.elapsed().as_secs_f64();
     let wall = started.elapsed().as_secs_f64();
-    // Other participants (a monitor, an echo tool) leave the domain after the world; its files
-    // go only once nobody lives there (removing a living domain's files corrupts it).
-    let idle_deadline = Instant::now() + Duration::from_secs(3);
-    let mut idle = false;
-    while !idle && Instant::now() < idle_deadline {
-        idle = !ipc::domain_is_busy(&cfg).unwrap_or(true);
-        if !idle {
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-    if idle {
-        if let Err(e) = ipc::remove_domain_files(&opts.domain) {
-            eprintln!("swarm: warning: could not remove every file of domain `{}`: {e}", opts.domain);
-        }
+    // outside programs leave once the world is gone; never remove files under a living node
+    // (a monitor or an echo tool also leaves after the world)
+    let leave = if sc.external_streams().is_empty() {
+        Duration::from_secs(3)
     } else {
-        eprintln!(
-            "swarm: warning: domain `{}` is still used by another program after the run; its files stay",
-            opts.domain
-        );
+        opts.stop_grace.max(Duration::from_secs(5))
+    };
+    let staying = external::wait_until_domain_empty(&opts.domain, leave);
+    let removed = if staying.is_empty() {
+        ipc::remove_domain_files(&opts.domain)
+    } else {
+        let who: Vec<String> = staying.iter().map(|n| format!("{} (pid {})", n.name, n.pid)).collect();
+        Err(std::io::Error::other(format!(
+            "outside node(s) {} still in the domain; their files were left",
+            who.join(", ")
+        )))
+    };
+    if let Err(e) = removed {
+        eprintln!("swarm: warning: could not remove every file of domain `{}`: {e}", opts.domain);
     }
 
     // Collect the statistics and events the children wrote.
@@ -653,12 +666,13 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
     run_rec.write(dir);
     result.map_err(|e| format!("{e}\n{note}"))?;
     latency?;
+    let input_report = external::input_report(&all_stats);
     let summary_path = dir.join("summary.json");
     let text = std::fs::read_to_string(&summary_path)
         .map_err(|e| format!("the world wrote no summary ({}): {e}", summary_path.display()))?;
     let summary: Summary =
         serde_json::from_str(&text).map_err(|e| format!("cannot read {}: {e}", summary_path.display()))?;
-    Ok(RunOutcome { summary, run_dir: dir.clone(), interrupted, events, faults })
+    Ok(RunOutcome { summary, run_dir: dir.clone(), interrupted, input_report, events, faults })
 }
 
 /// Stops every child, the recorder last: it then has every sample the others published.
@@ -672,9 +686,18 @@ fn stop_some(procs: &mut [Proc], grace: Duration, which: impl Fn(&Proc) -> bool)
         // SAFETY: plain kill(2) on our own child's pid.
         unsafe { libc::kill(p.child.id() as i32, sig) };
     };
-    for p in procs.iter() {
-        if p.status.is_none() && which(p) {
-            signal(p, libc::SIGTERM);
+    // a child still waiting for its start line sees end of input and exits at once; a running
+    // one reads `stop` first, so it knows the launcher is not gone
+    for p in procs.iter_mut().filter(|p| which(p)) {
+        if let Some(mut s) = p.stdin.take() {
+            let _ = writeln!(s, "{}", Control::Stop.to_line()).and_then(|_| s.flush());
+        }
+    }
+    // world first, so it can finish its summary while the others still run
+    let order: Vec<usize> = (0..procs.len()).collect();
+    for &i in &order {
+        if procs[i].status.is_none() && which(&procs[i]) {
+            signal(&procs[i], libc::SIGTERM);
         }
     }
     let deadline = Instant::now() + grace;

@@ -3,6 +3,9 @@
 
 pub mod bench;
 pub mod export;
+pub mod external;
+pub mod hil;
+pub mod inspect;
 pub mod launcher;
 pub mod plot;
 pub mod record;

@@ -38,6 +38,12 @@ struct ScenarioArgs {
     /// Turn odometry noise off.
     #[arg(long)]
     no_noise: bool,
+    /// Take a stream from an outside publisher instead of the simulation (repeatable):
+    /// STREAM:ROBOTS with STREAM = odometry | neighbors | command and ROBOTS = 0 | 0,2 | 1-3 | all,
+    /// e.g. `--external neighbors:0`. Same as `[[streams]]` in the scenario. `swarm sim` has no
+    /// outside publishers and ignores it.
+    #[arg(long, value_name = "STREAM:ROBOTS")]
+    external: Vec<swarm_runtime::scenario::ExternalOverride>,
 }
 
 impl ScenarioArgs {
@@ -49,6 +55,7 @@ impl ScenarioArgs {
             robots: self.robots,
             duration_s: self.duration,
             no_noise: self.no_noise,
+            external: self.external.clone(),
         });
         Ok(sc)
     }
@@ -85,6 +92,9 @@ enum Cmd {
         /// Print the summary as one JSON object.
         #[arg(long)]
         json: bool,
+        /// Seconds the start waits for the outside publisher of each external stream.
+        #[arg(long, value_name = "S", default_value_t = 30.0)]
+        external_timeout: f64,
         /// Do not record the run's topics to <run directory>/record.mcap.
         #[arg(long)]
         no_record: bool,
@@ -179,6 +189,44 @@ enum Cmd {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// List the services of a domain with their publishers and subscribers (like
+    /// `ros2 topic list -v`).
+    List {
+        /// The run's domain.
+        #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN)]
+        domain: String,
+        /// Print the list as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the decoded samples of a service as they arrive (like `ros2 topic echo`), until
+    /// --count samples, Ctrl-C, or its publisher leaves.
+    Echo {
+        /// swarm/world/truth or swarm/robot/I/odometry|neighbors|command.
+        service: String,
+        /// The run's domain.
+        #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN)]
+        domain: String,
+        /// Stop after N samples.
+        #[arg(long, value_name = "N")]
+        count: Option<u64>,
+        /// One JSON object per line.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the message contract generated from the Rust types: the C header, the Python ctypes
+    /// module or the tables of docs/CONTRACT.md.
+    Contract {
+        /// The C/C++ header (contract/swarm_msgs.h).
+        #[arg(long = "c", group = "format")]
+        c: bool,
+        /// The Python ctypes module (examples/python/swarm_msgs.py).
+        #[arg(long, group = "format")]
+        python: bool,
+        /// The tables of docs/CONTRACT.md.
+        #[arg(long, group = "format")]
+        markdown: bool,
+    },
     /// Show a run directory: swarm metrics, latency table, per-process statistics.
     Report {
         /// A run directory written by `swarm run`.
@@ -251,17 +299,53 @@ fn run(cli: Cli) -> Result<(), String> {
         Cmd::Compare { sc, seeds, json, plot } => cmd_compare(&sc, seeds, json, plot),
         Cmd::Plot { run_dir, out, snapshots } => cmd_plot(&run_dir, out, snapshots),
         Cmd::Export { run_dir, csv, out } => cmd_export(&run_dir, csv, out),
-        Cmd::Run { sc, mode, domain, out, json, no_record, restart, max_restarts } => {
-            cmd_run(&sc, mode, domain, out, json, !no_record, if restart { max_restarts } else { 0 })
+        Cmd::Run { sc, mode, domain, out, json, external_timeout, no_record, restart, max_restarts } => {
+            cmd_run(&sc, mode, domain, out, json, external_timeout, !no_record, if restart { max_restarts } else { 0 })
         }
         Cmd::Soak { scenario, controller, seed, robots, duration, no_noise, every, domain, out, json, record } => {
-            let sc = ScenarioArgs { scenario, controller, seed, robots, duration: Some(duration), no_noise };
+            let sc = ScenarioArgs {
+                scenario,
+                controller,
+                seed,
+                robots,
+                duration: Some(duration),
+                no_noise,
+                external: Vec::new(),
+            };
             cmd_soak(&sc, every, domain, out, json, record)
         }
         Cmd::Record { args } => {
             let a = swarm_runtime::launch::ChildArgs::parse(args, false)
                 .map_err(|e| format!("{e}\n{}", swarm_runtime::launch::ChildArgs::usage("swarm record", false)))?;
             swarm_tools::record::run_recorder(&a)
+        }
+        Cmd::List { domain, json } => {
+            let rows = swarm_tools::inspect::list_services(&domain)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rows).expect("serialises"));
+            } else if rows.is_empty() {
+                println!("no services in domain `{domain}` (no run there?)");
+            } else {
+                print!("{}", swarm_tools::inspect::format_list(&rows));
+            }
+            Ok(())
+        }
+        Cmd::Echo { service, domain, count, json } => {
+            let stop = swarm_runtime::ipc::install_stop_handler().map_err(|e| e.to_string())?;
+            let o = swarm_tools::inspect::EchoOptions { domain, count, json };
+            swarm_tools::inspect::echo(&service, &o, stop, &mut std::io::stdout().lock())?;
+            Ok(())
+        }
+        Cmd::Contract { c, python, markdown } => {
+            use swarm_runtime::contract;
+            let text = match (c, python, markdown) {
+                (true, _, _) => contract::c_header(),
+                (_, true, _) => contract::python_module(),
+                (_, _, true) => contract::markdown(),
+                _ => return Err("say which: swarm contract --c | --python | --markdown".into()),
+            };
+            print!("{text}");
+            Ok(())
         }
         Cmd::Report { run_dir } => {
             let run = swarm_tools::report::load(&run_dir)?;
@@ -374,6 +458,7 @@ fn cmd_soak(
         bin_dir: launcher::default_bin_dir(),
         ready_timeout: std::time::Duration::from_secs(30),
         stop_grace: std::time::Duration::from_millis(1000),
+        external_timeout: std::time::Duration::from_secs(30),
         restarts: 0,
         record,
     };
@@ -566,15 +651,20 @@ fn cmd_bench(b: BenchArgs) -> Result<(), String> {
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
 fn cmd_run(
     args: &ScenarioArgs,
     mode: Mode,
     domain: String,
     out: Option<PathBuf>,
     json: bool,
+    external_timeout_s: f64,
     record: bool,
     restarts: u32,
 ) -> Result<(), String> {
+    if !(external_timeout_s.is_finite() && external_timeout_s > 0.0) {
+        return Err(format!("--external-timeout must be a positive number of seconds, got {external_timeout_s}"));
+    }
     let stop = swarm_runtime::ipc::install_stop_handler().map_err(|e| e.to_string())?;
     let sc = args.load()?;
     let prep = sc.prepare().map_err(|e| e.to_string())?;
@@ -589,6 +679,7 @@ fn cmd_run(
         bin_dir: launcher::default_bin_dir(),
         ready_timeout: std::time::Duration::from_secs(30),
         stop_grace: std::time::Duration::from_millis(1000),
+        external_timeout: std::time::Duration::from_secs_f64(external_timeout_s),
         record,
         restarts,
     };
@@ -616,6 +707,9 @@ fn cmd_run(
         }
         if outcome.interrupted {
             println!("  (stopped early by a signal)");
+        }
+        for line in &outcome.input_report {
+            println!("  inputs              {line}");
         }
     }
     Ok(())

@@ -4,12 +4,13 @@
 use std::io::Write;
 
 use swarm_relative_sensor::sense_faulty;
+use swarm_robot_agent::inputs::{self, Decision, StreamGuard};
 use swarm_robot_agent::{control_tick, Controller};
 use swarm_runtime::faults::{
     sort_events, CommandWatchdog, FaultCounters, FaultEvent, OdometryFaults, SensorFaults, Windows,
 };
 use swarm_runtime::metrics::{Metrics, Summary};
-use swarm_runtime::msg::{Neighbors, RobotTruth};
+use swarm_runtime::msg::{Header, Neighbors, Odometry, RobotTruth, FLAG_ACTIVE};
 use swarm_runtime::scenario::Prepared;
 use swarm_runtime::Vector2;
 use swarm_world::World;
@@ -23,8 +24,11 @@ pub struct Sim<'a> {
     world: World,
     agents: Vec<Controller>,
     truth: Vec<RobotTruth>,
-    /// Per robot: the last neighbour set delivered to its agent.
-    neighbors: Vec<Neighbors>,
+    /// Per robot: the neighbour set being sensed (scratch).
+    neighbors: Neighbors,
+    /// Per robot: its agent's input guards (validation, deadline), as in the process.
+    odom_guards: Vec<StreamGuard<Odometry>>,
+    nbr_guards: Vec<StreamGuard<Neighbors>>,
     /// Per robot: its odometry (p̂, v̂) at the current step, as the world publishes it.
     odom: Vec<([f64; 2], [f64; 2])>,
     scratch: Vec<(f64, usize)>,
@@ -56,7 +60,9 @@ impl<'a> Sim<'a> {
             world: World::new(prep),
             agents: (0..n).map(|_| Controller::new(sc.controller, sc.timing.control_period_s)).collect(),
             truth: vec![RobotTruth::default(); n],
-            neighbors: vec![Neighbors::default(); n],
+            neighbors: Neighbors::default(),
+            odom_guards: (0..n).map(StreamGuard::new).collect(),
+            nbr_guards: (0..n).map(StreamGuard::new).collect(),
             odom: vec![([0.0; 2], [0.0; 2]); n],
             scratch: Vec::with_capacity(n),
             metrics: Metrics::new(n, sc.controller.r_s, sc.timing.physics_dt_s, keep_series),
@@ -101,22 +107,49 @@ impl<'a> Sim<'a> {
                 let active = self.world.robots()[i].active;
                 let (p_hat, v_hat) = (Vector2::from(self.odom[i].0), Vector2::from(self.odom[i].1));
                 let (v_c, a_c) = if active {
-                    // a dropped sample leaves the agent with the last neighbour set it got
-                    sense_faulty(
+                    // the agent's inputs, through the same guards as in the process: this
+                    // tick's odometry, and the neighbour sample unless the faults drop it
+                    let head = |sample_time_ns| Header { sample_time_ns, source: i as u32, ..Default::default() };
+                    let odom = Odometry {
+                        header: head(t_ns),
+                        p_hat: self.odom[i].0,
+                        v_hat: self.odom[i].1,
+                        flags: FLAG_ACTIVE,
+                        _pad: 0,
+                    };
+                    let _ = self.odom_guards[i].offer(&odom);
+                    if sense_faulty(
                         &mut self.sensor_faults,
                         &self.truth,
                         i,
                         t_ns,
                         sc.controller.r_d,
                         &mut self.scratch,
-                        &mut self.neighbors[i],
-                    );
+                        &mut self.neighbors,
+                    ) {
+                        self.neighbors.header = head(t_ns - self.sensor_faults.delay_ns());
+                        let _ = self.nbr_guards[i].offer(&self.neighbors);
+                    }
                     if self.stalls.observe(i, t_ns, &mut self.events) {
                         self.stalled_ticks += 1;
                         (Default::default(), self.world.robots()[i].a)
                     } else {
-                        let out =
-                            control_tick(&mut self.agents[i], tube, p_hat, v_hat, self.neighbors[i].valid(), active);
+                        let nbr_time = t_ns.saturating_sub(self.sensor_faults.delay_ns());
+                        let os = self.odom_guards[i].end_tick(t_ns, Some(t_ns));
+                        let ns = self.nbr_guards[i].end_tick(t_ns, Some(nbr_time));
+                        let nb = self.nbr_guards[i].newest().copied().unwrap_or_default();
+                        let agent = &mut self.agents[i];
+                        let out = match inputs::decide(os, ns) {
+                            Decision::Control => control_tick(agent, tube, p_hat, v_hat, nb.valid(), active),
+                            Decision::Brake => {
+                                agent.reset();
+                                inputs::brake(sc.controller.k_v, v_hat)
+                            }
+                            Decision::Hold => {
+                                agent.reset();
+                                inputs::hold()
+                            }
+                        };
                         if self.watchdog.command(i, t_ns, t_ns, &mut self.events) {
                             self.world.set_command(i, out.a_c);
                         }

@@ -29,6 +29,7 @@ fn opts(mode: Mode, tag: &str) -> RunOptions {
         stop_grace: Duration::from_secs(1),
         record: false,
         restarts: 0,
+        external_timeout: Duration::from_secs(30),
     }
 }
 

@@ -13,7 +13,7 @@ use swarm_runtime::latency::{ActuationLog, Histogram, ProcessLatency};
 use swarm_runtime::launch::{self, ChildArgs, Control, ControlInbox, FileWriter, ProcessStats};
 use swarm_runtime::metrics::Metrics;
 use swarm_runtime::msg::{Command, Header, Odometry, RobotTruth, Truth, FLAG_ACTIVE, FLAG_NO_COMMAND, SOURCE_SWARM};
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::scenario::{RobotTopic, Scenario};
 use swarm_world::{DeferredMetrics, World};
 
 /// How often the world saves its results so far (wall time).
@@ -83,8 +83,11 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let cfg = ipc::domain_config(&args.domain).map_err(|e| e.to_string())?;
     let node = ipc::create_node(&cfg, "world").map_err(|e| e.to_string())?;
     let truth_pub = ipc::truth_publisher(&node).map_err(|e| e.to_string())?;
-    let odom_pubs =
-        (0..n).map(|i| ipc::odometry_publisher(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+    // robots whose odometry is external get none from the world (the outside publisher owns it)
+    let odom_pubs = (0..n)
+        .map(|i| (!sc.is_external(RobotTopic::Odometry, i)).then(|| ipc::odometry_publisher(&node, i)).transpose())
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| e.to_string())?;
     let cmd_subs =
         (0..n).map(|i| ipc::command_subscriber(&node, i)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
     let mut gate = ipc::RecorderGate::create(&node, sc.timing.dt_ns()).map_err(|e| e.to_string())?;
@@ -104,7 +107,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
     let mut events: Vec<FaultEvent> = Vec::new();
     // lockstep: agents reported dead (or unresponsive) are not waited for until they answer again
     let mut gone = vec![false; n];
-    let lockstep_wait_ns = (sc.watchdog.lockstep_wait_s * 1e9) as u64;
+    let lockstep_wait_ns = sc.lockstep_agent_wait().as_nanos() as u64;
     let mut table = vec![RobotTruth::default(); n];
     let mut truth = Truth { count: n as u32, ..Default::default() };
     let mut last_cmd_id: Vec<Option<(u64, u64)>> = vec![None; n];
@@ -195,7 +198,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         actuation.step_published(world.step(), ipc::monotonic_ns());
         // 2. publish odometry(t) then truth(t) (odometry first: an agent woken by its
         //    neighbours, which are computed from the truth, finds its odometry already there)
-        for (i, p) in odom_pubs.iter().enumerate() {
+        for (i, p) in odom_pubs.iter().enumerate().filter_map(|(i, p)| p.as_ref().map(|p| (i, p))) {
             let (p_hat, v_hat) = world.odometry(i);
             let (p_hat, v_hat) = odo_faults.apply(i, t_ns, [p_hat.x, p_hat.y], [v_hat.x, v_hat.y], &mut events);
             let r = &world.robots()[i];
@@ -252,8 +255,8 @@ fn run(args: &ChildArgs) -> Result<(), String> {
                             Some(i),
                             "agent_unresponsive",
                             format!(
-                                "no command within {} s of wall time; not waited for any more",
-                                sc.watchdog.lockstep_wait_s
+                                "no command within {:.1} s of wall time; not waited for any more",
+                                sc.lockstep_agent_wait().as_secs_f64()
                             ),
                         ));
                     }
@@ -337,7 +340,7 @@ fn run(args: &ChildArgs) -> Result<(), String> {
         }
     }
     stats.extra.insert("recorder_waits".into(), gate.waits() as f64);
-    if inbox.as_ref().is_some_and(|i| i.launcher_gone()) {
+    if stopped_early && inbox.as_ref().is_some_and(|i| i.launcher_gone(Duration::from_millis(500))) {
         events.push(FaultEvent::at(
             world.time_ns(),
             None,
