@@ -1,7 +1,11 @@
 //! The world: plant (double integrator, SPEC §2) and odometry drift model, as pure computation.
-//! The `world` process and the in-process reference simulation both drive this same code.
+//! [`task::Plant`] owns the per-step behaviour (commands, watchdog, faults, metrics);
+//! [`node`] runs it as the `world` process, and the in-process reference simulation runs the
+//! same task.
 
 mod deferred;
+
+pub mod task;
 pub use deferred::DeferredMetrics;
 
 use rand_chacha::rand_core::{RngCore, SeedableRng};

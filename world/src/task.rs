@@ -1,0 +1,605 @@
+//! The world's task: every per-tick decision of the plant, with no I/O. The `world` process
+//! ([`crate::node`]) and the in-process reference simulation (`swarm sim`) both run it.
+//!
+//! One physics step, in the canonical order (docs/MODEL.md):
+//!
+//! 1. [`Plant::begin_step`]: noise, the odometry the world publishes (injected freezes applied),
+//!    the truth sample of the step;
+//! 2. the commands of the step, one [`Plant::command`] per command received (lock-step: at a
+//!    control tick, one per [`Plant::awaited`] robot, plus what given-up agents sent);
+//! 3. [`Plant::end_step`]: the command watchdog and its fallback, integration, the metrics.
+//!
+//! The launcher's news about agents arrives through [`Plant::agent_died`],
+//! [`Plant::agent_restarted`] and [`Plant::agent_unresponsive`]. The task never touches
+//! iceoryx2, clocks, threads or files: wall-clock waits are the caller's, and it reports them.
+
+use swarm_runtime::faults::{CommandWatchdog, FaultCounters, FaultEvent, OdometryFaults};
+use swarm_runtime::metrics::{Metrics, Summary};
+use swarm_runtime::msg::{Command, Header, Odometry, RobotTruth, Truth, FLAG_ACTIVE, FLAG_NO_COMMAND};
+use swarm_runtime::scenario::{Prepared, RobotTopic};
+
+use crate::{DeferredMetrics, World};
+
+/// What one step publishes (filled by [`Plant::begin_step`]).
+#[derive(Debug, Clone, Default)]
+pub struct StepSamples {
+    /// Simulated time of the step (ns).
+    pub t_ns: u64,
+    /// Physics step k.
+    pub step: u64,
+    /// Is the step a control tick?
+    pub control_tick: bool,
+    /// Per robot: the odometry the world publishes (None for robots whose odometry is external).
+    pub odometry: Vec<Option<Odometry>>,
+    /// The truth sample of this step (count = robots).
+    pub truth: Truth,
+}
+
+/// What [`Plant::command`] did with a command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CommandOutcome {
+    /// Set as the robot's command (held until the next one).
+    Applied,
+    /// Older than the newest command the watchdog applied: counted, not set.
+    Stale,
+    /// The command already taken (same sequence number and publish time); ignored.
+    Duplicate,
+    /// The agent says it has no command for this tick (`FLAG_NO_COMMAND`): counted, the held
+    /// command stays and keeps ageing.
+    NoCommand,
+    /// Lock-step: the robot has passed; its agent's commands are not taken.
+    Inactive,
+}
+
+/// What [`Plant::command`] refuses.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PlantError {
+    /// Lock-step: an awaited agent answered a tick other than the current one.
+    #[error("lockstep: robot {robot} answered t = {answered_ns} ns for tick t = {tick_ns} ns")]
+    WrongTick { robot: usize, answered_ns: u64, tick_ns: u64 },
+    /// A command for a robot the scenario does not have.
+    #[error("command for robot {robot}, but the scenario has {robots} robots")]
+    NoSuchRobot { robot: usize, robots: usize },
+}
+
+/// Figures of the world's statistics that the task knows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantStats {
+    /// Per robot: commands taken (realtime: received, superseded ones included).
+    pub commands_from: Vec<u64>,
+    /// Per robot: sequence number of the newest command taken.
+    pub last_command_seq: Vec<Option<u64>>,
+    /// Per robot: true speed now (m/s).
+    pub speed_final: Vec<f64>,
+    /// Mean progress along the tube since the start (m).
+    pub mean_progress_m: f64,
+    /// Simulated time now (s).
+    pub simulated_s: f64,
+}
+
+/// The plant of the whole swarm with everything that happens to it each step.
+#[derive(Debug, Clone)]
+pub struct Plant<'a> {
+    prep: &'a Prepared,
+    lockstep: bool,
+    total_steps: u64,
+    world: World,
+    watchdog: CommandWatchdog,
+    odometry_faults: OdometryFaults,
+    /// Lock-step observes the metrics of the steps between two ticks later
+    /// ([`Plant::observe_pending`]); realtime at once.
+    metrics: DeferredMetrics,
+    events: Vec<FaultEvent>,
+    /// Per robot: the world publishes its odometry (it is not external).
+    own_odometry: Vec<bool>,
+    /// Per robot (lock-step): its agent was reported dead or unresponsive; not waited for until
+    /// it answers again.
+    given_up: Vec<bool>,
+    /// Per robot: (seq, publish time) of the newest command taken.
+    last_command_id: Vec<Option<(u64, u64)>>,
+    commands_from: Vec<u64>,
+    /// The truth table after the last integration (scratch for the metrics).
+    table: Vec<RobotTruth>,
+    /// Time of the newest truth sample [`Plant::begin_step`] gave out.
+    last_truth_ns: Option<u64>,
+}
+
+impl<'a> Plant<'a> {
+    /// The plant at step 0, robots at rest at their starts.
+    pub fn new(prep: &'a Prepared, lockstep: bool) -> Self {
+        let sc = &prep.scenario;
+        let n = prep.starts.len();
+        Self {
+            prep,
+            lockstep,
+            total_steps: sc.total_steps(),
+            world: World::new(prep),
+            watchdog: CommandWatchdog::new(&sc.watchdog, &sc.timing, sc.controller.k_v, n),
+            odometry_faults: OdometryFaults::new(&sc.faults, n),
+            metrics: DeferredMetrics::new(Metrics::new(n, sc.controller.r_s, sc.timing.physics_dt_s, false), n),
+            events: Vec::new(),
+            own_odometry: (0..n).map(|i| !sc.is_external(RobotTopic::Odometry, i)).collect(),
+            given_up: vec![false; n],
+            last_command_id: vec![None; n],
+            commands_from: vec![0; n],
+            table: vec![RobotTruth::default(); n],
+            last_truth_ns: None,
+        }
+    }
+
+    /// Keeps the d_t,all series in the metrics (for plots). Call before the first step.
+    pub fn keep_series(mut self, keep: bool) -> Self {
+        debug_assert_eq!(self.world.step(), 0, "keep_series after the start");
+        let sc = &self.prep.scenario;
+        let n = self.robots();
+        self.metrics = DeferredMetrics::new(Metrics::new(n, sc.controller.r_s, sc.timing.physics_dt_s, keep), n);
+        self
+    }
+
+    fn robots(&self) -> usize {
+        self.table.len()
+    }
+
+    /// Has the run ended (duration reached, or every robot of an open tube passed)?
+    pub fn done(&self) -> bool {
+        self.world.step() >= self.total_steps || self.world.active_count() == 0
+    }
+
+    /// Canonical step 1: the noise of the step; fills `out` with the odometry the world
+    /// publishes (freezes applied, only for robots whose odometry is not external) and the truth.
+    pub fn begin_step(&mut self, out: &mut StepSamples) {
+        let n = self.robots();
+        self.world.begin_step();
+        let t_ns = self.world.time_ns();
+        out.t_ns = t_ns;
+        out.step = self.world.step();
+        out.control_tick = self.world.is_control_tick();
+        out.odometry.resize(n, None);
+        for i in 0..n {
+            out.odometry[i] = self.own_odometry[i].then(|| self.odometry(i, t_ns));
+        }
+        self.world.truth_table(&mut out.truth.robots[..n]);
+        out.truth.header = Header { sample_time_ns: t_ns, ..Default::default() };
+        out.truth.count = n as u32;
+        self.last_truth_ns = Some(t_ns);
+    }
+
+    fn odometry(&mut self, i: usize, t_ns: u64) -> Odometry {
+        let (p, v) = self.world.odometry(i);
+        let (p_hat, v_hat) = self.odometry_faults.apply(i, t_ns, [p.x, p.y], [v.x, v.y], &mut self.events);
+        let active = self.world.robots()[i].active;
+        Odometry {
+            header: Header { sample_time_ns: t_ns, ..Default::default() },
+            p_hat,
+            v_hat,
+            flags: if active { FLAG_ACTIVE } else { 0 },
+            _pad: 0,
+        }
+    }
+
+    /// Lock-step, at a control tick: the robots whose command the world waits for (active, agent
+    /// not given up). Empty otherwise.
+    pub fn awaited(&self) -> impl Iterator<Item = usize> + '_ {
+        let tick = self.lockstep && self.world.is_control_tick();
+        (0..self.robots()).filter(move |&i| tick && self.world.robots()[i].active && !self.given_up[i])
+    }
+
+    /// Was robot `robot`'s agent given up (reported dead or unresponsive, no command since)?
+    pub fn is_given_up(&self, robot: usize) -> bool {
+        self.given_up.get(robot).copied().unwrap_or(false)
+    }
+
+    /// The launcher reported robot `robot`'s agent dead (`how`: its exit): not waited for; its
+    /// next command counts as resumed. Unknown robots are ignored.
+    pub fn agent_died(&mut self, robot: usize, how: &str) {
+        if robot < self.robots() {
+            self.given_up[robot] = true;
+            self.watchdog.agent_died(robot);
+            self.events.push(FaultEvent::at(self.world.time_ns(), Some(robot), "agent_died", how));
+        }
+    }
+
+    /// The launcher restarted robot `robot`'s agent. Unknown robots are ignored.
+    pub fn agent_restarted(&mut self, robot: usize) {
+        if robot < self.robots() {
+            let e =
+                FaultEvent::at(self.world.time_ns(), Some(robot), "agent_restarted", "a new agent process is running");
+            self.events.push(e);
+        }
+    }
+
+    /// Lock-step: robot `robot`'s agent did not answer within `waited_s` of wall time; it is not
+    /// waited for any more (until it answers again).
+    pub fn agent_unresponsive(&mut self, robot: usize, waited_s: f64) {
+        if robot < self.robots() {
+            self.given_up[robot] = true;
+            let detail = format!("no command within {waited_s:.1} s of wall time; not waited for any more");
+            self.events.push(FaultEvent::at(self.world.time_ns(), Some(robot), "agent_unresponsive", detail));
+        }
+    }
+
+    /// A command from robot `robot`'s agent at the current step. Ignores the command already
+    /// taken (same seq and publish time); in lock-step, an agent waited for must answer the
+    /// current tick (`header.sample_time_ns` = the tick), a given-up one is taken as it comes and
+    /// waited for again. A `FLAG_NO_COMMAND` command keeps the held one. Otherwise the watchdog
+    /// ages it by its tick and the robot's command is set.
+    pub fn command(&mut self, robot: usize, c: &Command) -> Result<CommandOutcome, PlantError> {
+        if robot >= self.robots() {
+            return Err(PlantError::NoSuchRobot { robot, robots: self.robots() });
+        }
+        if self.lockstep && !self.world.robots()[robot].active {
+            return Ok(CommandOutcome::Inactive);
+        }
+        let id = (c.header.seq, c.header.publish_time_ns);
+        if self.last_command_id[robot] == Some(id) {
+            return Ok(CommandOutcome::Duplicate);
+        }
+        let t_ns = self.world.time_ns();
+        if self.lockstep && !self.given_up[robot] && c.header.sample_time_ns != t_ns {
+            return Err(PlantError::WrongTick { robot, answered_ns: c.header.sample_time_ns, tick_ns: t_ns });
+        }
+        self.given_up[robot] = false;
+        self.last_command_id[robot] = Some(id);
+        self.commands_from[robot] += 1;
+        if c.flags & FLAG_NO_COMMAND != 0 {
+            return Ok(CommandOutcome::NoCommand);
+        }
+        if self.watchdog.command(robot, c.header.sample_time_ns, t_ns, &mut self.events) {
+            self.world.set_command(robot, c.a_c.into());
+            Ok(CommandOutcome::Applied)
+        } else {
+            Ok(CommandOutcome::Stale)
+        }
+    }
+
+    /// Realtime: `count` more commands of robot `robot` arrived during the step and were
+    /// superseded by a newer one before they were taken (counted only).
+    pub fn superseded(&mut self, robot: usize, count: u64) {
+        if let Some(c) = self.commands_from.get_mut(robot) {
+            *c += count;
+        }
+    }
+
+    /// Canonical steps 2 (end) and 3: the watchdog's fallback for robots whose commands stopped,
+    /// integration (robots that crossed the finishing line retire), the metrics of the new state
+    /// (realtime: observed now; lock-step: at the next [`Plant::observe_pending`]).
+    pub fn end_step(&mut self) {
+        let tube = &self.prep.tube;
+        self.world.watchdog_step(&mut self.watchdog, &mut self.events);
+        self.world.integrate(tube);
+        self.world.truth_table(&mut self.table);
+        self.metrics.push(&self.table);
+        if !self.lockstep {
+            self.metrics.flush(tube);
+        }
+    }
+
+    /// Observes the metrics of the steps since the last call (lock-step: at a control tick,
+    /// while the agents compute). Also before reading [`Plant::metrics`] at the end of a run.
+    pub fn observe_pending(&mut self) {
+        self.metrics.flush(&self.prep.tube);
+    }
+
+    /// The truth sample of the state after the last step, if no [`Plant::begin_step`] gave it
+    /// out yet (so that a recording holds every state the metrics observed).
+    pub fn final_truth(&self) -> Option<Truth> {
+        let t_ns = self.world.time_ns();
+        if self.last_truth_ns == Some(t_ns) {
+            return None;
+        }
+        let n = self.robots();
+        let mut truth = Truth { count: n as u32, ..Default::default() };
+        truth.header.sample_time_ns = t_ns;
+        self.world.truth_table(&mut truth.robots[..n]);
+        Some(truth)
+    }
+
+    /// The world state.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The metrics observed so far (not the steps pending in lock-step).
+    pub fn metrics(&self) -> &Metrics {
+        self.metrics.observed()
+    }
+
+    /// Steps whose metrics are not observed yet.
+    pub fn pending_steps(&self) -> usize {
+        self.metrics.pending_steps()
+    }
+
+    /// The summary of everything so far (pending steps included) for run mode `mode`.
+    pub fn summary(&self, mode: &str) -> Summary {
+        let sc = &self.prep.scenario;
+        let of = |m: &Metrics| m.summary(&sc.name, sc.controller.kind.as_str(), sc.seed, self.robots(), mode);
+        if self.metrics.pending_steps() == 0 {
+            of(self.metrics.observed())
+        } else {
+            of(&self.metrics.clone().finish(&self.prep.tube))
+        }
+    }
+
+    /// The world's fault counters: the watchdog's and the odometry freezes'.
+    pub fn fault_counters(&self) -> FaultCounters {
+        let mut c = *self.watchdog.counters();
+        c.odometry_frozen_steps = self.odometry_faults.frozen_steps();
+        c
+    }
+
+    /// The fault events so far, in the order they happened.
+    pub fn events(&self) -> &[FaultEvent] {
+        &self.events
+    }
+
+    /// The figures of the world's statistics.
+    pub fn stats(&self) -> PlantStats {
+        let robots = self.world.robots();
+        let tube = &self.prep.tube;
+        let progress: f64 =
+            robots.iter().zip(&self.prep.starts).map(|(r, s0)| tube.project(&r.p).s - tube.project(s0).s).sum();
+        PlantStats {
+            commands_from: self.commands_from.clone(),
+            last_command_seq: self.last_command_id.iter().map(|id| id.map(|(seq, _)| seq)).collect(),
+            speed_final: robots.iter().map(|r| r.v.norm()).collect(),
+            mean_progress_m: progress / self.robots() as f64,
+            simulated_s: self.world.time_ns() as f64 * 1e-9,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use swarm_runtime::faults::CommandWatchdog;
+    use swarm_runtime::scenario::{Scenario, Source};
+    use swarm_runtime::Vector2;
+
+    const TICK_NS: u64 = 20_000_000; // paper-sim: 20 ms control period, 1 ms physics step
+
+    fn prep(duration_s: f64) -> Prepared {
+        let mut sc = Scenario::paper_sim();
+        sc.duration_s = duration_s;
+        sc.prepare().unwrap()
+    }
+
+    fn cmd(t_ns: u64, seq: u64, a: [f64; 2]) -> Command {
+        Command {
+            header: Header { sample_time_ns: t_ns, seq, publish_time_ns: 1000 + seq, ..Default::default() },
+            a_c: a,
+            ..Default::default()
+        }
+    }
+
+    /// Runs steps (no commands) until the plant is at a control tick after `begin_step`.
+    fn to_next_tick(p: &mut Plant, s: &mut StepSamples) {
+        loop {
+            p.end_step();
+            p.begin_step(s);
+            if s.control_tick {
+                return;
+            }
+        }
+    }
+
+    #[test]
+    fn a_lockstep_command_for_another_tick_is_an_error_naming_robot_and_ticks() {
+        let prep = prep(1.0);
+        let mut p = Plant::new(&prep, true);
+        let mut s = StepSamples::default();
+        p.begin_step(&mut s);
+        to_next_tick(&mut p, &mut s);
+        assert_eq!(s.t_ns, TICK_NS);
+        let e = p.command(2, &cmd(0, 0, [0.1, 0.0])).unwrap_err();
+        assert_eq!(e, PlantError::WrongTick { robot: 2, answered_ns: 0, tick_ns: TICK_NS });
+        assert_eq!(e.to_string(), "lockstep: robot 2 answered t = 0 ns for tick t = 20000000 ns");
+        assert_eq!(p.command(2, &cmd(TICK_NS, 1, [0.1, 0.0])), Ok(CommandOutcome::Applied));
+        assert!(matches!(p.command(9, &cmd(TICK_NS, 1, [0.0; 2])), Err(PlantError::NoSuchRobot { robot: 9, .. })));
+    }
+
+    #[test]
+    fn a_duplicate_command_is_ignored() {
+        let prep = prep(1.0);
+        for lockstep in [true, false] {
+            let mut p = Plant::new(&prep, lockstep);
+            let mut s = StepSamples::default();
+            p.begin_step(&mut s);
+            assert_eq!(p.command(0, &cmd(0, 5, [0.2, 0.0])), Ok(CommandOutcome::Applied));
+            assert_eq!(p.command(0, &cmd(0, 5, [0.9, 0.9])), Ok(CommandOutcome::Duplicate));
+            assert_eq!(p.world().robots()[0].a, Vector2::new(0.2, 0.0));
+            let st = p.stats();
+            assert_eq!((st.commands_from[0], st.last_command_seq[0]), (1, Some(5)));
+            assert_eq!(st.last_command_seq[1], None);
+        }
+    }
+
+    #[test]
+    fn no_command_keeps_the_held_command_and_lets_it_age() {
+        let prep = prep(1.0);
+        let mut p = Plant::new(&prep, true);
+        let mut s = StepSamples::default();
+        p.begin_step(&mut s);
+        assert_eq!(p.command(3, &cmd(0, 0, [0.3, -0.1])), Ok(CommandOutcome::Applied));
+        let mut none = cmd(TICK_NS, 1, [5.0, 5.0]);
+        none.flags = FLAG_NO_COMMAND;
+        // the timeout is 5 periods: NO_COMMAND answers every tick, yet the fallback engages
+        for k in 1..=5u64 {
+            to_next_tick(&mut p, &mut s);
+            none.header.sample_time_ns = s.t_ns;
+            none.header.seq = k;
+            assert_eq!(p.command(3, &none), Ok(CommandOutcome::NoCommand));
+            if k < 5 {
+                assert_eq!(p.world().robots()[3].a, Vector2::new(0.3, -0.1), "tick {k}");
+            }
+        }
+        assert_eq!(p.stats().commands_from[3], 6);
+        p.end_step();
+        assert_eq!(p.fault_counters().fallbacks, 6, "every robot, robot 3 too");
+        assert!(p.events().iter().any(|e| e.event == "fallback" && e.robot == Some(3)));
+    }
+
+    #[test]
+    fn a_given_up_agent_is_not_awaited_and_is_revived_by_its_next_command() {
+        let prep = prep(1.0);
+        let mut p = Plant::new(&prep, true);
+        let mut s = StepSamples::default();
+        p.begin_step(&mut s);
+        assert_eq!(p.awaited().collect::<Vec<_>>(), vec![0, 1, 2, 3, 4, 5]);
+        p.agent_died(1, "killed by signal 9");
+        p.agent_unresponsive(4, 10.0);
+        p.agent_died(99, "not a robot"); // ignored
+        assert_eq!(p.awaited().collect::<Vec<_>>(), vec![0, 2, 3, 5]);
+        assert!(p.is_given_up(1) && p.is_given_up(4) && !p.is_given_up(0) && !p.is_given_up(99));
+        let ev: Vec<_> = p.events().iter().map(|e| (e.event.as_str(), e.robot)).collect();
+        assert_eq!(ev, [("agent_died", Some(1)), ("agent_unresponsive", Some(4))]);
+        assert_eq!(p.events()[1].detail, "no command within 10.0 s of wall time; not waited for any more");
+        // not a control tick: nobody is awaited
+        p.end_step();
+        p.begin_step(&mut s);
+        assert_eq!(p.awaited().count(), 0);
+        to_next_tick(&mut p, &mut s);
+        p.agent_restarted(1);
+        // a given-up agent's command is taken whatever tick it names (a restarted agent's first)
+        assert_eq!(p.command(1, &cmd(0, 0, [0.4, 0.0])), Ok(CommandOutcome::Applied));
+        assert!(!p.is_given_up(1));
+        assert_eq!(p.awaited().collect::<Vec<_>>(), vec![0, 1, 2, 3, 5]);
+        assert_eq!(p.world().robots()[1].a, Vector2::new(0.4, 0.0));
+        let ev: Vec<_> = p.events().iter().skip(2).map(|e| (e.event.as_str(), e.robot)).collect();
+        assert_eq!(ev, [("agent_restarted", Some(1)), ("command_resumed", Some(1))]);
+        assert_eq!(p.fault_counters().commands_resumed, 1);
+        // revived: waited for again, so it must answer this tick from now on
+        to_next_tick(&mut p, &mut s);
+        assert!(p.command(1, &cmd(0, 1, [0.0; 2])).is_err());
+    }
+
+    #[test]
+    fn the_fallback_engages_after_the_timeout() {
+        let prep = prep(1.0);
+        let mut p = Plant::new(&prep, false);
+        let mut s = StepSamples::default();
+        // everyone commanded at t = 0 (initially), robot 0 commands again at 40 ms
+        let timeout_steps = 5 * 20;
+        for k in 0..=timeout_steps + 40 {
+            p.begin_step(&mut s);
+            if k == 40 {
+                assert_eq!(p.command(0, &cmd(40_000_000, 0, [0.5, 0.0])), Ok(CommandOutcome::Applied));
+            }
+            p.end_step();
+            let fallbacks = p.fault_counters().fallbacks;
+            match k {
+                _ if k < timeout_steps => assert_eq!(fallbacks, 0, "step {k}"),
+                _ if k < timeout_steps + 40 => assert_eq!(fallbacks, 5, "step {k}"),
+                _ => assert_eq!(fallbacks, 6, "step {k}"),
+            }
+        }
+        let f = p.events().iter().find(|e| e.event == "fallback").unwrap();
+        assert_eq!((f.t_s, f.robot), (0.1, Some(1)));
+        // brake (a = −k_v·v): robot 0, moving, decelerates
+        let r = p.world().robots()[0];
+        assert!(r.v.x > 0.0 && r.a.x < 0.0, "{r:?}");
+        assert!(p.fault_counters().fallback_steps > 0);
+    }
+
+    #[test]
+    fn final_truth_is_the_state_after_the_last_step() {
+        let prep = prep(0.05);
+        let mut p = Plant::new(&prep, true);
+        let mut s = StepSamples::default();
+        assert!(p.final_truth().is_some(), "before any step: the initial state");
+        while !p.done() {
+            p.begin_step(&mut s);
+            assert!(p.final_truth().is_none(), "this state goes out with the step");
+            for i in p.awaited().collect::<Vec<_>>() {
+                p.command(i, &cmd(s.t_ns, s.step, [0.5, 0.1])).unwrap();
+            }
+            p.end_step();
+        }
+        let f = p.final_truth().expect("the last state was not published");
+        assert_eq!(f.header.sample_time_ns, 50_000_000);
+        assert_eq!(s.t_ns, 49_000_000);
+        assert_eq!(f.count, 6);
+        let mut table = vec![RobotTruth::default(); 6];
+        p.world().truth_table(&mut table);
+        assert_eq!(&f.robots[..6], &table[..]);
+        assert_eq!(f.robots[6], RobotTruth::default());
+        assert!(f.robots[0].v[0] > 0.0);
+    }
+
+    #[test]
+    fn the_world_publishes_no_odometry_for_robots_whose_odometry_is_external() {
+        let mut sc = Scenario::paper_sim();
+        sc.set_source(RobotTopic::Odometry, 2, Source::External);
+        let prep = sc.prepare().unwrap();
+        let mut p = Plant::new(&prep, false);
+        let mut s = StepSamples::default();
+        p.begin_step(&mut s);
+        let own: Vec<bool> = s.odometry.iter().map(Option::is_some).collect();
+        assert_eq!(own, [true, true, false, true, true, true]);
+        let o = s.odometry[0].unwrap();
+        assert_eq!((o.header.sample_time_ns, o.flags, o.p_hat), (0, FLAG_ACTIVE, s.truth.robots[0].p));
+        assert_eq!((s.truth.count, s.truth.header.sample_time_ns, s.control_tick), (6, 0, true));
+    }
+
+    /// A deterministic "controller" of the tests: brake towards 0.4 m/s along x.
+    fn policy(r: &RobotTruth) -> [f64; 2] {
+        [2.0 * (0.4 - r.v[0]), -2.0 * r.v[1]]
+    }
+
+    #[test]
+    fn the_metrics_equal_those_of_an_independently_stepped_world() {
+        let prep = prep(3.0);
+        let sc = &prep.scenario;
+        let n = prep.starts.len();
+        // the reference: World + Metrics + watchdog by hand, every robot answering every tick
+        // except robot 5, silent from 1 s (fallback)
+        let mut world = World::new(&prep);
+        let mut metrics = Metrics::new(n, sc.controller.r_s, sc.timing.physics_dt_s, false);
+        let mut wd = CommandWatchdog::new(&sc.watchdog, &sc.timing, sc.controller.k_v, n);
+        let mut events = Vec::new();
+        let mut table = vec![RobotTruth::default(); n];
+        while world.step() < sc.total_steps() && world.active_count() > 0 {
+            world.begin_step();
+            let t = world.time_ns();
+            if world.is_control_tick() {
+                world.truth_table(&mut table);
+                for i in (0..n).filter(|&i| table[i].active != 0 && (i != 5 || t < 1_000_000_000)) {
+                    if wd.command(i, t, t, &mut events) {
+                        world.set_command(i, policy(&table[i]).into());
+                    }
+                }
+            }
+            world.watchdog_step(&mut wd, &mut events);
+            world.integrate(&prep.tube);
+            world.truth_table(&mut table);
+            metrics.observe(&table, &prep.tube);
+        }
+        let expected = metrics.summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, "m");
+        assert!(wd.counters().fallbacks > 0);
+        for lockstep in [true, false] {
+            let mut p = Plant::new(&prep, lockstep);
+            let mut s = StepSamples::default();
+            let mut seq = 0;
+            while !p.done() {
+                p.begin_step(&mut s);
+                if s.control_tick {
+                    p.observe_pending();
+                    for i in (0..n).filter(|&i| s.truth.robots[i].active != 0 && (i != 5 || s.t_ns < 1_000_000_000)) {
+                        seq += 1;
+                        let c = cmd(s.t_ns, seq, policy(&s.truth.robots[i]));
+                        assert_eq!(p.command(i, &c), Ok(CommandOutcome::Applied));
+                    }
+                }
+                p.end_step();
+            }
+            assert_eq!(p.summary("m"), expected, "lockstep {lockstep}");
+            assert_eq!(p.world().robots(), world.robots());
+            assert_eq!(p.fault_counters(), *wd.counters());
+            assert_eq!(p.events(), &events[..]);
+            // metrics(): lock-step leaves the steps since the last tick pending
+            assert_eq!(p.pending_steps() > 0, lockstep);
+            p.observe_pending();
+            let observed = p.metrics().summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, "m");
+            assert_eq!(observed, expected);
+        }
+    }
+}
