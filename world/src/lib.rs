@@ -4,7 +4,7 @@
 //! same task.
 
 mod deferred;
-
+pub mod node;
 pub mod task;
 pub use deferred::DeferredMetrics;
 

@@ -1,0 +1,373 @@
+//! The `world` process around [`Plant`]: plant and drift at the physics step (1 ms), paced by
+//! absolute deadlines (realtime) or as fast as the agents answer (lockstep). Publishes every
+//! robot's odometry and the truth each step, feeds the robots' commands to the plant (realtime:
+//! the newest as it arrives; lockstep: at each control tick, after waiting for the awaited
+//! agents), and measures what only a process can: loop jitter, actuation latency, CPU. Writes
+//! `summary.json` (and `summary.partial.json` / statistics snapshots while it runs).
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use anyhow::Context;
+use swarm_runtime::faults::FaultEvent;
+use swarm_runtime::ipc::{self, GateSync, Pacer, RecorderGate, TopicPublisher, TopicSubscriber};
+use swarm_runtime::latency::{ActuationLog, Histogram, ProcessLatency};
+use swarm_runtime::launch::{self, ChildArgs, Control, ControlInbox, FileWriter, ProcessStats};
+use swarm_runtime::msg::{Command, Odometry, Truth};
+use swarm_runtime::scenario::{Prepared, RobotTopic, Scenario};
+
+use crate::task::{CommandOutcome, Plant, StepSamples};
+
+/// How often the world saves its results so far (wall time).
+const SNAPSHOT_EVERY: Duration = Duration::from_millis(500);
+
+/// Runs the world process with the launcher's arguments until the run ends or is stopped.
+pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
+    let stop = ipc::install_stop_handler()?;
+    let prep = Scenario::load(&args.scenario)?.prepare()?;
+    let sc = &prep.scenario;
+    let cfg = ipc::domain_config(&args.domain)?;
+    let node = ipc::create_node(&cfg, "world")?;
+    // (the node outlives the ports; they are opened here, where its iceoryx2 type need not be named)
+    let ports = Ports {
+        truth: ipc::truth_publisher(&node)?,
+        odometry: (0..sc.robots)
+            .map(|i| (!sc.is_external(RobotTopic::Odometry, i)).then(|| ipc::odometry_publisher(&node, i)).transpose())
+            .collect::<Result<_, _>>()?,
+        commands: (0..sc.robots).map(|i| ipc::command_subscriber(&node, i)).collect::<Result<_, _>>()?,
+        gate: RecorderGate::create(&node, sc.timing.dt_ns())?,
+    };
+    let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns).map_err(anyhow::Error::msg)?;
+    let mut world = WorldNode::new(args, &prep, ports, stop, t0)?;
+    world.run_steps()?;
+    world.finish()
+}
+
+/// The world's iceoryx2 ports.
+struct Ports {
+    truth: TopicPublisher<Truth>,
+    /// Per robot; none for robots whose odometry is external (the outside publisher owns it).
+    odometry: Vec<Option<TopicPublisher<Odometry>>>,
+    commands: Vec<TopicSubscriber<Command>>,
+    gate: RecorderGate,
+}
+
+/// The running process: the plant, its ports and the process-side measurements.
+struct WorldNode<'a> {
+    args: &'a ChildArgs,
+    stop: &'static AtomicBool,
+    ports: Ports,
+    plant: Plant<'a>,
+    samples: StepSamples,
+    inbox: Option<ControlInbox>,
+    /// Lock-step with a recorder: it must receive every sample (the recorder gate).
+    recording: bool,
+    /// Realtime: absolute deadlines of the physics steps.
+    pacer: Option<Pacer>,
+    lockstep_wait: Duration,
+    stats: ProcessStats,
+    /// Events only the process sees (the launcher gone).
+    events: Vec<FaultEvent>,
+    stopped_early: bool,
+    started_ns: u64,
+    loop_cpu: (f64, f64),
+    jitter_sum_ns: u64,
+    jitter: Histogram,
+    actuation: Option<ActuationLog>,
+    writer: Option<FileWriter>,
+    next_snapshot_ns: u64,
+    partial_path: PathBuf,
+}
+
+impl<'a> WorldNode<'a> {
+    fn new(
+        args: &'a ChildArgs,
+        prep: &'a Prepared,
+        mut ports: Ports,
+        stop: &'static AtomicBool,
+        t0: u64,
+    ) -> anyhow::Result<Self> {
+        let sc = &prep.scenario;
+        let inbox = (!args.standalone).then(ControlInbox::spawn);
+        let loop_cpu = launch::cpu_times();
+        let recording = args.lockstep && ports.gate.detect();
+        let pacer = match args.lockstep {
+            true => None,
+            false => Some(Pacer::new(t0, Duration::from_nanos(sc.timing.dt_ns()))?),
+        };
+        let started_ns = ipc::monotonic_ns();
+        let writer = Some(FileWriter::spawn());
+        let csv = args.run_dir.join("applied_commands.csv");
+        let actuation = ActuationLog::new(sc.robots, sc.timing.dt_ns(), Some(&csv)).map_err(anyhow::Error::msg)?;
+        Ok(Self {
+            args,
+            stop,
+            ports,
+            plant: Plant::new(prep, args.lockstep),
+            samples: StepSamples::default(),
+            inbox,
+            recording,
+            pacer,
+            lockstep_wait: sc.lockstep_agent_wait(),
+            stats: ProcessStats { name: "world".into(), ..Default::default() },
+            events: Vec::new(),
+            stopped_early: false,
+            started_ns,
+            loop_cpu,
+            jitter_sum_ns: 0,
+            jitter: Histogram::new(),
+            actuation: Some(actuation),
+            writer,
+            next_snapshot_ns: started_ns + SNAPSHOT_EVERY.as_nanos() as u64,
+            partial_path: args.run_dir.join("summary.partial.json"),
+        })
+    }
+
+    fn mode(&self) -> &'static str {
+        if self.args.lockstep {
+            "lockstep"
+        } else {
+            "realtime"
+        }
+    }
+
+    /// Runs physics steps until the plant is done or the run is stopped.
+    fn run_steps(&mut self) -> anyhow::Result<()> {
+        while !self.plant.done() {
+            if !self.step()? {
+                self.stopped_early = true;
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// One physics step; false if the run was stopped during it.
+    fn step(&mut self) -> anyhow::Result<bool> {
+        if !self.pace() {
+            return Ok(false);
+        }
+        self.handle_control();
+        self.plant.begin_step(&mut self.samples);
+        let (t_ns, tick, step) = (self.samples.t_ns, self.samples.control_tick, self.samples.step);
+        self.actuation_log().step_published(step, ipc::monotonic_ns());
+        self.publish()?;
+        if self.args.lockstep && tick {
+            // observe the metrics of the steps since the last tick while the others work
+            self.plant.observe_pending();
+        }
+        if self.recording && self.ports.gate.sync(t_ns, tick)? == GateSync::Stopped {
+            return Ok(false);
+        }
+        if !self.args.lockstep {
+            self.realtime_commands()?;
+        } else if tick {
+            if !self.wait_for_awaited()? {
+                return Ok(false);
+            }
+            self.lockstep_commands()?;
+        }
+        self.plant.end_step();
+        self.stats.loops += 1;
+        self.snapshot_if_due();
+        Ok(true)
+    }
+
+    /// Realtime: waits for the step's deadline; lockstep: checks the stop flag. False to stop.
+    fn pace(&mut self) -> bool {
+        let Some(p) = self.pacer.as_mut() else {
+            return !self.stop.load(Ordering::SeqCst);
+        };
+        let Some(tick) = p.wait_next() else { return false };
+        self.jitter_sum_ns += tick.jitter_ns;
+        self.jitter.record_ns(tick.jitter_ns);
+        true
+    }
+
+    /// The launcher's news about agents, for the plant.
+    fn handle_control(&mut self) {
+        let Some(inbox) = self.inbox.as_ref() else { return };
+        while let Some(c) = inbox.try_recv() {
+            match c {
+                Control::AgentDied { robot, how } => self.plant.agent_died(robot, &how),
+                Control::AgentRestarted { robot } => self.plant.agent_restarted(robot),
+                Control::Stop => {}
+            }
+        }
+    }
+
+    /// Publishes odometry(t) then truth(t): an agent woken by its neighbours (computed from the
+    /// truth) finds its odometry already there. Wake-ups: the agents only at control ticks (the
+    /// rate they run at); the relative sensor every step in realtime, only at control ticks in
+    /// lockstep (nobody needs the steps between). Data goes out every step.
+    fn publish(&mut self) -> anyhow::Result<()> {
+        let s = &self.samples;
+        for (p, o) in self.ports.odometry.iter().zip(&s.odometry) {
+            if let (Some(p), Some(o)) = (p, o) {
+                p.publish_with(*o, s.control_tick)?;
+                self.stats.published += 1;
+            }
+        }
+        self.ports.truth.publish_with(s.truth, !self.args.lockstep || s.control_tick)?;
+        self.stats.published += 1;
+        Ok(())
+    }
+
+    /// Realtime: the newest command of each robot, as it arrives.
+    fn realtime_commands(&mut self) -> anyhow::Result<()> {
+        for i in 0..self.ports.commands.len() {
+            let mut newest: Option<Command> = None;
+            let got = self.ports.commands[i].drain(|c| newest = Some(*c))?;
+            if let Some(c) = newest {
+                self.plant.superseded(i, got as u64 - 1);
+                self.apply(i, &c, ipc::monotonic_ns())?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Lockstep, at a control tick: the world is the clock. Waits until every awaited agent's
+    /// command for this tick is in; agents silent for `lockstep_agent_wait` of wall time are
+    /// reported unresponsive. False if stopped while waiting.
+    fn wait_for_awaited(&mut self) -> anyhow::Result<bool> {
+        let t_ns = self.samples.t_ns;
+        let deadline = ipc::monotonic_ns().saturating_add(self.lockstep_wait.as_nanos() as u64);
+        loop {
+            self.handle_control();
+            let waiting: Vec<usize> = self.plant.awaited().collect();
+            let subs: Vec<_> = waiting.iter().map(|&i| &self.ports.commands[i]).collect();
+            let left = Duration::from_nanos(deadline.saturating_sub(ipc::monotonic_ns()));
+            let w = ipc::wait_for_sample_time(&subs, t_ns, left.min(Duration::from_millis(20)))?;
+            if w.stopped {
+                return Ok(false);
+            }
+            if w.all_ready() {
+                return Ok(true);
+            }
+            if ipc::monotonic_ns() >= deadline {
+                for k in w.missing() {
+                    self.plant.agent_unresponsive(waiting[k], self.lockstep_wait.as_secs_f64());
+                }
+                return Ok(true);
+            }
+        }
+    }
+
+    /// Lockstep: takes the command of every active robot (a given-up agent's if it sent one).
+    fn lockstep_commands(&mut self) -> anyhow::Result<()> {
+        let applied_ns = ipc::monotonic_ns();
+        for i in 0..self.ports.commands.len() {
+            if !self.plant.world().robots()[i].active {
+                continue;
+            }
+            let sub = &self.ports.commands[i];
+            // not waited for: take what is there (a restarted agent answers again)
+            let c = if self.plant.is_given_up(i) { sub.latest()?.or(sub.last()) } else { sub.last() };
+            if let Some(c) = c {
+                self.apply(i, &c, applied_ns)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Hands robot `i`'s command to the plant; logs its actuation latency if it carried one.
+    fn apply(&mut self, i: usize, c: &Command, applied_ns: u64) -> anyhow::Result<()> {
+        let step = self.samples.step;
+        if let CommandOutcome::Applied | CommandOutcome::Stale = self.plant.command(i, c)? {
+            self.actuation_log().applied(i, c, step, applied_ns);
+        }
+        Ok(())
+    }
+
+    fn actuation_log(&mut self) -> &mut ActuationLog {
+        self.actuation.as_mut().expect("the actuation log lives until finish")
+    }
+
+    /// Every [`SNAPSHOT_EVERY`]: the summary and the statistics so far.
+    fn snapshot_if_due(&mut self) {
+        let now = ipc::monotonic_ns();
+        if now < self.next_snapshot_ns {
+            return;
+        }
+        self.next_snapshot_ns = now + SNAPSHOT_EVERY.as_nanos() as u64;
+        let mut snap = self.stats.clone();
+        self.fill_stats(&mut snap, false);
+        let Some(w) = self.writer.as_ref() else { return };
+        w.write_json(&self.partial_path, &self.plant.summary(self.mode()));
+        w.write_json(&self.args.stats_path("world"), &snap);
+    }
+
+    /// Pacing, plant figures, faults and events into `stats`; CPU and wall time now.
+    fn fill_stats(&self, stats: &mut ProcessStats, stopped_early: bool) {
+        if let Some(p) = &self.pacer {
+            stats.deadline_misses = p.misses();
+            stats.late = p.late();
+            stats.jitter_max_us = p.max_jitter_ns() as f64 * 1e-3;
+            stats.jitter_mean_us =
+                if stats.loops > 0 { self.jitter_sum_ns as f64 / stats.loops as f64 * 1e-3 } else { 0.0 };
+        }
+        let ps = self.plant.stats();
+        stats.received = ps.commands_from.iter().sum();
+        for (i, c) in ps.commands_from.iter().enumerate() {
+            stats.extra.insert(format!("commands_from_{i}"), *c as f64);
+            if let Some(seq) = ps.last_command_seq[i] {
+                stats.extra.insert(format!("last_command_seq_from_{i}"), seq as f64);
+            }
+        }
+        for (i, v) in ps.speed_final.iter().enumerate() {
+            stats.extra.insert(format!("speed_final_{i}"), *v);
+        }
+        stats.extra.insert("mean_progress_m".into(), ps.mean_progress_m);
+        stats.extra.insert("stopped_early".into(), stopped_early as u8 as f64);
+        stats.extra.insert("simulated_s".into(), ps.simulated_s);
+        stats.faults = self.plant.fault_counters();
+        stats.events = self.plant.events().iter().chain(&self.events).cloned().collect();
+        stats.finish((ipc::monotonic_ns() - self.started_ns) as f64 * 1e-9);
+    }
+
+    /// After the loop: the last state out, the summary, statistics and latency files.
+    fn finish(mut self) -> anyhow::Result<()> {
+        if let Some(w) = self.writer.take() {
+            w.finish();
+        }
+        self.publish_final_truth()?;
+        self.stats.extra.insert("recorder_waits".into(), self.ports.gate.waits() as f64);
+        let gone = |i: &ControlInbox| i.launcher_gone(Duration::from_millis(500));
+        if self.stopped_early && self.inbox.as_ref().is_some_and(gone) {
+            let t_ns = self.plant.world().time_ns();
+            let detail = "the launcher's pipe closed; the world stopped";
+            self.events.push(FaultEvent::at(t_ns, None, "launcher_gone", detail));
+        }
+        let path = self.args.run_dir.join("summary.json");
+        let json = serde_json::to_string_pretty(&self.plant.summary(self.mode())).expect("summary serialises");
+        launch::write_atomic(&path, json.as_bytes()).with_context(|| format!("cannot write {}", path.display()))?;
+        let _ = std::fs::remove_file(&self.partial_path);
+        self.write_stats()
+    }
+
+    /// The state after the last step goes out too, so that a recording holds every state the
+    /// metrics observed (no wake-up in lockstep: the recorder is asked directly).
+    fn publish_final_truth(&mut self) -> anyhow::Result<()> {
+        let Some(truth) = self.plant.final_truth() else { return Ok(()) };
+        self.ports.truth.publish_with(truth, !self.args.lockstep)?;
+        self.stats.published += 1;
+        if self.recording {
+            self.ports.gate.sync(truth.header.sample_time_ns, true)?;
+        }
+        Ok(())
+    }
+
+    /// `stats/world.json` and `latency/world.json`.
+    fn write_stats(mut self) -> anyhow::Result<()> {
+        let mut stats = std::mem::take(&mut self.stats);
+        self.fill_stats(&mut stats, self.stopped_early);
+        let actuation = self.actuation.take().expect("the actuation log lives until finish");
+        stats.extra.insert("commands_applied".into(), actuation.applied_counts().iter().sum::<u64>() as f64);
+        let mut lat = ProcessLatency::new("world", &self.jitter, stats.deadline_misses);
+        actuation.finish(&mut lat).map_err(anyhow::Error::msg)?;
+        lat.write(&self.args.run_dir).map_err(anyhow::Error::msg)?;
+        stats.extra.insert("loop_cpu_s".into(), launch::cpu_since(self.loop_cpu));
+        stats.write(&self.args.stats_path("world")).context("cannot write statistics")
+    }
+}
