@@ -2,6 +2,12 @@
 //! other active robot j within the detection radius r_d, with the exact relative position
 //! p̃_ij = p_i − p_j and velocity ṽ_ij = v_i − v_j (world frame), no identity of j, nearest first,
 //! capped at [`NEIGHBOR_CAPACITY`] with the number left out reported.
+//!
+//! [`task::Sensor`] owns the per-sample policy (which samples, faults, placeholders, stamping);
+//! [`node`] runs it in the `relative_sensor` process over iceoryx2.
+
+pub mod node;
+pub mod task;
 
 use swarm_runtime::faults::SensorFaults;
 use swarm_runtime::msg::{NeighborRel, Neighbors, RobotTruth, FLAG_ACTIVE, NEIGHBOR_CAPACITY};

@@ -1,0 +1,88 @@
+//! The `relative_sensor` process side: woken by each truth sample (iceoryx2), feeds the newest
+//! one to the [`Sensor`] task and publishes every served robot's neighbour set; measures the
+//! wake-up latency and CPU, and writes the statistics.
+
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use anyhow::Context;
+use swarm_runtime::ipc;
+use swarm_runtime::latency::{ProcessLatency, WakeJitter};
+use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
+use swarm_runtime::scenario::Scenario;
+
+use crate::task::Sensor;
+
+/// Runs the sensor process until the stop signal (launcher or Ctrl-C).
+pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
+    let stop = ipc::install_stop_handler()?;
+    let sc = Scenario::load(&args.scenario)?;
+    sc.prepare()?;
+    let n = sc.robots;
+    let cfg = ipc::domain_config(&args.domain)?;
+    let node = ipc::create_node(&cfg, "relative_sensor")?;
+    let truth_sub = ipc::truth_subscriber(&node)?;
+    let mut sensor = Sensor::new(&sc, args.lockstep);
+    // robots whose neighbours are external are skipped (the outside sensor owns their service)
+    let pubs = (0..n)
+        .map(|i| sensor.serves(i).then(|| ipc::neighbors_publisher(&node, i)).transpose())
+        .collect::<Result<Vec<_>, _>>()?;
+
+    launch::ready_and_wait_start(args, ipc::monotonic_ns).map_err(anyhow::Error::msg)?;
+    let _inbox = (!args.standalone).then(launch::ControlInbox::spawn);
+    let loop_cpu = launch::cpu_times();
+    let started = ipc::monotonic_ns();
+    let mut stats = ProcessStats { name: "relative_sensor".into(), ..Default::default() };
+    let (mut lat_sum, mut lat_max) = (0u64, 0u64);
+    let mut skipped = 0u64;
+    // wake − truth publish time, late after one physics step (swarm_runtime::latency)
+    let mut wake = WakeJitter::new(sc.timing.dt_ns());
+    while !stop.load(Ordering::SeqCst) {
+        // sleep until a truth sample is announced (or check the stop flag every 100 ms)
+        truth_sub.wait(Duration::from_millis(100))?;
+        let woke = ipc::monotonic_ns();
+        let mut newest = None;
+        let got = truth_sub.drain(|t| newest = Some(t.header))?;
+        let Some(h) = newest else { continue };
+        if !sensor.accepts(h.sample_time_ns) {
+            continue;
+        }
+        skipped += got.saturating_sub(1) as u64;
+        stats.received += got as u64;
+        let truth = truth_sub.last().expect("just received");
+        let lat = wake.woke(h.publish_time_ns, woke);
+        lat_sum += lat;
+        lat_max = lat_max.max(lat);
+        let table = &truth.robots[..(truth.count as usize).min(n)];
+        // neighbours go out for every truth sample; the agents are woken at their control ticks
+        let notify = sensor.is_control_tick(h.sample_time_ns);
+        let mut failed = None;
+        sensor.tick(h.sample_time_ns, table, |i, nb| {
+            if failed.is_some() {
+                return;
+            }
+            let p = pubs[i].as_ref().expect("the sensor only senses served robots");
+            match p.publish_with(*nb, notify) {
+                Ok(_) => stats.published += 1,
+                Err(e) => failed = Some(anyhow::Error::new(e).context(format!("publishing robot {i}'s neighbours"))),
+            }
+        });
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        stats.loops += 1;
+    }
+    let wall = (ipc::monotonic_ns() - started) as f64 * 1e-9;
+    if stats.loops > 0 {
+        stats.jitter_mean_us = lat_sum as f64 / stats.loops as f64 * 1e-3;
+        stats.jitter_max_us = lat_max as f64 * 1e-3;
+    }
+    stats.extra.insert("truth_samples_skipped".into(), skipped as f64);
+    stats.faults = *sensor.counters();
+    stats.extra.insert("loop_cpu_s".into(), launch::cpu_since(loop_cpu));
+    stats.deadline_misses = wake.misses;
+    ProcessLatency::new("relative_sensor", &wake.hist, wake.misses).write(&args.run_dir).map_err(anyhow::Error::msg)?;
+    stats.finish(wall);
+    stats.write(&args.stats_path("relative_sensor")).context("cannot write statistics")?;
+    Ok(())
+}
