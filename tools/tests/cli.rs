@@ -1,15 +1,11 @@
 //! The `swarm` command as a user runs it: determinism, JSON fields, bad input.
 
-use std::process::Command;
+mod support;
 
-fn swarm(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_swarm")).args(args).output().expect("swarm runs")
-}
+use support::{set_toml_line as replace_line, swarm};
 
 fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("swarm-cli-test-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
+    support::temp_dir("cli").join(name)
 }
 
 #[test]
@@ -80,24 +76,6 @@ fn validate_edited(edit: impl Fn(String) -> String) -> (bool, String) {
 
 fn rand_name(s: &str) -> u64 {
     s.bytes().fold(1469598103934665603u64, |h, b| (h ^ b as u64).wrapping_mul(1099511628211))
-}
-
-fn replace_line(text: String, key: &str, value: &str) -> String {
-    let mut found = false;
-    let out = text
-        .lines()
-        .map(|l| {
-            if !found && l.trim_start().starts_with(&format!("{key} =")) {
-                found = true;
-                format!("{key} = {value}")
-            } else {
-                l.to_string()
-            }
-        })
-        .collect::<Vec<_>>()
-        .join("\n");
-    assert!(found, "no line `{key} =` in the shown scenario");
-    out
 }
 
 #[test]

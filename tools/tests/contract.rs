@@ -2,21 +2,12 @@
 //! document tables are the generator's output, and gcc's and Python ctypes' sizes, alignments
 //! and offsets of every field equal Rust's `size_of` / `align_of` / `offset_of!`.
 
-use std::path::PathBuf;
+mod support;
+
 use std::process::Command;
 
+use support::{fresh_dir, repo, require_tool};
 use swarm_runtime::contract;
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
-fn scratch(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("swarm-contract-{}-{tag}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 #[test]
 fn committed_files_are_the_generators_output() {
@@ -51,7 +42,8 @@ fn lines(out: std::process::Output, what: &str) -> Vec<String> {
 
 #[test]
 fn gcc_sees_the_rust_layout() {
-    let dir = scratch("c");
+    require_tool("gcc");
+    let dir = fresh_dir("c");
     std::fs::write(dir.join("probe.c"), contract::c_layout_probe()).unwrap();
     let exe = dir.join("probe");
     // -Werror: the header's own static_asserts and declarations must be clean C11
@@ -62,7 +54,7 @@ fn gcc_sees_the_rust_layout() {
         .arg("-o")
         .arg(&exe)
         .output()
-        .expect("gcc runs (Debian package gcc)");
+        .expect("gcc runs");
     assert!(out.status.success(), "gcc failed:\n{}", String::from_utf8_lossy(&out.stderr));
     let got = lines(Command::new(&exe).output().unwrap(), "the C probe");
     assert_eq!(got, contract::expected_layout_lines());
@@ -90,7 +82,8 @@ fn gcc_sees_the_rust_layout() {
 
 #[test]
 fn python_ctypes_sees_the_rust_layout() {
-    let dir = scratch("py");
+    require_tool("python3");
+    let dir = fresh_dir("py");
     std::fs::write(dir.join("probe.py"), contract::python_layout_probe()).unwrap();
     let out = Command::new("python3")
         .arg(dir.join("probe.py"))

@@ -5,12 +5,11 @@
 mod support;
 
 use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use swarm_runtime::ipc::{self, RobotTopic};
+use support::{assert_clean, repo, NO_STOP};
+use swarm_runtime::ipc::RobotTopic;
 use swarm_runtime::msg::{
     Command as Cmd, Header, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE, FLAG_FALLBACK_HOLD, NEIGHBOR_CAPACITY,
 };
@@ -19,36 +18,8 @@ use swarm_tools::hil::Hil;
 use swarm_tools::launcher::{self, Mode, RunOptions};
 use swarm_tools::sim;
 
-static NO_STOP: AtomicBool = AtomicBool::new(false);
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
 fn opts(mode: Mode, tag: &str) -> RunOptions {
-    RunOptions {
-        mode,
-        domain: support::domain(tag),
-        out: support::run_dir(tag),
-        bin_dir: support::bin_dir(),
-        ready_timeout: Duration::from_secs(60),
-        stop_grace: Duration::from_secs(2),
-        external_timeout: Duration::from_secs(60),
-        record: false,
-        restarts: 0,
-    }
-}
-
-fn assert_clean(domain: &str) {
-    let left = ipc::leftover_files(domain);
-    assert!(left.is_empty(), "files of domain {domain} left behind: {left:?}");
-    let procs = support::processes_mentioning(&format!("--domain {domain}"));
-    assert!(procs.is_empty(), "processes left behind: {procs:?}");
-}
-
-fn stats(run_dir: &std::path::Path, name: &str) -> serde_json::Value {
-    let p = run_dir.join("stats").join(format!("{name}.json"));
-    serde_json::from_str(&std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap()
+    RunOptions { external_timeout: Duration::from_secs(60), record: false, ..support::opts(mode, tag) }
 }
 
 fn python_sensor(domain: &str, robot: usize) -> std::process::Child {
@@ -87,7 +58,7 @@ fn python_sensor_drives_robot_0s_neighbours_in_lockstep_as_the_simulation_would(
     assert_eq!((s.collisions, s.passed, s.dt_all_min), (0, 6, 0.0), "{s:?}");
     assert_eq!(s.trajectory_digest, reference.trajectory_digest, "Python-driven run differs from the simulation");
     assert!(out.input_report.is_empty(), "{:?}", out.input_report);
-    let a0 = stats(&out.run_dir, "robot_agent-0");
+    let a0 = support::child_stats(&out.run_dir, "robot_agent-0");
     let loops = a0["loops"].as_f64().unwrap();
     assert!(loops > 1000.0, "{loops}");
     // Python answered the ticks (the equal digest says: every tick while robot 0 was active;
@@ -96,10 +67,10 @@ fn python_sensor_drives_robot_0s_neighbours_in_lockstep_as_the_simulation_would(
     assert_eq!(a0["extra"]["rejected_neighbors"], 0.0);
     assert_eq!(a0["extra"]["fallback_brake_ticks"], 0.0);
     // the relative sensor stood aside for robot 0: 5 robots per truth sample it sensed
-    let rs = stats(&out.run_dir, "relative_sensor");
+    let rs = support::child_stats(&out.run_dir, "relative_sensor");
     assert_eq!(rs["published"].as_f64().unwrap(), 5.0 * rs["loops"].as_f64().unwrap());
     assert!(err.contains("published"), "{err}");
-    let rec = stats(&out.run_dir, "recorder");
+    let rec = support::child_stats(&out.run_dir, "recorder");
     assert_eq!(rec["extra"]["lost"], 0.0, "{rec}");
     assert!(std::fs::metadata(out.run_dir.join("record.mcap")).unwrap().len() > 0);
     assert_clean(&o.domain);
@@ -118,7 +89,7 @@ fn python_sensor_in_realtime_delivers_every_tick_without_rejections() {
     let st = sensor.wait().unwrap();
     let out = out.unwrap_or_else(|e| panic!("{e}"));
     assert!(st.success());
-    let a0 = stats(&out.run_dir, "robot_agent-0");
+    let a0 = support::child_stats(&out.run_dir, "robot_agent-0");
     // facts, not timing: samples arrived, none was malformed, commands went out
     assert!(a0["extra"]["received_neighbors"].as_f64().unwrap() > 0.0);
     assert_eq!(a0["extra"]["rejected_neighbors"], 0.0);

@@ -11,6 +11,7 @@ use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use support::{assert_clean, json};
 use swarm_runtime::faults::{FaultCounters, FaultEvent, Window};
 use swarm_runtime::ipc;
 use swarm_runtime::metrics::Summary;
@@ -20,24 +21,7 @@ use swarm_tools::record::{Recording, RECORD_FILE};
 use swarm_tools::sim;
 
 fn opts(mode: Mode, tag: &str) -> RunOptions {
-    RunOptions {
-        mode,
-        domain: support::domain(tag),
-        out: support::run_dir(tag),
-        bin_dir: support::bin_dir(),
-        ready_timeout: Duration::from_secs(60),
-        stop_grace: Duration::from_secs(1),
-        record: false,
-        restarts: 0,
-        external_timeout: Duration::from_secs(30),
-    }
-}
-
-fn assert_clean(domain: &str) {
-    let left = ipc::leftover_files(domain);
-    assert!(left.is_empty(), "files of domain {domain} left behind: {left:?}");
-    let procs = support::processes_mentioning(&format!("--domain {domain}"));
-    assert!(procs.is_empty(), "processes left behind: {procs:?}");
+    RunOptions { stop_grace: Duration::from_secs(1), record: false, ..support::opts(mode, tag) }
 }
 
 /// Polls `cond` every 20 ms; panics (naming `what`) after `limit` — a guard against a hang,
@@ -53,21 +37,12 @@ fn wait_for<T>(what: &str, limit: Duration, mut cond: impl FnMut() -> Option<T>)
     }
 }
 
-fn json(path: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-}
-
 fn events(dir: &Path) -> Vec<FaultEvent> {
     serde_json::from_value(json(&dir.join("events.json"))).unwrap()
 }
 
 fn faults(dir: &Path) -> FaultCounters {
     serde_json::from_value(json(&dir.join("stats.json"))["faults"].clone()).unwrap()
-}
-
-fn world_stats(dir: &Path) -> serde_json::Value {
-    json(&dir.join("stats").join("world.json"))
 }
 
 /// Simulated time the world reached so far, from its periodic snapshot.
@@ -139,7 +114,7 @@ fn a_killed_agent_in_lockstep_gets_the_fallback_and_the_run_goes_on() {
     assert!(f.fallback_steps > 0);
     assert_eq!(out.faults, f);
     // robot 2 braked to a standstill; every other agent answered every tick to the end
-    let w = world_stats(&dir);
+    let w = support::child_stats(&dir, "world");
     assert!(w["extra"]["speed_final_2"].as_f64().unwrap() < 1e-6, "robot 2 still moves: {}", w["extra"]);
     let ticks = (120.0f64 / 0.02).round();
     for j in (0..10).filter(|&j| j != 2) {
@@ -182,7 +157,7 @@ fn a_frozen_agent_in_lockstep_is_given_up_after_the_wall_time_cap_and_taken_back
     assert!(gone.t_s <= fb.t_s && fb.t_s < back.t_s, "{ev:?}");
     assert!(find(ev, 4, "agent_died").is_none());
     assert_eq!((out.faults.fallbacks, out.faults.commands_resumed, out.faults.agent_deaths), (1, 1, 0));
-    let w = world_stats(&dir);
+    let w = support::child_stats(&dir, "world");
     let ticks = (300.0f64 / 0.02).round();
     for j in (0..10).filter(|&j| j != 4) {
         assert_eq!(w["extra"][format!("commands_from_{j}")].as_f64().unwrap(), ticks, "agent {j}");
@@ -216,7 +191,7 @@ fn a_killed_agent_in_realtime_is_restarted_and_resumes_control() {
     let f = faults(&dir);
     assert_eq!((f.agent_deaths, f.agent_restarts, f.commands_resumed), (1, 1, 1));
     // the new agent ran to the end and wrote its statistics
-    let a = json(&dir.join("stats").join("robot_agent-1.json"));
+    let a = support::child_stats(&dir, "robot_agent-1");
     assert!(a["published"].as_f64().unwrap() > 0.0);
     let log = std::fs::read_to_string(dir.join("logs").join("robot_agent-1.log")).unwrap();
     assert!(log.contains("restarting it"), "{log}");
@@ -274,7 +249,7 @@ fn a_killed_sensor_in_lockstep_stops_the_run_and_the_world_writes_its_summary() 
     // the world was stopped while it waited for commands that could not come, and saved its summary
     let s: Summary = serde_json::from_value(json(&dir.join("summary.json"))).unwrap();
     assert!(s.duration_s > 0.0 && s.duration_s < 200.0, "{s:?}");
-    assert_eq!(world_stats(&dir)["extra"]["stopped_early"], 1.0);
+    assert_eq!(support::child_stats(&dir, "world")["extra"]["stopped_early"], 1.0);
     assert!(!dir.join("summary.partial.json").exists());
     assert_clean(&o.domain);
 }
@@ -358,7 +333,7 @@ fn after_sigkill_of_the_launcher_the_children_go_and_the_next_run_starts_cleanly
         });
         if !freeze {
             // the world noticed and stopped cleanly, saying why
-            let w = world_stats(&dir);
+            let w = support::child_stats(&dir, "world");
             assert!(w["events"].as_array().unwrap().iter().any(|e| e["event"] == "launcher_gone"), "{w}");
             assert!(dir.join("summary.json").exists());
         }
@@ -442,7 +417,7 @@ fn injected_faults_show_in_a_realtime_run() {
         assert!(find(&ev, robot, what).is_some(), "{what} of robot {robot} missing: {ev:?}");
     }
     // the sensor's own statistics carry its counters
-    let sensor = json(&o.out.join("stats").join("relative_sensor.json"));
+    let sensor = support::child_stats(&o.out, "relative_sensor");
     assert!(sensor["faults"]["neighbor_samples_dropped"].as_u64().unwrap() > 0);
     assert_clean(&o.domain);
 }

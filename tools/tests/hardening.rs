@@ -7,14 +7,13 @@ mod support;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use support::set_toml_line as set;
 use swarm_runtime::faults::Window;
 use swarm_runtime::ipc;
 use swarm_runtime::scenario::Scenario;
 
 fn tmp_dir() -> PathBuf {
-    let d = std::env::temp_dir().join(format!("swarm-hardening-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    support::temp_dir("hardening")
 }
 
 /// The default scenario's TOML with `edit` applied, written to a file named after `tag`.
@@ -37,23 +36,6 @@ fn raw_file(tag: &str, bytes: &[u8]) -> PathBuf {
     let p = tmp_dir().join(format!("{tag}.toml"));
     std::fs::write(&p, bytes).unwrap();
     p
-}
-
-fn set(text: String, key: &str, value: &str) -> String {
-    let mut found = false;
-    let out: Vec<String> = text
-        .lines()
-        .map(|l| {
-            if !found && l.trim_start().starts_with(&format!("{key} =")) {
-                found = true;
-                format!("{key} = {value}")
-            } else {
-                l.to_string()
-            }
-        })
-        .collect();
-    assert!(found, "no `{key} =` line");
-    out.join("\n")
 }
 
 /// The bad scenario files, each with what the message must mention.

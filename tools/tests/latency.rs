@@ -6,36 +6,11 @@ mod support;
 
 use std::path::Path;
 use std::process::Command;
-use std::sync::atomic::AtomicBool;
-use std::time::Duration;
 
-use swarm_runtime::ipc;
+use support::{assert_clean, opts, NO_STOP};
 use swarm_runtime::latency::{Figures, Histogram, LatencyReport, APPLIED_HEADER, REPORT_KEYS};
 use swarm_runtime::scenario::Scenario;
-use swarm_tools::launcher::{self, Mode, RunOptions};
-
-static NO_STOP: AtomicBool = AtomicBool::new(false);
-
-fn opts(mode: Mode, tag: &str) -> RunOptions {
-    RunOptions {
-        mode,
-        domain: support::domain(tag),
-        out: support::run_dir(tag),
-        bin_dir: support::bin_dir(),
-        ready_timeout: Duration::from_secs(60),
-        stop_grace: Duration::from_secs(2),
-        external_timeout: Duration::from_secs(30),
-        record: true,
-        restarts: 0,
-    }
-}
-
-fn assert_clean(domain: &str) {
-    let left = ipc::leftover_files(domain);
-    assert!(left.is_empty(), "files of domain {domain} left behind: {left:?}");
-    let procs = support::processes_mentioning(&format!("--domain {domain}"));
-    assert!(procs.is_empty(), "processes left behind: {procs:?}");
-}
+use swarm_tools::launcher::{self, Mode};
 
 fn ordered(name: &str, f: &Figures) {
     assert!(

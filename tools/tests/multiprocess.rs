@@ -2,36 +2,13 @@
 
 mod support;
 
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
+use support::{assert_clean, opts, NO_STOP};
 use swarm_runtime::ipc;
 use swarm_runtime::scenario::{ControllerKind, Scenario};
-use swarm_tools::launcher::{self, Mode, RunOptions};
+use swarm_tools::launcher::{self, Mode};
 use swarm_tools::sim;
-
-fn opts(mode: Mode, tag: &str) -> RunOptions {
-    RunOptions {
-        mode,
-        domain: support::domain(tag),
-        out: support::run_dir(tag),
-        bin_dir: support::bin_dir(),
-        ready_timeout: Duration::from_secs(60),
-        stop_grace: Duration::from_secs(2),
-        external_timeout: Duration::from_secs(30),
-        record: true,
-        restarts: 0,
-    }
-}
-
-fn assert_clean(domain: &str) {
-    let left = ipc::leftover_files(domain);
-    assert!(left.is_empty(), "files of domain {domain} left behind: {left:?}");
-    let procs = support::processes_mentioning(&format!("--domain {domain}"));
-    assert!(procs.is_empty(), "processes left behind: {procs:?}");
-}
-
-static NO_STOP: AtomicBool = AtomicBool::new(false);
 
 #[test]
 fn lockstep_is_bit_identical_to_the_reference_simulation() {

@@ -5,11 +5,10 @@ mod support;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::atomic::AtomicBool;
 use std::sync::OnceLock;
 use std::time::Duration;
 
-use swarm_runtime::ipc;
+use support::{assert_clean, swarm, NO_STOP};
 use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::{ControllerKind, Prepared, Scenario};
 use swarm_tools::launcher::{self, Mode, RunOptions};
@@ -17,27 +16,8 @@ use swarm_tools::plot::metrics_from_recording;
 use swarm_tools::record::{for_each_flat, read_file, Recording, RECORD_FILE};
 use swarm_tools::sim;
 
-static NO_STOP: AtomicBool = AtomicBool::new(false);
-
 fn opts(mode: Mode, tag: &str) -> RunOptions {
-    RunOptions {
-        mode,
-        domain: support::domain(tag),
-        out: support::run_dir(tag),
-        bin_dir: support::bin_dir(),
-        ready_timeout: Duration::from_secs(60),
-        stop_grace: Duration::from_secs(5),
-        external_timeout: Duration::from_secs(30),
-        record: true,
-        restarts: 0,
-    }
-}
-
-fn assert_clean(domain: &str) {
-    let left = ipc::leftover_files(domain);
-    assert!(left.is_empty(), "files of domain {domain} left behind: {left:?}");
-    let procs = support::processes_mentioning(&format!("--domain {domain}"));
-    assert!(procs.is_empty(), "processes left behind: {procs:?}");
+    RunOptions { stop_grace: Duration::from_secs(5), ..support::opts(mode, tag) }
 }
 
 fn stats(run_dir: &Path) -> Vec<serde_json::Value> {
@@ -178,7 +158,7 @@ fn every_message_decodes_through_its_ros1msg_schema() {
 #[test]
 fn the_python_mcap_reader_decodes_every_channel() {
     let f = lockstep();
-    let py = python_venv();
+    let py = support::python_with_mcap();
     let script = r#"
 import json, sys
 from mcap.reader import make_reader
@@ -209,33 +189,6 @@ print(json.dumps({"counts": counts, "last": last}))
         assert_eq!(row[2].as_f64().unwrap(), r.drift[0]);
         assert_eq!(row[4].as_u64().unwrap(), r.active as u64);
     }
-}
-
-/// target/py-mcap with the PyPI packages `mcap` and `mcap-ros1-support` (created once).
-fn python_venv() -> PathBuf {
-    static PY: OnceLock<PathBuf> = OnceLock::new();
-    PY.get_or_init(|| {
-        let target = support::bin_dir().parent().unwrap().to_path_buf();
-        let venv = target.join("py-mcap");
-        let py = venv.join("bin/python");
-        let ready = venv.join(".installed");
-        if !ready.is_file() {
-            let st = Command::new("python3").args(["-m", "venv"]).arg(&venv).status().expect("python3 runs");
-            assert!(st.success(), "python3 -m venv failed");
-            let st = Command::new(&py)
-                .args(["-m", "pip", "install", "--quiet", "mcap==1.6.0", "mcap-ros1-support==0.9.0"])
-                .status()
-                .unwrap();
-            assert!(st.success(), "pip install mcap mcap-ros1-support failed");
-            std::fs::write(&ready, "").unwrap();
-        }
-        py
-    })
-    .clone()
-}
-
-fn swarm(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_swarm")).args(args).output().expect("swarm runs")
 }
 
 #[test]

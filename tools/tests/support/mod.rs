@@ -1,9 +1,105 @@
-//! Shared helpers of the multi-process tests: build the process binaries once, unique domains,
-//! and checks that nothing is left behind.
+//! Helpers shared by the tests of `tools/tests/`: build the process binaries once, unique
+//! domains and directories, launcher options, checks that nothing is left behind, scenario TOML
+//! editing, the `swarm` binary, and the system tools and Python venvs some tests use.
+//!
+//! System packages (gcc, python3, python3-venv, …) are never installed from here: `scripts/test-deps`
+//! installs them, and a test whose tool is missing fails saying so ([`require_tool`]).
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::AtomicBool;
 use std::sync::OnceLock;
+use std::time::Duration;
+
+use swarm_runtime::ipc;
+use swarm_tools::launcher::{Mode, RunOptions};
+
+/// A stop flag that is never raised (for `launcher::run`).
+pub static NO_STOP: AtomicBool = AtomicBool::new(false);
+
+/// The repository's root directory.
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+/// The `swarm` binary run with `args`, its output collected.
+pub fn swarm(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_swarm")).args(args).output().expect("swarm runs")
+}
+
+/// Launcher options of a test run in `mode`, in a domain and run directory of its own named
+/// after `tag`: generous start-up (60 s ready, 30 s for outside publishers), 2 s stop grace,
+/// recording on, no restarts. Tests change single fields with `RunOptions { …, ..opts(m, tag) }`.
+pub fn opts(mode: Mode, tag: &str) -> RunOptions {
+    RunOptions {
+        mode,
+        domain: domain(tag),
+        out: run_dir(tag),
+        bin_dir: bin_dir(),
+        ready_timeout: Duration::from_secs(60),
+        stop_grace: Duration::from_secs(2),
+        external_timeout: Duration::from_secs(30),
+        record: true,
+        restarts: 0,
+    }
+}
+
+/// Asserts that no file and no process of `domain` is left.
+pub fn assert_clean(domain: &str) {
+    let left = ipc::leftover_files(domain);
+    assert!(left.is_empty(), "files of domain {domain} left behind: {left:?}");
+    let procs = processes_mentioning(&format!("--domain {domain}"));
+    assert!(procs.is_empty(), "processes left behind: {procs:?}");
+}
+
+/// `text` (scenario TOML) with the first line `key = …` replaced by `key = value`; panics if
+/// there is no such line.
+pub fn set_toml_line(text: String, key: &str, value: &str) -> String {
+    let mut found = false;
+    let out: Vec<String> = text
+        .lines()
+        .map(|l| {
+            if !found && l.trim_start().starts_with(&format!("{key} =")) {
+                found = true;
+                format!("{key} = {value}")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect();
+    assert!(found, "no line `{key} =` in the scenario text");
+    out.join("\n")
+}
+
+/// A JSON file, parsed (panics naming the file).
+pub fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Statistics file `stats/<name>.json` of child `name` (`world`, `robot_agent-3`) of a run.
+pub fn child_stats(run_dir: &Path, name: &str) -> serde_json::Value {
+    json(&run_dir.join("stats").join(format!("{name}.json")))
+}
+
+/// A directory under the system's temporary directory for this test process and `tag`,
+/// created if needed (kept: several tests of the process may share it).
+pub fn temp_dir(tag: &str) -> PathBuf {
+    let d = temp_path(tag);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Like [`temp_dir`], emptied first.
+pub fn fresh_dir(tag: &str) -> PathBuf {
+    let _ = std::fs::remove_dir_all(temp_path(tag));
+    temp_dir(tag)
+}
+
+fn temp_path(tag: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("swarm-tmp-{}-{tag}", std::process::id()))
+}
 
 /// Directory of the process binaries of the profile these tests were built with; builds them
 /// first (`cargo test` builds only the binaries of the package under test).
@@ -63,44 +159,60 @@ pub fn processes_mentioning(needle: &str) -> Vec<String> {
     out
 }
 
+/// Panics unless program `name` is on the PATH, telling to run `scripts/test-deps`.
+pub fn require_tool(name: &str) {
+    let found = std::env::var_os("PATH").is_some_and(|p| std::env::split_paths(&p).any(|d| d.join(name).is_file()));
+    assert!(found, "`{name}` is not installed: run scripts/test-deps (it installs what the tests need)");
+}
+
+/// A Python venv `target/<name>` with `packages` pip-installed from PyPI, made on first use
+/// (`python3 -m venv`). It is ready when the Python code `check` runs without error, or without a
+/// check once it is marked `.installed`. Returns its interpreter.
+fn python_venv(name: &str, packages: &[&str], check: Option<&str>) -> PathBuf {
+    let target = bin_dir().parent().expect("target dir").to_path_buf();
+    let venv = target.join(name);
+    let py = venv.join("bin").join("python");
+    let marker = venv.join(".installed");
+    let ready = || match check {
+        Some(code) => Command::new(&py).args(["-c", code]).output().is_ok_and(|o| o.status.success()),
+        None => marker.is_file(),
+    };
+    if ready() {
+        return py;
+    }
+    require_tool("python3");
+    let st = Command::new("python3").arg("-m").arg("venv").arg(&venv).status().expect("python3 runs");
+    assert!(
+        st.success(),
+        "python3 -m venv {} failed: run scripts/test-deps (it installs python3-venv)",
+        venv.display()
+    );
+    let st = Command::new(&py)
+        .args(["-m", "pip", "install", "--disable-pip-version-check", "-q"])
+        .args(packages)
+        .status()
+        .expect("pip runs");
+    assert!(st.success(), "pip install {packages:?} failed");
+    std::fs::write(&marker, "").unwrap();
+    assert!(ready(), "{packages:?} not usable from {} after pip install", py.display());
+    py
+}
+
 /// A Python interpreter with the `iceoryx2` package at the runtime's exact version, in a venv
-/// under `target/` made on first use: `python3 -m venv` (installing Debian's `python3-venv` with
-/// apt-get if the module is missing) and `pip install iceoryx2==0.10.0` from PyPI.
+/// under `target/` made on first use (`pip install iceoryx2==0.10.0` from PyPI).
 pub fn python_with_iceoryx2() -> PathBuf {
     static PY: OnceLock<PathBuf> = OnceLock::new();
     PY.get_or_init(|| {
-        use std::process::Command;
         let version = swarm_runtime::contract::ICEORYX2_VERSION;
-        let target = bin_dir().parent().expect("target dir").to_path_buf();
-        let venv = target.join(format!("py-iceoryx2-{version}"));
-        let py = venv.join("bin").join("python");
-        let check = |py: &std::path::Path| {
-            Command::new(py)
-                .args([
-                    "-c",
-                    &format!("import iceoryx2, importlib.metadata as m; assert m.version('iceoryx2') == '{version}'"),
-                ])
-                .output()
-                .is_ok_and(|o| o.status.success())
-        };
-        if check(&py) {
-            return py;
-        }
-        let make_venv = || Command::new("python3").arg("-m").arg("venv").arg(&venv).status().is_ok_and(|s| s.success());
-        if !make_venv() {
-            // Debian ships the venv module separately
-            let _ = Command::new("apt-get").arg("update").status();
-            let st = Command::new("apt-get").args(["install", "-y", "python3-venv"]).status();
-            assert!(st.is_ok_and(|s| s.success()), "python3 -m venv failed and apt-get install python3-venv too");
-            assert!(make_venv(), "python3 -m venv {} failed", venv.display());
-        }
-        let st = Command::new(&py)
-            .args(["-m", "pip", "install", "--disable-pip-version-check", "-q", &format!("iceoryx2=={version}")])
-            .status()
-            .expect("pip runs");
-        assert!(st.success(), "pip install iceoryx2=={version} failed");
-        assert!(check(&py), "iceoryx2 {version} is not importable from {}", py.display());
-        py
+        let check = format!("import iceoryx2, importlib.metadata as m; assert m.version('iceoryx2') == '{version}'");
+        python_venv(&format!("py-iceoryx2-{version}"), &[&format!("iceoryx2=={version}")], Some(&check))
     })
     .clone()
+}
+
+/// A Python interpreter with the PyPI packages `mcap` and `mcap-ros1-support`, in the venv
+/// `target/py-mcap` (made once).
+pub fn python_with_mcap() -> PathBuf {
+    static PY: OnceLock<PathBuf> = OnceLock::new();
+    PY.get_or_init(|| python_venv("py-mcap", &["mcap==1.6.0", "mcap-ros1-support==0.9.0"], None)).clone()
 }
