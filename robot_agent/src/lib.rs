@@ -10,8 +10,10 @@
 
 pub mod controller;
 pub mod inputs;
+pub mod node;
 pub mod potential;
 pub mod smooth;
+pub mod task;
 pub mod terms;
 
 #[cfg(test)]

@@ -1,0 +1,285 @@
+//! The `robot_agent --robot i` process side: iceoryx2 ports, the lock-step and realtime loops
+//! that feed robot i's [`Agent`] from its subscribers and publish what it returns, and what only
+//! a process measures (compute time, wake jitter, pacing, CPU) into `stats/robot_agent-<i>.json`
+//! and `latency/`.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use anyhow::{ensure, Context};
+use swarm_runtime::ipc::{self, IpcError, LatePolicy, Message, Pacer, TopicPublisher, TopicSubscriber};
+use swarm_runtime::latency::{ProcessLatency, WakeJitter};
+use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
+use swarm_runtime::msg::{Command, Neighbors, Odometry, FLAG_NO_COMMAND};
+use swarm_runtime::scenario::{RobotTopic, Scenario};
+
+use crate::task::{Agent, AgentCounters, StreamCounters};
+
+/// Lock-step: the wait for a simulated stream, which always comes (the world is the clock;
+/// the wait still ends on a stop request).
+const NO_DEADLINE: Duration = Duration::from_secs(24 * 3600);
+
+/// Runs robot `args.robot`'s agent until the run ends or a stop is requested, then writes its
+/// statistics and latency files.
+pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
+    let stop = ipc::install_stop_handler()?;
+    let i = args.robot.context("--robot is required")?;
+    let sc = Scenario::load(&args.scenario)?;
+    let prep = sc.prepare()?;
+    ensure!(i < sc.robots, "--robot {i} is out of range: the scenario has {} robots (0..{})", sc.robots, sc.robots);
+    let name = format!("robot_agent-{i}");
+    let node = ipc::create_node(&ipc::domain_config(&args.domain)?, &name)?;
+    let ports = Ports {
+        odom: ipc::odometry_subscriber(&node, i)?,
+        nbr: ipc::neighbors_subscriber(&node, i)?,
+        cmd: ipc::command_publisher(&node, i)?,
+    };
+    let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns).map_err(anyhow::Error::msg)?;
+    let _inbox = (!args.standalone).then(launch::ControlInbox::spawn);
+    let loop_cpu = launch::cpu_times();
+    let started = ipc::monotonic_ns();
+    let period_ns = ns(sc.timing.control_period_s);
+    let mut agent = Agent::new(&prep, i, args.lockstep);
+    let mut m = Meter::new(&name, period_ns);
+    if args.lockstep {
+        lockstep(&ports, &mut agent, &mut m, &sc, stop)?;
+    } else {
+        realtime(&ports, &mut agent, &mut m, t0, (period_ns, sc.timing.dt_ns()))?;
+    }
+    let wall = (ipc::monotonic_ns() - started) as f64 * 1e-9;
+    m.finish(&agent, &args.run_dir)?;
+    m.stats.extra.insert("loop_cpu_s".into(), launch::cpu_since(loop_cpu));
+    m.stats.finish(wall);
+    m.stats.write(&args.stats_path(&name)).context("cannot write statistics")?;
+    Ok(())
+}
+
+/// Robot i's iceoryx2 ports.
+struct Ports {
+    odom: TopicSubscriber<Odometry>,
+    nbr: TopicSubscriber<Neighbors>,
+    cmd: TopicPublisher<Command>,
+}
+
+/// What the process measures: its statistics, the wake jitter, compute times.
+struct Meter {
+    stats: ProcessStats,
+    wake: WakeJitter,
+    compute_sum: u64,
+    compute_max: u64,
+}
+
+impl Meter {
+    fn new(name: &str, period_ns: u64) -> Self {
+        let stats = ProcessStats { name: name.into(), ..Default::default() };
+        Self { stats, wake: WakeJitter::new(period_ns), compute_sum: 0, compute_max: 0 }
+    }
+
+    /// The end of the loop: the agent's counters into the statistics, the latency file written.
+    fn finish(&mut self, agent: &Agent, run_dir: &std::path::Path) -> anyhow::Result<()> {
+        let c = agent.counters();
+        let s = &mut self.stats;
+        s.loops = c.ticks;
+        if s.published > 0 {
+            s.extra.insert("compute_mean_us".into(), self.compute_sum as f64 / s.published as f64 * 1e-3);
+        }
+        s.extra.insert("compute_max_us".into(), self.compute_max as f64 * 1e-3);
+        put_counters(&mut s.extra, &c);
+        s.faults.agent_stalled_ticks = c.stalled_ticks;
+        s.events = agent.events().to_vec();
+        ProcessLatency::new(&s.name, &self.wake.hist, self.wake.misses).write(run_dir).map_err(anyhow::Error::msg)
+    }
+}
+
+/// One control tick: the agent's command (timed: `compute_ns`), published.
+fn act(agent: &mut Agent, t: u64, cmd: &TopicPublisher<Command>, m: &mut Meter) -> anyhow::Result<()> {
+    let begin = ipc::monotonic_ns();
+    let Some(mut c) = agent.tick(t) else { return Ok(()) };
+    if c.flags & FLAG_NO_COMMAND == 0 {
+        let compute = ipc::monotonic_ns() - begin;
+        c.compute_ns = compute;
+        m.compute_sum += compute;
+        m.compute_max = m.compute_max.max(compute);
+        m.stats.published += 1;
+    }
+    cmd.publish_with(c, true).context("publishing the command")?;
+    Ok(())
+}
+
+/// Lock-step, event driven: a control tick starts when either stream brings a valid sample of a
+/// new tick time t; then each stream gets until its deadline to deliver what tick t needs.
+fn lockstep(io: &Ports, agent: &mut Agent, m: &mut Meter, sc: &Scenario, stop: &AtomicBool) -> anyhow::Result<()> {
+    let listeners = [io.odom.listener(), io.nbr.listener()];
+    // external streams (a real sensor may die) get a wall-clock deadline; simulated ones none
+    let timeout = Duration::from_secs_f64(sc.timing.lockstep_input_timeout_s);
+    let i = agent.robot();
+    let deadline = |s| if sc.is_external(s, i) { timeout } else { NO_DEADLINE };
+    while !stop.load(Ordering::SeqCst) {
+        ipc::wait_any(&listeners, Duration::from_millis(100))?;
+        let woke = ipc::monotonic_ns();
+        m.stats.received += ingest(&io.odom, agent)? + ingest(&io.nbr, agent)?;
+        let Some(t) = agent.pending_tick() else { continue };
+        let (n_o, stop_o) = wait_input(&io.odom, agent, t, deadline(RobotTopic::Odometry))?;
+        let (n_n, stop_n) = wait_input(&io.nbr, agent, t, deadline(RobotTopic::Neighbors))?;
+        m.stats.received += n_o + n_n;
+        if stop_o || stop_n {
+            break;
+        }
+        if let Some(nb) = agent.neighbors_of_tick(t) {
+            m.wake.woke(nb.header.publish_time_ns, woke);
+        }
+        act(agent, t, &io.cmd, m)?;
+    }
+    Ok(())
+}
+
+/// Realtime: paced on the control grid from the common start `t0`; at each wake-up the world
+/// publishes step k·T: wait (≤ 2 physics steps) for the neighbours computed from it, then act on
+/// the newest valid inputs.
+fn realtime(
+    io: &Ports,
+    agent: &mut Agent,
+    m: &mut Meter,
+    t0: u64,
+    (period_ns, dt_ns): (u64, u64),
+) -> anyhow::Result<()> {
+    let mut pacer = Pacer::new(t0, Duration::from_nanos(period_ns))?.with_policy(LatePolicy::Skip);
+    let mut jitter_sum = 0u64;
+    while let Some(tick) = pacer.wait_next() {
+        let t = tick.index * period_ns;
+        // a tick at or past the end has no world step: the agent idles until it is stopped
+        if !agent.in_run(t) {
+            continue;
+        }
+        jitter_sum += tick.jitter_ns;
+        m.wake.hist.record_ns(tick.jitter_ns);
+        // a stalled agent does not even read its inputs
+        if !agent.is_stalled(t) {
+            let (got, stopped) = wait_input(&io.nbr, agent, t, Duration::from_nanos(2 * dt_ns))?;
+            if stopped {
+                break;
+            }
+            m.stats.received += got + ingest(&io.odom, agent)?;
+        }
+        act(agent, t, &io.cmd, m)?;
+    }
+    put_pacing(m, &pacer, jitter_sum);
+    Ok(())
+}
+
+/// The realtime pacer's figures into the statistics.
+fn put_pacing(m: &mut Meter, pacer: &Pacer, jitter_sum: u64) {
+    let s = &mut m.stats;
+    s.deadline_misses = pacer.misses();
+    m.wake.misses = pacer.misses();
+    s.late = pacer.late();
+    s.jitter_max_us = pacer.max_jitter_ns() as f64 * 1e-3;
+    if pacer.ticks() > 0 {
+        s.jitter_mean_us = jitter_sum as f64 / pacer.ticks() as f64 * 1e-3;
+    }
+    s.extra.insert("skipped_ticks".into(), pacer.skipped() as f64);
+}
+
+/// An input stream of the agent: how its samples reach the task and when a tick has them.
+trait Stream: Message {
+    fn offer(agent: &mut Agent, s: &Self);
+    fn ready(agent: &Agent, t_ns: u64) -> bool;
+}
+
+impl Stream for Odometry {
+    fn offer(agent: &mut Agent, s: &Self) {
+        agent.offer_odometry(s)
+    }
+    fn ready(agent: &Agent, t_ns: u64) -> bool {
+        agent.odometry_ready(t_ns)
+    }
+}
+
+impl Stream for Neighbors {
+    fn offer(agent: &mut Agent, s: &Self) {
+        agent.offer_neighbors(s)
+    }
+    fn ready(agent: &Agent, t_ns: u64) -> bool {
+        agent.neighbors_ready(t_ns)
+    }
+}
+
+/// Offers every newly received sample of `sub` to the agent; returns how many there were.
+fn ingest<T: Stream>(sub: &TopicSubscriber<T>, agent: &mut Agent) -> Result<u64, IpcError> {
+    Ok(sub.drain(|s| T::offer(agent, s))? as u64)
+}
+
+/// Waits until `sub`'s stream has delivered what tick `t` needs (or a rejected sample), for at
+/// most `timeout` (a silent stream gets the full time, so a slow publisher is never skipped for
+/// being slow). Returns the samples received and whether a stop was requested meanwhile.
+fn wait_input<T: Stream>(
+    sub: &TopicSubscriber<T>,
+    agent: &mut Agent,
+    t: u64,
+    timeout: Duration,
+) -> anyhow::Result<(u64, bool)> {
+    let mut got = 0;
+    let w = ipc::wait_until_all(&[sub.listener()], timeout, |_| {
+        got += ingest(sub, agent)?;
+        Ok(T::ready(agent, t))
+    })?;
+    Ok((got, w.stopped))
+}
+
+/// The agent's counters under the statistics keys of `stats/robot_agent-<i>.json`.
+fn put_counters(extra: &mut BTreeMap<String, f64>, c: &AgentCounters) {
+    extra.insert("stale_inputs".into(), c.stale_inputs as f64);
+    extra.insert("fallback_brake_ticks".into(), c.fallback_brake_ticks as f64);
+    extra.insert("fallback_hold_ticks".into(), c.fallback_hold_ticks as f64);
+    extra.insert("idle_at_end".into(), c.idle_at_end as u8 as f64);
+    put_stream(extra, "odometry", &c.odometry);
+    put_stream(extra, "neighbors", &c.neighbors);
+}
+
+/// A stream's guard counters: `received_<s>`, `rejected_<s>` and `rejected_<s>_<reason>`,
+/// `silent_<s>` and `silent_<s>_first_s`, `stale_<s>`, `unusable_<s>`.
+fn put_stream(extra: &mut BTreeMap<String, f64>, s: &str, c: &StreamCounters) {
+    extra.insert(format!("received_{s}"), c.received as f64);
+    extra.insert(format!("rejected_{s}"), c.rejected as f64);
+    for (r, n) in c.rejections() {
+        extra.insert(format!("rejected_{s}_{}", r.key()), n as f64);
+    }
+    extra.insert(format!("silent_{s}"), c.silent as f64);
+    if let Some(t) = c.silent_first_s {
+        extra.insert(format!("silent_{s}_first_s"), t);
+    }
+    extra.insert(format!("stale_{s}"), c.stale as f64);
+    extra.insert(format!("unusable_{s}"), c.unusable as f64);
+}
+
+fn ns(s: f64) -> u64 {
+    (s * 1e9).round() as u64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::inputs::StreamGuard;
+    use swarm_runtime::msg::Header;
+
+    #[test]
+    fn stream_counters_keep_the_guards_statistics_keys() {
+        let mut g = StreamGuard::<Neighbors>::new(1);
+        let n = |t, source| Neighbors {
+            header: Header { sample_time_ns: t, source, ..Default::default() },
+            ..Default::default()
+        };
+        g.offer(&n(20, 1)).unwrap();
+        let _ = g.offer(&n(40, 0));
+        let _ = g.offer(&n(10, 1));
+        for t in 1..6 {
+            g.end_tick(t * 20, None);
+        }
+        let (mut want, mut got) = (BTreeMap::new(), BTreeMap::new());
+        g.write_stats(&mut want);
+        put_stream(&mut got, "neighbors", &StreamCounters::of(&g));
+        assert!(want.contains_key("silent_neighbors_first_s"));
+        assert_eq!(got, want);
+    }
+}

@@ -1,0 +1,563 @@
+//! Robot i's agent as a pure task: everything the agent decides at a control tick, run the same
+//! way by the `robot_agent` process ([`crate::node`]) and by the in-process simulation
+//! (`swarm sim`).
+//!
+//! The caller offers every received odometry and neighbours sample ([`Agent::offer_odometry`],
+//! [`Agent::offer_neighbors`]) and calls [`Agent::tick`] once per control tick t. The task
+//! validates the inputs ([`crate::inputs::StreamGuard`]), applies the simulated sensor's delay
+//! (a neighbour set of sample time s stands for tick s + delay; a lock-step placeholder only says
+//! that the stream passed a tick), the injected agent stalls, decides control / brake / hold
+//! ([`crate::inputs::decide`]), idles once its robot passed the finishing line, and stamps the
+//! command: `header.sample_time_ns` = t, the tick the command is for (the odometry's own sample
+//! time is in `odom_sample_time_ns`). `seq`, `source`, `publish_time_ns` and `compute_ns` are the
+//! publisher's. No iceoryx2, no clock, no files.
+
+use serde::Serialize;
+use swarm_runtime::faults::{FaultEvent, Windows};
+use swarm_runtime::msg::{
+    Command, Header, Neighbors, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE, FLAG_FALLBACK_HOLD, FLAG_NO_COMMAND,
+};
+use swarm_runtime::scenario::{Prepared, RobotTopic};
+use swarm_runtime::tube::CurveTube;
+
+use crate::inputs::{self, Decision, Input, Rejection, StreamGuard, StreamState};
+use crate::{control_tick, ControlOutput, Controller};
+
+/// Robot `robot`'s agent: controller, input guards, neighbour delay, stalls, counters.
+#[derive(Debug, Clone)]
+pub struct Agent<'a> {
+    robot: usize,
+    tube: &'a CurveTube,
+    ctrl: Controller,
+    k_v: f64,
+    lockstep: bool,
+    period_ns: u64,
+    /// The world's last step is total_steps − 1: a tick at or past this has no step to act on.
+    end_ns: u64,
+    odometry: StreamGuard<Odometry>,
+    neighbors: StreamGuard<Neighbors>,
+    /// The simulated sensor's added delay (0 for an external neighbours stream).
+    nbr_delay_ns: u64,
+    /// The newest tick the neighbours stream has passed (a sample of t − delay, or a placeholder).
+    nbr_tick: Option<u64>,
+    /// The newest tick acted on (lock-step: ticks are taken in order, each once).
+    last_tick: Option<u64>,
+    stalls: Windows,
+    events: Vec<FaultEvent>,
+    ticks: u64,
+    stalled_ticks: u64,
+    brakes: u64,
+    holds: u64,
+    idle: bool,
+}
+
+/// What the agent counted (the statistics of `stats/robot_agent-<i>.json`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct AgentCounters {
+    /// Control ticks acted on: not stalled, before the end of the run (`loops`).
+    pub ticks: u64,
+    /// Ticks inside an injected stall window (`faults.agent_stalled_ticks`).
+    pub stalled_ticks: u64,
+    /// Ticks under the braking fallback (`fallback_brake_ticks`).
+    pub fallback_brake_ticks: u64,
+    /// Ticks under the holding fallback (`fallback_hold_ticks`).
+    pub fallback_hold_ticks: u64,
+    /// Ticks that used a stale sample, both streams together (`stale_inputs`).
+    pub stale_inputs: u64,
+    /// The robot has passed the finishing line and the agent idles (`idle_at_end`).
+    pub idle_at_end: bool,
+    pub odometry: StreamCounters,
+    pub neighbors: StreamCounters,
+}
+
+/// One input stream's guard counters (`received_<stream>`, `rejected_<stream>…`, …).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct StreamCounters {
+    /// Samples offered, valid or not (placeholders are not offered).
+    pub received: u64,
+    /// Rejected samples, all reasons.
+    pub rejected: u64,
+    pub rejected_nonfinite: u64,
+    pub rejected_over_capacity: u64,
+    pub rejected_backwards: u64,
+    pub rejected_wrong_source: u64,
+    /// Times the stream went silent.
+    pub silent: u64,
+    /// Tick time (s) at which it first went silent.
+    pub silent_first_s: Option<f64>,
+    /// Ticks that used a stale sample.
+    pub stale: u64,
+    /// Ticks at which the stream was not usable.
+    pub unusable: u64,
+}
+
+impl StreamCounters {
+    /// The counters of `guard`.
+    pub fn of<T: Input>(guard: &StreamGuard<T>) -> Self {
+        let by = |r| *guard.rejected.get(&r).unwrap_or(&0);
+        Self {
+            received: guard.received,
+            rejected: guard.rejected_total(),
+            rejected_nonfinite: by(Rejection::NonFinite),
+            rejected_over_capacity: by(Rejection::CountAboveCapacity),
+            rejected_backwards: by(Rejection::TimeBackwards),
+            rejected_wrong_source: by(Rejection::WrongSource),
+            silent: guard.silent_events,
+            silent_first_s: guard.first_silent_ns.map(|t| t as f64 * 1e-9),
+            stale: guard.stale_ticks,
+            unusable: guard.unusable_ticks,
+        }
+    }
+
+    /// Rejected samples per reason, in [`Rejection::ALL`] order.
+    pub fn rejections(&self) -> [(Rejection, u64); 4] {
+        [
+            (Rejection::NonFinite, self.rejected_nonfinite),
+            (Rejection::CountAboveCapacity, self.rejected_over_capacity),
+            (Rejection::TimeBackwards, self.rejected_backwards),
+            (Rejection::WrongSource, self.rejected_wrong_source),
+        ]
+    }
+}
+
+impl<'a> Agent<'a> {
+    /// Robot `robot`'s agent for the prepared scenario, nothing received yet. `lockstep`: the
+    /// world is the clock (every tick is answered, a stall answers `FLAG_NO_COMMAND`).
+    pub fn new(prep: &'a Prepared, robot: usize, lockstep: bool) -> Self {
+        let sc = &prep.scenario;
+        let external = sc.is_external(RobotTopic::Neighbors, robot);
+        Self {
+            robot,
+            tube: &prep.tube,
+            ctrl: Controller::new(sc.controller, sc.timing.control_period_s),
+            k_v: sc.controller.k_v,
+            lockstep,
+            period_ns: ns(sc.timing.control_period_s),
+            end_ns: sc.total_steps() * sc.timing.dt_ns(),
+            odometry: StreamGuard::new(robot),
+            neighbors: StreamGuard::new(robot),
+            nbr_delay_ns: if external { 0 } else { ns(sc.faults.sensor_delay_s) },
+            nbr_tick: None,
+            last_tick: None,
+            stalls: Windows::agent_stalls(&sc.faults, sc.robots),
+            events: Vec::new(),
+            ticks: 0,
+            stalled_ticks: 0,
+            brakes: 0,
+            holds: 0,
+            idle: false,
+        }
+    }
+
+    /// The robot this agent controls.
+    pub fn robot(&self) -> usize {
+        self.robot
+    }
+
+    /// A received odometry sample: validated by the guard (a rejection is counted, never used).
+    pub fn offer_odometry(&mut self, o: &Odometry) {
+        let _ = self.odometry.offer(o);
+    }
+
+    /// A received neighbours sample. A lock-step placeholder (the simulated sensor dropped the
+    /// sample, or its delay has nothing yet) is not offered to the guard; either kind advances
+    /// the newest tick the stream has passed (a sample of sample time s stands for s + delay).
+    pub fn offer_neighbors(&mut self, n: &Neighbors) {
+        let t = if n.is_placeholder() {
+            n.header.sample_time_ns
+        } else {
+            let _ = self.neighbors.offer(n);
+            n.header.sample_time_ns.saturating_add(self.nbr_delay_ns)
+        };
+        self.nbr_tick = Some(self.nbr_tick.map_or(t, |k| k.max(t)));
+    }
+
+    /// Lock-step: the newest control tick the inputs announce (a valid sample's time on a
+    /// control tick) that has not been acted on.
+    pub fn pending_tick(&self) -> Option<u64> {
+        let is_new = |t: &u64| t.is_multiple_of(self.period_ns) && self.last_tick.is_none_or(|l| *t > l);
+        [self.odometry.newest_time(), self.neighbors.newest_time()].into_iter().flatten().filter(is_new).max()
+    }
+
+    /// Has the odometry stream brought a sample of tick `t_ns` (or later), or a rejected one?
+    pub fn odometry_ready(&self, t_ns: u64) -> bool {
+        self.odometry.has_time(t_ns) || self.odometry.rejected_since_tick()
+    }
+
+    /// Has the neighbours stream delivered what tick `t_ns` needs, or a rejected sample? In
+    /// lock-step: it passed tick t (a sample of t − delay or a placeholder); realtime: it brought
+    /// a sample of t − delay or later.
+    pub fn neighbors_ready(&self, t_ns: u64) -> bool {
+        let passed = if self.lockstep {
+            self.nbr_tick.is_some_and(|k| k >= t_ns)
+        } else {
+            self.neighbors.has_time(t_ns.saturating_sub(self.nbr_delay_ns))
+        };
+        passed || self.neighbors.rejected_since_tick()
+    }
+
+    /// The newest valid neighbour set if it is the one tick `t_ns` is computed from (sample time
+    /// t − delay).
+    pub fn neighbors_of_tick(&self, t_ns: u64) -> Option<&Neighbors> {
+        let t_n = t_ns.saturating_sub(self.nbr_delay_ns);
+        self.neighbors.newest().filter(|n| n.header.sample_time_ns == t_n)
+    }
+
+    /// Is tick `t_ns` inside one of this agent's injected stall windows? (No state change; the
+    /// process does not even read its inputs then, in realtime.)
+    pub fn is_stalled(&self, t_ns: u64) -> bool {
+        self.stalls.contains(self.robot, t_ns)
+    }
+
+    /// Is tick `t_ns` before the end of the run (the world still has a step for it)?
+    pub fn in_run(&self, t_ns: u64) -> bool {
+        t_ns < self.end_ns
+    }
+
+    /// One control tick at `t_ns` on the newest valid inputs. `None` when nothing is sent:
+    /// tick at or past the end of the run, realtime stall, realtime start-up (a stream has
+    /// brought nothing yet), idle (the robot has passed). Lock-step stall of an active robot →
+    /// a command with `FLAG_NO_COMMAND` (the world keeps ageing the old one).
+    pub fn tick(&mut self, t_ns: u64) -> Option<Command> {
+        if !self.in_run(t_ns) {
+            return None;
+        }
+        self.last_tick = Some(t_ns);
+        if self.stall(t_ns) {
+            self.stalled_ticks += 1;
+            return self.lockstep.then(|| Command {
+                header: Header { sample_time_ns: t_ns, ..Default::default() },
+                flags: FLAG_NO_COMMAND,
+                ..Default::default()
+            });
+        }
+        self.ticks += 1;
+        self.act(t_ns)
+    }
+
+    /// Observes the stall windows at tick `t_ns` (events at their start and end); lock-step
+    /// stalls only an active robot's agent.
+    fn stall(&mut self, t_ns: u64) -> bool {
+        let active = self.odometry.newest().is_some_and(|o| o.flags & FLAG_ACTIVE != 0);
+        (!self.lockstep || active) && self.stalls.observe(self.robot, t_ns, &mut self.events)
+    }
+
+    /// Closes tick `t_ns` on both guards, decides, computes and stamps the command.
+    fn act(&mut self, t_ns: u64) -> Option<Command> {
+        let need = self.lockstep.then_some(t_ns);
+        let os = self.odometry.end_tick(t_ns, need);
+        let ns = self.neighbors.end_tick(t_ns, need.map(|t| t.saturating_sub(self.nbr_delay_ns)));
+        if !self.lockstep && (os == StreamState::Missing || ns == StreamState::Missing) {
+            // realtime start-up: nothing arrived yet on a stream (for less than the silence
+            // deadline); no command, the world holds zero
+            return None;
+        }
+        let decision = inputs::decide(os, ns);
+        let od = self.odometry.newest().copied().unwrap_or_default();
+        let nb = self.neighbors.newest().copied().unwrap_or_default();
+        let active = od.flags & FLAG_ACTIVE != 0;
+        if decision != Decision::Hold && !active {
+            self.idle = true;
+            return None;
+        }
+        let (out, flags) = self.output(decision, &od, &nb, active);
+        Some(stamp(t_ns, &out, flags, &od, &nb))
+    }
+
+    /// The controller's output, or the fallback's (which resets the controller's history).
+    fn output(&mut self, decision: Decision, od: &Odometry, nb: &Neighbors, active: bool) -> (ControlOutput, u32) {
+        match decision {
+            Decision::Control => {
+                (control_tick(&mut self.ctrl, self.tube, od.p_hat.into(), od.v_hat.into(), nb.valid(), active), 0)
+            }
+            Decision::Brake => {
+                self.brakes += 1;
+                self.ctrl.reset();
+                (inputs::brake(self.k_v, od.v_hat.into()), FLAG_FALLBACK_BRAKE)
+            }
+            Decision::Hold => {
+                self.holds += 1;
+                self.ctrl.reset();
+                (inputs::hold(), FLAG_FALLBACK_HOLD)
+            }
+        }
+    }
+
+    /// Counters for the statistics.
+    pub fn counters(&self) -> AgentCounters {
+        AgentCounters {
+            ticks: self.ticks,
+            stalled_ticks: self.stalled_ticks,
+            fallback_brake_ticks: self.brakes,
+            fallback_hold_ticks: self.holds,
+            stale_inputs: self.odometry.stale_ticks + self.neighbors.stale_ticks,
+            idle_at_end: self.idle,
+            odometry: StreamCounters::of(&self.odometry),
+            neighbors: StreamCounters::of(&self.neighbors),
+        }
+    }
+
+    /// The fault events so far (stall start and end).
+    pub fn events(&self) -> &[FaultEvent] {
+        &self.events
+    }
+}
+
+/// The command of tick `t_ns`, naming the inputs it was computed from.
+fn stamp(t_ns: u64, out: &ControlOutput, flags: u32, od: &Odometry, nb: &Neighbors) -> Command {
+    Command {
+        header: Header { sample_time_ns: t_ns, ..Default::default() },
+        a_c: [out.a_c.x, out.a_c.y],
+        v_c: [out.v_c.x, out.v_c.y],
+        odom_seq: od.header.seq,
+        odom_sample_time_ns: od.header.sample_time_ns,
+        odom_publish_time_ns: od.header.publish_time_ns,
+        nbr_seq: nb.header.seq,
+        nbr_sample_time_ns: nb.header.sample_time_ns,
+        nbr_publish_time_ns: nb.header.publish_time_ns,
+        compute_ns: 0,
+        flags,
+        _pad: 0,
+    }
+}
+
+fn ns(s: f64) -> u64 {
+    (s * 1e9).round() as u64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use swarm_runtime::faults::Window;
+    use swarm_runtime::msg::NeighborRel;
+    use swarm_runtime::scenario::Scenario;
+
+    const T: u64 = 20_000_000;
+
+    fn prep(edit: impl FnOnce(&mut Scenario)) -> Prepared {
+        let mut sc = Scenario::paper_sim();
+        edit(&mut sc);
+        sc.prepare().unwrap()
+    }
+
+    fn od(p: &Prepared, i: usize, t: u64, active: bool) -> Odometry {
+        let s = p.starts[i];
+        Odometry {
+            header: Header {
+                sample_time_ns: t,
+                source: i as u32,
+                seq: t / T,
+                publish_time_ns: t + 7,
+                ..Default::default()
+            },
+            p_hat: [s.x, s.y],
+            v_hat: [0.3, -0.1],
+            flags: if active { FLAG_ACTIVE } else { 0 },
+            _pad: 0,
+        }
+    }
+
+    fn nb(i: usize, t: u64) -> Neighbors {
+        let mut n = Neighbors {
+            header: Header {
+                sample_time_ns: t,
+                source: i as u32,
+                seq: 100 + t / T,
+                publish_time_ns: t + 9,
+                ..Default::default()
+            },
+            count: 1,
+            ..Default::default()
+        };
+        n.rel[0] = NeighborRel { p: [0.4, 0.1], v: [0.0, 0.2] };
+        n
+    }
+
+    /// Feeds both streams of tick t and ticks.
+    fn step(a: &mut Agent, p: &Prepared, t: u64) -> Option<Command> {
+        a.offer_odometry(&od(p, a.robot(), t, true));
+        a.offer_neighbors(&nb(a.robot(), t));
+        a.tick(t)
+    }
+
+    #[test]
+    fn a_controlled_tick_names_its_inputs_and_is_stamped_with_the_tick() {
+        let p = prep(|_| {});
+        for lockstep in [true, false] {
+            let mut a = Agent::new(&p, 2, lockstep);
+            let c = step(&mut a, &p, 0).unwrap();
+            assert_eq!((c.header.sample_time_ns, c.flags, c.compute_ns), (0, 0, 0));
+            a.offer_odometry(&od(&p, 2, 3 * T - 1_000_000, true));
+            a.offer_neighbors(&nb(2, 3 * T));
+            let c = a.tick(3 * T).unwrap();
+            assert_eq!(c.header.sample_time_ns, 3 * T, "lockstep {lockstep}");
+            assert_eq!(
+                (c.odom_sample_time_ns, c.odom_seq, c.odom_publish_time_ns),
+                (3 * T - 1_000_000, 2, 3 * T - 999_993)
+            );
+            assert_eq!((c.nbr_sample_time_ns, c.nbr_seq, c.nbr_publish_time_ns), (3 * T, 103, 3 * T + 9));
+            assert!(c.a_c.iter().chain(&c.v_c).all(|x| x.is_finite()) && c.v_c != [0.0; 2]);
+        }
+    }
+
+    #[test]
+    fn lockstep_stall_answers_no_command_stamped_with_the_tick() {
+        let p = prep(|sc| sc.faults.agent_stall = vec![Window { robot: 1, start_s: 0.04, duration_s: 0.04 }]);
+        let mut a = Agent::new(&p, 1, true);
+        let mut r = Agent::new(&p, 1, false);
+        for k in 0..6 {
+            let t = k * T;
+            let (c, rc) = (step(&mut a, &p, t), step(&mut r, &p, t));
+            if (2..4).contains(&k) {
+                let c = c.unwrap();
+                assert_eq!((c.flags, c.header.sample_time_ns, c.a_c), (FLAG_NO_COMMAND, t, [0.0; 2]));
+                assert!(a.is_stalled(t) && rc.is_none(), "realtime stall sends nothing");
+            } else {
+                assert_eq!(c.unwrap().flags, 0, "tick {k}");
+                assert_eq!(rc.unwrap().flags, 0, "tick {k}");
+            }
+        }
+        for x in [&a, &r] {
+            assert_eq!((x.counters().stalled_ticks, x.counters().ticks), (2, 4));
+            let ev: Vec<_> = x.events().iter().map(|e| (e.event.as_str(), e.t_s)).collect();
+            assert_eq!(ev, [("agent_stalled", 0.04), ("agent_resumed", 0.08)]);
+        }
+        // an inactive robot's agent is not stalled in lock-step
+        let mut a = Agent::new(&p, 1, true);
+        a.offer_odometry(&od(&p, 1, 2 * T, false));
+        a.offer_neighbors(&nb(1, 2 * T));
+        assert!(a.tick(2 * T).is_none());
+        assert_eq!(a.counters().stalled_ticks, 0);
+    }
+
+    #[test]
+    fn silent_odometry_holds_and_rejected_neighbours_brake() {
+        let p = prep(|_| {});
+        let mut a = Agent::new(&p, 0, true);
+        step(&mut a, &p, 0).unwrap();
+        // odometry stops: stale for two ticks (controlled), then silent → hold
+        let mut flags = Vec::new();
+        for k in 1..=4 {
+            a.offer_neighbors(&nb(0, k * T));
+            flags.push(a.tick(k * T).unwrap().flags);
+        }
+        assert_eq!(flags, [0, 0, FLAG_FALLBACK_HOLD, FLAG_FALLBACK_HOLD]);
+        let c = a.counters();
+        assert_eq!((c.fallback_hold_ticks, c.stale_inputs, c.odometry.silent, c.odometry.stale), (2, 2, 1, 2));
+        assert_eq!(c.odometry.silent_first_s, Some(3.0 * T as f64 * 1e-9));
+        // a rejected neighbours sample (wrong source): brake against v̂, and ready at once
+        let t = 5 * T;
+        a.offer_odometry(&od(&p, 0, t, true));
+        assert!(a.odometry_ready(t) && !a.neighbors_ready(t));
+        a.offer_neighbors(&nb(3, t));
+        assert!(a.neighbors_ready(t));
+        let c = a.tick(t).unwrap();
+        assert_eq!((c.flags, c.v_c), (FLAG_FALLBACK_BRAKE, [0.0; 2]));
+        assert_eq!(c.a_c, [-2.0 * 0.3, 2.0 * 0.1]);
+        let k = a.counters();
+        assert_eq!((k.fallback_brake_ticks, k.neighbors.rejected, k.neighbors.rejected_wrong_source), (1, 1, 1));
+        assert_eq!(k.neighbors.received, 6);
+        // and back to control
+        assert_eq!(step(&mut a, &p, 6 * T).unwrap().flags, 0);
+    }
+
+    #[test]
+    fn a_passed_robot_idles() {
+        let p = prep(|_| {});
+        let mut a = Agent::new(&p, 4, true);
+        step(&mut a, &p, 0).unwrap();
+        a.offer_odometry(&od(&p, 4, T, false));
+        a.offer_neighbors(&nb(4, T));
+        assert!(a.tick(T).is_none());
+        assert!(a.counters().idle_at_end);
+        assert_eq!(a.counters().ticks, 2);
+    }
+
+    #[test]
+    fn a_placeholder_passes_the_tick_without_being_used() {
+        let p = prep(|_| {});
+        let mut a = Agent::new(&p, 0, true);
+        step(&mut a, &p, 0).unwrap();
+        a.offer_odometry(&od(&p, 0, T, true));
+        assert_eq!(a.pending_tick(), Some(T));
+        assert!(!a.neighbors_ready(T));
+        a.offer_neighbors(&Neighbors::placeholder(T));
+        assert!(a.neighbors_ready(T));
+        assert!(a.neighbors_of_tick(T).is_none());
+        let c = a.tick(T).unwrap();
+        // the stale neighbour set of tick 0 is used
+        assert_eq!((c.flags, c.nbr_sample_time_ns, c.nbr_seq), (0, 0, 100));
+        let k = a.counters();
+        assert_eq!((k.neighbors.received, k.neighbors.stale), (1, 1));
+        assert_eq!(a.pending_tick(), None);
+    }
+
+    #[test]
+    fn realtime_start_up_and_the_end_of_the_run_send_nothing() {
+        let p = prep(|sc| sc.duration_s = 0.1);
+        let mut a = Agent::new(&p, 0, false);
+        a.offer_neighbors(&nb(0, 0));
+        assert!(a.tick(0).is_none(), "no odometry yet");
+        a.offer_odometry(&od(&p, 0, T, true));
+        assert!(a.tick(T).is_some());
+        assert!(a.in_run(4 * T) && !a.in_run(5 * T));
+        assert!(step(&mut a, &p, 5 * T).is_none());
+        assert_eq!(a.counters().ticks, 2);
+        // lock-step: a missing stream is a fallback (hold), answered
+        let mut l = Agent::new(&p, 0, true);
+        l.offer_neighbors(&nb(0, 0));
+        assert_eq!(l.tick(0).unwrap().flags, FLAG_FALLBACK_HOLD);
+    }
+
+    #[test]
+    fn the_sensor_delay_shifts_the_neighbours_tick() {
+        let p = prep(|sc| sc.faults.sensor_delay_s = 0.04);
+        let mut a = Agent::new(&p, 0, true);
+        // ticks 0 and T: the delayed sensor has nothing yet (placeholders)
+        for k in 0..2 {
+            let t = k * T;
+            a.offer_odometry(&od(&p, 0, t, true));
+            a.offer_neighbors(&Neighbors::placeholder(t));
+            assert_eq!(a.pending_tick(), Some(t));
+            assert!(a.neighbors_ready(t));
+            assert_eq!(a.tick(t).unwrap().flags, FLAG_FALLBACK_BRAKE, "tick {k}");
+        }
+        // tick 2T gets the sample of 0, which is fresh for it
+        let t = 2 * T;
+        a.offer_odometry(&od(&p, 0, t, true));
+        assert!(!a.neighbors_ready(t));
+        a.offer_neighbors(&nb(0, 0));
+        assert!(a.neighbors_ready(t) && a.neighbors_of_tick(t).is_some());
+        assert_eq!(a.pending_tick(), Some(t), "a delayed sample announces no new tick");
+        let c = a.tick(t).unwrap();
+        assert_eq!((c.flags, c.header.sample_time_ns, c.nbr_sample_time_ns), (0, t, 0));
+        // realtime: ready once the sample of t − delay is there
+        let mut r = Agent::new(&p, 0, false);
+        r.offer_neighbors(&nb(0, T));
+        assert!(!r.neighbors_ready(4 * T) && r.neighbors_ready(3 * T));
+        // an external neighbours stream has no simulated delay
+        let q = prep(|sc| {
+            sc.faults.sensor_delay_s = 0.04;
+            sc.set_source(RobotTopic::Neighbors, 0, swarm_runtime::scenario::Source::External);
+        });
+        let mut e = Agent::new(&q, 0, true);
+        e.offer_neighbors(&nb(0, 0));
+        assert!(e.neighbors_ready(0) && !e.neighbors_ready(T));
+    }
+
+    #[test]
+    fn lockstep_ticks_are_taken_in_order_once() {
+        let p = prep(|_| {});
+        let mut a = Agent::new(&p, 0, true);
+        assert_eq!(a.pending_tick(), None);
+        a.offer_odometry(&od(&p, 0, 1_000_000, true));
+        assert_eq!(a.pending_tick(), None, "not a control tick");
+        a.offer_neighbors(&nb(0, T));
+        assert_eq!(a.pending_tick(), Some(T));
+        a.offer_odometry(&od(&p, 0, T, true));
+        a.tick(T).unwrap();
+        assert_eq!(a.pending_tick(), None);
+        a.offer_odometry(&od(&p, 0, 2 * T, true));
+        assert_eq!(a.pending_tick(), Some(2 * T));
+    }
+}
