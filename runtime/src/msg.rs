@@ -163,7 +163,8 @@ impl Neighbors {
 
 /// `swarm/robot/{i}/command`: robot i's control output for one control tick.
 ///
-/// `header.sample_time_ns` is the sample time of the odometry the command was computed from.
+/// `header.sample_time_ns` is the control tick t the command is for (in both modes); the
+/// odometry it was computed from has its own sample time in `odom_sample_time_ns`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("swarm::Command")]
