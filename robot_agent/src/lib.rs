@@ -3,7 +3,11 @@
 //! - [`smooth`]: δ, σ, s, sat and their derivatives;
 //! - [`potential`]: the potentials V_m, V_t, V_a and their derivatives;
 //! - [`terms`]: the terms u1..u5, the floors of the singular regions, v_c;
-//! - [`controller`]: the acceleration law a_c = k_v·(v_c − v̂) + v̇_c (eq. AccNoVA).
+//! - [`controller`]: the acceleration law a_c = k_v·(v_c − v̂) + v̇_c (eq. AccNoVA);
+//! - [`inputs`]: validation of the input samples, stream deadlines, the brake/hold fallbacks;
+//! - [`task`]: robot i's agent per control tick ([`task::Agent`]), pure, as both the process
+//!   and the simulation run it;
+//! - [`node`]: the `robot_agent` process side (iceoryx2 ports, realtime and lock-step loops).
 //!
 //! Robot i evaluates the tube terms at its own estimate p̂_i (the caller passes the tube
 //! projection of p̂_i) and the relative terms from the relative sensor's (p̃_ij, ṽ_ij).
