@@ -1,45 +1,76 @@
-//! The in-process reference simulation: the canonical step order of SPEC §5, literally, calling
-//! the same world, relative_sensor and robot_agent functions the processes call.
+//! The in-process reference simulation (`swarm sim`): a scheduler, not a model. It wires the very
+//! task objects the processes run — the world's [`Plant`], the relative sensor's [`Sensor`] and
+//! one [`Agent`] per robot — in the canonical step order (docs/MODEL.md §5), passing them the
+//! messages a lockstep run passes over iceoryx2. Every decision is a call into a task, so a
+//! lockstep run equals this simulation by construction.
+
+pub mod compare;
 
 use std::io::Write;
 
-use swarm_relative_sensor::sense_faulty;
-use swarm_robot_agent::inputs::{self, Decision, StreamGuard};
-use swarm_robot_agent::{control_tick, Controller};
-use swarm_runtime::faults::{
-    sort_events, CommandWatchdog, FaultCounters, FaultEvent, OdometryFaults, SensorFaults, Windows,
-};
+use swarm_relative_sensor::task::Sensor;
+use swarm_robot_agent::task::Agent;
+use swarm_runtime::faults::{sort_events, FaultCounters, FaultEvent};
 use swarm_runtime::metrics::{Metrics, Summary};
-use swarm_runtime::msg::{Header, Neighbors, Odometry, RobotTruth, FLAG_ACTIVE};
+use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, Truth, SOURCE_SWARM};
 use swarm_runtime::scenario::Prepared;
-use swarm_runtime::Vector2;
+use swarm_world::task::{Plant, StepSamples};
 use swarm_world::World;
 
 /// Header of the `--trace` CSV (one row per robot per control tick).
 pub const TRACE_HEADER: &str = "t,robot,active,px,py,vx,vy,px_hat,py_hat,vx_hat,vy_hat,vcx,vcy,ax,ay,d_t";
 
+/// What fails a simulation step.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error(transparent)]
+    Plant(#[from] swarm_world::task::PlantError),
+    #[error("writing the trace: {0}")]
+    Trace(#[from] std::io::Error),
+}
+
+/// Stamps one stream's messages as its publisher does (sequence number, source robot); the
+/// publish time stays 0 (there is no wall clock in the simulation).
+#[derive(Debug, Default, Clone)]
+struct Stamper {
+    seq: u64,
+}
+
+impl Stamper {
+    fn stamp<T>(&mut self, mut m: T, header: impl Fn(&mut T) -> &mut Header, source: u32) -> T {
+        let h = header(&mut m);
+        h.seq = self.seq;
+        h.source = source;
+        self.seq += 1;
+        m
+    }
+}
+
+/// Every message the tasks passed each other, per stream in publication order: the same shape
+/// as a lockstep recording (`swarm_tools::record::Recording`), for comparisons tick by tick.
+#[derive(Debug, Clone, Default)]
+pub struct Log {
+    pub truth: Vec<Truth>,
+    pub odometry: Vec<Vec<Odometry>>,
+    pub neighbors: Vec<Vec<Neighbors>>,
+    pub commands: Vec<Vec<Command>>,
+}
+
 /// A running reference simulation.
 pub struct Sim<'a> {
     prep: &'a Prepared,
-    world: World,
-    agents: Vec<Controller>,
-    truth: Vec<RobotTruth>,
-    /// Per robot: the neighbour set being sensed (scratch).
-    neighbors: Neighbors,
-    /// Per robot: its agent's input guards (validation, deadline), as in the process.
-    odom_guards: Vec<StreamGuard<Odometry>>,
-    nbr_guards: Vec<StreamGuard<Neighbors>>,
-    /// Per robot: its odometry (p̂, v̂) at the current step, as the world publishes it.
-    odom: Vec<([f64; 2], [f64; 2])>,
-    scratch: Vec<(f64, usize)>,
-    metrics: Metrics,
-    total_steps: u64,
-    watchdog: CommandWatchdog,
-    sensor_faults: SensorFaults,
-    odometry_faults: OdometryFaults,
-    stalls: Windows,
-    stalled_ticks: u64,
-    events: Vec<FaultEvent>,
+    plant: Plant<'a>,
+    sensor: Sensor,
+    agents: Vec<Agent<'a>>,
+    samples: StepSamples,
+    /// Per robot: the stamped odometry of this step, the newest command (for the trace).
+    odometry: Vec<Option<Odometry>>,
+    commands: Vec<Option<Command>>,
+    truth_stamp: Stamper,
+    odom_stamps: Vec<Stamper>,
+    nbr_stamps: Vec<Stamper>,
+    cmd_stamps: Vec<Stamper>,
+    log: Option<Log>,
 }
 
 /// What the faults did during a run: counters (as in `stats.json`) and events (as in
@@ -53,163 +84,157 @@ pub struct FaultReport {
 impl<'a> Sim<'a> {
     /// A simulation at step 0. `keep_series` keeps the d_t,all series for plots.
     pub fn new(prep: &'a Prepared, keep_series: bool) -> Self {
-        let sc = &prep.scenario;
         let n = prep.starts.len();
         Self {
             prep,
-            world: World::new(prep),
-            agents: (0..n).map(|_| Controller::new(sc.controller, sc.timing.control_period_s)).collect(),
-            truth: vec![RobotTruth::default(); n],
-            neighbors: Neighbors::default(),
-            odom_guards: (0..n).map(StreamGuard::new).collect(),
-            nbr_guards: (0..n).map(StreamGuard::new).collect(),
-            odom: vec![([0.0; 2], [0.0; 2]); n],
-            scratch: Vec::with_capacity(n),
-            metrics: Metrics::new(n, sc.controller.r_s, sc.timing.physics_dt_s, keep_series),
-            total_steps: sc.total_steps(),
-            watchdog: CommandWatchdog::new(&sc.watchdog, &sc.timing, sc.controller.k_v, n),
-            sensor_faults: SensorFaults::new(&sc.faults, sc.seed, &sc.timing),
-            odometry_faults: OdometryFaults::new(&sc.faults, n),
-            stalls: Windows::agent_stalls(&sc.faults, n),
-            stalled_ticks: 0,
-            events: Vec::new(),
+            plant: Plant::new(prep, true).keep_series(keep_series),
+            sensor: Sensor::new(&prep.scenario, true),
+            agents: (0..n).map(|i| Agent::new(prep, i, true)).collect(),
+            samples: StepSamples::default(),
+            odometry: vec![None; n],
+            commands: vec![None; n],
+            truth_stamp: Stamper::default(),
+            odom_stamps: vec![Stamper::default(); n],
+            nbr_stamps: vec![Stamper::default(); n],
+            cmd_stamps: vec![Stamper::default(); n],
+            log: None,
         }
+    }
+
+    /// Keeps every message passed ([`Sim::log`]).
+    pub fn with_log(mut self) -> Self {
+        let n = self.agents.len();
+        self.log = Some(Log {
+            truth: Vec::new(),
+            odometry: vec![Vec::new(); n],
+            neighbors: vec![Vec::new(); n],
+            commands: vec![Vec::new(); n],
+        });
+        self
     }
 
     /// The world state.
     pub fn world(&self) -> &World {
-        &self.world
+        self.plant.world()
     }
 
     /// Has the run ended (duration reached, or every robot of an open tube passed)?
     pub fn done(&self) -> bool {
-        self.world.step() >= self.total_steps || self.world.active_count() == 0
+        self.plant.done()
     }
 
     /// Runs one physics step in the canonical order; trace rows go to `trace` at control ticks.
-    pub fn step(&mut self, mut trace: Option<&mut dyn Write>) -> std::io::Result<()> {
-        let sc = &self.prep.scenario;
-        let tube = &self.prep.tube;
-        // 1. noise
-        self.world.begin_step();
-        let t_ns = self.world.time_ns();
-        // the odometry every robot's agent would read now (faults: freeze)
-        for i in 0..self.odom.len() {
-            let (p, v) = self.world.odometry(i);
-            self.odom[i] = self.odometry_faults.apply(i, t_ns, [p.x, p.y], [v.x, v.y], &mut self.events);
+    pub fn step(&mut self, trace: Option<&mut dyn Write>) -> Result<(), SimError> {
+        // 1. noise; the world's odometry and truth of this step
+        self.plant.begin_step(&mut self.samples);
+        let (t, n) = (self.samples.t_ns, self.agents.len());
+        let truth = self.truth_stamp.stamp(self.samples.truth, |m| &mut m.header, SOURCE_SWARM);
+        for i in 0..n {
+            self.odometry[i] = self.samples.odometry[i].map(|o| self.odom_stamps[i].stamp(o, |m| &mut m.header, i as u32));
         }
-        // 2. sense truth(t), agents compute from odometry(t) and neighbours(t); commands apply now
-        if self.world.is_control_tick() {
-            self.world.truth_table(&mut self.truth);
-            self.sensor_faults.push_truth(t_ns, &self.truth);
-            let t = t_ns as f64 * 1e-9;
-            for i in 0..self.truth.len() {
-                let active = self.world.robots()[i].active;
-                let (p_hat, v_hat) = (Vector2::from(self.odom[i].0), Vector2::from(self.odom[i].1));
-                let (v_c, a_c) = if active {
-                    // the agent's inputs, through the same guards as in the process: this
-                    // tick's odometry, and the neighbour sample unless the faults drop it
-                    let head = |sample_time_ns| Header { sample_time_ns, source: i as u32, ..Default::default() };
-                    let odom = Odometry {
-                        header: head(t_ns),
-                        p_hat: self.odom[i].0,
-                        v_hat: self.odom[i].1,
-                        flags: FLAG_ACTIVE,
-                        _pad: 0,
-                    };
-                    let _ = self.odom_guards[i].offer(&odom);
-                    if sense_faulty(
-                        &mut self.sensor_faults,
-                        &self.truth,
-                        i,
-                        t_ns,
-                        sc.controller.r_d,
-                        &mut self.scratch,
-                        &mut self.neighbors,
-                    ) {
-                        self.neighbors.header = head(t_ns - self.sensor_faults.delay_ns());
-                        let _ = self.nbr_guards[i].offer(&self.neighbors);
-                    }
-                    if self.stalls.observe(i, t_ns, &mut self.events) {
-                        self.stalled_ticks += 1;
-                        (Default::default(), self.world.robots()[i].a)
-                    } else {
-                        let nbr_time = t_ns.saturating_sub(self.sensor_faults.delay_ns());
-                        let os = self.odom_guards[i].end_tick(t_ns, Some(t_ns));
-                        let ns = self.nbr_guards[i].end_tick(t_ns, Some(nbr_time));
-                        let nb = self.nbr_guards[i].newest().copied().unwrap_or_default();
-                        let agent = &mut self.agents[i];
-                        let out = match inputs::decide(os, ns) {
-                            Decision::Control => control_tick(agent, tube, p_hat, v_hat, nb.valid(), active),
-                            Decision::Brake => {
-                                agent.reset();
-                                inputs::brake(sc.controller.k_v, v_hat)
-                            }
-                            Decision::Hold => {
-                                agent.reset();
-                                inputs::hold()
-                            }
-                        };
-                        if self.watchdog.command(i, t_ns, t_ns, &mut self.events) {
-                            self.world.set_command(i, out.a_c);
-                        }
-                        (out.v_c, out.a_c)
-                    }
-                } else {
-                    (Default::default(), Default::default())
-                };
-                if let Some(w) = trace.as_deref_mut() {
-                    let r = &self.world.robots()[i];
-                    let d_t = tube.project(&r.p).d_t;
-                    writeln!(
-                        w,
-                        "{t},{i},{},{},{},{},{},{},{},{},{},{},{},{},{},{d_t}",
-                        active as u8,
-                        r.p.x,
-                        r.p.y,
-                        r.v.x,
-                        r.v.y,
-                        p_hat.x,
-                        p_hat.y,
-                        v_hat.x,
-                        v_hat.y,
-                        v_c.x,
-                        v_c.y,
-                        a_c.x,
-                        a_c.y
-                    )?;
-                }
+        if let Some(log) = self.log.as_mut() {
+            log.truth.push(truth);
+            for (i, o) in self.odometry.iter().enumerate() {
+                log.odometry[i].extend(o);
             }
         }
-        // command timeout → fallback, as the world does after the commands of a step
-        self.world.watchdog_step(&mut self.watchdog, &mut self.events);
-        // 3. integrate plant and drift, retire robots that crossed the finishing line
-        self.world.integrate(tube);
-        self.world.truth_table(&mut self.truth);
-        self.metrics.observe(&self.truth, tube);
+        // 2. at a control tick: sense truth(t), each agent acts on odometry(t) and neighbours(t)
+        if self.samples.control_tick {
+            if self.sensor.accepts(t) {
+                let (agents, stamps, log) = (&mut self.agents, &mut self.nbr_stamps, &mut self.log);
+                self.sensor.tick(t, &truth.robots[..n], |i, nb| {
+                    let nb = stamps[i].stamp(*nb, |m| &mut m.header, i as u32);
+                    if let Some(log) = log.as_mut() {
+                        log.neighbors[i].push(nb);
+                    }
+                    agents[i].offer_neighbors(&nb);
+                });
+            }
+            for i in 0..n {
+                if let Some(o) = &self.odometry[i] {
+                    self.agents[i].offer_odometry(o);
+                }
+                self.commands[i] = None;
+                // the agent acts when its inputs announce tick t, as in the process
+                if self.agents[i].pending_tick() == Some(t) {
+                    if let Some(c) = self.agents[i].tick(t) {
+                        let c = self.cmd_stamps[i].stamp(c, |m| &mut m.header, i as u32);
+                        if let Some(log) = self.log.as_mut() {
+                            log.commands[i].push(c);
+                        }
+                        self.plant.command(i, &c)?;
+                        self.commands[i] = Some(c);
+                    }
+                }
+            }
+            if let Some(w) = trace {
+                self.trace_rows(w)?;
+            }
+        }
+        // 3. the world's watchdog, integration, retirement and metrics
+        self.plant.end_step();
+        self.plant.observe_pending();
+        if self.plant.done() {
+            if let (Some(last), Some(log)) = (self.plant.final_truth(), self.log.as_mut()) {
+                log.truth.push(self.truth_stamp.stamp(last, |m| &mut m.header, SOURCE_SWARM));
+            }
+        }
         Ok(())
+    }
+
+    fn trace_rows(&self, w: &mut dyn Write) -> std::io::Result<()> {
+        let t = self.samples.t_ns as f64 * 1e-9;
+        for (i, r) in self.plant.world().robots().iter().enumerate() {
+            let (p_hat, v_hat) = self.odometry[i].map_or(([0.0; 2], [0.0; 2]), |o| (o.p_hat, o.v_hat));
+            let (v_c, a_c) = self.commands[i].map_or(([0.0; 2], [0.0; 2]), |c| (c.v_c, c.a_c));
+            let d_t = self.prep.tube.project(&r.p).d_t;
+            writeln!(
+                w,
+                "{t},{i},{},{},{},{},{},{},{},{},{},{},{},{},{},{d_t}",
+                r.active as u8,
+                r.p.x,
+                r.p.y,
+                r.v.x,
+                r.v.y,
+                p_hat[0],
+                p_hat[1],
+                v_hat[0],
+                v_hat[1],
+                v_c[0],
+                v_c[1],
+                a_c[0],
+                a_c[1]
+            )?;
+        }
+        Ok(())
+    }
+
+    /// Every message passed so far, if [`Sim::with_log`] asked for it.
+    pub fn log(&self) -> Option<&Log> {
+        self.log.as_ref()
     }
 
     /// The metrics so far.
     pub fn metrics(&self) -> &Metrics {
-        &self.metrics
+        self.plant.metrics()
     }
 
     /// What the faults did so far (counters and sorted events).
     pub fn fault_report(&self) -> FaultReport {
-        let mut counters = *self.watchdog.counters();
-        counters.add(self.sensor_faults.counters());
-        counters.odometry_frozen_steps = self.odometry_faults.frozen_steps();
-        counters.agent_stalled_ticks = self.stalled_ticks;
-        let mut events = self.events.clone();
+        let mut counters = self.plant.fault_counters();
+        counters.add(self.sensor.counters());
+        let mut events = self.plant.events().to_vec();
+        for a in &self.agents {
+            counters.agent_stalled_ticks += a.counters().stalled_ticks;
+            events.extend_from_slice(a.events());
+        }
         sort_events(&mut events);
         FaultReport { counters, events }
     }
 
     /// The summary of the run so far.
     pub fn summary(&self, mode: &str) -> Summary {
-        let sc = &self.prep.scenario;
-        self.metrics.summary(&sc.name, sc.controller.kind.as_str(), sc.seed, self.truth.len(), mode)
+        self.plant.summary(mode)
     }
 }
 
@@ -218,7 +243,7 @@ pub fn run(
     prep: &Prepared,
     trace: Option<&mut dyn Write>,
     keep_series: bool,
-) -> std::io::Result<(Summary, Option<Vec<f64>>)> {
+) -> Result<(Summary, Option<Vec<f64>>), SimError> {
     run_report(prep, trace, keep_series).map(|(s, series, _)| (s, series))
 }
 
@@ -227,7 +252,7 @@ pub fn run_report(
     prep: &Prepared,
     mut trace: Option<&mut dyn Write>,
     keep_series: bool,
-) -> std::io::Result<(Summary, Option<Vec<f64>>, FaultReport)> {
+) -> Result<(Summary, Option<Vec<f64>>, FaultReport), SimError> {
     if let Some(w) = trace.as_deref_mut() {
         writeln!(w, "{TRACE_HEADER}")?;
     }
