@@ -1,14 +1,14 @@
 //! Library side of the `swarm` command: the in-process reference simulation and the pieces the
 //! sub-commands share.
 
-pub mod bench;
-pub mod export;
+pub mod analysis;
 pub mod external;
 pub mod hil;
 pub mod inspect;
 pub mod launcher;
-pub mod plot;
-pub mod record;
-pub mod report;
+pub mod recorder;
 pub mod sim;
-pub mod soak;
+
+// The paths of before the split into folders.
+pub use analysis::{bench, export, plot, report, soak};
+pub use recorder as record;

@@ -317,7 +317,7 @@ fn run(cli: Cli) -> Result<(), String> {
         Cmd::Record { args } => {
             let a = swarm_runtime::launch::ChildArgs::parse(args, false)
                 .map_err(|e| format!("{e}\n{}", swarm_runtime::launch::ChildArgs::usage("swarm record", false)))?;
-            swarm_tools::record::run_recorder(&a)
+            swarm_tools::record::run_recorder(&a).map_err(|e| e.to_string())
         }
         Cmd::List { domain, json } => {
             let rows = swarm_tools::inspect::list_services(&domain)?;

@@ -1,0 +1,377 @@
+//! `swarm bench`: realtime swarms of M robots (end-to-end latency, world deadline misses, CPU per
+//! simulated second) and the lock-step speed against the in-process reference, with the machine
+//! the figures were measured on.
+
+use std::fmt::Write;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+use swarm_runtime::latency;
+use swarm_runtime::scenario::{Prepared, Scenario};
+
+use crate::launcher::{self, Mode, RunOptions};
+use super::report;
+use crate::sim;
+
+/// Swarm sizes of a default bench.
+pub const DEFAULT_ROBOTS: [usize; 6] = [1, 6, 10, 25, 50, 100];
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct BenchOptions {
+    /// Swarm sizes M of the realtime runs.
+    pub robots: Vec<usize>,
+    /// Simulated (= wall) seconds of each realtime run.
+    pub duration_s: f64,
+    /// Simulated seconds of the lock-step comparison (`None`: paper-sim's own, 33 s).
+    pub lockstep_duration_s: Option<f64>,
+    /// How often the lock-step run and the reference are repeated (the median is reported).
+    pub repeats: usize,
+    /// Directory for the runs and `bench.json`.
+    pub out: PathBuf,
+    /// Prefix of the runs' iceoryx2 domains.
+    pub domain: String,
+    /// Where the process binaries are.
+    pub bin_dir: PathBuf,
+    /// Record every run to `record.mcap` (as `swarm run` does by default).
+    pub record: bool,
+}
+
+/// The machine the figures come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Machine {
+    /// `model name` of /proc/cpuinfo.
+    pub cpu_model: String,
+    /// CPUs this process may run on.
+    pub cores: usize,
+    /// /proc/sys/kernel/osrelease.
+    pub kernel: String,
+    /// MemTotal of /proc/meminfo (GiB).
+    pub memory_gib: f64,
+    /// 1-minute load average when the bench started (other work on the machine).
+    pub load_average_at_start: f64,
+}
+
+impl Machine {
+    /// This machine.
+    pub fn here() -> Self {
+        let read = |p: &str| std::fs::read_to_string(p).unwrap_or_default();
+        let cpuinfo = read("/proc/cpuinfo");
+        let cpu_model = cpuinfo
+            .lines()
+            .find_map(|l| l.strip_prefix("model name").map(|r| r.trim_start_matches([' ', '\t', ':']).trim()))
+            .unwrap_or("unknown")
+            .to_string();
+        let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+        let kernel = read("/proc/sys/kernel/osrelease").trim().to_string();
+        let memory_gib = read("/proc/meminfo")
+            .lines()
+            .find_map(|l| l.strip_prefix("MemTotal:"))
+            .and_then(|r| r.split_whitespace().next()?.parse::<f64>().ok())
+            .map_or(0.0, |kib| kib / (1024.0 * 1024.0));
+        let load_average_at_start =
+            read("/proc/loadavg").split_whitespace().next().and_then(|x| x.parse().ok()).unwrap_or(0.0);
+        Self { cpu_model, cores, kernel, memory_gib, load_average_at_start }
+    }
+}
+
+/// One realtime run of M robots.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RealtimeRow {
+    pub robots: usize,
+    /// Simulated time the world ran (s).
+    pub simulated_s: f64,
+    /// Wall time of the whole `swarm run` (spawn, connect, run, stop; s).
+    pub wall_s: f64,
+    pub end_to_end_p50_us: f64,
+    pub end_to_end_p99_us: f64,
+    pub end_to_end_max_us: f64,
+    pub sensor_to_command_p99_us: f64,
+    pub command_to_actuation_p99_us: f64,
+    pub compute_p99_us: f64,
+    pub world_jitter_p99_us: f64,
+    pub world_deadline_misses: u64,
+    pub relative_sensor_deadline_misses: u64,
+    pub agent_deadline_misses: u64,
+    /// Commands the world applied (= the latency histograms' count).
+    pub commands_applied: u64,
+    /// CPU seconds of all children over their whole life (start-up included).
+    pub cpu_s: f64,
+    /// `cpu_s` per simulated second.
+    pub cpu_s_per_sim_s: f64,
+    /// CPU seconds of all children's loops only (from the common start on).
+    pub loop_cpu_s: f64,
+    /// `loop_cpu_s` per simulated second (= cores busy on average while running).
+    pub loop_cpu_s_per_sim_s: f64,
+    pub run_dir: PathBuf,
+}
+
+/// Lock-step speed against the in-process reference (paper-sim).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LockstepSpeed {
+    pub scenario: String,
+    pub robots: usize,
+    pub simulated_s: f64,
+    pub repeats: usize,
+    /// Median wall time of the world's loop in `swarm run --mode lockstep` (s).
+    pub world_loop_wall_s: f64,
+    /// Median wall time of the whole `swarm run --mode lockstep` (spawn … reap; s).
+    pub run_wall_s: f64,
+    /// Median wall time of `swarm sim` (in-process reference; s).
+    pub sim_wall_s: f64,
+    /// Simulated seconds per wall second: world loop, whole run, reference.
+    pub lockstep_x: f64,
+    pub lockstep_run_x: f64,
+    pub sim_x: f64,
+    /// Every lock-step run had the reference's trajectory digest.
+    pub digests_equal: bool,
+    /// Median lock-step exchange per control tick: end-to-end p50 (µs).
+    pub exchange_p50_us: f64,
+}
+
+/// `bench.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BenchReport {
+    pub machine: Machine,
+    pub scenario: String,
+    /// The runs were recorded to MCAP.
+    pub record: bool,
+    pub realtime_duration_s: f64,
+    pub realtime: Vec<RealtimeRow>,
+    pub lockstep: LockstepSpeed,
+}
+
+/// The realtime bench scenario: paper-sim with `robots` robots for `duration_s`. Its start grid
+/// (3 across, 0.6 m apart, rows along the tube) holds the 100 robots of the default bench.
+pub fn bench_scenario(robots: usize, duration_s: f64) -> Result<Prepared, String> {
+    let mut sc = Scenario::paper_sim();
+    sc.robots = robots;
+    sc.duration_s = duration_s;
+    sc.prepare().map_err(|e| format!("bench scenario with {robots} robots: {e}"))
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    if v.is_empty() {
+        0.0
+    } else {
+        v[v.len() / 2]
+    }
+}
+
+/// Run `tag` (`rt<M>`, `ls<k>`) goes to domain `<prefix>-<tag>` (kept short: iceoryx2's event
+/// socket paths grow with the domain name) and directory `<out>/<tag>`.
+fn run_opts(o: &BenchOptions, mode: Mode, tag: &str) -> RunOptions {
+    RunOptions {
+        mode,
+        domain: format!("{}-{tag}", o.domain),
+        out: o.out.join(tag),
+        bin_dir: o.bin_dir.clone(),
+        ready_timeout: Duration::from_secs(120),
+        stop_grace: Duration::from_secs(5),
+        external_timeout: Duration::from_secs(30),
+        record: o.record,
+        restarts: 0,
+    }
+}
+
+fn extra(p: &swarm_runtime::launch::ProcessStats, key: &str) -> f64 {
+    p.extra.get(key).copied().unwrap_or(0.0)
+}
+
+/// One realtime run of `m` robots.
+pub fn realtime_row(o: &BenchOptions, m: usize, stop: &AtomicBool) -> Result<RealtimeRow, String> {
+    let prep = bench_scenario(m, o.duration_s)?;
+    let opts = run_opts(o, Mode::Realtime, &format!("rt{m}"));
+    let t = Instant::now();
+    let out = launcher::run(&prep, &opts, stop).map_err(|e| format!("realtime run with {m} robots: {e}"))?;
+    let wall_s = t.elapsed().as_secs_f64();
+    let run = report::load(&out.run_dir)?;
+    let lat = run.latency.ok_or_else(|| format!("{}: no latency.json", out.run_dir.display()))?;
+    let world = run.processes.iter().find(|p| p.name == "world").ok_or("no world statistics")?;
+    let simulated_s = extra(world, "simulated_s");
+    let cpu_s: f64 = run.processes.iter().map(report::cpu_s).sum();
+    let loop_cpu_s: f64 = run.processes.iter().map(|p| extra(p, "loop_cpu_s")).sum();
+    let per = |x: f64| if simulated_s > 0.0 { x / simulated_s } else { 0.0 };
+    Ok(RealtimeRow {
+        robots: m,
+        simulated_s,
+        wall_s,
+        end_to_end_p50_us: lat.end_to_end.p50_us,
+        end_to_end_p99_us: lat.end_to_end.p99_us,
+        end_to_end_max_us: lat.end_to_end.max_us,
+        sensor_to_command_p99_us: lat.sensor_to_command.p99_us,
+        command_to_actuation_p99_us: lat.command_to_actuation.p99_us,
+        compute_p99_us: lat.compute.p99_us,
+        world_jitter_p99_us: lat.jitter.get("world").map_or(0.0, |f| f.p99_us),
+        world_deadline_misses: lat.deadline_misses.get("world").copied().unwrap_or(0),
+        relative_sensor_deadline_misses: lat.deadline_misses.get("relative_sensor").copied().unwrap_or(0),
+        agent_deadline_misses: lat.deadline_misses.get(latency::AGENTS).copied().unwrap_or(0),
+        commands_applied: lat.end_to_end.count,
+        cpu_s,
+        cpu_s_per_sim_s: per(cpu_s),
+        loop_cpu_s,
+        loop_cpu_s_per_sim_s: per(loop_cpu_s),
+        run_dir: out.run_dir,
+    })
+}
+
+/// Lock-step `swarm run` against `swarm sim` for paper-sim, `o.repeats` times each.
+pub fn lockstep_speed(o: &BenchOptions, stop: &AtomicBool) -> Result<LockstepSpeed, String> {
+    let mut sc = Scenario::paper_sim();
+    if let Some(d) = o.lockstep_duration_s {
+        sc.duration_s = d;
+    }
+    let prep = sc.prepare().map_err(|e| e.to_string())?;
+    let (mut world_walls, mut run_walls, mut sim_walls, mut exchange) = (vec![], vec![], vec![], vec![]);
+    let mut digests_equal = true;
+    let mut simulated_s = 0.0;
+    for k in 0..o.repeats.max(1) {
+        let t = Instant::now();
+        let (reference, _) = sim::run(&prep, None, false).map_err(|e| e.to_string())?;
+        sim_walls.push(t.elapsed().as_secs_f64());
+        let opts = run_opts(o, Mode::Lockstep, &format!("ls{k}"));
+        let t = Instant::now();
+        let out = launcher::run(&prep, &opts, stop).map_err(|e| format!("lockstep run: {e}"))?;
+        run_walls.push(t.elapsed().as_secs_f64());
+        digests_equal &= out.summary.trajectory_digest == reference.trajectory_digest;
+        simulated_s = out.summary.duration_s;
+        let run = report::load(&out.run_dir)?;
+        let world = run.processes.iter().find(|p| p.name == "world").ok_or("no world statistics")?;
+        world_walls.push(world.wall_s);
+        if let Some(l) = &run.latency {
+            exchange.push(l.end_to_end.p50_us);
+        }
+    }
+    let (w, r, s) = (median(world_walls), median(run_walls), median(sim_walls));
+    let x = |wall: f64| if wall > 0.0 { simulated_s / wall } else { 0.0 };
+    Ok(LockstepSpeed {
+        scenario: sc.name.clone(),
+        robots: sc.robots,
+        simulated_s,
+        repeats: o.repeats.max(1),
+        world_loop_wall_s: w,
+        run_wall_s: r,
+        sim_wall_s: s,
+        lockstep_x: x(w),
+        lockstep_run_x: x(r),
+        sim_x: x(s),
+        digests_equal,
+        exchange_p50_us: median(exchange),
+    })
+}
+
+/// Runs the whole bench, writes `<out>/bench.json` and returns the report.
+pub fn run(o: &BenchOptions, stop: &AtomicBool) -> Result<BenchReport, String> {
+    if o.robots.is_empty() {
+        return Err("--robots needs at least one swarm size".into());
+    }
+    if !(o.duration_s.is_finite() && o.duration_s > 0.0) {
+        return Err(format!("--duration must be a positive number of seconds, got {}", o.duration_s));
+    }
+    for &m in &o.robots {
+        bench_scenario(m, o.duration_s)?;
+    }
+    let machine = Machine::here();
+    std::fs::create_dir_all(&o.out).map_err(|e| format!("cannot create {}: {e}", o.out.display()))?;
+    let mut rows = Vec::new();
+    for &m in &o.robots {
+        eprintln!("swarm bench: realtime, {m} robot(s), {} s …", o.duration_s);
+        rows.push(realtime_row(o, m, stop)?);
+    }
+    eprintln!("swarm bench: lock-step vs in-process reference, {} time(s) …", o.repeats.max(1));
+    let lockstep = lockstep_speed(o, stop)?;
+    let r = BenchReport {
+        machine,
+        scenario: "paper-sim".into(),
+        record: o.record,
+        realtime_duration_s: o.duration_s,
+        realtime: rows,
+        lockstep,
+    };
+    let p = o.out.join("bench.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&r).expect("serialises"))
+        .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+    Ok(r)
+}
+
+/// The bench as a table (Markdown, so it can go into the README as is).
+pub fn table(r: &BenchReport) -> String {
+    let m = &r.machine;
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "Machine: {}, {} cores, {:.0} GiB, Linux {} (load average {:.2} at start)\n",
+        m.cpu_model, m.cores, m.memory_gib, m.kernel, m.load_average_at_start
+    );
+    let _ = writeln!(
+        out,
+        "Realtime {}, {} s per swarm size, recording {}:\n",
+        r.scenario,
+        r.realtime_duration_s,
+        if r.record { "on" } else { "off" }
+    );
+    let _ = writeln!(
+        out,
+        "| M | end-to-end p50 µs | p99 µs | max µs | s→c p99 µs | c→a p99 µs | world misses | sensor misses | agent misses | CPU s / sim s (loops) | CPU s / sim s (all) |"
+    );
+    let _ = writeln!(out, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for x in &r.realtime {
+        let _ = writeln!(
+            out,
+            "| {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {} | {} | {} | {:.3} | {:.3} |",
+            x.robots,
+            x.end_to_end_p50_us,
+            x.end_to_end_p99_us,
+            x.end_to_end_max_us,
+            x.sensor_to_command_p99_us,
+            x.command_to_actuation_p99_us,
+            x.world_deadline_misses,
+            x.relative_sensor_deadline_misses,
+            x.agent_deadline_misses,
+            x.loop_cpu_s_per_sim_s,
+            x.cpu_s_per_sim_s
+        );
+    }
+    let l = &r.lockstep;
+    let _ = writeln!(
+        out,
+        "\nLock-step {} ({} robots, {} simulated s, median of {}): world loop {:.3} s = **{:.0}× real time** \
+(whole `swarm run` {:.3} s = {:.0}×; exchange per control tick p50 {:.0} µs); `swarm sim` {:.3} s = {:.0}×; digests {}.",
+        l.scenario,
+        l.robots,
+        l.simulated_s,
+        l.repeats,
+        l.world_loop_wall_s,
+        l.lockstep_x,
+        l.run_wall_s,
+        l.lockstep_run_x,
+        l.exchange_p50_us,
+        l.sim_wall_s,
+        l.sim_x,
+        if l.digests_equal { "equal" } else { "DIFFER" }
+    );
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_bench_scenario_holds_every_default_swarm_size() {
+        for m in DEFAULT_ROBOTS {
+            let p = bench_scenario(m, 3.0).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(p.starts.len(), m);
+        }
+    }
+
+    #[test]
+    fn machine_is_described() {
+        let m = Machine::here();
+        assert!(m.cores >= 1);
+        assert!(!m.cpu_model.is_empty());
+    }
+}

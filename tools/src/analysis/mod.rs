@@ -1,0 +1,8 @@
+//! Working with finished runs and measuring them: figures ([`plot`]), CSV export ([`export`]),
+//! a run directory's report ([`report`]), the benchmark ([`bench`]) and the soak ([`soak`]).
+
+pub mod bench;
+pub mod export;
+pub mod plot;
+pub mod report;
+pub mod soak;

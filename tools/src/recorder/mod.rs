@@ -1,0 +1,88 @@
+//! Recording a run to MCAP (`record.mcap` in the run directory) and reading it back.
+//!
+//! The recorder (`swarm record`, started by `swarm run` like the other children) subscribes to
+//! truth and to every robot's odometry, neighbours and command, and writes each sample's bytes
+//! straight from shared memory into the MCAP chunk: encoding `ros1`, schemas `ros1msg` from
+//! [`swarm_runtime::schema`], one channel per service (topic = service name). A message's
+//! `log_time` is the sample time (simulated ns since the start, as a rosbag recorded with
+//! `use_sim_time` would have it), its `publish_time` the publisher's CLOCK_MONOTONIC stamp and its
+//! `sequence` the publisher's sequence number. A metadata record `swarm` describes the run, the
+//! resolved scenario is attached as `scenario.toml`, and a metadata record `recorder` at the end
+//! gives what was recorded and lost.
+//!
+//! Keeping up: every queue it drains is latest-value with safe overflow, so the recorder never
+//! blocks a publisher. In realtime it drains every [`REALTIME_DRAIN`] (the per-step queues hold
+//! 64 ms) at a lowered CPU priority; in lockstep the world waits for its progress reports
+//! ([`swarm_runtime::ipc::RecorderGate`]) so that nothing is lost. Gaps in a publisher's sequence
+//! numbers are counted as lost and reported.
+//!
+//! [`writer`] is the MCAP writer, [`process`] the `swarm record` process, [`reader`] reads a
+//! recording back.
+
+pub mod process;
+pub mod reader;
+pub mod writer;
+
+use std::time::Duration;
+
+use swarm_runtime::ipc::services;
+use swarm_runtime::schema::{self, MsgDef};
+
+pub use process::run_recorder;
+pub use reader::{for_each_flat, read_file, Recording, TruthSample};
+pub use writer::McapRecorder;
+
+/// File name of the recording in the run directory.
+pub const RECORD_FILE: &str = "record.mcap";
+/// How often a realtime recorder drains its queues.
+pub const REALTIME_DRAIN: Duration = Duration::from_millis(10);
+/// CPU niceness of a realtime recorder (it yields to the world, the sensor and the agents).
+pub const REALTIME_NICE: i32 = 10;
+
+/// Which channel a message belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Topic {
+    Truth,
+    Odometry(usize),
+    Neighbors(usize),
+    Command(usize),
+}
+
+impl Topic {
+    /// The service name (= MCAP topic).
+    pub fn name(self) -> String {
+        use services::{robot_service_str, RobotTopic};
+        match self {
+            Topic::Truth => services::TRUTH_SERVICE.to_string(),
+            Topic::Odometry(i) => robot_service_str(RobotTopic::Odometry, i),
+            Topic::Neighbors(i) => robot_service_str(RobotTopic::Neighbors, i),
+            Topic::Command(i) => robot_service_str(RobotTopic::Command, i),
+        }
+    }
+
+    /// Parses a service name.
+    pub fn parse(name: &str) -> Option<Topic> {
+        if name == services::TRUTH_SERVICE {
+            return Some(Topic::Truth);
+        }
+        let rest = name.strip_prefix("swarm/robot/")?;
+        let (i, kind) = rest.split_once('/')?;
+        let i: usize = i.parse().ok()?;
+        match kind {
+            "odometry" => Some(Topic::Odometry(i)),
+            "neighbors" => Some(Topic::Neighbors(i)),
+            "command" => Some(Topic::Command(i)),
+            _ => None,
+        }
+    }
+
+    /// The schema of its messages.
+    pub fn def(self) -> &'static MsgDef {
+        match self {
+            Topic::Truth => &schema::TRUTH,
+            Topic::Odometry(_) => &schema::ODOMETRY,
+            Topic::Neighbors(_) => &schema::NEIGHBORS,
+            Topic::Command(_) => &schema::COMMAND,
+        }
+    }
+}

@@ -1,0 +1,193 @@
+//! The `swarm record` process: its ports in the run's domain, the drain loop, and its
+//! statistics.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use anyhow::{anyhow, bail};
+use iceoryx2::node::Node;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::ServiceName;
+use swarm_runtime::ipc::{self, services, Message, TopicPublisher, TopicSubscriber};
+use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
+use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, RecorderProgress, Truth};
+use swarm_runtime::scenario::Scenario;
+
+use super::{McapRecorder, Topic, REALTIME_DRAIN, REALTIME_NICE, RECORD_FILE};
+
+type IpcService = iceoryx2::prelude::ipc::Service;
+type FileRecorder = McapRecorder<BufWriter<File>>;
+
+/// The recorder's ports: every topic's subscriber, the progress publisher, the wake listener.
+struct Ports {
+    truth: TopicSubscriber<Truth>,
+    odom: Vec<TopicSubscriber<Odometry>>,
+    nbrs: Vec<TopicSubscriber<Neighbors>>,
+    cmds: Vec<TopicSubscriber<Command>>,
+    progress: TopicPublisher<RecorderProgress>,
+    wake: Listener<IpcService>,
+    wake_name: ServiceName,
+    _node: Node<IpcService>,
+}
+
+/// Bookkeeping of the drain passes.
+#[derive(Default)]
+struct Passes {
+    /// Sample time of the newest truth sample recorded, and the one last reported.
+    newest_truth: Option<u64>,
+    reported: Option<u64>,
+    max_ns: u64,
+    sum_ns: u64,
+    truth_backlog_max: u64,
+}
+
+/// Receives every sample waiting on `sub`, zero-copy, and hands it to `f`; returns how many.
+fn drain<T: Message>(
+    sub: &Subscriber<IpcService, T, ()>,
+    mut f: impl FnMut(&T) -> Result<(), String>,
+) -> anyhow::Result<u64> {
+    let mut n = 0;
+    while let Some(s) = sub.receive().map_err(|e| anyhow!("receiving a sample: {e:?}"))? {
+        f(s.payload()).map_err(anyhow::Error::msg)?;
+        n += 1;
+    }
+    Ok(n)
+}
+
+/// The `swarm record` process: see the module documentation.
+pub fn run_recorder(args: &ChildArgs) -> anyhow::Result<()> {
+    let stop = ipc::install_stop_handler()?;
+    let sc = Scenario::load(&args.scenario)?;
+    sc.prepare()?;
+    let n = sc.robots;
+    let ports = Ports::open(&args.domain, n)?;
+    let mode = if args.lockstep { "lockstep" } else { "realtime" };
+    let path = args.run_dir.join(RECORD_FILE);
+    let file = File::create(&path).map_err(|err| anyhow!("cannot create {}: {err}", path.display()))?;
+    let mut rec = McapRecorder::new(BufWriter::with_capacity(1 << 20, file), &sc, n, mode).map_err(anyhow::Error::msg)?;
+
+    launch::ready_and_wait_start(args, ipc::monotonic_ns).map_err(|e| anyhow!("{e}"))?;
+    if !args.lockstep {
+        // SAFETY: plain setpriority(2) on this process.
+        unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, REALTIME_NICE) };
+    }
+    let started = ipc::monotonic_ns();
+    let mut stats = ProcessStats { name: "recorder".into(), ..Default::default() };
+    let timeout = if args.lockstep { ipc::STOP_POLL } else { REALTIME_DRAIN };
+    let mut passes = Passes::default();
+    ports.record_until(stop, timeout, &mut rec, &mut stats, &mut passes)?;
+    let wall = (ipc::monotonic_ns() - started) as f64 * 1e-9;
+    finish(rec, &path, mode, stats, &passes, wall, args)
+}
+
+impl Ports {
+    fn open(domain: &str, n: usize) -> anyhow::Result<Self> {
+        let cfg = ipc::domain_config(domain)?;
+        let node = ipc::create_node(&cfg, "recorder")?;
+        let truth = ipc::truth_subscriber(&node)?;
+        let odom = (0..n).map(|i| ipc::odometry_subscriber(&node, i)).collect::<Result<Vec<_>, _>>()?;
+        let nbrs = (0..n).map(|i| ipc::neighbors_subscriber(&node, i)).collect::<Result<Vec<_>, _>>()?;
+        let cmds = (0..n).map(|i| ipc::command_subscriber(&node, i)).collect::<Result<Vec<_>, _>>()?;
+        let progress = ipc::recorder_progress_publisher(&node)?;
+        let wake_name = services::recorder_wake_service()?;
+        let wake = services::open_event(&node, &wake_name)?
+            .listener_builder()
+            .create()
+            .map_err(|err| anyhow!("creating the listener on {}: {err:?}", wake_name.as_str()))?;
+        Ok(Ports { truth, odom, nbrs, cmds, progress, wake, wake_name, _node: node })
+    }
+
+    /// Drains every queue each time the world wakes the recorder (or every `timeout`) until
+    /// the stop flag, then once more; reports its progress after each pass.
+    fn record_until(
+        &self,
+        stop: &AtomicBool,
+        timeout: Duration,
+        rec: &mut FileRecorder,
+        stats: &mut ProcessStats,
+        p: &mut Passes,
+    ) -> anyhow::Result<()> {
+        loop {
+            let stopping = stop.load(Ordering::SeqCst);
+            if !stopping {
+                match ipc::listener_timed_wait(&self.wake, timeout) {
+                    Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                    Err(err) => bail!("waiting on {}: {err:?}", self.wake_name.as_str()),
+                }
+            }
+            let begin = ipc::monotonic_ns();
+            stats.received += self.pass(rec, p)?;
+            let took = ipc::monotonic_ns() - begin;
+            p.max_ns = p.max_ns.max(took);
+            p.sum_ns += took;
+            stats.loops += 1;
+            if p.newest_truth.is_some() && p.newest_truth != p.reported {
+                let progress = RecorderProgress {
+                    header: Header { sample_time_ns: p.newest_truth.unwrap_or(0), ..Default::default() },
+                    messages: rec.messages(),
+                    lost: rec.lost(),
+                };
+                self.progress.publish(progress)?;
+                stats.published += 1;
+                p.reported = p.newest_truth;
+            }
+            if stopping {
+                return Ok(());
+            }
+        }
+    }
+
+    /// One pass over every queue; returns how many samples it recorded.
+    fn pass(&self, rec: &mut FileRecorder, p: &mut Passes) -> anyhow::Result<u64> {
+        // truth first: a report for its newest sample time covers everything published before
+        let newest = &mut p.newest_truth;
+        let mut got = drain(self.truth.subscriber(), |t| {
+            *newest = Some(t.header.sample_time_ns);
+            rec.write(Topic::Truth, t)
+        })?;
+        p.truth_backlog_max = p.truth_backlog_max.max(got);
+        for i in 0..self.odom.len() {
+            got += drain(self.odom[i].subscriber(), |m: &Odometry| rec.write(Topic::Odometry(i), m))?;
+            got += drain(self.nbrs[i].subscriber(), |m: &Neighbors| rec.write(Topic::Neighbors(i), m))?;
+            got += drain(self.cmds[i].subscriber(), |m: &Command| rec.write(Topic::Command(i), m))?;
+        }
+        Ok(got)
+    }
+}
+
+/// Finishes the file and writes the recorder's statistics.
+fn finish(
+    rec: FileRecorder,
+    path: &Path,
+    mode: &str,
+    mut stats: ProcessStats,
+    p: &Passes,
+    wall: f64,
+    args: &ChildArgs,
+) -> anyhow::Result<()> {
+    let (messages, lost) = (rec.messages(), rec.lost());
+    for (k, v) in rec.counts() {
+        stats.extra.insert(k, v as f64);
+    }
+    let mut w = rec.finish(BTreeMap::from([("mode".to_string(), mode.to_string())])).map_err(anyhow::Error::msg)?;
+    w.flush().map_err(|err| anyhow!("writing {}: {err}", path.display()))?;
+    drop(w);
+    if lost > 0 {
+        eprintln!("recorder: {lost} of {} messages were lost (gaps in the sequence numbers)", messages + lost);
+    }
+    stats.extra.insert("pass_max_us".into(), p.max_ns as f64 * 1e-3);
+    if stats.loops > 0 {
+        stats.extra.insert("pass_mean_us".into(), p.sum_ns as f64 / stats.loops as f64 * 1e-3);
+    }
+    stats.extra.insert("truth_backlog_max".into(), p.truth_backlog_max as f64);
+    stats.extra.insert("queue_capacity".into(), services::STEP_TOPIC_BUFFER as f64);
+    stats.extra.insert("file_bytes".into(), std::fs::metadata(path).map(|m| m.len() as f64).unwrap_or(0.0));
+    stats.finish(wall);
+    stats.write(&args.stats_path("recorder")).map_err(|err| anyhow!("cannot write statistics: {err}"))?;
+    Ok(())
+}

@@ -1,0 +1,179 @@
+//! The MCAP writer of a recording: schemas, one channel per service, sequence-gap bookkeeping,
+//! the `swarm` and `recorder` metadata and the scenario attachment.
+
+use std::collections::BTreeMap;
+use std::io::{Seek, Write};
+
+use mcap::records::MessageHeader;
+use swarm_runtime::ipc::Message;
+use swarm_runtime::msg::Header;
+use swarm_runtime::scenario::Scenario;
+use swarm_runtime::schema;
+
+use super::Topic;
+
+/// Per-channel bookkeeping of the recorder.
+#[derive(Debug, Clone, Default)]
+struct ChannelState {
+    id: u16,
+    next_seq: u64,
+    messages: u64,
+    lost: u64,
+}
+
+impl ChannelState {
+    fn saw(&mut self, seq: u64) {
+        if seq > self.next_seq {
+            self.lost += seq - self.next_seq;
+        }
+        self.next_seq = seq + 1;
+        self.messages += 1;
+    }
+}
+
+/// An MCAP writer with the run's schemas and channels.
+pub struct McapRecorder<W: Write + Seek> {
+    writer: mcap::Writer<W>,
+    truth: ChannelState,
+    odometry: Vec<ChannelState>,
+    neighbors: Vec<ChannelState>,
+    command: Vec<ChannelState>,
+    scratch: Vec<u8>,
+}
+
+fn mcap_err(what: &str) -> impl Fn(mcap::McapError) -> String + '_ {
+    move |e| format!("{what}: {e}")
+}
+
+impl<W: Write + Seek> McapRecorder<W> {
+    /// Starts a recording of `robots` robots on `w`: header, schemas, channels, the `swarm`
+    /// metadata and the scenario attachment.
+    pub fn new(w: W, sc: &Scenario, robots: usize, mode: &str) -> Result<Self, String> {
+        let opts = mcap::WriteOptions::new()
+            .profile("ros1")
+            .library(format!("swarm {}", env!("CARGO_PKG_VERSION")))
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_level(1)
+            .compression_threads(0);
+        let mut writer = opts.create(w).map_err(mcap_err("starting the MCAP file"))?;
+        let mut schema_ids = BTreeMap::new();
+        for def in schema::RECORDED {
+            let id = writer
+                .add_schema(def.name, schema::SCHEMA_ENCODING, def.definition().as_bytes())
+                .map_err(mcap_err("writing a schema"))?;
+            schema_ids.insert(def.name, id);
+        }
+        let mut channel = |topic: Topic| -> Result<ChannelState, String> {
+            let id = writer
+                .add_channel(schema_ids[topic.def().name], &topic.name(), schema::MESSAGE_ENCODING, &BTreeMap::new())
+                .map_err(mcap_err("writing a channel"))?;
+            Ok(ChannelState { id, ..Default::default() })
+        };
+        let truth = channel(Topic::Truth)?;
+        let odometry = (0..robots).map(|i| channel(Topic::Odometry(i))).collect::<Result<Vec<_>, _>>()?;
+        let neighbors = (0..robots).map(|i| channel(Topic::Neighbors(i))).collect::<Result<Vec<_>, _>>()?;
+        let command = (0..robots).map(|i| channel(Topic::Command(i))).collect::<Result<Vec<_>, _>>()?;
+        let meta = BTreeMap::from([
+            ("scenario".to_string(), sc.name.clone()),
+            ("controller".to_string(), sc.controller.kind.as_str().to_string()),
+            ("seed".to_string(), sc.seed.to_string()),
+            ("robots".to_string(), robots.to_string()),
+            ("mode".to_string(), mode.to_string()),
+            ("physics_dt_ns".to_string(), sc.timing.dt_ns().to_string()),
+            ("control_every".to_string(), sc.timing.control_every().to_string()),
+            ("r_s".to_string(), sc.controller.r_s.to_string()),
+            ("log_time".to_string(), "sample time (ns of simulated time)".to_string()),
+            ("publish_time".to_string(), "publisher's CLOCK_MONOTONIC (ns)".to_string()),
+        ]);
+        writer
+            .write_metadata(&mcap::records::Metadata { name: "swarm".into(), metadata: meta })
+            .map_err(mcap_err("writing the run metadata"))?;
+        writer
+            .attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: "scenario.toml".into(),
+                media_type: "application/toml".into(),
+                data: sc.to_toml().into_bytes().into(),
+            })
+            .map_err(mcap_err("attaching the scenario"))?;
+        Ok(Self { writer, truth, odometry, neighbors, command, scratch: Vec::with_capacity(16 << 10) })
+    }
+
+    fn state(&mut self, topic: Topic) -> Result<&mut ChannelState, String> {
+        let s = match topic {
+            Topic::Truth => Some(&mut self.truth),
+            Topic::Odometry(i) => self.odometry.get_mut(i),
+            Topic::Neighbors(i) => self.neighbors.get_mut(i),
+            Topic::Command(i) => self.command.get_mut(i),
+        };
+        s.ok_or_else(|| format!("no channel for {}", topic.name()))
+    }
+
+    fn write_bytes(&mut self, topic: Topic, h: &Header, bytes: &[u8]) -> Result<(), String> {
+        let st = self.state(topic)?;
+        st.saw(h.seq);
+        let header = MessageHeader {
+            channel_id: st.id,
+            sequence: h.seq as u32,
+            log_time: h.sample_time_ns,
+            publish_time: h.publish_time_ns,
+        };
+        self.writer.write_to_known_channel(&header, bytes).map_err(mcap_err("writing a message"))
+    }
+
+    /// Records one sample of `topic` (a truth sample in its compact wire form, the others as
+    /// their bytes).
+    pub fn write<T: Message>(&mut self, topic: Topic, v: &T) -> Result<(), String> {
+        if let Some(t) = (v as &dyn std::any::Any).downcast_ref::<swarm_runtime::msg::Truth>() {
+            let mut buf = std::mem::take(&mut self.scratch);
+            buf.clear();
+            schema::encode_truth(t, &mut buf);
+            let r = self.write_bytes(topic, v.header(), &buf);
+            self.scratch = buf;
+            return r;
+        }
+        self.write_bytes(topic, v.header(), schema::as_bytes(v))
+    }
+
+    /// Messages written so far.
+    pub fn messages(&self) -> u64 {
+        self.all().map(|c| c.messages).sum()
+    }
+
+    /// Messages found missing so far.
+    pub fn lost(&self) -> u64 {
+        self.all().map(|c| c.lost).sum()
+    }
+
+    fn all(&self) -> impl Iterator<Item = &ChannelState> {
+        std::iter::once(&self.truth).chain(&self.odometry).chain(&self.neighbors).chain(&self.command)
+    }
+
+    /// Messages recorded and lost, in all and per kind (`truth_messages`, `odometry_lost`, …).
+    pub fn counts(&self) -> BTreeMap<String, u64> {
+        let mut out = BTreeMap::from([("messages".to_string(), self.messages()), ("lost".to_string(), self.lost())]);
+        for (kind, v) in [
+            ("truth", std::slice::from_ref(&self.truth)),
+            ("odometry", &self.odometry[..]),
+            ("neighbors", &self.neighbors[..]),
+            ("command", &self.command[..]),
+        ] {
+            out.insert(format!("{kind}_messages"), v.iter().map(|c| c.messages).sum());
+            out.insert(format!("{kind}_lost"), v.iter().map(|c| c.lost).sum());
+        }
+        out
+    }
+
+    /// Writes the `recorder` metadata ([`Self::counts`] and `extra`) and the summary; returns
+    /// the writer's output.
+    pub fn finish(mut self, extra: BTreeMap<String, String>) -> Result<W, String> {
+        let mut meta: BTreeMap<String, String> = self.counts().into_iter().map(|(k, v)| (k, v.to_string())).collect();
+        meta.extend(extra);
+        self.writer
+            .write_metadata(&mcap::records::Metadata { name: "recorder".into(), metadata: meta })
+            .map_err(mcap_err("writing the recorder metadata"))?;
+        self.writer.finish().map_err(mcap_err("finishing the MCAP file"))?;
+        Ok(self.writer.into_inner())
+    }
+}
