@@ -2,7 +2,6 @@
 //! sub-commands share.
 
 pub mod analysis;
-pub mod external;
 pub mod hil;
 pub mod inspect;
 pub mod launcher;
@@ -11,4 +10,5 @@ pub mod sim;
 
 // The paths of before the split into folders.
 pub use analysis::{bench, export, plot, report, soak};
+pub use launcher::external;
 pub use recorder as record;

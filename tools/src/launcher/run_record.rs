@@ -1,0 +1,66 @@
+//! `run.json`: what a run is doing or how it ended.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use swarm_runtime::launch;
+
+/// `run.json`: what the run is doing or how it ended, written whenever that changes.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunRecord {
+    /// `starting`, `running`, `finished`, `interrupted` or `failed: <reason>`.
+    pub status: String,
+    /// The full error of a failed run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    pub scenario: String,
+    pub mode: String,
+    pub domain: String,
+    pub robots: usize,
+    /// Process id of the launcher.
+    pub launcher_pid: u32,
+    pub started_unix_s: u64,
+    /// Common start time of the children (CLOCK_MONOTONIC ns), once started.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t0_ns: Option<u64>,
+    /// The children now (name, pid).
+    pub children: Vec<ChildRecord>,
+    /// Stale nodes and leftover files of the domain removed before the start.
+    pub cleaned_stale_nodes: usize,
+    pub cleaned_files: usize,
+    /// Seconds from the stop request to the last child reaped.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stop_s: Option<f64>,
+    /// Wall time from the start (s), at the end.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall_s: Option<f64>,
+    /// The summary file: `summary.json`, or `summary.partial.json` (results until the world
+    /// died), or none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub summary: Option<String>,
+    /// Number of fault events (see `events.json`).
+    pub events: usize,
+}
+
+/// One child in [`RunRecord::children`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChildRecord {
+    pub name: String,
+    pub pid: u32,
+}
+
+impl RunRecord {
+    /// Reads `<dir>/run.json`.
+    pub fn read(dir: &Path) -> Result<Self, String> {
+        let p = dir.join("run.json");
+        let text = std::fs::read_to_string(&p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+        serde_json::from_str(&text).map_err(|e| format!("cannot parse {}: {e}", p.display()))
+    }
+
+    pub(super) fn write(&self, dir: &Path) {
+        let text = serde_json::to_string_pretty(self).expect("run record serialises");
+        if let Err(e) = launch::write_atomic(&dir.join("run.json"), text.as_bytes()) {
+            eprintln!("swarm: warning: cannot write {}: {e}", dir.join("run.json").display());
+        }
+    }
+}

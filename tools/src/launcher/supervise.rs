@@ -1,0 +1,137 @@
+//! Supervising a started run: reaping children that end, telling the world about dead and
+//! restarted agents, restarting agents.
+
+use std::io::Write;
+use std::process::ExitStatus;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use swarm_runtime::faults::FaultEvent;
+use swarm_runtime::ipc;
+use swarm_runtime::launch::Control;
+
+use super::child::{describe, how, send_start, spawn_child, tell_world, Event, Role};
+use super::supervisor::Supervisor;
+
+impl Supervisor<'_> {
+    /// Watches until the world ends, the world or the sensor fails, or we are told to stop.
+    pub(super) fn supervise(&mut self) -> Result<(), String> {
+        loop {
+            if self.stop.load(Ordering::SeqCst) {
+                self.interrupted = true;
+                return Ok(());
+            }
+            self.start_reconnected();
+            if self.reap()? {
+                return Ok(());
+            }
+        }
+    }
+
+    /// A restarted agent that connected gets the original start time (its pacer skips the
+    /// ticks it missed). Waits up to 20 ms for a child's event.
+    fn start_reconnected(&mut self) {
+        let Ok(Event::Ready(idx, generation)) = self.rx.recv_timeout(Duration::from_millis(20)) else {
+            return;
+        };
+        let p = &mut self.procs[idx];
+        if p.generation == generation && p.pending_since.is_some() && p.status.is_none() {
+            p.pending_since = None;
+            if let Role::Agent(i) = p.role {
+                tell_world(&mut self.procs, &Control::AgentRestarted { robot: i });
+            }
+            if let Some(s) = self.procs[idx].stdin.as_mut() {
+                let _ = send_start(s, self.t0);
+            }
+        }
+    }
+
+    /// Reaps the children that ended (a restarted agent that does not connect in time is
+    /// killed first). `Ok(true)` when the world finished; an error when the world, the sensor or
+    /// the recorder failed.
+    fn reap(&mut self) -> Result<bool, String> {
+        let mut world_done = false;
+        let mut changed = false;
+        let mut result = Ok(());
+        for idx in 0..self.procs.len() {
+            let p = &mut self.procs[idx];
+            if p.status.is_some() {
+                continue;
+            }
+            if p.pending_since.is_some_and(|t| t.elapsed() > self.opts.ready_timeout) {
+                // SAFETY: kill(2) on our own child.
+                unsafe { libc::kill(p.child.id() as i32, libc::SIGKILL) };
+            }
+            let Ok(Some(st)) = p.child.try_wait() else { continue };
+            p.status = Some(st);
+            changed = true;
+            let role = p.role;
+            match role {
+                Role::World if st.success() => world_done = true,
+                Role::World | Role::Sensor | Role::Recorder => {
+                    result = Err(self.process_failed(idx, st));
+                    break;
+                }
+                Role::Agent(i) => self.agent_died(idx, i, st),
+            }
+        }
+        if changed {
+            self.record_children();
+        }
+        result.map(|()| world_done)
+    }
+
+    /// World, sensor or recorder `idx` ended with `st`: the launcher's event and the run's error.
+    fn process_failed(&mut self, idx: usize, st: ExitStatus) -> String {
+        let p = &self.procs[idx];
+        let msg = describe(p, st);
+        let event = FaultEvent {
+            t_s: self.since_start(),
+            robot: None,
+            event: "process_failed".into(),
+            detail: format!("{} {}", p.name, how(st)),
+        };
+        self.events.push(event);
+        format!("the run failed: {msg}")
+    }
+
+    /// Robot `i`'s agent (child `idx`) ended with `st`: the world applies the fallback; the
+    /// agent is restarted while it has restarts left.
+    fn agent_died(&mut self, idx: usize, i: usize, st: ExitStatus) {
+        let what = how(st);
+        eprintln!("swarm: robot_agent-{i} {what} during the run; the world applies the fallback to robot {i}");
+        self.faults.agent_deaths += 1;
+        tell_world(&mut self.procs, &Control::AgentDied { robot: i, how: what.clone() });
+        if self.procs[idx].restarts < self.opts.restarts {
+            self.restart_agent(idx, i, &what);
+        }
+    }
+
+    /// Spawns a new agent in place of child `idx`; it gets the start line once it is ready.
+    fn restart_agent(&mut self, idx: usize, i: usize, what: &str) {
+        // the dead agent's publisher must go before a new one can take its place
+        let _ = ipc::cleanup_stale(&self.cfg);
+        let p = &mut self.procs[idx];
+        if let Ok(mut f) = std::fs::OpenOptions::new().append(true).open(&p.log) {
+            let _ = writeln!(f, "--- swarm: robot_agent-{i} {what}; restarting it ---");
+        }
+        let generation = p.generation + 1;
+        let cmd = p.role.command(self.opts, &self.scenario_path);
+        match spawn_child(cmd, &p.name, &p.log, true, idx, generation, &self.tx) {
+            Ok((child, stdin)) => {
+                p.child = child;
+                p.stdin = stdin;
+                p.status = None;
+                p.generation = generation;
+                p.restarts += 1;
+                p.pending_since = Some(Instant::now());
+                self.faults.agent_restarts += 1;
+                eprintln!("swarm: restarted robot_agent-{i} ({} of {})", p.restarts, self.opts.restarts);
+            }
+            Err(e) => {
+                let event = FaultEvent { t_s: self.since_start(), robot: Some(i), event: "restart_failed".into(), detail: e };
+                self.events.push(event);
+            }
+        }
+    }
+}

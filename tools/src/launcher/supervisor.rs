@@ -1,0 +1,272 @@
+//! The supervisor of one run and its phases up to the start: preflight (domain, binaries,
+//! leftovers), run directory, spawn, ready, start. [`Supervisor::run`] goes through every phase
+//! in order; the later ones are in `supervise.rs` (watching, restarts) and `results.rs` (stop,
+//! cleanup, results).
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use iceoryx2::config::Config;
+use swarm_runtime::faults::{FaultCounters, FaultEvent};
+use swarm_runtime::ipc;
+use swarm_runtime::scenario::{Prepared, Scenario};
+
+use super::child::{children_record, describe, send_start, spawn_child, Event, Proc, Role};
+use super::{external, RunOptions, RunOutcome, RunRecord};
+
+/// One launch in progress: the options, the children, what `run.json` says, and the faults the
+/// launcher itself saw.
+pub(super) struct Supervisor<'a> {
+    pub(super) sc: &'a Scenario,
+    pub(super) opts: &'a RunOptions,
+    /// The launcher's stop flag (Ctrl-C).
+    pub(super) stop: &'a AtomicBool,
+    pub(super) cfg: Config,
+    /// `<run dir>/scenario.toml`, the scenario every child reads.
+    pub(super) scenario_path: PathBuf,
+    pub(super) record: RunRecord,
+    pub(super) procs: Vec<Proc>,
+    pub(super) tx: mpsc::Sender<Event>,
+    pub(super) rx: mpsc::Receiver<Event>,
+    /// Fault events and counters of the launcher (agent deaths, restarts, failed processes).
+    pub(super) events: Vec<FaultEvent>,
+    pub(super) faults: FaultCounters,
+    /// When the children were started (wall time and event times count from here).
+    pub(super) started: Instant,
+    /// The common start time (CLOCK_MONOTONIC ns).
+    pub(super) t0: u64,
+    /// Stopped early by the stop flag.
+    pub(super) interrupted: bool,
+}
+
+impl<'a> Supervisor<'a> {
+    /// Preflight: the domain is free (stale nodes of crashed runs removed, leftover files of a
+    /// domain nobody lives in removed) and every binary the run needs is there.
+    pub(super) fn preflight(prep: &'a Prepared, opts: &'a RunOptions, stop: &'a AtomicBool) -> Result<Self, String> {
+        let sc = &prep.scenario;
+        let cfg = ipc::domain_config(&opts.domain).map_err(|e| e.to_string())?;
+        let stale = ipc::cleanup_stale(&cfg).map_err(|e| e.to_string())?;
+        if let Some(why) = external::domain_taken(&cfg, sc)? {
+            return Err(format!(
+                "iceoryx2 domain `{}` is in use by another run ({why}); wait for it to end or pick another with --domain NAME",
+                opts.domain
+            ));
+        }
+        check_binaries(opts)?;
+        // Nobody lives in the domain: whatever files it has are left from a run that crashed.
+        // (Outside programs of external streams may already be there: then nothing is removed.)
+        let cleaned_files = if ipc::domain_is_busy(&cfg).map_err(|e| e.to_string())? {
+            0
+        } else {
+            ipc::remove_domain_files(&opts.domain)
+                .map_err(|e| format!("cannot remove the stale files of domain `{}`: {e}", opts.domain))?
+        };
+        if stale.cleaned > 0 || cleaned_files > 0 {
+            eprintln!(
+                "swarm: domain `{}`: removed {} stale node(s) and {cleaned_files} leftover file(s) of an earlier run",
+                opts.domain, stale.cleaned
+            );
+        }
+        let record = RunRecord {
+            status: "starting".into(),
+            scenario: sc.name.clone(),
+            mode: opts.mode.as_str().into(),
+            domain: opts.domain.clone(),
+            robots: sc.robots,
+            launcher_pid: std::process::id(),
+            cleaned_stale_nodes: stale.cleaned,
+            cleaned_files,
+            ..Default::default()
+        };
+        let (tx, rx) = mpsc::channel();
+        Ok(Supervisor {
+            sc,
+            opts,
+            stop,
+            cfg,
+            scenario_path: opts.out.join("scenario.toml"),
+            record,
+            procs: Vec::new(),
+            tx,
+            rx,
+            events: Vec::new(),
+            faults: FaultCounters::default(),
+            started: Instant::now(),
+            t0: 0,
+            interrupted: false,
+        })
+    }
+
+    /// Every phase, in order. Whatever fails after the run directory exists still stops and
+    /// reaps every child, cleans the domain and leaves the results so far.
+    pub(super) fn run(mut self) -> Result<RunOutcome, String> {
+        self.prepare_run_dir()?;
+        let result = self
+            .spawn_all()
+            .and_then(|()| self.wait_ready())
+            // outside publishers of external streams must be there before the start
+            .and_then(|()| external::wait_for_publishers(&self.opts.domain, self.sc, self.opts.external_timeout, self.stop));
+        // Common start time, a little ahead so every child is waiting on it.
+        self.started = Instant::now();
+        self.t0 = ipc::monotonic_ns() + 50_000_000;
+        let result = result.and_then(|()| self.start()).and_then(|()| self.supervise());
+        let stop_s = self.stop_children();
+        let wall = self.started.elapsed().as_secs_f64();
+        self.cleanup_domain();
+        self.results(result, stop_s, wall)
+    }
+
+    /// Writes `run.json`.
+    pub(super) fn write_record(&self) {
+        self.record.write(&self.opts.out);
+    }
+
+    /// Writes the living children into `run.json`.
+    pub(super) fn record_children(&mut self) {
+        self.record.children = children_record(&self.procs);
+        self.write_record();
+    }
+
+    /// Seconds since the start.
+    pub(super) fn since_start(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
+    }
+
+    /// The run directory: `logs/`, `stats/`, `scenario.toml`, no results of an earlier run in
+    /// it, and `run.json` saying `starting`.
+    fn prepare_run_dir(&mut self) -> Result<(), String> {
+        let dir = &self.opts.out;
+        std::fs::create_dir_all(dir.join("logs"))
+            .map_err(|e| format!("cannot create run directory {}: {e}", dir.display()))?;
+        std::fs::create_dir_all(dir.join("stats"))
+            .map_err(|e| format!("cannot create {}: {e}", dir.join("stats").display()))?;
+        std::fs::write(&self.scenario_path, self.sc.to_toml())
+            .map_err(|e| format!("cannot write {}: {e}", self.scenario_path.display()))?;
+        swarm_runtime::latency::clear_run(dir);
+        let _ = std::fs::remove_file(dir.join(crate::recorder::RECORD_FILE));
+        for f in ["summary.json", "summary.partial.json", "events.json", "stats.json"] {
+            let _ = std::fs::remove_file(dir.join(f));
+        }
+        if let Ok(rd) = std::fs::read_dir(dir.join("stats")) {
+            for e in rd.flatten() {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+        self.record.started_unix_s =
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+        self.write_record();
+        Ok(())
+    }
+
+    /// Spawns world, sensor, one agent per robot whose command is not external (an external
+    /// command means an outside controller) and the recorder; stops at the first that fails.
+    fn spawn_all(&mut self) -> Result<(), String> {
+        let sc = self.sc;
+        let mut roles = vec![Role::World, Role::Sensor];
+        roles.extend((0..sc.robots).filter(|&i| !sc.is_external(ipc::RobotTopic::Command, i)).map(Role::Agent));
+        if self.opts.record {
+            roles.push(Role::Recorder);
+        }
+        let mut result = Ok(());
+        for (idx, role) in roles.into_iter().enumerate() {
+            if let Err(e) = self.spawn(idx, role) {
+                result = Err(e);
+                break;
+            }
+        }
+        self.record_children();
+        result
+    }
+
+    fn spawn(&mut self, idx: usize, role: Role) -> Result<(), String> {
+        let name = role.name();
+        let log = self.opts.out.join("logs").join(format!("{name}.log"));
+        let cmd = role.command(self.opts, &self.scenario_path);
+        let (child, stdin) = spawn_child(cmd, &name, &log, false, idx, 0, &self.tx)?;
+        self.procs.push(Proc {
+            name,
+            role,
+            child,
+            stdin,
+            status: None,
+            log,
+            generation: 0,
+            restarts: 0,
+            pending_since: None,
+        });
+        Ok(())
+    }
+
+    /// Waits until every child is connected (says `ready`).
+    fn wait_ready(&mut self) -> Result<(), String> {
+        let mut ready = vec![false; self.procs.len()];
+        let deadline = Instant::now() + self.opts.ready_timeout;
+        while !ready.iter().all(|r| *r) {
+            if self.stop.load(Ordering::SeqCst) {
+                return Err("interrupted before the start".into());
+            }
+            match self.rx.recv_timeout(Duration::from_millis(50)) {
+                Ok(Event::Ready(i, _)) => ready[i] = true,
+                Ok(Event::Eof(i)) if !ready[i] => return Err(self.failed_to_start(i)),
+                Ok(Event::Eof(..)) => {}
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    if Instant::now() > deadline {
+                        let missing: Vec<_> =
+                            self.procs.iter().zip(&ready).filter(|(_, r)| !**r).map(|(p, _)| p.name.clone()).collect();
+                        return Err(format!(
+                            "timed out after {:?} waiting for {} to connect",
+                            self.opts.ready_timeout,
+                            missing.join(", ")
+                        ));
+                    }
+                }
+                Err(mpsc::RecvTimeoutError::Disconnected) => return Err("lost the children's output".into()),
+            }
+        }
+        Ok(())
+    }
+
+    /// Child `i` closed its stdout before `ready`: reaps it and says why it failed.
+    fn failed_to_start(&mut self, i: usize) -> String {
+        let p = &mut self.procs[i];
+        p.status = p.child.wait().ok();
+        match p.status {
+            Some(st) => format!("{} failed to start: {}", p.name, describe(p, st)),
+            None => format!("{} failed to start", p.name),
+        }
+    }
+
+    /// Sends every child the common start time; `run.json` then says `running`.
+    fn start(&mut self) -> Result<(), String> {
+        let mut result = Ok(());
+        for p in &mut self.procs {
+            if let Some(s) = p.stdin.as_mut() {
+                if let Err(e) = send_start(s, self.t0) {
+                    result = Err(format!("cannot send the start time to {}: {e}", p.name));
+                    break;
+                }
+                // keep the pipe open: a child sees EOF only if the launcher dies
+            }
+        }
+        self.record.status = "running".into();
+        self.record.t0_ns = Some(self.t0);
+        self.write_record();
+        result
+    }
+}
+
+/// Every binary the run needs is in the bin directory.
+fn check_binaries(opts: &RunOptions) -> Result<(), String> {
+    let bins = ["world", "relative_sensor", "robot_agent", "swarm"];
+    for b in bins.into_iter().filter(|b| opts.record || *b != "swarm") {
+        if !opts.bin_dir.join(b).is_file() {
+            return Err(format!(
+                "cannot find the `{b}` binary in {}; build the workspace first: cargo build --release --workspace",
+                opts.bin_dir.display()
+            ));
+        }
+    }
+    Ok(())
+}
