@@ -1,9 +1,15 @@
-//! Library side of the `swarm` command: the in-process reference simulation and the pieces the
-//! sub-commands share.
+//! Library side of the `swarm` command.
+//!
+//! - [`sim`]: the in-process reference simulation; [`hil`]: the hardware-in-the-loop harness.
+//! - [`launcher`]: `swarm run`'s supervisor of the process swarm (and the outside publishers'
+//!   preflight, [`launcher::external`]).
+//! - [`recorder`]: recording a run to MCAP and reading it back.
+//! - [`analysis`]: figures, CSV export, run reports, the benchmark and the soak.
+//! - [`cli`]: the sub-commands of the `swarm` binary, one module each.
 
 pub mod analysis;
+pub mod cli;
 pub mod hil;
-pub mod inspect;
 pub mod launcher;
 pub mod recorder;
 pub mod sim;

@@ -1,142 +1,42 @@
-//! Inspection of a running domain, like `ros2 topic list -v` / `ros2 topic echo`:
-//! `swarm list` (every service with its publishers and subscribers, or notifiers and listeners)
-//! and `swarm echo SERVICE` (decoded samples as they arrive). Neither creates a service.
+//! `swarm echo SERVICE`: the decoded samples of a service as they arrive (like
+//! `ros2 topic echo`), as YAML-like text or JSON lines. Creates no service.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+use anyhow::{anyhow, bail};
+use clap::Args;
 use iceoryx2::node::Node;
-use iceoryx2::prelude::{CallbackProgression, ServiceName};
+use iceoryx2::prelude::ServiceName;
 use iceoryx2::service::ipc::Service as IpcService;
 use iceoryx2::service::port_factory::PortFactory;
-use iceoryx2::service::static_config::messaging_pattern::MessagingPattern;
-use iceoryx2::service::Service as _;
-use serde::Serialize;
 use serde_json::{json, Value};
-use swarm_runtime::ipc::services::{self, PubSubQos};
-use swarm_runtime::ipc::{self, Message, TopicSubscriber, ROBOT_TOPIC_QOS, TRUTH_QOS};
-use swarm_runtime::msg::{
-    Command, Header, Neighbors, Odometry, RecorderProgress, Truth, MAX_ROBOTS, NEIGHBOR_CAPACITY,
-};
+use swarm_runtime::ipc::services;
+use swarm_runtime::ipc::{self, Message, TopicSubscriber};
+use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, Truth, MAX_ROBOTS, NEIGHBOR_CAPACITY};
 
-/// One service of a domain.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
-pub struct ServiceRow {
-    pub name: String,
-    /// `publish-subscribe`, `event`, `request-response` or `blackboard`.
-    pub pattern: String,
-    /// Payload type name (publish-subscribe only).
-    pub type_name: Option<String>,
-    /// Publishers (publish-subscribe) or notifiers (event); `None` if it could not be opened.
-    pub publishers: Option<usize>,
-    /// Subscribers (publish-subscribe) or listeners (event).
-    pub subscribers: Option<usize>,
-    /// Nodes that have the service open.
-    pub nodes: usize,
+use super::list::qos_for;
+
+#[derive(Args)]
+pub struct EchoArgs {
+    /// swarm/world/truth or swarm/robot/I/odometry|neighbors|command.
+    pub service: String,
+    /// The run's domain.
+    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN)]
+    pub domain: String,
+    /// Stop after N samples.
+    #[arg(long, value_name = "N")]
+    pub count: Option<u64>,
+    /// One JSON object per line.
+    #[arg(long)]
+    pub json: bool,
 }
 
-fn pattern_name(p: &MessagingPattern) -> &'static str {
-    match p {
-        MessagingPattern::PublishSubscribe(_) => "publish-subscribe",
-        MessagingPattern::Event(_) => "event",
-        MessagingPattern::RequestResponse(_) => "request-response",
-        MessagingPattern::Blackboard(_) => "blackboard",
-        _ => "other",
-    }
-}
-
-fn pubsub_counts<T: Message>(node: &Node<IpcService>, name: &ServiceName, qos: &PubSubQos) -> Option<(usize, usize)> {
-    let f = services::open_existing_pubsub::<T>(node, name, qos).ok()?;
-    let d = f.dynamic_config();
-    Some((d.number_of_publishers(), d.number_of_subscribers()))
-}
-
-/// The QoS a swarm service was created with, from its name.
-fn qos_for(name: &str) -> PubSubQos {
-    if name == ipc::TRUTH_SERVICE {
-        TRUTH_QOS
-    } else if name == services::RECORDER_PROGRESS_SERVICE {
-        services::RECORDER_PROGRESS_QOS
-    } else if name.ends_with("/odometry") {
-        services::ODOMETRY_QOS
-    } else if name.ends_with("/neighbors") {
-        services::NEIGHBORS_QOS
-    } else {
-        ROBOT_TOPIC_QOS
-    }
-}
-
-/// Every service of `domain`, sorted by name then pattern.
-pub fn list_services(domain: &str) -> Result<Vec<ServiceRow>, String> {
-    let cfg = ipc::domain_config(domain).map_err(|e| e.to_string())?;
-    let root = ipc::domain_root(domain);
-    if !root.exists() {
-        return Ok(Vec::new());
-    }
-    let node = ipc::create_node(&cfg, "swarm-list").map_err(|e| e.to_string())?;
-    let mut found = Vec::new();
-    IpcService::list(&cfg, |d| {
-        let s = &d.static_details;
-        let pattern = *s.messaging_pattern();
-        let type_name = match &pattern {
-            MessagingPattern::PublishSubscribe(p) => Some(p.message_type_details().payload.type_name().to_string()),
-            _ => None,
-        };
-        let nodes = d.dynamic_details.as_ref().map_or(0, |dd| dd.nodes.len());
-        found.push((*s.name(), pattern, type_name, nodes));
-        CallbackProgression::Continue
-    })
-    .map_err(|e| format!("listing the services of domain `{domain}`: {e:?}"))?;
-    let mut rows = Vec::new();
-    for (name, pattern, type_name, nodes) in found {
-        let n = name.as_str();
-        let counts = match (&pattern, type_name.as_deref()) {
-            (MessagingPattern::PublishSubscribe(_), Some(t)) => match t {
-                "swarm::Truth" => pubsub_counts::<Truth>(&node, &name, &qos_for(n)),
-                "swarm::Odometry" => pubsub_counts::<Odometry>(&node, &name, &qos_for(n)),
-                "swarm::Neighbors" => pubsub_counts::<Neighbors>(&node, &name, &qos_for(n)),
-                "swarm::Command" => pubsub_counts::<Command>(&node, &name, &qos_for(n)),
-                "swarm::RecorderProgress" => pubsub_counts::<RecorderProgress>(&node, &name, &qos_for(n)),
-                _ => None,
-            },
-            (MessagingPattern::Event(_), _) => services::open_existing_event(&node, &name).ok().map(|f| {
-                let d = f.dynamic_config();
-                (d.number_of_notifiers(), d.number_of_listeners())
-            }),
-            _ => None,
-        };
-        rows.push(ServiceRow {
-            name: n.to_string(),
-            pattern: pattern_name(&pattern).into(),
-            type_name,
-            publishers: counts.map(|c| c.0),
-            subscribers: counts.map(|c| c.1),
-            nodes,
-        });
-    }
-    rows.sort_by(|a, b| (&a.name, &a.pattern).cmp(&(&b.name, &b.pattern)));
-    Ok(rows)
-}
-
-/// `swarm list` as text: one line per service.
-pub fn format_list(rows: &[ServiceRow]) -> String {
-    let w = rows.iter().map(|r| r.name.len()).max().unwrap_or(7).max(7);
-    let mut out =
-        format!("{:<w$}  {:<17}  {:<16}  {:>4}  {:>4}  {:>5}\n", "SERVICE", "PATTERN", "TYPE", "PUB", "SUB", "NODES");
-    let opt = |v: Option<usize>| v.map_or("?".to_string(), |n| n.to_string());
-    for r in rows {
-        out.push_str(&format!(
-            "{:<w$}  {:<17}  {:<16}  {:>4}  {:>4}  {:>5}\n",
-            r.name,
-            r.pattern,
-            r.type_name.as_deref().unwrap_or("-"),
-            opt(r.publishers),
-            opt(r.subscribers),
-            r.nodes
-        ));
-    }
-    out.push_str("(event services: PUB = notifiers, SUB = listeners)\n");
-    out
+pub fn run(a: EchoArgs) -> anyhow::Result<()> {
+    let stop = super::stop_flag()?;
+    let o = EchoOptions { domain: a.domain, count: a.count, json: a.json };
+    echo(&a.service, &o, stop, &mut std::io::stdout().lock())?;
+    Ok(())
 }
 
 /// The payload a swarm service carries, from its name.
@@ -150,9 +50,9 @@ pub enum ServiceKind {
 
 impl ServiceKind {
     /// `swarm/world/truth` or `swarm/robot/{i}/{odometry,neighbors,command}`.
-    pub fn of(service: &str) -> Result<Self, String> {
+    pub fn of(service: &str) -> anyhow::Result<Self> {
         let unknown = || {
-            format!(
+            anyhow!(
                 "`{service}` is not a swarm service: `swarm echo` decodes {} and swarm/robot/I/odometry|neighbors|command",
                 ipc::TRUTH_SERVICE
             )
@@ -164,7 +64,7 @@ impl ServiceKind {
         let (i, topic) = rest.split_once('/').ok_or_else(unknown)?;
         let i: usize = i.parse().map_err(|_| unknown())?;
         if i >= MAX_ROBOTS {
-            return Err(format!("`{service}`: robot index {i} is out of range (MAX_ROBOTS = {MAX_ROBOTS})"));
+            bail!("`{service}`: robot index {i} is out of range (MAX_ROBOTS = {MAX_ROBOTS})");
         }
         match topic {
             "odometry" => Ok(Self::Odometry(i)),
@@ -268,14 +168,14 @@ fn open_sub<T: Message>(
     service: &str,
     domain: &str,
     robot: Option<usize>,
-) -> Result<TopicSubscriber<T>, String> {
-    let name = ServiceName::new(service).map_err(|e| format!("`{service}` is not a valid service name: {e:?}"))?;
+) -> anyhow::Result<TopicSubscriber<T>> {
+    let name = ServiceName::new(service).map_err(|e| anyhow!("`{service}` is not a valid service name: {e:?}"))?;
     let missing = |e: ipc::IpcError| {
-        format!("cannot open {service} in domain `{domain}` ({e}); is a run going there? see `swarm list --domain {domain}`")
+        anyhow!("cannot open {service} in domain `{domain}` ({e}); is a run going there? see `swarm list --domain {domain}`")
     };
     let topic = services::open_existing_pubsub::<T>(node, &name, &qos_for(service)).map_err(missing)?;
     let event = services::open_existing_event(node, &name).map_err(missing)?;
-    TopicSubscriber::create(&topic, &event, robot).map_err(|e| e.to_string())
+    Ok(TopicSubscriber::create(&topic, &event, robot)?)
 }
 
 fn echo_loop<T: Decode>(
@@ -285,14 +185,14 @@ fn echo_loop<T: Decode>(
     o: &EchoOptions,
     stop: &AtomicBool,
     out: &mut dyn std::io::Write,
-) -> Result<u64, String> {
+) -> anyhow::Result<u64> {
     let sub = open_sub::<T>(node, service, &o.domain, robot)?;
     let name = ServiceName::new(service).expect("checked");
-    let topic = services::open_existing_pubsub::<T>(node, &name, &qos_for(service)).map_err(|e| e.to_string())?;
+    let topic = services::open_existing_pubsub::<T>(node, &name, &qos_for(service))?;
     let mut printed = 0u64;
     let mut had_publisher = false;
     while !stop.load(Ordering::SeqCst) && o.count.is_none_or(|c| printed < c) {
-        sub.wait(Duration::from_millis(100)).map_err(|e| e.to_string())?;
+        sub.wait(Duration::from_millis(100))?;
         let mut err = None;
         sub.drain(|s| {
             if o.count.is_some_and(|c| printed >= c) || err.is_some() {
@@ -305,11 +205,10 @@ fn echo_loop<T: Decode>(
                 err = Some(e);
             }
             printed += 1;
-        })
-        .map_err(|e| e.to_string())?;
+        })?;
         if let Some(e) = err {
             // a closed pipe (`swarm echo … | head`) ends the echo quietly
-            return if e.kind() == std::io::ErrorKind::BrokenPipe { Ok(printed) } else { Err(e.to_string()) };
+            return if e.kind() == std::io::ErrorKind::BrokenPipe { Ok(printed) } else { Err(e.into()) };
         }
         let publishers = topic.dynamic_config().number_of_publishers();
         had_publisher |= publishers > 0;
@@ -328,10 +227,10 @@ fn echo_loop<T: Decode>(
 /// A lock-step world publishes truth and odometry every physics step but wakes its listeners
 /// only at control ticks; a subscriber's queue holds 16 samples, so older steps may be dropped
 /// (safe overflow) — echo shows what arrives.
-pub fn echo(service: &str, o: &EchoOptions, stop: &AtomicBool, out: &mut dyn std::io::Write) -> Result<u64, String> {
+pub fn echo(service: &str, o: &EchoOptions, stop: &AtomicBool, out: &mut dyn std::io::Write) -> anyhow::Result<u64> {
     let kind = ServiceKind::of(service)?;
-    let cfg = ipc::domain_config(&o.domain).map_err(|e| e.to_string())?;
-    let node = ipc::create_node(&cfg, "swarm-echo").map_err(|e| e.to_string())?;
+    let cfg = ipc::domain_config(&o.domain)?;
+    let node = ipc::create_node(&cfg, "swarm-echo")?;
     match kind {
         ServiceKind::Truth => echo_loop::<Truth>(&node, service, None, o, stop, out),
         ServiceKind::Odometry(i) => echo_loop::<Odometry>(&node, service, Some(i), o, stop, out),
@@ -346,14 +245,14 @@ mod tests {
 
     #[test]
     fn service_kinds_from_names() {
-        assert_eq!(ServiceKind::of("swarm/world/truth"), Ok(ServiceKind::Truth));
-        assert_eq!(ServiceKind::of("swarm/robot/3/neighbors"), Ok(ServiceKind::Neighbors(3)));
-        assert_eq!(ServiceKind::of("swarm/robot/0/odometry"), Ok(ServiceKind::Odometry(0)));
-        assert_eq!(ServiceKind::of("swarm/robot/12/command"), Ok(ServiceKind::Command(12)));
+        assert_eq!(ServiceKind::of("swarm/world/truth").unwrap(), ServiceKind::Truth);
+        assert_eq!(ServiceKind::of("swarm/robot/3/neighbors").unwrap(), ServiceKind::Neighbors(3));
+        assert_eq!(ServiceKind::of("swarm/robot/0/odometry").unwrap(), ServiceKind::Odometry(0));
+        assert_eq!(ServiceKind::of("swarm/robot/12/command").unwrap(), ServiceKind::Command(12));
         for bad in ["swarm/robot/x/command", "swarm/robot/1/lidar", "foo", "swarm/robot/1"] {
-            assert!(ServiceKind::of(bad).unwrap_err().contains("not a swarm service"), "{bad}");
+            assert!(ServiceKind::of(bad).unwrap_err().to_string().contains("not a swarm service"), "{bad}");
         }
-        assert!(ServiceKind::of("swarm/robot/128/odometry").unwrap_err().contains("out of range"));
+        assert!(ServiceKind::of("swarm/robot/128/odometry").unwrap_err().to_string().contains("out of range"));
     }
 
     #[test]

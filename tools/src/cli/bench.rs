@@ -1,0 +1,52 @@
+//! `swarm bench`: realtime swarms of M robots and the lock-step speed.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use super::timestamped_run_dir;
+use crate::analysis::bench;
+use crate::launcher;
+
+#[derive(Args)]
+pub struct BenchArgs {
+    /// Swarm sizes of the realtime runs.
+    #[arg(long, value_delimiter = ',', default_values_t = bench::DEFAULT_ROBOTS)]
+    pub robots: Vec<usize>,
+    /// Seconds of each realtime run.
+    #[arg(long, default_value_t = 3.0)]
+    pub duration: f64,
+    /// Simulated seconds of the lock-step comparison (default: paper-sim's 33 s).
+    #[arg(long)]
+    pub lockstep_duration: Option<f64>,
+    /// Repeats of the lock-step comparison (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+    /// Directory of the runs and bench.json (default: runs/bench-<unix time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Prefix of the runs' iceoryx2 domains.
+    #[arg(long, default_value = "bench")]
+    pub domain: String,
+    /// Do not record the runs to record.mcap.
+    #[arg(long)]
+    pub no_record: bool,
+}
+
+pub fn run(b: BenchArgs) -> anyhow::Result<()> {
+    let stop = super::stop_flag()?;
+    let o = bench::BenchOptions {
+        robots: b.robots,
+        duration_s: b.duration,
+        lockstep_duration_s: b.lockstep_duration,
+        repeats: b.repeats,
+        out: b.out.unwrap_or_else(|| timestamped_run_dir("bench")),
+        domain: b.domain,
+        bin_dir: launcher::default_bin_dir(),
+        record: !b.no_record,
+    };
+    let r = bench::run(&o, stop).map_err(anyhow::Error::msg)?;
+    print!("{}", bench::table(&r));
+    println!("\nwritten: {}", o.out.join("bench.json").display());
+    Ok(())
+}

@@ -1,0 +1,133 @@
+//! `swarm compare`: original vs robust over several seeds (the paper's comparison).
+
+use std::path::PathBuf;
+
+use anyhow::{anyhow, bail};
+use clap::Args;
+use swarm_runtime::metrics::Summary;
+use swarm_runtime::scenario::{ControllerKind, Scenario};
+
+use super::ScenarioArgs;
+use crate::sim;
+
+#[derive(Args)]
+pub struct CompareArgs {
+    #[command(flatten)]
+    pub sc: ScenarioArgs,
+    /// Number of seeds (seed, seed+1, …).
+    #[arg(long, default_value_t = 10)]
+    pub seeds: u64,
+    /// Print the per-seed results as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Draw d_t,all over time of both controllers (first seed) into DIR as
+    /// compare_dt_all.png and .svg.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
+}
+
+pub fn run(a: CompareArgs) -> anyhow::Result<()> {
+    let seeds = a.seeds;
+    if seeds == 0 {
+        bail!("--seeds must be at least 1");
+    }
+    let base = a.sc.load()?;
+    base.prepare()?;
+    let (rows, series) = simulate(&base, seeds, a.plot.is_some())?;
+    if let (Some(dir), [o, r]) = (&a.plot, &series[..]) {
+        let title = format!("{} · seed {} · {} robots", base.name, base.seed, base.robots);
+        let files =
+            crate::analysis::plot::plot_compare((o, &rows[0][0]), (r, &rows[0][1]), base.timing.physics_dt_s, &title, dir)
+                .map_err(anyhow::Error::msg)?;
+        for f in files {
+            eprintln!("swarm: wrote {}", f.display());
+        }
+    }
+    if a.json {
+        let v: Vec<_> = rows.iter().map(|p| serde_json::json!({"original": p[0], "robust": p[1]})).collect();
+        println!("{}", serde_json::to_string_pretty(&v).expect("serialises"));
+        return Ok(());
+    }
+    print_table(&base, seeds, &rows);
+    Ok(())
+}
+
+/// Both controllers for every seed (`[original, robust]` per seed), with a progress bar; with
+/// `series`, the d_t,all series of the first seed's two runs.
+fn simulate(base: &Scenario, seeds: u64, series: bool) -> anyhow::Result<(Vec<Vec<Summary>>, Vec<Vec<f64>>)> {
+    let bar = indicatif::ProgressBar::new(seeds * 2);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs  {elapsed} (eta {eta})")
+            .expect("static template"),
+    );
+    let mut rows = Vec::new();
+    let mut all_series = Vec::new();
+    for k in 0..seeds {
+        let mut pair = Vec::new();
+        for kind in [ControllerKind::Original, ControllerKind::Robust] {
+            let mut sc = base.clone();
+            sc.seed = base.seed + k;
+            sc.controller.kind = kind;
+            let prep = sc.prepare()?;
+            let (s, d) = sim::run(&prep, None, series && k == 0).map_err(|e| anyhow!("{e}"))?;
+            all_series.extend(d);
+            pair.push(s);
+            bar.inc(1);
+        }
+        rows.push(pair);
+    }
+    bar.finish_and_clear();
+    Ok((rows, all_series))
+}
+
+/// The per-seed table and its mean row.
+fn print_table(base: &Scenario, seeds: u64, rows: &[Vec<Summary>]) {
+    println!(
+        "{} · {} seeds · ∫|d_t,all| dt (m·s), collisions, boundary violation %, all passed at (s)",
+        base.name, seeds
+    );
+    println!(
+        "{:>6} | {:>10} {:>4} {:>7} {:>8} | {:>10} {:>4} {:>7} {:>8} | robust better",
+        "seed", "original", "col", "viol%", "passed", "robust", "col", "viol%", "passed"
+    );
+    let mut better = 0;
+    let (mut mo, mut mr) = (0.0, 0.0);
+    let at = |s: &Summary| {
+        s.all_passed_at_s.map(|x| format!("{x:.2}")).unwrap_or_else(|| format!("{}/{}", s.passed, s.robots))
+    };
+    for p in rows {
+        let (o, r) = (&p[0], &p[1]);
+        let b = r.dt_all_integral < o.dt_all_integral;
+        better += b as u64;
+        mo += o.dt_all_integral;
+        mr += r.dt_all_integral;
+        println!(
+            "{:>6} | {:>10.4} {:>4} {:>7.2} {:>8} | {:>10.4} {:>4} {:>7.2} {:>8} | {}",
+            o.seed,
+            o.dt_all_integral,
+            o.collisions,
+            100.0 * o.boundary_violation_fraction,
+            at(o),
+            r.dt_all_integral,
+            r.collisions,
+            100.0 * r.boundary_violation_fraction,
+            at(r),
+            if b { "yes" } else { "no" }
+        );
+    }
+    let n = seeds as f64;
+    println!(
+        "{:>6} | {:>10.4} {:>4} {:>7} {:>8} | {:>10.4} {:>4} {:>7} {:>8} | {}/{}",
+        "mean",
+        mo / n,
+        "",
+        "",
+        "",
+        mr / n,
+        "",
+        "",
+        "",
+        better,
+        seeds
+    );
+}

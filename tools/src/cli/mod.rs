@@ -1,0 +1,117 @@
+//! The `swarm` sub-commands, one file each, with the tables they print. `main.rs` parses the
+//! command line into these argument types and calls the sub-command's `run`.
+//!
+//! Every sub-command returns `anyhow::Result<()>`; `main` prints an error as
+//! `swarm: error: <message>` and exits 1.
+
+pub mod bench;
+pub mod compare;
+pub mod contract;
+pub mod echo;
+pub mod export;
+pub mod list;
+pub mod plot;
+pub mod record;
+pub mod report;
+pub mod run;
+pub mod scenario;
+pub mod sim;
+pub mod soak;
+
+use std::path::PathBuf;
+
+use clap::Args;
+use swarm_runtime::faults::{FaultCounters, FaultEvent};
+use swarm_runtime::metrics::Summary;
+use swarm_runtime::scenario::{ControllerKind, ExternalOverride, Overrides, Scenario};
+
+/// Scenario selection and overrides shared by every sub-command that runs a swarm.
+#[derive(Args, Clone)]
+pub struct ScenarioArgs {
+    /// Built-in scenario name (paper-sim, robotarium) or a TOML file.
+    #[arg(default_value = "paper-sim")]
+    pub scenario: String,
+    /// Controller: original (u1+u2+u3) or robust (u1..u5).
+    #[arg(long)]
+    pub controller: Option<ControllerKind>,
+    /// Seed of the noise streams.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Number of robots.
+    #[arg(long)]
+    pub robots: Option<usize>,
+    /// Simulated duration (s).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Turn odometry noise off.
+    #[arg(long)]
+    pub no_noise: bool,
+    /// Take a stream from an outside publisher instead of the simulation (repeatable):
+    /// STREAM:ROBOTS with STREAM = odometry | neighbors | command and ROBOTS = 0 | 0,2 | 1-3 | all,
+    /// e.g. `--external neighbors:0`. Same as `[[streams]]` in the scenario. `swarm sim` has no
+    /// outside publishers and ignores it.
+    #[arg(long, value_name = "STREAM:ROBOTS")]
+    pub external: Vec<ExternalOverride>,
+}
+
+impl ScenarioArgs {
+    /// The scenario with the overrides applied.
+    pub fn load(&self) -> anyhow::Result<Scenario> {
+        let mut sc = Scenario::load(&self.scenario)?;
+        sc.apply(&Overrides {
+            controller: self.controller,
+            seed: self.seed,
+            robots: self.robots,
+            duration_s: self.duration,
+            no_noise: self.no_noise,
+            external: self.external.clone(),
+        });
+        Ok(sc)
+    }
+}
+
+/// `runs/<name>-<unix time>`: the default run directory.
+pub fn timestamped_run_dir(name: &str) -> PathBuf {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    PathBuf::from("runs").join(format!("{name}-{secs}"))
+}
+
+/// The launcher's stop flag (Ctrl-C, SIGTERM).
+pub fn stop_flag() -> anyhow::Result<&'static std::sync::atomic::AtomicBool> {
+    swarm_runtime::ipc::install_stop_handler().map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+fn fmt_opt(v: Option<f64>, unit: &str) -> String {
+    v.map(|x| format!("{x:.3} {unit}")).unwrap_or_else(|| "—".into())
+}
+
+/// The summary of a run as `swarm sim`, `swarm run` and `swarm report` print it.
+pub fn print_summary(s: &Summary) {
+    println!("{} · {} controller · seed {} · {} robots · {} mode", s.scenario, s.controller, s.seed, s.robots, s.mode);
+    println!("  simulated           {:.3} s", s.duration_s);
+    println!("  passed              {}/{}  (all passed at {})", s.passed, s.robots, fmt_opt(s.all_passed_at_s, "s"));
+    println!("  collisions          {}", s.collisions);
+    println!("  min separation      {}", fmt_opt(s.min_separation_m, "m"));
+    println!("  ∫|d_t,all| dt       {:.4} m·s", s.dt_all_integral);
+    println!("  min d_t,all         {:.4} m", s.dt_all_min);
+    println!("  boundary violation  {:.2} % of robot-steps", 100.0 * s.boundary_violation_fraction);
+    println!("  trajectory digest   {}", s.trajectory_digest);
+}
+
+/// Prints the non-zero fault counters and the fault events (at most 40 of them).
+pub fn print_faults(faults: &FaultCounters, events: &[FaultEvent], file: &str) {
+    if !faults.is_zero() {
+        let parts: Vec<String> =
+            faults.entries().iter().filter(|(_, v)| *v > 0).map(|(k, v)| format!("{k} {v}")).collect();
+        println!("  faults              {}", parts.join(", "));
+    }
+    if !events.is_empty() {
+        println!("  events ({}{file}):", events.len());
+        for e in events.iter().take(40) {
+            println!("    {e}");
+        }
+        if events.len() > 40 {
+            println!("    … {} more", events.len() - 40);
+        }
+    }
+}

@@ -1,0 +1,17 @@
+//! `swarm record` (hidden): the recorder child `swarm run` starts.
+
+use anyhow::anyhow;
+use clap::Args;
+use swarm_runtime::launch::ChildArgs;
+
+#[derive(Args)]
+pub struct RecordArgs {
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    pub args: Vec<String>,
+}
+
+pub fn run(a: RecordArgs) -> anyhow::Result<()> {
+    let args = ChildArgs::parse(a.args, false)
+        .map_err(|e| anyhow!("{e}\n{}", ChildArgs::usage("swarm record", false)))?;
+    crate::recorder::run_recorder(&args)
+}

@@ -1,0 +1,94 @@
+//! `swarm run`: the swarm as separate processes over iceoryx2.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::bail;
+use clap::Args;
+
+use super::{print_faults, print_summary, timestamped_run_dir, ScenarioArgs};
+use crate::launcher::{self, Mode, RunOptions};
+
+#[derive(Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub sc: ScenarioArgs,
+    /// realtime: wall clock, commands apply when they arrive; lockstep: the world waits
+    /// for every agent each control tick (deterministic, bit-identical to `swarm sim`).
+    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
+    pub mode: Mode,
+    /// iceoryx2 domain of the run (outside programs join it by this name).
+    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN)]
+    pub domain: String,
+    /// Run directory (default: runs/<scenario>-<controller>-<mode>-<unix time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Seconds the start waits for the outside publisher of each external stream.
+    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    pub external_timeout: f64,
+    /// Do not record the run's topics to <run directory>/record.mcap.
+    #[arg(long)]
+    pub no_record: bool,
+    /// Restart a robot's agent when its process dies (the new one resumes control on the
+    /// newest inputs); without it the robot stays on the world's fallback.
+    #[arg(long)]
+    pub restart: bool,
+    /// With --restart: restarts per robot at most.
+    #[arg(long, default_value_t = 3, value_name = "N")]
+    pub max_restarts: u32,
+}
+
+pub fn run(a: RunArgs) -> anyhow::Result<()> {
+    if !(a.external_timeout.is_finite() && a.external_timeout > 0.0) {
+        bail!("--external-timeout must be a positive number of seconds, got {}", a.external_timeout);
+    }
+    let stop = super::stop_flag()?;
+    let sc = a.sc.load()?;
+    let prep = sc.prepare()?;
+    let mode = a.mode;
+    let out = a.out.unwrap_or_else(|| {
+        timestamped_run_dir(&format!("{}-{}-{}", sc.name, sc.controller.kind.as_str(), mode.as_str()))
+    });
+    let opts = RunOptions {
+        mode,
+        domain: a.domain,
+        out,
+        external_timeout: Duration::from_secs_f64(a.external_timeout),
+        record: !a.no_record,
+        restarts: if a.restart { a.max_restarts } else { 0 },
+        ..Default::default()
+    };
+    if !a.json {
+        eprintln!(
+            "swarm: running {} ({} robots, {} controller) in {} mode, domain `{}`, run directory {}",
+            sc.name,
+            sc.robots,
+            sc.controller.kind.as_str(),
+            mode.as_str(),
+            opts.domain,
+            opts.out.display()
+        );
+    }
+    let outcome = launcher::run(&prep, &opts, stop).map_err(anyhow::Error::msg)?;
+    if a.json {
+        println!("{}", serde_json::to_string(&outcome.summary).expect("summary serialises"));
+    } else {
+        print_summary(&outcome.summary);
+        print_faults(&outcome.faults, &outcome.events, ", see events.json");
+        println!("  run directory       {}", outcome.run_dir.display());
+        let rec = outcome.run_dir.join(crate::recorder::RECORD_FILE);
+        if let Ok(m) = std::fs::metadata(&rec) {
+            println!("  recording           {} ({:.1} MB)", rec.display(), m.len() as f64 * 1e-6);
+        }
+        if outcome.interrupted {
+            println!("  (stopped early by a signal)");
+        }
+        for line in &outcome.input_report {
+            println!("  inputs              {line}");
+        }
+    }
+    Ok(())
+}

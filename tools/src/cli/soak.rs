@@ -1,0 +1,143 @@
+//! `swarm soak`: a long realtime run reported window by window.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::bail;
+use clap::Args;
+use swarm_runtime::scenario::ControllerKind;
+
+use super::{timestamped_run_dir, ScenarioArgs};
+use crate::analysis::soak::{self, SoakReport, SoakWindow};
+use crate::launcher::{Mode, RunOptions, RunOutcome};
+
+#[derive(Args)]
+pub struct SoakArgs {
+    /// Built-in scenario name or a TOML file (a closed tube keeps every robot running).
+    #[arg(default_value = "robotarium")]
+    pub scenario: String,
+    /// Controller: original or robust.
+    #[arg(long)]
+    pub controller: Option<ControllerKind>,
+    /// Seed of the noise streams.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Number of robots.
+    #[arg(long)]
+    pub robots: Option<usize>,
+    /// Length of the soak (s).
+    #[arg(long, default_value_t = 600.0)]
+    pub duration: f64,
+    /// Turn odometry noise off.
+    #[arg(long)]
+    pub no_noise: bool,
+    /// Length of one reporting window (s).
+    #[arg(long, default_value_t = 10.0)]
+    pub every: f64,
+    /// iceoryx2 domain of the run.
+    #[arg(long, default_value = "soak")]
+    pub domain: String,
+    /// Run directory (default: runs/soak-<unix time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Also record the soak's topics to record.mcap (large: the truth alone is ≈ 9 MB/s).
+    #[arg(long)]
+    pub record: bool,
+}
+
+impl SoakArgs {
+    fn scenario_args(&self) -> ScenarioArgs {
+        ScenarioArgs {
+            scenario: self.scenario.clone(),
+            controller: self.controller,
+            seed: self.seed,
+            robots: self.robots,
+            duration: Some(self.duration),
+            no_noise: self.no_noise,
+            external: Vec::new(),
+        }
+    }
+}
+
+pub fn run(a: SoakArgs) -> anyhow::Result<()> {
+    let every = a.every;
+    if !(every.is_finite() && every > 0.0) {
+        bail!("--every must be a positive number of seconds, got {every}");
+    }
+    let stop = super::stop_flag()?;
+    let sc = a.scenario_args().load()?;
+    let prep = sc.prepare()?;
+    let out = a.out.unwrap_or_else(|| timestamped_run_dir("soak"));
+    let opts = RunOptions { mode: Mode::Realtime, domain: a.domain, out, record: a.record, ..Default::default() };
+    let json = a.json;
+    if !json {
+        eprintln!(
+            "swarm: soak of {} ({} robots) for {} s in realtime, domain `{}`, run directory {}",
+            sc.name,
+            sc.robots,
+            sc.duration_s,
+            opts.domain,
+            opts.out.display()
+        );
+        print_window_header();
+    }
+    let (report, outcome) = soak::soak(&prep, &opts, stop, Duration::from_secs_f64(every), |w| {
+        if !json {
+            print_window(w);
+        }
+    })
+    .map_err(anyhow::Error::msg)?;
+    if json {
+        println!("{}", serde_json::to_string(&report).expect("report serialises"));
+    } else {
+        print_verdict(&report, &outcome);
+    }
+    Ok(())
+}
+
+fn print_window_header() {
+    println!(
+        "{:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7} {:>6} {:>10} {:>10}  (latency, lag in µs)",
+        "t (s)", "cmds", "lat p50", "lat p99", "lag p50", "lag max", "cpu %", "misses", "rss MiB", "anon MiB"
+    );
+}
+
+fn print_window(w: &SoakWindow) {
+    let rss: u64 = w.memory.values().map(|m| m.rss_kib).sum();
+    let anon: u64 = w.memory.values().map(|m| m.anon_kib).sum();
+    println!(
+        "{:>8.1} {:>4}/{:<4} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>7.1} {:>6} {:>10.1} {:>10.1}",
+        w.t_s,
+        w.commands,
+        w.expected,
+        w.latency_p50_us,
+        w.latency_p99_us,
+        w.lag_p50_us,
+        w.lag_max_us,
+        w.cpu_percent,
+        w.world_misses,
+        rss as f64 / 1024.0,
+        anon as f64 / 1024.0
+    );
+}
+
+fn print_verdict(report: &SoakReport, outcome: &RunOutcome) {
+    println!("memory growth (RssAnon, first → last window):");
+    for (name, g) in &report.anon_growth_kib {
+        println!("  {name:<18} {g:+} KiB");
+    }
+    println!(
+        "latency drift {:+.2} µs/min, lag drift {:+.2} µs/min, commands delivered {:.2} %",
+        report.latency_slope_us_per_min,
+        report.lag_slope_us_per_min,
+        100.0 * report.delivery
+    );
+    println!("verdict: {}", report.verdict);
+    println!("run directory {} (soak.json, soak.csv)", outcome.run_dir.display());
+    if outcome.interrupted {
+        println!("(stopped early by a signal)");
+    }
+}
