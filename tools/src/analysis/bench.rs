@@ -11,8 +11,8 @@ use serde::{Deserialize, Serialize};
 use swarm_runtime::latency;
 use swarm_runtime::scenario::{Prepared, Scenario};
 
-use crate::launcher::{self, Mode, RunOptions};
 use super::report;
+use crate::launcher::{self, Mode, RunOptions};
 use crate::sim;
 
 /// Swarm sizes of a default bench.

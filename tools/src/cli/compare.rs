@@ -36,9 +36,14 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     let (rows, series) = simulate(&base, seeds, a.plot.is_some())?;
     if let (Some(dir), [o, r]) = (&a.plot, &series[..]) {
         let title = format!("{} · seed {} · {} robots", base.name, base.seed, base.robots);
-        let files =
-            crate::analysis::plot::plot_compare((o, &rows[0][0]), (r, &rows[0][1]), base.timing.physics_dt_s, &title, dir)
-                .map_err(anyhow::Error::msg)?;
+        let files = crate::analysis::plot::plot_compare(
+            (o, &rows[0][0]),
+            (r, &rows[0][1]),
+            base.timing.physics_dt_s,
+            &title,
+            dir,
+        )
+        .map_err(anyhow::Error::msg)?;
         for f in files {
             eprintln!("swarm: wrote {}", f.display());
         }

@@ -11,7 +11,7 @@ pub struct RecordArgs {
 }
 
 pub fn run(a: RecordArgs) -> anyhow::Result<()> {
-    let args = ChildArgs::parse(a.args, false)
-        .map_err(|e| anyhow!("{e}\n{}", ChildArgs::usage("swarm record", false)))?;
+    let args =
+        ChildArgs::parse(a.args, false).map_err(|e| anyhow!("{e}\n{}", ChildArgs::usage("swarm record", false)))?;
     crate::recorder::run_recorder(&args)
 }

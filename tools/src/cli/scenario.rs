@@ -57,6 +57,11 @@ fn validate(sc: &ScenarioArgs) -> anyhow::Result<()> {
 fn list() {
     for n in BUILTIN_NAMES {
         let s = Scenario::builtin(n).expect("built-in");
-        println!("{n}\t{} robots, {} tube, {} s", s.robots, if s.tube.closed { "closed" } else { "open" }, s.duration_s);
+        println!(
+            "{n}\t{} robots, {} tube, {} s",
+            s.robots,
+            if s.tube.closed { "closed" } else { "open" },
+            s.duration_s
+        );
     }
 }

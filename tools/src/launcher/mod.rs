@@ -124,3 +124,57 @@ pub fn default_bin_dir() -> PathBuf {
 pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunOutcome, String> {
     supervisor::Supervisor::preflight(prep, opts, stop)?.run()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::child::Role;
+    use super::*;
+
+    #[test]
+    fn default_options_are_those_of_swarm_run() {
+        let o = RunOptions::default();
+        assert_eq!(o.mode, Mode::Realtime);
+        assert_eq!(o.domain, swarm_runtime::ipc::DEFAULT_DOMAIN);
+        assert_eq!(
+            (o.ready_timeout, o.stop_grace, o.external_timeout),
+            (Duration::from_secs(30), Duration::from_secs(1), Duration::from_secs(30))
+        );
+        assert!(o.record);
+        assert_eq!(o.restarts, 0);
+        assert_eq!(o.bin_dir, default_bin_dir());
+    }
+
+    #[test]
+    fn children_are_named_and_called_as_the_processes_expect() {
+        assert_eq!(Role::Agent(3).name(), "robot_agent-3");
+        assert_eq!(Role::Recorder.name(), RECORDER);
+        let o = RunOptions {
+            mode: Mode::Lockstep,
+            domain: "d".into(),
+            out: "/r".into(),
+            bin_dir: "/b".into(),
+            ..Default::default()
+        };
+        let cmd = Role::Agent(2).command(&o, Path::new("/r/scenario.toml"));
+        assert_eq!(cmd.get_program(), "/b/robot_agent");
+        let args: Vec<_> = cmd.get_args().map(|a| a.to_string_lossy().into_owned()).collect();
+        assert_eq!(
+            args,
+            [
+                "--robot",
+                "2",
+                "--scenario",
+                "/r/scenario.toml",
+                "--domain",
+                "d",
+                "--mode",
+                "lockstep",
+                "--run-dir",
+                "/r"
+            ]
+        );
+        let rec = Role::Recorder.command(&o, Path::new("/r/scenario.toml"));
+        assert_eq!(rec.get_program(), "/b/swarm");
+        assert_eq!(rec.get_args().next().unwrap(), "record");
+    }
+}

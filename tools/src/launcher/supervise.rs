@@ -129,7 +129,8 @@ impl Supervisor<'_> {
                 eprintln!("swarm: restarted robot_agent-{i} ({} of {})", p.restarts, self.opts.restarts);
             }
             Err(e) => {
-                let event = FaultEvent { t_s: self.since_start(), robot: Some(i), event: "restart_failed".into(), detail: e };
+                let event =
+                    FaultEvent { t_s: self.since_start(), robot: Some(i), event: "restart_failed".into(), detail: e };
                 self.events.push(event);
             }
         }

@@ -107,7 +107,9 @@ impl<'a> Supervisor<'a> {
             .spawn_all()
             .and_then(|()| self.wait_ready())
             // outside publishers of external streams must be there before the start
-            .and_then(|()| external::wait_for_publishers(&self.opts.domain, self.sc, self.opts.external_timeout, self.stop));
+            .and_then(|()| {
+                external::wait_for_publishers(&self.opts.domain, self.sc, self.opts.external_timeout, self.stop)
+            });
         // Common start time, a little ahead so every child is waiting on it.
         self.started = Instant::now();
         self.t0 = ipc::monotonic_ns() + 50_000_000;

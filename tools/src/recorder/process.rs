@@ -69,7 +69,8 @@ pub fn run_recorder(args: &ChildArgs) -> anyhow::Result<()> {
     let mode = if args.lockstep { "lockstep" } else { "realtime" };
     let path = args.run_dir.join(RECORD_FILE);
     let file = File::create(&path).map_err(|err| anyhow!("cannot create {}: {err}", path.display()))?;
-    let mut rec = McapRecorder::new(BufWriter::with_capacity(1 << 20, file), &sc, n, mode).map_err(anyhow::Error::msg)?;
+    let mut rec =
+        McapRecorder::new(BufWriter::with_capacity(1 << 20, file), &sc, n, mode).map_err(anyhow::Error::msg)?;
 
     launch::ready_and_wait_start(args, ipc::monotonic_ns).map_err(|e| anyhow!("{e}"))?;
     if !args.lockstep {
