@@ -57,9 +57,12 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Per seed `[original, robust]`, and the d_t,all series of the first seed's two runs (if asked).
+type Runs = (Vec<Vec<Summary>>, Vec<Vec<f64>>);
+
 /// Both controllers for every seed (`[original, robust]` per seed), with a progress bar; with
 /// `series`, the d_t,all series of the first seed's two runs.
-fn simulate(base: &Scenario, seeds: u64, series: bool) -> anyhow::Result<(Vec<Vec<Summary>>, Vec<Vec<f64>>)> {
+fn simulate(base: &Scenario, seeds: u64, series: bool) -> anyhow::Result<Runs> {
     let bar = indicatif::ProgressBar::new(seeds * 2);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs  {elapsed} (eta {eta})")
