@@ -23,7 +23,7 @@ use swarm_runtime::scenario::Prepared;
 use swarm_runtime::tube::CurveTube;
 use swarm_runtime::Vector2;
 
-use crate::record::Recording;
+use crate::recorder::Recording;
 
 const FONT: &str = "sans-serif";
 

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 
 use swarm_runtime::schema::{Flat, Value};
 
-use crate::record::{for_each_flat, read_file};
+use crate::recorder::{for_each_flat, read_file};
 
 /// CSV file name of a topic.
 pub fn csv_name(topic: &str) -> String {
@@ -67,7 +67,7 @@ fn write_row(
 /// Writes one CSV per channel of `RUN_DIR/record.mcap` into `out` (created). Returns the files
 /// written with their data rows, in topic order.
 pub fn export_csv(run_dir: &Path, out: &Path, mut progress: impl FnMut(u64)) -> Result<Vec<(PathBuf, u64)>, String> {
-    let path = run_dir.join(crate::record::RECORD_FILE);
+    let path = run_dir.join(crate::recorder::RECORD_FILE);
     if !path.is_file() {
         return Err(format!(
             "{} has no recording ({} missing; was the run made with --no-record?)",
