@@ -154,3 +154,60 @@ pub fn first_difference(log: &Log, rec: &Recording) -> Option<Difference> {
     }
     None
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::record::TruthSample;
+    use crate::sim::Sim;
+    use swarm_runtime::scenario::Scenario;
+
+    /// A recording holding exactly what the simulation passed.
+    fn as_recording(log: &Log) -> Recording {
+        Recording {
+            truth: log
+                .truth
+                .iter()
+                .map(|t| TruthSample { header: t.header, robots: t.robots[..t.count as usize].to_vec() })
+                .collect(),
+            odometry: log.odometry.clone(),
+            neighbors: log.neighbors.clone(),
+            commands: log.commands.clone(),
+            ..Default::default()
+        }
+    }
+
+    fn log() -> Log {
+        let prep = Scenario { duration_s: 1.0, ..Scenario::paper_sim() }.prepare().unwrap();
+        let mut sim = Sim::new(&prep, false).with_log();
+        while !sim.done() {
+            sim.step(None).unwrap();
+        }
+        sim.log().unwrap().clone()
+    }
+
+    #[test]
+    fn identical_runs_have_no_difference_and_a_changed_field_is_named() {
+        let log = log();
+        // 1 s: 1000 steps and the final state; 50 ticks of neighbours and commands per robot
+        assert_eq!(log.truth.len(), 1001);
+        assert!(log.commands.iter().all(|c| c.len() == 50), "{:?}", log.commands.iter().map(Vec::len).collect::<Vec<_>>());
+        let mut rec = as_recording(&log);
+        assert_eq!(first_difference(&log, &rec), None);
+
+        rec.commands[3][17].a_c[1] += 1e-12;
+        let d = first_difference(&log, &rec).expect("a difference");
+        assert_eq!((d.stream.as_str(), d.index, d.field.as_str()), ("robot/3/command", 17, "a_c"));
+        assert_eq!(d.t_ns, Some(17 * 20_000_000));
+        assert!(d.to_string().contains("robot/3/command message #17 (t = 0.340 s): a_c differs"), "{d}");
+
+        let mut rec = as_recording(&log);
+        rec.neighbors[1].pop();
+        let d = first_difference(&log, &rec).expect("a difference");
+        assert_eq!((d.stream.as_str(), d.field.as_str()), ("robot/1/neighbors", "number of messages"));
+
+        let mut rec = as_recording(&log);
+        rec.truth[500].robots[2].p[0] = 0.0;
+        assert_eq!(first_difference(&log, &rec).expect("a difference").field, "robots");
+    }
+}
