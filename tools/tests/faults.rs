@@ -131,7 +131,9 @@ fn a_frozen_agent_in_lockstep_is_given_up_after_the_wall_time_cap_and_taken_back
     // no launcher report this time: the agent lives but does not answer (SIGSTOP)
     let mut sc = Scenario::robotarium();
     sc.duration_s = 300.0;
-    sc.watchdog.lockstep_wait_s = 0.3;
+    // the wall-time cap must be far above any stall a loaded 2-core machine gives a live agent
+    // (0.3 s gave up a second, merely slow agent now and then); it costs the test once
+    sc.watchdog.lockstep_wait_s = 3.0;
     let prep = sc.prepare().unwrap();
     let o = opts(Mode::Lockstep, "agent-stop");
     let dir = o.out.clone();
