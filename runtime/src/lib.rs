@@ -1,15 +1,22 @@
-//! Shared library of the swarm runtime: the message contract, scenarios, the curve virtual tube
-//! and the run metrics. Every process links it; formulas live here exactly once.
+//! Shared library of the swarm runtime, in layers:
+//!
+//! * [`model`] — scenarios, the curve virtual tube, metrics and fault logic (pure);
+//! * `wire` — the message contract: payload types, the layout table, schemas, generators;
+//! * [`ipc`] — iceoryx2 domains, services, ports, pacing and waiting;
+//! * [`node`] — the child side of the launcher protocol, statistics and latency files.
+//!
+//! The old flat paths (`swarm_runtime::scenario`, `::tube`, `::launch`, …) stay available as
+//! re-exports. Every process links this crate; formulas live here exactly once.
 
 pub mod contract;
-pub mod faults;
 pub mod ipc;
-pub mod latency;
-pub mod launch;
-pub mod metrics;
+pub mod model;
 pub mod msg;
-pub mod scenario;
+pub mod node;
 pub mod schema;
-pub mod tube;
+
+pub use model::{faults, metrics, scenario, tube};
+pub use node as launch;
+pub use node::latency;
 
 pub use nalgebra::Vector2;

@@ -14,6 +14,8 @@ use std::io::{BufRead, Write};
 
 use serde::{Deserialize, Serialize};
 
+pub mod latency;
+
 use crate::faults::{FaultCounters, FaultEvent};
 
 /// Tells the launcher this process is connected and waiting for the start time.

@@ -1,0 +1,288 @@
+//! Projection of a point to the nearest point of the (extended) curve: grid lookup, chunk scan,
+//! Newton refinement on the spline, straight extensions.
+
+use nalgebra::Vector2;
+
+use super::*;
+
+/// The discrete local minima of the squared sample distance met during one scan.
+pub(super) struct Minima {
+    pub(super) idx: [usize; MAX_MINIMA],
+    pub(super) f: [f64; MAX_MINIMA],
+    pub(super) n: usize,
+}
+
+impl Minima {
+    pub(super) fn push(&mut self, j: usize, f: f64) {
+        for k in 0..self.n {
+            if self.idx[k] == j {
+                return;
+            }
+        }
+        if self.n < MAX_MINIMA {
+            self.idx[self.n] = j;
+            self.f[self.n] = f;
+            self.n += 1;
+            return;
+        }
+        let mut worst = 0;
+        for k in 1..MAX_MINIMA {
+            if self.f[k] > self.f[worst] {
+                worst = k;
+            }
+        }
+        if f < self.f[worst] {
+            self.idx[worst] = j;
+            self.f[worst] = f;
+        }
+    }
+}
+
+/// Result of the nearest-point search.
+pub(super) enum Foot {
+    /// On the spline at chord parameter u (wrapped into [0, U] for a closed tube).
+    Curve(f64, usize),
+    /// On a straight extension of an open tube, at arc length s.
+    Ray(f64),
+}
+
+impl CurveTube {
+    // ------------------------------------------------------------------ projection
+
+    /// Squared distance from p to table sample j, with the closed wrap / open ends (∞).
+    #[inline]
+    fn f_at(&self, p: &Vector2<f64>, j: isize) -> f64 {
+        let n = self.tab_x.len() as isize; // N + 1
+        let j = if j < 0 {
+            if self.closed {
+                n - 2
+            } else {
+                return f64::INFINITY;
+            }
+        } else if j >= n {
+            if self.closed {
+                1
+            } else {
+                return f64::INFINITY;
+            }
+        } else {
+            j
+        } as usize;
+        let dx = self.tab_x[j] - p.x;
+        let dy = self.tab_y[j] - p.y;
+        dx * dx + dy * dy
+    }
+
+    /// Scans the samples of chunk c, updating the best squared distance and the local minima.
+    #[inline]
+    fn scan_chunk(&self, p: &Vector2<f64>, c: usize, best_f: &mut f64, mins: &mut Minima) {
+        let lo = self.ch_lo[c] as usize;
+        let hi = self.ch_hi[c] as usize;
+        let last = self.tab_x.len() - 1;
+        let mut prev = self.f_at(p, lo as isize - 1);
+        let mut cur = self.f_at(p, lo as isize);
+        for j in lo..=hi {
+            let next = self.f_at(p, j as isize + 1);
+            if cur <= prev && cur <= next {
+                let jj = if self.closed && j == last { 0 } else { j };
+                mins.push(jj, cur);
+            }
+            if cur < *best_f {
+                *best_f = cur;
+            }
+            prev = cur;
+            cur = next;
+        }
+    }
+
+    /// Minimises ‖γ(u) − p‖² around table sample k, on [u_{k−1}, u_{k+1}], by a safeguarded
+    /// Newton iteration on g(u) = (γ(u) − p)·γ'(u). Returns (u, squared distance); u may lie
+    /// slightly outside [0, U] for a closed tube (wrap it).
+    fn refine(&self, p: &Vector2<f64>, k: usize) -> (f64, f64) {
+        let last = self.tab_u.len() - 1;
+        let a = if k > 0 {
+            self.tab_u[k - 1]
+        } else if self.closed {
+            self.tab_u[last - 1] - self.u_total
+        } else {
+            0.0
+        };
+        let b = if k < last { self.tab_u[k + 1] } else { self.u_total };
+        let hint = self.tab_seg[k.min(last - 1)] as usize;
+        let gfun = |u: f64| {
+            let (q, d1, d2) = self.eval_u_hint(u, hint);
+            let r = q - p;
+            (r.dot(&d1), d1.dot(&d1) + r.dot(&d2), r.dot(&r))
+        };
+        let uk = self.tab_u[k];
+        let (ga, _, fa) = gfun(a);
+        let (gb, _, fb) = gfun(b);
+        if !(ga < 0.0 && gb > 0.0) {
+            // No sign change: the minimum is at an end of the bracket (or f is flat there).
+            let fk = self.f_at(p, k as isize);
+            let mut best = (uk, fk);
+            if fa < best.1 {
+                best = (a, fa);
+            }
+            if fb < best.1 {
+                best = (b, fb);
+            }
+            return best;
+        }
+        let (mut lo, mut hi) = (a, b);
+        let mut u = if uk > a && uk < b { uk } else { 0.5 * (a + b) };
+        for _ in 0..80 {
+            let (g, dg, _) = gfun(u);
+            if g == 0.0 {
+                break;
+            }
+            if g < 0.0 {
+                lo = u;
+            } else {
+                hi = u;
+            }
+            if dg > 0.0 {
+                let step = g / dg;
+                // Quadratic convergence: after a step this small the error is ~step² ≪ 1e-12 m.
+                if step.abs() <= 1e-9 {
+                    u -= step;
+                    break;
+                }
+                let un = u - step;
+                if un > lo && un < hi {
+                    u = un;
+                    continue;
+                }
+            }
+            u = 0.5 * (lo + hi);
+            if hi - lo <= 1e-13 * (1.0 + u.abs()) {
+                break;
+            }
+        }
+        let (_, _, f) = gfun(u);
+        (u, f)
+    }
+
+    /// Nearest point of the (extended) curve to p.
+    fn nearest(&self, p: &Vector2<f64>) -> Foot {
+        let mut best_f = f64::INFINITY;
+        let mut mins = Minima { idx: [0; MAX_MINIMA], f: [0.0; MAX_MINIMA], n: 0 };
+        let gx = (p.x - self.grid.x0) * self.grid.inv_cs;
+        let gy = (p.y - self.grid.y0) * self.grid.inv_cs;
+        if gx >= 0.0 && gy >= 0.0 && gx < self.grid.nx as f64 && gy < self.grid.ny as f64 {
+            let cell = gy as usize * self.grid.nx + gx as usize;
+            let (s0, s1) = (self.grid.start[cell] as usize, self.grid.start[cell + 1] as usize);
+            let mut best_d = f64::INFINITY;
+            for &c in &self.grid.items[s0..s1] {
+                let c = c as usize;
+                let (dx, dy) = (self.ch_cx[c] - p.x, self.ch_cy[c] - p.y);
+                let lim = best_d + self.ch_r[c];
+                if dx * dx + dy * dy > lim * lim {
+                    continue;
+                }
+                let before = best_f;
+                self.scan_chunk(p, c, &mut best_f, &mut mins);
+                if best_f < before {
+                    best_d = best_f.sqrt();
+                }
+            }
+        } else {
+            // Outside the grid: scan of all chunks, pruned through the super-chunks.
+            let nch = self.ch_lo.len();
+            let mut ub = f64::INFINITY;
+            for s in &self.sup {
+                ub = ub.min(dist(s.0 - p.x, s.1 - p.y) + s.2);
+            }
+            for (k, s) in self.sup.iter().enumerate() {
+                if dist(s.0 - p.x, s.1 - p.y) - s.2 > ub.min(best_f.sqrt()) {
+                    continue;
+                }
+                for c in k * SUPER..((k + 1) * SUPER).min(nch) {
+                    let d = dist(self.ch_cx[c] - p.x, self.ch_cy[c] - p.y);
+                    if d - self.ch_r[c] > ub.min(best_f.sqrt()) {
+                        continue;
+                    }
+                    self.scan_chunk(p, c, &mut best_f, &mut mins);
+                }
+            }
+        }
+
+        // Refine every discrete local minimum that can hold the global one.
+        let thr = best_f.sqrt() + self.ds_max;
+        let thr2 = thr * thr;
+        let mut foot = Foot::Curve(0.0, 0);
+        let mut foot_f = f64::INFINITY;
+        let mut have = false;
+        for k in 0..mins.n {
+            if mins.f[k] > thr2 {
+                continue;
+            }
+            let (u, f) = self.refine(p, mins.idx[k]);
+            if !have || f < foot_f {
+                have = true;
+                foot_f = f;
+                foot = Foot::Curve(u, mins.idx[k]);
+            }
+        }
+        if let Foot::Curve(u, k) = foot {
+            foot = Foot::Curve(self.wrap_u(u).clamp(0.0, self.u_total), k);
+        }
+
+        if !self.closed {
+            let last = self.tab_x.len() - 1;
+            let p0 = Vector2::new(self.tab_x[0], self.tab_y[0]);
+            let sig0 = (p - p0).dot(&self.tab_t[0]);
+            if sig0 < 0.0 {
+                let q = p0 + self.tab_t[0] * sig0;
+                let f = (p - q).norm_squared();
+                if f < foot_f {
+                    foot_f = f;
+                    foot = Foot::Ray(sig0);
+                }
+            }
+            let pl = Vector2::new(self.tab_x[last], self.tab_y[last]);
+            let sigl = (p - pl).dot(&self.tab_t[last]);
+            if sigl > 0.0 {
+                let q = pl + self.tab_t[last] * sigl;
+                let f = (p - q).norm_squared();
+                if f < foot_f {
+                    foot = Foot::Ray(self.length + sigl);
+                }
+            }
+        }
+        foot
+    }
+
+    /// Cross-section through p.
+    ///
+    /// s is the arc length of the nearest point of the curve (including the straight extensions
+    /// of an open tube, so s < 0 before the start and s > L after the end; s ∈ [0, L) closed).
+    /// All lengths in m.
+    pub fn project(&self, p: &Vector2<f64>) -> Projection {
+        let (s, m, t_c) = match self.nearest(p) {
+            Foot::Curve(u, k) => {
+                let last = self.tab_u.len() - 1;
+                let (m, d1, _) = self.eval_u_hint(u, self.tab_seg[k.min(last - 1)] as usize);
+                let s = self.wrap_s(self.s_of_u_hint(u, k));
+                (s, m, d1 / d1.norm())
+            }
+            Foot::Ray(s) => {
+                let (m, t, _) = self.geometry(s);
+                (s, m, t)
+            }
+        };
+        let r_t = self.half_width(s);
+        let offset = p - m;
+        let n2 = offset.x * offset.x + offset.y * offset.y;
+        // Overflow/underflow-safe norm only when the fast one is not exact enough.
+        let norm = if n2.is_finite() && n2 > 1e-290 { n2.sqrt() } else { offset.x.hypot(offset.y) };
+        Projection { s, t_c, n: Vector2::new(-t_c.y, t_c.x), m, r_t, offset, d_t: r_t - norm }
+    }
+
+    /// Has a robot at true position p crossed the finishing line (open tubes only; false if closed)?
+    ///
+    /// True iff `project(p).s ≥ length()`.
+    pub fn has_passed(&self, p: &Vector2<f64>) -> bool {
+        !self.closed && self.project(p).s >= self.length
+    }
+}

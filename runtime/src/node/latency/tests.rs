@@ -1,0 +1,114 @@
+use super::*;
+use crate::msg::Header;
+
+#[test]
+fn figures_are_ordered_and_exact_enough() {
+    let mut h = Histogram::new();
+    for v in 1..=10_000u64 {
+        h.record_ns(v * 1000); // 1 µs … 10 ms
+    }
+    let f = h.figures();
+    assert_eq!(f.count, 10_000);
+    assert!(f.p50_us <= f.p90_us && f.p90_us <= f.p99_us && f.p99_us <= f.p999_us && f.p999_us <= f.max_us);
+    let close = |a: f64, b: f64| (a - b).abs() <= b * 1e-3 + 1e-3;
+    assert!(close(f.p50_us, 5000.0), "{}", f.p50_us);
+    assert!(close(f.p99_us, 9900.0), "{}", f.p99_us);
+    assert!(close(f.max_us, 10_000.0), "{}", f.max_us);
+    // beyond the pre-sized range it grows
+    h.record_ns(60_000_000_000);
+    assert!(close(h.figures().max_us, 60e6), "{}", h.figures().max_us);
+}
+
+#[test]
+fn empty_histogram_reports_zeros() {
+    let f = Histogram::new().figures();
+    assert_eq!((f.count, f.p50_us, f.max_us), (0, 0.0, 0.0));
+}
+
+#[test]
+fn encode_decode_merge_roundtrip() {
+    let (mut a, mut b) = (Histogram::new(), Histogram::new());
+    for v in [0, 5, 1_000, 123_456, 20_000_000] {
+        a.record_ns(v);
+        b.record_ns(v + 7);
+    }
+    let a2 = Histogram::decode(&a.encode()).unwrap();
+    assert_eq!(a2.figures(), a.figures());
+    a.merge(&b);
+    assert_eq!(a.count(), 10);
+    assert!(Histogram::decode("not base64!").is_err());
+    assert!(Histogram::decode("AAAA").is_err());
+}
+
+fn cmd(odom_sample: u64, nbr_sample: u64, odom_pub: u64, nbr_pub: u64, pub_ns: u64) -> Command {
+    Command {
+        header: Header { publish_time_ns: pub_ns, sample_time_ns: odom_sample, ..Default::default() },
+        odom_sample_time_ns: odom_sample,
+        nbr_sample_time_ns: nbr_sample,
+        odom_publish_time_ns: odom_pub,
+        nbr_publish_time_ns: nbr_pub,
+        compute_ns: 7,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn command_latencies_follow_the_definitions() {
+    let mut clock = StepClock::new(1_000_000);
+    clock.note(20, 5_000);
+    clock.note(21, 6_000);
+    // odometry of step 21, neighbours of step 20: the state is step 20's
+    let c = cmd(21_000_000, 20_000_000, 6_010, 5_300, 6_500);
+    let wall = clock.state_wall_of(&c);
+    assert_eq!(wall, 5_000);
+    let l = CommandLatency::of(&c, wall, 7_000);
+    assert_eq!(l.sensor_to_command_ns, 6_500 - 6_010);
+    assert_eq!(l.command_to_actuation_ns, 500);
+    assert_eq!(l.end_to_end_ns, 2_000);
+    assert_eq!(l.compute_ns, 7);
+    assert!(l.end_to_end_ns >= l.sensor_to_command_ns + l.command_to_actuation_ns);
+    // unknown step: falls back to the odometry publish time
+    let old = cmd(3_000_000, 3_000_000, 100, 150, 200);
+    assert_eq!(clock.state_wall_of(&old), 100);
+    // the ring forgets steps a window ago
+    clock.note(20 + StepClock::WINDOW as u64, 9_000);
+    assert_eq!(clock.wall_of(20_000_000), None);
+}
+
+#[test]
+fn actuation_log_counts_and_writes_rows() {
+    let dir = std::env::temp_dir().join(format!("swarm-latency-unit-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("applied_commands.csv");
+    let mut log = ActuationLog::new(2, 1_000_000, Some(&csv)).unwrap();
+    log.step_published(0, 1_000);
+    log.applied(1, &cmd(0, 0, 1_010, 1_050, 1_200), 1, 2_000);
+    log.applied(1, &cmd(0, 0, 1_010, 1_050, 1_300), 2, 3_000);
+    assert_eq!(log.applied_counts(), &[0, 2]);
+    let mut out = ProcessLatency::new("world", &Histogram::new(), 0);
+    log.finish(&mut out).unwrap();
+    out.write(&dir).unwrap();
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(text.lines().count(), 3);
+    assert_eq!(text.lines().next().unwrap(), APPLIED_HEADER);
+    let r = build_report(&dir, 2).unwrap();
+    assert_eq!(r.end_to_end.count, 2);
+    assert_eq!(r.robots[0].end_to_end.count, 0);
+    assert_eq!(r.robots[1].compute.count, 2);
+    assert_eq!(r.deadline_misses["world"], 0);
+    let v = serde_json::to_value(&r).unwrap();
+    let keys: Vec<_> = v.as_object().unwrap().keys().cloned().collect();
+    let mut want: Vec<_> = REPORT_KEYS.iter().map(|s| s.to_string()).collect();
+    want.sort();
+    assert_eq!(keys, want);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn wake_jitter_counts_late_wakes() {
+    let mut w = WakeJitter::new(1_000);
+    assert_eq!(w.woke(100, 150), 50);
+    w.woke(100, 1_200);
+    w.woke(500, 400); // clock skew never goes negative
+    assert_eq!((w.hist.count(), w.misses), (3, 1));
+}
