@@ -9,16 +9,7 @@ use iceoryx2::prelude::*;
 
 use super::error::{IpcError, IpcErrorKind};
 
-/// Domain of a run when none is given.
-pub const DEFAULT_DOMAIN: &str = "swarm";
-
-/// Longest domain name. The name goes into the iceoryx2 root path, and the event services'
-/// Unix-socket paths under it must stay within the kernel's 108-byte limit: measured, 21
-/// characters work and 22 fail with `ResourceCreationFailed` on the listener.
-pub const MAX_DOMAIN_LEN: usize = 20;
-
-/// Directory under which every domain's iceoryx2 root directory lives.
-pub const DOMAIN_ROOT_BASE: &str = "/tmp/iceoryx2/";
+pub use crate::wire::topics::{DEFAULT_DOMAIN, DOMAIN_ROOT_BASE, MAX_DOMAIN_LEN};
 
 /// Where POSIX shared memory objects appear on Linux.
 pub const SHM_DIR: &str = "/dev/shm/";

@@ -22,7 +22,7 @@ use crate::msg::{Command, Header, Neighbors, Odometry, RecorderProgress, Truth, 
 
 /// A payload of the message contract: starts with a [`Header`]. Implemented for
 /// [`Truth`], [`Odometry`], [`Neighbors`], [`Command`] and [`RecorderProgress`].
-pub trait Message: Debug + Copy + ZeroCopySend + 'static {
+pub trait Message: Debug + Copy + ZeroCopySend + crate::wire::Payload + 'static {
     /// The header.
     fn header(&self) -> &Header;
     /// The header, writable.

@@ -4,9 +4,9 @@ use super::*;
 
 /// The world's command timeout and fallback, per robot.
 ///
-/// Ages are measured in simulated time against the sample time of the newest command (the time
-/// of the odometry it was computed from), in both modes, so realtime and lockstep mean the same
-/// thing. Initially every robot counts as commanded at t = 0.
+/// Ages are measured in simulated time against the sample time of the newest command (the
+/// control tick it is for, `Command::header.sample_time_ns`), in both modes, so realtime and
+/// lockstep mean the same thing. Initially every robot counts as commanded at t = 0.
 #[derive(Debug, Clone)]
 pub struct CommandWatchdog {
     timeout_ns: u64,
@@ -36,9 +36,9 @@ impl CommandWatchdog {
         }
     }
 
-    /// A command of robot `i` computed at `sample_ns` arrived at world time `now_ns`. Returns
-    /// whether the world applies it (it is not older than the newest applied one). Ends the
-    /// fallback (event `command_resumed`).
+    /// A command of robot `i` for control tick `sample_ns` (its `header.sample_time_ns`) arrived at
+    /// world time `now_ns`. Returns whether the world applies it (it is not older than the newest
+    /// applied one). Ends the fallback (event `command_resumed`).
     pub fn command(&mut self, i: usize, sample_ns: u64, now_ns: u64, events: &mut Vec<FaultEvent>) -> bool {
         let sample = sample_ns.min(now_ns);
         if sample < self.last_ns[i] {

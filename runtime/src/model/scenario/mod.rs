@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 
 use crate::faults::{FaultSpec, WatchdogSpec};
-pub use crate::ipc::RobotTopic;
+pub use crate::wire::topics::RobotTopic;
 use crate::tube::{CurveTube, HalfWidth};
 use nalgebra::Vector2;
 
