@@ -9,7 +9,7 @@
 //! results so far (`summary.json`, or the world's `summary.partial.json` snapshot), `stats.json`
 //! and `events.json`.
 
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufReader, Write};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 use swarm_runtime::faults::{sort_events, FaultCounters, FaultEvent};
 use swarm_runtime::ipc;
-use swarm_runtime::launch::{self, Control, ProcessStats};
+use swarm_runtime::launch::{self, Control, FromChild, ProcessStats};
 use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::Prepared;
 
@@ -204,8 +204,8 @@ fn describe(p: &Proc, status: ExitStatus) -> String {
     }
 }
 
-/// Spawns one child in its own process group, dying with the launcher, its stdout watched for
-/// `ready` on a thread.
+/// Spawns one child in its own process group, dying with the launcher, its stdout (control
+/// frames) watched for `Ready` on a thread.
 fn spawn_child(
     mut cmd: Command,
     name: &str,
@@ -241,22 +241,24 @@ fn spawn_child(
     let mut child = cmd.spawn().map_err(|e| format!("cannot start {name}: {e}"))?;
     let stdout = child.stdout.take().expect("piped");
     let tx = tx.clone();
+    let who = name.to_string();
     std::thread::spawn(move || {
         let mut r = BufReader::new(stdout);
-        let mut line = String::new();
         loop {
-            line.clear();
-            match r.read_line(&mut line) {
-                Ok(0) | Err(_) => {
-                    let _ = tx.send(Event::Eof(idx));
-                    return;
-                }
-                Ok(_) if line.trim() == "ready" => {
+            match launch::read_frame::<_, FromChild>(&mut r) {
+                Ok(Some(FromChild::Ready)) => {
                     let _ = tx.send(Event::Ready(idx, generation));
                 }
-                Ok(_) => {}
+                Ok(None) => break,
+                Err(e) => {
+                    // its stdout carries no control frames: ignore the rest of it
+                    eprintln!("swarm: {who}: {e}");
+                    let _ = std::io::copy(&mut r, &mut std::io::sink());
+                    break;
+                }
             }
         }
+        let _ = tx.send(Event::Eof(idx));
     });
     let stdin = child.stdin.take();
     Ok((child, stdin))
@@ -266,7 +268,7 @@ fn spawn_child(
 fn tell_world(procs: &mut [Proc], c: &Control) {
     if let Some(w) = procs.iter_mut().find(|p| p.role == Role::World) {
         if let Some(s) = w.stdin.as_mut() {
-            let _ = writeln!(s, "{}", c.to_line()).and_then(|_| s.flush());
+            let _ = launch::write_frame(s, c);
         }
     }
 }
@@ -478,7 +480,7 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
     if result.is_ok() {
         for p in &mut procs {
             if let Some(s) = p.stdin.as_mut() {
-                if let Err(e) = writeln!(s, "start {t0}").and_then(|_| s.flush()) {
+                if let Err(e) = launch::write_frame(s, &Control::Start { t0_ns: t0 }) {
                     result = Err(format!("cannot send the start time to {}: {e}", p.name));
                     break;
                 }
@@ -509,7 +511,7 @@ pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunO
                         tell_world(&mut procs, &Control::AgentRestarted { robot: i });
                     }
                     if let Some(s) = procs[idx].stdin.as_mut() {
-                        let _ = writeln!(s, "start {t0}").and_then(|_| s.flush());
+                        let _ = launch::write_frame(s, &Control::Start { t0_ns: t0 });
                     }
                 }
             }
@@ -690,7 +692,7 @@ fn stop_some(procs: &mut [Proc], grace: Duration, which: impl Fn(&Proc) -> bool)
     // one reads `stop` first, so it knows the launcher is not gone
     for p in procs.iter_mut().filter(|p| which(p)) {
         if let Some(mut s) = p.stdin.take() {
-            let _ = writeln!(s, "{}", Control::Stop.to_line()).and_then(|_| s.flush());
+            let _ = launch::write_frame(&mut s, &Control::Stop);
         }
     }
     // world first, so it can finish its summary while the others still run

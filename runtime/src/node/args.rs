@@ -1,0 +1,156 @@
+//! The command line of a process binary, parsed with clap.
+
+use std::path::PathBuf;
+
+use clap::error::{ContextKind, ContextValue, ErrorKind};
+use clap::{ArgAction, Parser};
+
+use crate::wire::topics::DEFAULT_DOMAIN;
+
+/// Command line of a process binary (world, relative_sensor, robot_agent), as the launcher
+/// passes it: `--scenario FILE --domain NAME --mode realtime|lockstep --run-dir DIR [--robot I]`.
+#[derive(Debug, Clone, PartialEq, Parser)]
+#[command(
+    no_binary_name = true,
+    disable_help_flag = true,
+    disable_version_flag = true,
+    args_override_self = true
+)]
+pub struct ChildArgs {
+    /// Resolved scenario TOML (a built-in name works too).
+    #[arg(long, value_name = "FILE|NAME", default_value = "")]
+    pub scenario: String,
+    /// iceoryx2 domain.
+    #[arg(long, value_name = "NAME", default_value = DEFAULT_DOMAIN)]
+    pub domain: String,
+    /// `true` for lockstep, `false` for realtime (`--mode realtime|lockstep`).
+    #[arg(
+        long = "mode",
+        value_name = "realtime|lockstep",
+        default_value = "realtime",
+        value_parser = parse_mode,
+        action = ArgAction::Set
+    )]
+    pub lockstep: bool,
+    /// Run directory (statistics go to `<run-dir>/stats/`).
+    #[arg(long = "run-dir", value_name = "DIR", default_value = ".")]
+    pub run_dir: PathBuf,
+    /// Robot index (robot_agent only).
+    #[arg(long, value_name = "I", value_parser = parse_robot, allow_negative_numbers = true)]
+    pub robot: Option<usize>,
+    /// Start at once instead of waiting for the launcher's start message.
+    #[arg(long)]
+    pub standalone: bool,
+}
+
+fn parse_mode(v: &str) -> Result<bool, String> {
+    match v {
+        "lockstep" => Ok(true),
+        "realtime" => Ok(false),
+        other => Err(format!("--mode must be realtime or lockstep, got `{other}`")),
+    }
+}
+
+fn parse_robot(v: &str) -> Result<usize, String> {
+    v.parse().map_err(|_| format!("--robot needs a robot index, got `{v}`"))
+}
+
+/// The flag a clap error is about (`--scenario` of `--scenario <FILE|NAME>`).
+fn flag_of(e: &clap::Error) -> String {
+    match e.get(ContextKind::InvalidArg) {
+        Some(ContextValue::String(s)) => s.split_whitespace().next().unwrap_or("").to_string(),
+        Some(ContextValue::Strings(v)) => v.first().and_then(|s| s.split_whitespace().next()).unwrap_or("").to_string(),
+        _ => String::new(),
+    }
+}
+
+/// The message of a clap error in the words the binaries have always used.
+fn message(e: &clap::Error) -> String {
+    use std::error::Error as _;
+    let value = match e.get(ContextKind::InvalidValue) {
+        Some(ContextValue::String(s)) => Some(s.as_str()),
+        _ => None,
+    };
+    match e.kind() {
+        ErrorKind::UnknownArgument => format!("unknown argument `{}`", flag_of(e)),
+        ErrorKind::MissingRequiredArgument => format!("{} is required", flag_of(e)),
+        ErrorKind::InvalidValue if value.is_none_or(str::is_empty) => format!("{} needs a value", flag_of(e)),
+        ErrorKind::ValueValidation if e.source().is_some() => e.source().map(|s| s.to_string()).unwrap_or_default(),
+        _ => {
+            let text = e.render().to_string();
+            let first = text.lines().next().unwrap_or("invalid arguments");
+            first.trim_start_matches("error: ").to_string()
+        }
+    }
+}
+
+impl ChildArgs {
+    /// Usage text for `program`.
+    pub fn usage(program: &str, needs_robot: bool) -> String {
+        format!(
+            "usage: {program}{} --scenario FILE|NAME [--domain NAME] [--mode realtime|lockstep] [--run-dir DIR] [--standalone]",
+            if needs_robot { " --robot I" } else { "" }
+        )
+    }
+
+    /// Parses `args` (without the program name). The error is one line naming the flag (the
+    /// binaries print it with [`ChildArgs::usage`] and exit 2).
+    pub fn parse(args: impl IntoIterator<Item = String>, needs_robot: bool) -> Result<Self, String> {
+        let out = <Self as Parser>::try_parse_from(args).map_err(|e| message(&e))?;
+        if out.scenario.is_empty() {
+            return Err("--scenario is required".into());
+        }
+        if needs_robot && out.robot.is_none() {
+            return Err("--robot is required".into());
+        }
+        Ok(out)
+    }
+
+    /// Where this process writes its statistics.
+    pub fn stats_path(&self, name: &str) -> PathBuf {
+        self.run_dir.join("stats").join(format!("{name}.json"))
+    }
+}
+
+/// True if the arguments ask for help (`-h`, `--help`).
+pub fn wants_help(args: &[String]) -> bool {
+    args.iter().any(|a| a == "-h" || a == "--help")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn v(s: &str) -> Vec<String> {
+        s.split_whitespace().map(String::from).collect()
+    }
+
+    fn err(s: &str, robot: bool) -> String {
+        ChildArgs::parse(v(s), robot).unwrap_err()
+    }
+
+    #[test]
+    fn parses_and_rejects() {
+        let a = ChildArgs::parse(v("--scenario x.toml --domain d1 --mode lockstep --robot 3"), true).unwrap();
+        assert_eq!((a.domain.as_str(), a.lockstep, a.robot), ("d1", true, Some(3)));
+        let a = ChildArgs::parse(v("--scenario s --standalone --run-dir /tmp/r"), false).unwrap();
+        assert_eq!((a.domain.as_str(), a.lockstep, a.standalone), (DEFAULT_DOMAIN, false, true));
+        assert_eq!(a.stats_path("world"), PathBuf::from("/tmp/r/stats/world.json"));
+        let a = ChildArgs::parse(v("--scenario a --scenario b --mode lockstep --mode realtime"), false).unwrap();
+        assert_eq!((a.scenario.as_str(), a.lockstep), ("b", false), "the last one wins");
+        assert_eq!(err("--scenario x --robot", true), "--robot needs a value");
+        assert_eq!(err("--scenario", true), "--scenario needs a value");
+        assert_eq!(err("--scenario --mode lockstep", false), "--scenario needs a value");
+        assert_eq!(err("--scenario x", true), "--robot is required");
+        assert_eq!(err("", false), "--scenario is required");
+        assert_eq!(err("--mode lockstep", false), "--scenario is required");
+        assert_eq!(err("--scenario x --mode fast", false), "--mode must be realtime or lockstep, got `fast`");
+        assert_eq!(err("--bogus", false), "unknown argument `--bogus`");
+        assert_eq!(err("--scenario x stray", false), "unknown argument `stray`");
+        assert_eq!(err("--scenario x --help", false), "unknown argument `--help`");
+        for r in ["x", "-1", "1e3", "99999999999999999999999"] {
+            assert_eq!(err(&format!("--robot {r} --scenario s"), true), format!("--robot needs a robot index, got `{r}`"));
+        }
+        assert!(wants_help(&v("--scenario x -h")) && !wants_help(&v("--scenario x")));
+    }
+}

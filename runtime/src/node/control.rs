@@ -1,0 +1,238 @@
+//! The typed control channel between the launcher and a child process.
+//!
+//! Each message is one *frame*: a `u32` little-endian body length, then the body, the message
+//! serialised with bincode (fixed-width little-endian integers, no trailing bytes). The child
+//! writes [`FromChild`] frames on its stdout (and nothing else: stdout is the channel); the
+//! launcher writes [`ToChild`] frames on the child's stdin. [`write_frame`] and [`read_frame`] are
+//! used by both sides.
+//!
+//! The end of the stream between two frames is not an error ([`read_frame`] returns `Ok(None)`):
+//! on a child's stdin it means the launcher is gone (it never closes it without a
+//! [`ToChild::Stop`] first). A frame cut short, longer than [`MAX_FRAME`], or whose body is not a
+//! message is a [`FrameError`].
+
+use std::fmt;
+use std::io::{self, Read, Write};
+
+use bincode::Options;
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+/// Longest frame body accepted (bytes); a longer length prefix is garbage.
+pub const MAX_FRAME: u32 = 64 * 1024;
+
+/// A message from a child to the launcher (on the child's stdout).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FromChild {
+    /// The child has its node and every port and waits for [`ToChild::Start`].
+    Ready,
+}
+
+/// A message from the launcher to a child (on the child's stdin).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ToChild {
+    /// The common start time (CLOCK_MONOTONIC ns) every loop starts on; the answer to
+    /// [`FromChild::Ready`].
+    Start { t0_ns: u64 },
+    /// Robot `robot`'s agent process ended (`how`: e.g. "killed by signal 9"). Sent to the world.
+    AgentDied { robot: usize, how: String },
+    /// A new agent process for the robot is running. Sent to the world.
+    AgentRestarted { robot: usize },
+    /// The launcher ends the run (it closes stdin next). Without it, the end of stdin means the
+    /// launcher died.
+    Stop,
+}
+
+/// The launcher's messages under their former name.
+pub type Control = ToChild;
+
+/// A control stream that does not carry frames.
+#[derive(Debug)]
+pub enum FrameError {
+    /// Reading or writing failed.
+    Io(io::Error),
+    /// The stream ended inside a frame (`got` of `wanted` bytes of its length or body).
+    Truncated { got: usize, wanted: usize },
+    /// The length prefix is larger than [`MAX_FRAME`] (not a frame: e.g. text on the channel).
+    TooLong(u32),
+    /// The body is not a message of the expected type.
+    Garbage(String),
+}
+
+impl fmt::Display for FrameError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            FrameError::Io(e) => write!(f, "control channel: {e}"),
+            FrameError::Truncated { got, wanted } => {
+                write!(f, "control channel: the stream ended inside a frame ({got} of {wanted} bytes)")
+            }
+            FrameError::TooLong(n) => write!(
+                f,
+                "control channel: garbled frame (length {n} > {MAX_FRAME} bytes; something else writes to the channel?)"
+            ),
+            FrameError::Garbage(e) => write!(f, "control channel: garbled frame ({e})"),
+        }
+    }
+}
+
+impl std::error::Error for FrameError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            FrameError::Io(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+impl From<io::Error> for FrameError {
+    fn from(e: io::Error) -> Self {
+        FrameError::Io(e)
+    }
+}
+
+fn codec() -> impl Options {
+    bincode::DefaultOptions::new()
+        .with_fixint_encoding()
+        .with_little_endian()
+        .with_limit(MAX_FRAME as u64)
+        .reject_trailing_bytes()
+}
+
+/// Writes `msg` as one frame and flushes.
+pub fn write_frame<W: Write + ?Sized, T: Serialize>(w: &mut W, msg: &T) -> io::Result<()> {
+    let body = codec().serialize(msg).map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, e.to_string()))?;
+    let mut frame = Vec::with_capacity(4 + body.len());
+    frame.extend_from_slice(&(body.len() as u32).to_le_bytes());
+    frame.extend_from_slice(&body);
+    w.write_all(&frame)?;
+    w.flush()
+}
+
+/// Reads up to `buf.len()` bytes; how many it got before the end of the stream.
+fn read_full<R: Read + ?Sized>(r: &mut R, buf: &mut [u8]) -> io::Result<usize> {
+    let mut got = 0;
+    while got < buf.len() {
+        match r.read(&mut buf[got..]) {
+            Ok(0) => break,
+            Ok(n) => got += n,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(got)
+}
+
+/// Reads one frame: `Ok(None)` at the end of the stream (between frames).
+pub fn read_frame<R: Read + ?Sized, T: DeserializeOwned>(r: &mut R) -> Result<Option<T>, FrameError> {
+    let mut len = [0u8; 4];
+    match read_full(r, &mut len)? {
+        0 => return Ok(None),
+        4 => {}
+        got => return Err(FrameError::Truncated { got, wanted: 4 }),
+    }
+    let n = u32::from_le_bytes(len);
+    if n > MAX_FRAME {
+        return Err(FrameError::TooLong(n));
+    }
+    let mut body = vec![0u8; n as usize];
+    let got = read_full(r, &mut body)?;
+    if got < body.len() {
+        return Err(FrameError::Truncated { got: 4 + got, wanted: 4 + body.len() });
+    }
+    codec().deserialize(&body).map(Some).map_err(|e| FrameError::Garbage(e.to_string()))
+}
+
+/// Tells the launcher this process is connected and waiting for the start time
+/// ([`FromChild::Ready`] on stdout).
+pub fn announce_ready() -> io::Result<()> {
+    write_frame(&mut io::stdout().lock(), &FromChild::Ready)
+}
+
+/// Blocks until the launcher sends the start time ([`ToChild::Start`], CLOCK_MONOTONIC ns).
+pub fn wait_start() -> Result<u64, String> {
+    start_from(&mut io::stdin().lock())
+}
+
+/// The start time from the first message on `r` (see [`wait_start`]).
+pub fn start_from<R: Read + ?Sized>(r: &mut R) -> Result<u64, String> {
+    match read_frame::<_, ToChild>(r) {
+        Ok(Some(ToChild::Start { t0_ns })) => Ok(t0_ns),
+        Ok(Some(ToChild::Stop)) => Err("the launcher stopped the run before the start".into()),
+        Ok(Some(other)) => Err(format!("expected the start time from the launcher, got {other:?}")),
+        Ok(None) => Err("the launcher closed stdin before the start (launcher gone?)".into()),
+        Err(e) => Err(format!("waiting for the start time: {e}")),
+    }
+}
+
+/// Announces readiness and waits for the common start time, or starts now when standalone.
+pub fn ready_and_wait_start(args: &super::ChildArgs, now_ns: impl Fn() -> u64) -> Result<u64, String> {
+    if args.standalone {
+        return Ok(now_ns());
+    }
+    announce_ready().map_err(|e| format!("cannot tell the launcher we are ready: {e}"))?;
+    wait_start()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frames(msgs: &[ToChild]) -> Vec<u8> {
+        let mut v = Vec::new();
+        for m in msgs {
+            write_frame(&mut v, m).unwrap();
+        }
+        v
+    }
+
+    #[test]
+    fn frames_round_trip() {
+        let msgs = [
+            ToChild::Start { t0_ns: 123_456_789 },
+            ToChild::AgentDied { robot: 3, how: "killed by signal 9\nand more".into() },
+            ToChild::AgentRestarted { robot: 0 },
+            ToChild::Stop,
+        ];
+        let bytes = frames(&msgs);
+        let mut r = &bytes[..];
+        for m in &msgs {
+            assert_eq!(read_frame::<_, ToChild>(&mut r).unwrap().as_ref(), Some(m));
+        }
+        assert!(read_frame::<_, ToChild>(&mut r).unwrap().is_none(), "end of stream between frames");
+        let mut v = Vec::new();
+        write_frame(&mut v, &FromChild::Ready).unwrap();
+        assert_eq!(read_frame::<_, FromChild>(&mut &v[..]).unwrap(), Some(FromChild::Ready));
+    }
+
+    #[test]
+    fn garbage_and_truncation_are_errors() {
+        let bytes = frames(&[ToChild::Start { t0_ns: 7 }]);
+        for cut in 1..bytes.len() {
+            let e = read_frame::<_, ToChild>(&mut &bytes[..cut]).unwrap_err();
+            assert!(matches!(e, FrameError::Truncated { .. }), "{cut}: {e}");
+            assert!(e.to_string().contains("ended inside a frame"), "{e}");
+        }
+        // text on the channel: "ready\n" reads as a huge length
+        let e = read_frame::<_, FromChild>(&mut &b"ready\n"[..]).unwrap_err();
+        assert!(matches!(e, FrameError::TooLong(_)), "{e}");
+        assert!(e.to_string().contains("garbled"), "{e}");
+        // a well-formed length around a body that is no message (unknown variant, trailing byte)
+        for body in [&[9u8, 0, 0, 0][..], &[0, 0, 0, 0, 0][..]] {
+            let mut v = (body.len() as u32).to_le_bytes().to_vec();
+            v.extend_from_slice(body);
+            let e = read_frame::<_, FromChild>(&mut &v[..]).unwrap_err();
+            assert!(matches!(e, FrameError::Garbage(_)), "{e}");
+        }
+    }
+
+    #[test]
+    fn the_start_is_the_first_message() {
+        assert_eq!(start_from(&mut &frames(&[ToChild::Start { t0_ns: 42 }])[..]), Ok(42));
+        assert!(start_from(&mut &[][..]).unwrap_err().contains("launcher gone"));
+        assert!(start_from(&mut &frames(&[ToChild::Stop])[..]).unwrap_err().contains("stopped the run"));
+        assert!(start_from(&mut &frames(&[ToChild::AgentRestarted { robot: 1 }])[..])
+            .unwrap_err()
+            .contains("expected the start"));
+        assert!(start_from(&mut &b"start 5\n"[..]).unwrap_err().contains("garbled"));
+    }
+}
