@@ -18,26 +18,9 @@ use iceoryx2::prelude::*;
 use super::error::{IpcError, IpcErrorKind};
 use super::pacing::monotonic_ns;
 use super::services::{self, EventFactory, PubSubFactory};
-use crate::msg::{Command, Header, Neighbors, Odometry, RecorderProgress, Truth, SOURCE_SWARM};
+use crate::msg::{Command, Neighbors, Odometry, RecorderProgress, Truth, SOURCE_SWARM};
 
-/// A payload of the message contract: starts with a [`Header`]. Implemented for
-/// [`Truth`], [`Odometry`], [`Neighbors`], [`Command`] and [`RecorderProgress`].
-pub trait Message: Debug + Copy + ZeroCopySend + crate::wire::Payload + 'static {
-    /// The header.
-    fn header(&self) -> &Header;
-    /// The header, writable.
-    fn header_mut(&mut self) -> &mut Header;
-}
-
-macro_rules! impl_message {
-    ($($t:ty),*) => {$(
-        impl Message for $t {
-            fn header(&self) -> &Header { &self.header }
-            fn header_mut(&mut self) -> &mut Header { &mut self.header }
-        }
-    )*};
-}
-impl_message!(Truth, Odometry, Neighbors, Command, RecorderProgress);
+pub use crate::wire::msg::Message;
 
 /// Publisher + notifier of one topic. [`TopicPublisher::publish`] stamps the header, sends,
 /// then wakes the topic's listeners.

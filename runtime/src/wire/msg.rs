@@ -265,6 +265,39 @@ payload! {
     }
 }
 
+/// A top-level payload of the message contract (one a service carries): starts with a
+/// [`Header`]. Implemented for [`Truth`], [`Odometry`], [`Neighbors`], [`Command`] and
+/// [`RecorderProgress`]; with the `ipc` feature it is also iceoryx2's `ZeroCopySend` (the bound
+/// of the ports, `crate::ipc::Message` is this trait).
+#[cfg(feature = "ipc")]
+pub trait Message: std::fmt::Debug + Copy + Payload + ZeroCopySend + 'static {
+    /// The header.
+    fn header(&self) -> &Header;
+    /// The header, writable.
+    fn header_mut(&mut self) -> &mut Header;
+}
+
+/// A top-level payload of the message contract (one a service carries): starts with a
+/// [`Header`]. Implemented for [`Truth`], [`Odometry`], [`Neighbors`], [`Command`] and
+/// [`RecorderProgress`]; with the `ipc` feature it is also iceoryx2's `ZeroCopySend`.
+#[cfg(not(feature = "ipc"))]
+pub trait Message: std::fmt::Debug + Copy + Payload + 'static {
+    /// The header.
+    fn header(&self) -> &Header;
+    /// The header, writable.
+    fn header_mut(&mut self) -> &mut Header;
+}
+
+macro_rules! impl_message {
+    ($($t:ty),*) => {$(
+        impl Message for $t {
+            fn header(&self) -> &Header { &self.header }
+            fn header_mut(&mut self) -> &mut Header { &mut self.header }
+        }
+    )*};
+}
+impl_message!(Truth, Odometry, Neighbors, Command, RecorderProgress);
+
 /// Every payload of the contract, inner structs first.
 pub const PAYLOADS: [&super::layout::Layout; 8] = [
     Header::LAYOUT,
