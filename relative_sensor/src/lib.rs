@@ -6,6 +6,7 @@
 //! [`task::Sensor`] owns the per-sample policy (which samples, faults, placeholders, stamping);
 //! [`node`] runs it in the `relative_sensor` process over iceoryx2.
 
+#[cfg(feature = "ipc")]
 pub mod node;
 pub mod task;
 

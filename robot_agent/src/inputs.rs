@@ -31,7 +31,7 @@
 use std::collections::BTreeMap;
 
 use nalgebra::Vector2;
-use swarm_runtime::ipc::Message;
+use swarm_runtime::msg::Message;
 use swarm_runtime::msg::{Neighbors, Odometry, NEIGHBOR_CAPACITY};
 
 use crate::controller::ControlOutput;

@@ -14,6 +14,7 @@
 
 pub mod controller;
 pub mod inputs;
+#[cfg(feature = "ipc")]
 pub mod node;
 pub mod potential;
 pub mod smooth;

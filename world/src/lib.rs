@@ -4,6 +4,7 @@
 //! same task.
 
 mod deferred;
+#[cfg(feature = "ipc")]
 pub mod node;
 pub mod task;
 pub use deferred::DeferredMetrics;

@@ -192,7 +192,8 @@ impl<'a> WorldNode<'a> {
             match c {
                 Control::AgentDied { robot, how } => self.plant.agent_died(robot, &how),
                 Control::AgentRestarted { robot } => self.plant.agent_restarted(robot),
-                Control::Stop => {}
+                // a second start, or a stop (the inbox turns that into a stop request)
+                Control::Start { .. } | Control::Stop => {}
             }
         }
     }

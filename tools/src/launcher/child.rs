@@ -1,15 +1,15 @@
 //! One child of a run: its role and command line, spawning it (own process group, dying with
-//! the launcher, stdout watched for `ready`), and the control lines the launcher writes to its
-//! stdin (`start <t0>`, `stop`, the world's agent notices).
+//! the launcher, stdout watched for a `Ready` frame), and the typed control frames the launcher
+//! writes to its stdin (`Start`, `Stop`, the world's agent notices; `swarm_runtime::launch::control`).
 
-use std::io::{BufRead, BufReader, Write};
+use std::io::BufReader;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
 use std::sync::mpsc;
 use std::time::Instant;
 
-use swarm_runtime::launch::Control;
+use swarm_runtime::launch::{self, Control, FromChild};
 
 use super::{ChildRecord, RunOptions, RECORDER};
 
@@ -72,7 +72,7 @@ pub(super) struct Proc {
     /// Incarnation (0, then +1 per restart): stdout events of older ones are ignored.
     pub(super) generation: u32,
     pub(super) restarts: u32,
-    /// A restarted agent waiting for its `ready` before it gets the start line.
+    /// A restarted agent waiting for its `Ready` frame before it gets `Start`.
     pub(super) pending_since: Option<Instant>,
 }
 
@@ -118,8 +118,8 @@ pub(super) fn children_record(procs: &[Proc]) -> Vec<ChildRecord> {
         .collect()
 }
 
-/// Spawns one child in its own process group, dying with the launcher, its stdout watched for
-/// `ready` on a thread.
+/// Spawns one child in its own process group, dying with the launcher, its stdout (control
+/// frames) watched for `Ready` on a thread.
 pub(super) fn spawn_child(
     mut cmd: Command,
     name: &str,
@@ -155,22 +155,24 @@ pub(super) fn spawn_child(
     let mut child = cmd.spawn().map_err(|e| format!("cannot start {name}: {e}"))?;
     let stdout = child.stdout.take().expect("piped");
     let tx = tx.clone();
+    let who = name.to_string();
     std::thread::spawn(move || {
         let mut r = BufReader::new(stdout);
-        let mut line = String::new();
         loop {
-            line.clear();
-            match r.read_line(&mut line) {
-                Ok(0) | Err(_) => {
-                    let _ = tx.send(Event::Eof(idx));
-                    return;
-                }
-                Ok(_) if line.trim() == "ready" => {
+            match launch::read_frame::<_, FromChild>(&mut r) {
+                Ok(Some(FromChild::Ready)) => {
                     let _ = tx.send(Event::Ready(idx, generation));
                 }
-                Ok(_) => {}
+                Ok(None) => break,
+                Err(e) => {
+                    // its stdout carries no control frames: ignore the rest of it
+                    eprintln!("swarm: {who}: {e}");
+                    let _ = std::io::copy(&mut r, &mut std::io::sink());
+                    break;
+                }
             }
         }
+        let _ = tx.send(Event::Eof(idx));
     });
     let stdin = child.stdin.take();
     Ok((child, stdin))
@@ -180,7 +182,7 @@ pub(super) fn spawn_child(
 pub(super) fn tell_world(procs: &mut [Proc], c: &Control) {
     if let Some(w) = procs.iter_mut().find(|p| p.role == Role::World) {
         if let Some(s) = w.stdin.as_mut() {
-            let _ = writeln!(s, "{}", c.to_line()).and_then(|_| s.flush());
+            let _ = launch::write_frame(s, c);
         }
     }
 }
@@ -188,11 +190,11 @@ pub(super) fn tell_world(procs: &mut [Proc], c: &Control) {
 /// Sends a child the common start time (the pipe stays open: a child sees EOF only if the
 /// launcher dies).
 pub(super) fn send_start(s: &mut ChildStdin, t0: u64) -> std::io::Result<()> {
-    writeln!(s, "start {t0}").and_then(|_| s.flush())
+    launch::write_frame(s, &Control::Start { t0_ns: t0 })
 }
 
 /// Tells a running child that the launcher stops it (then closes its stdin), so that it knows
 /// the launcher is not gone.
 pub(super) fn send_stop(mut s: ChildStdin) {
-    let _ = writeln!(s, "{}", Control::Stop.to_line()).and_then(|_| s.flush());
+    let _ = launch::write_frame(&mut s, &Control::Stop);
 }

@@ -16,7 +16,7 @@ use super::{external, RunOutcome};
 
 impl Supervisor<'_> {
     /// Stop: every child at once (SIGTERM; the world writes its summary), SIGKILL after the
-    /// grace. A child still waiting for its start line sees the end of stdin instead. Returns
+    /// grace. A child still waiting for its `Start` frame sees the end of stdin instead. Returns
     /// the seconds from the stop request to the last child reaped.
     pub(super) fn stop_children(&mut self) -> f64 {
         let began = Instant::now();

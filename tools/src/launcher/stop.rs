@@ -17,7 +17,7 @@ fn signal(p: &Proc, sig: i32) {
 }
 
 fn stop_some(procs: &mut [Proc], grace: Duration, which: impl Fn(&Proc) -> bool) {
-    // a child still waiting for its start line sees end of input and exits at once; a running
+    // a child still waiting for its `Start` frame sees end of input and exits at once; a running
     // one reads `stop` first, so it knows the launcher is not gone
     for p in procs.iter_mut().filter(|p| which(p)) {
         if let Some(s) = p.stdin.take() {

@@ -107,7 +107,7 @@ impl Supervisor<'_> {
         }
     }
 
-    /// Spawns a new agent in place of child `idx`; it gets the start line once it is ready.
+    /// Spawns a new agent in place of child `idx`; it gets the `Start` frame once it is ready.
     fn restart_agent(&mut self, idx: usize, i: usize, what: &str) {
         // the dead agent's publisher must go before a new one can take its place
         let _ = ipc::cleanup_stale(&self.cfg);

@@ -201,7 +201,7 @@ impl<'a> Supervisor<'a> {
         Ok(())
     }
 
-    /// Waits until every child is connected (says `ready`).
+    /// Waits until every child is connected (sends its `Ready` frame).
     fn wait_ready(&mut self) -> Result<(), String> {
         let mut ready = vec![false; self.procs.len()];
         let deadline = Instant::now() + self.opts.ready_timeout;
@@ -230,7 +230,7 @@ impl<'a> Supervisor<'a> {
         Ok(())
     }
 
-    /// Child `i` closed its stdout before `ready`: reaps it and says why it failed.
+    /// Child `i` closed its stdout before its `Ready` frame: reaps it and says why it failed.
     fn failed_to_start(&mut self, i: usize) -> String {
         let p = &mut self.procs[i];
         p.status = p.child.wait().ok();

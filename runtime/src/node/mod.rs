@@ -1,0 +1,38 @@
+//! The child side of the launcher protocol shared by `swarm run` and the process binaries, and
+//! what a process writes about itself (statistics, latency files).
+//!
+//! A child creates its node and every port it needs, then sends [`FromChild::Ready`] on stdout
+//! (a frame of the typed control channel, [`control`]; a launched child writes nothing else to
+//! stdout). Once every child is ready the launcher sends [`ToChild::Start`] with the common start
+//! time (CLOCK_MONOTONIC) on each child's stdin; every loop then starts on it. The end of stdin
+//! before the start means the launcher is gone: the child exits. During the run the launcher
+//! stops a child with SIGTERM; the child finishes its loop, writes its statistics and exits 0.
+//!
+//! After the start the launcher may send more [`ToChild`] messages (an agent died or was
+//! restarted; the stop); a child reads them with [`ControlInbox`] (feature `ipc`), which also
+//! turns the end of stdin (the launcher is gone) into a stop request.
+//!
+//! * [`args`] — [`ChildArgs`], the command line of a process binary (clap);
+//! * [`control`] — the frames: [`ToChild`], [`FromChild`], [`write_frame`], [`read_frame`];
+//! * [`stats`] — [`ProcessStats`], CPU and memory figures;
+//! * [`files`] — [`write_atomic`], [`FileWriter`];
+//! * [`latency`] — latency histograms and the run's latency report.
+
+pub mod args;
+pub mod control;
+pub mod files;
+#[cfg(feature = "ipc")]
+mod inbox;
+pub mod latency;
+pub mod stats;
+
+pub use args::{wants_help, ChildArgs};
+pub use control::{
+    announce_ready, read_frame, ready_and_wait_start, wait_start, write_frame, Control, FrameError, FromChild, ToChild,
+};
+pub use files::{write_atomic, FileWriter};
+#[cfg(feature = "ipc")]
+pub use inbox::ControlInbox;
+pub use stats::ProcessStats;
+#[cfg(feature = "ipc")]
+pub use stats::{cpu_since, cpu_times, max_rss_kib};
