@@ -1,4 +1,4 @@
-//! Relative sensing (SPEC §2, the paper's Assumption 1) as a pure function: for robot i, every
+//! Relative sensing (docs/MODEL.md §2, the paper's Assumption 1) as a pure function: for robot i, every
 //! other active robot j within the detection radius r_d, with the exact relative position
 //! p̃_ij = p_i − p_j and velocity ṽ_ij = v_i − v_j (world frame), no identity of j, nearest first,
 //! capped at [`NEIGHBOR_CAPACITY`] with the number left out reported.

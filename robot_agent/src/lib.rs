@@ -1,4 +1,4 @@
-//! The paper's original and robust vector-field controllers (SPEC §4).
+//! The paper's original and robust vector-field controllers (docs/MODEL.md §4).
 //!
 //! - [`smooth`]: δ, σ, s, sat and their derivatives;
 //! - [`potential`]: the potentials V_m, V_t, V_a and their derivatives;

@@ -1,5 +1,5 @@
 //! The paper's potentials and their derivatives with respect to their scalar argument
-//! (SPEC §4 "Terms"):
+//! (docs/MODEL.md §4.4):
 //!
 //! - V_m,ij(‖p̃‖) = k2·σ(‖p̃‖, 2r_s, r_s+r_a) / ((1+ε_m)‖p̃‖ − 2r_s·s(‖p̃‖/(2r_s), ε_s)), robot avoidance;
 //! - V_t,i(d_t) = k3·σ(d_t, r_s, r_a) / ((1+ε_t)·d_t − r_s·s(d_t/r_s, ε_s)), tube keeping;

@@ -1,4 +1,4 @@
-//! The paper's smooth helper functions and their first derivatives (SPEC §4 "Smooth functions"):
+//! The paper's smooth helper functions and their first derivatives (docs/MODEL.md §4.2):
 //! the rising cubic δ, the falling σ = 1 − δ, the arc-fillet saturation s, the vector
 //! saturation sat, and an overflow/underflow-safe Euclidean norm.
 //!

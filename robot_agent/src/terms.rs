@@ -1,12 +1,12 @@
-//! The velocity field (SPEC §4 "Terms"): the five terms u1..u5 and the velocity command
+//! The velocity field (docs/MODEL.md §4.4): the five terms u1..u5 and the velocity command
 //! v_c = −sat(u1 + u2 + u3 + u4 + u5, v_m) (the paper's eqs. VelNoVA / vmdf).
 //!
-//! Sign convention (SPEC): every u is a gradient-like term and the command is its *negative*
+//! Sign convention (docs/MODEL.md §4.4): every u is a gradient-like term and the command is its *negative*
 //! saturated sum, so −u1 drives forward along t_c, −u2 pushes robots apart, −u3 pushes inward,
 //! −u4 pulls robots together, −u5 reduces relative velocities.
 //!
 //! # Singular regions
-//! The barriers are singular where their argument is 0 and meaningless below it (SPEC §4):
+//! The barriers are singular where their argument is 0 and meaningless below it (docs/MODEL.md §4):
 //! d_t ≤ 0 (the estimate p̂ on or outside the wall), ‖p̃‖ → 0 (coincident robots). The barrier
 //! *gradients* are therefore evaluated at a floored argument, max(d_t, [`d_t_floor`]) and
 //! max(‖p̃‖, [`dist_floor`]). With the paper's ε = 1e-6 the floored gradient is about as large as

@@ -5,13 +5,13 @@ use swarm_runtime::msg::NeighborRel;
 use swarm_runtime::scenario::{ControllerParams, Scenario};
 use swarm_runtime::tube::Projection;
 
-/// The paper's simulation parameters (SPEC §4) from the built-in scenario, robust controller,
+/// The paper's simulation parameters (docs/MODEL.md §4) from the built-in scenario, robust controller,
 /// k_v = 2, with the feed-forward on (the tests exercise it).
 pub fn paper_sim() -> ControllerParams {
     ControllerParams { feedforward: true, ..Scenario::paper_sim().controller }
 }
 
-/// The paper's Robotarium parameters (SPEC §4) from the built-in scenario, feed-forward on.
+/// The paper's Robotarium parameters (docs/MODEL.md §4) from the built-in scenario, feed-forward on.
 pub fn robotarium() -> ControllerParams {
     ControllerParams { feedforward: true, ..Scenario::robotarium().controller }
 }

@@ -1,4 +1,4 @@
-//! The paper's claims (SPEC §4), reproduced with the in-process reference simulation.
+//! The paper's claims (docs/MODEL.md §4), reproduced with the in-process reference simulation.
 
 use swarm_runtime::scenario::{ControllerKind, Scenario, StartSpec, Terms};
 use swarm_tools::sim::{self, Sim};

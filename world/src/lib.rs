@@ -1,4 +1,4 @@
-//! The world: plant (double integrator, SPEC §2) and odometry drift model, as pure computation.
+//! The world: plant (double integrator, docs/MODEL.md §2) and odometry drift model, as pure computation.
 //! [`task::Plant`] owns the per-step behaviour (commands, watchdog, faults, metrics);
 //! [`node`] runs it as the `world` process, and the in-process reference simulation runs the
 //! same task.

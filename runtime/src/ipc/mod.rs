@@ -25,7 +25,7 @@
 //!   [`cleanup_stale`] / [`domain_is_busy`] / node creation in the domain removes.
 //!
 //! # Services
-//! SPEC §6 names (`swarm/world/truth`, `swarm/robot/{i}/{odometry,neighbors,command}`), each
+//! docs/MODEL.md §6 names (`swarm/world/truth`, `swarm/robot/{i}/{odometry,neighbors,command}`), each
 //! with a same-named event service for wake-ups. QoS is set only in [`services`]
 //! ([`open_truth`], [`open_odometry`], [`open_neighbors`], [`open_command`], [`open_event`]):
 //! one publisher per service, history 1, safe overflow (latest value, a publisher never blocks),

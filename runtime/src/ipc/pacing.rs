@@ -10,7 +10,7 @@ use super::error::{IpcError, IpcErrorKind};
 pub const STOP_POLL: Duration = Duration::from_millis(100);
 
 /// CLOCK_MONOTONIC now, in nanoseconds. The same clock on every process of the host, so
-/// timestamps of different processes compare (SPEC §6 publish times).
+/// timestamps of different processes compare (docs/MODEL.md §6 publish times).
 pub fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
     // SAFETY: valid pointer to a timespec; CLOCK_MONOTONIC always exists on Linux.

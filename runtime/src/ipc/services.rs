@@ -1,4 +1,4 @@
-//! Service names (SPEC §6) and the one place where their QoS is set.
+//! Service names (docs/MODEL.md §6) and the one place where their QoS is set.
 //!
 //! Every process opens a service through the function here, so creator and openers always
 //! request identical QoS whoever comes first (iceoryx2 checks an opener's values as minimums

@@ -1,4 +1,4 @@
-//! Run metrics (SPEC §7), accumulated step by step from the true state. The reference simulation
+//! Run metrics (docs/MODEL.md §7), accumulated step by step from the true state. The reference simulation
 //! and the multi-process world feed the same accumulator, so their summaries are comparable.
 
 use serde::{Deserialize, Serialize};
@@ -7,7 +7,7 @@ use sha2::{Digest, Sha256};
 use crate::msg::{RobotTruth, FLAG_ACTIVE};
 use crate::tube::CurveTube;
 
-/// The summary of a run: exactly the fields of SPEC §7.
+/// The summary of a run: exactly the fields of docs/MODEL.md §7.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub scenario: String,

@@ -1,4 +1,4 @@
-//! The message contract (SPEC §6): every payload that travels between swarm processes.
+//! The message contract (docs/MODEL.md §6): every payload that travels between swarm processes.
 //!
 //! All payloads are `#[repr(C)]`, plain old data of `f64`/`u64`/`u32` with explicit padding,
 //! carry a stable iceoryx2 type name (`swarm::…`) and start with a [`Header`]. Each is declared

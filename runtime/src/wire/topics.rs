@@ -1,4 +1,4 @@
-//! Service names (SPEC §6), their QoS and the domain naming: the numbers every participant of a
+//! Service names (docs/MODEL.md §6), their QoS and the domain naming: the numbers every participant of a
 //! run must request, as plain constants (no iceoryx2 here; [`crate::ipc::services`] opens the
 //! services with them).
 //!

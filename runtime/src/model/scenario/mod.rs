@@ -1,4 +1,4 @@
-//! Scenarios: every parameter of a run (SPEC §2–§4), read from TOML, validated with messages that
+//! Scenarios: every parameter of a run (docs/MODEL.md §2–§4), read from TOML, validated with messages that
 //! name the offending field, and the built-in scenarios `paper-sim` and `robotarium`.
 
 use serde::{Deserialize, Serialize};
@@ -68,7 +68,7 @@ impl Default for Terms {
     }
 }
 
-/// Controller parameters (SPEC §4). Units in each doc line.
+/// Controller parameters (docs/MODEL.md §4). Units in each doc line.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerParams {
@@ -168,7 +168,7 @@ impl Timing {
     }
 }
 
-/// Odometry drift model (SPEC §2).
+/// Odometry drift model (docs/MODEL.md §2).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Noise {
@@ -181,7 +181,7 @@ pub struct Noise {
     pub enabled: bool,
 }
 
-/// The curve virtual tube (SPEC §3).
+/// The curve virtual tube (docs/MODEL.md §3).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TubeSpec {

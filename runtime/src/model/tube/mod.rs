@@ -1,4 +1,4 @@
-//! Curve virtual tube (SPEC §3): a smooth generating curve γ(s) through waypoints (arc length s),
+//! Curve virtual tube (docs/MODEL.md §3): a smooth generating curve γ(s) through waypoints (arc length s),
 //! open or closed, with a half-width r_t(s); projection of a point to its cross-section.
 //!
 //! API CONTRACT (other crates are written against it; keep the signatures):
@@ -60,7 +60,7 @@ impl fmt::Display for TubeError {
 
 impl std::error::Error for TubeError {}
 
-/// The cross-section through a point p (SPEC §3).
+/// The cross-section through a point p (docs/MODEL.md §3).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Projection {
     /// Arc length of the nearest curve point s(p) (m); < 0 or > length beyond an open end.

@@ -1,4 +1,4 @@
-//! Latency figures of a run, from the stamps the messages carry (SPEC §6 header, the command's
+//! Latency figures of a run, from the stamps the messages carry (docs/MODEL.md §6 header, the command's
 //! input stamps and compute time) and the step clock of the world. The formulas live here once;
 //! the processes only call them.
 //!
