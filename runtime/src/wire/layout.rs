@@ -229,7 +229,7 @@ pub(crate) use field_type;
 
 /// Declares one payload struct and its row of the layout table together.
 ///
-/// ```ignore
+/// ```text
 /// payload! {
 ///     /// What it is (the contract's description).
 ///     #[derive(Debug, Clone, Copy, Default, PartialEq)]
