@@ -6,6 +6,36 @@ use nalgebra::Vector2;
 use super::*;
 use super::spline::*;
 
+/// The arc-length table before sampling the geometry: chord parameter, arc length and spline
+/// segment of every entry, the largest spacing and the total length L (m).
+struct ArcTable {
+    tab_u: Vec<f64>,
+    tab_s: Vec<f64>,
+    tab_seg: Vec<u32>,
+    ds_max: f64,
+    length: f64,
+}
+
+/// Geometry sampled at every table entry: position, speed |dγ/du|, unit tangent, left normal and
+/// signed curvature.
+struct SampledGeometry {
+    tab_x: Vec<f64>,
+    tab_y: Vec<f64>,
+    tab_speed: Vec<f64>,
+    tab_t: Vec<Vector2<f64>>,
+    tab_n: Vec<Vector2<f64>>,
+    tab_k: Vec<f64>,
+}
+
+/// Chunks of CHUNK table intervals: inclusive index range and bounding circle (m).
+struct Chunks {
+    ch_lo: Vec<u32>,
+    ch_hi: Vec<u32>,
+    ch_cx: Vec<f64>,
+    ch_cy: Vec<f64>,
+    ch_r: Vec<f64>,
+}
+
 impl CurveTube {
     /// Builds the tube through `waypoints` (≥ 2 distinct for open, ≥ 3 for closed).
     ///
@@ -14,7 +44,54 @@ impl CurveTube {
     /// dropped. Consecutive waypoints closer than 1e-9 m are rejected. Half-widths are in m.
     /// Does not check the curvature condition: call [`CurveTube::check_curvature`] for that.
     pub fn new(waypoints: &[Vector2<f64>], closed: bool, half_width: HalfWidth) -> Result<Self, TubeError> {
-        // ---- validate the waypoints ----
+        let pts = Self::validate_waypoints(waypoints, closed)?;
+        Self::validate_half_width(&half_width)?;
+
+        // ---- spline and arc-length table ----
+        let segs = build_spline(&pts, closed);
+        let mut knots: Vec<f64> = segs.iter().map(|g| g.u0).collect();
+        let u_total = segs.last().map(|g| g.u0 + g.h).unwrap_or(0.0);
+        knots.push(u_total);
+        let ArcTable { tab_u, tab_s, tab_seg, ds_max, length } = Self::arc_table(&segs, u_total);
+        let SampledGeometry { tab_x, tab_y, tab_speed, tab_t, tab_n, tab_k } =
+            Self::sample_geometry(&segs, &tab_u, &tab_s, &tab_seg, closed)?;
+
+        // ---- chunks, super-chunks, grid ----
+        let Chunks { ch_lo, ch_hi, ch_cx, ch_cy, ch_r } = Self::build_chunks(&tab_x, &tab_y, ds_max);
+        let r_max = Self::max_half_width(&half_width);
+        let sup = Self::build_super(&ch_cx, &ch_cy, &ch_r);
+        let grid = Self::build_grid(&tab_x, &tab_y, &ch_lo, &ch_hi, &ch_cx, &ch_cy, &ch_r, &sup, ds_max, r_max);
+
+        Ok(CurveTube {
+            waypoints: pts,
+            closed,
+            half_width,
+            segs,
+            knots,
+            u_total,
+            length,
+            tab_x,
+            tab_y,
+            tab_u,
+            tab_s,
+            tab_speed,
+            tab_t,
+            tab_n,
+            tab_k,
+            tab_seg,
+            ds_max,
+            ch_lo,
+            ch_hi,
+            ch_cx,
+            ch_cy,
+            ch_r,
+            sup,
+            grid,
+        })
+    }
+
+    /// Checks the waypoints (finite, enough, no consecutive duplicates); returns those used.
+    fn validate_waypoints(waypoints: &[Vector2<f64>], closed: bool) -> Result<Vec<Vector2<f64>>, TubeError> {
         for (i, w) in waypoints.iter().enumerate() {
             if !(w.x.is_finite() && w.y.is_finite()) {
                 return Err(err("waypoints", format!("waypoint {i} = [{}, {}] is not finite", w.x, w.y)));
@@ -49,8 +126,12 @@ impl CurveTube {
                 ));
             }
         }
-        // ---- validate the half-width ----
-        match &half_width {
+        Ok(pts)
+    }
+
+    /// Checks the half-width: a finite constant > 0, or a non-empty profile of valid knots.
+    fn validate_half_width(half_width: &HalfWidth) -> Result<(), TubeError> {
+        match half_width {
             HalfWidth::Constant(r) => {
                 if !(r.is_finite() && *r > 0.0) {
                     return Err(err("half_width", format!("half-width must be a finite number > 0 m, got {r}")));
@@ -61,44 +142,45 @@ impl CurveTube {
                     return Err(err("half_width_profile", "the half-width profile has no knots"));
                 }
                 for (i, &(s, r)) in knots.iter().enumerate() {
-                    if !s.is_finite() {
-                        return Err(err("half_width_profile", format!("knot {i}: arc length s = {s} is not finite")));
-                    }
-                    if !(r.is_finite() && r > 0.0) {
-                        return Err(err(
-                            "half_width_profile",
-                            format!("knot {i} (s = {s} m): half-width must be a finite number > 0 m, got {r}"),
-                        ));
-                    }
-                    if i > 0 && s <= knots[i - 1].0 {
-                        return Err(err(
-                            "half_width_profile",
-                            format!(
-                                "knot {i}: arc length s = {s} m does not increase strictly (previous knot at {} m)",
-                                knots[i - 1].0
-                            ),
-                        ));
-                    }
+                    Self::validate_profile_knot(knots, i, s, r)?;
                 }
             }
         }
+        Ok(())
+    }
 
-        // ---- spline and arc-length table ----
-        let segs = build_spline(&pts, closed);
-        let mut knots: Vec<f64> = segs.iter().map(|g| g.u0).collect();
-        let u_total = segs.last().map(|g| g.u0 + g.h).unwrap_or(0.0);
-        knots.push(u_total);
+    /// Checks profile knot i = (s, r): finite s, finite r > 0, s above the previous knot's.
+    fn validate_profile_knot(knots: &[(f64, f64)], i: usize, s: f64, r: f64) -> Result<(), TubeError> {
+        if !s.is_finite() {
+            return Err(err("half_width_profile", format!("knot {i}: arc length s = {s} is not finite")));
+        }
+        if !(r.is_finite() && r > 0.0) {
+            return Err(err(
+                "half_width_profile",
+                format!("knot {i} (s = {s} m): half-width must be a finite number > 0 m, got {r}"),
+            ));
+        }
+        if i > 0 && s <= knots[i - 1].0 {
+            return Err(err(
+                "half_width_profile",
+                format!(
+                    "knot {i}: arc length s = {s} m does not increase strictly (previous knot at {} m)",
+                    knots[i - 1].0
+                ),
+            ));
+        }
+        Ok(())
+    }
 
+    /// Resamples every spline segment uniformly in arc length (spacing ≤ TABLE_SPACING_MAX).
+    fn arc_table(segs: &[Seg], u_total: f64) -> ArcTable {
         let mut tab_u = Vec::new();
         let mut tab_s = Vec::new();
         let mut tab_seg: Vec<u32> = Vec::new();
         let mut ds_max: f64 = 0.0;
         let mut s_acc = 0.0;
         for (i, g) in segs.iter().enumerate() {
-            // Segment arc length by composite Gauss–Legendre.
-            let pieces = ((g.h / 0.02).ceil() as usize).max(8);
-            let w = g.h / pieces as f64;
-            let len: f64 = (0..pieces).map(|k| g.arc(k as f64 * w, (k + 1) as f64 * w)).sum();
+            let len = Self::segment_length(g);
             let n = ((len / TABLE_SPACING_MAX - 1e-9).ceil() as usize).max(1);
             let ds = len / n as f64;
             ds_max = ds_max.max(ds);
@@ -107,17 +189,7 @@ impl CurveTube {
             tab_seg.push(i as u32);
             let mut t_prev = 0.0;
             for k in 1..n {
-                // Solve arc(t_prev, t) = ds by Newton from the linear guess.
-                let mut t = t_prev + ds / g.d1(t_prev).norm().max(1e-300);
-                for _ in 0..30 {
-                    let f = g.arc(t_prev, t) - ds;
-                    let step = f / g.d1(t).norm().max(1e-300);
-                    t -= step;
-                    if step.abs() <= 1e-15 * (1.0 + g.h) {
-                        break;
-                    }
-                }
-                let t = t.clamp(t_prev, g.h);
+                let t = Self::arc_step(g, t_prev, ds);
                 tab_u.push(g.u0 + t);
                 tab_s.push(s_acc + k as f64 * ds);
                 tab_seg.push(i as u32);
@@ -128,11 +200,42 @@ impl CurveTube {
         // Final entry: the end of the curve (open) or the start again at s = L (closed).
         tab_u.push(u_total);
         tab_s.push(s_acc);
-        let length = s_acc;
-        let ntab = tab_u.len();
         let last_seg = (segs.len() - 1) as u32;
         tab_seg.push(last_seg); // unused sentinel (no interval after the last entry)
+        ArcTable { tab_u, tab_s, tab_seg, ds_max, length: s_acc }
+    }
 
+    /// Arc length of segment g (m), by composite Gauss–Legendre.
+    fn segment_length(g: &Seg) -> f64 {
+        let pieces = ((g.h / 0.02).ceil() as usize).max(8);
+        let w = g.h / pieces as f64;
+        (0..pieces).map(|k| g.arc(k as f64 * w, (k + 1) as f64 * w)).sum()
+    }
+
+    /// Local parameter t ∈ [t_prev, h] with arc(t_prev, t) = ds, by Newton from the linear guess.
+    fn arc_step(g: &Seg, t_prev: f64, ds: f64) -> f64 {
+        let mut t = t_prev + ds / g.d1(t_prev).norm().max(1e-300);
+        for _ in 0..30 {
+            let f = g.arc(t_prev, t) - ds;
+            let step = f / g.d1(t).norm().max(1e-300);
+            t -= step;
+            if step.abs() <= 1e-15 * (1.0 + g.h) {
+                break;
+            }
+        }
+        t.clamp(t_prev, g.h)
+    }
+
+    /// Evaluates position, tangent, normal and curvature at every table entry; Err where the
+    /// spline degenerates (speed ≤ 1e-6 or non-finite). Closed: entry N is made exactly entry 0.
+    fn sample_geometry(
+        segs: &[Seg],
+        tab_u: &[f64],
+        tab_s: &[f64],
+        tab_seg: &[u32],
+        closed: bool,
+    ) -> Result<SampledGeometry, TubeError> {
+        let ntab = tab_u.len();
         let mut tab_x = Vec::with_capacity(ntab);
         let mut tab_y = Vec::with_capacity(ntab);
         let mut tab_speed = Vec::with_capacity(ntab);
@@ -169,9 +272,12 @@ impl CurveTube {
             tab_x[ntab - 1] = tab_x[0];
             tab_y[ntab - 1] = tab_y[0];
         }
+        Ok(SampledGeometry { tab_x, tab_y, tab_speed, tab_t, tab_n, tab_k })
+    }
 
-        // ---- chunks ----
-        let nint = ntab - 1;
+    /// Splits the table into chunks of CHUNK intervals, each with its bounding circle.
+    fn build_chunks(tab_x: &[f64], tab_y: &[f64], ds_max: f64) -> Chunks {
+        let nint = tab_x.len() - 1;
         let nch = nint.div_ceil(CHUNK);
         let mut ch_lo = Vec::with_capacity(nch);
         let mut ch_hi = Vec::with_capacity(nch);
@@ -181,18 +287,7 @@ impl CurveTube {
         for c in 0..nch {
             let lo = c * CHUNK;
             let hi = ((c + 1) * CHUNK).min(nint);
-            let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-            for j in lo..=hi {
-                x0 = x0.min(tab_x[j]);
-                x1 = x1.max(tab_x[j]);
-                y0 = y0.min(tab_y[j]);
-                y1 = y1.max(tab_y[j]);
-            }
-            let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
-            let mut r: f64 = 0.0;
-            for j in lo..=hi {
-                r = r.max(dist(tab_x[j] - cx, tab_y[j] - cy));
-            }
+            let (cx, cy, r) = Self::chunk_circle(tab_x, tab_y, lo, hi);
             // Every curve point lies within arc length Δs/2 of a sample.
             ch_lo.push(lo as u32);
             ch_hi.push(hi as u32);
@@ -200,40 +295,32 @@ impl CurveTube {
             ch_cy.push(cy);
             ch_r.push(r + 0.5 * ds_max + 1e-12);
         }
+        Chunks { ch_lo, ch_hi, ch_cx, ch_cy, ch_r }
+    }
 
-        let r_max = match &half_width {
+    /// Circle (centre of the bounding box, radius) around samples lo..=hi (m).
+    fn chunk_circle(tab_x: &[f64], tab_y: &[f64], lo: usize, hi: usize) -> (f64, f64, f64) {
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        for j in lo..=hi {
+            x0 = x0.min(tab_x[j]);
+            x1 = x1.max(tab_x[j]);
+            y0 = y0.min(tab_y[j]);
+            y1 = y1.max(tab_y[j]);
+        }
+        let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+        let mut r: f64 = 0.0;
+        for j in lo..=hi {
+            r = r.max(dist(tab_x[j] - cx, tab_y[j] - cy));
+        }
+        (cx, cy, r)
+    }
+
+    /// Largest half-width (m): the constant, or the largest profile knot value.
+    fn max_half_width(half_width: &HalfWidth) -> f64 {
+        match half_width {
             HalfWidth::Constant(r) => *r,
             HalfWidth::Profile(k) => k.iter().map(|k| k.1).fold(0.0, f64::max),
-        };
-        let sup = Self::build_super(&ch_cx, &ch_cy, &ch_r);
-        let grid = Self::build_grid(&tab_x, &tab_y, &ch_lo, &ch_hi, &ch_cx, &ch_cy, &ch_r, &sup, ds_max, r_max);
-
-        Ok(CurveTube {
-            waypoints: pts,
-            closed,
-            half_width,
-            segs,
-            knots,
-            u_total,
-            length,
-            tab_x,
-            tab_y,
-            tab_u,
-            tab_s,
-            tab_speed,
-            tab_t,
-            tab_n,
-            tab_k,
-            tab_seg,
-            ds_max,
-            ch_lo,
-            ch_hi,
-            ch_cx,
-            ch_cy,
-            ch_r,
-            sup,
-            grid,
-        })
+        }
     }
 
     /// Super-chunks: SUPER consecutive chunks with a bounding circle (centre x, y, radius, m).
