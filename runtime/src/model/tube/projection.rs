@@ -167,47 +167,76 @@ impl CurveTube {
     fn nearest(&self, p: &Vector2<f64>) -> Foot {
         let mut best_f = f64::INFINITY;
         let mut mins = Minima { idx: [0; MAX_MINIMA], f: [0.0; MAX_MINIMA], n: 0 };
+        match self.grid_cell(p) {
+            Some(cell) => self.scan_cell(p, cell, &mut best_f, &mut mins),
+            None => self.scan_all_chunks(p, &mut best_f, &mut mins),
+        }
+        let (foot, foot_f) = self.refine_minima(p, best_f, &mins);
+        if self.closed {
+            foot
+        } else {
+            self.extension_foot(p, foot, foot_f)
+        }
+    }
+
+    /// Index of the grid cell holding p, None when p is outside the grid.
+    #[inline]
+    fn grid_cell(&self, p: &Vector2<f64>) -> Option<usize> {
         let gx = (p.x - self.grid.x0) * self.grid.inv_cs;
         let gy = (p.y - self.grid.y0) * self.grid.inv_cs;
         if gx >= 0.0 && gy >= 0.0 && gx < self.grid.nx as f64 && gy < self.grid.ny as f64 {
-            let cell = gy as usize * self.grid.nx + gx as usize;
-            let (s0, s1) = (self.grid.start[cell] as usize, self.grid.start[cell + 1] as usize);
-            let mut best_d = f64::INFINITY;
-            for &c in &self.grid.items[s0..s1] {
-                let c = c as usize;
-                let (dx, dy) = (self.ch_cx[c] - p.x, self.ch_cy[c] - p.y);
-                let lim = best_d + self.ch_r[c];
-                if dx * dx + dy * dy > lim * lim {
-                    continue;
-                }
-                let before = best_f;
-                self.scan_chunk(p, c, &mut best_f, &mut mins);
-                if best_f < before {
-                    best_d = best_f.sqrt();
-                }
-            }
+            Some(gy as usize * self.grid.nx + gx as usize)
         } else {
-            // Outside the grid: scan of all chunks, pruned through the super-chunks.
-            let nch = self.ch_lo.len();
-            let mut ub = f64::INFINITY;
-            for s in &self.sup {
-                ub = ub.min(dist(s.0 - p.x, s.1 - p.y) + s.2);
+            None
+        }
+    }
+
+    /// Scans the candidate chunks of grid cell `cell`, skipping those beyond the best sample so far.
+    #[inline]
+    fn scan_cell(&self, p: &Vector2<f64>, cell: usize, best_f: &mut f64, mins: &mut Minima) {
+        let (s0, s1) = (self.grid.start[cell] as usize, self.grid.start[cell + 1] as usize);
+        let mut best_d = f64::INFINITY;
+        for &c in &self.grid.items[s0..s1] {
+            let c = c as usize;
+            let (dx, dy) = (self.ch_cx[c] - p.x, self.ch_cy[c] - p.y);
+            let lim = best_d + self.ch_r[c];
+            if dx * dx + dy * dy > lim * lim {
+                continue;
             }
-            for (k, s) in self.sup.iter().enumerate() {
-                if dist(s.0 - p.x, s.1 - p.y) - s.2 > ub.min(best_f.sqrt()) {
-                    continue;
-                }
-                for c in k * SUPER..((k + 1) * SUPER).min(nch) {
-                    let d = dist(self.ch_cx[c] - p.x, self.ch_cy[c] - p.y);
-                    if d - self.ch_r[c] > ub.min(best_f.sqrt()) {
-                        continue;
-                    }
-                    self.scan_chunk(p, c, &mut best_f, &mut mins);
-                }
+            let before = *best_f;
+            self.scan_chunk(p, c, best_f, mins);
+            if *best_f < before {
+                best_d = best_f.sqrt();
             }
         }
+    }
 
-        // Refine every discrete local minimum that can hold the global one.
+    /// Outside the grid: scan of all chunks, pruned through the super-chunks.
+    #[inline]
+    fn scan_all_chunks(&self, p: &Vector2<f64>, best_f: &mut f64, mins: &mut Minima) {
+        let nch = self.ch_lo.len();
+        let mut ub = f64::INFINITY;
+        for s in &self.sup {
+            ub = ub.min(dist(s.0 - p.x, s.1 - p.y) + s.2);
+        }
+        for (k, s) in self.sup.iter().enumerate() {
+            if dist(s.0 - p.x, s.1 - p.y) - s.2 > ub.min(best_f.sqrt()) {
+                continue;
+            }
+            for c in k * SUPER..((k + 1) * SUPER).min(nch) {
+                let d = dist(self.ch_cx[c] - p.x, self.ch_cy[c] - p.y);
+                if d - self.ch_r[c] > ub.min(best_f.sqrt()) {
+                    continue;
+                }
+                self.scan_chunk(p, c, best_f, mins);
+            }
+        }
+    }
+
+    /// Refines every discrete local minimum that can hold the global one; returns the best foot
+    /// on the spline (u wrapped and clamped into [0, U]) and its squared distance.
+    #[inline]
+    fn refine_minima(&self, p: &Vector2<f64>, best_f: f64, mins: &Minima) -> (Foot, f64) {
         let thr = best_f.sqrt() + self.ds_max;
         let thr2 = thr * thr;
         let mut foot = Foot::Curve(0.0, 0);
@@ -227,27 +256,30 @@ impl CurveTube {
         if let Foot::Curve(u, k) = foot {
             foot = Foot::Curve(self.wrap_u(u).clamp(0.0, self.u_total), k);
         }
+        (foot, foot_f)
+    }
 
-        if !self.closed {
-            let last = self.tab_x.len() - 1;
-            let p0 = Vector2::new(self.tab_x[0], self.tab_y[0]);
-            let sig0 = (p - p0).dot(&self.tab_t[0]);
-            if sig0 < 0.0 {
-                let q = p0 + self.tab_t[0] * sig0;
-                let f = (p - q).norm_squared();
-                if f < foot_f {
-                    foot_f = f;
-                    foot = Foot::Ray(sig0);
-                }
+    /// Open tube: the foot on a straight end extension when strictly nearer than `foot`, else `foot`.
+    #[inline]
+    fn extension_foot(&self, p: &Vector2<f64>, mut foot: Foot, mut foot_f: f64) -> Foot {
+        let last = self.tab_x.len() - 1;
+        let p0 = Vector2::new(self.tab_x[0], self.tab_y[0]);
+        let sig0 = (p - p0).dot(&self.tab_t[0]);
+        if sig0 < 0.0 {
+            let q = p0 + self.tab_t[0] * sig0;
+            let f = (p - q).norm_squared();
+            if f < foot_f {
+                foot_f = f;
+                foot = Foot::Ray(sig0);
             }
-            let pl = Vector2::new(self.tab_x[last], self.tab_y[last]);
-            let sigl = (p - pl).dot(&self.tab_t[last]);
-            if sigl > 0.0 {
-                let q = pl + self.tab_t[last] * sigl;
-                let f = (p - q).norm_squared();
-                if f < foot_f {
-                    foot = Foot::Ray(self.length + sigl);
-                }
+        }
+        let pl = Vector2::new(self.tab_x[last], self.tab_y[last]);
+        let sigl = (p - pl).dot(&self.tab_t[last]);
+        if sigl > 0.0 {
+            let q = pl + self.tab_t[last] * sigl;
+            let f = (p - q).norm_squared();
+            if f < foot_f {
+                foot = Foot::Ray(self.length + sigl);
             }
         }
         foot
