@@ -12,7 +12,7 @@ use super::error::{IpcError, IpcErrorKind};
 static STOP: AtomicBool = AtomicBool::new(false);
 
 /// Outcome of the one attempt to install the handler (kept so later calls report the same).
-static INSTALLED: OnceLock<Result<(), String>> = OnceLock::new();
+static INSTALLED: OnceLock<Result<(), IpcError>> = OnceLock::new();
 
 /// Creates an `ipc::Service` node in the domain of `cfg` (see [`super::domain_config`]), named
 /// `name` (1..=128 characters, need not be unique), with
@@ -35,13 +35,14 @@ pub fn create_node(cfg: &Config, name: &str) -> Result<Node<ipc::Service>, IpcEr
 ///
 /// Fails if another `ctrlc` handler was installed elsewhere in the process.
 pub fn install_stop_handler() -> Result<&'static AtomicBool, IpcError> {
-    let r = INSTALLED
-        .get_or_init(|| ctrlc::set_handler(|| STOP.store(true, Ordering::SeqCst)).map_err(|e| format!("{e:?}")));
+    let r = INSTALLED.get_or_init(|| {
+        ctrlc::set_handler(|| STOP.store(true, Ordering::SeqCst)).map_err(|e| {
+            IpcError::new(IpcErrorKind::Signal, "installing the SIGINT/SIGTERM/SIGHUP handler").caused_by(e)
+        })
+    });
     match r {
         Ok(()) => Ok(&STOP),
-        Err(e) => {
-            Err(IpcError::new(IpcErrorKind::Signal, "installing the SIGINT/SIGTERM/SIGHUP handler").detail(e.clone()))
-        }
+        Err(e) => Err(e.clone()),
     }
 }
 

@@ -43,16 +43,34 @@ pub struct ChildArgs {
     pub standalone: bool,
 }
 
-fn parse_mode(v: &str) -> Result<bool, String> {
+/// A command line the process binaries do not take: one line naming the flag, in the words the
+/// binaries have always used (they print it with [`ChildArgs::usage`] and exit 2).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ArgsError {
+    /// `--mode` is neither `realtime` nor `lockstep`.
+    #[error("--mode must be realtime or lockstep, got `{0}`")]
+    BadMode(String),
+    /// `--robot` is not a robot index.
+    #[error("--robot needs a robot index, got `{0}`")]
+    BadRobot(String),
+    /// A required flag (`--scenario`, `--robot`) is missing.
+    #[error("{0} is required")]
+    Missing(String),
+    /// Anything else clap rejected (unknown argument, a flag without its value, …).
+    #[error("{0}")]
+    Invalid(String),
+}
+
+fn parse_mode(v: &str) -> Result<bool, ArgsError> {
     match v {
         "lockstep" => Ok(true),
         "realtime" => Ok(false),
-        other => Err(format!("--mode must be realtime or lockstep, got `{other}`")),
+        other => Err(ArgsError::BadMode(other.to_string())),
     }
 }
 
-fn parse_robot(v: &str) -> Result<usize, String> {
-    v.parse().map_err(|_| format!("--robot needs a robot index, got `{v}`"))
+fn parse_robot(v: &str) -> Result<usize, ArgsError> {
+    v.parse().map_err(|_| ArgsError::BadRobot(v.to_string()))
 }
 
 /// The flag a clap error is about (`--scenario` of `--scenario <FILE|NAME>`).
@@ -64,22 +82,29 @@ fn flag_of(e: &clap::Error) -> String {
     }
 }
 
-/// The message of a clap error in the words the binaries have always used.
-fn message(e: &clap::Error) -> String {
+/// A clap error in the words the binaries have always used.
+fn message(e: &clap::Error) -> ArgsError {
     use std::error::Error as _;
     let value = match e.get(ContextKind::InvalidValue) {
         Some(ContextValue::String(s)) => Some(s.as_str()),
         _ => None,
     };
     match e.kind() {
-        ErrorKind::UnknownArgument => format!("unknown argument `{}`", flag_of(e)),
-        ErrorKind::MissingRequiredArgument => format!("{} is required", flag_of(e)),
-        ErrorKind::InvalidValue if value.is_none_or(str::is_empty) => format!("{} needs a value", flag_of(e)),
-        ErrorKind::ValueValidation if e.source().is_some() => e.source().map(|s| s.to_string()).unwrap_or_default(),
+        ErrorKind::UnknownArgument => ArgsError::Invalid(format!("unknown argument `{}`", flag_of(e))),
+        ErrorKind::MissingRequiredArgument => ArgsError::Missing(flag_of(e)),
+        ErrorKind::InvalidValue if value.is_none_or(str::is_empty) => {
+            ArgsError::Invalid(format!("{} needs a value", flag_of(e)))
+        }
+        ErrorKind::ValueValidation if e.source().is_some() => {
+            match e.source().and_then(|s| s.downcast_ref::<ArgsError>()) {
+                Some(a) => a.clone(),
+                None => ArgsError::Invalid(e.source().map(|s| s.to_string()).unwrap_or_default()),
+            }
+        }
         _ => {
             let text = e.render().to_string();
             let first = text.lines().next().unwrap_or("invalid arguments");
-            first.trim_start_matches("error: ").to_string()
+            ArgsError::Invalid(first.trim_start_matches("error: ").to_string())
         }
     }
 }
@@ -95,13 +120,13 @@ impl ChildArgs {
 
     /// Parses `args` (without the program name). The error is one line naming the flag (the
     /// binaries print it with [`ChildArgs::usage`] and exit 2).
-    pub fn parse(args: impl IntoIterator<Item = String>, needs_robot: bool) -> Result<Self, String> {
+    pub fn parse(args: impl IntoIterator<Item = String>, needs_robot: bool) -> Result<Self, ArgsError> {
         let out = <Self as Parser>::try_parse_from(args).map_err(|e| message(&e))?;
         if out.scenario.is_empty() {
-            return Err("--scenario is required".into());
+            return Err(ArgsError::Missing("--scenario".into()));
         }
         if needs_robot && out.robot.is_none() {
-            return Err("--robot is required".into());
+            return Err(ArgsError::Missing("--robot".into()));
         }
         Ok(out)
     }
@@ -126,7 +151,7 @@ mod tests {
     }
 
     fn err(s: &str, robot: bool) -> String {
-        ChildArgs::parse(v(s), robot).unwrap_err()
+        ChildArgs::parse(v(s), robot).unwrap_err().to_string()
     }
 
     #[test]

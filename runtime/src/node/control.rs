@@ -11,7 +11,6 @@
 //! [`ToChild::Stop`] first). A frame cut short, longer than [`MAX_FRAME`], or whose body is not a
 //! message is a [`FrameError`].
 
-use std::fmt;
 use std::io::{self, Read, Write};
 
 use bincode::Options;
@@ -47,47 +46,52 @@ pub enum ToChild {
 pub type Control = ToChild;
 
 /// A control stream that does not carry frames.
-#[derive(Debug)]
+///
+/// Like every error of the runtime, its message already says what the underlying error said,
+/// so it has no `source()`: an `anyhow` chain printed with `{:#}` would repeat it.
+#[derive(Debug, thiserror::Error)]
 pub enum FrameError {
     /// Reading or writing failed.
+    #[error("control channel: {0}")]
     Io(io::Error),
     /// The stream ended inside a frame (`got` of `wanted` bytes of its length or body).
+    #[error("control channel: the stream ended inside a frame ({got} of {wanted} bytes)")]
     Truncated { got: usize, wanted: usize },
     /// The length prefix is larger than [`MAX_FRAME`] (not a frame: e.g. text on the channel).
+    #[error(
+        "control channel: garbled frame (length {0} > {max} bytes; something else writes to the channel?)",
+        max = MAX_FRAME
+    )]
     TooLong(u32),
     /// The body is not a message of the expected type.
+    #[error("control channel: garbled frame ({0})")]
     Garbage(String),
-}
-
-impl fmt::Display for FrameError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            FrameError::Io(e) => write!(f, "control channel: {e}"),
-            FrameError::Truncated { got, wanted } => {
-                write!(f, "control channel: the stream ended inside a frame ({got} of {wanted} bytes)")
-            }
-            FrameError::TooLong(n) => write!(
-                f,
-                "control channel: garbled frame (length {n} > {MAX_FRAME} bytes; something else writes to the channel?)"
-            ),
-            FrameError::Garbage(e) => write!(f, "control channel: garbled frame ({e})"),
-        }
-    }
-}
-
-impl std::error::Error for FrameError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            FrameError::Io(e) => Some(e),
-            _ => None,
-        }
-    }
 }
 
 impl From<io::Error> for FrameError {
     fn from(e: io::Error) -> Self {
         FrameError::Io(e)
     }
+}
+
+/// The start handshake with the launcher failed (see [`ready_and_wait_start`]).
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    /// Writing the `Ready` frame failed.
+    #[error("cannot tell the launcher we are ready: {0}")]
+    Ready(io::Error),
+    /// The launcher sent `Stop` first.
+    #[error("the launcher stopped the run before the start")]
+    Stopped,
+    /// The launcher sent another message first.
+    #[error("expected the start time from the launcher, got {0:?}")]
+    Unexpected(ToChild),
+    /// Stdin ended before the start.
+    #[error("the launcher closed stdin before the start (launcher gone?)")]
+    Closed,
+    /// Stdin does not carry frames.
+    #[error("waiting for the start time: {0}")]
+    Frame(FrameError),
 }
 
 fn codec() -> impl Options {
@@ -149,27 +153,27 @@ pub fn announce_ready() -> io::Result<()> {
 }
 
 /// Blocks until the launcher sends the start time ([`ToChild::Start`], CLOCK_MONOTONIC ns).
-pub fn wait_start() -> Result<u64, String> {
+pub fn wait_start() -> Result<u64, StartError> {
     start_from(&mut io::stdin().lock())
 }
 
 /// The start time from the first message on `r` (see [`wait_start`]).
-pub fn start_from<R: Read + ?Sized>(r: &mut R) -> Result<u64, String> {
+pub fn start_from<R: Read + ?Sized>(r: &mut R) -> Result<u64, StartError> {
     match read_frame::<_, ToChild>(r) {
         Ok(Some(ToChild::Start { t0_ns })) => Ok(t0_ns),
-        Ok(Some(ToChild::Stop)) => Err("the launcher stopped the run before the start".into()),
-        Ok(Some(other)) => Err(format!("expected the start time from the launcher, got {other:?}")),
-        Ok(None) => Err("the launcher closed stdin before the start (launcher gone?)".into()),
-        Err(e) => Err(format!("waiting for the start time: {e}")),
+        Ok(Some(ToChild::Stop)) => Err(StartError::Stopped),
+        Ok(Some(other)) => Err(StartError::Unexpected(other)),
+        Ok(None) => Err(StartError::Closed),
+        Err(e) => Err(StartError::Frame(e)),
     }
 }
 
 /// Announces readiness and waits for the common start time, or starts now when standalone.
-pub fn ready_and_wait_start(args: &super::ChildArgs, now_ns: impl Fn() -> u64) -> Result<u64, String> {
+pub fn ready_and_wait_start(args: &super::ChildArgs, now_ns: impl Fn() -> u64) -> Result<u64, StartError> {
     if args.standalone {
         return Ok(now_ns());
     }
-    announce_ready().map_err(|e| format!("cannot tell the launcher we are ready: {e}"))?;
+    announce_ready().map_err(StartError::Ready)?;
     wait_start()
 }
 
@@ -227,12 +231,13 @@ mod tests {
 
     #[test]
     fn the_start_is_the_first_message() {
-        assert_eq!(start_from(&mut &frames(&[ToChild::Start { t0_ns: 42 }])[..]), Ok(42));
-        assert!(start_from(&mut &[][..]).unwrap_err().contains("launcher gone"));
-        assert!(start_from(&mut &frames(&[ToChild::Stop])[..]).unwrap_err().contains("stopped the run"));
+        assert_eq!(start_from(&mut &frames(&[ToChild::Start { t0_ns: 42 }])[..]).unwrap(), 42);
+        assert!(start_from(&mut &[][..]).unwrap_err().to_string().contains("launcher gone"));
+        assert!(start_from(&mut &frames(&[ToChild::Stop])[..]).unwrap_err().to_string().contains("stopped the run"));
         assert!(start_from(&mut &frames(&[ToChild::AgentRestarted { robot: 1 }])[..])
             .unwrap_err()
+            .to_string()
             .contains("expected the start"));
-        assert!(start_from(&mut &b"start 5\n"[..]).unwrap_err().contains("garbled"));
+        assert!(start_from(&mut &b"start 5\n"[..]).unwrap_err().to_string().contains("garbled"));
     }
 }

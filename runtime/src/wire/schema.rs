@@ -220,20 +220,33 @@ pub struct Flat {
     pub rows: Vec<Vec<(String, Value)>>,
 }
 
+/// Bytes that do not decode as the message definition given to [`flatten`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum DecodeError {
+    /// The message is shorter than its definition.
+    #[error("message ends at byte {len} (needs {needs})")]
+    Truncated { len: usize, needs: usize },
+    /// The definition nests an array inside an array (not supported).
+    #[error("nested array {0} inside an array")]
+    NestedArray(String),
+    /// The message is longer than its definition.
+    #[error("{left} bytes left over after decoding {name} ({used} bytes)")]
+    LeftOver { left: usize, name: &'static str, used: usize },
+}
+
 struct Reader<'a> {
     b: &'a [u8],
     at: usize,
 }
 
 impl Reader<'_> {
-    fn take<const N: usize>(&mut self) -> Result<[u8; N], String> {
+    fn take<const N: usize>(&mut self) -> Result<[u8; N], DecodeError> {
         let end = self.at + N;
-        let s =
-            self.b.get(self.at..end).ok_or_else(|| format!("message ends at byte {} (needs {end})", self.b.len()))?;
+        let s = self.b.get(self.at..end).ok_or(DecodeError::Truncated { len: self.b.len(), needs: end })?;
         self.at = end;
         Ok(s.try_into().expect("length checked"))
     }
-    fn u32(&mut self) -> Result<u32, String> {
+    fn u32(&mut self) -> Result<u32, DecodeError> {
         Ok(u32::from_le_bytes(self.take()?))
     }
 }
@@ -263,7 +276,7 @@ fn layout_columns(l: &'static Layout, prefix: &str, out: &mut Vec<String>) {
     }
 }
 
-fn scalar(s: Scalar, r: &mut Reader<'_>) -> Result<Value, String> {
+fn scalar(s: Scalar, r: &mut Reader<'_>) -> Result<Value, DecodeError> {
     Ok(match s {
         Scalar::U32 => Value::U32(r.u32()?),
         Scalar::U64 => Value::U64(u64::from_le_bytes(r.take()?)),
@@ -271,7 +284,12 @@ fn scalar(s: Scalar, r: &mut Reader<'_>) -> Result<Value, String> {
     })
 }
 
-fn prim_column(f: &Field, prefix: &str, r: &mut Reader<'_>, out: &mut Vec<(String, Value)>) -> Result<(), String> {
+fn prim_column(
+    f: &Field,
+    prefix: &str,
+    r: &mut Reader<'_>,
+    out: &mut Vec<(String, Value)>,
+) -> Result<(), DecodeError> {
     let name = if prefix.is_empty() { ros_name(f).to_string() } else { format!("{prefix}.{}", ros_name(f)) };
     match f.ty {
         FieldType::Scalar(s) => out.push((name, scalar(s, r)?)),
@@ -285,13 +303,13 @@ fn prim_column(f: &Field, prefix: &str, r: &mut Reader<'_>, out: &mut Vec<(Strin
                 prim_column(g, &name, r, out)?;
             }
         }
-        FieldType::StructArray(..) => return Err(format!("nested array {name} inside an array")),
+        FieldType::StructArray(..) => return Err(DecodeError::NestedArray(name)),
     }
     Ok(())
 }
 
 /// Decodes `bytes` as `def` (see [`Flat`]). Fails with a message if the bytes do not match.
-pub fn flatten(def: &MsgDef, bytes: &[u8]) -> Result<Flat, String> {
+pub fn flatten(def: &MsgDef, bytes: &[u8]) -> Result<Flat, DecodeError> {
     let mut r = Reader { b: bytes, at: 0 };
     let mut flat = Flat::default();
     for f in ros_fields(def.layout) {
@@ -321,7 +339,7 @@ pub fn flatten(def: &MsgDef, bytes: &[u8]) -> Result<Flat, String> {
         }
     }
     if r.at != bytes.len() {
-        return Err(format!("{} bytes left over after decoding {} ({} bytes)", bytes.len() - r.at, def.name, r.at));
+        return Err(DecodeError::LeftOver { left: bytes.len() - r.at, name: def.name, used: r.at });
     }
     Ok(flat)
 }

@@ -2,7 +2,6 @@
 //! name the offending field, and the built-in scenarios `paper-sim` and `robotarium`.
 
 use serde::{Deserialize, Serialize};
-use std::fmt;
 
 use crate::faults::{FaultSpec, WatchdogSpec};
 pub use crate::wire::topics::RobotTopic;
@@ -34,13 +33,18 @@ impl ControllerKind {
     }
 }
 
+/// A controller name that is neither `original` nor `robust`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown controller `{0}` (expected `original` or `robust`)")]
+pub struct UnknownController(pub String);
+
 impl std::str::FromStr for ControllerKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownController;
+    fn from_str(s: &str) -> Result<Self, UnknownController> {
         match s {
             "original" => Ok(Self::Original),
             "robust" => Ok(Self::Robust),
-            other => Err(format!("unknown controller `{other}` (expected `original` or `robust`)")),
+            other => Err(UnknownController(other.to_string())),
         }
     }
 }
@@ -241,21 +245,14 @@ pub struct Scenario {
 
 
 /// A scenario that failed to load or validate; `field` names the offending key.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {message}")]
 pub struct ScenarioError {
     /// Dotted path of the offending field (e.g. `controller.r_a`), or the file.
     pub field: String,
     /// What is wrong with it.
     pub message: String,
 }
-
-impl fmt::Display for ScenarioError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.field, self.message)
-    }
-}
-
-impl std::error::Error for ScenarioError {}
 
 fn err(field: impl Into<String>, message: impl Into<String>) -> ScenarioError {
     ScenarioError { field: field.into(), message: message.into() }

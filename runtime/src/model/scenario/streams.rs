@@ -77,24 +77,43 @@ pub struct ExternalOverride {
     pub robots: RobotSet,
 }
 
+/// What `--external STREAM:ROBOTS` expects (part of every [`ExternalOverrideError`]).
+const EXTERNAL_USAGE: &str = "expected STREAM:ROBOTS with STREAM = odometry, neighbors or command and ROBOTS = all, an index, a list (0,2) or a range (1-3), e.g. neighbors:0";
+
+/// An `--external` value that does not parse; `spec` is the whole value.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ExternalOverrideError {
+    /// No `:` between stream and robots.
+    #[error("`{spec}`: {}", EXTERNAL_USAGE)]
+    Malformed { spec: String },
+    /// The stream is not odometry, neighbors or command.
+    #[error("`{spec}`: unknown stream `{stream}` ({})", EXTERNAL_USAGE)]
+    UnknownStream { spec: String, stream: String },
+    /// One part of the robot list is neither an index nor a range `a-b` with a ≤ b.
+    #[error("`{spec}`: `{part}` is not a robot index or range ({})", EXTERNAL_USAGE)]
+    BadRobots { spec: String, part: String },
+}
+
 impl std::str::FromStr for ExternalOverride {
-    type Err = String;
+    type Err = ExternalOverrideError;
     /// `odometry:0`, `neighbors:0,2,5`, `neighbors:1-3`, `command:all`.
-    fn from_str(s: &str) -> Result<Self, String> {
-        let usage = "expected STREAM:ROBOTS with STREAM = odometry, neighbors or command and ROBOTS = all, an index, a list (0,2) or a range (1-3), e.g. neighbors:0";
-        let (stream, robots) = s.split_once(':').ok_or_else(|| format!("`{s}`: {usage}"))?;
+    fn from_str(s: &str) -> Result<Self, ExternalOverrideError> {
+        let (stream, robots) =
+            s.split_once(':').ok_or_else(|| ExternalOverrideError::Malformed { spec: s.to_string() })?;
         let stream = match stream {
             "odometry" => RobotTopic::Odometry,
             "neighbors" => RobotTopic::Neighbors,
             "command" => RobotTopic::Command,
-            other => return Err(format!("`{s}`: unknown stream `{other}` ({usage})")),
+            other => {
+                return Err(ExternalOverrideError::UnknownStream { spec: s.to_string(), stream: other.to_string() })
+            }
         };
         if robots == "all" {
             return Ok(Self { stream, robots: RobotSet::All });
         }
         let mut list = Vec::new();
         for part in robots.split(',') {
-            let bad = || format!("`{s}`: `{part}` is not a robot index or range ({usage})");
+            let bad = || ExternalOverrideError::BadRobots { spec: s.to_string(), part: part.to_string() };
             if let Some((a, b)) = part.split_once('-') {
                 let (a, b): (usize, usize) = (a.parse().map_err(|_| bad())?, b.parse().map_err(|_| bad())?);
                 if a > b {
@@ -169,7 +188,7 @@ mod tests {
         assert_eq!(o.robots, RobotSet::List(vec![1, 2, 3, 5]));
         assert_eq!("command:all".parse::<ExternalOverride>().unwrap().robots, RobotSet::All);
         for bad in ["neighbors", "lidar:0", "neighbors:x", "neighbors:3-1", "neighbors:"] {
-            let e = bad.parse::<ExternalOverride>().unwrap_err();
+            let e = bad.parse::<ExternalOverride>().unwrap_err().to_string();
             assert!(e.contains("STREAM:ROBOTS"), "{bad}: {e}");
         }
         let mut sc = Scenario::paper_sim();

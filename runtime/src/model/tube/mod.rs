@@ -45,20 +45,14 @@ pub enum HalfWidth {
 }
 
 /// Why a tube could not be built.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {message}")]
 pub struct TubeError {
     /// Which input is wrong: "waypoints", "half_width", "half_width_profile".
     pub field: &'static str,
     pub message: String,
 }
 
-impl fmt::Display for TubeError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.field, self.message)
-    }
-}
-
-impl std::error::Error for TubeError {}
 
 /// The cross-section through a point p (SPEC §3).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -156,13 +156,11 @@ impl Histogram {
     }
 
     /// Reads [`Histogram::encode`]'s text (also plain V2).
-    pub fn decode(text: &str) -> Result<Self, String> {
-        let bytes = base64::engine::general_purpose::STANDARD
-            .decode(text.trim())
-            .map_err(|e| format!("histogram is not base64: {e}"))?;
+    pub fn decode(text: &str) -> Result<Self, LatencyError> {
+        let bytes = base64::engine::general_purpose::STANDARD.decode(text.trim()).map_err(LatencyError::NotBase64)?;
         let mut h: hdrhistogram::Histogram<u64> = Deserializer::new()
             .deserialize(&mut bytes.as_slice())
-            .map_err(|e| format!("histogram does not decode: {e:?}"))?;
+            .map_err(|e| LatencyError::Undecodable(format!("{e:?}")))?;
         h.auto(true);
         Ok(Self { h })
     }
@@ -261,12 +259,12 @@ pub struct ActuationLog {
 impl ActuationLog {
     /// A log for `robots` robots and physics step `dt_ns`; rows go to `csv` (header written now),
     /// or nowhere when `None`.
-    pub fn new(robots: usize, dt_ns: u64, csv: Option<&Path>) -> Result<Self, String> {
+    pub fn new(robots: usize, dt_ns: u64, csv: Option<&Path>) -> Result<Self, LatencyError> {
         let csv = match csv {
             Some(p) => {
-                let f = std::fs::File::create(p).map_err(|e| format!("cannot create {}: {e}", p.display()))?;
+                let f = std::fs::File::create(p).map_err(|e| LatencyError::Create { path: p.to_path_buf(), error: e })?;
                 let mut w = std::io::BufWriter::with_capacity(1 << 16, f);
-                writeln!(w, "{APPLIED_HEADER}").map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+                writeln!(w, "{APPLIED_HEADER}").map_err(|e| LatencyError::Write { path: p.to_path_buf(), error: e })?;
                 Some(w)
             }
             None => None,
@@ -332,20 +330,46 @@ impl ActuationLog {
     }
 
     /// Flushes the CSV and adds the per-robot histograms to `out` (keys `robot/{i}/{kind}`).
-    pub fn finish(mut self, out: &mut ProcessLatency) -> Result<(), String> {
+    pub fn finish(mut self, out: &mut ProcessLatency) -> Result<(), LatencyError> {
         for (i, hs) in self.per_robot.iter().enumerate() {
             for (kind, h) in COMMAND_KINDS.iter().zip(hs) {
                 out.histograms.insert(format!("robot/{i}/{kind}"), h.encode());
             }
         }
         if let Some(mut w) = self.csv.take() {
-            w.flush().map_err(|e| format!("cannot write applied_commands.csv: {e}"))?;
+            w.flush().map_err(|e| LatencyError::AppliedCsv(e.to_string()))?;
         }
         match self.csv_error {
-            Some(e) => Err(format!("cannot write applied_commands.csv: {e}")),
+            Some(e) => Err(LatencyError::AppliedCsv(e)),
             None => Ok(()),
         }
     }
+}
+
+/// Reading or writing the latency files of a run failed. Paths are the files concerned.
+#[derive(Debug, thiserror::Error)]
+pub enum LatencyError {
+    #[error("histogram is not base64: {0}")]
+    NotBase64(base64::DecodeError),
+    /// The bytes are no HdrHistogram V2 (the deserializer's error).
+    #[error("histogram does not decode: {0}")]
+    Undecodable(String),
+    /// A histogram of a process's file does not decode.
+    #[error("{process} `{key}`: {error}")]
+    Histogram { process: String, key: String, error: Box<LatencyError> },
+    #[error("cannot create {}: {error}", .path.display())]
+    Create { path: PathBuf, error: std::io::Error },
+    #[error("cannot write {}: {error}", .path.display())]
+    Write { path: PathBuf, error: std::io::Error },
+    #[error("cannot read {}: {error}", .path.display())]
+    Read { path: PathBuf, error: std::io::Error },
+    /// Writing `applied_commands.csv` failed (the first error while the run went on).
+    #[error("cannot write applied_commands.csv: {0}")]
+    AppliedCsv(String),
+    #[error("{} is not a latency record: {error}", .path.display())]
+    NotRecord { path: PathBuf, error: serde_json::Error },
+    #[error("{} is not a latency report: {error}", .path.display())]
+    NotReport { path: PathBuf, error: serde_json::Error },
 }
 
 /// Jitter and deadline misses of an event-driven loop: woken by a sample published at

@@ -28,19 +28,24 @@ impl ProcessLatency {
     }
 
     /// Writes it to [`ProcessLatency::path`] (directory created).
-    pub fn write(&self, run_dir: &Path) -> Result<(), String> {
+    pub fn write(&self, run_dir: &Path) -> Result<(), LatencyError> {
         let p = Self::path(run_dir, &self.process);
         if let Some(d) = p.parent() {
-            std::fs::create_dir_all(d).map_err(|e| format!("cannot create {}: {e}", d.display()))?;
+            std::fs::create_dir_all(d).map_err(|e| LatencyError::Create { path: d.to_path_buf(), error: e })?;
         }
-        std::fs::write(&p, serde_json::to_string(self).expect("serialises"))
-            .map_err(|e| format!("cannot write {}: {e}", p.display()))
+        std::fs::write(&p, serde_json::to_string(self).expect("serialises")).map_err(|e| LatencyError::Write { path: p, error: e })
     }
 
-    fn hist(&self, key: &str) -> Result<Option<Histogram>, String> {
+    fn hist(&self, key: &str) -> Result<Option<Histogram>, LatencyError> {
         self.histograms
             .get(key)
-            .map(|t| Histogram::decode(t).map_err(|e| format!("{} `{key}`: {e}", self.process)))
+            .map(|t| {
+                Histogram::decode(t).map_err(|e| LatencyError::Histogram {
+                    process: self.process.clone(),
+                    key: key.to_string(),
+                    error: Box::new(e),
+                })
+            })
             .transpose()
     }
 }
@@ -78,16 +83,15 @@ pub const AGENTS: &str = "robot_agent";
 
 /// Builds the report of a run with `robots` robots from `<run>/latency/*.json`. A process that
 /// wrote nothing (it was killed) contributes empty histograms.
-pub fn build_report(run_dir: &Path, robots: usize) -> Result<LatencyReport, String> {
+pub fn build_report(run_dir: &Path, robots: usize) -> Result<LatencyReport, LatencyError> {
     let dir = run_dir.join("latency");
     let mut files = BTreeMap::new();
-    let entries = std::fs::read_dir(&dir).map_err(|e| format!("cannot read {}: {e}", dir.display()))?;
+    let entries = std::fs::read_dir(&dir).map_err(|e| LatencyError::Read { path: dir.clone(), error: e })?;
     for e in entries.flatten() {
         let p = e.path();
         if p.extension().is_some_and(|x| x == "json") {
-            let text = std::fs::read_to_string(&p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
-            let pl: ProcessLatency =
-                serde_json::from_str(&text).map_err(|e| format!("{} is not a latency record: {e}", p.display()))?;
+            let text = std::fs::read_to_string(&p).map_err(|e| LatencyError::Read { path: p.clone(), error: e })?;
+            let pl: ProcessLatency = serde_json::from_str(&text).map_err(|e| LatencyError::NotRecord { path: p.clone(), error: e })?;
             files.insert(pl.process.clone(), pl);
         }
     }
@@ -148,17 +152,16 @@ pub fn clear_run(run_dir: &Path) {
 }
 
 /// Builds the report and writes it to `<run>/latency.json`.
-pub fn write_report(run_dir: &Path, robots: usize) -> Result<LatencyReport, String> {
+pub fn write_report(run_dir: &Path, robots: usize) -> Result<LatencyReport, LatencyError> {
     let r = build_report(run_dir, robots)?;
     let p = run_dir.join("latency.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&r).expect("serialises"))
-        .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+    std::fs::write(&p, serde_json::to_string_pretty(&r).expect("serialises")).map_err(|e| LatencyError::Write { path: p, error: e })?;
     Ok(r)
 }
 
 /// Reads `<run>/latency.json`.
-pub fn read_report(run_dir: &Path) -> Result<LatencyReport, String> {
+pub fn read_report(run_dir: &Path) -> Result<LatencyReport, LatencyError> {
     let p = run_dir.join("latency.json");
-    let text = std::fs::read_to_string(&p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
-    serde_json::from_str(&text).map_err(|e| format!("{} is not a latency report: {e}", p.display()))
+    let text = std::fs::read_to_string(&p).map_err(|e| LatencyError::Read { path: p.clone(), error: e })?;
+    serde_json::from_str(&text).map_err(|e| LatencyError::NotReport { path: p, error: e })
 }
