@@ -28,7 +28,7 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
         .map(|i| sensor.serves(i).then(|| ipc::neighbors_publisher(&node, i)).transpose())
         .collect::<Result<Vec<_>, _>>()?;
 
-    launch::ready_and_wait_start(args, ipc::monotonic_ns).map_err(anyhow::Error::msg)?;
+    launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
     let _inbox = (!args.standalone).then(launch::ControlInbox::spawn);
     let loop_cpu = launch::cpu_times();
     let started = ipc::monotonic_ns();
@@ -81,7 +81,7 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
     stats.faults = *sensor.counters();
     stats.extra.insert("loop_cpu_s".into(), launch::cpu_since(loop_cpu));
     stats.deadline_misses = wake.misses;
-    ProcessLatency::new("relative_sensor", &wake.hist, wake.misses).write(&args.run_dir).map_err(anyhow::Error::msg)?;
+    ProcessLatency::new("relative_sensor", &wake.hist, wake.misses).write(&args.run_dir)?;
     stats.finish(wall);
     stats.write(&args.stats_path("relative_sensor")).context("cannot write statistics")?;
     Ok(())

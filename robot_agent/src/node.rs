@@ -35,7 +35,7 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
         nbr: ipc::neighbors_subscriber(&node, i)?,
         cmd: ipc::command_publisher(&node, i)?,
     };
-    let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns).map_err(anyhow::Error::msg)?;
+    let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
     let _inbox = (!args.standalone).then(launch::ControlInbox::spawn);
     let loop_cpu = launch::cpu_times();
     let started = ipc::monotonic_ns();
@@ -88,7 +88,7 @@ impl Meter {
         put_counters(&mut s.extra, &c);
         s.faults.agent_stalled_ticks = c.stalled_ticks;
         s.events = agent.events().to_vec();
-        ProcessLatency::new(&s.name, &self.wake.hist, self.wake.misses).write(run_dir).map_err(anyhow::Error::msg)
+        Ok(ProcessLatency::new(&s.name, &self.wake.hist, self.wake.misses).write(run_dir)?)
     }
 }
 

@@ -38,7 +38,7 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
         commands: (0..sc.robots).map(|i| ipc::command_subscriber(&node, i)).collect::<Result<_, _>>()?,
         gate: RecorderGate::create(&node, sc.timing.dt_ns())?,
     };
-    let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns).map_err(anyhow::Error::msg)?;
+    let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
     let mut world = WorldNode::new(args, &prep, ports, stop, t0)?;
     world.run_steps()?;
     world.finish()
@@ -99,7 +99,7 @@ impl<'a> WorldNode<'a> {
         let started_ns = ipc::monotonic_ns();
         let writer = Some(FileWriter::spawn());
         let csv = args.run_dir.join("applied_commands.csv");
-        let actuation = ActuationLog::new(sc.robots, sc.timing.dt_ns(), Some(&csv)).map_err(anyhow::Error::msg)?;
+        let actuation = ActuationLog::new(sc.robots, sc.timing.dt_ns(), Some(&csv))?;
         Ok(Self {
             args,
             stop,
@@ -366,8 +366,8 @@ impl<'a> WorldNode<'a> {
         let actuation = self.actuation.take().expect("the actuation log lives until finish");
         stats.extra.insert("commands_applied".into(), actuation.applied_counts().iter().sum::<u64>() as f64);
         let mut lat = ProcessLatency::new("world", &self.jitter, stats.deadline_misses);
-        actuation.finish(&mut lat).map_err(anyhow::Error::msg)?;
-        lat.write(&self.args.run_dir).map_err(anyhow::Error::msg)?;
+        actuation.finish(&mut lat)?;
+        lat.write(&self.args.run_dir)?;
         stats.extra.insert("loop_cpu_s".into(), launch::cpu_since(self.loop_cpu));
         stats.write(&self.args.stats_path("world")).context("cannot write statistics")
     }
