@@ -52,9 +52,9 @@ use iceoryx2::service::ipc::Service as IpcService;
 use swarm_runtime::ipc::{self, Message, RobotTopic, TopicPublisher, TopicSubscriber};
 use swarm_runtime::launch::ProcessStats;
 use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, Truth};
-use swarm_runtime::scenario::{Prepared, Scenario, Source};
+use swarm_runtime::scenario::{Prepared, Scenario, ScenarioError, Source};
 
-use crate::launcher::{self, Mode, RunOptions, RunOutcome};
+use crate::launcher::{self, LaunchError, Mode, RunOptions, RunOutcome};
 
 /// Builder of a [`Hil`] run.
 #[derive(Debug, Clone)]
@@ -118,7 +118,7 @@ impl HilBuilder {
     /// Launches the run and waits until every process is connected; the run starts at the
     /// first [`Hil::start`], [`Hil::next_tick`] or publish (the launcher waits for the replacing
     /// publishers, which the harness creates then), so subscribers made before it miss nothing.
-    pub fn launch(self) -> Result<Hil, String> {
+    pub fn launch(self) -> Result<Hil, HilError> {
         static N: AtomicUsize = AtomicUsize::new(0);
         let domain =
             self.domain.unwrap_or_else(|| format!("hil-{}-{}", std::process::id(), N.fetch_add(1, Ordering::SeqCst)));
@@ -126,19 +126,18 @@ impl HilBuilder {
         for &(stream, robot) in &self.replaced {
             sc.set_source(stream, robot, Source::External);
         }
-        let prep = sc.prepare().map_err(|e| e.to_string())?;
-        let cfg = ipc::domain_config(&domain).map_err(|e| e.to_string())?;
-        if ipc::domain_is_busy(&cfg).map_err(|e| e.to_string())? {
-            return Err(format!("domain `{domain}` is in use; pick another with HilBuilder::domain"));
+        let prep = sc.prepare()?;
+        let cfg = ipc::domain_config(&domain)?;
+        if ipc::domain_is_busy(&cfg)? {
+            return Err(HilError::DomainInUse { domain });
         }
         let (out, temp_out) = match self.out {
             Some(d) => (d, false),
             None => (std::env::temp_dir().join(format!("swarm-hil-{domain}")), true),
         };
         let bin_dir = self.bin_dir.unwrap_or_else(default_bin_dir);
-        let node = ipc::create_node(&cfg, "hil").map_err(|e| e.to_string())?;
-        let ports =
-            Ports { truth: Some(ipc::truth_subscriber(&node).map_err(|e| e.to_string())?), ..Default::default() };
+        let node = ipc::create_node(&cfg, "hil")?;
+        let ports = Ports { truth: Some(ipc::truth_subscriber(&node)?), ..Default::default() };
         let opts = RunOptions {
             mode: self.mode,
             domain: domain.clone(),
@@ -180,11 +179,49 @@ impl HilBuilder {
                 return Err(hil.run_error("the run ended before it was connected"));
             }
             if Instant::now() > deadline {
-                return Err(format!("the run in domain `{}` was not connected within {:?}", hil.domain, hil.timeout));
+                return Err(HilError::NotConnected { domain: hil.domain.clone(), timeout: hil.timeout });
             }
             std::thread::sleep(Duration::from_millis(20));
         }
     }
+}
+
+/// Why the harness failed. The messages name the domain, the tick or the service concerned.
+#[derive(Debug, thiserror::Error)]
+pub enum HilError {
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    #[error(transparent)]
+    Ipc(#[from] ipc::IpcError),
+    /// The launcher failed (when the run is torn down).
+    #[error(transparent)]
+    Launch(#[from] LaunchError),
+    #[error("domain `{domain}` is in use; pick another with HilBuilder::domain")]
+    DomainInUse { domain: String },
+    #[error("the run in domain `{domain}` was not connected within {timeout:?}")]
+    NotConnected { domain: String, timeout: Duration },
+    #[error("the run in domain `{domain}` did not start within {timeout:?}")]
+    NotStarted { domain: String, timeout: Duration },
+    /// The run ended while the harness waited (`what`: for what), with the launcher's error.
+    #[error("{what}: {error}")]
+    RunFailed { what: String, error: LaunchError },
+    /// The run ended normally while the harness waited.
+    #[error("{what} (the run ended normally)")]
+    RunEnded { what: String },
+    #[error("{}the launcher thread panicked", what.as_ref().map(|w| format!("{w}: ")).unwrap_or_default())]
+    LauncherPanicked { what: Option<String> },
+    /// There is no run (any more) to ask.
+    #[error("{0}")]
+    NoRun(String),
+    #[error("lock-step truth jumped from tick {want} ns to {at} ns")]
+    TickJumped { want: u64, at: u64 },
+    #[error("no truth of tick t = {want} ns within {timeout:?}")]
+    NoTick { want: u64, timeout: Duration },
+    /// Publishing on a stream the harness does not replace.
+    #[error("robot {robot}'s {what} is not replaced: use HilBuilder::replace(RobotTopic::{what}, {robot})")]
+    NotReplaced { robot: usize, what: &'static str },
+    #[error("no sample of t = {t_ns} ns on {service} within {timeout:?}")]
+    NoSample { t_ns: u64, service: String, timeout: Duration },
 }
 
 fn default_bin_dir() -> PathBuf {
@@ -218,7 +255,7 @@ pub struct Hil {
     ports: Option<Ports>,
     node: Option<Node<IpcService>>,
     stop: Arc<AtomicBool>,
-    run: RefCell<Option<JoinHandle<Result<RunOutcome, String>>>>,
+    run: RefCell<Option<JoinHandle<Result<RunOutcome, LaunchError>>>>,
     last_tick: Cell<Option<u64>>,
     replaced: Vec<(RobotTopic, usize)>,
     started: Cell<bool>,
@@ -296,10 +333,10 @@ impl Hil {
 
     /// Every simulated publisher of the run exists (truth, and each robot's streams that are
     /// not replaced).
-    fn connected(&self) -> Result<bool, String> {
+    fn connected(&self) -> Result<bool, HilError> {
         use iceoryx2::service::port_factory::PortFactory;
         let node = self.node();
-        let truth = ipc::open_truth(node).map_err(|e| e.to_string())?;
+        let truth = ipc::open_truth(node)?;
         if truth.dynamic_config().number_of_publishers() == 0 {
             return Ok(false);
         }
@@ -317,24 +354,23 @@ impl Hil {
 
     /// Starts the run (once; later calls do nothing): creates the replacing publishers — the
     /// launcher then sends the common start time — and waits for the world's first truth.
-    pub fn start(&self) -> Result<(), String> {
+    pub fn start(&self) -> Result<(), HilError> {
         if self.started.replace(true) {
             return Ok(());
         }
         {
             let node = self.node();
             let ports = self.ports.as_ref().expect("ports");
-            let e = |e: ipc::IpcError| e.to_string();
             for &(stream, robot) in &self.replaced {
                 match stream {
                     RobotTopic::Neighbors => {
-                        ports.neighbors.borrow_mut().push((robot, ipc::neighbors_publisher(node, robot).map_err(e)?))
+                        ports.neighbors.borrow_mut().push((robot, ipc::neighbors_publisher(node, robot)?))
                     }
                     RobotTopic::Odometry => {
-                        ports.odometry.borrow_mut().push((robot, ipc::odometry_publisher(node, robot).map_err(e)?))
+                        ports.odometry.borrow_mut().push((robot, ipc::odometry_publisher(node, robot)?))
                     }
                     RobotTopic::Command => {
-                        ports.command.borrow_mut().push((robot, ipc::command_publisher(node, robot).map_err(e)?))
+                        ports.command.borrow_mut().push((robot, ipc::command_publisher(node, robot)?))
                     }
                 }
             }
@@ -342,26 +378,27 @@ impl Hil {
         let deadline = Instant::now() + self.timeout;
         let truth = self.ports().truth.as_ref().expect("truth");
         loop {
-            if truth.has_sample_time(0).map_err(|e| e.to_string())? {
+            if truth.has_sample_time(0)? {
                 return Ok(());
             }
             if self.run_finished() {
                 return Err(self.run_error("the run ended before it started"));
             }
             if Instant::now() > deadline {
-                return Err(format!("the run in domain `{}` did not start within {:?}", self.domain, self.timeout));
+                return Err(HilError::NotStarted { domain: self.domain.clone(), timeout: self.timeout });
             }
-            truth.wait(Duration::from_millis(50)).map_err(|e| e.to_string())?;
+            truth.wait(Duration::from_millis(50))?;
         }
     }
 
-    fn run_error(&self, what: &str) -> String {
+    fn run_error(&self, what: &str) -> HilError {
         let handle = self.run.borrow_mut().take();
+        let what = what.to_string();
         match handle.map(|h| h.join()) {
-            Some(Ok(Err(e))) => format!("{what}: {e}"),
-            Some(Ok(Ok(_))) => format!("{what} (the run ended normally)"),
-            Some(Err(_)) => format!("{what}: the launcher thread panicked"),
-            None => what.to_string(),
+            Some(Ok(Err(error))) => HilError::RunFailed { what, error },
+            Some(Ok(Ok(_))) => HilError::RunEnded { what },
+            Some(Err(_)) => HilError::LauncherPanicked { what: Some(what) },
+            None => HilError::NoRun(what),
         }
     }
 
@@ -374,18 +411,18 @@ impl Hil {
     /// returns it. Lock-step: exactly that tick's sample (the world waits there for the replaced
     /// streams); realtime: the newest sample at or past it. Fails if the run ended or nothing
     /// came within the timeout.
-    pub fn next_tick(&self) -> Result<Truth, String> {
+    pub fn next_tick(&self) -> Result<Truth, HilError> {
         self.start()?;
         let period = self.period_ns();
         let want = self.last_tick.get().map_or(0, |t| t + period);
         let deadline = Instant::now() + self.timeout;
         loop {
             let truth = self.ports().truth.as_ref().expect("truth");
-            if truth.has_sample_time(want).map_err(|e| e.to_string())? {
+            if truth.has_sample_time(want)? {
                 let t = truth.last().expect("has a sample");
                 let at = t.header.sample_time_ns;
                 if self.lockstep && at != want {
-                    return Err(format!("lock-step truth jumped from tick {want} ns to {at} ns"));
+                    return Err(HilError::TickJumped { want, at });
                 }
                 self.last_tick.set(Some(at / period * period));
                 return Ok(t);
@@ -394,9 +431,9 @@ impl Hil {
                 return Err(self.run_error(&format!("the run ended before tick t = {want} ns")));
             }
             if Instant::now() > deadline {
-                return Err(format!("no truth of tick t = {want} ns within {:?}", self.timeout));
+                return Err(HilError::NoTick { want, timeout: self.timeout });
             }
-            truth.wait(Duration::from_millis(50)).map_err(|e| e.to_string())?;
+            truth.wait(Duration::from_millis(50))?;
         }
     }
 
@@ -420,90 +457,89 @@ impl Hil {
         &self,
         list: &Publishers<T>,
         robot: usize,
-        what: &str,
+        what: &'static str,
         f: impl FnOnce(&TopicPublisher<T>) -> Result<usize, ipc::IpcError>,
-    ) -> Result<(), String> {
+    ) -> Result<(), HilError> {
         self.start()?;
         let list = list.borrow();
-        let p = list.iter().find(|(r, _)| *r == robot).map(|(_, p)| p).ok_or_else(|| {
-            format!("robot {robot}'s {what} is not replaced: use HilBuilder::replace(RobotTopic::{what}, {robot})")
-        })?;
-        f(p).map(|_| ()).map_err(|e| e.to_string())
+        let p = list.iter().find(|(r, _)| *r == robot).map(|(_, p)| p).ok_or(HilError::NotReplaced { robot, what })?;
+        f(p)?;
+        Ok(())
     }
 
     /// Publishes robot `robot`'s neighbours (replaced stream): `seq`, `source` and publish time
     /// are stamped, `header.sample_time_ns` is yours; then wakes the agent.
-    pub fn publish_neighbors(&self, robot: usize, n: Neighbors) -> Result<(), String> {
+    pub fn publish_neighbors(&self, robot: usize, n: Neighbors) -> Result<(), HilError> {
         self.with_publisher(&self.ports().neighbors, robot, "Neighbors", |p| p.publish(n))
     }
 
     /// Publishes robot `robot`'s neighbours exactly as given (no stamping: wrong sources, times
     /// going backwards, …).
-    pub fn publish_neighbors_raw(&self, robot: usize, n: Neighbors) -> Result<(), String> {
+    pub fn publish_neighbors_raw(&self, robot: usize, n: Neighbors) -> Result<(), HilError> {
         self.with_publisher(&self.ports().neighbors, robot, "Neighbors", |p| p.publish_raw(n))
     }
 
     /// Publishes robot `robot`'s odometry (replaced stream), stamped like
     /// [`Hil::publish_neighbors`].
-    pub fn publish_odometry(&self, robot: usize, o: Odometry) -> Result<(), String> {
+    pub fn publish_odometry(&self, robot: usize, o: Odometry) -> Result<(), HilError> {
         self.with_publisher(&self.ports().odometry, robot, "Odometry", |p| p.publish(o))
     }
 
     /// Publishes robot `robot`'s odometry exactly as given.
-    pub fn publish_odometry_raw(&self, robot: usize, o: Odometry) -> Result<(), String> {
+    pub fn publish_odometry_raw(&self, robot: usize, o: Odometry) -> Result<(), HilError> {
         self.with_publisher(&self.ports().odometry, robot, "Odometry", |p| p.publish_raw(o))
     }
 
     /// Publishes robot `robot`'s command (replaced agent). In lock-step the world applies it to
     /// the tick `header.sample_time_ns` names, which must be the current tick.
-    pub fn publish_command(&self, robot: usize, c: Command) -> Result<(), String> {
+    pub fn publish_command(&self, robot: usize, c: Command) -> Result<(), HilError> {
         self.with_publisher(&self.ports().command, robot, "Command", |p| p.publish(c))
     }
 
-    fn wrap<T: Message>(&self, r: Result<TopicSubscriber<T>, ipc::IpcError>) -> Result<HilSubscriber<'_, T>, String> {
-        r.map(|inner| HilSubscriber { inner, _hil: PhantomData }).map_err(|e| e.to_string())
+    fn wrap<T: Message>(&self, r: Result<TopicSubscriber<T>, ipc::IpcError>) -> Result<HilSubscriber<'_, T>, HilError> {
+        Ok(r.map(|inner| HilSubscriber { inner, _hil: PhantomData })?)
     }
 
     /// A subscriber to robot `robot`'s commands.
-    pub fn command_subscriber(&self, robot: usize) -> Result<HilSubscriber<'_, Command>, String> {
+    pub fn command_subscriber(&self, robot: usize) -> Result<HilSubscriber<'_, Command>, HilError> {
         self.wrap(ipc::command_subscriber(self.node(), robot))
     }
 
     /// A subscriber to robot `robot`'s odometry.
-    pub fn odometry_subscriber(&self, robot: usize) -> Result<HilSubscriber<'_, Odometry>, String> {
+    pub fn odometry_subscriber(&self, robot: usize) -> Result<HilSubscriber<'_, Odometry>, HilError> {
         self.wrap(ipc::odometry_subscriber(self.node(), robot))
     }
 
     /// A subscriber to robot `robot`'s neighbours.
-    pub fn neighbors_subscriber(&self, robot: usize) -> Result<HilSubscriber<'_, Neighbors>, String> {
+    pub fn neighbors_subscriber(&self, robot: usize) -> Result<HilSubscriber<'_, Neighbors>, HilError> {
         self.wrap(ipc::neighbors_subscriber(self.node(), robot))
     }
 
     /// Another subscriber to the world's truth.
-    pub fn truth_subscriber(&self) -> Result<HilSubscriber<'_, Truth>, String> {
+    pub fn truth_subscriber(&self) -> Result<HilSubscriber<'_, Truth>, HilError> {
         self.wrap(ipc::truth_subscriber(self.node()))
     }
 
     /// Tries to create a second publisher on robot `robot`'s `stream` (from a node of its own,
     /// as a misconfigured or intruding program would): every per-robot service takes exactly
     /// one, so this fails with an error naming the service while the run goes on.
-    pub fn try_second_publisher(&self, stream: RobotTopic, robot: usize) -> Result<(), String> {
-        let cfg = ipc::domain_config(&self.domain).map_err(|e| e.to_string())?;
-        let node = ipc::create_node(&cfg, "hil-intruder").map_err(|e| e.to_string())?;
+    pub fn try_second_publisher(&self, stream: RobotTopic, robot: usize) -> Result<(), HilError> {
+        let cfg = ipc::domain_config(&self.domain)?;
+        let node = ipc::create_node(&cfg, "hil-intruder")?;
         let r = match stream {
             RobotTopic::Odometry => ipc::odometry_publisher(&node, robot).map(drop),
             RobotTopic::Neighbors => ipc::neighbors_publisher(&node, robot).map(drop),
             RobotTopic::Command => ipc::command_publisher(&node, robot).map(drop),
         };
-        r.map_err(|e| e.to_string())
+        Ok(r?)
     }
 
     /// Waits (up to the timeout) until `sub` has a sample of time `t_ns` or later and returns
     /// the newest one.
-    pub fn wait_for<T: Message>(&self, sub: &TopicSubscriber<T>, t_ns: u64) -> Result<T, String> {
-        let w = ipc::wait_for_sample_time(&[sub], t_ns, self.timeout).map_err(|e| e.to_string())?;
+    pub fn wait_for<T: Message>(&self, sub: &TopicSubscriber<T>, t_ns: u64) -> Result<T, HilError> {
+        let w = ipc::wait_for_sample_time(&[sub], t_ns, self.timeout)?;
         if w.timed_out {
-            return Err(format!("no sample of t = {t_ns} ns on {} within {:?}", sub.service(), self.timeout));
+            return Err(HilError::NoSample { t_ns, service: sub.service().to_string(), timeout: self.timeout });
         }
         Ok(sub.last().expect("waited for it"))
     }
@@ -511,14 +547,13 @@ impl Hil {
     /// Stops the run now (the world writes its summary of the time so far), reaps every
     /// process, removes the domain's files and returns the outcome with every process's
     /// statistics.
-    pub fn finish(mut self) -> Result<HilOutcome, String> {
+    pub fn finish(mut self) -> Result<HilOutcome, HilError> {
         let out = self.teardown()?;
         let mut stats = Vec::new();
         if let Ok(rd) = std::fs::read_dir(out.run_dir.join("stats")) {
             for e in rd.flatten() {
-                if let Ok(s) = std::fs::read_to_string(e.path())
-                    .map_err(|e| e.to_string())
-                    .and_then(|t| serde_json::from_str::<ProcessStats>(&t).map_err(|e| e.to_string()))
+                if let Some(s) =
+                    std::fs::read_to_string(e.path()).ok().and_then(|t| serde_json::from_str::<ProcessStats>(&t).ok())
                 {
                     stats.push(s);
                 }
@@ -528,7 +563,7 @@ impl Hil {
         Ok(HilOutcome { run: out, stats })
     }
 
-    fn teardown(&mut self) -> Result<RunOutcome, String> {
+    fn teardown(&mut self) -> Result<RunOutcome, HilError> {
         self.stop.store(true, Ordering::SeqCst);
         // our ports and node leave the domain first: the launcher removes its files only once
         // no outside node is left
@@ -536,9 +571,9 @@ impl Hil {
         self.node = None;
         let handle = self.run.get_mut().take();
         let result = match handle.map(|h| h.join()) {
-            Some(Ok(r)) => r,
-            Some(Err(_)) => Err("the launcher thread panicked".into()),
-            None => Err("the run was already torn down".into()),
+            Some(Ok(r)) => r.map_err(HilError::from),
+            Some(Err(_)) => Err(HilError::LauncherPanicked { what: None }),
+            None => Err(HilError::NoRun("the run was already torn down".into())),
         };
         let _ = ipc::remove_domain_files(&self.domain);
         result

@@ -9,6 +9,7 @@
 
 pub mod analysis;
 pub mod cli;
+pub mod error;
 pub mod hil;
 pub mod launcher;
 pub mod recorder;

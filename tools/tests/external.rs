@@ -104,7 +104,7 @@ fn a_missing_external_publisher_fails_the_start_naming_the_service() {
     let prep = sc.prepare().unwrap();
     let mut o = opts(Mode::Lockstep, "missing");
     o.external_timeout = Duration::from_secs(1);
-    let err = launcher::run(&prep, &o, &NO_STOP).unwrap_err();
+    let err = launcher::run(&prep, &o, &NO_STOP).unwrap_err().to_string();
     assert!(err.contains("no publisher appeared on swarm/robot/2/neighbors"), "{err}");
     assert!(err.contains(&o.domain), "{err}");
     assert_clean(&o.domain);
@@ -308,7 +308,7 @@ fn a_second_publisher_is_refused_and_list_and_echo_show_the_run() {
         (RobotTopic::Neighbors, 1, "swarm/robot/1/neighbors"),
         (RobotTopic::Odometry, 2, "swarm/robot/2/odometry"),
     ] {
-        let e = hil.try_second_publisher(stream, robot).unwrap_err();
+        let e = hil.try_second_publisher(stream, robot).unwrap_err().to_string();
         assert!(e.contains(service) && e.contains("ExceedsMaxSupportedPublishers"), "{e}");
     }
     // swarm list sees the run: one publisher on every topic

@@ -213,7 +213,8 @@ fn a_killed_world_stops_the_run_and_keeps_the_results_so_far() {
         kill(child_pid(&dir, "world").unwrap(), libc::SIGKILL);
         h.join().unwrap()
     })
-    .expect_err("a run whose world died must fail");
+    .expect_err("a run whose world died must fail")
+    .to_string();
     assert!(err.contains("world was killed by signal 9"), "{err}");
     assert!(err.contains("summary.partial.json"), "the error does not say where the results are: {err}");
     let rec = RunRecord::read(&dir).unwrap();
@@ -243,7 +244,8 @@ fn a_killed_sensor_in_lockstep_stops_the_run_and_the_world_writes_its_summary() 
         kill(child_pid(&dir, "relative_sensor").unwrap(), libc::SIGKILL);
         h.join().unwrap()
     })
-    .expect_err("a run whose sensor died must fail");
+    .expect_err("a run whose sensor died must fail")
+    .to_string();
     assert!(err.contains("relative_sensor was killed by signal 9"), "{err}");
     let rec = RunRecord::read(&dir).unwrap();
     assert!(rec.status.starts_with("failed: ") && rec.status.contains("relative_sensor"), "{rec:?}");

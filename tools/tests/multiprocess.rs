@@ -101,7 +101,7 @@ fn two_domains_run_side_by_side_and_a_busy_domain_is_refused() {
         }
         let mut second = busy.clone();
         second.out = support::run_dir("busy-2");
-        let err = launcher::run(&prep, &second, &NO_STOP).unwrap_err();
+        let err = launcher::run(&prep, &second, &NO_STOP).unwrap_err().to_string();
         assert!(err.contains("in use"), "{err}");
         h.join().unwrap().unwrap();
     });
@@ -125,7 +125,7 @@ fn a_child_that_cannot_start_fails_the_run_and_leaves_nothing() {
     let prep = Scenario::paper_sim().prepare().unwrap();
     let mut o = opts(Mode::Realtime, "nostart");
     o.bin_dir = dir;
-    let err = launcher::run(&prep, &o, &NO_STOP).unwrap_err();
+    let err = launcher::run(&prep, &o, &NO_STOP).unwrap_err().to_string();
     assert!(err.contains("robot_agent-") && err.contains("status 3"), "{err}");
     assert!(err.contains("cannot start"), "the child's reason is not shown: {err}");
     assert_clean(&o.domain);

@@ -11,7 +11,8 @@ use serde::{Deserialize, Serialize};
 use swarm_runtime::latency;
 use swarm_runtime::scenario::{Prepared, Scenario};
 
-use super::report;
+use super::{report, BenchError};
+use crate::error::FileError;
 use crate::launcher::{self, Mode, RunOptions};
 use crate::sim;
 
@@ -145,11 +146,11 @@ pub struct BenchReport {
 
 /// The realtime bench scenario: paper-sim with `robots` robots for `duration_s`. Its start grid
 /// (3 across, 0.6 m apart, rows along the tube) holds the 100 robots of the default bench.
-pub fn bench_scenario(robots: usize, duration_s: f64) -> Result<Prepared, String> {
+pub fn bench_scenario(robots: usize, duration_s: f64) -> Result<Prepared, BenchError> {
     let mut sc = Scenario::paper_sim();
     sc.robots = robots;
     sc.duration_s = duration_s;
-    sc.prepare().map_err(|e| format!("bench scenario with {robots} robots: {e}"))
+    sc.prepare().map_err(|error| BenchError::Scenario { robots, error })
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -182,15 +183,15 @@ fn extra(p: &swarm_runtime::launch::ProcessStats, key: &str) -> f64 {
 }
 
 /// One realtime run of `m` robots.
-pub fn realtime_row(o: &BenchOptions, m: usize, stop: &AtomicBool) -> Result<RealtimeRow, String> {
+pub fn realtime_row(o: &BenchOptions, m: usize, stop: &AtomicBool) -> Result<RealtimeRow, BenchError> {
     let prep = bench_scenario(m, o.duration_s)?;
     let opts = run_opts(o, Mode::Realtime, &format!("rt{m}"));
     let t = Instant::now();
-    let out = launcher::run(&prep, &opts, stop).map_err(|e| format!("realtime run with {m} robots: {e}"))?;
+    let out = launcher::run(&prep, &opts, stop).map_err(|error| BenchError::RealtimeRun { robots: m, error })?;
     let wall_s = t.elapsed().as_secs_f64();
     let run = report::load(&out.run_dir)?;
-    let lat = run.latency.ok_or_else(|| format!("{}: no latency.json", out.run_dir.display()))?;
-    let world = run.processes.iter().find(|p| p.name == "world").ok_or("no world statistics")?;
+    let lat = run.latency.ok_or_else(|| BenchError::NoLatency(out.run_dir.clone()))?;
+    let world = run.processes.iter().find(|p| p.name == "world").ok_or(BenchError::NoWorldStatistics)?;
     let simulated_s = extra(world, "simulated_s");
     let cpu_s: f64 = run.processes.iter().map(report::cpu_s).sum();
     let loop_cpu_s: f64 = run.processes.iter().map(|p| extra(p, "loop_cpu_s")).sum();
@@ -219,27 +220,27 @@ pub fn realtime_row(o: &BenchOptions, m: usize, stop: &AtomicBool) -> Result<Rea
 }
 
 /// Lock-step `swarm run` against `swarm sim` for paper-sim, `o.repeats` times each.
-pub fn lockstep_speed(o: &BenchOptions, stop: &AtomicBool) -> Result<LockstepSpeed, String> {
+pub fn lockstep_speed(o: &BenchOptions, stop: &AtomicBool) -> Result<LockstepSpeed, BenchError> {
     let mut sc = Scenario::paper_sim();
     if let Some(d) = o.lockstep_duration_s {
         sc.duration_s = d;
     }
-    let prep = sc.prepare().map_err(|e| e.to_string())?;
+    let prep = sc.prepare()?;
     let (mut world_walls, mut run_walls, mut sim_walls, mut exchange) = (vec![], vec![], vec![], vec![]);
     let mut digests_equal = true;
     let mut simulated_s = 0.0;
     for k in 0..o.repeats.max(1) {
         let t = Instant::now();
-        let (reference, _) = sim::run(&prep, None, false).map_err(|e| e.to_string())?;
+        let (reference, _) = sim::run(&prep, None, false)?;
         sim_walls.push(t.elapsed().as_secs_f64());
         let opts = run_opts(o, Mode::Lockstep, &format!("ls{k}"));
         let t = Instant::now();
-        let out = launcher::run(&prep, &opts, stop).map_err(|e| format!("lockstep run: {e}"))?;
+        let out = launcher::run(&prep, &opts, stop).map_err(BenchError::LockstepRun)?;
         run_walls.push(t.elapsed().as_secs_f64());
         digests_equal &= out.summary.trajectory_digest == reference.trajectory_digest;
         simulated_s = out.summary.duration_s;
         let run = report::load(&out.run_dir)?;
-        let world = run.processes.iter().find(|p| p.name == "world").ok_or("no world statistics")?;
+        let world = run.processes.iter().find(|p| p.name == "world").ok_or(BenchError::NoWorldStatistics)?;
         world_walls.push(world.wall_s);
         if let Some(l) = &run.latency {
             exchange.push(l.end_to_end.p50_us);
@@ -264,18 +265,18 @@ pub fn lockstep_speed(o: &BenchOptions, stop: &AtomicBool) -> Result<LockstepSpe
 }
 
 /// Runs the whole bench, writes `<out>/bench.json` and returns the report.
-pub fn run(o: &BenchOptions, stop: &AtomicBool) -> Result<BenchReport, String> {
+pub fn run(o: &BenchOptions, stop: &AtomicBool) -> Result<BenchReport, BenchError> {
     if o.robots.is_empty() {
-        return Err("--robots needs at least one swarm size".into());
+        return Err(BenchError::NoSizes);
     }
     if !(o.duration_s.is_finite() && o.duration_s > 0.0) {
-        return Err(format!("--duration must be a positive number of seconds, got {}", o.duration_s));
+        return Err(BenchError::BadDuration(o.duration_s));
     }
     for &m in &o.robots {
         bench_scenario(m, o.duration_s)?;
     }
     let machine = Machine::here();
-    std::fs::create_dir_all(&o.out).map_err(|e| format!("cannot create {}: {e}", o.out.display()))?;
+    std::fs::create_dir_all(&o.out).map_err(FileError::to("cannot create", &o.out))?;
     let mut rows = Vec::new();
     for &m in &o.robots {
         eprintln!("swarm bench: realtime, {m} robot(s), {} s …", o.duration_s);
@@ -293,7 +294,7 @@ pub fn run(o: &BenchOptions, stop: &AtomicBool) -> Result<BenchReport, String> {
     };
     let p = o.out.join("bench.json");
     std::fs::write(&p, serde_json::to_string_pretty(&r).expect("serialises"))
-        .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+        .map_err(FileError::to("cannot write", &p))?;
     Ok(r)
 }
 

@@ -15,6 +15,8 @@ use std::path::{Path, PathBuf};
 
 use swarm_runtime::schema::{Flat, Value};
 
+use super::ExportError;
+use crate::error::FileError;
 use crate::recorder::{for_each_flat, read_file};
 
 /// CSV file name of a topic.
@@ -22,8 +24,8 @@ pub fn csv_name(topic: &str) -> String {
     format!("{}.csv", topic.trim_start_matches("swarm/").replace('/', "_"))
 }
 
-fn io(p: &Path) -> impl Fn(std::io::Error) -> String + '_ {
-    move |e| format!("writing {}: {e}", p.display())
+fn io(p: &Path) -> impl Fn(std::io::Error) -> FileError + '_ {
+    FileError::each("writing", p)
 }
 
 fn keep(name: &str) -> bool {
@@ -66,23 +68,19 @@ fn write_row(
 
 /// Writes one CSV per channel of `RUN_DIR/record.mcap` into `out` (created). Returns the files
 /// written with their data rows, in topic order.
-pub fn export_csv(run_dir: &Path, out: &Path, mut progress: impl FnMut(u64)) -> Result<Vec<(PathBuf, u64)>, String> {
+pub fn export_csv(run_dir: &Path, out: &Path, mut progress: impl FnMut(u64)) -> Result<Vec<(PathBuf, u64)>, ExportError> {
     let path = run_dir.join(crate::recorder::RECORD_FILE);
     if !path.is_file() {
-        return Err(format!(
-            "{} has no recording ({} missing; was the run made with --no-record?)",
-            run_dir.display(),
-            path.display()
-        ));
+        return Err(ExportError::NoRecording { run_dir: run_dir.to_path_buf(), path });
     }
     let buf = read_file(&path)?;
-    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    std::fs::create_dir_all(out).map_err(FileError::to("cannot create", out))?;
     let mut sheets: BTreeMap<String, Sheet> = BTreeMap::new();
     let mut n = 0u64;
     for_each_flat(&buf, |topic, _log_time, flat| {
         if !sheets.contains_key(topic) {
             let p = out.join(csv_name(topic));
-            let f = File::create(&p).map_err(|e| format!("cannot create {}: {e}", p.display()))?;
+            let f = File::create(&p).map_err(FileError::to("cannot create", &p))?;
             let mut w = BufWriter::new(f);
             let cols = header(flat);
             writeln!(w, "{}", cols.join(",")).map_err(io(&p))?;
@@ -109,7 +107,7 @@ pub fn export_csv(run_dir: &Path, out: &Path, mut progress: impl FnMut(u64)) -> 
     progress(n);
     let mut done = Vec::new();
     for (_, mut s) in sheets {
-        s.out.flush().map_err(|e| format!("writing {}: {e}", s.path.display()))?;
+        s.out.flush().map_err(FileError::to("writing", &s.path))?;
         done.push((s.path, s.rows));
     }
     Ok(done)

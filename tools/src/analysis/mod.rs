@@ -2,7 +2,10 @@
 //! a run directory's report ([`report`]), the benchmark ([`bench`]) and the soak ([`soak`]).
 
 pub mod bench;
+mod error;
 pub mod export;
 pub mod plot;
 pub mod report;
 pub mod soak;
+
+pub use error::{BenchError, ExportError, PlotError, ReportError, SoakError};

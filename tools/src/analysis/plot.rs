@@ -23,6 +23,8 @@ use swarm_runtime::scenario::Prepared;
 use swarm_runtime::tube::CurveTube;
 use swarm_runtime::Vector2;
 
+use super::PlotError;
+use crate::error::FileError;
 use crate::recorder::Recording;
 
 const FONT: &str = "sans-serif";
@@ -42,15 +44,15 @@ pub trait Figure {
     /// Pixel size.
     fn size(&self) -> (u32, u32);
     /// Draws on `root`.
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>;
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), PlotError>;
 }
 
-fn de<E: std::fmt::Debug>(e: E) -> String {
-    format!("drawing failed: {e:?}")
+fn de<E: std::fmt::Debug>(e: E) -> PlotError {
+    PlotError::Draw(format!("{e:?}"))
 }
 
 /// Writes `fig` as `<base>.png` and `<base>.svg`; returns both paths.
-pub fn render(fig: &impl Figure, base: &Path) -> Result<Vec<PathBuf>, String> {
+pub fn render(fig: &impl Figure, base: &Path) -> Result<Vec<PathBuf>, PlotError> {
     register_fonts();
     let png = base.with_extension("png");
     let svg = base.with_extension("svg");
@@ -58,13 +60,13 @@ pub fn render(fig: &impl Figure, base: &Path) -> Result<Vec<PathBuf>, String> {
         let root = BitMapBackend::new(&png, fig.size()).into_drawing_area();
         root.fill(&WHITE).map_err(de)?;
         fig.draw(&root)?;
-        root.present().map_err(|e| format!("writing {}: {e:?}", png.display()))?;
+        root.present().map_err(|e| PlotError::Present { path: png.clone(), detail: format!("{e:?}") })?;
     }
     {
         let root = SVGBackend::new(&svg, fig.size()).into_drawing_area();
         root.fill(&WHITE).map_err(de)?;
         fig.draw(&root)?;
-        root.present().map_err(|e| format!("writing {}: {e:?}", svg.display()))?;
+        root.present().map_err(|e| PlotError::Present { path: svg.clone(), detail: format!("{e:?}") })?;
     }
     Ok(vec![png, svg])
 }
@@ -195,7 +197,7 @@ impl Figure for Snapshots<'_> {
         (W, 60 + 3 * panel_h as u32)
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), PlotError> {
         let ((x0, x1), (y0, y1)) = self.bounds();
         let root = root.titled(&format!("Snapshots — {}", self.data.title), (FONT, 26)).map_err(de)?;
         let panels = root.split_evenly((3, 1));
@@ -289,7 +291,7 @@ impl Figure for TimeSeries<'_> {
         (1400, 700)
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), PlotError> {
         let (x0, x1) = extent(self.lines.iter().flat_map(|l| l.2.iter().map(|p| p.0)));
         let (y0, y1) = extent(self.lines.iter().flat_map(|l| l.2.iter().map(|p| p.1)));
         let mut chart = ChartBuilder::on(root)
@@ -356,7 +358,7 @@ impl Figure for Latency {
         (1400, 620)
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), PlotError> {
         let root = root.titled(&self.title, (FONT, 24)).map_err(de)?;
         let (left, right) = root.split_horizontally(700);
         let sorted: Vec<(String, RGBColor, Vec<f64>)> = self
@@ -484,8 +486,8 @@ pub fn plot_run(
     out: &Path,
     snapshots: Option<[usize; 3]>,
     mut tick: impl FnMut(&str),
-) -> Result<Vec<PathBuf>, String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+) -> Result<Vec<PathBuf>, PlotError> {
+    std::fs::create_dir_all(out).map_err(FileError::to("cannot create", out))?;
     let mut files = Vec::new();
     let at = snapshots.unwrap_or_else(|| Snapshots::default_times(data));
     files.extend(render(&Snapshots { data, tube, at }, &out.join("snapshots"))?);
@@ -542,8 +544,8 @@ pub fn plot_compare(
     dt: f64,
     title: &str,
     out: &Path,
-) -> Result<Vec<PathBuf>, String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+) -> Result<Vec<PathBuf>, PlotError> {
+    std::fs::create_dir_all(out).map_err(FileError::to("cannot create", out))?;
     let line = |v: &[f64]| v.iter().enumerate().map(|(k, &d)| ((k + 1) as f64 * dt, d)).collect::<Vec<_>>();
     let label = |name: &str, s: &Summary| format!("{name} (∫|d_t,all| dt = {:.4} m·s)", s.dt_all_integral);
     let fig = TimeSeries {

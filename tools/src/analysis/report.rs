@@ -9,6 +9,9 @@ use swarm_runtime::latency::{self, Figures, LatencyReport, AGENTS};
 use swarm_runtime::launch::ProcessStats;
 use swarm_runtime::metrics::Summary;
 
+use super::ReportError;
+use crate::error::FileError;
+
 /// A run directory, read.
 #[derive(Debug, Clone)]
 pub struct Run {
@@ -22,33 +25,30 @@ pub struct Run {
 }
 
 /// Reads a run directory. Fails with a clear message for a path that is not one.
-pub fn load(dir: &Path) -> Result<Run, String> {
+pub fn load(dir: &Path) -> Result<Run, ReportError> {
     if !dir.exists() {
-        return Err(format!("{}: no such directory", dir.display()));
+        return Err(ReportError::NoSuchDirectory(dir.to_path_buf()));
     }
     if !dir.is_dir() {
-        return Err(format!("{} is not a directory (expected a run directory written by `swarm run`)", dir.display()));
+        return Err(ReportError::NotADirectory(dir.to_path_buf()));
     }
     let sp = dir.join("summary.json");
     if !sp.is_file() {
-        return Err(format!(
-            "{} is not a run directory: it has no summary.json (a run directory is what `swarm run` writes, e.g. runs/paper-sim-robust-realtime-<time>)",
-            dir.display()
-        ));
+        return Err(ReportError::NotARunDirectory(dir.to_path_buf()));
     }
-    let text = std::fs::read_to_string(&sp).map_err(|e| format!("cannot read {}: {e}", sp.display()))?;
+    let text = std::fs::read_to_string(&sp).map_err(FileError::to("cannot read", &sp))?;
     let summary: Summary =
-        serde_json::from_str(&text).map_err(|e| format!("{} is not a run summary: {e}", sp.display()))?;
+        serde_json::from_str(&text).map_err(|error| ReportError::NotASummary { path: sp.clone(), error })?;
     let latency = if dir.join("latency.json").is_file() { Some(latency::read_report(dir)?) } else { None };
     let (mut processes, mut wall_s) = (Vec::new(), None);
     let stp = dir.join("stats.json");
     if stp.is_file() {
-        let text = std::fs::read_to_string(&stp).map_err(|e| format!("cannot read {}: {e}", stp.display()))?;
+        let text = std::fs::read_to_string(&stp).map_err(FileError::to("cannot read", &stp))?;
         let v: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| format!("{} is not JSON: {e}", stp.display()))?;
+            serde_json::from_str(&text).map_err(|error| ReportError::NotJson { path: stp.clone(), error })?;
         wall_s = v["wall_s"].as_f64();
         processes = serde_json::from_value(v["processes"].clone())
-            .map_err(|e| format!("{}: bad `processes`: {e}", stp.display()))?;
+            .map_err(|error| ReportError::BadProcesses { path: stp.clone(), error })?;
     }
     Ok(Run { dir: dir.to_path_buf(), summary, latency, processes, wall_s })
 }

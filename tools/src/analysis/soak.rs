@@ -21,6 +21,7 @@ use swarm_runtime::launch::ProcessStats;
 use swarm_runtime::msg::FLAG_NO_COMMAND;
 use swarm_runtime::scenario::Prepared;
 
+use super::SoakError;
 use crate::launcher::{self, RunOptions, RunOutcome, RunRecord};
 
 /// Memory of one process (KiB, from `/proc/<pid>/status`).
@@ -169,7 +170,7 @@ pub fn soak(
     stop: &'static AtomicBool,
     every: Duration,
     mut on_window: impl FnMut(&SoakWindow),
-) -> Result<(SoakReport, RunOutcome), String> {
+) -> Result<(SoakReport, RunOutcome), SoakError> {
     let sc = &prep.scenario;
     let n = sc.robots;
     let period_ns = (sc.timing.control_period_s * 1e9).round() as u64;
@@ -183,9 +184,9 @@ pub fn soak(
     let rec = loop {
         if run.is_finished() {
             return match run.join() {
-                Ok(Ok(_)) => Err("the run ended before the soak monitor could join it".into()),
-                Ok(Err(e)) => Err(e),
-                Err(_) => Err("the launcher thread panicked".into()),
+                Ok(Ok(_)) => Err(SoakError::EndedBeforeMonitor),
+                Ok(Err(e)) => Err(e.into()),
+                Err(_) => Err(SoakError::LauncherPanicked),
             };
         }
         if let Ok(r) = RunRecord::read(&dir) {
@@ -197,13 +198,10 @@ pub fn soak(
     };
     let t0 = rec.t0_ns.unwrap_or(0);
     let world_pid = rec.children.iter().find(|c| c.name == "world").map(|c| c.pid).unwrap_or(0);
-    let monitor = (|| -> Result<_, String> {
-        let cfg = ipc::domain_config(&opts.domain).map_err(|e| e.to_string())?;
-        let node = ipc::create_node(&cfg, "soak-monitor").map_err(|e| e.to_string())?;
-        let subs = (0..n)
-            .map(|i| ipc::command_subscriber(&node, i))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| e.to_string())?;
+    let monitor = (|| -> Result<_, ipc::IpcError> {
+        let cfg = ipc::domain_config(&opts.domain)?;
+        let node = ipc::create_node(&cfg, "soak-monitor")?;
+        let subs = (0..n).map(|i| ipc::command_subscriber(&node, i)).collect::<Result<Vec<_>, _>>()?;
         Ok((node, subs))
     })();
     let mut windows = Vec::new();
@@ -266,7 +264,7 @@ pub fn soak(
     }
     let outcome = match run.join() {
         Ok(r) => r?,
-        Err(_) => return Err("the launcher thread panicked".into()),
+        Err(_) => return Err(SoakError::LauncherPanicked),
     };
     let report = build_report(n, every, windows);
     let _ = std::fs::write(dir.join("soak.json"), serde_json::to_string_pretty(&report).expect("report serialises"));

@@ -45,7 +45,7 @@ pub fn run(b: BenchArgs) -> anyhow::Result<()> {
         bin_dir: launcher::default_bin_dir(),
         record: !b.no_record,
     };
-    let r = bench::run(&o, stop).map_err(anyhow::Error::msg)?;
+    let r = bench::run(&o, stop)?;
     print!("{}", bench::table(&r));
     println!("\nwritten: {}", o.out.join("bench.json").display());
     Ok(())

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{anyhow, bail};
+use anyhow::bail;
 use clap::Args;
 use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::{ControllerKind, Scenario};
@@ -42,8 +42,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
             base.timing.physics_dt_s,
             &title,
             dir,
-        )
-        .map_err(anyhow::Error::msg)?;
+        )?;
         for f in files {
             eprintln!("swarm: wrote {}", f.display());
         }
@@ -77,7 +76,7 @@ fn simulate(base: &Scenario, seeds: u64, series: bool) -> anyhow::Result<Runs> {
             sc.seed = base.seed + k;
             sc.controller.kind = kind;
             let prep = sc.prepare()?;
-            let (s, d) = sim::run(&prep, None, series && k == 0).map_err(|e| anyhow!("{e}"))?;
+            let (s, d) = sim::run(&prep, None, series && k == 0)?;
             all_series.extend(d);
             pair.push(s);
             bar.inc(1);

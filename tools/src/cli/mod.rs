@@ -78,7 +78,7 @@ pub fn timestamped_run_dir(name: &str) -> PathBuf {
 
 /// The launcher's stop flag (Ctrl-C, SIGTERM).
 pub fn stop_flag() -> anyhow::Result<&'static std::sync::atomic::AtomicBool> {
-    swarm_runtime::ipc::install_stop_handler().map_err(|e| anyhow::anyhow!("{e}"))
+    Ok(swarm_runtime::ipc::install_stop_handler()?)
 }
 
 fn fmt_opt(v: Option<f64>, unit: &str) -> String {

@@ -32,7 +32,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} {msg}  {elapsed}").expect("static template"),
     );
     bar.set_message("reading the recording");
-    let rec = Recording::read(&rec_path, |_, _| bar.tick()).map_err(anyhow::Error::msg)?;
+    let rec = Recording::read(&rec_path, |_, _| bar.tick())?;
     bar.inc(1);
     let sc = run_scenario(run_dir, &rec)?;
     let prep = sc.prepare()?;
@@ -56,8 +56,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
     let files = plot::plot_run(&data, &prep.tube, &out, at, |what| {
         bar.set_message(format!("drew {what}"));
         bar.inc(1);
-    })
-    .map_err(anyhow::Error::msg)?;
+    })?;
     bar.finish_and_clear();
     for f in files {
         println!("{}", f.display());

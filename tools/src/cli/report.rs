@@ -13,7 +13,7 @@ pub struct ReportArgs {
 }
 
 pub fn run(a: ReportArgs) -> anyhow::Result<()> {
-    let run = report::load(&a.run_dir).map_err(anyhow::Error::msg)?;
+    let run = report::load(&a.run_dir)?;
     super::print_summary(&run.summary);
     print!("{}", report::render(&run));
     Ok(())

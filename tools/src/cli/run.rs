@@ -72,7 +72,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
             opts.out.display()
         );
     }
-    let outcome = launcher::run(&prep, &opts, stop).map_err(anyhow::Error::msg)?;
+    let outcome = launcher::run(&prep, &opts, stop)?;
     if a.json {
         println!("{}", serde_json::to_string(&outcome.summary).expect("summary serialises"));
     } else {

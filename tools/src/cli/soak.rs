@@ -88,8 +88,7 @@ pub fn run(a: SoakArgs) -> anyhow::Result<()> {
         if !json {
             print_window(w);
         }
-    })
-    .map_err(anyhow::Error::msg)?;
+    })?;
     if json {
         println!("{}", serde_json::to_string(&report).expect("report serialises"));
     } else {

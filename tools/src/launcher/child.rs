@@ -11,7 +11,8 @@ use std::time::Instant;
 
 use swarm_runtime::launch::{self, Control, FromChild};
 
-use super::{ChildRecord, RunOptions, RECORDER};
+use super::{ChildRecord, LaunchError, RunOptions, RECORDER};
+use crate::error::FileError;
 
 /// What a child is in the run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -128,14 +129,14 @@ pub(super) fn spawn_child(
     idx: usize,
     generation: u32,
     tx: &mpsc::Sender<Event>,
-) -> Result<(Child, Option<ChildStdin>), String> {
+) -> Result<(Child, Option<ChildStdin>), LaunchError> {
     let log_file = std::fs::OpenOptions::new()
         .create(true)
         .write(true)
         .append(append)
         .truncate(!append)
         .open(log)
-        .map_err(|e| format!("cannot create {}: {e}", log.display()))?;
+        .map_err(FileError::to("cannot create", log))?;
     cmd.stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::from(log_file));
     let parent = std::process::id() as libc::pid_t;
     // SAFETY: only async-signal-safe calls between fork and exec.
@@ -152,7 +153,7 @@ pub(super) fn spawn_child(
             Ok(())
         });
     }
-    let mut child = cmd.spawn().map_err(|e| format!("cannot start {name}: {e}"))?;
+    let mut child = cmd.spawn().map_err(|error| LaunchError::Spawn { name: name.to_string(), error })?;
     let stdout = child.stdout.take().expect("piped");
     let tx = tx.clone();
     let who = name.to_string();

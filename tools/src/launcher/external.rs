@@ -7,7 +7,9 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::node::Node;
 use iceoryx2::service::ipc::Service as IpcService;
-use swarm_runtime::ipc::{self, RobotTopic};
+use swarm_runtime::ipc::{self, IpcError, RobotTopic};
+
+use super::LaunchError;
 use swarm_runtime::launch::ProcessStats;
 use swarm_runtime::scenario::Scenario;
 
@@ -26,12 +28,11 @@ pub fn is_run_node(name: &str) -> bool {
 /// Is the domain taken by another run? Without outside streams any living node counts (as
 /// [`ipc::domain_is_busy`]); with them only the nodes of a run's own processes do, so an outside
 /// program may join the domain before `swarm run` starts.
-pub fn domain_taken(cfg: &iceoryx2::config::Config, scenario: &Scenario) -> Result<Option<String>, String> {
+pub fn domain_taken(cfg: &iceoryx2::config::Config, scenario: &Scenario) -> Result<Option<String>, IpcError> {
     if scenario.external_streams().is_empty() {
-        return Ok(ipc::domain_is_busy(cfg).map_err(|e| e.to_string())?.then(|| "live nodes found".to_string()));
+        return Ok(ipc::domain_is_busy(cfg)?.then(|| "live nodes found".to_string()));
     }
-    let run: Vec<String> = ipc::alive_nodes(cfg)
-        .map_err(|e| e.to_string())?
+    let run: Vec<String> = ipc::alive_nodes(cfg)?
         .into_iter()
         .filter(|n| is_run_node(&n.name))
         .map(|n| format!("{} (pid {})", n.name, n.pid))
@@ -45,14 +46,14 @@ pub fn service_of(stream: RobotTopic, robot: usize) -> String {
 }
 
 /// Publishers on robot `robot`'s `stream` right now (opens the service with `node`).
-pub fn publisher_count(node: &Node<IpcService>, stream: RobotTopic, robot: usize) -> Result<usize, String> {
+pub fn publisher_count(node: &Node<IpcService>, stream: RobotTopic, robot: usize) -> Result<usize, IpcError> {
     use iceoryx2::service::port_factory::PortFactory;
     let n = match stream {
         RobotTopic::Odometry => ipc::open_odometry(node, robot).map(|f| f.dynamic_config().number_of_publishers()),
         RobotTopic::Neighbors => ipc::open_neighbors(node, robot).map(|f| f.dynamic_config().number_of_publishers()),
         RobotTopic::Command => ipc::open_command(node, robot).map(|f| f.dynamic_config().number_of_publishers()),
     };
-    n.map_err(|e| e.to_string())
+    n
 }
 
 /// Waits until every external stream of `scenario` has its publisher in `domain`, at most
@@ -63,13 +64,13 @@ pub fn wait_for_publishers(
     scenario: &Scenario,
     timeout: Duration,
     stop: &AtomicBool,
-) -> Result<(), String> {
+) -> Result<(), LaunchError> {
     let streams = scenario.external_streams();
     if streams.is_empty() {
         return Ok(());
     }
-    let cfg = ipc::domain_config(domain).map_err(|e| e.to_string())?;
-    let node = ipc::create_node(&cfg, LAUNCHER_NODE).map_err(|e| e.to_string())?;
+    let cfg = ipc::domain_config(domain)?;
+    let node = ipc::create_node(&cfg, LAUNCHER_NODE)?;
     let names: Vec<String> = streams.iter().map(|&(s, r)| service_of(s, r)).collect();
     eprintln!(
         "swarm: waiting up to {:.0} s for the external publisher(s) of {} in domain `{domain}`",
@@ -88,23 +89,23 @@ pub fn wait_for_publishers(
             return Ok(());
         }
         if stop.load(Ordering::SeqCst) {
-            return Err("interrupted while waiting for the external publishers".into());
+            return Err(LaunchError::Interrupted { during: "while waiting for the external publishers" });
         }
         if Instant::now() >= deadline {
-            let list: Vec<String> = missing
+            let missing: Vec<String> = missing
                 .iter()
                 .map(|&k| {
                     let (s, r) = streams[k];
                     format!("{} (robot {r}'s {} stream is external)", names[k], s.suffix())
                 })
                 .collect();
-            return Err(format!(
-                "no publisher appeared on {} within {:.0} s: start the outside publisher in domain `{domain}` (prefix `{}`, root `{}`) or make the stream `sim` again (scenario [[streams]], swarm run --external)",
-                list.join(", "),
-                timeout.as_secs_f64(),
-                ipc::domain_prefix(domain),
-                ipc::domain_root(domain).display()
-            ));
+            return Err(LaunchError::MissingPublishers {
+                missing,
+                timeout,
+                domain: domain.to_string(),
+                prefix: ipc::domain_prefix(domain),
+                root: ipc::domain_root(domain),
+            });
         }
         std::thread::sleep(Duration::from_millis(20));
     }

@@ -15,6 +15,7 @@
 //! (spawning it, its stdout reader, the control lines it is sent).
 
 pub mod child;
+mod error;
 pub mod external;
 mod results;
 mod run_record;
@@ -30,6 +31,7 @@ use swarm_runtime::faults::{FaultCounters, FaultEvent};
 use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::Prepared;
 
+pub use error::LaunchError;
 pub use run_record::{ChildRecord, RunRecord};
 
 /// How the world is clocked.
@@ -121,7 +123,7 @@ pub fn default_bin_dir() -> PathBuf {
 }
 
 /// Launches the run and blocks until it ends. `stop` is the launcher's stop flag (Ctrl-C).
-pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunOutcome, String> {
+pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunOutcome, LaunchError> {
     supervisor::Supervisor::preflight(prep, opts, stop)?.run()
 }
 

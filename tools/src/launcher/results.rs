@@ -12,7 +12,7 @@ use swarm_runtime::metrics::Summary;
 
 use super::stop::stop_all;
 use super::supervisor::Supervisor;
-use super::{external, RunOutcome};
+use super::{external, LaunchError, RunOutcome};
 
 impl Supervisor<'_> {
     /// Stop: every child at once (SIGTERM; the world writes its summary), SIGKILL after the
@@ -51,7 +51,12 @@ impl Supervisor<'_> {
 
     /// Collects what the children wrote, writes the merged files and the final `run.json`, and
     /// returns the outcome — or the run's error with where its results so far are.
-    pub(super) fn results(mut self, result: Result<(), String>, stop_s: f64, wall: f64) -> Result<RunOutcome, String> {
+    pub(super) fn results(
+        mut self,
+        result: Result<(), LaunchError>,
+        stop_s: f64,
+        wall: f64,
+    ) -> Result<RunOutcome, LaunchError> {
         let dir = self.opts.out.clone();
         let all_stats = self.collect_stats();
         let mut faults = std::mem::take(&mut self.faults);
@@ -70,7 +75,7 @@ impl Supervisor<'_> {
         self.record.wall_s = Some(wall);
         self.record.events = events.len();
         self.finish_record(&result);
-        result.map_err(|e| format!("{e}\n{note}"))?;
+        result.map_err(|e| LaunchError::WithResults { error: Box::new(e), note })?;
         latency?;
         let input_report = external::input_report(&all_stats);
         let summary = read_summary(&dir)?;
@@ -94,12 +99,13 @@ impl Supervisor<'_> {
     }
 
     /// `run.json` at the end: the children, how the run ended.
-    fn finish_record(&mut self, result: &Result<(), String>) {
+    fn finish_record(&mut self, result: &Result<(), LaunchError>) {
         self.record.children = super::child::children_record(&self.procs);
         match result {
             Err(e) => {
-                self.record.status = format!("failed: {}", e.lines().next().unwrap_or(e));
-                self.record.error = Some(e.clone());
+                let e = e.to_string();
+                self.record.status = format!("failed: {}", e.lines().next().unwrap_or(&e));
+                self.record.error = Some(e);
             }
             Ok(()) if self.interrupted => self.record.status = "interrupted".into(),
             Ok(()) => self.record.status = "finished".into(),
@@ -139,9 +145,8 @@ fn results_note(dir: &Path) -> (Option<String>, String) {
 }
 
 /// The world's `summary.json`.
-fn read_summary(dir: &Path) -> Result<Summary, String> {
-    let summary_path = dir.join("summary.json");
-    let text = std::fs::read_to_string(&summary_path)
-        .map_err(|e| format!("the world wrote no summary ({}): {e}", summary_path.display()))?;
-    serde_json::from_str(&text).map_err(|e| format!("cannot read {}: {e}", summary_path.display()))
+fn read_summary(dir: &Path) -> Result<Summary, LaunchError> {
+    let path = dir.join("summary.json");
+    let text = std::fs::read_to_string(&path).map_err(|error| LaunchError::NoSummary { path: path.clone(), error })?;
+    serde_json::from_str(&text).map_err(|error| LaunchError::BadJson { verb: "read", path, error })
 }

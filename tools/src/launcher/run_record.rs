@@ -5,6 +5,9 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use swarm_runtime::launch;
 
+use super::LaunchError;
+use crate::error::FileError;
+
 /// `run.json`: what the run is doing or how it ended, written whenever that changes.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct RunRecord {
@@ -51,10 +54,10 @@ pub struct ChildRecord {
 
 impl RunRecord {
     /// Reads `<dir>/run.json`.
-    pub fn read(dir: &Path) -> Result<Self, String> {
+    pub fn read(dir: &Path) -> Result<Self, LaunchError> {
         let p = dir.join("run.json");
-        let text = std::fs::read_to_string(&p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
-        serde_json::from_str(&text).map_err(|e| format!("cannot parse {}: {e}", p.display()))
+        let text = std::fs::read_to_string(&p).map_err(FileError::to("cannot read", &p))?;
+        serde_json::from_str(&text).map_err(|error| LaunchError::BadJson { verb: "parse", path: p, error })
     }
 
     pub(super) fn write(&self, dir: &Path) {

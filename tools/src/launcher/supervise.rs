@@ -12,10 +12,11 @@ use swarm_runtime::launch::Control;
 
 use super::child::{describe, how, send_start, spawn_child, tell_world, Event, Role};
 use super::supervisor::Supervisor;
+use super::LaunchError;
 
 impl Supervisor<'_> {
     /// Watches until the world ends, the world or the sensor fails, or we are told to stop.
-    pub(super) fn supervise(&mut self) -> Result<(), String> {
+    pub(super) fn supervise(&mut self) -> Result<(), LaunchError> {
         loop {
             if self.stop.load(Ordering::SeqCst) {
                 self.interrupted = true;
@@ -49,7 +50,7 @@ impl Supervisor<'_> {
     /// Reaps the children that ended (a restarted agent that does not connect in time is
     /// killed first). `Ok(true)` when the world finished; an error when the world, the sensor or
     /// the recorder failed.
-    fn reap(&mut self) -> Result<bool, String> {
+    fn reap(&mut self) -> Result<bool, LaunchError> {
         let mut world_done = false;
         let mut changed = false;
         let mut result = Ok(());
@@ -82,7 +83,7 @@ impl Supervisor<'_> {
     }
 
     /// World, sensor or recorder `idx` ended with `st`: the launcher's event and the run's error.
-    fn process_failed(&mut self, idx: usize, st: ExitStatus) -> String {
+    fn process_failed(&mut self, idx: usize, st: ExitStatus) -> LaunchError {
         let p = &self.procs[idx];
         let msg = describe(p, st);
         let event = FaultEvent {
@@ -92,7 +93,7 @@ impl Supervisor<'_> {
             detail: format!("{} {}", p.name, how(st)),
         };
         self.events.push(event);
-        format!("the run failed: {msg}")
+        LaunchError::ProcessFailed { description: msg }
     }
 
     /// Robot `i`'s agent (child `idx`) ended with `st`: the world applies the fallback; the
@@ -129,6 +130,7 @@ impl Supervisor<'_> {
                 eprintln!("swarm: restarted robot_agent-{i} ({} of {})", p.restarts, self.opts.restarts);
             }
             Err(e) => {
+                let e = e.to_string();
                 let event =
                     FaultEvent { t_s: self.since_start(), robot: Some(i), event: "restart_failed".into(), detail: e };
                 self.events.push(event);

@@ -14,7 +14,8 @@ use swarm_runtime::ipc;
 use swarm_runtime::scenario::{Prepared, Scenario};
 
 use super::child::{children_record, describe, send_start, spawn_child, Event, Proc, Role};
-use super::{external, RunOptions, RunOutcome, RunRecord};
+use super::{external, LaunchError, RunOptions, RunOutcome, RunRecord};
+use crate::error::FileError;
 
 /// One launch in progress: the options, the children, what `run.json` says, and the faults the
 /// launcher itself saw.
@@ -44,24 +45,21 @@ pub(super) struct Supervisor<'a> {
 impl<'a> Supervisor<'a> {
     /// Preflight: the domain is free (stale nodes of crashed runs removed, leftover files of a
     /// domain nobody lives in removed) and every binary the run needs is there.
-    pub(super) fn preflight(prep: &'a Prepared, opts: &'a RunOptions, stop: &'a AtomicBool) -> Result<Self, String> {
+    pub(super) fn preflight(prep: &'a Prepared, opts: &'a RunOptions, stop: &'a AtomicBool) -> Result<Self, LaunchError> {
         let sc = &prep.scenario;
-        let cfg = ipc::domain_config(&opts.domain).map_err(|e| e.to_string())?;
-        let stale = ipc::cleanup_stale(&cfg).map_err(|e| e.to_string())?;
+        let cfg = ipc::domain_config(&opts.domain)?;
+        let stale = ipc::cleanup_stale(&cfg)?;
         if let Some(why) = external::domain_taken(&cfg, sc)? {
-            return Err(format!(
-                "iceoryx2 domain `{}` is in use by another run ({why}); wait for it to end or pick another with --domain NAME",
-                opts.domain
-            ));
+            return Err(LaunchError::DomainInUse { domain: opts.domain.clone(), why });
         }
         check_binaries(opts)?;
         // Nobody lives in the domain: whatever files it has are left from a run that crashed.
         // (Outside programs of external streams may already be there: then nothing is removed.)
-        let cleaned_files = if ipc::domain_is_busy(&cfg).map_err(|e| e.to_string())? {
+        let cleaned_files = if ipc::domain_is_busy(&cfg)? {
             0
         } else {
             ipc::remove_domain_files(&opts.domain)
-                .map_err(|e| format!("cannot remove the stale files of domain `{}`: {e}", opts.domain))?
+                .map_err(|error| LaunchError::StaleFiles { domain: opts.domain.clone(), error })?
         };
         if stale.cleaned > 0 || cleaned_files > 0 {
             eprintln!(
@@ -101,7 +99,7 @@ impl<'a> Supervisor<'a> {
 
     /// Every phase, in order. Whatever fails after the run directory exists still stops and
     /// reaps every child, cleans the domain and leaves the results so far.
-    pub(super) fn run(mut self) -> Result<RunOutcome, String> {
+    pub(super) fn run(mut self) -> Result<RunOutcome, LaunchError> {
         self.prepare_run_dir()?;
         let result = self
             .spawn_all()
@@ -138,14 +136,13 @@ impl<'a> Supervisor<'a> {
 
     /// The run directory: `logs/`, `stats/`, `scenario.toml`, no results of an earlier run in
     /// it, and `run.json` saying `starting`.
-    fn prepare_run_dir(&mut self) -> Result<(), String> {
+    fn prepare_run_dir(&mut self) -> Result<(), LaunchError> {
         let dir = &self.opts.out;
         std::fs::create_dir_all(dir.join("logs"))
-            .map_err(|e| format!("cannot create run directory {}: {e}", dir.display()))?;
-        std::fs::create_dir_all(dir.join("stats"))
-            .map_err(|e| format!("cannot create {}: {e}", dir.join("stats").display()))?;
+            .map_err(|error| LaunchError::RunDir { path: dir.clone(), error })?;
+        std::fs::create_dir_all(dir.join("stats")).map_err(FileError::to("cannot create", &dir.join("stats")))?;
         std::fs::write(&self.scenario_path, self.sc.to_toml())
-            .map_err(|e| format!("cannot write {}: {e}", self.scenario_path.display()))?;
+            .map_err(FileError::to("cannot write", &self.scenario_path))?;
         swarm_runtime::latency::clear_run(dir);
         let _ = std::fs::remove_file(dir.join(crate::recorder::RECORD_FILE));
         for f in ["summary.json", "summary.partial.json", "events.json", "stats.json"] {
@@ -164,7 +161,7 @@ impl<'a> Supervisor<'a> {
 
     /// Spawns world, sensor, one agent per robot whose command is not external (an external
     /// command means an outside controller) and the recorder; stops at the first that fails.
-    fn spawn_all(&mut self) -> Result<(), String> {
+    fn spawn_all(&mut self) -> Result<(), LaunchError> {
         let sc = self.sc;
         let mut roles = vec![Role::World, Role::Sensor];
         roles.extend((0..sc.robots).filter(|&i| !sc.is_external(ipc::RobotTopic::Command, i)).map(Role::Agent));
@@ -182,7 +179,7 @@ impl<'a> Supervisor<'a> {
         result
     }
 
-    fn spawn(&mut self, idx: usize, role: Role) -> Result<(), String> {
+    fn spawn(&mut self, idx: usize, role: Role) -> Result<(), LaunchError> {
         let name = role.name();
         let log = self.opts.out.join("logs").join(format!("{name}.log"));
         let cmd = role.command(self.opts, &self.scenario_path);
@@ -202,12 +199,12 @@ impl<'a> Supervisor<'a> {
     }
 
     /// Waits until every child is connected (sends its `Ready` frame).
-    fn wait_ready(&mut self) -> Result<(), String> {
+    fn wait_ready(&mut self) -> Result<(), LaunchError> {
         let mut ready = vec![false; self.procs.len()];
         let deadline = Instant::now() + self.opts.ready_timeout;
         while !ready.iter().all(|r| *r) {
             if self.stop.load(Ordering::SeqCst) {
-                return Err("interrupted before the start".into());
+                return Err(LaunchError::Interrupted { during: "before the start" });
             }
             match self.rx.recv_timeout(Duration::from_millis(50)) {
                 Ok(Event::Ready(i, _)) => ready[i] = true,
@@ -217,36 +214,29 @@ impl<'a> Supervisor<'a> {
                     if Instant::now() > deadline {
                         let missing: Vec<_> =
                             self.procs.iter().zip(&ready).filter(|(_, r)| !**r).map(|(p, _)| p.name.clone()).collect();
-                        return Err(format!(
-                            "timed out after {:?} waiting for {} to connect",
-                            self.opts.ready_timeout,
-                            missing.join(", ")
-                        ));
+                        return Err(LaunchError::ReadyTimeout { timeout: self.opts.ready_timeout, missing });
                     }
                 }
-                Err(mpsc::RecvTimeoutError::Disconnected) => return Err("lost the children's output".into()),
+                Err(mpsc::RecvTimeoutError::Disconnected) => return Err(LaunchError::LostOutput),
             }
         }
         Ok(())
     }
 
     /// Child `i` closed its stdout before its `Ready` frame: reaps it and says why it failed.
-    fn failed_to_start(&mut self, i: usize) -> String {
+    fn failed_to_start(&mut self, i: usize) -> LaunchError {
         let p = &mut self.procs[i];
         p.status = p.child.wait().ok();
-        match p.status {
-            Some(st) => format!("{} failed to start: {}", p.name, describe(p, st)),
-            None => format!("{} failed to start", p.name),
-        }
+        LaunchError::FailedToStart { name: p.name.clone(), why: p.status.map(|st| describe(p, st)) }
     }
 
     /// Sends every child the common start time; `run.json` then says `running`.
-    fn start(&mut self) -> Result<(), String> {
+    fn start(&mut self) -> Result<(), LaunchError> {
         let mut result = Ok(());
         for p in &mut self.procs {
             if let Some(s) = p.stdin.as_mut() {
                 if let Err(e) = send_start(s, self.t0) {
-                    result = Err(format!("cannot send the start time to {}: {e}", p.name));
+                    result = Err(LaunchError::SendStart { name: p.name.clone(), error: e });
                     break;
                 }
                 // keep the pipe open: a child sees EOF only if the launcher dies
@@ -260,14 +250,11 @@ impl<'a> Supervisor<'a> {
 }
 
 /// Every binary the run needs is in the bin directory.
-fn check_binaries(opts: &RunOptions) -> Result<(), String> {
+fn check_binaries(opts: &RunOptions) -> Result<(), LaunchError> {
     let bins = ["world", "relative_sensor", "robot_agent", "swarm"];
     for b in bins.into_iter().filter(|b| opts.record || *b != "swarm") {
         if !opts.bin_dir.join(b).is_file() {
-            return Err(format!(
-                "cannot find the `{b}` binary in {}; build the workspace first: cargo build --release --workspace",
-                opts.bin_dir.display()
-            ));
+            return Err(LaunchError::MissingBinary { binary: b, dir: opts.bin_dir.clone() });
         }
     }
     Ok(())

@@ -19,6 +19,7 @@
 //! [`writer`] is the MCAP writer, [`process`] the `swarm record` process, [`reader`] reads a
 //! recording back.
 
+mod error;
 pub mod process;
 pub mod reader;
 pub mod writer;
@@ -28,6 +29,7 @@ use std::time::Duration;
 use swarm_runtime::ipc::services;
 use swarm_runtime::schema::{self, MsgDef};
 
+pub use error::RecordError;
 pub use process::run_recorder;
 pub use reader::{for_each_flat, read_file, Recording, TruthSample};
 pub use writer::McapRecorder;

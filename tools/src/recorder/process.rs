@@ -18,7 +18,7 @@ use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, RecorderProgress, Truth};
 use swarm_runtime::scenario::Scenario;
 
-use super::{McapRecorder, Topic, REALTIME_DRAIN, REALTIME_NICE, RECORD_FILE};
+use super::{McapRecorder, RecordError, Topic, REALTIME_DRAIN, REALTIME_NICE, RECORD_FILE};
 
 type IpcService = iceoryx2::prelude::ipc::Service;
 type FileRecorder = McapRecorder<BufWriter<File>>;
@@ -49,11 +49,11 @@ struct Passes {
 /// Receives every sample waiting on `sub`, zero-copy, and hands it to `f`; returns how many.
 fn drain<T: Message>(
     sub: &Subscriber<IpcService, T, ()>,
-    mut f: impl FnMut(&T) -> Result<(), String>,
+    mut f: impl FnMut(&T) -> Result<(), RecordError>,
 ) -> anyhow::Result<u64> {
     let mut n = 0;
     while let Some(s) = sub.receive().map_err(|e| anyhow!("receiving a sample: {e:?}"))? {
-        f(s.payload()).map_err(anyhow::Error::msg)?;
+        f(s.payload())?;
         n += 1;
     }
     Ok(n)
@@ -70,9 +70,9 @@ pub fn run_recorder(args: &ChildArgs) -> anyhow::Result<()> {
     let path = args.run_dir.join(RECORD_FILE);
     let file = File::create(&path).map_err(|err| anyhow!("cannot create {}: {err}", path.display()))?;
     let mut rec =
-        McapRecorder::new(BufWriter::with_capacity(1 << 20, file), &sc, n, mode).map_err(anyhow::Error::msg)?;
+        McapRecorder::new(BufWriter::with_capacity(1 << 20, file), &sc, n, mode)?;
 
-    launch::ready_and_wait_start(args, ipc::monotonic_ns).map_err(|e| anyhow!("{e}"))?;
+    launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
     if !args.lockstep {
         // SAFETY: plain setpriority(2) on this process.
         unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, REALTIME_NICE) };
@@ -175,7 +175,7 @@ fn finish(
     for (k, v) in rec.counts() {
         stats.extra.insert(k, v as f64);
     }
-    let mut w = rec.finish(BTreeMap::from([("mode".to_string(), mode.to_string())])).map_err(anyhow::Error::msg)?;
+    let mut w = rec.finish(BTreeMap::from([("mode".to_string(), mode.to_string())]))?;
     w.flush().map_err(|err| anyhow!("writing {}: {err}", path.display()))?;
     drop(w);
     if lost > 0 {

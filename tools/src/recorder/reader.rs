@@ -7,7 +7,8 @@ use std::path::Path;
 use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, RobotTruth};
 use swarm_runtime::schema;
 
-use super::Topic;
+use super::{RecordError, Topic};
+use crate::error::FileError;
 
 /// One truth sample as recorded: the stamps and the valid robots.
 #[derive(Debug, Clone, PartialEq)]
@@ -32,18 +33,17 @@ pub struct Recording {
 }
 
 /// Reads a whole MCAP file into memory.
-pub fn read_file(path: &Path) -> Result<Vec<u8>, String> {
-    std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))
+pub fn read_file(path: &Path) -> Result<Vec<u8>, RecordError> {
+    Ok(std::fs::read(path).map_err(FileError::to("cannot read", path))?)
 }
 
 impl Recording {
     /// Reads `path` (calls `progress` with the bytes of the file consumed so far, now and then).
-    pub fn read(path: &Path, mut progress: impl FnMut(u64, u64)) -> Result<Self, String> {
+    pub fn read(path: &Path, mut progress: impl FnMut(u64, u64)) -> Result<Self, RecordError> {
         let buf = read_file(path)?;
-        let bad = |e: mcap::McapError| format!("{} is not a readable MCAP file: {e}", path.display());
-        let summary = mcap::Summary::read(&buf).map_err(bad)?.ok_or_else(|| {
-            format!("{} has no summary section (the recorder did not finish it; was it killed?)", path.display())
-        })?;
+        let bad = |error: mcap::McapError| RecordError::NotMcap { path: path.to_path_buf(), error };
+        let summary =
+            mcap::Summary::read(&buf).map_err(bad)?.ok_or_else(|| RecordError::NoSummary { path: path.to_path_buf() })?;
         let mut rec = Recording::default();
         for idx in &summary.metadata_indexes {
             let m = mcap::read::metadata(&buf, idx).map_err(bad)?;
@@ -70,10 +70,14 @@ impl Recording {
         }
         for (k, m) in mcap::MessageStream::new(&buf).map_err(bad)?.enumerate() {
             let m = m.map_err(bad)?;
-            let topic = Topic::parse(&m.channel.topic)
-                .ok_or_else(|| format!("{}: unknown channel {}", path.display(), m.channel.topic))?;
-            let wrong = || {
-                format!("{}: a message on {} does not decode as {}", path.display(), m.channel.topic, topic.def().name)
+            let topic = Topic::parse(&m.channel.topic).ok_or_else(|| RecordError::UnknownChannel {
+                path: Some(path.to_path_buf()),
+                topic: m.channel.topic.clone(),
+            })?;
+            let wrong = || RecordError::Undecodable {
+                path: path.to_path_buf(),
+                topic: m.channel.topic.clone(),
+                def: topic.def().name,
             };
             match topic {
                 Topic::Truth => {
@@ -112,26 +116,30 @@ impl Recording {
 }
 
 /// Decodes every message of an MCAP file through its schema's definition (the generic path a
-/// foreign reader takes, see [`schema::flatten`]) and calls `f(topic, log_time, flat)`.
+/// foreign reader takes, see [`schema::flatten`]) and calls `f(topic, log_time, flat)`; an error
+/// of `f` ends the loop and is returned.
 pub fn for_each_flat(
     buf: &[u8],
-    mut f: impl FnMut(&str, u64, &schema::Flat) -> Result<(), String>,
-) -> Result<u64, String> {
-    let bad = |e: mcap::McapError| format!("not a readable MCAP file: {e}");
+    mut f: impl FnMut(&str, u64, &schema::Flat) -> Result<(), RecordError>,
+) -> Result<u64, RecordError> {
     let mut n = 0;
-    for m in mcap::MessageStream::new(buf).map_err(bad)? {
-        let m = m.map_err(bad)?;
-        let topic = Topic::parse(&m.channel.topic).ok_or_else(|| format!("unknown channel {}", m.channel.topic))?;
+    for m in mcap::MessageStream::new(buf).map_err(RecordError::NotMcapBuffer)? {
+        let m = m.map_err(RecordError::NotMcapBuffer)?;
+        let topic = Topic::parse(&m.channel.topic)
+            .ok_or_else(|| RecordError::UnknownChannel { path: None, topic: m.channel.topic.clone() })?;
         let def = topic.def();
         if let Some(s) = &m.channel.schema {
             if s.name != def.name || s.encoding != schema::SCHEMA_ENCODING {
-                return Err(format!(
-                    "channel {} has schema {} ({}), expected {}",
-                    m.channel.topic, s.name, s.encoding, def.name
-                ));
+                return Err(RecordError::WrongSchema {
+                    topic: m.channel.topic.clone(),
+                    schema: s.name.clone(),
+                    encoding: s.encoding.clone(),
+                    expected: def.name,
+                });
             }
         }
-        let flat = schema::flatten(def, &m.data).map_err(|e| format!("{}: {e}", m.channel.topic))?;
+        let flat = schema::flatten(def, &m.data)
+            .map_err(|error| RecordError::Decode { topic: m.channel.topic.clone(), error })?;
         f(&m.channel.topic, m.log_time, &flat)?;
         n += 1;
     }

@@ -10,7 +10,7 @@ use swarm_runtime::msg::Header;
 use swarm_runtime::scenario::Scenario;
 use swarm_runtime::schema;
 
-use super::Topic;
+use super::{RecordError, Topic};
 
 /// Per-channel bookkeeping of the recorder.
 #[derive(Debug, Clone, Default)]
@@ -41,14 +41,14 @@ pub struct McapRecorder<W: Write + Seek> {
     scratch: Vec<u8>,
 }
 
-fn mcap_err(what: &str) -> impl Fn(mcap::McapError) -> String + '_ {
-    move |e| format!("{what}: {e}")
+fn mcap_err(what: &'static str) -> impl Fn(mcap::McapError) -> RecordError {
+    move |error| RecordError::Mcap { what, error }
 }
 
 impl<W: Write + Seek> McapRecorder<W> {
     /// Starts a recording of `robots` robots on `w`: header, schemas, channels, the `swarm`
     /// metadata and the scenario attachment.
-    pub fn new(w: W, sc: &Scenario, robots: usize, mode: &str) -> Result<Self, String> {
+    pub fn new(w: W, sc: &Scenario, robots: usize, mode: &str) -> Result<Self, RecordError> {
         let opts = mcap::WriteOptions::new()
             .profile("ros1")
             .library(format!("swarm {}", env!("CARGO_PKG_VERSION")))
@@ -63,7 +63,7 @@ impl<W: Write + Seek> McapRecorder<W> {
                 .map_err(mcap_err("writing a schema"))?;
             schema_ids.insert(def.name, id);
         }
-        let mut channel = |topic: Topic| -> Result<ChannelState, String> {
+        let mut channel = |topic: Topic| -> Result<ChannelState, RecordError> {
             let id = writer
                 .add_channel(schema_ids[topic.def().name], &topic.name(), schema::MESSAGE_ENCODING, &BTreeMap::new())
                 .map_err(mcap_err("writing a channel"))?;
@@ -100,17 +100,17 @@ impl<W: Write + Seek> McapRecorder<W> {
         Ok(Self { writer, truth, odometry, neighbors, command, scratch: Vec::with_capacity(16 << 10) })
     }
 
-    fn state(&mut self, topic: Topic) -> Result<&mut ChannelState, String> {
+    fn state(&mut self, topic: Topic) -> Result<&mut ChannelState, RecordError> {
         let s = match topic {
             Topic::Truth => Some(&mut self.truth),
             Topic::Odometry(i) => self.odometry.get_mut(i),
             Topic::Neighbors(i) => self.neighbors.get_mut(i),
             Topic::Command(i) => self.command.get_mut(i),
         };
-        s.ok_or_else(|| format!("no channel for {}", topic.name()))
+        s.ok_or_else(|| RecordError::NoChannel(topic.name()))
     }
 
-    fn write_bytes(&mut self, topic: Topic, h: &Header, bytes: &[u8]) -> Result<(), String> {
+    fn write_bytes(&mut self, topic: Topic, h: &Header, bytes: &[u8]) -> Result<(), RecordError> {
         let st = self.state(topic)?;
         st.saw(h.seq);
         let header = MessageHeader {
@@ -124,7 +124,7 @@ impl<W: Write + Seek> McapRecorder<W> {
 
     /// Records one sample of `topic` (a truth sample in its compact wire form, the others as
     /// their bytes).
-    pub fn write<T: Message>(&mut self, topic: Topic, v: &T) -> Result<(), String> {
+    pub fn write<T: Message>(&mut self, topic: Topic, v: &T) -> Result<(), RecordError> {
         if let Some(t) = (v as &dyn std::any::Any).downcast_ref::<swarm_runtime::msg::Truth>() {
             let mut buf = std::mem::take(&mut self.scratch);
             buf.clear();
@@ -167,7 +167,7 @@ impl<W: Write + Seek> McapRecorder<W> {
 
     /// Writes the `recorder` metadata ([`Self::counts`] and `extra`) and the summary; returns
     /// the writer's output.
-    pub fn finish(mut self, extra: BTreeMap<String, String>) -> Result<W, String> {
+    pub fn finish(mut self, extra: BTreeMap<String, String>) -> Result<W, RecordError> {
         let mut meta: BTreeMap<String, String> = self.counts().into_iter().map(|(k, v)| (k, v.to_string())).collect();
         meta.extend(extra);
         self.writer
