@@ -204,7 +204,7 @@ pub enum HilError {
     NotStarted { domain: String, timeout: Duration },
     /// The run ended while the harness waited (`what`: for what), with the launcher's error.
     #[error("{what}: {error}")]
-    RunFailed { what: String, error: LaunchError },
+    RunFailed { what: String, error: Box<LaunchError> },
     /// The run ended normally while the harness waited.
     #[error("{what} (the run ended normally)")]
     RunEnded { what: String },
@@ -395,7 +395,7 @@ impl Hil {
         let handle = self.run.borrow_mut().take();
         let what = what.to_string();
         match handle.map(|h| h.join()) {
-            Some(Ok(Err(error))) => HilError::RunFailed { what, error },
+            Some(Ok(Err(error))) => HilError::RunFailed { what, error: Box::new(error) },
             Some(Ok(Ok(_))) => HilError::RunEnded { what },
             Some(Err(_)) => HilError::LauncherPanicked { what: Some(what) },
             None => HilError::NoRun(what),
