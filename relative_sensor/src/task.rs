@@ -57,7 +57,7 @@ impl Sensor {
 
     /// Is `t_ns` a control tick (the agents are woken by the samples of these)?
     pub fn is_control_tick(&self, t_ns: u64) -> bool {
-        t_ns % self.control_period_ns == 0
+        t_ns.is_multiple_of(self.control_period_ns)
     }
 
     /// Should this truth sample be sensed? It must be newer than the last one sensed; in

@@ -84,9 +84,12 @@ fn shown_scenario_validates_unchanged() {
     assert!(ok, "{err}");
 }
 
+/// A scenario edit: the TOML text in, the edited text out.
+type Edit = Box<dyn Fn(String) -> String>;
+
 #[test]
 fn bad_scenarios_fail_naming_the_field() {
-    let cases: Vec<(&str, Box<dyn Fn(String) -> String>, &str)> = vec![
+    let cases: Vec<(&str, Edit, &str)> = vec![
         ("r_a <= r_s", Box::new(|t| replace_line(t, "r_a", "0.1")), "controller.r_a"),
         ("r_d <= r_c", Box::new(|t| replace_line(t, "r_d", "0.5")), "controller.r_d"),
         ("negative radius", Box::new(|t| replace_line(t, "r_s", "-0.2")), "controller.r_s"),

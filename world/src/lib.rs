@@ -125,7 +125,7 @@ impl World {
     }
     /// Is the current step a control tick?
     pub fn is_control_tick(&self) -> bool {
-        self.step % self.control_every == 0
+        self.step.is_multiple_of(self.control_every)
     }
     /// The robots.
     pub fn robots(&self) -> &[Robot] {
@@ -138,7 +138,7 @@ impl World {
 
     /// Canonical step 1: at a noise tick draw new n_p, n_v for every robot (robot order).
     pub fn begin_step(&mut self) {
-        if self.step % self.noise_every != 0 {
+        if !self.step.is_multiple_of(self.noise_every) {
             return;
         }
         for (r, s) in self.robots.iter_mut().zip(self.noise.iter_mut()) {
