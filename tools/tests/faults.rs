@@ -12,7 +12,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use support::{assert_clean, json};
-use swarm_runtime::faults::{FaultCounters, FaultEvent, Window};
+use swarm_runtime::faults::{FaultCounters, FaultEvent, FaultKind, Window};
 use swarm_runtime::ipc;
 use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::Scenario;
@@ -66,7 +66,7 @@ fn kill(pid: u32, sig: i32) {
 }
 
 fn find<'a>(ev: &'a [FaultEvent], robot: usize, what: &str) -> Option<&'a FaultEvent> {
-    ev.iter().find(|e| e.robot == Some(robot) && e.event == what)
+    ev.iter().find(|e| e.robot == Some(robot) && e.event.as_str() == what)
 }
 
 /// Makes this test process the reaper of orphaned descendants (the children of a launcher we
@@ -226,7 +226,7 @@ fn a_killed_world_stops_the_run_and_keeps_the_results_so_far() {
     let names: Vec<&str> = stats["processes"].as_array().unwrap().iter().map(|p| p["name"].as_str().unwrap()).collect();
     assert!(names.contains(&"relative_sensor") && names.contains(&"robot_agent-0"), "{names:?}");
     let ev = events(&dir);
-    assert!(ev.iter().any(|e| e.event == "process_failed" && e.detail.contains("world")), "{ev:?}");
+    assert!(ev.iter().any(|e| e.event == FaultKind::ProcessFailed && e.detail.contains("world")), "{ev:?}");
     assert_clean(&o.domain);
 }
 

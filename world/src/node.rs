@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::Context;
-use swarm_runtime::faults::FaultEvent;
+use swarm_runtime::faults::{FaultEvent, FaultKind};
 use swarm_runtime::ipc::{self, GateSync, Pacer, RecorderGate, TopicPublisher, TopicSubscriber};
 use swarm_runtime::latency::{ActuationLog, Histogram, ProcessLatency};
 use swarm_runtime::launch::{self, ChildArgs, Control, ControlInbox, FileWriter, ProcessStats};
@@ -338,7 +338,7 @@ impl<'a> WorldNode<'a> {
         if self.stopped_early && self.inbox.as_ref().is_some_and(gone) {
             let t_ns = self.plant.world().time_ns();
             let detail = "the launcher's pipe closed; the world stopped";
-            self.events.push(FaultEvent::at(t_ns, None, "launcher_gone", detail));
+            self.events.push(FaultEvent::at(t_ns, None, FaultKind::LauncherGone, detail));
         }
         let path = self.args.run_dir.join("summary.json");
         let json = serde_json::to_string_pretty(&self.plant.summary(self.mode())).expect("summary serialises");

@@ -13,7 +13,7 @@
 //! [`Plant::agent_restarted`] and [`Plant::agent_unresponsive`]. The task never touches
 //! iceoryx2, clocks, threads or files: wall-clock waits are the caller's, and it reports them.
 
-use swarm_runtime::faults::{CommandWatchdog, FaultCounters, FaultEvent, OdometryFaults};
+use swarm_runtime::faults::{CommandWatchdog, FaultCounters, FaultEvent, FaultKind, OdometryFaults};
 use swarm_runtime::metrics::{Metrics, Summary};
 use swarm_runtime::msg::{Command, Header, Odometry, RobotTruth, Truth, FLAG_ACTIVE, FLAG_NO_COMMAND};
 use swarm_runtime::scenario::{Prepared, RobotTopic};
@@ -195,7 +195,7 @@ impl<'a> Plant<'a> {
         if robot < self.robots() {
             self.given_up[robot] = true;
             self.watchdog.agent_died(robot);
-            self.events.push(FaultEvent::at(self.world.time_ns(), Some(robot), "agent_died", how));
+            self.events.push(FaultEvent::at(self.world.time_ns(), Some(robot), FaultKind::AgentDied, how));
         }
     }
 
@@ -203,7 +203,7 @@ impl<'a> Plant<'a> {
     pub fn agent_restarted(&mut self, robot: usize) {
         if robot < self.robots() {
             let e =
-                FaultEvent::at(self.world.time_ns(), Some(robot), "agent_restarted", "a new agent process is running");
+                FaultEvent::at(self.world.time_ns(), Some(robot), FaultKind::AgentRestarted, "a new agent process is running");
             self.events.push(e);
         }
     }
@@ -214,7 +214,7 @@ impl<'a> Plant<'a> {
         if robot < self.robots() {
             self.given_up[robot] = true;
             let detail = format!("no command within {waited_s:.1} s of wall time; not waited for any more");
-            self.events.push(FaultEvent::at(self.world.time_ns(), Some(robot), "agent_unresponsive", detail));
+            self.events.push(FaultEvent::at(self.world.time_ns(), Some(robot), FaultKind::AgentUnresponsive, detail));
         }
     }
 
@@ -435,7 +435,7 @@ mod tests {
         assert_eq!(p.stats().commands_from[3], 6);
         p.end_step();
         assert_eq!(p.fault_counters().fallbacks, 6, "every robot, robot 3 too");
-        assert!(p.events().iter().any(|e| e.event == "fallback" && e.robot == Some(3)));
+        assert!(p.events().iter().any(|e| e.event == FaultKind::Fallback && e.robot == Some(3)));
     }
 
     #[test]
@@ -492,7 +492,7 @@ mod tests {
                 _ => assert_eq!(fallbacks, 6, "step {k}"),
             }
         }
-        let f = p.events().iter().find(|e| e.event == "fallback").unwrap();
+        let f = p.events().iter().find(|e| e.event == FaultKind::Fallback).unwrap();
         assert_eq!((f.t_s, f.robot), (0.1, Some(1)));
         // brake (a = −k_v·v): robot 0, moving, decelerates
         let r = p.world().robots()[0];

@@ -6,7 +6,7 @@ use std::process::ExitStatus;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-use swarm_runtime::faults::FaultEvent;
+use swarm_runtime::faults::{FaultEvent, FaultKind};
 use swarm_runtime::ipc;
 use swarm_runtime::launch::Control;
 
@@ -88,7 +88,7 @@ impl Supervisor<'_> {
         let event = FaultEvent {
             t_s: self.since_start(),
             robot: None,
-            event: "process_failed".into(),
+            event: FaultKind::ProcessFailed,
             detail: format!("{} {}", p.name, how(st)),
         };
         self.events.push(event);
@@ -130,7 +130,7 @@ impl Supervisor<'_> {
             }
             Err(e) => {
                 let event =
-                    FaultEvent { t_s: self.since_start(), robot: Some(i), event: "restart_failed".into(), detail: e };
+                    FaultEvent { t_s: self.since_start(), robot: Some(i), event: FaultKind::RestartFailed, detail: e };
                 self.events.push(event);
             }
         }

@@ -11,8 +11,8 @@ pub struct Windows {
     /// Per robot: [start, end) in ns.
     spans: Vec<Vec<(u64, u64)>>,
     inside: Vec<bool>,
-    start_event: &'static str,
-    end_event: &'static str,
+    start_event: FaultKind,
+    end_event: FaultKind,
     what: &'static str,
 }
 
@@ -20,8 +20,8 @@ impl Windows {
     fn new(
         list: &[Window],
         robots: usize,
-        start_event: &'static str,
-        end_event: &'static str,
+        start_event: FaultKind,
+        end_event: FaultKind,
         what: &'static str,
     ) -> Self {
         let mut spans = vec![Vec::new(); robots];
@@ -36,7 +36,7 @@ impl Windows {
 
     /// The agent-stall windows of `spec`.
     pub fn agent_stalls(spec: &FaultSpec, robots: usize) -> Self {
-        Self::new(&spec.agent_stall, robots, "agent_stalled", "agent_resumed", "agent stall")
+        Self::new(&spec.agent_stall, robots, FaultKind::AgentStalled, FaultKind::AgentResumed, "agent stall")
     }
 
     /// True if robot `i` has any window.
@@ -88,8 +88,8 @@ impl OdometryFaults {
             windows: Windows::new(
                 &spec.odometry_freeze,
                 robots,
-                "odometry_frozen",
-                "odometry_resumed",
+                FaultKind::OdometryFrozen,
+                FaultKind::OdometryResumed,
                 "odometry freeze",
             ),
             held: vec![None; robots],

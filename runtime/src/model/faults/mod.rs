@@ -8,7 +8,8 @@
 //! * [`FaultSpec`] — the scenario's `[faults]` table (all off by default): relative-sensor
 //!   dropout, added delay and extra noise ([`SensorFaults`]), odometry freezes
 //!   ([`OdometryFaults`]) and agent stalls ([`Windows`]).
-//! * [`FaultEvent`] / [`FaultCounters`] — what happened, for `events.json` and the statistics.
+//! * [`FaultEvent`] (of a [`FaultKind`]) / [`FaultCounters`] — what happened, for `events.json`
+//!   and the statistics.
 //!
 //! Random decisions (dropout, noise) are a hash of (scenario seed, stream, robot, time index),
 //! SplitMix64-finalised: no generator state, the same in every process and build, independent of
@@ -248,10 +249,8 @@ pub struct FaultEvent {
     /// The robot concerned, if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub robot: Option<usize>,
-    /// What happened: `agent_died`, `agent_restarted`, `agent_unresponsive`, `fallback`,
-    /// `command_resumed`, `odometry_frozen`, `odometry_resumed`, `agent_stalled`,
-    /// `agent_resumed`, `process_failed`, `restart_failed`, `launcher_gone`.
-    pub event: String,
+    /// What happened (in `events.json` its snake_case name, e.g. `"fallback"`).
+    pub event: FaultKind,
     /// Details for people.
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub detail: String,
@@ -259,8 +258,79 @@ pub struct FaultEvent {
 
 impl FaultEvent {
     /// An event at `t_ns` of simulated time.
-    pub fn at(t_ns: u64, robot: Option<usize>, event: &str, detail: impl Into<String>) -> Self {
-        Self { t_s: t_ns as f64 / 1e9, robot, event: event.into(), detail: detail.into() }
+    pub fn at(t_ns: u64, robot: Option<usize>, event: FaultKind, detail: impl Into<String>) -> Self {
+        Self { t_s: t_ns as f64 / 1e9, robot, event, detail: detail.into() }
+    }
+}
+
+/// The kind of a [`FaultEvent`]. `events.json` and [`Display`](std::fmt::Display) spell it in
+/// snake_case ([`FaultKind::as_str`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// The launcher reported robot i's agent dead (world).
+    AgentDied,
+    /// A new agent process runs in place of a dead one (world).
+    AgentRestarted,
+    /// Lock-step: robot i's agent missed its answer for too long; the world stops waiting (world).
+    AgentUnresponsive,
+    /// Robot i's commands stopped; the world applies the fallback (watchdog).
+    Fallback,
+    /// A command came again after a fallback or from a new agent (watchdog).
+    CommandResumed,
+    /// An injected odometry freeze started / ended (world).
+    OdometryFrozen,
+    OdometryResumed,
+    /// An injected agent stall started / ended (agent).
+    AgentStalled,
+    AgentResumed,
+    /// The world, sensor or recorder process ended during the run (launcher).
+    ProcessFailed,
+    /// A dead agent could not be restarted (launcher).
+    RestartFailed,
+    /// The launcher's pipe closed; the world stopped early (world).
+    LauncherGone,
+}
+
+impl FaultKind {
+    /// Every kind, in declaration order.
+    pub const ALL: [FaultKind; 12] = [
+        FaultKind::AgentDied,
+        FaultKind::AgentRestarted,
+        FaultKind::AgentUnresponsive,
+        FaultKind::Fallback,
+        FaultKind::CommandResumed,
+        FaultKind::OdometryFrozen,
+        FaultKind::OdometryResumed,
+        FaultKind::AgentStalled,
+        FaultKind::AgentResumed,
+        FaultKind::ProcessFailed,
+        FaultKind::RestartFailed,
+        FaultKind::LauncherGone,
+    ];
+
+    /// The name in `events.json`: `agent_died`, `fallback`, ….
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FaultKind::AgentDied => "agent_died",
+            FaultKind::AgentRestarted => "agent_restarted",
+            FaultKind::AgentUnresponsive => "agent_unresponsive",
+            FaultKind::Fallback => "fallback",
+            FaultKind::CommandResumed => "command_resumed",
+            FaultKind::OdometryFrozen => "odometry_frozen",
+            FaultKind::OdometryResumed => "odometry_resumed",
+            FaultKind::AgentStalled => "agent_stalled",
+            FaultKind::AgentResumed => "agent_resumed",
+            FaultKind::ProcessFailed => "process_failed",
+            FaultKind::RestartFailed => "restart_failed",
+            FaultKind::LauncherGone => "launcher_gone",
+        }
+    }
+}
+
+impl std::fmt::Display for FaultKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
     }
 }
 
@@ -281,7 +351,9 @@ impl std::fmt::Display for FaultEvent {
 
 /// Sorts events by time, then robot, then name (the order of `events.json`).
 pub fn sort_events(events: &mut [FaultEvent]) {
-    events.sort_by(|a, b| a.t_s.total_cmp(&b.t_s).then(a.robot.cmp(&b.robot)).then_with(|| a.event.cmp(&b.event)));
+    events.sort_by(|a, b| {
+        a.t_s.total_cmp(&b.t_s).then(a.robot.cmp(&b.robot)).then_with(|| a.event.as_str().cmp(b.event.as_str()))
+    });
 }
 
 /// Fault counters of a run (each process fills its part; the launcher sums them).

@@ -171,7 +171,7 @@ fn watchdog_engages_after_the_timeout_brakes_and_resumes() {
     assert!(!w.command(0, 0, 70_000_000, &mut ev));
     assert!(w.command(1, 70_000_000, 70_500_000, &mut ev));
     assert!(!w.engaged(1));
-    assert_eq!(ev.last().unwrap().event, "command_resumed");
+    assert_eq!(ev.last().unwrap().event, FaultKind::CommandResumed);
     // a dead agent's successor is reported as resumed even without a fallback
     w.agent_died(0);
     assert!(w.command(0, 80_000_000, 80_000_000, &mut ev));
@@ -213,4 +213,18 @@ fn spec_round_trips_through_toml() {
     assert_eq!(back.faults, f);
     let err = toml::from_str::<Doc>("[faults]\nsensor_drop = 0.1\n[watchdog]\n").err().unwrap();
     assert!(err.to_string().contains("sensor_drop"));
+}
+
+#[test]
+fn fault_kinds_keep_their_snake_case_names() {
+    for k in FaultKind::ALL {
+        let json = serde_json::to_string(&k).unwrap();
+        assert_eq!(json, format!("\"{}\"", k.as_str()));
+        assert_eq!(k.to_string(), k.as_str());
+        assert_eq!(serde_json::from_str::<FaultKind>(&json).unwrap(), k);
+    }
+    let e = FaultEvent::at(60_000_000, Some(1), FaultKind::CommandResumed, "x");
+    let v: serde_json::Value = serde_json::to_value(&e).unwrap();
+    assert_eq!(v["event"], "command_resumed");
+    assert!(e.to_string().contains("robot 1   command_resumed (x)"), "{e}");
 }

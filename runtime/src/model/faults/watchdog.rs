@@ -50,7 +50,7 @@ impl CommandWatchdog {
             events.push(FaultEvent::at(
                 now_ns,
                 Some(i),
-                "command_resumed",
+                FaultKind::CommandResumed,
                 format!("{why}; {gap:.3} s after the previous command"),
             ));
             self.counters.commands_resumed += 1;
@@ -82,7 +82,7 @@ impl CommandWatchdog {
                 events.push(FaultEvent::at(
                     now_ns,
                     Some(i),
-                    "fallback",
+                    FaultKind::Fallback,
                     format!(
                         "{}: no command for {periods:.0} control periods (newest from t = {:.3} s)",
                         self.fallback.as_str(),
