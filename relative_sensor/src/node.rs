@@ -8,6 +8,7 @@ use std::time::Duration;
 use anyhow::Context;
 use swarm_runtime::ipc;
 use swarm_runtime::latency::{ProcessLatency, WakeJitter};
+use swarm_runtime::launch::stats::{NodeStats, SensorStats};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::scenario::Scenario;
 
@@ -32,7 +33,7 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
     let _inbox = (!args.standalone).then(launch::ControlInbox::spawn);
     let loop_cpu = launch::cpu_times();
     let started = ipc::monotonic_ns();
-    let mut stats = ProcessStats { name: "relative_sensor".into(), ..Default::default() };
+    let mut stats = ProcessStats::new("relative_sensor", NodeStats::Sensor(SensorStats::default()));
     let (mut lat_sum, mut lat_max) = (0u64, 0u64);
     let mut skipped = 0u64;
     // wake − truth publish time, late after one physics step (swarm_runtime::latency)
@@ -77,9 +78,9 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
         stats.jitter_mean_us = lat_sum as f64 / stats.loops as f64 * 1e-3;
         stats.jitter_max_us = lat_max as f64 * 1e-3;
     }
-    stats.extra.insert("truth_samples_skipped".into(), skipped as f64);
     stats.faults = *sensor.counters();
-    stats.extra.insert("loop_cpu_s".into(), launch::cpu_since(loop_cpu));
+    let loop_cpu_s = launch::cpu_since(loop_cpu);
+    stats.node = NodeStats::Sensor(SensorStats { truth_samples_skipped: skipped, loop_cpu_s });
     stats.deadline_misses = wake.misses;
     ProcessLatency::new("relative_sensor", &wake.hist, wake.misses).write(&args.run_dir).map_err(anyhow::Error::msg)?;
     stats.finish(wall);

@@ -33,6 +33,7 @@ use std::collections::BTreeMap;
 use nalgebra::Vector2;
 use swarm_runtime::msg::Message;
 use swarm_runtime::msg::{Neighbors, Odometry, NEIGHBOR_CAPACITY};
+use swarm_runtime::node::stats::StreamCounters;
 
 use crate::controller::ControlOutput;
 use crate::terms::TermValues;
@@ -58,7 +59,7 @@ impl Rejection {
     pub const ALL: [Rejection; 4] =
         [Rejection::NonFinite, Rejection::CountAboveCapacity, Rejection::TimeBackwards, Rejection::WrongSource];
 
-    /// Short name used in statistics keys (`rejected_neighbors_nonfinite`, …).
+    /// Short name (`nonfinite`, …), as `StreamCounters::rejections` names the reasons.
     pub fn key(self) -> &'static str {
         match self {
             Rejection::NonFinite => "nonfinite",
@@ -279,22 +280,21 @@ impl<T: Input> StreamGuard<T> {
         state
     }
 
-    /// Writes the guard's counters into a statistics map: `received_<stream>`,
-    /// `rejected_<stream>` and `rejected_<stream>_<reason>`, `silent_<stream>` (times it went
-    /// silent) and `silent_<stream>_first_s`, `stale_<stream>`, `unusable_<stream>` (ticks).
-    pub fn write_stats(&self, extra: &mut BTreeMap<String, f64>) {
-        let s = T::STREAM;
-        extra.insert(format!("received_{s}"), self.received as f64);
-        extra.insert(format!("rejected_{s}"), self.rejected_total() as f64);
-        for r in Rejection::ALL {
-            extra.insert(format!("rejected_{s}_{}", r.key()), *self.rejected.get(&r).unwrap_or(&0) as f64);
+    /// The guard's counters, as the statistics hold them.
+    pub fn counters(&self) -> StreamCounters {
+        let by = |r| *self.rejected.get(&r).unwrap_or(&0);
+        StreamCounters {
+            received: self.received,
+            rejected: self.rejected_total(),
+            rejected_nonfinite: by(Rejection::NonFinite),
+            rejected_over_capacity: by(Rejection::CountAboveCapacity),
+            rejected_backwards: by(Rejection::TimeBackwards),
+            rejected_wrong_source: by(Rejection::WrongSource),
+            silent: self.silent_events,
+            silent_first_s: self.first_silent_ns.map(|t| t as f64 * 1e-9),
+            stale: self.stale_ticks,
+            unusable: self.unusable_ticks,
         }
-        extra.insert(format!("silent_{s}"), self.silent_events as f64);
-        if let Some(t) = self.first_silent_ns {
-            extra.insert(format!("silent_{s}_first_s"), t as f64 * 1e-9);
-        }
-        extra.insert(format!("stale_{s}"), self.stale_ticks as f64);
-        extra.insert(format!("unusable_{s}"), self.unusable_ticks as f64);
     }
 }
 
@@ -408,14 +408,13 @@ mod tests {
         // a valid arrival after a rejected one: usable
         assert_eq!(g.end_tick(60, None), StreamState::Fresh);
         assert_eq!(g.rejected_total(), 3);
-        let mut m = BTreeMap::new();
-        g.write_stats(&mut m);
-        assert_eq!(m["rejected_neighbors"], 3.0);
-        assert_eq!(m["rejected_neighbors_backwards"], 1.0);
-        assert_eq!(m["rejected_neighbors_wrong_source"], 1.0);
-        assert_eq!(m["rejected_neighbors_over_capacity"], 1.0);
-        assert_eq!(m["rejected_neighbors_nonfinite"], 0.0);
-        assert_eq!(m["received_neighbors"], 5.0);
+        let c = g.counters();
+        assert_eq!(c.rejected, 3);
+        assert_eq!(c.rejected_backwards, 1);
+        assert_eq!(c.rejected_wrong_source, 1);
+        assert_eq!(c.rejected_over_capacity, 1);
+        assert_eq!(c.rejected_nonfinite, 0);
+        assert_eq!(c.received, 5);
     }
 
     #[test]

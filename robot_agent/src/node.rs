@@ -3,18 +3,18 @@
 //! a process measures (compute time, wake jitter, pacing, CPU) into `stats/robot_agent-<i>.json`
 //! and `latency/`.
 
-use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{ensure, Context};
 use swarm_runtime::ipc::{self, IpcError, LatePolicy, Message, Pacer, TopicPublisher, TopicSubscriber};
 use swarm_runtime::latency::{ProcessLatency, WakeJitter};
+use swarm_runtime::launch::stats::{AgentStats, NodeStats};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::msg::{Command, Neighbors, Odometry, FLAG_NO_COMMAND};
 use swarm_runtime::scenario::{RobotTopic, Scenario};
 
-use crate::task::{Agent, AgentCounters, StreamCounters};
+use crate::task::Agent;
 
 /// Lock-step: the wait for a simulated stream, which always comes (the world is the clock;
 /// the wait still ends on a stop request).
@@ -48,8 +48,7 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
         realtime(&ports, &mut agent, &mut m, t0, (period_ns, sc.timing.dt_ns()))?;
     }
     let wall = (ipc::monotonic_ns() - started) as f64 * 1e-9;
-    m.finish(&agent, &args.run_dir)?;
-    m.stats.extra.insert("loop_cpu_s".into(), launch::cpu_since(loop_cpu));
+    m.finish(&agent, &args.run_dir, launch::cpu_since(loop_cpu))?;
     m.stats.finish(wall);
     m.stats.write(&args.stats_path(&name)).context("cannot write statistics")?;
     Ok(())
@@ -62,31 +61,36 @@ struct Ports {
     cmd: TopicPublisher<Command>,
 }
 
-/// What the process measures: its statistics, the wake jitter, compute times.
+/// What the process measures: its statistics, the wake jitter, compute times, pacer skips.
 struct Meter {
     stats: ProcessStats,
     wake: WakeJitter,
     compute_sum: u64,
     compute_max: u64,
+    skipped_ticks: u64,
 }
 
 impl Meter {
     fn new(name: &str, period_ns: u64) -> Self {
-        let stats = ProcessStats { name: name.into(), ..Default::default() };
-        Self { stats, wake: WakeJitter::new(period_ns), compute_sum: 0, compute_max: 0 }
+        let stats = ProcessStats::new(name, NodeStats::Agent(AgentStats::default()));
+        Self { stats, wake: WakeJitter::new(period_ns), compute_sum: 0, compute_max: 0, skipped_ticks: 0 }
     }
 
-    /// The end of the loop: the agent's counters into the statistics, the latency file written.
-    fn finish(&mut self, agent: &Agent, run_dir: &std::path::Path) -> anyhow::Result<()> {
-        let c = agent.counters();
+    /// The end of the loop (`loop_cpu_s`: CPU seconds of the loop): the agent's counters into
+    /// the statistics, the latency file written.
+    fn finish(&mut self, agent: &Agent, run_dir: &std::path::Path, loop_cpu_s: f64) -> anyhow::Result<()> {
+        let counters = agent.counters();
         let s = &mut self.stats;
-        s.loops = c.ticks;
-        if s.published > 0 {
-            s.extra.insert("compute_mean_us".into(), self.compute_sum as f64 / s.published as f64 * 1e-3);
-        }
-        s.extra.insert("compute_max_us".into(), self.compute_max as f64 * 1e-3);
-        put_counters(&mut s.extra, &c);
-        s.faults.agent_stalled_ticks = c.stalled_ticks;
+        s.loops = counters.ticks;
+        s.faults.agent_stalled_ticks = counters.stalled_ticks;
+        let compute_mean_us = if s.published > 0 { self.compute_sum as f64 / s.published as f64 * 1e-3 } else { 0.0 };
+        s.node = NodeStats::Agent(AgentStats {
+            counters,
+            compute_mean_us,
+            compute_max_us: self.compute_max as f64 * 1e-3,
+            skipped_ticks: self.skipped_ticks,
+            loop_cpu_s,
+        });
         s.events = agent.events().to_vec();
         ProcessLatency::new(&s.name, &self.wake.hist, self.wake.misses).write(run_dir).map_err(anyhow::Error::msg)
     }
@@ -178,7 +182,7 @@ fn put_pacing(m: &mut Meter, pacer: &Pacer, jitter_sum: u64) {
     if pacer.ticks() > 0 {
         s.jitter_mean_us = jitter_sum as f64 / pacer.ticks() as f64 * 1e-3;
     }
-    s.extra.insert("skipped_ticks".into(), pacer.skipped() as f64);
+    m.skipped_ticks = pacer.skipped();
 }
 
 /// An input stream of the agent: how its samples reach the task and when a tick has them.
@@ -227,59 +231,31 @@ fn wait_input<T: Stream>(
     Ok((got, w.stopped))
 }
 
-/// The agent's counters under the statistics keys of `stats/robot_agent-<i>.json`.
-fn put_counters(extra: &mut BTreeMap<String, f64>, c: &AgentCounters) {
-    extra.insert("stale_inputs".into(), c.stale_inputs as f64);
-    extra.insert("fallback_brake_ticks".into(), c.fallback_brake_ticks as f64);
-    extra.insert("fallback_hold_ticks".into(), c.fallback_hold_ticks as f64);
-    extra.insert("idle_at_end".into(), c.idle_at_end as u8 as f64);
-    put_stream(extra, "odometry", &c.odometry);
-    put_stream(extra, "neighbors", &c.neighbors);
-}
-
-/// A stream's guard counters: `received_<s>`, `rejected_<s>` and `rejected_<s>_<reason>`,
-/// `silent_<s>` and `silent_<s>_first_s`, `stale_<s>`, `unusable_<s>`.
-fn put_stream(extra: &mut BTreeMap<String, f64>, s: &str, c: &StreamCounters) {
-    extra.insert(format!("received_{s}"), c.received as f64);
-    extra.insert(format!("rejected_{s}"), c.rejected as f64);
-    for (r, n) in c.rejections() {
-        extra.insert(format!("rejected_{s}_{}", r.key()), n as f64);
-    }
-    extra.insert(format!("silent_{s}"), c.silent as f64);
-    if let Some(t) = c.silent_first_s {
-        extra.insert(format!("silent_{s}_first_s"), t);
-    }
-    extra.insert(format!("stale_{s}"), c.stale as f64);
-    extra.insert(format!("unusable_{s}"), c.unusable as f64);
-}
-
 fn ns(s: f64) -> u64 {
     (s * 1e9).round() as u64
 }
 
 #[cfg(test)]
 mod tests {
-    use super::*;
-    use crate::inputs::StreamGuard;
-    use swarm_runtime::msg::Header;
+    use crate::inputs::Rejection;
+    use swarm_runtime::node::stats::StreamCounters;
 
     #[test]
-    fn stream_counters_keep_the_guards_statistics_keys() {
-        let mut g = StreamGuard::<Neighbors>::new(1);
-        let n = |t, source| Neighbors {
-            header: Header { sample_time_ns: t, source, ..Default::default() },
+    fn statistics_name_rejections_as_the_guard_does() {
+        let c = StreamCounters {
+            rejected_nonfinite: 1,
+            rejected_over_capacity: 2,
+            rejected_backwards: 3,
+            rejected_wrong_source: 4,
             ..Default::default()
         };
-        g.offer(&n(20, 1)).unwrap();
-        let _ = g.offer(&n(40, 0));
-        let _ = g.offer(&n(10, 1));
-        for t in 1..6 {
-            g.end_tick(t * 20, None);
-        }
-        let (mut want, mut got) = (BTreeMap::new(), BTreeMap::new());
-        g.write_stats(&mut want);
-        put_stream(&mut got, "neighbors", &StreamCounters::of(&g));
-        assert!(want.contains_key("silent_neighbors_first_s"));
-        assert_eq!(got, want);
+        let by_reason = |r| match r {
+            Rejection::NonFinite => 1,
+            Rejection::CountAboveCapacity => 2,
+            Rejection::TimeBackwards => 3,
+            Rejection::WrongSource => 4,
+        };
+        let want: Vec<(&str, u64)> = Rejection::ALL.iter().map(|&r| (r.key(), by_reason(r))).collect();
+        assert_eq!(c.rejections().to_vec(), want);
     }
 }

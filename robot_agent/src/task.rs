@@ -12,7 +12,6 @@
 //! time is in `odom_sample_time_ns`). `seq`, `source`, `publish_time_ns` and `compute_ns` are the
 //! publisher's. No iceoryx2, no clock, no files.
 
-use serde::Serialize;
 use swarm_runtime::faults::{FaultEvent, Windows};
 use swarm_runtime::msg::{
     Command, Header, Neighbors, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE, FLAG_FALLBACK_HOLD, FLAG_NO_COMMAND,
@@ -20,8 +19,13 @@ use swarm_runtime::msg::{
 use swarm_runtime::scenario::{Prepared, RobotTopic};
 use swarm_runtime::tube::CurveTube;
 
-use crate::inputs::{self, Decision, Input, Rejection, StreamGuard, StreamState};
+use crate::inputs::{self, Decision, StreamGuard, StreamState};
 use crate::{control_tick, ControlOutput, Controller};
+
+/// What the agent counted, [`Agent::counters`], and one input stream's guard counters (defined
+/// with the statistics file, `swarm_runtime::node::stats`, as `stats/robot_agent-<i>.json`
+/// holds them).
+pub use swarm_runtime::node::stats::{AgentCounters, StreamCounters};
 
 /// Robot `robot`'s agent: controller, input guards, neighbour delay, stalls, counters.
 #[derive(Debug, Clone)]
@@ -49,75 +53,6 @@ pub struct Agent<'a> {
     brakes: u64,
     holds: u64,
     idle: bool,
-}
-
-/// What the agent counted (the statistics of `stats/robot_agent-<i>.json`).
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct AgentCounters {
-    /// Control ticks acted on: not stalled, before the end of the run (`loops`).
-    pub ticks: u64,
-    /// Ticks inside an injected stall window (`faults.agent_stalled_ticks`).
-    pub stalled_ticks: u64,
-    /// Ticks under the braking fallback (`fallback_brake_ticks`).
-    pub fallback_brake_ticks: u64,
-    /// Ticks under the holding fallback (`fallback_hold_ticks`).
-    pub fallback_hold_ticks: u64,
-    /// Ticks that used a stale sample, both streams together (`stale_inputs`).
-    pub stale_inputs: u64,
-    /// The robot has passed the finishing line and the agent idles (`idle_at_end`).
-    pub idle_at_end: bool,
-    pub odometry: StreamCounters,
-    pub neighbors: StreamCounters,
-}
-
-/// One input stream's guard counters (`received_<stream>`, `rejected_<stream>…`, …).
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct StreamCounters {
-    /// Samples offered, valid or not (placeholders are not offered).
-    pub received: u64,
-    /// Rejected samples, all reasons.
-    pub rejected: u64,
-    pub rejected_nonfinite: u64,
-    pub rejected_over_capacity: u64,
-    pub rejected_backwards: u64,
-    pub rejected_wrong_source: u64,
-    /// Times the stream went silent.
-    pub silent: u64,
-    /// Tick time (s) at which it first went silent.
-    pub silent_first_s: Option<f64>,
-    /// Ticks that used a stale sample.
-    pub stale: u64,
-    /// Ticks at which the stream was not usable.
-    pub unusable: u64,
-}
-
-impl StreamCounters {
-    /// The counters of `guard`.
-    pub fn of<T: Input>(guard: &StreamGuard<T>) -> Self {
-        let by = |r| *guard.rejected.get(&r).unwrap_or(&0);
-        Self {
-            received: guard.received,
-            rejected: guard.rejected_total(),
-            rejected_nonfinite: by(Rejection::NonFinite),
-            rejected_over_capacity: by(Rejection::CountAboveCapacity),
-            rejected_backwards: by(Rejection::TimeBackwards),
-            rejected_wrong_source: by(Rejection::WrongSource),
-            silent: guard.silent_events,
-            silent_first_s: guard.first_silent_ns.map(|t| t as f64 * 1e-9),
-            stale: guard.stale_ticks,
-            unusable: guard.unusable_ticks,
-        }
-    }
-
-    /// Rejected samples per reason, in [`Rejection::ALL`] order.
-    pub fn rejections(&self) -> [(Rejection, u64); 4] {
-        [
-            (Rejection::NonFinite, self.rejected_nonfinite),
-            (Rejection::CountAboveCapacity, self.rejected_over_capacity),
-            (Rejection::TimeBackwards, self.rejected_backwards),
-            (Rejection::WrongSource, self.rejected_wrong_source),
-        ]
-    }
 }
 
 impl<'a> Agent<'a> {
@@ -292,8 +227,8 @@ impl<'a> Agent<'a> {
             fallback_hold_ticks: self.holds,
             stale_inputs: self.odometry.stale_ticks + self.neighbors.stale_ticks,
             idle_at_end: self.idle,
-            odometry: StreamCounters::of(&self.odometry),
-            neighbors: StreamCounters::of(&self.neighbors),
+            odometry: self.odometry.counters(),
+            neighbors: self.neighbors.counters(),
         }
     }
 

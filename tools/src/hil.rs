@@ -22,7 +22,7 @@
 //! }
 //! drop(commands); // subscribers borrow the harness
 //! let out = hil.finish().unwrap(); // stops the run, reaps every process, removes the domain
-//! assert_eq!(out.stats("robot_agent-0").unwrap().extra["rejected_neighbors"], 0.0);
+//! assert_eq!(out.stats("robot_agent-0").unwrap().agent().unwrap().counters.neighbors.rejected, 0);
 //! ```
 //!
 //! The harness runs [`launcher::run`] on a thread of its own with the replaced streams set to

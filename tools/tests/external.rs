@@ -63,15 +63,15 @@ fn python_sensor_drives_robot_0s_neighbours_in_lockstep_as_the_simulation_would(
     assert!(loops > 1000.0, "{loops}");
     // Python answered the ticks (the equal digest says: every tick while robot 0 was active;
     // after it passed, its idle agent's ticks need no answer)
-    assert!(a0["extra"]["received_neighbors"].as_f64().unwrap() > 1000.0, "{a0}");
-    assert_eq!(a0["extra"]["rejected_neighbors"], 0.0);
-    assert_eq!(a0["extra"]["fallback_brake_ticks"], 0.0);
+    assert!(a0["node"]["neighbors"]["received"].as_f64().unwrap() > 1000.0, "{a0}");
+    assert_eq!(a0["node"]["neighbors"]["rejected"], 0.0);
+    assert_eq!(a0["node"]["fallback_brake_ticks"], 0.0);
     // the relative sensor stood aside for robot 0: 5 robots per truth sample it sensed
     let rs = support::child_stats(&out.run_dir, "relative_sensor");
     assert_eq!(rs["published"].as_f64().unwrap(), 5.0 * rs["loops"].as_f64().unwrap());
     assert!(err.contains("published"), "{err}");
     let rec = support::child_stats(&out.run_dir, "recorder");
-    assert_eq!(rec["extra"]["lost"], 0.0, "{rec}");
+    assert_eq!(rec["node"]["lost"], 0.0, "{rec}");
     assert!(std::fs::metadata(out.run_dir.join("record.mcap")).unwrap().len() > 0);
     assert_clean(&o.domain);
 }
@@ -91,8 +91,8 @@ fn python_sensor_in_realtime_delivers_every_tick_without_rejections() {
     assert!(st.success());
     let a0 = support::child_stats(&out.run_dir, "robot_agent-0");
     // facts, not timing: samples arrived, none was malformed, commands went out
-    assert!(a0["extra"]["received_neighbors"].as_f64().unwrap() > 0.0);
-    assert_eq!(a0["extra"]["rejected_neighbors"], 0.0);
+    assert!(a0["node"]["neighbors"]["received"].as_f64().unwrap() > 0.0);
+    assert_eq!(a0["node"]["neighbors"]["rejected"], 0.0);
     assert!(a0["published"].as_f64().unwrap() > 0.0);
     assert_clean(&o.domain);
 }
@@ -226,21 +226,22 @@ fn malformed_samples_are_rejected_counted_and_survived() {
     }
     drop((cmd0, cmd1, odom0));
     let out = hil.finish().unwrap();
-    let a0 = &out.stats("robot_agent-0").expect("agent 0 stats").extra;
-    for (key, n) in [
-        ("rejected_neighbors_nonfinite", 1.0),
-        ("rejected_neighbors_over_capacity", 1.0),
-        ("rejected_neighbors_backwards", 1.0),
-        ("rejected_neighbors_wrong_source", 1.0),
-        ("rejected_neighbors", 4.0),
-        ("fallback_brake_ticks", 4.0),
-        ("rejected_odometry", 0.0),
+    let a0 = &out.stats("robot_agent-0").expect("agent 0 stats").agent().expect("agent figures").counters;
+    let nb = &a0.neighbors;
+    for (key, got, n) in [
+        ("rejected_neighbors_nonfinite", nb.rejected_nonfinite, 1),
+        ("rejected_neighbors_over_capacity", nb.rejected_over_capacity, 1),
+        ("rejected_neighbors_backwards", nb.rejected_backwards, 1),
+        ("rejected_neighbors_wrong_source", nb.rejected_wrong_source, 1),
+        ("rejected_neighbors", nb.rejected, 4),
+        ("fallback_brake_ticks", a0.fallback_brake_ticks, 4),
+        ("rejected_odometry", a0.odometry.rejected, 0),
     ] {
-        assert_eq!(a0[key], n, "{key}");
+        assert_eq!(got, n, "{key}");
     }
-    let a1 = &out.stats("robot_agent-1").expect("agent 1 stats").extra;
-    assert_eq!((a1["rejected_odometry_nonfinite"], a1["rejected_odometry_wrong_source"]), (1.0, 1.0));
-    assert_eq!(a1["fallback_hold_ticks"], 2.0);
+    let a1 = &out.stats("robot_agent-1").expect("agent 1 stats").agent().expect("agent figures").counters;
+    assert_eq!((a1.odometry.rejected_nonfinite, a1.odometry.rejected_wrong_source), (1, 1));
+    assert_eq!(a1.fallback_hold_ticks, 2);
     let report = out.run.input_report.join("\n");
     assert!(
         report.contains(
@@ -282,11 +283,12 @@ fn a_silent_sensor_is_detected_braked_for_and_reported() {
     }
     drop(cmd0);
     let out = hil.finish().unwrap();
-    let a0 = &out.stats("robot_agent-0").unwrap().extra;
-    assert_eq!(a0["silent_neighbors"], 1.0);
-    assert!((a0["silent_neighbors_first_s"] - 0.14).abs() < 1e-9, "{}", a0["silent_neighbors_first_s"]);
-    assert_eq!(a0["stale_neighbors"], 2.0);
-    assert_eq!(a0["fallback_brake_ticks"], 2.0);
+    let a0 = &out.stats("robot_agent-0").unwrap().agent().expect("agent figures").counters;
+    assert_eq!(a0.neighbors.silent, 1);
+    let first = a0.neighbors.silent_first_s.expect("silent_first_s");
+    assert!((first - 0.14).abs() < 1e-9, "{first}");
+    assert_eq!(a0.neighbors.stale, 2);
+    assert_eq!(a0.fallback_brake_ticks, 2);
     let report = out.run.input_report.join("\n");
     assert!(report.contains("robot 0: neighbors went silent 1× (first at t = 0.140 s)"), "{report}");
     assert_clean(&domain);
@@ -419,6 +421,6 @@ fn readme_hil_example() {
     drop(commands);
     let domain = hil.domain().to_string();
     let out = hil.finish().unwrap(); // summary so far + every process's statistics
-    assert_eq!(out.stats("robot_agent-0").unwrap().extra["rejected_neighbors_nonfinite"], 1.0);
+    assert_eq!(out.stats("robot_agent-0").unwrap().agent().unwrap().counters.neighbors.rejected_nonfinite, 1);
     assert_clean(&domain);
 }

@@ -115,12 +115,12 @@ fn a_killed_agent_in_lockstep_gets_the_fallback_and_the_run_goes_on() {
     assert_eq!(out.faults, f);
     // robot 2 braked to a standstill; every other agent answered every tick to the end
     let w = support::child_stats(&dir, "world");
-    assert!(w["extra"]["speed_final_2"].as_f64().unwrap() < 1e-6, "robot 2 still moves: {}", w["extra"]);
+    assert!(w["node"]["speed_final"][2].as_f64().unwrap() < 1e-6, "robot 2 still moves: {}", w["node"]);
     let ticks = (120.0f64 / 0.02).round();
     for j in (0..10).filter(|&j| j != 2) {
-        assert_eq!(w["extra"][format!("commands_from_{j}")].as_f64().unwrap(), ticks, "agent {j}");
+        assert_eq!(w["node"]["commands_from"][j].as_f64().unwrap(), ticks, "agent {j}");
     }
-    assert!(w["extra"]["commands_from_2"].as_f64().unwrap() < ticks);
+    assert!(w["node"]["commands_from"][2].as_f64().unwrap() < ticks);
     let rec = RunRecord::read(&dir).unwrap();
     assert_eq!(rec.status, "finished");
     assert_clean(&o.domain);
@@ -162,7 +162,7 @@ fn a_frozen_agent_in_lockstep_is_given_up_after_the_wall_time_cap_and_taken_back
     let w = support::child_stats(&dir, "world");
     let ticks = (300.0f64 / 0.02).round();
     for j in (0..10).filter(|&j| j != 4) {
-        assert_eq!(w["extra"][format!("commands_from_{j}")].as_f64().unwrap(), ticks, "agent {j}");
+        assert_eq!(w["node"]["commands_from"][j].as_f64().unwrap(), ticks, "agent {j}");
     }
     assert_clean(&o.domain);
 }
@@ -251,7 +251,7 @@ fn a_killed_sensor_in_lockstep_stops_the_run_and_the_world_writes_its_summary() 
     // the world was stopped while it waited for commands that could not come, and saved its summary
     let s: Summary = serde_json::from_value(json(&dir.join("summary.json"))).unwrap();
     assert!(s.duration_s > 0.0 && s.duration_s < 200.0, "{s:?}");
-    assert_eq!(support::child_stats(&dir, "world")["extra"]["stopped_early"], 1.0);
+    assert_eq!(support::child_stats(&dir, "world")["node"]["stopped_early"], true);
     assert!(!dir.join("summary.partial.json").exists());
     assert_clean(&o.domain);
 }

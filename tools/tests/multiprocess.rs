@@ -52,8 +52,8 @@ fn realtime_without_noise_moves_down_the_tube_safely() {
     for i in 0..sc.robots {
         let a = procs.iter().find(|p| p["name"] == format!("robot_agent-{i}")).expect("agent stats");
         let n = a["published"].as_f64().unwrap();
-        let got = world["extra"][format!("commands_from_{i}")].as_f64().unwrap();
-        let last = world["extra"][format!("last_command_seq_from_{i}")].as_f64().expect("world got commands");
+        let got = world["node"]["commands_from"][i].as_f64().unwrap();
+        let last = world["node"]["last_command_seq"][i].as_f64().expect("world got commands");
         // Every command from the first to the last one the world saw arrived (sequence numbers
         // 0..=last, no gap); the agent may publish a few more after the world's final step.
         assert!(got >= 1.0, "world got no command from agent {i}");
@@ -63,7 +63,7 @@ fn realtime_without_noise_moves_down_the_tube_safely() {
     // Robots moved down the tube: compare with the start.
     let moved = s.min_separation_m.is_some();
     assert!(moved);
-    let progress = world["extra"]["mean_progress_m"].as_f64().unwrap();
+    let progress = world["node"]["mean_progress_m"].as_f64().unwrap();
     assert!(progress > 1.5, "robots advanced only {progress} m along the tube in 4 s");
     assert_clean(&o.domain);
 }

@@ -26,9 +26,12 @@ fn stats(run_dir: &Path) -> Vec<serde_json::Value> {
     v["processes"].as_array().unwrap().clone()
 }
 
+/// Figure `key` of process `name`: a common field, a field of its `node` figures, or a JSON
+/// pointer (`/node/truth/lost`).
 fn proc_stat(all: &[serde_json::Value], name: &str, key: &str) -> f64 {
     let p = all.iter().find(|p| p["name"] == name).unwrap_or_else(|| panic!("no stats of {name}"));
-    p[key].as_f64().or_else(|| p["extra"][key].as_f64()).unwrap_or_else(|| panic!("{name} has no {key}"))
+    let v = if key.starts_with('/') { p.pointer(key) } else { p.get(key).or_else(|| p["node"].get(key)) };
+    v.and_then(|v| v.as_f64()).unwrap_or_else(|| panic!("{name} has no {key}"))
 }
 
 /// One lockstep run with the original controller, long enough that robots touch the boundary
@@ -303,7 +306,7 @@ fn realtime_recording_accounts_for_every_sample() {
     assert_clean(&o.domain);
     let rec = Recording::read(&out.run_dir.join(RECORD_FILE), |_, _| {}).unwrap();
     let st = stats(&out.run_dir);
-    let lost = |kind: &str| proc_stat(&st, "recorder", &format!("{kind}_lost"));
+    let lost = |kind: &str| proc_stat(&st, "recorder", &format!("/node/{kind}/lost"));
     // whatever the load: recorded + counted as lost = published, in order
     let world_published = proc_stat(&st, "world", "published");
     let truth = rec.truth.len() as f64 + lost("truth");

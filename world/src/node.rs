@@ -13,6 +13,7 @@ use anyhow::Context;
 use swarm_runtime::faults::{FaultEvent, FaultKind};
 use swarm_runtime::ipc::{self, GateSync, Pacer, RecorderGate, TopicPublisher, TopicSubscriber};
 use swarm_runtime::latency::{ActuationLog, Histogram, ProcessLatency};
+use swarm_runtime::launch::stats::{NodeStats, WorldStats};
 use swarm_runtime::launch::{self, ChildArgs, Control, ControlInbox, FileWriter, ProcessStats};
 use swarm_runtime::msg::{Command, Odometry, Truth};
 use swarm_runtime::scenario::{Prepared, RobotTopic, Scenario};
@@ -110,7 +111,7 @@ impl<'a> WorldNode<'a> {
             recording,
             pacer,
             lockstep_wait: sc.lockstep_agent_wait(),
-            stats: ProcessStats { name: "world".into(), ..Default::default() },
+            stats: ProcessStats::new("world", NodeStats::World(WorldStats::default())),
             events: Vec::new(),
             stopped_early: false,
             started_ns,
@@ -293,14 +294,15 @@ impl<'a> WorldNode<'a> {
         }
         self.next_snapshot_ns = now + SNAPSHOT_EVERY.as_nanos() as u64;
         let mut snap = self.stats.clone();
-        self.fill_stats(&mut snap, false);
+        self.fill_stats(&mut snap, WorldStats::default());
         let Some(w) = self.writer.as_ref() else { return };
         w.write_json(&self.partial_path, &self.plant.summary(self.mode()));
         w.write_json(&self.args.stats_path("world"), &snap);
     }
 
-    /// Pacing, plant figures, faults and events into `stats`; CPU and wall time now.
-    fn fill_stats(&self, stats: &mut ProcessStats, stopped_early: bool) {
+    /// Pacing, plant figures (with the process's figures `world` so far), faults and events into
+    /// `stats`; CPU and wall time now.
+    fn fill_stats(&self, stats: &mut ProcessStats, world: WorldStats) {
         if let Some(p) = &self.pacer {
             stats.deadline_misses = p.misses();
             stats.late = p.late();
@@ -308,20 +310,9 @@ impl<'a> WorldNode<'a> {
             stats.jitter_mean_us =
                 if stats.loops > 0 { self.jitter_sum_ns as f64 / stats.loops as f64 * 1e-3 } else { 0.0 };
         }
-        let ps = self.plant.stats();
-        stats.received = ps.commands_from.iter().sum();
-        for (i, c) in ps.commands_from.iter().enumerate() {
-            stats.extra.insert(format!("commands_from_{i}"), *c as f64);
-            if let Some(seq) = ps.last_command_seq[i] {
-                stats.extra.insert(format!("last_command_seq_from_{i}"), seq as f64);
-            }
-        }
-        for (i, v) in ps.speed_final.iter().enumerate() {
-            stats.extra.insert(format!("speed_final_{i}"), *v);
-        }
-        stats.extra.insert("mean_progress_m".into(), ps.mean_progress_m);
-        stats.extra.insert("stopped_early".into(), stopped_early as u8 as f64);
-        stats.extra.insert("simulated_s".into(), ps.simulated_s);
+        let plant = self.plant.stats();
+        stats.received = plant.commands_from.iter().sum();
+        stats.node = NodeStats::World(WorldStats { plant, ..world });
         stats.faults = self.plant.fault_counters();
         stats.events = self.plant.events().iter().chain(&self.events).cloned().collect();
         stats.finish((ipc::monotonic_ns() - self.started_ns) as f64 * 1e-9);
@@ -333,7 +324,6 @@ impl<'a> WorldNode<'a> {
             w.finish();
         }
         self.publish_final_truth()?;
-        self.stats.extra.insert("recorder_waits".into(), self.ports.gate.waits() as f64);
         let gone = |i: &ControlInbox| i.launcher_gone(Duration::from_millis(500));
         if self.stopped_early && self.inbox.as_ref().is_some_and(gone) {
             let t_ns = self.plant.world().time_ns();
@@ -361,14 +351,21 @@ impl<'a> WorldNode<'a> {
 
     /// `stats/world.json` and `latency/world.json`.
     fn write_stats(mut self) -> anyhow::Result<()> {
-        let mut stats = std::mem::take(&mut self.stats);
-        self.fill_stats(&mut stats, self.stopped_early);
+        let mut stats = self.stats.clone();
         let actuation = self.actuation.take().expect("the actuation log lives until finish");
-        stats.extra.insert("commands_applied".into(), actuation.applied_counts().iter().sum::<u64>() as f64);
+        let world = WorldStats {
+            stopped_early: self.stopped_early,
+            commands_applied: actuation.applied_counts().iter().sum(),
+            recorder_waits: self.ports.gate.waits(),
+            ..Default::default()
+        };
+        self.fill_stats(&mut stats, world);
         let mut lat = ProcessLatency::new("world", &self.jitter, stats.deadline_misses);
         actuation.finish(&mut lat).map_err(anyhow::Error::msg)?;
         lat.write(&self.args.run_dir).map_err(anyhow::Error::msg)?;
-        stats.extra.insert("loop_cpu_s".into(), launch::cpu_since(self.loop_cpu));
+        if let NodeStats::World(w) = &mut stats.node {
+            w.loop_cpu_s = launch::cpu_since(self.loop_cpu);
+        }
         stats.write(&self.args.stats_path("world")).context("cannot write statistics")
     }
 }

@@ -20,6 +20,10 @@ use swarm_runtime::scenario::{Prepared, RobotTopic};
 
 use crate::{DeferredMetrics, World};
 
+/// The figures of the world's statistics that the task knows, [`Plant::stats`] (defined with the
+/// statistics file, `swarm_runtime::node::stats`).
+pub use swarm_runtime::node::stats::PlantStats;
+
 /// What one step publishes (filled by [`Plant::begin_step`]).
 #[derive(Debug, Clone, Default)]
 pub struct StepSamples {
@@ -60,21 +64,6 @@ pub enum PlantError {
     /// A command for a robot the scenario does not have.
     #[error("command for robot {robot}, but the scenario has {robots} robots")]
     NoSuchRobot { robot: usize, robots: usize },
-}
-
-/// Figures of the world's statistics that the task knows.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PlantStats {
-    /// Per robot: commands taken (realtime: received, superseded ones included).
-    pub commands_from: Vec<u64>,
-    /// Per robot: sequence number of the newest command taken.
-    pub last_command_seq: Vec<Option<u64>>,
-    /// Per robot: true speed now (m/s).
-    pub speed_final: Vec<f64>,
-    /// Mean progress along the tube since the start (m).
-    pub mean_progress_m: f64,
-    /// Simulated time now (s).
-    pub simulated_s: f64,
 }
 
 /// The plant of the whole swarm with everything that happens to it each step.
@@ -202,8 +191,12 @@ impl<'a> Plant<'a> {
     /// The launcher restarted robot `robot`'s agent. Unknown robots are ignored.
     pub fn agent_restarted(&mut self, robot: usize) {
         if robot < self.robots() {
-            let e =
-                FaultEvent::at(self.world.time_ns(), Some(robot), FaultKind::AgentRestarted, "a new agent process is running");
+            let e = FaultEvent::at(
+                self.world.time_ns(),
+                Some(robot),
+                FaultKind::AgentRestarted,
+                "a new agent process is running",
+            );
             self.events.push(e);
         }
     }

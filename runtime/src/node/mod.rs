@@ -14,7 +14,7 @@
 //!
 //! * [`args`] — [`ChildArgs`], the command line of a process binary (clap);
 //! * [`control`] — the frames: [`ToChild`], [`FromChild`], [`write_frame`], [`read_frame`];
-//! * [`stats`] — [`ProcessStats`], CPU and memory figures;
+//! * [`stats`] — [`ProcessStats`] and the per-kind [`NodeStats`], CPU and memory figures;
 //! * [`files`] — [`write_atomic`], [`FileWriter`];
 //! * [`latency`] — latency histograms and the run's latency report.
 
@@ -33,6 +33,6 @@ pub use control::{
 pub use files::{write_atomic, FileWriter};
 #[cfg(feature = "ipc")]
 pub use inbox::ControlInbox;
-pub use stats::ProcessStats;
+pub use stats::{NodeStats, ProcessStats};
 #[cfg(feature = "ipc")]
 pub use stats::{cpu_since, cpu_times, max_rss_kib};

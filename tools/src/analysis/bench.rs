@@ -177,10 +177,6 @@ fn run_opts(o: &BenchOptions, mode: Mode, tag: &str) -> RunOptions {
     }
 }
 
-fn extra(p: &swarm_runtime::launch::ProcessStats, key: &str) -> f64 {
-    p.extra.get(key).copied().unwrap_or(0.0)
-}
-
 /// One realtime run of `m` robots.
 pub fn realtime_row(o: &BenchOptions, m: usize, stop: &AtomicBool) -> Result<RealtimeRow, String> {
     let prep = bench_scenario(m, o.duration_s)?;
@@ -191,9 +187,9 @@ pub fn realtime_row(o: &BenchOptions, m: usize, stop: &AtomicBool) -> Result<Rea
     let run = report::load(&out.run_dir)?;
     let lat = run.latency.ok_or_else(|| format!("{}: no latency.json", out.run_dir.display()))?;
     let world = run.processes.iter().find(|p| p.name == "world").ok_or("no world statistics")?;
-    let simulated_s = extra(world, "simulated_s");
+    let simulated_s = world.world().map_or(0.0, |w| w.plant.simulated_s);
     let cpu_s: f64 = run.processes.iter().map(report::cpu_s).sum();
-    let loop_cpu_s: f64 = run.processes.iter().map(|p| extra(p, "loop_cpu_s")).sum();
+    let loop_cpu_s: f64 = run.processes.iter().map(|p| p.node.loop_cpu_s()).sum();
     let per = |x: f64| if simulated_s > 0.0 { x / simulated_s } else { 0.0 };
     Ok(RealtimeRow {
         robots: m,

@@ -130,28 +130,26 @@ pub fn input_report(stats: &[ProcessStats]) -> Vec<String> {
     let mut out = Vec::new();
     for s in stats {
         let Some(robot) = s.name.strip_prefix("robot_agent-") else { continue };
-        let get = |k: &str| s.extra.get(k).copied().unwrap_or(0.0);
+        let Some(a) = s.agent() else { continue };
+        let c = &a.counters;
         let mut parts = Vec::new();
-        for stream in ["odometry", "neighbors"] {
-            let rejected = get(&format!("rejected_{stream}"));
-            if rejected > 0.0 {
-                let why: Vec<String> = ["nonfinite", "over_capacity", "backwards", "wrong_source"]
+        for (stream, st) in [("odometry", &c.odometry), ("neighbors", &c.neighbors)] {
+            if st.rejected > 0 {
+                let why: Vec<String> = st
+                    .rejections()
                     .iter()
-                    .filter_map(|r| {
-                        let n = get(&format!("rejected_{stream}_{r}"));
-                        (n > 0.0).then(|| format!("{n} {}", r.replace('_', " ")))
-                    })
+                    .filter(|(_, n)| *n > 0)
+                    .map(|(r, n)| format!("{n} {}", r.replace('_', " ")))
                     .collect();
-                parts.push(format!("{rejected} {stream} sample(s) rejected ({})", why.join(", ")));
+                parts.push(format!("{} {stream} sample(s) rejected ({})", st.rejected, why.join(", ")));
             }
-            let silent = get(&format!("silent_{stream}"));
-            if silent > 0.0 {
-                let first = s.extra.get(&format!("silent_{stream}_first_s")).copied().unwrap_or(f64::NAN);
-                parts.push(format!("{stream} went silent {silent}× (first at t = {first:.3} s)"));
+            if st.silent > 0 {
+                let first = st.silent_first_s.unwrap_or(f64::NAN);
+                parts.push(format!("{stream} went silent {}× (first at t = {first:.3} s)", st.silent));
             }
         }
-        let (brake, hold) = (get("fallback_brake_ticks"), get("fallback_hold_ticks"));
-        if brake > 0.0 || hold > 0.0 {
+        let (brake, hold) = (c.fallback_brake_ticks, c.fallback_hold_ticks);
+        if brake > 0 || hold > 0 {
             parts.push(format!("{brake} braking and {hold} holding fallback tick(s)"));
         }
         if !parts.is_empty() {
@@ -164,6 +162,7 @@ pub fn input_report(stats: &[ProcessStats]) -> Vec<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use swarm_runtime::launch::stats::{AgentStats, NodeStats, WorldStats};
 
     #[test]
     fn run_node_names() {
@@ -177,15 +176,17 @@ mod tests {
 
     #[test]
     fn report_names_robot_stream_and_reason() {
-        let mut s = ProcessStats { name: "robot_agent-0".into(), ..Default::default() };
-        s.extra.insert("rejected_neighbors".into(), 3.0);
-        s.extra.insert("rejected_neighbors_nonfinite".into(), 2.0);
-        s.extra.insert("rejected_neighbors_backwards".into(), 1.0);
-        s.extra.insert("silent_odometry".into(), 1.0);
-        s.extra.insert("silent_odometry_first_s".into(), 0.5);
-        s.extra.insert("fallback_brake_ticks".into(), 4.0);
-        let quiet = ProcessStats { name: "robot_agent-1".into(), ..Default::default() };
-        let world = ProcessStats { name: "world".into(), ..Default::default() };
+        let mut a = AgentStats::default();
+        let c = &mut a.counters;
+        c.neighbors.rejected = 3;
+        c.neighbors.rejected_nonfinite = 2;
+        c.neighbors.rejected_backwards = 1;
+        c.odometry.silent = 1;
+        c.odometry.silent_first_s = Some(0.5);
+        c.fallback_brake_ticks = 4;
+        let s = ProcessStats::new("robot_agent-0", NodeStats::Agent(a));
+        let quiet = ProcessStats::new("robot_agent-1", NodeStats::Agent(AgentStats::default()));
+        let world = ProcessStats::new("world", NodeStats::World(WorldStats::default()));
         let r = input_report(&[world, s, quiet]);
         assert_eq!(r.len(), 1, "{r:?}");
         assert!(r[0].starts_with("robot 0: "), "{}", r[0]);

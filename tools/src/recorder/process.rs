@@ -14,6 +14,7 @@ use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ServiceName;
 use swarm_runtime::ipc::{self, services, Message, TopicPublisher, TopicSubscriber};
+use swarm_runtime::launch::stats::{NodeStats, RecorderStats};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, RecorderProgress, Truth};
 use swarm_runtime::scenario::Scenario;
@@ -78,7 +79,7 @@ pub fn run_recorder(args: &ChildArgs) -> anyhow::Result<()> {
         unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, REALTIME_NICE) };
     }
     let started = ipc::monotonic_ns();
-    let mut stats = ProcessStats { name: "recorder".into(), ..Default::default() };
+    let mut stats = ProcessStats::new("recorder", NodeStats::Recorder(RecorderStats::default()));
     let timeout = if args.lockstep { ipc::STOP_POLL } else { REALTIME_DRAIN };
     let mut passes = Passes::default();
     ports.record_until(stop, timeout, &mut rec, &mut stats, &mut passes)?;
@@ -172,22 +173,21 @@ fn finish(
     args: &ChildArgs,
 ) -> anyhow::Result<()> {
     let (messages, lost) = (rec.messages(), rec.lost());
-    for (k, v) in rec.counts() {
-        stats.extra.insert(k, v as f64);
-    }
+    let recorded = rec.recorded();
     let mut w = rec.finish(BTreeMap::from([("mode".to_string(), mode.to_string())])).map_err(anyhow::Error::msg)?;
     w.flush().map_err(|err| anyhow!("writing {}: {err}", path.display()))?;
     drop(w);
     if lost > 0 {
         eprintln!("recorder: {lost} of {} messages were lost (gaps in the sequence numbers)", messages + lost);
     }
-    stats.extra.insert("pass_max_us".into(), p.max_ns as f64 * 1e-3);
-    if stats.loops > 0 {
-        stats.extra.insert("pass_mean_us".into(), p.sum_ns as f64 / stats.loops as f64 * 1e-3);
-    }
-    stats.extra.insert("truth_backlog_max".into(), p.truth_backlog_max as f64);
-    stats.extra.insert("queue_capacity".into(), services::STEP_TOPIC_BUFFER as f64);
-    stats.extra.insert("file_bytes".into(), std::fs::metadata(path).map(|m| m.len() as f64).unwrap_or(0.0));
+    stats.node = NodeStats::Recorder(RecorderStats {
+        recorded,
+        pass_max_us: p.max_ns as f64 * 1e-3,
+        pass_mean_us: if stats.loops > 0 { p.sum_ns as f64 / stats.loops as f64 * 1e-3 } else { 0.0 },
+        truth_backlog_max: p.truth_backlog_max,
+        queue_capacity: services::STEP_TOPIC_BUFFER as u64,
+        file_bytes: std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
+    });
     stats.finish(wall);
     stats.write(&args.stats_path("recorder")).map_err(|err| anyhow!("cannot write statistics: {err}"))?;
     Ok(())

@@ -7,6 +7,7 @@ use std::io::{Seek, Write};
 use mcap::records::MessageHeader;
 use swarm_runtime::ipc::Message;
 use swarm_runtime::msg::Header;
+use swarm_runtime::node::stats::{RecordedCounts, TopicCounts};
 use swarm_runtime::scenario::Scenario;
 use swarm_runtime::schema;
 
@@ -150,17 +151,32 @@ impl<W: Write + Seek> McapRecorder<W> {
         std::iter::once(&self.truth).chain(&self.odometry).chain(&self.neighbors).chain(&self.command)
     }
 
-    /// Messages recorded and lost, in all and per kind (`truth_messages`, `odometry_lost`, …).
+    /// Messages recorded and lost, in all and per kind (the recorder's statistics).
+    pub fn recorded(&self) -> RecordedCounts {
+        let kind = |v: &[ChannelState]| TopicCounts {
+            messages: v.iter().map(|c| c.messages).sum(),
+            lost: v.iter().map(|c| c.lost).sum(),
+        };
+        RecordedCounts {
+            messages: self.messages(),
+            lost: self.lost(),
+            truth: kind(std::slice::from_ref(&self.truth)),
+            odometry: kind(&self.odometry),
+            neighbors: kind(&self.neighbors),
+            command: kind(&self.command),
+        }
+    }
+
+    /// [`Self::recorded`] under the keys of the `recorder` metadata (`messages`, `lost`,
+    /// `truth_messages`, `odometry_lost`, …).
     pub fn counts(&self) -> BTreeMap<String, u64> {
-        let mut out = BTreeMap::from([("messages".to_string(), self.messages()), ("lost".to_string(), self.lost())]);
-        for (kind, v) in [
-            ("truth", std::slice::from_ref(&self.truth)),
-            ("odometry", &self.odometry[..]),
-            ("neighbors", &self.neighbors[..]),
-            ("command", &self.command[..]),
-        ] {
-            out.insert(format!("{kind}_messages"), v.iter().map(|c| c.messages).sum());
-            out.insert(format!("{kind}_lost"), v.iter().map(|c| c.lost).sum());
+        let r = self.recorded();
+        let mut out = BTreeMap::from([("messages".to_string(), r.messages), ("lost".to_string(), r.lost)]);
+        for (kind, c) in
+            [("truth", r.truth), ("odometry", r.odometry), ("neighbors", r.neighbors), ("command", r.command)]
+        {
+            out.insert(format!("{kind}_messages"), c.messages);
+            out.insert(format!("{kind}_lost"), c.lost);
         }
         out
     }
