@@ -12,7 +12,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use support::{assert_clean, json};
-use swarm_runtime::faults::{FaultCounters, FaultEvent, Window};
+use swarm_runtime::faults::{FaultCounters, FaultEvent, FaultKind, Window};
 use swarm_runtime::ipc;
 use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::Scenario;
@@ -66,7 +66,7 @@ fn kill(pid: u32, sig: i32) {
 }
 
 fn find<'a>(ev: &'a [FaultEvent], robot: usize, what: &str) -> Option<&'a FaultEvent> {
-    ev.iter().find(|e| e.robot == Some(robot) && e.event == what)
+    ev.iter().find(|e| e.robot == Some(robot) && e.event.as_str() == what)
 }
 
 /// Makes this test process the reaper of orphaned descendants (the children of a launcher we
@@ -115,12 +115,12 @@ fn a_killed_agent_in_lockstep_gets_the_fallback_and_the_run_goes_on() {
     assert_eq!(out.faults, f);
     // robot 2 braked to a standstill; every other agent answered every tick to the end
     let w = support::child_stats(&dir, "world");
-    assert!(w["extra"]["speed_final_2"].as_f64().unwrap() < 1e-6, "robot 2 still moves: {}", w["extra"]);
+    assert!(w["node"]["speed_final"][2].as_f64().unwrap() < 1e-6, "robot 2 still moves: {}", w["node"]);
     let ticks = (120.0f64 / 0.02).round();
     for j in (0..10).filter(|&j| j != 2) {
-        assert_eq!(w["extra"][format!("commands_from_{j}")].as_f64().unwrap(), ticks, "agent {j}");
+        assert_eq!(w["node"]["commands_from"][j].as_f64().unwrap(), ticks, "agent {j}");
     }
-    assert!(w["extra"]["commands_from_2"].as_f64().unwrap() < ticks);
+    assert!(w["node"]["commands_from"][2].as_f64().unwrap() < ticks);
     let rec = RunRecord::read(&dir).unwrap();
     assert_eq!(rec.status, "finished");
     assert_clean(&o.domain);
@@ -162,7 +162,7 @@ fn a_frozen_agent_in_lockstep_is_given_up_after_the_wall_time_cap_and_taken_back
     let w = support::child_stats(&dir, "world");
     let ticks = (300.0f64 / 0.02).round();
     for j in (0..10).filter(|&j| j != 4) {
-        assert_eq!(w["extra"][format!("commands_from_{j}")].as_f64().unwrap(), ticks, "agent {j}");
+        assert_eq!(w["node"]["commands_from"][j].as_f64().unwrap(), ticks, "agent {j}");
     }
     assert_clean(&o.domain);
 }
@@ -227,7 +227,7 @@ fn a_killed_world_stops_the_run_and_keeps_the_results_so_far() {
     let names: Vec<&str> = stats["processes"].as_array().unwrap().iter().map(|p| p["name"].as_str().unwrap()).collect();
     assert!(names.contains(&"relative_sensor") && names.contains(&"robot_agent-0"), "{names:?}");
     let ev = events(&dir);
-    assert!(ev.iter().any(|e| e.event == "process_failed" && e.detail.contains("world")), "{ev:?}");
+    assert!(ev.iter().any(|e| e.event == FaultKind::ProcessFailed && e.detail.contains("world")), "{ev:?}");
     assert_clean(&o.domain);
 }
 
@@ -253,7 +253,7 @@ fn a_killed_sensor_in_lockstep_stops_the_run_and_the_world_writes_its_summary() 
     // the world was stopped while it waited for commands that could not come, and saved its summary
     let s: Summary = serde_json::from_value(json(&dir.join("summary.json"))).unwrap();
     assert!(s.duration_s > 0.0 && s.duration_s < 200.0, "{s:?}");
-    assert_eq!(support::child_stats(&dir, "world")["extra"]["stopped_early"], 1.0);
+    assert_eq!(support::child_stats(&dir, "world")["node"]["stopped_early"], true);
     assert!(!dir.join("summary.partial.json").exists());
     assert_clean(&o.domain);
 }

@@ -13,12 +13,16 @@
 //! [`Plant::agent_restarted`] and [`Plant::agent_unresponsive`]. The task never touches
 //! iceoryx2, clocks, threads or files: wall-clock waits are the caller's, and it reports them.
 
-use swarm_runtime::faults::{CommandWatchdog, FaultCounters, FaultEvent, OdometryFaults};
+use swarm_runtime::faults::{CommandWatchdog, FaultCounters, FaultEvent, FaultKind, OdometryFaults};
 use swarm_runtime::metrics::{Metrics, Summary};
 use swarm_runtime::msg::{Command, Header, Odometry, RobotTruth, Truth, FLAG_ACTIVE, FLAG_NO_COMMAND};
 use swarm_runtime::scenario::{Prepared, RobotTopic};
 
 use crate::{DeferredMetrics, World};
+
+/// The figures of the world's statistics that the task knows, [`Plant::stats`] (defined with the
+/// statistics file, `swarm_runtime::node::stats`).
+pub use swarm_runtime::node::stats::PlantStats;
 
 /// What one step publishes (filled by [`Plant::begin_step`]).
 #[derive(Debug, Clone, Default)]
@@ -60,21 +64,6 @@ pub enum PlantError {
     /// A command for a robot the scenario does not have.
     #[error("command for robot {robot}, but the scenario has {robots} robots")]
     NoSuchRobot { robot: usize, robots: usize },
-}
-
-/// Figures of the world's statistics that the task knows.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PlantStats {
-    /// Per robot: commands taken (realtime: received, superseded ones included).
-    pub commands_from: Vec<u64>,
-    /// Per robot: sequence number of the newest command taken.
-    pub last_command_seq: Vec<Option<u64>>,
-    /// Per robot: true speed now (m/s).
-    pub speed_final: Vec<f64>,
-    /// Mean progress along the tube since the start (m).
-    pub mean_progress_m: f64,
-    /// Simulated time now (s).
-    pub simulated_s: f64,
 }
 
 /// The plant of the whole swarm with everything that happens to it each step.
@@ -195,15 +184,19 @@ impl<'a> Plant<'a> {
         if robot < self.robots() {
             self.given_up[robot] = true;
             self.watchdog.agent_died(robot);
-            self.events.push(FaultEvent::at(self.world.time_ns(), Some(robot), "agent_died", how));
+            self.events.push(FaultEvent::at(self.world.time_ns(), Some(robot), FaultKind::AgentDied, how));
         }
     }
 
     /// The launcher restarted robot `robot`'s agent. Unknown robots are ignored.
     pub fn agent_restarted(&mut self, robot: usize) {
         if robot < self.robots() {
-            let e =
-                FaultEvent::at(self.world.time_ns(), Some(robot), "agent_restarted", "a new agent process is running");
+            let e = FaultEvent::at(
+                self.world.time_ns(),
+                Some(robot),
+                FaultKind::AgentRestarted,
+                "a new agent process is running",
+            );
             self.events.push(e);
         }
     }
@@ -214,7 +207,7 @@ impl<'a> Plant<'a> {
         if robot < self.robots() {
             self.given_up[robot] = true;
             let detail = format!("no command within {waited_s:.1} s of wall time; not waited for any more");
-            self.events.push(FaultEvent::at(self.world.time_ns(), Some(robot), "agent_unresponsive", detail));
+            self.events.push(FaultEvent::at(self.world.time_ns(), Some(robot), FaultKind::AgentUnresponsive, detail));
         }
     }
 
@@ -435,7 +428,7 @@ mod tests {
         assert_eq!(p.stats().commands_from[3], 6);
         p.end_step();
         assert_eq!(p.fault_counters().fallbacks, 6, "every robot, robot 3 too");
-        assert!(p.events().iter().any(|e| e.event == "fallback" && e.robot == Some(3)));
+        assert!(p.events().iter().any(|e| e.event == FaultKind::Fallback && e.robot == Some(3)));
     }
 
     #[test]
@@ -492,7 +485,7 @@ mod tests {
                 _ => assert_eq!(fallbacks, 6, "step {k}"),
             }
         }
-        let f = p.events().iter().find(|e| e.event == "fallback").unwrap();
+        let f = p.events().iter().find(|e| e.event == FaultKind::Fallback).unwrap();
         assert_eq!((f.t_s, f.robot), (0.1, Some(1)));
         // brake (a = −k_v·v): robot 0, moving, decelerates
         let r = p.world().robots()[0];
