@@ -12,7 +12,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use support::{assert_clean, json};
-use swarm_runtime::faults::{FaultCounters, FaultEvent, FaultKind, Window};
+use swarm_runtime::faults::{FaultCounters, FaultEvent, FaultKind};
 use swarm_runtime::ipc;
 use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::Scenario;
@@ -359,15 +359,7 @@ fn after_sigkill_of_the_launcher_the_children_go_and_the_next_run_starts_cleanly
 }
 
 fn faulty_scenario() -> Scenario {
-    let mut sc = Scenario::paper_sim();
-    sc.duration_s = 6.0;
-    sc.faults.sensor_dropout = 0.2;
-    sc.faults.sensor_delay_s = 0.04;
-    sc.faults.neighbor_noise_p_m = 0.02;
-    sc.faults.neighbor_noise_v_mps = 0.02;
-    sc.faults.odometry_freeze = vec![Window { robot: 1, start_s: 1.0, duration_s: 0.5 }];
-    sc.faults.agent_stall = vec![Window { robot: 2, start_s: 2.0, duration_s: 0.3 }];
-    sc
+    Scenario { duration_s: 6.0, ..support::with_injected_faults(Scenario::paper_sim()) }
 }
 
 #[test]

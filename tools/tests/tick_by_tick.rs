@@ -7,7 +7,6 @@ mod support;
 
 use std::sync::atomic::AtomicBool;
 
-use swarm_runtime::faults::Window;
 use swarm_runtime::scenario::{ControllerKind, Scenario};
 use swarm_tools::launcher::{self, Mode, RunOptions};
 use swarm_tools::record::{Recording, RECORD_FILE};
@@ -16,17 +15,12 @@ use swarm_tools::sim::{compare, Sim};
 fn scenario(kind: ControllerKind, faults: bool) -> Scenario {
     let mut sc = Scenario::paper_sim();
     sc.controller.kind = kind;
-    // long enough for the injected windows below (until 2.3 s)
-    sc.duration_s = if faults { 2.6 } else { 2.0 };
     if faults {
-        sc.faults.sensor_dropout = 0.2;
-        sc.faults.sensor_delay_s = 0.04;
-        sc.faults.neighbor_noise_p_m = 0.02;
-        sc.faults.neighbor_noise_v_mps = 0.02;
-        sc.faults.odometry_freeze = vec![Window { robot: 1, start_s: 1.0, duration_s: 0.5 }];
-        sc.faults.agent_stall = vec![Window { robot: 2, start_s: 2.0, duration_s: 0.3 }];
+        // long enough for the injected windows (until 2.3 s)
+        Scenario { duration_s: 2.6, ..support::with_injected_faults(sc) }
+    } else {
+        Scenario { duration_s: 2.0, ..sc }
     }
-    sc
 }
 
 fn both_runners_agree(sc: Scenario, tag: &str) {

@@ -12,7 +12,9 @@ use std::sync::atomic::AtomicBool;
 use std::sync::OnceLock;
 use std::time::Duration;
 
+use swarm_runtime::faults::Window;
 use swarm_runtime::ipc;
+use swarm_runtime::scenario::Scenario;
 use swarm_tools::launcher::{Mode, RunOptions};
 
 /// A stop flag that is never raised (for `launcher::run`).
@@ -46,6 +48,18 @@ pub fn opts(mode: Mode, tag: &str) -> RunOptions {
 }
 
 /// Asserts that no file and no process of `domain` is left.
+/// `sc` with every kind of injected fault: neighbour dropout, delay and noise, robot 1's odometry
+/// frozen over 1.0–1.5 s, robot 2's agent stalled over 2.0–2.3 s.
+pub fn with_injected_faults(mut sc: Scenario) -> Scenario {
+    sc.faults.sensor_dropout = 0.2;
+    sc.faults.sensor_delay_s = 0.04;
+    sc.faults.neighbor_noise_p_m = 0.02;
+    sc.faults.neighbor_noise_v_mps = 0.02;
+    sc.faults.odometry_freeze = vec![Window { robot: 1, start_s: 1.0, duration_s: 0.5 }];
+    sc.faults.agent_stall = vec![Window { robot: 2, start_s: 2.0, duration_s: 0.3 }];
+    sc
+}
+
 pub fn assert_clean(domain: &str) {
     let left = ipc::leftover_files(domain);
     assert!(left.is_empty(), "files of domain {domain} left behind: {left:?}");
