@@ -17,8 +17,8 @@ pub mod node;
 pub mod wire;
 
 pub use model::{faults, metrics, scenario, tube};
-pub use wire::{contract, msg, schema};
 pub use node as launch;
 pub use node::latency;
+pub use wire::{contract, msg, schema};
 
 pub use nalgebra::Vector2;

@@ -13,10 +13,10 @@ use iceoryx2::service::port_factory::{event, publish_subscribe};
 use super::error::{IpcError, IpcErrorKind};
 use crate::msg::{Command, Neighbors, Odometry, RecorderProgress, Truth, MAX_ROBOTS};
 pub use crate::wire::topics::{
-    data_segment_bytes, estimated_shm_bytes, robot_service_str, sample_bytes, EventQos, PubSubQos, RobotTopic, EVENT_QOS,
-    NEIGHBORS_QOS, ODOMETRY_QOS, PUBLISHER_MAX_LOANED_SAMPLES, RECORDER_PROGRESS_QOS, RECORDER_PROGRESS_SERVICE,
-    RECORDER_WAKE_SERVICE, RECORDER_WINDOW_STEPS, ROBOT_TOPIC_QOS, RUN_MAX_NODES, STEP_TOPIC_BUFFER, TRUTH_QOS,
-    TRUTH_SERVICE,
+    data_segment_bytes, estimated_shm_bytes, robot_service_str, sample_bytes, EventQos, PubSubQos, RobotTopic,
+    EVENT_QOS, NEIGHBORS_QOS, ODOMETRY_QOS, PUBLISHER_MAX_LOANED_SAMPLES, RECORDER_PROGRESS_QOS,
+    RECORDER_PROGRESS_SERVICE, RECORDER_WAKE_SERVICE, RECORDER_WINDOW_STEPS, ROBOT_TOPIC_QOS, RUN_MAX_NODES,
+    STEP_TOPIC_BUFFER, TRUTH_QOS, TRUTH_SERVICE,
 };
 
 /// Port factory of a publish-subscribe service of payload `T` (no user header).

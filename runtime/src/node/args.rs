@@ -10,12 +10,7 @@ use crate::wire::topics::DEFAULT_DOMAIN;
 /// Command line of a process binary (world, relative_sensor, robot_agent), as the launcher
 /// passes it: `--scenario FILE --domain NAME --mode realtime|lockstep --run-dir DIR [--robot I]`.
 #[derive(Debug, Clone, PartialEq, Parser)]
-#[command(
-    no_binary_name = true,
-    disable_help_flag = true,
-    disable_version_flag = true,
-    args_override_self = true
-)]
+#[command(no_binary_name = true, disable_help_flag = true, disable_version_flag = true, args_override_self = true)]
 pub struct ChildArgs {
     /// Resolved scenario TOML (a built-in name works too).
     #[arg(long, value_name = "FILE|NAME", default_value = "")]
@@ -174,7 +169,10 @@ mod tests {
         assert_eq!(err("--scenario x stray", false), "unknown argument `stray`");
         assert_eq!(err("--scenario x --help", false), "unknown argument `--help`");
         for r in ["x", "-1", "1e3", "99999999999999999999999"] {
-            assert_eq!(err(&format!("--robot {r} --scenario s"), true), format!("--robot needs a robot index, got `{r}`"));
+            assert_eq!(
+                err(&format!("--robot {r} --scenario s"), true),
+                format!("--robot needs a robot index, got `{r}`")
+            );
         }
         assert!(wants_help(&v("--scenario x -h")) && !wants_help(&v("--scenario x")));
     }

@@ -28,12 +28,12 @@ pub mod stats;
 
 pub use args::{wants_help, ArgsError, ChildArgs};
 pub use control::{
-    announce_ready, read_frame, ready_and_wait_start, wait_start, write_frame, Control, FrameError, FromChild, StartError,
-    ToChild,
+    announce_ready, read_frame, ready_and_wait_start, wait_start, write_frame, Control, FrameError, FromChild,
+    StartError, ToChild,
 };
 pub use files::{write_atomic, FileWriter};
 #[cfg(feature = "ipc")]
 pub use inbox::ControlInbox;
-pub use stats::{NodeStats, ProcessStats};
 #[cfg(feature = "ipc")]
 pub use stats::{cpu_since, cpu_times, max_rss_kib};
+pub use stats::{NodeStats, ProcessStats};

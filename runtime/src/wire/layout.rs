@@ -216,14 +216,24 @@ pub const fn check_tiling(l: &Layout) {
 
 /// The [`FieldType`] of a field from its Rust type tokens.
 macro_rules! field_type {
-    (u32) => { $crate::wire::layout::FieldType::Scalar($crate::wire::layout::Scalar::U32) };
-    (u64) => { $crate::wire::layout::FieldType::Scalar($crate::wire::layout::Scalar::U64) };
-    (f64) => { $crate::wire::layout::FieldType::Scalar($crate::wire::layout::Scalar::F64) };
-    ([f64; $n:tt]) => { $crate::wire::layout::FieldType::ScalarArray($crate::wire::layout::Scalar::F64, $n) };
+    (u32) => {
+        $crate::wire::layout::FieldType::Scalar($crate::wire::layout::Scalar::U32)
+    };
+    (u64) => {
+        $crate::wire::layout::FieldType::Scalar($crate::wire::layout::Scalar::U64)
+    };
+    (f64) => {
+        $crate::wire::layout::FieldType::Scalar($crate::wire::layout::Scalar::F64)
+    };
+    ([f64; $n:tt]) => {
+        $crate::wire::layout::FieldType::ScalarArray($crate::wire::layout::Scalar::F64, $n)
+    };
     ([$t:ident; $n:ident]) => {
         $crate::wire::layout::FieldType::StructArray(<$t as $crate::wire::layout::Payload>::LAYOUT, $n, stringify!($n))
     };
-    ($t:ident) => { $crate::wire::layout::FieldType::Struct(<$t as $crate::wire::layout::Payload>::LAYOUT) };
+    ($t:ident) => {
+        $crate::wire::layout::FieldType::Struct(<$t as $crate::wire::layout::Payload>::LAYOUT)
+    };
 }
 pub(crate) use field_type;
 

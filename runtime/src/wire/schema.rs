@@ -127,8 +127,7 @@ impl MsgDef {
         let mut out = String::new();
         write_fields(self.layout, &mut out);
         let mut seen: Vec<&'static str> = Vec::new();
-        let mut stack: Vec<&'static Layout> =
-            self.layout.fields.iter().rev().filter_map(|f| f.ty.nested()).collect();
+        let mut stack: Vec<&'static Layout> = self.layout.fields.iter().rev().filter_map(|f| f.ty.nested()).collect();
         while let Some(d) = stack.pop() {
             if seen.contains(&d.ros_name) {
                 continue;
@@ -284,12 +283,7 @@ fn scalar(s: Scalar, r: &mut Reader<'_>) -> Result<Value, DecodeError> {
     })
 }
 
-fn prim_column(
-    f: &Field,
-    prefix: &str,
-    r: &mut Reader<'_>,
-    out: &mut Vec<(String, Value)>,
-) -> Result<(), DecodeError> {
+fn prim_column(f: &Field, prefix: &str, r: &mut Reader<'_>, out: &mut Vec<(String, Value)>) -> Result<(), DecodeError> {
     let name = if prefix.is_empty() { ros_name(f).to_string() } else { format!("{prefix}.{}", ros_name(f)) };
     match f.ty {
         FieldType::Scalar(s) => out.push((name, scalar(s, r)?)),
@@ -376,7 +370,10 @@ mod tests {
         let d = TRUTH.definition();
         let lines: Vec<&str> = d.lines().collect();
         assert_eq!(lines[0], "swarm/Header header  # source = SOURCE_SWARM");
-        assert_eq!(lines[2], "swarm/RobotTruth[] robots  # robot table, index = robot index; entries at and past count are zero");
+        assert_eq!(
+            lines[2],
+            "swarm/RobotTruth[] robots  # robot table, index = robot index; entries at and past count are zero"
+        );
         assert!(d.contains(&format!("{}\nMSG: swarm/Header\nuint64 seq", "=".repeat(80))));
         assert!(d.contains("MSG: swarm/RobotTruth\nfloat64[2] p  # true position p = [x, y] (m)"));
         assert!(d.contains("float64[2] a  # acceleration held over the step before this state"));

@@ -160,7 +160,6 @@ pub fn robot_service_str(topic: RobotTopic, robot: usize) -> String {
     format!("swarm/robot/{robot}/{}", topic.suffix())
 }
 
-
 /// Bytes one sample of payload `T` takes in a publisher's data segment, as measured with
 /// iceoryx2 0.10.0: its 48-byte sample header (node id, publisher id, element count, payload
 /// offset) plus the payload, rounded up to 8, plus 4 bytes of pool management.

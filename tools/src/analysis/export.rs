@@ -68,7 +68,11 @@ fn write_row(
 
 /// Writes one CSV per channel of `RUN_DIR/record.mcap` into `out` (created). Returns the files
 /// written with their data rows, in topic order.
-pub fn export_csv(run_dir: &Path, out: &Path, mut progress: impl FnMut(u64)) -> Result<Vec<(PathBuf, u64)>, ExportError> {
+pub fn export_csv(
+    run_dir: &Path,
+    out: &Path,
+    mut progress: impl FnMut(u64),
+) -> Result<Vec<(PathBuf, u64)>, ExportError> {
     let path = run_dir.join(crate::recorder::RECORD_FILE);
     if !path.is_file() {
         return Err(ExportError::NoRecording { run_dir: run_dir.to_path_buf(), path });

@@ -45,7 +45,11 @@ pub(super) struct Supervisor<'a> {
 impl<'a> Supervisor<'a> {
     /// Preflight: the domain is free (stale nodes of crashed runs removed, leftover files of a
     /// domain nobody lives in removed) and every binary the run needs is there.
-    pub(super) fn preflight(prep: &'a Prepared, opts: &'a RunOptions, stop: &'a AtomicBool) -> Result<Self, LaunchError> {
+    pub(super) fn preflight(
+        prep: &'a Prepared,
+        opts: &'a RunOptions,
+        stop: &'a AtomicBool,
+    ) -> Result<Self, LaunchError> {
         let sc = &prep.scenario;
         let cfg = ipc::domain_config(&opts.domain)?;
         let stale = ipc::cleanup_stale(&cfg)?;
@@ -138,8 +142,7 @@ impl<'a> Supervisor<'a> {
     /// it, and `run.json` saying `starting`.
     fn prepare_run_dir(&mut self) -> Result<(), LaunchError> {
         let dir = &self.opts.out;
-        std::fs::create_dir_all(dir.join("logs"))
-            .map_err(|error| LaunchError::RunDir { path: dir.clone(), error })?;
+        std::fs::create_dir_all(dir.join("logs")).map_err(|error| LaunchError::RunDir { path: dir.clone(), error })?;
         std::fs::create_dir_all(dir.join("stats")).map_err(FileError::to("cannot create", &dir.join("stats")))?;
         std::fs::write(&self.scenario_path, self.sc.to_toml())
             .map_err(FileError::to("cannot write", &self.scenario_path))?;

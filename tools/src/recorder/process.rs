@@ -70,8 +70,7 @@ pub fn run_recorder(args: &ChildArgs) -> anyhow::Result<()> {
     let mode = if args.lockstep { "lockstep" } else { "realtime" };
     let path = args.run_dir.join(RECORD_FILE);
     let file = File::create(&path).map_err(|err| anyhow!("cannot create {}: {err}", path.display()))?;
-    let mut rec =
-        McapRecorder::new(BufWriter::with_capacity(1 << 20, file), &sc, n, mode)?;
+    let mut rec = McapRecorder::new(BufWriter::with_capacity(1 << 20, file), &sc, n, mode)?;
 
     launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
     if !args.lockstep {

@@ -42,8 +42,9 @@ impl Recording {
     pub fn read(path: &Path, mut progress: impl FnMut(u64, u64)) -> Result<Self, RecordError> {
         let buf = read_file(path)?;
         let bad = |error: mcap::McapError| RecordError::NotMcap { path: path.to_path_buf(), error };
-        let summary =
-            mcap::Summary::read(&buf).map_err(bad)?.ok_or_else(|| RecordError::NoSummary { path: path.to_path_buf() })?;
+        let summary = mcap::Summary::read(&buf)
+            .map_err(bad)?
+            .ok_or_else(|| RecordError::NoSummary { path: path.to_path_buf() })?;
         let mut rec = Recording::default();
         for idx in &summary.metadata_indexes {
             let m = mcap::read::metadata(&buf, idx).map_err(bad)?;

@@ -191,7 +191,11 @@ mod tests {
         let log = log();
         // 1 s: 1000 steps and the final state; 50 ticks of neighbours and commands per robot
         assert_eq!(log.truth.len(), 1001);
-        assert!(log.commands.iter().all(|c| c.len() == 50), "{:?}", log.commands.iter().map(Vec::len).collect::<Vec<_>>());
+        assert!(
+            log.commands.iter().all(|c| c.len() == 50),
+            "{:?}",
+            log.commands.iter().map(Vec::len).collect::<Vec<_>>()
+        );
         let mut rec = as_recording(&log);
         assert_eq!(first_difference(&log, &rec), None);
 

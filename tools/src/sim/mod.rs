@@ -37,12 +37,10 @@ struct Stamper {
 }
 
 impl Stamper {
-    fn stamp<T>(&mut self, mut m: T, header: impl Fn(&mut T) -> &mut Header, source: u32) -> T {
-        let h = header(&mut m);
+    fn stamp(&mut self, h: &mut Header, source: u32) {
         h.seq = self.seq;
         h.source = source;
         self.seq += 1;
-        m
     }
 }
 
@@ -128,12 +126,16 @@ impl<'a> Sim<'a> {
         // 1. noise; the world's odometry and truth of this step
         self.plant.begin_step(&mut self.samples);
         let (t, n) = (self.samples.t_ns, self.agents.len());
-        let truth = self.truth_stamp.stamp(self.samples.truth, |m| &mut m.header, SOURCE_SWARM);
+        self.truth_stamp.stamp(&mut self.samples.truth.header, SOURCE_SWARM);
         for i in 0..n {
-            self.odometry[i] = self.samples.odometry[i].map(|o| self.odom_stamps[i].stamp(o, |m| &mut m.header, i as u32));
+            self.odometry[i] = self.samples.odometry[i].map(|mut o| {
+                self.odom_stamps[i].stamp(&mut o.header, i as u32);
+                o
+            });
         }
+        let truth = &self.samples.truth;
         if let Some(log) = self.log.as_mut() {
-            log.truth.push(truth);
+            log.truth.push(*truth);
             for (i, o) in self.odometry.iter().enumerate() {
                 log.odometry[i].extend(o);
             }
@@ -143,7 +145,8 @@ impl<'a> Sim<'a> {
             if self.sensor.accepts(t) {
                 let (agents, stamps, log) = (&mut self.agents, &mut self.nbr_stamps, &mut self.log);
                 self.sensor.tick(t, &truth.robots[..n], |i, nb| {
-                    let nb = stamps[i].stamp(*nb, |m| &mut m.header, i as u32);
+                    let mut nb = *nb;
+                    stamps[i].stamp(&mut nb.header, i as u32);
                     if let Some(log) = log.as_mut() {
                         log.neighbors[i].push(nb);
                     }
@@ -158,7 +161,8 @@ impl<'a> Sim<'a> {
                 // the agent acts when its inputs announce tick t, as in the process
                 if self.agents[i].pending_tick() == Some(t) {
                     if let Some(c) = self.agents[i].tick(t) {
-                        let c = self.cmd_stamps[i].stamp(c, |m| &mut m.header, i as u32);
+                        let mut c = c;
+                        self.cmd_stamps[i].stamp(&mut c.header, i as u32);
                         if let Some(log) = self.log.as_mut() {
                             log.commands[i].push(c);
                         }
@@ -176,7 +180,9 @@ impl<'a> Sim<'a> {
         self.plant.observe_pending();
         if self.plant.done() {
             if let (Some(last), Some(log)) = (self.plant.final_truth(), self.log.as_mut()) {
-                log.truth.push(self.truth_stamp.stamp(last, |m| &mut m.header, SOURCE_SWARM));
+                let mut last = last;
+                self.truth_stamp.stamp(&mut last.header, SOURCE_SWARM);
+                log.truth.push(last);
             }
         }
         Ok(())

@@ -17,13 +17,7 @@ pub struct Windows {
 }
 
 impl Windows {
-    fn new(
-        list: &[Window],
-        robots: usize,
-        start_event: FaultKind,
-        end_event: FaultKind,
-        what: &'static str,
-    ) -> Self {
+    fn new(list: &[Window], robots: usize, start_event: FaultKind, end_event: FaultKind, what: &'static str) -> Self {
         let mut spans = vec![Vec::new(); robots];
         for w in list {
             if w.robot < robots {

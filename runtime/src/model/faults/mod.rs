@@ -15,7 +15,6 @@
 //! SplitMix64-finalised: no generator state, the same in every process and build, independent of
 //! the order in which processes evaluate them.
 
-
 use serde::{Deserialize, Serialize};
 
 use crate::msg::{Neighbors, RobotTruth};

@@ -29,10 +29,7 @@ fn validation_names_the_field() {
         bad(FaultSpec { odometry_freeze: w(6, 1.0, 1.0), ..Default::default() }),
         "faults.odometry_freeze[0].robot"
     );
-    assert_eq!(
-        bad(FaultSpec { agent_stall: w(0, -1.0, 1.0), ..Default::default() }),
-        "faults.agent_stall[0].start_s"
-    );
+    assert_eq!(bad(FaultSpec { agent_stall: w(0, -1.0, 1.0), ..Default::default() }), "faults.agent_stall[0].start_s");
     assert_eq!(
         bad(FaultSpec { agent_stall: w(0, 1.0, 0.0), ..Default::default() }),
         "faults.agent_stall[0].duration_s"
@@ -187,8 +184,7 @@ fn watchdog_engages_after_the_timeout_brakes_and_resumes() {
 
 #[test]
 fn stall_windows_log_start_and_end_once() {
-    let f =
-        FaultSpec { agent_stall: vec![Window { robot: 0, start_s: 0.04, duration_s: 0.04 }], ..Default::default() };
+    let f = FaultSpec { agent_stall: vec![Window { robot: 0, start_s: 0.04, duration_s: 0.04 }], ..Default::default() };
     let mut w = Windows::agent_stalls(&f, 1);
     let mut ev = Vec::new();
     let inside: Vec<bool> = (0..6u64).map(|k| w.observe(0, k * 20_000_000, &mut ev)).collect();

@@ -4,8 +4,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::faults::{FaultSpec, WatchdogSpec};
-pub use crate::wire::topics::RobotTopic;
 use crate::tube::{CurveTube, HalfWidth};
+pub use crate::wire::topics::RobotTopic;
 use nalgebra::Vector2;
 
 mod builtins;
@@ -242,7 +242,6 @@ pub struct Scenario {
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub streams: Vec<StreamSpec>,
 }
-
 
 /// A scenario that failed to load or validate; `field` names the offending key.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -497,5 +496,4 @@ impl Scenario {
             }
         }
     }
-
 }

@@ -53,7 +53,6 @@ pub struct TubeError {
     pub message: String,
 }
 
-
 /// The cross-section through a point p (docs/MODEL.md §3).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Projection {

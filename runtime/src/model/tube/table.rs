@@ -3,8 +3,8 @@
 
 use nalgebra::Vector2;
 
-use super::*;
 use super::spline::*;
+use super::*;
 
 /// The arc-length table before sampling the geometry: chord parameter, arc length and spline
 /// segment of every entry, the largest spacing and the total length L (m).

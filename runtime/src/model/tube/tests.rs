@@ -405,8 +405,8 @@ fn new_rejects_bad_input() {
 #[test]
 fn profile_is_smooth_and_constant_outside() {
     let knots = vec![(2.0, 0.5), (5.0, 1.0), (6.0, 0.8), (15.0, 0.8), (18.0, 1.2)];
-    let t = CurveTube::new(&[v(0.0, 0.0), v(10.0, 0.0), v(20.0, 2.0)], false, HalfWidth::Profile(knots.clone()))
-        .unwrap();
+    let t =
+        CurveTube::new(&[v(0.0, 0.0), v(10.0, 0.0), v(20.0, 2.0)], false, HalfWidth::Profile(knots.clone())).unwrap();
     for &(s, r) in &knots {
         assert!((t.half_width(s) - r).abs() < 1e-15);
         // Continuous value and (zero) slope at the knots.

@@ -262,7 +262,8 @@ impl ActuationLog {
     pub fn new(robots: usize, dt_ns: u64, csv: Option<&Path>) -> Result<Self, LatencyError> {
         let csv = match csv {
             Some(p) => {
-                let f = std::fs::File::create(p).map_err(|e| LatencyError::Create { path: p.to_path_buf(), error: e })?;
+                let f =
+                    std::fs::File::create(p).map_err(|e| LatencyError::Create { path: p.to_path_buf(), error: e })?;
                 let mut w = std::io::BufWriter::with_capacity(1 << 16, f);
                 writeln!(w, "{APPLIED_HEADER}").map_err(|e| LatencyError::Write { path: p.to_path_buf(), error: e })?;
                 Some(w)

@@ -33,7 +33,8 @@ impl ProcessLatency {
         if let Some(d) = p.parent() {
             std::fs::create_dir_all(d).map_err(|e| LatencyError::Create { path: d.to_path_buf(), error: e })?;
         }
-        std::fs::write(&p, serde_json::to_string(self).expect("serialises")).map_err(|e| LatencyError::Write { path: p, error: e })
+        std::fs::write(&p, serde_json::to_string(self).expect("serialises"))
+            .map_err(|e| LatencyError::Write { path: p, error: e })
     }
 
     fn hist(&self, key: &str) -> Result<Option<Histogram>, LatencyError> {
@@ -91,7 +92,8 @@ pub fn build_report(run_dir: &Path, robots: usize) -> Result<LatencyReport, Late
         let p = e.path();
         if p.extension().is_some_and(|x| x == "json") {
             let text = std::fs::read_to_string(&p).map_err(|e| LatencyError::Read { path: p.clone(), error: e })?;
-            let pl: ProcessLatency = serde_json::from_str(&text).map_err(|e| LatencyError::NotRecord { path: p.clone(), error: e })?;
+            let pl: ProcessLatency =
+                serde_json::from_str(&text).map_err(|e| LatencyError::NotRecord { path: p.clone(), error: e })?;
             files.insert(pl.process.clone(), pl);
         }
     }
@@ -155,7 +157,8 @@ pub fn clear_run(run_dir: &Path) {
 pub fn write_report(run_dir: &Path, robots: usize) -> Result<LatencyReport, LatencyError> {
     let r = build_report(run_dir, robots)?;
     let p = run_dir.join("latency.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&r).expect("serialises")).map_err(|e| LatencyError::Write { path: p, error: e })?;
+    std::fs::write(&p, serde_json::to_string_pretty(&r).expect("serialises"))
+        .map_err(|e| LatencyError::Write { path: p, error: e })?;
     Ok(r)
 }
 

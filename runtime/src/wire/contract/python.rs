@@ -4,8 +4,7 @@ use std::fmt::Write as _;
 
 use super::*;
 use crate::wire::topics::{
-    DEFAULT_DOMAIN, DOMAIN_ROOT_BASE, MAX_DOMAIN_LEN, RECORDER_PROGRESS_SERVICE, RECORDER_WAKE_SERVICE,
-    TRUTH_SERVICE,
+    DEFAULT_DOMAIN, DOMAIN_ROOT_BASE, MAX_DOMAIN_LEN, RECORDER_PROGRESS_SERVICE, RECORDER_WAKE_SERVICE, TRUTH_SERVICE,
 };
 
 /// The Python module `examples/python/swarm_msgs.py`: ctypes structures with `type_name()`,
