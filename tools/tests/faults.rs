@@ -131,8 +131,8 @@ fn a_frozen_agent_in_lockstep_is_given_up_after_the_wall_time_cap_and_taken_back
     // no launcher report this time: the agent lives but does not answer (SIGSTOP)
     let mut sc = Scenario::robotarium();
     sc.duration_s = 300.0;
-    // the wall-time cap must be far above any stall a loaded 2-core machine gives a live agent
-    // (0.3 s gave up a second, merely slow agent now and then); it costs the test once
+    // the wall-time cap is far above any stall a loaded 2-core machine gives a live agent, so
+    // that only the frozen one is given up; it costs the test once
     sc.watchdog.lockstep_wait_s = 3.0;
     let prep = sc.prepare().unwrap();
     let o = opts(Mode::Lockstep, "agent-stop");
@@ -158,7 +158,7 @@ fn a_frozen_agent_in_lockstep_is_given_up_after_the_wall_time_cap_and_taken_back
     let back = find(ev, 4, "command_resumed").expect("command_resumed after SIGCONT");
     assert!(gone.t_s <= fb.t_s && fb.t_s < back.t_s, "{ev:?}");
     assert!(find(ev, 4, "agent_died").is_none());
-    assert_eq!((out.faults.fallbacks, out.faults.commands_resumed, out.faults.agent_deaths), (1, 1, 0));
+    assert_eq!((out.faults.fallbacks, out.faults.commands_resumed, out.faults.agent_deaths), (1, 1, 0), "{ev:#?}");
     let w = support::child_stats(&dir, "world");
     let ticks = (300.0f64 / 0.02).round();
     for j in (0..10).filter(|&j| j != 4) {

@@ -164,8 +164,11 @@ fn watchdog_engages_after_the_timeout_brakes_and_resumes() {
     assert_eq!(w.fallback_accel([1.0, -0.5]), Some([-2.0, 1.0]));
     assert_eq!(w.counters().fallbacks, 1);
     assert_eq!(w.counters().fallback_steps, 1);
-    // an old command is not applied; a new one ends the fallback
+    // an old command is not applied; one a timeout old (newer than the last, e.g. of an agent
+    // frozen while the world went on) does not end the fallback; a fresh one does
     assert!(!w.command(0, 0, 70_000_000, &mut ev));
+    assert!(!w.command(1, 10_000_000, 70_000_000, &mut ev));
+    assert!(w.engaged(1) && w.counters().commands_resumed == 0);
     assert!(w.command(1, 70_000_000, 70_500_000, &mut ev));
     assert!(!w.engaged(1));
     assert_eq!(ev.last().unwrap().event, FaultKind::CommandResumed);

@@ -44,7 +44,13 @@ impl CommandWatchdog {
         if sample < self.last_ns[i] {
             return false;
         }
-        if self.engaged[i] || self.orphaned[i] {
+        let waiting = self.engaged[i] || self.orphaned[i];
+        if waiting && now_ns.saturating_sub(sample) >= self.timeout_ns {
+            // a command already a timeout old (e.g. the first of an agent that was frozen while
+            // the world went on) is as good as none: it does not end the fallback
+            return false;
+        }
+        if waiting {
             let gap = (now_ns.saturating_sub(self.last_ns[i])) as f64 * 1e-9;
             let why = if self.engaged[i] { "fallback ended" } else { "new agent" };
             events.push(FaultEvent::at(
