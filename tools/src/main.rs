@@ -48,6 +48,12 @@ enum Cmd {
     Report(report::ReportArgs),
     /// Realtime swarms of M robots (latency, deadline misses, CPU) and the lock-step speed.
     Bench(bench::BenchArgs),
+    /// Forward chosen services between this host's iceoryx2 domain and a Zenoh session
+    /// (key expressions swarm/<domain>/<service>), refusing a peer of another contract.
+    Bridge(bridge::BridgeArgs),
+    /// The agents host of a split run: the chosen robots' agents and a bridge to the world
+    /// host (`swarm run --remote-agents` there).
+    Agents(agents::AgentsArgs),
     /// Print or check a scenario.
     Scenario {
         #[command(subcommand)]
@@ -69,6 +75,8 @@ fn main() -> ExitCode {
         Cmd::Contract(a) => cli::contract::run(a),
         Cmd::Report(a) => cli::report::run(a),
         Cmd::Bench(a) => cli::bench::run(a),
+        Cmd::Bridge(a) => cli::bridge::run(a),
+        Cmd::Agents(a) => cli::agents::run(a),
         Cmd::Scenario { cmd } => cli::scenario::run(cmd),
     };
     match result {

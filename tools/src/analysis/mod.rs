@@ -2,6 +2,7 @@
 //! a run directory's report ([`report`]), the benchmark ([`bench`]) and the soak ([`soak`]).
 
 pub mod bench;
+pub mod bench_remote;
 mod error;
 pub mod export;
 pub mod plot;

@@ -31,10 +31,18 @@ pub struct BenchArgs {
     /// Do not record the runs to record.mcap.
     #[arg(long)]
     pub no_record: bool,
+    /// Instead: the bridged path beside the shared-memory path (one-way hops of a command over
+    /// iceoryx2, Zenoh alone, iceoryx2 → bridge → Zenoh → iceoryx2) and the lock-step speed with
+    /// every agent behind the bridge, on loopback.
+    #[arg(long)]
+    pub remote: bool,
 }
 
 pub fn run(b: BenchArgs) -> anyhow::Result<()> {
     let stop = super::stop_flag()?;
+    if b.remote {
+        return remote(b, stop);
+    }
     let o = bench::BenchOptions {
         robots: b.robots,
         duration_s: b.duration,
@@ -48,5 +56,21 @@ pub fn run(b: BenchArgs) -> anyhow::Result<()> {
     let r = bench::run(&o, stop)?;
     print!("{}", bench::table(&r));
     println!("\nwritten: {}", o.out.join("bench.json").display());
+    Ok(())
+}
+
+/// `swarm bench --remote` (`analysis::bench_remote`).
+fn remote(b: BenchArgs, stop: &std::sync::atomic::AtomicBool) -> anyhow::Result<()> {
+    use crate::analysis::bench_remote;
+    let o = bench_remote::RemoteBenchOptions {
+        out: b.out.unwrap_or_else(|| timestamped_run_dir("bench-remote")),
+        domain: b.domain,
+        bin_dir: launcher::default_bin_dir(),
+        samples: 2000,
+        lockstep_duration_s: b.lockstep_duration,
+    };
+    let r = bench_remote::run(&o, stop)?;
+    print!("{}", bench_remote::table(&r));
+    println!("\nwritten: {}", o.out.join("bench_remote.json").display());
     Ok(())
 }

@@ -4,7 +4,9 @@
 //! Every sub-command returns `anyhow::Result<()>`; `main` prints an error as
 //! `swarm: error: <message>` and exits 1.
 
+pub mod agents;
 pub mod bench;
+pub mod bridge;
 pub mod compare;
 pub mod contract;
 pub mod echo;

@@ -39,6 +39,8 @@ pub struct RunArgs {
     /// With --restart: restarts per robot at most.
     #[arg(long, default_value_t = 3, value_name = "N")]
     pub max_restarts: u32,
+    #[command(flatten)]
+    pub remote: super::bridge::RemoteArgs,
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<()> {
@@ -46,7 +48,11 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         bail!("--external-timeout must be a positive number of seconds, got {}", a.external_timeout);
     }
     let stop = super::stop_flag()?;
-    let sc = a.sc.load()?;
+    let mut sc = a.sc.load()?;
+    let remote = a.remote.remote_agents(&sc)?;
+    if let Some(r) = &remote {
+        r.apply(&mut sc);
+    }
     let prep = sc.prepare()?;
     let mode = a.mode;
     let out = a.out.unwrap_or_else(|| {
@@ -72,7 +78,10 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
             opts.out.display()
         );
     }
-    let outcome = launcher::run(&prep, &opts, stop)?;
+    let outcome = match &remote {
+        Some(r) => launcher::run_split(&prep, &opts, r, stop)?,
+        None => launcher::run(&prep, &opts, stop)?,
+    };
     if a.json {
         println!("{}", serde_json::to_string(&outcome.summary).expect("summary serialises"));
     } else {

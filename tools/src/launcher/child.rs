@@ -21,6 +21,8 @@ pub(super) enum Role {
     Sensor,
     Agent(usize),
     Recorder,
+    /// The bridge of a split run (`launcher::remote`).
+    Bridge,
 }
 
 impl Role {
@@ -31,6 +33,7 @@ impl Role {
             Role::Sensor => "relative_sensor".to_string(),
             Role::Agent(i) => format!("robot_agent-{i}"),
             Role::Recorder => RECORDER.to_string(),
+            Role::Bridge => super::remote::BRIDGE.to_string(),
         }
     }
 
@@ -48,6 +51,12 @@ impl Role {
                 let mut r = Command::new(opts.bin_dir.join("swarm"));
                 r.arg("record");
                 r
+            }
+            // its bridge arguments are added by `remote::add_bridge_args`
+            Role::Bridge => {
+                let mut b = Command::new(opts.bin_dir.join("swarm"));
+                b.arg("bridge");
+                b
             }
         };
         cmd.arg("--scenario")

@@ -17,6 +17,7 @@
 pub mod child;
 mod error;
 pub mod external;
+pub mod remote;
 mod results;
 mod run_record;
 mod stop;
@@ -124,7 +125,18 @@ pub fn default_bin_dir() -> PathBuf {
 
 /// Launches the run and blocks until it ends. `stop` is the launcher's stop flag (Ctrl-C).
 pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunOutcome, LaunchError> {
-    supervisor::Supervisor::preflight(prep, opts, stop)?.run()
+    supervisor::Supervisor::preflight(prep, opts, None, stop)?.run()
+}
+
+/// [`run`] with some robots' agents on another host ([`remote::RemoteAgents`]: their commands
+/// are external, a bridge child forwards their streams).
+pub fn run_split(
+    prep: &Prepared,
+    opts: &RunOptions,
+    remote: &remote::RemoteAgents,
+    stop: &AtomicBool,
+) -> Result<RunOutcome, LaunchError> {
+    supervisor::Supervisor::preflight(prep, opts, Some(remote), stop)?.run()
 }
 
 #[cfg(test)]

@@ -74,6 +74,7 @@ impl Supervisor<'_> {
                     break;
                 }
                 Role::Agent(i) => self.agent_died(idx, i, st),
+                Role::Bridge => self.bridge_died(idx, st),
             }
         }
         if changed {

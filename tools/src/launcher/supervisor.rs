@@ -40,6 +40,8 @@ pub(super) struct Supervisor<'a> {
     pub(super) t0: u64,
     /// Stopped early by the stop flag.
     pub(super) interrupted: bool,
+    /// Robots whose agents run on another host (a split run), if any.
+    pub(super) remote: Option<&'a super::remote::RemoteAgents>,
 }
 
 impl<'a> Supervisor<'a> {
@@ -48,6 +50,7 @@ impl<'a> Supervisor<'a> {
     pub(super) fn preflight(
         prep: &'a Prepared,
         opts: &'a RunOptions,
+        remote: Option<&'a super::remote::RemoteAgents>,
         stop: &'a AtomicBool,
     ) -> Result<Self, LaunchError> {
         let sc = &prep.scenario;
@@ -56,7 +59,7 @@ impl<'a> Supervisor<'a> {
         if let Some(why) = external::domain_taken(&cfg, sc)? {
             return Err(LaunchError::DomainInUse { domain: opts.domain.clone(), why });
         }
-        check_binaries(opts)?;
+        check_binaries(opts, remote.is_some())?;
         // Nobody lives in the domain: whatever files it has are left from a run that crashed.
         // (Outside programs of external streams may already be there: then nothing is removed.)
         let cleaned_files = if ipc::domain_is_busy(&cfg)? {
@@ -98,6 +101,7 @@ impl<'a> Supervisor<'a> {
             started: Instant::now(),
             t0: 0,
             interrupted: false,
+            remote,
         })
     }
 
@@ -168,6 +172,7 @@ impl<'a> Supervisor<'a> {
         let sc = self.sc;
         let mut roles = vec![Role::World, Role::Sensor];
         roles.extend((0..sc.robots).filter(|&i| !sc.is_external(ipc::RobotTopic::Command, i)).map(Role::Agent));
+        roles.extend(self.remote.map(|_| Role::Bridge));
         if self.opts.record {
             roles.push(Role::Recorder);
         }
@@ -185,7 +190,10 @@ impl<'a> Supervisor<'a> {
     fn spawn(&mut self, idx: usize, role: Role) -> Result<(), LaunchError> {
         let name = role.name();
         let log = self.opts.out.join("logs").join(format!("{name}.log"));
-        let cmd = role.command(self.opts, &self.scenario_path);
+        let mut cmd = role.command(self.opts, &self.scenario_path);
+        if let (Role::Bridge, Some(r)) = (role, self.remote) {
+            super::remote::add_bridge_args(&mut cmd, self.opts, r);
+        }
         let (child, stdin) = spawn_child(cmd, &name, &log, false, idx, 0, &self.tx)?;
         self.procs.push(Proc {
             name,
@@ -253,9 +261,9 @@ impl<'a> Supervisor<'a> {
 }
 
 /// Every binary the run needs is in the bin directory.
-fn check_binaries(opts: &RunOptions) -> Result<(), LaunchError> {
+fn check_binaries(opts: &RunOptions, bridge: bool) -> Result<(), LaunchError> {
     let bins = ["world", "relative_sensor", "robot_agent", "swarm"];
-    for b in bins.into_iter().filter(|b| opts.record || *b != "swarm") {
+    for b in bins.into_iter().filter(|b| opts.record || bridge || *b != "swarm") {
         if !opts.bin_dir.join(b).is_file() {
             return Err(LaunchError::MissingBinary { binary: b, dir: opts.bin_dir.clone() });
         }

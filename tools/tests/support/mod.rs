@@ -230,3 +230,10 @@ pub fn python_with_mcap() -> PathBuf {
     static PY: OnceLock<PathBuf> = OnceLock::new();
     PY.get_or_init(|| python_venv("py-mcap", &["mcap==1.6.0", "mcap-ros1-support==0.9.0"], None)).clone()
 }
+
+/// A Python interpreter with the PyPI package `eclipse-zenoh` (1.x, the Zenoh the bridge is
+/// built on), in the venv `target/py-zenoh` (made once).
+pub fn python_with_zenoh() -> PathBuf {
+    static PY: OnceLock<PathBuf> = OnceLock::new();
+    PY.get_or_init(|| python_venv("py-zenoh-1.10.2", &["eclipse-zenoh==1.10.2"], Some("import zenoh"))).clone()
+}

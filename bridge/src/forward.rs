@@ -1,0 +1,153 @@
+//! The two forwarding loops, each on its own thread with its own iceoryx2 node (iceoryx2 ports
+//! are `!Send`): out (local subscribers → Zenoh publishers) and in (Zenoh samples → local
+//! publishers).
+//!
+//! Each Zenoh message carries one sample's payload bytes unchanged and a 9-byte attachment:
+//! `flags: u8` (bit 0: wake the listeners after publishing) and `sent_ns: u64` little-endian
+//! (the sending bridge's CLOCK_MONOTONIC when it forwarded). A message with an empty payload is a
+//! wake-up alone. The out loop forwards every sample of a service in order and sets the wake-up
+//! flag on the last one drained after the service's listener fired, so a receiver is woken
+//! exactly when a local one would be (a lockstep world wakes the agents only at control ticks).
+
+use std::sync::atomic::Ordering;
+use std::sync::mpsc;
+use std::sync::Arc;
+use std::time::Duration;
+
+use swarm_runtime::ipc;
+use zenoh::qos::CongestionControl;
+use zenoh::Wait;
+
+use crate::bridge::Shared;
+use crate::keys::Service;
+use crate::link::{LinkQueue, LinkTable};
+use crate::ports::{open_export, open_import, ExportPort, ImportPort};
+use crate::BridgeError;
+
+/// Bit 0 of the attachment's flags: wake the listeners.
+pub const FLAG_NOTIFY: u8 = 1;
+/// Length of the attachment.
+pub const ATTACHMENT_LEN: usize = 9;
+
+/// The attachment of a message.
+pub fn attachment(notify: bool, sent_ns: u64) -> [u8; ATTACHMENT_LEN] {
+    let mut a = [0u8; ATTACHMENT_LEN];
+    a[0] = if notify { FLAG_NOTIFY } else { 0 };
+    a[1..].copy_from_slice(&sent_ns.to_le_bytes());
+    a
+}
+
+/// (notify, sent_ns) of an attachment; `None` if it is not one.
+pub fn parse_attachment(a: &[u8]) -> Option<(bool, u64)> {
+    (a.len() == ATTACHMENT_LEN)
+        .then(|| (a[0] & FLAG_NOTIFY != 0, u64::from_le_bytes(a[1..].try_into().expect("8 bytes"))))
+}
+
+/// What the in loop is handed.
+pub(crate) enum Inbound {
+    /// A message for imported service `port`.
+    Data { port: usize, bytes: Vec<u8>, notify: bool, sent_ns: u64 },
+    /// The peer has a publisher on imported service `port`: take its place locally.
+    Live(usize),
+}
+
+/// How long a loop sleeps at most before it looks at the stop flag.
+const POLL: Duration = Duration::from_millis(100);
+
+/// The out loop: until the bridge stops.
+pub(crate) fn out_loop(
+    (domain, key_domain): (String, String),
+    services: Vec<Service>,
+    session: zenoh::Session,
+    link: LinkTable,
+    shared: Arc<Shared>,
+) -> Result<(), BridgeError> {
+    let node = ipc::create_node(&ipc::domain_config(&domain)?, "swarm-bridge-out")?;
+    let ports: Vec<Box<dyn ExportPort>> = services.iter().map(|&s| open_export(&node, s)).collect::<Result<_, _>>()?;
+    let mut pubs = Vec::new();
+    for s in &services {
+        let p = session
+            .declare_publisher(s.key(&key_domain))
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+            .wait()
+            .map_err(|e| BridgeError::zenoh(&format!("declaring the publisher of {}", s.key(&key_domain)), e))?;
+        pubs.push(p);
+    }
+    let listeners: Vec<_> = ports.iter().map(|p| p.listener()).collect();
+    let mut queue = LinkQueue::new(&link, &services);
+    let mut next_live = 0u64;
+    while !shared.stop.load(Ordering::SeqCst) {
+        let now = ipc::monotonic_ns();
+        let wait = queue.next_due().map_or(POLL, |d| Duration::from_nanos(d.saturating_sub(now)).min(POLL));
+        let fired = ipc::wait_any(&listeners, wait)?;
+        for (k, p) in ports.iter().enumerate() {
+            let woke = p.take_wakeups()? || fired.contains(&k);
+            collect(p.as_ref(), k, woke, &mut queue)?;
+        }
+        let now = ipc::monotonic_ns();
+        for m in queue.take_due(now) {
+            let att = attachment(m.notify, ipc::monotonic_ns());
+            pubs[m.port]
+                .put(m.bytes)
+                .attachment(att.to_vec())
+                .wait()
+                .map_err(|e| BridgeError::zenoh("forwarding a sample", e))?;
+            shared.count_out(m.port);
+        }
+        shared.lost.store(queue.lost, Ordering::Relaxed);
+        if now >= next_live {
+            next_live = now + 100_000_000;
+            let live = services.iter().zip(&ports).filter(|(_, p)| p.publishers() > 0).map(|(s, _)| s.name()).collect();
+            *shared.live.lock().expect("live list") = live;
+        }
+    }
+    Ok(())
+}
+
+/// Every new sample of port `k` onto the link, the last one with the wake-up if `woke` (a
+/// wake-up alone if there was no new sample).
+fn collect(p: &dyn ExportPort, k: usize, woke: bool, queue: &mut LinkQueue) -> Result<(), BridgeError> {
+    let now = ipc::monotonic_ns();
+    let mut pending: Option<Vec<u8>> = None;
+    p.drain(&mut |b| {
+        if let Some(prev) = pending.replace(b.to_vec()) {
+            queue.push(now, k, prev, false);
+        }
+    })?;
+    match pending {
+        Some(b) => queue.push(now, k, b, woke),
+        None if woke => queue.push(now, k, Vec::new(), true),
+        None => {}
+    }
+    Ok(())
+}
+
+/// The in loop: until the bridge stops.
+pub(crate) fn in_loop(
+    domain: String,
+    services: Vec<Service>,
+    rx: mpsc::Receiver<Inbound>,
+    shared: Arc<Shared>,
+) -> Result<(), BridgeError> {
+    let node = ipc::create_node(&ipc::domain_config(&domain)?, "swarm-bridge-in")?;
+    let mut ports: Vec<Option<Box<dyn ImportPort>>> = services.iter().map(|_| None).collect();
+    while !shared.stop.load(Ordering::SeqCst) {
+        let m = match rx.recv_timeout(POLL) {
+            Ok(m) => m,
+            Err(mpsc::RecvTimeoutError::Timeout) => continue,
+            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        };
+        let port = match &m {
+            Inbound::Data { port, .. } | Inbound::Live(port) => *port,
+        };
+        if ports[port].is_none() {
+            ports[port] = Some(open_import(&node, services[port], &domain)?);
+        }
+        if let Inbound::Data { port, bytes, notify, sent_ns } = m {
+            ports[port].as_ref().expect("opened above").publish(&bytes, notify)?;
+            shared.count_in(port, &bytes, sent_ns);
+        }
+    }
+    Ok(())
+}

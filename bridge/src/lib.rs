@@ -1,0 +1,34 @@
+//! `swarm_bridge`: forwards chosen swarm services between one host's iceoryx2 domain and a Zenoh
+//! session, so that agents, sensors and the world can run on different hosts.
+//!
+//! * Key expressions `swarm/<domain>/<service less "swarm/">` ([`keys`]); payload bytes exactly
+//!   as the message contract lays them out, with a 9-byte attachment (wake-up flag, send time;
+//!   [`forward`]).
+//! * A service flows one way: exported (local subscriber → Zenoh) on the host of its publisher,
+//!   imported (Zenoh → local publisher) elsewhere. The bridge takes the exclusive publisher slot
+//!   of an imported service only once the peer reports a live publisher for it, and refuses if
+//!   a local process already owns it.
+//! * At connect, and then every [`hello::HELLO_EVERY`], bridges exchange hellos ([`hello`]):
+//!   contract hash (a peer of another contract is refused), live services and a clock sample
+//!   (NTP-style offset and uncertainty).
+//! * Link faults on the sending side ([`link`]).
+
+#![warn(missing_docs)]
+#![allow(missing_docs)]
+
+mod bridge;
+pub mod config;
+mod error;
+pub mod forward;
+pub mod hello;
+pub mod keys;
+pub mod link;
+mod ports;
+
+pub use bridge::{Bridge, BridgeReport, RunEvent};
+pub use config::{BridgeConfig, ZenohMode, ZenohOptions};
+pub use error::BridgeError;
+pub use keys::Service;
+pub use link::LinkTable;
+/// The Zenoh crate this bridge is built on (for outside clients and tests).
+pub use zenoh;

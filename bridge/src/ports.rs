@@ -1,0 +1,140 @@
+//! The iceoryx2 side of a bridge: one typed port per forwarded service behind a byte-level
+//! trait, so the forwarding loops never name a payload type. Layouts, service names and QoS are
+//! the runtime's ([`swarm_runtime::ipc`]); payload bytes cross unchanged
+//! ([`swarm_runtime::schema::as_bytes`] / [`swarm_runtime::schema::from_bytes`]).
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::*;
+use iceoryx2::service::ipc::Service as IpcService;
+use iceoryx2::service::port_factory::PortFactory;
+use swarm_runtime::ipc::{self, IpcError, Message, PubSubFactory, RobotTopic, TopicPublisher, TopicSubscriber};
+use swarm_runtime::schema::{as_bytes, from_bytes};
+
+use crate::keys::Service;
+use crate::BridgeError;
+
+/// A local service whose samples go out to Zenoh.
+pub(crate) trait ExportPort {
+    /// The listener of the service's wake-up event.
+    fn listener(&self) -> &Listener<IpcService>;
+    /// Every new sample's bytes, oldest first; how many there were.
+    fn drain(&self, f: &mut dyn FnMut(&[u8])) -> Result<usize, IpcError>;
+    /// Waits for nothing: consumes the pending wake-ups; whether there were any.
+    fn take_wakeups(&self) -> Result<bool, IpcError>;
+    /// Local publishers of the service now.
+    fn publishers(&self) -> usize;
+}
+
+/// A local service the bridge publishes what Zenoh brings.
+pub(crate) trait ImportPort {
+    /// Publishes `bytes` as they are (no stamping); wakes the listeners if `notify`. Empty
+    /// `bytes`: only the wake-up.
+    fn publish(&self, bytes: &[u8], notify: bool) -> Result<(), BridgeError>;
+}
+
+struct Export<T: Message> {
+    sub: TopicSubscriber<T>,
+    factory: PubSubFactory<T>,
+}
+
+impl<T: Message + Default> ExportPort for Export<T> {
+    fn listener(&self) -> &Listener<IpcService> {
+        self.sub.listener()
+    }
+    fn drain(&self, f: &mut dyn FnMut(&[u8])) -> Result<usize, IpcError> {
+        self.sub.drain(|s| f(as_bytes(s)))
+    }
+    fn take_wakeups(&self) -> Result<bool, IpcError> {
+        self.sub.wait(std::time::Duration::ZERO)
+    }
+    fn publishers(&self) -> usize {
+        self.factory.dynamic_config().number_of_publishers()
+    }
+}
+
+struct Import<T: Message> {
+    publ: TopicPublisher<T>,
+}
+
+impl<T: Message + Default> ImportPort for Import<T> {
+    fn publish(&self, bytes: &[u8], notify: bool) -> Result<(), BridgeError> {
+        if !bytes.is_empty() {
+            let v: T = from_bytes(bytes).ok_or_else(|| {
+                BridgeError::Zenoh(format!(
+                    "a sample for {} has {} bytes, the contract's payload has {}",
+                    self.publ.service(),
+                    bytes.len(),
+                    core::mem::size_of::<T>()
+                ))
+            })?;
+            let p = self.publ.publisher();
+            let err = |e: &dyn std::fmt::Debug| {
+                IpcError::new(swarm_runtime::ipc::IpcErrorKind::Send, "forwarding a sample")
+                    .on_service(self.publ.service())
+                    .detail(format!("{e:?}"))
+            };
+            let sample = p.loan_uninit().map_err(|e| err(&e))?;
+            sample.write_payload(v).send().map_err(|e| err(&e))?;
+        }
+        if notify {
+            self.publ.notify()?;
+        }
+        Ok(())
+    }
+}
+
+fn export<T: Message + Default>(sub: TopicSubscriber<T>, factory: PubSubFactory<T>) -> Box<dyn ExportPort> {
+    Box::new(Export { sub, factory })
+}
+
+/// Subscribes to `s` in the node's domain.
+pub(crate) fn open_export(node: &Node<IpcService>, s: Service) -> Result<Box<dyn ExportPort>, IpcError> {
+    Ok(match s {
+        Service::Truth => export(ipc::truth_subscriber(node)?, ipc::open_truth(node)?),
+        Service::Robot(RobotTopic::Odometry, i) => {
+            export(ipc::odometry_subscriber(node, i)?, ipc::open_odometry(node, i)?)
+        }
+        Service::Robot(RobotTopic::Neighbors, i) => {
+            export(ipc::neighbors_subscriber(node, i)?, ipc::open_neighbors(node, i)?)
+        }
+        Service::Robot(RobotTopic::Command, i) => {
+            export(ipc::command_subscriber(node, i)?, ipc::open_command(node, i)?)
+        }
+    })
+}
+
+/// Local publishers of `s` now.
+pub(crate) fn local_publishers(node: &Node<IpcService>, s: Service) -> Result<usize, IpcError> {
+    Ok(match s {
+        Service::Truth => ipc::open_truth(node)?.dynamic_config().number_of_publishers(),
+        Service::Robot(RobotTopic::Odometry, i) => ipc::open_odometry(node, i)?.dynamic_config().number_of_publishers(),
+        Service::Robot(RobotTopic::Neighbors, i) => {
+            ipc::open_neighbors(node, i)?.dynamic_config().number_of_publishers()
+        }
+        Service::Robot(RobotTopic::Command, i) => ipc::open_command(node, i)?.dynamic_config().number_of_publishers(),
+    })
+}
+
+fn import<T: Message + Default>(publ: Result<TopicPublisher<T>, IpcError>) -> Result<Box<dyn ImportPort>, IpcError> {
+    Ok(Box::new(Import { publ: publ? }))
+}
+
+/// The bridge's publisher of `s` in `domain`; refused if a local process already publishes on it.
+pub(crate) fn open_import(
+    node: &Node<IpcService>,
+    s: Service,
+    domain: &str,
+) -> Result<Box<dyn ImportPort>, BridgeError> {
+    let owner = || BridgeError::LocalOwner { service: s.name(), domain: domain.to_string() };
+    if local_publishers(node, s)? > 0 {
+        return Err(owner());
+    }
+    let port = match s {
+        Service::Truth => import(ipc::truth_publisher(node)),
+        Service::Robot(RobotTopic::Odometry, i) => import(ipc::odometry_publisher(node, i)),
+        Service::Robot(RobotTopic::Neighbors, i) => import(ipc::neighbors_publisher(node, i)),
+        Service::Robot(RobotTopic::Command, i) => import(ipc::command_publisher(node, i)),
+    };
+    // a local publisher that came between the check and the creation
+    port.map_err(|e| if e.to_string().contains("ExceedsMaxSupportedPublishers") { owner() } else { e.into() })
+}

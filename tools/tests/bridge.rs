@@ -1,0 +1,269 @@
+//! `swarm bridge` on one host: bad endpoints, an unreachable peer, a peer of another contract,
+//! a service a local process already owns, bytes and wake-ups forwarded unchanged between two
+//! domains, and a split run on loopback bit-identical to `swarm sim`.
+
+mod support;
+
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use support::*;
+use swarm_bridge::hello::Hello;
+use swarm_bridge::zenoh::{self, Wait};
+use swarm_runtime::ipc;
+use swarm_runtime::msg::Command as Cmd;
+
+/// A TCP port nobody listens on now (bound, then released).
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn failed_with(o: &Output, want: &[&str]) {
+    let e = stderr(o);
+    assert!(!o.status.success(), "should fail: {e}");
+    for w in want {
+        assert!(e.contains(w), "stderr lacks `{w}`:\n{e}");
+    }
+    assert!(!e.contains("panicked"), "{e}");
+}
+
+/// Waits for a child, killing it (and failing) after `limit` (a hang guard, not a timing check).
+fn wait_child(mut c: Child, limit: Duration, what: &str) -> Output {
+    let t = Instant::now();
+    while c.try_wait().unwrap().is_none() {
+        if t.elapsed() > limit {
+            let _ = c.kill();
+            let o = c.wait_with_output().unwrap();
+            panic!("{what} did not end within {limit:?}; stderr:\n{}", stderr(&o));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    c.wait_with_output().unwrap()
+}
+
+#[test]
+fn bad_endpoints_are_refused_by_name() {
+    for (ep, why) in [
+        ("127.0.0.1:7447", "no protocol"),
+        ("tcp/127.0.0.1:notaport", "port `notaport`"),
+        ("quic/h:1", "protocol `quic`"),
+    ] {
+        let o = swarm(&["bridge", "--connect", ep, "--export", "command:0"]);
+        failed_with(&o, &[&format!("endpoint `{ep}`"), why]);
+    }
+    let o = swarm(&["bridge", "--listen", "tcp/127.0.0.1:1", "--export", "speed:0"]);
+    failed_with(&o, &["unknown stream `speed`"]);
+    let o = swarm(&["run", "--connect", "tcp/127.0.0.1:7447"]);
+    failed_with(&o, &["give --remote-agents ROBOTS too"]);
+    let o = swarm(&["run", "--remote-agents", "0-99", "--connect", "tcp/127.0.0.1:7447"]);
+    failed_with(&o, &["--remote-agents", "out of range"]);
+}
+
+#[test]
+fn an_unreachable_peer_is_reported_after_the_timeout() {
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let d = domain("unreach");
+    let o = swarm(&["bridge", "--domain", &d, "--connect", &ep, "--peer-timeout", "1", "--export", "command:0"]);
+    failed_with(&o, &["no peer bridge", &ep]);
+    assert_clean(&d);
+}
+
+#[test]
+fn a_peer_of_another_contract_is_refused() {
+    let port = free_port();
+    let d = domain("contract");
+    let mut cfg = zenoh::Config::default();
+    cfg.insert_json5("mode", "\"peer\"").unwrap();
+    cfg.insert_json5("scouting/multicast/enabled", "false").unwrap();
+    cfg.insert_json5("listen/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]")).unwrap();
+    let session = zenoh::open(cfg).wait().unwrap();
+    let key = format!("swarm/{d}/@bridge/other");
+    let k2 = key.clone();
+    let _q = session
+        .declare_queryable(&key)
+        .callback(move |q| {
+            let h = Hello {
+                contract: "deadbeef".into(),
+                version: "0.0.9".into(),
+                zid: "other".into(),
+                live: vec![],
+                now_ns: 1,
+            };
+            q.reply(k2.clone(), serde_json::to_vec(&h).unwrap()).wait().unwrap();
+        })
+        .wait()
+        .unwrap();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let o = swarm(&["bridge", "--domain", &d, "--connect", &ep, "--peer-timeout", "20", "--export", "command:0"]);
+    failed_with(&o, &["refusing peer bridge other (swarm 0.0.9)", "contract hash is deadbeef", "same swarm build"]);
+    assert_clean(&d);
+}
+
+#[test]
+fn a_service_with_a_local_publisher_is_not_imported() {
+    let d = domain("owner");
+    let node = ipc::create_node(&ipc::domain_config(&d).unwrap(), "test-owner").unwrap();
+    let _p = ipc::command_publisher(&node, 0).unwrap();
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let o = swarm(&["bridge", "--domain", &d, "--listen", &ep, "--import", "command:0"]);
+    failed_with(&o, &["refusing to forward `swarm/robot/0/command` into domain", "already publishes"]);
+}
+
+fn bridge(args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_swarm"))
+        .arg("bridge")
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn stop(c: Child) -> Output {
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+    wait_child(c, Duration::from_secs(20), "a bridge")
+}
+
+/// Two domains joined by two bridges over loopback: every command sample arrives with its bytes
+/// unchanged, in order, and wakes the listener.
+#[test]
+fn samples_cross_unchanged_with_their_wakeups() {
+    let (d1, d2, key) = (domain("fwd-a"), domain("fwd-b"), domain("fwd-k"));
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let node1 = ipc::create_node(&ipc::domain_config(&d1).unwrap(), "test-pub").unwrap();
+    let publ = ipc::command_publisher(&node1, 0).unwrap();
+    let out = bridge(&["--domain", &d1, "--zenoh-domain", &key, "--listen", &ep, "--export", "command:0"]);
+    let inn = bridge(&["--domain", &d2, "--zenoh-domain", &key, "--connect", &ep, "--import", "command:0"]);
+    let node2 = ipc::create_node(&ipc::domain_config(&d2).unwrap(), "test-sub").unwrap();
+    // the importing bridge takes the publisher slot once the peer reports the live publisher
+    let t = Instant::now();
+    while ipc::open_command(&node2, 0).unwrap().dynamic_config().number_of_publishers() == 0 {
+        assert!(t.elapsed() < Duration::from_secs(60), "the bridge never published in {d2}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let sub = ipc::command_subscriber(&node2, 0).unwrap();
+    let mut sent = Vec::new();
+    for k in 0..20u64 {
+        let mut c = Cmd { a_c: [k as f64, -0.5], odom_seq: k * 3, ..Default::default() };
+        c.header.sample_time_ns = k * 100_000_000;
+        c.header.seq = k;
+        c.header.publish_time_ns = 1_000 + k;
+        c.header.source = 0;
+        publ.publish_raw(c).unwrap();
+        sent.push(c);
+    }
+    let mut got = Vec::new();
+    let t = Instant::now();
+    while got.len() < sent.len() {
+        assert!(t.elapsed() < Duration::from_secs(60), "got {} of {} samples", got.len(), sent.len());
+        if sub.wait(Duration::from_millis(100)).unwrap() {
+            sub.drain(|c| got.push(*c)).unwrap();
+        }
+    }
+    let bytes = |v: &[Cmd]| v.iter().flat_map(|c| swarm_runtime::schema::as_bytes(c).to_vec()).collect::<Vec<u8>>();
+    assert_eq!(bytes(&got), bytes(&sent), "bytes changed on the way");
+    drop((sub, publ));
+    let (o1, o2) = (stop(out), stop(inn));
+    assert!(o1.status.success() && o2.status.success(), "{}\n{}", stderr(&o1), stderr(&o2));
+    assert!(stderr(&o2).contains("received 20"), "{}", stderr(&o2));
+}
+
+/// `swarm run --remote-agents` and `swarm agents` on loopback (two iceoryx2 domains, one key
+/// domain): lockstep equals `swarm sim`; the agents host stops when the run ends.
+#[test]
+fn a_split_run_on_loopback_equals_the_simulation() {
+    let (dw, da, key) = (domain("split-w"), domain("split-a"), domain("split-k"));
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let (run_w, run_a) = (run_dir("split-w"), run_dir("split-a"));
+    let common = ["--duration", "2", "--mode", "lockstep", "--zenoh-domain", &key];
+    let agents = Command::new(env!("CARGO_BIN_EXE_swarm"))
+        .args(["agents", "paper-sim", "--robots", "0-1", "--count", "4", "--domain", &da, "--listen", &ep])
+        .args(common)
+        .arg("--out")
+        .arg(&run_a)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let _ = bin_dir();
+    let world = Command::new(env!("CARGO_BIN_EXE_swarm"))
+        .args(["run", "paper-sim", "--robots", "4", "--domain", &dw, "--remote-agents", "0-1", "--connect", &ep])
+        .args(common)
+        .args(["--json", "--no-record", "--out"])
+        .arg(&run_w)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let w = wait_child(world, Duration::from_secs(300), "the world host's run");
+    let a = wait_child(agents, Duration::from_secs(60), "swarm agents");
+    assert!(w.status.success(), "world host failed:\n{}", stderr(&w));
+    assert!(a.status.success(), "agents host failed:\n{}", stderr(&a));
+    let summary: serde_json::Value = serde_json::from_slice(&w.stdout).unwrap();
+    let sim = swarm(&["sim", "paper-sim", "--robots", "4", "--duration", "2", "--json"]);
+    let sim: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
+    assert_eq!(summary["trajectory_digest"], sim["trajectory_digest"], "split lockstep differs from the simulation");
+    assert!(String::from_utf8_lossy(&a.stdout).contains("the world host's run ended"));
+    let report = json(&run_w.join("bridge.json"));
+    assert!(report["received"].as_array().unwrap().iter().all(|r| r[1].as_u64().unwrap() > 0), "{report}");
+    assert_clean(&dw);
+    assert_clean(&da);
+}
+
+/// An outside Zenoh client in Python (PyPI `eclipse-zenoh`) subscribes to the bridged truth and
+/// decodes it with the published ctypes layouts (`examples/python/swarm_msgs.py`).
+#[test]
+fn a_python_zenoh_client_decodes_the_bridged_truth() {
+    let py = python_with_zenoh();
+    let d = domain("py");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let node = ipc::create_node(&ipc::domain_config(&d).unwrap(), "test-world").unwrap();
+    let publ = ipc::truth_publisher(&node).unwrap();
+    let out = bridge(&["--domain", &d, "--listen", &ep, "--export", "truth", "--peer-timeout", "0"]);
+    let client = Command::new(py)
+        .arg(repo().join("examples/python/zenoh_truth.py"))
+        .args(["--connect", &ep, "--domain", &d, "--count", "3", "--wait", "60"])
+        .env("PYTHONPATH", repo().join("examples/python"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // publish until the client has its samples (it may join late: Zenoh has no history here)
+    let mut k = 0u64;
+    let t = Instant::now();
+    let mut client = Some(client);
+    while client.as_mut().unwrap().try_wait().unwrap().is_none() {
+        assert!(t.elapsed() < Duration::from_secs(120), "the Python client got nothing");
+        let mut truth = swarm_runtime::msg::Truth { count: 3, ..Default::default() };
+        truth.header.sample_time_ns = k * 1_000_000;
+        for i in 0..3 {
+            truth.robots[i].p = [i as f64 + 0.25, -(k as f64)];
+        }
+        publ.publish(truth).unwrap();
+        k += 1;
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let o = client.take().unwrap().wait_with_output().unwrap();
+    assert!(o.status.success(), "python client failed:\n{}", stderr(&o));
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 3);
+    for v in &lines {
+        let seq = v["seq"].as_u64().unwrap();
+        assert_eq!(v["count"], 3);
+        assert_eq!(v["sample_time_ns"].as_u64().unwrap(), seq * 1_000_000, "{v}");
+        assert_eq!(v["p"][2][0].as_f64().unwrap(), 2.25, "{v}");
+        assert_eq!(v["p"][1][1].as_f64().unwrap(), -(seq as f64), "{v}");
+        assert_eq!(v["source"].as_u64().unwrap(), u32::MAX as u64);
+        assert_eq!(v["notify"], true);
+    }
+    drop(publ);
+    let o = stop(out);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
