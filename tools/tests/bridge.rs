@@ -7,6 +7,7 @@ mod support;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+use iceoryx2::service::port_factory::PortFactory;
 use support::*;
 use swarm_bridge::hello::Hello;
 use swarm_bridge::zenoh::{self, Wait};
@@ -147,7 +148,7 @@ fn samples_cross_unchanged_with_their_wakeups() {
         std::thread::sleep(Duration::from_millis(20));
     }
     let sub = ipc::command_subscriber(&node2, 0).unwrap();
-    let mut sent = Vec::new();
+    let (mut sent, mut got) = (Vec::new(), Vec::new());
     for k in 0..20u64 {
         let mut c = Cmd { a_c: [k as f64, -0.5], odom_seq: k * 3, ..Default::default() };
         c.header.sample_time_ns = k * 100_000_000;
@@ -156,13 +157,14 @@ fn samples_cross_unchanged_with_their_wakeups() {
         c.header.source = 0;
         publ.publish_raw(c).unwrap();
         sent.push(c);
-    }
-    let mut got = Vec::new();
-    let t = Instant::now();
-    while got.len() < sent.len() {
-        assert!(t.elapsed() < Duration::from_secs(60), "got {} of {} samples", got.len(), sent.len());
-        if sub.wait(Duration::from_millis(100)).unwrap() {
-            sub.drain(|c| got.push(*c)).unwrap();
+        // one at a time: the services keep the latest 16 (safe overflow), a burst could lose some
+        let t = Instant::now();
+        while got.len() < sent.len() {
+            assert!(t.elapsed() < Duration::from_secs(60), "got {} of {} samples", got.len(), sent.len());
+            // a wake-up comes with every sample (publish_raw notifies)
+            if sub.wait(Duration::from_millis(100)).unwrap() {
+                sub.drain(|c| got.push(*c)).unwrap();
+            }
         }
     }
     let bytes = |v: &[Cmd]| v.iter().flat_map(|c| swarm_runtime::schema::as_bytes(c).to_vec()).collect::<Vec<u8>>();

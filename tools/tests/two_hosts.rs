@@ -146,7 +146,7 @@ fn realtime_across_two_hosts_delivers_the_remote_commands() {
     }
     assert!(report["hop_count"].as_u64().unwrap() > 0, "{report}");
     let world = child_stats(&run_a, "world");
-    let from = &world["node"]["World"]["plant"]["commands_from"];
+    let from = &world["node"]["commands_from"];
     for i in 0..2 {
         assert!(from[i].as_u64().unwrap_or(0) > 0, "robot {i}'s remote commands never reached the world: {world}");
     }

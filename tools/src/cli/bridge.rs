@@ -279,7 +279,7 @@ impl RemoteArgs {
             return Ok(None);
         };
         self.zenoh.validate()?;
-        let robots = keys::parse_robots(set, sc.robots).context("--remote-agents")?;
+        let robots = keys::parse_robots(set, sc.robots).map_err(|e| anyhow::anyhow!("--remote-agents: {e}"))?;
         Ok(Some(crate::launcher::remote::RemoteAgents { robots, bridge_args: self.zenoh.to_args() }))
     }
 }
