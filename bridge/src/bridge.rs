@@ -15,7 +15,7 @@ use zenoh::Wait;
 
 use crate::config::BridgeConfig;
 use crate::forward::{in_loop, out_loop, parse_attachment, Inbound};
-use crate::hello::{contract_hash, query_peers, Answer, ClockEstimate, Clocks, Hello, HELLO_EVERY};
+use crate::hello::{contract_hash, query_peers, Answer, Clocks, Hello, HELLO_EVERY};
 use crate::keys::{hello_key, hello_selector, run_key};
 use crate::ports::local_publishers;
 use crate::BridgeError;
@@ -303,7 +303,7 @@ impl Bridge {
         for a in answers {
             a.hello.check()?;
             self.last_answer = Some(Instant::now());
-            let c = self.clocks.entry(a.hello.zid.clone()).or_insert_with(ClockEstimate::default);
+            let c = self.clocks.entry(a.hello.zid.clone()).or_default();
             c.add(a);
             self.shared.offset_ns.store(c.offset_ns, Ordering::Relaxed);
             for (port, s) in self.cfg.import.iter().enumerate() {

@@ -14,6 +14,8 @@ use std::sync::mpsc;
 use std::sync::Arc;
 use std::time::Duration;
 
+use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder};
+use iceoryx2::service::ipc::Service as IpcService;
 use swarm_runtime::ipc;
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
@@ -74,15 +76,26 @@ pub(crate) fn out_loop(
             .map_err(|e| BridgeError::zenoh(&format!("declaring the publisher of {}", s.key(&key_domain)), e))?;
         pubs.push(p);
     }
-    let listeners: Vec<_> = ports.iter().map(|p| p.listener()).collect();
+    // one WaitSet for the loop's life (building one per wait costs more than the hop)
+    let ws = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<IpcService>()
+        .map_err(|e| BridgeError::Zenoh(format!("creating the WaitSet: {e:?}")))?;
+    let _guards = ports
+        .iter()
+        .map(|p| ws.attach_notification(p.listener()))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| BridgeError::Zenoh(format!("attaching a listener to the WaitSet: {e:?}")))?;
     let mut queue = LinkQueue::new(&link, &services);
     let mut next_live = 0u64;
     while !shared.stop.load(Ordering::SeqCst) {
         let now = ipc::monotonic_ns();
         let wait = queue.next_due().map_or(POLL, |d| Duration::from_nanos(d.saturating_sub(now)).min(POLL));
-        let fired = ipc::wait_any(&listeners, wait)?;
+        // the callback only ends the wait; each port's pending wake-ups are taken below
+        ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, wait)
+            .map_err(|e| BridgeError::Zenoh(format!("waiting on the WaitSet: {e:?}")))?;
         for (k, p) in ports.iter().enumerate() {
-            let woke = p.take_wakeups()? || fired.contains(&k);
+            let woke = p.take_wakeups()?;
             collect(p.as_ref(), k, woke, &mut queue)?;
         }
         let now = ipc::monotonic_ns();

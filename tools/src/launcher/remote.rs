@@ -107,29 +107,7 @@ pub fn run_agents(
     let (mut bridge, lines) = spawn_bridge(opts, robots, bridge_args)?;
     let (tx, rx) = mpsc::channel();
     let mut procs = Vec::new();
-    let mut result = Ok(());
-    for (idx, &i) in robots.iter().enumerate() {
-        let role = Role::Agent(i);
-        let log = opts.out.join("logs").join(format!("{}.log", role.name()));
-        match spawn_child(role.command(opts, &scenario_path), &role.name(), &log, false, idx, 0, &tx) {
-            Ok((child, stdin)) => procs.push(Proc {
-                name: role.name(),
-                role,
-                child,
-                stdin,
-                status: None,
-                log,
-                generation: 0,
-                restarts: 0,
-                pending_since: None,
-            }),
-            Err(e) => {
-                result = Err(e);
-                break;
-            }
-        }
-    }
-    let why = result
+    let why = spawn_agents(opts, robots, &scenario_path, &tx, &mut procs)
         .and_then(|()| wait_agents_ready(&mut procs, &rx, opts.ready_timeout, stop))
         .and_then(|()| wait_start(&mut bridge, &lines, &opts.out, stop))
         .map(|t0| {
@@ -150,6 +128,24 @@ pub fn run_agents(
     let ended = procs.iter().map(|p| format!("{} {}", p.name, p.status.map_or("ended".into(), how))).collect();
     let report = opts.out.join("bridge.json");
     Ok(AgentsOutcome { run_dir: opts.out.clone(), ended, why, bridge_report: report.is_file().then_some(report) })
+}
+
+/// Spawns the agents into `procs`; stops at the first that fails.
+fn spawn_agents(
+    opts: &RunOptions,
+    robots: &[usize],
+    scenario_path: &Path,
+    tx: &mpsc::Sender<Event>,
+    procs: &mut Vec<Proc>,
+) -> Result<(), LaunchError> {
+    for (idx, &i) in robots.iter().enumerate() {
+        let role = Role::Agent(i);
+        let log = opts.out.join("logs").join(format!("{}.log", role.name()));
+        let (child, stdin) = spawn_child(role.command(opts, scenario_path), &role.name(), &log, false, idx, 0, tx)?;
+        let (generation, restarts, status, pending_since) = (0, 0, None, None);
+        procs.push(Proc { name: role.name(), role, child, stdin, status, log, generation, restarts, pending_since });
+    }
+    Ok(())
 }
 
 fn prepare_dir(dir: &Path, sc: &Scenario) -> Result<PathBuf, LaunchError> {
