@@ -3,7 +3,7 @@
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 use swarm_tools::cli::{self, *};
 
 #[derive(Parser)]
@@ -48,6 +48,16 @@ enum Cmd {
     Report(report::ReportArgs),
     /// Realtime swarms of M robots (latency, deadline misses, CPU) and the lock-step speed.
     Bench(bench::BenchArgs),
+    /// The rate a service's samples are published at (like `ros2 topic hz`).
+    Hz(hz::HzArgs),
+    /// The bytes per second a service carries (like `ros2 topic bw`).
+    Bw(bw::BwArgs),
+    /// Draw a run in the browser: replay a run directory, or follow a live run (--live).
+    View(view::ViewArgs),
+    /// Print the shell completion script (e.g. `swarm completions bash > /etc/bash_completion.d/swarm`).
+    Completions(completions::CompletionsArgs),
+    /// Print the man page (roff; `swarm man | man -l -`).
+    Man,
     /// Print or check a scenario.
     Scenario {
         #[command(subcommand)]
@@ -56,6 +66,7 @@ enum Cmd {
 }
 
 fn main() -> ExitCode {
+    swarm_tools::live::init_tracing();
     let result = match Cli::parse().cmd {
         Cmd::Sim(a) => cli::sim::run(a),
         Cmd::Run(a) => cli::run::run(a),
@@ -69,6 +80,11 @@ fn main() -> ExitCode {
         Cmd::Contract(a) => cli::contract::run(a),
         Cmd::Report(a) => cli::report::run(a),
         Cmd::Bench(a) => cli::bench::run(a),
+        Cmd::Hz(a) => cli::hz::run(a),
+        Cmd::Bw(a) => cli::bw::run(a),
+        Cmd::View(a) => cli::view::run(a),
+        Cmd::Completions(a) => cli::completions::completions(a, Cli::command()),
+        Cmd::Man => cli::completions::man(Cli::command()),
         Cmd::Scenario { cmd } => cli::scenario::run(cmd),
     };
     match result {

@@ -4,6 +4,7 @@
 pub mod bench;
 mod error;
 pub mod export;
+pub mod live_bench;
 pub mod plot;
 pub mod report;
 pub mod soak;

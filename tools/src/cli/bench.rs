@@ -26,11 +26,18 @@ pub struct BenchArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Prefix of the runs' iceoryx2 domains.
-    #[arg(long, default_value = "bench")]
+    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN, env = "SWARM_DOMAIN")]
     pub domain: String,
     /// Do not record the runs to record.mcap.
     #[arg(long)]
     pub no_record: bool,
+    /// Print the report as one JSON object (bench.json) instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Instead of the bench: M robots without and with a Foxglove live view (world deadline
+    /// misses, jitter, CPU), to check that the live view does not slow the world.
+    #[arg(long, value_name = "M")]
+    pub live_overhead: Option<usize>,
 }
 
 pub fn run(b: BenchArgs) -> anyhow::Result<()> {
@@ -45,7 +52,20 @@ pub fn run(b: BenchArgs) -> anyhow::Result<()> {
         bin_dir: launcher::default_bin_dir(),
         record: !b.no_record,
     };
+    if let Some(m) = b.live_overhead {
+        let r = crate::analysis::live_bench::foxglove_overhead(&o, m, stop)?;
+        if b.json {
+            println!("{}", serde_json::to_string(&r).expect("serialises"));
+        } else {
+            print!("{}", crate::analysis::live_bench::table(&r));
+        }
+        return Ok(());
+    }
     let r = bench::run(&o, stop)?;
+    if b.json {
+        println!("{}", serde_json::to_string(&r).expect("serialises"));
+        return Ok(());
+    }
     print!("{}", bench::table(&r));
     println!("\nwritten: {}", o.out.join("bench.json").display());
     Ok(())

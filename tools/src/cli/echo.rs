@@ -22,7 +22,7 @@ pub struct EchoArgs {
     /// swarm/world/truth or swarm/robot/I/odometry|neighbors|command.
     pub service: String,
     /// The run's domain.
-    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN)]
+    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN, env = "SWARM_DOMAIN")]
     pub domain: String,
     /// Stop after N samples.
     #[arg(long, value_name = "N")]
@@ -30,11 +30,15 @@ pub struct EchoArgs {
     /// One JSON object per line.
     #[arg(long)]
     pub json: bool,
+    /// Print only this field of each sample: a dotted path, list entries by index, e.g.
+    /// `v_c`, `header.seq`, `robots.0.p`.
+    #[arg(long, value_name = "PATH")]
+    pub field: Option<String>,
 }
 
 pub fn run(a: EchoArgs) -> anyhow::Result<()> {
     let stop = super::stop_flag()?;
-    let o = EchoOptions { domain: a.domain, count: a.count, json: a.json };
+    let o = EchoOptions { domain: a.domain, count: a.count, json: a.json, field: a.field };
     echo(&a.service, &o, stop, &mut std::io::stdout().lock())?;
     Ok(())
 }
@@ -161,9 +165,35 @@ pub struct EchoOptions {
     pub count: Option<u64>,
     /// One JSON object per line instead of `---`-separated pretty JSON.
     pub json: bool,
+    /// Only this dotted path of each sample.
+    pub field: Option<String>,
 }
 
-fn open_sub<T: Message>(
+/// The part of `v` at the dotted `path` (object keys, list indexes); an error naming the keys
+/// there are when a step is missing.
+pub fn select(v: &Value, path: &str) -> anyhow::Result<Value> {
+    let mut cur = v;
+    for step in path.split('.') {
+        let next = match cur {
+            Value::Object(o) => o.get(step),
+            Value::Array(a) => step.parse::<usize>().ok().and_then(|i| a.get(i)),
+            _ => None,
+        };
+        cur = next.ok_or_else(|| {
+            let there = match cur {
+                Value::Object(o) => o.keys().cloned().collect::<Vec<_>>().join(", "),
+                Value::Array(a) => format!("indexes 0..{}", a.len()),
+                _ => "nothing (a plain value)".into(),
+            };
+            anyhow!("--field {path}: no `{step}` here; there is {there}")
+        })?;
+    }
+    Ok(cur.clone())
+}
+
+/// Subscribes to the existing service `service` of a run in `domain` (an error saying so when
+/// no run is there).
+pub fn open_sub<T: Message>(
     node: &Node<IpcService>,
     service: &str,
     domain: &str,
@@ -200,8 +230,19 @@ fn echo_loop<T: Decode>(
             }
             let mut v = s.decode();
             v.as_object_mut().expect("object").insert("service".into(), service.into());
-            let text = if o.json { v.to_string() } else { format!("---\n{}", yaml(&v, 0)) };
-            if let Err(e) = write!(out, "{text}{}", if o.json { "\n" } else { "" }) {
+            let text = match &o.field {
+                Some(path) => match select(&v, path) {
+                    Ok(x) => format!("{}\n", if o.json { x.to_string() } else { inline(&x) }),
+                    Err(e) => {
+                        err = Some(std::io::Error::new(std::io::ErrorKind::InvalidInput, e.to_string()));
+                        return;
+                    }
+                },
+                None if o.json => v.to_string(),
+                None => format!("---\n{}", yaml(&v, 0)),
+            };
+            let nl = if o.json && o.field.is_none() { "\n" } else { "" };
+            if let Err(e) = write!(out, "{text}{nl}") {
                 err = Some(e);
             }
             printed += 1;
@@ -266,5 +307,8 @@ mod tests {
         assert_eq!(n.decode()["rel"].as_array().unwrap().len(), NEIGHBOR_CAPACITY);
         let t = Truth { count: 3, ..Default::default() };
         assert_eq!(t.decode()["robots"].as_array().unwrap().len(), 3);
+        assert_eq!(select(&n.decode(), "rel.0.p.1").unwrap(), -0.25);
+        let e = select(&n.decode(), "rel.0.q").unwrap_err().to_string();
+        assert!(e.contains("no `q`") && e.contains("p, v"), "{e}");
     }
 }

@@ -17,7 +17,7 @@ use swarm_runtime::msg::{Command, Neighbors, Odometry, RecorderProgress, Truth};
 #[derive(Args)]
 pub struct ListArgs {
     /// The run's domain.
-    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN)]
+    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN, env = "SWARM_DOMAIN")]
     pub domain: String,
     /// Print the list as JSON.
     #[arg(long)]

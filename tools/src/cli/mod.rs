@@ -5,11 +5,15 @@
 //! `swarm: error: <message>` and exits 1.
 
 pub mod bench;
+pub mod bw;
 pub mod compare;
+pub mod completions;
 pub mod contract;
 pub mod echo;
 pub mod export;
+pub mod hz;
 pub mod list;
+pub mod live;
 pub mod plot;
 pub mod record;
 pub mod report;
@@ -17,6 +21,7 @@ pub mod run;
 pub mod scenario;
 pub mod sim;
 pub mod soak;
+pub mod view;
 
 use std::path::PathBuf;
 

@@ -18,7 +18,7 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value_t = Mode::Realtime)]
     pub mode: Mode,
     /// iceoryx2 domain of the run (outside programs join it by this name).
-    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN)]
+    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN, env = "SWARM_DOMAIN")]
     pub domain: String,
     /// Run directory (default: runs/<scenario>-<controller>-<mode>-<unix time>).
     #[arg(long)]
@@ -39,6 +39,8 @@ pub struct RunArgs {
     /// With --restart: restarts per robot at most.
     #[arg(long, default_value_t = 3, value_name = "N")]
     pub max_restarts: u32,
+    #[command(flatten)]
+    pub live: super::live::LiveArgs,
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<()> {
@@ -72,7 +74,11 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
             opts.out.display()
         );
     }
-    let outcome = launcher::run(&prep, &opts, stop)?;
+    let session = a.live.start(&prep, &opts, a.json)?;
+    let outcome = launcher::run(&prep, &opts, stop);
+    let last = session.finish();
+    let outcome = outcome?;
+    let checked = a.live.check(&outcome)?;
     if a.json {
         println!("{}", serde_json::to_string(&outcome.summary).expect("summary serialises"));
     } else {
@@ -89,6 +95,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         for line in &outcome.input_report {
             println!("  inputs              {line}");
         }
+        super::live::print_verdict(&prep, &outcome, last.as_ref(), &checked);
     }
-    Ok(())
+    super::live::expectations_hold(&checked)
 }

@@ -35,7 +35,7 @@ pub struct SoakArgs {
     #[arg(long, default_value_t = 10.0)]
     pub every: f64,
     /// iceoryx2 domain of the run.
-    #[arg(long, default_value = "soak")]
+    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN, env = "SWARM_DOMAIN")]
     pub domain: String,
     /// Run directory (default: runs/soak-<unix time>).
     #[arg(long)]

@@ -4,9 +4,11 @@
 //! truth and to every robot's odometry, neighbours and command, and writes each sample's bytes
 //! straight from shared memory into the MCAP chunk: encoding `ros1`, schemas `ros1msg` from
 //! [`swarm_runtime::schema`], one channel per service (topic = service name). A message's
-//! `log_time` is the sample time (simulated ns since the start, as a rosbag recorded with
-//! `use_sim_time` would have it), its `publish_time` the publisher's CLOCK_MONOTONIC stamp and its
-//! `sequence` the publisher's sequence number. A metadata record `swarm` describes the run, the
+//! `log_time` is the run's wall-clock start (Unix ns) plus the sample time (simulated ns since
+//! the start), so a viewer's timeline reads as the date of the run; its `publish_time` the
+//! publisher's CLOCK_MONOTONIC stamp and its `sequence` the publisher's sequence number. Beside
+//! the contract channels, the Foxglove view channels ([`crate::live::recording`]: a
+//! `foxglove.SceneUpdate` scene, per-robot plot values) draw in a stock Foxglove layout. A metadata record `swarm` describes the run, the
 //! resolved scenario is attached as `scenario.toml`, and a metadata record `recorder` at the end
 //! gives what was recorded and lost.
 //!

@@ -72,7 +72,8 @@ pub fn run_recorder(args: &ChildArgs) -> anyhow::Result<()> {
     let file = File::create(&path).map_err(|err| anyhow!("cannot create {}: {err}", path.display()))?;
     let mut rec = McapRecorder::new(BufWriter::with_capacity(1 << 20, file), &sc, n, mode)?;
 
-    launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    rec.set_log_anchor(crate::live::unix_ns_at(t0));
     if !args.lockstep {
         // SAFETY: plain setpriority(2) on this process.
         unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, REALTIME_NICE) };

@@ -71,6 +71,9 @@ impl Recording {
         }
         for (k, m) in mcap::MessageStream::new(&buf).map_err(bad)?.enumerate() {
             let m = m.map_err(bad)?;
+            if is_view_channel(&m.channel.topic) {
+                continue;
+            }
             let topic = Topic::parse(&m.channel.topic).ok_or_else(|| RecordError::UnknownChannel {
                 path: Some(path.to_path_buf()),
                 topic: m.channel.topic.clone(),
@@ -116,6 +119,12 @@ impl Recording {
     }
 }
 
+/// The Foxglove view channels (`/swarm/scene`, `/swarm/robot/I/live`) are pictures of the raw
+/// ones, not contract messages: readers of the contract skip them.
+pub fn is_view_channel(topic: &str) -> bool {
+    topic.starts_with('/')
+}
+
 /// Decodes every message of an MCAP file through its schema's definition (the generic path a
 /// foreign reader takes, see [`schema::flatten`]) and calls `f(topic, log_time, flat)`; an error
 /// of `f` ends the loop and is returned.
@@ -126,6 +135,9 @@ pub fn for_each_flat(
     let mut n = 0;
     for m in mcap::MessageStream::new(buf).map_err(RecordError::NotMcapBuffer)? {
         let m = m.map_err(RecordError::NotMcapBuffer)?;
+        if is_view_channel(&m.channel.topic) {
+            continue;
+        }
         let topic = Topic::parse(&m.channel.topic)
             .ok_or_else(|| RecordError::UnknownChannel { path: None, topic: m.channel.topic.clone() })?;
         let def = topic.def();

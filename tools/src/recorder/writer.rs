@@ -40,6 +40,10 @@ pub struct McapRecorder<W: Write + Seek> {
     neighbors: Vec<ChannelState>,
     command: Vec<ChannelState>,
     scratch: Vec<u8>,
+    /// The Foxglove view channels (scene, plot values) beside the raw ones.
+    scene: Option<crate::live::recording::SceneRecorder>,
+    /// Unix ns of the run's start: a message's log time is this plus its sample time.
+    log_anchor_ns: u64,
 }
 
 fn mcap_err(what: &'static str) -> impl Fn(mcap::McapError) -> RecordError {
@@ -74,6 +78,13 @@ impl<W: Write + Seek> McapRecorder<W> {
         let odometry = (0..robots).map(|i| channel(Topic::Odometry(i))).collect::<Result<Vec<_>, _>>()?;
         let neighbors = (0..robots).map(|i| channel(Topic::Neighbors(i))).collect::<Result<Vec<_>, _>>()?;
         let command = (0..robots).map(|i| channel(Topic::Command(i))).collect::<Result<Vec<_>, _>>()?;
+        let scene = match sc.build_tube() {
+            Ok(tube) => Some(
+                crate::live::recording::SceneRecorder::new(&mut writer, &tube, sc.controller.r_s, robots)
+                    .map_err(mcap_err("writing the Foxglove channels"))?,
+            ),
+            Err(_) => None,
+        };
         let meta = BTreeMap::from([
             ("scenario".to_string(), sc.name.clone()),
             ("controller".to_string(), sc.controller.kind.as_str().to_string()),
@@ -83,7 +94,7 @@ impl<W: Write + Seek> McapRecorder<W> {
             ("physics_dt_ns".to_string(), sc.timing.dt_ns().to_string()),
             ("control_every".to_string(), sc.timing.control_every().to_string()),
             ("r_s".to_string(), sc.controller.r_s.to_string()),
-            ("log_time".to_string(), "sample time (ns of simulated time)".to_string()),
+            ("log_time".to_string(), "Unix ns: the run's wall-clock start + the sample time".to_string()),
             ("publish_time".to_string(), "publisher's CLOCK_MONOTONIC (ns)".to_string()),
         ]);
         writer
@@ -98,7 +109,22 @@ impl<W: Write + Seek> McapRecorder<W> {
                 data: sc.to_toml().into_bytes().into(),
             })
             .map_err(mcap_err("attaching the scenario"))?;
-        Ok(Self { writer, truth, odometry, neighbors, command, scratch: Vec::with_capacity(16 << 10) })
+        Ok(Self {
+            writer,
+            truth,
+            odometry,
+            neighbors,
+            command,
+            scratch: Vec::with_capacity(16 << 10),
+            scene,
+            log_anchor_ns: 0,
+        })
+    }
+
+    /// Anchors the log times: a message's log time is `unix_ns_at_start` + its sample time, so
+    /// that a viewer's timeline reads as the date of the run.
+    pub fn set_log_anchor(&mut self, unix_ns_at_start: u64) {
+        self.log_anchor_ns = unix_ns_at_start;
     }
 
     fn state(&mut self, topic: Topic) -> Result<&mut ChannelState, RecordError> {
@@ -117,15 +143,33 @@ impl<W: Write + Seek> McapRecorder<W> {
         let header = MessageHeader {
             channel_id: st.id,
             sequence: h.seq as u32,
-            log_time: h.sample_time_ns,
+            log_time: self.log_anchor_ns + h.sample_time_ns,
             publish_time: h.publish_time_ns,
         };
         self.writer.write_to_known_channel(&header, bytes).map_err(mcap_err("writing a message"))
     }
 
+    /// Hands a sample to the Foxglove view channels.
+    fn view(&mut self, topic: Topic, v: &dyn std::any::Any) -> Result<(), RecordError> {
+        use swarm_runtime::msg::{Command, Odometry, Truth};
+        let Some(scene) = self.scene.as_mut() else { return Ok(()) };
+        match topic {
+            Topic::Truth => {
+                let t = v.downcast_ref::<Truth>().expect("truth on the truth channel");
+                let log = self.log_anchor_ns + t.header.sample_time_ns;
+                scene.truth(&mut self.writer, t, log).map_err(mcap_err("writing the scene"))?;
+            }
+            Topic::Odometry(i) => scene.odometry(i, v.downcast_ref::<Odometry>().expect("odometry")),
+            Topic::Command(i) => scene.command(i, v.downcast_ref::<Command>().expect("command")),
+            Topic::Neighbors(_) => {}
+        }
+        Ok(())
+    }
+
     /// Records one sample of `topic` (a truth sample in its compact wire form, the others as
     /// their bytes).
     pub fn write<T: Message>(&mut self, topic: Topic, v: &T) -> Result<(), RecordError> {
+        self.view(topic, v as &dyn std::any::Any)?;
         if let Some(t) = (v as &dyn std::any::Any).downcast_ref::<swarm_runtime::msg::Truth>() {
             let mut buf = std::mem::take(&mut self.scratch);
             buf.clear();

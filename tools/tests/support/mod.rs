@@ -230,3 +230,10 @@ pub fn python_with_mcap() -> PathBuf {
     static PY: OnceLock<PathBuf> = OnceLock::new();
     PY.get_or_init(|| python_venv("py-mcap", &["mcap==1.6.0", "mcap-ros1-support==0.9.0"], None)).clone()
 }
+
+/// A Python interpreter with the PyPI package `websockets` (a Foxglove WebSocket test client),
+/// in the venv `target/py-websockets` (made once).
+pub fn python_with_websockets() -> PathBuf {
+    static PY: OnceLock<PathBuf> = OnceLock::new();
+    PY.get_or_init(|| python_venv("py-websockets", &["websockets==15.0.1"], Some("import websockets"))).clone()
+}

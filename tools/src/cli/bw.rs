@@ -1,0 +1,24 @@
+//! `swarm bw SERVICE` (like `ros2 topic bw`): the bytes per second a service carries.
+
+use clap::Args;
+
+use super::hz::{measure, Meter};
+
+#[derive(Args)]
+pub struct BwArgs {
+    /// swarm/world/truth or swarm/robot/I/odometry|neighbors|command.
+    pub service: String,
+    /// The run's domain.
+    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN, env = "SWARM_DOMAIN")]
+    pub domain: String,
+    /// Samples in the sliding window.
+    #[arg(long, default_value_t = 1000, value_name = "N")]
+    pub window: usize,
+    /// Stop after this many reports (one a second).
+    #[arg(long, value_name = "N")]
+    pub count: Option<u64>,
+}
+
+pub fn run(a: BwArgs) -> anyhow::Result<()> {
+    measure(&a.service, &a.domain, Meter::Bandwidth, a.window, a.count)
+}

@@ -1,0 +1,82 @@
+//! The options every swarm-running sub-command shares for watching a run (`--verbose`,
+//! `--foxglove`) and judging it (`--expect`), and the verdict printed under the summary.
+
+use std::net::SocketAddr;
+
+use anyhow::bail;
+use clap::Args;
+use swarm_runtime::scenario::Prepared;
+
+use crate::launcher::{RunOptions, RunOutcome};
+use crate::live::frame::{Frame, RobotState};
+use crate::live::{LiveOptions, Session};
+use crate::verdict::{self, Checked, Expectations, Unpassed};
+
+#[derive(Args, Clone, Default)]
+pub struct LiveArgs {
+    /// Print the children's log lines (their stderr) as they come, prefixed by process name.
+    #[arg(long, short = 'v')]
+    pub verbose: bool,
+    /// Serve the run live over the Foxglove WebSocket protocol (default address
+    /// 127.0.0.1:8765; port 0 picks a free one): the scene (tube, robots, p̂, v_c) and each
+    /// robot's d_t, drift and latencies.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::live::foxglove::DEFAULT_ADDR)]
+    pub foxglove: Option<SocketAddr>,
+    /// Exit non-zero unless every expectation holds: comma-separated FIELD OP NUMBER over the
+    /// summary, latency and fault fields, e.g. `passed==6,collisions==0,end_to_end.p99_us<1500`.
+    #[arg(long, value_name = "EXPR")]
+    pub expect: Option<Expectations>,
+}
+
+impl LiveArgs {
+    /// Starts the live session of a launch with `opts` (status line on a terminal unless `json`).
+    pub fn start(&self, prep: &Prepared, opts: &RunOptions, json: bool) -> anyhow::Result<Session> {
+        let lo = LiveOptions::for_terminal(json, self.verbose, self.foxglove);
+        Session::start(prep, opts.out.clone(), &opts.domain, lo)
+    }
+
+    /// Checks `--expect` against the outcome (an unknown field is an error).
+    pub fn check(&self, o: &RunOutcome) -> anyhow::Result<Vec<Checked>> {
+        let Some(e) = &self.expect else { return Ok(Vec::new()) };
+        let figures = verdict::run_figures(&o.summary, &o.faults, Some(&o.run_dir));
+        Ok(e.check(&figures)?)
+    }
+}
+
+/// The robots of `last` that did not pass, with the fraction of the tube they reached.
+pub fn unpassed(prep: &Prepared, last: Option<&Frame>) -> Unpassed {
+    let Some(f) = last else { return Vec::new() };
+    let len = prep.tube.length();
+    f.robots
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.state != RobotState::Passed)
+        .map(|(i, r)| (i, (prep.tube.project(&r.p.into()).s / len).clamp(0.0, 1.0)))
+        .collect()
+}
+
+/// The verdict sentences and the expectations' results, under the summary.
+pub fn print_verdict(prep: &Prepared, o: &RunOutcome, last: Option<&Frame>, checked: &[Checked]) {
+    let mut un = unpassed(prep, last);
+    if un.len() > 8 {
+        un.clear();
+    }
+    for s in verdict::verdict(&o.summary, &prep.scenario, &un) {
+        println!("{s}");
+    }
+    if !checked.is_empty() {
+        println!("expectations:");
+        for c in checked {
+            println!("  {c}");
+        }
+    }
+}
+
+/// `Ok` when every expectation held; an error naming the ones that failed.
+pub fn expectations_hold(checked: &[Checked]) -> anyhow::Result<()> {
+    let failed: Vec<String> = checked.iter().filter(|c| !c.holds).map(|c| c.to_string()).collect();
+    if failed.is_empty() {
+        return Ok(());
+    }
+    bail!("{} expectation(s) failed: {}", failed.len(), failed.join("; "))
+}

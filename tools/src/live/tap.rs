@@ -1,0 +1,108 @@
+//! The live views' window onto a running swarm: an iceoryx2 node in the run's domain that
+//! subscribes to the truth (and, for the pictures, each robot's odometry and command, and the
+//! recorder's progress) and hands out the newest of each. It creates no service, and it leaves
+//! the domain as soon as the world's truth publisher does, so the launcher's domain clean-up
+//! finds it empty.
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use anyhow::Context;
+use iceoryx2::node::Node;
+use iceoryx2::service::ipc::Service as IpcService;
+use iceoryx2::service::port_factory::PortFactory;
+use swarm_runtime::ipc::{self, TopicSubscriber};
+use swarm_runtime::msg::{Command, Odometry, RecorderProgress, Truth};
+
+use super::frame::Frame;
+use crate::cli::echo::open_sub;
+use crate::launcher::RunRecord;
+
+/// Subscriptions to a running swarm.
+pub struct Tap {
+    _node: Node<IpcService>,
+    truth: TopicSubscriber<Truth>,
+    truth_topic: ipc::PubSubFactory<Truth>,
+    odom: Vec<TopicSubscriber<Odometry>>,
+    cmd: Vec<TopicSubscriber<Command>>,
+    recorder: Option<TopicSubscriber<RecorderProgress>>,
+    had_publisher: bool,
+}
+
+impl Tap {
+    /// Joins `domain` and subscribes to the truth, the recorder's progress (if there is a
+    /// recorder) and, with `robots` > 0, the odometry and command of robots `0..robots`.
+    pub fn open(domain: &str, robots: usize) -> anyhow::Result<Self> {
+        let cfg = ipc::domain_config(domain)?;
+        let node = ipc::create_node(&cfg, "swarm-live")?;
+        let truth = open_sub::<Truth>(&node, ipc::TRUTH_SERVICE, domain, None)?;
+        let name = ipc::truth_service()?;
+        let truth_topic = ipc::services::open_existing_pubsub::<Truth>(&node, &name, &ipc::TRUTH_QOS)?;
+        let recorder = open_sub::<RecorderProgress>(&node, ipc::RECORDER_PROGRESS_SERVICE, domain, None).ok();
+        let mut odom = Vec::new();
+        let mut cmd = Vec::new();
+        for i in 0..robots {
+            odom.push(open_sub::<Odometry>(&node, &format!("swarm/robot/{i}/odometry"), domain, Some(i))?);
+            cmd.push(open_sub::<Command>(&node, &format!("swarm/robot/{i}/command"), domain, Some(i))?);
+        }
+        Ok(Tap { _node: node, truth, truth_topic, odom, cmd, recorder, had_publisher: false })
+    }
+
+    /// Waits up to `timeout` for new truth, then receives the newest of everything; the frame
+    /// of the newest truth, or `None` if none arrived.
+    pub fn next(&mut self, timeout: Duration, r_s: f64) -> anyhow::Result<Option<Frame>> {
+        self.truth.wait(timeout)?;
+        let Some(t) = self.truth.latest()? else { return Ok(None) };
+        self.had_publisher = true;
+        for s in &self.odom {
+            s.latest()?;
+        }
+        for s in &self.cmd {
+            s.latest()?;
+        }
+        let odom: Vec<_> = self.odom.iter().map(TopicSubscriber::last).collect();
+        let cmd: Vec<_> = self.cmd.iter().map(TopicSubscriber::last).collect();
+        Ok(Some(Frame::build(&t, &odom, &cmd, r_s)))
+    }
+
+    /// Samples the recorder lost so far, from its newest progress report.
+    pub fn recorder_lost(&self) -> Option<u64> {
+        let r = self.recorder.as_ref()?;
+        let _ = r.latest();
+        r.last().map(|p| p.lost)
+    }
+
+    /// The world's truth publisher has left (after having been there).
+    pub fn world_left(&self) -> bool {
+        self.had_publisher && self.truth_topic.dynamic_config().number_of_publishers() == 0
+    }
+}
+
+/// Waits until `run_dir/run.json` says the run is going (the launcher wrote the common start
+/// time) and returns that start time (CLOCK_MONOTONIC ns); `None` if `stop` was set first.
+pub fn wait_for_start(run_dir: &Path, stop: &AtomicBool) -> Option<u64> {
+    while !stop.load(Ordering::SeqCst) {
+        if let Some(t0) = start_time(run_dir) {
+            return Some(t0);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    None
+}
+
+/// The common start time if `run_dir/run.json` says the run is going.
+pub fn start_time(run_dir: &Path) -> Option<u64> {
+    let text = std::fs::read_to_string(run_dir.join("run.json")).ok()?;
+    let rec: RunRecord = serde_json::from_str(&text).ok()?;
+    if rec.status == "running" {
+        rec.t0_ns
+    } else {
+        None
+    }
+}
+
+/// Opens a [`Tap`] with a readable error.
+pub fn open_tap(domain: &str, robots: usize) -> anyhow::Result<Tap> {
+    Tap::open(domain, robots).with_context(|| format!("the live view cannot join domain `{domain}`"))
+}

@@ -1,0 +1,306 @@
+//! What a run's result means, in words, and the checks of `--expect`.
+//!
+//! [`verdict`] builds one or two plain sentences from a summary and its scenario (what a
+//! collision is in metres, whether slowness is the robust controller's design, which robots
+//! did not pass). [`Expectations`] parses `passed==6,collisions==0,end_to_end.p99_us<1500` and
+//! checks it against the run's figures as one JSON object ([`run_figures`]: the summary's
+//! fields, the latency report's under their names, the fault counters under `faults`).
+
+use std::fmt;
+use std::path::Path;
+
+use serde_json::{Map, Value};
+use swarm_runtime::faults::FaultCounters;
+use swarm_runtime::metrics::Summary;
+use swarm_runtime::scenario::{ControllerKind, Scenario};
+use thiserror::Error;
+
+/// A comparison of `--expect`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Op {
+    Eq,
+    Ne,
+    Lt,
+    Le,
+    Gt,
+    Ge,
+}
+
+impl Op {
+    const ALL: [(&'static str, Op); 6] =
+        [("==", Op::Eq), ("!=", Op::Ne), ("<=", Op::Le), (">=", Op::Ge), ("<", Op::Lt), (">", Op::Gt)];
+
+    fn holds(self, a: f64, b: f64) -> bool {
+        match self {
+            Op::Eq => a == b,
+            Op::Ne => a != b,
+            Op::Lt => a < b,
+            Op::Le => a <= b,
+            Op::Gt => a > b,
+            Op::Ge => a >= b,
+        }
+    }
+
+    fn as_str(self) -> &'static str {
+        Op::ALL.iter().find(|(_, o)| *o == self).map(|(s, _)| *s).expect("every op is listed")
+    }
+}
+
+/// One expectation: `field op value`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Expectation {
+    /// Dotted path into the run's figures, e.g. `end_to_end.p99_us`.
+    pub field: String,
+    pub op: Op,
+    pub value: f64,
+}
+
+/// Why `--expect` could not be used.
+#[derive(Debug, Error, PartialEq)]
+pub enum ExpectError {
+    #[error("--expect: `{0}` is not FIELD OP NUMBER (OP one of == != < <= > >=), e.g. `passed==6`")]
+    Syntax(String),
+    #[error("--expect: `{value}` in `{item}` is not a number")]
+    Number { item: String, value: String },
+    #[error("--expect: the run has no field `{field}`; fields: {known}")]
+    UnknownField { field: String, known: String },
+    #[error("--expect: `{field}` is {what}, not a number")]
+    NotNumber { field: String, what: String },
+}
+
+/// The result of one expectation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Checked {
+    pub expectation: Expectation,
+    pub actual: f64,
+    pub holds: bool,
+}
+
+impl fmt::Display for Checked {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let e = &self.expectation;
+        let mark = if self.holds { "ok  " } else { "FAIL" };
+        write!(f, "{mark} {} {} {} (is {})", e.field, e.op.as_str(), e.value, self.actual)
+    }
+}
+
+/// The expectations of one `--expect` (comma-separated).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Expectations(pub Vec<Expectation>);
+
+impl std::str::FromStr for Expectations {
+    type Err = ExpectError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        s.split(',').map(str::trim).filter(|i| !i.is_empty()).map(parse_one).collect::<Result<_, _>>().map(Expectations)
+    }
+}
+
+fn parse_one(item: &str) -> Result<Expectation, ExpectError> {
+    let (at, op_str, op) = Op::ALL
+        .iter()
+        .filter_map(|(s, o)| item.find(s).map(|at| (at, *s, *o)))
+        .min_by_key(|(at, s, _)| (*at, usize::MAX - s.len()))
+        .ok_or_else(|| ExpectError::Syntax(item.into()))?;
+    let field = item[..at].trim();
+    let value = item[at + op_str.len()..].trim();
+    let valid_field = !field.is_empty() && field.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.');
+    if !valid_field || value.is_empty() {
+        return Err(ExpectError::Syntax(item.into()));
+    }
+    let value = match value {
+        "true" => 1.0,
+        "false" => 0.0,
+        v => v.parse::<f64>().map_err(|_| ExpectError::Number { item: item.into(), value: v.into() })?,
+    };
+    Ok(Expectation { field: field.into(), op, value })
+}
+
+/// Every numeric leaf of `v` as a dotted path (for the error naming the fields there are).
+fn numeric_paths(v: &Value, prefix: &str, out: &mut Vec<String>) {
+    if let Value::Object(o) = v {
+        for (k, val) in o {
+            let p = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+            match val {
+                Value::Object(_) => numeric_paths(val, &p, out),
+                Value::Number(_) | Value::Bool(_) | Value::Null => out.push(p),
+                _ => {}
+            }
+        }
+    }
+}
+
+impl Expectations {
+    /// Checks every expectation against `figures`; an unknown or non-numeric field is an error.
+    pub fn check(&self, figures: &Value) -> Result<Vec<Checked>, ExpectError> {
+        self.0.iter().map(|e| check_one(e, figures)).collect()
+    }
+}
+
+fn check_one(e: &Expectation, figures: &Value) -> Result<Checked, ExpectError> {
+    let found = e.field.split('.').try_fold(figures, |v, k| v.get(k));
+    let Some(v) = found else {
+        let mut known = Vec::new();
+        numeric_paths(figures, "", &mut known);
+        return Err(ExpectError::UnknownField { field: e.field.clone(), known: known.join(", ") });
+    };
+    let actual = match v {
+        Value::Number(n) => n.as_f64().expect("a JSON number is an f64"),
+        Value::Bool(b) => f64::from(u8::from(*b)),
+        // an absent figure (e.g. all_passed_at_s when not all passed) is NaN: only != holds
+        Value::Null => f64::NAN,
+        other => return Err(ExpectError::NotNumber { field: e.field.clone(), what: kind_of(other).into() }),
+    };
+    Ok(Checked { expectation: e.clone(), actual, holds: e.op.holds(actual, e.value) })
+}
+
+fn kind_of(v: &Value) -> &'static str {
+    match v {
+        Value::Object(_) => "a group of fields",
+        Value::Array(_) => "a list",
+        Value::String(_) => "text",
+        _ => "not a number",
+    }
+}
+
+/// The figures `--expect` sees for a run directory: the summary's fields, the latency report's
+/// (`end_to_end.p99_us`, …; absent for `swarm sim`) and the fault counters under `faults`.
+pub fn run_figures(summary: &Summary, faults: &FaultCounters, run_dir: Option<&Path>) -> Value {
+    let mut m: Map<String, Value> = match serde_json::to_value(summary) {
+        Ok(Value::Object(m)) => m,
+        _ => Map::new(),
+    };
+    if let Some(rep) = run_dir.and_then(|d| swarm_runtime::latency::read_report(d).ok()) {
+        if let Ok(Value::Object(l)) = serde_json::to_value(&rep) {
+            for (k, v) in l.into_iter().filter(|(k, _)| k != "robots") {
+                m.insert(k, v);
+            }
+        }
+    }
+    if let Ok(f) = serde_json::to_value(faults) {
+        m.insert("faults".into(), f);
+    }
+    Value::Object(m)
+}
+
+/// Where the robots that did not pass are at the end: (robot, fraction of the tube's length
+/// reached, 0..1), if known.
+pub type Unpassed = Vec<(usize, f64)>;
+
+/// One or two plain sentences saying what `s` means for scenario `sc`.
+pub fn verdict(s: &Summary, sc: &Scenario, unpassed: &Unpassed) -> Vec<String> {
+    let mut out = Vec::new();
+    let r_s = sc.controller.r_s;
+    let all = s.passed == s.robots;
+    let mut first = match (all, s.all_passed_at_s) {
+        (true, Some(t)) => format!("All {} robots passed the finishing line, the last at {t:.1} s", s.robots),
+        (true, None) => format!("All {} robots passed the finishing line", s.robots),
+        _ => format!("{} of {} robots passed the finishing line in {:.1} s", s.passed, s.robots, s.duration_s),
+    };
+    if !unpassed.is_empty() {
+        let w: Vec<String> = unpassed.iter().map(|(i, f)| format!("{i} at {:.0} %", 100.0 * f)).collect();
+        first.push_str(&format!(" (still on the way: robot {} of the tube)", w.join(", ")));
+    }
+    first.push('.');
+    out.push(first);
+    let mut second = Vec::new();
+    if s.collisions > 0 {
+        let closest = s.min_separation_m.map(|d| format!(", closest {d:.3} m")).unwrap_or_default();
+        second.push(format!(
+            "{} collision{} — two robots closer than 2 r_s = {:.2} m (their safety circles overlapped{closest})",
+            s.collisions,
+            if s.collisions == 1 { "" } else { "s" },
+            2.0 * r_s
+        ));
+    } else if s.robots > 1 {
+        second.push(format!("No collision: no two robots came closer than 2 r_s = {:.2} m", 2.0 * r_s));
+    }
+    if s.dt_all_min < 0.0 {
+        second.push(format!("robots came up to {:.3} m inside the r_s margin of the wall", -s.dt_all_min));
+    }
+    let noisy = sc.noise.enabled && sc.noise.sigma_p > 0.0;
+    if !all && sc.controller.kind == ControllerKind::Robust && noisy {
+        second.push(format!(
+            "slow is expected here: the robust controller under odometry noise σ_p = {} trades speed for safety by design (the paper's Remark 2)",
+            sc.noise.sigma_p
+        ));
+    }
+    if !second.is_empty() {
+        let mut text = second.join("; ");
+        text.push('.');
+        out.push(capitalise(text));
+    }
+    out
+}
+
+fn capitalise(s: String) -> String {
+    let mut c = s.chars();
+    match c.next() {
+        Some(f) => f.to_uppercase().chain(c).collect(),
+        None => s,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    fn figures() -> Value {
+        json!({"passed": 6, "collisions": 0, "all_passed_at_s": null, "end_to_end": {"p99_us": 1200.0, "hdr": "x"}})
+    }
+
+    #[test]
+    fn expectations_hold_or_fail() {
+        let e: Expectations = "passed==6, collisions==0,end_to_end.p99_us<1500".parse().unwrap();
+        assert!(e.check(&figures()).unwrap().iter().all(|c| c.holds));
+        let e: Expectations = "passed>=7,end_to_end.p99_us<=1000,collisions!=1".parse().unwrap();
+        let holds: Vec<bool> = e.check(&figures()).unwrap().iter().map(|c| c.holds).collect();
+        assert_eq!(holds, [false, false, true]);
+        let e: Expectations = "all_passed_at_s<100".parse().unwrap();
+        assert!(!e.check(&figures()).unwrap()[0].holds, "an absent figure fails a bound");
+    }
+
+    #[test]
+    fn bad_expressions_and_fields_are_named() {
+        for bad in ["passed", "==6", "passed==", "pas sed==6", "passed=6"] {
+            assert!(matches!(bad.parse::<Expectations>(), Err(ExpectError::Syntax(_))), "{bad}");
+        }
+        assert!(matches!("passed==six".parse::<Expectations>(), Err(ExpectError::Number { .. })));
+        let e: Expectations = "pased==6".parse().unwrap();
+        let err = e.check(&figures()).unwrap_err().to_string();
+        assert!(err.contains("no field `pased`") && err.contains("end_to_end.p99_us"), "{err}");
+        let e: Expectations = "end_to_end==1".parse().unwrap();
+        assert!(matches!(e.check(&figures()), Err(ExpectError::NotNumber { .. })));
+    }
+
+    #[test]
+    fn the_verdict_explains_collisions_and_slowness() {
+        let sc = Scenario::load("paper-sim").unwrap();
+        let s = Summary {
+            scenario: "paper-sim".into(),
+            controller: "robust".into(),
+            seed: 1,
+            robots: 6,
+            duration_s: 60.0,
+            mode: "realtime".into(),
+            dt_all_integral: 0.0,
+            dt_all_min: 0.0,
+            min_separation_m: Some(0.15),
+            collisions: 1,
+            boundary_violation_fraction: 0.0,
+            passed: 0,
+            all_passed_at_s: None,
+            trajectory_digest: String::new(),
+        };
+        let v = verdict(&s, &sc, &vec![(2, 0.5)]);
+        assert!(v[0].starts_with("0 of 6 robots passed") && v[0].contains("robot 2 at 50 %"), "{v:?}");
+        assert!(v[1].contains("1 collision") && v[1].contains("closest 0.150 m"), "{v:?}");
+        if sc.controller.kind == ControllerKind::Robust && sc.noise.enabled {
+            assert!(v[1].contains("Remark 2"), "{v:?}");
+        }
+        let ok = Summary { passed: 6, collisions: 0, all_passed_at_s: Some(41.0), ..s };
+        let v = verdict(&ok, &sc, &vec![]);
+        assert!(v[0].starts_with("All 6 robots passed") && v[1].starts_with("No collision"), "{v:?}");
+    }
+}

@@ -1,0 +1,147 @@
+//! Watching and judging a run: the terminal status line under a pseudo-terminal (and nothing of
+//! it in a pipe), `--expect` holding and failing, a Foxglove WebSocket client decoding the live
+//! scene, and the Foxglove channels of record.mcap.
+
+mod support;
+
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+use foxglove::schemas::SceneUpdate;
+use foxglove::Decode;
+
+fn swarm_exe() -> &'static str {
+    env!("CARGO_BIN_EXE_swarm")
+}
+
+/// `swarm run` arguments of a short test run of `robots` robots in its own domain and directory.
+fn run_args(tag: &str, robots: usize, duration: f64, extra: &[&str]) -> (Vec<String>, std::path::PathBuf) {
+    support::bin_dir();
+    let out = support::run_dir(tag);
+    let mut a: Vec<String> = ["run", "paper-sim", "--robots", &robots.to_string(), "--duration", &duration.to_string()]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    a.extend(["--domain".into(), support::domain(tag), "--out".into(), out.display().to_string()]);
+    a.extend(extra.iter().map(|s| s.to_string()));
+    (a, out)
+}
+
+#[test]
+fn the_status_line_refreshes_on_a_terminal_and_is_absent_in_a_pipe() {
+    support::require_tool("script");
+    let (args, _) = run_args("status-pty", 3, 3.0, &["--no-record"]);
+    let cmd = std::iter::once(swarm_exe().to_string()).chain(args).collect::<Vec<_>>().join(" ");
+    // script(1) runs the command under a pseudo-terminal; -e: its exit status
+    let o = Command::new("script").args(["-qfec", &cmd, "/dev/null"]).output().expect("script runs");
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}");
+    let redraws = text.matches("\r").count();
+    assert!(text.contains("\x1b[K") && redraws >= 3, "no refreshing line ({redraws} redraws):\n{text}");
+    for want in ["passed ", "/3 ", "collisions ", "min d_t,all ", "world misses "] {
+        assert!(text.contains(want), "`{want}` missing:\n{text}");
+    }
+    assert!(text.contains("t 3.0/3 s"), "the last line shows the end of the run:\n{text}");
+
+    let (args, _) = run_args("status-pipe", 2, 1.0, &["--no-record"]);
+    let o = Command::new(swarm_exe()).args(&args).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}");
+    assert!(!text.contains("\x1b[K") && !text.contains("world misses"), "status line in a pipe:\n{text}");
+    assert!(text.contains("passed the finishing line"), "the verdict is printed:\n{text}");
+}
+
+#[test]
+fn expect_holds_fails_and_names_what_is_wrong() {
+    let ok = "robots==2,collisions>=0,duration_s<=1.5,faults.agent_deaths==0";
+    let (args, _) = run_args("expect-ok", 2, 1.0, &["--mode", "lockstep", "--no-record", "--expect", ok]);
+    let o = Command::new(swarm_exe()).args(&args).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(text.contains("ok   robots == 2") && text.contains("ok   faults.agent_deaths == 0"), "{text}");
+
+    let (args, _) = run_args("expect-fail", 2, 1.0, &["--mode", "lockstep", "--no-record", "--expect", "robots==3"]);
+    let o = Command::new(swarm_exe()).args(&args).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "a failed expectation exits non-zero");
+    assert!(err.contains("1 expectation(s) failed: FAIL robots == 3 (is 2)"), "{err}");
+
+    let (args, _) = run_args("expect-field", 2, 1.0, &["--mode", "lockstep", "--no-record", "--expect", "robot==2"]);
+    let o = Command::new(swarm_exe()).args(&args).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("no field `robot`") && err.contains("collisions"), "{err}");
+
+    let o = support::swarm(&["run", "--expect", "passed=6"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("is not FIELD OP NUMBER"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+/// Reads `stderr` on a thread; sends the Foxglove URL once printed.
+fn foxglove_url(stderr: std::process::ChildStderr) -> (String, std::thread::JoinHandle<String>) {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let h = std::thread::spawn(move || {
+        let mut all = String::new();
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Some(at) = line.find("ws://") {
+                let url: String = line[at..].chars().take_while(|c| !c.is_whitespace()).collect();
+                let _ = tx.send(url);
+            }
+            all.push_str(&line);
+            all.push('\n');
+        }
+        all
+    });
+    let url = rx.recv_timeout(std::time::Duration::from_secs(120)).expect("swarm prints the Foxglove address");
+    (url, h)
+}
+
+#[test]
+fn a_foxglove_client_decodes_the_live_scene_and_the_recording_has_it() {
+    let py = support::python_with_websockets();
+    let (args, out) = run_args("foxglove", 3, 6.0, &["--foxglove", "127.0.0.1:0"]);
+    let mut child = Command::new(swarm_exe()).args(&args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let (url, err) = foxglove_url(child.stderr.take().unwrap());
+    let client = support::repo().join("tools/tests/support/foxglove_client.py");
+    let o = Command::new(&py).arg(client).arg(&url).arg("10").output().unwrap();
+    let st = child.wait().unwrap();
+    let err = err.join().unwrap();
+    assert!(o.status.success(), "client: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(st.success(), "{err}");
+    let scenes: Vec<serde_json::Value> =
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(scenes.len(), 10);
+    for s in &scenes {
+        assert_eq!((s["robots"].as_u64(), s["tube_lines"].as_u64()), (Some(3), Some(3)), "{s}");
+        // log times are anchored at the run's wall-clock start: after 2020, not near 1970
+        assert!(s["log_time_ns"].as_u64().unwrap() > 1_600_000_000_000_000_000, "{s}");
+    }
+    let (a, b) = (&scenes[0]["positions"], &scenes[9]["positions"]);
+    assert_ne!(a, b, "the robots move between the first and the last scene");
+    recorded_scene_has_robots(&out.join("record.mcap"), 3);
+}
+
+/// record.mcap carries the raw contract channels and the Foxglove scene, log times as dates.
+fn recorded_scene_has_robots(path: &Path, robots: usize) {
+    let buf = std::fs::read(path).unwrap();
+    let mut scenes = 0;
+    let mut truth_log = 0;
+    for m in mcap::MessageStream::new(&buf).unwrap() {
+        let m = m.unwrap();
+        match m.channel.topic.as_str() {
+            "/swarm/scene" => {
+                let s = m.channel.schema.as_ref().unwrap();
+                assert_eq!((s.name.as_str(), s.encoding.as_str()), ("foxglove.SceneUpdate", "protobuf"));
+                let u = SceneUpdate::decode(&m.data[..]).unwrap();
+                let n = u.entities.iter().filter(|e| e.id.starts_with("robot/")).count();
+                assert_eq!(n, robots);
+                scenes += 1;
+            }
+            "swarm/world/truth" => truth_log = m.log_time,
+            _ => {}
+        }
+    }
+    assert!(scenes > 50, "a scene every 40 ms of simulated time: {scenes}");
+    assert!(truth_log > 1_600_000_000_000_000_000, "raw channels' log times are dates too: {truth_log}");
+}
