@@ -213,7 +213,7 @@ pub fn verdict(s: &Summary, sc: &Scenario, unpassed: &Unpassed) -> Vec<String> {
             2.0 * r_s
         ));
     } else if s.robots > 1 {
-        second.push(format!("No collision: no two robots came closer than 2 r_s = {:.2} m", 2.0 * r_s));
+        second.push(format!("no collision: no two robots came closer than 2 r_s = {:.2} m", 2.0 * r_s));
     }
     if s.dt_all_min < 0.0 {
         second.push(format!("robots came up to {:.3} m inside the r_s margin of the wall", -s.dt_all_min));
@@ -221,14 +221,12 @@ pub fn verdict(s: &Summary, sc: &Scenario, unpassed: &Unpassed) -> Vec<String> {
     let noisy = sc.noise.enabled && sc.noise.sigma_p > 0.0;
     if !all && sc.controller.kind == ControllerKind::Robust && noisy {
         second.push(format!(
-            "slow is expected here: the robust controller under odometry noise σ_p = {} trades speed for safety by design (the paper's Remark 2)",
+            "not passing yet is expected here: the robust controller under odometry noise σ_p = {} trades speed for safety by design (the paper's Remark 2)",
             sc.noise.sigma_p
         ));
     }
     if !second.is_empty() {
-        let mut text = second.join("; ");
-        text.push('.');
-        out.push(capitalise(text));
+        out.push(second.into_iter().map(|t| format!("{}.", capitalise(t))).collect::<Vec<_>>().join(" "));
     }
     out
 }

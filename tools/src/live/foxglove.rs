@@ -28,6 +28,8 @@ pub struct FoxgloveLive {
     scene: Channel<SceneUpdate>,
     robots: Vec<Arc<RawChannel>>,
     base: SceneBase,
+    /// The SDK context the channels and the server share (channels close when it is dropped).
+    _ctx: Arc<Context>,
 }
 
 impl FoxgloveLive {
@@ -51,7 +53,7 @@ impl FoxgloveLive {
                     .context("cannot create a Foxglove channel")
             })
             .collect::<anyhow::Result<_>>()?;
-        Ok(FoxgloveLive { server, scene, robots, base })
+        Ok(FoxgloveLive { server, scene, robots, base, _ctx: ctx })
     }
 
     /// The port it listens on.
