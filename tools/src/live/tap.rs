@@ -24,15 +24,18 @@ pub struct Tap {
     _node: Node<IpcService>,
     truth: TopicSubscriber<Truth>,
     truth_topic: ipc::PubSubFactory<Truth>,
-    odom: Vec<TopicSubscriber<Odometry>>,
-    cmd: Vec<TopicSubscriber<Command>>,
+    /// Robot i's odometry and command subscribers (`None`: no such robot in the run, or its
+    /// service is not there).
+    odom: Vec<Option<TopicSubscriber<Odometry>>>,
+    cmd: Vec<Option<TopicSubscriber<Command>>>,
     recorder: Option<TopicSubscriber<RecorderProgress>>,
     had_publisher: bool,
 }
 
 impl Tap {
     /// Joins `domain` and subscribes to the truth, the recorder's progress (if there is a
-    /// recorder) and, with `robots` > 0, the odometry and command of robots `0..robots`.
+    /// recorder) and, with `robots` > 0, the odometry and command of those of robots
+    /// `0..robots` the run has.
     pub fn open(domain: &str, robots: usize) -> anyhow::Result<Self> {
         let cfg = ipc::domain_config(domain)?;
         let node = ipc::create_node(&cfg, "swarm-live")?;
@@ -43,8 +46,8 @@ impl Tap {
         let mut odom = Vec::new();
         let mut cmd = Vec::new();
         for i in 0..robots {
-            odom.push(open_sub::<Odometry>(&node, &format!("swarm/robot/{i}/odometry"), domain, Some(i))?);
-            cmd.push(open_sub::<Command>(&node, &format!("swarm/robot/{i}/command"), domain, Some(i))?);
+            odom.push(open_sub::<Odometry>(&node, &format!("swarm/robot/{i}/odometry"), domain, Some(i)).ok());
+            cmd.push(open_sub::<Command>(&node, &format!("swarm/robot/{i}/command"), domain, Some(i)).ok());
         }
         Ok(Tap { _node: node, truth, truth_topic, odom, cmd, recorder, had_publisher: false })
     }
@@ -55,14 +58,14 @@ impl Tap {
         self.truth.wait(timeout)?;
         let Some(t) = self.truth.latest()? else { return Ok(None) };
         self.had_publisher = true;
-        for s in &self.odom {
+        for s in self.odom.iter().flatten() {
             s.latest()?;
         }
-        for s in &self.cmd {
+        for s in self.cmd.iter().flatten() {
             s.latest()?;
         }
-        let odom: Vec<_> = self.odom.iter().map(TopicSubscriber::last).collect();
-        let cmd: Vec<_> = self.cmd.iter().map(TopicSubscriber::last).collect();
+        let odom: Vec<_> = self.odom.iter().map(|s| s.as_ref().and_then(TopicSubscriber::last)).collect();
+        let cmd: Vec<_> = self.cmd.iter().map(|s| s.as_ref().and_then(TopicSubscriber::last)).collect();
         Ok(Some(Frame::build(&t, &odom, &cmd, r_s)))
     }
 

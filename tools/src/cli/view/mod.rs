@@ -24,6 +24,8 @@ use crate::live::frame::Frame;
 const PAGE: &str = include_str!("page.html");
 /// Most frames in one `/frames.json` answer.
 const MAX_FRAMES_PER_ANSWER: usize = 5000;
+/// How long `/frames.json` waits for a new frame of a live run before it answers with none.
+const LONG_POLL: Duration = Duration::from_secs(1);
 
 #[derive(Args)]
 pub struct ViewArgs {
@@ -159,7 +161,11 @@ fn answer(mut stream: TcpStream, scene: &str, data: &Frames) -> std::io::Result<
     let (status, kind, body) = match path {
         "/" | "/index.html" => ("200 OK", "text/html; charset=utf-8", PAGE.to_string()),
         "/scene.json" => ("200 OK", "application/json", scene.to_string()),
-        "/frames.json" => ("200 OK", "application/json", frames_json(data, after(query))),
+        "/frames.json" => {
+            let after = after(query);
+            wait_for_frame(data, after);
+            ("200 OK", "application/json", frames_json(data, after))
+        }
         _ => ("404 Not Found", "text/plain", format!("no {path} here\n")),
     };
     write!(
@@ -168,6 +174,17 @@ fn answer(mut stream: TcpStream, scene: &str, data: &Frames) -> std::io::Result<
         body.len()
     )?;
     stream.flush()
+}
+
+/// Long poll: waits up to [`LONG_POLL`] until there is a frame after `after` or no more will come.
+fn wait_for_frame(data: &Frames, after: f64) {
+    let until = std::time::Instant::now() + LONG_POLL;
+    while std::time::Instant::now() < until && !data.done.load(Ordering::SeqCst) {
+        if data.frames.lock().expect("not poisoned").last().is_some_and(|f| f.t_s > after) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
 }
 
 fn after(query: &str) -> f64 {
