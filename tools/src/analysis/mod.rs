@@ -5,6 +5,7 @@ pub mod bench;
 mod error;
 pub mod export;
 pub mod live_bench;
+pub mod paper_figs;
 pub mod plot;
 pub mod report;
 pub mod soak;

@@ -27,7 +27,7 @@ use super::PlotError;
 use crate::error::FileError;
 use crate::recorder::Recording;
 
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
 /// Registers the embedded font (once per process).
 pub fn register_fonts() {
@@ -47,7 +47,7 @@ pub trait Figure {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), PlotError>;
 }
 
-fn de<E: std::fmt::Debug>(e: E) -> PlotError {
+pub(crate) fn de<E: std::fmt::Debug>(e: E) -> PlotError {
     PlotError::Draw(format!("{e:?}"))
 }
 
@@ -71,7 +71,7 @@ pub fn render(fig: &impl Figure, base: &Path) -> Result<Vec<PathBuf>, PlotError>
     Ok(vec![png, svg])
 }
 
-fn robot_color(i: usize) -> RGBColor {
+pub(crate) fn robot_color(i: usize) -> RGBColor {
     let c = Palette99::pick(i).to_rgba();
     RGBColor(c.0, c.1, c.2)
 }
@@ -144,7 +144,7 @@ impl RunData {
 }
 
 /// Boundary and centre polylines of a tube.
-fn tube_lines(tube: &CurveTube) -> [Vec<(f64, f64)>; 3] {
+pub(crate) fn tube_lines(tube: &CurveTube) -> [Vec<(f64, f64)>; 3] {
     let len = tube.length();
     let k = ((len / 0.05).ceil() as usize).clamp(200, 20_000);
     let mut out = [Vec::with_capacity(k + 1), Vec::with_capacity(k + 1), Vec::with_capacity(k + 1)];
@@ -260,7 +260,39 @@ pub struct TimeSeries<'a> {
     pub note: Option<&'a str>,
 }
 
-fn extent(it: impl Iterator<Item = f64>) -> (f64, f64) {
+/// An axis tick: as many decimals as the axis span needs, never `-0` or `-0.0`.
+pub fn tick(v: f64, span: f64) -> String {
+    let decimals = (2.0 - span.abs().max(1e-12).log10().floor()).clamp(0.0, 6.0) as usize;
+    let s = format!("{v:.decimals$}");
+    if s.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
+        s.trim_start_matches('-').to_string()
+    } else {
+        s
+    }
+}
+
+/// Width of the legend strip right of a chart (px).
+pub(crate) const LEGEND_W: u32 = 340;
+
+/// Draws a legend (colour, label) in its own strip, beside the data, not over it; more than
+/// 16 entries end with "…".
+pub(crate) fn legend_strip<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[(String, RGBColor)],
+) -> Result<(), PlotError> {
+    let style = (FONT, 15).into_font().color(&BLACK);
+    for (k, (label, c)) in entries.iter().take(16).enumerate() {
+        let y = 60 + 24 * k as i32;
+        area.draw(&PathElement::new(vec![(8, y), (32, y)], c.stroke_width(3))).map_err(de)?;
+        area.draw_text(label, &style, (40, y - 8)).map_err(de)?;
+    }
+    if entries.len() > 16 {
+        area.draw_text(&format!("… {} more", entries.len() - 16), &style, (40, 60 + 24 * 16 - 8)).map_err(de)?;
+    }
+    Ok(())
+}
+
+pub(crate) fn extent(it: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = it.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
     if !lo.is_finite() {
         return (0.0, 1.0);
@@ -273,7 +305,7 @@ fn extent(it: impl Iterator<Item = f64>) -> (f64, f64) {
 }
 
 /// Keeps at most `max` points of a line (every k-th).
-fn thin(points: Vec<(f64, f64)>, max: usize) -> Vec<(f64, f64)> {
+pub(crate) fn thin(points: Vec<(f64, f64)>, max: usize) -> Vec<(f64, f64)> {
     if points.len() <= max {
         return points;
     }
@@ -288,13 +320,16 @@ fn thin(points: Vec<(f64, f64)>, max: usize) -> Vec<(f64, f64)> {
 
 impl Figure for TimeSeries<'_> {
     fn size(&self) -> (u32, u32) {
-        (1400, 700)
+        (1400 + LEGEND_W, 700)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), PlotError> {
         let (x0, x1) = extent(self.lines.iter().flat_map(|l| l.2.iter().map(|p| p.0)));
         let (y0, y1) = extent(self.lines.iter().flat_map(|l| l.2.iter().map(|p| p.1)));
-        let mut chart = ChartBuilder::on(root)
+        let (plot_area, legend) = root.split_horizontally(self.size().0 - LEGEND_W);
+        legend_strip(&legend, &self.lines.iter().map(|l| (l.0.clone(), l.1)).collect::<Vec<_>>())?;
+        let (xs, ys) = (x1 - x0, y1 - y0);
+        let mut chart = ChartBuilder::on(&plot_area)
             .caption(&self.title, (FONT, 24))
             .margin(15)
             .x_label_area_size(45)
@@ -305,27 +340,16 @@ impl Figure for TimeSeries<'_> {
             .configure_mesh()
             .x_desc("t (s)")
             .y_desc(self.y_desc.as_str())
+            .x_label_formatter(&|v| tick(*v, xs))
+            .y_label_formatter(&|v| tick(*v, ys))
             .label_style((FONT, 16))
             .axis_desc_style((FONT, 18))
             .light_line_style(RGBColor(235, 235, 235))
             .draw()
             .map_err(de)?;
-        for (label, c, pts) in &self.lines {
-            let c = *c;
-            chart
-                .draw_series(LineSeries::new(thin(pts.clone(), 4000), c.stroke_width(2)))
-                .map_err(de)?
-                .label(label.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
+        for (_, c, pts) in &self.lines {
+            chart.draw_series(LineSeries::new(thin(pts.clone(), 4000), c.stroke_width(2))).map_err(de)?;
         }
-        chart
-            .configure_series_labels()
-            .label_font((FONT, 16))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::LowerLeft)
-            .draw()
-            .map_err(de)?;
         if let Some(note) = self.note {
             root.draw_text(
                 note,

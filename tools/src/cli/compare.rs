@@ -20,8 +20,9 @@ pub struct CompareArgs {
     /// Print the per-seed results as JSON.
     #[arg(long)]
     pub json: bool,
-    /// Draw d_t,all over time of both controllers (first seed) into DIR as
-    /// compare_dt_all.png and .svg.
+    /// Draw the first seed's figures into DIR (PNG and SVG): d_t,all of both controllers
+    /// (compare_dt_all), both side by side at three instants with safety circles
+    /// (compare_snapshots), robot 0's drift and velocity error (compare_drift_velocity).
     #[arg(long, value_name = "DIR")]
     pub plot: Option<PathBuf>,
 }
@@ -43,7 +44,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
             &title,
             dir,
         )?;
-        for f in files {
+        for f in files.into_iter().chain(paper_figures(&base, dir, &title)?) {
             eprintln!("swarm: wrote {}", f.display());
         }
     }
@@ -137,4 +138,22 @@ fn print_table(base: &Scenario, seeds: u64, rows: &[Vec<Summary>]) {
         better,
         seeds
     );
+}
+
+/// The side-by-side snapshots and the drift/velocity-error figure of the first seed, from the
+/// reference simulation's trace of each controller.
+fn paper_figures(base: &Scenario, dir: &std::path::Path, title: &str) -> anyhow::Result<Vec<PathBuf>> {
+    let mut tracks = Vec::new();
+    for kind in [ControllerKind::Original, ControllerKind::Robust] {
+        let mut sc = base.clone();
+        sc.controller.kind = kind;
+        let prep = sc.prepare()?;
+        let mut trace = Vec::new();
+        sim::run(&prep, Some(&mut trace), false)?;
+        tracks.push(crate::analysis::paper_figs::Track::from_trace(&String::from_utf8_lossy(&trace)));
+    }
+    let tube = base.build_tube()?;
+    let files =
+        crate::analysis::paper_figs::plot_paper_figures(&tracks[0], &tracks[1], &tube, base.controller.r_s, title, dir)?;
+    Ok(files)
 }
