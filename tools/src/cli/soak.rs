@@ -46,6 +46,8 @@ pub struct SoakArgs {
     /// Also record the soak's topics to record.mcap (large: the truth alone is ≈ 9 MB/s).
     #[arg(long)]
     pub record: bool,
+    #[command(flatten)]
+    pub live: super::live::LiveArgs,
 }
 
 impl SoakArgs {
@@ -84,11 +86,14 @@ pub fn run(a: SoakArgs) -> anyhow::Result<()> {
         );
         print_window_header();
     }
-    let (report, outcome) = soak::soak(&prep, &opts, stop, Duration::from_secs_f64(every), |w| {
+    let session = a.live.start(&prep, &opts, json)?;
+    let result = soak::soak(&prep, &opts, stop, Duration::from_secs_f64(every), |w| {
         if !json {
             print_window(w);
         }
-    })?;
+    });
+    session.finish();
+    let (report, outcome) = result?;
     if json {
         println!("{}", serde_json::to_string(&report).expect("report serialises"));
     } else {
@@ -107,8 +112,10 @@ fn print_window_header() {
 fn print_window(w: &SoakWindow) {
     let rss: u64 = w.memory.values().map(|m| m.rss_kib).sum();
     let anon: u64 = w.memory.values().map(|m| m.anon_kib).sum();
+    // on a terminal the live status line is below: clear it, it is redrawn under the row
+    let clear = if crate::live::progress::stdout_is_terminal() { "\r\x1b[K" } else { "" };
     println!(
-        "{:>8.1} {:>4}/{:<4} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>7.1} {:>6} {:>10.1} {:>10.1}",
+        "{clear}{:>8.1} {:>4}/{:<4} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>7.1} {:>6} {:>10.1} {:>10.1}",
         w.t_s,
         w.commands,
         w.expected,
