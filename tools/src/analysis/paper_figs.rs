@@ -160,6 +160,17 @@ impl Figure for SideBySide<'_> {
     }
 }
 
+/// A figure of robot i at tick k of a track.
+type Measure = fn(&Track, usize, usize) -> f64;
+
+fn drift(t: &Track, k: usize, i: usize) -> f64 {
+    (t.p_hat[k][i][0] - t.p[k][i][0]).hypot(t.p_hat[k][i][1] - t.p[k][i][1])
+}
+
+fn velocity_error(t: &Track, k: usize, i: usize) -> f64 {
+    (t.v[k][i][0] - t.v_c[k][i][0]).hypot(t.v[k][i][1] - t.v_c[k][i][1])
+}
+
 /// One robot's drift and velocity error, both controllers.
 pub struct DriftVelocity<'a> {
     pub original: &'a Track,
@@ -168,8 +179,8 @@ pub struct DriftVelocity<'a> {
     pub title: String,
 }
 
-fn series(tr: &Track, robot: usize, f: impl Fn(&Track, usize) -> f64) -> Vec<(f64, f64)> {
-    (0..tr.t.len()).filter(|&k| robot < tr.p[k].len()).map(|k| (tr.t[k], f(tr, k))).collect()
+fn series(tr: &Track, robot: usize, f: Measure) -> Vec<(f64, f64)> {
+    (0..tr.t.len()).filter(|&k| robot < tr.p[k].len()).map(|k| (tr.t[k], f(tr, k, robot))).collect()
 }
 
 impl Figure for DriftVelocity<'_> {
@@ -186,11 +197,9 @@ impl Figure for DriftVelocity<'_> {
         legend.draw_text("same noise seed:", &note, (8, 130)).map_err(de)?;
         legend.draw_text("the drifts coincide", &note, (8, 150)).map_err(de)?;
         let i = self.robot;
-        let drift = |t: &Track, k: usize| (t.p_hat[k][i][0] - t.p[k][i][0]).hypot(t.p_hat[k][i][1] - t.p[k][i][1]);
-        let verr = |t: &Track, k: usize| (t.v[k][i][0] - t.v_c[k][i][0]).hypot(t.v[k][i][1] - t.v_c[k][i][1]);
         let rows = charts.split_evenly((2, 1));
-        let plots: [(&str, &dyn Fn(&Track, usize) -> f64); 2] =
-            [("drift ‖p̂ − p‖ (m)", &drift), ("velocity error ‖v − v_c‖ (m/s)", &verr)];
+        let plots: [(&str, Measure); 2] =
+            [("drift ‖p̂ − p‖ (m)", drift), ("velocity error ‖v − v_c‖ (m/s)", velocity_error)];
         for (area, (desc, f)) in rows.iter().zip(plots) {
             let lines = [(series(self.original, i, f), red), (series(self.robust, i, f), blue)];
             let (x0, x1) = extent(lines.iter().flat_map(|l| l.0.iter().map(|p| p.0)));
@@ -235,7 +244,8 @@ pub fn plot_paper_figures(
     let at_s = SideBySide::default_times(original, robust);
     let fig = SideBySide { original, robust, tube, r_s, at_s, title: format!("original vs robust — {title}") };
     let mut files = render(&fig, &out.join("compare_snapshots"))?;
-    let fig = DriftVelocity { original, robust, robot: 0, title: format!("robot 0: drift and velocity error — {title}") };
+    let fig =
+        DriftVelocity { original, robust, robot: 0, title: format!("robot 0: drift and velocity error — {title}") };
     files.extend(render(&fig, &out.join("compare_drift_velocity"))?);
     Ok(files)
 }

@@ -153,7 +153,13 @@ fn paper_figures(base: &Scenario, dir: &std::path::Path, title: &str) -> anyhow:
         tracks.push(crate::analysis::paper_figs::Track::from_trace(&String::from_utf8_lossy(&trace)));
     }
     let tube = base.build_tube()?;
-    let files =
-        crate::analysis::paper_figs::plot_paper_figures(&tracks[0], &tracks[1], &tube, base.controller.r_s, title, dir)?;
+    let files = crate::analysis::paper_figs::plot_paper_figures(
+        &tracks[0],
+        &tracks[1],
+        &tube,
+        base.controller.r_s,
+        title,
+        dir,
+    )?;
     Ok(files)
 }

@@ -61,8 +61,12 @@ impl Window {
         if n < 2 {
             return None;
         }
-        let d: Vec<f64> =
-            self.samples.iter().zip(self.samples.iter().skip(1)).map(|(a, b)| b.saturating_sub(*a) as f64 * 1e-9).collect();
+        let d: Vec<f64> = self
+            .samples
+            .iter()
+            .zip(self.samples.iter().skip(1))
+            .map(|(a, b)| b.saturating_sub(*a) as f64 * 1e-9)
+            .collect();
         let mean = d.iter().sum::<f64>() / d.len() as f64;
         let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / d.len() as f64;
         let min = d.iter().copied().fold(f64::INFINITY, f64::min);
@@ -83,10 +87,9 @@ impl Window {
 pub fn report(meter: Meter, w: &Window, bytes: usize) -> String {
     match (meter, w.stats()) {
         (_, None) => "no new samples".to_string(),
-        (Meter::Rate, Some((hz, min, max, sd))) => format!(
-            "average rate: {hz:.3} Hz\n\tmin: {min:.6}s max: {max:.6}s std dev: {sd:.6}s window: {}",
-            w.len()
-        ),
+        (Meter::Rate, Some((hz, min, max, sd))) => {
+            format!("average rate: {hz:.3} Hz\n\tmin: {min:.6}s max: {max:.6}s std dev: {sd:.6}s window: {}", w.len())
+        }
         (Meter::Bandwidth, Some((hz, ..))) => {
             let bps = hz * bytes as f64;
             let (v, unit) = if bps >= 1e6 { (bps / 1e6, "MB/s") } else { (bps / 1e3, "KB/s") };

@@ -6,7 +6,9 @@ use std::sync::Arc;
 
 use anyhow::Context as _;
 use foxglove::schemas::SceneUpdate;
-use foxglove::{Channel, ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
+use foxglove::{
+    Channel, ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle,
+};
 
 use super::frame::Frame;
 use super::scene::{robot_topic, SceneBase, SCENE_TOPIC};

@@ -60,9 +60,10 @@ impl Frame {
                 let c = cmd.get(i).copied().flatten();
                 let fallback = c.is_some_and(|c| c.flags & (FLAG_FALLBACK_BRAKE | FLAG_FALLBACK_HOLD) != 0);
                 let colliding = active
-                    && table.iter().enumerate().any(|(j, o)| {
-                        j != i && o.active & FLAG_ACTIVE != 0 && dist(r.p, o.p) < 2.0 * r_s
-                    });
+                    && table
+                        .iter()
+                        .enumerate()
+                        .any(|(j, o)| j != i && o.active & FLAG_ACTIVE != 0 && dist(r.p, o.p) < 2.0 * r_s);
                 let state = match () {
                     _ if !active => RobotState::Passed,
                     _ if colliding => RobotState::Colliding,
@@ -76,7 +77,8 @@ impl Frame {
                     drift: (r.drift[0].powi(2) + r.drift[1].powi(2)).sqrt(),
                     state,
                     compute_us: c.map(|c| c.compute_ns as f64 * 1e-3),
-                    sensor_to_command_us: c.map(|c| c.header.publish_time_ns.saturating_sub(c.odom_publish_time_ns) as f64 * 1e-3),
+                    sensor_to_command_us: c
+                        .map(|c| c.header.publish_time_ns.saturating_sub(c.odom_publish_time_ns) as f64 * 1e-3),
                 }
             })
             .collect();

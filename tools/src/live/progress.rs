@@ -166,7 +166,7 @@ mod tests {
     fn events_are_fresh_once() {
         let e = FaultEvent::at(1_000_000_000, Some(2), swarm_runtime::faults::FaultKind::Fallback, "x");
         let mut f = EventFeed::default();
-        assert_eq!(f.fresh(&[e.clone()]).len(), 1);
+        assert_eq!(f.fresh(std::slice::from_ref(&e)).len(), 1);
         assert!(f.fresh(&[e]).is_empty());
     }
 }

@@ -88,7 +88,8 @@ impl SceneRecorder {
         let frame = Frame::build(t, &self.odom, &self.cmd, self.r_s);
         self.buf.clear();
         self.base.scene(&frame, log_ns).encode(&mut self.buf).expect("a Vec grows");
-        let header = |channel_id, sequence| MessageHeader { channel_id, sequence, log_time: log_ns, publish_time: log_ns };
+        let header =
+            |channel_id, sequence| MessageHeader { channel_id, sequence, log_time: log_ns, publish_time: log_ns };
         w.write_to_known_channel(&header(self.scene_channel, self.seq), &self.buf)?;
         for (i, &ch) in self.robot_channels.iter().enumerate().take(frame.robots.len()) {
             w.write_to_known_channel(&header(ch, self.seq), &self.base.robot_values(&frame, i))?;

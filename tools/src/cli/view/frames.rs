@@ -53,8 +53,9 @@ pub fn from_recording(run_dir: &Path, prep: &Prepared) -> anyhow::Result<Vec<Fra
         let odom: Vec<_> = (0..n)
             .map(|i| oc[i].at(rec.odometry.get(i).unwrap_or(&empty_o), ts, |o| o.header.sample_time_ns))
             .collect();
-        let cmd: Vec<_> =
-            (0..n).map(|i| cc[i].at(rec.commands.get(i).unwrap_or(&empty_c), ts, |c| c.header.sample_time_ns)).collect();
+        let cmd: Vec<_> = (0..n)
+            .map(|i| cc[i].at(rec.commands.get(i).unwrap_or(&empty_c), ts, |c| c.header.sample_time_ns))
+            .collect();
         t.header = s.header;
         t.count = s.robots.len().min(MAX_ROBOTS) as u32;
         t.robots[..t.count as usize].copy_from_slice(&s.robots[..t.count as usize]);
