@@ -216,7 +216,10 @@ pub fn verdict(s: &Summary, sc: &Scenario, unpassed: &Unpassed) -> Vec<String> {
         second.push(format!("no collision: no two robots came closer than 2 r_s = {:.2} m", 2.0 * r_s));
     }
     if s.dt_all_min < 0.0 {
-        second.push(format!("robots came up to {:.3} m inside the r_s margin of the wall", -s.dt_all_min));
+        second.push(format!(
+            "robots went inside the r_s margin of the wall: their summed depth peaked at {:.3} m (min d_t,all)",
+            -s.dt_all_min
+        ));
     }
     let noisy = sc.noise.enabled && sc.noise.sigma_p > 0.0;
     if !all && sc.controller.kind == ControllerKind::Robust && noisy {

@@ -104,20 +104,22 @@ fn a_foxglove_client_decodes_the_live_scene_and_the_recording_has_it() {
     let mut child = Command::new(swarm_exe()).args(&args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
     let (url, err) = foxglove_url(child.stderr.take().unwrap());
     let client = support::repo().join("tools/tests/support/foxglove_client.py");
-    let o = Command::new(&py).arg(client).arg(&url).arg("10").output().unwrap();
+    let o = Command::new(&py).arg(client).arg(&url).arg("40").output().unwrap();
     let st = child.wait().unwrap();
     let err = err.join().unwrap();
     assert!(o.status.success(), "client: {}", String::from_utf8_lossy(&o.stderr));
     assert!(st.success(), "{err}");
     let scenes: Vec<serde_json::Value> =
         String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
-    assert_eq!(scenes.len(), 10);
+    assert_eq!(scenes.len(), 40);
+    // the tube (walls, centre line) comes on its own topic twice a second
+    assert_eq!(scenes[39]["tube_lines"].as_u64(), Some(3), "{:?}", scenes[39]);
     for s in &scenes {
-        assert_eq!((s["robots"].as_u64(), s["tube_lines"].as_u64()), (Some(3), Some(3)), "{s}");
+        assert_eq!(s["robots"].as_u64(), Some(3), "{s}");
         // log times are anchored at the run's wall-clock start: after 2020, not near 1970
         assert!(s["log_time_ns"].as_u64().unwrap() > 1_600_000_000_000_000_000, "{s}");
     }
-    let (a, b) = (&scenes[0]["positions"], &scenes[9]["positions"]);
+    let (a, b) = (&scenes[0]["positions"], &scenes[39]["positions"]);
     assert_ne!(a, b, "the robots move between the first and the last scene");
     recorded_scene_has_robots(&out.join("record.mcap"), 3);
 }
@@ -126,6 +128,7 @@ fn a_foxglove_client_decodes_the_live_scene_and_the_recording_has_it() {
 fn recorded_scene_has_robots(path: &Path, robots: usize) {
     let buf = std::fs::read(path).unwrap();
     let mut scenes = 0;
+    let mut tubes = 0;
     let mut truth_log = 0;
     for m in mcap::MessageStream::new(&buf).unwrap() {
         let m = m.unwrap();
@@ -138,10 +141,16 @@ fn recorded_scene_has_robots(path: &Path, robots: usize) {
                 assert_eq!(n, robots);
                 scenes += 1;
             }
+            "/swarm/tube" => {
+                let u = SceneUpdate::decode(&m.data[..]).unwrap();
+                assert_eq!(u.entities[0].lines.len(), 3, "walls and centre line");
+                tubes += 1;
+            }
             "swarm/world/truth" => truth_log = m.log_time,
             _ => {}
         }
     }
     assert!(scenes > 50, "a scene every 40 ms of simulated time: {scenes}");
+    assert!(tubes >= 1, "the tube is recorded");
     assert!(truth_log > 1_600_000_000_000_000_000, "raw channels' log times are dates too: {truth_log}");
 }

@@ -140,10 +140,15 @@ fn every_message_decodes_through_its_ros1msg_schema() {
     let buf = read_file(&f.run_dir.join(RECORD_FILE)).unwrap();
     let mut per_topic: BTreeMap<String, u64> = BTreeMap::new();
     let mut last_truth_px = Vec::new();
+    let mut anchor = None;
     let total = for_each_flat(&buf, |topic, log_time, flat| {
         *per_topic.entry(topic.to_string()).or_default() += 1;
         let get = |k: &str| flat.scalars.iter().find(|(n, _)| n == k).map(|(_, v)| v.to_string()).unwrap();
-        assert_eq!(get("header.sample_time_ns"), log_time.to_string(), "log_time = sample time");
+        // log_time = the run's wall-clock start (Unix ns, one anchor for the file) + sample time
+        let sample: u64 = get("header.sample_time_ns").parse().unwrap();
+        let a = *anchor.get_or_insert(log_time - sample);
+        assert_eq!(log_time, a + sample, "log_time = start + sample time");
+        assert!(a > 1_600_000_000_000_000_000, "the anchor is a date: {a}");
         if topic == "swarm/world/truth" {
             last_truth_px = flat.rows.iter().map(|r| r[0].1.to_string()).collect();
         }
@@ -168,7 +173,10 @@ from mcap.reader import make_reader
 from mcap_ros1.decoder import DecoderFactory
 counts, last = {}, None
 with open(sys.argv[1], "rb") as fh:
-    for schema, channel, message, m in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+    reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+    # the contract channels (ros1msg); the Foxglove view channels (/swarm/…, protobuf and JSON) are skipped
+    topics = [c.topic for c in reader.get_summary().channels.values() if not c.topic.startswith("/")]
+    for schema, channel, message, m in reader.iter_decoded_messages(topics=topics):
         counts[channel.topic] = counts.get(channel.topic, 0) + 1
         if channel.topic == "swarm/world/truth":
             assert m.count == len(m.robots)

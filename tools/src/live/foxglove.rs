@@ -11,7 +11,7 @@ use foxglove::{
 };
 
 use super::frame::Frame;
-use super::scene::{robot_topic, SceneBase, SCENE_TOPIC};
+use super::scene::{robot_topic, SceneBase, SCENE_TOPIC, TUBE_TOPIC};
 
 /// Default address of the live Foxglove server.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
@@ -28,6 +28,9 @@ pub fn robot_values_schema() -> Schema {
 pub struct FoxgloveLive {
     server: WebSocketServerHandle,
     scene: Channel<SceneUpdate>,
+    tube: Channel<SceneUpdate>,
+    /// Log time of the last tube message.
+    tube_sent_ns: std::sync::atomic::AtomicU64,
     robots: Vec<Arc<RawChannel>>,
     base: SceneBase,
     /// The SDK context the channels and the server share (channels close when it is dropped).
@@ -45,6 +48,7 @@ impl FoxgloveLive {
             .start_blocking()
             .with_context(|| format!("cannot serve Foxglove on {addr}"))?;
         let scene = ChannelBuilder::new(SCENE_TOPIC).context(&ctx).build::<SceneUpdate>();
+        let tube = ChannelBuilder::new(TUBE_TOPIC).context(&ctx).build::<SceneUpdate>();
         let robots = (0..robots)
             .map(|i| {
                 ChannelBuilder::new(robot_topic(i))
@@ -55,7 +59,7 @@ impl FoxgloveLive {
                     .context("cannot create a Foxglove channel")
             })
             .collect::<anyhow::Result<_>>()?;
-        Ok(FoxgloveLive { server, scene, robots, base, _ctx: ctx })
+        Ok(FoxgloveLive { server, scene, tube, tube_sent_ns: 0.into(), robots, base, _ctx: ctx })
     }
 
     /// The port it listens on.
@@ -65,6 +69,12 @@ impl FoxgloveLive {
 
     /// Sends `frame` to every client, stamped `log_ns` (Unix ns).
     pub fn log(&self, frame: &Frame, log_ns: u64) {
+        // the tube twice a second: a client that joins late gets it within half a second
+        let last = self.tube_sent_ns.load(std::sync::atomic::Ordering::Relaxed);
+        if log_ns >= last + 500_000_000 || last == 0 {
+            self.tube.log_with_time(&self.base.tube(log_ns), log_ns);
+            self.tube_sent_ns.store(log_ns, std::sync::atomic::Ordering::Relaxed);
+        }
         self.scene.log_with_time(&self.base.scene(frame, log_ns), log_ns);
         for (i, ch) in self.robots.iter().enumerate().take(frame.robots.len()) {
             if ch.has_sinks() {

@@ -1,5 +1,5 @@
 //! The Foxglove channels of `record.mcap`: beside the raw contract channels, the recorder writes
-//! the same `foxglove.SceneUpdate` scene (protobuf) and per-robot plot values (JSON) as the live
+//! the same `foxglove.SceneUpdate` scene and tube (protobuf) and per-robot plot values (JSON) as the live
 //! server ([`super::scene`]), at most [`SCENE_EVERY_NS`] apart in simulated time, so a stock
 //! Foxglove layout draws a recording like a live run.
 
@@ -14,16 +14,20 @@ use swarm_runtime::tube::CurveTube;
 
 use super::foxglove::ROBOT_VALUES_SCHEMA;
 use super::frame::Frame;
-use super::scene::{robot_topic, SceneBase, SCENE_TOPIC};
+use super::scene::{robot_topic, SceneBase, SCENE_TOPIC, TUBE_TOPIC};
 
 /// Simulated time between two recorded scenes (25 per second).
 pub const SCENE_EVERY_NS: u64 = 40_000_000;
+/// Simulated time between two recorded tube messages (a viewer that seeks gets the newest).
+pub const TUBE_EVERY_NS: u64 = 10_000_000_000;
 
 /// The Foxglove channels of a recording and the newest odometry and command of each robot.
 pub struct SceneRecorder {
     base: SceneBase,
     r_s: f64,
     scene_channel: u16,
+    tube_channel: u16,
+    next_tube_ns: u64,
     robot_channels: Vec<u16>,
     odom: Vec<Option<Odometry>>,
     cmd: Vec<Option<Command>>,
@@ -43,6 +47,7 @@ impl SceneRecorder {
         let s = SceneUpdate::get_schema().expect("the SDK's SceneUpdate has its schema");
         let scene_schema = w.add_schema(&s.name, &s.encoding, &s.data)?;
         let scene_channel = w.add_channel(scene_schema, SCENE_TOPIC, "protobuf", &BTreeMap::new())?;
+        let tube_channel = w.add_channel(scene_schema, TUBE_TOPIC, "protobuf", &BTreeMap::new())?;
         let robot_schema = w.add_schema("swarm.RobotLive", "jsonschema", ROBOT_VALUES_SCHEMA.as_bytes())?;
         let robot_channels = (0..robots)
             .map(|i| w.add_channel(robot_schema, &robot_topic(i), "json", &BTreeMap::new()))
@@ -51,6 +56,8 @@ impl SceneRecorder {
             base: SceneBase::new(tube, r_s),
             r_s,
             scene_channel,
+            tube_channel,
+            next_tube_ns: 0,
             robot_channels,
             odom: vec![None; robots],
             cmd: vec![None; robots],
@@ -85,6 +92,14 @@ impl SceneRecorder {
             return Ok(());
         }
         self.next_ns = t.header.sample_time_ns + SCENE_EVERY_NS;
+        let header =
+            |channel_id, sequence| MessageHeader { channel_id, sequence, log_time: log_ns, publish_time: log_ns };
+        if t.header.sample_time_ns >= self.next_tube_ns {
+            self.next_tube_ns = t.header.sample_time_ns + TUBE_EVERY_NS;
+            self.buf.clear();
+            self.base.tube(log_ns).encode(&mut self.buf).expect("a Vec grows");
+            w.write_to_known_channel(&header(self.tube_channel, self.seq), &self.buf)?;
+        }
         let frame = Frame::build(t, &self.odom, &self.cmd, self.r_s);
         self.buf.clear();
         self.base.scene(&frame, log_ns).encode(&mut self.buf).expect("a Vec grows");

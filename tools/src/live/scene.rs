@@ -14,8 +14,10 @@ use super::frame::{Frame, RobotState, RobotView};
 
 /// The frame every entity is drawn in.
 pub const FRAME_ID: &str = "world";
-/// Topic of the scene.
+/// Topic of the scene (the robots).
 pub const SCENE_TOPIC: &str = "/swarm/scene";
+/// Topic of the tube (static: sent now and then, so a client that joins or seeks has it).
+pub const TUBE_TOPIC: &str = "/swarm/tube";
 /// Most points of one tube wall line.
 const WALL_POINTS: usize = 600;
 
@@ -65,6 +67,10 @@ fn line(points: Vec<Point3>, thickness: f64, c: Option<Color>) -> LinePrimitive 
         color: c,
         ..Default::default()
     }
+}
+
+fn stamp(log_ns: u64) -> Timestamp {
+    Timestamp::new((log_ns / 1_000_000_000) as u32, (log_ns % 1_000_000_000) as u32)
 }
 
 impl SceneBase {
@@ -128,12 +134,19 @@ impl SceneBase {
         }
     }
 
-    /// The scene of `frame` at log time `log_ns` (Unix ns): the tube and every robot.
+    /// The scene of `frame` at log time `log_ns` (Unix ns): every robot.
     pub fn scene(&self, frame: &Frame, log_ns: u64) -> SceneUpdate {
-        let ts = Some(Timestamp::new((log_ns / 1_000_000_000) as u32, (log_ns % 1_000_000_000) as u32));
-        let mut entities = vec![SceneEntity { timestamp: ts, ..self.tube.clone() }];
-        entities.extend(frame.robots.iter().enumerate().map(|(i, r)| self.robot(i, r, ts)));
+        let ts = Some(stamp(log_ns));
+        let entities = frame.robots.iter().enumerate().map(|(i, r)| self.robot(i, r, ts)).collect();
         SceneUpdate { deletions: Vec::new(), entities }
+    }
+
+    /// The tube's scene at log time `log_ns` (Unix ns).
+    pub fn tube(&self, log_ns: u64) -> SceneUpdate {
+        SceneUpdate {
+            deletions: Vec::new(),
+            entities: vec![SceneEntity { timestamp: Some(stamp(log_ns)), ..self.tube.clone() }],
+        }
     }
 
     /// Robot `i`'s plot values as JSON: t (s), d_t (m), drift (m), latencies (µs).
@@ -169,10 +182,11 @@ mod tests {
         };
         let f = Frame { t_s: 1.0, robots: vec![r; 3] };
         let s = base.scene(&f, 1_700_000_000_123_456_789);
-        assert_eq!(s.entities.len(), 4);
-        assert_eq!(s.entities[0].lines.len(), 3);
-        assert!(s.entities[0].lines[0].points.len() > 10);
-        let robot = &s.entities[2];
+        assert_eq!(s.entities.len(), 3);
+        let tube = base.tube(0);
+        assert_eq!(tube.entities[0].lines.len(), 3);
+        assert!(tube.entities[0].lines[0].points.len() > 10);
+        let robot = &s.entities[1];
         assert_eq!((robot.cylinders.len(), robot.spheres.len(), robot.arrows.len()), (1, 1, 1));
         let yaw = robot.arrows[0].pose.unwrap().orientation.unwrap();
         assert!((yaw.z - (std::f64::consts::FRAC_PI_4).sin()).abs() < 1e-12, "v_c along +y: yaw 90°");

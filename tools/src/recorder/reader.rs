@@ -58,7 +58,7 @@ impl Recording {
         }
         if let Some(stats) = &summary.stats {
             for (id, count) in &stats.channel_message_counts {
-                if let Some(ch) = summary.channels.get(id) {
+                if let Some(ch) = summary.channels.get(id).filter(|ch| !is_view_channel(&ch.topic)) {
                     rec.channel_counts.insert(ch.topic.clone(), *count);
                 }
             }

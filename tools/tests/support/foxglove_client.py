@@ -1,8 +1,9 @@
 """A Foxglove WebSocket client (subprotocol foxglove.sdk.v1) for the live-view test.
 
-Connects to URL, subscribes to /swarm/scene, decodes SCENES SceneUpdate messages (protobuf,
-parsed by hand below: no protobuf package) and prints one JSON line per scene:
-{"log_time_ns": …, "robots": M, "positions": [[x, y], …], "tube_lines": n}.
+Connects to URL, subscribes to /swarm/scene and /swarm/tube, decodes SCENES SceneUpdate
+messages of the scene (protobuf, parsed by hand below: no protobuf package) and prints one JSON
+line per scene: {"log_time_ns": …, "robots": M, "positions": [[x, y], …], "tube_lines": n}
+(n: lines of the newest tube message so far).
 Usage: python foxglove_client.py URL SCENES
 """
 import json
@@ -75,22 +76,34 @@ def main():
     url, want = sys.argv[1], int(sys.argv[2])
     with connect(url, subprotocols=["foxglove.sdk.v1"], open_timeout=20) as ws:
         channel = None
+        tube_channel = None
+        tube_lines = 0
         got = 0
         while got < want:
             msg = ws.recv(timeout=30)
             if isinstance(msg, str):
                 m = json.loads(msg)
-                if m.get("op") == "advertise" and channel is None:
+                if m.get("op") == "advertise":
+                    subs = []
                     for ch in m["channels"]:
-                        if ch["topic"] == "/swarm/scene":
+                        if ch["topic"] in ("/swarm/scene", "/swarm/tube"):
                             assert ch["schemaName"] == "foxglove.SceneUpdate", ch
-                            channel = ch["id"]
-                            ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": channel}]}))
+                            sid = 1 if ch["topic"] == "/swarm/scene" else 2
+                            if sid == 1:
+                                channel = ch["id"]
+                            else:
+                                tube_channel = ch["id"]
+                            subs.append({"id": sid, "channelId": ch["id"]})
+                    if subs:
+                        ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
                 continue
             if msg[0] != 1:  # opcode 1: message data
                 continue
             sub_id, log_time = struct.unpack_from("<IQ", msg, 1)
-            robots, positions, tube_lines = decode_scene(msg[13:])
+            robots, positions, lines = decode_scene(msg[13:])
+            if sub_id == 2:
+                tube_lines = lines
+                continue
             print(json.dumps({"log_time_ns": log_time, "robots": robots, "positions": positions, "tube_lines": tube_lines}), flush=True)
             got += 1
 
