@@ -79,6 +79,8 @@ struct Worker {
     anchor_ns: u64,
     tap_done: bool,
     last: Option<Frame>,
+    /// When the session started (Unix s): an older `run.json` is not this run's.
+    since_unix_s: u64,
 }
 
 impl Session {
@@ -113,6 +115,7 @@ impl Session {
             anchor_ns: 0,
             tap_done: false,
             last: None,
+            since_unix_s: unix_ns_at(ipc::monotonic_ns()) / 1_000_000_000,
         };
         let s = stop.clone();
         let handle = std::thread::Builder::new().name("swarm-live".into()).spawn(move || w.run(&s))?;
@@ -169,7 +172,7 @@ impl Worker {
             return;
         }
         if self.t0.is_none() {
-            self.t0 = tap::start_time(&self.run_dir);
+            self.t0 = tap::start_time(&self.run_dir, self.since_unix_s);
             let Some(t0) = self.t0 else { return };
             self.anchor_ns = unix_ns_at(t0);
         }

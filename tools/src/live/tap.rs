@@ -5,7 +5,6 @@
 //! finds it empty.
 
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::Context;
@@ -38,9 +37,15 @@ impl Tap {
     /// `0..robots` the run has.
     pub fn open(domain: &str, robots: usize) -> anyhow::Result<Self> {
         let cfg = ipc::domain_config(domain)?;
+        // no node before the world's truth exists: a node of ours in a domain nobody runs in
+        // yet would make a starting launcher think the domain is taken
+        let name = ipc::truth_service()?;
+        let pattern = iceoryx2::service::messaging_pattern::MessagingPattern::PublishSubscribe;
+        if !<IpcService as iceoryx2::service::Service>::does_exist(&name, &cfg, pattern).unwrap_or(false) {
+            anyhow::bail!("no {} in domain `{domain}` yet", ipc::TRUTH_SERVICE);
+        }
         let node = ipc::create_node(&cfg, "swarm-live")?;
         let truth = open_sub::<Truth>(&node, ipc::TRUTH_SERVICE, domain, None)?;
-        let name = ipc::truth_service()?;
         let truth_topic = ipc::services::open_existing_pubsub::<Truth>(&node, &name, &ipc::TRUTH_QOS)?;
         let recorder = open_sub::<RecorderProgress>(&node, ipc::RECORDER_PROGRESS_SERVICE, domain, None).ok();
         let mut odom = Vec::new();
@@ -82,23 +87,12 @@ impl Tap {
     }
 }
 
-/// Waits until `run_dir/run.json` says the run is going (the launcher wrote the common start
-/// time) and returns that start time (CLOCK_MONOTONIC ns); `None` if `stop` was set first.
-pub fn wait_for_start(run_dir: &Path, stop: &AtomicBool) -> Option<u64> {
-    while !stop.load(Ordering::SeqCst) {
-        if let Some(t0) = start_time(run_dir) {
-            return Some(t0);
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    None
-}
-
-/// The common start time if `run_dir/run.json` says the run is going.
-pub fn start_time(run_dir: &Path) -> Option<u64> {
+/// The common start time if `run_dir/run.json` says the run is going and was started at or
+/// after `since_unix_s` (not a `run.json` left by an earlier run in the same directory).
+pub fn start_time(run_dir: &Path, since_unix_s: u64) -> Option<u64> {
     let text = std::fs::read_to_string(run_dir.join("run.json")).ok()?;
     let rec: RunRecord = serde_json::from_str(&text).ok()?;
-    if rec.status == "running" {
+    if rec.status == "running" && rec.started_unix_s >= since_unix_s {
         rec.t0_ns
     } else {
         None
