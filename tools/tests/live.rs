@@ -154,3 +154,18 @@ fn recorded_scene_has_robots(path: &Path, robots: usize) {
     assert!(tubes >= 1, "the tube is recorded");
     assert!(truth_log > 1_600_000_000_000_000_000, "raw channels' log times are dates too: {truth_log}");
 }
+
+#[test]
+fn verbose_prefixes_the_childrens_log_lines_with_their_name() {
+    // RUST_LOG reaches the children: the recorder (a `swarm` process) logs at info
+    let (args, _) = run_args("verbose", 2, 1.0, &["--mode", "lockstep", "--verbose"]);
+    let o = Command::new(swarm_exe()).args(&args).env("RUST_LOG", "info").output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let line =
+        err.lines().find(|l| l.starts_with("[recorder] ")).unwrap_or_else(|| panic!("no [recorder] line:\n{err}"));
+    assert!(line.contains("INFO") && line.contains("recording 2 robots"), "{line}");
+    let (args, _) = run_args("quiet", 2, 1.0, &["--mode", "lockstep"]);
+    let o = Command::new(swarm_exe()).args(&args).env("RUST_LOG", "info").output().unwrap();
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("[recorder]"), "without --verbose no child lines");
+}

@@ -71,6 +71,7 @@ pub fn run_recorder(args: &ChildArgs) -> anyhow::Result<()> {
     let path = args.run_dir.join(RECORD_FILE);
     let file = File::create(&path).map_err(|err| anyhow!("cannot create {}: {err}", path.display()))?;
     let mut rec = McapRecorder::new(BufWriter::with_capacity(1 << 20, file), &sc, n, mode)?;
+    tracing::info!("recording {} robots' topics to {}", n, path.display());
 
     let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
     rec.set_log_anchor(crate::live::unix_ns_at(t0));
