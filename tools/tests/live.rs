@@ -169,3 +169,20 @@ fn verbose_prefixes_the_childrens_log_lines_with_their_name() {
     let o = Command::new(swarm_exe()).args(&args).env("RUST_LOG", "info").output().unwrap();
     assert!(!String::from_utf8_lossy(&o.stderr).contains("[recorder]"), "without --verbose no child lines");
 }
+
+#[test]
+fn bench_shows_the_status_line_of_the_run_going_on() {
+    support::require_tool("script");
+    support::bin_dir();
+    let out = support::run_dir("bench-status");
+    let domain = support::domain("bench-status");
+    let cmd = format!(
+        "{} bench --robots 2 --duration 2 --lockstep-duration 1 --repeats 1 --no-record --out {} --domain {domain}",
+        swarm_exe(),
+        out.display()
+    );
+    let o = Command::new("script").args(["-qfec", &cmd, "/dev/null"]).output().expect("script runs");
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}");
+    assert!(text.contains("rt2 · t ") && text.contains("\x1b[K"), "no status line of the realtime run:\n{text}");
+}

@@ -61,7 +61,11 @@ pub fn run(b: BenchArgs) -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    let r = bench::run(&o, stop)?;
+    let watch =
+        crate::live::dirs::DirWatch::start(o.out.clone(), !b.json && crate::live::progress::stdout_is_terminal());
+    let r = bench::run(&o, stop);
+    watch.finish();
+    let r = r?;
     if b.json {
         println!("{}", serde_json::to_string(&r).expect("serialises"));
         return Ok(());

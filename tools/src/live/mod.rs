@@ -4,6 +4,7 @@
 //! the launcher. The session only reads the run directory and subscribes to the run's topics
 //! ([`tap`]); the world never waits for it.
 
+pub mod dirs;
 pub mod foxglove;
 pub mod frame;
 pub mod logs;
