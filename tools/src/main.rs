@@ -3,7 +3,7 @@
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 use swarm_tools::cli::{self, *};
 
 #[derive(Parser)]
@@ -54,6 +54,16 @@ enum Cmd {
     /// The agents host of a split run: the chosen robots' agents and a bridge to the world
     /// host (`swarm run --remote-agents` there).
     Agents(agents::AgentsArgs),
+    /// The rate a service's samples are published at (like `ros2 topic hz`).
+    Hz(hz::HzArgs),
+    /// The bytes per second a service carries (like `ros2 topic bw`).
+    Bw(bw::BwArgs),
+    /// Draw a run in the browser: replay a run directory, or follow a live run (--live).
+    View(view::ViewArgs),
+    /// Print the shell completion script (e.g. `swarm completions bash > /etc/bash_completion.d/swarm`).
+    Completions(completions::CompletionsArgs),
+    /// Print the man page (roff; `swarm man | man -l -`).
+    Man,
     /// Print or check a scenario.
     Scenario {
         #[command(subcommand)]
@@ -62,6 +72,7 @@ enum Cmd {
 }
 
 fn main() -> ExitCode {
+    swarm_tools::live::init_tracing();
     let result = match Cli::parse().cmd {
         Cmd::Sim(a) => cli::sim::run(a),
         Cmd::Run(a) => cli::run::run(a),
@@ -77,6 +88,11 @@ fn main() -> ExitCode {
         Cmd::Bench(a) => cli::bench::run(a),
         Cmd::Bridge(a) => cli::bridge::run(a),
         Cmd::Agents(a) => cli::agents::run(a),
+        Cmd::Hz(a) => cli::hz::run(a),
+        Cmd::Bw(a) => cli::bw::run(a),
+        Cmd::View(a) => cli::view::run(a),
+        Cmd::Completions(a) => cli::completions::completions(a, Cli::command()),
+        Cmd::Man => cli::completions::man(Cli::command()),
         Cmd::Scenario { cmd } => cli::scenario::run(cmd),
     };
     match result {

@@ -5,6 +5,8 @@ pub mod bench;
 pub mod bench_remote;
 mod error;
 pub mod export;
+pub mod live_bench;
+pub mod paper_figs;
 pub mod plot;
 pub mod report;
 pub mod soak;

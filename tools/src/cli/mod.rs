@@ -7,11 +7,15 @@
 pub mod agents;
 pub mod bench;
 pub mod bridge;
+pub mod bw;
 pub mod compare;
+pub mod completions;
 pub mod contract;
 pub mod echo;
 pub mod export;
+pub mod hz;
 pub mod list;
+pub mod live;
 pub mod plot;
 pub mod record;
 pub mod report;
@@ -19,6 +23,7 @@ pub mod run;
 pub mod scenario;
 pub mod sim;
 pub mod soak;
+pub mod view;
 
 use std::path::PathBuf;
 

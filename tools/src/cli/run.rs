@@ -18,7 +18,7 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value_t = Mode::Realtime)]
     pub mode: Mode,
     /// iceoryx2 domain of the run (outside programs join it by this name).
-    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN)]
+    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN, env = "SWARM_DOMAIN")]
     pub domain: String,
     /// Run directory (default: runs/<scenario>-<controller>-<mode>-<unix time>).
     #[arg(long)]
@@ -41,6 +41,8 @@ pub struct RunArgs {
     pub max_restarts: u32,
     #[command(flatten)]
     pub remote: super::bridge::RemoteArgs,
+    #[command(flatten)]
+    pub live: super::live::LiveArgs,
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<()> {
@@ -78,10 +80,14 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
             opts.out.display()
         );
     }
+    let session = a.live.start(&prep, &opts, a.json)?;
     let outcome = match &remote {
-        Some(r) => launcher::run_split(&prep, &opts, r, stop)?,
-        None => launcher::run(&prep, &opts, stop)?,
+        Some(r) => launcher::run_split(&prep, &opts, r, stop),
+        None => launcher::run(&prep, &opts, stop),
     };
+    let last = session.finish();
+    let outcome = outcome?;
+    let checked = a.live.check(&outcome)?;
     if a.json {
         println!("{}", serde_json::to_string(&outcome.summary).expect("summary serialises"));
     } else {
@@ -98,6 +104,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         for line in &outcome.input_report {
             println!("  inputs              {line}");
         }
+        super::live::print_verdict(&prep, &outcome, last.as_ref(), &checked);
     }
-    Ok(())
+    super::live::expectations_hold(&checked)
 }

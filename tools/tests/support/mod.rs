@@ -237,3 +237,10 @@ pub fn python_with_zenoh() -> PathBuf {
     static PY: OnceLock<PathBuf> = OnceLock::new();
     PY.get_or_init(|| python_venv("py-zenoh-1.10.2", &["eclipse-zenoh==1.10.2"], Some("import zenoh"))).clone()
 }
+
+/// A Python interpreter with the PyPI package `websockets` (a Foxglove WebSocket test client),
+/// in the venv `target/py-websockets` (made once).
+pub fn python_with_websockets() -> PathBuf {
+    static PY: OnceLock<PathBuf> = OnceLock::new();
+    PY.get_or_init(|| python_venv("py-websockets", &["websockets==15.0.1"], Some("import websockets"))).clone()
+}
