@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::msg::{RobotTruth, FLAG_ACTIVE};
+use crate::progress::{median, ProgressTracker, RobotProgress};
 use crate::tube::CurveTube;
 
 /// The summary of a run: exactly the fields of docs/MODEL.md §7.
@@ -32,6 +33,19 @@ pub struct Summary {
     pub passed: usize,
     /// Time at which the last robot passed (s), null if not all passed.
     pub all_passed_at_s: Option<f64>,
+    /// The swarm's median progress along the tube (m), over every robot (§7.1).
+    #[serde(default)]
+    pub median_progress_m: f64,
+    /// The swarm's median progress fraction (open tube: of the way to the finishing line; closed
+    /// tube: laps).
+    #[serde(default)]
+    pub median_progress_fraction: f64,
+    /// Mean over the robots of the mean speed along the tube (m/s).
+    #[serde(default)]
+    pub mean_speed_along_tube_mps: f64,
+    /// Each robot's progress along the tube, in robot order.
+    #[serde(default)]
+    pub progress: Vec<RobotProgress>,
     /// SHA-256 (hex) of the little-endian bytes of every robot's true p and v after every
     /// physics step, in step then robot order.
     pub trajectory_digest: String,
@@ -53,6 +67,7 @@ pub struct Metrics {
     passed: usize,
     all_passed_at_s: Option<f64>,
     digest: Sha256,
+    progress: ProgressTracker,
     /// d_t,all after each step (kept only when asked for).
     series: Option<Vec<f64>>,
 }
@@ -74,6 +89,7 @@ impl Metrics {
             passed: 0,
             all_passed_at_s: None,
             digest: Sha256::new(),
+            progress: ProgressTracker::new(robots),
             series: keep_series.then(Vec::new),
         }
     }
@@ -81,6 +97,9 @@ impl Metrics {
     /// Observes the state after one physics step (`robots` = the truth table, all robots).
     pub fn observe(&mut self, robots: &[RobotTruth], tube: &CurveTube) {
         self.steps += 1;
+        if self.steps == 1 {
+            self.progress.set_tube(tube.length(), tube.closed());
+        }
         let mut buf = [0u8; 32];
         for r in robots {
             buf[0..8].copy_from_slice(&r.p[0].to_le_bytes());
@@ -91,15 +110,23 @@ impl Metrics {
         }
         let mut dt_all = 0.0;
         let mut active = 0usize;
-        for r in robots.iter().filter(|r| r.active & FLAG_ACTIVE != 0) {
+        let now_s = self.steps as f64 * self.dt;
+        for (i, r) in robots.iter().enumerate() {
+            if r.active & FLAG_ACTIVE == 0 {
+                self.progress.inactive(i, now_s);
+                continue;
+            }
             active += 1;
-            let d_t = tube.project(&r.p.into()).d_t;
+            let pr = tube.project(&r.p.into());
+            self.progress.active(i, pr.s);
+            let d_t = pr.d_t;
             dt_all += (d_t - self.r_s).min(0.0);
             self.active_steps += 1;
             if d_t < self.r_s {
                 self.violating_steps += 1;
             }
         }
+        self.progress.end_step();
         self.dt_all_integral += dt_all.abs() * self.dt;
         self.dt_all_min = self.dt_all_min.min(dt_all);
         if let Some(s) = &mut self.series {
@@ -147,12 +174,16 @@ impl Metrics {
     /// The summary; `scenario`, `controller`, `seed`, `robots`, `mode` describe the run.
     pub fn summary(&self, scenario: &str, controller: &str, seed: u64, robots: usize, mode: &str) -> Summary {
         let hex: String = self.digest.clone().finalize().iter().map(|b| format!("{b:02x}")).collect();
+        let duration_s = self.steps as f64 * self.dt;
+        let progress = self.progress.robots(duration_s);
+        let of = |f: fn(&RobotProgress) -> f64| progress.iter().map(f).collect::<Vec<f64>>();
+        let speeds = of(|p| p.mean_speed_mps);
         Summary {
             scenario: scenario.to_string(),
             controller: controller.to_string(),
             seed,
             robots,
-            duration_s: self.steps as f64 * self.dt,
+            duration_s,
             mode: mode.to_string(),
             dt_all_integral: self.dt_all_integral,
             dt_all_min: self.dt_all_min,
@@ -165,6 +196,10 @@ impl Metrics {
             },
             passed: self.passed,
             all_passed_at_s: self.all_passed_at_s,
+            median_progress_m: median(&of(|p| p.progress_m)),
+            median_progress_fraction: median(&of(|p| p.fraction)),
+            mean_speed_along_tube_mps: if speeds.is_empty() { 0.0 } else { speeds.iter().sum::<f64>() / speeds.len() as f64 },
+            progress,
             trajectory_digest: hex,
         }
     }

@@ -4,5 +4,6 @@
 
 pub mod faults;
 pub mod metrics;
+pub mod progress;
 pub mod scenario;
 pub mod tube;

@@ -90,12 +90,34 @@ pub fn print_summary(s: &Summary) {
     println!("{} · {} controller · seed {} · {} robots · {} mode", s.scenario, s.controller, s.seed, s.robots, s.mode);
     println!("  simulated           {:.3} s", s.duration_s);
     println!("  passed              {}/{}  (all passed at {})", s.passed, s.robots, fmt_opt(s.all_passed_at_s, "s"));
+    print_progress(s);
     println!("  collisions          {}", s.collisions);
     println!("  min separation      {}", fmt_opt(s.min_separation_m, "m"));
     println!("  ∫|d_t,all| dt       {:.4} m·s", s.dt_all_integral);
     println!("  min d_t,all         {:.4} m", s.dt_all_min);
     println!("  boundary violation  {:.2} % of robot-steps", 100.0 * s.boundary_violation_fraction);
     println!("  trajectory digest   {}", s.trajectory_digest);
+}
+
+/// The progress lines of the summary: the swarm's median and each robot's progress.
+fn print_progress(s: &Summary) {
+    let closed = s.progress.first().is_some_and(|p| p.laps.is_some());
+    let unit = if closed { "laps" } else { "of the way" };
+    println!(
+        "  median progress     {:.2} m ({:.2} {unit}), mean speed along the tube {:.3} m/s",
+        s.median_progress_m, s.median_progress_fraction, s.mean_speed_along_tube_mps
+    );
+    let per: Vec<String> = s
+        .progress
+        .iter()
+        .map(|p| match p.passed_at_s {
+            Some(t) => format!("{:.1} m@{t:.1}s", p.progress_m),
+            None => format!("{:.1} m", p.progress_m),
+        })
+        .collect();
+    if !per.is_empty() {
+        println!("  per robot           {}", per.join(", "));
+    }
 }
 
 /// Prints the non-zero fault counters and the fault events (at most 40 of them).
