@@ -23,7 +23,7 @@ use std::path::PathBuf;
 use clap::Args;
 use swarm_runtime::faults::{FaultCounters, FaultEvent};
 use swarm_runtime::metrics::Summary;
-use swarm_runtime::scenario::{ControllerKind, ExternalOverride, Overrides, Scenario};
+use swarm_runtime::scenario::{Assignment, ControllerKind, ExternalOverride, Overrides, Scenario};
 
 /// Scenario selection and overrides shared by every sub-command that runs a swarm.
 #[derive(Args, Clone)]
@@ -52,6 +52,10 @@ pub struct ScenarioArgs {
     /// outside publishers and ignores it.
     #[arg(long, value_name = "STREAM:ROBOTS")]
     pub external: Vec<ExternalOverride>,
+    /// Set any scenario field by its dotted path (repeatable), applied after the other flags:
+    /// `--set controller.k4=0.5 --set robots=10 --set controller.feedforward=filtered`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<Assignment>,
 }
 
 impl ScenarioArgs {
@@ -66,6 +70,7 @@ impl ScenarioArgs {
             no_noise: self.no_noise,
             external: self.external.clone(),
         });
+        sc.apply_sets(&self.set)?;
         Ok(sc)
     }
 }

@@ -58,6 +58,7 @@ impl SoakArgs {
             duration: Some(self.duration),
             no_noise: self.no_noise,
             external: Vec::new(),
+            set: Vec::new(),
         }
     }
 }

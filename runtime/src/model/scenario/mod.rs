@@ -9,9 +9,11 @@ pub use crate::wire::topics::RobotTopic;
 use nalgebra::Vector2;
 
 mod builtins;
+mod overrides;
 mod streams;
 mod validation;
 
+pub use overrides::{parse_value, Assignment};
 pub use streams::{ExternalOverride, RobotSet, Source, StreamSpec};
 
 /// Which of the paper's controllers runs.
@@ -317,7 +319,7 @@ impl Scenario {
         }
         let text =
             std::fs::read_to_string(path).map_err(|e| err(name_or_path, format!("cannot read scenario file: {e}")))?;
-        Self::from_toml_str(&text, name_or_path)
+        Self::from_toml_with_base(&text, name_or_path)
     }
 
     /// The scenario as TOML.
