@@ -1,12 +1,14 @@
 //! The per-robot controller: velocity field plus the acceleration law (the paper's eq. AccNoVA)
-//! a_c = k_v·(v_c − v̂) + v̇_c, with v̇_c the backward difference of v_c over the control period.
+//! a_c = k_v·(v_c − v̂) + v̇_c, with the feed-forward v̇_c formed as `controller.feedforward` says
+//! (docs/MODEL.md §4.6): off, backward difference, filtered backward difference, or implicit
+//! (the algebraic loop through u5 solved).
 //!
 //! `Controller::step` is pure computation: no I/O, no allocation, deterministic (same inputs and
 //! history → bit-identical outputs).
 
-use nalgebra::Vector2;
+use nalgebra::{Matrix2, Vector2};
 use swarm_runtime::msg::NeighborRel;
-use swarm_runtime::scenario::ControllerParams;
+use swarm_runtime::scenario::{ControllerParams, FeedForward};
 use swarm_runtime::tube::Projection;
 
 use crate::terms::{terms, velocity_command, TermValues};
@@ -18,20 +20,32 @@ pub struct ControlOutput {
     pub v_c: Vector2<f64>,
     /// Acceleration command a_c = k_v·(v_c − v̂) + v̇_c (m/s²).
     pub a_c: Vector2<f64>,
-    /// Feed-forward v̇_c used in a_c (m/s²): 0 at the first tick and when feed-forward is off.
+    /// Feed-forward v̇_c used in a_c (m/s²): 0 at the first tick and when feed-forward is off;
+    /// a_c − k_v·(v_c − v̂) in every mode.
     pub v_c_dot: Vector2<f64>,
     /// The terms u1..u5 v_c was made from (m/s).
     pub terms: TermValues,
 }
 
-/// One robot's controller: parameters, control period and the previous velocity command.
+/// What the feed-forward remembers from the previous tick.
+#[derive(Debug, Clone, Copy)]
+struct History {
+    /// v_c (m/s).
+    v_c: Vector2<f64>,
+    /// The filtered derivative y (m/s², `filtered`).
+    y: Vector2<f64>,
+    /// S₀ = Σu − k5·N·v̂, the term sum without the robot's own velocity (m/s, `implicit`).
+    s0: Vector2<f64>,
+}
+
+/// One robot's controller: parameters, control period and the previous tick's history.
 #[derive(Debug, Clone)]
 pub struct Controller {
     params: ControllerParams,
     /// Control period T (s), the step of the backward difference v̇_c = (v_c − v_c,prev)/T.
     control_period_s: f64,
-    /// v_c of the previous tick (m/s); None before the first tick.
-    prev_v_c: Option<Vector2<f64>>,
+    /// The previous tick; None before the first tick.
+    prev: Option<History>,
 }
 
 impl Controller {
@@ -41,7 +55,7 @@ impl Controller {
             control_period_s.is_finite() && control_period_s > 0.0,
             "control period must be finite and > 0, got {control_period_s}"
         );
-        Self { params, control_period_s, prev_v_c: None }
+        Self { params, control_period_s, prev: None }
     }
 
     /// The parameters.
@@ -65,19 +79,48 @@ impl Controller {
     ) -> ControlOutput {
         let terms = terms(&self.params, frame, neighbors, active);
         let v_c = velocity_command(&self.params, &terms);
-        let v_c_dot = match self.prev_v_c {
-            Some(prev) if self.params.feedforward => (v_c - prev) / self.control_period_s,
-            _ => Vector2::zeros(),
+        let own = self.params.k5 * terms.u5_count as f64;
+        let s0 = terms.sum() - v_hat * own;
+        let t = self.control_period_s;
+        let tracking = (v_c - v_hat) * self.params.k_v;
+        let (v_c_dot, y) = match (self.params.feedforward, self.prev) {
+            (_, None) | (FeedForward::Off, _) => (Vector2::zeros(), Vector2::zeros()),
+            (FeedForward::Backward, Some(h)) => ((v_c - h.v_c) / t, Vector2::zeros()),
+            (FeedForward::Filtered, Some(h)) => {
+                let tau = self.params.feedforward_tau_s;
+                let y = (h.y * tau + (v_c - h.v_c)) / (tau + t);
+                (y, y)
+            }
+            (FeedForward::Implicit, Some(h)) => {
+                (implicit_a_c(&terms.sum(), self.params.v_m, own, tracking, (s0 - h.s0) / t) - tracking, Vector2::zeros())
+            }
         };
-        let a_c = (v_c - v_hat) * self.params.k_v + v_c_dot;
-        self.prev_v_c = Some(v_c);
+        let a_c = tracking + v_c_dot;
+        self.prev = Some(History { v_c, y, s0 });
         ControlOutput { v_c, a_c, v_c_dot, terms }
     }
 
-    /// Forgets the previous command: the next tick is a first tick again (v̇_c = 0).
+    /// Forgets the previous tick: the next tick is a first tick again (v̇_c = 0).
     pub fn reset(&mut self) {
-        self.prev_v_c = None;
+        self.prev = None;
     }
+}
+
+/// The implicit feed-forward's a_c. With S = Σu = S₀ + k5·N·v (v the robot's own velocity) and
+/// v_c = −sat(S, v_m), v̇_c = −J·(Ṡ₀ + k5·N·a) where J = ∂sat/∂S (I inside, the tangential
+/// projection scaled by v_m/‖S‖ when saturated). Putting it into a = k_v·(v_c − v̂) + v̇_c gives
+/// (I + k5·N·J)·a = k_v·(v_c − v̂) − J·Ṡ₀, solved here (the matrix is symmetric positive definite).
+fn implicit_a_c(s: &Vector2<f64>, v_m: f64, own: f64, tracking: Vector2<f64>, s0_dot: Vector2<f64>) -> Vector2<f64> {
+    let norm = s.norm();
+    let j = if norm <= v_m || norm == 0.0 || !norm.is_finite() {
+        Matrix2::identity()
+    } else {
+        let e = s / norm;
+        (Matrix2::identity() - e * e.transpose()) * (v_m / norm)
+    };
+    let lhs = Matrix2::identity() + j * own;
+    let rhs = tracking - j * s0_dot;
+    lhs.lu().solve(&rhs).unwrap_or(tracking)
 }
 
 #[cfg(test)]
@@ -114,7 +157,7 @@ mod tests {
 
     #[test]
     fn feedforward_off_means_none() {
-        let p = ControllerParams { feedforward: false, ..paper_sim() };
+        let p = ControllerParams { feedforward: FeedForward::Off, ..paper_sim() };
         let mut c = Controller::new(p, 0.02);
         let v_hat = v2(-0.3, 0.0);
         c.step(&straight_frame(v2(0.0, 0.0), 1.0), v_hat, &[], true);

@@ -64,12 +64,14 @@ pub struct TermValues {
     pub u4: Vector2<f64>,
     /// u5, velocity alignment term: k5·Σ_j ṽ_ij.
     pub u5: Vector2<f64>,
+    /// N_i, how many ṽ_ij u5 summed: u5 depends on the robot's own velocity as k5·N_i·v_i.
+    pub u5_count: u32,
 }
 
 impl Default for TermValues {
     fn default() -> Self {
         let z = Vector2::zeros();
-        Self { u1: z, u2: z, u3: z, u4: z, u5: z }
+        Self { u1: z, u2: z, u3: z, u4: z, u5: z, u5_count: 0 }
     }
 }
 
@@ -131,6 +133,7 @@ pub fn terms(params: &ControllerParams, frame: &Projection, neighbors: &[Neighbo
             }
             if on.u5 && v.x.is_finite() && v.y.is_finite() {
                 sum_v += v;
+                t.u5_count += 1;
             }
         }
         if on.u5 {

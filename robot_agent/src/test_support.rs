@@ -8,12 +8,12 @@ use swarm_runtime::tube::Projection;
 /// The paper's simulation parameters (docs/MODEL.md §4) from the built-in scenario, robust controller,
 /// k_v = 2, with the feed-forward on (the tests exercise it).
 pub fn paper_sim() -> ControllerParams {
-    ControllerParams { feedforward: true, ..Scenario::paper_sim().controller }
+    ControllerParams { feedforward: swarm_runtime::scenario::FeedForward::Backward, ..Scenario::paper_sim().controller }
 }
 
 /// The paper's Robotarium parameters (docs/MODEL.md §4) from the built-in scenario, feed-forward on.
 pub fn robotarium() -> ControllerParams {
-    ControllerParams { feedforward: true, ..Scenario::robotarium().controller }
+    ControllerParams { feedforward: swarm_runtime::scenario::FeedForward::Backward, ..Scenario::robotarium().controller }
 }
 
 /// The sources' §9 sanity set: r_s = 0.5, r_a = 0.7, ε = 1e-6, all gains 1.

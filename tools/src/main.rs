@@ -26,6 +26,10 @@ enum Cmd {
     Soak(soak::SoakArgs),
     /// Original vs robust over several seeds (the paper's comparison).
     Compare(compare::CompareArgs),
+    /// A parameter study: scenario fields over lists or ranges (`--set controller.k4=0.5,1,2
+    /// --set robots=6,10`) times `--seeds`, run in-process on every core; table as JSON/CSV and
+    /// a heat map of any summary field.
+    Sweep(sweep::SweepArgs),
     /// Draw a run's figures (PNG and SVG) from its record.mcap and scenario.toml: snapshots of
     /// the tube with trajectories and safety circles, d_t,all, drift, latency.
     Plot(plot::PlotArgs),
@@ -61,6 +65,7 @@ fn main() -> ExitCode {
         Cmd::Run(a) => cli::run::run(a),
         Cmd::Soak(a) => cli::soak::run(a),
         Cmd::Compare(a) => cli::compare::run(a),
+        Cmd::Sweep(a) => cli::sweep::run(a),
         Cmd::Plot(a) => cli::plot::run(a),
         Cmd::Export(a) => cli::export::run(a),
         Cmd::Record(a) => cli::record::run(a),

@@ -1,6 +1,6 @@
 //! The paper's claims (docs/MODEL.md §4), reproduced with the in-process reference simulation.
 
-use swarm_runtime::scenario::{ControllerKind, Scenario, StartSpec, Terms};
+use swarm_runtime::scenario::{ControllerKind, FeedForward, Scenario, StartSpec, Terms};
 use swarm_tools::sim::{self, Sim};
 
 fn paper(kind: ControllerKind, seed: u64, noise: bool) -> Scenario {
@@ -89,7 +89,7 @@ fn claim_c_lemma2_velocity_variance_ratio() {
     base.noise.sigma_p = 0.0;
     base.noise.sigma_v = 1.0;
     base.controller.v_m = 1e6; // saturation never engages
-    base.controller.feedforward = false;
+    base.controller.feedforward = FeedForward::Off;
     // A closed circular tube (no finishing line), robots in a cluster much smaller than r_d.
     base.tube.waypoints = (0..16)
         .map(|k| {

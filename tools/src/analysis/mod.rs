@@ -7,5 +7,7 @@ pub mod export;
 pub mod plot;
 pub mod report;
 pub mod soak;
+pub mod sweep;
+pub mod sweep_plot;
 
 pub use error::{BenchError, ExportError, PlotError, ReportError, SoakError};

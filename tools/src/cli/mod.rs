@@ -17,6 +17,7 @@ pub mod run;
 pub mod scenario;
 pub mod sim;
 pub mod soak;
+pub mod sweep;
 
 use std::path::PathBuf;
 

@@ -9,10 +9,12 @@ pub use crate::wire::topics::RobotTopic;
 use nalgebra::Vector2;
 
 mod builtins;
+mod feedforward;
 mod overrides;
 mod streams;
 mod validation;
 
+pub use feedforward::FeedForward;
 pub use overrides::{parse_value, Assignment};
 pub use streams::{ExternalOverride, RobotSet, Source, StreamSpec};
 
@@ -106,9 +108,13 @@ pub struct ControllerParams {
     pub eps_t: f64,
     /// ε_s, fillet radius of the smooth saturation s(·) (dimensionless).
     pub eps_s: f64,
-    /// Feed-forward v̇_c in the acceleration law on/off.
-    #[serde(default = "yes")]
-    pub feedforward: bool,
+    /// Feed-forward v̇_c in the acceleration law: `off`, `backward`, `filtered` or `implicit`
+    /// (docs/MODEL.md §4.6); `true`/`false` are read as `backward`/`off`.
+    #[serde(default = "feedforward::default_mode")]
+    pub feedforward: FeedForward,
+    /// τ, time constant of the `filtered` feed-forward's low-pass (s).
+    #[serde(default = "feedforward::default_tau_s")]
+    pub feedforward_tau_s: f64,
     /// Term switches (ablations).
     #[serde(default)]
     pub terms: Terms,
@@ -422,6 +428,7 @@ impl Scenario {
     /// Validates every parameter, builds the tube and resolves the start positions.
     pub fn prepare(&self) -> Result<Prepared, ScenarioError> {
         self.validate_numbers()?;
+        self.validate_feedforward()?;
         let tube = self.build_tube()?;
         tube.check_curvature().map_err(|e| err(format!("tube.{}", e.field), e.message))?;
         let starts = self.start_positions(&tube)?;

@@ -1,0 +1,139 @@
+//! `swarm sweep`: a parameter study with the in-process simulation on all cores.
+
+use std::path::PathBuf;
+
+use anyhow::{anyhow, bail, Context};
+use clap::Args;
+
+use super::ScenarioArgs;
+use crate::analysis::plot::render;
+use crate::analysis::sweep::{grid, to_csv, to_json, Axis, Row, Sweep};
+use crate::analysis::sweep_plot::SweepFigure;
+
+#[derive(Args)]
+pub struct SweepArgs {
+    /// The base scenario and fixed overrides. Each `--set KEY=V1,V2,…` or `--set
+    /// KEY=START:STOP:STEP` is an axis of the sweep (a single value just sets the field).
+    #[command(flatten)]
+    pub sc: ScenarioArgs,
+    /// Seeds per combination: the scenario's seed, seed + 1, …
+    #[arg(long, default_value_t = 1)]
+    pub seeds: u64,
+    /// Worker threads (default: every core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Write the table (one row per run) as JSON to this file.
+    #[arg(long, value_name = "FILE.json")]
+    pub json: Option<PathBuf>,
+    /// Write the table as CSV to this file.
+    #[arg(long, value_name = "FILE.csv")]
+    pub csv: Option<PathBuf>,
+    /// Draw METRIC (a summary field, e.g. collisions, passed, median_progress_fraction) over the
+    /// first two axes (heat map) or the first axis (line), mean over seeds, to BASE.png/.svg.
+    #[arg(long, value_name = "METRIC")]
+    pub plot: Option<String>,
+    /// Base path of the figure (default: sweep-METRIC).
+    #[arg(long, value_name = "BASE")]
+    pub plot_out: Option<PathBuf>,
+    /// The two parameters of the figure (default: the first two axes): --plot-axes x,y
+    #[arg(long, value_name = "X[,Y]")]
+    pub plot_axes: Option<String>,
+}
+
+/// Splits the `--set` flags into axes (the base scenario gets none of them).
+fn sweep_of(a: &SweepArgs) -> anyhow::Result<Sweep> {
+    let mut args = a.sc.clone();
+    let sets = std::mem::take(&mut args.set);
+    let base = args.load()?;
+    let axes: Vec<Axis> = sets.iter().map(|s| Axis::parse(&s.to_string())).collect::<Result<_, _>>()?;
+    if a.seeds == 0 {
+        bail!("--seeds must be at least 1");
+    }
+    Ok(Sweep { base, axes, seeds: a.seeds })
+}
+
+fn bar(total: usize) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(total as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs  {elapsed} elapsed, ETA {eta}")
+            .expect("static template"),
+    );
+    bar
+}
+
+pub fn run(a: SweepArgs) -> anyhow::Result<()> {
+    let sweep = sweep_of(&a)?;
+    let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let total = sweep.len();
+    let pb = bar(total);
+    let started = std::time::Instant::now();
+    let rows = sweep.run(threads, &|done, _| pb.set_position(done as u64))?;
+    pb.finish_and_clear();
+    let wall = started.elapsed().as_secs_f64();
+    if let Some(p) = &a.json {
+        let text = serde_json::to_string_pretty(&to_json(&rows)).expect("json");
+        std::fs::write(p, text).with_context(|| format!("cannot write {}", p.display()))?;
+    }
+    if let Some(p) = &a.csv {
+        std::fs::write(p, to_csv(&rows)).with_context(|| format!("cannot write {}", p.display()))?;
+    }
+    print_table(&rows);
+    if let Some(m) = &a.plot {
+        plot(&a, &sweep, &rows, m)?;
+    }
+    eprintln!("{total} runs on {threads} threads in {wall:.2} s");
+    Ok(())
+}
+
+/// One line per combination: the parameters, then mean collisions, passed, median progress and
+/// ∫|d_t,all| over the seeds.
+fn print_table(rows: &[Row]) {
+    let mut i = 0;
+    while i < rows.len() {
+        let j = (i..rows.len()).find(|&j| rows[j].params != rows[i].params).unwrap_or(rows.len());
+        let g = &rows[i..j];
+        let n = g.len() as f64;
+        let mean = |f: &dyn Fn(&Row) -> f64| g.iter().map(f).sum::<f64>() / n;
+        let params: Vec<String> = rows[i].params.iter().map(|(k, v)| format!("{k}={}", crate::analysis::sweep::cell(v))).collect();
+        println!(
+            "{:<50} runs {:>3}  collisions {:>6.2}  passed {:>6.2}/{}  median progress {:>6.3}  ∫|d_t,all| {:>8.4}",
+            params.join(" "),
+            g.len(),
+            mean(&|r| r.summary.collisions as f64),
+            mean(&|r| r.summary.passed as f64),
+            rows[i].summary.robots,
+            mean(&|r| r.summary.median_progress_fraction),
+            mean(&|r| r.summary.dt_all_integral),
+        );
+        i = j;
+    }
+}
+
+fn plot(a: &SweepArgs, sweep: &Sweep, rows: &[Row], metric: &str) -> anyhow::Result<()> {
+    if rows.first().and_then(|r| crate::analysis::sweep::metric(r, metric)).is_none() {
+        bail!("--plot {metric}: not a numeric summary field (e.g. collisions, passed, median_progress_fraction)");
+    }
+    let keys: Vec<String> = match &a.plot_axes {
+        Some(s) => s.split(',').map(|k| k.trim().to_string()).collect(),
+        None => sweep.axes.iter().take(2).map(|x| x.key.clone()).collect(),
+    };
+    for k in &keys {
+        if !sweep.axes.iter().any(|x| &x.key == k) {
+            bail!("--plot-axes: `{k}` is not a swept key");
+        }
+    }
+    let x = keys.first().ok_or_else(|| anyhow!("--plot needs at least one swept --set"))?;
+    let y = keys.get(1).cloned();
+    let fig = SweepFigure {
+        title: format!("{} · {metric} (mean over {} seeds)", sweep.base.name, sweep.seeds),
+        metric: metric.to_string(),
+        x_key: x.clone(),
+        y_key: y.clone(),
+        cells: grid(rows, metric, x, y.as_deref()),
+    };
+    let base = a.plot_out.clone().unwrap_or_else(|| PathBuf::from(format!("sweep-{metric}")));
+    for p in render(&fig, &base)? {
+        eprintln!("wrote {}", p.display());
+    }
+    Ok(())
+}
