@@ -91,9 +91,10 @@ impl Controller {
                 let y = (h.y * tau + (v_c - h.v_c)) / (tau + t);
                 (y, y)
             }
-            (FeedForward::Implicit, Some(h)) => {
-                (implicit_a_c(&terms.sum(), self.params.v_m, own, tracking, (s0 - h.s0) / t) - tracking, Vector2::zeros())
-            }
+            (FeedForward::Implicit, Some(h)) => (
+                implicit_a_c(&terms.sum(), self.params.v_m, own, tracking, (s0 - h.s0) / t) - tracking,
+                Vector2::zeros(),
+            ),
         };
         let a_c = tracking + v_c_dot;
         self.prev = Some(History { v_c, y, s0 });
@@ -164,6 +165,41 @@ mod tests {
         let o = c.step(&straight_frame(v2(0.0, -0.75), 1.0), v_hat, &[], true);
         assert_eq!(o.v_c_dot, Vector2::zeros());
         assert_eq!(o.a_c, (o.v_c - v_hat) * p.k_v);
+    }
+
+    #[test]
+    fn filtered_feedforward_is_the_low_passed_difference() {
+        let tau = 0.1;
+        let p = ControllerParams { feedforward: FeedForward::Filtered, feedforward_tau_s: tau, ..paper_sim() };
+        let t = 0.02;
+        let mut c = Controller::new(p, t);
+        let v_hat = v2(0.2, 0.1);
+        let o1 = c.step(&straight_frame(v2(0.0, 0.0), 1.0), v_hat, &[], true);
+        assert_eq!(o1.v_c_dot, Vector2::zeros());
+        let o2 = c.step(&straight_frame(v2(0.1, 0.78), 1.0), v_hat, &[], true);
+        let y2 = (o2.v_c - o1.v_c) / (tau + t);
+        assert_eq!(o2.v_c_dot, y2);
+        assert_eq!(o2.a_c, (o2.v_c - v_hat) * p.k_v + y2);
+        // a constant command from here on: y decays by τ/(τ+T) per tick
+        let o3 = c.step(&straight_frame(v2(0.1, 0.78), 1.0), v_hat, &[], true);
+        assert_eq!(o3.v_c, o2.v_c);
+        assert_eq!(o3.v_c_dot, y2 * tau / (tau + t));
+    }
+
+    #[test]
+    fn implicit_feedforward_solves_the_loop_through_u5() {
+        // one neighbour moving with relative velocity ṽ: u5 = k5·ṽ, N = 1, unsaturated
+        let p = ControllerParams { feedforward: FeedForward::Implicit, v_m: 1e6, ..paper_sim() };
+        let t = 0.02;
+        let mut c = Controller::new(p, t);
+        let frame = straight_frame(v2(0.0, 0.0), 1.0);
+        let (v1, v2_) = (v2(0.1, 0.0), v2(0.3, 0.0));
+        let o1 = c.step(&frame, v1, &[rel(v2(1.5, 0.0), v1)], true);
+        let o2 = c.step(&frame, v2_, &[rel(v2(1.5, 0.0), v2_)], true);
+        assert_eq!(o1.terms.u5_count, 1);
+        // S₀ = S − k5·v̂ did not change (ṽ moved with v̂), so (1 + k5)·a = k_v·(v_c − v̂)
+        let want = (o2.v_c - v2_) * p.k_v / (1.0 + p.k5);
+        assert!((o2.a_c - want).norm() < 1e-12, "{:?} vs {want:?}", o2.a_c);
     }
 
     #[test]

@@ -13,7 +13,10 @@ pub fn paper_sim() -> ControllerParams {
 
 /// The paper's Robotarium parameters (docs/MODEL.md §4) from the built-in scenario, feed-forward on.
 pub fn robotarium() -> ControllerParams {
-    ControllerParams { feedforward: swarm_runtime::scenario::FeedForward::Backward, ..Scenario::robotarium().controller }
+    ControllerParams {
+        feedforward: swarm_runtime::scenario::FeedForward::Backward,
+        ..Scenario::robotarium().controller
+    }
 }
 
 /// The sources' §9 sanity set: r_s = 0.5, r_a = 0.7, ε = 1e-6, all gains 1.

@@ -23,13 +23,45 @@ fn claim_a_no_noise_all_pass_safely() {
         assert_eq!(s.dt_all_min, 0.0, "{kind:?} touched the boundary: d_t,all reached {}", s.dt_all_min);
         assert_eq!(s.dt_all_integral, 0.0);
         assert!(s.min_separation_m.unwrap() >= 2.0 * 0.2, "{kind:?} min separation {:?}", s.min_separation_m);
-        if kind == ControllerKind::Original {
-            assert_eq!(s.passed, 6, "original: only {} of 6 passed within 33 s", s.passed);
-            assert!(s.all_passed_at_s.unwrap() <= 33.0);
-        }
+        assert_eq!(s.passed, 6, "{kind:?}: only {} of 6 passed within 33 s", s.passed);
+        assert!(s.all_passed_at_s.unwrap() <= 33.0);
         passed_at.push(s.all_passed_at_s);
     }
     eprintln!("all passed at: original {:?}, robust {:?}", passed_at[0], passed_at[1]);
+}
+
+/// Theorem 2 at every swarm size: without noise, with the built-in feed-forward (filtered,
+/// τ = 0.2 s) and k_v, neither controller collides or touches the boundary at M = 6, 10, 25 in
+/// `paper-sim` and `robotarium` (the twelve runs on parallel threads).
+#[test]
+fn ideal_case_is_safe_at_every_swarm_size() {
+    let mut cases = Vec::new();
+    for base in [Scenario::paper_sim(), Scenario::robotarium()] {
+        for m in [6, 10, 25] {
+            for kind in [ControllerKind::Original, ControllerKind::Robust] {
+                let mut sc = base.clone();
+                sc.robots = m;
+                sc.controller.kind = kind;
+                sc.noise.enabled = false;
+                cases.push(sc);
+            }
+        }
+    }
+    let summaries: Vec<_> = std::thread::scope(|s| {
+        let hs: Vec<_> =
+            cases.iter().map(|sc| s.spawn(move || sim::run(&sc.prepare().unwrap(), None, false).unwrap().0)).collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for (sc, s) in cases.iter().zip(&summaries) {
+        let what = format!("{} M = {} {}", sc.name, sc.robots, s.controller);
+        eprintln!(
+            "{what}: collisions {}, min separation {:?}, passed {}, median progress {:.3}",
+            s.collisions, s.min_separation_m, s.passed, s.median_progress_fraction
+        );
+        assert_eq!(s.collisions, 0, "{what} collided");
+        assert!(s.min_separation_m.unwrap() >= 2.0 * sc.controller.r_s, "{what}: {:?}", s.min_separation_m);
+        assert_eq!(s.dt_all_min, 0.0, "{what} touched the boundary");
+    }
 }
 
 /// Claim (b): with the paper's drift, `robust` keeps robots inside better than `original`.
@@ -77,11 +109,8 @@ fn velocity_variance(sc: &Scenario, burn_in_s: f64) -> f64 {
     sum2 / n as f64 - mean * mean
 }
 
-/// Claim (c), Lemma 2: with only u5 acting (no feedforward, no position noise, saturation never
-/// engaged), N robots all within r_d: var(robust)/var(original) = (k5+1)/(k5·N+1).
-#[test]
-fn claim_c_lemma2_velocity_variance_ratio() {
-    let n = 6;
+/// The variance ratio robust/original of Lemma 2 with `n` robots: (measured, predicted).
+fn lemma2_ratio(n: usize) -> (f64, f64) {
     let mut base = Scenario::paper_sim();
     base.name = "lemma2".into();
     base.robots = n;
@@ -110,7 +139,21 @@ fn claim_c_lemma2_velocity_variance_ratio() {
     let var_r = velocity_variance(&robust, 10.0);
     let k5 = base.controller.k5;
     let expected = (k5 + 1.0) / (k5 * n as f64 + 1.0);
-    let ratio = var_r / var_o;
-    eprintln!("var original {var_o:.5}, robust {var_r:.5}, ratio {ratio:.4}, Lemma 2 {expected:.4}");
-    assert!((ratio / expected - 1.0).abs() < 0.15, "ratio {ratio} vs Lemma 2 {expected}");
+    eprintln!("N = {n}: var original {var_o:.5}, robust {var_r:.5}, ratio {:.4}, Lemma 2 {expected:.4}", var_r / var_o);
+    (var_r / var_o, expected)
+}
+
+/// Claim (c), Lemma 2: with only u5 acting (no feedforward, no position noise, saturation never
+/// engaged), N robots all within r_d: var(robust)/var(original) = (k5+1)/(k5·N+1), for every N
+/// of {2, 4, 6, 10} (the swarm sizes run on parallel threads).
+#[test]
+fn claim_c_lemma2_velocity_variance_ratio() {
+    let ns = [2usize, 4, 6, 10];
+    let results: Vec<(f64, f64)> = std::thread::scope(|s| {
+        let hs: Vec<_> = ns.iter().map(|&n| s.spawn(move || lemma2_ratio(n))).collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for (n, (ratio, expected)) in ns.iter().zip(results) {
+        assert!((ratio / expected - 1.0).abs() < 0.15, "N = {n}: ratio {ratio} vs Lemma 2 {expected}");
+    }
 }

@@ -198,7 +198,11 @@ impl Metrics {
             all_passed_at_s: self.all_passed_at_s,
             median_progress_m: median(&of(|p| p.progress_m)),
             median_progress_fraction: median(&of(|p| p.fraction)),
-            mean_speed_along_tube_mps: if speeds.is_empty() { 0.0 } else { speeds.iter().sum::<f64>() / speeds.len() as f64 },
+            mean_speed_along_tube_mps: if speeds.is_empty() {
+                0.0
+            } else {
+                speeds.iter().sum::<f64>() / speeds.len() as f64
+            },
             progress,
             trajectory_digest: hex,
         }

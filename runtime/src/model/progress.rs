@@ -171,7 +171,10 @@ mod tests {
         p.end_step();
         p.inactive(0, 5.0);
         let r = p.robots(8.0);
-        assert_eq!(r[0], RobotProgress { progress_m: 8.0, fraction: 1.0, laps: None, mean_speed_mps: 2.0, passed_at_s: Some(4.0) });
+        assert_eq!(
+            r[0],
+            RobotProgress { progress_m: 8.0, fraction: 1.0, laps: None, mean_speed_mps: 2.0, passed_at_s: Some(4.0) }
+        );
         assert!((r[1].progress_m - 2.5).abs() < 1e-12);
         assert!((r[1].fraction - 2.5 / 11.0).abs() < 1e-12);
         assert!((r[1].mean_speed_mps - 2.5 / 8.0).abs() < 1e-12);

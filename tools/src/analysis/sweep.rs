@@ -149,8 +149,11 @@ impl Sweep {
                 let sets: Vec<Assignment> =
                     params.iter().map(|(key, value)| Assignment { key: key.clone(), value: value.clone() }).collect();
                 let at = || sets.iter().map(|a| a.to_string()).collect::<Vec<_>>().join(" ");
-                sc.apply_sets(&sets).map_err(|e| ScenarioError { field: e.field, message: format!("{} (at {})", e.message, at()) })?;
-                let prep = sc.prepare().map_err(|e| ScenarioError { field: e.field, message: format!("{} (at {})", e.message, at()) })?;
+                sc.apply_sets(&sets)
+                    .map_err(|e| ScenarioError { field: e.field, message: format!("{} (at {})", e.message, at()) })?;
+                let prep = sc
+                    .prepare()
+                    .map_err(|e| ScenarioError { field: e.field, message: format!("{} (at {})", e.message, at()) })?;
                 Ok((params, prep))
             })
             .collect()

@@ -70,7 +70,9 @@ impl SweepFigure {
             let i = xs.iter().position(|a| a == x).unwrap_or(0) as f64;
             let j = ys.iter().position(|a| a == y).unwrap_or(0) as f64;
             let f = if hi > lo { (v - lo) / (hi - lo) } else { 0.5 };
-            chart.draw_series(std::iter::once(Rectangle::new([(i, j), (i + 1.0, j + 1.0)], heat(f).filled()))).map_err(de)?;
+            chart
+                .draw_series(std::iter::once(Rectangle::new([(i, j), (i + 1.0, j + 1.0)], heat(f).filled())))
+                .map_err(de)?;
             let text = if v.is_finite() { format!("{v:.3}") } else { "—".into() };
             chart
                 .draw_series(std::iter::once(Text::new(text, (i + 0.3, j + 0.6), ("sans-serif", 14).into_font())))

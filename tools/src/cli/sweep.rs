@@ -28,14 +28,15 @@ pub struct SweepArgs {
     /// Write the table as CSV to this file.
     #[arg(long, value_name = "FILE.csv")]
     pub csv: Option<PathBuf>,
-    /// Draw METRIC (a summary field, e.g. collisions, passed, median_progress_fraction) over the
-    /// first two axes (heat map) or the first axis (line), mean over seeds, to BASE.png/.svg.
+    /// Draw METRIC (a summary field, e.g. collisions, passed, median_progress_fraction) over two
+    /// axes (heat map) or one (line), mean over seeds and the other axes, to BASE.png/.svg.
     #[arg(long, value_name = "METRIC")]
     pub plot: Option<String>,
     /// Base path of the figure (default: sweep-METRIC).
     #[arg(long, value_name = "BASE")]
     pub plot_out: Option<PathBuf>,
-    /// The two parameters of the figure (default: the first two axes): --plot-axes x,y
+    /// The two parameters of the figure (default: the first two axes with more than one value):
+    /// --plot-axes x,y
     #[arg(long, value_name = "X[,Y]")]
     pub plot_axes: Option<String>,
 }
@@ -94,7 +95,8 @@ fn print_table(rows: &[Row]) {
         let g = &rows[i..j];
         let n = g.len() as f64;
         let mean = |f: &dyn Fn(&Row) -> f64| g.iter().map(f).sum::<f64>() / n;
-        let params: Vec<String> = rows[i].params.iter().map(|(k, v)| format!("{k}={}", crate::analysis::sweep::cell(v))).collect();
+        let params: Vec<String> =
+            rows[i].params.iter().map(|(k, v)| format!("{k}={}", crate::analysis::sweep::cell(v))).collect();
         println!(
             "{:<50} runs {:>3}  collisions {:>6.2}  passed {:>6.2}/{}  median progress {:>6.3}  ∫|d_t,all| {:>8.4}",
             params.join(" "),
@@ -115,7 +117,7 @@ fn plot(a: &SweepArgs, sweep: &Sweep, rows: &[Row], metric: &str) -> anyhow::Res
     }
     let keys: Vec<String> = match &a.plot_axes {
         Some(s) => s.split(',').map(|k| k.trim().to_string()).collect(),
-        None => sweep.axes.iter().take(2).map(|x| x.key.clone()).collect(),
+        None => sweep.axes.iter().filter(|x| x.values.len() > 1).take(2).map(|x| x.key.clone()).collect(),
     };
     for k in &keys {
         if !sweep.axes.iter().any(|x| &x.key == k) {

@@ -4,9 +4,10 @@ use super::*;
 
 impl Scenario {
     /// The paper's simulation (M = 6, r_t = 1 m, 33 s, σ_p = σ_v = 1) in an S-shaped open tube
-    /// of 26.8 m. Feed-forward is off: with v̇_c taken by backward difference over the control
-    /// period, u5 feeds −k5·N·a back into a_c, a discrete recursion with gain k5·N ≥ 1 that makes
-    /// the robust controller chatter (see the README).
+    /// of 26.8 m. The feed-forward is the filtered backward difference (τ = 0.2 s): the plain
+    /// backward difference feeds −k5·N·a back into a_c through u5 (a discrete recursion with gain
+    /// k5·N ≥ 1, the robust controller chatters), and without feed-forward the robust swarm
+    /// collides at M = 10 (docs/MODEL.md §4.6, README "Reproducing the paper").
     pub fn paper_sim() -> Self {
         Scenario {
             name: "paper-sim".into(),
@@ -34,7 +35,7 @@ impl Scenario {
                 eps_m: 1e-6,
                 eps_t: 1e-6,
                 eps_s: 1e-6,
-                feedforward: FeedForward::Off,
+                feedforward: FeedForward::Filtered,
                 feedforward_tau_s: feedforward::default_tau_s(),
                 terms: Terms::default(),
             },
@@ -87,7 +88,7 @@ impl Scenario {
                 eps_m: 1e-6,
                 eps_t: 1e-6,
                 eps_s: 1e-6,
-                feedforward: FeedForward::Off,
+                feedforward: FeedForward::Filtered,
                 feedforward_tau_s: feedforward::default_tau_s(),
                 terms: Terms::default(),
             },

@@ -74,14 +74,15 @@ impl TryFrom<FeedForwardRepr> for FeedForward {
     }
 }
 
-/// Default time constant τ of the filtered feed-forward (s).
+/// Default time constant τ of the filtered feed-forward (s), chosen from the measurements in the
+/// README ("Reproducing the paper").
 pub fn default_tau_s() -> f64 {
-    0.1
+    0.2
 }
 
-/// A file that leaves `feedforward` out gets the backward difference (what `true` meant).
+/// A file that leaves `feedforward` out gets the filtered difference, like the built-ins.
 pub fn default_mode() -> FeedForward {
-    FeedForward::Backward
+    FeedForward::Filtered
 }
 
 impl Scenario {
@@ -89,7 +90,10 @@ impl Scenario {
     pub fn validate_feedforward(&self) -> Result<(), ScenarioError> {
         let tau = self.controller.feedforward_tau_s;
         if !(tau.is_finite() && tau > 0.0) {
-            return Err(err("controller.feedforward_tau_s", format!("must be a positive number of seconds, got {tau}")));
+            return Err(err(
+                "controller.feedforward_tau_s",
+                format!("must be a positive number of seconds, got {tau}"),
+            ));
         }
         Ok(())
     }

@@ -105,8 +105,9 @@ fn load_base(base: &str, origin: &str, depth: usize) -> Result<Scenario, Scenari
     }
     let dir = std::path::Path::new(origin).parent().unwrap_or(std::path::Path::new("."));
     let path = dir.join(base);
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| err(format!("{origin}: base"), format!("`{base}` is no built-in scenario and cannot be read: {e}")))?;
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        err(format!("{origin}: base"), format!("`{base}` is no built-in scenario and cannot be read: {e}"))
+    })?;
     resolve(&text, &path.display().to_string(), depth + 1)
 }
 
@@ -167,8 +168,13 @@ mod tests {
     #[test]
     fn sets_numbers_booleans_and_names_by_dotted_path() {
         let mut sc = Scenario::paper_sim();
-        sc.apply_sets(&[set("controller.k4=0.5"), set("robots=10"), set("noise.enabled=false"), set("controller.kind=original")])
-            .unwrap();
+        sc.apply_sets(&[
+            set("controller.k4=0.5"),
+            set("robots=10"),
+            set("noise.enabled=false"),
+            set("controller.kind=original"),
+        ])
+        .unwrap();
         assert_eq!(sc.controller.k4, 0.5);
         assert_eq!(sc.robots, 10);
         assert!(!sc.noise.enabled);
