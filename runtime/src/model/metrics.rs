@@ -133,6 +133,19 @@ impl Metrics {
             s.push(dt_all);
         }
         let n = robots.len();
+        self.observe_pairs(robots);
+        let passed = n - active;
+        if passed > self.passed {
+            self.passed = passed;
+            if passed == n && self.all_passed_at_s.is_none() {
+                self.all_passed_at_s = Some(self.steps as f64 * self.dt);
+            }
+        }
+    }
+
+    /// Minimum separation and collision onsets over every pair of active robots.
+    fn observe_pairs(&mut self, robots: &[RobotTruth]) {
+        let n = robots.len();
         let mut pair = 0;
         for i in 0..n {
             for j in (i + 1)..n {
@@ -150,13 +163,6 @@ impl Metrics {
                 }
                 self.in_contact[pair] = contact;
                 pair += 1;
-            }
-        }
-        let passed = n - active;
-        if passed > self.passed {
-            self.passed = passed;
-            if passed == n && self.all_passed_at_s.is_none() {
-                self.all_passed_at_s = Some(self.steps as f64 * self.dt);
             }
         }
     }

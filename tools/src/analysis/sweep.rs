@@ -100,10 +100,13 @@ pub struct Sweep {
     pub seeds: u64,
 }
 
+/// A run's parameters: (axis key, value) in axis order.
+pub type Params = Vec<(String, Value)>;
+
 /// One run of a sweep: its parameters (axis key → value), seed and summary.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Row {
-    pub params: Vec<(String, Value)>,
+    pub params: Params,
     pub seed: u64,
     pub summary: Summary,
 }
@@ -127,7 +130,7 @@ impl Sweep {
     }
 
     /// The parameters of run `k` (first axis slowest, seed fastest).
-    fn point(&self, mut k: usize) -> (Vec<(String, Value)>, u64) {
+    fn point(&self, mut k: usize) -> (Params, u64) {
         let seed = self.base.seed + (k as u64 % self.seeds);
         k /= self.seeds as usize;
         let mut params = vec![(String::new(), Value::Boolean(false)); self.axes.len()];
@@ -140,7 +143,7 @@ impl Sweep {
 
     /// Every run's scenario, prepared (validated): the first invalid one is an error naming the
     /// key and the combination.
-    pub fn prepare(&self) -> Result<Vec<(Vec<(String, Value)>, Prepared)>, ScenarioError> {
+    pub fn prepare(&self) -> Result<Vec<(Params, Prepared)>, ScenarioError> {
         (0..self.len())
             .map(|k| {
                 let (params, seed) = self.point(k);
