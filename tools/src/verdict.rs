@@ -292,6 +292,10 @@ mod tests {
             boundary_violation_fraction: 0.0,
             passed: 0,
             all_passed_at_s: None,
+            median_progress_m: 0.0,
+            median_progress_fraction: 0.0,
+            mean_speed_along_tube_mps: 0.0,
+            progress: Vec::new(),
             trajectory_digest: String::new(),
         };
         let v = verdict(&s, &sc, &vec![(2, 0.5)]);
