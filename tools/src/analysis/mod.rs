@@ -10,5 +10,7 @@ pub mod paper_figs;
 pub mod plot;
 pub mod report;
 pub mod soak;
+pub mod sweep;
+pub mod sweep_plot;
 
 pub use error::{BenchError, ExportError, PlotError, ReportError, SoakError};

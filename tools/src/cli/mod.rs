@@ -23,6 +23,7 @@ pub mod run;
 pub mod scenario;
 pub mod sim;
 pub mod soak;
+pub mod sweep;
 pub mod view;
 
 use std::path::PathBuf;
@@ -30,7 +31,7 @@ use std::path::PathBuf;
 use clap::Args;
 use swarm_runtime::faults::{FaultCounters, FaultEvent};
 use swarm_runtime::metrics::Summary;
-use swarm_runtime::scenario::{ControllerKind, ExternalOverride, Overrides, Scenario};
+use swarm_runtime::scenario::{Assignment, ControllerKind, ExternalOverride, Overrides, Scenario};
 
 /// Scenario selection and overrides shared by every sub-command that runs a swarm.
 #[derive(Args, Clone)]
@@ -59,6 +60,10 @@ pub struct ScenarioArgs {
     /// outside publishers and ignores it.
     #[arg(long, value_name = "STREAM:ROBOTS")]
     pub external: Vec<ExternalOverride>,
+    /// Set any scenario field by its dotted path (repeatable), applied after the other flags:
+    /// `--set controller.k4=0.5 --set robots=10 --set controller.feedforward=filtered`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<Assignment>,
 }
 
 impl ScenarioArgs {
@@ -73,6 +78,7 @@ impl ScenarioArgs {
             no_noise: self.no_noise,
             external: self.external.clone(),
         });
+        sc.apply_sets(&self.set)?;
         Ok(sc)
     }
 }
@@ -97,12 +103,34 @@ pub fn print_summary(s: &Summary) {
     println!("{} · {} controller · seed {} · {} robots · {} mode", s.scenario, s.controller, s.seed, s.robots, s.mode);
     println!("  simulated           {:.3} s", s.duration_s);
     println!("  passed              {}/{}  (all passed at {})", s.passed, s.robots, fmt_opt(s.all_passed_at_s, "s"));
+    print_progress(s);
     println!("  collisions          {}", s.collisions);
     println!("  min separation      {}", fmt_opt(s.min_separation_m, "m"));
     println!("  ∫|d_t,all| dt       {:.4} m·s", s.dt_all_integral);
     println!("  min d_t,all         {:.4} m", s.dt_all_min);
     println!("  boundary violation  {:.2} % of robot-steps", 100.0 * s.boundary_violation_fraction);
     println!("  trajectory digest   {}", s.trajectory_digest);
+}
+
+/// The progress lines of the summary: the swarm's median and each robot's progress.
+fn print_progress(s: &Summary) {
+    let closed = s.progress.first().is_some_and(|p| p.laps.is_some());
+    let unit = if closed { "laps" } else { "of the way" };
+    println!(
+        "  median progress     {:.2} m ({:.2} {unit}), mean speed along the tube {:.3} m/s",
+        s.median_progress_m, s.median_progress_fraction, s.mean_speed_along_tube_mps
+    );
+    let per: Vec<String> = s
+        .progress
+        .iter()
+        .map(|p| match p.passed_at_s {
+            Some(t) => format!("{:.1} m@{t:.1}s", p.progress_m),
+            None => format!("{:.1} m", p.progress_m),
+        })
+        .collect();
+    if !per.is_empty() {
+        println!("  per robot           {}", per.join(", "));
+    }
 }
 
 /// Prints the non-zero fault counters and the fault events (at most 40 of them).
