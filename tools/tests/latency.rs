@@ -36,6 +36,11 @@ struct Applied {
     state_wall: u64,
     odom_sample: u64,
     applied_step: u64,
+    odom_pub: u64,
+    nbr_pub: u64,
+    step_wall: u64,
+    state_pub: u64,
+    e2s: u64,
 }
 
 fn read_applied(dir: &Path) -> Vec<Applied> {
@@ -59,6 +64,11 @@ fn read_applied(dir: &Path) -> Vec<Applied> {
                 state_wall: v[at("state_wall_ns")],
                 odom_sample: v[at("odom_sample_ns")],
                 applied_step: v[at("applied_step")],
+                odom_pub: v[at("odom_publish_ns")],
+                nbr_pub: v[at("nbr_publish_ns")],
+                step_wall: v[at("step_wall_ns")],
+                state_pub: v[at("state_published_ns")],
+                e2s: v[at("end_to_state_ns")],
             }
         })
         .collect()
@@ -73,7 +83,7 @@ fn check_run(dir: &Path, robots: usize) -> (LatencyReport, Vec<Applied>) {
     let mut want: Vec<_> = REPORT_KEYS.iter().map(|s| s.to_string()).collect();
     want.sort();
     assert_eq!(keys, want, "top-level keys of latency.json");
-    for k in ["sensor_to_command", "command_to_actuation", "end_to_end", "compute"] {
+    for k in ["sensor_to_command", "command_to_actuation", "end_to_end", "end_to_state", "compute"] {
         for f in ["p50_us", "p90_us", "p99_us", "p999_us", "max_us", "count"] {
             assert!(v[k][f].is_number(), "{k}.{f} missing");
         }
@@ -83,6 +93,7 @@ fn check_run(dir: &Path, robots: usize) -> (LatencyReport, Vec<Applied>) {
         ("sensor_to_command", &r.sensor_to_command),
         ("command_to_actuation", &r.command_to_actuation),
         ("end_to_end", &r.end_to_end),
+        ("end_to_state", &r.end_to_state),
         ("compute", &r.compute),
     ] {
         ordered(n, f);
@@ -97,7 +108,7 @@ fn check_run(dir: &Path, robots: usize) -> (LatencyReport, Vec<Applied>) {
     let rows = read_applied(dir);
     let n = rows.len() as u64;
     assert!(n > 0, "the world applied no command");
-    for f in [&r.sensor_to_command, &r.command_to_actuation, &r.end_to_end, &r.compute] {
+    for f in [&r.sensor_to_command, &r.command_to_actuation, &r.end_to_end, &r.end_to_state, &r.compute] {
         assert_eq!(f.count, n);
     }
     let stats: serde_json::Value =
@@ -112,7 +123,8 @@ fn check_run(dir: &Path, robots: usize) -> (LatencyReport, Vec<Applied>) {
     let mut agent_misses = 0;
     for x in &r.robots {
         let mine: Vec<&Applied> = rows.iter().filter(|a| a.robot == x.robot).collect();
-        for f in [&x.sensor_to_command, &x.command_to_actuation, &x.end_to_end, &x.compute, &x.jitter] {
+        for f in [&x.sensor_to_command, &x.command_to_actuation, &x.end_to_end, &x.end_to_state, &x.compute, &x.jitter]
+        {
             ordered(&format!("robot {}", x.robot), f);
         }
         assert_eq!(x.end_to_end.count, mine.len() as u64, "robot {}", x.robot);
@@ -143,8 +155,30 @@ fn check_run(dir: &Path, robots: usize) -> (LatencyReport, Vec<Applied>) {
         assert_eq!(a.e2e, a.applied - a.state_wall);
         // a command applies at a step after the state it was computed from
         assert!(a.applied_step * 1_000_000 >= a.odom_sample);
+        // the causal chain: actuation ≥ command publish ≥ input publish ≥ the state's time
+        assert!(a.applied >= a.cmd_pub, "actuation {} before the command's publish {}", a.applied, a.cmd_pub);
+        assert!(a.cmd_pub >= a.odom_pub.max(a.nbr_pub), "command published before its inputs");
+        assert!(a.odom_pub.min(a.nbr_pub) >= a.state_wall, "an input published before its state's time");
+        // the first state reflecting it goes out after it acted
+        assert!(a.state_pub >= a.applied && a.e2s >= a.e2e, "end_to_state {} < end_to_end {}", a.e2s, a.e2e);
+        assert_eq!(a.e2s, a.state_pub - a.state_wall);
     }
     (r, rows)
+}
+
+/// Realtime: each command acts at the instant it became visible (its publish stamp), inside
+/// the step whose integration it joined, so neither the actuation instants nor `end_to_end`
+/// lie on the 1 ms grid any more (docs/MODEL.md §6.1).
+fn acts_at_arrival(rows: &[Applied]) {
+    const DT: u64 = 1_000_000;
+    for a in rows {
+        assert_eq!(a.applied, a.cmd_pub.max(a.step_wall), "acts when it became visible");
+        assert!(a.step_wall <= a.applied && a.applied < a.step_wall + DT, "outside its step");
+    }
+    let off_grid = rows.iter().filter(|a| a.applied != a.step_wall).count();
+    assert!(off_grid > 0, "every command acted exactly at a step start");
+    let e2e_multiples = rows.iter().filter(|a| a.e2e % DT == 0).count();
+    assert!(e2e_multiples < rows.len(), "every end_to_end is a multiple of the physics step");
 }
 
 #[test]
@@ -156,8 +190,9 @@ fn realtime_latency_figures_are_present_and_consistent() {
     let o = opts(Mode::Realtime, "lat-rt");
     let out = launcher::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
     let (r, rows) = check_run(&out.run_dir, sc.robots);
-    // realtime: the world paced every step; every agent's commands reached it
-    assert_eq!(r.jitter["world"].count, 2000);
+    // realtime: the world paced every step boundary (t0 … t_2000); every agent's commands reached it
+    assert_eq!(r.jitter["world"].count, 2001);
+    acts_at_arrival(&rows);
     for i in 0..sc.robots {
         assert!(rows.iter().any(|a| a.robot == i), "no command of robot {i} applied");
     }
@@ -170,6 +205,7 @@ fn realtime_latency_figures_are_present_and_consistent() {
     for needle in [
         "trajectory digest",
         "end_to_end",
+        "end_to_state",
         "sensor_to_command",
         "command_to_actuation",
         "compute",

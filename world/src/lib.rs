@@ -7,6 +7,7 @@ mod deferred;
 #[cfg(feature = "ipc")]
 pub mod node;
 pub mod task;
+pub mod zoh;
 pub use deferred::DeferredMetrics;
 
 use rand_chacha::rand_core::{RngCore, SeedableRng};
@@ -80,6 +81,9 @@ pub struct World {
     noise_every: u64,
     control_every: u64,
     step: u64,
+    /// Per robot: the commands that became visible inside the current step (realtime), in the
+    /// order they did ([`World::set_command_at`]); cleared by every integration.
+    switches: Vec<Vec<zoh::Switch>>,
 }
 
 impl World {
@@ -112,6 +116,7 @@ impl World {
             noise_every: sc.timing.noise_every(),
             control_every: sc.timing.control_every(),
             step: 0,
+            switches: vec![Vec::new(); prep.starts.len()],
         }
     }
 
@@ -163,6 +168,24 @@ impl World {
         }
     }
 
+    /// Robot i's command became visible `after_ns` into the current step (realtime): the step
+    /// is integrated with the held acceleration up to that instant and `a_c` from it on
+    /// ([`zoh::step`]); at 0 it is [`World::set_command`]. Ignored once retired.
+    pub fn set_command_at(&mut self, i: usize, a_c: Vector2<f64>, after_ns: u64) {
+        if after_ns == 0 {
+            self.switches[i].clear();
+            return self.set_command(i, a_c);
+        }
+        if self.robots[i].active {
+            let sw = &mut self.switches[i];
+            sw.push(zoh::Switch { after_ns: after_ns.min(self.dt_ns), a: a_c });
+            // visible in order as a rule; a stable sort keeps equal instants in arrival order
+            if sw.windows(2).any(|w| w[0].after_ns > w[1].after_ns) {
+                sw.sort_by_key(|s| s.after_ns);
+            }
+        }
+    }
+
     /// After the commands of a step (canonical step 2): runs the command watchdog at the current
     /// time and applies its fallback acceleration to every active robot under fallback.
     pub fn watchdog_step(&mut self, wd: &mut CommandWatchdog, events: &mut Vec<FaultEvent>) {
@@ -173,21 +196,22 @@ impl World {
             if r.active && wd.engaged(i) {
                 if let Some(a) = wd.fallback_accel([r.v.x, r.v.y]) {
                     r.a = Vector2::new(a[0], a[1]);
+                    self.switches[i].clear();
                 }
             }
         }
     }
 
-    /// Canonical step 3: integrates plant and drift exactly over dt, retires robots that crossed
-    /// the finishing line (a retired robot coasts with zero acceleration), advances k.
+    /// Canonical step 3: integrates plant and drift exactly over dt (split at the commands that
+    /// became visible inside the step, [`zoh::step`]), retires robots that crossed the finishing
+    /// line (a retired robot coasts with zero acceleration), advances k.
     /// Returns how many robots were retired by this step.
     pub fn integrate(&mut self, tube: &CurveTube) -> usize {
         let dt = self.dt;
         let mut retired = 0;
-        for r in &mut self.robots {
-            let dp = r.v * dt + r.a * (0.5 * dt * dt);
-            r.p += dp;
-            r.v += r.a * dt;
+        for (r, sw) in self.robots.iter_mut().zip(&mut self.switches) {
+            let dp = zoh::step(&mut r.p, &mut r.v, &mut r.a, sw, dt, self.dt_ns);
+            sw.clear();
             // p̂ follows ṗ̂ = v + n_p; integrated exactly, so p̂ − p is a random walk of n_p·dt.
             r.p_hat += dp + r.n_p * dt;
             if r.active && tube.has_passed(&r.p) {

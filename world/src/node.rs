@@ -76,6 +76,9 @@ struct WorldNode<'a> {
     jitter_sum_ns: u64,
     jitter: Histogram,
     actuation: Option<ActuationLog>,
+    /// Realtime, per robot: commands visible only after the step being integrated ended.
+    deferred: Vec<Vec<Command>>,
+    scratch: Vec<Command>,
     writer: Option<FileWriter>,
     next_snapshot_ns: u64,
     partial_path: PathBuf,
@@ -119,6 +122,8 @@ impl<'a> WorldNode<'a> {
             jitter_sum_ns: 0,
             jitter: Histogram::new(),
             actuation: Some(actuation),
+            deferred: vec![Vec::new(); sc.robots],
+            scratch: Vec::new(),
             writer,
             next_snapshot_ns: started_ns + SNAPSHOT_EVERY.as_nanos() as u64,
             partial_path: args.run_dir.join("summary.partial.json"),
@@ -135,44 +140,76 @@ impl<'a> WorldNode<'a> {
 
     /// Runs physics steps until the plant is done or the run is stopped.
     fn run_steps(&mut self) -> anyhow::Result<()> {
-        while !self.plant.done() {
+        // realtime: state 0 goes out at t0, each later one at the end of its step
+        let started = self.args.lockstep || self.pace();
+        while started && !self.plant.done() {
             if !self.step()? {
                 self.stopped_early = true;
                 break;
             }
         }
+        self.stopped_early |= !started;
         Ok(())
     }
 
     /// One physics step; false if the run was stopped during it.
     fn step(&mut self) -> anyhow::Result<bool> {
+        let went_on = if self.args.lockstep { self.lockstep_step()? } else { self.realtime_step()? };
+        if went_on {
+            self.plant.end_step();
+            self.stats.loops += 1;
+            self.snapshot_if_due();
+        }
+        Ok(went_on)
+    }
+
+    /// Realtime step k (docs/MODEL.md §6.1): the world woke at t_k, so state k goes out; then
+    /// the step passes: wait for its end, take the commands that became visible during it, each
+    /// acting from its instant (the integration that follows is split there). False if stopped.
+    fn realtime_step(&mut self) -> anyhow::Result<bool> {
+        self.handle_control();
+        let grid_ns = self.pacer.as_ref().map(|p| p.scheduled_ns(self.plant.world().step()));
+        self.begin_and_publish(grid_ns)?;
+        if !self.pace() {
+            return Ok(false);
+        }
+        self.realtime_commands()?;
+        Ok(true)
+    }
+
+    /// Lock-step step k: state k goes out; at a control tick the world waits for the awaited
+    /// agents and takes their commands (acting from the step's start). False if stopped.
+    fn lockstep_step(&mut self) -> anyhow::Result<bool> {
         if !self.pace() {
             return Ok(false);
         }
         self.handle_control();
-        self.plant.begin_step(&mut self.samples);
-        let (t_ns, tick, step) = (self.samples.t_ns, self.samples.control_tick, self.samples.step);
-        self.actuation_log().step_published(step, ipc::monotonic_ns());
-        self.publish()?;
-        if self.args.lockstep && tick {
+        self.begin_and_publish(None)?;
+        let (t_ns, tick) = (self.samples.t_ns, self.samples.control_tick);
+        if tick {
             // observe the metrics of the steps since the last tick while the others work
             self.plant.observe_pending();
         }
         if self.recording && self.ports.gate.sync(t_ns, tick)? == GateSync::Stopped {
             return Ok(false);
         }
-        if !self.args.lockstep {
-            self.realtime_commands()?;
-        } else if tick {
+        if tick {
             if !self.wait_for_awaited()? {
                 return Ok(false);
             }
             self.lockstep_commands()?;
         }
-        self.plant.end_step();
-        self.stats.loops += 1;
-        self.snapshot_if_due();
         Ok(true)
+    }
+
+    /// Canonical step 1 and the step's publications; the state describes the instant `state_wall`
+    /// (realtime: its grid time; lockstep: now, as it goes out).
+    fn begin_and_publish(&mut self, state_wall_ns: Option<u64>) -> anyhow::Result<()> {
+        self.plant.begin_step(&mut self.samples);
+        let now = ipc::monotonic_ns();
+        let step = self.samples.step;
+        self.actuation_log().step_published(step, state_wall_ns.unwrap_or(now), now);
+        self.publish()
     }
 
     /// Realtime: waits for the step's deadline; lockstep: checks the stop flag. False to stop.
@@ -216,15 +253,28 @@ impl<'a> WorldNode<'a> {
         Ok(())
     }
 
-    /// Realtime: the newest command of each robot, as it arrives.
+    /// Realtime, at the end of step k: every command that became visible during it (publish
+    /// stamp in [t_k, t_{k+1}); a stamp later than now counts as now) acts from that instant on;
+    /// one visible after t_{k+1} (the world woke late) waits for its own step.
     fn realtime_commands(&mut self) -> anyhow::Result<()> {
+        let Some(pacer) = self.pacer.as_ref() else { return Ok(()) };
+        let step = self.samples.step;
+        let (start, end) = (pacer.scheduled_ns(step), pacer.scheduled_ns(step + 1));
+        let now = ipc::monotonic_ns();
         for i in 0..self.ports.commands.len() {
-            let mut newest: Option<Command> = None;
-            let got = self.ports.commands[i].drain(|c| newest = Some(*c))?;
-            if let Some(c) = newest {
-                self.plant.superseded(i, got as u64 - 1);
-                self.apply(i, &c, ipc::monotonic_ns())?;
+            let mut got = std::mem::take(&mut self.scratch);
+            got.clear();
+            got.append(&mut self.deferred[i]);
+            self.ports.commands[i].drain(|c| got.push(*c))?;
+            for c in &got {
+                let visible = c.header.publish_time_ns.min(now).max(start);
+                if visible >= end {
+                    self.deferred[i].push(*c);
+                } else {
+                    self.apply(i, c, visible, visible - start)?;
+                }
             }
+            self.scratch = got;
         }
         Ok(())
     }
@@ -267,16 +317,17 @@ impl<'a> WorldNode<'a> {
             // not waited for: take what is there (a restarted agent answers again)
             let c = if self.plant.is_given_up(i) { sub.latest()?.or(sub.last()) } else { sub.last() };
             if let Some(c) = c {
-                self.apply(i, &c, applied_ns)?;
+                self.apply(i, &c, applied_ns, 0)?;
             }
         }
         Ok(())
     }
 
-    /// Hands robot `i`'s command to the plant; logs its actuation latency if it carried one.
-    fn apply(&mut self, i: usize, c: &Command, applied_ns: u64) -> anyhow::Result<()> {
+    /// Hands robot `i`'s command to the plant, acting `after_ns` into the step (at `applied_ns`
+    /// of wall time); logs its actuation latency if it carried one.
+    fn apply(&mut self, i: usize, c: &Command, applied_ns: u64, after_ns: u64) -> anyhow::Result<()> {
         let step = self.samples.step;
-        if let CommandOutcome::Applied | CommandOutcome::Stale = self.plant.command(i, c)? {
+        if let CommandOutcome::Applied | CommandOutcome::Stale = self.plant.command_at(i, c, after_ns)? {
             self.actuation_log().applied(i, c, step, applied_ns);
         }
         Ok(())
@@ -341,6 +392,9 @@ impl<'a> WorldNode<'a> {
     /// metrics observed (no wake-up in lockstep: the recorder is asked directly).
     fn publish_final_truth(&mut self) -> anyhow::Result<()> {
         let Some(truth) = self.plant.final_truth() else { return Ok(()) };
+        let (step, now) = (self.plant.world().step(), ipc::monotonic_ns());
+        let grid_ns = self.pacer.as_ref().map_or(now, |p| p.scheduled_ns(step));
+        self.actuation_log().step_published(step, grid_ns, now);
         self.ports.truth.publish_with(truth, !self.args.lockstep)?;
         self.stats.published += 1;
         if self.recording {
@@ -361,7 +415,7 @@ impl<'a> WorldNode<'a> {
         };
         self.fill_stats(&mut stats, world);
         let mut lat = ProcessLatency::new("world", &self.jitter, stats.deadline_misses);
-        actuation.finish(&mut lat)?;
+        actuation.finish(&mut lat, ipc::monotonic_ns())?;
         lat.write(&self.args.run_dir)?;
         if let NodeStats::World(w) = &mut stats.node {
             w.loop_cpu_s = launch::cpu_since(self.loop_cpu);

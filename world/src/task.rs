@@ -91,6 +91,9 @@ pub struct Plant<'a> {
     table: Vec<RobotTruth>,
     /// Time of the newest truth sample [`Plant::begin_step`] gave out.
     last_truth_ns: Option<u64>,
+    /// How far into the current step the command being taken became visible (ns; 0 but
+    /// inside [`Plant::command_at`]).
+    visible_after_ns: u64,
 }
 
 impl<'a> Plant<'a> {
@@ -113,6 +116,7 @@ impl<'a> Plant<'a> {
             commands_from: vec![0; n],
             table: vec![RobotTruth::default(); n],
             last_truth_ns: None,
+            visible_after_ns: 0,
         }
     }
 
@@ -238,11 +242,22 @@ impl<'a> Plant<'a> {
             return Ok(CommandOutcome::NoCommand);
         }
         if self.watchdog.command(robot, c.header.sample_time_ns, t_ns, &mut self.events) {
-            self.world.set_command(robot, c.a_c.into());
+            self.world.set_command_at(robot, c.a_c.into(), self.visible_after_ns);
             Ok(CommandOutcome::Applied)
         } else {
             Ok(CommandOutcome::Stale)
         }
+    }
+
+    /// Realtime: a command that became visible `after_ns` into the current step (docs/MODEL.md
+    /// §6.1): taken as by [`Plant::command`], but it acts from that instant on — the step is
+    /// integrated piecewise, exactly ([`crate::zoh::step`]). `after_ns` beyond the step acts
+    /// from its end; 0 is [`Plant::command`].
+    pub fn command_at(&mut self, robot: usize, c: &Command, after_ns: u64) -> Result<CommandOutcome, PlantError> {
+        self.visible_after_ns = after_ns;
+        let outcome = self.command(robot, c);
+        self.visible_after_ns = 0;
+        outcome
     }
 
     /// Realtime: `count` more commands of robot `robot` arrived during the step and were
@@ -531,6 +546,44 @@ mod tests {
         let o = s.odometry[0].unwrap();
         assert_eq!((o.header.sample_time_ns, o.flags, o.p_hat), (0, FLAG_ACTIVE, s.truth.robots[0].p));
         assert_eq!((s.truth.count, s.truth.header.sample_time_ns, s.control_tick), (6, 0, true));
+    }
+
+    #[test]
+    fn a_realtime_command_acts_from_the_instant_it_became_visible() {
+        let prep = prep(1.0);
+        let (a_old, a_new) = ([0.2, 0.1], [0.8, -0.4]);
+        // two steps: a_old from the start, then a_new visible `after` into the second step
+        let run = |after: Option<u64>| {
+            let mut p = Plant::new(&prep, false);
+            let mut s = StepSamples::default();
+            p.begin_step(&mut s);
+            p.command(0, &cmd(0, 1, a_old)).unwrap();
+            p.end_step();
+            let first = p.world().robots()[0];
+            p.begin_step(&mut s);
+            let c = cmd(0, 2, a_new);
+            let out = match after {
+                Some(t) => p.command_at(0, &c, t),
+                None => p.command(0, &c),
+            };
+            assert_eq!(out, Ok(CommandOutcome::Applied));
+            p.end_step();
+            (first, p.world().robots()[0])
+        };
+        let (_, plain) = run(None);
+        assert_eq!(run(Some(0)).1, plain, "visible at the step start: the unsplit step");
+        let (first, split) = run(Some(400_000));
+        let (mut p, mut v) = (first.p, first.v);
+        let d = crate::zoh::hold(&mut p, &mut v, a_old.into(), 400_000.0 * 1e-9)
+            + crate::zoh::hold(&mut p, &mut v, a_new.into(), 600_000.0 * 1e-9);
+        assert_eq!((split.p, split.v, split.a), (p, v, a_new.into()));
+        assert_eq!(split.p_hat, first.p_hat + d + first.n_p * 1e-3);
+        assert_ne!(split.p, plain.p);
+        // beyond the step: it holds from the end (the old acceleration over the whole step)
+        let (first, late) = run(Some(5_000_000));
+        let (mut p, mut v) = (first.p, first.v);
+        crate::zoh::hold(&mut p, &mut v, a_old.into(), 1e-3);
+        assert_eq!((late.p, late.v, late.a), (p, v, a_new.into()));
     }
 
     /// A deterministic "controller" of the tests: brake towards 0.4 m/s along x.

@@ -72,6 +72,7 @@ pub fn latency_table(r: &LatencyReport) -> String {
     row(&mut out, "sensor_to_command", &r.sensor_to_command);
     row(&mut out, "command_to_actuation", &r.command_to_actuation);
     row(&mut out, "end_to_end", &r.end_to_end);
+    row(&mut out, "end_to_state", &r.end_to_state);
     row(&mut out, "compute", &r.compute);
     for (p, f) in &r.jitter {
         let name = if p == AGENTS { "jitter robot_agents".to_string() } else { format!("jitter {p}") };

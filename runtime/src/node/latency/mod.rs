@@ -3,21 +3,29 @@
 //! the processes only call them.
 //!
 //! # Definitions (all times CLOCK_MONOTONIC of the host, figures in µs)
-//! For every command the world **applies** (realtime: the newest command of a robot drained at a
-//! step; lockstep: the command of a control tick; a command superseded before any step applied it
-//! is not counted):
+//! For every command the world **applies** (realtime: every command drained, each acting from
+//! the instant it became visible; lockstep: the command of a control tick), with the timeline
+//! of docs/MODEL.md §6.1:
 //! * `sensor_to_command` = command publish − the publish time of the newest input it used
 //!   (max of `odom_publish_time_ns`, `nbr_publish_time_ns`): sensing → controller output;
-//! * `command_to_actuation` = the world's step time when it applied the command − command
-//!   publish. The step time is CLOCK_MONOTONIC taken right after the world received the command,
-//!   before it integrates; the step index is noted with it;
-//! * `end_to_end` = that same step time − the wall time of the physical state the command was
-//!   computed from. That state is the *oldest* input sample (`min(odom_sample_time_ns,
-//!   nbr_sample_time_ns)`, step k = sample time / dt), and its wall time is the world's step
-//!   clock: the CLOCK_MONOTONIC time at which the world started publishing step k (just before
-//!   the odometry of step k went out; [`StepClock`]). Every input of step ≥ k is published after
-//!   it, so per sample `end_to_end ≥ sensor_to_command + command_to_actuation`. A sample older
-//!   than the clock's window falls back to the command's `odom_publish_time_ns`;
+//! * **actuation** = the instant the command starts acting on the plant. Realtime: the instant
+//!   it became visible, its publish stamp (clamped into the physics step whose integration it
+//!   joins; the step is split there, exactly); lockstep: CLOCK_MONOTONIC right after the world
+//!   took the tick's commands (it acts from that step's start). The step index is noted with it;
+//! * `command_to_actuation` = actuation − command publish (realtime: 0 unless the stamp lay
+//!   outside the step, e.g. a publisher's clock is off);
+//! * `end_to_end` = actuation − the wall time of the physical state the command was computed
+//!   from: sample → actuation, as the robot's actuator feels it. That state is the *oldest*
+//!   input sample (`min(odom_sample_time_ns, nbr_sample_time_ns)`, step k = sample time / dt);
+//!   its wall time comes from the world's step clock ([`StepClock`]): realtime, the instant the
+//!   state describes, its grid time `t0 + k·dt` (the world publishes it just after); lockstep,
+//!   the instant the world started publishing step k. Every input of step ≥ k is published
+//!   after it, so per sample `end_to_end ≥ sensor_to_command + command_to_actuation`, and
+//!   actuation ≥ command publish ≥ input publish ≥ state time. A sample older than the clock's
+//!   window falls back to the command's `odom_publish_time_ns`;
+//! * `end_to_state` = the instant the world started publishing the first state that reflects
+//!   the command (the end of the step it acted in) − the same state time: what a subscriber of
+//!   the truth or the odometry sees. Quantised to the physics step; ≥ `end_to_end`;
 //! * `compute` = the controller step time the agent measured (`Command::compute_ns`), of the
 //!   same applied commands (so the four counts agree);
 //! * `jitter` = actual wake − scheduled wake of a loop. Paced loops (realtime world, realtime
@@ -53,16 +61,27 @@ pub const SIGFIG: u8 = 3;
 const PRESIZED_MAX_NS: u64 = 10_000_000;
 
 /// Latency kinds measured per applied command, in report order.
-pub const COMMAND_KINDS: [&str; 4] = ["sensor_to_command", "command_to_actuation", "end_to_end", "compute"];
+pub const COMMAND_KINDS: [&str; 5] =
+    ["sensor_to_command", "command_to_actuation", "end_to_end", "end_to_state", "compute"];
 
 /// Top-level keys of `latency.json`, in order.
-pub const REPORT_KEYS: [&str; 7] =
-    ["sensor_to_command", "command_to_actuation", "end_to_end", "compute", "jitter", "deadline_misses", "robots"];
+pub const REPORT_KEYS: [&str; 8] = [
+    "sensor_to_command",
+    "command_to_actuation",
+    "end_to_end",
+    "end_to_state",
+    "compute",
+    "jitter",
+    "deadline_misses",
+    "robots",
+];
 
-/// Header of `applied_commands.csv`: one row per command the world applied.
+/// Header of `applied_commands.csv`: one row per command the world applied. `applied_ns` is the
+/// actuation instant; `step_wall_ns` the wall time of the start of the step it acted in
+/// (realtime: its grid time); `state_published_ns` when the first state reflecting it went out.
 pub const APPLIED_HEADER: &str = "robot,cmd_seq,odom_seq,nbr_seq,odom_sample_ns,nbr_sample_ns,odom_publish_ns,\
 nbr_publish_ns,command_publish_ns,compute_ns,state_wall_ns,applied_step,applied_ns,\
-sensor_to_command_ns,command_to_actuation_ns,end_to_end_ns";
+sensor_to_command_ns,command_to_actuation_ns,end_to_end_ns,step_wall_ns,state_published_ns,end_to_state_ns";
 
 /// A latency histogram of nanosecond values (HdrHistogram, [`SIGFIG`] digits, grows as needed).
 #[derive(Debug, Clone)]
@@ -167,7 +186,7 @@ impl Histogram {
 }
 
 /// One latency figure of the report (µs) with the histogram it comes from.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Figures {
     pub p50_us: f64,
     pub p90_us: f64,
@@ -234,7 +253,11 @@ impl StepClock {
         if !sample_time_ns.is_multiple_of(self.dt_ns) {
             return None;
         }
-        let step = sample_time_ns / self.dt_ns;
+        self.ring_wall(sample_time_ns / self.dt_ns)
+    }
+
+    /// Wall time of step `step`, if remembered.
+    pub fn ring_wall(&self, step: u64) -> Option<u64> {
         let (s, w) = self.ring[step as usize % Self::WINDOW];
         (s == step).then_some(w)
     }
@@ -245,13 +268,28 @@ impl StepClock {
     }
 }
 
-/// The world's side: notes every applied command, keeps per-robot histograms of the four
-/// command latencies and writes `applied_commands.csv`.
+/// A command applied at a step whose reflecting state has not gone out yet.
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    robot: usize,
+    cmd: Command,
+    step: u64,
+    step_wall_ns: u64,
+    state_wall_ns: u64,
+    applied_ns: u64,
+    latency: CommandLatency,
+}
+
+/// The world's side: notes every applied command, keeps per-robot histograms of the
+/// [`COMMAND_KINDS`] and writes `applied_commands.csv`. A command's row and its `end_to_state`
+/// are complete when the first state reflecting it is published ([`ActuationLog::step_published`]
+/// of the next step).
 #[derive(Debug)]
 pub struct ActuationLog {
     clock: StepClock,
-    per_robot: Vec<[Histogram; 4]>,
+    per_robot: Vec<[Histogram; 5]>,
     applied: Vec<u64>,
+    pending: Vec<Pending>,
     csv: Option<std::io::BufWriter<std::fs::File>>,
     csv_error: Option<String>,
 }
@@ -274,50 +312,74 @@ impl ActuationLog {
             clock: StepClock::new(dt_ns),
             per_robot: (0..robots).map(|_| Default::default()).collect(),
             applied: vec![0; robots],
+            pending: Vec::new(),
             csv,
             csv_error: None,
         })
     }
 
-    /// The world is about to publish step `step` (call right before its first publish).
-    pub fn step_published(&mut self, step: u64, wall_ns: u64) {
-        self.clock.note(step, wall_ns);
+    /// The world is about to publish step `step` (call right before its first publish,
+    /// `published_ns`): the state describes the instant `state_wall_ns` (realtime: its grid time;
+    /// lockstep: `published_ns`). Completes the commands of the steps before.
+    pub fn step_published(&mut self, step: u64, state_wall_ns: u64, published_ns: u64) {
+        self.clock.note(step, state_wall_ns);
+        // pushed in step order: the completed ones are a prefix
+        let done = self.pending.iter().take_while(|p| p.step < step).count();
+        for k in 0..done {
+            let p = self.pending[k];
+            self.complete(p, published_ns);
+        }
+        self.pending.drain(..done);
     }
 
-    /// The world applied `cmd` of `robot` at step `step`, step time `applied_ns` (taken after
-    /// the command was received). Records its latencies and returns them.
+    /// The world applied `cmd` of `robot` at step `step`, acting from `applied_ns` (module doc:
+    /// actuation). Records its latencies and returns them (`end_to_state` follows with the
+    /// next published step).
     pub fn applied(&mut self, robot: usize, cmd: &Command, step: u64, applied_ns: u64) -> CommandLatency {
-        let state_wall = self.clock.state_wall_of(cmd);
-        let l = CommandLatency::of(cmd, state_wall, applied_ns);
+        let state_wall_ns = self.clock.state_wall_of(cmd);
+        let step_wall_ns = self.clock.ring_wall(step).unwrap_or(applied_ns);
+        let latency = CommandLatency::of(cmd, state_wall_ns, applied_ns);
         let h = &mut self.per_robot[robot];
-        h[0].record_ns(l.sensor_to_command_ns);
-        h[1].record_ns(l.command_to_actuation_ns);
-        h[2].record_ns(l.end_to_end_ns);
-        h[3].record_ns(l.compute_ns);
+        h[0].record_ns(latency.sensor_to_command_ns);
+        h[1].record_ns(latency.command_to_actuation_ns);
+        h[2].record_ns(latency.end_to_end_ns);
+        h[4].record_ns(latency.compute_ns);
         self.applied[robot] += 1;
-        if let Some(w) = self.csv.as_mut() {
-            let r = writeln!(
-                w,
-                "{robot},{},{},{},{},{},{},{},{},{},{state_wall},{step},{applied_ns},{},{},{}",
-                cmd.header.seq,
-                cmd.odom_seq,
-                cmd.nbr_seq,
-                cmd.odom_sample_time_ns,
-                cmd.nbr_sample_time_ns,
-                cmd.odom_publish_time_ns,
-                cmd.nbr_publish_time_ns,
-                cmd.header.publish_time_ns,
-                cmd.compute_ns,
-                l.sensor_to_command_ns,
-                l.command_to_actuation_ns,
-                l.end_to_end_ns
-            );
-            if let Err(e) = r {
-                self.csv_error.get_or_insert(e.to_string());
-                self.csv = None;
-            }
+        self.pending.push(Pending { robot, cmd: *cmd, step, step_wall_ns, state_wall_ns, applied_ns, latency });
+        latency
+    }
+
+    /// `end_to_state` of `p` and its CSV row, the reflecting state published at `published_ns`.
+    fn complete(&mut self, p: Pending, published_ns: u64) {
+        let end_to_state = published_ns.saturating_sub(p.state_wall_ns);
+        self.per_robot[p.robot][3].record_ns(end_to_state);
+        let Some(w) = self.csv.as_mut() else { return };
+        let (c, l) = (&p.cmd, &p.latency);
+        let r = writeln!(
+            w,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{published_ns},{end_to_state}",
+            p.robot,
+            c.header.seq,
+            c.odom_seq,
+            c.nbr_seq,
+            c.odom_sample_time_ns,
+            c.nbr_sample_time_ns,
+            c.odom_publish_time_ns,
+            c.nbr_publish_time_ns,
+            c.header.publish_time_ns,
+            c.compute_ns,
+            p.state_wall_ns,
+            p.step,
+            p.applied_ns,
+            l.sensor_to_command_ns,
+            l.command_to_actuation_ns,
+            l.end_to_end_ns,
+            p.step_wall_ns,
+        );
+        if let Err(e) = r {
+            self.csv_error.get_or_insert(e.to_string());
+            self.csv = None;
         }
-        l
     }
 
     /// Commands applied per robot.
@@ -326,12 +388,17 @@ impl ActuationLog {
     }
 
     /// The histograms of robot `robot`, in [`COMMAND_KINDS`] order.
-    pub fn histograms(&self, robot: usize) -> &[Histogram; 4] {
+    pub fn histograms(&self, robot: usize) -> &[Histogram; 5] {
         &self.per_robot[robot]
     }
 
-    /// Flushes the CSV and adds the per-robot histograms to `out` (keys `robot/{i}/{kind}`).
-    pub fn finish(mut self, out: &mut ProcessLatency) -> Result<(), LatencyError> {
+    /// Completes what is pending (the run ended before a state reflecting it went out: `now_ns`
+    /// stands for it), flushes the CSV and adds the per-robot histograms to `out` (keys
+    /// `robot/{i}/{kind}`).
+    pub fn finish(mut self, out: &mut ProcessLatency, now_ns: u64) -> Result<(), LatencyError> {
+        for p in std::mem::take(&mut self.pending) {
+            self.complete(p, now_ns);
+        }
         for (i, hs) in self.per_robot.iter().enumerate() {
             for (kind, h) in COMMAND_KINDS.iter().zip(hs) {
                 out.histograms.insert(format!("robot/{i}/{kind}"), h.encode());

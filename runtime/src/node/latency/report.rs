@@ -58,6 +58,9 @@ pub struct RobotLatency {
     pub sensor_to_command: Figures,
     pub command_to_actuation: Figures,
     pub end_to_end: Figures,
+    /// Sample → the first published state reflecting the command (absent in older runs).
+    #[serde(default)]
+    pub end_to_state: Figures,
     pub compute: Figures,
     /// Its agent's loop jitter.
     pub jitter: Figures,
@@ -73,6 +76,9 @@ pub struct LatencyReport {
     pub sensor_to_command: Figures,
     pub command_to_actuation: Figures,
     pub end_to_end: Figures,
+    /// Sample → the first published state reflecting the command (absent in older runs).
+    #[serde(default)]
+    pub end_to_state: Figures,
     pub compute: Figures,
     pub jitter: BTreeMap<String, Figures>,
     pub deadline_misses: BTreeMap<String, u64>,
@@ -99,12 +105,12 @@ pub fn build_report(run_dir: &Path, robots: usize) -> Result<LatencyReport, Late
     }
     let empty = ProcessLatency::default();
     let world = files.get("world").unwrap_or(&empty);
-    let mut totals: [Histogram; 4] = Default::default();
+    let mut totals: [Histogram; 5] = Default::default();
     let mut agents_jitter = Histogram::new();
     let mut agents_misses = 0;
     let mut per_robot = Vec::with_capacity(robots);
     for i in 0..robots {
-        let mut hs: [Histogram; 4] = Default::default();
+        let mut hs: [Histogram; 5] = Default::default();
         for (k, kind) in COMMAND_KINDS.iter().enumerate() {
             if let Some(h) = world.hist(&format!("robot/{i}/{kind}"))? {
                 hs[k] = h;
@@ -120,7 +126,8 @@ pub fn build_report(run_dir: &Path, robots: usize) -> Result<LatencyReport, Late
             sensor_to_command: hs[0].figures(),
             command_to_actuation: hs[1].figures(),
             end_to_end: hs[2].figures(),
-            compute: hs[3].figures(),
+            end_to_state: hs[3].figures(),
+            compute: hs[4].figures(),
             jitter: jitter.figures(),
             deadline_misses: agent.deadline_misses,
         });
@@ -134,11 +141,12 @@ pub fn build_report(run_dir: &Path, robots: usize) -> Result<LatencyReport, Late
     }
     jitter.insert(AGENTS.to_string(), agents_jitter.figures());
     misses.insert(AGENTS.to_string(), agents_misses);
-    let [s2c, c2a, e2e, compute] = totals;
+    let [s2c, c2a, e2e, e2s, compute] = totals;
     Ok(LatencyReport {
         sensor_to_command: s2c.figures(),
         command_to_actuation: c2a.figures(),
         end_to_end: e2e.figures(),
+        end_to_state: e2s.figures(),
         compute: compute.figures(),
         jitter,
         deadline_misses: misses,

@@ -81,19 +81,34 @@ fn actuation_log_counts_and_writes_rows() {
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("applied_commands.csv");
     let mut log = ActuationLog::new(2, 1_000_000, Some(&csv)).unwrap();
-    log.step_published(0, 1_000);
-    log.applied(1, &cmd(0, 0, 1_010, 1_050, 1_200), 1, 2_000);
-    log.applied(1, &cmd(0, 0, 1_010, 1_050, 1_300), 2, 3_000);
-    assert_eq!(log.applied_counts(), &[0, 2]);
+    // realtime: the states describe their grid instants, published a little after
+    log.step_published(0, 1_000, 1_040);
+    log.applied(1, &cmd(0, 0, 1_010, 1_050, 1_200), 0, 1_200);
+    log.applied(1, &cmd(0, 0, 1_010, 1_050, 1_300), 0, 1_300);
+    assert_eq!(log.histograms(1)[3].count(), 0, "no state reflects them yet");
+    log.step_published(1, 1_001_000, 1_001_030);
+    log.step_published(2, 2_001_000, 2_001_100);
+    // a command of step 2, complete at the end of the run (no reflecting state went out)
+    log.applied(0, &cmd(1_000_000, 1_000_000, 1_001_100, 1_001_200, 2_050_000), 2, 2_050_000);
+    assert_eq!(log.applied_counts(), &[1, 2]);
+    assert_eq!(log.histograms(1)[3].count(), 2);
     let mut out = ProcessLatency::new("world", &Histogram::new(), 0);
-    log.finish(&mut out).unwrap();
+    log.finish(&mut out, 3_000_000).unwrap();
     out.write(&dir).unwrap();
     let text = std::fs::read_to_string(&csv).unwrap();
-    assert_eq!(text.lines().count(), 3);
+    assert_eq!(text.lines().count(), 4);
     assert_eq!(text.lines().next().unwrap(), APPLIED_HEADER);
+    let row: Vec<&str> = text.lines().nth(1).unwrap().split(',').collect();
+    assert_eq!(row.len(), APPLIED_HEADER.split(',').count());
+    // robot 1: state at 1000, acting at 1200 in step 0 (grid 1000); state 1 out at 1_001_030
+    assert_eq!(row[..3], ["1", "0", "0"]);
+    assert_eq!(row[row.len() - 5..], ["0", "200", "1000", "1001030", "1000030"]);
+    let last: Vec<&str> = text.lines().nth(3).unwrap().split(',').collect();
+    assert_eq!(last[last.len() - 5..], ["0", "1049000", "2001000", "3000000", "1999000"]);
     let r = build_report(&dir, 2).unwrap();
-    assert_eq!(r.end_to_end.count, 2);
-    assert_eq!(r.robots[0].end_to_end.count, 0);
+    assert_eq!(r.end_to_end.count, 3);
+    assert_eq!(r.end_to_state.count, 3);
+    assert_eq!(r.robots[0].end_to_end.count, 1);
     assert_eq!(r.robots[1].compute.count, 2);
     assert_eq!(r.deadline_misses["world"], 0);
     let v = serde_json::to_value(&r).unwrap();
