@@ -168,7 +168,7 @@ fn check_run(dir: &Path, robots: usize) -> (LatencyReport, Vec<Applied>) {
 
 /// Realtime: each command acts at the instant it became visible (its publish stamp), inside
 /// the step whose integration it joined, so neither the actuation instants nor `end_to_end`
-/// lie on the 1 ms grid any more (docs/MODEL.md §6.1).
+/// lie on the 1 ms grid any more (docs/MODEL.md §5.1).
 fn acts_at_arrival(rows: &[Applied]) {
     const DT: u64 = 1_000_000;
     for a in rows {

@@ -163,7 +163,7 @@ impl<'a> WorldNode<'a> {
         Ok(went_on)
     }
 
-    /// Realtime step k (docs/MODEL.md §6.1): the world woke at t_k, so state k goes out; then
+    /// Realtime step k (docs/MODEL.md §5.1): the world woke at t_k, so state k goes out; then
     /// the step passes: wait for its end, take the commands that became visible during it, each
     /// acting from its instant (the integration that follows is split there). False if stopped.
     fn realtime_step(&mut self) -> anyhow::Result<bool> {

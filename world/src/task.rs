@@ -250,7 +250,7 @@ impl<'a> Plant<'a> {
     }
 
     /// Realtime: a command that became visible `after_ns` into the current step (docs/MODEL.md
-    /// §6.1): taken as by [`Plant::command`], but it acts from that instant on — the step is
+    /// §5.1): taken as by [`Plant::command`], but it acts from that instant on — the step is
     /// integrated piecewise, exactly ([`crate::zoh::step`]). `after_ns` beyond the step acts
     /// from its end; 0 is [`Plant::command`].
     pub fn command_at(&mut self, robot: usize, c: &Command, after_ns: u64) -> Result<CommandOutcome, PlantError> {

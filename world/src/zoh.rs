@@ -1,6 +1,6 @@
 //! The plant's exact step: the double integrator `ṗ = v, v̇ = a` with the acceleration held
 //! between commands (zero-order hold, docs/MODEL.md §2), over a whole physics step or split at
-//! the instants new commands became visible inside it (realtime, docs/MODEL.md §6.1). Over an
+//! the instants new commands became visible inside it (realtime, docs/MODEL.md §5.1). Over an
 //! interval τ with a held, the solution is exact: `p += v·τ + ½·a·τ²`, `v += a·τ`; a step split
 //! at τ₁ is the composition of the two exact sub-steps, so it is exact too.
 

@@ -5,7 +5,7 @@
 //! # Definitions (all times CLOCK_MONOTONIC of the host, figures in µs)
 //! For every command the world **applies** (realtime: every command drained, each acting from
 //! the instant it became visible; lockstep: the command of a control tick), with the timeline
-//! of docs/MODEL.md §6.1:
+//! of docs/MODEL.md §5.1:
 //! * `sensor_to_command` = command publish − the publish time of the newest input it used
 //!   (max of `odom_publish_time_ns`, `nbr_publish_time_ns`): sensing → controller output;
 //! * **actuation** = the instant the command starts acting on the plant. Realtime: the instant
