@@ -48,6 +48,9 @@ enum Cmd {
     Report(report::ReportArgs),
     /// Realtime swarms of M robots (latency, deadline misses, CPU) and the lock-step speed.
     Bench(bench::BenchArgs),
+    /// The second process of `swarm bench`'s iceoryx2 hop floor (answers pings in --domain).
+    #[command(hide = true)]
+    FloorEcho(bench::FloorEchoArgs),
     /// Print or check a scenario.
     Scenario {
         #[command(subcommand)]
@@ -69,6 +72,7 @@ fn main() -> ExitCode {
         Cmd::Contract(a) => cli::contract::run(a),
         Cmd::Report(a) => cli::report::run(a),
         Cmd::Bench(a) => cli::bench::run(a),
+        Cmd::FloorEcho(a) => cli::bench::floor_echo(a),
         Cmd::Scenario { cmd } => cli::scenario::run(cmd),
     };
     match result {

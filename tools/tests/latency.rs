@@ -265,6 +265,7 @@ fn swarm_bench_writes_its_table_and_json() {
     let domain = support::domain("b");
     let out = Command::new(env!("CARGO_BIN_EXE_swarm"))
         .args(["bench", "--robots", "1,3", "--duration", "0.5", "--lockstep-duration", "1", "--repeats", "1"])
+        .args(["--floor-duration", "0.3"])
         .arg("--out")
         .arg(&dir)
         .args(["--domain", &domain])
@@ -288,6 +289,31 @@ fn swarm_bench_writes_its_table_and_json() {
         assert!(row["world_deadline_misses"].is_u64());
         assert!(row["commands_applied"].as_u64().unwrap() > 0);
     }
+    // the floor, measured in the same bench, and every realtime row against it
+    let f = &v["floor"];
+    for lp in ["loop_1khz", "loop_50hz"] {
+        assert!(f[lp]["wakes"].as_u64().unwrap() > 0, "{lp}");
+        assert!(f[lp]["cpu_s_per_s"].as_f64().unwrap() > 0.0, "{lp}");
+        assert!(f[lp]["lateness_p50_us"].as_f64() <= f[lp]["lateness_p99_us"].as_f64(), "{lp}");
+    }
+    assert_eq!(f["loop_1khz"]["wakes"], 300);
+    let hops = f["hop"]["hops"].as_u64().unwrap();
+    assert_eq!(hops + 2 * f["hop"]["lost"].as_u64().unwrap(), 600, "two hops per ping");
+    assert!(f["hop"]["p50_us"].as_f64().unwrap() > 0.0);
+    let vs = v["vs_floor"].as_array().unwrap();
+    assert_eq!(vs.len(), 2);
+    for (x, row) in vs.iter().zip(rows) {
+        assert_eq!(x["robots"], row["robots"]);
+        assert_eq!(x["end_to_end_p50_us"]["swarm"], row["end_to_end_p50_us"]);
+        assert_eq!(x["loop_cpu"]["swarm"], row["loop_cpu_s_per_sim_s"]);
+        for k in ["end_to_end_p50_us", "end_to_end_p99_us", "sensor_to_command_p50_us", "loop_cpu"] {
+            let (s, fl) = (x[k]["swarm"].as_f64().unwrap(), x[k]["floor"].as_f64().unwrap());
+            assert!(fl > 0.0, "{k}: no floor");
+            assert_eq!(x[k]["ratio"].as_f64().unwrap(), s / fl, "{k}");
+        }
+    }
+    assert!(text.contains("Floor of this machine") && text.contains("against the floor"), "{text}");
+    assert_clean(&format!("{domain}-fl"));
     let l = &v["lockstep"];
     assert_eq!(l["digests_equal"], true);
     assert!(l["lockstep_x"].as_f64().unwrap() > 0.0 && l["sim_x"].as_f64().unwrap() > 0.0);

@@ -1,6 +1,8 @@
 //! `swarm bench`: realtime swarms of M robots (end-to-end latency, world deadline misses, CPU per
 //! simulated second) and the lock-step speed against the in-process reference, with the machine
-//! the figures were measured on.
+//! the figures were measured on and its floor ([`super::floor`]) measured in the same bench: every
+//! swarm figure beside the floor it cannot beat, and the ratio. One function per measurement
+//! ([`realtime_row`], [`lockstep_speed`], [`floor::measure`]), so more can be added beside them.
 
 use std::fmt::Write;
 use std::path::PathBuf;
@@ -11,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use swarm_runtime::latency;
 use swarm_runtime::scenario::{Prepared, Scenario};
 
+use super::floor::{self, Floor};
 use super::{report, BenchError};
 use crate::error::FileError;
 use crate::launcher::{self, Mode, RunOptions};
@@ -38,6 +41,8 @@ pub struct BenchOptions {
     pub bin_dir: PathBuf,
     /// Record every run to `record.mcap` (as `swarm run` does by default).
     pub record: bool,
+    /// Seconds of each floor measurement (the bare loops, the hop pings).
+    pub floor_s: f64,
 }
 
 /// The machine the figures come from.
@@ -89,6 +94,10 @@ pub struct RealtimeRow {
     pub end_to_end_p50_us: f64,
     pub end_to_end_p99_us: f64,
     pub end_to_end_max_us: f64,
+    /// Sample → the first published state reflecting the command.
+    pub end_to_state_p50_us: f64,
+    pub end_to_state_p99_us: f64,
+    pub sensor_to_command_p50_us: f64,
     pub sensor_to_command_p99_us: f64,
     pub command_to_actuation_p99_us: f64,
     pub compute_p99_us: f64,
@@ -106,7 +115,59 @@ pub struct RealtimeRow {
     pub loop_cpu_s: f64,
     /// `loop_cpu_s` per simulated second (= cores busy on average while running).
     pub loop_cpu_s_per_sim_s: f64,
+    /// 1-minute load average when the run started.
+    pub load_average: f64,
     pub run_dir: PathBuf,
+}
+
+/// A swarm figure beside its floor on this machine.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct VsFloor {
+    pub swarm: f64,
+    pub floor: f64,
+    /// swarm / floor (`None` when the floor is 0).
+    pub ratio: Option<f64>,
+}
+
+impl VsFloor {
+    fn of(swarm: f64, floor: f64) -> Self {
+        Self { swarm, floor, ratio: (floor > 0.0).then(|| swarm / floor) }
+    }
+}
+
+/// A realtime row against the floor. The floors: `end_to_end` ≥ the 1 kHz loop's wake lateness
+/// (the world publishing the state) + 2 hops (truth → sensor, neighbours → agent);
+/// `sensor_to_command` ≥ 1 hop; the loops' CPU ≥ 2 bare 1 kHz loops (world, sensor) + M bare
+/// 50 Hz loops (agents); world misses ≥ the bare 1 kHz loop's miss rate over the same time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RowVsFloor {
+    pub robots: usize,
+    pub end_to_end_p50_us: VsFloor,
+    pub end_to_end_p99_us: VsFloor,
+    pub sensor_to_command_p50_us: VsFloor,
+    pub sensor_to_command_p99_us: VsFloor,
+    /// Cores busy with the loops.
+    pub loop_cpu: VsFloor,
+    pub world_deadline_misses: VsFloor,
+}
+
+impl RowVsFloor {
+    /// `x` against `f`.
+    pub fn of(x: &RealtimeRow, f: &Floor) -> Self {
+        let (fast, hop) = (&f.loop_1khz, &f.hop);
+        Self {
+            robots: x.robots,
+            end_to_end_p50_us: VsFloor::of(x.end_to_end_p50_us, fast.lateness_p50_us + 2.0 * hop.p50_us),
+            end_to_end_p99_us: VsFloor::of(x.end_to_end_p99_us, fast.lateness_p99_us + 2.0 * hop.p99_us),
+            sensor_to_command_p50_us: VsFloor::of(x.sensor_to_command_p50_us, hop.p50_us),
+            sensor_to_command_p99_us: VsFloor::of(x.sensor_to_command_p99_us, hop.p99_us),
+            loop_cpu: VsFloor::of(
+                x.loop_cpu_s_per_sim_s,
+                2.0 * fast.cpu_s_per_s + x.robots as f64 * f.loop_50hz.cpu_s_per_s,
+            ),
+            world_deadline_misses: VsFloor::of(x.world_deadline_misses as f64, fast.misses_per_s * x.simulated_s),
+        }
+    }
 }
 
 /// Lock-step speed against the in-process reference (paper-sim).
@@ -130,6 +191,8 @@ pub struct LockstepSpeed {
     pub digests_equal: bool,
     /// Median lock-step exchange per control tick: end-to-end p50 (µs).
     pub exchange_p50_us: f64,
+    /// 1-minute load average when the comparison started.
+    pub load_average: f64,
 }
 
 /// `bench.json`.
@@ -142,6 +205,12 @@ pub struct BenchReport {
     pub realtime_duration_s: f64,
     pub realtime: Vec<RealtimeRow>,
     pub lockstep: LockstepSpeed,
+    /// The machine's floor, measured in this bench before the swarms.
+    pub floor: Floor,
+    /// Each realtime row against the floor.
+    pub vs_floor: Vec<RowVsFloor>,
+    /// The lock-step exchange per tick against 3 bare hops (world → sensor → agent → world).
+    pub lockstep_exchange_vs_floor: VsFloor,
 }
 
 /// The realtime bench scenario: paper-sim with `robots` robots for `duration_s`. Its start grid
@@ -182,6 +251,7 @@ fn run_opts(o: &BenchOptions, mode: Mode, tag: &str) -> RunOptions {
 pub fn realtime_row(o: &BenchOptions, m: usize, stop: &AtomicBool) -> Result<RealtimeRow, BenchError> {
     let prep = bench_scenario(m, o.duration_s)?;
     let opts = run_opts(o, Mode::Realtime, &format!("rt{m}"));
+    let load_average = floor::load_average();
     let t = Instant::now();
     let out = launcher::run(&prep, &opts, stop).map_err(|error| BenchError::RealtimeRun { robots: m, error })?;
     let wall_s = t.elapsed().as_secs_f64();
@@ -199,6 +269,9 @@ pub fn realtime_row(o: &BenchOptions, m: usize, stop: &AtomicBool) -> Result<Rea
         end_to_end_p50_us: lat.end_to_end.p50_us,
         end_to_end_p99_us: lat.end_to_end.p99_us,
         end_to_end_max_us: lat.end_to_end.max_us,
+        end_to_state_p50_us: lat.end_to_state.p50_us,
+        end_to_state_p99_us: lat.end_to_state.p99_us,
+        sensor_to_command_p50_us: lat.sensor_to_command.p50_us,
         sensor_to_command_p99_us: lat.sensor_to_command.p99_us,
         command_to_actuation_p99_us: lat.command_to_actuation.p99_us,
         compute_p99_us: lat.compute.p99_us,
@@ -211,6 +284,7 @@ pub fn realtime_row(o: &BenchOptions, m: usize, stop: &AtomicBool) -> Result<Rea
         cpu_s_per_sim_s: per(cpu_s),
         loop_cpu_s,
         loop_cpu_s_per_sim_s: per(loop_cpu_s),
+        load_average,
         run_dir: out.run_dir,
     })
 }
@@ -222,6 +296,7 @@ pub fn lockstep_speed(o: &BenchOptions, stop: &AtomicBool) -> Result<LockstepSpe
         sc.duration_s = d;
     }
     let prep = sc.prepare()?;
+    let load_average = floor::load_average();
     let (mut world_walls, mut run_walls, mut sim_walls, mut exchange) = (vec![], vec![], vec![], vec![]);
     let mut digests_equal = true;
     let mut simulated_s = 0.0;
@@ -257,6 +332,7 @@ pub fn lockstep_speed(o: &BenchOptions, stop: &AtomicBool) -> Result<LockstepSpe
         sim_x: x(s),
         digests_equal,
         exchange_p50_us: median(exchange),
+        load_average,
     })
 }
 
@@ -268,11 +344,16 @@ pub fn run(o: &BenchOptions, stop: &AtomicBool) -> Result<BenchReport, BenchErro
     if !(o.duration_s.is_finite() && o.duration_s > 0.0) {
         return Err(BenchError::BadDuration(o.duration_s));
     }
+    if !(o.floor_s.is_finite() && o.floor_s > 0.0) {
+        return Err(BenchError::BadFloorDuration(o.floor_s));
+    }
     for &m in &o.robots {
         bench_scenario(m, o.duration_s)?;
     }
     let machine = Machine::here();
     std::fs::create_dir_all(&o.out).map_err(FileError::to("cannot create", &o.out))?;
+    eprintln!("swarm bench: the floor: bare 1 kHz and 50 Hz loops, iceoryx2 hops, {} s each …", o.floor_s);
+    let fl = floor::measure(&o.bin_dir.join("swarm"), &format!("{}-fl", o.domain), o.floor_s)?;
     let mut rows = Vec::new();
     for &m in &o.robots {
         eprintln!("swarm bench: realtime, {m} robot(s), {} s …", o.duration_s);
@@ -285,8 +366,11 @@ pub fn run(o: &BenchOptions, stop: &AtomicBool) -> Result<BenchReport, BenchErro
         scenario: "paper-sim".into(),
         record: o.record,
         realtime_duration_s: o.duration_s,
+        vs_floor: rows.iter().map(|x| RowVsFloor::of(x, &fl)).collect(),
+        lockstep_exchange_vs_floor: VsFloor::of(lockstep.exchange_p50_us, 3.0 * fl.hop.p50_us),
         realtime: rows,
         lockstep,
+        floor: fl,
     };
     let p = o.out.join("bench.json");
     std::fs::write(&p, serde_json::to_string_pretty(&r).expect("serialises"))
@@ -294,7 +378,7 @@ pub fn run(o: &BenchOptions, stop: &AtomicBool) -> Result<BenchReport, BenchErro
     Ok(r)
 }
 
-/// The bench as a table (Markdown, so it can go into the README as is).
+/// The bench as tables (Markdown, so they can go into the README as they are).
 pub fn table(r: &BenchReport) -> String {
     let m = &r.machine;
     let mut out = String::new();
@@ -303,26 +387,55 @@ pub fn table(r: &BenchReport) -> String {
         "Machine: {}, {} cores, {:.0} GiB, Linux {} (load average {:.2} at start)\n",
         m.cpu_model, m.cores, m.memory_gib, m.kernel, m.load_average_at_start
     );
+    out += &floor_table(&r.floor);
+    out += &realtime_table(r);
+    out += &vs_floor_table(r);
+    out += &lockstep_line(r);
+    out
+}
+
+/// The floor of the machine, measured in this bench.
+pub fn floor_table(f: &Floor) -> String {
+    let mut out = String::new();
+    let _ = writeln!(out, "Floor of this machine ({} s each, load average {:.2}):\n", f.seconds, f.load_average);
+    let _ = writeln!(out, "| bare loop | CPU cores | wake lateness p50 µs | p99 µs | max µs | misses |");
+    let _ = writeln!(out, "|---|---:|---:|---:|---:|---:|");
+    for (name, l) in [("1 kHz", &f.loop_1khz), ("50 Hz", &f.loop_50hz)] {
+        let _ = writeln!(
+            out,
+            "| {name} | {:.4} | {:.1} | {:.1} | {:.1} | {} |",
+            l.cpu_s_per_s, l.lateness_p50_us, l.lateness_p99_us, l.lateness_max_us, l.misses
+        );
+    }
+    let h = &f.hop;
     let _ = writeln!(
         out,
-        "Realtime {}, {} s per swarm size, recording {}:\n",
-        r.scenario,
-        r.realtime_duration_s,
-        if r.record { "on" } else { "off" }
+        "\niceoryx2 publish + event hop between two processes: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs ({} hops, {} lost).\n",
+        h.p50_us, h.p99_us, h.max_us, h.hops, h.lost
     );
+    out
+}
+
+fn realtime_table(r: &BenchReport) -> String {
+    let mut out = String::new();
+    let rec = if r.record { "on" } else { "off" };
+    let _ = writeln!(out, "Realtime {}, {} s per swarm size, recording {rec}:\n", r.scenario, r.realtime_duration_s);
     let _ = writeln!(
         out,
-        "| M | end-to-end p50 µs | p99 µs | max µs | s→c p99 µs | c→a p99 µs | world misses | sensor misses | agent misses | CPU s / sim s (loops) | CPU s / sim s (all) |"
+        "| M | load | end-to-end p50 µs | p99 µs | max µs | end-to-state p50 µs | s→c p50 µs | s→c p99 µs | c→a p99 µs | world misses | sensor misses | agent misses | CPU s / sim s (loops) | CPU s / sim s (all) |"
     );
-    let _ = writeln!(out, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(out, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for x in &r.realtime {
         let _ = writeln!(
             out,
-            "| {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {} | {} | {} | {:.3} | {:.3} |",
+            "| {} | {:.1} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {} | {} | {} | {:.3} | {:.3} |",
             x.robots,
+            x.load_average,
             x.end_to_end_p50_us,
             x.end_to_end_p99_us,
             x.end_to_end_max_us,
+            x.end_to_state_p50_us,
+            x.sensor_to_command_p50_us,
             x.sensor_to_command_p99_us,
             x.command_to_actuation_p99_us,
             x.world_deadline_misses,
@@ -332,25 +445,58 @@ pub fn table(r: &BenchReport) -> String {
             x.cpu_s_per_sim_s
         );
     }
-    let l = &r.lockstep;
+    out
+}
+
+/// `swarm / floor = ratio×`.
+fn cell(v: &VsFloor, digits: usize) -> String {
+    let ratio = v.ratio.map_or("—".to_string(), |x| format!("{x:.1}×"));
+    format!("{:.digits$} / {:.digits$} = {ratio}", v.swarm, v.floor)
+}
+
+fn vs_floor_table(r: &BenchReport) -> String {
+    let mut out = String::new();
+    let _ = writeln!(out, "\nThe same against the floor (swarm / floor = ratio):\n");
     let _ = writeln!(
         out,
-        "\nLock-step {} ({} robots, {} simulated s, median of {}): world loop {:.3} s = **{:.0}× real time** \
-(whole `swarm run` {:.3} s = {:.0}×; exchange per control tick p50 {:.0} µs); `swarm sim` {:.3} s = {:.0}×; digests {}.",
+        "| M | end-to-end p50 µs | end-to-end p99 µs | s→c p50 µs | s→c p99 µs | CPU cores (loops) | world misses |"
+    );
+    let _ = writeln!(out, "|---:|---:|---:|---:|---:|---:|---:|");
+    for v in &r.vs_floor {
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {} | {} | {} | {} |",
+            v.robots,
+            cell(&v.end_to_end_p50_us, 0),
+            cell(&v.end_to_end_p99_us, 0),
+            cell(&v.sensor_to_command_p50_us, 0),
+            cell(&v.sensor_to_command_p99_us, 0),
+            cell(&v.loop_cpu, 3),
+            cell(&v.world_deadline_misses, 0)
+        );
+    }
+    out
+}
+
+fn lockstep_line(r: &BenchReport) -> String {
+    let l = &r.lockstep;
+    format!(
+        "\nLock-step {} ({} robots, {} simulated s, median of {}, load average {:.1}): world loop {:.3} s = **{:.0}× real time** \
+(whole `swarm run` {:.3} s = {:.0}×; exchange per control tick p50 µs against 3 bare hops: {}); `swarm sim` {:.3} s = {:.0}×; digests {}.\n",
         l.scenario,
         l.robots,
         l.simulated_s,
         l.repeats,
+        l.load_average,
         l.world_loop_wall_s,
         l.lockstep_x,
         l.run_wall_s,
         l.lockstep_run_x,
-        l.exchange_p50_us,
+        cell(&r.lockstep_exchange_vs_floor, 0),
         l.sim_wall_s,
         l.sim_x,
         if l.digests_equal { "equal" } else { "DIFFER" }
-    );
-    out
+    )
 }
 
 #[cfg(test)]

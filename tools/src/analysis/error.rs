@@ -67,6 +67,8 @@ pub enum BenchError {
     NoSizes,
     #[error("--duration must be a positive number of seconds, got {0}")]
     BadDuration(f64),
+    #[error("--floor-duration must be a positive number of seconds, got {0}")]
+    BadFloorDuration(f64),
     /// The bench scenario with this many robots is not valid.
     #[error("bench scenario with {robots} robots: {error}")]
     Scenario { robots: usize, error: ScenarioError },
@@ -84,6 +86,9 @@ pub enum BenchError {
     NoLatency(PathBuf),
     #[error("no world statistics")]
     NoWorldStatistics,
+    /// Measuring the machine's floor failed.
+    #[error("measuring the floor: {0}")]
+    Floor(String),
     #[error(transparent)]
     File(#[from] FileError),
 }

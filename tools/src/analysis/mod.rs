@@ -1,9 +1,10 @@
 //! Working with finished runs and measuring them: figures ([`plot`]), CSV export ([`export`]),
-//! a run directory's report ([`report`]), the benchmark ([`bench`]) and the soak ([`soak`]).
+//! a run directory's report ([`report`]), the benchmark ([`bench`]) with the machine's floor ([`floor`]) and the soak ([`soak`]).
 
 pub mod bench;
 mod error;
 pub mod export;
+pub mod floor;
 pub mod plot;
 pub mod report;
 pub mod soak;

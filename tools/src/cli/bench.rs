@@ -31,6 +31,9 @@ pub struct BenchArgs {
     /// Do not record the runs to record.mcap.
     #[arg(long)]
     pub no_record: bool,
+    /// Seconds of each floor measurement (bare 1 kHz / 50 Hz loops, iceoryx2 hop pings).
+    #[arg(long, default_value_t = 3.0)]
+    pub floor_duration: f64,
 }
 
 pub fn run(b: BenchArgs) -> anyhow::Result<()> {
@@ -44,9 +47,22 @@ pub fn run(b: BenchArgs) -> anyhow::Result<()> {
         domain: b.domain,
         bin_dir: launcher::default_bin_dir(),
         record: !b.no_record,
+        floor_s: b.floor_duration,
     };
     let r = bench::run(&o, stop)?;
     print!("{}", bench::table(&r));
     println!("\nwritten: {}", o.out.join("bench.json").display());
     Ok(())
+}
+
+#[derive(Args)]
+pub struct FloorEchoArgs {
+    /// iceoryx2 domain of the ping.
+    #[arg(long)]
+    pub domain: String,
+}
+
+/// `swarm floor-echo` (hidden): the far end of the bench's hop floor.
+pub fn floor_echo(a: FloorEchoArgs) -> anyhow::Result<()> {
+    Ok(crate::analysis::floor::serve_echo(&a.domain)?)
 }
