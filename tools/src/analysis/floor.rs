@@ -127,7 +127,23 @@ pub fn measure(swarm_bin: &Path, domain: &str, seconds: f64) -> Result<Floor, Be
 /// each round trip are one hop.
 pub fn event_hop(swarm_bin: &Path, domain: &str, count: u64) -> Result<HopFloor, BenchError> {
     let err = |e: ipc::IpcError| BenchError::Floor(e.to_string());
-    let node = ipc::create_node(&ipc::domain_config(domain).map_err(err)?, "floor-ping").map_err(err)?;
+    let cfg = ipc::domain_config(domain).map_err(err)?;
+    let result = ping_echo(swarm_bin, domain, &cfg, count);
+    // both processes' ports are gone: nothing of the domain stays behind
+    if !ipc::domain_is_busy(&cfg).unwrap_or(true) {
+        let _ = ipc::remove_domain_files(domain);
+    }
+    result
+}
+
+fn ping_echo(
+    swarm_bin: &Path,
+    domain: &str,
+    cfg: &iceoryx2::config::Config,
+    count: u64,
+) -> Result<HopFloor, BenchError> {
+    let err = |e: ipc::IpcError| BenchError::Floor(e.to_string());
+    let node = ipc::create_node(cfg, "floor-ping").map_err(err)?;
     let ping = ipc::odometry_publisher(&node, 0).map_err(err)?;
     let pong = ipc::command_subscriber(&node, 0).map_err(err)?;
     let mut child = spawn_echo(swarm_bin, domain)?;

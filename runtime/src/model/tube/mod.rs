@@ -100,6 +100,7 @@ const GRID_MAX_CELLS: usize = 8_192;
 /// Most discrete local minima kept for refinement in one projection.
 const MAX_MINIMA: usize = 8;
 
+mod memo;
 mod projection;
 mod spline;
 mod table;
@@ -156,6 +157,8 @@ pub struct CurveTube {
     /// Super-chunks of SUPER chunks: bounding circle (x, y, radius) (m).
     sup: Vec<(f64, f64, f64)>,
     grid: Grid,
+    /// Identity for the projection memo ([`memo`]).
+    id: u64,
 }
 
 impl fmt::Debug for CurveTube {

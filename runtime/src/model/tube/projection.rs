@@ -291,6 +291,11 @@ impl CurveTube {
     /// of an open tube, so s < 0 before the start and s > L after the end; s ∈ [0, L) closed).
     /// All lengths in m.
     pub fn project(&self, p: &Vector2<f64>) -> Projection {
+        super::memo::project(self.id, p, || self.project_uncached(p))
+    }
+
+    /// [`CurveTube::project`] without the memo.
+    pub fn project_uncached(&self, p: &Vector2<f64>) -> Projection {
         let (s, m, t_c) = match self.nearest(p) {
             Foot::Curve(u, k) => {
                 let last = self.tab_u.len() - 1;

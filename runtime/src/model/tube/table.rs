@@ -87,6 +87,7 @@ impl CurveTube {
             ch_r,
             sup,
             grid,
+            id: memo::new_id(),
         })
     }
 

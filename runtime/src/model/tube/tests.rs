@@ -568,3 +568,23 @@ fn builtin_tube_report() {
     println!("robotarium: L = {:.4} m, min curvature radius {rb:.4} m at s = {sb:.3} m", b.length());
     assert!(rb > 0.3);
 }
+
+#[test]
+fn the_projection_memo_returns_exactly_the_uncached_value_per_tube() {
+    let (a, b) = (paper_sim(), sine_tube());
+    let mut rng = 0x1234_5678_u64;
+    let mut next = || {
+        rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (rng >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for _ in 0..3000 {
+        let p = v(-2.0 + 24.0 * next(), -3.0 + 6.0 * next());
+        for _ in 0..2 {
+            // the same point on two tubes: each gets its own
+            assert_eq!(a.project(&p), a.project_uncached(&p));
+            assert_eq!(b.project(&p), b.project_uncached(&p));
+        }
+        // a clone is the same geometry: the memo may serve it
+        assert_eq!(a.clone().project(&p), a.project_uncached(&p));
+    }
+}
