@@ -146,8 +146,14 @@ fn check_run(dir: &Path, robots: usize) -> (LatencyReport, Vec<Applied>) {
     assert_eq!(r.deadline_misses["robot_agent"], agent_misses);
     assert_eq!(r.deadline_misses["world"], world["deadline_misses"].as_u64().unwrap());
 
-    // per sample: end_to_end ≥ sensor_to_command + command_to_actuation, each part from the stamps
-    for a in &rows {
+    per_sample(&rows);
+    (r, rows)
+}
+
+/// Per sample: end_to_end ≥ sensor_to_command + command_to_actuation, each part from the
+/// stamps, and the causal chain of the stamps.
+fn per_sample(rows: &[Applied]) {
+    for a in rows {
         assert!(a.e2e >= a.s2c + a.c2a, "end_to_end {} < {} + {}", a.e2e, a.s2c, a.c2a);
         // the controller step lies between receiving the inputs and publishing the command
         assert!(a.s2c >= a.compute, "sensor_to_command {} < compute {}", a.s2c, a.compute);
@@ -163,7 +169,6 @@ fn check_run(dir: &Path, robots: usize) -> (LatencyReport, Vec<Applied>) {
         assert!(a.state_pub >= a.applied && a.e2s >= a.e2e, "end_to_state {} < end_to_end {}", a.e2s, a.e2e);
         assert_eq!(a.e2s, a.state_pub - a.state_wall);
     }
-    (r, rows)
 }
 
 /// Realtime: each command acts at the instant it became visible (its publish stamp), inside
