@@ -293,6 +293,10 @@ fn swarm_bench_writes_its_table_and_json() {
         assert!(row["end_to_end_p50_us"].as_f64() <= row["end_to_end_p99_us"].as_f64());
         assert!(row["world_deadline_misses"].is_u64());
         assert!(row["commands_applied"].as_u64().unwrap() > 0);
+        // start-up CPU of the swarm's processes (not the recorder's)
+        assert!(row["startup_cpu_ms_max"].as_f64().unwrap() >= row["startup_cpu_ms_mean"].as_f64().unwrap());
+        let who = row["startup_cpu_max_process"].as_str().unwrap();
+        assert!(who == "world" || who == "relative_sensor" || who.starts_with("robot_agent-"), "{who}");
     }
     // the floor, measured in the same bench, and every realtime row against it
     let f = &v["floor"];

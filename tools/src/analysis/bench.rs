@@ -115,9 +115,27 @@ pub struct RealtimeRow {
     pub loop_cpu_s: f64,
     /// `loop_cpu_s` per simulated second (= cores busy on average while running).
     pub loop_cpu_s_per_sim_s: f64,
+    /// Start-up CPU per swarm process (world, sensor, agents: CPU over its life − its loop's), ms:
+    /// mean and largest, and which process had the largest.
+    pub startup_cpu_ms_mean: f64,
+    pub startup_cpu_ms_max: f64,
+    pub startup_cpu_max_process: String,
     /// 1-minute load average when the run started.
     pub load_average: f64,
     pub run_dir: PathBuf,
+}
+
+/// Start-up CPU of the swarm's processes (ms): (mean, max, name of the max). The recorder, which
+/// measures no loop, is left out.
+fn startup_cpu(processes: &[swarm_runtime::launch::ProcessStats]) -> (f64, f64, String) {
+    let costs: Vec<(f64, &str)> = processes
+        .iter()
+        .filter(|p| p.node.loop_cpu_s() > 0.0)
+        .map(|p| ((report::cpu_s(p) - p.node.loop_cpu_s()).max(0.0) * 1e3, p.name.as_str()))
+        .collect();
+    let mean = costs.iter().map(|c| c.0).sum::<f64>() / costs.len().max(1) as f64;
+    let max = costs.iter().copied().max_by(|a, b| a.0.total_cmp(&b.0)).unwrap_or((0.0, ""));
+    (mean, max.0, max.1.to_string())
 }
 
 /// A swarm figure beside its floor on this machine.
@@ -262,6 +280,7 @@ pub fn realtime_row(o: &BenchOptions, m: usize, stop: &AtomicBool) -> Result<Rea
     let cpu_s: f64 = run.processes.iter().map(report::cpu_s).sum();
     let loop_cpu_s: f64 = run.processes.iter().map(|p| p.node.loop_cpu_s()).sum();
     let per = |x: f64| if simulated_s > 0.0 { x / simulated_s } else { 0.0 };
+    let (startup_cpu_ms_mean, startup_cpu_ms_max, startup_cpu_max_process) = startup_cpu(&run.processes);
     Ok(RealtimeRow {
         robots: m,
         simulated_s,
@@ -284,6 +303,9 @@ pub fn realtime_row(o: &BenchOptions, m: usize, stop: &AtomicBool) -> Result<Rea
         cpu_s_per_sim_s: per(cpu_s),
         loop_cpu_s,
         loop_cpu_s_per_sim_s: per(loop_cpu_s),
+        startup_cpu_ms_mean,
+        startup_cpu_ms_max,
+        startup_cpu_max_process,
         load_average,
         run_dir: out.run_dir,
     })
@@ -422,13 +444,13 @@ fn realtime_table(r: &BenchReport) -> String {
     let _ = writeln!(out, "Realtime {}, {} s per swarm size, recording {rec}:\n", r.scenario, r.realtime_duration_s);
     let _ = writeln!(
         out,
-        "| M | load | end-to-end p50 µs | p99 µs | max µs | end-to-state p50 µs | s→c p50 µs | s→c p99 µs | c→a p99 µs | world misses | sensor misses | agent misses | CPU s / sim s (loops) | CPU s / sim s (all) |"
+        "| M | load | end-to-end p50 µs | p99 µs | max µs | end-to-state p50 µs | s→c p50 µs | s→c p99 µs | c→a p99 µs | world misses | sensor misses | agent misses | CPU s / sim s (loops) | CPU s / sim s (all) | start-up CPU ms per process (mean / max) |"
     );
-    let _ = writeln!(out, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(out, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for x in &r.realtime {
         let _ = writeln!(
             out,
-            "| {} | {:.1} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {} | {} | {} | {:.3} | {:.3} |",
+            "| {} | {:.1} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {} | {} | {} | {:.3} | {:.3} | {:.0} / {:.0} ({}) |",
             x.robots,
             x.load_average,
             x.end_to_end_p50_us,
@@ -442,7 +464,10 @@ fn realtime_table(r: &BenchReport) -> String {
             x.relative_sensor_deadline_misses,
             x.agent_deadline_misses,
             x.loop_cpu_s_per_sim_s,
-            x.cpu_s_per_sim_s
+            x.cpu_s_per_sim_s,
+            x.startup_cpu_ms_mean,
+            x.startup_cpu_ms_max,
+            x.startup_cpu_max_process
         );
     }
     out
