@@ -254,8 +254,9 @@ impl<'a> WorldNode<'a> {
     }
 
     /// Realtime, at the end of step k: every command that became visible during it (publish
-    /// stamp in [t_k, t_{k+1}); a stamp later than now counts as now) acts from that instant on;
-    /// one visible after t_{k+1} (the world woke late) waits for its own step.
+    /// stamp in [t_k, t_{k+1}); an older stamp counts as t_k) acts from that instant on; one
+    /// visible after t_{k+1} (the world woke late) waits for its own step; a stamp later than
+    /// now (a foreign publisher's clock) acts from t_{k+1}.
     fn realtime_commands(&mut self) -> anyhow::Result<()> {
         let Some(pacer) = self.pacer.as_ref() else { return Ok(()) };
         let step = self.samples.step;
@@ -267,12 +268,14 @@ impl<'a> WorldNode<'a> {
             got.append(&mut self.deferred[i]);
             self.ports.commands[i].drain(|c| got.push(*c))?;
             for c in &got {
-                let visible = c.header.publish_time_ns.min(now).max(start);
-                if visible >= end {
+                let stamp = c.header.publish_time_ns;
+                if (end..=now).contains(&stamp) {
                     self.deferred[i].push(*c);
-                } else {
-                    self.apply(i, c, visible, visible - start)?;
+                    continue;
                 }
+                // a stamp in the future cannot be true: it acts from the end of this step
+                let visible = if stamp > now { end } else { stamp.max(start) };
+                self.apply(i, c, visible, visible - start)?;
             }
             self.scratch = got;
         }
