@@ -261,12 +261,13 @@ impl<'a> WorldNode<'a> {
         let Some(pacer) = self.pacer.as_ref() else { return Ok(()) };
         let step = self.samples.step;
         let (start, end) = (pacer.scheduled_ns(step), pacer.scheduled_ns(step + 1));
-        let now = ipc::monotonic_ns();
         for i in 0..self.ports.commands.len() {
             let mut got = std::mem::take(&mut self.scratch);
             got.clear();
             got.append(&mut self.deferred[i]);
             self.ports.commands[i].drain(|c| got.push(*c))?;
+            // after the drain: every stamp of a sample received is at most this
+            let now = ipc::monotonic_ns();
             for c in &got {
                 let stamp = c.header.publish_time_ns;
                 if (end..=now).contains(&stamp) {
