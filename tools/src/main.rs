@@ -3,7 +3,7 @@
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 use swarm_tools::cli::{self, *};
 
 #[derive(Parser)]
@@ -51,6 +51,16 @@ enum Cmd {
     /// The second process of `swarm bench`'s iceoryx2 hop floor (answers pings in --domain).
     #[command(hide = true)]
     FloorEcho(bench::FloorEchoArgs),
+    /// The rate a service's samples are published at (like `ros2 topic hz`).
+    Hz(hz::HzArgs),
+    /// The bytes per second a service carries (like `ros2 topic bw`).
+    Bw(bw::BwArgs),
+    /// Draw a run in the browser: replay a run directory, or follow a live run (--live).
+    View(view::ViewArgs),
+    /// Print the shell completion script (e.g. `swarm completions bash > /etc/bash_completion.d/swarm`).
+    Completions(completions::CompletionsArgs),
+    /// Print the man page (roff; `swarm man | man -l -`).
+    Man,
     /// Print or check a scenario.
     Scenario {
         #[command(subcommand)]
@@ -59,6 +69,7 @@ enum Cmd {
 }
 
 fn main() -> ExitCode {
+    swarm_tools::live::init_tracing();
     let result = match Cli::parse().cmd {
         Cmd::Sim(a) => cli::sim::run(a),
         Cmd::Run(a) => cli::run::run(a),
@@ -73,6 +84,11 @@ fn main() -> ExitCode {
         Cmd::Report(a) => cli::report::run(a),
         Cmd::Bench(a) => cli::bench::run(a),
         Cmd::FloorEcho(a) => cli::bench::floor_echo(a),
+        Cmd::Hz(a) => cli::hz::run(a),
+        Cmd::Bw(a) => cli::bw::run(a),
+        Cmd::View(a) => cli::view::run(a),
+        Cmd::Completions(a) => cli::completions::completions(a, Cli::command()),
+        Cmd::Man => cli::completions::man(Cli::command()),
         Cmd::Scenario { cmd } => cli::scenario::run(cmd),
     };
     match result {

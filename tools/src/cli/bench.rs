@@ -26,7 +26,7 @@ pub struct BenchArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Prefix of the runs' iceoryx2 domains.
-    #[arg(long, default_value = "bench")]
+    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN, env = "SWARM_DOMAIN")]
     pub domain: String,
     /// Do not record the runs to record.mcap.
     #[arg(long)]
@@ -34,6 +34,13 @@ pub struct BenchArgs {
     /// Seconds of each floor measurement (bare 1 kHz / 50 Hz loops, iceoryx2 hop pings).
     #[arg(long, default_value_t = 3.0)]
     pub floor_duration: f64,
+    /// Print the report as one JSON object (bench.json) instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Instead of the bench: M robots without and with a Foxglove live view (world deadline
+    /// misses, jitter, CPU), to check that the live view does not slow the world.
+    #[arg(long, value_name = "M")]
+    pub live_overhead: Option<usize>,
 }
 
 pub fn run(b: BenchArgs) -> anyhow::Result<()> {
@@ -49,7 +56,24 @@ pub fn run(b: BenchArgs) -> anyhow::Result<()> {
         record: !b.no_record,
         floor_s: b.floor_duration,
     };
-    let r = bench::run(&o, stop)?;
+    if let Some(m) = b.live_overhead {
+        let r = crate::analysis::live_bench::foxglove_overhead(&o, m, stop)?;
+        if b.json {
+            println!("{}", serde_json::to_string(&r).expect("serialises"));
+        } else {
+            print!("{}", crate::analysis::live_bench::table(&r));
+        }
+        return Ok(());
+    }
+    let watch =
+        crate::live::dirs::DirWatch::start(o.out.clone(), !b.json && crate::live::progress::stdout_is_terminal());
+    let r = bench::run(&o, stop);
+    watch.finish();
+    let r = r?;
+    if b.json {
+        println!("{}", serde_json::to_string(&r).expect("serialises"));
+        return Ok(());
+    }
     print!("{}", bench::table(&r));
     println!("\nwritten: {}", o.out.join("bench.json").display());
     Ok(())
