@@ -58,6 +58,9 @@ enum Cmd {
     /// The agents host of a split run: the chosen robots' agents and a bridge to the world
     /// host (`swarm run --remote-agents` there).
     Agents(agents::AgentsArgs),
+    /// The second process of `swarm bench`'s iceoryx2 hop floor (answers pings in --domain).
+    #[command(hide = true)]
+    FloorEcho(bench::FloorEchoArgs),
     /// The rate a service's samples are published at (like `ros2 topic hz`).
     Hz(hz::HzArgs),
     /// The bytes per second a service carries (like `ros2 topic bw`).
@@ -93,6 +96,7 @@ fn main() -> ExitCode {
         Cmd::Bench(a) => cli::bench::run(a),
         Cmd::Bridge(a) => cli::bridge::run(a),
         Cmd::Agents(a) => cli::agents::run(a),
+        Cmd::FloorEcho(a) => cli::bench::floor_echo(a),
         Cmd::Hz(a) => cli::hz::run(a),
         Cmd::Bw(a) => cli::bw::run(a),
         Cmd::View(a) => cli::view::run(a),

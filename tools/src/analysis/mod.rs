@@ -1,10 +1,11 @@
 //! Working with finished runs and measuring them: figures ([`plot`]), CSV export ([`export`]),
-//! a run directory's report ([`report`]), the benchmark ([`bench`]) and the soak ([`soak`]).
+//! a run directory's report ([`report`]), the benchmark ([`bench`]) with the machine's floor ([`floor`]) and the soak ([`soak`]).
 
 pub mod bench;
 pub mod bench_remote;
 mod error;
 pub mod export;
+pub mod floor;
 pub mod live_bench;
 pub mod paper_figs;
 pub mod plot;

@@ -31,6 +31,9 @@ pub struct BenchArgs {
     /// Do not record the runs to record.mcap.
     #[arg(long)]
     pub no_record: bool,
+    /// Seconds of each floor measurement (bare 1 kHz / 50 Hz loops, iceoryx2 hop pings).
+    #[arg(long, default_value_t = 3.0)]
+    pub floor_duration: f64,
     /// Print the report as one JSON object (bench.json) instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -59,6 +62,7 @@ pub fn run(b: BenchArgs) -> anyhow::Result<()> {
         domain: b.domain,
         bin_dir: launcher::default_bin_dir(),
         record: !b.no_record,
+        floor_s: b.floor_duration,
     };
     if let Some(m) = b.live_overhead {
         let r = crate::analysis::live_bench::foxglove_overhead(&o, m, stop)?;
@@ -97,4 +101,16 @@ fn remote(b: BenchArgs, stop: &std::sync::atomic::AtomicBool) -> anyhow::Result<
     print!("{}", bench_remote::table(&r));
     println!("\nwritten: {}", o.out.join("bench_remote.json").display());
     Ok(())
+}
+
+#[derive(Args)]
+pub struct FloorEchoArgs {
+    /// iceoryx2 domain of the ping.
+    #[arg(long)]
+    pub domain: String,
+}
+
+/// `swarm floor-echo` (hidden): the far end of the bench's hop floor.
+pub fn floor_echo(a: FloorEchoArgs) -> anyhow::Result<()> {
+    Ok(crate::analysis::floor::serve_echo(&a.domain)?)
 }
