@@ -20,6 +20,10 @@ use swarm_runtime::scenario::{Prepared, RobotTopic};
 
 use crate::{DeferredMetrics, World};
 
+mod command_check;
+pub use command_check::{CommandCheck, CommandRejection};
+use swarm_runtime::node::stats::CommandRejections;
+
 /// The figures of the world's statistics that the task knows, [`Plant::stats`] (defined with the
 /// statistics file, `swarm_runtime::node::stats`).
 pub use swarm_runtime::node::stats::PlantStats;
@@ -53,14 +57,14 @@ pub enum CommandOutcome {
     NoCommand,
     /// Lock-step: the robot has passed; its agent's commands are not taken.
     Inactive,
+    /// Failed the world's guard ([`CommandCheck`]): counted, never applied; the held command
+    /// stays and keeps ageing.
+    Rejected(CommandRejection),
 }
 
 /// What [`Plant::command`] refuses.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum PlantError {
-    /// Lock-step: an awaited agent answered a tick other than the current one.
-    #[error("lockstep: robot {robot} answered t = {answered_ns} ns for tick t = {tick_ns} ns")]
-    WrongTick { robot: usize, answered_ns: u64, tick_ns: u64 },
     /// A command for a robot the scenario does not have.
     #[error("command for robot {robot}, but the scenario has {robots} robots")]
     NoSuchRobot { robot: usize, robots: usize },
@@ -91,6 +95,10 @@ pub struct Plant<'a> {
     table: Vec<RobotTruth>,
     /// Time of the newest truth sample [`Plant::begin_step`] gave out.
     last_truth_ns: Option<u64>,
+    /// The guard on commands, and per robot what it rejected (and the newest rejected id).
+    check: CommandCheck,
+    rejected: Vec<CommandRejections>,
+    last_rejected_id: Vec<Option<(u64, u64)>>,
 }
 
 impl<'a> Plant<'a> {
@@ -113,6 +121,9 @@ impl<'a> Plant<'a> {
             commands_from: vec![0; n],
             table: vec![RobotTruth::default(); n],
             last_truth_ns: None,
+            check: CommandCheck::new(sc, lockstep),
+            rejected: vec![CommandRejections::default(); n],
+            last_rejected_id: vec![None; n],
         }
     }
 
@@ -212,10 +223,10 @@ impl<'a> Plant<'a> {
     }
 
     /// A command from robot `robot`'s agent at the current step. Ignores the command already
-    /// taken (same seq and publish time); in lock-step, an agent waited for must answer the
-    /// current tick (`header.sample_time_ns` = the tick), a given-up one is taken as it comes and
-    /// waited for again. A `FLAG_NO_COMMAND` command keeps the held one. Otherwise the watchdog
-    /// ages it by its tick and the robot's command is set.
+    /// taken (same seq and publish time). Rejects (counts, never applies) what fails the guard
+    /// ([`CommandCheck`]): in lock-step an agent waited for must answer the current tick; a
+    /// given-up one is taken as it comes and waited for again. A `FLAG_NO_COMMAND` command keeps
+    /// the held one. Otherwise the watchdog ages it by its tick and the robot's command is set.
     pub fn command(&mut self, robot: usize, c: &Command) -> Result<CommandOutcome, PlantError> {
         if robot >= self.robots() {
             return Err(PlantError::NoSuchRobot { robot, robots: self.robots() });
@@ -224,12 +235,12 @@ impl<'a> Plant<'a> {
             return Ok(CommandOutcome::Inactive);
         }
         let id = (c.header.seq, c.header.publish_time_ns);
-        if self.last_command_id[robot] == Some(id) {
+        if self.last_command_id[robot] == Some(id) || self.last_rejected_id[robot] == Some(id) {
             return Ok(CommandOutcome::Duplicate);
         }
         let t_ns = self.world.time_ns();
-        if self.lockstep && !self.given_up[robot] && c.header.sample_time_ns != t_ns {
-            return Err(PlantError::WrongTick { robot, answered_ns: c.header.sample_time_ns, tick_ns: t_ns });
+        if let Err(why) = self.check.check(c, t_ns, self.lockstep && !self.given_up[robot]) {
+            return Ok(self.reject(robot, id, why));
         }
         self.given_up[robot] = false;
         self.last_command_id[robot] = Some(id);
@@ -243,6 +254,16 @@ impl<'a> Plant<'a> {
         } else {
             Ok(CommandOutcome::Stale)
         }
+    }
+
+    /// Counts a rejected command (event `command_rejected` for the first of each robot and reason).
+    fn reject(&mut self, robot: usize, id: (u64, u64), (why, detail): (CommandRejection, String)) -> CommandOutcome {
+        self.last_rejected_id[robot] = Some(id);
+        if why.count(&mut self.rejected[robot]) == 1 {
+            let detail = format!("{}: {detail}; the robot keeps its last good command", why.key());
+            self.events.push(FaultEvent::at(self.world.time_ns(), Some(robot), FaultKind::CommandRejected, detail));
+        }
+        CommandOutcome::Rejected(why)
     }
 
     /// Realtime: `count` more commands of robot `robot` arrived during the step and were
@@ -317,6 +338,7 @@ impl<'a> Plant<'a> {
     pub fn fault_counters(&self) -> FaultCounters {
         let mut c = *self.watchdog.counters();
         c.odometry_frozen_steps = self.odometry_faults.frozen_steps();
+        c.commands_rejected = self.rejected.iter().map(|r| r.total).sum();
         c
     }
 
@@ -337,6 +359,7 @@ impl<'a> Plant<'a> {
             speed_final: robots.iter().map(|r| r.v.norm()).collect(),
             mean_progress_m: progress / self.robots() as f64,
             simulated_s: self.world.time_ns() as f64 * 1e-9,
+            commands_rejected: self.rejected.clone(),
         }
     }
 }
@@ -376,17 +399,25 @@ mod tests {
     }
 
     #[test]
-    fn a_lockstep_command_for_another_tick_is_an_error_naming_robot_and_ticks() {
+    fn a_lockstep_command_for_another_tick_is_rejected_and_counted() {
         let prep = prep(1.0);
         let mut p = Plant::new(&prep, true);
         let mut s = StepSamples::default();
         p.begin_step(&mut s);
         to_next_tick(&mut p, &mut s);
         assert_eq!(s.t_ns, TICK_NS);
-        let e = p.command(2, &cmd(0, 0, [0.1, 0.0])).unwrap_err();
-        assert_eq!(e, PlantError::WrongTick { robot: 2, answered_ns: 0, tick_ns: TICK_NS });
-        assert_eq!(e.to_string(), "lockstep: robot 2 answered t = 0 ns for tick t = 20000000 ns");
-        assert_eq!(p.command(2, &cmd(TICK_NS, 1, [0.1, 0.0])), Ok(CommandOutcome::Applied));
+        let wrong = Ok(CommandOutcome::Rejected(CommandRejection::WrongTick));
+        assert_eq!(p.command(2, &cmd(0, 0, [0.1, 0.0])), wrong);
+        assert_eq!(p.command(2, &cmd(0, 0, [0.1, 0.0])), Ok(CommandOutcome::Duplicate), "counted once");
+        assert_eq!(p.command(2, &cmd(TICK_NS + 1, 1, [0.1, 0.0])), wrong);
+        let e = p.events().iter().find(|e| e.event == FaultKind::CommandRejected).unwrap();
+        assert!(e.detail.contains("answered t = 0 ns for the current tick t = 20000000 ns"), "{e:?}");
+        assert_eq!(p.events().len(), 1, "one event per robot and reason");
+        let st = p.stats();
+        assert_eq!((st.commands_rejected[2].total, st.commands_rejected[2].wrong_tick), (2, 2));
+        assert_eq!(p.fault_counters().commands_rejected, 2);
+        assert_eq!(p.world().robots()[2].a, Vector2::zeros(), "never applied");
+        assert_eq!(p.command(2, &cmd(TICK_NS, 2, [0.1, 0.0])), Ok(CommandOutcome::Applied));
         assert!(matches!(p.command(9, &cmd(TICK_NS, 1, [0.0; 2])), Err(PlantError::NoSuchRobot { robot: 9, .. })));
     }
 
@@ -462,7 +493,7 @@ mod tests {
         assert_eq!(p.fault_counters().commands_resumed, 1);
         // revived: waited for again, so it must answer this tick from now on
         to_next_tick(&mut p, &mut s);
-        assert!(p.command(1, &cmd(0, 1, [0.0; 2])).is_err());
+        assert_eq!(p.command(1, &cmd(0, 1, [0.0; 2])), Ok(CommandOutcome::Rejected(CommandRejection::WrongTick)));
     }
 
     #[test]

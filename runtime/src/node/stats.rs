@@ -198,6 +198,30 @@ pub struct PlantStats {
     pub mean_progress_m: f64,
     /// Simulated time now (s).
     pub simulated_s: f64,
+    /// Per robot: commands the world rejected, per reason (docs/MODEL.md §8.7).
+    #[serde(default)]
+    pub commands_rejected: Vec<CommandRejections>,
+}
+
+/// Commands of one robot the world rejected (`swarm_world::task::CommandRejection`), per reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CommandRejections {
+    /// All reasons together.
+    pub total: u64,
+    /// a_c not finite (NaN, ±inf).
+    pub nonfinite: u64,
+    /// |a_c| above the scenario's a_max.
+    pub too_large: u64,
+    /// Stamped for a tick that does not exist: off the control-tick grid, ahead of the world's
+    /// clock, or (lock-step, awaited robot) not the current tick.
+    pub wrong_tick: u64,
+}
+
+impl CommandRejections {
+    /// (reason, count) of every reason, as `swarm run` prints them.
+    pub fn reasons(&self) -> [(&'static str, u64); 3] {
+        [("nonfinite", self.nonfinite), ("too large", self.too_large), ("wrong tick", self.wrong_tick)]
+    }
 }
 
 /// The relative sensor's figures.

@@ -126,8 +126,21 @@ pub fn wait_until_domain_empty(domain: &str, timeout: Duration) -> Vec<ipc::Aliv
 }
 
 /// What the agents reported about their inputs, one line per robot with a problem: rejected
-/// samples per stream and reason, silent streams (and when), fallback ticks.
+/// samples per stream and reason, silent streams (and when), fallback ticks; then the commands
+/// the world rejected, one line per robot.
 pub fn input_report(stats: &[ProcessStats]) -> Vec<String> {
+    let mut out = agent_input_report(stats);
+    for w in stats.iter().filter_map(ProcessStats::world) {
+        for (robot, r) in w.plant.commands_rejected.iter().enumerate().filter(|(_, r)| r.total > 0) {
+            let why: Vec<String> =
+                r.reasons().iter().filter(|(_, n)| *n > 0).map(|(k, n)| format!("{n} {k}")).collect();
+            out.push(format!("robot {robot}: {} command(s) rejected by the world ({})", r.total, why.join(", ")));
+        }
+    }
+    out
+}
+
+fn agent_input_report(stats: &[ProcessStats]) -> Vec<String> {
     let mut out = Vec::new();
     for s in stats {
         let Some(robot) = s.name.strip_prefix("robot_agent-") else { continue };

@@ -62,11 +62,27 @@ pub struct WatchdogSpec {
     /// Lockstep only: wall-clock seconds the world waits at a control tick for an agent that
     /// neither answers nor is reported dead before it stops waiting for it.
     pub lockstep_wait_s: f64,
+    /// a_max, the physical bound on a command's acceleration |a_c| (m/s²): the world rejects a
+    /// command above it (docs/MODEL.md §8.7). Default [`DEFAULT_A_MAX_MPS2`].
+    pub a_max_mps2: f64,
 }
+
+/// Default a_max (m/s², ≈ 100 g): no wheeled robot accelerates like this, and it is ten times the
+/// worst case of the paper's acceleration law with paper-sim's gains (k_v·2v_m + 2v_m/T = 104 m/s²).
+pub const DEFAULT_A_MAX_MPS2: f64 = 1000.0;
+
+/// Longest `watchdog.lockstep_wait_s` (s, one day): a wait longer than that is a typo, and
+/// `Duration::from_secs_f64` panics on huge values.
+pub const MAX_LOCKSTEP_WAIT_S: f64 = 86_400.0;
 
 impl Default for WatchdogSpec {
     fn default() -> Self {
-        Self { command_timeout_periods: 5, fallback: Fallback::Brake, lockstep_wait_s: 10.0 }
+        Self {
+            command_timeout_periods: 5,
+            fallback: Fallback::Brake,
+            lockstep_wait_s: 10.0,
+            a_max_mps2: DEFAULT_A_MAX_MPS2,
+        }
     }
 }
 
@@ -145,11 +161,14 @@ pub fn validate_watchdog(w: &WatchdogSpec) -> Result<(), FieldError> {
     if w.command_timeout_periods == 0 {
         return Err(("watchdog.command_timeout_periods".into(), "must be at least 1".into()));
     }
-    if !(w.lockstep_wait_s.is_finite() && w.lockstep_wait_s > 0.0) {
+    if !(w.lockstep_wait_s.is_finite() && w.lockstep_wait_s > 0.0 && w.lockstep_wait_s <= MAX_LOCKSTEP_WAIT_S) {
         return Err((
             "watchdog.lockstep_wait_s".into(),
-            format!("must be a positive number, got {}", w.lockstep_wait_s),
+            format!("must be a positive number of seconds ≤ {MAX_LOCKSTEP_WAIT_S}, got {}", w.lockstep_wait_s),
         ));
+    }
+    if !(w.a_max_mps2.is_finite() && w.a_max_mps2 > 0.0) {
+        return Err(("watchdog.a_max_mps2".into(), format!("must be a positive number, got {}", w.a_max_mps2)));
     }
     Ok(())
 }
@@ -289,11 +308,14 @@ pub enum FaultKind {
     RestartFailed,
     /// The launcher's pipe closed; the world stopped early (world).
     LauncherGone,
+    /// The world rejected a command (non-finite, above a_max, or for a tick that does not
+    /// exist); the first of each robot and reason (world).
+    CommandRejected,
 }
 
 impl FaultKind {
     /// Every kind, in declaration order.
-    pub const ALL: [FaultKind; 12] = [
+    pub const ALL: [FaultKind; 13] = [
         FaultKind::AgentDied,
         FaultKind::AgentRestarted,
         FaultKind::AgentUnresponsive,
@@ -306,6 +328,7 @@ impl FaultKind {
         FaultKind::ProcessFailed,
         FaultKind::RestartFailed,
         FaultKind::LauncherGone,
+        FaultKind::CommandRejected,
     ];
 
     /// The name in `events.json`: `agent_died`, `fallback`, ….
@@ -323,6 +346,7 @@ impl FaultKind {
             FaultKind::ProcessFailed => "process_failed",
             FaultKind::RestartFailed => "restart_failed",
             FaultKind::LauncherGone => "launcher_gone",
+            FaultKind::CommandRejected => "command_rejected",
         }
     }
 }
@@ -379,6 +403,8 @@ pub struct FaultCounters {
     pub agent_deaths: u64,
     /// Agent processes restarted (launcher).
     pub agent_restarts: u64,
+    /// Commands the world rejected (non-finite, above a_max, for a tick that does not exist).
+    pub commands_rejected: u64,
 }
 
 impl FaultCounters {
@@ -394,6 +420,7 @@ impl FaultCounters {
         self.commands_resumed += o.commands_resumed;
         self.agent_deaths += o.agent_deaths;
         self.agent_restarts += o.agent_restarts;
+        self.commands_rejected += o.commands_rejected;
     }
 
     /// True if every counter is 0.
@@ -402,7 +429,7 @@ impl FaultCounters {
     }
 
     /// `(name, value)` of every counter, in declaration order.
-    pub fn entries(&self) -> [(&'static str, u64); 10] {
+    pub fn entries(&self) -> [(&'static str, u64); 11] {
         [
             ("neighbor_samples_dropped", self.neighbor_samples_dropped),
             ("neighbor_samples_delayed", self.neighbor_samples_delayed),
@@ -414,6 +441,7 @@ impl FaultCounters {
             ("commands_resumed", self.commands_resumed),
             ("agent_deaths", self.agent_deaths),
             ("agent_restarts", self.agent_restarts),
+            ("commands_rejected", self.commands_rejected),
         ]
     }
 }

@@ -1,0 +1,122 @@
+//! Everything that crosses a process boundary, tried as an adversary would (issue 10): one row of
+//! the table below per reproduced case. Each row is a test of its own (`cargo test --test
+//! adversarial <row>`); each failed on the code before issue 10 and passes now. Real processes,
+//! one domain per row, nothing left behind.
+
+mod support;
+
+use support::assert_clean;
+use swarm_runtime::ipc::RobotTopic;
+use swarm_runtime::msg::{Command as Cmd, Header, Truth};
+use swarm_runtime::scenario::Scenario;
+use swarm_tools::hil::{Hil, HilOutcome};
+
+/// The table: `row => function`. Each row becomes a `#[test]` named after it.
+macro_rules! table {
+    ($($(#[$m:meta])* $row:ident => $case:path;)*) => {
+        $( $(#[$m])* #[test] fn $row() { $case() } )*
+    };
+}
+
+table! {
+    // 1. commands are validated by the world
+    nan_command_never_reaches_the_plant => cases::nan_command;
+    infinite_command_is_rejected => cases::inf_command;
+    huge_command_above_a_max_is_rejected => cases::huge_command;
+    lockstep_command_1ns_off_its_tick_is_rejected_and_the_run_goes_on => cases::off_tick_command;
+}
+
+/// A quiet scenario (no noise) of `duration_s`, generous waits for a loaded machine.
+fn quiet(duration_s: f64) -> Scenario {
+    let mut sc = Scenario::paper_sim();
+    sc.noise.enabled = false;
+    sc.duration_s = duration_s;
+    sc.timing.lockstep_input_timeout_s = 30.0;
+    sc
+}
+
+/// Robot 0's command from the test, the rest simulated, lock-step.
+fn command_hil(tag: &str, sc: Scenario) -> Hil {
+    Hil::builder(sc)
+        .replace(RobotTopic::Command, 0)
+        .bin_dir(support::bin_dir())
+        .domain(support::domain(tag))
+        .launch()
+        .unwrap()
+}
+
+fn command(t_ns: u64, a_c: [f64; 2]) -> Cmd {
+    Cmd { header: Header { sample_time_ns: t_ns, ..Default::default() }, a_c, ..Default::default() }
+}
+
+mod cases {
+    use super::*;
+
+    /// The good command of the runs below (m/s²).
+    const GOOD: [f64; 2] = [0.3, 0.1];
+
+    /// Steps `ticks` control ticks as robot 0's agent: `GOOD` every tick but tick `bad_at`, where
+    /// `bad(t)` is published instead. Returns the truth of every tick and the outcome.
+    fn drive(tag: &str, ticks: u64, bad_at: u64, bad: impl Fn(u64) -> Cmd) -> (Vec<Truth>, HilOutcome, String) {
+        let hil = command_hil(tag, quiet(3.0));
+        let domain = hil.domain().to_string();
+        let mut truths = Vec::new();
+        for k in 0..ticks {
+            let truth = hil.next_tick().unwrap_or_else(|e| panic!("tick {k}: {e}"));
+            let t = truth.header.sample_time_ns;
+            let c = if k == bad_at { bad(t) } else { command(t, GOOD) };
+            hil.publish_command(0, c).unwrap();
+            truths.push(truth);
+        }
+        let out = hil.finish().unwrap();
+        (truths, out, domain)
+    }
+
+    /// The robot never saw the bad command: its state stays finite, it held the last good
+    /// command over the bad tick, the world counted one rejection of `reason` and said so.
+    fn assert_rejected(truths: &[Truth], out: &HilOutcome, bad_at: usize, reason: &str) {
+        for (k, t) in truths.iter().enumerate() {
+            let r = t.robots[0];
+            assert!(r.p.iter().chain(&r.v).chain(&r.a).all(|x| x.is_finite()), "tick {k}: {r:?}");
+        }
+        // the truth of the tick after the bad one shows the command held over it
+        assert_eq!(truths[bad_at + 1].robots[0].a, GOOD, "the robot did not keep its last good command");
+        let w = out.stats("world").expect("world stats").world().expect("world figures").clone();
+        let r = w.plant.commands_rejected[0];
+        let by_reason = r.reasons().iter().find(|(k, _)| k.replace(' ', "_") == reason).unwrap().1;
+        assert_eq!((r.total, by_reason), (1, 1), "{r:?}");
+        assert!(w.plant.commands_rejected[1..].iter().all(|r| r.total == 0));
+        let report = out.run.input_report.join("\n");
+        assert!(report.contains("robot 0: 1 command(s) rejected by the world"), "{report}");
+        assert!(out.run.events.iter().any(|e| e.event.as_str() == "command_rejected" && e.robot == Some(0)));
+        let s = &out.run.summary;
+        assert!(s.dt_all_integral.is_finite() && s.trajectory_digest.len() > 8, "{s:?}");
+    }
+
+    pub fn nan_command() {
+        let (truths, out, domain) = drive("nan-cmd", 12, 5, |t| command(t, [f64::NAN, 0.0]));
+        assert_rejected(&truths, &out, 5, "nonfinite");
+        assert_clean(&domain);
+    }
+
+    pub fn inf_command() {
+        let (truths, out, domain) = drive("inf-cmd", 12, 5, |t| command(t, [0.0, f64::INFINITY]));
+        assert_rejected(&truths, &out, 5, "nonfinite");
+        assert_clean(&domain);
+    }
+
+    pub fn huge_command() {
+        // 1e6 m/s² for one control period would throw the robot 200 m out of the tube
+        let (truths, out, domain) = drive("huge-cmd", 12, 5, |t| command(t, [1e6, 0.0]));
+        assert_rejected(&truths, &out, 5, "too_large");
+        assert_clean(&domain);
+    }
+
+    pub fn off_tick_command() {
+        // before: "lockstep: robot 0 answered t = … for tick t = …", the world exited, the run failed
+        let (truths, out, domain) = drive("off-tick", 12, 5, |t| command(t + 1, GOOD));
+        assert_rejected(&truths, &out, 5, "wrong_tick");
+        assert!(out.run.interrupted, "the run went on until the harness stopped it");
+        assert_clean(&domain);
+    }
+}
