@@ -10,7 +10,12 @@
 //! * any number the controller would read is NaN or ±∞: p̂, v̂, or p̃/ṽ of the first `count`
 //!   neighbours ([`Rejection::NonFinite`]);
 //! * its `header.sample_time_ns` is earlier than that of the last accepted sample of the same
-//!   stream ([`Rejection::TimeBackwards`]; an equal time is a repeat and accepted).
+//!   stream ([`Rejection::TimeBackwards`]; an equal time is a repeat and accepted);
+//! * its `header.sample_time_ns` is past the receiver's acceptance horizon
+//!   ([`Rejection::Ahead`], [`StreamGuard::offer_within`], checked first): the agent's current
+//!   tick plus [`AHEAD_PERIODS`] control periods (`crate::task::Agent::horizon_ns` says what its
+//!   current tick is). So a sample from the future never becomes the reference the next samples
+//!   are checked against, nor announces a tick.
 //!
 //! # Deadline ([`StreamGuard::end_tick`])
 //! At every control tick each stream is *fresh* (a valid sample arrived since the last tick — in
@@ -41,6 +46,10 @@ use crate::terms::TermValues;
 /// A stream without a new valid sample for this many control periods in a row is silent.
 pub const SILENT_AFTER_PERIODS: u32 = 3;
 
+/// The acceptance window ahead of the receiver's current tick, in control periods: a sample of
+/// the next tick may come before the agent has closed the current one, nothing later can.
+pub const AHEAD_PERIODS: u64 = 1;
+
 /// Why a sample was rejected.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Rejection {
@@ -52,12 +61,19 @@ pub enum Rejection {
     TimeBackwards,
     /// `header.source` is not this agent's robot index.
     WrongSource,
+    /// `header.sample_time_ns` is past the acceptance horizon (a stamp from the future).
+    Ahead,
 }
 
 impl Rejection {
     /// Every reason, in report order.
-    pub const ALL: [Rejection; 4] =
-        [Rejection::NonFinite, Rejection::CountAboveCapacity, Rejection::TimeBackwards, Rejection::WrongSource];
+    pub const ALL: [Rejection; 5] = [
+        Rejection::NonFinite,
+        Rejection::CountAboveCapacity,
+        Rejection::TimeBackwards,
+        Rejection::WrongSource,
+        Rejection::Ahead,
+    ];
 
     /// Short name (`nonfinite`, …), as `StreamCounters::rejections` names the reasons.
     pub fn key(self) -> &'static str {
@@ -66,6 +82,7 @@ impl Rejection {
             Rejection::CountAboveCapacity => "over_capacity",
             Rejection::TimeBackwards => "backwards",
             Rejection::WrongSource => "wrong_source",
+            Rejection::Ahead => "ahead",
         }
     }
 }
@@ -196,11 +213,19 @@ impl<T: Input> StreamGuard<T> {
     }
 
     /// Offers a received sample: accepted (it becomes the newest valid one) or rejected and
-    /// counted.
+    /// counted. No acceptance horizon ([`StreamGuard::offer_within`]).
     pub fn offer(&mut self, sample: &T) -> Result<(), Rejection> {
+        self.offer_within(sample, None)
+    }
+
+    /// [`StreamGuard::offer`] with an acceptance horizon: a sample whose time is past
+    /// `horizon_ns` is rejected ([`Rejection::Ahead`]) before the other checks.
+    pub fn offer_within(&mut self, sample: &T, horizon_ns: Option<u64>) -> Result<(), Rejection> {
         self.received += 1;
         let last = self.newest.as_ref().map(|s| s.header().sample_time_ns);
-        match sample.check(self.robot, last) {
+        let ahead = horizon_ns.is_some_and(|h| sample.header().sample_time_ns > h);
+        let checked = if ahead { Err(Rejection::Ahead) } else { sample.check(self.robot, last) };
+        match checked {
             Ok(()) => {
                 self.newest = Some(*sample);
                 self.arrived = true;
@@ -290,6 +315,7 @@ impl<T: Input> StreamGuard<T> {
             rejected_over_capacity: by(Rejection::CountAboveCapacity),
             rejected_backwards: by(Rejection::TimeBackwards),
             rejected_wrong_source: by(Rejection::WrongSource),
+            rejected_ahead: by(Rejection::Ahead),
             silent: self.silent_events,
             silent_first_s: self.first_silent_ns.map(|t| t as f64 * 1e-9),
             stale: self.stale_ticks,
@@ -378,6 +404,20 @@ mod tests {
         assert_eq!(check_neighbors(&nb(3, 99, 1), 3, Some(100)), Err(Rejection::TimeBackwards));
         assert_eq!(check_neighbors(&nb(4, 100, 1), 3, None), Err(Rejection::WrongSource));
         assert_eq!(check_neighbors(&nb(u32::MAX, 100, 1), 3, None), Err(Rejection::WrongSource));
+    }
+
+    #[test]
+    fn a_sample_past_the_horizon_is_rejected_and_never_the_reference() {
+        let mut g = StreamGuard::<Neighbors>::new(0);
+        assert_eq!(g.offer_within(&nb(0, u64::MAX, 1), Some(40)), Err(Rejection::Ahead));
+        let mut nan = nb(0, u64::MAX, 1);
+        nan.rel[0].p[0] = f64::NAN;
+        assert_eq!(g.offer_within(&nan, Some(40)), Err(Rejection::Ahead), "the window is checked first");
+        g.offer_within(&nb(0, 40, 1), Some(40)).unwrap();
+        g.offer_within(&nb(0, 60, 1), None).unwrap();
+        assert_eq!(g.newest_time(), Some(60));
+        let c = g.counters();
+        assert_eq!((c.rejected, c.rejected_ahead, c.rejected_backwards), (2, 2, 0));
     }
 
     #[test]

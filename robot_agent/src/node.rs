@@ -152,6 +152,7 @@ fn realtime(
     let mut jitter_sum = 0u64;
     while let Some(tick) = pacer.wait_next() {
         let t = tick.index * period_ns;
+        agent.set_clock(t);
         // a tick at or past the end has no world step: the agent idles until it is stopped
         if !agent.in_run(t) {
             continue;
@@ -247,6 +248,7 @@ mod tests {
             rejected_over_capacity: 2,
             rejected_backwards: 3,
             rejected_wrong_source: 4,
+            rejected_ahead: 5,
             ..Default::default()
         };
         let by_reason = |r| match r {
@@ -254,6 +256,7 @@ mod tests {
             Rejection::CountAboveCapacity => 2,
             Rejection::TimeBackwards => 3,
             Rejection::WrongSource => 4,
+            Rejection::Ahead => 5,
         };
         let want: Vec<(&str, u64)> = Rejection::ALL.iter().map(|&r| (r.key(), by_reason(r))).collect();
         assert_eq!(c.rejections().to_vec(), want);

@@ -47,6 +47,11 @@ pub struct Agent<'a> {
     /// The newest tick acted on (lock-step: ticks are taken in order, each once).
     last_tick: Option<u64>,
     stalls: Windows,
+    /// Realtime: the current tick by the agent's own clock ([`Agent::set_clock`]).
+    clock_ns: Option<u64>,
+    /// Per stream: it comes from the run's own (simulated) publisher, a trusted clock in lock-step.
+    sim_odometry: bool,
+    sim_neighbors: bool,
     events: Vec<FaultEvent>,
     ticks: u64,
     stalled_ticks: u64,
@@ -75,6 +80,9 @@ impl<'a> Agent<'a> {
             nbr_tick: None,
             last_tick: None,
             stalls: Windows::agent_stalls(&sc.faults, sc.robots),
+            clock_ns: None,
+            sim_odometry: !sc.is_external(RobotTopic::Odometry, robot),
+            sim_neighbors: !external,
             events: Vec::new(),
             ticks: 0,
             stalled_ticks: 0,
@@ -89,19 +97,51 @@ impl<'a> Agent<'a> {
         self.robot
     }
 
+    /// Realtime: the agent's current tick by its own clock (the pacer's); the inputs' stamp
+    /// window is measured from it.
+    pub fn set_clock(&mut self, t_ns: u64) {
+        self.clock_ns = Some(t_ns);
+    }
+
+    /// The latest sample time a sample of a stream may carry now (docs/MODEL.md §8.4), `sim`:
+    /// the stream comes from the run's own publisher. The current tick plus
+    /// [`inputs::AHEAD_PERIODS`] control periods, the current tick being, in realtime, the
+    /// agent's clock ([`Agent::set_clock`]; no window without it); in lock-step, where the world
+    /// is the clock, the newest tick the agent acted on or a simulated stream announced (0 before
+    /// any). A simulated stream in lock-step is that clock and has no window.
+    pub fn horizon_ns(&self, sim: bool) -> Option<u64> {
+        let now = match self.clock_ns {
+            Some(t) => t,
+            None if !self.lockstep || sim => return None,
+            None => {
+                let odom = self.odometry.newest_time().filter(|_| self.sim_odometry);
+                let nbr = self.nbr_tick.filter(|_| self.sim_neighbors);
+                [self.last_tick, odom, nbr].into_iter().flatten().max().unwrap_or(0)
+            }
+        };
+        Some(now.saturating_add(inputs::AHEAD_PERIODS * self.period_ns))
+    }
+
     /// A received odometry sample: validated by the guard (a rejection is counted, never used).
     pub fn offer_odometry(&mut self, o: &Odometry) {
-        let _ = self.odometry.offer(o);
+        let h = self.horizon_ns(self.sim_odometry);
+        let _ = self.odometry.offer_within(o, h);
     }
 
     /// A received neighbours sample. A lock-step placeholder (the simulated sensor dropped the
     /// sample, or its delay has nothing yet) is not offered to the guard; either kind advances
     /// the newest tick the stream has passed (a sample of sample time s stands for s + delay).
     pub fn offer_neighbors(&mut self, n: &Neighbors) {
+        let h = self.horizon_ns(self.sim_neighbors);
+        let ahead = |t: u64| h.is_some_and(|h| t > h);
         let t = if n.is_placeholder() {
+            if ahead(n.header.sample_time_ns) {
+                return; // a stamp from the future announces no tick
+            }
             n.header.sample_time_ns
+        } else if self.neighbors.offer_within(n, h).is_err_and(|r| r == inputs::Rejection::Ahead) {
+            return;
         } else {
-            let _ = self.neighbors.offer(n);
             n.header.sample_time_ns.saturating_add(self.nbr_delay_ns)
         };
         self.nbr_tick = Some(self.nbr_tick.map_or(t, |k| k.max(t)));

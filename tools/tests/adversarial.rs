@@ -7,7 +7,7 @@ mod support;
 
 use support::assert_clean;
 use swarm_runtime::ipc::RobotTopic;
-use swarm_runtime::msg::{Command as Cmd, Header, Truth};
+use swarm_runtime::msg::{Command as Cmd, Header, Truth, FLAG_FALLBACK_BRAKE};
 use swarm_runtime::scenario::Scenario;
 use swarm_tools::hil::{Hil, HilOutcome};
 
@@ -24,6 +24,9 @@ table! {
     infinite_command_is_rejected => cases::inf_command;
     huge_command_above_a_max_is_rejected => cases::huge_command;
     lockstep_command_1ns_off_its_tick_is_rejected_and_the_run_goes_on => cases::off_tick_command;
+    // 2. stamps from the future cannot poison a stream
+    neighbour_stamp_u64_max_does_not_make_later_samples_go_backwards => cases2::stamp_u64_max;
+    neighbour_stamp_10s_ahead_does_not_stall_a_lockstep_agent => cases2::stamp_10s_ahead;
 }
 
 /// A quiet scenario (no noise) of `duration_s`, generous waits for a loaded machine.
@@ -118,5 +121,60 @@ mod cases {
         assert_rejected(&truths, &out, 5, "wrong_tick");
         assert!(out.run.interrupted, "the run went on until the harness stopped it");
         assert_clean(&domain);
+    }
+}
+
+mod stamps {
+    use super::*;
+    use std::time::Duration;
+
+    /// Robot 0's neighbours from the test, lock-step; at tick `bad_at` first a sample stamped
+    /// `bad_time(t)` (source 0, valid numbers), then the honest one. Every command of robot 0
+    /// must be controlled (no brake); one `ahead` rejection is counted.
+    pub fn run(tag: &str, bad_time: impl Fn(u64) -> u64) {
+        let domain = support::domain(tag);
+        // before: a 10 s stamp made the agent wait for odometry of a tick 10 s away; a short
+        // harness timeout turns that into a failure instead of a 10 s stall per tick
+        let hil = Hil::builder(quiet(3.0))
+            .replace(RobotTopic::Neighbors, 0)
+            .bin_dir(support::bin_dir())
+            .domain(&domain)
+            .timeout(Duration::from_secs(20))
+            .launch()
+            .unwrap();
+        let cmd0 = hil.command_subscriber(0).unwrap();
+        let bad_at = 3;
+        for k in 0..12u64 {
+            let truth = hil.next_tick().unwrap_or_else(|e| panic!("tick {k}: {e}"));
+            let t = truth.header.sample_time_ns;
+            let nb = hil.sense(&truth, 0);
+            if k == bad_at {
+                let mut bad = nb;
+                bad.header = Header { seq: 1 << 40, sample_time_ns: bad_time(t), source: 0, ..Default::default() };
+                hil.publish_neighbors_raw(0, bad).unwrap();
+            }
+            hil.publish_neighbors(0, nb).unwrap();
+            let c = hil.wait_for(&cmd0, t).unwrap_or_else(|e| panic!("tick {k}: {e}"));
+            assert_eq!(c.flags & FLAG_FALLBACK_BRAKE, 0, "tick {k}: robot 0 brakes: {c:?}");
+            assert_eq!(c.nbr_sample_time_ns, t, "tick {k}");
+        }
+        drop(cmd0);
+        let out = hil.finish().unwrap();
+        let a0 = &out.stats("robot_agent-0").unwrap().agent().unwrap().counters;
+        assert_eq!((a0.neighbors.rejected, a0.neighbors.rejected_ahead), (1, 1), "{:?}", a0.neighbors);
+        assert_eq!((a0.neighbors.rejected_backwards, a0.fallback_brake_ticks), (0, 0), "{a0:?}");
+        let report = out.run.input_report.join("\n");
+        assert!(report.contains("robot 0: 1 neighbors sample(s) rejected (1 ahead)"), "{report}");
+        assert_clean(&domain);
+    }
+}
+
+mod cases2 {
+    pub fn stamp_u64_max() {
+        super::stamps::run("stamp-max", |_| u64::MAX);
+    }
+
+    pub fn stamp_10s_ahead() {
+        super::stamps::run("stamp-10s", |t| t + 10_000_000_000);
     }
 }

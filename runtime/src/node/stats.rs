@@ -278,6 +278,9 @@ pub struct StreamCounters {
     pub rejected_over_capacity: u64,
     pub rejected_backwards: u64,
     pub rejected_wrong_source: u64,
+    /// Stamped past the receiver's acceptance window (a sample from the future).
+    #[serde(default)]
+    pub rejected_ahead: u64,
     /// Times the stream went silent.
     pub silent: u64,
     /// Tick time (s) at which it first went silent (`null`: never).
@@ -290,13 +293,14 @@ pub struct StreamCounters {
 
 impl StreamCounters {
     /// Rejected samples per reason, named as `swarm_robot_agent::inputs::Rejection::key` names
-    /// them (`nonfinite`, `over_capacity`, `backwards`, `wrong_source`), in that order.
-    pub fn rejections(&self) -> [(&'static str, u64); 4] {
+    /// them (`nonfinite`, `over_capacity`, `backwards`, `wrong_source`, `ahead`), in that order.
+    pub fn rejections(&self) -> [(&'static str, u64); 5] {
         [
             ("nonfinite", self.rejected_nonfinite),
             ("over_capacity", self.rejected_over_capacity),
             ("backwards", self.rejected_backwards),
             ("wrong_source", self.rejected_wrong_source),
+            ("ahead", self.rejected_ahead),
         ]
     }
 }
