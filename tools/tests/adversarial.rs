@@ -27,6 +27,19 @@ table! {
     // 2. stamps from the future cannot poison a stream
     neighbour_stamp_u64_max_does_not_make_later_samples_go_backwards => cases2::stamp_u64_max;
     neighbour_stamp_10s_ahead_does_not_stall_a_lockstep_agent => cases2::stamp_10s_ahead;
+    // 6. config extremes are refused, not panicked on
+    lockstep_wait_1e300_is_refused => config::lockstep_wait_huge;
+    lockstep_input_timeout_1e300_is_refused => config::input_timeout_huge;
+    external_timeout_1e300_is_refused => config::external_timeout_huge;
+    external_robot_range_to_1e11_is_refused => config::external_range_huge;
+    waypoints_1e5_m_apart_are_refused_at_once => config::waypoints_far;
+    waypoints_1e308_are_refused_at_once => config::waypoints_huge;
+    self_intersecting_tube_is_refused => config::self_intersecting;
+    scenario_name_with_dot_dot_slash_is_refused => config::name_escape;
+    scenario_name_with_control_characters_is_refused => config::name_control;
+    scenario_name_of_50_mb_is_refused => config::name_huge;
+    waypoint_with_3_numbers_is_refused => config::waypoint_3_numbers;
+    duration_below_one_step_is_refused => config::duration_tiny;
 }
 
 /// A quiet scenario (no noise) of `duration_s`, generous waits for a loaded machine.
@@ -176,5 +189,149 @@ mod cases2 {
 
     pub fn stamp_10s_ahead() {
         super::stamps::run("stamp-10s", |t| t + 10_000_000_000);
+    }
+}
+
+mod config {
+    use std::path::PathBuf;
+    use std::process::{Command, Stdio};
+    use std::time::{Duration, Instant};
+
+    use super::support;
+    use swarm_runtime::scenario::Scenario;
+
+    /// `swarm run --mode lockstep` of `args` (a domain and run directory of its own), at most
+    /// 60 s: it must fail at once with a message containing every one of `want`, no panic,
+    /// nothing left in the domain.
+    fn refused(tag: &str, args: &[&str], want: &[&str]) {
+        let domain = support::domain(tag);
+        let out = support::run_dir(tag);
+        let mut child = Command::new(env!("CARGO_BIN_EXE_swarm"))
+            .args(["run", "--mode", "lockstep", "--no-record", "--domain", &domain, "--out"])
+            .arg(&out)
+            .args(args)
+            .current_dir(support::temp_dir(tag))
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let began = Instant::now();
+        while child.try_wait().unwrap().is_none() {
+            if began.elapsed() > Duration::from_secs(60) {
+                let _ = child.kill();
+                let _ = child.wait();
+                support::assert_clean(&domain);
+                panic!("`swarm run {args:?}` still ran after 60 s");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?} was accepted: {err}");
+        // 1: `swarm: error: …`; 2: a command-line usage error (clap)
+        assert!(matches!(o.status.code(), Some(1 | 2)), "{:?}: {err}", o.status);
+        assert!(!err.contains("panicked"), "{err}");
+        for w in want {
+            assert!(err.contains(w), "{args:?}: no `{w}` in: {err}");
+        }
+        support::assert_clean(&domain);
+    }
+
+    /// paper-sim as TOML with the line `key = …` set to `value`, written to a file of its own.
+    fn file(tag: &str, edit: impl FnOnce(String) -> String) -> PathBuf {
+        let text = edit(Scenario::paper_sim().to_toml());
+        let p = support::temp_dir(tag).join("scenario.toml");
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    fn refused_file(tag: &str, edit: impl FnOnce(String) -> String, want: &[&str]) {
+        let p = file(tag, edit);
+        refused(tag, &[p.to_str().unwrap()], want);
+    }
+
+    pub fn lockstep_wait_huge() {
+        refused_file(
+            "cfg-wait",
+            |t| support::set_toml_line(t, "lockstep_wait_s", "1e300"),
+            &["watchdog.lockstep_wait_s", "86400"],
+        );
+    }
+
+    pub fn input_timeout_huge() {
+        refused_file(
+            "cfg-input",
+            |t| support::set_toml_line(t, "lockstep_input_timeout_s", "1e300"),
+            &["timing.lockstep_input_timeout_s", "86400"],
+        );
+    }
+
+    pub fn external_timeout_huge() {
+        refused(
+            "cfg-ext-timeout",
+            &["--external", "neighbors:0", "--external-timeout", "1e300"],
+            &["--external-timeout"],
+        );
+    }
+
+    pub fn external_range_huge() {
+        refused("cfg-ext-range", &["--external", "neighbors:0-99999999999"], &["99999999999", "at most 128 robots"]);
+    }
+
+    fn waypoints(t: String, wps: &str) -> String {
+        support::set_toml_line(t, "waypoints", wps)
+    }
+
+    pub fn waypoints_far() {
+        refused_file(
+            "cfg-wp-far",
+            |t| waypoints(t, "[[0.0, 0.0], [100000.0, 0.0]]"),
+            &["tube.waypoints", "at most 5000 m"],
+        );
+    }
+
+    pub fn waypoints_huge() {
+        refused_file(
+            "cfg-wp-huge",
+            |t| waypoints(t, "[[0.0, 0.0], [1e308, 0.0]]"),
+            &["tube.waypoints[1]", "±1000000 m"],
+        );
+    }
+
+    pub fn self_intersecting() {
+        // a loop whose end crosses its beginning (the curvature is fine everywhere)
+        let wps = "[[0.0, 0.0], [10.0, 0.0], [20.0, 8.0], [14.0, 16.0], [8.0, 8.0], [12.0, -8.0]]";
+        refused_file("cfg-cross", |t| waypoints(t, wps), &["tube", "overlaps itself"]);
+    }
+
+    pub fn name_escape() {
+        refused_file("cfg-name-dots", |t| support::set_toml_line(t, "name", "\"../../escaped\""), &["name", "\'/\'"]);
+        let escaped = support::temp_dir("cfg-name-dots").join("../../escaped");
+        assert!(!escaped.exists(), "{} was written", escaped.display());
+    }
+
+    pub fn name_control() {
+        refused_file("cfg-name-ctl", |t| support::set_toml_line(t, "name", "\"a\\u001bb\""), &["name", "\\u{1b}"]);
+    }
+
+    pub fn name_huge() {
+        let long = "n".repeat(50 << 20);
+        refused_file(
+            "cfg-name-big",
+            |t| support::set_toml_line(t, "name", &format!("\"{long}\"")),
+            &["name", "at most 64 bytes"],
+        );
+    }
+
+    pub fn waypoint_3_numbers() {
+        refused_file(
+            "cfg-wp-3",
+            |t| waypoints(t, "[[0.0, 0.0, 5.0], [6.5, 1.2], [13.0, -0.8], [19.5, 0.8], [26.0, 0.0]]"),
+            &["entry 0: expected 2 numbers [x, y], got 3"],
+        );
+    }
+
+    pub fn duration_tiny() {
+        refused("cfg-duration", &["--duration", "1e-7"], &["duration_s", "at least one physics step"]);
     }
 }

@@ -42,8 +42,8 @@ pub struct RunArgs {
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<()> {
-    if !(a.external_timeout.is_finite() && a.external_timeout > 0.0) {
-        bail!("--external-timeout must be a positive number of seconds, got {}", a.external_timeout);
+    if let Err(m) = swarm_runtime::scenario::check_wait_s(a.external_timeout) {
+        bail!("--external-timeout {m}");
     }
     let stop = super::stop_flag()?;
     let sc = a.sc.load()?;

@@ -64,8 +64,8 @@ impl SoakArgs {
 
 pub fn run(a: SoakArgs) -> anyhow::Result<()> {
     let every = a.every;
-    if !(every.is_finite() && every > 0.0) {
-        bail!("--every must be a positive number of seconds, got {every}");
+    if let Err(m) = swarm_runtime::scenario::check_wait_s(every) {
+        bail!("--every {m}");
     }
     let stop = super::stop_flag()?;
     let sc = a.scenario_args().load()?;

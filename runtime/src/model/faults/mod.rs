@@ -71,10 +71,6 @@ pub struct WatchdogSpec {
 /// worst case of the paper's acceleration law with paper-sim's gains (k_v·2v_m + 2v_m/T = 104 m/s²).
 pub const DEFAULT_A_MAX_MPS2: f64 = 1000.0;
 
-/// Longest `watchdog.lockstep_wait_s` (s, one day): a wait longer than that is a typo, and
-/// `Duration::from_secs_f64` panics on huge values.
-pub const MAX_LOCKSTEP_WAIT_S: f64 = 86_400.0;
-
 impl Default for WatchdogSpec {
     fn default() -> Self {
         Self {
@@ -161,12 +157,8 @@ pub fn validate_watchdog(w: &WatchdogSpec) -> Result<(), FieldError> {
     if w.command_timeout_periods == 0 {
         return Err(("watchdog.command_timeout_periods".into(), "must be at least 1".into()));
     }
-    if !(w.lockstep_wait_s.is_finite() && w.lockstep_wait_s > 0.0 && w.lockstep_wait_s <= MAX_LOCKSTEP_WAIT_S) {
-        return Err((
-            "watchdog.lockstep_wait_s".into(),
-            format!("must be a positive number of seconds ≤ {MAX_LOCKSTEP_WAIT_S}, got {}", w.lockstep_wait_s),
-        ));
-    }
+    // bounded: `Duration::from_secs_f64` panics on huge values
+    crate::scenario::check_wait_s(w.lockstep_wait_s).map_err(|m| ("watchdog.lockstep_wait_s".to_string(), m))?;
     if !(w.a_max_mps2.is_finite() && w.a_max_mps2 > 0.0) {
         return Err(("watchdog.a_max_mps2".into(), format!("must be a positive number, got {}", w.a_max_mps2)));
     }

@@ -9,10 +9,12 @@ pub use crate::wire::topics::RobotTopic;
 use nalgebra::Vector2;
 
 mod builtins;
+mod pairs;
 mod streams;
 mod validation;
 
 pub use streams::{ExternalOverride, RobotSet, Source, StreamSpec};
+pub use validation::{check_name, check_wait_s, MAX_COORD_M, MAX_NAME_LEN, MAX_TUBE_PATH_M, MAX_WAIT_S, MAX_WAYPOINTS};
 
 /// Which of the paper's controllers runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -190,6 +192,7 @@ pub struct Noise {
 #[serde(deny_unknown_fields)]
 pub struct TubeSpec {
     /// Waypoints [x, y] (m) the generating curve passes through, in travel order.
+    #[serde(deserialize_with = "pairs::exact")]
     pub waypoints: Vec<[f64; 2]>,
     /// Closed loop (no finishing line) or open tube.
     #[serde(default)]
@@ -198,7 +201,7 @@ pub struct TubeSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub half_width: Option<f64>,
     /// Half-width profile: [s (m of arc length), r_t (m)] knots, s increasing.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none", deserialize_with = "pairs::exact_opt")]
     pub half_width_profile: Option<Vec<[f64; 2]>>,
 }
 
@@ -210,7 +213,10 @@ pub enum StartSpec {
     /// it, `spacing_m` apart, the first row at arc length `s0_m`, the grid centred on the axis.
     Grid { cols: usize, spacing_m: f64, s0_m: f64 },
     /// Explicit start positions [x, y] (m), one per robot.
-    Positions { positions: Vec<[f64; 2]> },
+    Positions {
+        #[serde(deserialize_with = "pairs::exact")]
+        positions: Vec<[f64; 2]>,
+    },
 }
 
 /// A whole scenario.
@@ -422,6 +428,7 @@ impl Scenario {
         self.validate_numbers()?;
         let tube = self.build_tube()?;
         tube.check_curvature().map_err(|e| err(format!("tube.{}", e.field), e.message))?;
+        validation::check_overlap(&tube)?;
         let starts = self.start_positions(&tube)?;
         let c = &self.controller;
         for (i, p) in starts.iter().enumerate() {

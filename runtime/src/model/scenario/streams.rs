@@ -92,6 +92,17 @@ pub enum ExternalOverrideError {
     /// One part of the robot list is neither an index nor a range `a-b` with a ≤ b.
     #[error("`{spec}`: `{part}` is not a robot index or range ({})", EXTERNAL_USAGE)]
     BadRobots { spec: String, part: String },
+    /// A robot index no run can have (≥ `MAX_ROBOTS`).
+    #[error("`{spec}`: robot {robot} does not exist: a run has at most {} robots (0..{})", crate::msg::MAX_ROBOTS, crate::msg::MAX_ROBOTS - 1)]
+    RobotOutOfRange { spec: String, robot: usize },
+}
+
+/// `robot` if a run can have it (so a range never allocates more than `MAX_ROBOTS` entries).
+fn in_range(spec: &str, robot: usize) -> Result<usize, ExternalOverrideError> {
+    if robot >= crate::msg::MAX_ROBOTS {
+        return Err(ExternalOverrideError::RobotOutOfRange { spec: spec.to_string(), robot });
+    }
+    Ok(robot)
 }
 
 impl std::str::FromStr for ExternalOverride {
@@ -119,9 +130,10 @@ impl std::str::FromStr for ExternalOverride {
                 if a > b {
                     return Err(bad());
                 }
+                in_range(s, b)?;
                 list.extend(a..=b);
             } else {
-                list.push(part.parse().map_err(|_| bad())?);
+                list.push(in_range(s, part.parse().map_err(|_| bad())?)?);
             }
         }
         Ok(Self { stream, robots: RobotSet::List(list) })

@@ -1,6 +1,48 @@
-//! Validation of a scenario's numbers: every error names the offending field.
+//! Validation of a scenario's numbers: every error names the offending field. Every number has
+//! a bound, named below and listed in the README's Faults section, so that no value of a file
+//! or a command line can make a process panic, allocate without bound or run without end.
 
 use super::*;
+
+/// Longest scenario `name` (bytes). The name becomes part of the run directory's name.
+pub const MAX_NAME_LEN: usize = 64;
+/// Longest wall-clock wait a scenario or a command line may ask for (s, one day):
+/// `timing.lockstep_input_timeout_s`, `watchdog.lockstep_wait_s`, `--external-timeout`.
+pub const MAX_WAIT_S: f64 = 86_400.0;
+/// Largest |coordinate| of a waypoint or start position (m).
+pub const MAX_COORD_M: f64 = 1e6;
+/// Longest tube (m, along the waypoints' polyline): the tube is tabulated every 1 cm, so this
+/// bounds its memory (≈ 5·10⁵ samples) and build time (≈ 1 s).
+pub const MAX_TUBE_PATH_M: f64 = 5_000.0;
+/// Most waypoints of a tube, and knots of a half-width profile.
+pub const MAX_WAYPOINTS: usize = 10_000;
+
+/// A scenario name that is safe as part of a directory name: 1..=[`MAX_NAME_LEN`] bytes of
+/// ASCII letters, digits, `_`, `-` and `.`, not starting with `.` (so no `..`, no `/`, no
+/// control characters).
+pub fn check_name(name: &str) -> Result<(), String> {
+    if name.is_empty() {
+        return Err("must not be empty".into());
+    }
+    if name.len() > MAX_NAME_LEN {
+        return Err(format!("must be at most {MAX_NAME_LEN} bytes, got {}", name.len()));
+    }
+    if let Some(c) = name.chars().find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))) {
+        return Err(format!("may hold only ASCII letters, digits, `_`, `-` and `.`; found {c:?}"));
+    }
+    if name.starts_with('.') {
+        return Err(format!("must not start with `.`, got {name:?}"));
+    }
+    Ok(())
+}
+
+/// A wait in seconds: positive, finite, at most [`MAX_WAIT_S`].
+pub fn check_wait_s(v: f64) -> Result<(), String> {
+    if !(v.is_finite() && v > 0.0 && v <= MAX_WAIT_S) {
+        return Err(format!("must be a positive number of seconds ≤ {MAX_WAIT_S} (one day), got {v}"));
+    }
+    Ok(())
+}
 
 impl Scenario {
     pub(super) fn validate_numbers(&self) -> Result<(), ScenarioError> {
@@ -19,9 +61,7 @@ impl Scenario {
             }
             Ok(())
         }
-        if self.name.trim().is_empty() {
-            return Err(err("name", "must not be empty"));
-        }
+        check_name(&self.name).map_err(|m| err("name", m))?;
         if self.robots == 0 {
             return Err(err("robots", "must be at least 1"));
         }
@@ -37,6 +77,15 @@ impl Scenario {
         pos("duration_s", self.duration_s)?;
         if self.duration_s > MAX_DURATION_S {
             return Err(err("duration_s", format!("must be at most {MAX_DURATION_S} s, got {} s", self.duration_s)));
+        }
+        if self.timing.physics_dt_s.is_finite() && self.total_steps() == 0 {
+            return Err(err(
+                "duration_s",
+                format!(
+                    "must be at least one physics step (timing.physics_dt_s = {} s), got {} s",
+                    self.timing.physics_dt_s, self.duration_s
+                ),
+            ));
         }
         for (k, st) in self.streams.iter().enumerate() {
             if st.robot >= self.robots {
@@ -67,7 +116,7 @@ impl Scenario {
         }
         pos("timing.control_period_s", t.control_period_s)?;
         pos("timing.noise_period_s", t.noise_period_s)?;
-        pos("timing.lockstep_input_timeout_s", t.lockstep_input_timeout_s)?;
+        check_wait_s(t.lockstep_input_timeout_s).map_err(|m| err("timing.lockstep_input_timeout_s", m))?;
         for (field, v) in [("timing.control_period_s", t.control_period_s), ("timing.noise_period_s", t.noise_period_s)]
         {
             let ratio = v / t.physics_dt_s;
@@ -121,11 +170,7 @@ impl Scenario {
         }
         nonneg("noise.sigma_p", self.noise.sigma_p)?;
         nonneg("noise.sigma_v", self.noise.sigma_v)?;
-        for (i, w) in self.tube.waypoints.iter().enumerate() {
-            if !w[0].is_finite() || !w[1].is_finite() {
-                return Err(err(format!("tube.waypoints[{i}]"), "must be finite numbers"));
-            }
-        }
+        self.validate_extent()?;
         if let Some(r) = self.tube.half_width {
             pos("tube.half_width", r)?;
             if r <= c.r_s {
@@ -147,4 +192,100 @@ impl Scenario {
         crate::faults::validate_faults(&self.faults, self.robots, &self.timing).map_err(|(f, m)| err(f, m))?;
         Ok(())
     }
+}
+
+impl Scenario {
+    /// Coordinates, waypoint count and tube length within their bounds.
+    fn validate_extent(&self) -> Result<(), ScenarioError> {
+        let wps = &self.tube.waypoints;
+        if wps.len() > MAX_WAYPOINTS {
+            return Err(err("tube.waypoints", format!("at most {MAX_WAYPOINTS} waypoints, got {}", wps.len())));
+        }
+        if self.tube.half_width_profile.as_ref().is_some_and(|p| p.len() > MAX_WAYPOINTS) {
+            return Err(err("tube.half_width_profile", format!("at most {MAX_WAYPOINTS} knots")));
+        }
+        let coord = |field: String, w: &[f64; 2]| {
+            if !(w[0].is_finite() && w[1].is_finite()) {
+                return Err(err(field, "must be finite numbers"));
+            }
+            if w[0].abs() > MAX_COORD_M || w[1].abs() > MAX_COORD_M {
+                return Err(err(
+                    field,
+                    format!("coordinates must be within ±{MAX_COORD_M} m, got [{}, {}]", w[0], w[1]),
+                ));
+            }
+            Ok(())
+        };
+        for (i, w) in wps.iter().enumerate() {
+            coord(format!("tube.waypoints[{i}]"), w)?;
+        }
+        if let StartSpec::Positions { positions } = &self.start {
+            for (i, p) in positions.iter().enumerate() {
+                coord(format!("start.positions[{i}]"), p)?;
+            }
+        }
+        let mut path: f64 = wps.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+        if let (true, Some(a), Some(b)) = (self.tube.closed, wps.first(), wps.last()) {
+            path += (a[0] - b[0]).hypot(a[1] - b[1]);
+        }
+        if path > MAX_TUBE_PATH_M {
+            return Err(err(
+                "tube.waypoints",
+                format!("the tube is {path:.0} m long along its waypoints; at most {MAX_TUBE_PATH_M} m"),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Samples of the overlap check at most (the spacing grows beyond it).
+const OVERLAP_SAMPLES_MAX: usize = 200_000;
+
+/// Checks that the tube does not overlap itself: two cross-sections far apart along the curve —
+/// arc separation Δs ≥ (π/2)·(r_t(a) + r_t(b)), circular for a closed tube — are at least
+/// r_t(a) + r_t(b) apart. Nearer pairs are the same bend: on an arc of curvature radius ≥ r_t
+/// (the curvature check) their chord is never shorter than that (Jordan's inequality). The curve
+/// is sampled at a spacing of half the narrowest half-width; a spatial hash of cells 2·r_max
+/// finds the candidate pairs.
+pub(super) fn check_overlap(tube: &CurveTube) -> Result<(), ScenarioError> {
+    let len = tube.length();
+    let (mut r_min, mut r_max) = (f64::INFINITY, 0.0f64);
+    for k in 0..=1000 {
+        let r = tube.half_width(len * k as f64 / 1000.0);
+        (r_min, r_max) = (r_min.min(r), r_max.max(r));
+    }
+    let n = ((len / (0.5 * r_min)).ceil() as usize).clamp(2, OVERLAP_SAMPLES_MAX);
+    let ds = len / n as f64;
+    let pts: Vec<(f64, Vector2<f64>, f64)> =
+        (0..=n).map(|k| k as f64 * ds).map(|s| (s, tube.point(s), tube.half_width(s))).collect();
+    let cell = 2.0 * r_max;
+    let key = |p: &Vector2<f64>| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
+    let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> = std::collections::HashMap::new();
+    for (i, (_, p, _)) in pts.iter().enumerate() {
+        grid.entry(key(p)).or_default().push(i);
+    }
+    for (i, &(s1, p1, r1)) in pts.iter().enumerate() {
+        let (cx, cy) = key(&p1);
+        for (dx, dy) in (-1..=1).flat_map(|dx| (-1..=1).map(move |dy| (dx, dy))) {
+            for &j in grid.get(&(cx + dx, cy + dy)).into_iter().flatten().filter(|&&j| j > i) {
+                let (s2, p2, r2) = pts[j];
+                let mut sep = s2 - s1;
+                if tube.closed() {
+                    sep = sep.min(len - sep);
+                }
+                let d = (p2 - p1).norm();
+                if sep >= std::f64::consts::FRAC_PI_2 * (r1 + r2) && d < r1 + r2 {
+                    return Err(err(
+                        "tube",
+                        format!(
+                            "the tube overlaps itself: its axis at s = {s1:.3} m and s = {s2:.3} m is {d:.3} m apart, \
+                             less than r_t + r_t = {:.3} m (robots in one part would meet robots in the other)",
+                            r1 + r2
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
