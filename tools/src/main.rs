@@ -56,7 +56,12 @@ enum Cmd {
 }
 
 fn main() -> ExitCode {
-    let result = match Cli::parse().cmd {
+    let cmd = Cli::parse().cmd;
+    if !matches!(cmd, Cmd::Run(_) | Cmd::Soak(_) | Cmd::Bench(_) | Cmd::Record(_)) {
+        // no child process: a closed stdout may end us (the launchers do this once reaped)
+        cli::exit::quiet_on_closed_stdout();
+    }
+    let result = match cmd {
         Cmd::Sim(a) => cli::sim::run(a),
         Cmd::Run(a) => cli::run::run(a),
         Cmd::Soak(a) => cli::soak::run(a),
@@ -74,8 +79,13 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("swarm: error: {e}");
-            ExitCode::FAILURE
+            let code = cli::exit::code_of(&e);
+            match e.downcast_ref::<cli::exit::ExitWith>() {
+                Some(x) if x.message.is_empty() => {}
+                Some(x) => eprintln!("swarm: {}", x.message),
+                None => eprintln!("swarm: error: {e}"),
+            }
+            ExitCode::from(code)
         }
     }
 }

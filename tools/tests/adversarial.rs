@@ -40,6 +40,10 @@ table! {
     scenario_name_of_50_mb_is_refused => config::name_huge;
     waypoint_with_3_numbers_is_refused => config::waypoint_3_numbers;
     duration_below_one_step_is_refused => config::duration_tiny;
+    // 10. exit codes
+    ctrl_c_exits_130 => exits::ctrl_c;
+    soak_with_a_verdict_other_than_ok_exits_non_zero => exits::soak_verdict;
+    sim_to_a_closed_stdout_does_not_panic => exits::closed_stdout;
 }
 
 /// A quiet scenario (no noise) of `duration_s`, generous waits for a loaded machine.
@@ -333,5 +337,74 @@ mod config {
 
     pub fn duration_tiny() {
         refused("cfg-duration", &["--duration", "1e-7"], &["duration_s", "at least one physics step"]);
+    }
+}
+
+mod exits {
+    use std::os::fd::{FromRawFd, OwnedFd};
+    use std::os::unix::process::ExitStatusExt;
+    use std::process::{Command, Stdio};
+    use std::time::{Duration, Instant};
+
+    use super::support;
+
+    pub fn ctrl_c() {
+        let (domain, out) = (support::domain("sigint"), support::run_dir("sigint"));
+        let mut child = Command::new(env!("CARGO_BIN_EXE_swarm"))
+            .args(["run", "--duration", "30", "--no-record", "--domain", &domain, "--out"])
+            .arg(&out)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // the world writes its partial summary every 0.5 s once the run steps
+        let began = Instant::now();
+        while !out.join("summary.partial.json").exists() {
+            assert!(began.elapsed() < Duration::from_secs(120), "the run never started");
+            assert!(child.try_wait().unwrap().is_none(), "the run ended early");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        // SAFETY: kill(2) with a child's pid
+        assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
+        let o = child.wait_with_output().unwrap();
+        let (stdout, stderr) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        assert_eq!(o.status.code(), Some(130), "{stdout}\n{stderr}");
+        assert!(stdout.contains("stopped early by a signal"), "{stdout}");
+        assert_eq!(support::json(&out.join("run.json"))["status"], "interrupted");
+        support::assert_clean(&domain);
+    }
+
+    pub fn soak_verdict() {
+        // fewer than 3 windows are too short to judge growth and drift: the verdict is not `ok`
+        let (domain, out) = (support::domain("soak-verdict"), support::run_dir("soak-verdict"));
+        let o = Command::new(env!("CARGO_BIN_EXE_swarm"))
+            .args(["soak", "--duration", "1", "--every", "1", "--domain", &domain, "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        let (stdout, stderr) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        assert!(stdout.contains("verdict: only "), "{stdout}\n{stderr}");
+        assert_eq!(o.status.code(), Some(3), "{stdout}\n{stderr}");
+        assert!(stderr.contains("swarm: soak verdict: only "), "{stderr}");
+        support::assert_clean(&domain);
+    }
+
+    pub fn closed_stdout() {
+        // a pipe whose reading end is closed before swarm writes: every write fails (EPIPE)
+        let mut fds = [0i32; 2];
+        // SAFETY: pipe(2) fills two fresh descriptors, owned below
+        assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0);
+        let (read_end, write_end) = unsafe { (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1])) };
+        drop(read_end);
+        let o = Command::new(env!("CARGO_BIN_EXE_swarm"))
+            .args(["sim", "--duration", "0.5"])
+            .stdout(Stdio::from(write_end))
+            .stderr(Stdio::piped())
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        // ended by SIGPIPE's default action, like any Unix filter
+        assert_eq!(o.status.signal(), Some(libc::SIGPIPE), "{:?}: {stderr}", o.status);
     }
 }

@@ -287,7 +287,8 @@ fn sigint_and_sigterm_end_every_child_and_finish_the_files() {
         let st = wait_exit(&mut child, Duration::from_secs(30));
         let out = child.wait_with_output().unwrap();
         let stdout = String::from_utf8_lossy(&out.stdout);
-        assert!(st.success(), "{tag}: {st:?}\n{}", String::from_utf8_lossy(&out.stderr));
+        // 130: stopped by a signal (issue 10), the results written all the same
+        assert_eq!(st.code(), Some(130), "{tag}: {st:?}\n{}", String::from_utf8_lossy(&out.stderr));
         assert!(stdout.contains("stopped early by a signal"), "{stdout}");
         let rec = RunRecord::read(&dir).unwrap();
         assert_eq!(rec.status, "interrupted");
@@ -501,8 +502,10 @@ fn a_short_soak_reports_memory_and_latency_per_window() {
         .arg(&dir)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let report: swarm_tools::soak::SoakReport = serde_json::from_slice(&out.stdout).unwrap();
+    // exit 3 when the verdict is not `ok` (a loaded machine may drift)
+    let want = if report.verdict == "ok" { 0 } else { 3 };
+    assert_eq!(out.status.code(), Some(want), "{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(report, serde_json::from_value(json(&dir.join("soak.json"))).unwrap());
     assert!(report.windows.len() >= 3, "{} windows", report.windows.len());
     for w in &report.windows {

@@ -8,6 +8,7 @@ pub mod bench;
 pub mod compare;
 pub mod contract;
 pub mod echo;
+pub mod exit;
 pub mod export;
 pub mod list;
 pub mod plot;

@@ -73,6 +73,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         );
     }
     let outcome = launcher::run(&prep, &opts, stop)?;
+    super::exit::quiet_on_closed_stdout(); // every child is reaped
     if a.json {
         println!("{}", serde_json::to_string(&outcome.summary).expect("summary serialises"));
     } else {
@@ -89,6 +90,9 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         for line in &outcome.input_report {
             println!("  inputs              {line}");
         }
+    }
+    if outcome.interrupted {
+        return Err(super::exit::ExitWith::new(super::exit::EXIT_INTERRUPTED, "").into());
     }
     Ok(())
 }

@@ -89,10 +89,18 @@ pub fn run(a: SoakArgs) -> anyhow::Result<()> {
             print_window(w);
         }
     })?;
+    super::exit::quiet_on_closed_stdout(); // every child is reaped
     if json {
         println!("{}", serde_json::to_string(&report).expect("report serialises"));
     } else {
         print_verdict(&report, &outcome);
+    }
+    use super::exit::{ExitWith, EXIT_INTERRUPTED, EXIT_VERDICT};
+    if outcome.interrupted {
+        return Err(ExitWith::new(EXIT_INTERRUPTED, "").into());
+    }
+    if report.verdict != "ok" {
+        return Err(ExitWith::new(EXIT_VERDICT, format!("soak verdict: {}", report.verdict)).into());
     }
     Ok(())
 }

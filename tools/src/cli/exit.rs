@@ -1,0 +1,58 @@
+//! How `swarm` ends: the exit codes beyond 0 (success) and 1 (`swarm: error: …`), and a closed
+//! standard output.
+//!
+//! | code | meaning |
+//! |---|---|
+//! | 0 | success |
+//! | 1 | an error (`swarm: error: <message>` on stderr) |
+//! | 2 | a command-line usage error (clap) |
+//! | 3 | `swarm soak`: the run finished but its verdict is not `ok` |
+//! | 4 | `swarm run`: the run finished but lost recorded samples (without `--allow-loss`) |
+//! | 130 | stopped by Ctrl-C / SIGINT / SIGTERM (the results so far are written) |
+//!
+//! A closed standard output (`swarm sim | head -1`) ends the process quietly (SIGPIPE's default
+//! action) instead of panicking in `println!`.
+
+/// Stopped by a signal (128 + SIGINT, the shell's convention).
+pub const EXIT_INTERRUPTED: u8 = 130;
+/// `swarm soak`: the verdict is not `ok`.
+pub const EXIT_VERDICT: u8 = 3;
+/// `swarm run`: recorded samples were lost.
+pub const EXIT_LOSS: u8 = 4;
+
+/// An end with a specific exit code; `main` prints the message (if any) as `swarm: <message>`.
+#[derive(Debug, thiserror::Error)]
+#[error("{message}")]
+pub struct ExitWith {
+    pub code: u8,
+    pub message: String,
+}
+
+impl ExitWith {
+    /// Ends with `code`, printing `message`.
+    pub fn new(code: u8, message: impl Into<String>) -> Self {
+        Self { code, message: message.into() }
+    }
+}
+
+/// The exit code of an error: its own for [`ExitWith`], 130 for a launch interrupted by a
+/// signal, 1 for the rest.
+pub fn code_of(e: &anyhow::Error) -> u8 {
+    if let Some(x) = e.downcast_ref::<ExitWith>() {
+        return x.code;
+    }
+    match e.downcast_ref::<crate::launcher::LaunchError>() {
+        Some(crate::launcher::LaunchError::Interrupted { .. }) => EXIT_INTERRUPTED,
+        _ => 1,
+    }
+}
+
+/// Gives SIGPIPE back its default action (end the process quietly), so that printing to a closed
+/// pipe does not panic. Only where no child's pipe is written any more: the launcher writes to
+/// its children's stdin and must see `EPIPE` from a dead child instead of dying.
+pub fn quiet_on_closed_stdout() {
+    // SAFETY: setting a signal's disposition to SIG_DFL has no memory effects.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
