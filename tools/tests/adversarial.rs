@@ -40,6 +40,9 @@ table! {
     scenario_name_of_50_mb_is_refused => config::name_huge;
     waypoint_with_3_numbers_is_refused => config::waypoint_3_numbers;
     duration_below_one_step_is_refused => config::duration_tiny;
+    // 7. a run that loses data says so
+    a_paused_recorder_loses_samples_and_the_run_says_so => recording::pause;
+    a_forged_sequence_jump_is_not_millions_of_lost_samples => recording::forged_seq;
     // 10. exit codes
     ctrl_c_exits_130 => exits::ctrl_c;
     soak_with_a_verdict_other_than_ok_exits_non_zero => exits::soak_verdict;
@@ -406,5 +409,87 @@ mod exits {
         assert!(!stderr.contains("panicked"), "{stderr}");
         // ended by SIGPIPE's default action, like any Unix filter
         assert_eq!(o.status.signal(), Some(libc::SIGPIPE), "{:?}: {stderr}", o.status);
+    }
+}
+
+mod recording {
+    use std::path::Path;
+    use std::process::{Command, Stdio};
+    use std::time::{Duration, Instant};
+
+    use super::*;
+    use swarm_tools::launcher::RunRecord;
+
+    fn pid_of(dir: &Path, name: &str) -> Option<u32> {
+        let r = RunRecord::read(dir).ok()?;
+        r.children.iter().find(|c| c.name == name).map(|c| c.pid)
+    }
+
+    /// A realtime run whose recorder is paused (SIGSTOP) 1.5 s: its 64-sample queues overflow.
+    fn paused_run(tag: &str, extra: &[&str]) -> std::process::Output {
+        let (domain, out) = (support::domain(tag), support::run_dir(tag));
+        let child = Command::new(env!("CARGO_BIN_EXE_swarm"))
+            .args(["run", "--duration", "4", "--domain", &domain, "--out"])
+            .arg(&out)
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let began = Instant::now();
+        while !out.join("summary.partial.json").exists() {
+            assert!(began.elapsed() < Duration::from_secs(120), "the run never started");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let pid = pid_of(&out, "recorder").expect("the recorder runs") as i32;
+        // SAFETY: kill(2) on the recorder's pid
+        unsafe { libc::kill(pid, libc::SIGSTOP) };
+        std::thread::sleep(Duration::from_millis(1500));
+        unsafe { libc::kill(pid, libc::SIGCONT) };
+        let o = child.wait_with_output().unwrap();
+        support::assert_clean(&domain);
+        o
+    }
+
+    pub fn pause() {
+        // before: 0 on the console and exit 0
+        let o = paused_run("rec-pause", &[]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(4), "{err}");
+        assert!(err.contains("the recording lost") && err.contains("--allow-loss"), "{err}");
+        let o = paused_run("rec-pause-ok", &["--allow-loss"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{err}");
+        assert!(err.contains("warning: the recording lost"), "{err}");
+    }
+
+    pub fn forged_seq() {
+        let domain = support::domain("rec-forged");
+        let hil = Hil::builder(quiet(3.0))
+            .replace(RobotTopic::Neighbors, 0)
+            .record(true)
+            .bin_dir(support::bin_dir())
+            .domain(&domain)
+            .launch()
+            .unwrap();
+        let cmd0 = hil.command_subscriber(0).unwrap();
+        for k in 0..10u64 {
+            let truth = hil.next_tick().unwrap();
+            let t = truth.header.sample_time_ns;
+            let mut nb = hil.sense(&truth, 0);
+            if k == 4 {
+                nb.header.seq = 10_000_000;
+                hil.publish_neighbors_raw(0, nb).unwrap();
+            } else {
+                hil.publish_neighbors(0, nb).unwrap();
+            }
+            hil.wait_for(&cmd0, t).unwrap();
+        }
+        drop(cmd0);
+        let out = hil.finish().unwrap();
+        let rec = out.stats("recorder").expect("recorder stats").recorder().unwrap().recorded.clone();
+        assert_eq!((rec.lost, rec.neighbors.lost), (0, 0), "{rec:?}");
+        assert!(rec.neighbors.messages >= 10, "{rec:?}");
+        assert_clean(&domain);
     }
 }

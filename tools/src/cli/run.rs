@@ -36,6 +36,10 @@ pub struct RunArgs {
     /// newest inputs); without it the robot stays on the world's fallback.
     #[arg(long)]
     pub restart: bool,
+    /// Exit 0 even when the recording lost samples (by default a loss is printed and the exit
+    /// code is 4).
+    #[arg(long)]
+    pub allow_loss: bool,
     /// With --restart: restarts per robot at most.
     #[arg(long, default_value_t = 3, value_name = "N")]
     pub max_restarts: u32,
@@ -94,5 +98,18 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     if outcome.interrupted {
         return Err(super::exit::ExitWith::new(super::exit::EXIT_INTERRUPTED, "").into());
     }
-    Ok(())
+    recording_loss(&outcome.run_dir, a.allow_loss)
+}
+
+/// A recording that lost samples: said on stderr, and exit code 4 unless `allowed`.
+fn recording_loss(run_dir: &std::path::Path, allowed: bool) -> anyhow::Result<()> {
+    let Some((lost, got)) = crate::recorder::loss_in(run_dir).filter(|(lost, _)| *lost > 0) else { return Ok(()) };
+    let pct = 100.0 * lost as f64 / (lost + got) as f64;
+    let msg = format!("the recording lost {lost} of {} samples ({pct:.1} %)", lost + got);
+    if allowed {
+        eprintln!("swarm: warning: {msg} (--allow-loss)");
+        return Ok(());
+    }
+    Err(super::exit::ExitWith::new(super::exit::EXIT_LOSS, format!("error: {msg}; pass --allow-loss to accept it"))
+        .into())
 }

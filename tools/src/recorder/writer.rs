@@ -13,21 +13,32 @@ use swarm_runtime::schema;
 
 use super::{RecordError, Topic};
 
-/// Per-channel bookkeeping of the recorder.
+/// Per-channel bookkeeping of the recorder. Gaps in the sequence numbers count as lost only on
+/// the swarm's own publishers (an outside program numbers its samples as it likes), and never
+/// more than the physics steps between the two samples' times allow (no stream publishes faster
+/// than once a step), so a forged sequence jump cannot report millions of lost samples.
 #[derive(Debug, Clone, Default)]
 struct ChannelState {
     id: u16,
+    /// The swarm's own publisher (not an external stream): its gaps are counted.
+    own: bool,
+    /// Physics step (ns).
+    dt_ns: u64,
     next_seq: u64,
+    last_time_ns: Option<u64>,
     messages: u64,
     lost: u64,
 }
 
 impl ChannelState {
-    fn saw(&mut self, seq: u64) {
-        if seq > self.next_seq {
-            self.lost += seq - self.next_seq;
+    fn saw(&mut self, seq: u64, time_ns: u64) {
+        if self.own && seq > self.next_seq {
+            let dt = self.dt_ns.max(1);
+            let steps = self.last_time_ns.map_or(time_ns / dt + 1, |t| time_ns.saturating_sub(t) / dt);
+            self.lost += (seq - self.next_seq).min(steps.saturating_sub(1));
         }
-        self.next_seq = seq + 1;
+        self.next_seq = seq.saturating_add(1);
+        self.last_time_ns = Some(time_ns);
         self.messages += 1;
     }
 }
@@ -64,11 +75,18 @@ impl<W: Write + Seek> McapRecorder<W> {
                 .map_err(mcap_err("writing a schema"))?;
             schema_ids.insert(def.name, id);
         }
+        let dt_ns = sc.timing.dt_ns();
         let mut channel = |topic: Topic| -> Result<ChannelState, RecordError> {
             let id = writer
                 .add_channel(schema_ids[topic.def().name], &topic.name(), schema::MESSAGE_ENCODING, &BTreeMap::new())
                 .map_err(mcap_err("writing a channel"))?;
-            Ok(ChannelState { id, ..Default::default() })
+            let own = match topic {
+                Topic::Truth => true,
+                Topic::Odometry(i) => !sc.is_external(swarm_runtime::scenario::RobotTopic::Odometry, i),
+                Topic::Neighbors(i) => !sc.is_external(swarm_runtime::scenario::RobotTopic::Neighbors, i),
+                Topic::Command(i) => !sc.is_external(swarm_runtime::scenario::RobotTopic::Command, i),
+            };
+            Ok(ChannelState { id, own, dt_ns, ..Default::default() })
         };
         let truth = channel(Topic::Truth)?;
         let odometry = (0..robots).map(|i| channel(Topic::Odometry(i))).collect::<Result<Vec<_>, _>>()?;
@@ -113,7 +131,7 @@ impl<W: Write + Seek> McapRecorder<W> {
 
     fn write_bytes(&mut self, topic: Topic, h: &Header, bytes: &[u8]) -> Result<(), RecordError> {
         let st = self.state(topic)?;
-        st.saw(h.seq);
+        st.saw(h.seq, h.sample_time_ns);
         let header = MessageHeader {
             channel_id: st.id,
             sequence: h.seq as u32,
