@@ -18,7 +18,7 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value_t = Mode::Realtime)]
     pub mode: Mode,
     /// iceoryx2 domain of the run (outside programs join it by this name).
-    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN)]
+    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN, env = "SWARM_DOMAIN")]
     pub domain: String,
     /// Run directory (default: runs/<scenario>-<controller>-<mode>-<unix time>).
     #[arg(long)]
@@ -43,6 +43,8 @@ pub struct RunArgs {
     /// With --restart: restarts per robot at most.
     #[arg(long, default_value_t = 3, value_name = "N")]
     pub max_restarts: u32,
+    #[command(flatten)]
+    pub live: super::live::LiveArgs,
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<()> {
@@ -76,7 +78,11 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
             opts.out.display()
         );
     }
-    let outcome = launcher::run(&prep, &opts, stop)?;
+    let session = a.live.start(&prep, &opts, a.json)?;
+    let outcome = launcher::run(&prep, &opts, stop);
+    let last = session.finish();
+    let outcome = outcome?;
+    let checked = a.live.check(&outcome)?;
     super::exit::quiet_on_closed_stdout(); // every child is reaped
     if a.json {
         println!("{}", serde_json::to_string(&outcome.summary).expect("summary serialises"));
@@ -94,10 +100,12 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         for line in &outcome.input_report {
             println!("  inputs              {line}");
         }
+        super::live::print_verdict(&prep, &outcome, last.as_ref(), &checked);
     }
     if outcome.interrupted {
         return Err(super::exit::ExitWith::new(super::exit::EXIT_INTERRUPTED, "").into());
     }
+    super::live::expectations_hold(&checked)?;
     recording_loss(&outcome.run_dir, a.allow_loss)
 }
 
