@@ -198,6 +198,30 @@ pub struct PlantStats {
     pub mean_progress_m: f64,
     /// Simulated time now (s).
     pub simulated_s: f64,
+    /// Per robot: commands the world rejected, per reason (docs/MODEL.md §8.7).
+    #[serde(default)]
+    pub commands_rejected: Vec<CommandRejections>,
+}
+
+/// Commands of one robot the world rejected (`swarm_world::task::CommandRejection`), per reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CommandRejections {
+    /// All reasons together.
+    pub total: u64,
+    /// a_c not finite (NaN, ±inf).
+    pub nonfinite: u64,
+    /// |a_c| above the scenario's a_max.
+    pub too_large: u64,
+    /// Stamped for a tick that does not exist: off the control-tick grid, ahead of the world's
+    /// clock, or (lock-step, awaited robot) not the current tick.
+    pub wrong_tick: u64,
+}
+
+impl CommandRejections {
+    /// (reason, count) of every reason, as `swarm run` prints them.
+    pub fn reasons(&self) -> [(&'static str, u64); 3] {
+        [("nonfinite", self.nonfinite), ("too large", self.too_large), ("wrong tick", self.wrong_tick)]
+    }
 }
 
 /// The relative sensor's figures.
@@ -254,6 +278,9 @@ pub struct StreamCounters {
     pub rejected_over_capacity: u64,
     pub rejected_backwards: u64,
     pub rejected_wrong_source: u64,
+    /// Stamped past the receiver's acceptance window (a sample from the future).
+    #[serde(default)]
+    pub rejected_ahead: u64,
     /// Times the stream went silent.
     pub silent: u64,
     /// Tick time (s) at which it first went silent (`null`: never).
@@ -266,13 +293,14 @@ pub struct StreamCounters {
 
 impl StreamCounters {
     /// Rejected samples per reason, named as `swarm_robot_agent::inputs::Rejection::key` names
-    /// them (`nonfinite`, `over_capacity`, `backwards`, `wrong_source`), in that order.
-    pub fn rejections(&self) -> [(&'static str, u64); 4] {
+    /// them (`nonfinite`, `over_capacity`, `backwards`, `wrong_source`, `ahead`), in that order.
+    pub fn rejections(&self) -> [(&'static str, u64); 5] {
         [
             ("nonfinite", self.rejected_nonfinite),
             ("over_capacity", self.rejected_over_capacity),
             ("backwards", self.rejected_backwards),
             ("wrong_source", self.rejected_wrong_source),
+            ("ahead", self.rejected_ahead),
         ]
     }
 }

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use swarm_bridge::keys;
-use swarm_runtime::scenario::ControllerKind;
+use swarm_runtime::scenario::{Assignment, ControllerKind};
 
 use super::bridge::ZenohArgs;
 use super::{timestamped_run_dir, ScenarioArgs};
@@ -35,6 +35,9 @@ pub struct AgentsArgs {
     /// Odometry noise off (as on the world host).
     #[arg(long)]
     pub no_noise: bool,
+    /// Scenario fields by dotted path (as on the world host), e.g. `--set controller.k4=0.5`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<Assignment>,
     /// The world host's mode.
     #[arg(long, value_enum, default_value_t = Mode::Realtime)]
     pub mode: Mode,
@@ -59,6 +62,7 @@ pub fn run(a: AgentsArgs) -> anyhow::Result<()> {
         duration: a.duration,
         no_noise: a.no_noise,
         external: Vec::new(),
+        set: a.set.clone(),
     };
     let sc = sa.load()?;
     let robots = keys::parse_robots(&a.robots, sc.robots).map_err(|e| anyhow::anyhow!("--robots: {e}"))?;

@@ -12,6 +12,7 @@ pub mod compare;
 pub mod completions;
 pub mod contract;
 pub mod echo;
+pub mod exit;
 pub mod export;
 pub mod hz;
 pub mod list;

@@ -67,8 +67,8 @@ impl SoakArgs {
 
 pub fn run(a: SoakArgs) -> anyhow::Result<()> {
     let every = a.every;
-    if !(every.is_finite() && every > 0.0) {
-        bail!("--every must be a positive number of seconds, got {every}");
+    if let Err(m) = swarm_runtime::scenario::check_wait_s(every) {
+        bail!("--every {m}");
     }
     let stop = super::stop_flag()?;
     let sc = a.scenario_args().load()?;
@@ -95,10 +95,18 @@ pub fn run(a: SoakArgs) -> anyhow::Result<()> {
     });
     session.finish();
     let (report, outcome) = result?;
+    super::exit::quiet_on_closed_stdout(); // every child is reaped
     if json {
         println!("{}", serde_json::to_string(&report).expect("report serialises"));
     } else {
         print_verdict(&report, &outcome);
+    }
+    use super::exit::{ExitWith, EXIT_INTERRUPTED, EXIT_VERDICT};
+    if outcome.interrupted {
+        return Err(ExitWith::new(EXIT_INTERRUPTED, "").into());
+    }
+    if report.verdict != "ok" {
+        return Err(ExitWith::new(EXIT_VERDICT, format!("soak verdict: {}", report.verdict)).into());
     }
     Ok(())
 }
