@@ -29,6 +29,10 @@ fn sim_json_has_exactly_the_summary_fields() {
         "boundary_violation_fraction",
         "passed",
         "all_passed_at_s",
+        "median_progress_m",
+        "median_progress_fraction",
+        "mean_speed_along_tube_mps",
+        "progress",
         "trajectory_digest",
     ];
     want.sort();

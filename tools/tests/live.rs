@@ -39,7 +39,7 @@ fn the_status_line_refreshes_on_a_terminal_and_is_absent_in_a_pipe() {
     assert!(o.status.success(), "{text}");
     let redraws = text.matches("\r").count();
     assert!(text.contains("\x1b[K") && redraws >= 3, "no refreshing line ({redraws} redraws):\n{text}");
-    for want in ["passed ", "/3 ", "collisions ", "min d_t,all ", "world misses "] {
+    for want in ["passed ", "median progress ", "/3 ", "collisions ", "min d_t,all ", "world misses "] {
         assert!(text.contains(want), "`{want}` missing:\n{text}");
     }
     assert!(text.contains("t 3.0/3 s"), "the last line shows the end of the run:\n{text}");

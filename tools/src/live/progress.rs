@@ -32,6 +32,18 @@ pub struct Progress {
     pub world_misses: u64,
     /// Samples the recorder lost so far (`None`: no recorder, or nothing heard from it yet).
     pub recorder_lost: Option<u64>,
+    /// The swarm's median progress along the tube so far (`None` before the first snapshot):
+    /// open tube, fraction of the way to the finishing line; closed tube, laps (docs/MODEL.md §7.1).
+    pub median_progress: Option<MedianProgress>,
+}
+
+/// The swarm's median progress, as the summary gives it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MedianProgress {
+    /// Open tube: fraction of the way (0..1).
+    Fraction(f64),
+    /// Closed tube: laps.
+    Laps(f64),
 }
 
 /// One labelled figure of the status line.
@@ -52,6 +64,11 @@ impl Progress {
             seg("min d_t,all", format!("{:.3} m", self.dt_all_min)),
             seg("world misses", self.world_misses.to_string()),
         ];
+        match self.median_progress {
+            Some(MedianProgress::Fraction(f)) => v.insert(2, seg("median progress", format!("{:.0} %", 100.0 * f))),
+            Some(MedianProgress::Laps(l)) => v.insert(2, seg("median progress", format!("{l:.2} laps"))),
+            None => {}
+        }
         if let Some(l) = self.recorder_lost {
             v.push(seg("rec lost", l.to_string()));
         }
@@ -83,6 +100,9 @@ impl Progress {
         self.passed = s.passed;
         self.collisions = s.collisions;
         self.dt_all_min = s.dt_all_min;
+        let closed = s.progress.iter().any(|p| p.laps.is_some());
+        let m = s.median_progress_fraction;
+        self.median_progress = Some(if closed { MedianProgress::Laps(m) } else { MedianProgress::Fraction(m) });
     }
 }
 
@@ -154,12 +174,16 @@ mod tests {
             dt_all_min: -0.0123,
             world_misses: 3,
             recorder_lost: Some(0),
+            median_progress: Some(MedianProgress::Fraction(0.456)),
         };
         assert_eq!(
             p.line(),
-            "t 12.3/60 s · passed 2/6 · collisions 1 · min d_t,all -0.012 m · world misses 3 · rec lost 0"
+            "t 12.3/60 s · passed 2/6 · median progress 46 % · collisions 1 · min d_t,all -0.012 m · world misses 3 · rec lost 0"
         );
         assert!(!Progress { recorder_lost: None, ..p }.line().contains("rec lost"));
+        let laps = Progress { median_progress: Some(MedianProgress::Laps(1.25)), ..p.clone() };
+        assert!(laps.line().contains("median progress 1.25 laps"));
+        assert!(!Progress { median_progress: None, ..p }.line().contains("median progress"));
     }
 
     #[test]
