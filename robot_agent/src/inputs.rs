@@ -234,7 +234,10 @@ impl<T: Input> StreamGuard<T> {
             }
             Err(r) => {
                 *self.rejected.entry(r).or_insert(0) += 1;
-                self.newest_rejected = true;
+                // A stamp from the future says nothing about the tick being closed: the honest
+                // sample of this tick may still come, so only the other reasons mark the tick's
+                // sample as rejected (which lets lock-step close the tick without waiting).
+                self.newest_rejected |= r != Rejection::Ahead;
                 Err(r)
             }
         }
@@ -413,6 +416,7 @@ mod tests {
         let mut nan = nb(0, u64::MAX, 1);
         nan.rel[0].p[0] = f64::NAN;
         assert_eq!(g.offer_within(&nan, Some(40)), Err(Rejection::Ahead), "the window is checked first");
+        assert!(!g.rejected_since_tick(), "a stamp from the future does not close the tick");
         g.offer_within(&nb(0, 40, 1), Some(40)).unwrap();
         g.offer_within(&nb(0, 60, 1), None).unwrap();
         assert_eq!(g.newest_time(), Some(60));

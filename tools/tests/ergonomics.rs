@@ -68,10 +68,10 @@ fn hz_bw_and_echo_field_read_a_running_swarm() {
         .args(["echo", "swarm/robot/1/odometry", "--field", "header.nope", "--count", "1", "--domain", &domain])
         .output()
         .unwrap();
-    // done: Ctrl-C ends the run early (the launcher stops and reaps every child)
+    // done: Ctrl-C ends the run early (the launcher stops and reaps every child), exit 130
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(run.id() as i32, libc::SIGINT) };
-    assert!(run.wait().unwrap().success());
+    assert_eq!(run.wait().unwrap().code(), Some(130));
     support::assert_clean(&domain);
     // rates depend on the machine's load: only their form is checked
     assert_eq!(hz.matches("average rate: ").count(), 2, "{hz}");

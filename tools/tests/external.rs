@@ -390,7 +390,10 @@ fn hil_can_be_robot_0s_agent() {
     let (p0, p1) = (truth.robots[0].p, truth.robots[1].p);
     assert_eq!([p0[0] - start.x, p0[1] - start.y], [0.0, 0.0], "robot 0 never moved");
     let s1 = hil.prepared().starts[1];
-    assert!(((p1[0] - s1.x).powi(2) + (p1[1] - s1.y).powi(2)).sqrt() > 0.2, "robot 1 is simulated and moves");
+    let moved1 = ((p1[0] - s1.x).powi(2) + (p1[1] - s1.y).powi(2)).sqrt();
+    // from rest, robot 1 covers ~0.2 m in the first second (0.196 m with the default filtered
+    // feed-forward); a robot that is not simulated stays at 0
+    assert!(moved1 > 0.1, "robot 1 is simulated and moves: {moved1} m in 1 s");
     let out = hil.finish().unwrap();
     assert!(out.stats("robot_agent-0").is_none(), "no robot_agent was started for robot 0");
     assert!(out.stats("robot_agent-1").is_some());

@@ -49,7 +49,9 @@ fn lockstep() -> &'static Fixture {
     F.get_or_init(|| {
         let mut sc = Scenario::paper_sim();
         sc.controller.kind = ControllerKind::Original;
-        sc.duration_s = 7.0;
+        // long enough for the swarm to reach the tube's wall under the noise (d_t,all > 0
+        // first at ~11 s with the default filtered feed-forward)
+        sc.duration_s = 14.0;
         let prep = sc.prepare().unwrap();
         let (reference, _) = sim::run(&prep, None, false).unwrap();
         let o = opts(Mode::Lockstep, "rec-ls");

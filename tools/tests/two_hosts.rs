@@ -111,6 +111,10 @@ fn split(h: &Hosts, tag: &str, mode: &str, duration: &str) -> Split {
     let agents = on_host(&h.b, &args, &run_b);
     let mut args = vec!["run", "paper-sim", "--robots", "4", "--remote-agents", "0-1", "--connect", &ep, "--json"];
     args.extend(common);
+    if mode == "realtime" {
+        // a realtime recorder on a loaded machine may lose a few samples: not this test's subject
+        args.push("--allow-loss");
+    }
     let world = on_host(&h.a, &args, &run_a);
     Split { world, agents, run_a }
 }
