@@ -152,7 +152,6 @@ fn realtime(
     let mut jitter_sum = 0u64;
     while let Some(tick) = pacer.wait_next() {
         let t = tick.index * period_ns;
-        agent.set_clock(t);
         // a tick at or past the end has no world step: the agent idles until it is stopped
         if !agent.in_run(t) {
             continue;
@@ -161,6 +160,9 @@ fn realtime(
         m.wake.hist.record_ns(tick.jitter_ns);
         // a stalled agent does not even read its inputs
         if !agent.is_stalled(t) {
+            // the stamp window is measured from the clock when the inputs are read: an agent
+            // that woke late on a loaded machine reads the world's newer samples, not the future
+            agent.set_clock(t.max(ipc::monotonic_ns().saturating_sub(t0)));
             let (got, stopped) = wait_input(&io.nbr, agent, t, Duration::from_nanos(2 * dt_ns))?;
             if stopped {
                 break;

@@ -97,8 +97,8 @@ impl<'a> Agent<'a> {
         self.robot
     }
 
-    /// Realtime: the agent's current tick by its own clock (the pacer's); the inputs' stamp
-    /// window is measured from it.
+    /// Realtime: the agent's own clock (simulated time since the common start) when it reads its
+    /// inputs; the inputs' stamp window is measured from it.
     pub fn set_clock(&mut self, t_ns: u64) {
         self.clock_ns = Some(t_ns);
     }
