@@ -2,7 +2,7 @@
 //! connect, the two forwarding threads, the continuous clock estimate and the run's start and
 //! stop messages.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::thread::JoinHandle;
@@ -10,13 +10,14 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 use swarm_runtime::ipc;
-use swarm_runtime::latency::Histogram;
+use swarm_runtime::ipc::RobotTopic;
+use swarm_runtime::latency::{Histogram, HostClock};
 use zenoh::Wait;
 
 use crate::config::BridgeConfig;
 use crate::forward::{in_loop, out_loop, parse_attachment, Inbound};
-use crate::hello::{contract_hash, query_peers, Answer, Clocks, Hello, HELLO_EVERY};
-use crate::keys::{hello_key, hello_selector, run_key};
+use crate::hello::{contract_hash, query_peers, Answer, Clocks, Hello, HELLO_EVERY, PEER_LOST};
+use crate::keys::{hello_key, hello_selector, run_key, Service};
 use crate::ports::local_publishers;
 use crate::BridgeError;
 
@@ -92,6 +93,8 @@ pub struct Bridge {
     _run_sub: zenoh::pubsub::Subscriber<()>,
     subs: Vec<zenoh::pubsub::Subscriber<()>>,
     clocks: Clocks,
+    /// Per peer: the robots whose commands it has exported to us (stamped by its clock).
+    peer_robots: BTreeMap<String, BTreeSet<usize>>,
     live_sent: BTreeSet<usize>,
     last_answer: Option<Instant>,
     next_hello: Instant,
@@ -143,6 +146,7 @@ impl Bridge {
             _run_sub: run_sub,
             subs: Vec::new(),
             clocks: Clocks::new(),
+            peer_robots: BTreeMap::new(),
             live_sent: BTreeSet::new(),
             last_answer: None,
             next_hello: Instant::now(),
@@ -248,12 +252,32 @@ impl Bridge {
         self.last_answer.map(|t| t.elapsed())
     }
 
+    /// Refuses to go on once the peers have been silent for [`PEER_LOST`] (a split run whose
+    /// other host is gone). Nothing before the first answer.
+    pub fn check_peer(&self) -> Result<(), BridgeError> {
+        match (self.last_answer, self.clocks.keys().last()) {
+            (Some(t), Some(peer)) if t.elapsed() > PEER_LOST => Err(BridgeError::PeerLost {
+                peer: peer.clone(),
+                domain: self.cfg.key_domain.clone(),
+                silent: t.elapsed(),
+            }),
+            _ => Ok(()),
+        }
+    }
+
+    /// How many peer bridges answer now (within `timeout`).
+    pub fn peers_now(&self, timeout: Duration) -> Result<usize, BridgeError> {
+        let selector = hello_selector(&self.cfg.key_domain);
+        Ok(query_peers(&self.session, &selector, &self.zid, timeout)?.len())
+    }
+
     /// Tells the other bridges of the domain.
     pub fn announce(&self, ev: &RunEvent) -> Result<(), BridgeError> {
         let payload = serde_json::to_vec(ev).expect("event serialises");
         self.session
             .put(run_key(&self.cfg.key_domain), payload)
             .congestion_control(zenoh::qos::CongestionControl::Block)
+            .express(true)
             .wait()
             .map_err(|e| BridgeError::zenoh("announcing the run", e))
     }
@@ -261,6 +285,24 @@ impl Bridge {
     /// The clock estimates so far.
     pub fn clocks(&self) -> &Clocks {
         &self.clocks
+    }
+
+    /// The peers' clocks as the latency report takes them (`clocks.json`): each peer that
+    /// exports robots' commands to this bridge, with those robots.
+    pub fn host_clocks(&self) -> Vec<HostClock> {
+        self.peer_robots
+            .iter()
+            .filter_map(|(zid, robots)| {
+                let c = self.clocks.get(zid)?;
+                Some(HostClock {
+                    host: zid.clone(),
+                    robots: robots.iter().copied().collect(),
+                    offset_ns: c.offset_ns,
+                    uncertainty_ns: c.uncertainty_ns,
+                    samples: c.samples,
+                })
+            })
+            .collect()
     }
 
     /// Stops the threads, closes the session; what the bridge did.
@@ -307,8 +349,14 @@ impl Bridge {
             c.add(a);
             self.shared.offset_ns.store(c.offset_ns, Ordering::Relaxed);
             for (port, s) in self.cfg.import.iter().enumerate() {
-                if a.hello.live.contains(&s.name()) && self.live_sent.insert(port) {
+                if !a.hello.live.contains(&s.name()) {
+                    continue;
+                }
+                if self.live_sent.insert(port) {
                     let _ = self.import_tx.send(Inbound::Live(port));
+                }
+                if let Service::Robot(RobotTopic::Command, i) = *s {
+                    self.peer_robots.entry(a.hello.zid.clone()).or_default().insert(i);
                 }
             }
         }

@@ -20,6 +20,12 @@ pub enum BridgeError {
         timeout.as_secs_f64()
     )]
     NoPeer { domain: String, key: String, timeout: Duration, endpoints: String },
+    /// The peer bridge of a split run stopped answering.
+    #[error(
+        "the peer bridge {peer} of domain `{domain}` stopped answering (no hello for {:.1} s): its host's processes are gone or unreachable",
+        silent.as_secs_f64()
+    )]
+    PeerLost { peer: String, domain: String, silent: Duration },
     /// The peer speaks another message contract.
     #[error(
         "refusing peer bridge {peer} (swarm {peer_version}): its message contract hash is {theirs}, ours (swarm {ours_version}) is {ours}; both hosts must run the same swarm build"

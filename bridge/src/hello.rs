@@ -17,6 +17,10 @@ use crate::BridgeError;
 /// How often a bridge queries its peers (clock samples, live services, contract).
 pub const HELLO_EVERY: Duration = Duration::from_millis(500);
 
+/// A peer of a split run that has not answered for this long is gone (ten hellos missed: a
+/// loaded host answers late, a dead one never).
+pub const PEER_LOST: Duration = Duration::from_secs(5);
+
 /// SHA-256 (hex, first 16 bytes) of the message contract: every payload's size, alignment and
 /// field offsets and the contract's constants, as the Rust types lay them out.
 pub fn contract_hash() -> String {

@@ -14,9 +14,19 @@ use swarm_bridge::zenoh::{self, Wait};
 use swarm_runtime::ipc;
 use swarm_runtime::msg::Command as Cmd;
 
-/// A TCP port nobody listens on now (bound, then released).
+/// A TCP port nobody listens on now, below the ephemeral range (32768-60999 on Linux): a port
+/// the kernel handed out and took back (`bind(0)`) can go to any other process's outgoing
+/// connection (another test's Zenoh session) before our bridge listens on it.
 fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static NEXT: AtomicU32 = AtomicU32::new(0);
+    let base = std::process::id().wrapping_mul(37);
+    loop {
+        let port = 20_000 + (base.wrapping_add(NEXT.fetch_add(1, Ordering::Relaxed)) % 12_000) as u16;
+        if std::net::TcpListener::bind(("127.0.0.1", port)).is_ok() {
+            return port;
+        }
+    }
 }
 
 fn stderr(o: &Output) -> String {

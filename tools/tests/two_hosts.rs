@@ -59,12 +59,19 @@ fn hosts(k: u8) -> Option<Hosts> {
     Some(h)
 }
 
-/// `swarm args…` on host `ns`, with its own `/dev/shm` and `/tmp/iceoryx2`.
-fn on_host(ns: &str, args: &[&str], out: &Path) -> Child {
+/// Host B's CLOCK_MONOTONIC runs this far ahead of host A's (a time namespace), as two
+/// machines' clocks differ by their boot times.
+const B_AHEAD_S: u64 = 1000;
+
+/// `swarm args…` on host `ns`, with its own `/dev/shm` and `/tmp/iceoryx2`, its CLOCK_MONOTONIC
+/// `ahead_s` ahead of this machine's.
+fn on_host(ns: &str, ahead_s: u64, args: &[&str], out: &Path) -> Child {
     let script = "mount -t tmpfs swarm-shm /dev/shm && mkdir -p /tmp/iceoryx2 && \
                   mount -t tmpfs swarm-ipc /tmp/iceoryx2 && exec \"$@\"";
+    let ahead = ahead_s.to_string();
     Command::new("ip")
-        .args(["netns", "exec", ns, "unshare", "--mount", "--propagation", "private", "sh", "-c", script, "sh"])
+        .args(["netns", "exec", ns, "unshare", "--mount", "--propagation", "private"])
+        .args(["--time", "--monotonic", &ahead, "sh", "-c", script, "sh"])
         .arg(env!("CARGO_BIN_EXE_swarm"))
         .args(args)
         .arg("--out")
@@ -108,10 +115,10 @@ fn split(h: &Hosts, tag: &str, mode: &str, duration: &str) -> Split {
     let common = ["--duration", duration, "--mode", mode, "--domain", &d];
     let mut args = vec!["agents", "paper-sim", "--robots", "0-1", "--count", "4", "--listen", &ep];
     args.extend(common);
-    let agents = on_host(&h.b, &args, &run_b);
+    let agents = on_host(&h.b, B_AHEAD_S, &args, &run_b);
     let mut args = vec!["run", "paper-sim", "--robots", "4", "--remote-agents", "0-1", "--connect", &ep, "--json"];
     args.extend(common);
-    let world = on_host(&h.a, &args, &run_a);
+    let world = on_host(&h.a, 0, &args, &run_a);
     Split { world, agents, run_a }
 }
 
@@ -150,6 +157,34 @@ fn realtime_across_two_hosts_delivers_the_remote_commands() {
     for i in 0..2 {
         assert!(from[i].as_u64().unwrap_or(0) > 0, "robot {i}'s remote commands never reached the world: {world}");
     }
+    clocks_are_converted(&run_a);
+}
+
+/// Host B's command stamps are converted with the estimated offset: the estimate brackets the
+/// true offset (NTP bound: the peer read its clock between our send and receive), every
+/// converted command comes after the inputs it used (± the uncertainty), and the figures that
+/// cross hosts are no longer off by the clocks' difference.
+fn clocks_are_converted(run_a: &Path) {
+    let lat = json(&run_a.join("latency.json"));
+    let clocks = lat["clocks"].as_array().expect("latency.json clocks");
+    assert_eq!(clocks.len(), 1, "{lat}");
+    let c = &clocks[0];
+    assert_eq!(c["robots"], serde_json::json!([0, 1]), "{c}");
+    assert_eq!(c["figures"], serde_json::json!(["sensor_to_command", "command_to_actuation"]));
+    let (offset, u) = (c["offset_ns"].as_i64().unwrap(), c["uncertainty_ns"].as_i64().unwrap());
+    let truth = (B_AHEAD_S * 1_000_000_000) as i64;
+    assert!((offset - truth).abs() <= u, "offset {offset} ± {u} ns does not bracket {truth}");
+    assert_eq!(c["inconsistent"], 0, "{c}");
+    let robots = lat["robots"].as_array().unwrap();
+    let applied: u64 = (0..2).map(|i| robots[i]["sensor_to_command"]["count"].as_u64().unwrap()).sum();
+    assert!(applied > 0 && c["commands"].as_u64().unwrap() == applied, "{c}");
+    for (i, r) in robots.iter().enumerate() {
+        let max = r["sensor_to_command"]["max_us"].as_f64().unwrap();
+        assert!(max < B_AHEAD_S as f64 * 1e6 / 2.0, "robot {i}: sensor_to_command max {max} µs is unconverted");
+    }
+    let report = swarm(&["report", run_a.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&report.stdout);
+    assert!(text.contains("(robots 0,1): offset +1000000.") && text.contains("s→c, c→a ±"), "{text}");
 }
 
 /// The children of process `pid` (from /proc).
@@ -162,32 +197,70 @@ fn cmdline(pid: u32) -> String {
     std::fs::read(format!("/proc/{pid}/cmdline")).map(|b| text(&b).replace('\0', " ")).unwrap_or_default()
 }
 
-#[test]
-fn killing_the_agents_bridge_puts_those_robots_on_the_fallback() {
-    let Some(h) = hosts(3) else { return };
-    let s = split(&h, "2h-kill", "realtime", "8");
-    // the agents host is running once its agents got the start time
-    let run_b_log = |p: u32| children(p).into_iter().find(|&c| cmdline(c).contains(" bridge "));
+/// Starts a split run, kills the agents host's bridge once the run has been going for a
+/// second, and waits for both hosts: the world host finishes (status 0), the agents host fails
+/// naming its bridge. Returns the world host's run directory and its events.
+fn kill_the_agents_bridge(h: &Hosts, tag: &str, mode: &str, duration: &str) -> (Output, Output, serde_json::Value) {
+    let s = split(h, tag, mode, duration);
     let t = Instant::now();
     let run_json = s.run_a.join("run.json");
-    loop {
-        let running = std::fs::read_to_string(&run_json).is_ok_and(|t| t.contains("\"running\""));
-        if running {
-            break;
-        }
+    while !std::fs::read_to_string(&run_json).is_ok_and(|t| t.contains("\"running\"")) {
         assert!(t.elapsed() < Duration::from_secs(120), "the world host never started");
         std::thread::sleep(Duration::from_millis(50));
     }
     std::thread::sleep(Duration::from_secs(1));
-    let bridge = run_b_log(s.agents.id()).expect("the agents host's bridge process");
+    let bridge = children(s.agents.id()).into_iter().find(|&c| cmdline(c).contains(" bridge "));
+    let bridge = bridge.expect("the agents host's bridge process");
     // SAFETY: kill(2) on a process this test started (through swarm agents).
     unsafe { libc::kill(bridge as i32, libc::SIGKILL) };
-    let (_w, a, run_a) = finish(s);
-    assert!(text(&a.stderr).contains("the bridge was killed by signal 9"), "{}", text(&a.stderr));
-    let events = std::fs::read_to_string(run_a.join("events.json")).unwrap();
-    let ev: serde_json::Value = serde_json::from_str(&events).unwrap();
-    for i in 0..2 {
-        let fell_back = ev.as_array().unwrap().iter().any(|e| e["robot"] == i && e["event"] == "fallback");
-        assert!(fell_back, "robot {i} was not put on the fallback: {events}");
+    let w = wait_child(s.world, Duration::from_secs(300), "the world host's run");
+    let a = wait_child(s.agents, Duration::from_secs(120), "swarm agents");
+    assert!(w.status.success(), "the world host's run must finish:\n{}", text(&w.stderr));
+    assert_eq!(a.status.code(), Some(1), "the agents host must fail:\n{}", text(&a.stderr));
+    let e = text(&a.stderr);
+    assert!(e.contains("the bridge was killed by signal 9 during the run") && e.contains("fallback"), "{e}");
+    for (who, o) in [("world", &w), ("agents", &a)] {
+        let e = text(&o.stderr);
+        assert!(!e.contains("could not remove every file") && !e.contains("panicked"), "{who}: {e}");
     }
+    let we = text(&w.stderr);
+    assert!(we.contains("the bridge exited with status 1 during the run"), "{we}");
+    let log = std::fs::read_to_string(s.run_a.join("logs/bridge.log")).unwrap();
+    assert!(log.contains("stopped answering"), "the world host's bridge must name the lost peer:\n{log}");
+    let ev = json(&s.run_a.join("events.json"));
+    (w, a, ev)
+}
+
+fn has_event(ev: &serde_json::Value, robot: usize, kind: &str) -> bool {
+    ev.as_array().unwrap().iter().any(|e| e["robot"] == robot && e["event"] == kind)
+}
+
+#[test]
+fn killing_the_agents_bridge_puts_those_robots_on_the_fallback() {
+    let Some(h) = hosts(3) else { return };
+    let (_w, _a, ev) = kill_the_agents_bridge(&h, "2h-kill", "realtime", "12");
+    for i in 0..2 {
+        assert!(has_event(&ev, i, "fallback"), "robot {i} was not put on the fallback: {ev}");
+        assert!(has_event(&ev, i, "agent_died"), "robot {i}'s agent was not reported gone: {ev}");
+    }
+    for i in 2..4 {
+        assert!(!has_event(&ev, i, "agent_died"), "robot {i} is local: {ev}");
+    }
+}
+
+/// In lockstep the world waits for every agent's command: with the agents host's bridge gone,
+/// the world host's bridge notices its silent peer, ends, and the launcher tells the world
+/// those agents died, so it stops waiting for them and the run finishes (no hang).
+#[test]
+fn killing_the_agents_bridge_in_lockstep_ends_the_wait_for_those_robots() {
+    let Some(h) = hosts(4) else { return };
+    let (w, _a, ev) = kill_the_agents_bridge(&h, "2h-killls", "lockstep", "60");
+    for i in 0..2 {
+        let died = ev.as_array().unwrap().iter().any(|e| {
+            e["robot"] == i && e["event"] == "agent_died" && e["detail"].as_str().unwrap().contains("bridge is gone")
+        });
+        assert!(died, "robot {i}: {ev}");
+    }
+    let summary: serde_json::Value = serde_json::from_slice(&w.stdout).unwrap();
+    assert_eq!(summary["mode"], "lockstep", "{summary}");
 }

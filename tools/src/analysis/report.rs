@@ -84,15 +84,34 @@ pub fn latency_table(r: &LatencyReport) -> String {
         .map(|(p, n)| if p == AGENTS { format!("robot_agents {n}") } else { format!("{p} {n}") })
         .collect();
     let _ = writeln!(out, "  deadline misses: {}", misses.join(", "));
+    for c in &r.clocks {
+        let robots: Vec<String> = c.robots.iter().map(|r| r.to_string()).collect();
+        let _ = writeln!(
+            out,
+            "  clock of host {} (robots {}): offset {:+.3} ms ± {:.1} µs; their {} converted with it (± {:.1} µs, also in the swarm rows above){}",
+            c.host,
+            robots.join(","),
+            c.offset_ns as f64 * 1e-6,
+            c.uncertainty_ns as f64 * 1e-3,
+            c.figures.join(" and "),
+            c.uncertainty_ns as f64 * 1e-3,
+            if c.inconsistent > 0 {
+                format!("; {} of {} commands inconsistent with it", c.inconsistent, c.commands)
+            } else {
+                String::new()
+            }
+        );
+    }
     if !r.robots.is_empty() {
         let _ = writeln!(
             out,
             "per robot (µs)   e2e p50   e2e p99   e2e max  s→c p99  c→a p99  compute p99  jitter p99  misses  commands"
         );
         for x in &r.robots {
+            let remote = r.clocks.iter().find(|c| c.robots.contains(&x.robot));
             let _ = writeln!(
                 out,
-                "  robot {:<5} {:>9.1} {:>9.1} {:>9.1} {:>8.1} {:>8.1} {:>12.1} {:>11.1} {:>7} {:>9}",
+                "  robot {:<5} {:>9.1} {:>9.1} {:>9.1} {:>8.1} {:>8.1} {:>12.1} {:>11.1} {:>7} {:>9}{}",
                 x.robot,
                 x.end_to_end.p50_us,
                 x.end_to_end.p99_us,
@@ -102,7 +121,12 @@ pub fn latency_table(r: &LatencyReport) -> String {
                 x.compute.p99_us,
                 x.jitter.p99_us,
                 x.deadline_misses,
-                x.end_to_end.count
+                x.end_to_end.count,
+                remote.map_or(String::new(), |c| format!(
+                    "  s→c, c→a ± {:.1} (clock of {})",
+                    c.uncertainty_ns as f64 * 1e-3,
+                    c.host
+                ))
             );
         }
     }

@@ -86,5 +86,8 @@ pub fn run(a: AgentsArgs) -> anyhow::Result<()> {
         println!("  bridge report       {}", r.display());
     }
     println!("  directory           {}", o.run_dir.display());
+    if let Some(why) = o.bridge_failed {
+        anyhow::bail!("{why}\nthe agents were stopped; the world host puts their robots on the fallback");
+    }
     Ok(())
 }

@@ -3,7 +3,7 @@
 //! `swarm run --remote-agents` (`--child`) and the agents host's of `swarm agents`
 //! (`--follow-run`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::time::Duration;
@@ -11,6 +11,7 @@ use std::time::Duration;
 use anyhow::{bail, Context};
 use clap::Args;
 use swarm_bridge::{keys, Bridge, BridgeConfig, LinkTable, RunEvent, ZenohMode, ZenohOptions};
+use swarm_runtime::latency::{self, HostClock};
 use swarm_runtime::launch;
 use swarm_runtime::msg::MAX_ROBOTS;
 
@@ -172,16 +173,21 @@ pub fn run(a: BridgeArgs) -> anyhow::Result<()> {
         bail!("a bridge of a split run must wait for its peer: --peer-timeout must be > 0");
     }
     bridge.start()?;
-    let result = if a.child { child_loop(&mut bridge, stop) } else { follow_loop(&mut bridge, stop, a.follow_run) };
+    let result = if a.child {
+        child_loop(&mut bridge, stop, a.run_dir.as_deref())
+    } else {
+        follow_loop(&mut bridge, stop, a.follow_run)
+    };
     let report = bridge.close();
+    // what it did is written also when it ends with an error (e.g. its peer was lost)
+    if let (Some(path), Ok(report)) = (&a.report, &report) {
+        let json = serde_json::to_string_pretty(report).expect("report serialises");
+        std::fs::write(path, json).with_context(|| format!("cannot write {}", path.display()))?;
+    }
     let report = match (result, report) {
         (Err(e), _) => return Err(e),
         (Ok(()), r) => r?,
     };
-    if let Some(path) = &a.report {
-        let json = serde_json::to_string_pretty(&report).expect("report serialises");
-        std::fs::write(path, json).with_context(|| format!("cannot write {}", path.display()))?;
-    }
     eprintln!(
         "swarm bridge: sent {}, received {}, lost {}; hop p50 {:.0} µs p99 {:.0} µs",
         report.sent.iter().map(|s| s.1).sum::<u64>(),
@@ -206,7 +212,11 @@ pub fn run(a: BridgeArgs) -> anyhow::Result<()> {
 fn follow_loop(bridge: &mut Bridge, stop: &AtomicBool, follow: bool) -> anyhow::Result<()> {
     use std::io::Write;
     while !stop.load(Ordering::SeqCst) {
-        for ev in bridge.tick(Duration::from_millis(50))? {
+        let events = bridge.tick(Duration::from_millis(50))?;
+        if follow {
+            bridge.check_peer()?;
+        }
+        for ev in events {
             if !follow {
                 continue;
             }
@@ -225,9 +235,29 @@ fn follow_loop(bridge: &mut Bridge, stop: &AtomicBool, follow: bool) -> anyhow::
     Ok(())
 }
 
+/// The peers' clocks into `<run>/clocks.json` for the latency report, when they changed.
+struct ClockFile<'a> {
+    run_dir: Option<&'a Path>,
+    written: Vec<HostClock>,
+}
+
+impl ClockFile<'_> {
+    fn update(&mut self, bridge: &Bridge) -> anyhow::Result<()> {
+        let Some(dir) = self.run_dir else { return Ok(()) };
+        let now = bridge.host_clocks();
+        if now != self.written {
+            latency::write_clocks(dir, &now)?;
+            self.written = now;
+        }
+        Ok(())
+    }
+}
+
 /// The launcher's child: `Ready`, then the start time from the launcher announced to the peers,
-/// then forwarding until the launcher's stop, announced too.
-fn child_loop(bridge: &mut Bridge, stop: &AtomicBool) -> anyhow::Result<()> {
+/// then forwarding until the launcher's stop, announced too. The peers' clocks go to
+/// `<run_dir>/clocks.json` as they are estimated.
+fn child_loop(bridge: &mut Bridge, stop: &AtomicBool, run_dir: Option<&Path>) -> anyhow::Result<()> {
+    let mut clocks = ClockFile { run_dir, written: Vec::new() };
     launch::announce_ready().context("announcing readiness")?;
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
@@ -238,6 +268,8 @@ fn child_loop(bridge: &mut Bridge, stop: &AtomicBool) -> anyhow::Result<()> {
             return Ok(());
         }
         bridge.tick(Duration::from_millis(5))?;
+        bridge.check_peer()?;
+        clocks.update(bridge)?;
         match rx.try_recv() {
             Ok(r) => break r.context("waiting for the start")?,
             Err(mpsc::TryRecvError::Empty) => continue,
@@ -249,9 +281,26 @@ fn child_loop(bridge: &mut Bridge, stop: &AtomicBool) -> anyhow::Result<()> {
     let _inbox = launch::ControlInbox::spawn();
     while !stop.load(Ordering::SeqCst) {
         bridge.tick(Duration::from_millis(50))?;
+        bridge.check_peer()?;
+        clocks.update(bridge)?;
     }
-    bridge.announce(&RunEvent::Stop { from })?;
-    Ok(())
+    announce_stop(bridge, &from)
+}
+
+/// How long the world host's bridge repeats the run's stop until its peers have left (well
+/// within the launcher's stop grace, so its report is still written).
+const STOP_LINGER: Duration = Duration::from_millis(500);
+
+/// The run's stop, repeated until no peer answers any more (a peer leaves when it hears it) or
+/// [`STOP_LINGER`]: one message could be lost as the session closes.
+fn announce_stop(bridge: &Bridge, from: &str) -> anyhow::Result<()> {
+    let until = std::time::Instant::now() + STOP_LINGER;
+    loop {
+        bridge.announce(&RunEvent::Stop { from: from.to_string() })?;
+        if bridge.peers_now(Duration::from_millis(100))? == 0 || std::time::Instant::now() >= until {
+            return Ok(());
+        }
+    }
 }
 
 /// `swarm run --remote-agents ROBOTS` and the bridge's Zenoh options.

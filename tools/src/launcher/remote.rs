@@ -60,17 +60,24 @@ pub(super) fn add_bridge_args(c: &mut Command, opts: &RunOptions, r: &RemoteAgen
 }
 
 impl super::supervisor::Supervisor<'_> {
-    /// The bridge child ended during the run: the remote robots' commands stop coming, the
-    /// world applies their fallback (its command watchdog), the run goes on.
+    /// The bridge child ended during the run (killed, or it lost its peer: the other host is
+    /// gone): the remote robots' commands stop coming. The world is told their agents died, so
+    /// it applies their fallback at once and a lock-step world stops waiting for them; the run
+    /// goes on.
     pub(super) fn bridge_died(&mut self, idx: usize, st: std::process::ExitStatus) {
         let p = &self.procs[idx];
-        eprintln!("swarm: the bridge {} during the run; the remote robots fall back to the world's watchdog", how(st));
+        let what = format!("{} {}", p.name, how(st));
+        eprintln!("swarm: the {what} during the run; the remote robots are put on the fallback (see logs/bridge.log)");
         self.events.push(swarm_runtime::faults::FaultEvent {
             t_s: self.since_start(),
             robot: None,
             event: swarm_runtime::faults::FaultKind::ProcessFailed,
-            detail: format!("{} {}", p.name, how(st)),
+            detail: what.clone(),
         });
+        for &robot in self.remote.map_or(&[][..], |r| &r.robots[..]) {
+            let how = format!("its host's bridge is gone ({what})");
+            super::child::tell_world(&mut self.procs, &swarm_runtime::launch::Control::AgentDied { robot, how });
+        }
     }
 }
 
@@ -87,6 +94,9 @@ pub struct AgentsOutcome {
     pub why: String,
     /// The bridge's report, if it wrote one.
     pub bridge_report: Option<PathBuf>,
+    /// The bridge ended during the run (killed, or it lost the world host): the agents were
+    /// stopped; `swarm agents` fails with this.
+    pub bridge_failed: Option<String>,
 }
 
 /// `swarm agents`: runs `robots`' agents and a bridge (`bridge_args`: its Zenoh arguments) until
@@ -124,10 +134,17 @@ pub fn run_agents(
     if ipc::remove_domain_files(&opts.domain).is_err() {
         eprintln!("swarm agents: warning: could not remove every file of domain `{}`", opts.domain);
     }
-    let why = why?;
+    let (why, bridge_failed) = match why? {
+        Watched::Ended(why) => (why, None),
+        Watched::BridgeDied(why) => {
+            let tail = log_tail(&opts.out);
+            (why.clone(), Some(format!("{why} during the run; logs/bridge.log ends with:\n{tail}")))
+        }
+    };
     let ended = procs.iter().map(|p| format!("{} {}", p.name, p.status.map_or("ended".into(), how))).collect();
     let report = opts.out.join("bridge.json");
-    Ok(AgentsOutcome { run_dir: opts.out.clone(), ended, why, bridge_report: report.is_file().then_some(report) })
+    let bridge_report = report.is_file().then_some(report);
+    Ok(AgentsOutcome { run_dir: opts.out.clone(), ended, why, bridge_report, bridge_failed })
 }
 
 /// Spawns the agents into `procs`; stops at the first that fails.
@@ -260,21 +277,29 @@ fn wait_start(
     }
 }
 
+/// How the agents host's run ended.
+enum Watched {
+    /// The world host's run ended, every agent ended, or Ctrl-C.
+    Ended(String),
+    /// The bridge ended during the run (killed, or it lost the world host).
+    BridgeDied(String),
+}
+
 /// Until the world host's run ends (the bridge says `stop`), the bridge dies, every agent
-/// ended, or Ctrl-C. Returns why.
-fn watch(procs: &mut [Proc], bridge: &mut Child, lines: &mpsc::Receiver<String>, stop: &AtomicBool) -> String {
+/// ended, or Ctrl-C.
+fn watch(procs: &mut [Proc], bridge: &mut Child, lines: &mpsc::Receiver<String>, stop: &AtomicBool) -> Watched {
     loop {
         if stop.load(Ordering::SeqCst) {
-            return "stopped by a signal".into();
+            return Watched::Ended("stopped by a signal".into());
         }
         match lines.recv_timeout(Duration::from_millis(20)) {
-            Ok(l) if l.trim() == "stop" => return "the world host's run ended".into(),
+            Ok(l) if l.trim() == "stop" => return Watched::Ended("the world host's run ended".into()),
             Ok(_) | Err(mpsc::RecvTimeoutError::Timeout) => {}
             Err(mpsc::RecvTimeoutError::Disconnected) => {
                 let st = bridge.wait().ok();
                 let why = format!("the bridge {}", st.map_or("ended".into(), how));
                 eprintln!("swarm agents: {why}; stopping the agents (the world host applies their fallback)");
-                return why;
+                return Watched::BridgeDied(why);
             }
         }
         for p in procs.iter_mut().filter(|p| p.status.is_none()) {
@@ -284,7 +309,7 @@ fn watch(procs: &mut [Proc], bridge: &mut Child, lines: &mpsc::Receiver<String>,
             }
         }
         if procs.iter().all(|p| p.status.is_some()) {
-            return "every agent ended".into();
+            return Watched::Ended("every agent ended".into());
         }
     }
 }

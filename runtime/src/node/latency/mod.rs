@@ -65,7 +65,7 @@ pub const COMMAND_KINDS: [&str; 5] =
     ["sensor_to_command", "command_to_actuation", "end_to_end", "end_to_state", "compute"];
 
 /// Top-level keys of `latency.json`, in order.
-pub const REPORT_KEYS: [&str; 8] = [
+pub const REPORT_KEYS: [&str; 9] = [
     "sensor_to_command",
     "command_to_actuation",
     "end_to_end",
@@ -74,6 +74,7 @@ pub const REPORT_KEYS: [&str; 8] = [
     "jitter",
     "deadline_misses",
     "robots",
+    "clocks",
 ];
 
 /// Header of `applied_commands.csv`: one row per command the world applied. `applied_ns` is the
@@ -436,6 +437,8 @@ pub enum LatencyError {
     AppliedCsv(String),
     #[error("{} is not a latency record: {error}", .path.display())]
     NotRecord { path: PathBuf, error: serde_json::Error },
+    #[error("{} is not a list of host clocks: {error}", .path.display())]
+    NotClocks { path: PathBuf, error: serde_json::Error },
     #[error("{} is not a latency report: {error}", .path.display())]
     NotReport { path: PathBuf, error: serde_json::Error },
 }
@@ -463,8 +466,10 @@ impl WakeJitter {
         j
     }
 }
+mod clocks;
 mod report;
 #[cfg(test)]
 mod tests;
 
+pub use clocks::*;
 pub use report::*;

@@ -70,7 +70,7 @@ pub struct RobotLatency {
 
 /// `latency.json`: the whole swarm's figures (merged over robots), each loop's jitter and each
 /// process's deadline misses (`world`, `relative_sensor`, `robot_agent` = all agents merged),
-/// and per robot under `robots`.
+/// per robot under `robots`, and under `clocks` how the stamps of other hosts were converted.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LatencyReport {
     pub sensor_to_command: Figures,
@@ -83,6 +83,10 @@ pub struct LatencyReport {
     pub jitter: BTreeMap<String, Figures>,
     pub deadline_misses: BTreeMap<String, u64>,
     pub robots: Vec<RobotLatency>,
+    /// Other hosts' clocks the figures of their robots were converted with (empty on one
+    /// host; absent in older runs).
+    #[serde(default)]
+    pub clocks: Vec<ClockConversion>,
 }
 
 /// Name under which all agents are merged in [`LatencyReport::jitter`] and `deadline_misses`.
@@ -105,17 +109,22 @@ pub fn build_report(run_dir: &Path, robots: usize) -> Result<LatencyReport, Late
     }
     let empty = ProcessLatency::default();
     let world = files.get("world").unwrap_or(&empty);
-    let mut totals: [Histogram; 5] = Default::default();
-    let mut agents_jitter = Histogram::new();
-    let mut agents_misses = 0;
-    let mut per_robot = Vec::with_capacity(robots);
-    for i in 0..robots {
-        let mut hs: [Histogram; 5] = Default::default();
+    let mut hists: Vec<[Histogram; 5]> = vec![Default::default(); robots];
+    for (i, hs) in hists.iter_mut().enumerate() {
         for (k, kind) in COMMAND_KINDS.iter().enumerate() {
             if let Some(h) = world.hist(&format!("robot/{i}/{kind}"))? {
                 hs[k] = h;
             }
-            totals[k].merge(&hs[k]);
+        }
+    }
+    let clocks = convert(run_dir, &read_clocks(run_dir)?, &mut hists)?;
+    let mut totals: [Histogram; 5] = Default::default();
+    let mut agents_jitter = Histogram::new();
+    let mut agents_misses = 0;
+    let mut per_robot = Vec::with_capacity(robots);
+    for (i, hs) in hists.iter().enumerate() {
+        for (t, h) in totals.iter_mut().zip(hs) {
+            t.merge(h);
         }
         let agent = files.get(&format!("robot_agent-{i}")).unwrap_or(&empty);
         let jitter = agent.hist("jitter")?.unwrap_or_default();
@@ -151,6 +160,7 @@ pub fn build_report(run_dir: &Path, robots: usize) -> Result<LatencyReport, Late
         jitter,
         deadline_misses: misses,
         robots: per_robot,
+        clocks,
     })
 }
 
@@ -159,6 +169,7 @@ pub fn clear_run(run_dir: &Path) {
     let _ = std::fs::remove_dir_all(run_dir.join("latency"));
     let _ = std::fs::remove_file(run_dir.join("latency.json"));
     let _ = std::fs::remove_file(run_dir.join("applied_commands.csv"));
+    let _ = std::fs::remove_file(run_dir.join(CLOCKS_FILE));
 }
 
 /// Builds the report and writes it to `<run>/latency.json`.

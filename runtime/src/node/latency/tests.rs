@@ -127,3 +127,47 @@ fn wake_jitter_counts_late_wakes() {
     w.woke(500, 400); // clock skew never goes negative
     assert_eq!((w.hist.count(), w.misses), (3, 1));
 }
+
+/// Robot 1's commands come from a host whose clock is 1 s ahead: the report converts their
+/// publish stamps with the estimated offset; robot 0's (local) stay as they were.
+#[test]
+fn remote_stamps_are_converted_with_the_host_clock() {
+    let dir = std::env::temp_dir().join(format!("swarm-latency-clocks-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    const AHEAD: u64 = 1_000_000_000;
+    let mut log = ActuationLog::new(2, 1_000_000, Some(&dir.join("applied_commands.csv"))).unwrap();
+    log.step_published(0, 1_000, 1_040);
+    log.applied(0, &cmd(0, 0, 1_010, 1_050, 1_200), 0, 1_300);
+    // published at 1_250 on this host's clock, stamped 1 s later by its own
+    log.applied(1, &cmd(0, 0, 1_010, 1_050, 1_250 + AHEAD), 0, 1_400);
+    log.step_published(1, 1_001_000, 1_001_030);
+    let mut out = ProcessLatency::new("world", &Histogram::new(), 0);
+    log.finish(&mut out, 2_000_000).unwrap();
+    out.write(&dir).unwrap();
+    let raw = build_report(&dir, 2).unwrap();
+    assert!(raw.clocks.is_empty());
+    assert!(raw.robots[1].sensor_to_command.p50_us > 0.9e6, "unconverted: a second");
+    // the estimate is 30 ns off, within its 40 ns uncertainty
+    let clock =
+        HostClock { host: "b".into(), robots: vec![1], offset_ns: AHEAD as i64 + 30, uncertainty_ns: 40, samples: 3 };
+    write_clocks(&dir, std::slice::from_ref(&clock)).unwrap();
+    assert_eq!(read_clocks(&dir).unwrap(), vec![clock.clone()]);
+    let r = build_report(&dir, 2).unwrap();
+    let ns = |f: &Figures| (f.max_us * 1e3).round() as u64;
+    assert_eq!(ns(&r.robots[1].sensor_to_command), 1_250 - 30 - 1_050);
+    assert_eq!(ns(&r.robots[1].command_to_actuation), 1_400 - (1_250 - 30));
+    assert_eq!(r.robots[0], raw.robots[0], "a local robot is not converted");
+    assert_eq!(r.robots[1].end_to_end, raw.robots[1].end_to_end, "end_to_end has only local stamps");
+    assert_eq!(r.sensor_to_command.count, 2);
+    assert!(r.sensor_to_command.max_us < 1.0, "the swarm rows merge the converted figures");
+    let c = &r.clocks[0];
+    assert_eq!((c.host.as_str(), c.uncertainty_ns, c.commands, c.inconsistent), ("b", 40, 1, 0));
+    assert_eq!(c.figures, CROSSING_KINDS);
+    // an estimate far off puts the command before its input: counted
+    let wrong = HostClock { offset_ns: AHEAD as i64 + 1_000, ..clock };
+    write_clocks(&dir, &[wrong]).unwrap();
+    assert_eq!(build_report(&dir, 2).unwrap().clocks[0].inconsistent, 1);
+    std::fs::write(dir.join(CLOCKS_FILE), "{").unwrap();
+    assert!(build_report(&dir, 2).unwrap_err().to_string().contains("not a list of host clocks"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
