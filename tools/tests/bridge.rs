@@ -189,6 +189,9 @@ fn samples_cross_unchanged_with_their_wakeups() {
 /// domain): lockstep equals `swarm sim`; the agents host stops when the run ends.
 #[test]
 fn a_split_run_on_loopback_equals_the_simulation() {
+    // the process binaries first: building them (minutes after a change, on a loaded machine)
+    // while the agents host already waits for its peer outlasted its 30 s peer timeout
+    let _ = bin_dir();
     let (dw, da, key) = (domain("split-w"), domain("split-a"), domain("split-k"));
     let ep = format!("tcp/127.0.0.1:{}", free_port());
     let (run_w, run_a) = (run_dir("split-w"), run_dir("split-a"));
@@ -202,7 +205,6 @@ fn a_split_run_on_loopback_equals_the_simulation() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let _ = bin_dir();
     let world = Command::new(env!("CARGO_BIN_EXE_swarm"))
         .args(["run", "paper-sim", "--robots", "4", "--domain", &dw, "--remote-agents", "0-1", "--connect", &ep])
         .args(common)
