@@ -116,7 +116,10 @@ fn split(h: &Hosts, tag: &str, mode: &str, duration: &str) -> Split {
     let mut args = vec!["agents", "paper-sim", "--robots", "0-1", "--count", "4", "--listen", &ep];
     args.extend(common);
     let agents = on_host(&h.b, B_AHEAD_S, &args, &run_b);
-    let mut args = vec!["run", "paper-sim", "--robots", "4", "--remote-agents", "0-1", "--connect", &ep, "--json"];
+    // no recording: a realtime recorder on a loaded machine may lose samples (exit 4), beside
+    // the point here
+    let mut args =
+        vec!["run", "paper-sim", "--robots", "4", "--remote-agents", "0-1", "--connect", &ep, "--json", "--no-record"];
     args.extend(common);
     let world = on_host(&h.a, 0, &args, &run_a);
     Split { world, agents, run_a }
@@ -184,7 +187,9 @@ fn clocks_are_converted(run_a: &Path) {
     }
     let report = swarm(&["report", run_a.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&report.stdout);
-    assert!(text.contains("(robots 0,1): offset +1000000.") && text.contains("s→c, c→a ±"), "{text}");
+    // the printed offset is the estimate (e.g. +999999.937 ms), within its uncertainty
+    let shown = format!("(robots 0,1): offset {:+.3} ms ± {:.1} µs", offset as f64 * 1e-6, u as f64 * 1e-3);
+    assert!(text.contains(&shown) && text.contains("s→c, c→a ±"), "{shown}:\n{text}");
 }
 
 /// The children of process `pid` (from /proc).
