@@ -14,9 +14,19 @@ use swarm_bridge::zenoh::{self, Wait};
 use swarm_runtime::ipc;
 use swarm_runtime::msg::Command as Cmd;
 
-/// A TCP port nobody listens on now (bound, then released).
+/// A TCP port nobody listens on now, below the ephemeral range (32768-60999 on Linux): a port
+/// the kernel handed out and took back (`bind(0)`) can go to any other process's outgoing
+/// connection (another test's Zenoh session) before our bridge listens on it.
 fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static NEXT: AtomicU32 = AtomicU32::new(0);
+    let base = std::process::id().wrapping_mul(37);
+    loop {
+        let port = 20_000 + (base.wrapping_add(NEXT.fetch_add(1, Ordering::Relaxed)) % 12_000) as u16;
+        if std::net::TcpListener::bind(("127.0.0.1", port)).is_ok() {
+            return port;
+        }
+    }
 }
 
 fn stderr(o: &Output) -> String {
@@ -179,6 +189,9 @@ fn samples_cross_unchanged_with_their_wakeups() {
 /// domain): lockstep equals `swarm sim`; the agents host stops when the run ends.
 #[test]
 fn a_split_run_on_loopback_equals_the_simulation() {
+    // the process binaries first: building them (minutes after a change, on a loaded machine)
+    // while the agents host already waits for its peer outlasted its 30 s peer timeout
+    let _ = bin_dir();
     let (dw, da, key) = (domain("split-w"), domain("split-a"), domain("split-k"));
     let ep = format!("tcp/127.0.0.1:{}", free_port());
     let (run_w, run_a) = (run_dir("split-w"), run_dir("split-a"));
@@ -192,7 +205,6 @@ fn a_split_run_on_loopback_equals_the_simulation() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let _ = bin_dir();
     let world = Command::new(env!("CARGO_BIN_EXE_swarm"))
         .args(["run", "paper-sim", "--robots", "4", "--domain", &dw, "--remote-agents", "0-1", "--connect", &ep])
         .args(common)
