@@ -1,6 +1,7 @@
 //! The `relative_sensor` process: woken by each truth sample, publishes every robot's
 //! neighbour set (exact relative states within r_d, nearest first). See `node.rs` and `task.rs`.
 
+use std::io::Write;
 use std::process::ExitCode;
 
 use swarm_runtime::launch::{self, ChildArgs};
@@ -21,7 +22,8 @@ fn main() -> ExitCode {
     match swarm_relative_sensor::node::run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("relative_sensor: error: {e:#}");
+            // (stderr may be a log on a full disk: a failed write must not panic)
+            let _ = writeln!(std::io::stderr(), "relative_sensor: error: {e:#}");
             ExitCode::FAILURE
         }
     }

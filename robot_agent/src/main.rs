@@ -4,6 +4,7 @@
 //! has passed the finishing line. The per-tick behaviour is [`swarm_robot_agent::task`], the
 //! process side [`swarm_robot_agent::node`].
 
+use std::io::Write;
 use std::process::ExitCode;
 
 use swarm_runtime::launch::{self, ChildArgs};
@@ -24,7 +25,8 @@ fn main() -> ExitCode {
     match swarm_robot_agent::node::run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("robot_agent {}: error: {e:#}", args.robot.unwrap_or(0));
+            // (stderr may be a log on a full disk: a failed write must not panic)
+            let _ = writeln!(std::io::stderr(), "robot_agent {}: error: {e:#}", args.robot.unwrap_or(0));
             ExitCode::FAILURE
         }
     }

@@ -1,6 +1,7 @@
 //! `swarm`: run, compare and inspect swarm scenarios. Parses the command line and calls the
 //! sub-command in [`swarm_tools::cli`].
 
+use std::io::Write;
 use std::process::ExitCode;
 
 use clap::{CommandFactory, Parser, Subcommand};
@@ -115,8 +116,9 @@ fn main() -> ExitCode {
             let code = cli::exit::code_of(&e);
             match e.downcast_ref::<cli::exit::ExitWith>() {
                 Some(x) if x.message.is_empty() => {}
-                Some(x) => eprintln!("swarm: {}", x.message),
-                None => eprintln!("swarm: error: {e}"),
+                // (a child's stderr is a log that may be on a full disk: never panic on it)
+                Some(x) => drop(writeln!(std::io::stderr(), "swarm: {}", x.message)),
+                None => drop(writeln!(std::io::stderr(), "swarm: error: {e}")),
             }
             ExitCode::from(code)
         }

@@ -43,6 +43,12 @@ table! {
     // 7. a run that loses data says so
     a_paused_recorder_loses_samples_and_the_run_says_so => recording::pause;
     a_forged_sequence_jump_is_not_millions_of_lost_samples => recording::forged_seq;
+    a_killed_recorder_does_not_end_a_realtime_run_and_leaves_a_finished_mcap => recording::killed_realtime;
+    a_killed_recorder_does_not_end_a_lockstep_run_and_leaves_a_finished_mcap => recording::killed_lockstep;
+    // 8. full disk
+    a_disk_full_before_the_start_is_named => disk::before_the_start;
+    a_disk_filled_by_the_recording_is_named_and_the_summary_kept => disk::during_recording;
+    a_disk_full_when_the_results_are_written_is_named_and_run_json_ends => disk::at_the_results;
     // 10. exit codes
     ctrl_c_exits_130 => exits::ctrl_c;
     soak_with_a_verdict_other_than_ok_exits_non_zero => exits::soak_verdict;
@@ -413,12 +419,14 @@ mod exits {
 }
 
 mod recording {
-    use std::path::Path;
-    use std::process::{Command, Stdio};
+    use std::collections::BTreeMap;
+    use std::path::{Path, PathBuf};
+    use std::process::{Command, Output, Stdio};
     use std::time::{Duration, Instant};
 
     use super::*;
     use swarm_tools::launcher::RunRecord;
+    use swarm_tools::record::{repair, Recording, RECORD_FILE};
 
     fn pid_of(dir: &Path, name: &str) -> Option<u32> {
         let r = RunRecord::read(dir).ok()?;
@@ -491,5 +499,223 @@ mod recording {
         assert_eq!((rec.lost, rec.neighbors.lost), (0, 0), "{rec:?}");
         assert!(rec.neighbors.messages >= 10, "{rec:?}");
         assert_clean(&domain);
+    }
+
+    /// Messages in the readable prefix of the recording in `out` so far.
+    fn recorded_so_far(out: &Path) -> u64 {
+        let Ok(buf) = std::fs::read(out.join(RECORD_FILE)) else { return 0 };
+        repair::rewrite_prefix(&buf, &BTreeMap::new()).map_or(0, |(_, r)| r.messages)
+    }
+
+    /// A `duration_s` run in `mode` whose recorder is SIGKILLed once its file holds messages,
+    /// while the world still runs. Returns the run's output and directory.
+    fn killed_recorder_run(tag: &str, mode: &str, duration_s: f64, extra: &[&str]) -> (Output, PathBuf) {
+        let (domain, out) = (support::domain(tag), support::run_dir(tag));
+        let child = Command::new(env!("CARGO_BIN_EXE_swarm"))
+            .args(["run", "--mode", mode, "--duration", &duration_s.to_string(), "--domain", &domain, "--out"])
+            .arg(&out)
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let began = Instant::now();
+        while recorded_so_far(&out) == 0 {
+            assert!(began.elapsed() < Duration::from_secs(120), "the recorder never wrote a chunk");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        assert!(!out.join("summary.json").exists(), "the run ended before the kill: make it longer");
+        let pid = pid_of(&out, "recorder").expect("the recorder runs") as i32;
+        // SAFETY: kill(2) on the recorder's pid
+        unsafe { libc::kill(pid, libc::SIGKILL) };
+        let o = child.wait_with_output().unwrap();
+        support::assert_clean(&domain);
+        (o, out)
+    }
+
+    /// The run went on to its end after the kill, and record.mcap is a finished file holding
+    /// the samples from the start until the kill (Rust and Python readers). Returns its truth.
+    fn went_on_and_file_is_finished(o: &Output, out: &Path, duration_s: f64) -> Vec<swarm_tools::record::TruthSample> {
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(err.contains("the recorder was killed by signal 9") && err.contains("the run goes on"), "{err}");
+        assert!(err.contains("the recording is incomplete"), "{err}");
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(stdout.contains("recording           INCOMPLETE"), "{stdout}");
+        assert_eq!(support::json(&out.join("run.json"))["status"], "finished");
+        let summary = support::json(&out.join("summary.json"));
+        assert_eq!(summary["duration_s"].as_f64(), Some(duration_s), "the world ran to its end");
+        let path = out.join(RECORD_FILE);
+        let rec = Recording::read(&path, |_, _| {}).expect("the recording is a finished MCAP file");
+        assert_eq!(rec.metadata["recorder"]["incomplete"], "true");
+        assert!(rec.metadata["recorder"]["ended"].contains("killed by signal 9"), "{:?}", rec.metadata);
+        let t: Vec<u64> = rec.truth.iter().map(|s| s.header.sample_time_ns).collect();
+        assert!(!t.is_empty() && t[0] == 0, "the samples from the start: {:?}", &t[..t.len().min(3)]);
+        assert!(t.windows(2).all(|w| w[0] < w[1]), "in order");
+        assert!(*t.last().unwrap() < (duration_s * 1e9) as u64, "only until the kill");
+        let py = support::python_with_mcap();
+        let script = r#"
+import sys
+from mcap.reader import make_reader
+with open(sys.argv[1], "rb") as fh:
+    print(sum(1 for _ in make_reader(fh).iter_messages(topics=["swarm/world/truth"])))
+"#;
+        let p = Command::new(&py).arg("-c").arg(script).arg(&path).output().unwrap();
+        assert!(p.status.success(), "python reader failed:\n{}", String::from_utf8_lossy(&p.stderr));
+        assert_eq!(String::from_utf8_lossy(&p.stdout).trim(), t.len().to_string());
+        rec.truth
+    }
+
+    pub fn killed_realtime() {
+        // before: the recorder's death failed the whole run and left an MCAP without summary
+        let (o, out) = killed_recorder_run("rec-killed-rt", "realtime", 4.0, &[]);
+        went_on_and_file_is_finished(&o, &out, 4.0);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(4), "{err}");
+        assert!(err.contains("--allow-loss"), "{err}");
+    }
+
+    pub fn killed_lockstep() {
+        // before: the lockstep world waited 10 s for the dead recorder and failed the run
+        let (o, out) = killed_recorder_run("rec-killed-ls", "lockstep", 33.0, &["--allow-loss"]);
+        let truth = went_on_and_file_is_finished(&o, &out, 33.0);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{err}");
+        assert!(err.contains("warning: the recording is incomplete"), "{err}");
+        // lockstep loses nothing before the kill: every step from 0 on
+        let dt = Scenario::paper_sim().timing.dt_ns();
+        assert!(truth.iter().enumerate().all(|(k, s)| s.header.sample_time_ns == k as u64 * dt));
+    }
+}
+
+/// Item 8: a full disk, for real: a small tmpfs mounted (as root; skipped, saying so, where
+/// mounting is not permitted) as the run directory's file system.
+mod disk {
+    use std::ffi::CString;
+    use std::os::unix::ffi::OsStrExt;
+    use std::path::{Path, PathBuf};
+    use std::process::{Command, Output, Stdio};
+    use std::time::{Duration, Instant};
+
+    use super::support;
+
+    /// A tmpfs of `kib` KiB on a directory of its own, unmounted when dropped.
+    struct Tmpfs(PathBuf);
+
+    impl Tmpfs {
+        fn mount(tag: &str, kib: u32) -> Option<Tmpfs> {
+            let dir = support::fresh_dir(tag);
+            let c = |s: &[u8]| CString::new(s).unwrap();
+            let (target, opts) = (c(dir.as_os_str().as_bytes()), c(format!("size={kib}k").as_bytes()));
+            // SAFETY: mount(2) with NUL-terminated strings we own.
+            let r = unsafe { libc::mount(c(b"tmpfs").as_ptr(), target.as_ptr(), c(b"tmpfs").as_ptr(), 0, opts.as_ptr().cast()) };
+            if r != 0 {
+                let e = std::io::Error::last_os_error();
+                eprintln!("SKIPPED: cannot mount a tmpfs on {} ({e}); a full-disk test needs root", dir.display());
+                return None;
+            }
+            Some(Tmpfs(dir))
+        }
+
+        /// Fills what is left of it (a file of zeros, written until ENOSPC).
+        fn fill(&self) {
+            use std::io::Write;
+            let mut f = std::fs::File::create(self.0.join("filler")).unwrap();
+            let block = [0u8; 4096];
+            while f.write_all(&block).is_ok() {}
+            let _ = f.sync_all();
+        }
+    }
+
+    impl Drop for Tmpfs {
+        fn drop(&mut self) {
+            let target = CString::new(self.0.as_os_str().as_bytes()).unwrap();
+            // SAFETY: umount2(2) on the mount point we made.
+            unsafe { libc::umount2(target.as_ptr(), libc::MNT_DETACH) };
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    fn files_under(dir: &Path, out: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            if e.path().is_dir() {
+                files_under(&e.path(), out);
+            } else {
+                out.push(e.path());
+            }
+        }
+    }
+
+    fn run(domain: &str, out: &Path, args: &[&str]) -> std::process::Child {
+        Command::new(env!("CARGO_BIN_EXE_swarm"))
+            .args(["run", "--domain", domain, "--out"])
+            .arg(out)
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    }
+
+    /// A clear message naming the full disk, a non-zero exit, no panic, `run.json` not left
+    /// `running`, no temporary file, nothing left in the domain; `summary.json` when `summary`.
+    fn ended_cleanly(o: &Output, domain: &str, fs: &Tmpfs, out: &Path, summary: bool) {
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(!o.status.success() && o.status.code() != Some(101), "{:?}: {err}", o.status);
+        assert!(err.to_lowercase().contains("no space left on device"), "the full disk is named: {err}");
+        assert!(err.contains(&out.display().to_string()), "the file or directory is named: {err}");
+        if out.join("run.json").exists() {
+            let status = support::json(&out.join("run.json"))["status"].as_str().unwrap_or_default().to_string();
+            assert!(status.starts_with("failed"), "run.json says {status}");
+        }
+        let mut files = Vec::new();
+        files_under(&fs.0, &mut files);
+        let tmp: Vec<_> = files.iter().filter(|f| f.to_string_lossy().contains(".tmp")).collect();
+        assert!(tmp.is_empty(), "temporary files left: {tmp:?}");
+        for log in files.iter().filter(|f| f.extension().is_some_and(|e| e == "log")) {
+            let text = std::fs::read_to_string(log).unwrap_or_default();
+            assert!(!text.contains("panicked"), "{}: {text}", log.display());
+        }
+        if summary {
+            let s = support::json(&out.join("summary.json"));
+            assert!(s["duration_s"].as_f64().is_some(), "{s}");
+        }
+        support::assert_clean(domain);
+    }
+
+    pub fn before_the_start() {
+        let Some(fs) = Tmpfs::mount("disk-before", 256) else { return };
+        fs.fill();
+        let (domain, out) = (support::domain("disk-before"), fs.0.join("run"));
+        let o = run(&domain, &out, &["--duration", "1"]).wait_with_output().unwrap();
+        ended_cleanly(&o, &domain, &fs, &out, false);
+    }
+
+    pub fn during_recording() {
+        // the start's files fit; the recording fills the disk (lockstep records every step)
+        let Some(fs) = Tmpfs::mount("disk-rec", 1024) else { return };
+        let (domain, out) = (support::domain("disk-rec"), fs.0.join("run"));
+        let o = run(&domain, &out, &["--mode", "lockstep"]).wait_with_output().unwrap();
+        ended_cleanly(&o, &domain, &fs, &out, true);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("the recorder exited with status 1 (the disk holding"), "{err}");
+        assert!(err.contains("the recording is incomplete"), "{err}");
+    }
+
+    pub fn at_the_results() {
+        // the run starts on a disk with room, which fills while it runs: everything written
+        // at the end meets a full disk
+        let Some(fs) = Tmpfs::mount("disk-results", 1024) else { return };
+        let (domain, out) = (support::domain("disk-results"), fs.0.join("run"));
+        let child = run(&domain, &out, &["--duration", "3", "--no-record"]);
+        let began = Instant::now();
+        while !out.join("summary.partial.json").exists() {
+            assert!(began.elapsed() < Duration::from_secs(120), "the run never started");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        fs.fill();
+        let o = child.wait_with_output().unwrap();
+        ended_cleanly(&o, &domain, &fs, &out, true);
     }
 }

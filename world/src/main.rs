@@ -1,5 +1,6 @@
 //! The `world` process: argument parsing, then [`swarm_world::node::run`].
 
+use std::io::Write;
 use std::process::ExitCode;
 
 use swarm_runtime::launch::{self, ChildArgs};
@@ -20,7 +21,8 @@ fn main() -> ExitCode {
     match swarm_world::node::run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("world: error: {e:#}");
+            // (stderr may be a log on a full disk: a failed write must not panic)
+            let _ = writeln!(std::io::stderr(), "world: error: {e:#}");
             ExitCode::FAILURE
         }
     }

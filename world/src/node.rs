@@ -125,7 +125,8 @@ impl<'a> WorldNode<'a> {
             deferred: vec![Vec::new(); sc.robots],
             scratch: Vec::new(),
             writer,
-            next_snapshot_ns: started_ns + SNAPSHOT_EVERY.as_nanos() as u64,
+            // the first snapshot at once: it holds the room the summary takes at the end
+            next_snapshot_ns: started_ns,
             partial_path: args.run_dir.join("summary.partial.json"),
         })
     }
@@ -193,6 +194,7 @@ impl<'a> WorldNode<'a> {
         if self.recording && self.ports.gate.sync(t_ns, tick)? == GateSync::Stopped {
             return Ok(false);
         }
+        self.recorder_gone();
         if tick {
             if !self.wait_for_awaited()? {
                 return Ok(false);
@@ -200,6 +202,17 @@ impl<'a> WorldNode<'a> {
             self.lockstep_commands()?;
         }
         Ok(true)
+    }
+
+    /// A recorder found gone during the last sync: said once; the run goes on without it.
+    fn recorder_gone(&mut self) {
+        if let Some(t_ns) = self.ports.gate.recorder_gone().filter(|_| self.recording) {
+            self.recording = false;
+            // (its log may be on a disk the recorder filled: never panic on stderr)
+            use std::io::Write;
+            let t_s = t_ns as f64 * 1e-9;
+            let _ = writeln!(std::io::stderr(), "world: the recorder is gone at t = {t_s:.3} s; the run goes on without it");
+        }
     }
 
     /// Canonical step 1 and the step's publications; the state describes the instant `state_wall`
@@ -385,10 +398,12 @@ impl<'a> WorldNode<'a> {
             let detail = "the launcher's pipe closed; the world stopped";
             self.events.push(FaultEvent::at(t_ns, None, FaultKind::LauncherGone, detail));
         }
+        // the summary first (it is small), in the room of the snapshot it replaces: on a full
+        // disk it still fits; then the statistics and latency files
         let path = self.args.run_dir.join("summary.json");
         let json = serde_json::to_string_pretty(&self.plant.summary(self.mode())).expect("summary serialises");
-        launch::write_atomic(&path, json.as_bytes()).with_context(|| format!("cannot write {}", path.display()))?;
         let _ = std::fs::remove_file(&self.partial_path);
+        launch::write_atomic(&path, json.as_bytes()).with_context(|| format!("cannot write {}", path.display()))?;
         self.write_stats()
     }
 

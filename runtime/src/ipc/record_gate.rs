@@ -20,6 +20,10 @@
 //! Realtime never waits on the recorder: it drains on its own clock, well within the queue.
 //! Whether a recorder takes part is decided once, at the start ([`RecorderGate::detect`]): the
 //! launcher starts everyone only after every child (the recorder included) created its ports.
+//!
+//! A recorder that dies does not stop the run: once its progress publisher is gone (it exited,
+//! or the launcher removed the dead node's ports after reaping it) the gate stops waiting for it
+//! for the rest of the run ([`RecorderGate::recorder_gone`]).
 
 use std::time::Duration;
 
@@ -29,7 +33,7 @@ use iceoryx2::prelude::*;
 use super::error::{IpcError, IpcErrorKind};
 use super::ports::{self, TopicSubscriber};
 use super::services::{self, PubSubFactory, RECORDER_WINDOW_STEPS};
-use super::wait::wait_for_sample_time;
+use super::wait::wait_until_all;
 use crate::msg::RecorderProgress;
 
 /// How long a lockstep world waits for one recorder report before failing the run.
@@ -54,6 +58,8 @@ pub struct RecorderGate {
     acked_ns: Option<u64>,
     dt_ns: u64,
     waits: u64,
+    /// Sample time of the sync during which the recorder was found gone.
+    gone_at_ns: Option<u64>,
 }
 
 impl RecorderGate {
@@ -66,7 +72,7 @@ impl RecorderGate {
         let wake = services::open_event(node, &wake_service)?.notifier_builder().create().map_err(|e| {
             IpcError::new(IpcErrorKind::Port, "creating the notifier").on_service(wake_service.as_str()).caused_by(e)
         })?;
-        Ok(Self { factory, progress, wake, active: false, acked_ns: None, dt_ns: dt_ns.max(1), waits: 0 })
+        Ok(Self { factory, progress, wake, active: false, acked_ns: None, dt_ns: dt_ns.max(1), waits: 0, gone_at_ns: None })
     }
 
     /// Decides whether a recorder takes part: one has its progress publisher open now. Call once
@@ -79,6 +85,16 @@ impl RecorderGate {
     /// Whether a recorder takes part.
     pub fn is_active(&self) -> bool {
         self.active
+    }
+
+    /// The sample time at which the recorder was found gone (the gate waits no more), if it was.
+    pub fn recorder_gone(&self) -> Option<u64> {
+        self.gone_at_ns
+    }
+
+    /// No recorder holds the progress publisher any more.
+    fn publisher_gone(&self) -> bool {
+        self.factory.dynamic_config().number_of_publishers() == 0
     }
 
     /// How many times the world waited for the recorder.
@@ -106,9 +122,20 @@ impl RecorderGate {
                 .caused_by(e)
         })?;
         self.waits += 1;
-        let w = wait_for_sample_time(&[&self.progress], t_ns, RECORDER_TIMEOUT)?;
+        let (progress, mut gone) = (&self.progress, false);
+        let w = wait_until_all(&[progress.listener()], RECORDER_TIMEOUT, |_| {
+            // checked again after every slice of the wait: a dead recorder ends it at once
+            let reached = progress.has_sample_time(t_ns)?;
+            gone = !reached && self.publisher_gone();
+            Ok(reached || gone)
+        })?;
         if w.stopped {
             return Ok(GateSync::Stopped);
+        }
+        if gone {
+            self.active = false;
+            self.gone_at_ns = Some(t_ns);
+            return Ok(GateSync::Done);
         }
         if w.timed_out {
             return Err(IpcError::new(IpcErrorKind::Wait, "waiting for the recorder")

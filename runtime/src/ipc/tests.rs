@@ -275,6 +275,27 @@ fn domain_is_busy_while_a_node_lives() {
     d.finish();
 }
 
+#[test]
+fn the_recorder_gate_stops_waiting_once_the_recorder_is_gone() {
+    let d = Domain::new("gate-gone");
+    {
+        let world = create_node(&d.cfg, "world").unwrap();
+        let recorder = create_node(&d.cfg, "recorder").unwrap();
+        let mut gate = RecorderGate::create(&world, 1_000_000).unwrap();
+        let progress = recorder_progress_publisher(&recorder).unwrap();
+        assert!(gate.detect());
+        assert_eq!(gate.recorder_gone(), None);
+        // the recorder died (its ports removed): before, the world waited 10 s and failed
+        drop(progress);
+        assert_eq!(gate.sync(0, true).unwrap(), GateSync::Done);
+        assert_eq!(gate.recorder_gone(), Some(0));
+        assert!(!gate.is_active());
+        assert_eq!(gate.sync(1_000_000, true).unwrap(), GateSync::Done);
+        assert_eq!(gate.waits(), 1, "no more waiting once it is gone");
+    }
+    d.finish();
+}
+
 static NEVER: AtomicBool = AtomicBool::new(false);
 
 #[test]

@@ -4,6 +4,7 @@ use serde::Serialize;
 
 /// Writes `bytes` to `path` atomically (a temporary file in the same directory, then rename):
 /// a reader never sees a half-written file, even if the writer is killed. Creates the parent.
+/// On any error (a full disk: `ENOSPC`) the temporary file is removed and `path` is unchanged.
 pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
     if let Some(d) = path.parent() {
         if !d.as_os_str().is_empty() {
@@ -13,8 +14,7 @@ pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()>
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(format!(".tmp{}", std::process::id()));
     let tmp = std::path::PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path).inspect_err(|_| {
+    std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, path)).inspect_err(|_| {
         let _ = std::fs::remove_file(&tmp);
     })
 }
@@ -67,7 +67,9 @@ impl FileWriter {
                         }
                     }
                     if let Err(e) = write_atomic(&path, &local) {
-                        eprintln!("warning: cannot write {}: {e}", path.display());
+                        // stderr may be a log file on the same full disk: never panic on it
+                        use std::io::Write;
+                        let _ = writeln!(std::io::stderr(), "warning: cannot write {}: {e}", path.display());
                     }
                 }
             })

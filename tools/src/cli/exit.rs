@@ -7,7 +7,7 @@
 //! | 1 | an error (`swarm: error: <message>` on stderr) |
 //! | 2 | a command-line usage error (clap) |
 //! | 3 | `swarm soak`: the run finished but its verdict is not `ok` |
-//! | 4 | `swarm run`: the run finished but lost recorded samples (without `--allow-loss`) |
+//! | 4 | `swarm run`: the run finished but lost recorded samples, or its recording is incomplete (the recorder died), without `--allow-loss` |
 //! | 130 | stopped by Ctrl-C / SIGINT / SIGTERM (the results so far are written) |
 //!
 //! A closed standard output (`swarm sim | head -1`) ends the process quietly (SIGPIPE's default
@@ -17,7 +17,7 @@
 pub const EXIT_INTERRUPTED: u8 = 130;
 /// `swarm soak`: the verdict is not `ok`.
 pub const EXIT_VERDICT: u8 = 3;
-/// `swarm run`: recorded samples were lost.
+/// `swarm run`: recorded samples were lost, or the recording is incomplete.
 pub const EXIT_LOSS: u8 = 4;
 
 /// An end with a specific exit code; `main` prints the message (if any) as `swarm: <message>`.

@@ -36,8 +36,8 @@ pub struct RunArgs {
     /// newest inputs); without it the robot stays on the world's fallback.
     #[arg(long)]
     pub restart: bool,
-    /// Exit 0 even when the recording lost samples (by default a loss is printed and the exit
-    /// code is 4).
+    /// Exit 0 even when the recording lost samples or is incomplete because the recorder died
+    /// (by default either is printed and the exit code is 4).
     #[arg(long)]
     pub allow_loss: bool,
     /// With --restart: restarts per robot at most.
@@ -103,6 +103,9 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         if let Ok(m) = std::fs::metadata(&rec) {
             println!("  recording           {} ({:.1} MB)", rec.display(), m.len() as f64 * 1e-6);
         }
+        if let Some(why) = &outcome.recording_incomplete {
+            println!("  recording           INCOMPLETE: {why}");
+        }
         if outcome.interrupted {
             println!("  (stopped early by a signal)");
         }
@@ -115,14 +118,20 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         return Err(super::exit::ExitWith::new(super::exit::EXIT_INTERRUPTED, "").into());
     }
     super::live::expectations_hold(&checked)?;
-    recording_loss(&outcome.run_dir, a.allow_loss)
+    recording_loss(&outcome, a.allow_loss)
 }
 
-/// A recording that lost samples: said on stderr, and exit code 4 unless `allowed`.
-fn recording_loss(run_dir: &std::path::Path, allowed: bool) -> anyhow::Result<()> {
-    let Some((lost, got)) = crate::recorder::loss_in(run_dir).filter(|(lost, _)| *lost > 0) else { return Ok(()) };
-    let pct = 100.0 * lost as f64 / (lost + got) as f64;
-    let msg = format!("the recording lost {lost} of {} samples ({pct:.1} %)", lost + got);
+/// A recording that lost samples, or is incomplete (the recorder died): said on stderr, and
+/// exit code 4 unless `allowed`.
+fn recording_loss(outcome: &launcher::RunOutcome, allowed: bool) -> anyhow::Result<()> {
+    let msg = if let Some(why) = &outcome.recording_incomplete {
+        format!("the recording is incomplete ({})", why.lines().next().unwrap_or(why))
+    } else {
+        let loss = crate::recorder::loss_in(&outcome.run_dir).filter(|(lost, _)| *lost > 0);
+        let Some((lost, got)) = loss else { return Ok(()) };
+        let pct = 100.0 * lost as f64 / (lost + got) as f64;
+        format!("the recording lost {lost} of {} samples ({pct:.1} %)", lost + got)
+    };
     if allowed {
         eprintln!("swarm: warning: {msg} (--allow-loss)");
         return Ok(());

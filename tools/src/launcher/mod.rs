@@ -4,7 +4,10 @@
 //!
 //! Faults: an agent that dies is reported to the world (which stops waiting for it and, after
 //! the command timeout, applies the fallback) and, with [`RunOptions::restarts`], replaced by a
-//! new agent; a world or sensor that dies stops the run with an error naming it. Whatever
+//! new agent; a world or sensor that dies stops the run with an error naming it; a recorder
+//! that dies does not: the run goes on unrecorded (a lockstep world stops waiting for it once
+//! its ports are gone) and at the end the launcher finishes `record.mcap` from what the
+//! recorder had written ([`crate::recorder::repair`]) and says the recording is incomplete. Whatever
 //! happens, the run directory says so in `run.json` (status, children, stop time) and keeps the
 //! results so far (`summary.json`, or the world's `summary.partial.json` snapshot), `stats.json`
 //! and `events.json`.
@@ -116,6 +119,9 @@ pub struct RunOutcome {
     pub events: Vec<FaultEvent>,
     /// Fault counters summed over the processes and the launcher (also in `stats.json`).
     pub faults: FaultCounters,
+    /// Why the recording is incomplete (the recorder died; what `record.mcap` holds now), if
+    /// it is.
+    pub recording_incomplete: Option<String>,
 }
 
 /// The directory of the running executable (where `swarm` finds its sibling binaries).

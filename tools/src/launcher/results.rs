@@ -2,6 +2,7 @@
 //! children's statistics and events merged (`stats.json`, `events.json`, `latency.json`),
 //! `run.json`'s final status, and the summary.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -13,6 +14,7 @@ use swarm_runtime::metrics::Summary;
 use super::stop::stop_all;
 use super::supervisor::Supervisor;
 use super::{external, LaunchError, RunOutcome};
+use crate::error::FileError;
 
 impl Supervisor<'_> {
     /// Stop: every child at once (SIGTERM; the world writes its summary), SIGKILL after the
@@ -66,20 +68,62 @@ impl Supervisor<'_> {
             events.extend(s.events.iter().cloned());
         }
         sort_events(&mut events);
-        write_merged(&dir, wall, &faults, &all_stats, &events);
-        // Merge the processes' latency histograms into latency.json.
-        let latency = swarm_runtime::latency::write_report(&dir, self.sc.robots);
-        let (summary_file, note) = results_note(&dir);
+        remove_temporaries(&dir);
+        let recording_incomplete = self.finish_recording();
+        // a run whose results cannot be written failed (a full disk: ENOSPC named)
+        let result = result
+            .and_then(|()| Ok(write_merged(&dir, wall, &faults, &all_stats, &events)?))
+            // Merge the processes' latency histograms into latency.json.
+            .and_then(|()| Ok(swarm_runtime::latency::write_report(&dir, self.sc.robots).map(drop)?));
+        let (summary_file, mut note) = results_note(&dir);
+        if disk_full(&dir) {
+            note.push_str(&format!("
+the disk holding {} is full (no space left on device)", dir.display()));
+        }
         self.record.summary = summary_file;
         self.record.stop_s = Some(stop_s);
         self.record.wall_s = Some(wall);
         self.record.events = events.len();
         self.finish_record(&result);
         result.map_err(|e| LaunchError::WithResults { error: Box::new(e), note })?;
-        latency?;
         let input_report = external::input_report(&all_stats);
         let summary = read_summary(&dir)?;
-        Ok(RunOutcome { summary, run_dir: dir, interrupted: self.interrupted, input_report, events, faults })
+        Ok(RunOutcome {
+            summary,
+            run_dir: dir,
+            interrupted: self.interrupted,
+            input_report,
+            events,
+            faults,
+            recording_incomplete,
+        })
+    }
+
+    /// A recording the recorder did not finish (it died during the run, or had to be killed at
+    /// the stop) is finished from what it had written. Returns what to say about an incomplete
+    /// recording (also printed now); `None` when it is complete.
+    fn finish_recording(&self) -> Option<String> {
+        let path = self.opts.out.join(crate::recorder::RECORD_FILE);
+        // (a run that never started has nothing recorded)
+        let started = self.record.t0_ns.is_some();
+        if !self.opts.record || !started || (self.recorder_death.is_none() && !path.exists()) {
+            return None;
+        }
+        let why = self.recorder_death.clone().unwrap_or_else(|| "the recorder did not finish the file".into());
+        let note = BTreeMap::from([("ended".to_string(), why.clone())]);
+        let msg = match crate::recorder::repair::finish_unfinished(&path, &note) {
+            Ok(None) if self.recorder_death.is_none() => return None,
+            Ok(None) => format!("{why}; {} is complete up to then", path.display()),
+            Ok(Some(r)) => {
+                let t0 = crate::live::unix_ns_at(self.t0);
+                let until = r.last_log_time.map_or("nothing".into(), |t| format!("t = {:.3} s", ns_s(t, t0)));
+                format!("{why}; {} was finished from what it had written: {} messages, up to {until}", path.display(), r.messages)
+            }
+            Err(e) if !path.exists() => format!("{why}; it left no {}: {e}", path.display()),
+            Err(e) => format!("{why}; {} could not be finished: {e}", path.display()),
+        };
+        eprintln!("swarm: the recording is incomplete: {msg}");
+        Some(msg)
     }
 
     /// The statistics every child wrote to `stats/<name>.json`.
@@ -114,18 +158,49 @@ impl Supervisor<'_> {
     }
 }
 
+/// Seconds from the Unix ns `t0` to the Unix ns `t` (0 before it).
+fn ns_s(t: u64, t0: u64) -> f64 {
+    t.saturating_sub(t0) as f64 * 1e-9
+}
+
 /// `stats.json` (wall time, fault counters, every process's statistics) and `events.json`.
-fn write_merged(dir: &Path, wall: f64, faults: &FaultCounters, stats: &[ProcessStats], events: &[FaultEvent]) {
-    let _ = launch::write_atomic(
-        &dir.join("stats.json"),
-        serde_json::to_string_pretty(&serde_json::json!({ "wall_s": wall, "faults": faults, "processes": stats }))
-            .expect("json")
-            .as_bytes(),
-    );
-    let _ = launch::write_atomic(
-        &dir.join("events.json"),
-        serde_json::to_string_pretty(&events).expect("events serialise").as_bytes(),
-    );
+fn write_merged(
+    dir: &Path,
+    wall: f64,
+    faults: &FaultCounters,
+    stats: &[ProcessStats],
+    events: &[FaultEvent],
+) -> Result<(), FileError> {
+    let all = serde_json::json!({ "wall_s": wall, "faults": faults, "processes": stats });
+    let (s, e) = (dir.join("stats.json"), dir.join("events.json"));
+    launch::write_atomic(&s, serde_json::to_string_pretty(&all).expect("json").as_bytes())
+        .map_err(FileError::to("cannot write", &s))?;
+    launch::write_atomic(&e, serde_json::to_string_pretty(&events).expect("events serialise").as_bytes())
+        .map_err(FileError::to("cannot write", &e))
+}
+
+/// Removes the temporary files (`*.tmp<pid>`) a child killed while writing left in the run
+/// directory (every child is reaped by now).
+fn remove_temporaries(dir: &Path) {
+    for d in [dir.to_path_buf(), dir.join("stats"), dir.join("latency")] {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            if e.file_name().to_string_lossy().contains(".tmp") && e.path().is_file() {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
+/// The file system holding `dir` has less than 64 KiB left for us.
+pub(super) fn disk_full(dir: &Path) -> bool {
+    use std::os::unix::ffi::OsStrExt;
+    let Ok(c) = std::ffi::CString::new(dir.as_os_str().as_bytes()) else { return false };
+    // SAFETY: statvfs(3) fills the zeroed struct we own from a NUL-terminated path.
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    if unsafe { libc::statvfs(c.as_ptr(), &mut st) } != 0 {
+        return false;
+    }
+    (st.f_bavail as u64).saturating_mul(st.f_frsize as u64) < 64 << 10
 }
 
 /// Where the results so far are, for an error message.

@@ -60,10 +60,34 @@ impl RunRecord {
         serde_json::from_str(&text).map_err(|error| LaunchError::BadJson { verb: "parse", path: p, error })
     }
 
+    /// Writes `<dir>/run.json` atomically; on a full disk (no room for the temporary copy) it is
+    /// written over the old one instead ([`Self::write_in_place`]), so that it never stays
+    /// `running`.
     pub(super) fn write(&self, dir: &Path) {
-        let text = serde_json::to_string_pretty(self).expect("run record serialises");
-        if let Err(e) = launch::write_atomic(&dir.join("run.json"), text.as_bytes()) {
-            eprintln!("swarm: warning: cannot write {}: {e}", dir.join("run.json").display());
+        let path = dir.join("run.json");
+        let r = launch::write_atomic(&path, self.to_json().as_bytes()).or_else(|e| match e.raw_os_error() {
+            Some(libc::ENOSPC) => self.write_in_place(&path),
+            _ => Err(e),
+        });
+        if let Err(e) = r {
+            eprintln!("swarm: warning: cannot write {}: {e}", path.display());
+        }
+    }
+
+    fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("run record serialises")
+    }
+
+    /// Overwrites `path` with this record if it fits in the space the old one takes (else
+    /// without the full error and the children, the status says how the run ended).
+    fn write_in_place(&self, path: &Path) -> std::io::Result<()> {
+        use std::os::unix::fs::MetadataExt;
+        let m = std::fs::metadata(path)?;
+        let room = m.len().max(m.blocks() * 512);
+        let short = RunRecord { error: None, children: Vec::new(), ..self.clone() };
+        match [self.to_json(), short.to_json()].into_iter().find(|t| t.len() as u64 <= room) {
+            Some(text) => std::fs::write(path, text),
+            None => Err(std::io::Error::from_raw_os_error(libc::ENOSPC)),
         }
     }
 }

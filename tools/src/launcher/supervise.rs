@@ -48,8 +48,8 @@ impl Supervisor<'_> {
     }
 
     /// Reaps the children that ended (a restarted agent that does not connect in time is
-    /// killed first). `Ok(true)` when the world finished; an error when the world, the sensor or
-    /// the recorder failed.
+    /// killed first). `Ok(true)` when the world finished; an error when the world or the sensor
+    /// failed.
     fn reap(&mut self) -> Result<bool, LaunchError> {
         let mut world_done = false;
         let mut changed = false;
@@ -69,11 +69,12 @@ impl Supervisor<'_> {
             let role = p.role;
             match role {
                 Role::World if st.success() => world_done = true,
-                Role::World | Role::Sensor | Role::Recorder => {
+                Role::World | Role::Sensor => {
                     result = Err(self.process_failed(idx, st));
                     break;
                 }
                 Role::Agent(i) => self.agent_died(idx, i, st),
+                Role::Recorder => self.recorder_died(idx, st),
                 Role::Bridge => self.bridge_died(idx, st),
             }
         }
@@ -83,7 +84,23 @@ impl Supervisor<'_> {
         result.map(|()| world_done)
     }
 
-    /// World, sensor or recorder `idx` ended with `st`: the launcher's event and the run's error.
+    /// The recorder (child `idx`) ended with `st` during the run: the run goes on unrecorded.
+    /// The dead recorder's ports are removed at once, so that a lockstep world waiting for its
+    /// progress sees it gone and goes on; the file is finished at the end.
+    fn recorder_died(&mut self, idx: usize, st: ExitStatus) {
+        let mut what = how(st);
+        if super::results::disk_full(&self.opts.out) {
+            what.push_str(&format!(" (the disk holding {} is full: no space left on device)", self.opts.out.display()));
+        }
+        let t_s = self.since_start();
+        eprintln!("swarm: the recorder {what} at t = {t_s:.1} s; the run goes on unrecorded");
+        let _ = ipc::cleanup_stale(&self.cfg);
+        let detail = format!("{} {what}; the run went on unrecorded", self.procs[idx].name);
+        self.events.push(FaultEvent { t_s, robot: None, event: FaultKind::ProcessFailed, detail });
+        self.recorder_death = Some(format!("the recorder {what} at t = {t_s:.1} s"));
+    }
+
+    /// World or sensor `idx` ended with `st`: the launcher's event and the run's error.
     fn process_failed(&mut self, idx: usize, st: ExitStatus) -> LaunchError {
         let p = &self.procs[idx];
         let msg = describe(p, st);

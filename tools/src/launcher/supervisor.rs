@@ -42,6 +42,8 @@ pub(super) struct Supervisor<'a> {
     pub(super) interrupted: bool,
     /// Robots whose agents run on another host (a split run), if any.
     pub(super) remote: Option<&'a super::remote::RemoteAgents>,
+    /// How the recorder died during the run, if it did.
+    pub(super) recorder_death: Option<String>,
 }
 
 impl<'a> Supervisor<'a> {
@@ -102,6 +104,7 @@ impl<'a> Supervisor<'a> {
             t0: 0,
             interrupted: false,
             remote,
+            recorder_death: None,
         })
     }
 

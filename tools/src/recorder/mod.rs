@@ -18,12 +18,19 @@
 //! ([`swarm_runtime::ipc::RecorderGate`]) so that nothing is lost. Gaps in a publisher's sequence
 //! numbers are counted as lost and reported.
 //!
+//! Dying: the recorder ends a chunk and flushes it every [`FLUSH_EVERY`], so that a recorder
+//! killed (or out of disk space) leaves a file readable up to then; the run goes on without it,
+//! and the launcher finishes the file afterwards ([`repair`]) and says the recording is
+//! incomplete. A write error names the file and its cause (`no space left on device writing
+//! runs/…/record.mcap`).
+//!
 //! [`writer`] is the MCAP writer, [`process`] the `swarm record` process, [`reader`] reads a
-//! recording back.
+//! recording back, [`repair`] finishes the file of a recorder that died.
 
 mod error;
 pub mod process;
 pub mod reader;
+pub mod repair;
 pub mod writer;
 
 use std::time::Duration;
@@ -40,6 +47,9 @@ pub use writer::McapRecorder;
 pub const RECORD_FILE: &str = "record.mcap";
 /// How often a realtime recorder drains its queues.
 pub const REALTIME_DRAIN: Duration = Duration::from_millis(10);
+/// How often the recorder ends its chunk and flushes the file (wall time): what a killed
+/// recorder can lose at most.
+pub const FLUSH_EVERY: Duration = Duration::from_millis(500);
 /// CPU niceness of a realtime recorder (it yields to the world, the sensor and the agents).
 pub const REALTIME_NICE: i32 = 10;
 

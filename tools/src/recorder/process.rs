@@ -19,7 +19,7 @@ use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, RecorderProgress, Truth};
 use swarm_runtime::scenario::Scenario;
 
-use super::{McapRecorder, RecordError, Topic, REALTIME_DRAIN, REALTIME_NICE, RECORD_FILE};
+use super::{McapRecorder, RecordError, Topic, FLUSH_EVERY, REALTIME_DRAIN, REALTIME_NICE, RECORD_FILE};
 
 type IpcService = iceoryx2::prelude::ipc::Service;
 type FileRecorder = McapRecorder<BufWriter<File>>;
@@ -45,6 +45,8 @@ struct Passes {
     max_ns: u64,
     sum_ns: u64,
     truth_backlog_max: u64,
+    /// When the next chunk goes to the file (CLOCK_MONOTONIC ns).
+    next_flush_ns: u64,
 }
 
 /// Receives every sample waiting on `sub`, zero-copy, and hands it to `f`; returns how many.
@@ -83,9 +85,9 @@ pub fn run_recorder(args: &ChildArgs) -> anyhow::Result<()> {
     let mut stats = ProcessStats::new("recorder", NodeStats::Recorder(RecorderStats::default()));
     let timeout = if args.lockstep { ipc::STOP_POLL } else { REALTIME_DRAIN };
     let mut passes = Passes::default();
-    ports.record_until(stop, timeout, &mut rec, &mut stats, &mut passes)?;
+    ports.record_until(stop, timeout, &mut rec, &mut stats, &mut passes).map_err(|e| on_file(e, &path))?;
     let wall = (ipc::monotonic_ns() - started) as f64 * 1e-9;
-    finish(rec, &path, mode, stats, &passes, wall, args)
+    finish(rec, &path, mode, stats, &passes, wall, args).map_err(|e| on_file(e, &path))
 }
 
 impl Ports {
@@ -129,6 +131,11 @@ impl Ports {
             p.max_ns = p.max_ns.max(took);
             p.sum_ns += took;
             stats.loops += 1;
+            let now = ipc::monotonic_ns();
+            if now >= p.next_flush_ns {
+                rec.flush()?;
+                p.next_flush_ns = now + FLUSH_EVERY.as_nanos() as u64;
+            }
             if p.newest_truth.is_some() && p.newest_truth != p.reported {
                 let progress = RecorderProgress {
                     header: Header { sample_time_ns: p.newest_truth.unwrap_or(0), ..Default::default() },
@@ -163,6 +170,22 @@ impl Ports {
     }
 }
 
+/// A write error of the recording names the file, and a full disk as such (`no space left on
+/// device writing runs/…/record.mcap`); other errors pass unchanged.
+fn on_file(e: anyhow::Error, path: &Path) -> anyhow::Error {
+    let io = match e.downcast_ref::<RecordError>() {
+        Some(RecordError::Mcap { error: mcap::McapError::Io(io), .. }) => io,
+        _ => match e.downcast_ref::<std::io::Error>() {
+            Some(io) => io,
+            None => return e,
+        },
+    };
+    match io.raw_os_error() {
+        Some(libc::ENOSPC) => anyhow!("no space left on device writing {}", path.display()),
+        _ => anyhow!("{io} writing {}", path.display()),
+    }
+}
+
 /// Finishes the file and writes the recorder's statistics.
 fn finish(
     rec: FileRecorder,
@@ -176,7 +199,7 @@ fn finish(
     let (messages, lost) = (rec.messages(), rec.lost());
     let recorded = rec.recorded();
     let mut w = rec.finish(BTreeMap::from([("mode".to_string(), mode.to_string())]))?;
-    w.flush().map_err(|err| anyhow!("writing {}: {err}", path.display()))?;
+    w.flush()?;
     drop(w);
     if lost > 0 {
         eprintln!("recorder: {lost} of {} messages were lost (gaps in the sequence numbers)", messages + lost);

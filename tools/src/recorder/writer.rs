@@ -57,6 +57,16 @@ pub struct McapRecorder<W: Write + Seek> {
     log_anchor_ns: u64,
 }
 
+/// The MCAP options of a recording (and of a repaired one): profile `ros1`, zstd chunks.
+pub(super) fn write_options() -> mcap::WriteOptions {
+    mcap::WriteOptions::new()
+        .profile("ros1")
+        .library(format!("swarm {}", env!("CARGO_PKG_VERSION")))
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_level(1)
+        .compression_threads(0)
+}
+
 fn mcap_err(what: &'static str) -> impl Fn(mcap::McapError) -> RecordError {
     move |error| RecordError::Mcap { what, error }
 }
@@ -65,13 +75,7 @@ impl<W: Write + Seek> McapRecorder<W> {
     /// Starts a recording of `robots` robots on `w`: header, schemas, channels, the `swarm`
     /// metadata and the scenario attachment.
     pub fn new(w: W, sc: &Scenario, robots: usize, mode: &str) -> Result<Self, RecordError> {
-        let opts = mcap::WriteOptions::new()
-            .profile("ros1")
-            .library(format!("swarm {}", env!("CARGO_PKG_VERSION")))
-            .compression(Some(mcap::Compression::Zstd))
-            .compression_level(1)
-            .compression_threads(0);
-        let mut writer = opts.create(w).map_err(mcap_err("starting the MCAP file"))?;
+        let mut writer = write_options().create(w).map_err(mcap_err("starting the MCAP file"))?;
         let mut schema_ids = BTreeMap::new();
         for def in schema::RECORDED {
             let id = writer
@@ -197,6 +201,12 @@ impl<W: Write + Seek> McapRecorder<W> {
             return r;
         }
         self.write_bytes(topic, v.header(), schema::as_bytes(v))
+    }
+
+    /// Ends the current chunk and hands it, and everything before it, to the file: a recorder
+    /// killed later leaves all of it readable (see [`super::repair`]).
+    pub fn flush(&mut self) -> Result<(), RecordError> {
+        self.writer.flush().map_err(mcap_err("writing a chunk"))
     }
 
     /// Messages written so far.
