@@ -608,7 +608,9 @@ mod disk {
             let c = |s: &[u8]| CString::new(s).unwrap();
             let (target, opts) = (c(dir.as_os_str().as_bytes()), c(format!("size={kib}k").as_bytes()));
             // SAFETY: mount(2) with NUL-terminated strings we own.
-            let r = unsafe { libc::mount(c(b"tmpfs").as_ptr(), target.as_ptr(), c(b"tmpfs").as_ptr(), 0, opts.as_ptr().cast()) };
+            let r = unsafe {
+                libc::mount(c(b"tmpfs").as_ptr(), target.as_ptr(), c(b"tmpfs").as_ptr(), 0, opts.as_ptr().cast())
+            };
             if r != 0 {
                 let e = std::io::Error::last_os_error();
                 eprintln!("SKIPPED: cannot mount a tmpfs on {} ({e}); a full-disk test needs root", dir.display());

@@ -211,7 +211,10 @@ impl<'a> WorldNode<'a> {
             // (its log may be on a disk the recorder filled: never panic on stderr)
             use std::io::Write;
             let t_s = t_ns as f64 * 1e-9;
-            let _ = writeln!(std::io::stderr(), "world: the recorder is gone at t = {t_s:.3} s; the run goes on without it");
+            let _ = writeln!(
+                std::io::stderr(),
+                "world: the recorder is gone at t = {t_s:.3} s; the run goes on without it"
+            );
         }
     }
 

@@ -21,16 +21,20 @@
 //! Whether a recorder takes part is decided once, at the start ([`RecorderGate::detect`]): the
 //! launcher starts everyone only after every child (the recorder included) created its ports.
 //!
-//! A recorder that dies does not stop the run: once its progress publisher is gone (it exited,
-//! or the launcher removed the dead node's ports after reaping it) the gate stops waiting for it
-//! for the rest of the run ([`RecorderGate::recorder_gone`]).
+//! A recorder that dies does not stop the run: once a wait has lasted [`STOP_POLL`] and no
+//! publisher of the progress service belongs to a living node (the recorder exited, or was
+//! killed: its node is dead or was removed) the gate stops waiting for it for the rest of the
+//! run ([`RecorderGate::recorder_gone`]). (A killed process's publisher stays listed in the
+//! service, so the check looks at its node.)
 
 use std::time::Duration;
 
+use iceoryx2::node::NodeState;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 
 use super::error::{IpcError, IpcErrorKind};
+use super::pacing::{monotonic_ns, STOP_POLL};
 use super::ports::{self, TopicSubscriber};
 use super::services::{self, PubSubFactory, RECORDER_WINDOW_STEPS};
 use super::wait::wait_until_all;
@@ -60,6 +64,8 @@ pub struct RecorderGate {
     waits: u64,
     /// Sample time of the sync during which the recorder was found gone.
     gone_at_ns: Option<u64>,
+    /// The domain's configuration (to look at the progress publishers' nodes).
+    cfg: iceoryx2::config::Config,
 }
 
 impl RecorderGate {
@@ -72,7 +78,17 @@ impl RecorderGate {
         let wake = services::open_event(node, &wake_service)?.notifier_builder().create().map_err(|e| {
             IpcError::new(IpcErrorKind::Port, "creating the notifier").on_service(wake_service.as_str()).caused_by(e)
         })?;
-        Ok(Self { factory, progress, wake, active: false, acked_ns: None, dt_ns: dt_ns.max(1), waits: 0, gone_at_ns: None })
+        Ok(Self {
+            factory,
+            progress,
+            wake,
+            active: false,
+            acked_ns: None,
+            dt_ns: dt_ns.max(1),
+            waits: 0,
+            gone_at_ns: None,
+            cfg: node.config().clone(),
+        })
     }
 
     /// Decides whether a recorder takes part: one has its progress publisher open now. Call once
@@ -92,9 +108,17 @@ impl RecorderGate {
         self.gone_at_ns
     }
 
-    /// No recorder holds the progress publisher any more.
+    /// No living node holds a progress publisher any more.
     fn publisher_gone(&self) -> bool {
-        self.factory.dynamic_config().number_of_publishers() == 0
+        let mut owners = Vec::new();
+        self.factory.dynamic_config().list_publishers(|p| {
+            owners.push(p.node_id);
+            CallbackProgression::Continue
+        });
+        owners.into_iter().all(|id| match Node::<ipc::Service>::state_of(&self.cfg, id) {
+            Ok(Some(NodeState::Alive(_) | NodeState::Inaccessible(_))) | Err(_) => false,
+            Ok(Some(NodeState::Dead(_) | NodeState::Undefined(_))) | Ok(None) => true,
+        })
     }
 
     /// How many times the world waited for the recorder.
@@ -122,11 +146,12 @@ impl RecorderGate {
                 .caused_by(e)
         })?;
         self.waits += 1;
-        let (progress, mut gone) = (&self.progress, false);
+        let (progress, mut gone, began) = (&self.progress, false, monotonic_ns());
         let w = wait_until_all(&[progress.listener()], RECORDER_TIMEOUT, |_| {
-            // checked again after every slice of the wait: a dead recorder ends it at once
+            // checked after every slice of a wait that lasts: a dead recorder ends it
             let reached = progress.has_sample_time(t_ns)?;
-            gone = !reached && self.publisher_gone();
+            let long = monotonic_ns().saturating_sub(began) >= STOP_POLL.as_nanos() as u64;
+            gone = !reached && long && self.publisher_gone();
             Ok(reached || gone)
         })?;
         if w.stopped {

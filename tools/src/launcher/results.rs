@@ -77,8 +77,11 @@ impl Supervisor<'_> {
             .and_then(|()| Ok(swarm_runtime::latency::write_report(&dir, self.sc.robots).map(drop)?));
         let (summary_file, mut note) = results_note(&dir);
         if disk_full(&dir) {
-            note.push_str(&format!("
-the disk holding {} is full (no space left on device)", dir.display()));
+            note.push_str(&format!(
+                "
+the disk holding {} is full (no space left on device)",
+                dir.display()
+            ));
         }
         self.record.summary = summary_file;
         self.record.stop_s = Some(stop_s);
@@ -117,7 +120,11 @@ the disk holding {} is full (no space left on device)", dir.display()));
             Ok(Some(r)) => {
                 let t0 = crate::live::unix_ns_at(self.t0);
                 let until = r.last_log_time.map_or("nothing".into(), |t| format!("t = {:.3} s", ns_s(t, t0)));
-                format!("{why}; {} was finished from what it had written: {} messages, up to {until}", path.display(), r.messages)
+                format!(
+                    "{why}; {} was finished from what it had written: {} messages, up to {until}",
+                    path.display(),
+                    r.messages
+                )
             }
             Err(e) if !path.exists() => format!("{why}; it left no {}: {e}", path.display()),
             Err(e) => format!("{why}; {} could not be finished: {e}", path.display()),

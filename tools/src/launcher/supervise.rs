@@ -85,19 +85,19 @@ impl Supervisor<'_> {
     }
 
     /// The recorder (child `idx`) ended with `st` during the run: the run goes on unrecorded.
-    /// The dead recorder's ports are removed at once, so that a lockstep world waiting for its
-    /// progress sees it gone and goes on; the file is finished at the end.
+    /// Its dead node is removed at once (a lockstep world waiting for its progress sees no
+    /// living publisher and goes on); the file is finished at the end.
     fn recorder_died(&mut self, idx: usize, st: ExitStatus) {
         let mut what = how(st);
         if super::results::disk_full(&self.opts.out) {
             what.push_str(&format!(" (the disk holding {} is full: no space left on device)", self.opts.out.display()));
         }
         let t_s = self.since_start();
-        eprintln!("swarm: the recorder {what} at t = {t_s:.1} s; the run goes on unrecorded");
+        eprintln!("swarm: the recorder {what} {t_s:.1} s after the start; the run goes on unrecorded");
         let _ = ipc::cleanup_stale(&self.cfg);
         let detail = format!("{} {what}; the run went on unrecorded", self.procs[idx].name);
         self.events.push(FaultEvent { t_s, robot: None, event: FaultKind::ProcessFailed, detail });
-        self.recorder_death = Some(format!("the recorder {what} at t = {t_s:.1} s"));
+        self.recorder_death = Some(format!("the recorder {what} {t_s:.1} s after the start"));
     }
 
     /// World or sensor `idx` ended with `st`: the launcher's event and the run's error.
