@@ -186,7 +186,7 @@ mod tests {
         let (fixed, rep) = rewrite_prefix(cut, &BTreeMap::from([("ended".into(), "killed".into())])).unwrap();
         assert!(is_finished(&fixed));
         let got = messages(&fixed);
-        assert!(!got.is_empty() && got.len() < 100 && got.len() % 10 == 0, "{} messages", got.len());
+        assert!(!got.is_empty() && got.len() < 100 && got.len().is_multiple_of(10), "{} messages", got.len());
         assert_eq!(got, (0..got.len() as u64).collect::<Vec<_>>(), "a prefix, in order");
         assert_eq!(rep.messages, got.len() as u64);
         assert_eq!(rep.last_log_time, got.last().copied());
