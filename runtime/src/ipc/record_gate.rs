@@ -20,16 +20,24 @@
 //! Realtime never waits on the recorder: it drains on its own clock, well within the queue.
 //! Whether a recorder takes part is decided once, at the start ([`RecorderGate::detect`]): the
 //! launcher starts everyone only after every child (the recorder included) created its ports.
+//!
+//! A recorder that dies does not stop the run: once a wait has lasted [`STOP_POLL`] and no
+//! publisher of the progress service belongs to a living node (the recorder exited, or was
+//! killed: its node is dead or was removed) the gate stops waiting for it for the rest of the
+//! run ([`RecorderGate::recorder_gone`]). (A killed process's publisher stays listed in the
+//! service, so the check looks at its node.)
 
 use std::time::Duration;
 
+use iceoryx2::node::NodeState;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 
 use super::error::{IpcError, IpcErrorKind};
+use super::pacing::{monotonic_ns, STOP_POLL};
 use super::ports::{self, TopicSubscriber};
 use super::services::{self, PubSubFactory, RECORDER_WINDOW_STEPS};
-use super::wait::wait_for_sample_time;
+use super::wait::wait_until_all;
 use crate::msg::RecorderProgress;
 
 /// How long a lockstep world waits for one recorder report before failing the run.
@@ -54,6 +62,10 @@ pub struct RecorderGate {
     acked_ns: Option<u64>,
     dt_ns: u64,
     waits: u64,
+    /// Sample time of the sync during which the recorder was found gone.
+    gone_at_ns: Option<u64>,
+    /// The domain's configuration (to look at the progress publishers' nodes).
+    cfg: iceoryx2::config::Config,
 }
 
 impl RecorderGate {
@@ -66,7 +78,17 @@ impl RecorderGate {
         let wake = services::open_event(node, &wake_service)?.notifier_builder().create().map_err(|e| {
             IpcError::new(IpcErrorKind::Port, "creating the notifier").on_service(wake_service.as_str()).caused_by(e)
         })?;
-        Ok(Self { factory, progress, wake, active: false, acked_ns: None, dt_ns: dt_ns.max(1), waits: 0 })
+        Ok(Self {
+            factory,
+            progress,
+            wake,
+            active: false,
+            acked_ns: None,
+            dt_ns: dt_ns.max(1),
+            waits: 0,
+            gone_at_ns: None,
+            cfg: node.config().clone(),
+        })
     }
 
     /// Decides whether a recorder takes part: one has its progress publisher open now. Call once
@@ -79,6 +101,24 @@ impl RecorderGate {
     /// Whether a recorder takes part.
     pub fn is_active(&self) -> bool {
         self.active
+    }
+
+    /// The sample time at which the recorder was found gone (the gate waits no more), if it was.
+    pub fn recorder_gone(&self) -> Option<u64> {
+        self.gone_at_ns
+    }
+
+    /// No living node holds a progress publisher any more.
+    fn publisher_gone(&self) -> bool {
+        let mut owners = Vec::new();
+        self.factory.dynamic_config().list_publishers(|p| {
+            owners.push(p.node_id);
+            CallbackProgression::Continue
+        });
+        owners.into_iter().all(|id| match Node::<ipc::Service>::state_of(&self.cfg, id) {
+            Ok(Some(NodeState::Alive(_) | NodeState::Inaccessible(_))) | Err(_) => false,
+            Ok(Some(NodeState::Dead(_) | NodeState::Undefined(_))) | Ok(None) => true,
+        })
     }
 
     /// How many times the world waited for the recorder.
@@ -106,9 +146,21 @@ impl RecorderGate {
                 .caused_by(e)
         })?;
         self.waits += 1;
-        let w = wait_for_sample_time(&[&self.progress], t_ns, RECORDER_TIMEOUT)?;
+        let (progress, mut gone, began) = (&self.progress, false, monotonic_ns());
+        let w = wait_until_all(&[progress.listener()], RECORDER_TIMEOUT, |_| {
+            // checked after every slice of a wait that lasts: a dead recorder ends it
+            let reached = progress.has_sample_time(t_ns)?;
+            let long = monotonic_ns().saturating_sub(began) >= STOP_POLL.as_nanos() as u64;
+            gone = !reached && long && self.publisher_gone();
+            Ok(reached || gone)
+        })?;
         if w.stopped {
             return Ok(GateSync::Stopped);
+        }
+        if gone {
+            self.active = false;
+            self.gone_at_ns = Some(t_ns);
+            return Ok(GateSync::Done);
         }
         if w.timed_out {
             return Err(IpcError::new(IpcErrorKind::Wait, "waiting for the recorder")
