@@ -16,6 +16,7 @@ use crate::task::Sensor;
 
 /// Runs the sensor process until the stop signal (launcher or Ctrl-C).
 pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
+    args.apply_realtime("relative_sensor")?; // before any thread: every thread inherits it
     let stop = ipc::install_stop_handler()?;
     let sc = Scenario::load(&args.scenario)?;
     sc.prepare()?;

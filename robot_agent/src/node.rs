@@ -23,6 +23,7 @@ const NO_DEADLINE: Duration = Duration::from_secs(24 * 3600);
 /// Runs robot `args.robot`'s agent until the run ends or a stop is requested, then writes its
 /// statistics and latency files.
 pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
+    args.apply_realtime(&format!("robot_agent {}", args.robot.unwrap_or(0)))?; // before any thread: every thread inherits it
     let stop = ipc::install_stop_handler()?;
     let i = args.robot.context("--robot is required")?;
     let sc = Scenario::load(&args.scenario)?;

@@ -148,6 +148,7 @@ impl HilBuilder {
             external_timeout: self.timeout,
             record: self.record,
             restarts: 0,
+            realtime: Default::default(),
         };
         let stop = Arc::new(AtomicBool::new(false));
         let run = {

@@ -1,4 +1,9 @@
-//! `swarm sweep`: axes, the order of the runs, determinism across thread counts, the table.
+//! `swarm sweep`: axes, the order of the runs, determinism across thread counts, the table;
+//! `--processes` (lockstep multi-process runs) gives the in-process table.
+
+mod support;
+
+use std::process::Command;
 
 use swarm_runtime::scenario::Scenario;
 use swarm_tools::analysis::sweep::{grid, to_csv, to_json, Axis, Sweep};
@@ -72,4 +77,90 @@ fn an_invalid_combination_is_an_error_naming_the_key() {
     let e = sw.run(2, &|_, _| {}).unwrap_err();
     assert_eq!(e.field, "controller.k_v");
     assert!(e.message.contains("controller.k_v=-1"), "{e}");
+}
+
+/// `swarm sweep` with `args` and `TMPDIR=tmp`; the table from `--json`.
+fn sweep_table(args: &[&str], tmp: &std::path::Path, json: &std::path::Path) -> Vec<serde_json::Value> {
+    let out = Command::new(env!("CARGO_BIN_EXE_swarm"))
+        .arg("sweep")
+        .args(args)
+        .arg("--json")
+        .arg(json)
+        .env("TMPDIR", tmp)
+        .output()
+        .expect("swarm runs");
+    assert!(out.status.success(), "swarm sweep {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    support::json(json).as_array().expect("a table").clone()
+}
+
+const SMALL: [&str; 9] =
+    ["paper-sim", "--duration", "2", "--set", "controller.k4=0.5,2", "--set", "robots=2,3", "--seeds"];
+
+#[test]
+fn a_processes_sweep_gives_the_same_table_as_the_in_process_sweep() {
+    support::bin_dir(); // the process binaries, next to `swarm`
+    let dir = support::fresh_dir("sweep-processes");
+    let tmp = support::fresh_dir("sweep-processes-tmp");
+    let prefix = support::domain("sweep-processes");
+    let small: Vec<&str> = SMALL.iter().copied().chain(["2"]).collect();
+    let sim = sweep_table(&small, &tmp, &dir.join("sim.json"));
+    let mut args = small.clone();
+    args.extend(["--processes", "--threads", "2", "--domain", &prefix]);
+    let ls = sweep_table(&args, &tmp, &dir.join("lockstep.json"));
+    assert_eq!(sim.len(), 8);
+    assert_eq!(ls.len(), sim.len());
+    for (k, (a, b)) in sim.iter().zip(&ls).enumerate() {
+        let (a, b) = (a.as_object().unwrap(), b.as_object().unwrap());
+        assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>(), "the same columns");
+        assert_eq!((a["mode"].as_str(), b["mode"].as_str()), (Some("sim"), Some("lockstep")));
+        for (key, v) in a.iter().filter(|(key, _)| *key != "mode") {
+            assert_eq!(v, &b[key], "run {k}: {key} differs between in-process and lockstep processes");
+        }
+        assert_eq!(a["trajectory_digest"].as_str().map(str::len), Some(64), "run {k} has a digest");
+        support::assert_clean(&format!("{prefix}-{k}"));
+    }
+    // no run directory is left without --out (a temporary directory under TMPDIR)
+    let left: Vec<_> = std::fs::read_dir(&tmp).unwrap().flatten().map(|e| e.path()).collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+#[test]
+fn a_processes_sweep_keeps_its_run_directories_under_out_without_recording() {
+    support::bin_dir();
+    let tmp = support::fresh_dir("sweep-out-tmp");
+    let out = support::fresh_dir("sweep-out").join("runs");
+    let prefix = support::domain("sweep-out");
+    let mut args: Vec<&str> = SMALL.iter().copied().chain(["1"]).collect();
+    let out_s = out.to_string_lossy().into_owned();
+    args.extend(["--processes", "--domain", &prefix, "--out", &out_s]);
+    let rows = sweep_table(&args, &tmp, &tmp.join("t.json"));
+    assert_eq!(rows.len(), 4);
+    for (k, row) in rows.iter().enumerate() {
+        let run = out.join(format!("run-{k:04}"));
+        let summary = support::json(&run.join("summary.json"));
+        assert_eq!(summary["trajectory_digest"], row["trajectory_digest"]);
+        assert_eq!(summary["mode"], "lockstep");
+        assert!(!run.join("record.mcap").exists(), "no recording unless asked");
+        assert_eq!(support::json(&run.join("run.json"))["status"], "finished");
+        support::assert_clean(&format!("{prefix}-{k}"));
+    }
+}
+
+#[test]
+fn bad_process_sweeps_are_refused_with_a_message() {
+    let cases: [(&[&str], &str); 4] = [
+        (&["--out", "x"], "--processes"),
+        (&["--threads", "0"], "--threads must be at least 1"),
+        (&["--processes", "--external", "neighbors:0"], "external streams"),
+        (&["--processes", "--domain", "a-domain-prefix-much-too-long-for-iceoryx2"], "characters"),
+    ];
+    for (extra, says) in cases {
+        let mut args = vec!["sweep", "paper-sim", "--duration", "1", "--set", "robots=2,3"];
+        args.extend(extra);
+        let out = support::swarm(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(err.contains(says), "{args:?}: wanted `{says}` in: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
 }

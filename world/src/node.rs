@@ -25,6 +25,7 @@ const SNAPSHOT_EVERY: Duration = Duration::from_millis(500);
 
 /// Runs the world process with the launcher's arguments until the run ends or is stopped.
 pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
+    args.apply_realtime("world")?; // before any thread: every thread inherits it
     let stop = ipc::install_stop_handler()?;
     let prep = Scenario::load(&args.scenario)?.prepare()?;
     let sc = &prep.scenario;

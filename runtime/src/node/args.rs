@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use clap::error::{ContextKind, ContextValue, ErrorKind};
 use clap::{ArgAction, Parser};
 
+use super::realtime::{self, CpuList};
 use crate::wire::topics::DEFAULT_DOMAIN;
 
 /// Command line of a process binary (world, relative_sensor, robot_agent), as the launcher
@@ -36,6 +37,17 @@ pub struct ChildArgs {
     /// Start at once instead of waiting for the launcher's start message.
     #[arg(long)]
     pub standalone: bool,
+    /// SCHED_FIFO at this priority and every page locked (`swarm run --rt-priority`;
+    /// [`super::realtime`]).
+    #[arg(long = "rt-priority", hide = true, value_name = "N", value_parser = realtime::parse_priority)]
+    pub rt_priority: Option<u8>,
+    /// Run only on these CPUs (`swarm run --cpus`; [`super::realtime`]).
+    #[arg(long, hide = true, value_name = "LIST", value_parser = parse_cpus)]
+    pub cpus: Option<CpuList>,
+}
+
+fn parse_cpus(v: &str) -> Result<CpuList, ArgsError> {
+    v.parse().map_err(|e: realtime::RtError| ArgsError::Invalid(e.to_string()))
 }
 
 /// A command line the process binaries do not take: one line naming the flag, in the words the
@@ -126,6 +138,18 @@ impl ChildArgs {
         Ok(out)
     }
 
+    /// Applies `--rt-priority` and `--cpus` to this process and says so on stderr (its log).
+    /// First thing in a node, before any thread exists, so that every thread inherits them.
+    #[cfg(feature = "ipc")]
+    pub fn apply_realtime(&self, who: &str) -> Result<(), realtime::RtError> {
+        if self.rt_priority.is_none() && self.cpus.is_none() {
+            return Ok(());
+        }
+        let done = realtime::apply(self.rt_priority, self.cpus.as_ref())?;
+        eprintln!("{who}: real-time settings: {done}");
+        Ok(())
+    }
+
     /// Where this process writes its statistics.
     pub fn stats_path(&self, name: &str) -> PathBuf {
         self.run_dir.join("stats").join(format!("{name}.json"))
@@ -175,5 +199,22 @@ mod tests {
             );
         }
         assert!(wants_help(&v("--scenario x -h")) && !wants_help(&v("--scenario x")));
+    }
+
+    #[test]
+    fn real_time_flags_parse_and_bad_values_are_refused() {
+        let a = ChildArgs::parse(v("--scenario s --rt-priority 5 --cpus 1,0"), false).unwrap();
+        assert_eq!((a.rt_priority, a.cpus), (Some(5), Some(CpuList(vec![1, 0]))));
+        let a = ChildArgs::parse(v("--scenario s"), false).unwrap();
+        assert_eq!((a.rt_priority, a.cpus), (None, None));
+        assert_eq!(
+            err("--scenario s --rt-priority 0", false),
+            "--rt-priority `0`: must be a number in 1..=99 (SCHED_FIFO priorities)"
+        );
+        assert_eq!(
+            err("--scenario s --cpus 3-1", false),
+            "--cpus `3-1`: range 3-1 runs backwards (a list such as 0, 0,1 or 0-3)"
+        );
+        assert!(!ChildArgs::usage("world", false).contains("rt-priority"), "launcher-only flags stay out of the usage");
     }
 }

@@ -16,7 +16,8 @@
 //! * [`control`] — the frames: [`ToChild`], [`FromChild`], [`write_frame`], [`read_frame`];
 //! * [`stats`] — [`ProcessStats`] and the per-kind [`NodeStats`], CPU and memory figures;
 //! * [`files`] — [`write_atomic`], [`FileWriter`];
-//! * [`latency`] — latency histograms and the run's latency report.
+//! * [`latency`] — latency histograms and the run's latency report;
+//! * [`realtime`] — SCHED_FIFO with `mlockall` and CPU pinning (`--rt-priority`, `--cpus`).
 
 pub mod args;
 pub mod control;
@@ -24,6 +25,7 @@ pub mod files;
 #[cfg(feature = "ipc")]
 mod inbox;
 pub mod latency;
+pub mod realtime;
 pub mod stats;
 
 pub use args::{wants_help, ArgsError, ChildArgs};

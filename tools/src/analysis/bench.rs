@@ -43,6 +43,9 @@ pub struct BenchOptions {
     pub record: bool,
     /// Seconds of each floor measurement (the bare loops, the hop pings).
     pub floor_s: f64,
+    /// Real-time settings of the swarm runs (`--rt-priority`, `--cpus`); the floor loops run
+    /// without them.
+    pub realtime: launcher::RealTime,
 }
 
 /// The machine the figures come from.
@@ -229,6 +232,9 @@ pub struct BenchReport {
     pub vs_floor: Vec<RowVsFloor>,
     /// The lock-step exchange per tick against 3 bare hops (world → sensor → agent → world).
     pub lockstep_exchange_vs_floor: VsFloor,
+    /// The real-time settings of the swarm runs (`--rt-priority`, `--cpus`), or `none`.
+    #[serde(default)]
+    pub rt_settings: String,
 }
 
 /// The realtime bench scenario: paper-sim with `robots` robots for `duration_s`. Its start grid
@@ -262,6 +268,7 @@ fn run_opts(o: &BenchOptions, mode: Mode, tag: &str) -> RunOptions {
         external_timeout: Duration::from_secs(30),
         record: o.record,
         restarts: 0,
+        realtime: o.realtime.clone(),
     }
 }
 
@@ -393,6 +400,7 @@ pub fn run(o: &BenchOptions, stop: &AtomicBool) -> Result<BenchReport, BenchErro
         realtime: rows,
         lockstep,
         floor: fl,
+        rt_settings: o.realtime.to_string(),
     };
     let p = o.out.join("bench.json");
     std::fs::write(&p, serde_json::to_string_pretty(&r).expect("serialises"))
@@ -406,8 +414,8 @@ pub fn table(r: &BenchReport) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "Machine: {}, {} cores, {:.0} GiB, Linux {} (load average {:.2} at start)\n",
-        m.cpu_model, m.cores, m.memory_gib, m.kernel, m.load_average_at_start
+        "Machine: {}, {} cores, {:.0} GiB, Linux {} (load average {:.2} at start); real-time settings of the swarm: {}\n",
+        m.cpu_model, m.cores, m.memory_gib, m.kernel, m.load_average_at_start, r.rt_settings
     );
     out += &floor_table(&r.floor);
     out += &realtime_table(r);

@@ -12,6 +12,7 @@ pub mod plot;
 pub mod report;
 pub mod soak;
 pub mod sweep;
+pub mod sweep_lockstep;
 pub mod sweep_plot;
 
 pub use error::{BenchError, ExportError, PlotError, ReportError, SoakError};

@@ -7,7 +7,7 @@
 //! the cartesian product (first axis slowest, seeds fastest) and the table is in that order,
 //! whatever the number of threads.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use serde_json::{Map, Value as Json};
@@ -162,27 +162,85 @@ impl Sweep {
             .collect()
     }
 
-    /// Runs every combination on `threads` threads; `done(finished, total)` after each run.
+    /// Runs every combination in-process (`swarm sim`'s tasks) on `threads` threads;
+    /// `done(finished, total)` after each run.
     pub fn run(&self, threads: usize, done: &(dyn Fn(usize, usize) + Sync)) -> Result<Vec<Row>, ScenarioError> {
         let jobs = self.prepare()?;
-        let total = jobs.len();
-        let next = AtomicUsize::new(0);
-        let finished = AtomicUsize::new(0);
-        let out: Mutex<Vec<Option<Row>>> = Mutex::new(vec![None; total]);
-        std::thread::scope(|s| {
-            for _ in 0..threads.clamp(1, total.max(1)) {
-                s.spawn(|| loop {
-                    let k = next.fetch_add(1, Ordering::Relaxed);
-                    let Some((params, prep)) = jobs.get(k) else { break };
-                    let summary = sim::run(prep, None, false).expect("no trace, so a run cannot fail").0;
-                    let row = Row { params: params.clone(), seed: prep.scenario.seed, summary };
-                    out.lock().expect("no thread panics holding the lock")[k] = Some(row);
-                    done(finished.fetch_add(1, Ordering::Relaxed) + 1, total);
-                });
-            }
-        });
-        Ok(out.into_inner().expect("threads joined").into_iter().map(|r| r.expect("every run ran")).collect())
+        let out = execute(&jobs, threads, &in_process, done);
+        Ok(out.rows.into_iter().map(|r| r.expect("every run ran")).collect())
     }
+}
+
+/// One run with the in-process simulation (a runner of [`execute`]).
+pub fn in_process(_: usize, prep: &Prepared) -> Result<Summary, std::convert::Infallible> {
+    Ok(sim::run(prep, None, false).expect("no trace, so a run cannot fail").0)
+}
+
+/// What [`execute`] produced: a row per run in table order (None for a run that did not
+/// finish), and the errors of the runs that failed (run index, error).
+#[derive(Debug)]
+pub struct Executed<E> {
+    pub rows: Vec<Option<Row>>,
+    pub errors: Vec<(usize, E)>,
+}
+
+/// A rough cost of a run for the scheduler: physics steps × robots × (robots + 8) (the
+/// per-robot work grows with the neighbour count; measured, see the README's benchmark).
+fn cost(p: &Prepared) -> u64 {
+    let m = p.scenario.robots as u64;
+    p.scenario.total_steps() * m * (m + 8)
+}
+
+/// Runs `jobs` with `runner(run index, scenario)` on `threads` threads, the costliest runs
+/// first (so that no long run starts last and leaves the other threads idle); the table order
+/// is that of `jobs` whatever the schedule. After the first error no further run starts (the
+/// runs under way finish). `done(finished, total)` after each run.
+pub fn execute<E: Send>(
+    jobs: &[(Params, Prepared)],
+    threads: usize,
+    runner: &(dyn Fn(usize, &Prepared) -> Result<Summary, E> + Sync),
+    done: &(dyn Fn(usize, usize) + Sync),
+) -> Executed<E> {
+    let total = jobs.len();
+    let mut order: Vec<usize> = (0..total).collect();
+    // stable: equal costs keep the table order
+    order.sort_by_key(|&k| std::cmp::Reverse(cost(&jobs[k].1)));
+    let next = AtomicUsize::new(0);
+    let finished = AtomicUsize::new(0);
+    let failed = AtomicBool::new(false);
+    let rows: Mutex<Vec<Option<Row>>> = Mutex::new(vec![None; total]);
+    let errors: Mutex<Vec<(usize, E)>> = Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for _ in 0..threads.clamp(1, total.max(1)) {
+            s.spawn(|| {
+                while !failed.load(Ordering::Relaxed) {
+                    let Some(&k) = order.get(next.fetch_add(1, Ordering::Relaxed)) else { break };
+                    let (params, prep) = &jobs[k];
+                    match runner(k, prep) {
+                        Ok(summary) => {
+                            let row = Row { params: params.clone(), seed: prep.scenario.seed, summary };
+                            rows.lock().expect("no thread panics holding the lock")[k] = Some(row);
+                        }
+                        Err(e) => {
+                            failed.store(true, Ordering::Relaxed);
+                            errors.lock().expect("no thread panics holding the lock").push((k, e));
+                        }
+                    }
+                    done(finished.fetch_add(1, Ordering::Relaxed) + 1, total);
+                }
+            });
+        }
+    });
+    let mut errors = errors.into_inner().expect("threads joined");
+    errors.sort_by_key(|(k, _)| *k);
+    Executed { rows: rows.into_inner().expect("threads joined"), errors }
+}
+
+/// The parameters of a run as `key=value …` (for messages).
+pub fn describe(params: &Params, seed: u64) -> String {
+    let mut parts: Vec<String> = params.iter().map(|(k, v)| format!("{k}={}", cell(v))).collect();
+    parts.push(format!("seed={seed}"));
+    parts.join(" ")
 }
 
 /// The scalar summary fields, in their JSON order (everything but the per-robot list).

@@ -34,6 +34,8 @@ pub struct BenchArgs {
     /// Seconds of each floor measurement (bare 1 kHz / 50 Hz loops, iceoryx2 hop pings).
     #[arg(long, default_value_t = 3.0)]
     pub floor_duration: f64,
+    #[command(flatten)]
+    pub realtime: super::run::RealTimeArgs,
     /// Print the report as one JSON object (bench.json) instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -63,6 +65,7 @@ pub fn run(b: BenchArgs) -> anyhow::Result<()> {
         bin_dir: launcher::default_bin_dir(),
         record: !b.no_record,
         floor_s: b.floor_duration,
+        realtime: b.realtime.settings()?,
     };
     if let Some(m) = b.live_overhead {
         let r = crate::analysis::live_bench::foxglove_overhead(&o, m, stop)?;

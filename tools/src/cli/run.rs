@@ -44,6 +44,8 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 3, value_name = "N")]
     pub max_restarts: u32,
     #[command(flatten)]
+    pub realtime: RealTimeArgs,
+    #[command(flatten)]
     pub remote: super::bridge::RemoteArgs,
     #[command(flatten)]
     pub live: super::live::LiveArgs,
@@ -71,6 +73,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         external_timeout: Duration::from_secs_f64(a.external_timeout),
         record: !a.no_record,
         restarts: if a.restart { a.max_restarts } else { 0 },
+        realtime: a.realtime.settings()?,
         ..Default::default()
     };
     if !a.json {
@@ -129,4 +132,27 @@ fn recording_loss(run_dir: &std::path::Path, allowed: bool) -> anyhow::Result<()
     }
     Err(super::exit::ExitWith::new(super::exit::EXIT_LOSS, format!("error: {msg}; pass --allow-loss to accept it"))
         .into())
+}
+
+/// Real-time settings of `swarm run` and `swarm bench` (docs/PERFORMANCE.md, "Real-time
+/// settings").
+#[derive(Args, Clone, Default)]
+pub struct RealTimeArgs {
+    /// Run the world and the relative sensor under SCHED_FIFO at priority N (1..=99) with every
+    /// page locked (mlockall). Needs root, CAP_SYS_NICE + CAP_IPC_LOCK, or rtprio/memlock limits.
+    #[arg(long, value_name = "N", value_parser = swarm_runtime::launch::realtime::parse_priority)]
+    pub rt_priority: Option<u8>,
+    /// Pin to CPUs (e.g. 0, 0,1, 2-5): the world on the first, the relative sensor on the second
+    /// (the first if one is given), the agents on the rest if three or more are given.
+    #[arg(long, value_name = "LIST")]
+    pub cpus: Option<swarm_runtime::launch::realtime::CpuList>,
+}
+
+impl RealTimeArgs {
+    /// The launcher's settings, the CPUs checked against those this process may use.
+    pub fn settings(&self) -> anyhow::Result<launcher::RealTime> {
+        let rt = launcher::RealTime { priority: self.rt_priority, cpus: self.cpus.clone() };
+        rt.check()?;
+        Ok(rt)
+    }
 }

@@ -1,13 +1,16 @@
-//! `swarm sweep`: a parameter study with the in-process simulation on all cores.
+//! `swarm sweep`: a parameter study with the in-process simulation on all cores, or with each
+//! run as a lockstep multi-process `swarm run` (`--processes`).
 
 use std::path::PathBuf;
 
 use anyhow::{anyhow, bail, Context};
 use clap::Args;
 
+use super::exit::{ExitWith, EXIT_INTERRUPTED};
 use super::ScenarioArgs;
 use crate::analysis::plot::render;
-use crate::analysis::sweep::{grid, to_csv, to_json, Axis, Row, Sweep};
+use crate::analysis::sweep::{describe, execute, grid, in_process, to_csv, to_json, Axis, Executed, Row, Sweep};
+use crate::analysis::sweep_lockstep::{Lockstep, LockstepError};
 use crate::analysis::sweep_plot::SweepFigure;
 
 #[derive(Args)]
@@ -19,9 +22,25 @@ pub struct SweepArgs {
     /// Seeds per combination: the scenario's seed, seed + 1, …
     #[arg(long, default_value_t = 1)]
     pub seeds: u64,
-    /// Worker threads (default: every core).
+    /// Worker threads, i.e. runs at a time (default: every core).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Run each combination as a lockstep multi-process `swarm run` (world, relative_sensor,
+    /// one robot_agent per robot; an iceoryx2 domain per run) instead of in-process. Lockstep
+    /// equals `swarm sim`, so the table is the same but for `mode`.
+    #[arg(long)]
+    pub processes: bool,
+    /// With --processes: keep each run's directory as DIR/run-NNNN (default: a temporary
+    /// directory, removed; a failed run's directory is kept).
+    #[arg(long, value_name = "DIR", requires = "processes")]
+    pub out: Option<PathBuf>,
+    /// With --processes: record each run to its record.mcap (keeps the run directories, by
+    /// default under runs/sweep-<scenario>-<unix time>).
+    #[arg(long, requires = "processes")]
+    pub record: bool,
+    /// With --processes: run k uses iceoryx2 domain PREFIX-k (default: sw<pid>).
+    #[arg(long, value_name = "PREFIX", requires = "processes")]
+    pub domain: Option<String>,
     /// Write the table (one row per run) as JSON to this file.
     #[arg(long, value_name = "FILE.json")]
     pub json: Option<PathBuf>,
@@ -64,25 +83,110 @@ fn bar(total: usize) -> indicatif::ProgressBar {
 
 pub fn run(a: SweepArgs) -> anyhow::Result<()> {
     let sweep = sweep_of(&a)?;
-    let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let total = sweep.len();
+    let threads = match a.threads {
+        Some(0) => bail!("--threads must be at least 1"),
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let jobs = sweep.prepare()?;
+    let total = jobs.len();
     let pb = bar(total);
+    let done = |finished: usize, _| pb.set_position(finished as u64);
     let started = std::time::Instant::now();
-    let rows = sweep.run(threads, &|done, _| pb.set_position(done as u64))?;
+    let (rows, failure) = if a.processes {
+        let ls = lockstep(&a, &sweep)?;
+        ls.check(&jobs)?;
+        let stop = super::stop_flag()?;
+        let out = execute(&jobs, threads, &|k, p| ls.run(k, p, stop), &done);
+        if !ls.keep {
+            let _ = std::fs::remove_dir(&ls.dir); // only if empty: a failed run's directory stays
+        }
+        finished(out, &jobs)
+    } else {
+        finished(execute(&jobs, threads, &in_process, &done), &jobs)
+    };
     pb.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
+    write_table(&a, &rows)?;
+    print_table(&rows);
+    if let Some(m) = a.plot.as_ref().filter(|_| failure.is_none()) {
+        plot(&a, &sweep, &rows, m)?;
+    }
+    let how = if a.processes { "lockstep process runs" } else { "runs" };
+    eprintln!("{} of {total} {how} on {threads} threads in {wall:.2} s", rows.len());
+    failure.map_or(Ok(()), Err)
+}
+
+/// How the runs of `--processes` are launched: the run directories and domains.
+fn lockstep(a: &SweepArgs, sweep: &Sweep) -> anyhow::Result<Lockstep> {
+    let keep = a.out.is_some() || a.record;
+    let dir = match &a.out {
+        Some(d) => d.clone(),
+        None if a.record => super::timestamped_run_dir(&format!("sweep-{}", sweep.base.name)),
+        None => std::env::temp_dir().join(format!("swarm-sweep-{}", std::process::id())),
+    };
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    Ok(Lockstep {
+        bin_dir: crate::launcher::default_bin_dir(),
+        dir,
+        domain_prefix: a.domain.clone().unwrap_or_else(Lockstep::default_prefix),
+        record: a.record,
+        keep,
+    })
+}
+
+/// The finished rows in table order, and the error of the sweep if a run failed or it was
+/// interrupted (the finished rows are still written).
+fn finished<E: Into<SweepFailure>>(
+    out: Executed<E>,
+    jobs: &[(crate::analysis::sweep::Params, swarm_runtime::scenario::Prepared)],
+) -> (Vec<Row>, Option<anyhow::Error>) {
+    let total = out.rows.len();
+    let rows: Vec<Row> = out.rows.into_iter().flatten().collect();
+    let failure = out.errors.into_iter().next().map(|(k, e)| {
+        let at = describe(&jobs[k].0, jobs[k].1.scenario.seed);
+        match e.into() {
+            SweepFailure::Interrupted => ExitWith::new(
+                EXIT_INTERRUPTED,
+                format!("interrupted after {} of {total} runs (the table has the finished ones)", rows.len()),
+            )
+            .into(),
+            SweepFailure::Failed(e) => anyhow!("run {k} ({at}) failed: {e}; the table has the {} finished runs", rows.len()),
+        }
+    });
+    (rows, failure)
+}
+
+/// Why a sweep ended early.
+enum SweepFailure {
+    Interrupted,
+    Failed(String),
+}
+
+impl From<std::convert::Infallible> for SweepFailure {
+    fn from(e: std::convert::Infallible) -> Self {
+        match e {}
+    }
+}
+
+impl From<LockstepError> for SweepFailure {
+    fn from(e: LockstepError) -> Self {
+        match e {
+            LockstepError::Interrupted => SweepFailure::Interrupted,
+            e => SweepFailure::Failed(e.to_string()),
+        }
+    }
+}
+
+/// `--json` and `--csv`.
+fn write_table(a: &SweepArgs, rows: &[Row]) -> anyhow::Result<()> {
     if let Some(p) = &a.json {
-        let text = serde_json::to_string_pretty(&to_json(&rows)).expect("json");
+        let text = serde_json::to_string_pretty(&to_json(rows)).expect("json");
         std::fs::write(p, text).with_context(|| format!("cannot write {}", p.display()))?;
     }
     if let Some(p) = &a.csv {
-        std::fs::write(p, to_csv(&rows)).with_context(|| format!("cannot write {}", p.display()))?;
+        std::fs::write(p, to_csv(rows)).with_context(|| format!("cannot write {}", p.display()))?;
     }
-    print_table(&rows);
-    if let Some(m) = &a.plot {
-        plot(&a, &sweep, &rows, m)?;
-    }
-    eprintln!("{total} runs on {threads} threads in {wall:.2} s");
     Ok(())
 }
 

@@ -66,7 +66,8 @@ impl Role {
             .arg("--mode")
             .arg(opts.mode.as_str())
             .arg("--run-dir")
-            .arg(&opts.out);
+            .arg(&opts.out)
+            .args(opts.realtime.child_flags(self));
         cmd
     }
 }

@@ -18,6 +18,7 @@ pub mod child;
 mod error;
 pub mod external;
 pub mod remote;
+mod realtime;
 mod results;
 mod run_record;
 mod stop;
@@ -33,6 +34,7 @@ use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::Prepared;
 
 pub use error::LaunchError;
+pub use realtime::RealTime;
 pub use run_record::{ChildRecord, RunRecord};
 
 /// How the world is clocked.
@@ -74,6 +76,8 @@ pub struct RunOptions {
     /// How many times a robot's agent is restarted after it died (0: never; the world keeps the
     /// robot on the fallback).
     pub restarts: u32,
+    /// Real-time settings (SCHED_FIFO, mlockall, CPU pinning; none by default).
+    pub realtime: RealTime,
 }
 
 /// Default ready timeout of a launch (children connecting, a restarted agent reconnecting).
@@ -95,6 +99,7 @@ impl Default for RunOptions {
             external_timeout: external::DEFAULT_EXTERNAL_TIMEOUT,
             record: true,
             restarts: 0,
+            realtime: RealTime::default(),
         }
     }
 }

@@ -44,6 +44,7 @@ pub fn opts(mode: Mode, tag: &str) -> RunOptions {
         external_timeout: Duration::from_secs(30),
         record: true,
         restarts: 0,
+        realtime: Default::default(),
     }
 }
 
