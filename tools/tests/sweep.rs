@@ -93,7 +93,7 @@ fn sweep_table(args: &[&str], tmp: &std::path::Path, json: &std::path::Path) -> 
     support::json(json).as_array().expect("a table").clone()
 }
 
-const SMALL: [&str; 9] =
+const SMALL: [&str; 8] =
     ["paper-sim", "--duration", "2", "--set", "controller.k4=0.5,2", "--set", "robots=2,3", "--seeds"];
 
 #[test]

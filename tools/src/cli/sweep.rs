@@ -101,6 +101,7 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
         if !ls.keep {
             let _ = std::fs::remove_dir(&ls.dir); // only if empty: a failed run's directory stays
         }
+        super::exit::quiet_on_closed_stdout(); // every child is reaped
         finished(out, &jobs)
     } else {
         finished(execute(&jobs, threads, &in_process, &done), &jobs)
