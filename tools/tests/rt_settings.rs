@@ -138,7 +138,11 @@ fn bad_values_and_missing_privileges_are_refused_with_what_to_do() {
         (vec!["--cpus", "1-0"], None, vec!["--cpus `1-0`: range 1-0 runs backwards"]),
         (vec!["--cpus", "0,0"], None, vec!["CPU 0 is listed twice"]),
         (vec!["--cpus", &beyond], None, vec!["is not available here (this process may run on CPUs"]),
-        (vec!["--rt-priority", "1"], Some("sys_nice"), vec!["SCHED_FIFO is not permitted (EPERM", "CAP_SYS_NICE", "limits.conf"]),
+        (
+            vec!["--rt-priority", "1"],
+            Some("sys_nice"),
+            vec!["SCHED_FIFO is not permitted (EPERM", "CAP_SYS_NICE", "limits.conf"],
+        ),
         (vec!["--rt-priority", "1"], Some("ipc_lock"), vec!["mlockall", "RLIMIT_MEMLOCK is 0 kB", "CAP_IPC_LOCK"]),
     ];
     for (i, (flags, drop, says)) in cases.into_iter().enumerate() {

@@ -170,11 +170,9 @@ mod sys {
     pub fn check_cpus(cpus: &CpuList) -> Result<(), RtError> {
         let allowed = allowed_cpus();
         match cpus.0.iter().find(|c| !allowed.contains(c)) {
-            Some(&cpu) => Err(RtError::UnavailableCpu {
-                cpus: cpus.to_string(),
-                cpu,
-                available: CpuList(allowed).to_string(),
-            }),
+            Some(&cpu) => {
+                Err(RtError::UnavailableCpu { cpus: cpus.to_string(), cpu, available: CpuList(allowed).to_string() })
+            }
             None => Ok(()),
         }
     }

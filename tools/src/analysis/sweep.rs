@@ -141,31 +141,45 @@ impl Sweep {
         (params, seed)
     }
 
-    /// Every run's scenario, prepared (validated): the first invalid one is an error naming the
+    /// Run `k`'s scenario, prepared (validated); an error names the key and the combination.
+    fn prepare_one(&self, k: usize) -> Result<(Params, Prepared), ScenarioError> {
+        let (params, seed) = self.point(k);
+        let mut sc = self.base.clone();
+        sc.seed = seed;
+        let sets: Vec<Assignment> =
+            params.iter().map(|(key, value)| Assignment { key: key.clone(), value: value.clone() }).collect();
+        let at = || sets.iter().map(|a| a.to_string()).collect::<Vec<_>>().join(" ");
+        sc.apply_sets(&sets)
+            .map_err(|e| ScenarioError { field: e.field, message: format!("{} (at {})", e.message, at()) })?;
+        let prep = sc
+            .prepare()
+            .map_err(|e| ScenarioError { field: e.field, message: format!("{} (at {})", e.message, at()) })?;
+        Ok((params, prep))
+    }
+
+    /// Every run's scenario, prepared (validated) on `threads` threads (building and checking
+    /// the tube takes ~10 ms a run): the first invalid one in table order is an error naming the
     /// key and the combination.
-    pub fn prepare(&self) -> Result<Vec<(Params, Prepared)>, ScenarioError> {
-        (0..self.len())
-            .map(|k| {
-                let (params, seed) = self.point(k);
-                let mut sc = self.base.clone();
-                sc.seed = seed;
-                let sets: Vec<Assignment> =
-                    params.iter().map(|(key, value)| Assignment { key: key.clone(), value: value.clone() }).collect();
-                let at = || sets.iter().map(|a| a.to_string()).collect::<Vec<_>>().join(" ");
-                sc.apply_sets(&sets)
-                    .map_err(|e| ScenarioError { field: e.field, message: format!("{} (at {})", e.message, at()) })?;
-                let prep = sc
-                    .prepare()
-                    .map_err(|e| ScenarioError { field: e.field, message: format!("{} (at {})", e.message, at()) })?;
-                Ok((params, prep))
-            })
-            .collect()
+    pub fn prepare(&self, threads: usize) -> Result<Vec<(Params, Prepared)>, ScenarioError> {
+        let n = self.len();
+        let chunk = n.div_ceil(threads.clamp(1, n.max(1))).max(1);
+        let mut out: Vec<Option<Result<(Params, Prepared), ScenarioError>>> = (0..n).map(|_| None).collect();
+        std::thread::scope(|s| {
+            for (t, slots) in out.chunks_mut(chunk).enumerate() {
+                s.spawn(move || {
+                    for (i, slot) in slots.iter_mut().enumerate() {
+                        *slot = Some(self.prepare_one(t * chunk + i));
+                    }
+                });
+            }
+        });
+        out.into_iter().map(|r| r.expect("every run prepared")).collect()
     }
 
     /// Runs every combination in-process (`swarm sim`'s tasks) on `threads` threads;
     /// `done(finished, total)` after each run.
     pub fn run(&self, threads: usize, done: &(dyn Fn(usize, usize) + Sync)) -> Result<Vec<Row>, ScenarioError> {
-        let jobs = self.prepare()?;
+        let jobs = self.prepare(threads)?;
         let out = execute(&jobs, threads, &in_process, done);
         Ok(out.rows.into_iter().map(|r| r.expect("every run ran")).collect())
     }
@@ -184,8 +198,8 @@ pub struct Executed<E> {
     pub errors: Vec<(usize, E)>,
 }
 
-/// A rough cost of a run for the scheduler: physics steps × robots × (robots + 8) (the
-/// per-robot work grows with the neighbour count; measured, see the README's benchmark).
+/// A rough cost of a run for the scheduler (an estimate, not a measurement): physics steps ×
+/// robots × (robots + 8), as each robot's work grows with its neighbour count.
 fn cost(p: &Prepared) -> u64 {
     let m = p.scenario.robots as u64;
     p.scenario.total_steps() * m * (m + 8)

@@ -88,11 +88,11 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
         Some(n) => n,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
-    let jobs = sweep.prepare()?;
+    let started = std::time::Instant::now();
+    let jobs = sweep.prepare(threads)?;
     let total = jobs.len();
     let pb = bar(total);
     let done = |finished: usize, _| pb.set_position(finished as u64);
-    let started = std::time::Instant::now();
     let (rows, failure) = if a.processes {
         let ls = lockstep(&a, &sweep)?;
         ls.check(&jobs)?;
@@ -152,7 +152,9 @@ fn finished<E: Into<SweepFailure>>(
                 format!("interrupted after {} of {total} runs (the table has the finished ones)", rows.len()),
             )
             .into(),
-            SweepFailure::Failed(e) => anyhow!("run {k} ({at}) failed: {e}; the table has the {} finished runs", rows.len()),
+            SweepFailure::Failed(e) => {
+                anyhow!("run {k} ({at}) failed: {e}; the table has the {} finished runs", rows.len())
+            }
         }
     });
     (rows, failure)

@@ -17,8 +17,8 @@
 pub mod child;
 mod error;
 pub mod external;
-pub mod remote;
 mod realtime;
+pub mod remote;
 mod results;
 mod run_record;
 mod stop;
