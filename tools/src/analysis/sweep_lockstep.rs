@@ -40,7 +40,7 @@ pub enum LockstepError {
     #[error(transparent)]
     Domain(#[from] ipc::IpcError),
     #[error("{error} (run directory {})", dir.display())]
-    Launch { error: LaunchError, dir: PathBuf },
+    Launch { error: Box<LaunchError>, dir: PathBuf },
     #[error("interrupted")]
     Interrupted,
 }
@@ -89,7 +89,7 @@ impl Lockstep {
         let outcome = match launcher::run(prep, &opts, stop) {
             Ok(o) => o,
             Err(error) if interrupted(&error) => return Err(LockstepError::Interrupted),
-            Err(error) => return Err(LockstepError::Launch { error, dir: opts.out }),
+            Err(error) => return Err(LockstepError::Launch { error: Box::new(error), dir: opts.out }),
         };
         if outcome.interrupted {
             return Err(LockstepError::Interrupted);
