@@ -20,6 +20,7 @@
 pub mod child;
 mod error;
 pub mod external;
+mod realtime;
 pub mod remote;
 mod results;
 mod run_record;
@@ -36,6 +37,7 @@ use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::Prepared;
 
 pub use error::LaunchError;
+pub use realtime::RealTime;
 pub use run_record::{ChildRecord, RunRecord};
 
 /// How the world is clocked.
@@ -77,6 +79,8 @@ pub struct RunOptions {
     /// How many times a robot's agent is restarted after it died (0: never; the world keeps the
     /// robot on the fallback).
     pub restarts: u32,
+    /// Real-time settings (SCHED_FIFO, mlockall, CPU pinning; none by default).
+    pub realtime: RealTime,
 }
 
 /// Default ready timeout of a launch (children connecting, a restarted agent reconnecting).
@@ -98,6 +102,7 @@ impl Default for RunOptions {
             external_timeout: external::DEFAULT_EXTERNAL_TIMEOUT,
             record: true,
             restarts: 0,
+            realtime: RealTime::default(),
         }
     }
 }
