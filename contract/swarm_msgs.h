@@ -25,12 +25,15 @@
 #define SWARM_FLAG_NO_COMMAND 16u /* Command.flags: the agent has no command for this tick (it is stalled); the world keeps the held command, whose age grows towards the command timeout. Lock-step agents send it so that the world need not wait for them */
 #define SWARM_SOURCE_SWARM 4294967295u /* Header.source of swarm-wide samples (truth) */
 #define SWARM_NEIGHBORS_PLACEHOLDER 4294967295u /* Neighbors.truncated of a lock-step placeholder (count = 0): the simulated relative sensor dropped the sample of header.sample_time_ns (fault injection) or has none yet (an added delay at the start) and sends this so that the agent knows the tick has passed; never a neighbour set */
+#define SWARM_RUN_MODE_REALTIME 0u /* RunInfo.mode: wall-clock run; tick k (time k*T) is due at CLOCK_MONOTONIC t0_ns + k*T */
+#define SWARM_RUN_MODE_LOCKSTEP 1u /* RunInfo.mode: lock-step run; the world is the clock, ticks follow the truth samples */
 
 /* Services (an event service of the same name sits beside each topic for wake-ups). */
 #define SWARM_TRUTH_SERVICE "swarm/world/truth"
 #define SWARM_ROBOT_SERVICE_FMT "swarm/robot/%u/%s" /* robot index, odometry|neighbors|command */
 #define SWARM_RECORDER_PROGRESS_SERVICE "swarm/recorder/progress"
 #define SWARM_RECORDER_WAKE_SERVICE "swarm/recorder/wake" /* event only */
+#define SWARM_RUN_INFO_SERVICE "swarm/run/info"
 
 /* Domain: every process of a run sets iceoryx2 global.prefix and global.root-path to these. */
 #define SWARM_DEFAULT_DOMAIN "swarm"
@@ -79,6 +82,14 @@
 #define SWARM_RECORDER_PROGRESS_QOS_SUBSCRIBER_MAX_BORROWED_SAMPLES 2u
 #define SWARM_RECORDER_PROGRESS_QOS_PUBLISHER_MAX_LOANED_SAMPLES 2u
 #define SWARM_RECORDER_PROGRESS_QOS_SAFE_OVERFLOW 1u
+#define SWARM_RUN_INFO_QOS_MAX_PUBLISHERS 1u
+#define SWARM_RUN_INFO_QOS_MAX_SUBSCRIBERS 16u
+#define SWARM_RUN_INFO_QOS_MAX_NODES 144u
+#define SWARM_RUN_INFO_QOS_HISTORY_SIZE 1u
+#define SWARM_RUN_INFO_QOS_SUBSCRIBER_MAX_BUFFER_SIZE 2u
+#define SWARM_RUN_INFO_QOS_SUBSCRIBER_MAX_BORROWED_SAMPLES 2u
+#define SWARM_RUN_INFO_QOS_PUBLISHER_MAX_LOANED_SAMPLES 2u
+#define SWARM_RUN_INFO_QOS_SAFE_OVERFLOW 1u
 #define SWARM_EVENT_QOS_MAX_NOTIFIERS 8u
 #define SWARM_EVENT_QOS_MAX_LISTENERS 16u
 #define SWARM_EVENT_QOS_MAX_NODES 144u
@@ -247,5 +258,31 @@ static_assert(SWARM_ALIGNOF(SwarmRecorderProgress) == 8, "SwarmRecorderProgress:
 static_assert(offsetof(SwarmRecorderProgress, header) == 0, "SwarmRecorderProgress.header: offset");
 static_assert(offsetof(SwarmRecorderProgress, messages) == 32, "SwarmRecorderProgress.messages: offset");
 static_assert(offsetof(SwarmRecorderProgress, lost) == 40, "SwarmRecorderProgress.lost: offset");
+
+/* swarm/run/info: the run's start time and step parameters, published once by `swarm run` before the start (a late subscriber gets it too): how an outside program learns the current tick, k = (now - t0_ns) / control_period_ns in realtime. */
+#define SWARM_RUNINFO_TYPE_NAME "swarm::RunInfo"
+typedef struct SwarmRunInfo {
+#ifdef __cplusplus
+    static constexpr const char* IOX2_TYPE_NAME = "swarm::RunInfo";
+#endif
+    SwarmHeader header; /* source = SOURCE_SWARM, sample_time_ns = 0 */
+    uint64_t t0_ns; /* ns; CLOCK_MONOTONIC clock; the common start: simulated time t = 0 is this CLOCK_MONOTONIC instant of the launcher's host (realtime: simulated time t is due at t0_ns + t) */
+    uint64_t dt_ns; /* ns; simulated clock; physics step dt */
+    uint64_t control_period_ns; /* ns; simulated clock; control period T: the control ticks are t = k*T */
+    uint64_t total_steps; /* physics steps of the run: the last state is at (total_steps - 1)*dt */
+    double r_d; /* m; detection radius r_d of the neighbour rule */
+    uint32_t robots; /* robots of the run (0 <= i < robots) */
+    uint32_t mode; /* RUN_MODE_REALTIME (0) or RUN_MODE_LOCKSTEP (1) */
+} SwarmRunInfo;
+static_assert(sizeof(SwarmRunInfo) == 80, "SwarmRunInfo: size");
+static_assert(SWARM_ALIGNOF(SwarmRunInfo) == 8, "SwarmRunInfo: alignment");
+static_assert(offsetof(SwarmRunInfo, header) == 0, "SwarmRunInfo.header: offset");
+static_assert(offsetof(SwarmRunInfo, t0_ns) == 32, "SwarmRunInfo.t0_ns: offset");
+static_assert(offsetof(SwarmRunInfo, dt_ns) == 40, "SwarmRunInfo.dt_ns: offset");
+static_assert(offsetof(SwarmRunInfo, control_period_ns) == 48, "SwarmRunInfo.control_period_ns: offset");
+static_assert(offsetof(SwarmRunInfo, total_steps) == 56, "SwarmRunInfo.total_steps: offset");
+static_assert(offsetof(SwarmRunInfo, r_d) == 64, "SwarmRunInfo.r_d: offset");
+static_assert(offsetof(SwarmRunInfo, robots) == 72, "SwarmRunInfo.robots: offset");
+static_assert(offsetof(SwarmRunInfo, mode) == 76, "SwarmRunInfo.mode: offset");
 
 #endif /* SWARM_MSGS_H */

@@ -9,8 +9,12 @@ service the agent sleeps on. It answers every truth sample it sees, so it follow
 lockstep as in realtime. It ends when the world's truth publisher leaves (the run ended), on
 SIGINT/SIGTERM, or with an error if no world shows up within --wait seconds.
 
+The detection radius r_d comes from the run itself (`swarm/run/info`, which `swarm run`
+publishes once every external stream has its publisher, with the start time and the step
+parameters) unless --r-d or --scenario gives it.
+
     swarm run --mode lockstep --external neighbors:0 --domain demo &
-    python3 examples/python/neighbor_sensor.py --domain demo --robot 0 --r-d 2.0
+    python3 examples/python/neighbor_sensor.py --domain demo --robot 0
 
 Put a real sensor driver where `sense()` is; keep the header rules (see docs/CONTRACT.md).
 """
@@ -63,23 +67,38 @@ def sense(truth: m.Truth, i: int, r_d: float, out: m.Neighbors) -> None:
         rel.v[1] = me.v[1] - other.v[1]
 
 
+def wait_run_info(node, wait_s: float):
+    """The run's information (`swarm/run/info`: start time, step parameters, r_d), or None if
+    none came within wait_s. A subscriber that comes after it went out still gets it."""
+    sub = m.open_pubsub(node, m.RUN_INFO_SERVICE, m.RunInfo, m.RUN_INFO_QOS).subscriber_builder().create()
+    wake = m.open_event(node, m.RUN_INFO_SERVICE).listener_builder().create()
+    deadline = time.monotonic() + wait_s
+    while not _stop and time.monotonic() < deadline:
+        sample = sub.receive()
+        if sample is not None:
+            info = m.RunInfo()
+            ctypes.memmove(ctypes.addressof(info), sample.payload_ptr, ctypes.sizeof(m.RunInfo))
+            sample.delete()
+            return info
+        wake.timed_wait(iox2.Duration.from_millis(100))
+    return None
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--domain", default=m.DEFAULT_DOMAIN, help="the run's domain (swarm run --domain)")
     ap.add_argument("--robot", type=int, default=0, help="whose neighbours to publish")
-    ap.add_argument("--r-d", type=float, default=None, help="detection radius r_d (m)")
+    ap.add_argument("--r-d", type=float, default=None, help="detection radius r_d (m; default: the run's)")
     ap.add_argument("--scenario", help="or read r_d from a scenario TOML (e.g. the run directory's scenario.toml)")
     ap.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the world to appear")
     args = ap.parse_args()
 
-    if args.r_d is None:
-        if not args.scenario:
-            ap.error("give --r-d or --scenario")
+    if args.r_d is None and args.scenario:
         import tomllib
 
         with open(args.scenario, "rb") as f:
             args.r_d = float(tomllib.load(f)["controller"]["r_d"])
-    if not (args.r_d > 0.0):
+    if args.r_d is not None and not (args.r_d > 0.0):
         ap.error(f"--r-d must be positive, got {args.r_d}")
     m.check_layout()
     signal.signal(signal.SIGINT, _on_signal)
@@ -98,6 +117,17 @@ def main() -> int:
               f"{args.robot}'s neighbors stream external in the run?", file=sys.stderr)
         return 2
     notifier = m.open_event(node, service).notifier_builder().create()
+    # after the publisher: swarm run publishes the run's information once it sees it
+    if args.r_d is None:
+        info = wait_run_info(node, args.wait)
+        if info is None:
+            print(f"neighbor_sensor: no {m.RUN_INFO_SERVICE} in domain {args.domain!r} within {args.wait} s "
+                  f"(give --r-d to run without it)", file=sys.stderr)
+            return 1
+        args.r_d = info.r_d
+        mode = "lockstep" if info.mode == m.RUN_MODE_LOCKSTEP else "realtime"
+        print(f"neighbor_sensor: run of {info.robots} robots, {mode}, T = {info.control_period_ns / 1e6} ms, "
+              f"{info.total_steps} steps of {info.dt_ns / 1e6} ms", file=sys.stderr)
     print(f"neighbor_sensor: publishing {service} in domain {args.domain!r} (r_d = {args.r_d} m)", file=sys.stderr)
 
     truth = m.Truth()

@@ -16,10 +16,13 @@ FLAG_FALLBACK_HOLD = 8  # Command.flags: fallback: the odometry of this tick was
 FLAG_NO_COMMAND = 16  # Command.flags: the agent has no command for this tick (it is stalled); the world keeps the held command, whose age grows towards the command timeout. Lock-step agents send it so that the world need not wait for them
 SOURCE_SWARM = 0xFFFFFFFF  # Header.source of swarm-wide samples (truth)
 NEIGHBORS_PLACEHOLDER = 0xFFFFFFFF  # Neighbors.truncated of a lock-step placeholder (count = 0): the simulated relative sensor dropped the sample of header.sample_time_ns (fault injection) or has none yet (an added delay at the start) and sends this so that the agent knows the tick has passed; never a neighbour set
+RUN_MODE_REALTIME = 0  # RunInfo.mode: wall-clock run; tick k (time k*T) is due at CLOCK_MONOTONIC t0_ns + k*T
+RUN_MODE_LOCKSTEP = 1  # RunInfo.mode: lock-step run; the world is the clock, ticks follow the truth samples
 
 TRUTH_SERVICE = "swarm/world/truth"
 RECORDER_PROGRESS_SERVICE = "swarm/recorder/progress"
 RECORDER_WAKE_SERVICE = "swarm/recorder/wake"  # event only
+RUN_INFO_SERVICE = "swarm/run/info"
 DEFAULT_DOMAIN = "swarm"
 MAX_DOMAIN_LEN = 20
 
@@ -80,6 +83,16 @@ RECORDER_PROGRESS_QOS = dict(
     max_nodes=16,
     history_size=1,
     subscriber_max_buffer_size=4,
+    subscriber_max_borrowed_samples=2,
+    publisher_max_loaned_samples=2,
+    safe_overflow=True,
+)
+RUN_INFO_QOS = dict(
+    max_publishers=1,
+    max_subscribers=16,
+    max_nodes=144,
+    history_size=1,
+    subscriber_max_buffer_size=2,
     subscriber_max_borrowed_samples=2,
     publisher_max_loaned_samples=2,
     safe_overflow=True,
@@ -223,6 +236,25 @@ class RecorderProgress(ctypes.Structure):
         return "swarm::RecorderProgress"
 
 
+class RunInfo(ctypes.Structure):
+    """swarm/run/info: the run's start time and step parameters, published once by `swarm run` before the start (a late subscriber gets it too): how an outside program learns the current tick, k = (now - t0_ns) / control_period_ns in realtime."""
+
+    _fields_ = [
+        ("header", Header),  # source = SOURCE_SWARM, sample_time_ns = 0
+        ("t0_ns", ctypes.c_uint64),  # ns; CLOCK_MONOTONIC clock; the common start: simulated time t = 0 is this CLOCK_MONOTONIC instant of the launcher's host (realtime: simulated time t is due at t0_ns + t)
+        ("dt_ns", ctypes.c_uint64),  # ns; simulated clock; physics step dt
+        ("control_period_ns", ctypes.c_uint64),  # ns; simulated clock; control period T: the control ticks are t = k*T
+        ("total_steps", ctypes.c_uint64),  # physics steps of the run: the last state is at (total_steps - 1)*dt
+        ("r_d", ctypes.c_double),  # m; detection radius r_d of the neighbour rule
+        ("robots", ctypes.c_uint32),  # robots of the run (0 <= i < robots)
+        ("mode", ctypes.c_uint32),  # RUN_MODE_REALTIME (0) or RUN_MODE_LOCKSTEP (1)
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "swarm::RunInfo"
+
+
 # Layout of every payload: name -> (size, alignment, {field: (offset, size)}).
 LAYOUT = {
     "Header": (32, 8, {"seq": (0, 8), "sample_time_ns": (8, 8), "publish_time_ns": (16, 8), "source": (24, 4), "_pad": (28, 4)}),
@@ -233,6 +265,7 @@ LAYOUT = {
     "Neighbors": (1064, 8, {"header": (0, 32), "count": (32, 4), "truncated": (36, 4), "rel": (40, 1024)}),
     "Command": (128, 8, {"header": (0, 32), "a_c": (32, 16), "v_c": (48, 16), "odom_seq": (64, 8), "odom_sample_time_ns": (72, 8), "odom_publish_time_ns": (80, 8), "nbr_seq": (88, 8), "nbr_sample_time_ns": (96, 8), "nbr_publish_time_ns": (104, 8), "compute_ns": (112, 8), "flags": (120, 4), "_pad": (124, 4)}),
     "RecorderProgress": (48, 8, {"header": (0, 32), "messages": (32, 8), "lost": (40, 8)}),
+    "RunInfo": (80, 8, {"header": (0, 32), "t0_ns": (32, 8), "dt_ns": (40, 8), "control_period_ns": (48, 8), "total_steps": (56, 8), "r_d": (64, 8), "robots": (72, 4), "mode": (76, 4)}),
 }
 
 

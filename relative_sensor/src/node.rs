@@ -44,7 +44,14 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
         let woke = ipc::monotonic_ns();
         let mut newest = None;
         let got = truth_sub.drain(|t| newest = Some(t.header))?;
-        let Some(h) = newest else { continue };
+        let Some(h) = newest else {
+            // idle (lock-step: the world waits at a tick): a program that subscribed to a
+            // neighbours service after its sample went out gets it now (the start rule)
+            for p in pubs.iter().flatten() {
+                p.serve_late_subscribers()?;
+            }
+            continue;
+        };
         if !sensor.accepts(h.sample_time_ns) {
             continue;
         }

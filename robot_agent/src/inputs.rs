@@ -179,6 +179,8 @@ pub struct StreamGuard<T: Input> {
     newest_rejected: bool,
     missed: u32,
     silent: bool,
+    /// Lock-step, an outside stream: found without a living publisher, no valid sample since.
+    lost: bool,
     /// Samples offered (valid or not).
     pub received: u64,
     /// Rejected samples per reason.
@@ -187,6 +189,10 @@ pub struct StreamGuard<T: Input> {
     pub silent_events: u64,
     /// Tick time (ns) at which it first went silent.
     pub first_silent_ns: Option<u64>,
+    /// Times it was found without a living publisher.
+    pub lost_events: u64,
+    /// Tick time (ns) at which it was first found so.
+    pub first_lost_ns: Option<u64>,
     /// Ticks that used a stale sample.
     pub stale_ticks: u64,
     /// Ticks at which the stream was not usable (rejected, silent or missing).
@@ -203,10 +209,13 @@ impl<T: Input> StreamGuard<T> {
             newest_rejected: false,
             missed: 0,
             silent: false,
+            lost: false,
             received: 0,
             rejected: BTreeMap::new(),
             silent_events: 0,
             first_silent_ns: None,
+            lost_events: 0,
+            first_lost_ns: None,
             stale_ticks: 0,
             unusable_ticks: 0,
         }
@@ -230,6 +239,7 @@ impl<T: Input> StreamGuard<T> {
                 self.newest = Some(*sample);
                 self.arrived = true;
                 self.newest_rejected = false;
+                self.lost = false;
                 Ok(())
             }
             Err(r) => {
@@ -265,6 +275,26 @@ impl<T: Input> StreamGuard<T> {
         self.silent
     }
 
+    /// Lock-step, at tick `t_ns`: the stream has no living publisher (an outside program ended
+    /// or was killed) and nothing for the tick arrived. The tick closes with the stream silent
+    /// at once ([`StreamGuard::end_tick`]), not after [`SILENT_AFTER_PERIODS`]: nothing more
+    /// can come. Returns true when this starts a loss (the stream was not lost already); a
+    /// valid sample ends it (a publisher is back).
+    pub fn mark_lost(&mut self, t_ns: u64) -> bool {
+        if self.lost {
+            return false;
+        }
+        self.lost = true;
+        self.lost_events += 1;
+        self.first_lost_ns.get_or_insert(t_ns);
+        true
+    }
+
+    /// Was the stream found without a living publisher, with no valid sample since?
+    pub fn is_lost(&self) -> bool {
+        self.lost
+    }
+
     /// Total rejected samples.
     pub fn rejected_total(&self) -> u64 {
         self.rejected.values().sum()
@@ -282,6 +312,10 @@ impl<T: Input> StreamGuard<T> {
             self.silent = false;
             StreamState::Fresh
         } else {
+            if self.lost {
+                // no publisher: silent from this tick on (see `mark_lost`)
+                self.missed = self.missed.max(SILENT_AFTER_PERIODS - 1);
+            }
             self.missed += 1;
             if self.missed >= SILENT_AFTER_PERIODS {
                 if !self.silent {
@@ -318,6 +352,8 @@ impl<T: Input> StreamGuard<T> {
             rejected_ahead: by(Rejection::Ahead),
             silent: self.silent_events,
             silent_first_s: self.first_silent_ns.map(|t| t as f64 * 1e-9),
+            lost: self.lost_events,
+            lost_first_s: self.first_lost_ns.map(|t| t as f64 * 1e-9),
             stale: self.stale_ticks,
             unusable: self.unusable_ticks,
         }
@@ -479,6 +515,28 @@ mod tests {
         assert!(!g.is_silent());
         assert_eq!(g.stale_ticks, SILENT_AFTER_PERIODS as u64 - 1);
         assert_eq!(g.unusable_ticks, 3);
+    }
+
+    #[test]
+    fn a_lost_stream_is_silent_at_once_and_back_with_a_sample() {
+        let mut g = StreamGuard::<Neighbors>::new(1);
+        g.offer(&nb(1, 0, 0)).unwrap();
+        assert_eq!(g.end_tick(0, Some(0)), StreamState::Fresh);
+        assert!(!g.is_lost());
+        // tick 20: nothing came and the publisher is gone
+        assert!(g.mark_lost(20));
+        assert!(!g.mark_lost(20), "one loss, one event");
+        assert_eq!(g.end_tick(20, Some(20)), StreamState::Silent);
+        assert!(g.is_lost());
+        assert_eq!(g.end_tick(40, Some(40)), StreamState::Silent);
+        assert_eq!((g.lost_events, g.first_lost_ns, g.silent_events, g.stale_ticks), (1, Some(20), 1, 0));
+        // a publisher is back: its sample ends the loss
+        g.offer(&nb(1, 60, 0)).unwrap();
+        assert!(!g.is_lost());
+        assert_eq!(g.end_tick(60, Some(60)), StreamState::Fresh);
+        assert!(g.mark_lost(80), "a second loss after the recovery");
+        let c = g.counters();
+        assert_eq!((c.lost, c.lost_first_s), (2, Some(20e-9)));
     }
 
     #[test]

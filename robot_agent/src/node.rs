@@ -20,6 +20,9 @@ use crate::task::Agent;
 /// the wait still ends on a stop request).
 const NO_DEADLINE: Duration = Duration::from_secs(24 * 3600);
 
+/// Lock-step: how often a wait for an outside stream checks that the stream's publisher lives.
+const LIVENESS_EVERY: Duration = Duration::from_millis(20);
+
 /// Runs robot `args.robot`'s agent until the run ends or a stop is requested, then writes its
 /// statistics and latency files.
 pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
@@ -43,7 +46,7 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
     let mut agent = Agent::new(&prep, i, args.lockstep);
     let mut m = Meter::new(&name, period_ns);
     if args.lockstep {
-        lockstep(&ports, &mut agent, &mut m, &sc, stop)?;
+        lockstep(&ports, &mut agent, &mut m, (&sc, !args.standalone), stop)?;
     } else {
         realtime(&ports, &mut agent, &mut m, t0, (period_ns, sc.timing.dt_ns()))?;
     }
@@ -113,19 +116,28 @@ fn act(agent: &mut Agent, t: u64, cmd: &TopicPublisher<Command>, m: &mut Meter) 
 
 /// Lock-step, event driven: a control tick starts when either stream brings a valid sample of a
 /// new tick time t; then each stream gets until its deadline to deliver what tick t needs.
-fn lockstep(io: &Ports, agent: &mut Agent, m: &mut Meter, sc: &Scenario, stop: &AtomicBool) -> anyhow::Result<()> {
+fn lockstep(
+    io: &Ports,
+    agent: &mut Agent,
+    m: &mut Meter,
+    (sc, live): (&Scenario, bool),
+    stop: &AtomicBool,
+) -> anyhow::Result<()> {
     let listeners = [io.odom.listener(), io.nbr.listener()];
-    // external streams (a real sensor may die) get a wall-clock deadline; simulated ones none
-    let timeout = Duration::from_secs_f64(sc.timing.lockstep_input_timeout_s);
     let i = agent.robot();
-    let deadline = |s| if sc.is_external(s, i) { timeout } else { NO_DEADLINE };
+    let waits = Waits {
+        timeout: Duration::from_secs_f64(sc.timing.lockstep_input_timeout_s),
+        external_odometry: sc.is_external(RobotTopic::Odometry, i),
+        external_neighbors: sc.is_external(RobotTopic::Neighbors, i),
+        live,
+    };
     while !stop.load(Ordering::SeqCst) {
         ipc::wait_any(&listeners, Duration::from_millis(100))?;
         let woke = ipc::monotonic_ns();
         m.stats.received += ingest(&io.odom, agent)? + ingest(&io.nbr, agent)?;
         let Some(t) = agent.pending_tick() else { continue };
-        let (n_o, stop_o) = wait_input(&io.odom, agent, t, deadline(RobotTopic::Odometry))?;
-        let (n_n, stop_n) = wait_input(&io.nbr, agent, t, deadline(RobotTopic::Neighbors))?;
+        let (n_o, stop_o) = waits.input(&io.odom, agent, t)?;
+        let (n_n, stop_n) = waits.input(&io.nbr, agent, t)?;
         m.stats.received += n_o + n_n;
         if stop_o || stop_n {
             break;
@@ -136,6 +148,58 @@ fn lockstep(io: &Ports, agent: &mut Agent, m: &mut Meter, sc: &Scenario, stop: &
         act(agent, t, &io.cmd, m)?;
     }
     Ok(())
+}
+
+/// How long a lock-step tick waits for each input stream: a simulated one until it comes (the
+/// world is the clock); an outside one (a real sensor may die or hang) up to
+/// `lockstep_input_timeout_s`, and only while it has a living publisher (a lost stream is not
+/// waited for until a publisher is back).
+struct Waits {
+    timeout: Duration,
+    external_odometry: bool,
+    external_neighbors: bool,
+    /// Tell the launcher about a lost stream as it happens (not standalone).
+    live: bool,
+}
+
+impl Waits {
+    /// Waits for what tick `t` needs of `sub`'s stream. An outside stream found without a living
+    /// publisher is marked lost (its `stream_lost` event goes to the launcher at once). Returns
+    /// the samples received and whether a stop was requested.
+    fn input<T: Stream>(&self, sub: &TopicSubscriber<T>, agent: &mut Agent, t: u64) -> anyhow::Result<(u64, bool)> {
+        let external = match T::TOPIC {
+            RobotTopic::Odometry => self.external_odometry,
+            _ => self.external_neighbors,
+        };
+        if !external {
+            return wait_input(sub, agent, t, NO_DEADLINE);
+        }
+        // lost and still without a living publisher: take what is there, no wait
+        let gone = agent.is_lost(T::TOPIC) && !sub.publisher_alive();
+        let timeout = if gone { Duration::ZERO } else { self.timeout };
+        let began = std::time::Instant::now();
+        let mut got = 0;
+        loop {
+            let left = timeout.saturating_sub(began.elapsed());
+            let (n, stopped) = wait_input(sub, agent, t, left.min(LIVENESS_EVERY))?;
+            got += n;
+            if stopped || T::ready(agent, t) {
+                return Ok((got, stopped));
+            }
+            if !sub.publisher_alive() {
+                if let Some(e) = agent.stream_lost(T::TOPIC, t) {
+                    if self.live {
+                        // stdout is the launcher's channel; a launcher gone does not matter here
+                        let _ = launch::announce_event(&e.to_string());
+                    }
+                }
+                return Ok((got, false));
+            }
+            if began.elapsed() >= timeout {
+                return Ok((got, false));
+            }
+        }
+    }
 }
 
 /// Realtime: paced on the control grid from the common start `t0`; at each wake-up the world
@@ -188,11 +252,13 @@ fn put_pacing(m: &mut Meter, pacer: &Pacer, jitter_sum: u64) {
 
 /// An input stream of the agent: how its samples reach the task and when a tick has them.
 trait Stream: Message {
+    const TOPIC: RobotTopic;
     fn offer(agent: &mut Agent, s: &Self);
     fn ready(agent: &Agent, t_ns: u64) -> bool;
 }
 
 impl Stream for Odometry {
+    const TOPIC: RobotTopic = RobotTopic::Odometry;
     fn offer(agent: &mut Agent, s: &Self) {
         agent.offer_odometry(s)
     }
@@ -202,6 +268,7 @@ impl Stream for Odometry {
 }
 
 impl Stream for Neighbors {
+    const TOPIC: RobotTopic = RobotTopic::Neighbors;
     fn offer(agent: &mut Agent, s: &Self) {
         agent.offer_neighbors(s)
     }

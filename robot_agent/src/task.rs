@@ -12,7 +12,7 @@
 //! time is in `odom_sample_time_ns`). `seq`, `source`, `publish_time_ns` and `compute_ns` are the
 //! publisher's. No iceoryx2, no clock, no files.
 
-use swarm_runtime::faults::{FaultEvent, Windows};
+use swarm_runtime::faults::{FaultEvent, FaultKind, Windows};
 use swarm_runtime::msg::{
     Command, Header, Neighbors, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE, FLAG_FALLBACK_HOLD, FLAG_NO_COMMAND,
 };
@@ -176,6 +176,36 @@ impl<'a> Agent<'a> {
     pub fn neighbors_of_tick(&self, t_ns: u64) -> Option<&Neighbors> {
         let t_n = t_ns.saturating_sub(self.nbr_delay_ns);
         self.neighbors.newest().filter(|n| n.header.sample_time_ns == t_n)
+    }
+
+    /// Lock-step: `stream` (odometry or neighbours, an outside one) has no living publisher and
+    /// brought nothing for tick `t_ns`: the tick closes with it silent, so the fallback applies
+    /// from this tick (neighbours: brake; odometry: hold) until a valid sample of it comes
+    /// again. Returns the `stream_lost` event when this starts a loss (None if already lost).
+    pub fn stream_lost(&mut self, stream: RobotTopic, t_ns: u64) -> Option<FaultEvent> {
+        let started = match stream {
+            RobotTopic::Odometry => self.odometry.mark_lost(t_ns),
+            RobotTopic::Neighbors => self.neighbors.mark_lost(t_ns),
+            RobotTopic::Command => false,
+        };
+        if !started {
+            return None;
+        }
+        // the fallback of an unusable stream (inputs::decide)
+        let what = if stream == RobotTopic::Odometry { "holds" } else { "brakes" };
+        let detail = format!("{}: its outside publisher is gone; the agent stops waiting and {what}", stream.suffix());
+        let e = FaultEvent::at(t_ns, Some(self.robot), FaultKind::StreamLost, detail);
+        self.events.push(e.clone());
+        Some(e)
+    }
+
+    /// Lock-step: was `stream` found without a living publisher, no valid sample since?
+    pub fn is_lost(&self, stream: RobotTopic) -> bool {
+        match stream {
+            RobotTopic::Odometry => self.odometry.is_lost(),
+            RobotTopic::Neighbors => self.neighbors.is_lost(),
+            RobotTopic::Command => false,
+        }
     }
 
     /// Is tick `t_ns` inside one of this agent's injected stall windows? (No state change; the
@@ -434,6 +464,29 @@ mod tests {
         assert_eq!(k.neighbors.received, 6);
         // and back to control
         assert_eq!(step(&mut a, &p, 6 * T).unwrap().flags, 0);
+    }
+
+    #[test]
+    fn a_lost_outside_stream_brakes_from_the_tick_it_is_found_lost() {
+        let p = prep(|sc| sc.set_source(RobotTopic::Neighbors, 0, swarm_runtime::scenario::Source::External));
+        let mut a = Agent::new(&p, 0, true);
+        assert_eq!(step(&mut a, &p, 0).unwrap().flags, 0);
+        a.offer_odometry(&od(&p, 0, T, true));
+        let e = a.stream_lost(RobotTopic::Neighbors, T).expect("the loss starts");
+        assert_eq!((e.event, e.robot, e.t_s), (FaultKind::StreamLost, Some(0), T as f64 * 1e-9));
+        assert!(e.detail.contains("neighbors") && e.detail.contains("brakes"), "{e}");
+        // not stale first: brake on this very tick
+        assert_eq!(a.tick(T).unwrap().flags, FLAG_FALLBACK_BRAKE);
+        assert!(a.is_lost(RobotTopic::Neighbors) && !a.is_lost(RobotTopic::Odometry));
+        a.offer_odometry(&od(&p, 0, 2 * T, true));
+        assert!(a.stream_lost(RobotTopic::Neighbors, 2 * T).is_none(), "still the same loss");
+        assert_eq!(a.tick(2 * T).unwrap().flags, FLAG_FALLBACK_BRAKE);
+        // a publisher is back
+        assert_eq!(step(&mut a, &p, 3 * T).unwrap().flags, 0);
+        assert!(!a.is_lost(RobotTopic::Neighbors));
+        let c = a.counters();
+        assert_eq!((c.neighbors.lost, c.fallback_brake_ticks, c.neighbors.stale), (1, 2, 0));
+        assert_eq!(a.events().len(), 1);
     }
 
     #[test]

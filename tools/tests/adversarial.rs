@@ -5,6 +5,9 @@
 
 mod support;
 
+#[path = "adversarial/outside.rs"]
+mod outside;
+
 use support::assert_clean;
 use swarm_runtime::ipc::RobotTopic;
 use swarm_runtime::msg::{Command as Cmd, Header, Truth, FLAG_FALLBACK_BRAKE};
@@ -27,6 +30,10 @@ table! {
     // 2. stamps from the future cannot poison a stream
     neighbour_stamp_u64_max_does_not_make_later_samples_go_backwards => cases2::stamp_u64_max;
     neighbour_stamp_10s_ahead_does_not_stall_a_lockstep_agent => cases2::stamp_10s_ahead;
+    // 4. a dead outside stream stops being waited for
+    killed_outside_sensor_is_not_waited_for_and_the_run_finishes => outside::killed_sensor;
+    // 5 and 11. late outside subscribers get the current step and the run's start time
+    late_outside_subscribers_do_not_stall_the_start => outside::late_subscriber;
     // 6. config extremes are refused, not panicked on
     lockstep_wait_1e300_is_refused => config::lockstep_wait_huge;
     lockstep_input_timeout_1e300_is_refused => config::input_timeout_huge;

@@ -116,3 +116,21 @@ fn the_layout_lines_come_from_the_rust_types() {
     assert!(l.contains(&format!("Command.flags {} 4", offset_of!(Command, flags))));
     assert_eq!(l.len(), contract::payloads().iter().map(|p| 1 + p.fields.len()).sum::<usize>());
 }
+
+#[test]
+fn the_run_information_is_part_of_the_contract() {
+    // swarm/run/info: payload, service name and QoS in every generated form, and in the layout
+    // lines the bridges' contract hash is computed from
+    let h = contract::c_header();
+    assert!(h.contains("#define SWARM_RUN_INFO_SERVICE \"swarm/run/info\""), "{h}");
+    assert!(h.contains("typedef struct SwarmRunInfo") && h.contains("IOX2_TYPE_NAME = \"swarm::RunInfo\""), "{h}");
+    assert!(h.contains("SWARM_RUN_INFO_QOS_HISTORY_SIZE 1u"), "{h}");
+    let py = contract::python_module();
+    assert!(py.contains("RUN_INFO_SERVICE = \"swarm/run/info\"") && py.contains("class RunInfo(ctypes.Structure)"));
+    assert!(py.contains("RUN_INFO_QOS = dict("), "{py}");
+    let lines = contract::expected_layout_lines();
+    for l in ["RunInfo 80 8", "RunInfo.t0_ns 32 8", "RunInfo.r_d 64 8", "RunInfo.mode 76 4"] {
+        assert!(lines.iter().any(|x| x == l), "{l} not in {lines:?}");
+    }
+    assert!(contract::constants().iter().any(|c| c.0 == "RUN_MODE_LOCKSTEP" && c.1 == 1));
+}

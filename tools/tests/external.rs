@@ -25,7 +25,8 @@ fn opts(mode: Mode, tag: &str) -> RunOptions {
 fn python_sensor(domain: &str, robot: usize) -> std::process::Child {
     Command::new(support::python_with_iceoryx2())
         .arg(repo().join("examples/python/neighbor_sensor.py"))
-        .args(["--domain", domain, "--robot", &robot.to_string(), "--r-d", "2.0", "--wait", "120"])
+        // r_d from the run (swarm/run/info)
+        .args(["--domain", domain, "--robot", &robot.to_string(), "--wait", "120"])
         .env("PYTHONPATH", repo().join("examples/python"))
         .env("PYTHONDONTWRITEBYTECODE", "1")
         .stderr(Stdio::piped())
@@ -324,9 +325,12 @@ fn a_second_publisher_is_refused_and_list_and_echo_show_the_run() {
     assert_eq!((n0["type_name"].as_str(), n0["publishers"].as_u64()), (Some("swarm::Neighbors"), Some(1)));
     assert!(n0["subscribers"].as_u64().unwrap() >= 1);
     assert_eq!(row("swarm/world/truth", "publish-subscribe")["publishers"], 1);
+    let info = row("swarm/run/info", "publish-subscribe");
+    assert_eq!((info["type_name"].as_str(), info["publishers"].as_u64()), (Some("swarm::RunInfo"), Some(1)));
     let topics =
         rows.as_array().unwrap().iter().filter(|r| !r["name"].as_str().unwrap().starts_with("swarm/recorder/"));
-    assert_eq!(topics.count(), 2 * (1 + 3 * 6), "{rows}");
+    // truth, the run's information, and 3 topics per robot; each with its event service
+    assert_eq!(topics.count(), 2 * (2 + 3 * 6), "{rows}");
     // swarm echo prints robot 0's commands as the run steps
     let mut echo = Command::new(env!("CARGO_BIN_EXE_swarm"))
         .args(["echo", "swarm/robot/0/command", "--count", "3", "--json", "--domain", &domain])

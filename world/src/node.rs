@@ -301,6 +301,7 @@ impl<'a> WorldNode<'a> {
             if w.all_ready() {
                 return Ok(true);
             }
+            self.serve_late_subscribers()?;
             if ipc::monotonic_ns() >= deadline {
                 for k in w.missing() {
                     self.plant.agent_unresponsive(waiting[k], self.lockstep_wait.as_secs_f64());
@@ -308,6 +309,18 @@ impl<'a> WorldNode<'a> {
                 return Ok(true);
             }
         }
+    }
+
+    /// Lockstep, while the world waits at a control tick: a program that subscribed to truth or
+    /// to an odometry after this step went out (an outside sensor or controller that opened its
+    /// publisher first) gets the step now, with a wake-up (docs/CONTRACT.md, the start rule);
+    /// otherwise nobody could answer the tick the world waits at.
+    fn serve_late_subscribers(&self) -> anyhow::Result<()> {
+        self.ports.truth.serve_late_subscribers()?;
+        for p in self.ports.odometry.iter().flatten() {
+            p.serve_late_subscribers()?;
+        }
+        Ok(())
     }
 
     /// Lockstep: takes the command of every active robot (a given-up agent's if it sent one).

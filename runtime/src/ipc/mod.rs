@@ -63,16 +63,17 @@ pub use node::{create_node, install_stop_handler, request_stop, stop_flag, stop_
 pub use pacing::{monotonic_ns, set_min_timer_slack, sleep_until, LatePolicy, Pacer, Sleep, Tick, STOP_POLL};
 pub use ports::{
     command_publisher, command_subscriber, neighbors_publisher, neighbors_subscriber, odometry_publisher,
-    odometry_subscriber, recorder_progress_publisher, recorder_progress_subscriber, truth_publisher, truth_subscriber,
-    Message, TopicPublisher, TopicSubscriber,
+    odometry_subscriber, recorder_progress_publisher, recorder_progress_subscriber, run_info_publisher,
+    run_info_subscriber, truth_publisher, truth_subscriber, Message, TopicPublisher, TopicSubscriber,
 };
 pub use record_gate::{GateSync, RecorderGate, RECORDER_TIMEOUT};
 pub use services::{
     command_service, data_segment_bytes, estimated_shm_bytes, neighbors_service, odometry_service, open_command,
-    open_event, open_neighbors, open_odometry, open_recorder_progress, open_truth, recorder_progress_service,
-    recorder_wake_service, robot_service, sample_bytes, truth_service, EventFactory, EventQos, PubSubFactory,
-    PubSubQos, RobotTopic, EVENT_QOS, NEIGHBORS_QOS, ODOMETRY_QOS, RECORDER_PROGRESS_QOS, RECORDER_PROGRESS_SERVICE,
-    RECORDER_WAKE_SERVICE, RECORDER_WINDOW_STEPS, ROBOT_TOPIC_QOS, STEP_TOPIC_BUFFER, TRUTH_QOS, TRUTH_SERVICE,
+    open_event, open_neighbors, open_odometry, open_recorder_progress, open_run_info, open_truth,
+    recorder_progress_service, recorder_wake_service, robot_service, run_info_service, sample_bytes, truth_service,
+    EventFactory, EventQos, PubSubFactory, PubSubQos, RobotTopic, EVENT_QOS, NEIGHBORS_QOS, ODOMETRY_QOS,
+    RECORDER_PROGRESS_QOS, RECORDER_PROGRESS_SERVICE, RECORDER_WAKE_SERVICE, RECORDER_WINDOW_STEPS, ROBOT_TOPIC_QOS,
+    RUN_INFO_QOS, RUN_INFO_SERVICE, STEP_TOPIC_BUFFER, TRUTH_QOS, TRUTH_SERVICE,
 };
 pub use wait::{
     listener_timed_wait, wait_all_fired, wait_any, wait_for_sample_time, wait_until_all, wait_until_all_with_stop,

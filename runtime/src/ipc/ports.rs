@@ -4,10 +4,12 @@
 //! `ipc::Service` ports are `!Send` and `!Sync` (iceoryx2 keeps them in `Rc`): create a bundle
 //! on the thread that uses it. The [`iceoryx2::prelude::Node`] itself is `Send`.
 
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 use std::fmt::Debug;
 use std::time::Duration;
 
+use iceoryx2::identifiers::UniqueSubscriberId;
+use iceoryx2::node::NodeView as _;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
@@ -18,7 +20,7 @@ use iceoryx2::prelude::*;
 use super::error::{IpcError, IpcErrorKind};
 use super::pacing::monotonic_ns;
 use super::services::{self, EventFactory, PubSubFactory};
-use crate::msg::{Command, Neighbors, Odometry, RecorderProgress, Truth, SOURCE_SWARM};
+use crate::msg::{Command, Neighbors, Odometry, RecorderProgress, RunInfo, Truth, SOURCE_SWARM};
 
 pub use crate::wire::msg::Message;
 
@@ -28,9 +30,12 @@ pub use crate::wire::msg::Message;
 pub struct TopicPublisher<T: Message> {
     publisher: Publisher<ipc::Service, T, ()>,
     notifier: Notifier<ipc::Service>,
+    topic: PubSubFactory<T>,
     service: String,
     robot: Option<usize>,
     seq: Cell<u64>,
+    /// The service's subscribers at the last [`TopicPublisher::serve_late_subscribers`].
+    served: RefCell<Vec<UniqueSubscriberId>>,
 }
 
 impl<T: Message> TopicPublisher<T> {
@@ -38,7 +43,7 @@ impl<T: Message> TopicPublisher<T> {
     /// service). `robot` is used for the header's `source` (`None`: [`SOURCE_SWARM`]) and for
     /// error context. Fails with [`IpcErrorKind::Port`] (naming the service) if the topic already
     /// has its one publisher.
-    pub fn create(topic: &PubSubFactory<T>, event: &EventFactory, robot: Option<usize>) -> Result<Self, IpcError> {
+    pub fn create(topic: PubSubFactory<T>, event: &EventFactory, robot: Option<usize>) -> Result<Self, IpcError> {
         let service = topic.name().as_str().to_string();
         let publisher = topic
             .publisher_builder()
@@ -62,7 +67,7 @@ impl<T: Message> TopicPublisher<T> {
                 .for_robot(robot)
                 .caused_by(e)
         })?;
-        Ok(Self { publisher, notifier, service, robot, seq: Cell::new(0) })
+        Ok(Self { publisher, notifier, topic, service, robot, seq: Cell::new(0), served: RefCell::new(Vec::new()) })
     }
 
     /// Publishes `value` with its header stamped: `seq` (this publisher's counter, from 0),
@@ -105,6 +110,39 @@ impl<T: Message> TopicPublisher<T> {
         sample.write_payload(value).send().map_err(|e| self.err(IpcErrorKind::Send, "sending a sample", e))
     }
 
+    /// The ids of the service's subscribers right now, into `ids` (cleared first).
+    fn subscriber_ids(&self, ids: &mut Vec<UniqueSubscriberId>) {
+        ids.clear();
+        self.topic.dynamic_config().list_subscribers(|d| {
+            ids.push(d.subscriber_id);
+            CallbackProgression::Continue
+        });
+    }
+
+    /// Subscribers of the service right now.
+    pub fn subscribers(&self) -> usize {
+        self.topic.dynamic_config().number_of_subscribers()
+    }
+
+    /// Repeats the newest sample to subscribers that joined since it went out (a late outside
+    /// program): connects them, which delivers the service's history (the newest sample), and
+    /// wakes the listeners. A publisher that waits (the lock-step world at a control tick) calls
+    /// it between its waits. Returns whether the service has subscribers not seen at the last
+    /// call (all are new at the first); for one that a send already connected the connecting
+    /// does nothing and the wake-up is spurious (listeners find no new sample). No sample goes
+    /// twice to a subscriber.
+    pub fn serve_late_subscribers(&self) -> Result<bool, IpcError> {
+        let mut now = Vec::new();
+        self.subscriber_ids(&mut now);
+        let joined = now.iter().any(|id| !self.served.borrow().contains(id));
+        if joined {
+            self.update_connections()?;
+            self.notify()?;
+        }
+        *self.served.borrow_mut() = now;
+        Ok(joined)
+    }
+
     /// Wakes the topic's listeners without sending data. Returns how many were notified.
     pub fn notify(&self) -> Result<usize, IpcError> {
         self.notifier.notify().map_err(|e| self.err(IpcErrorKind::Notify, "notifying the listeners", e))
@@ -141,6 +179,7 @@ impl<T: Message> TopicPublisher<T> {
 pub struct TopicSubscriber<T: Message> {
     subscriber: Subscriber<ipc::Service, T, ()>,
     listener: Listener<ipc::Service>,
+    topic: PubSubFactory<T>,
     service: String,
     robot: Option<usize>,
     last: Cell<Option<T>>,
@@ -149,7 +188,7 @@ pub struct TopicSubscriber<T: Message> {
 impl<T: Message> TopicSubscriber<T> {
     /// Creates the subscriber on `topic` (buffer: the service maximum, history: the service's)
     /// and a listener on `event` (the same-named event service).
-    pub fn create(topic: &PubSubFactory<T>, event: &EventFactory, robot: Option<usize>) -> Result<Self, IpcError> {
+    pub fn create(topic: PubSubFactory<T>, event: &EventFactory, robot: Option<usize>) -> Result<Self, IpcError> {
         let service = topic.name().as_str().to_string();
         let subscriber = topic.subscriber_builder().create().map_err(|e| {
             IpcError::new(IpcErrorKind::Port, "creating the subscriber")
@@ -163,7 +202,7 @@ impl<T: Message> TopicSubscriber<T> {
                 .for_robot(robot)
                 .caused_by(e)
         })?;
-        Ok(Self { subscriber, listener, service, robot, last: Cell::new(None) })
+        Ok(Self { subscriber, listener, topic, service, robot, last: Cell::new(None) })
     }
 
     /// Receives every available sample and returns a copy of the newest one, or `None` if no
@@ -234,6 +273,37 @@ impl<T: Message> TopicSubscriber<T> {
         }
     }
 
+    /// Does the topic have a publisher whose process lives? False when it has none (it left)
+    /// or only one whose node is dead (its process was killed and nobody cleaned up yet:
+    /// iceoryx2 still counts such a publisher). A node whose state cannot be read counts as
+    /// alive. Reads the service's publisher list and its nodes' liveness (a file lock each):
+    /// no waiting, for a waiter to call between its waits.
+    pub fn publisher_alive(&self) -> bool {
+        let mut owners = Vec::new();
+        self.topic.dynamic_config().list_publishers(|p| {
+            owners.push(p.node_id);
+            CallbackProgression::Continue
+        });
+        if owners.is_empty() {
+            return false;
+        }
+        let mut alive = false;
+        let listed = self.topic.nodes(|state| {
+            let live = match &state {
+                NodeState::Alive(v) => owners.contains(v.id()),
+                NodeState::Inaccessible(id) | NodeState::Undefined(id) => owners.contains(id),
+                NodeState::Dead(_) => false,
+            };
+            alive |= live;
+            if live {
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        });
+        alive || listed.is_err()
+    }
+
     /// The listener, to wait with [`super::wait_until_all`], [`super::wait_any`] or a WaitSet.
     pub fn listener(&self) -> &Listener<ipc::Service> {
         &self.listener
@@ -260,58 +330,70 @@ fn event_of(node: &Node<ipc::Service>, name: &ServiceName) -> Result<EventFactor
 
 /// Publisher bundle of `swarm/world/truth` (the world).
 pub fn truth_publisher(node: &Node<ipc::Service>) -> Result<TopicPublisher<Truth>, IpcError> {
-    TopicPublisher::create(&services::open_truth(node)?, &event_of(node, &services::truth_service()?)?, None)
+    TopicPublisher::create(services::open_truth(node)?, &event_of(node, &services::truth_service()?)?, None)
 }
 
 /// Subscriber bundle of `swarm/world/truth`.
 pub fn truth_subscriber(node: &Node<ipc::Service>) -> Result<TopicSubscriber<Truth>, IpcError> {
-    TopicSubscriber::create(&services::open_truth(node)?, &event_of(node, &services::truth_service()?)?, None)
+    TopicSubscriber::create(services::open_truth(node)?, &event_of(node, &services::truth_service()?)?, None)
 }
 
 /// Publisher bundle of `swarm/robot/{i}/odometry` (the world, or a real odometry).
 pub fn odometry_publisher(node: &Node<ipc::Service>, robot: usize) -> Result<TopicPublisher<Odometry>, IpcError> {
     let ev = event_of(node, &services::odometry_service(robot)?)?;
-    TopicPublisher::create(&services::open_odometry(node, robot)?, &ev, Some(robot))
+    TopicPublisher::create(services::open_odometry(node, robot)?, &ev, Some(robot))
 }
 
 /// Subscriber bundle of `swarm/robot/{i}/odometry`.
 pub fn odometry_subscriber(node: &Node<ipc::Service>, robot: usize) -> Result<TopicSubscriber<Odometry>, IpcError> {
     let ev = event_of(node, &services::odometry_service(robot)?)?;
-    TopicSubscriber::create(&services::open_odometry(node, robot)?, &ev, Some(robot))
+    TopicSubscriber::create(services::open_odometry(node, robot)?, &ev, Some(robot))
 }
 
 /// Publisher bundle of `swarm/robot/{i}/neighbors` (the relative sensor, or a real sensor).
 pub fn neighbors_publisher(node: &Node<ipc::Service>, robot: usize) -> Result<TopicPublisher<Neighbors>, IpcError> {
     let ev = event_of(node, &services::neighbors_service(robot)?)?;
-    TopicPublisher::create(&services::open_neighbors(node, robot)?, &ev, Some(robot))
+    TopicPublisher::create(services::open_neighbors(node, robot)?, &ev, Some(robot))
 }
 
 /// Subscriber bundle of `swarm/robot/{i}/neighbors`.
 pub fn neighbors_subscriber(node: &Node<ipc::Service>, robot: usize) -> Result<TopicSubscriber<Neighbors>, IpcError> {
     let ev = event_of(node, &services::neighbors_service(robot)?)?;
-    TopicSubscriber::create(&services::open_neighbors(node, robot)?, &ev, Some(robot))
+    TopicSubscriber::create(services::open_neighbors(node, robot)?, &ev, Some(robot))
 }
 
 /// Publisher bundle of `swarm/robot/{i}/command` (robot_agent i).
 pub fn command_publisher(node: &Node<ipc::Service>, robot: usize) -> Result<TopicPublisher<Command>, IpcError> {
     let ev = event_of(node, &services::command_service(robot)?)?;
-    TopicPublisher::create(&services::open_command(node, robot)?, &ev, Some(robot))
+    TopicPublisher::create(services::open_command(node, robot)?, &ev, Some(robot))
 }
 
 /// Subscriber bundle of `swarm/robot/{i}/command` (the world).
 pub fn command_subscriber(node: &Node<ipc::Service>, robot: usize) -> Result<TopicSubscriber<Command>, IpcError> {
     let ev = event_of(node, &services::command_service(robot)?)?;
-    TopicSubscriber::create(&services::open_command(node, robot)?, &ev, Some(robot))
+    TopicSubscriber::create(services::open_command(node, robot)?, &ev, Some(robot))
 }
 
 /// Publisher bundle of `swarm/recorder/progress` (the recorder).
 pub fn recorder_progress_publisher(node: &Node<ipc::Service>) -> Result<TopicPublisher<RecorderProgress>, IpcError> {
     let ev = event_of(node, &services::recorder_progress_service()?)?;
-    TopicPublisher::create(&services::open_recorder_progress(node)?, &ev, None)
+    TopicPublisher::create(services::open_recorder_progress(node)?, &ev, None)
 }
 
 /// Subscriber bundle of `swarm/recorder/progress` (a lockstep world).
 pub fn recorder_progress_subscriber(node: &Node<ipc::Service>) -> Result<TopicSubscriber<RecorderProgress>, IpcError> {
     let ev = event_of(node, &services::recorder_progress_service()?)?;
-    TopicSubscriber::create(&services::open_recorder_progress(node)?, &ev, None)
+    TopicSubscriber::create(services::open_recorder_progress(node)?, &ev, None)
+}
+
+/// Publisher bundle of `swarm/run/info` (the launcher).
+pub fn run_info_publisher(node: &Node<ipc::Service>) -> Result<TopicPublisher<RunInfo>, IpcError> {
+    let ev = event_of(node, &services::run_info_service()?)?;
+    TopicPublisher::create(services::open_run_info(node)?, &ev, None)
+}
+
+/// Subscriber bundle of `swarm/run/info`.
+pub fn run_info_subscriber(node: &Node<ipc::Service>) -> Result<TopicSubscriber<RunInfo>, IpcError> {
+    let ev = event_of(node, &services::run_info_service()?)?;
+    TopicSubscriber::create(services::open_run_info(node)?, &ev, None)
 }

@@ -11,12 +11,12 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use super::error::{IpcError, IpcErrorKind};
-use crate::msg::{Command, Neighbors, Odometry, RecorderProgress, Truth, MAX_ROBOTS};
+use crate::msg::{Command, Neighbors, Odometry, RecorderProgress, RunInfo, Truth, MAX_ROBOTS};
 pub use crate::wire::topics::{
     data_segment_bytes, estimated_shm_bytes, robot_service_str, sample_bytes, EventQos, PubSubQos, RobotTopic,
     EVENT_QOS, NEIGHBORS_QOS, ODOMETRY_QOS, PUBLISHER_MAX_LOANED_SAMPLES, RECORDER_PROGRESS_QOS,
-    RECORDER_PROGRESS_SERVICE, RECORDER_WAKE_SERVICE, RECORDER_WINDOW_STEPS, ROBOT_TOPIC_QOS, RUN_MAX_NODES,
-    STEP_TOPIC_BUFFER, TRUTH_QOS, TRUTH_SERVICE,
+    RECORDER_PROGRESS_SERVICE, RECORDER_WAKE_SERVICE, RECORDER_WINDOW_STEPS, ROBOT_TOPIC_QOS, RUN_INFO_QOS,
+    RUN_INFO_SERVICE, RUN_MAX_NODES, STEP_TOPIC_BUFFER, TRUTH_QOS, TRUTH_SERVICE,
 };
 
 /// Port factory of a publish-subscribe service of payload `T` (no user header).
@@ -51,6 +51,11 @@ pub fn truth_service() -> Result<ServiceName, IpcError> {
 /// `swarm/recorder/progress`.
 pub fn recorder_progress_service() -> Result<ServiceName, IpcError> {
     service_name(RECORDER_PROGRESS_SERVICE, None)
+}
+
+/// `swarm/run/info`.
+pub fn run_info_service() -> Result<ServiceName, IpcError> {
+    service_name(RUN_INFO_SERVICE, None)
 }
 
 /// `swarm/recorder/wake`.
@@ -170,6 +175,11 @@ pub fn open_command(node: &Node<ipc::Service>, robot: usize) -> Result<PubSubFac
 /// Opens `swarm/recorder/progress` ([`RECORDER_PROGRESS_QOS`]).
 pub fn open_recorder_progress(node: &Node<ipc::Service>) -> Result<PubSubFactory<RecorderProgress>, IpcError> {
     open_pubsub::<RecorderProgress>(node, &recorder_progress_service()?, &RECORDER_PROGRESS_QOS, None)
+}
+
+/// Opens `swarm/run/info` ([`RUN_INFO_QOS`]).
+pub fn open_run_info(node: &Node<ipc::Service>) -> Result<PubSubFactory<RunInfo>, IpcError> {
+    open_pubsub::<RunInfo>(node, &run_info_service()?, &RUN_INFO_QOS, None)
 }
 
 /// Opens (or creates) the event service `name` ([`EVENT_QOS`]): the wake-up channel beside the

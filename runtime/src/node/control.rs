@@ -25,6 +25,10 @@ pub const MAX_FRAME: u32 = 64 * 1024;
 pub enum FromChild {
     /// The child has its node and every port and waits for [`ToChild::Start`].
     Ready,
+    /// A fault event the moment it happens (its `Display` line, e.g. an agent's outside stream
+    /// lost its publisher), for the launcher to print live. The event itself reaches
+    /// `events.json` through the child's statistics at the end.
+    Event(String),
 }
 
 /// A message from the launcher to a child (on the child's stdin).
@@ -152,6 +156,11 @@ pub fn announce_ready() -> io::Result<()> {
     write_frame(&mut io::stdout().lock(), &FromChild::Ready)
 }
 
+/// Tells the launcher about a fault event as it happens ([`FromChild::Event`] on stdout).
+pub fn announce_event(line: &str) -> io::Result<()> {
+    write_frame(&mut io::stdout().lock(), &FromChild::Event(line.to_string()))
+}
+
 /// Blocks until the launcher sends the start time ([`ToChild::Start`], CLOCK_MONOTONIC ns).
 pub fn wait_start() -> Result<u64, StartError> {
     start_from(&mut io::stdin().lock())
@@ -206,6 +215,10 @@ mod tests {
         let mut v = Vec::new();
         write_frame(&mut v, &FromChild::Ready).unwrap();
         assert_eq!(read_frame::<_, FromChild>(&mut &v[..]).unwrap(), Some(FromChild::Ready));
+        let mut v = Vec::new();
+        let event = FromChild::Event("t = 0.1 s robot 0 stream_lost".into());
+        write_frame(&mut v, &event).unwrap();
+        assert_eq!(read_frame::<_, FromChild>(&mut &v[..]).unwrap(), Some(event));
     }
 
     #[test]

@@ -285,6 +285,12 @@ pub struct StreamCounters {
     pub silent: u64,
     /// Tick time (s) at which it first went silent (`null`: never).
     pub silent_first_s: Option<f64>,
+    /// Times an outside stream was found without a living publisher (lock-step).
+    #[serde(default)]
+    pub lost: u64,
+    /// Tick time (s) at which it was first found so (`null`: never).
+    #[serde(default)]
+    pub lost_first_s: Option<f64>,
     /// Ticks that used a stale sample.
     pub stale: u64,
     /// Ticks at which the stream was not usable.

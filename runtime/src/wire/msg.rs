@@ -50,6 +50,10 @@ constants! {
     /// delay at the start) and sends this so that the agent knows the tick has passed; never a
     /// neighbour set
     pub const NEIGHBORS_PLACEHOLDER: u32 = u32::MAX;
+    /// RunInfo.mode: wall-clock run; tick k (time k*T) is due at CLOCK_MONOTONIC t0_ns + k*T
+    pub const RUN_MODE_REALTIME: u32 = 0;
+    /// RunInfo.mode: lock-step run; the world is the clock, ticks follow the truth samples
+    pub const RUN_MODE_LOCKSTEP: u32 = 1;
 }
 
 // Command.flags value 2 is reserved: it was documented as "idle" but never sent (an agent
@@ -265,6 +269,37 @@ payload! {
     }
 }
 
+payload! {
+    /// swarm/run/info: the run's start time and step parameters, published once by `swarm run`
+    /// before the start (a late subscriber gets it too): how an outside program learns the
+    /// current tick, k = (now - t0_ns) / control_period_ns in realtime.
+    #[derive(Debug, Clone, Copy, Default, PartialEq)]
+    #[wire(type_name = "swarm::RunInfo")]
+    pub struct RunInfo {
+        /// source = SOURCE_SWARM, sample_time_ns = 0
+        pub header: Header,
+        /// the common start: simulated time t = 0 is this CLOCK_MONOTONIC instant of the
+        /// launcher's host (realtime: simulated time t is due at t0_ns + t)
+        #[wire(unit = "ns", clock = "CLOCK_MONOTONIC")]
+        pub t0_ns: u64,
+        /// physics step dt
+        #[wire(unit = "ns", clock = "simulated")]
+        pub dt_ns: u64,
+        /// control period T: the control ticks are t = k*T
+        #[wire(unit = "ns", clock = "simulated")]
+        pub control_period_ns: u64,
+        /// physics steps of the run: the last state is at (total_steps - 1)*dt
+        pub total_steps: u64,
+        /// detection radius r_d of the neighbour rule
+        #[wire(unit = "m")]
+        pub r_d: f64,
+        /// robots of the run (0 <= i < robots)
+        pub robots: u32,
+        /// RUN_MODE_REALTIME (0) or RUN_MODE_LOCKSTEP (1)
+        pub mode: u32,
+    }
+}
+
 /// A top-level payload of the message contract (one a service carries): starts with a
 /// [`Header`]. Implemented for [`Truth`], [`Odometry`], [`Neighbors`], [`Command`] and
 /// [`RecorderProgress`]; with the `ipc` feature it is also iceoryx2's `ZeroCopySend` (the bound
@@ -296,10 +331,10 @@ macro_rules! impl_message {
         }
     )*};
 }
-impl_message!(Truth, Odometry, Neighbors, Command, RecorderProgress);
+impl_message!(Truth, Odometry, Neighbors, Command, RecorderProgress, RunInfo);
 
 /// Every payload of the contract, inner structs first.
-pub const PAYLOADS: [&super::layout::Layout; 8] = [
+pub const PAYLOADS: [&super::layout::Layout; 9] = [
     Header::LAYOUT,
     RobotTruth::LAYOUT,
     Truth::LAYOUT,
@@ -308,6 +343,7 @@ pub const PAYLOADS: [&super::layout::Layout; 8] = [
     Neighbors::LAYOUT,
     Command::LAYOUT,
     RecorderProgress::LAYOUT,
+    RunInfo::LAYOUT,
 ];
 
 // ---- layout guards: the contract's sizes and offsets, fixed at compile time ----
@@ -320,6 +356,8 @@ const _: () = assert!(NeighborRel::LAYOUT.size == 32);
 const _: () = assert!(Neighbors::LAYOUT.size == 40 + 32 * NEIGHBOR_CAPACITY);
 const _: () = assert!(Command::LAYOUT.size == 128);
 const _: () = assert!(RecorderProgress::LAYOUT.size == 48);
+const _: () = assert!(RunInfo::LAYOUT.size == 80);
+const _: () = assert!(core::mem::offset_of!(RunInfo, r_d) == 64 && core::mem::offset_of!(RunInfo, mode) == 76);
 
 #[cfg(test)]
 mod tests {
@@ -341,6 +379,7 @@ mod tests {
         assert_eq!(tn::<Neighbors>(), Neighbors::LAYOUT.type_name);
         assert_eq!(tn::<Command>(), Command::LAYOUT.type_name);
         assert_eq!(tn::<RecorderProgress>(), RecorderProgress::LAYOUT.type_name);
+        assert_eq!(tn::<RunInfo>(), "swarm::RunInfo");
     }
 
     #[test]

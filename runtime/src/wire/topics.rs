@@ -108,6 +108,20 @@ pub const RECORDER_PROGRESS_QOS: PubSubQos = PubSubQos {
     safe_overflow: true,
 };
 
+/// QoS of `swarm/run/info`: one publisher (the launcher), any process of a run may read it;
+/// history 1, so a subscriber that comes late gets the run's one sample (the launcher repeats
+/// it to late subscribers, see `TopicPublisher::serve_late_subscribers`).
+pub const RUN_INFO_QOS: PubSubQos = PubSubQos {
+    max_publishers: 1,
+    max_subscribers: 16,
+    max_nodes: RUN_MAX_NODES,
+    history_size: 1,
+    subscriber_max_buffer_size: 2,
+    subscriber_max_borrowed_samples: 2,
+    publisher_max_loaned_samples: PUBLISHER_MAX_LOANED_SAMPLES,
+    safe_overflow: true,
+};
+
 /// QoS of an event (wake-up) service.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct EventQos {
@@ -128,6 +142,8 @@ pub const EVENT_QOS: EventQos =
 
 /// Name of the truth topic.
 pub const TRUTH_SERVICE: &str = "swarm/world/truth";
+/// Name of the run's information topic (start time, step parameters).
+pub const RUN_INFO_SERVICE: &str = "swarm/run/info";
 /// Name of the recorder's progress topic.
 pub const RECORDER_PROGRESS_SERVICE: &str = "swarm/recorder/progress";
 /// Name of the event service on which a lockstep world asks the recorder to catch up.

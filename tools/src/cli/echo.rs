@@ -205,7 +205,7 @@ pub fn open_sub<T: Message>(
     };
     let topic = services::open_existing_pubsub::<T>(node, &name, &qos_for(service)).map_err(missing)?;
     let event = services::open_existing_event(node, &name).map_err(missing)?;
-    Ok(TopicSubscriber::create(&topic, &event, robot)?)
+    Ok(TopicSubscriber::create(topic, &event, robot)?)
 }
 
 fn echo_loop<T: Decode>(

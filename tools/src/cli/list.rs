@@ -12,7 +12,7 @@ use iceoryx2::service::Service as _;
 use serde::Serialize;
 use swarm_runtime::ipc::services::{self, PubSubQos};
 use swarm_runtime::ipc::{self, Message, ROBOT_TOPIC_QOS, TRUTH_QOS};
-use swarm_runtime::msg::{Command, Neighbors, Odometry, RecorderProgress, Truth};
+use swarm_runtime::msg::{Command, Neighbors, Odometry, RecorderProgress, RunInfo, Truth};
 
 #[derive(Args)]
 pub struct ListArgs {
@@ -74,6 +74,8 @@ pub(super) fn qos_for(name: &str) -> PubSubQos {
         TRUTH_QOS
     } else if name == services::RECORDER_PROGRESS_SERVICE {
         services::RECORDER_PROGRESS_QOS
+    } else if name == services::RUN_INFO_SERVICE {
+        services::RUN_INFO_QOS
     } else if name.ends_with("/odometry") {
         services::ODOMETRY_QOS
     } else if name.ends_with("/neighbors") {
@@ -114,6 +116,7 @@ pub fn list_services(domain: &str) -> anyhow::Result<Vec<ServiceRow>> {
                 "swarm::Neighbors" => pubsub_counts::<Neighbors>(&node, &name, &qos_for(n)),
                 "swarm::Command" => pubsub_counts::<Command>(&node, &name, &qos_for(n)),
                 "swarm::RecorderProgress" => pubsub_counts::<RecorderProgress>(&node, &name, &qos_for(n)),
+                "swarm::RunInfo" => pubsub_counts::<RunInfo>(&node, &name, &qos_for(n)),
                 _ => None,
             },
             (MessagingPattern::Event(_), _) => services::open_existing_event(&node, &name).ok().map(|f| {

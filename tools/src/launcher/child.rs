@@ -89,6 +89,8 @@ pub(super) struct Proc {
 /// What a child's stdout reader reports (child index, generation).
 pub(super) enum Event {
     Ready(usize, u32),
+    /// A fault event the child reports as it happens (its line), to print live.
+    Fault(usize, String),
     Eof(usize),
 }
 
@@ -173,6 +175,9 @@ pub(super) fn spawn_child(
                 Ok(Some(FromChild::Ready)) => {
                     let _ = tx.send(Event::Ready(idx, generation));
                 }
+                Ok(Some(FromChild::Event(line))) => {
+                    let _ = tx.send(Event::Fault(idx, line));
+                }
                 Ok(None) => break,
                 Err(e) => {
                     // its stdout carries no control frames: ignore the rest of it
@@ -186,6 +191,12 @@ pub(super) fn spawn_child(
     });
     let stdin = child.stdin.take();
     Ok((child, stdin))
+}
+
+/// Prints a fault event child `name` reported as it happened (stderr, like the launcher's own
+/// notices; the event reaches `events.json` through the child's statistics).
+pub(super) fn print_fault(name: &str, line: &str) {
+    eprintln!("swarm: {name}: event  {line}");
 }
 
 /// Tells the world (its stdin) about an agent; a world that is gone does not mind.

@@ -157,6 +157,10 @@ fn agent_input_report(stats: &[ProcessStats]) -> Vec<String> {
                     .collect();
                 parts.push(format!("{} {stream} sample(s) rejected ({})", st.rejected, why.join(", ")));
             }
+            if st.lost > 0 {
+                let first = st.lost_first_s.unwrap_or(f64::NAN);
+                parts.push(format!("{stream} lost its outside publisher {}× (first at t = {first:.3} s)", st.lost));
+            }
             if st.silent > 0 {
                 let first = st.silent_first_s.unwrap_or(f64::NAN);
                 parts.push(format!("{stream} went silent {}× (first at t = {first:.3} s)", st.silent));
@@ -197,6 +201,8 @@ mod tests {
         c.neighbors.rejected_backwards = 1;
         c.odometry.silent = 1;
         c.odometry.silent_first_s = Some(0.5);
+        c.neighbors.lost = 1;
+        c.neighbors.lost_first_s = Some(0.26);
         c.fallback_brake_ticks = 4;
         let s = ProcessStats::new("robot_agent-0", NodeStats::Agent(a));
         let quiet = ProcessStats::new("robot_agent-1", NodeStats::Agent(AgentStats::default()));
@@ -206,6 +212,7 @@ mod tests {
         assert!(r[0].starts_with("robot 0: "), "{}", r[0]);
         assert!(r[0].contains("3 neighbors sample(s) rejected (2 nonfinite, 1 backwards)"), "{}", r[0]);
         assert!(r[0].contains("odometry went silent 1× (first at t = 0.500 s)"), "{}", r[0]);
+        assert!(r[0].contains("neighbors lost its outside publisher 1× (first at t = 0.260 s)"), "{}", r[0]);
         assert!(r[0].contains("4 braking and 0 holding"), "{}", r[0]);
     }
 }

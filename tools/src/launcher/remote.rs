@@ -211,6 +211,7 @@ fn wait_agents_ready(
                 return Err(LaunchError::FailedToStart { name: p.name.clone(), why });
             }
             Ok(Event::Eof(..)) => {}
+            Ok(Event::Fault(i, line)) => super::child::print_fault(&procs[i].name, &line),
             Err(_) if Instant::now() > deadline => {
                 let missing = procs.iter().zip(&ready).filter(|(_, r)| !**r).map(|(p, _)| p.name.clone()).collect();
                 return Err(LaunchError::ReadyTimeout { timeout, missing });

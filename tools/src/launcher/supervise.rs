@@ -10,7 +10,7 @@ use swarm_runtime::faults::{FaultEvent, FaultKind};
 use swarm_runtime::ipc;
 use swarm_runtime::launch::Control;
 
-use super::child::{describe, how, send_start, spawn_child, tell_world, Event, Role};
+use super::child::{describe, how, print_fault, send_start, spawn_child, tell_world, Event, Role};
 use super::supervisor::Supervisor;
 use super::LaunchError;
 
@@ -23,6 +23,10 @@ impl Supervisor<'_> {
                 return Ok(());
             }
             self.start_reconnected();
+            if let Some(r) = &self.run_info {
+                // a program that subscribed to swarm/run/info since gets it now
+                let _ = r.publisher.serve_late_subscribers();
+            }
             if self.reap()? {
                 return Ok(());
             }
@@ -31,9 +35,12 @@ impl Supervisor<'_> {
 
     /// A restarted agent that connected gets the original start time (its pacer skips the
     /// ticks it missed). Waits up to 20 ms for a child's event.
+    /// Fault events children report meanwhile are printed.
     fn start_reconnected(&mut self) {
-        let Ok(Event::Ready(idx, generation)) = self.rx.recv_timeout(Duration::from_millis(20)) else {
-            return;
+        let (idx, generation) = match self.rx.recv_timeout(Duration::from_millis(20)) {
+            Ok(Event::Ready(idx, generation)) => (idx, generation),
+            Ok(Event::Fault(idx, line)) => return print_fault(&self.procs[idx].name, &line),
+            _ => return,
         };
         let p = &mut self.procs[idx];
         if p.generation == generation && p.pending_since.is_some() && p.status.is_none() {

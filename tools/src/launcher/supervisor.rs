@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::config::Config;
 use swarm_runtime::faults::{FaultCounters, FaultEvent};
 use swarm_runtime::ipc;
+use swarm_runtime::msg::{Header, RunInfo, RUN_MODE_LOCKSTEP, RUN_MODE_REALTIME};
 use swarm_runtime::scenario::{Prepared, Scenario};
 
 use super::child::{children_record, describe, send_start, spawn_child, Event, Proc, Role};
@@ -42,6 +43,14 @@ pub(super) struct Supervisor<'a> {
     pub(super) interrupted: bool,
     /// Robots whose agents run on another host (a split run), if any.
     pub(super) remote: Option<&'a super::remote::RemoteAgents>,
+    /// `swarm/run/info` from the start until the children are stopped.
+    pub(super) run_info: Option<RunInfoPort>,
+}
+
+/// The launcher's publisher of `swarm/run/info` and its node (dropped after the publisher).
+pub(super) struct RunInfoPort {
+    pub(super) publisher: ipc::TopicPublisher<RunInfo>,
+    _node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
 }
 
 impl<'a> Supervisor<'a> {
@@ -102,6 +111,7 @@ impl<'a> Supervisor<'a> {
             t0: 0,
             interrupted: false,
             remote,
+            run_info: None,
         })
     }
 
@@ -119,8 +129,10 @@ impl<'a> Supervisor<'a> {
         // Common start time, a little ahead so every child is waiting on it.
         self.started = Instant::now();
         self.t0 = ipc::monotonic_ns() + 50_000_000;
-        let result = result.and_then(|()| self.start()).and_then(|()| self.supervise());
+        let result =
+            result.and_then(|()| self.publish_run_info()).and_then(|()| self.start()).and_then(|()| self.supervise());
         let stop_s = self.stop_children();
+        self.run_info = None;
         let wall = self.started.elapsed().as_secs_f64();
         self.cleanup_domain();
         self.results(result, stop_s, wall)
@@ -221,6 +233,7 @@ impl<'a> Supervisor<'a> {
                 Ok(Event::Ready(i, _)) => ready[i] = true,
                 Ok(Event::Eof(i)) if !ready[i] => return Err(self.failed_to_start(i)),
                 Ok(Event::Eof(..)) => {}
+                Ok(Event::Fault(i, line)) => super::child::print_fault(&self.procs[i].name, &line),
                 Err(mpsc::RecvTimeoutError::Timeout) => {
                     if Instant::now() > deadline {
                         let missing: Vec<_> =
@@ -239,6 +252,26 @@ impl<'a> Supervisor<'a> {
         let p = &mut self.procs[i];
         p.status = p.child.wait().ok();
         LaunchError::FailedToStart { name: p.name.clone(), why: p.status.map(|st| describe(p, st)) }
+    }
+
+    /// Publishes `swarm/run/info` (start time, step parameters) before the children start, so
+    /// that an outside program knows tick 0's instant before it comes.
+    fn publish_run_info(&mut self) -> Result<(), LaunchError> {
+        let node = ipc::create_node(&self.cfg, external::LAUNCHER_NODE)?;
+        let publisher = ipc::run_info_publisher(&node)?;
+        let (sc, lockstep) = (self.sc, self.opts.mode == super::Mode::Lockstep);
+        publisher.publish(RunInfo {
+            header: Header::default(),
+            t0_ns: self.t0,
+            dt_ns: sc.timing.dt_ns(),
+            control_period_ns: sc.timing.dt_ns() * sc.timing.control_every(),
+            total_steps: sc.total_steps(),
+            r_d: sc.controller.r_d,
+            robots: sc.robots as u32,
+            mode: if lockstep { RUN_MODE_LOCKSTEP } else { RUN_MODE_REALTIME },
+        })?;
+        self.run_info = Some(RunInfoPort { publisher, _node: node });
+        Ok(())
     }
 
     /// Sends every child the common start time; `run.json` then says `running`.

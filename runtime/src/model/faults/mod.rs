@@ -303,11 +303,14 @@ pub enum FaultKind {
     /// The world rejected a command (non-finite, above a_max, or for a tick that does not
     /// exist); the first of each robot and reason (world).
     CommandRejected,
+    /// An outside stream of robot i has no living publisher any more (its program ended or was
+    /// killed): the agent stops waiting for it and takes the fallback from that tick (agent).
+    StreamLost,
 }
 
 impl FaultKind {
     /// Every kind, in declaration order.
-    pub const ALL: [FaultKind; 13] = [
+    pub const ALL: [FaultKind; 14] = [
         FaultKind::AgentDied,
         FaultKind::AgentRestarted,
         FaultKind::AgentUnresponsive,
@@ -321,6 +324,7 @@ impl FaultKind {
         FaultKind::RestartFailed,
         FaultKind::LauncherGone,
         FaultKind::CommandRejected,
+        FaultKind::StreamLost,
     ];
 
     /// The name in `events.json`: `agent_died`, `fallback`, ….
@@ -339,6 +343,7 @@ impl FaultKind {
             FaultKind::RestartFailed => "restart_failed",
             FaultKind::LauncherGone => "launcher_gone",
             FaultKind::CommandRejected => "command_rejected",
+            FaultKind::StreamLost => "stream_lost",
         }
     }
 }

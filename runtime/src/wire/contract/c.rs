@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use super::*;
 use crate::wire::topics::{
     DEFAULT_DOMAIN, DOMAIN_ROOT_BASE, MAX_DOMAIN_LEN, PUBLISHER_MAX_LOANED_SAMPLES, RECORDER_PROGRESS_SERVICE,
-    RECORDER_WAKE_SERVICE, TRUTH_SERVICE,
+    RECORDER_WAKE_SERVICE, RUN_INFO_SERVICE, TRUTH_SERVICE,
 };
 
 /// The C header `contract/swarm_msgs.h` (C11 or C++11): the payload structs with
@@ -35,6 +35,7 @@ pub fn c_header() -> String {
     );
     let _ = writeln!(w, "#define SWARM_RECORDER_PROGRESS_SERVICE \"{RECORDER_PROGRESS_SERVICE}\"");
     let _ = writeln!(w, "#define SWARM_RECORDER_WAKE_SERVICE \"{RECORDER_WAKE_SERVICE}\" /* event only */");
+    let _ = writeln!(w, "#define SWARM_RUN_INFO_SERVICE \"{RUN_INFO_SERVICE}\"");
     let _ = writeln!(
         w,
         "\n/* Domain: every process of a run sets iceoryx2 global.prefix and global.root-path to these. */"

@@ -12,7 +12,7 @@ use std::fmt::Write as _;
 
 use crate::wire::msg::{CONSTANTS, PAYLOADS, SOURCE_SWARM};
 use crate::wire::topics::{
-    PubSubQos, EVENT_QOS, NEIGHBORS_QOS, ODOMETRY_QOS, RECORDER_PROGRESS_QOS, ROBOT_TOPIC_QOS, TRUTH_QOS,
+    PubSubQos, EVENT_QOS, NEIGHBORS_QOS, ODOMETRY_QOS, RECORDER_PROGRESS_QOS, ROBOT_TOPIC_QOS, RUN_INFO_QOS, TRUTH_QOS,
 };
 
 mod c;
@@ -50,13 +50,14 @@ fn constant_text(v: u64) -> String {
 }
 
 /// The QoS of every publish-subscribe service: (C/Python name, services it applies to, QoS).
-fn pubsub_qos() -> [(&'static str, &'static str, PubSubQos); 5] {
+fn pubsub_qos() -> [(&'static str, &'static str, PubSubQos); 6] {
     [
         ("TRUTH_QOS", "`swarm/world/truth`", TRUTH_QOS),
         ("ODOMETRY_QOS", "`…/odometry`", ODOMETRY_QOS),
         ("NEIGHBORS_QOS", "`…/neighbors`", NEIGHBORS_QOS),
         ("COMMAND_QOS", "`…/command`", ROBOT_TOPIC_QOS),
         ("RECORDER_PROGRESS_QOS", "`swarm/recorder/progress`", RECORDER_PROGRESS_QOS),
+        ("RUN_INFO_QOS", "`swarm/run/info`", RUN_INFO_QOS),
     ]
 }
 

@@ -4,7 +4,8 @@ use std::fmt::Write as _;
 
 use super::*;
 use crate::wire::topics::{
-    DEFAULT_DOMAIN, DOMAIN_ROOT_BASE, MAX_DOMAIN_LEN, RECORDER_PROGRESS_SERVICE, RECORDER_WAKE_SERVICE, TRUTH_SERVICE,
+    DEFAULT_DOMAIN, DOMAIN_ROOT_BASE, MAX_DOMAIN_LEN, RECORDER_PROGRESS_SERVICE, RECORDER_WAKE_SERVICE,
+    RUN_INFO_SERVICE, TRUTH_SERVICE,
 };
 
 /// The Python module `examples/python/swarm_msgs.py`: ctypes structures with `type_name()`,
@@ -31,6 +32,7 @@ pub fn python_module() -> String {
         "\nTRUTH_SERVICE = \"{TRUTH_SERVICE}\"\nRECORDER_PROGRESS_SERVICE = \"{RECORDER_PROGRESS_SERVICE}\""
     );
     let _ = writeln!(w, "RECORDER_WAKE_SERVICE = \"{RECORDER_WAKE_SERVICE}\"  # event only");
+    let _ = writeln!(w, "RUN_INFO_SERVICE = \"{RUN_INFO_SERVICE}\"");
     let _ = writeln!(w, "DEFAULT_DOMAIN = \"{DEFAULT_DOMAIN}\"\nMAX_DOMAIN_LEN = {MAX_DOMAIN_LEN}");
     let _ = writeln!(w, "\n\ndef robot_service(robot: int, topic: str) -> str:");
     let _ = writeln!(w, "    \"\"\"`swarm/robot/{{robot}}/{{topic}}`, topic = odometry | neighbors | command.\"\"\"");

@@ -1,0 +1,188 @@
+//! Items 4, 5 and 11 of issue 10: outside programs that die, that subscribe late, and that need
+//! the run's start time (`swarm/run/info`).
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use swarm_runtime::ipc::{self, RobotTopic, TopicSubscriber};
+use swarm_runtime::msg::{Header, Neighbors, RunInfo, Truth, RUN_MODE_LOCKSTEP, SOURCE_SWARM};
+use swarm_runtime::scenario::{Scenario, Source};
+use swarm_tools::launcher::{self, Mode, RunOptions};
+use swarm_tools::sim;
+
+use super::{quiet, support};
+
+/// Waits (≤ `within`) for a sample of `sub` with `header.sample_time_ns >= t_ns`; panics saying
+/// `what` otherwise.
+fn wait_for_time<T: ipc::Message>(sub: &TopicSubscriber<T>, t_ns: u64, within: Duration, what: &str) -> T {
+    let began = Instant::now();
+    loop {
+        if sub.has_sample_time(t_ns).unwrap() {
+            return sub.last().unwrap();
+        }
+        assert!(began.elapsed() < within, "{what}: nothing of t >= {t_ns} ns within {within:?}");
+        sub.wait(Duration::from_millis(20)).unwrap();
+    }
+}
+
+/// Does `sub` bring a sample of time ≥ `t_ns` within `within`?
+fn probe_reaches<T: ipc::Message>(sub: &TopicSubscriber<T>, t_ns: u64, within: Duration) -> bool {
+    let began = Instant::now();
+    while began.elapsed() < within {
+        if sub.has_sample_time(t_ns).unwrap() {
+            return true;
+        }
+        sub.wait(Duration::from_millis(20)).unwrap();
+    }
+    false
+}
+
+/// Kills `child` (our own) with SIGKILL and reaps it.
+fn kill(child: &mut Child) {
+    // SAFETY: kill(2) on our own child's pid
+    unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
+    let _ = child.wait();
+}
+
+/// 4. A lock-step run whose outside neighbour sensor (the Python example) is SIGKILLed at
+/// t ≈ 1 s of its 4 s: before, every later tick waited the full input timeout (30 s here: the
+/// run would have taken ~1.6 h); now the agent finds the publisher dead, brakes at once, says so
+/// live, and the run finishes.
+pub fn killed_sensor() {
+    let tag = "lost-sensor";
+    let (domain, out) = (support::domain(tag), support::run_dir(tag));
+    let python = support::python_with_iceoryx2(); // made first: it may install a venv
+    let scenario = support::temp_dir(tag).join("scenario.toml");
+    std::fs::write(&scenario, quiet(4.0).to_toml()).unwrap();
+    // the test's probe on truth (joins the domain first; outside nodes may)
+    let probe_node = ipc::create_node(&ipc::domain_config(&domain).unwrap(), "probe").unwrap();
+    let probe = ipc::truth_subscriber(&probe_node).unwrap();
+    let mut run = Command::new(env!("CARGO_BIN_EXE_swarm"))
+        .args(["run", "--mode", "lockstep", "--no-record", "--external", "neighbors:0", "--external-timeout", "120"])
+        .args(["--domain", &domain])
+        .arg("--out")
+        .arg(&out)
+        .arg(&scenario)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let sensor_log = support::temp_dir(tag).join("sensor.log");
+    let mut sensor = Command::new(python)
+        .arg(support::repo().join("examples/python/neighbor_sensor.py"))
+        .args(["--domain", &domain, "--robot", "0", "--wait", "120"])
+        .env("PYTHONPATH", support::repo().join("examples/python"))
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .stderr(std::fs::File::create(&sensor_log).unwrap())
+        .spawn()
+        .unwrap();
+    let log = || std::fs::read_to_string(&sensor_log).unwrap_or_default();
+    // lock-step: the world cannot pass a tick the sensor has not answered, so it is alive here
+    if !probe_reaches(&probe, 1_000_000_000, Duration::from_secs(150)) {
+        kill(&mut sensor);
+        kill(&mut run);
+        panic!("the run never reached t = 1 s; the sensor said: {}", log());
+    }
+    kill(&mut sensor);
+    drop((probe, probe_node));
+    let began = Instant::now();
+    while run.try_wait().unwrap().is_none() {
+        if began.elapsed() > Duration::from_secs(180) {
+            kill(&mut run);
+            support::assert_clean(&domain);
+            panic!("the run still waited for its dead outside sensor 180 s after it was killed");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let o = run.wait_with_output().unwrap();
+    let (stdout, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{:?}: {stdout}\n{err}", o.status);
+    // printed as it happened, by the launcher, from the agent; and in the end report
+    assert!(err.contains("swarm: robot_agent-0: event") && err.contains("stream_lost"), "{err}");
+    assert!(stdout.contains("robot 0: neighbors lost its outside publisher 1×"), "{stdout}");
+    let events = support::json(&out.join("events.json"));
+    let lost: Vec<_> =
+        events.as_array().unwrap().iter().filter(|e| e["event"] == "stream_lost" && e["robot"] == 0).collect();
+    assert_eq!(lost.len(), 1, "{events}");
+    let t_lost = lost[0]["t_s"].as_f64().unwrap();
+    assert!(t_lost >= 1.0, "{t_lost}");
+    let a0 = support::child_stats(&out, "robot_agent-0");
+    let nb = &a0["node"]["neighbors"];
+    assert_eq!(nb["lost"], 1.0, "{a0}");
+    assert_eq!(nb["lost_first_s"].as_f64(), Some(t_lost), "{a0}");
+    // braked from the tick it was found lost, no stale tick first
+    assert_eq!(nb["stale"], 0.0, "{a0}");
+    assert!(a0["node"]["fallback_brake_ticks"].as_f64().unwrap() >= 1.0, "{a0}");
+    assert_eq!(support::json(&out.join("run.json"))["status"], "finished");
+    support::assert_clean(&domain);
+}
+
+/// 5 and 11. An outside sensor written in the order "publisher first, subscribers later", whose
+/// truth and run-info subscribers come only after tick 0 went out: before, the world never
+/// repeated tick 0, the agent waited out its input timeout and braked, and the run differed
+/// from the simulation. Now the late subscribers get the current step (and the run's start
+/// time), and the run is the simulation's, bit for bit.
+pub fn late_subscriber() {
+    let mut sc = Scenario::paper_sim();
+    sc.noise.enabled = false;
+    sc.duration_s = 1.0;
+    sc.timing.lockstep_input_timeout_s = 10.0;
+    let (reference, _) = sim::run(&sc.prepare().unwrap(), None, false).unwrap();
+    sc.set_source(RobotTopic::Neighbors, 0, Source::External);
+    let prep = sc.prepare().unwrap();
+    let o = RunOptions { record: false, ..support::opts(Mode::Lockstep, "late-sub") };
+    let domain = o.domain.clone();
+    let cfg = ipc::domain_config(&domain).unwrap();
+    // the probe proves tick 0 went out before the sensor subscribes
+    let probe_node = ipc::create_node(&cfg, "probe").unwrap();
+    let probe = ipc::truth_subscriber(&probe_node).unwrap();
+    let node = ipc::create_node(&cfg, "late_sensor").unwrap();
+    let publisher = ipc::neighbors_publisher(&node, 0).unwrap();
+    let run = std::thread::spawn(move || launcher::run(&prep, &o, &support::NO_STOP).map_err(|e| e.to_string()));
+    wait_for_time(&probe, 0, Duration::from_secs(120), "the world never published tick 0");
+    drop((probe, probe_node));
+    // now, late: the run's information and the truth
+    let info_sub = ipc::run_info_subscriber(&node).unwrap();
+    let truth = ipc::truth_subscriber(&node).unwrap();
+    let info: RunInfo = wait_for_time(&info_sub, 0, Duration::from_secs(30), "no swarm/run/info");
+    assert_eq!(
+        (info.header.source, info.dt_ns, info.control_period_ns, info.total_steps, info.robots, info.mode),
+        (SOURCE_SWARM, 1_000_000, 20_000_000, sc.total_steps(), 6, RUN_MODE_LOCKSTEP),
+        "{info:?}"
+    );
+    assert_eq!(info.r_d, sc.controller.r_d);
+    assert!(info.t0_ns > 0, "{info:?}");
+    let mut answered = 0u64;
+    let mut last = None;
+    let period = info.control_period_ns;
+    // answer every control tick until the world leaves
+    loop {
+        truth.wait(Duration::from_millis(50)).unwrap();
+        let mut newest: Option<Truth> = None;
+        truth.drain(|t| newest = Some(*t)).unwrap();
+        let Some(t) = newest else {
+            if !truth.publisher_alive() {
+                break;
+            }
+            continue;
+        };
+        let ts = t.header.sample_time_ns;
+        if !ts.is_multiple_of(period) || last.is_some_and(|l| ts <= l) {
+            continue;
+        }
+        let mut nb = Neighbors::default();
+        let n = (t.count as usize).min(sc.robots);
+        swarm_relative_sensor::sense(&t.robots[..n], 0, sc.controller.r_d, &mut Vec::new(), &mut nb);
+        nb.header = Header { sample_time_ns: ts, ..Default::default() };
+        publisher.publish(nb).unwrap();
+        answered += 1;
+        last = Some(ts);
+    }
+    drop((truth, info_sub, publisher, node));
+    let out = run.join().unwrap().unwrap();
+    assert!(answered > 10, "{answered}");
+    let a0 = support::child_stats(&out.run_dir, "robot_agent-0");
+    assert_eq!(a0["node"]["fallback_brake_ticks"], 0.0, "robot 0 braked (tick 0 missed?): {a0}");
+    assert_eq!(out.summary.trajectory_digest, reference.trajectory_digest, "the run differs from the simulation");
+    support::assert_clean(&domain);
+}
