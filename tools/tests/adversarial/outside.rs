@@ -44,10 +44,10 @@ fn kill(child: &mut Child) {
     let _ = child.wait();
 }
 
-/// 4. A lock-step run whose outside neighbour sensor (the Python example) is SIGKILLed at
-/// t ≈ 1 s of its 4 s: before, every later tick waited the full input timeout (30 s here: the
-/// run would have taken ~1.6 h); now the agent finds the publisher dead, brakes at once, says so
-/// live, and the run finishes.
+/// Item 4: a lock-step run whose outside neighbour sensor (the Python example) is SIGKILLed
+/// at t ≈ 1 s of its 4 s. Before, every later tick waited the full input timeout (30 s here: the
+/// run would have taken ~1.6 h); now the agent finds the publisher dead, brakes at once, says
+/// so live, and the run finishes.
 pub fn killed_sensor() {
     let tag = "lost-sensor";
     let (domain, out) = (support::domain(tag), support::run_dir(tag));
@@ -117,7 +117,7 @@ pub fn killed_sensor() {
     support::assert_clean(&domain);
 }
 
-/// 5 and 11. An outside sensor written in the order "publisher first, subscribers later", whose
+/// Items 5 and 11: an outside sensor written in the order "publisher first, subscribers later", whose
 /// truth and run-info subscribers come only after tick 0 went out: before, the world never
 /// repeated tick 0, the agent waited out its input timeout and braked, and the run differed
 /// from the simulation. Now the late subscribers get the current step (and the run's start
