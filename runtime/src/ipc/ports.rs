@@ -106,6 +106,11 @@ impl<T: Message> TopicPublisher<T> {
     }
 
     fn send(&self, value: T) -> Result<usize, IpcError> {
+        // the send connects every subscriber there is (delivering its history): they are served
+        // (listed again only when their number changed: a send must stay cheap)
+        if self.subscribers() != self.served.borrow().len() {
+            self.subscriber_ids(&mut self.served.borrow_mut());
+        }
         let sample = self.publisher.loan_uninit().map_err(|e| self.err(IpcErrorKind::Send, "loaning a sample", e))?;
         sample.write_payload(value).send().map_err(|e| self.err(IpcErrorKind::Send, "sending a sample", e))
     }
@@ -127,10 +132,10 @@ impl<T: Message> TopicPublisher<T> {
     /// Repeats the newest sample to subscribers that joined since it went out (a late outside
     /// program): connects them, which delivers the service's history (the newest sample), and
     /// wakes the listeners. A publisher that waits (the lock-step world at a control tick) calls
-    /// it between its waits. Returns whether the service has subscribers not seen at the last
-    /// call (all are new at the first); for one that a send already connected the connecting
-    /// does nothing and the wake-up is spurious (listeners find no new sample). No sample goes
-    /// twice to a subscriber.
+    /// it between its waits. Returns whether the service has subscribers not known at the last
+    /// send or call; for one that a send connected after all, the connecting does nothing and
+    /// the wake-up is spurious (listeners find no new sample). No sample goes twice to a
+    /// subscriber.
     pub fn serve_late_subscribers(&self) -> Result<bool, IpcError> {
         let mut now = Vec::new();
         self.subscriber_ids(&mut now);
