@@ -20,6 +20,10 @@ use swarm_runtime::scenario::{Prepared, RobotTopic, Scenario};
 
 use crate::task::{CommandOutcome, Plant, StepSamples};
 
+/// How long the world waits, once per process, for the launcher to register a publisher it does
+/// not know yet (a restarted agent whose first command overtook its registration).
+const REGISTRATION_WAIT: Duration = Duration::from_millis(200);
+
 /// How often the world saves its results so far (wall time).
 const SNAPSHOT_EVERY: Duration = Duration::from_millis(500);
 
@@ -36,10 +40,19 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
         odometry: (0..sc.robots)
             .map(|i| (!sc.is_external(RobotTopic::Odometry, i)).then(|| ipc::odometry_publisher(&node, i)).transpose())
             .collect::<Result<_, _>>()?,
-        commands: (0..sc.robots).map(|i| ipc::command_subscriber(&node, i)).collect::<Result<_, _>>()?,
+        // launched: robot i's commands only from the process the launcher registers for it
+        commands: (0..sc.robots)
+            .map(|i| match args.standalone {
+                true => ipc::command_subscriber(&node, i),
+                false => ipc::guarded_command_subscriber(&node, i),
+            })
+            .collect::<Result<_, _>>()?,
         gate: RecorderGate::create(&node, sc.timing.dt_ns())?,
     };
-    let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    let (t0, publishers) = launch::ready_and_wait_world_start(args, ipc::monotonic_ns)?;
+    for (i, sub) in ports.commands.iter().enumerate() {
+        sub.admit(publishers.as_ref().and_then(|p| p.get(i).copied().flatten()));
+    }
     let mut world = WorldNode::new(args, &prep, ports, stop, t0)?;
     world.run_steps()?;
     world.finish()
@@ -70,6 +83,8 @@ struct WorldNode<'a> {
     stats: ProcessStats,
     /// Events only the process sees (the launcher gone).
     events: Vec<FaultEvent>,
+    /// Unknown command publishers the world waited for a registration of (once each).
+    waited_for: Vec<u32>,
     stopped_early: bool,
     started_ns: u64,
     loop_cpu: (f64, f64),
@@ -116,6 +131,7 @@ impl<'a> WorldNode<'a> {
             lockstep_wait: sc.lockstep_agent_wait(),
             stats: ProcessStats::new("world", NodeStats::World(WorldStats::default())),
             events: Vec::new(),
+            waited_for: Vec::new(),
             stopped_early: false,
             started_ns,
             loop_cpu,
@@ -223,17 +239,49 @@ impl<'a> WorldNode<'a> {
         true
     }
 
-    /// The launcher's news about agents, for the plant.
+    /// The launcher's news about agents, for the plant and the command guards.
     fn handle_control(&mut self) {
-        let Some(inbox) = self.inbox.as_ref() else { return };
-        while let Some(c) = inbox.try_recv() {
-            match c {
-                Control::AgentDied { robot, how } => self.plant.agent_died(robot, &how),
-                Control::AgentRestarted { robot } => self.plant.agent_restarted(robot),
-                // a second start, or a stop (the inbox turns that into a stop request)
-                Control::Start { .. } | Control::Stop => {}
+        while let Some(c) = self.inbox.as_ref().and_then(ControlInbox::try_recv) {
+            self.handle(c);
+        }
+    }
+
+    fn handle(&mut self, c: Control) {
+        let sub = |robot: usize| self.ports.commands.get(robot);
+        match c {
+            Control::AgentDied { robot, how } => {
+                // its samples still on the way are neither a resumption nor a stranger's
+                sub(robot).inspect(|s| s.admit(None));
+                self.plant.agent_died(robot, &how)
+            }
+            Control::AgentRestarted { robot, pid } => {
+                sub(robot).inspect(|s| s.admit(Some(pid)));
+                self.plant.agent_restarted(robot)
+            }
+            // a second start, publishers after the start, or a stop (the inbox turns that into a
+            // stop request)
+            Control::Start { .. } | Control::CommandPublishers { .. } | Control::Stop => {}
+        }
+    }
+
+    /// A stranger `pid` published on robot `robot`'s commands: is it the robot's restarted agent
+    /// whose registration is still in the pipe? (The launcher registers a restarted agent before
+    /// it starts it, so the frame is on its way.) Waits up to [`REGISTRATION_WAIT`] for it, once
+    /// per process id: a stranger costs the loop that once.
+    fn registered_late(&mut self, robot: usize, pid: u32) -> bool {
+        if self.waited_for.contains(&pid) {
+            return false;
+        }
+        self.waited_for.push(pid);
+        let deadline = std::time::Instant::now() + REGISTRATION_WAIT;
+        while self.ports.commands[robot].admitted() != Some(pid) {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            match self.inbox.as_ref().and_then(|i| i.recv_timeout(left)) {
+                Some(c) => self.handle(c),
+                None => return false,
             }
         }
+        true
     }
 
     /// Publishes odometry(t) then truth(t): an agent woken by its neighbours (computed from the
@@ -258,6 +306,8 @@ impl<'a> WorldNode<'a> {
     /// visible after t_{k+1} (the world woke late) waits for its own step; a stamp later than
     /// now (a foreign publisher's clock) acts from t_{k+1}.
     fn realtime_commands(&mut self) -> anyhow::Result<()> {
+        // a restarted agent's registration before its first command
+        self.handle_control();
         let Some(pacer) = self.pacer.as_ref() else { return Ok(()) };
         let step = self.samples.step;
         let (start, end) = (pacer.scheduled_ns(step), pacer.scheduled_ns(step + 1));
@@ -266,6 +316,7 @@ impl<'a> WorldNode<'a> {
             got.clear();
             got.append(&mut self.deferred[i]);
             self.ports.commands[i].drain(|c| got.push(*c))?;
+            self.count_refused(i);
             // after the drain: every stamp of a sample received is at most this
             let now = ipc::monotonic_ns();
             for c in &got {
@@ -312,19 +363,36 @@ impl<'a> WorldNode<'a> {
 
     /// Lockstep: takes the command of every active robot (a given-up agent's if it sent one).
     fn lockstep_commands(&mut self) -> anyhow::Result<()> {
+        self.handle_control();
         let applied_ns = ipc::monotonic_ns();
         for i in 0..self.ports.commands.len() {
             if !self.plant.world().robots()[i].active {
+                self.count_refused(i);
                 continue;
             }
             let sub = &self.ports.commands[i];
             // not waited for: take what is there (a restarted agent answers again)
             let c = if self.plant.is_given_up(i) { sub.latest()?.or(sub.last()) } else { sub.last() };
+            self.count_refused(i);
             if let Some(c) = c {
                 self.apply(i, &c, applied_ns, 0)?;
             }
         }
         Ok(())
+    }
+
+    /// Counts the commands robot `i`'s guarded subscriber set aside as strangers' (a dead
+    /// agent's own late ones are not counted: they are neither a stranger's nor a resumption).
+    fn count_refused(&mut self, i: usize) {
+        let r = self.ports.commands[i].take_refused();
+        if r.strangers == 0 || r.stranger_pid.is_some_and(|p| self.registered_late(i, p)) {
+            return;
+        }
+        let sub = &self.ports.commands[i];
+        let who = r.stranger_pid.map_or("a publisher already gone".to_string(), |p| format!("process {p}"));
+        let owner = sub.admitted().map_or("none now".to_string(), |p| format!("process {p}"));
+        let detail = format!("from {who}, not robot {i}'s registered publisher ({owner})");
+        self.plant.unauthorised(i, r.strangers, &detail);
     }
 
     /// Hands robot `i`'s command to the plant, acting `after_ns` into the step (at `applied_ns`

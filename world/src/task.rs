@@ -281,6 +281,21 @@ impl<'a> Plant<'a> {
         CommandOutcome::Rejected(why)
     }
 
+    /// `count` commands on robot `robot`'s command topic came from a process the launcher did not
+    /// register for it (`detail` names it): counted as [`CommandRejection::Unauthorised`] (event
+    /// `command_rejected` for the first), never applied. Unknown robots are ignored.
+    pub fn unauthorised(&mut self, robot: usize, count: u64, detail: &str) {
+        if robot >= self.robots() || count == 0 {
+            return;
+        }
+        let why = CommandRejection::Unauthorised;
+        let id = self.last_rejected_id[robot].unwrap_or((u64::MAX, u64::MAX));
+        self.reject(robot, id, (why, detail.to_string()));
+        for _ in 1..count {
+            why.count(&mut self.rejected[robot]);
+        }
+    }
+
     /// Realtime: `count` more commands of robot `robot` arrived during the step and were
     /// superseded by a newer one before they were taken (counted only).
     pub fn superseded(&mut self, robot: usize, count: u64) {

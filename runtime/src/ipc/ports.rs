@@ -4,7 +4,7 @@
 //! `ipc::Service` ports are `!Send` and `!Sync` (iceoryx2 keeps them in `Rc`): create a bundle
 //! on the thread that uses it. The [`iceoryx2::prelude::Node`] itself is `Send`.
 
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 use std::fmt::Debug;
 use std::time::Duration;
 
@@ -136,7 +136,70 @@ impl<T: Message> TopicPublisher<T> {
     }
 }
 
+/// Samples a guarded subscriber ([`TopicSubscriber::guarded`]) set aside since the last
+/// [`TopicSubscriber::take_refused`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Refused {
+    /// From a process never admitted on this topic (a stranger; `None` pid: its publisher was
+    /// already gone when the sample was looked at).
+    pub strangers: u64,
+    /// The process id of the newest stranger.
+    pub stranger_pid: Option<u32>,
+    /// From a process admitted before and retired since (a dead agent's last samples).
+    pub retired: u64,
+}
+
+/// Who may publish on a guarded topic: the process id of the publisher's node (iceoryx2 writes
+/// a sample's origin, the publisher's id, into its header; the service lists each publisher's
+/// node, whose id carries its process id). None admitted: nobody.
+#[derive(Debug)]
+struct Guard<T: Message> {
+    factory: PubSubFactory<T>,
+    admitted: Cell<Option<u32>>,
+    retired: RefCell<Vec<u32>>,
+    /// publisher id → process id (None: not listed any more when first seen).
+    pids: RefCell<Vec<(u128, Option<u32>)>>,
+    refused: Cell<Refused>,
+}
+
+impl<T: Message> Guard<T> {
+    /// The process id of the publisher `origin` (looked up once per publisher).
+    fn pid_of(&self, origin: u128) -> Option<u32> {
+        if let Some(&(_, pid)) = self.pids.borrow().iter().find(|(id, _)| *id == origin) {
+            return pid;
+        }
+        let mut pid = None;
+        self.factory.dynamic_config().list_publishers(|d| {
+            if d.publisher_id.value() == origin {
+                pid = d.node_id.pid::<ipc::Service>().ok().map(|p| p.value() as u32);
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        });
+        self.pids.borrow_mut().push((origin, pid));
+        pid
+    }
+
+    /// Is a sample from publisher `origin` taken? Counts it in [`Refused`] if not.
+    fn admits(&self, origin: u128) -> bool {
+        let pid = self.pid_of(origin);
+        if pid.is_some() && pid == self.admitted.get() {
+            return true;
+        }
+        let mut r = self.refused.get();
+        if pid.is_some_and(|p| self.retired.borrow().contains(&p)) {
+            r.retired += 1;
+        } else {
+            r.strangers += 1;
+            r.stranger_pid = pid;
+        }
+        self.refused.set(r);
+        false
+    }
+}
+
 /// Subscriber + listener of one topic, keeping a copy of the newest sample it received.
+/// A guarded one ([`Self::guarded`]) takes samples of one publishing process only.
 #[derive(Debug)]
 pub struct TopicSubscriber<T: Message> {
     subscriber: Subscriber<ipc::Service, T, ()>,
@@ -144,6 +207,7 @@ pub struct TopicSubscriber<T: Message> {
     service: String,
     robot: Option<usize>,
     last: Cell<Option<T>>,
+    guard: Option<Guard<T>>,
 }
 
 impl<T: Message> TopicSubscriber<T> {
@@ -163,7 +227,51 @@ impl<T: Message> TopicSubscriber<T> {
                 .for_robot(robot)
                 .caused_by(e)
         })?;
-        Ok(Self { subscriber, listener, service, robot, last: Cell::new(None) })
+        Ok(Self { subscriber, listener, service, robot, last: Cell::new(None), guard: None })
+    }
+
+    /// This subscriber guarded: it takes only samples whose publisher's node belongs to the
+    /// process [`Self::admit`] names (none at first); the others are set aside, never returned
+    /// nor kept as [`Self::last`], and counted ([`Self::take_refused`]). `topic` is the topic's
+    /// service (it lists the publishers).
+    pub fn guarded(mut self, topic: PubSubFactory<T>) -> Self {
+        self.guard = Some(Guard {
+            factory: topic,
+            admitted: Cell::new(None),
+            retired: RefCell::new(Vec::new()),
+            pids: RefCell::new(Vec::new()),
+            refused: Cell::new(Refused::default()),
+        });
+        self
+    }
+
+    /// A guarded subscriber takes the samples of process `pid` from now on (`None`: of nobody).
+    /// The process admitted so far is retired: its later samples are refused (counted apart from
+    /// strangers'), and its newest sample is forgotten ([`Self::last`] is `None`). No effect
+    /// on an unguarded subscriber.
+    pub fn admit(&self, pid: Option<u32>) {
+        let Some(g) = &self.guard else { return };
+        if let Some(old) = g.admitted.get().filter(|old| Some(*old) != pid) {
+            g.retired.borrow_mut().push(old);
+            self.last.set(None);
+        }
+        g.retired.borrow_mut().retain(|p| Some(*p) != pid);
+        g.admitted.set(pid);
+    }
+
+    /// The process a guarded subscriber takes samples from.
+    pub fn admitted(&self) -> Option<u32> {
+        self.guard.as_ref().and_then(|g| g.admitted.get())
+    }
+
+    /// What a guarded subscriber set aside since the last call (zero when unguarded).
+    pub fn take_refused(&self) -> Refused {
+        self.guard.as_ref().map(|g| g.refused.take()).unwrap_or_default()
+    }
+
+    /// Is `s` taken (no guard, or its publisher is the admitted process)?
+    fn admits(&self, s: &iceoryx2::sample::Sample<ipc::Service, T, ()>) -> bool {
+        self.guard.as_ref().is_none_or(|g| g.admits(s.origin().value()))
     }
 
     /// Receives every available sample and returns a copy of the newest one, or `None` if no
@@ -173,7 +281,8 @@ impl<T: Message> TopicSubscriber<T> {
         let mut newest = None;
         loop {
             match self.subscriber.receive() {
-                Ok(Some(s)) => newest = Some(s),
+                Ok(Some(s)) if self.admits(&s) => newest = Some(s),
+                Ok(Some(_)) => {}
                 Ok(None) => break,
                 Err(e) => return Err(self.err(IpcErrorKind::Receive, "receiving a sample", e)),
             }
@@ -195,11 +304,12 @@ impl<T: Message> TopicSubscriber<T> {
         let mut newest = None;
         loop {
             match self.subscriber.receive() {
-                Ok(Some(s)) => {
+                Ok(Some(s)) if self.admits(&s) => {
                     f(s.payload());
                     newest = Some(s);
                     n += 1;
                 }
+                Ok(Some(_)) => {}
                 Ok(None) => break,
                 Err(e) => return Err(self.err(IpcErrorKind::Receive, "receiving a sample", e)),
             }
@@ -302,6 +412,25 @@ pub fn command_publisher(node: &Node<ipc::Service>, robot: usize) -> Result<Topi
 pub fn command_subscriber(node: &Node<ipc::Service>, robot: usize) -> Result<TopicSubscriber<Command>, IpcError> {
     let ev = event_of(node, &services::command_service(robot)?)?;
     TopicSubscriber::create(&services::open_command(node, robot)?, &ev, Some(robot))
+}
+
+/// [`command_subscriber`], guarded ([`TopicSubscriber::guarded`]): the world's, which takes
+/// robot i's commands only from the process the launcher registered for it.
+pub fn guarded_command_subscriber(
+    node: &Node<ipc::Service>,
+    robot: usize,
+) -> Result<TopicSubscriber<Command>, IpcError> {
+    Ok(command_subscriber(node, robot)?.guarded(services::open_command(node, robot)?))
+}
+
+/// The process ids of the nodes that publish on robot `robot`'s command topic now.
+pub fn command_publisher_pids(node: &Node<ipc::Service>, robot: usize) -> Result<Vec<u32>, IpcError> {
+    let mut pids = Vec::new();
+    services::open_command(node, robot)?.dynamic_config().list_publishers(|d| {
+        pids.extend(d.node_id.pid::<ipc::Service>().ok().map(|p| p.value() as u32));
+        CallbackProgression::Continue
+    });
+    Ok(pids)
 }
 
 /// Publisher bundle of `swarm/recorder/progress` (the recorder).

@@ -624,3 +624,48 @@ fn shm_of_a_100_robot_run() {
     }
     d.finish();
 }
+
+#[test]
+fn a_guarded_subscriber_takes_only_the_admitted_process_and_forgets_a_retired_one() {
+    let d = Domain::new("guard");
+    {
+        let node = create_node(&d.cfg, "guard").unwrap();
+        let publisher = command_publisher(&node, 0).unwrap();
+        let sub = guarded_command_subscriber(&node, 0).unwrap();
+        let me = std::process::id();
+        let cmd = |t: u64| Command {
+            header: crate::msg::Header { sample_time_ns: t, ..Default::default() },
+            ..Default::default()
+        };
+        // nobody admitted yet: a stranger (this process)
+        publisher.publish(cmd(1)).unwrap();
+        assert_eq!(sub.latest().unwrap(), None);
+        assert_eq!(sub.take_refused(), Refused { strangers: 1, stranger_pid: Some(me), retired: 0 });
+        assert_eq!(sub.take_refused(), Refused::default(), "taken once");
+        // admitted: its samples are taken, by latest() and drain() alike
+        sub.admit(Some(me));
+        publisher.publish(cmd(2)).unwrap();
+        publisher.publish(cmd(3)).unwrap();
+        let mut seen = Vec::new();
+        assert_eq!(sub.drain(|c| seen.push(c.header.sample_time_ns)).unwrap(), 2);
+        assert_eq!((seen, sub.last().map(|c| c.header.sample_time_ns)), (vec![2, 3], Some(3)));
+        // retired (its agent died): its last sample is forgotten, its late ones refused apart
+        sub.admit(None);
+        assert_eq!(sub.last(), None);
+        publisher.publish(cmd(4)).unwrap();
+        assert_eq!(sub.latest().unwrap(), None);
+        assert_eq!(sub.take_refused(), Refused { strangers: 0, stranger_pid: None, retired: 1 });
+        // another process admitted (a restarted agent): this one is a stranger now
+        sub.admit(Some(me.wrapping_add(1)));
+        publisher.publish(cmd(5)).unwrap();
+        assert_eq!(sub.latest().unwrap(), None);
+        assert_eq!(sub.take_refused().retired, 1, "still the retired one");
+        assert_eq!(sub.admitted(), Some(me.wrapping_add(1)));
+        // an unguarded subscriber takes everything
+        let plain = command_subscriber(&node, 0).unwrap();
+        publisher.publish(cmd(6)).unwrap();
+        assert_eq!(plain.latest().unwrap().map(|c| c.header.sample_time_ns), Some(6));
+        assert_eq!(command_publisher_pids(&node, 0).unwrap(), vec![me]);
+    }
+    d.finish();
+}

@@ -35,8 +35,13 @@ pub enum ToChild {
     Start { t0_ns: u64 },
     /// Robot `robot`'s agent process ended (`how`: e.g. "killed by signal 9"). Sent to the world.
     AgentDied { robot: usize, how: String },
-    /// A new agent process for the robot is running. Sent to the world.
-    AgentRestarted { robot: usize },
+    /// A new agent process for the robot is running, process id `pid`: the world takes the
+    /// robot's commands from it (and no other). Sent to the world.
+    AgentRestarted { robot: usize, pid: u32 },
+    /// Per robot, the process whose commands the world takes (its agent, the outside
+    /// publisher the launcher admitted at the start, or a split run's bridge); `None`: nobody.
+    /// Sent to the world once, just before [`ToChild::Start`].
+    CommandPublishers { pids: Vec<Option<u32>> },
     /// The launcher ends the run (it closes stdin next). Without it, the end of stdin means the
     /// launcher died.
     Stop,
@@ -177,6 +182,31 @@ pub fn ready_and_wait_start(args: &super::ChildArgs, now_ns: impl Fn() -> u64) -
     wait_start()
 }
 
+/// The world's start: like [`ready_and_wait_start`], but the launcher first sends
+/// [`ToChild::CommandPublishers`] (returned; `None` when standalone: no guard).
+pub fn ready_and_wait_world_start(
+    args: &super::ChildArgs,
+    now_ns: impl Fn() -> u64,
+) -> Result<(u64, Option<Vec<Option<u32>>>), StartError> {
+    if args.standalone {
+        return Ok((now_ns(), None));
+    }
+    announce_ready().map_err(StartError::Ready)?;
+    world_start_from(&mut io::stdin().lock())
+}
+
+/// The command publishers, then the start time, from `r` (see [`ready_and_wait_world_start`]).
+pub fn world_start_from<R: Read + ?Sized>(r: &mut R) -> Result<(u64, Option<Vec<Option<u32>>>), StartError> {
+    match read_frame::<_, ToChild>(r) {
+        Ok(Some(ToChild::CommandPublishers { pids })) => start_from(r).map(|t0| (t0, Some(pids))),
+        Ok(Some(ToChild::Start { t0_ns })) => Ok((t0_ns, None)),
+        Ok(Some(ToChild::Stop)) => Err(StartError::Stopped),
+        Ok(Some(other)) => Err(StartError::Unexpected(other)),
+        Ok(None) => Err(StartError::Closed),
+        Err(e) => Err(StartError::Frame(e)),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -194,7 +224,8 @@ mod tests {
         let msgs = [
             ToChild::Start { t0_ns: 123_456_789 },
             ToChild::AgentDied { robot: 3, how: "killed by signal 9\nand more".into() },
-            ToChild::AgentRestarted { robot: 0 },
+            ToChild::AgentRestarted { robot: 0, pid: 4321 },
+            ToChild::CommandPublishers { pids: vec![Some(7), None] },
             ToChild::Stop,
         ];
         let bytes = frames(&msgs);
@@ -234,10 +265,20 @@ mod tests {
         assert_eq!(start_from(&mut &frames(&[ToChild::Start { t0_ns: 42 }])[..]).unwrap(), 42);
         assert!(start_from(&mut &[][..]).unwrap_err().to_string().contains("launcher gone"));
         assert!(start_from(&mut &frames(&[ToChild::Stop])[..]).unwrap_err().to_string().contains("stopped the run"));
-        assert!(start_from(&mut &frames(&[ToChild::AgentRestarted { robot: 1 }])[..])
+        assert!(start_from(&mut &frames(&[ToChild::AgentRestarted { robot: 1, pid: 2 }])[..])
             .unwrap_err()
             .to_string()
             .contains("expected the start"));
         assert!(start_from(&mut &b"start 5\n"[..]).unwrap_err().to_string().contains("garbled"));
+    }
+
+    #[test]
+    fn the_world_gets_the_command_publishers_before_the_start() {
+        let pubs = ToChild::CommandPublishers { pids: vec![Some(11), None, Some(12)] };
+        let got = world_start_from(&mut &frames(&[pubs, ToChild::Start { t0_ns: 9 }])[..]).unwrap();
+        assert_eq!(got, (9, Some(vec![Some(11), None, Some(12)])));
+        assert_eq!(world_start_from(&mut &frames(&[ToChild::Start { t0_ns: 3 }])[..]).unwrap(), (3, None));
+        let twice = frames(&[ToChild::CommandPublishers { pids: vec![] }, ToChild::CommandPublishers { pids: vec![] }]);
+        assert!(world_start_from(&mut &twice[..]).unwrap_err().to_string().contains("expected the start"));
     }
 }

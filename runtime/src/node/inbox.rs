@@ -85,4 +85,9 @@ impl ControlInbox {
     pub fn try_recv(&self) -> Option<ToChild> {
         self.rx.try_recv().ok()
     }
+
+    /// The next control message, waiting up to `timeout` for it.
+    pub fn recv_timeout(&self, timeout: Duration) -> Option<ToChild> {
+        self.rx.recv_timeout(timeout).ok()
+    }
 }

@@ -28,8 +28,8 @@ pub mod stats;
 
 pub use args::{wants_help, ArgsError, ChildArgs};
 pub use control::{
-    announce_ready, read_frame, ready_and_wait_start, wait_start, write_frame, Control, FrameError, FromChild,
-    StartError, ToChild,
+    announce_ready, read_frame, ready_and_wait_start, ready_and_wait_world_start, wait_start, world_start_from,
+    write_frame, Control, FrameError, FromChild, StartError, ToChild,
 };
 pub use files::{write_atomic, FileWriter};
 #[cfg(feature = "ipc")]

@@ -215,12 +215,21 @@ pub struct CommandRejections {
     /// Stamped for a tick that does not exist: off the control-tick grid, ahead of the world's
     /// clock, or (lock-step, awaited robot) not the current tick.
     pub wrong_tick: u64,
+    /// Published by a process the launcher did not register for the robot (a stranger in the
+    /// command slot of a dead agent or outside publisher; docs/CONTRACT.md "Who may command").
+    #[serde(default)]
+    pub unauthorised: u64,
 }
 
 impl CommandRejections {
     /// (reason, count) of every reason, as `swarm run` prints them.
-    pub fn reasons(&self) -> [(&'static str, u64); 3] {
-        [("nonfinite", self.nonfinite), ("too large", self.too_large), ("wrong tick", self.wrong_tick)]
+    pub fn reasons(&self) -> [(&'static str, u64); 4] {
+        [
+            ("nonfinite", self.nonfinite),
+            ("too large", self.too_large),
+            ("wrong tick", self.wrong_tick),
+            ("unauthorised", self.unauthorised),
+        ]
     }
 }
 

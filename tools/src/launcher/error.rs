@@ -17,6 +17,15 @@ pub enum LaunchError {
     /// Preflight: the domain has living nodes of another run.
     #[error("iceoryx2 domain `{domain}` is in use by another run ({why}); wait for it to end or pick another with --domain NAME")]
     DomainInUse { domain: String, why: String },
+    /// Preflight: another launcher holds the domain's lock (`launcher::domain_lock`).
+    #[error(
+        "iceoryx2 domain `{domain}` is in use by another run ({}); wait for it to end or pick another with --domain NAME",
+        holder.as_ref().map_or_else(
+            || format!("its lock {} is held", lock.display()),
+            |h| format!("swarm run pid {}, run directory {}", h.pid, h.run_dir.display())
+        )
+    )]
+    DomainLocked { domain: String, lock: PathBuf, holder: Option<super::domain_lock::Holder> },
     /// Preflight: the leftover files of a dead domain could not be removed.
     #[error("cannot remove the stale files of domain `{domain}`: {error}")]
     StaleFiles { domain: String, error: std::io::Error },
@@ -56,6 +65,9 @@ pub enum LaunchError {
         root.display()
     )]
     MissingPublishers { missing: Vec<String>, timeout: Duration, domain: String, prefix: String, root: PathBuf },
+    /// A child was ready, then ended before the start; `why` says how, with the end of its log.
+    #[error("{name} died before the start: {why}")]
+    DiedBeforeStart { name: String, why: String },
     /// Sending the common start time to a child failed.
     #[error("cannot send the start time to {name}: {error}")]
     SendStart { name: String, error: std::io::Error },

@@ -111,6 +111,30 @@ pub fn wait_for_publishers(
     }
 }
 
+/// Per robot, the process whose commands the world takes (docs/CONTRACT.md "Who may command a
+/// robot"): `agent_pid(i)` for a robot with an agent of the launcher's, else (its command is
+/// external: an outside controller, a split run's bridge) the process that publishes on its
+/// command topic now, at the start — none if nobody does.
+pub fn command_owners(
+    domain: &str,
+    scenario: &Scenario,
+    agent_pid: impl Fn(usize) -> Option<u32>,
+) -> Result<Vec<Option<u32>>, LaunchError> {
+    let external = |i| scenario.is_external(RobotTopic::Command, i);
+    let node = match (0..scenario.robots).any(external) {
+        true => Some(ipc::create_node(&ipc::domain_config(domain)?, LAUNCHER_NODE)?),
+        false => None,
+    };
+    let mut owners = Vec::with_capacity(scenario.robots);
+    for i in 0..scenario.robots {
+        owners.push(match &node {
+            Some(node) if external(i) => ipc::command_publisher_pids(node, i)?.first().copied(),
+            _ => agent_pid(i),
+        });
+    }
+    Ok(owners)
+}
+
 /// After the run's processes ended: waits up to `timeout` for the outside programs to leave the
 /// domain. Returns the nodes still alive (their files must not be removed under them).
 pub fn wait_until_domain_empty(domain: &str, timeout: Duration) -> Vec<ipc::AliveNode> {

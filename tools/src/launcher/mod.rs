@@ -15,6 +15,7 @@
 //! (spawning it, its stdout reader, the control lines it is sent).
 
 pub mod child;
+pub mod domain_lock;
 mod error;
 pub mod external;
 pub mod remote;

@@ -11,7 +11,8 @@ use crate::error::FileError;
 /// `run.json`: what the run is doing or how it ended, written whenever that changes.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct RunRecord {
-    /// `starting`, `running`, `finished`, `interrupted` or `failed: <reason>`.
+    /// `starting`, `running`, `finished`, `interrupted`, `failed: <reason>`, or `abandoned` (set by
+    /// the next run in the domain when this run's launcher was killed).
     pub status: String,
     /// The full error of a failed run.
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -38,8 +38,10 @@ impl Supervisor<'_> {
         let p = &mut self.procs[idx];
         if p.generation == generation && p.pending_since.is_some() && p.status.is_none() {
             p.pending_since = None;
+            // registered with the world before it starts: its commands are the robot's again
             if let Role::Agent(i) = p.role {
-                tell_world(&mut self.procs, &Control::AgentRestarted { robot: i });
+                let pid = p.child.id();
+                tell_world(&mut self.procs, &Control::AgentRestarted { robot: i, pid });
             }
             if let Some(s) = self.procs[idx].stdin.as_mut() {
                 let _ = send_start(s, self.t0);

@@ -11,9 +11,11 @@ use std::time::{Duration, Instant};
 use iceoryx2::config::Config;
 use swarm_runtime::faults::{FaultCounters, FaultEvent};
 use swarm_runtime::ipc;
+use swarm_runtime::launch::Control;
 use swarm_runtime::scenario::{Prepared, Scenario};
 
-use super::child::{children_record, describe, send_start, spawn_child, Event, Proc, Role};
+use super::child::{children_record, describe, send_start, spawn_child, tell_world, Event, Proc, Role};
+use super::domain_lock::{self, DomainLock};
 use super::{external, LaunchError, RunOptions, RunOutcome, RunRecord};
 use crate::error::FileError;
 
@@ -42,6 +44,8 @@ pub(super) struct Supervisor<'a> {
     pub(super) interrupted: bool,
     /// Robots whose agents run on another host (a split run), if any.
     pub(super) remote: Option<&'a super::remote::RemoteAgents>,
+    /// The domain's lock, held to the end of the run (dropped last).
+    _lock: DomainLock,
 }
 
 impl<'a> Supervisor<'a> {
@@ -55,6 +59,16 @@ impl<'a> Supervisor<'a> {
     ) -> Result<Self, LaunchError> {
         let sc = &prep.scenario;
         let cfg = ipc::domain_config(&opts.domain)?;
+        // before anything is created: one run per domain
+        let (lock, dead) = DomainLock::take(&opts.domain, &opts.out)?;
+        if let Some(dir) = dead.and_then(|d| domain_lock::mark_abandoned(&d, &opts.domain)) {
+            eprintln!(
+                "swarm: domain `{}`: the run in {} was abandoned (its launcher died); its run.json now says `{}`",
+                opts.domain,
+                dir.display(),
+                domain_lock::ABANDONED
+            );
+        }
         let stale = ipc::cleanup_stale(&cfg)?;
         if let Some(why) = external::domain_taken(&cfg, sc)? {
             return Err(LaunchError::DomainInUse { domain: opts.domain.clone(), why });
@@ -102,6 +116,7 @@ impl<'a> Supervisor<'a> {
             t0: 0,
             interrupted: false,
             remote,
+            _lock: lock,
         })
     }
 
@@ -241,13 +256,35 @@ impl<'a> Supervisor<'a> {
         LaunchError::FailedToStart { name: p.name.clone(), why: p.status.map(|st| describe(p, st)) }
     }
 
-    /// Sends every child the common start time; `run.json` then says `running`.
+    /// Child `idx` ended (`st`) after it was ready but before the start.
+    fn died_before_start(&mut self, idx: usize, st: std::process::ExitStatus) -> LaunchError {
+        let p = &mut self.procs[idx];
+        p.status = Some(st);
+        LaunchError::DiedBeforeStart { name: p.name.clone(), why: describe(p, st) }
+    }
+
+    /// Sends the world whose commands it takes ([`external::command_owners`]), then every child
+    /// the common start time; `run.json` then says `running`.
     fn start(&mut self) -> Result<(), LaunchError> {
+        let agent_pid = |i: usize| self.procs.iter().find(|p| p.role == Role::Agent(i)).map(|p| p.child.id());
+        let pids = external::command_owners(&self.opts.domain, self.sc, agent_pid)?;
+        tell_world(&mut self.procs, &Control::CommandPublishers { pids });
+        // a child that ended while the others got ready or outside publishers were awaited:
+        // how it ended (not a broken pipe), and nobody starts
+        for idx in 0..self.procs.len() {
+            if let Ok(Some(st)) = self.procs[idx].child.try_wait() {
+                return Err(self.died_before_start(idx, st));
+            }
+        }
         let mut result = Ok(());
-        for p in &mut self.procs {
+        for idx in 0..self.procs.len() {
+            let p = &mut self.procs[idx];
             if let Some(s) = p.stdin.as_mut() {
                 if let Err(e) = send_start(s, self.t0) {
-                    result = Err(LaunchError::SendStart { name: p.name.clone(), error: e });
+                    result = Err(match exit_status_soon(&mut p.child) {
+                        Some(st) => self.died_before_start(idx, st),
+                        None => LaunchError::SendStart { name: p.name.clone(), error: e },
+                    });
                     break;
                 }
                 // keep the pipe open: a child sees EOF only if the launcher dies
@@ -257,6 +294,18 @@ impl<'a> Supervisor<'a> {
         self.record.t0_ns = Some(self.t0);
         self.write_record();
         result
+    }
+}
+
+/// The exit status of `child` if it has ended or ends within 1 s (a closed stdin: it is dying).
+fn exit_status_soon(child: &mut std::process::Child) -> Option<std::process::ExitStatus> {
+    let deadline = Instant::now() + Duration::from_secs(1);
+    loop {
+        match child.try_wait() {
+            Ok(Some(st)) => return Some(st),
+            Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(5)),
+            _ => return None,
+        }
     }
 }
 

@@ -17,11 +17,15 @@ pub enum CommandRejection {
     /// Stamped for a tick that does not exist: off the control-tick grid, ahead of the world's
     /// clock, or (lock-step, a robot the world waits for) not the current tick.
     WrongTick,
+    /// Published by a process other than the one the launcher registered for the robot (its
+    /// agent, the declared outside publisher, or the agent's restart): a stranger that took the
+    /// command slot after its owner died. Found by the world's subscriber, not by [`CommandCheck`].
+    Unauthorised,
 }
 
 impl CommandRejection {
     /// Every reason, in the order of [`CommandRejections`].
-    pub const ALL: [CommandRejection; 3] = [Self::NonFinite, Self::TooLarge, Self::WrongTick];
+    pub const ALL: [CommandRejection; 4] = [Self::NonFinite, Self::TooLarge, Self::WrongTick, Self::Unauthorised];
 
     /// The reason as `stats.json` and `events.json` name it.
     pub fn key(self) -> &'static str {
@@ -29,6 +33,7 @@ impl CommandRejection {
             Self::NonFinite => "nonfinite",
             Self::TooLarge => "too_large",
             Self::WrongTick => "wrong_tick",
+            Self::Unauthorised => "unauthorised",
         }
     }
 
@@ -39,6 +44,7 @@ impl CommandRejection {
             Self::NonFinite => &mut c.nonfinite,
             Self::TooLarge => &mut c.too_large,
             Self::WrongTick => &mut c.wrong_tick,
+            Self::Unauthorised => &mut c.unauthorised,
         };
         *n += 1;
         *n
