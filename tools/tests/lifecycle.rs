@@ -66,8 +66,8 @@ fn unauthorised(dir: &Path, robot: usize) -> u64 {
     w["node"]["commands_rejected"][robot]["unauthorised"].as_u64().unwrap_or(0)
 }
 
-/// A lock-step paper-sim run (no noise, long) with robot 2's agent killed mid-run. With
-/// `restarts` the launcher restarts it and the run goes on 2 s of simulated time; without, the
+/// A paper-sim run (no noise, long) with robot 2's agent killed mid-run. With `restarts`
+/// (realtime) the launcher restarts it and the run goes on 2 s of simulated time; without (lock-step), the
 /// test, as a stranger, takes robot 2's command slot and drives it hard (3 m/s² sideways, within
 /// a_max) until the world has refused 5 of its commands — asserting on every truth sample that
 /// robot 2 never held that acceleration. Returns the run's outcome and options.
@@ -76,7 +76,9 @@ fn stranger_after_kill(tag: &str, restarts: u32) -> (launcher::RunOutcome, RunOp
     sc.noise.enabled = false;
     sc.duration_s = 600.0;
     let prep = sc.prepare().unwrap();
-    let o = RunOptions { restarts, ..opts(Mode::Lockstep, tag) };
+    // a restart is tried in realtime (a lock-step world may give a restarted agent up first)
+    let mode = if restarts > 0 { Mode::Realtime } else { Mode::Lockstep };
+    let o = RunOptions { restarts, ..opts(mode, tag) };
     let dir = o.out.clone();
     let stop = AtomicBool::new(false);
     let out = std::thread::scope(|s| {
@@ -193,13 +195,15 @@ fn a_killed_launchers_run_is_marked_abandoned_by_the_next_run() {
     let pids: Vec<u32> = RunRecord::read(&dir).unwrap().children.iter().map(|c| c.pid).collect();
     kill(first.id(), libc::SIGKILL);
     first.wait().unwrap();
-    wait_for("the children to end", Duration::from_secs(30), || {
-        for &p in &pids {
+    // reaped, not just ended: a zombie's node looks alive to the next run
+    let mut left = pids.clone();
+    wait_for("the children to be reaped", Duration::from_secs(30), || {
+        left.retain(|&p| {
             let mut st = 0;
             // SAFETY: waitpid on our orphaned descendant.
-            unsafe { libc::waitpid(p as i32, &mut st, libc::WNOHANG) };
-        }
-        support::processes_mentioning(&format!("--domain {domain}")).is_empty().then_some(())
+            unsafe { libc::waitpid(p as i32, &mut st, libc::WNOHANG) == 0 }
+        });
+        left.is_empty().then_some(())
     });
     assert_eq!(RunRecord::read(&dir).unwrap().status, "running", "what a killed launcher leaves");
     let next_dir = support::run_dir("abandoned-next");
@@ -318,6 +322,10 @@ fn a_killed_agents_last_answer_is_no_resumption() {
         let cfg = ipc::domain_config(&o.domain).unwrap();
         let node = ipc::create_node(&cfg, "observer").unwrap();
         let subs = [ipc::command_subscriber(&node, 2).unwrap(), ipc::command_subscriber(&node, 3).unwrap()];
+        // connected (a subscriber is connected at its publisher's next send) before the freeze
+        wait_for("the agents' commands", Duration::from_secs(30), || {
+            subs.iter().all(|s| s.latest().unwrap().is_some() || s.last().is_some()).then_some(())
+        });
         let pids = [2, 3].map(|i| child_pid(&dir, &format!("robot_agent-{i}")).unwrap());
         pids.iter().for_each(|&p| kill(p, libc::SIGSTOP));
         wait_for("agents 2 and 3 to stop", Duration::from_secs(10), || {

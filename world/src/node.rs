@@ -247,15 +247,15 @@ impl<'a> WorldNode<'a> {
     }
 
     fn handle(&mut self, c: Control) {
-        let sub = |robot: usize| self.ports.commands.get(robot);
+        let admit = |robot: usize, pid| self.ports.commands.get(robot).map(|s| s.admit(pid));
         match c {
             Control::AgentDied { robot, how } => {
                 // its samples still on the way are neither a resumption nor a stranger's
-                sub(robot).inspect(|s| s.admit(None));
+                admit(robot, None);
                 self.plant.agent_died(robot, &how)
             }
             Control::AgentRestarted { robot, pid } => {
-                sub(robot).inspect(|s| s.admit(Some(pid)));
+                admit(robot, Some(pid));
                 self.plant.agent_restarted(robot)
             }
             // a second start, publishers after the start, or a stop (the inbox turns that into a
