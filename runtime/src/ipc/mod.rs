@@ -62,9 +62,9 @@ pub use error::{IpcError, IpcErrorKind};
 pub use node::{create_node, install_stop_handler, request_stop, stop_flag, stop_requested};
 pub use pacing::{monotonic_ns, set_min_timer_slack, sleep_until, LatePolicy, Pacer, Sleep, Tick, STOP_POLL};
 pub use ports::{
-    command_publisher, command_publisher_pids, command_subscriber, guarded_command_subscriber, neighbors_publisher, neighbors_subscriber, odometry_publisher,
-    odometry_subscriber, recorder_progress_publisher, recorder_progress_subscriber, truth_publisher, truth_subscriber,
-    Message, Refused, TopicPublisher, TopicSubscriber,
+    command_publisher, command_publisher_pids, command_subscriber, guarded_command_subscriber, neighbors_publisher,
+    neighbors_subscriber, odometry_publisher, odometry_subscriber, recorder_progress_publisher,
+    recorder_progress_subscriber, truth_publisher, truth_subscriber, Message, Refused, TopicPublisher, TopicSubscriber,
 };
 pub use record_gate::{GateSync, RecorderGate, RECORDER_TIMEOUT};
 pub use services::{
