@@ -182,12 +182,15 @@ pub fn ready_and_wait_start(args: &super::ChildArgs, now_ns: impl Fn() -> u64) -
     wait_start()
 }
 
+/// Per robot, the process whose commands the world takes ([`ToChild::CommandPublishers`]).
+pub type CommandPids = Vec<Option<u32>>;
+
 /// The world's start: like [`ready_and_wait_start`], but the launcher first sends
 /// [`ToChild::CommandPublishers`] (returned; `None` when standalone: no guard).
 pub fn ready_and_wait_world_start(
     args: &super::ChildArgs,
     now_ns: impl Fn() -> u64,
-) -> Result<(u64, Option<Vec<Option<u32>>>), StartError> {
+) -> Result<(u64, Option<CommandPids>), StartError> {
     if args.standalone {
         return Ok((now_ns(), None));
     }
@@ -196,7 +199,7 @@ pub fn ready_and_wait_world_start(
 }
 
 /// The command publishers, then the start time, from `r` (see [`ready_and_wait_world_start`]).
-pub fn world_start_from<R: Read + ?Sized>(r: &mut R) -> Result<(u64, Option<Vec<Option<u32>>>), StartError> {
+pub fn world_start_from<R: Read + ?Sized>(r: &mut R) -> Result<(u64, Option<CommandPids>), StartError> {
     match read_frame::<_, ToChild>(r) {
         Ok(Some(ToChild::CommandPublishers { pids })) => start_from(r).map(|t0| (t0, Some(pids))),
         Ok(Some(ToChild::Start { t0_ns })) => Ok((t0_ns, None)),
