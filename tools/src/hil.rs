@@ -245,6 +245,9 @@ struct Ports {
     command: Publishers<Command>,
 }
 
+/// How long [`Hil::finish`] waits for the run's processes to stop before its own ports leave.
+const HIL_STOP_WAIT: Duration = Duration::from_secs(3);
+
 /// A running HIL scenario. Not `Send` (iceoryx2 ports belong to the thread that made them).
 pub struct Hil {
     domain: String,
@@ -330,6 +333,34 @@ impl Hil {
 
     fn ports(&self) -> &Ports {
         self.ports.as_ref().expect("ports live until drop")
+    }
+
+    /// After the stop request: waits (at most `limit`) until the world's truth publisher and
+    /// every subscriber of the streams the harness replaced are gone. A process killed without
+    /// cleanup may stay listed: the wait then ends at `limit`.
+    fn wait_for_readers_to_stop(&self, limit: Duration) {
+        use iceoryx2::service::port_factory::PortFactory;
+        let Some(node) = self.node.as_ref() else { return };
+        let gone = || -> Result<bool, HilError> {
+            if ipc::open_truth(node)?.dynamic_config().number_of_publishers() > 0 {
+                return Ok(false);
+            }
+            for &(stream, robot) in &self.replaced {
+                let readers = match stream {
+                    RobotTopic::Odometry => ipc::open_odometry(node, robot)?.dynamic_config().number_of_subscribers(),
+                    RobotTopic::Neighbors => ipc::open_neighbors(node, robot)?.dynamic_config().number_of_subscribers(),
+                    RobotTopic::Command => ipc::open_command(node, robot)?.dynamic_config().number_of_subscribers(),
+                };
+                if readers > 0 {
+                    return Ok(false);
+                }
+            }
+            Ok(true)
+        };
+        let deadline = Instant::now() + limit;
+        while Instant::now() < deadline && !gone().unwrap_or(true) && !self.run_finished() {
+            std::thread::sleep(Duration::from_millis(10));
+        }
     }
 
     /// Every simulated publisher of the run exists (truth, and each robot's streams that are
@@ -566,8 +597,10 @@ impl Hil {
 
     fn teardown(&mut self) -> Result<RunOutcome, HilError> {
         self.stop.store(true, Ordering::SeqCst);
-        // our ports and node leave the domain first: the launcher removes its files only once
-        // no outside node is left
+        // our publishers stay until the run's processes that read them have stopped (an agent
+        // would otherwise see its outside stream lost and report it), then our ports and node
+        // leave the domain: the launcher removes its files only once no outside node is left
+        self.wait_for_readers_to_stop(HIL_STOP_WAIT);
         self.ports = None;
         self.node = None;
         let handle = self.run.get_mut().take();

@@ -70,11 +70,16 @@ impl Supervisor<'_> {
         sort_events(&mut events);
         remove_temporaries(&dir);
         let recording_incomplete = self.finish_recording();
-        // a run whose results cannot be written failed (a full disk: ENOSPC named)
-        let result = result
-            .and_then(|()| Ok(write_merged(&dir, wall, &faults, &all_stats, &events)?))
+        // the merged files are written whatever the run's result (a failed run keeps what its
+        // processes reported); a run whose results cannot be written failed (a full disk:
+        // ENOSPC named), unless it had already failed for its own reason
+        let written = (|| -> Result<(), LaunchError> {
+            write_merged(&dir, wall, &faults, &all_stats, &events)?;
             // Merge the processes' latency histograms into latency.json.
-            .and_then(|()| Ok(swarm_runtime::latency::write_report(&dir, self.sc.robots).map(drop)?));
+            swarm_runtime::latency::write_report(&dir, self.sc.robots)?;
+            Ok(())
+        })();
+        let result = result.and(written);
         let (summary_file, mut note) = results_note(&dir);
         if disk_full(&dir) {
             note.push_str(&format!(
