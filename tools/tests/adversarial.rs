@@ -214,7 +214,7 @@ mod cases2 {
 
 mod config {
     use std::path::PathBuf;
-    use std::process::{Command, Stdio};
+    use std::process::Stdio;
     use std::time::{Duration, Instant};
 
     use super::support;
@@ -226,7 +226,7 @@ mod config {
     fn refused(tag: &str, args: &[&str], want: &[&str]) {
         let domain = support::domain(tag);
         let out = support::run_dir(tag);
-        let mut child = Command::new(env!("CARGO_BIN_EXE_swarm"))
+        let mut child = support::swarm_command()
             .args(["run", "--mode", "lockstep", "--no-record", "--domain", &domain, "--out"])
             .arg(&out)
             .args(args)
@@ -359,14 +359,14 @@ mod config {
 mod exits {
     use std::os::fd::{FromRawFd, OwnedFd};
     use std::os::unix::process::ExitStatusExt;
-    use std::process::{Command, Stdio};
+    use std::process::Stdio;
     use std::time::{Duration, Instant};
 
     use super::support;
 
     pub fn ctrl_c() {
         let (domain, out) = (support::domain("sigint"), support::run_dir("sigint"));
-        let mut child = Command::new(env!("CARGO_BIN_EXE_swarm"))
+        let mut child = support::swarm_command()
             .args(["run", "--duration", "30", "--no-record", "--domain", &domain, "--out"])
             .arg(&out)
             .stdout(Stdio::piped())
@@ -393,7 +393,7 @@ mod exits {
     pub fn soak_verdict() {
         // fewer than 3 windows are too short to judge growth and drift: the verdict is not `ok`
         let (domain, out) = (support::domain("soak-verdict"), support::run_dir("soak-verdict"));
-        let o = Command::new(env!("CARGO_BIN_EXE_swarm"))
+        let o = support::swarm_command()
             .args(["soak", "--duration", "1", "--every", "1", "--domain", &domain, "--out"])
             .arg(&out)
             .output()
@@ -412,7 +412,7 @@ mod exits {
         assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0);
         let (read_end, write_end) = unsafe { (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1])) };
         drop(read_end);
-        let o = Command::new(env!("CARGO_BIN_EXE_swarm"))
+        let o = support::swarm_command()
             .args(["sim", "--duration", "0.5"])
             .stdout(Stdio::from(write_end))
             .stderr(Stdio::piped())
@@ -443,7 +443,7 @@ mod recording {
     /// A realtime run whose recorder is paused (SIGSTOP) 1.5 s: its 64-sample queues overflow.
     fn paused_run(tag: &str, extra: &[&str]) -> std::process::Output {
         let (domain, out) = (support::domain(tag), support::run_dir(tag));
-        let child = Command::new(env!("CARGO_BIN_EXE_swarm"))
+        let child = support::swarm_command()
             .args(["run", "--duration", "4", "--domain", &domain, "--out"])
             .arg(&out)
             .args(extra)
@@ -518,7 +518,7 @@ mod recording {
     /// while the world still runs. Returns the run's output and directory.
     fn killed_recorder_run(tag: &str, mode: &str, duration_s: f64, extra: &[&str]) -> (Output, PathBuf) {
         let (domain, out) = (support::domain(tag), support::run_dir(tag));
-        let child = Command::new(env!("CARGO_BIN_EXE_swarm"))
+        let child = support::swarm_command()
             .args(["run", "--mode", mode, "--duration", &duration_s.to_string(), "--domain", &domain, "--out"])
             .arg(&out)
             .args(extra)
@@ -601,7 +601,7 @@ mod disk {
     use std::ffi::CString;
     use std::os::unix::ffi::OsStrExt;
     use std::path::{Path, PathBuf};
-    use std::process::{Command, Output, Stdio};
+    use std::process::{Output, Stdio};
     use std::time::{Duration, Instant};
 
     use super::support;
@@ -656,7 +656,7 @@ mod disk {
     }
 
     fn run(domain: &str, out: &Path, args: &[&str]) -> std::process::Child {
-        Command::new(env!("CARGO_BIN_EXE_swarm"))
+        support::swarm_command()
             .args(["run", "--domain", domain, "--out"])
             .arg(out)
             .args(args)

@@ -57,7 +57,7 @@ pub fn killed_sensor() {
     // the test's probe on truth (joins the domain first; outside nodes may)
     let probe_node = ipc::create_node(&ipc::domain_config(&domain).unwrap(), "probe").unwrap();
     let probe = ipc::truth_subscriber(&probe_node).unwrap();
-    let mut run = Command::new(env!("CARGO_BIN_EXE_swarm"))
+    let mut run = support::swarm_command()
         .args(["run", "--mode", "lockstep", "--no-record", "--external", "neighbors:0", "--external-timeout", "120"])
         .args(["--domain", &domain])
         .arg("--out")

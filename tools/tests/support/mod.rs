@@ -116,6 +116,13 @@ fn temp_path(tag: &str) -> PathBuf {
     std::env::temp_dir().join(format!("swarm-tmp-{}-{tag}", std::process::id()))
 }
 
+/// `swarm` with the process binaries built first (a fresh clone's `cargo test` builds only the
+/// test's own crate binaries; `swarm run` needs world, relative_sensor and robot_agent).
+pub fn swarm_command() -> std::process::Command {
+    bin_dir();
+    std::process::Command::new(env!("CARGO_BIN_EXE_swarm"))
+}
+
 /// Directory of the process binaries of the profile these tests were built with; builds them
 /// first (`cargo test` builds only the binaries of the package under test).
 pub fn bin_dir() -> PathBuf {
