@@ -18,6 +18,10 @@ use super::frame::Frame;
 use crate::cli::echo::open_sub;
 use crate::launcher::RunRecord;
 
+/// How long a tap opened on a truth service without a publisher waits for one before it takes
+/// the world for gone (the world creates the service and its publisher together).
+const NO_PUBLISHER_GRACE: Duration = Duration::from_millis(500);
+
 /// Subscriptions to a running swarm.
 pub struct Tap {
     _node: Node<IpcService>,
@@ -29,6 +33,7 @@ pub struct Tap {
     cmd: Vec<Option<TopicSubscriber<Command>>>,
     recorder: Option<TopicSubscriber<RecorderProgress>>,
     had_publisher: bool,
+    opened: std::time::Instant,
 }
 
 impl Tap {
@@ -54,7 +59,17 @@ impl Tap {
             odom.push(open_sub::<Odometry>(&node, &format!("swarm/robot/{i}/odometry"), domain, Some(i)).ok());
             cmd.push(open_sub::<Command>(&node, &format!("swarm/robot/{i}/command"), domain, Some(i)).ok());
         }
-        Ok(Tap { _node: node, truth, truth_topic, odom, cmd, recorder, had_publisher: false })
+        let had_publisher = truth_topic.dynamic_config().number_of_publishers() > 0;
+        Ok(Tap {
+            _node: node,
+            truth,
+            truth_topic,
+            odom,
+            cmd,
+            recorder,
+            had_publisher,
+            opened: std::time::Instant::now(),
+        })
     }
 
     /// Waits up to `timeout` for new truth, then receives the newest of everything; the frame
@@ -81,9 +96,13 @@ impl Tap {
         r.last().map(|p| p.lost)
     }
 
-    /// The world's truth publisher has left (after having been there).
+    /// The world's truth publisher has left: after having been there (at the open or in a
+    /// sample), or — a world that stopped before this tap saw it — none came within
+    /// [`NO_PUBLISHER_GRACE`] of the open. The tap must not outstay the world: the launcher
+    /// removes the domain's files only once no node is left.
     pub fn world_left(&self) -> bool {
-        self.had_publisher && self.truth_topic.dynamic_config().number_of_publishers() == 0
+        let seen = self.had_publisher || self.opened.elapsed() > NO_PUBLISHER_GRACE;
+        seen && self.truth_topic.dynamic_config().number_of_publishers() == 0
     }
 }
 
