@@ -65,7 +65,7 @@ impl DomainLock {
             if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
                 let err = std::io::Error::last_os_error();
                 if err.raw_os_error() == Some(libc::EWOULDBLOCK) {
-                    let holder = read_holder(&mut &file);
+                    let holder = wait_for_holder(&file);
                     return Err(LaunchError::DomainLocked { domain: domain.to_string(), lock: path, holder });
                 }
                 return Err(FileError::to("cannot lock", &path)(err).into());
@@ -101,6 +101,23 @@ impl Drop for DomainLock {
         let _ = std::fs::remove_file(&self.path);
     }
 }
+
+/// The holder's record of a lock another launcher holds: it writes it just after it took the
+/// lock, so an empty (or half-written) file is read again, for at most [`HOLDER_WAIT`].
+fn wait_for_holder(file: &std::fs::File) -> Option<Holder> {
+    let began = std::time::Instant::now();
+    loop {
+        let mut f = file;
+        let read = f.rewind().ok().and_then(|()| read_holder(f));
+        if read.is_some() || began.elapsed() >= HOLDER_WAIT {
+            return read;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
+/// How long a refused launcher waits for the holder's record to name it.
+const HOLDER_WAIT: std::time::Duration = std::time::Duration::from_millis(500);
 
 fn read_holder(mut f: impl Read) -> Option<Holder> {
     let mut text = String::new();
