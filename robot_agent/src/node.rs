@@ -225,13 +225,19 @@ fn realtime(
         m.wake.hist.record_ns(tick.jitter_ns);
         // a stalled agent does not even read its inputs
         if !agent.is_stalled(t) {
-            // the stamp window is measured from the clock when the inputs are read: an agent
-            // that woke late on a loaded machine reads the world's newer samples, not the future
-            agent.set_clock(t.max(ipc::monotonic_ns().saturating_sub(t0)));
-            let (got, stopped) = wait_input(&io.nbr, agent, t, Duration::from_nanos(2 * dt_ns))?;
-            if stopped {
+            // the stamp window is measured from the clock at each read: an agent woken late or
+            // preempted on a loaded machine reads the world's newer samples, not the future
+            let clock = |agent: &mut Agent| agent.set_clock(t.max(ipc::monotonic_ns().saturating_sub(t0)));
+            let mut got = 0;
+            let w = ipc::wait_until_all(&[io.nbr.listener()], Duration::from_nanos(2 * dt_ns), |_| {
+                clock(agent);
+                got += ingest(&io.nbr, agent)?;
+                Ok(<Neighbors as Stream>::ready(agent, t))
+            })?;
+            if w.stopped {
                 break;
             }
+            clock(agent);
             m.stats.received += got + ingest(&io.odom, agent)?;
         }
         act(agent, t, &io.cmd, m)?;
