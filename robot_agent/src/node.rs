@@ -132,13 +132,17 @@ fn lockstep(
         external_neighbors: sc.is_external(RobotTopic::Neighbors, i),
         live,
     };
+    // the world's clock as this agent knows it: its simulated streams, read again before each
+    // sample of an outside stream is judged (see `ingest_after`)
+    let odom_clock = |agent: &mut Agent| if waits.external_odometry { Ok(0) } else { ingest(&io.odom, agent) };
+    let nbr_clock = |agent: &mut Agent| if waits.external_neighbors { Ok(0) } else { ingest(&io.nbr, agent) };
     while !stop.load(Ordering::SeqCst) {
         ipc::wait_any(&listeners, Duration::from_millis(100))?;
         let woke = ipc::monotonic_ns();
-        m.stats.received += ingest(&io.odom, agent)? + ingest(&io.nbr, agent)?;
+        m.stats.received += waits.ingest(&io.odom, agent, &nbr_clock)? + waits.ingest(&io.nbr, agent, &odom_clock)?;
         let Some(t) = agent.pending_tick() else { continue };
-        let (n_o, stop_o) = waits.input(&io.odom, agent, t)?;
-        let (n_n, stop_n) = waits.input(&io.nbr, agent, t)?;
+        let (n_o, stop_o) = waits.input(&io.odom, agent, t, &nbr_clock)?;
+        let (n_n, stop_n) = waits.input(&io.nbr, agent, t, &odom_clock)?;
         m.stats.received += n_o + n_n;
         if stop_o || stop_n {
             break;
@@ -167,13 +171,16 @@ impl Waits {
     /// Waits for what tick `t` needs of `sub`'s stream. An outside stream found without a living
     /// publisher is marked lost (its `stream_lost` event goes to the launcher at once). Returns
     /// the samples received and whether a stop was requested.
-    fn input<T: Stream>(&self, sub: &TopicSubscriber<T>, agent: &mut Agent, t: u64) -> anyhow::Result<(u64, bool)> {
-        let external = match T::TOPIC {
-            RobotTopic::Odometry => self.external_odometry,
-            _ => self.external_neighbors,
-        };
-        if !external {
-            return wait_input(sub, agent, t, NO_DEADLINE);
+    /// `clock` reads the agent's other input stream if it is simulated ([`Waits::ingest`]).
+    fn input<T: Stream>(
+        &self,
+        sub: &TopicSubscriber<T>,
+        agent: &mut Agent,
+        t: u64,
+        clock: Clock,
+    ) -> anyhow::Result<(u64, bool)> {
+        if !self.is_external::<T>() {
+            return wait_input(sub, agent, t, NO_DEADLINE, None);
         }
         // lost and still without a living publisher: take what is there, no wait
         let gone = agent.is_lost(T::TOPIC) && !sub.publisher_alive();
@@ -182,7 +189,7 @@ impl Waits {
         let mut got = 0;
         loop {
             let left = timeout.saturating_sub(began.elapsed());
-            let (n, stopped) = wait_input(sub, agent, t, left.min(LIVENESS_EVERY))?;
+            let (n, stopped) = wait_input(sub, agent, t, left.min(LIVENESS_EVERY), Some(clock))?;
             got += n;
             if stopped || T::ready(agent, t) {
                 return Ok((got, stopped));
@@ -200,6 +207,53 @@ impl Waits {
                 return Ok((got, false));
             }
         }
+    }
+
+    /// Is `T`'s stream an outside one?
+    fn is_external<T: Stream>(&self) -> bool {
+        match T::TOPIC {
+            RobotTopic::Odometry => self.external_odometry,
+            _ => self.external_neighbors,
+        }
+    }
+
+    /// Offers every newly received sample of `sub`'s stream: an outside one through
+    /// [`ingest_after`] with `clock`, a simulated one as it comes.
+    fn ingest<T: Stream>(&self, sub: &TopicSubscriber<T>, agent: &mut Agent, clock: Clock) -> Result<u64, IpcError> {
+        if self.is_external::<T>() {
+            ingest_after(sub, agent, clock)
+        } else {
+            ingest(sub, agent)
+        }
+    }
+}
+
+/// Reads the agent's simulated input stream (none: 0), the clock an outside stream's samples are
+/// judged against in lock-step.
+type Clock<'c> = &'c dyn Fn(&mut Agent) -> Result<u64, IpcError>;
+
+/// Lock-step, an outside stream: each of its samples is offered after `clock` has read the
+/// agent's simulated stream, so the stamp window (`Agent::horizon_ns`) is measured from the
+/// world's clock as it was when the sample arrived, not as it was when a preempted agent last
+/// looked. The world publishes a step's odometry before its truth, and an outside sensor answers
+/// the truth, so its sample of tick t never finds the agent without the odometry of t — which
+/// matters once the robot passed: the world no longer waits for its agent and may be ticks
+/// ahead of it. (An outside odometry stream is judged against the simulated neighbours, which
+/// the relative sensor publishes after the truth: that clock may lag by the sensor's latency.)
+/// Returns how many samples of both streams were received.
+fn ingest_after<T: Stream>(sub: &TopicSubscriber<T>, agent: &mut Agent, clock: Clock) -> Result<u64, IpcError> {
+    let mut ticked = 0;
+    let mut failed = None;
+    let n = sub.drain(|s| {
+        match clock(agent) {
+            Ok(k) => ticked += k,
+            Err(e) => drop(failed.get_or_insert(e)),
+        }
+        T::offer(agent, s)
+    })?;
+    match failed {
+        Some(e) => Err(e),
+        None => Ok(n as u64 + ticked),
     }
 }
 
@@ -293,16 +347,21 @@ fn ingest<T: Stream>(sub: &TopicSubscriber<T>, agent: &mut Agent) -> Result<u64,
 
 /// Waits until `sub`'s stream has delivered what tick `t` needs (or a rejected sample), for at
 /// most `timeout` (a silent stream gets the full time, so a slow publisher is never skipped for
-/// being slow). Returns the samples received and whether a stop was requested meanwhile.
+/// being slow); an outside stream's samples are judged against `clock` ([`ingest_after`]).
+/// Returns the samples received and whether a stop was requested meanwhile.
 fn wait_input<T: Stream>(
     sub: &TopicSubscriber<T>,
     agent: &mut Agent,
     t: u64,
     timeout: Duration,
+    clock: Option<Clock>,
 ) -> anyhow::Result<(u64, bool)> {
     let mut got = 0;
     let w = ipc::wait_until_all(&[sub.listener()], timeout, |_| {
-        got += ingest(sub, agent)?;
+        got += match clock {
+            Some(clock) => ingest_after(sub, agent, clock)?,
+            None => ingest(sub, agent)?,
+        };
         Ok(T::ready(agent, t))
     })?;
     Ok((got, w.stopped))

@@ -13,7 +13,7 @@ use swarm_runtime::ipc::RobotTopic;
 use swarm_runtime::msg::{
     Command as Cmd, Header, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE, FLAG_FALLBACK_HOLD, NEIGHBOR_CAPACITY,
 };
-use swarm_runtime::scenario::{Scenario, Source};
+use swarm_runtime::scenario::{Scenario, Source, StartSpec};
 use swarm_tools::hil::Hil;
 use swarm_tools::launcher::{self, Mode, RunOptions};
 use swarm_tools::sim;
@@ -254,6 +254,67 @@ fn malformed_samples_are_rejected_counted_and_survived() {
     // the agents survived to the end (the run was stopped by the harness, not by a failure)
     assert!(out.run.interrupted);
     assert!(out.stats("robot_agent-0").unwrap().loops >= 24);
+    assert_clean(&domain);
+}
+
+/// Once robot 0 passed, the world no longer waits for its agent and runs ticks ahead of it; an
+/// outside sensor answering the newest truth then stamps samples past the world's clock as the
+/// agent last read it (CI's fresh clone: `1 ahead` with the Python sensor). The agent judges each
+/// sample against the world's clock as it was when the sample arrived (the odometry, which the
+/// world publishes before the truth the sensor answers): an honest sensor is never `ahead`.
+#[test]
+fn an_outside_sensor_ahead_of_an_idle_agent_is_never_rejected() {
+    let domain = support::domain("hil-idle");
+    let mut sc = quiet_scenario(6.0);
+    // robot 0 starts 0.3 m before the finishing line, the others at their usual places
+    let prep = sc.prepare().unwrap();
+    let mut positions: Vec<[f64; 2]> = prep.starts.iter().map(|p| [p.x, p.y]).collect();
+    let near_end = prep.tube.point(prep.tube.length() - 0.3);
+    positions[0] = [near_end.x, near_end.y];
+    sc.start = StartSpec::Positions { positions };
+    let hil = Hil::builder(sc)
+        .replace(RobotTopic::Neighbors, 0)
+        .bin_dir(support::bin_dir())
+        .domain(&domain)
+        .launch()
+        .unwrap();
+    let period = hil.period_ns();
+    let truth_sub = hil.truth_subscriber().unwrap();
+    // while robot 0 is active the world waits at every tick for its command: one answer per tick
+    let passed_at = loop {
+        let truth = hil.next_tick().unwrap();
+        if truth.robots[0].active & FLAG_ACTIVE == 0 {
+            break truth.header.sample_time_ns;
+        }
+        hil.publish_neighbors(0, hil.sense(&truth, 0)).unwrap();
+        assert!(truth.header.sample_time_ns < 4_000_000_000, "robot 0 did not pass");
+    };
+    // then a slower sensor: the newest truth on every third tick, the world runs on meanwhile
+    let mut last = passed_at;
+    let mut answered = 0;
+    while last < passed_at + 60 * period {
+        truth_sub.wait(Duration::from_millis(50)).unwrap();
+        let mut newest = None;
+        truth_sub
+            .drain(|tr| {
+                let t = tr.header.sample_time_ns;
+                if t > last && t % (3 * period) == 0 {
+                    newest = Some(*tr);
+                }
+            })
+            .unwrap();
+        if let Some(truth) = newest {
+            hil.publish_neighbors(0, hil.sense(&truth, 0)).unwrap();
+            answered += 1;
+            last = truth.header.sample_time_ns;
+        }
+    }
+    drop(truth_sub);
+    let out = hil.finish().unwrap();
+    assert!(answered >= 5, "{answered} samples after robot 0 passed");
+    let a0 = &out.stats("robot_agent-0").expect("agent 0 stats").agent().expect("agent figures").counters;
+    assert_eq!((a0.neighbors.rejected, a0.neighbors.rejected_ahead), (0, 0), "{:?}", out.run.input_report);
+    assert!(out.run.input_report.is_empty(), "{:?}", out.run.input_report);
     assert_clean(&domain);
 }
 
