@@ -2,7 +2,7 @@
 //!
 //! The recorder (`swarm record`, started by `swarm run` like the other children) subscribes to
 //! truth and to every robot's odometry, neighbours and command, and writes each sample's bytes
-//! straight from shared memory into the MCAP chunk: encoding `ros1`, schemas `ros1msg` from
+//! into the MCAP chunk: encoding `ros1`, schemas `ros1msg` from
 //! [`swarm_runtime::schema`], one channel per service (topic = service name). A message's
 //! `log_time` is the run's wall-clock start (Unix ns) plus the sample time (simulated ns since
 //! the start), so a viewer's timeline reads as the date of the run; its `publish_time` the
@@ -13,9 +13,13 @@
 //! gives what was recorded and lost.
 //!
 //! Keeping up: every queue it drains is latest-value with safe overflow, so the recorder never
-//! blocks a publisher. In realtime it drains every [`REALTIME_DRAIN`] (the per-step queues hold
-//! 64 ms) at a lowered CPU priority; in lockstep the world waits for its progress reports
-//! ([`swarm_runtime::ipc::RecorderGate`]) so that nothing is lost. Gaps in a publisher's sequence
+//! blocks a publisher. One thread drains the shared-memory queues (in realtime every
+//! [`REALTIME_DRAIN`]; the per-step queues hold 64 ms) into a queue of [`WRITE_QUEUE_S`] of the
+//! run's traffic, copying each sample out; a writer thread writes the file (Foxglove view, chunk
+//! compression, flushes), in realtime at a lowered CPU priority, so a writer held up by a busy
+//! machine or a slow disk does not let the shared-memory queues overflow. In lockstep the world
+//! waits for the drain thread's progress reports ([`swarm_runtime::ipc::RecorderGate`]) and a
+//! full writer queue holds those back, so that nothing is lost. Gaps in a publisher's sequence
 //! numbers are counted as lost and reported.
 //!
 //! Dying: the recorder ends a chunk and flushes it every [`FLUSH_EVERY`], so that a recorder
@@ -50,8 +54,12 @@ pub const REALTIME_DRAIN: Duration = Duration::from_millis(10);
 /// How often the recorder ends its chunk and flushes the file (wall time): what a killed
 /// recorder can lose at most.
 pub const FLUSH_EVERY: Duration = Duration::from_millis(500);
-/// CPU niceness of a realtime recorder (it yields to the world, the sensor and the agents).
+/// CPU niceness of a realtime recorder's writer thread (it yields to the world, the sensor and
+/// the agents; the thread that drains the shared-memory queues keeps the normal priority).
 pub const REALTIME_NICE: i32 = 10;
+/// How much of the run's traffic (s) the queue between the draining thread and the writer
+/// thread holds: a writer held up longer than that (realtime) loses samples, counted as lost.
+pub const WRITE_QUEUE_S: f64 = 0.5;
 
 /// Which channel a message belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]

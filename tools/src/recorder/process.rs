@@ -5,7 +5,10 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::Arc;
+use std::thread::JoinHandle;
 use std::time::Duration;
 
 use anyhow::{anyhow, bail};
@@ -19,7 +22,7 @@ use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, RecorderProgress, Truth};
 use swarm_runtime::scenario::Scenario;
 
-use super::{McapRecorder, RecordError, Topic, FLUSH_EVERY, REALTIME_DRAIN, REALTIME_NICE, RECORD_FILE};
+use super::{McapRecorder, RecordError, Topic, FLUSH_EVERY, REALTIME_DRAIN, REALTIME_NICE, RECORD_FILE, WRITE_QUEUE_S};
 
 type IpcService = iceoryx2::prelude::ipc::Service;
 type FileRecorder = McapRecorder<BufWriter<File>>;
@@ -45,14 +48,12 @@ struct Passes {
     max_ns: u64,
     sum_ns: u64,
     truth_backlog_max: u64,
-    /// When the next chunk goes to the file (CLOCK_MONOTONIC ns).
-    next_flush_ns: u64,
 }
 
-/// Receives every sample waiting on `sub`, zero-copy, and hands it to `f`; returns how many.
+/// Receives every sample waiting on `sub` and hands it to `f`; returns how many.
 fn drain<T: Message>(
     sub: &Subscriber<IpcService, T, ()>,
-    mut f: impl FnMut(&T) -> Result<(), RecordError>,
+    mut f: impl FnMut(&T) -> anyhow::Result<()>,
 ) -> anyhow::Result<u64> {
     let mut n = 0;
     while let Some(s) = sub.receive().map_err(|e| anyhow!("receiving a sample: {e:?}"))? {
@@ -60,6 +61,103 @@ fn drain<T: Message>(
         n += 1;
     }
     Ok(n)
+}
+
+/// A sample copied out of shared memory for the writer thread (the large ones boxed).
+enum Owned {
+    Truth(Box<Truth>),
+    Odometry(usize, Odometry),
+    Neighbors(usize, Box<Neighbors>),
+    Command(usize, Command),
+}
+
+/// What the writer has written so far, for the progress reports of the receiving thread.
+#[derive(Default)]
+struct Written {
+    messages: AtomicU64,
+    lost: AtomicU64,
+}
+
+/// The receiving side's end of the queue to the writer thread. Lock-step: a full queue blocks
+/// the receiver (it then reports no progress, so the world waits: nothing is lost). Realtime: a
+/// full queue (the writer more than [`WRITE_QUEUE_S`] behind) drops the sample, which the writer
+/// then counts as lost from the gap in the publisher's sequence numbers.
+struct ToWriter {
+    tx: SyncSender<Owned>,
+    block: bool,
+}
+
+impl ToWriter {
+    fn send(&self, s: Owned) -> anyhow::Result<()> {
+        let gone = || anyhow!("the recorder's writer thread stopped");
+        if self.block {
+            return self.tx.send(s).map_err(|_| gone());
+        }
+        match self.tx.try_send(s) {
+            Ok(()) | Err(TrySendError::Full(_)) => Ok(()),
+            Err(TrySendError::Disconnected(_)) => Err(gone()),
+        }
+    }
+}
+
+/// Queue length for [`WRITE_QUEUE_S`] of the run's traffic: per physics step one truth, one
+/// odometry and one neighbours sample per robot, and the commands of the control ticks.
+fn queue_len(sc: &Scenario) -> usize {
+    let steps = (WRITE_QUEUE_S / sc.timing.physics_dt_s).ceil().max(1.0) as usize;
+    let ticks = (WRITE_QUEUE_S / sc.timing.control_period_s).ceil().max(1.0) as usize;
+    steps * (1 + 2 * sc.robots) + ticks * sc.robots
+}
+
+/// The writer thread: writes every queued sample into the MCAP file, ends and flushes a chunk
+/// every [`FLUSH_EVERY`], until the receiving side hangs up; returns the recorder to finish.
+/// `nice`: lower this thread's CPU priority (realtime: the writing, chunk compression included,
+/// yields to the swarm; the receiving thread does not, so a busy machine delays the file, not
+/// the draining of the shared-memory queues).
+fn spawn_writer(
+    mut rec: FileRecorder,
+    rx: Receiver<Owned>,
+    written: Arc<Written>,
+    nice: bool,
+) -> std::io::Result<JoinHandle<anyhow::Result<FileRecorder>>> {
+    std::thread::Builder::new().name("recorder-writer".into()).spawn(move || {
+        if nice {
+            // SAFETY: plain setpriority(2); with who = 0 Linux applies it to the calling thread.
+            unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, REALTIME_NICE) };
+        }
+        let mut next_flush = ipc::monotonic_ns() + FLUSH_EVERY.as_nanos() as u64;
+        let mut since_count = 0u32;
+        loop {
+            match rx.recv_timeout(FLUSH_EVERY) {
+                Ok(s) => {
+                    write_owned(&mut rec, &s)?;
+                    since_count += 1;
+                }
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => break,
+            }
+            let now = ipc::monotonic_ns();
+            if since_count >= 256 || now >= next_flush {
+                written.messages.store(rec.messages(), Ordering::Relaxed);
+                written.lost.store(rec.lost(), Ordering::Relaxed);
+                since_count = 0;
+            }
+            if now >= next_flush {
+                rec.flush()?;
+                next_flush = now + FLUSH_EVERY.as_nanos() as u64;
+            }
+        }
+        rec.flush()?;
+        Ok(rec)
+    })
+}
+
+fn write_owned(rec: &mut FileRecorder, s: &Owned) -> Result<(), RecordError> {
+    match s {
+        Owned::Truth(t) => rec.write(Topic::Truth, t.as_ref()),
+        Owned::Odometry(i, m) => rec.write(Topic::Odometry(*i), m),
+        Owned::Neighbors(i, m) => rec.write(Topic::Neighbors(*i), m.as_ref()),
+        Owned::Command(i, m) => rec.write(Topic::Command(*i), m),
+    }
 }
 
 /// The `swarm record` process: see the module documentation.
@@ -77,15 +175,22 @@ pub fn run_recorder(args: &ChildArgs) -> anyhow::Result<()> {
 
     let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
     rec.set_log_anchor(crate::live::unix_ns_at(t0));
-    if !args.lockstep {
-        // SAFETY: plain setpriority(2) on this process.
-        unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, REALTIME_NICE) };
-    }
+    let written = Arc::new(Written::default());
+    let (tx, rx) = mpsc::sync_channel(queue_len(&sc));
+    let writer = spawn_writer(rec, rx, written.clone(), !args.lockstep)
+        .map_err(|e| anyhow!("cannot start the recorder's writer thread: {e}"))?;
     let started = ipc::monotonic_ns();
     let mut stats = ProcessStats::new("recorder", NodeStats::Recorder(RecorderStats::default()));
     let timeout = if args.lockstep { ipc::STOP_POLL } else { REALTIME_DRAIN };
     let mut passes = Passes::default();
-    ports.record_until(stop, timeout, &mut rec, &mut stats, &mut passes).map_err(|e| on_file(e, &path))?;
+    let to = ToWriter { tx, block: args.lockstep };
+    let received = ports.record_until(stop, timeout, &to, &written, &mut stats, &mut passes);
+    drop(to); // the writer writes what is queued, then ends
+    let rec = match writer.join() {
+        Ok(r) => r.map_err(|e| on_file(e, &path))?,
+        Err(_) => bail!("the recorder's writer thread panicked"),
+    };
+    received?; // a receive error once the file is safe
     let wall = (ipc::monotonic_ns() - started) as f64 * 1e-9;
     finish(rec, &path, mode, stats, &passes, wall, args).map_err(|e| on_file(e, &path))
 }
@@ -107,13 +212,15 @@ impl Ports {
         Ok(Ports { truth, odom, nbrs, cmds, progress, wake, wake_name, _node: node })
     }
 
-    /// Drains every queue each time the world wakes the recorder (or every `timeout`) until
-    /// the stop flag, then once more; reports its progress after each pass.
+    /// Drains every queue into the writer's queue each time the world wakes the recorder (or
+    /// every `timeout`) until the stop flag, then once more; reports its progress after each
+    /// pass (the newest truth taken off shared memory; what the writer has written so far).
     fn record_until(
         &self,
         stop: &AtomicBool,
         timeout: Duration,
-        rec: &mut FileRecorder,
+        to: &ToWriter,
+        written: &Written,
         stats: &mut ProcessStats,
         p: &mut Passes,
     ) -> anyhow::Result<()> {
@@ -126,21 +233,16 @@ impl Ports {
                 }
             }
             let begin = ipc::monotonic_ns();
-            stats.received += self.pass(rec, p)?;
+            stats.received += self.pass(to, p)?;
             let took = ipc::monotonic_ns() - begin;
             p.max_ns = p.max_ns.max(took);
             p.sum_ns += took;
             stats.loops += 1;
-            let now = ipc::monotonic_ns();
-            if now >= p.next_flush_ns {
-                rec.flush()?;
-                p.next_flush_ns = now + FLUSH_EVERY.as_nanos() as u64;
-            }
             if p.newest_truth.is_some() && p.newest_truth != p.reported {
                 let progress = RecorderProgress {
                     header: Header { sample_time_ns: p.newest_truth.unwrap_or(0), ..Default::default() },
-                    messages: rec.messages(),
-                    lost: rec.lost(),
+                    messages: written.messages.load(Ordering::Relaxed),
+                    lost: written.lost.load(Ordering::Relaxed),
                 };
                 self.progress.publish(progress)?;
                 stats.published += 1;
@@ -152,19 +254,19 @@ impl Ports {
         }
     }
 
-    /// One pass over every queue; returns how many samples it recorded.
-    fn pass(&self, rec: &mut FileRecorder, p: &mut Passes) -> anyhow::Result<u64> {
+    /// One pass over every queue; returns how many samples it took.
+    fn pass(&self, to: &ToWriter, p: &mut Passes) -> anyhow::Result<u64> {
         // truth first: a report for its newest sample time covers everything published before
         let newest = &mut p.newest_truth;
         let mut got = drain(self.truth.subscriber(), |t| {
             *newest = Some(t.header.sample_time_ns);
-            rec.write(Topic::Truth, t)
+            to.send(Owned::Truth(Box::new(*t)))
         })?;
         p.truth_backlog_max = p.truth_backlog_max.max(got);
         for i in 0..self.odom.len() {
-            got += drain(self.odom[i].subscriber(), |m: &Odometry| rec.write(Topic::Odometry(i), m))?;
-            got += drain(self.nbrs[i].subscriber(), |m: &Neighbors| rec.write(Topic::Neighbors(i), m))?;
-            got += drain(self.cmds[i].subscriber(), |m: &Command| rec.write(Topic::Command(i), m))?;
+            got += drain(self.odom[i].subscriber(), |m: &Odometry| to.send(Owned::Odometry(i, *m)))?;
+            got += drain(self.nbrs[i].subscriber(), |m: &Neighbors| to.send(Owned::Neighbors(i, Box::new(*m))))?;
+            got += drain(self.cmds[i].subscriber(), |m: &Command| to.send(Owned::Command(i, *m)))?;
         }
         Ok(got)
     }
@@ -215,4 +317,47 @@ fn finish(
     stats.finish(wall);
     stats.write(&args.stats_path("recorder")).map_err(|err| anyhow!("cannot write statistics: {err}"))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn odom(seq: u64) -> Owned {
+        Owned::Odometry(0, Odometry { header: Header { seq, ..Default::default() }, ..Default::default() })
+    }
+
+    #[test]
+    fn the_writer_queue_holds_half_a_second_of_the_runs_traffic() {
+        let mut sc = Scenario::paper_sim();
+        sc.robots = 10;
+        // 500 physics steps (truth + 10 odometry + 10 neighbours) and 25 control ticks of 10 commands
+        assert_eq!(queue_len(&sc), 500 * 21 + 25 * 10);
+    }
+
+    #[test]
+    fn realtime_drops_when_the_writer_is_behind_lockstep_waits() {
+        let (tx, rx) = mpsc::sync_channel(2);
+        let rt = ToWriter { tx, block: false };
+        for k in 0..5 {
+            rt.send(odom(k)).unwrap(); // the 3rd to 5th find the queue full: dropped, no error
+        }
+        let seqs: Vec<u64> =
+            rx.try_iter().map(|s| if let Owned::Odometry(_, o) = s { o.header.seq } else { 99 }).collect();
+        assert_eq!(seqs, [0, 1], "the writer sees a gap: 3 lost");
+
+        let (tx, rx) = mpsc::sync_channel(1);
+        let ls = ToWriter { tx, block: true };
+        let reader = std::thread::spawn(move || rx.iter().count());
+        for k in 0..100 {
+            ls.send(odom(k)).unwrap(); // blocks until the writer took the previous one
+        }
+        drop(ls);
+        assert_eq!(reader.join().unwrap(), 100, "lock-step loses nothing");
+
+        let (tx, rx) = mpsc::sync_channel(1);
+        drop(rx);
+        let err = ToWriter { tx, block: false }.send(odom(0)).unwrap_err();
+        assert!(err.to_string().contains("writer thread stopped"), "{err}");
+    }
 }
