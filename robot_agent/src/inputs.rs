@@ -63,16 +63,21 @@ pub enum Rejection {
     WrongSource,
     /// `header.sample_time_ns` is past the acceptance horizon (a stamp from the future).
     Ahead,
+    /// Published by a process the launcher did not register for the stream (a stranger in the
+    /// freed slot of a dead publisher); counted by [`StreamGuard::refuse_unauthorised`], the
+    /// sample itself never reaches the guard.
+    Unauthorised,
 }
 
 impl Rejection {
     /// Every reason, in report order.
-    pub const ALL: [Rejection; 5] = [
+    pub const ALL: [Rejection; 6] = [
         Rejection::NonFinite,
         Rejection::CountAboveCapacity,
         Rejection::TimeBackwards,
         Rejection::WrongSource,
         Rejection::Ahead,
+        Rejection::Unauthorised,
     ];
 
     /// Short name (`nonfinite`, …), as `StreamCounters::rejections` names the reasons.
@@ -83,6 +88,7 @@ impl Rejection {
             Rejection::TimeBackwards => "backwards",
             Rejection::WrongSource => "wrong_source",
             Rejection::Ahead => "ahead",
+            Rejection::Unauthorised => "unauthorised",
         }
     }
 }
@@ -193,6 +199,8 @@ pub struct StreamGuard<T: Input> {
     pub lost_events: u64,
     /// Tick time (ns) at which it was first found so.
     pub first_lost_ns: Option<u64>,
+    /// Lock-step, an outside stream: ticks whose wait ran out the input timeout.
+    pub timed_out: u64,
     /// Ticks that used a stale sample.
     pub stale_ticks: u64,
     /// Ticks at which the stream was not usable (rejected, silent or missing).
@@ -216,6 +224,7 @@ impl<T: Input> StreamGuard<T> {
             first_silent_ns: None,
             lost_events: 0,
             first_lost_ns: None,
+            timed_out: 0,
             stale_ticks: 0,
             unusable_ticks: 0,
         }
@@ -251,6 +260,19 @@ impl<T: Input> StreamGuard<T> {
                 Err(r)
             }
         }
+    }
+
+    /// `n` samples from a process not registered for the stream (a stranger): counted as
+    /// received and rejected ([`Rejection::Unauthorised`]), nothing else. They never become the
+    /// reference for later samples, and they neither close nor announce a tick.
+    pub fn refuse_unauthorised(&mut self, n: u64) {
+        self.received += n;
+        *self.rejected.entry(Rejection::Unauthorised).or_insert(0) += n;
+    }
+
+    /// A valid sample arrived since the last tick closed.
+    pub fn arrived_since_tick(&self) -> bool {
+        self.arrived
     }
 
     /// The newest accepted sample.
@@ -353,10 +375,12 @@ impl<T: Input> StreamGuard<T> {
             rejected_backwards: by(Rejection::TimeBackwards),
             rejected_wrong_source: by(Rejection::WrongSource),
             rejected_ahead: by(Rejection::Ahead),
+            rejected_unauthorised: by(Rejection::Unauthorised),
             silent: self.silent_events,
             silent_first_s: self.first_silent_ns.map(|t| t as f64 * 1e-9),
             lost: self.lost_events,
             lost_first_s: self.first_lost_ns.map(|t| t as f64 * 1e-9),
+            timed_out: self.timed_out,
             stale: self.stale_ticks,
             unusable: self.unusable_ticks,
         }
@@ -458,6 +482,20 @@ mod tests {
         assert_eq!(g.newest_time(), Some(60));
         let c = g.counters();
         assert_eq!((c.rejected, c.rejected_ahead, c.rejected_backwards), (2, 2, 0));
+    }
+
+    #[test]
+    fn a_strangers_samples_are_counted_and_neither_close_nor_set_the_reference() {
+        let mut g = StreamGuard::<Neighbors>::new(0);
+        g.offer(&nb(0, 20, 1)).unwrap();
+        assert_eq!(g.end_tick(20, Some(20)), StreamState::Fresh);
+        g.refuse_unauthorised(3);
+        assert!(!g.rejected_since_tick() && !g.arrived_since_tick(), "a stranger does not close the tick");
+        assert_eq!(g.newest_time(), Some(20));
+        assert_eq!(g.end_tick(40, Some(40)), StreamState::Stale);
+        let c = g.counters();
+        assert_eq!((c.received, c.rejected, c.rejected_unauthorised), (4, 3, 3));
+        assert_eq!(c.rejections()[5], ("unauthorised", 3));
     }
 
     #[test]

@@ -7,10 +7,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{ensure, Context};
-use swarm_runtime::ipc::{self, IpcError, LatePolicy, Message, Pacer, TopicPublisher, TopicSubscriber};
+use swarm_runtime::faults::FaultKind;
+use swarm_runtime::ipc::{self, IpcError, LatePolicy, Message, Pacer, PubSubFactory, TopicPublisher, TopicSubscriber};
 use swarm_runtime::latency::{ProcessLatency, WakeJitter};
 use swarm_runtime::launch::stats::{AgentStats, NodeStats};
-use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
+use swarm_runtime::launch::{self, ChildArgs, InputPids, ProcessStats};
 use swarm_runtime::msg::{Command, Neighbors, Odometry, FLAG_NO_COMMAND};
 use swarm_runtime::scenario::{RobotTopic, Scenario};
 
@@ -39,15 +40,20 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
         nbr: ipc::neighbors_subscriber(&node, i)?,
         cmd: ipc::command_publisher(&node, i)?,
     };
-    let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    let (t0, publishers) = launch::ready_and_wait_agent_start(args, ipc::monotonic_ns)?;
+    // launched: each input stream only from the process the launcher registered for it
+    let ports = match publishers {
+        Some(p) => ports.guarded(p, ipc::open_odometry(&node, i)?, ipc::open_neighbors(&node, i)?),
+        None => ports,
+    };
     let _inbox = (!args.standalone).then(launch::ControlInbox::spawn);
     let loop_cpu = launch::cpu_times();
     let started = ipc::monotonic_ns();
     let period_ns = ns(sc.timing.control_period_s);
     let mut agent = Agent::new(&prep, i, args.lockstep);
-    let mut m = Meter::new(&name, period_ns);
+    let mut m = Meter::new(&name, period_ns, !args.standalone);
     if args.lockstep {
-        lockstep(&ports, &mut agent, &mut m, (&sc, !args.standalone), stop)?;
+        lockstep(&ports, &mut agent, &mut m, &sc, stop)?;
     } else {
         realtime(&ports, &mut agent, &mut m, t0, (period_ns, sc.timing.dt_ns()))?;
     }
@@ -65,6 +71,19 @@ struct Ports {
     cmd: TopicPublisher<Command>,
 }
 
+impl Ports {
+    /// The input subscribers guarded ([`TopicSubscriber::guarded`]; `odom` and `nbr`: their
+    /// services): the odometry and the neighbours are taken only from the processes in `p`
+    /// (docs/CONTRACT.md "Who may feed an agent"); a stranger's samples are counted as
+    /// `unauthorised` ([`count_strangers`]).
+    fn guarded(self, p: InputPids, odom: PubSubFactory<Odometry>, nbr: PubSubFactory<Neighbors>) -> Self {
+        let (odom, nbr) = (self.odom.guarded(odom), self.nbr.guarded(nbr));
+        odom.admit(p.odometry);
+        nbr.admit(p.neighbors);
+        Self { odom, nbr, cmd: self.cmd }
+    }
+}
+
 /// What the process measures: its statistics, the wake jitter, compute times, pacer skips.
 struct Meter {
     stats: ProcessStats,
@@ -72,12 +91,29 @@ struct Meter {
     compute_sum: u64,
     compute_max: u64,
     skipped_ticks: u64,
+    /// Tell the launcher about the agent's input events as they happen (not standalone).
+    live: bool,
+    /// The agent's events up to here were looked at by [`Meter::announce`].
+    announced: usize,
 }
 
 impl Meter {
-    fn new(name: &str, period_ns: u64) -> Self {
+    fn new(name: &str, period_ns: u64, live: bool) -> Self {
         let stats = ProcessStats::new(name, NodeStats::Agent(AgentStats::default()));
-        Self { stats, wake: WakeJitter::new(period_ns), compute_sum: 0, compute_max: 0, skipped_ticks: 0 }
+        let wake = WakeJitter::new(period_ns);
+        Self { stats, wake, compute_sum: 0, compute_max: 0, skipped_ticks: 0, live, announced: 0 }
+    }
+
+    /// Sends the launcher the agent's new input events (a stream lost or silent, a stranger's
+    /// samples), to print as they happen; the others reach it with the statistics only.
+    fn announce(&mut self, agent: &Agent) {
+        let new = &agent.events()[self.announced.min(agent.events().len())..];
+        self.announced = agent.events().len();
+        let live = [FaultKind::StreamLost, FaultKind::StreamSilent, FaultKind::InputRejected];
+        for e in new.iter().filter(|e| self.live && live.contains(&e.event)) {
+            // stdout is the launcher's channel; a launcher gone does not matter here
+            let _ = launch::announce_event(&e.to_string());
+        }
     }
 
     /// The end of the loop (`loop_cpu_s`: CPU seconds of the loop): the agent's counters into
@@ -103,7 +139,10 @@ impl Meter {
 /// One control tick: the agent's command (timed: `compute_ns`), published.
 fn act(agent: &mut Agent, t: u64, cmd: &TopicPublisher<Command>, m: &mut Meter) -> anyhow::Result<()> {
     let begin = ipc::monotonic_ns();
-    let Some(mut c) = agent.tick(t) else { return Ok(()) };
+    let Some(mut c) = agent.tick(t) else {
+        m.announce(agent);
+        return Ok(());
+    };
     if c.flags & FLAG_NO_COMMAND == 0 {
         let compute = ipc::monotonic_ns() - begin;
         c.compute_ns = compute;
@@ -112,25 +151,19 @@ fn act(agent: &mut Agent, t: u64, cmd: &TopicPublisher<Command>, m: &mut Meter) 
         m.stats.published += 1;
     }
     cmd.publish_with(c, true).context("publishing the command")?;
+    m.announce(agent);
     Ok(())
 }
 
 /// Lock-step, event driven: a control tick starts when either stream brings a valid sample of a
 /// new tick time t; then each stream gets until its deadline to deliver what tick t needs.
-fn lockstep(
-    io: &Ports,
-    agent: &mut Agent,
-    m: &mut Meter,
-    (sc, live): (&Scenario, bool),
-    stop: &AtomicBool,
-) -> anyhow::Result<()> {
+fn lockstep(io: &Ports, agent: &mut Agent, m: &mut Meter, sc: &Scenario, stop: &AtomicBool) -> anyhow::Result<()> {
     let listeners = [io.odom.listener(), io.nbr.listener()];
     let i = agent.robot();
     let waits = Waits {
         timeout: Duration::from_secs_f64(sc.timing.lockstep_input_timeout_s),
         external_odometry: sc.is_external(RobotTopic::Odometry, i),
         external_neighbors: sc.is_external(RobotTopic::Neighbors, i),
-        live,
     };
     // the world's clock as this agent knows it: its simulated streams, read again before each
     // sample of an outside stream is judged (see `ingest_after`)
@@ -140,6 +173,7 @@ fn lockstep(
         ipc::wait_any(&listeners, Duration::from_millis(100))?;
         let woke = ipc::monotonic_ns();
         m.stats.received += waits.ingest(&io.odom, agent, &nbr_clock)? + waits.ingest(&io.nbr, agent, &odom_clock)?;
+        m.announce(agent);
         let Some(t) = agent.pending_tick() else { continue };
         let (n_o, stop_o) = waits.input(&io.odom, agent, t, &nbr_clock)?;
         let (n_n, stop_n) = waits.input(&io.nbr, agent, t, &odom_clock)?;
@@ -158,19 +192,19 @@ fn lockstep(
 /// How long a lock-step tick waits for each input stream: a simulated one until it comes (the
 /// world is the clock); an outside one (a real sensor may die or hang) up to
 /// `lockstep_input_timeout_s`, and only while it has a living publisher (a lost stream is not
-/// waited for until a publisher is back).
+/// waited for until a publisher is back) and is not silent (a stream that missed
+/// [`crate::inputs::SILENT_AFTER_PERIODS`] ticks in a row is not waited for until a valid sample
+/// of it arrives again).
 struct Waits {
     timeout: Duration,
     external_odometry: bool,
     external_neighbors: bool,
-    /// Tell the launcher about a lost stream as it happens (not standalone).
-    live: bool,
 }
 
 impl Waits {
     /// Waits for what tick `t` needs of `sub`'s stream. An outside stream found without a living
-    /// publisher is marked lost (its `stream_lost` event goes to the launcher at once). Returns
-    /// the samples received and whether a stop was requested.
+    /// publisher is marked lost (its `stream_lost` event goes to the launcher with the tick's
+    /// command). Returns the samples received and whether a stop was requested.
     /// `clock` reads the agent's other input stream if it is simulated ([`Waits::ingest`]).
     fn input<T: Stream>(
         &self,
@@ -182,9 +216,9 @@ impl Waits {
         if !self.is_external::<T>() {
             return wait_input(sub, agent, t, NO_DEADLINE, None);
         }
-        // lost and still without a living publisher: take what is there, no wait
+        // lost and still without a living publisher, or silent: take what is there, no wait
         let gone = agent.is_lost(T::TOPIC) && !sub.publisher_alive();
-        let timeout = if gone { Duration::ZERO } else { self.timeout };
+        let timeout = if gone || agent.is_silent(T::TOPIC) { Duration::ZERO } else { self.timeout };
         let began = std::time::Instant::now();
         let mut got = 0;
         loop {
@@ -195,15 +229,13 @@ impl Waits {
                 return Ok((got, stopped));
             }
             if !sub.publisher_alive() {
-                if let Some(e) = agent.stream_lost(T::TOPIC, t) {
-                    if self.live {
-                        // stdout is the launcher's channel; a launcher gone does not matter here
-                        let _ = launch::announce_event(&e.to_string());
-                    }
-                }
+                agent.stream_lost(T::TOPIC, t);
                 return Ok((got, false));
             }
             if began.elapsed() >= timeout {
+                if !timeout.is_zero() {
+                    agent.input_timed_out(T::TOPIC);
+                }
                 return Ok((got, false));
             }
         }
@@ -251,6 +283,7 @@ fn ingest_after<T: Stream>(sub: &TopicSubscriber<T>, agent: &mut Agent, clock: C
         }
         T::offer(agent, s)
     })?;
+    count_strangers(sub, agent);
     match failed {
         Some(e) => Err(e),
         None => Ok(n as u64 + ticked),
@@ -342,7 +375,19 @@ impl Stream for Neighbors {
 
 /// Offers every newly received sample of `sub` to the agent; returns how many there were.
 fn ingest<T: Stream>(sub: &TopicSubscriber<T>, agent: &mut Agent) -> Result<u64, IpcError> {
-    Ok(sub.drain(|s| T::offer(agent, s))? as u64)
+    let n = sub.drain(|s| T::offer(agent, s))? as u64;
+    count_strangers(sub, agent);
+    Ok(n)
+}
+
+/// The samples a guarded `sub` set aside since the last call (a stranger's, never offered to the
+/// agent), counted by the agent as `unauthorised`.
+fn count_strangers<T: Stream>(sub: &TopicSubscriber<T>, agent: &mut Agent) {
+    let r = sub.take_refused();
+    let n = r.strangers + r.retired;
+    if n > 0 {
+        agent.unauthorised(T::TOPIC, n, r.stranger_pid, sub.admitted());
+    }
 }
 
 /// Waits until `sub`'s stream has delivered what tick `t` needs (or a rejected sample), for at
@@ -384,6 +429,7 @@ mod tests {
             rejected_backwards: 3,
             rejected_wrong_source: 4,
             rejected_ahead: 5,
+            rejected_unauthorised: 6,
             ..Default::default()
         };
         let by_reason = |r| match r {
@@ -392,6 +438,7 @@ mod tests {
             Rejection::TimeBackwards => 3,
             Rejection::WrongSource => 4,
             Rejection::Ahead => 5,
+            Rejection::Unauthorised => 6,
         };
         let want: Vec<(&str, u64)> = Rejection::ALL.iter().map(|&r| (r.key(), by_reason(r))).collect();
         assert_eq!(c.rejections().to_vec(), want);

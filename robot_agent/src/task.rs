@@ -53,6 +53,8 @@ pub struct Agent<'a> {
     sim_odometry: bool,
     sim_neighbors: bool,
     events: Vec<FaultEvent>,
+    /// The strangers already evented, per stream (one `input_rejected` event each).
+    strangers: Vec<(RobotTopic, Option<u32>)>,
     ticks: u64,
     stalled_ticks: u64,
     brakes: u64,
@@ -84,6 +86,7 @@ impl<'a> Agent<'a> {
             sim_odometry: !sc.is_external(RobotTopic::Odometry, robot),
             sim_neighbors: !external,
             events: Vec::new(),
+            strangers: Vec::new(),
             ticks: 0,
             stalled_ticks: 0,
             brakes: 0,
@@ -208,6 +211,59 @@ impl<'a> Agent<'a> {
         }
     }
 
+    /// `n` samples of `stream` came from process `pid` (`None`: already gone when looked at),
+    /// not from `owner`, the one the launcher registered: rejected as `unauthorised` and
+    /// counted; they never reach the stream's guard, so they neither set its reference nor
+    /// close or announce a tick. Returns the `input_rejected` event the first time a process
+    /// is refused on the stream.
+    pub fn unauthorised(
+        &mut self,
+        stream: RobotTopic,
+        n: u64,
+        pid: Option<u32>,
+        owner: Option<u32>,
+    ) -> Option<FaultEvent> {
+        match stream {
+            RobotTopic::Odometry => self.odometry.refuse_unauthorised(n),
+            RobotTopic::Neighbors => self.neighbors.refuse_unauthorised(n),
+            RobotTopic::Command => return None,
+        }
+        if self.strangers.contains(&(stream, pid)) {
+            return None;
+        }
+        self.strangers.push((stream, pid));
+        let who = pid.map_or("a publisher already gone".to_string(), |p| format!("process {p}"));
+        let registered = owner.map_or("none".to_string(), |p| format!("process {p}"));
+        let detail = format!(
+            "unauthorised: {} from {who}, not robot {}'s registered publisher ({registered}); its samples are dropped",
+            stream.suffix(),
+            self.robot
+        );
+        let t_ns = self.clock_ns.or(self.last_tick).unwrap_or(0);
+        let e = FaultEvent::at(t_ns, Some(self.robot), FaultKind::InputRejected, detail);
+        self.events.push(e.clone());
+        Some(e)
+    }
+
+    /// Is `stream` silent (no new valid sample for [`inputs::SILENT_AFTER_PERIODS`] ticks), with
+    /// no valid sample since the last tick? Lock-step does not wait for such an outside stream.
+    pub fn is_silent(&self, stream: RobotTopic) -> bool {
+        match stream {
+            RobotTopic::Odometry => self.odometry.is_silent() && !self.odometry.arrived_since_tick(),
+            RobotTopic::Neighbors => self.neighbors.is_silent() && !self.neighbors.arrived_since_tick(),
+            RobotTopic::Command => false,
+        }
+    }
+
+    /// Lock-step: the wait for `stream` at this tick ran out the input timeout.
+    pub fn input_timed_out(&mut self, stream: RobotTopic) {
+        match stream {
+            RobotTopic::Odometry => self.odometry.timed_out += 1,
+            RobotTopic::Neighbors => self.neighbors.timed_out += 1,
+            RobotTopic::Command => {}
+        }
+    }
+
     /// Is tick `t_ns` inside one of this agent's injected stall windows? (No state change; the
     /// process does not even read its inputs then, in realtime.)
     pub fn is_stalled(&self, t_ns: u64) -> bool {
@@ -250,8 +306,15 @@ impl<'a> Agent<'a> {
     /// Closes tick `t_ns` on both guards, decides, computes and stamps the command.
     fn act(&mut self, t_ns: u64) -> Option<Command> {
         let need = self.lockstep.then_some(t_ns);
+        let silent_before = (self.odometry.silent_events, self.neighbors.silent_events);
         let os = self.odometry.end_tick(t_ns, need);
         let ns = self.neighbors.end_tick(t_ns, need.map(|t| t.saturating_sub(self.nbr_delay_ns)));
+        if self.odometry.silent_events > silent_before.0 && !self.odometry.is_lost() {
+            self.went_silent(RobotTopic::Odometry, t_ns);
+        }
+        if self.neighbors.silent_events > silent_before.1 && !self.neighbors.is_lost() {
+            self.went_silent(RobotTopic::Neighbors, t_ns);
+        }
         if !self.lockstep && (os == StreamState::Missing || ns == StreamState::Missing) {
             // realtime start-up: nothing arrived yet on a stream (for less than the silence
             // deadline); no command, the world holds zero
@@ -267,6 +330,18 @@ impl<'a> Agent<'a> {
         }
         let (out, flags) = self.output(decision, &od, &nb, active);
         Some(stamp(t_ns, &out, flags, &od, &nb))
+    }
+
+    /// The `stream_silent` event of `stream` going silent at tick `t_ns` (a lost stream has its
+    /// `stream_lost` event instead).
+    fn went_silent(&mut self, stream: RobotTopic, t_ns: u64) {
+        let what = if stream == RobotTopic::Odometry { "holds" } else { "brakes" };
+        let detail = format!(
+            "{}: no valid sample for {} control periods; the agent {what}",
+            stream.suffix(),
+            inputs::SILENT_AFTER_PERIODS
+        );
+        self.events.push(FaultEvent::at(t_ns, Some(self.robot), FaultKind::StreamSilent, detail));
     }
 
     /// The controller's output, or the fallback's (which resets the controller's history).
@@ -302,7 +377,7 @@ impl<'a> Agent<'a> {
         }
     }
 
-    /// The fault events so far (stall start and end).
+    /// The fault events so far (stall start and end, lost and silent streams, strangers).
     pub fn events(&self) -> &[FaultEvent] {
         &self.events
     }
@@ -487,6 +562,57 @@ mod tests {
         let c = a.counters();
         assert_eq!((c.neighbors.lost, c.fallback_brake_ticks, c.neighbors.stale), (1, 2, 0));
         assert_eq!(a.events().len(), 1);
+    }
+
+    #[test]
+    fn a_strangers_samples_are_counted_evented_once_per_process_and_brake() {
+        let p = prep(|sc| sc.set_source(RobotTopic::Neighbors, 0, swarm_runtime::scenario::Source::External));
+        let mut a = Agent::new(&p, 0, true);
+        assert_eq!(step(&mut a, &p, 0).unwrap().flags, 0);
+        let e = a.unauthorised(RobotTopic::Neighbors, 2, Some(77), Some(5)).expect("the first refusal is evented");
+        assert_eq!((e.event, e.robot), (FaultKind::InputRejected, Some(0)));
+        assert!(e.detail.starts_with("unauthorised: neighbors from process 77"), "{e}");
+        assert!(e.detail.contains("registered publisher (process 5)"), "{e}");
+        assert!(a.unauthorised(RobotTopic::Neighbors, 1, Some(77), Some(5)).is_none(), "once per process");
+        assert!(a.unauthorised(RobotTopic::Odometry, 1, Some(77), Some(5)).is_some(), "and per stream");
+        // they announce no tick and close none: the stream goes stale, then silent
+        a.offer_odometry(&od(&p, 0, T, true));
+        assert!(!a.neighbors_ready(T));
+        let flags: Vec<u32> = (1..=3)
+            .map(|k| {
+                a.offer_odometry(&od(&p, 0, k * T, true));
+                a.tick(k * T).unwrap().flags
+            })
+            .collect();
+        assert_eq!(flags, [0, 0, FLAG_FALLBACK_BRAKE]);
+        let c = a.counters();
+        assert_eq!(
+            (c.neighbors.rejected_unauthorised, c.neighbors.received, c.odometry.rejected_unauthorised),
+            (3, 4, 1)
+        );
+        let kinds: Vec<_> = a.events().iter().map(|e| (e.event.as_str(), e.t_s)).collect();
+        assert_eq!(kinds, [("input_rejected", 0.0), ("input_rejected", 0.0), ("stream_silent", 0.06)]);
+    }
+
+    #[test]
+    fn a_silent_stream_is_not_waited_for_until_a_sample_arrives() {
+        let p = prep(|_| {});
+        let mut a = Agent::new(&p, 1, true);
+        step(&mut a, &p, 0).unwrap();
+        for k in 1..=3 {
+            assert!(!a.is_silent(RobotTopic::Neighbors), "tick {k}");
+            a.offer_odometry(&od(&p, 1, k * T, true));
+            a.tick(k * T).unwrap();
+        }
+        assert!(a.is_silent(RobotTopic::Neighbors) && !a.is_silent(RobotTopic::Odometry));
+        let e = a.events().last().unwrap();
+        assert_eq!((e.event, e.t_s), (FaultKind::StreamSilent, 0.06));
+        assert!(e.detail.contains("neighbors: no valid sample for 3 control periods; the agent brakes"), "{e}");
+        // a late sample of an older tick: the publisher is back, the next tick waits again
+        a.offer_neighbors(&nb(1, 3 * T));
+        assert!(!a.is_silent(RobotTopic::Neighbors));
+        a.input_timed_out(RobotTopic::Neighbors);
+        assert_eq!(a.counters().neighbors.timed_out, 1);
     }
 
     #[test]

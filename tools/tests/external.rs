@@ -8,7 +8,7 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use support::{assert_clean, repo, NO_STOP};
+use support::{assert_clean, NO_STOP};
 use swarm_runtime::ipc::RobotTopic;
 use swarm_runtime::msg::{
     Command as Cmd, Header, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE, FLAG_FALLBACK_HOLD, NEIGHBOR_CAPACITY,
@@ -23,15 +23,7 @@ fn opts(mode: Mode, tag: &str) -> RunOptions {
 }
 
 fn python_sensor(domain: &str, robot: usize) -> std::process::Child {
-    Command::new(support::python_with_iceoryx2())
-        .arg(repo().join("examples/python/neighbor_sensor.py"))
-        // r_d from the run (swarm/run/info)
-        .args(["--domain", domain, "--robot", &robot.to_string(), "--wait", "120"])
-        .env("PYTHONPATH", repo().join("examples/python"))
-        .env("PYTHONDONTWRITEBYTECODE", "1")
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("the Python sensor starts")
+    support::python_neighbor_sensor(domain, robot, Stdio::piped())
 }
 
 #[test]

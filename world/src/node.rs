@@ -277,7 +277,8 @@ impl<'a> WorldNode<'a> {
             }
             // a second start, publishers after the start, or a stop (the inbox turns that into a
             // stop request)
-            Control::Start { .. } | Control::CommandPublishers { .. } | Control::Stop => {}
+            Control::Start { .. } | Control::CommandPublishers { .. } | Control::InputPublishers(_) | Control::Stop => {
+            }
         }
     }
 

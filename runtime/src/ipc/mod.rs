@@ -63,7 +63,7 @@ pub use node::{create_node, install_stop_handler, request_stop, stop_flag, stop_
 pub use pacing::{monotonic_ns, set_min_timer_slack, sleep_until, LatePolicy, Pacer, Sleep, Tick, STOP_POLL};
 pub use ports::{
     command_publisher, command_publisher_pids, command_subscriber, guarded_command_subscriber, neighbors_publisher,
-    neighbors_subscriber, odometry_publisher, odometry_subscriber, recorder_progress_publisher,
+    neighbors_subscriber, odometry_publisher, odometry_subscriber, publisher_pids, recorder_progress_publisher,
     recorder_progress_subscriber, run_info_publisher, run_info_subscriber, truth_publisher, truth_subscriber, Message,
     Refused, TopicPublisher, TopicSubscriber,
 };

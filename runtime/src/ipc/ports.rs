@@ -19,7 +19,7 @@ use iceoryx2::prelude::*;
 
 use super::error::{IpcError, IpcErrorKind};
 use super::pacing::monotonic_ns;
-use super::services::{self, EventFactory, PubSubFactory};
+use super::services::{self, EventFactory, PubSubFactory, RobotTopic};
 use crate::msg::{Command, Neighbors, Odometry, RecorderProgress, RunInfo, Truth, SOURCE_SWARM};
 
 pub use crate::wire::msg::Message;
@@ -393,10 +393,16 @@ impl<T: Message> TopicSubscriber<T> {
     /// iceoryx2 still counts such a publisher). A node whose state cannot be read counts as
     /// alive. Reads the service's publisher list and its nodes' liveness (a file lock each):
     /// no waiting, for a waiter to call between its waits.
+    /// A guarded subscriber counts only the admitted process's publisher: a stranger's living
+    /// publisher in the freed slot does not make the stream alive.
     pub fn publisher_alive(&self) -> bool {
+        let admitted = self.guard.as_ref().map(|g| g.admitted.get());
         let mut owners = Vec::new();
         self.topic.dynamic_config().list_publishers(|p| {
-            owners.push(p.node_id);
+            let pid = || p.node_id.pid::<ipc::Service>().ok().map(|x| x.value() as u32);
+            if admitted.is_none_or(|a| a.is_some() && a == pid()) {
+                owners.push(p.node_id);
+            }
             CallbackProgression::Continue
         });
         if owners.is_empty() {
@@ -500,11 +506,21 @@ pub fn guarded_command_subscriber(
 
 /// The process ids of the nodes that publish on robot `robot`'s command topic now.
 pub fn command_publisher_pids(node: &Node<ipc::Service>, robot: usize) -> Result<Vec<u32>, IpcError> {
+    publisher_pids(node, RobotTopic::Command, robot)
+}
+
+/// The process ids of the nodes that publish on robot `robot`'s `stream` now.
+pub fn publisher_pids(node: &Node<ipc::Service>, stream: RobotTopic, robot: usize) -> Result<Vec<u32>, IpcError> {
     let mut pids = Vec::new();
-    services::open_command(node, robot)?.dynamic_config().list_publishers(|d| {
+    let mut add = |d: &iceoryx2::service::dynamic_config::publish_subscribe::PublisherDetails| {
         pids.extend(d.node_id.pid::<ipc::Service>().ok().map(|p| p.value() as u32));
         CallbackProgression::Continue
-    });
+    };
+    match stream {
+        RobotTopic::Odometry => services::open_odometry(node, robot)?.dynamic_config().list_publishers(&mut add),
+        RobotTopic::Neighbors => services::open_neighbors(node, robot)?.dynamic_config().list_publishers(&mut add),
+        RobotTopic::Command => services::open_command(node, robot)?.dynamic_config().list_publishers(&mut add),
+    }
     Ok(pids)
 }
 

@@ -663,8 +663,11 @@ fn a_guarded_subscriber_takes_only_the_admitted_process_and_forgets_a_retired_on
         assert_eq!(sub.latest().unwrap(), None);
         assert_eq!(sub.take_refused(), Refused { strangers: 1, stranger_pid: Some(me), retired: 0 });
         assert_eq!(sub.take_refused(), Refused::default(), "taken once");
+        // only the admitted process's publisher makes the stream alive (a stranger's does not)
+        assert!(!sub.publisher_alive(), "a stranger's living publisher");
         // admitted: its samples are taken, by latest() and drain() alike
         sub.admit(Some(me));
+        assert!(sub.publisher_alive());
         publisher.publish(cmd(2)).unwrap();
         publisher.publish(cmd(3)).unwrap();
         let mut seen = Vec::new();
@@ -682,11 +685,15 @@ fn a_guarded_subscriber_takes_only_the_admitted_process_and_forgets_a_retired_on
         assert_eq!(sub.latest().unwrap(), None);
         assert_eq!(sub.take_refused().retired, 1, "still the retired one");
         assert_eq!(sub.admitted(), Some(me.wrapping_add(1)));
+        assert!(!sub.publisher_alive(), "the admitted process has no publisher");
         // an unguarded subscriber takes everything
         let plain = command_subscriber(&node, 0).unwrap();
         publisher.publish(cmd(6)).unwrap();
         assert_eq!(plain.latest().unwrap().map(|c| c.header.sample_time_ns), Some(6));
+        assert!(plain.publisher_alive(), "unguarded: any living publisher");
         assert_eq!(command_publisher_pids(&node, 0).unwrap(), vec![me]);
+        assert_eq!(publisher_pids(&node, RobotTopic::Command, 0).unwrap(), vec![me]);
+        assert_eq!(publisher_pids(&node, RobotTopic::Neighbors, 0).unwrap(), Vec::<u32>::new());
     }
     d.finish();
 }

@@ -46,9 +46,21 @@ pub enum ToChild {
     /// publisher the launcher admitted at the start, or a split run's bridge); `None`: nobody.
     /// Sent to the world once, just before [`ToChild::Start`].
     CommandPublishers { pids: Vec<Option<u32>> },
+    /// The processes whose samples an agent takes on its input streams ([`InputPids`]). Sent to
+    /// an agent just before its [`ToChild::Start`] (a restarted one too).
+    InputPublishers(InputPids),
     /// The launcher ends the run (it closes stdin next). Without it, the end of stdin means the
     /// launcher died.
     Stop,
+}
+
+/// Per input stream of one agent, the process whose samples it takes: the world (simulated
+/// odometry), the relative_sensor (simulated neighbours), the outside publisher the launcher
+/// admitted at the start, or a split run's bridge; `None`: nobody.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct InputPids {
+    pub odometry: Option<u32>,
+    pub neighbors: Option<u32>,
 }
 
 /// The launcher's messages under their former name.
@@ -209,11 +221,47 @@ pub fn ready_and_wait_world_start(
 
 /// The command publishers, then the start time, from `r` (see [`ready_and_wait_world_start`]).
 pub fn world_start_from<R: Read + ?Sized>(r: &mut R) -> Result<(u64, Option<CommandPids>), StartError> {
+    start_after(r, |c| match c {
+        ToChild::CommandPublishers { pids } => Ok(pids),
+        other => Err(other),
+    })
+}
+
+/// An agent's start: like [`ready_and_wait_start`], but the launcher first sends
+/// [`ToChild::InputPublishers`] (returned; `None` when standalone or when the start came
+/// without it: no guard).
+pub fn ready_and_wait_agent_start(
+    args: &super::ChildArgs,
+    now_ns: impl Fn() -> u64,
+) -> Result<(u64, Option<InputPids>), StartError> {
+    if args.standalone {
+        return Ok((now_ns(), None));
+    }
+    announce_ready().map_err(StartError::Ready)?;
+    agent_start_from(&mut io::stdin().lock())
+}
+
+/// The input publishers, then the start time, from `r` (see [`ready_and_wait_agent_start`]).
+pub fn agent_start_from<R: Read + ?Sized>(r: &mut R) -> Result<(u64, Option<InputPids>), StartError> {
+    start_after(r, |c| match c {
+        ToChild::InputPublishers(pids) => Ok(pids),
+        other => Err(other),
+    })
+}
+
+/// The start time from `r`, after an optional first message that `preamble` takes (it hands
+/// back any other message, which is unexpected).
+fn start_after<R: Read + ?Sized, P>(
+    r: &mut R,
+    preamble: impl FnOnce(ToChild) -> Result<P, ToChild>,
+) -> Result<(u64, Option<P>), StartError> {
     match read_frame::<_, ToChild>(r) {
-        Ok(Some(ToChild::CommandPublishers { pids })) => start_from(r).map(|t0| (t0, Some(pids))),
         Ok(Some(ToChild::Start { t0_ns })) => Ok((t0_ns, None)),
         Ok(Some(ToChild::Stop)) => Err(StartError::Stopped),
-        Ok(Some(other)) => Err(StartError::Unexpected(other)),
+        Ok(Some(other)) => match preamble(other) {
+            Ok(p) => start_from(r).map(|t0| (t0, Some(p))),
+            Err(other) => Err(StartError::Unexpected(other)),
+        },
         Ok(None) => Err(StartError::Closed),
         Err(e) => Err(StartError::Frame(e)),
     }
@@ -238,6 +286,7 @@ mod tests {
             ToChild::AgentDied { robot: 3, how: "killed by signal 9\nand more".into() },
             ToChild::AgentRestarted { robot: 0, pid: 4321 },
             ToChild::CommandPublishers { pids: vec![Some(7), None] },
+            ToChild::InputPublishers(InputPids { odometry: Some(8), neighbors: None }),
             ToChild::Stop,
         ];
         let bytes = frames(&msgs);
@@ -296,5 +345,20 @@ mod tests {
         assert_eq!(world_start_from(&mut &frames(&[ToChild::Start { t0_ns: 3 }])[..]).unwrap(), (3, None));
         let twice = frames(&[ToChild::CommandPublishers { pids: vec![] }, ToChild::CommandPublishers { pids: vec![] }]);
         assert!(world_start_from(&mut &twice[..]).unwrap_err().to_string().contains("expected the start"));
+        let agents = ToChild::InputPublishers(InputPids { odometry: Some(5), neighbors: Some(6) });
+        assert!(world_start_from(&mut &frames(&[agents, ToChild::Start { t0_ns: 1 }])[..]).is_err(), "not the world's");
+    }
+
+    #[test]
+    fn an_agent_gets_its_input_publishers_before_the_start() {
+        let pids = InputPids { odometry: Some(5), neighbors: Some(6) };
+        let got = agent_start_from(&mut &frames(&[ToChild::InputPublishers(pids), ToChild::Start { t0_ns: 9 }])[..]);
+        assert_eq!(got.unwrap(), (9, Some(pids)));
+        // a start without them (a split run's agents host before it sent them): no guard
+        assert_eq!(agent_start_from(&mut &frames(&[ToChild::Start { t0_ns: 3 }])[..]).unwrap(), (3, None));
+        let cmd = ToChild::CommandPublishers { pids: vec![Some(1)] };
+        let e = agent_start_from(&mut &frames(&[cmd, ToChild::Start { t0_ns: 1 }])[..]).unwrap_err();
+        assert!(e.to_string().contains("expected the start"), "{e}");
+        assert!(matches!(agent_start_from(&mut &frames(&[ToChild::Stop])[..]), Err(StartError::Stopped)));
     }
 }

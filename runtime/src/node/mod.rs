@@ -30,8 +30,9 @@ pub mod stats;
 
 pub use args::{wants_help, ArgsError, ChildArgs};
 pub use control::{
-    announce_event, announce_ready, read_frame, ready_and_wait_start, ready_and_wait_world_start, wait_start,
-    world_start_from, write_frame, Control, FrameError, FromChild, StartError, ToChild,
+    agent_start_from, announce_event, announce_ready, read_frame, ready_and_wait_agent_start, ready_and_wait_start,
+    ready_and_wait_world_start, wait_start, world_start_from, write_frame, Control, FrameError, FromChild, InputPids,
+    StartError, ToChild,
 };
 pub use files::{write_atomic, FileWriter};
 #[cfg(feature = "ipc")]

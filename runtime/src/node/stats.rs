@@ -290,6 +290,10 @@ pub struct StreamCounters {
     /// Stamped past the receiver's acceptance window (a sample from the future).
     #[serde(default)]
     pub rejected_ahead: u64,
+    /// Published by a process the launcher did not register for the stream (a stranger in the
+    /// freed slot of a dead publisher; docs/CONTRACT.md "Who may feed an agent").
+    #[serde(default)]
+    pub rejected_unauthorised: u64,
     /// Times the stream went silent.
     pub silent: u64,
     /// Tick time (s) at which it first went silent (`null`: never).
@@ -300,6 +304,10 @@ pub struct StreamCounters {
     /// Tick time (s) at which it was first found so (`null`: never).
     #[serde(default)]
     pub lost_first_s: Option<f64>,
+    /// Lock-step, an outside stream: ticks whose wait for it ran out `lockstep_input_timeout_s`
+    /// (a silent stream is not waited for until a valid sample of it arrives again).
+    #[serde(default)]
+    pub timed_out: u64,
     /// Ticks that used a stale sample.
     pub stale: u64,
     /// Ticks at which the stream was not usable.
@@ -308,14 +316,16 @@ pub struct StreamCounters {
 
 impl StreamCounters {
     /// Rejected samples per reason, named as `swarm_robot_agent::inputs::Rejection::key` names
-    /// them (`nonfinite`, `over_capacity`, `backwards`, `wrong_source`, `ahead`), in that order.
-    pub fn rejections(&self) -> [(&'static str, u64); 5] {
+    /// them (`nonfinite`, `over_capacity`, `backwards`, `wrong_source`, `ahead`,
+    /// `unauthorised`), in that order.
+    pub fn rejections(&self) -> [(&'static str, u64); 6] {
         [
             ("nonfinite", self.rejected_nonfinite),
             ("over_capacity", self.rejected_over_capacity),
             ("backwards", self.rejected_backwards),
             ("wrong_source", self.rejected_wrong_source),
             ("ahead", self.rejected_ahead),
+            ("unauthorised", self.rejected_unauthorised),
         ]
     }
 }

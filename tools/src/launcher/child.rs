@@ -9,7 +9,7 @@ use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
 use std::sync::mpsc;
 use std::time::Instant;
 
-use swarm_runtime::launch::{self, Control, FromChild};
+use swarm_runtime::launch::{self, Control, FromChild, InputPids};
 
 use super::{ChildRecord, LaunchError, RunOptions, RECORDER};
 use crate::error::FileError;
@@ -209,9 +209,12 @@ pub(super) fn tell_world(procs: &mut [Proc], c: &Control) {
     }
 }
 
-/// Sends a child the common start time (the pipe stays open: a child sees EOF only if the
-/// launcher dies).
-pub(super) fn send_start(s: &mut ChildStdin, t0: u64) -> std::io::Result<()> {
+/// Sends a child the common start time, an agent its input publishers (`inputs`) first (the
+/// pipe stays open: a child sees EOF only if the launcher dies).
+pub(super) fn send_start(s: &mut ChildStdin, inputs: Option<InputPids>, t0: u64) -> std::io::Result<()> {
+    if let Some(p) = inputs {
+        launch::write_frame(s, &Control::InputPublishers(p))?;
+    }
     launch::write_frame(s, &Control::Start { t0_ns: t0 })
 }
 

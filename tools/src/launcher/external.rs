@@ -10,7 +10,7 @@ use iceoryx2::service::ipc::Service as IpcService;
 use swarm_runtime::ipc::{self, IpcError, RobotTopic};
 
 use super::LaunchError;
-use swarm_runtime::launch::ProcessStats;
+use swarm_runtime::launch::{InputPids, ProcessStats};
 use swarm_runtime::scenario::Scenario;
 
 /// How long `swarm run` waits by default for each outside publisher at start.
@@ -133,6 +133,36 @@ pub fn command_owners(
         });
     }
     Ok(owners)
+}
+
+/// Per robot, the processes whose samples its agent takes on its input streams
+/// (docs/CONTRACT.md "Who may feed an agent"): `world` for simulated odometry, `sensor` for
+/// simulated neighbours, else (the stream is external: an outside program, the HIL) the process
+/// that publishes on it now, at the start — none if nobody does.
+pub fn input_owners(
+    domain: &str,
+    scenario: &Scenario,
+    world: Option<u32>,
+    sensor: Option<u32>,
+) -> Result<Vec<InputPids>, LaunchError> {
+    let node = match scenario.external_streams().is_empty() {
+        true => None,
+        false => Some(ipc::create_node(&ipc::domain_config(domain)?, LAUNCHER_NODE)?),
+    };
+    let owner = |stream, i, simulated| -> Result<Option<u32>, LaunchError> {
+        Ok(match &node {
+            Some(node) if scenario.is_external(stream, i) => ipc::publisher_pids(node, stream, i)?.first().copied(),
+            _ => simulated,
+        })
+    };
+    (0..scenario.robots)
+        .map(|i| {
+            Ok(InputPids {
+                odometry: owner(RobotTopic::Odometry, i, world)?,
+                neighbors: owner(RobotTopic::Neighbors, i, sensor)?,
+            })
+        })
+        .collect()
 }
 
 /// After the run's processes ended: waits up to `timeout` for the outside programs to leave the

@@ -121,9 +121,12 @@ pub fn run_agents(
         .and_then(|()| wait_agents_ready(&mut procs, &rx, opts.ready_timeout, stop))
         .and_then(|()| wait_start(&mut bridge, &lines, &opts.out, stop))
         .map(|t0| {
+            // the agents take their inputs from this host's bridge only
+            let bridge_pid = Some(bridge.id());
+            let inputs = swarm_runtime::launch::InputPids { odometry: bridge_pid, neighbors: bridge_pid };
             for p in &mut procs {
                 if let Some(s) = p.stdin.as_mut() {
-                    let _ = send_start(s, t0);
+                    let _ = send_start(s, Some(inputs), t0);
                 }
             }
             eprintln!("swarm agents: started {} agent(s) at the world's start time", procs.len());

@@ -45,13 +45,16 @@ impl Supervisor<'_> {
         let p = &mut self.procs[idx];
         if p.generation == generation && p.pending_since.is_some() && p.status.is_none() {
             p.pending_since = None;
-            // registered with the world before it starts: its commands are the robot's again
+            // registered with the world before it starts: its commands are the robot's again;
+            // and it takes its inputs from the run's registered publishers, as the first did
+            let mut inputs = None;
             if let Role::Agent(i) = p.role {
                 let pid = p.child.id();
+                inputs = self.inputs.get(i).copied();
                 tell_world(&mut self.procs, &Control::AgentRestarted { robot: i, pid });
             }
             if let Some(s) = self.procs[idx].stdin.as_mut() {
-                let _ = send_start(s, self.t0);
+                let _ = send_start(s, inputs, self.t0);
             }
         }
     }

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::config::Config;
 use swarm_runtime::faults::{FaultCounters, FaultEvent};
 use swarm_runtime::ipc;
-use swarm_runtime::launch::Control;
+use swarm_runtime::launch::{Control, InputPids};
 use swarm_runtime::msg::{Header, RunInfo, RUN_MODE_LOCKSTEP, RUN_MODE_REALTIME};
 use swarm_runtime::scenario::{Prepared, Scenario};
 
@@ -49,6 +49,8 @@ pub(super) struct Supervisor<'a> {
     pub(super) recorder_death: Option<String>,
     /// `swarm/run/info` from the start until the children are stopped.
     pub(super) run_info: Option<RunInfoPort>,
+    /// Per robot, whose samples its agent takes (sent to it before its start, a restart's too).
+    pub(super) inputs: Vec<InputPids>,
     /// The domain's lock, held to the end of the run (dropped last).
     _lock: DomainLock,
 }
@@ -129,6 +131,7 @@ impl<'a> Supervisor<'a> {
             remote,
             recorder_death: None,
             run_info: None,
+            inputs: Vec::new(),
             _lock: lock,
         })
     }
@@ -299,11 +302,13 @@ impl<'a> Supervisor<'a> {
         LaunchError::DiedBeforeStart { name: p.name.clone(), why: describe(p, st) }
     }
 
-    /// Sends the world whose commands it takes ([`external::command_owners`]), then every child
-    /// the common start time; `run.json` then says `running`.
+    /// Sends the world whose commands it takes ([`external::command_owners`]) and every agent
+    /// whose inputs it takes ([`external::input_owners`]), then every child the common start
+    /// time; `run.json` then says `running`.
     fn start(&mut self) -> Result<(), LaunchError> {
-        let agent_pid = |i: usize| self.procs.iter().find(|p| p.role == Role::Agent(i)).map(|p| p.child.id());
-        let pids = external::command_owners(&self.opts.domain, self.sc, agent_pid)?;
+        let pid_of = |role: Role| self.procs.iter().find(|p| p.role == role).map(|p| p.child.id());
+        let pids = external::command_owners(&self.opts.domain, self.sc, |i| pid_of(Role::Agent(i)))?;
+        self.inputs = external::input_owners(&self.opts.domain, self.sc, pid_of(Role::World), pid_of(Role::Sensor))?;
         tell_world(&mut self.procs, &Control::CommandPublishers { pids });
         // a child that ended while the others got ready or outside publishers were awaited:
         // how it ended (not a broken pipe), and nobody starts
@@ -315,8 +320,12 @@ impl<'a> Supervisor<'a> {
         let mut result = Ok(());
         for idx in 0..self.procs.len() {
             let p = &mut self.procs[idx];
+            let inputs = match p.role {
+                Role::Agent(i) => self.inputs.get(i).copied(),
+                _ => None,
+            };
             if let Some(s) = p.stdin.as_mut() {
-                if let Err(e) = send_start(s, self.t0) {
+                if let Err(e) = send_start(s, inputs, self.t0) {
                     result = Err(match exit_status_soon(&mut p.child) {
                         Some(st) => self.died_before_start(idx, st),
                         None => LaunchError::SendStart { name: p.name.clone(), error: e },

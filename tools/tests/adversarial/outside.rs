@@ -1,11 +1,12 @@
 //! Items 4, 5 and 11 of issue 10: outside programs that die, that subscribe late, and that need
 //! the run's start time (`swarm/run/info`).
 
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use swarm_runtime::ipc::{self, RobotTopic, TopicSubscriber};
-use swarm_runtime::msg::{Header, Neighbors, RunInfo, Truth, RUN_MODE_LOCKSTEP, SOURCE_SWARM};
+use swarm_runtime::msg::{Header, Neighbors, RunInfo, Truth, FLAG_FALLBACK_BRAKE, RUN_MODE_LOCKSTEP, SOURCE_SWARM};
 use swarm_runtime::scenario::{Scenario, Source};
 use swarm_tools::launcher::{self, Mode, RunOptions};
 use swarm_tools::sim;
@@ -51,7 +52,7 @@ fn kill(child: &mut Child) {
 pub fn killed_sensor() {
     let tag = "lost-sensor";
     let (domain, out) = (support::domain(tag), support::run_dir(tag));
-    let python = support::python_with_iceoryx2(); // made first: it may install a venv
+    support::python_with_iceoryx2(); // made first: it may install a venv
     let scenario = support::temp_dir(tag).join("scenario.toml");
     std::fs::write(&scenario, quiet(4.0).to_toml()).unwrap();
     // the test's probe on truth (joins the domain first; outside nodes may)
@@ -68,14 +69,7 @@ pub fn killed_sensor() {
         .spawn()
         .unwrap();
     let sensor_log = support::temp_dir(tag).join("sensor.log");
-    let mut sensor = Command::new(python)
-        .arg(support::repo().join("examples/python/neighbor_sensor.py"))
-        .args(["--domain", &domain, "--robot", "0", "--wait", "120"])
-        .env("PYTHONPATH", support::repo().join("examples/python"))
-        .env("PYTHONDONTWRITEBYTECODE", "1")
-        .stderr(std::fs::File::create(&sensor_log).unwrap())
-        .spawn()
-        .unwrap();
+    let mut sensor = support::python_neighbor_sensor(&domain, 0, std::fs::File::create(&sensor_log).unwrap());
     let log = || std::fs::read_to_string(&sensor_log).unwrap_or_default();
     // lock-step: the world cannot pass a tick the sensor has not answered, so it is alive here
     if !probe_reaches(&probe, 1_000_000_000, Duration::from_secs(150)) {
@@ -184,5 +178,160 @@ pub fn late_subscriber() {
     let a0 = support::child_stats(&out.run_dir, "robot_agent-0");
     assert_eq!(a0["node"]["fallback_brake_ticks"], 0.0, "robot 0 braked (tick 0 missed?): {a0}");
     assert_eq!(out.summary.trajectory_digest, reference.trajectory_digest, "the run differs from the simulation");
+    support::assert_clean(&domain);
+}
+
+/// The neighbour sample robot 0 would get from `t` (what the simulated sensor computes).
+fn sensed(t: &Truth, robots: usize, r_d: f64) -> Neighbors {
+    let mut nb = Neighbors::default();
+    let n = (t.count as usize).min(robots);
+    swarm_relative_sensor::sense(&t.robots[..n], 0, r_d, &mut Vec::new(), &mut nb);
+    nb.header = Header { sample_time_ns: t.header.sample_time_ns, ..Default::default() };
+    nb
+}
+
+/// The newest control-tick truth sample after `after` (waits ≤ 20 ms; `None`: none new).
+fn next_tick(truth: &TopicSubscriber<Truth>, period: u64, after: Option<u64>) -> Option<Truth> {
+    truth.wait(Duration::from_millis(20)).unwrap();
+    let mut newest: Option<Truth> = None;
+    truth.drain(|t| newest = Some(*t)).unwrap();
+    newest.filter(|t| {
+        let ts = t.header.sample_time_ns;
+        ts.is_multiple_of(period) && after.is_none_or(|l| ts > l)
+    })
+}
+
+/// Item 3 for an agent's inputs: robot 0's outside neighbour sensor (the Python example) is
+/// SIGKILLed mid-run, and the test, a stranger, takes the freed slot and publishes plausible
+/// neighbour sets for every tick. Before, the agent used them (it controlled again on the
+/// stranger's data); now they are rejected as `unauthorised` — counted, evented with the
+/// stranger's pid, reported — the stream is lost and robot 0 brakes; a stranger's living
+/// publisher is not waited for either.
+pub fn stranger_in_a_dead_sensors_slot() {
+    let tag = "nbr-stranger";
+    support::python_with_iceoryx2(); // made first: it may install a venv
+    let mut sc = quiet(600.0);
+    sc.set_source(RobotTopic::Neighbors, 0, Source::External);
+    let prep = sc.prepare().unwrap();
+    let o =
+        RunOptions { record: false, external_timeout: Duration::from_secs(120), ..support::opts(Mode::Lockstep, tag) };
+    let (domain, dir) = (o.domain.clone(), o.out.clone());
+    let cfg = ipc::domain_config(&domain).unwrap();
+    let probe_node = ipc::create_node(&cfg, "probe").unwrap();
+    let truth = ipc::truth_subscriber(&probe_node).unwrap();
+    let commands = ipc::command_subscriber(&probe_node, 0).unwrap();
+    let sensor_log = support::temp_dir(tag).join("sensor.log");
+    let mut sensor = support::python_neighbor_sensor(&domain, 0, std::fs::File::create(&sensor_log).unwrap());
+    let stop = AtomicBool::new(false);
+    let (first_strange, cmds) = std::thread::scope(|s| {
+        let run = s.spawn(|| launcher::run(&prep, &o, &stop));
+        if !probe_reaches(&truth, 500_000_000, Duration::from_secs(150)) {
+            kill(&mut sensor);
+            stop.store(true, Ordering::SeqCst);
+            panic!("the run never reached t = 0.5 s: {:?}; the sensor said: {}", run.join(), log(&sensor_log));
+        }
+        kill(&mut sensor);
+        // the dead sensor's publisher is cleaned up: its slot is free for anyone in the domain
+        ipc::cleanup_stale(&cfg).unwrap();
+        let stranger = ipc::neighbors_publisher(&probe_node, 0).expect("the dead sensor's slot is free");
+        let period = 20_000_000;
+        let (mut first, mut last, mut published) = (None, None, 0);
+        // every tick until 20 ticks after the first stranger's sample
+        while first.is_none_or(|f| last.is_none_or(|l| l < f + 20 * period)) {
+            let Some(t) = next_tick(&truth, period, last) else { continue };
+            stranger.publish(sensed(&t, sc.robots, sc.controller.r_d)).unwrap();
+            published += 1;
+            first.get_or_insert(t.header.sample_time_ns);
+            last = Some(t.header.sample_time_ns);
+        }
+        let mut cmds = Vec::new();
+        commands.drain(|c| cmds.push(*c)).unwrap();
+        // our node leaves first, so that the launcher can clean the domain up
+        drop((stranger, truth, commands, probe_node));
+        stop.store(true, Ordering::SeqCst);
+        let out = run.join().unwrap().unwrap_or_else(|e| panic!("the run failed: {e}"));
+        assert!(published >= 20, "{published}");
+        let report = out.input_report.join("\n");
+        assert!(report.contains("robot 0: ") && report.contains("unauthorised"), "{report}");
+        (first.unwrap(), cmds)
+    });
+    // robot 0 braked at every tick the stranger fed, on the dead sensor's last set
+    let fed: Vec<_> = cmds.iter().filter(|c| c.header.sample_time_ns >= first_strange).collect();
+    assert!(fed.len() >= 10, "{} commands after the stranger began", fed.len());
+    for c in &fed {
+        assert_ne!(c.flags & FLAG_FALLBACK_BRAKE, 0, "robot 0 did not brake at t = {}", c.header.sample_time_ns);
+        assert!(c.nbr_sample_time_ns < first_strange, "a stranger's sample was used: {c:?}");
+    }
+    let a0 = support::child_stats(&dir, "robot_agent-0");
+    let nb = &a0["node"]["neighbors"];
+    assert!(nb["rejected_unauthorised"].as_u64().unwrap() >= 10, "{a0}");
+    assert_eq!((nb["rejected"].clone(), nb["lost"].clone()), (nb["rejected_unauthorised"].clone(), 1.into()), "{a0}");
+    assert_eq!(nb["timed_out"], 0, "a stranger's living publisher was waited for: {a0}");
+    let events = support::json(&dir.join("events.json"));
+    let refused: Vec<_> =
+        events.as_array().unwrap().iter().filter(|e| e["event"] == "input_rejected" && e["robot"] == 0).collect();
+    assert_eq!(refused.len(), 1, "one event per stranger: {events}");
+    let detail = refused[0]["detail"].as_str().unwrap();
+    assert!(detail.starts_with(&format!("unauthorised: neighbors from process {}", std::process::id())), "{detail}");
+    support::assert_clean(&domain);
+}
+
+fn log(path: &std::path::Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_default()
+}
+
+/// Item 2: an outside neighbour sensor that stays alive but stops publishing at tick 10 (it
+/// hangs). Before, every later tick waited the full `lockstep_input_timeout_s`; now the agent
+/// waits it out only until the stream is declared silent (3 ticks), says so live
+/// (`stream_silent`), brakes, and no later tick waits: the counter of timed-out waits is exactly
+/// 3, whatever the machine's load (the ticks before the hang are answered at once).
+pub fn hung_sensor() {
+    let tag = "hung-sensor";
+    let (domain, out) = (support::domain(tag), support::run_dir(tag));
+    let mut sc = quiet(1.0);
+    sc.timing.lockstep_input_timeout_s = 2.0;
+    let scenario = support::temp_dir(tag).join("scenario.toml");
+    std::fs::write(&scenario, sc.to_toml()).unwrap();
+    let cfg = ipc::domain_config(&domain).unwrap();
+    let node = ipc::create_node(&cfg, "hung_sensor").unwrap();
+    let truth = ipc::truth_subscriber(&node).unwrap();
+    let publisher = ipc::neighbors_publisher(&node, 0).unwrap();
+    let run = support::swarm_command()
+        .args(["run", "--mode", "lockstep", "--no-record", "--external", "neighbors:0", "--domain", &domain])
+        .arg("--out")
+        .arg(&out)
+        .arg(&scenario)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (period, mut last, mut answered) = (20_000_000, None, 0);
+    let began = Instant::now();
+    // answer ticks 0..10, then only watch until the world leaves
+    while truth.publisher_alive() || last.is_none() {
+        assert!(began.elapsed() < Duration::from_secs(300), "the run did not end");
+        let Some(t) = next_tick(&truth, period, last) else { continue };
+        if answered < 10 {
+            publisher.publish(sensed(&t, sc.robots, sc.controller.r_d)).unwrap();
+            answered += 1;
+        }
+        last = Some(t.header.sample_time_ns);
+    }
+    drop((truth, publisher, node));
+    let o = run.wait_with_output().unwrap();
+    let (stdout, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{:?}: {stdout}\n{err}", o.status);
+    assert!(err.contains("swarm: robot_agent-0: event") && err.contains("stream_silent"), "{err}");
+    assert!(stdout.contains("robot 0: neighbors went silent 1×"), "{stdout}");
+    let a0 = support::child_stats(&out, "robot_agent-0");
+    let nb = &a0["node"]["neighbors"];
+    assert_eq!(
+        (nb["timed_out"].clone(), nb["silent"].clone(), nb["lost"].clone()),
+        (3.into(), 1.into(), 0.into()),
+        "{a0}"
+    );
+    assert!(nb["silent_first_s"].as_f64().is_some_and(|t| (t - 0.24).abs() < 1e-9), "tick 12: {a0}");
+    // braked from the silent tick to the end (ticks 12..50)
+    assert_eq!(a0["node"]["fallback_brake_ticks"], 38, "{a0}");
     support::assert_clean(&domain);
 }

@@ -232,6 +232,24 @@ pub fn python_with_iceoryx2() -> PathBuf {
     .clone()
 }
 
+/// The example outside neighbour sensor (`examples/python/neighbor_sensor.py`) for robot
+/// `robot` in `domain`, waiting up to 120 s for the world, its stderr to `stderr`.
+pub fn python_neighbor_sensor(
+    domain: &str,
+    robot: usize,
+    stderr: impl Into<std::process::Stdio>,
+) -> std::process::Child {
+    Command::new(python_with_iceoryx2())
+        .arg(repo().join("examples/python/neighbor_sensor.py"))
+        // r_d from the run (swarm/run/info)
+        .args(["--domain", domain, "--robot", &robot.to_string(), "--wait", "120"])
+        .env("PYTHONPATH", repo().join("examples/python"))
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .stderr(stderr)
+        .spawn()
+        .expect("the Python sensor starts")
+}
+
 /// A Python interpreter with the PyPI packages `mcap` and `mcap-ros1-support`, in the venv
 /// `target/py-mcap` (made once).
 pub fn python_with_mcap() -> PathBuf {

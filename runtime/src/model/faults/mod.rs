@@ -306,11 +306,17 @@ pub enum FaultKind {
     /// An outside stream of robot i has no living publisher any more (its program ended or was
     /// killed): the agent stops waiting for it and takes the fallback from that tick (agent).
     StreamLost,
+    /// An input sample of robot i came from a process the launcher did not register for the
+    /// stream (a stranger); the first of each stream and process (agent).
+    InputRejected,
+    /// An input stream of robot i brought no valid sample for 3 control periods in a row: the
+    /// agent takes the fallback (agent).
+    StreamSilent,
 }
 
 impl FaultKind {
     /// Every kind, in declaration order.
-    pub const ALL: [FaultKind; 14] = [
+    pub const ALL: [FaultKind; 16] = [
         FaultKind::AgentDied,
         FaultKind::AgentRestarted,
         FaultKind::AgentUnresponsive,
@@ -325,6 +331,8 @@ impl FaultKind {
         FaultKind::LauncherGone,
         FaultKind::CommandRejected,
         FaultKind::StreamLost,
+        FaultKind::InputRejected,
+        FaultKind::StreamSilent,
     ];
 
     /// The name in `events.json`: `agent_died`, `fallback`, ….
@@ -344,6 +352,8 @@ impl FaultKind {
             FaultKind::LauncherGone => "launcher_gone",
             FaultKind::CommandRejected => "command_rejected",
             FaultKind::StreamLost => "stream_lost",
+            FaultKind::InputRejected => "input_rejected",
+            FaultKind::StreamSilent => "stream_silent",
         }
     }
 }
