@@ -363,7 +363,6 @@ mod exits {
     use std::os::fd::{FromRawFd, OwnedFd};
     use std::os::unix::process::ExitStatusExt;
     use std::process::Stdio;
-    use std::time::{Duration, Instant};
 
     use super::support;
 
@@ -376,13 +375,7 @@ mod exits {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
-        // the world writes its partial summary every 0.5 s once the run steps
-        let began = Instant::now();
-        while !out.join("summary.partial.json").exists() {
-            assert!(began.elapsed() < Duration::from_secs(120), "the run never started");
-            assert!(child.try_wait().unwrap().is_none(), "the run ended early");
-            std::thread::sleep(Duration::from_millis(50));
-        }
+        support::wait_until_stepping(&out, &mut child);
         // SAFETY: kill(2) with a child's pid
         assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
         let o = child.wait_with_output().unwrap();
@@ -435,18 +428,12 @@ mod recording {
     use std::time::{Duration, Instant};
 
     use super::*;
-    use swarm_tools::launcher::RunRecord;
     use swarm_tools::record::{repair, Recording, RECORD_FILE};
-
-    fn pid_of(dir: &Path, name: &str) -> Option<u32> {
-        let r = RunRecord::read(dir).ok()?;
-        r.children.iter().find(|c| c.name == name).map(|c| c.pid)
-    }
 
     /// A realtime run whose recorder is paused (SIGSTOP) 1.5 s: its 64-sample queues overflow.
     fn paused_run(tag: &str, extra: &[&str]) -> std::process::Output {
         let (domain, out) = (support::domain(tag), support::run_dir(tag));
-        let child = support::swarm_command()
+        let mut child = support::swarm_command()
             .args(["run", "--duration", "4", "--domain", &domain, "--out"])
             .arg(&out)
             .args(extra)
@@ -454,12 +441,8 @@ mod recording {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
-        let began = Instant::now();
-        while !out.join("summary.partial.json").exists() {
-            assert!(began.elapsed() < Duration::from_secs(120), "the run never started");
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let pid = pid_of(&out, "recorder").expect("the recorder runs") as i32;
+        support::wait_until_stepping(&out, &mut child);
+        let pid = support::child_pid(&out, "recorder").expect("the recorder runs") as i32;
         // SAFETY: kill(2) on the recorder's pid
         unsafe { libc::kill(pid, libc::SIGSTOP) };
         std::thread::sleep(Duration::from_millis(1500));
@@ -535,7 +518,7 @@ mod recording {
             std::thread::sleep(Duration::from_millis(20));
         }
         assert!(!out.join("summary.json").exists(), "the run ended before the kill: make it longer");
-        let pid = pid_of(&out, "recorder").expect("the recorder runs") as i32;
+        let pid = support::child_pid(&out, "recorder").expect("the recorder runs") as i32;
         // SAFETY: kill(2) on the recorder's pid
         unsafe { libc::kill(pid, libc::SIGKILL) };
         let o = child.wait_with_output().unwrap();

@@ -42,20 +42,6 @@ fn failed_with(o: &Output, want: &[&str]) {
     assert!(!e.contains("panicked"), "{e}");
 }
 
-/// Waits for a child, killing it (and failing) after `limit` (a hang guard, not a timing check).
-fn wait_child(mut c: Child, limit: Duration, what: &str) -> Output {
-    let t = Instant::now();
-    while c.try_wait().unwrap().is_none() {
-        if t.elapsed() > limit {
-            let _ = c.kill();
-            let o = c.wait_with_output().unwrap();
-            panic!("{what} did not end within {limit:?}; stderr:\n{}", stderr(&o));
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    c.wait_with_output().unwrap()
-}
-
 #[test]
 fn bad_endpoints_are_refused_by_name() {
     for (ep, why) in [

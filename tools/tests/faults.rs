@@ -9,9 +9,9 @@ mod support;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use support::{assert_clean, json};
+use support::{assert_clean, events, json, kill, simulated_so_far, wait_for};
 use swarm_runtime::faults::{FaultCounters, FaultEvent, FaultKind};
 use swarm_runtime::ipc;
 use swarm_runtime::metrics::Summary;
@@ -21,48 +21,17 @@ use swarm_tools::record::{Recording, RECORD_FILE};
 use swarm_tools::sim;
 
 fn opts(mode: Mode, tag: &str) -> RunOptions {
-    RunOptions { stop_grace: Duration::from_secs(1), record: false, ..support::opts(mode, tag) }
-}
-
-/// Polls `cond` every 20 ms; panics (naming `what`) after `limit` — a guard against a hang,
-/// not a timing assertion.
-fn wait_for<T>(what: &str, limit: Duration, mut cond: impl FnMut() -> Option<T>) -> T {
-    let t = Instant::now();
-    loop {
-        if let Some(v) = cond() {
-            return v;
-        }
-        assert!(t.elapsed() < limit, "gave up waiting for {what} after {limit:?}");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-fn events(dir: &Path) -> Vec<FaultEvent> {
-    serde_json::from_value(json(&dir.join("events.json"))).unwrap()
+    support::quiet_opts(mode, tag)
 }
 
 fn faults(dir: &Path) -> FaultCounters {
     serde_json::from_value(json(&dir.join("stats.json"))["faults"].clone()).unwrap()
 }
 
-/// Simulated time the world reached so far, from its periodic snapshot.
-fn simulated_so_far(dir: &Path) -> Option<f64> {
-    let text = std::fs::read_to_string(dir.join("summary.partial.json")).ok()?;
-    serde_json::from_str::<Summary>(&text).ok().map(|s| s.duration_s)
-}
-
 /// Pid of the running child `name` (`world`, `relative_sensor`, `robot_agent-3`) from run.json.
 fn child_pid(dir: &Path, name: &str) -> Option<u32> {
-    let r = RunRecord::read(dir).ok()?;
-    if r.status != "running" {
-        return None;
-    }
-    r.children.iter().find(|c| c.name == name).map(|c| c.pid)
-}
-
-fn kill(pid: u32, sig: i32) {
-    // SAFETY: kill(2) on a pid we looked up.
-    unsafe { libc::kill(pid as i32, sig) };
+    let running = RunRecord::read(dir).ok()?.status == "running";
+    running.then(|| support::child_pid(dir, name)).flatten()
 }
 
 fn find<'a>(ev: &'a [FaultEvent], robot: usize, what: &str) -> Option<&'a FaultEvent> {

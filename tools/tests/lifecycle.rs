@@ -12,48 +12,15 @@ use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use support::{assert_clean, json};
+use support::{assert_clean, child_pid, events, json, kill, simulated_so_far, wait_for};
 use swarm_runtime::faults::FaultEvent;
 use swarm_runtime::ipc;
-use swarm_runtime::metrics::Summary;
 use swarm_runtime::msg::{Command as Cmd, Header};
 use swarm_runtime::scenario::Scenario;
 use swarm_tools::launcher::{self, Mode, RunOptions, RunRecord};
 
 fn opts(mode: Mode, tag: &str) -> RunOptions {
-    RunOptions { stop_grace: Duration::from_secs(1), record: false, ..support::opts(mode, tag) }
-}
-
-/// Polls `cond` every 20 ms; panics (naming `what`) after `limit` — a guard against a hang,
-/// not a timing assertion.
-fn wait_for<T>(what: &str, limit: Duration, mut cond: impl FnMut() -> Option<T>) -> T {
-    let t = Instant::now();
-    loop {
-        if let Some(v) = cond() {
-            return v;
-        }
-        assert!(t.elapsed() < limit, "gave up waiting for {what} after {limit:?}");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-fn simulated_so_far(dir: &Path) -> Option<f64> {
-    let text = std::fs::read_to_string(dir.join("summary.partial.json")).ok()?;
-    serde_json::from_str::<Summary>(&text).ok().map(|s| s.duration_s)
-}
-
-fn child_pid(dir: &Path, name: &str) -> Option<u32> {
-    let r = RunRecord::read(dir).ok()?;
-    r.children.iter().find(|c| c.name == name).map(|c| c.pid)
-}
-
-fn kill(pid: u32, sig: i32) {
-    // SAFETY: kill(2) on a pid we looked up.
-    unsafe { libc::kill(pid as i32, sig) };
-}
-
-fn events(dir: &Path) -> Vec<FaultEvent> {
-    serde_json::from_value(json(&dir.join("events.json"))).unwrap()
+    support::quiet_opts(mode, tag)
 }
 
 fn has(ev: &[FaultEvent], robot: usize, what: &str) -> bool {

@@ -86,20 +86,6 @@ fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
 }
 
-/// Waits for a child, killing it (and failing) after `limit` (a hang guard, not a timing check).
-fn wait_child(mut c: Child, limit: Duration, what: &str) -> Output {
-    let t = Instant::now();
-    while c.try_wait().unwrap().is_none() {
-        if t.elapsed() > limit {
-            let _ = c.kill();
-            let o = c.wait_with_output().unwrap();
-            panic!("{what} did not end within {limit:?}; stderr:\n{}", text(&o.stderr));
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    c.wait_with_output().unwrap()
-}
-
 /// A split run across the hosts: `swarm agents` for robots 0-1 on B, `swarm run` on A.
 struct Split {
     world: Child,

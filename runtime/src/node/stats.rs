@@ -147,6 +147,8 @@ impl ProcessStats {
 
 /// What only one kind of process counts: the `node` object of a statistics file, its `kind`
 /// (`world`, `sensor`, `agent`, `recorder`) next to the kind's fields.
+// (one per process, filled at its end: the size of the agent's figures costs nothing)
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum NodeStats {

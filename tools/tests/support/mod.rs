@@ -1,21 +1,23 @@
 //! Helpers shared by the tests of `tools/tests/`: build the process binaries once, unique
 //! domains and directories, launcher options, checks that nothing is left behind, scenario TOML
-//! editing, the `swarm` binary, and the system tools and Python venvs some tests use.
+//! editing, the `swarm` binary, watching a run (its snapshot, its children, its events), and the
+//! system tools, Python venvs and the example Python sensor some tests use.
 //!
 //! System packages (gcc, python3, python3-venv, …) are never installed from here: `scripts/test-deps`
 //! installs them, and a test whose tool is missing fails saying so ([`require_tool`]).
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Child, Command, Output};
 use std::sync::atomic::AtomicBool;
 use std::sync::OnceLock;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use swarm_runtime::faults::Window;
+use swarm_runtime::faults::{FaultEvent, Window};
 use swarm_runtime::ipc;
+use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::Scenario;
-use swarm_tools::launcher::{Mode, RunOptions};
+use swarm_tools::launcher::{Mode, RunOptions, RunRecord};
 
 /// A stop flag that is never raised (for `launcher::run`).
 pub static NO_STOP: AtomicBool = AtomicBool::new(false);
@@ -48,7 +50,73 @@ pub fn opts(mode: Mode, tag: &str) -> RunOptions {
     }
 }
 
-/// Asserts that no file and no process of `domain` is left.
+/// Launcher options of a run that a test stops itself: [`opts`] without recording, 1 s stop
+/// grace.
+pub fn quiet_opts(mode: Mode, tag: &str) -> RunOptions {
+    RunOptions { stop_grace: Duration::from_secs(1), record: false, ..opts(mode, tag) }
+}
+
+/// Polls `cond` every 20 ms; panics (naming `what`) after `limit` — a guard against a hang,
+/// not a timing assertion.
+pub fn wait_for<T>(what: &str, limit: Duration, mut cond: impl FnMut() -> Option<T>) -> T {
+    let t = Instant::now();
+    loop {
+        if let Some(v) = cond() {
+            return v;
+        }
+        assert!(t.elapsed() < limit, "gave up waiting for {what} after {limit:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Simulated time the world reached so far, from its periodic snapshot.
+pub fn simulated_so_far(dir: &Path) -> Option<f64> {
+    let text = std::fs::read_to_string(dir.join("summary.partial.json")).ok()?;
+    serde_json::from_str::<Summary>(&text).ok().map(|s| s.duration_s)
+}
+
+/// Waits (≤ 120 s) until the run of `child` in `out` steps (the world writes its partial
+/// summary every 0.5 s once it does); panics if the run ends first.
+pub fn wait_until_stepping(out: &Path, child: &mut Child) {
+    let began = Instant::now();
+    while !out.join("summary.partial.json").exists() {
+        assert!(began.elapsed() < Duration::from_secs(120), "the run never started");
+        assert!(child.try_wait().unwrap().is_none(), "the run ended early");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Pid of child `name` (`world`, `recorder`, `robot_agent-3`) as the run's `run.json` lists it.
+pub fn child_pid(dir: &Path, name: &str) -> Option<u32> {
+    let r = RunRecord::read(dir).ok()?;
+    r.children.iter().find(|c| c.name == name).map(|c| c.pid)
+}
+
+/// Sends signal `sig` to process `pid`.
+pub fn kill(pid: u32, sig: i32) {
+    // SAFETY: kill(2) on a pid we looked up.
+    unsafe { libc::kill(pid as i32, sig) };
+}
+
+/// The run's `events.json`.
+pub fn events(dir: &Path) -> Vec<FaultEvent> {
+    serde_json::from_value(json(&dir.join("events.json"))).unwrap()
+}
+
+/// Waits for a child, killing it (and failing) after `limit` (a hang guard, not a timing check).
+pub fn wait_child(mut c: Child, limit: Duration, what: &str) -> Output {
+    let t = Instant::now();
+    while c.try_wait().unwrap().is_none() {
+        if t.elapsed() > limit {
+            let _ = c.kill();
+            let o = c.wait_with_output().unwrap();
+            panic!("{what} did not end within {limit:?}; stderr:\n{}", String::from_utf8_lossy(&o.stderr));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    c.wait_with_output().unwrap()
+}
+
 /// `sc` with every kind of injected fault: neighbour dropout, delay and noise, robot 1's odometry
 /// frozen over 1.0–1.5 s, robot 2's agent stalled over 2.0–2.3 s.
 pub fn with_injected_faults(mut sc: Scenario) -> Scenario {
@@ -61,6 +129,7 @@ pub fn with_injected_faults(mut sc: Scenario) -> Scenario {
     sc
 }
 
+/// Asserts that no file and no process of `domain` is left.
 pub fn assert_clean(domain: &str) {
     let left = ipc::leftover_files(domain);
     assert!(left.is_empty(), "files of domain {domain} left behind: {left:?}");
