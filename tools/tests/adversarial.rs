@@ -76,12 +76,7 @@ fn quiet(duration_s: f64) -> Scenario {
 
 /// Robot 0's command from the test, the rest simulated, lock-step.
 fn command_hil(tag: &str, sc: Scenario) -> Hil {
-    Hil::builder(sc)
-        .replace(RobotTopic::Command, 0)
-        .bin_dir(support::bin_dir())
-        .domain(support::domain(tag))
-        .launch()
-        .unwrap()
+    support::hil(sc, RobotTopic::Command, 0, &support::domain(tag))
 }
 
 fn command(t_ns: u64, a_c: [f64; 2]) -> Cmd {

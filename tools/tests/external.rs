@@ -264,12 +264,7 @@ fn an_outside_sensor_ahead_of_an_idle_agent_is_never_rejected() {
     let near_end = prep.tube.point(prep.tube.length() - 0.3);
     positions[0] = [near_end.x, near_end.y];
     sc.start = StartSpec::Positions { positions };
-    let hil = Hil::builder(sc)
-        .replace(RobotTopic::Neighbors, 0)
-        .bin_dir(support::bin_dir())
-        .domain(&domain)
-        .launch()
-        .unwrap();
+    let hil = support::hil(sc, RobotTopic::Neighbors, 0, &domain);
     let period = hil.period_ns();
     let truth_sub = hil.truth_subscriber().unwrap();
     // while robot 0 is active the world waits at every tick for its command: one answer per tick
@@ -316,12 +311,7 @@ fn a_silent_sensor_is_detected_braked_for_and_reported() {
     let mut sc = quiet_scenario(2.0);
     // each missed tick costs this much wall time; the published ones must come within it
     sc.timing.lockstep_input_timeout_s = 2.0;
-    let hil = Hil::builder(sc)
-        .replace(RobotTopic::Neighbors, 0)
-        .bin_dir(support::bin_dir())
-        .domain(&domain)
-        .launch()
-        .unwrap();
+    let hil = support::hil(sc, RobotTopic::Neighbors, 0, &domain);
     let cmd0 = hil.command_subscriber(0).unwrap();
     let silent = 5..9u64; // ticks without a sample
     for k in 0..12u64 {
@@ -351,12 +341,7 @@ fn a_silent_sensor_is_detected_braked_for_and_reported() {
 #[test]
 fn a_second_publisher_is_refused_and_list_and_echo_show_the_run() {
     let domain = support::domain("hil-excl");
-    let hil = Hil::builder(quiet_scenario(2.0))
-        .replace(RobotTopic::Neighbors, 0)
-        .bin_dir(support::bin_dir())
-        .domain(&domain)
-        .launch()
-        .unwrap();
+    let hil = support::hil(quiet_scenario(2.0), RobotTopic::Neighbors, 0, &domain);
     hil.start().unwrap(); // the harness's publishers exist from here on
                           // the harness's own service, the relative_sensor's and the world's: one publisher each
     for (stream, robot, service) in [
@@ -421,12 +406,7 @@ fn a_second_publisher_is_refused_and_list_and_echo_show_the_run() {
 fn hil_can_be_robot_0s_agent() {
     // README example: the test is robot 0's controller (it brakes), the rest is simulated
     let domain = support::domain("hil-agent");
-    let hil = Hil::builder(quiet_scenario(3.0))
-        .replace(RobotTopic::Command, 0)
-        .bin_dir(support::bin_dir())
-        .domain(&domain)
-        .launch()
-        .unwrap();
+    let hil = support::hil(quiet_scenario(3.0), RobotTopic::Command, 0, &domain);
     let start = hil.prepared().starts[0];
     let mut last = None;
     for _ in 0..50 {
@@ -460,12 +440,7 @@ fn hil_can_be_robot_0s_agent() {
 #[test]
 fn readme_hil_example() {
     // the README's example, with this suite's binaries and a domain of its own
-    let hil = Hil::builder(Scenario::paper_sim())
-        .replace(RobotTopic::Neighbors, 0)
-        .bin_dir(support::bin_dir())
-        .domain(support::domain("readme"))
-        .launch()
-        .unwrap();
+    let hil = support::hil(Scenario::paper_sim(), RobotTopic::Neighbors, 0, &support::domain("readme"));
     let commands = hil.command_subscriber(0).unwrap(); // before the start: sees every sample
     for k in 0..10 {
         let truth = hil.next_tick().unwrap(); // the world waits at this tick for us

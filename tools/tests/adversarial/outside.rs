@@ -38,6 +38,21 @@ fn probe_reaches<T: ipc::Message>(sub: &TopicSubscriber<T>, t_ns: u64, within: D
     false
 }
 
+/// `swarm run` of `scenario` in lock-step in `domain` (run directory `out`, no recording) with
+/// robot 0's neighbours from an outside sensor (waited for up to 120 s), its output piped.
+fn run_with_outside_sensor(domain: &str, out: &std::path::Path, scenario: &std::path::Path) -> Child {
+    support::swarm_command()
+        .args(["run", "--mode", "lockstep", "--no-record", "--external", "neighbors:0", "--external-timeout", "120"])
+        .args(["--domain", domain])
+        .arg("--out")
+        .arg(out)
+        .arg(scenario)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
 /// Kills `child` (our own) with SIGKILL and reaps it.
 fn kill(child: &mut Child) {
     // SAFETY: kill(2) on our own child's pid
@@ -58,16 +73,7 @@ pub fn killed_sensor() {
     // the test's probe on truth (joins the domain first; outside nodes may)
     let probe_node = ipc::create_node(&ipc::domain_config(&domain).unwrap(), "probe").unwrap();
     let probe = ipc::truth_subscriber(&probe_node).unwrap();
-    let mut run = support::swarm_command()
-        .args(["run", "--mode", "lockstep", "--no-record", "--external", "neighbors:0", "--external-timeout", "120"])
-        .args(["--domain", &domain])
-        .arg("--out")
-        .arg(&out)
-        .arg(&scenario)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut run = run_with_outside_sensor(&domain, &out, &scenario);
     let sensor_log = support::temp_dir(tag).join("sensor.log");
     let mut sensor = support::python_neighbor_sensor(&domain, 0, std::fs::File::create(&sensor_log).unwrap());
     let log = || std::fs::read_to_string(&sensor_log).unwrap_or_default();
@@ -296,15 +302,7 @@ pub fn hung_sensor() {
     let node = ipc::create_node(&cfg, "hung_sensor").unwrap();
     let truth = ipc::truth_subscriber(&node).unwrap();
     let publisher = ipc::neighbors_publisher(&node, 0).unwrap();
-    let run = support::swarm_command()
-        .args(["run", "--mode", "lockstep", "--no-record", "--external", "neighbors:0", "--domain", &domain])
-        .arg("--out")
-        .arg(&out)
-        .arg(&scenario)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let run = run_with_outside_sensor(&domain, &out, &scenario);
     let (period, mut last, mut answered) = (20_000_000, None, 0);
     let began = Instant::now();
     // answer ticks 0..10, then only watch until the world leaves

@@ -14,9 +14,10 @@ use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use swarm_runtime::faults::{FaultEvent, Window};
-use swarm_runtime::ipc;
+use swarm_runtime::ipc::{self, RobotTopic};
 use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::Scenario;
+use swarm_tools::hil::Hil;
 use swarm_tools::launcher::{Mode, RunOptions, RunRecord};
 
 /// A stop flag that is never raised (for `launcher::run`).
@@ -101,6 +102,12 @@ pub fn kill(pid: u32, sig: i32) {
 /// The run's `events.json`.
 pub fn events(dir: &Path) -> Vec<FaultEvent> {
     serde_json::from_value(json(&dir.join("events.json"))).unwrap()
+}
+
+/// A lock-step HIL run of `sc` in `domain` whose robot `robot`'s `stream` the test publishes,
+/// with the test profile's binaries, launched (every simulated process connected).
+pub fn hil(sc: Scenario, stream: RobotTopic, robot: usize, domain: &str) -> Hil {
+    Hil::builder(sc).replace(stream, robot).bin_dir(bin_dir()).domain(domain).launch().unwrap()
 }
 
 /// Waits for a child, killing it (and failing) after `limit` (a hang guard, not a timing check).
