@@ -270,11 +270,6 @@ impl<T: Input> StreamGuard<T> {
         *self.rejected.entry(Rejection::Unauthorised).or_insert(0) += n;
     }
 
-    /// A valid sample arrived since the last tick closed.
-    pub fn arrived_since_tick(&self) -> bool {
-        self.arrived
-    }
-
     /// The newest accepted sample.
     pub fn newest(&self) -> Option<&T> {
         self.newest.as_ref()
@@ -490,7 +485,7 @@ mod tests {
         g.offer(&nb(0, 20, 1)).unwrap();
         assert_eq!(g.end_tick(20, Some(20)), StreamState::Fresh);
         g.refuse_unauthorised(3);
-        assert!(!g.rejected_since_tick() && !g.arrived_since_tick(), "a stranger does not close the tick");
+        assert!(!g.rejected_since_tick(), "a stranger does not close the tick");
         assert_eq!(g.newest_time(), Some(20));
         assert_eq!(g.end_tick(40, Some(40)), StreamState::Stale);
         let c = g.counters();

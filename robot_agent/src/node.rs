@@ -192,9 +192,8 @@ fn lockstep(io: &Ports, agent: &mut Agent, m: &mut Meter, sc: &Scenario, stop: &
 /// How long a lock-step tick waits for each input stream: a simulated one until it comes (the
 /// world is the clock); an outside one (a real sensor may die or hang) up to
 /// `lockstep_input_timeout_s`, and only while it has a living publisher (a lost stream is not
-/// waited for until a publisher is back) and is not silent (a stream that missed
-/// [`crate::inputs::SILENT_AFTER_PERIODS`] ticks in a row is not waited for until a valid sample
-/// of it arrives again).
+/// waited for until a publisher is back). A living but silent one is waited for at every tick:
+/// its resumption could not be told from a slow sample otherwise (docs/CONTRACT.md).
 struct Waits {
     timeout: Duration,
     external_odometry: bool,
@@ -216,9 +215,9 @@ impl Waits {
         if !self.is_external::<T>() {
             return wait_input(sub, agent, t, NO_DEADLINE, None);
         }
-        // lost and still without a living publisher, or silent: take what is there, no wait
+        // lost and still without a living publisher: take what is there, no wait
         let gone = agent.is_lost(T::TOPIC) && !sub.publisher_alive();
-        let timeout = if gone || agent.is_silent(T::TOPIC) { Duration::ZERO } else { self.timeout };
+        let timeout = if gone { Duration::ZERO } else { self.timeout };
         let began = std::time::Instant::now();
         let mut got = 0;
         loop {

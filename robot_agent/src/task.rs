@@ -245,16 +245,6 @@ impl<'a> Agent<'a> {
         Some(e)
     }
 
-    /// Is `stream` silent (no new valid sample for [`inputs::SILENT_AFTER_PERIODS`] ticks), with
-    /// no valid sample since the last tick? Lock-step does not wait for such an outside stream.
-    pub fn is_silent(&self, stream: RobotTopic) -> bool {
-        match stream {
-            RobotTopic::Odometry => self.odometry.is_silent() && !self.odometry.arrived_since_tick(),
-            RobotTopic::Neighbors => self.neighbors.is_silent() && !self.neighbors.arrived_since_tick(),
-            RobotTopic::Command => false,
-        }
-    }
-
     /// Lock-step: the wait for `stream` at this tick ran out the input timeout.
     pub fn input_timed_out(&mut self, stream: RobotTopic) {
         match stream {
@@ -595,24 +585,20 @@ mod tests {
     }
 
     #[test]
-    fn a_silent_stream_is_not_waited_for_until_a_sample_arrives() {
+    fn a_stream_going_silent_is_one_event_and_timeouts_are_counted() {
         let p = prep(|_| {});
         let mut a = Agent::new(&p, 1, true);
         step(&mut a, &p, 0).unwrap();
-        for k in 1..=3 {
-            assert!(!a.is_silent(RobotTopic::Neighbors), "tick {k}");
+        for k in 1..=5 {
             a.offer_odometry(&od(&p, 1, k * T, true));
             a.tick(k * T).unwrap();
         }
-        assert!(a.is_silent(RobotTopic::Neighbors) && !a.is_silent(RobotTopic::Odometry));
-        let e = a.events().last().unwrap();
-        assert_eq!((e.event, e.t_s), (FaultKind::StreamSilent, 0.06));
-        assert!(e.detail.contains("neighbors: no valid sample for 3 control periods; the agent brakes"), "{e}");
-        // a late sample of an older tick: the publisher is back, the next tick waits again
-        a.offer_neighbors(&nb(1, 3 * T));
-        assert!(!a.is_silent(RobotTopic::Neighbors));
+        let silent: Vec<_> = a.events().iter().filter(|e| e.event == FaultKind::StreamSilent).collect();
+        assert_eq!(silent.len(), 1, "{silent:?}");
+        assert_eq!(silent[0].t_s, 0.06);
+        assert!(silent[0].detail.contains("neighbors: no valid sample for 3 control periods; the agent brakes"));
         a.input_timed_out(RobotTopic::Neighbors);
-        assert_eq!(a.counters().neighbors.timed_out, 1);
+        assert_eq!((a.counters().neighbors.timed_out, a.counters().odometry.timed_out), (1, 0));
     }
 
     #[test]

@@ -32,9 +32,9 @@ table! {
     neighbour_stamp_10s_ahead_does_not_stall_a_lockstep_agent => cases2::stamp_10s_ahead;
     // 3. no hijack of an agent's input slots after its outside publisher died
     a_stranger_in_a_dead_outside_sensors_slot_is_refused_and_the_robot_brakes => outside::stranger_in_a_dead_sensors_slot;
-    // 4. a dead outside stream stops being waited for, a silent one once it is declared silent
+    // 4. a dead outside stream stops being waited for; a hung one is said live and its cost counted
     killed_outside_sensor_is_not_waited_for_and_the_run_finishes => outside::killed_sensor;
-    hung_outside_sensor_is_waited_for_only_until_it_is_silent => outside::hung_sensor;
+    hung_outside_sensor_is_reported_live_and_its_timeouts_counted => outside::hung_sensor;
     // 5 and 11. late outside subscribers get the current step and the run's start time
     late_outside_subscribers_do_not_stall_the_start => outside::late_subscriber;
     // 6. config extremes are refused, not panicked on

@@ -212,11 +212,7 @@ pub fn ready_and_wait_world_start(
     args: &super::ChildArgs,
     now_ns: impl Fn() -> u64,
 ) -> Result<(u64, Option<CommandPids>), StartError> {
-    if args.standalone {
-        return Ok((now_ns(), None));
-    }
-    announce_ready().map_err(StartError::Ready)?;
-    world_start_from(&mut io::stdin().lock())
+    ready_then(args, now_ns, |r| world_start_from(r))
 }
 
 /// The command publishers, then the start time, from `r` (see [`ready_and_wait_world_start`]).
@@ -234,11 +230,20 @@ pub fn ready_and_wait_agent_start(
     args: &super::ChildArgs,
     now_ns: impl Fn() -> u64,
 ) -> Result<(u64, Option<InputPids>), StartError> {
+    ready_then(args, now_ns, |r| agent_start_from(r))
+}
+
+/// Standalone: now, nothing else; launched: `Ready`, then what `from` reads from stdin.
+fn ready_then<P>(
+    args: &super::ChildArgs,
+    now_ns: impl Fn() -> u64,
+    from: impl FnOnce(&mut io::StdinLock<'static>) -> Result<(u64, Option<P>), StartError>,
+) -> Result<(u64, Option<P>), StartError> {
     if args.standalone {
         return Ok((now_ns(), None));
     }
     announce_ready().map_err(StartError::Ready)?;
-    agent_start_from(&mut io::stdin().lock())
+    from(&mut io::stdin().lock())
 }
 
 /// The input publishers, then the start time, from `r` (see [`ready_and_wait_agent_start`]).

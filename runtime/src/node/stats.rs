@@ -307,7 +307,7 @@ pub struct StreamCounters {
     #[serde(default)]
     pub lost_first_s: Option<f64>,
     /// Lock-step, an outside stream: ticks whose wait for it ran out `lockstep_input_timeout_s`
-    /// (a silent stream is not waited for until a valid sample of it arrives again).
+    /// (what a hung outside program cost the run: each such tick took that much wall time).
     #[serde(default)]
     pub timed_out: u64,
     /// Ticks that used a stale sample.

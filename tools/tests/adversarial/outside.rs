@@ -286,15 +286,16 @@ fn log(path: &std::path::Path) -> String {
     std::fs::read_to_string(path).unwrap_or_default()
 }
 
-/// Item 2: an outside neighbour sensor that stays alive but stops publishing at tick 10 (it
-/// hangs). Before, every later tick waited the full `lockstep_input_timeout_s`; now the agent
-/// waits it out only until the stream is declared silent (3 ticks), says so live
-/// (`stream_silent`), brakes, and no later tick waits: the counter of timed-out waits is exactly
-/// 3, whatever the machine's load (the ticks before the hang are answered at once).
+/// Item 2: an outside neighbour sensor that stays alive but stops publishing at tick 15 of 20
+/// (it hangs). Every later tick still waits `lockstep_input_timeout_s` (docs/CONTRACT.md: a
+/// shortcut would make a resumed program's first tick depend on wall time), but the stream going
+/// silent is said live (`stream_silent`, before: nothing until the end), the robot brakes, and
+/// the agent counts what the hang cost: exactly the 5 hung ticks timed out, whatever the
+/// machine's load (the ticks before the hang are answered well within the 2 s).
 pub fn hung_sensor() {
     let tag = "hung-sensor";
     let (domain, out) = (support::domain(tag), support::run_dir(tag));
-    let mut sc = quiet(1.0);
+    let mut sc = quiet(0.4);
     sc.timing.lockstep_input_timeout_s = 2.0;
     let scenario = support::temp_dir(tag).join("scenario.toml");
     std::fs::write(&scenario, sc.to_toml()).unwrap();
@@ -305,11 +306,11 @@ pub fn hung_sensor() {
     let run = run_with_outside_sensor(&domain, &out, &scenario);
     let (period, mut last, mut answered) = (20_000_000, None, 0);
     let began = Instant::now();
-    // answer ticks 0..10, then only watch until the world leaves
+    // answer ticks 0..15, then only watch until the world leaves
     while truth.publisher_alive() || last.is_none() {
         assert!(began.elapsed() < Duration::from_secs(300), "the run did not end");
         let Some(t) = next_tick(&truth, period, last) else { continue };
-        if answered < 10 {
+        if answered < 15 {
             publisher.publish(sensed(&t, sc.robots, sc.controller.r_d)).unwrap();
             answered += 1;
         }
@@ -325,11 +326,11 @@ pub fn hung_sensor() {
     let nb = &a0["node"]["neighbors"];
     assert_eq!(
         (nb["timed_out"].clone(), nb["silent"].clone(), nb["lost"].clone()),
-        (3.into(), 1.into(), 0.into()),
+        (5.into(), 1.into(), 0.into()),
         "{a0}"
     );
-    assert!(nb["silent_first_s"].as_f64().is_some_and(|t| (t - 0.24).abs() < 1e-9), "tick 12: {a0}");
-    // braked from the silent tick to the end (ticks 12..50)
-    assert_eq!(a0["node"]["fallback_brake_ticks"], 38, "{a0}");
+    assert!(nb["silent_first_s"].as_f64().is_some_and(|t| (t - 0.34).abs() < 1e-9), "tick 17: {a0}");
+    // braked from the silent tick to the end (ticks 17..20)
+    assert_eq!(a0["node"]["fallback_brake_ticks"], 3, "{a0}");
     support::assert_clean(&domain);
 }
