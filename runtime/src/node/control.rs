@@ -212,7 +212,7 @@ pub fn ready_and_wait_world_start(
     args: &super::ChildArgs,
     now_ns: impl Fn() -> u64,
 ) -> Result<(u64, Option<CommandPids>), StartError> {
-    ready_then(args, now_ns, |r| world_start_from(r))
+    ready_then(args, now_ns, world_start_from)
 }
 
 /// The command publishers, then the start time, from `r` (see [`ready_and_wait_world_start`]).
@@ -230,7 +230,7 @@ pub fn ready_and_wait_agent_start(
     args: &super::ChildArgs,
     now_ns: impl Fn() -> u64,
 ) -> Result<(u64, Option<InputPids>), StartError> {
-    ready_then(args, now_ns, |r| agent_start_from(r))
+    ready_then(args, now_ns, agent_start_from)
 }
 
 /// Standalone: now, nothing else; launched: `Ready`, then what `from` reads from stdin.
