@@ -30,8 +30,11 @@ table! {
     // 2. stamps from the future cannot poison a stream
     neighbour_stamp_u64_max_does_not_make_later_samples_go_backwards => cases2::stamp_u64_max;
     neighbour_stamp_10s_ahead_does_not_stall_a_lockstep_agent => cases2::stamp_10s_ahead;
-    // 4. a dead outside stream stops being waited for
+    // 3. no hijack of an agent's input slots after its outside publisher died
+    a_stranger_in_a_dead_outside_sensors_slot_is_refused_and_the_robot_brakes => outside::stranger_in_a_dead_sensors_slot;
+    // 4. a dead outside stream stops being waited for; a hung one is said live and its cost counted
     killed_outside_sensor_is_not_waited_for_and_the_run_finishes => outside::killed_sensor;
+    hung_outside_sensor_is_reported_live_and_its_timeouts_counted => outside::hung_sensor;
     // 5 and 11. late outside subscribers get the current step and the run's start time
     late_outside_subscribers_do_not_stall_the_start => outside::late_subscriber;
     // 6. config extremes are refused, not panicked on
@@ -73,12 +76,7 @@ fn quiet(duration_s: f64) -> Scenario {
 
 /// Robot 0's command from the test, the rest simulated, lock-step.
 fn command_hil(tag: &str, sc: Scenario) -> Hil {
-    Hil::builder(sc)
-        .replace(RobotTopic::Command, 0)
-        .bin_dir(support::bin_dir())
-        .domain(support::domain(tag))
-        .launch()
-        .unwrap()
+    support::hil(sc, RobotTopic::Command, 0, &support::domain(tag))
 }
 
 fn command(t_ns: u64, a_c: [f64; 2]) -> Cmd {
@@ -360,7 +358,6 @@ mod exits {
     use std::os::fd::{FromRawFd, OwnedFd};
     use std::os::unix::process::ExitStatusExt;
     use std::process::Stdio;
-    use std::time::{Duration, Instant};
 
     use super::support;
 
@@ -373,13 +370,7 @@ mod exits {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
-        // the world writes its partial summary every 0.5 s once the run steps
-        let began = Instant::now();
-        while !out.join("summary.partial.json").exists() {
-            assert!(began.elapsed() < Duration::from_secs(120), "the run never started");
-            assert!(child.try_wait().unwrap().is_none(), "the run ended early");
-            std::thread::sleep(Duration::from_millis(50));
-        }
+        support::wait_until_stepping(&out, &mut child);
         // SAFETY: kill(2) with a child's pid
         assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
         let o = child.wait_with_output().unwrap();
@@ -432,18 +423,12 @@ mod recording {
     use std::time::{Duration, Instant};
 
     use super::*;
-    use swarm_tools::launcher::RunRecord;
     use swarm_tools::record::{repair, Recording, RECORD_FILE};
-
-    fn pid_of(dir: &Path, name: &str) -> Option<u32> {
-        let r = RunRecord::read(dir).ok()?;
-        r.children.iter().find(|c| c.name == name).map(|c| c.pid)
-    }
 
     /// A realtime run whose recorder is paused (SIGSTOP) 1.5 s: its 64-sample queues overflow.
     fn paused_run(tag: &str, extra: &[&str]) -> std::process::Output {
         let (domain, out) = (support::domain(tag), support::run_dir(tag));
-        let child = support::swarm_command()
+        let mut child = support::swarm_command()
             .args(["run", "--duration", "4", "--domain", &domain, "--out"])
             .arg(&out)
             .args(extra)
@@ -451,12 +436,8 @@ mod recording {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
-        let began = Instant::now();
-        while !out.join("summary.partial.json").exists() {
-            assert!(began.elapsed() < Duration::from_secs(120), "the run never started");
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let pid = pid_of(&out, "recorder").expect("the recorder runs") as i32;
+        support::wait_until_stepping(&out, &mut child);
+        let pid = support::child_pid(&out, "recorder").expect("the recorder runs") as i32;
         // SAFETY: kill(2) on the recorder's pid
         unsafe { libc::kill(pid, libc::SIGSTOP) };
         std::thread::sleep(Duration::from_millis(1500));
@@ -532,7 +513,7 @@ mod recording {
             std::thread::sleep(Duration::from_millis(20));
         }
         assert!(!out.join("summary.json").exists(), "the run ended before the kill: make it longer");
-        let pid = pid_of(&out, "recorder").expect("the recorder runs") as i32;
+        let pid = support::child_pid(&out, "recorder").expect("the recorder runs") as i32;
         // SAFETY: kill(2) on the recorder's pid
         unsafe { libc::kill(pid, libc::SIGKILL) };
         let o = child.wait_with_output().unwrap();

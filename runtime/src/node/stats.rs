@@ -147,6 +147,8 @@ impl ProcessStats {
 
 /// What only one kind of process counts: the `node` object of a statistics file, its `kind`
 /// (`world`, `sensor`, `agent`, `recorder`) next to the kind's fields.
+// (one per process, filled at its end: the size of the agent's figures costs nothing)
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum NodeStats {
@@ -290,6 +292,10 @@ pub struct StreamCounters {
     /// Stamped past the receiver's acceptance window (a sample from the future).
     #[serde(default)]
     pub rejected_ahead: u64,
+    /// Published by a process the launcher did not register for the stream (a stranger in the
+    /// freed slot of a dead publisher; docs/CONTRACT.md "Who may feed an agent").
+    #[serde(default)]
+    pub rejected_unauthorised: u64,
     /// Times the stream went silent.
     pub silent: u64,
     /// Tick time (s) at which it first went silent (`null`: never).
@@ -300,6 +306,10 @@ pub struct StreamCounters {
     /// Tick time (s) at which it was first found so (`null`: never).
     #[serde(default)]
     pub lost_first_s: Option<f64>,
+    /// Lock-step, an outside stream: ticks whose wait for it ran out `lockstep_input_timeout_s`
+    /// (what a hung outside program cost the run: each such tick took that much wall time).
+    #[serde(default)]
+    pub timed_out: u64,
     /// Ticks that used a stale sample.
     pub stale: u64,
     /// Ticks at which the stream was not usable.
@@ -308,14 +318,16 @@ pub struct StreamCounters {
 
 impl StreamCounters {
     /// Rejected samples per reason, named as `swarm_robot_agent::inputs::Rejection::key` names
-    /// them (`nonfinite`, `over_capacity`, `backwards`, `wrong_source`, `ahead`), in that order.
-    pub fn rejections(&self) -> [(&'static str, u64); 5] {
+    /// them (`nonfinite`, `over_capacity`, `backwards`, `wrong_source`, `ahead`,
+    /// `unauthorised`), in that order.
+    pub fn rejections(&self) -> [(&'static str, u64); 6] {
         [
             ("nonfinite", self.rejected_nonfinite),
             ("over_capacity", self.rejected_over_capacity),
             ("backwards", self.rejected_backwards),
             ("wrong_source", self.rejected_wrong_source),
             ("ahead", self.rejected_ahead),
+            ("unauthorised", self.rejected_unauthorised),
         ]
     }
 }
