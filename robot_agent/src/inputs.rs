@@ -197,6 +197,8 @@ pub struct StreamGuard<T: Input> {
     pub stale_ticks: u64,
     /// Ticks at which the stream was not usable (rejected, silent or missing).
     pub unusable_ticks: u64,
+    /// Samples the link lost (counted by the agent, never offered).
+    pub link_lost: u64,
 }
 
 impl<T: Input> StreamGuard<T> {
@@ -218,6 +220,7 @@ impl<T: Input> StreamGuard<T> {
             first_lost_ns: None,
             stale_ticks: 0,
             unusable_ticks: 0,
+            link_lost: 0,
         }
     }
 
@@ -359,6 +362,7 @@ impl<T: Input> StreamGuard<T> {
             lost_first_s: self.first_lost_ns.map(|t| t as f64 * 1e-9),
             stale: self.stale_ticks,
             unusable: self.unusable_ticks,
+            link_lost: self.link_lost,
         }
     }
 }

@@ -86,7 +86,7 @@ impl Meter {
         let counters = agent.counters();
         let s = &mut self.stats;
         s.loops = counters.ticks;
-        s.faults.agent_stalled_ticks = counters.stalled_ticks;
+        s.faults.add(&agent.fault_counters());
         let compute_mean_us = if s.published > 0 { self.compute_sum as f64 / s.published as f64 * 1e-3 } else { 0.0 };
         s.node = NodeStats::Agent(AgentStats {
             counters,

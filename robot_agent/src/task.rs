@@ -11,8 +11,15 @@
 //! command: `header.sample_time_ns` = t, the tick the command is for (the odometry's own sample
 //! time is in `odom_sample_time_ns`). `seq`, `source`, `publish_time_ns` and `compute_ns` are the
 //! publisher's. No iceoryx2, no clock, no files.
+//!
+//! The scenario's `[link]` loss is decided here, where a sample is received
+//! ([`swarm_runtime::link`]): a lost sample is counted and never offered to the guard; it only
+//! says that its stream passed its tick (a lost neighbour set as a placeholder, a lost odometry
+//! sample leaves the tick stale). A bridge in realtime does not deliver it at all; the decision
+//! is the same.
 
-use swarm_runtime::faults::{FaultEvent, FaultKind, Windows};
+use swarm_runtime::faults::{FaultCounters, FaultEvent, FaultKind, Windows};
+use swarm_runtime::link::Link;
 use swarm_runtime::msg::{
     Command, Header, Neighbors, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE, FLAG_FALLBACK_HOLD, FLAG_NO_COMMAND,
 };
@@ -44,6 +51,10 @@ pub struct Agent<'a> {
     nbr_delay_ns: u64,
     /// The newest tick the neighbours stream has passed (a sample of t − delay, or a placeholder).
     nbr_tick: Option<u64>,
+    /// The newest control tick whose odometry sample the link lost.
+    odom_lost_tick: Option<u64>,
+    /// The scenario's link: which received samples are lost.
+    link: &'a Link,
     /// The newest tick acted on (lock-step: ticks are taken in order, each once).
     last_tick: Option<u64>,
     stalls: Windows,
@@ -78,6 +89,8 @@ impl<'a> Agent<'a> {
             neighbors: StreamGuard::new(robot),
             nbr_delay_ns: if external { 0 } else { ns(sc.faults.sensor_delay_s) },
             nbr_tick: None,
+            odom_lost_tick: None,
+            link: &prep.link,
             last_tick: None,
             stalls: Windows::agent_stalls(&sc.faults, sc.robots),
             clock_ns: None,
@@ -123,13 +136,24 @@ impl<'a> Agent<'a> {
     }
 
     /// A received odometry sample: validated by the guard (a rejection is counted, never used).
+    /// One the link lost is not offered; lost at a control tick, it is counted and says that the
+    /// stream passed that tick (which then finds the odometry stale).
     pub fn offer_odometry(&mut self, o: &Odometry) {
         let h = self.horizon_ns(self.sim_odometry);
+        if self.link.loses(RobotTopic::Odometry, self.robot, o) {
+            let t = o.header.sample_time_ns;
+            if t.is_multiple_of(self.period_ns) && h.is_none_or(|h| t <= h) {
+                self.odometry.link_lost += 1;
+                self.odom_lost_tick = Some(self.odom_lost_tick.map_or(t, |k| k.max(t)));
+            }
+            return;
+        }
         let _ = self.odometry.offer_within(o, h);
     }
 
     /// A received neighbours sample. A lock-step placeholder (the simulated sensor dropped the
-    /// sample, or its delay has nothing yet) is not offered to the guard; either kind advances
+    /// sample, or its delay has nothing yet) and a sample the link lost (counted) are not offered
+    /// to the guard; every kind advances
     /// the newest tick the stream has passed (a sample of sample time s stands for s + delay).
     pub fn offer_neighbors(&mut self, n: &Neighbors) {
         let h = self.horizon_ns(self.sim_neighbors);
@@ -139,6 +163,13 @@ impl<'a> Agent<'a> {
                 return; // a stamp from the future announces no tick
             }
             n.header.sample_time_ns
+        } else if self.link.loses(RobotTopic::Neighbors, self.robot, n) {
+            // lost on the link: a placeholder for the tick it stood for
+            if ahead(n.header.sample_time_ns) {
+                return;
+            }
+            self.neighbors.link_lost += 1;
+            n.header.sample_time_ns.saturating_add(self.nbr_delay_ns)
         } else if self.neighbors.offer_within(n, h).is_err_and(|r| r == inputs::Rejection::Ahead) {
             return;
         } else {
@@ -148,15 +179,22 @@ impl<'a> Agent<'a> {
     }
 
     /// Lock-step: the newest control tick the inputs announce (a valid sample's time on a
-    /// control tick) that has not been acted on.
+    /// control tick, or an odometry sample of one the link lost) that has not been acted on.
     pub fn pending_tick(&self) -> Option<u64> {
         let is_new = |t: &u64| t.is_multiple_of(self.period_ns) && self.last_tick.is_none_or(|l| *t > l);
-        [self.odometry.newest_time(), self.neighbors.newest_time()].into_iter().flatten().filter(is_new).max()
+        [self.odometry.newest_time(), self.neighbors.newest_time(), self.odom_lost_tick]
+            .into_iter()
+            .flatten()
+            .filter(is_new)
+            .max()
     }
 
-    /// Has the odometry stream brought a sample of tick `t_ns` (or later), or a rejected one?
+    /// Has the odometry stream brought a sample of tick `t_ns` (or later), a rejected one, or
+    /// passed the tick with a sample the link lost?
     pub fn odometry_ready(&self, t_ns: u64) -> bool {
-        self.odometry.has_time(t_ns) || self.odometry.rejected_since_tick()
+        self.odometry.has_time(t_ns)
+            || self.odometry.rejected_since_tick()
+            || self.odom_lost_tick.is_some_and(|k| k >= t_ns)
     }
 
     /// Has the neighbours stream delivered what tick `t_ns` needs, or a rejected sample? In
@@ -299,6 +337,16 @@ impl<'a> Agent<'a> {
             idle_at_end: self.idle,
             odometry: self.odometry.counters(),
             neighbors: self.neighbors.counters(),
+        }
+    }
+
+    /// The faults counters this agent fills: stalled ticks, samples the link lost.
+    pub fn fault_counters(&self) -> FaultCounters {
+        FaultCounters {
+            agent_stalled_ticks: self.stalled_ticks,
+            link_lost_neighbors: self.neighbors.link_lost,
+            link_lost_odometry: self.odometry.link_lost,
+            ..Default::default()
         }
     }
 

@@ -16,7 +16,7 @@ pub mod model;
 pub mod node;
 pub mod wire;
 
-pub use model::{faults, metrics, progress, scenario, tube};
+pub use model::{faults, link, metrics, progress, scenario, tube};
 pub use node as launch;
 pub use node::latency;
 pub use wire::{contract, msg, schema};

@@ -57,6 +57,9 @@ pub enum CommandOutcome {
     NoCommand,
     /// Lock-step: the robot has passed; its agent's commands are not taken.
     Inactive,
+    /// The scenario's link lost it (`[link]`): counted, taken as `FLAG_NO_COMMAND` (the held
+    /// command stays and keeps ageing).
+    Lost,
     /// Failed the world's guard ([`CommandCheck`]): counted, never applied; the held command
     /// stays and keeps ageing.
     Rejected(CommandRejection),
@@ -102,6 +105,8 @@ pub struct Plant<'a> {
     check: CommandCheck,
     rejected: Vec<CommandRejections>,
     last_rejected_id: Vec<Option<(u64, u64)>>,
+    /// Per robot: commands the link lost.
+    link_lost: Vec<u64>,
 }
 
 impl<'a> Plant<'a> {
@@ -128,6 +133,7 @@ impl<'a> Plant<'a> {
             check: CommandCheck::new(sc, lockstep),
             rejected: vec![CommandRejections::default(); n],
             last_rejected_id: vec![None; n],
+            link_lost: vec![0; n],
         }
     }
 
@@ -227,7 +233,8 @@ impl<'a> Plant<'a> {
     }
 
     /// A command from robot `robot`'s agent at the current step. Ignores the command already
-    /// taken (same seq and publish time). Rejects (counts, never applies) what fails the guard
+    /// taken (same seq and publish time). One the scenario's link lost is counted and taken as
+    /// `FLAG_NO_COMMAND` ([`CommandOutcome::Lost`]). Rejects (counts, never applies) what fails the guard
     /// ([`CommandCheck`]): in lock-step an agent waited for must answer the current tick; a
     /// given-up one is taken as it comes and waited for again. A `FLAG_NO_COMMAND` command keeps
     /// the held one. Otherwise the watchdog ages it by its tick and the robot's command is set.
@@ -241,6 +248,12 @@ impl<'a> Plant<'a> {
         let id = (c.header.seq, c.header.publish_time_ns);
         if self.last_command_id[robot] == Some(id) || self.last_rejected_id[robot] == Some(id) {
             return Ok(CommandOutcome::Duplicate);
+        }
+        if self.prep.link.loses(RobotTopic::Command, robot, c) {
+            // lost before anybody could check it; nothing was heard from the agent
+            self.last_command_id[robot] = Some(id);
+            self.link_lost[robot] += 1;
+            return Ok(CommandOutcome::Lost);
         }
         let t_ns = self.world.time_ns();
         if let Err(why) = self.check.check(c, t_ns, self.lockstep && !self.given_up[robot]) {
@@ -364,11 +377,13 @@ impl<'a> Plant<'a> {
         }
     }
 
-    /// The world's fault counters: the watchdog's and the odometry freezes'.
+    /// The world's fault counters: the watchdog's, the odometry freezes', the rejected and lost
+    /// commands.
     pub fn fault_counters(&self) -> FaultCounters {
         let mut c = *self.watchdog.counters();
         c.odometry_frozen_steps = self.odometry_faults.frozen_steps();
         c.commands_rejected = self.rejected.iter().map(|r| r.total).sum();
+        c.link_lost_commands = self.link_lost.iter().sum();
         c
     }
 
@@ -390,6 +405,7 @@ impl<'a> Plant<'a> {
             mean_progress_m: progress / self.robots() as f64,
             simulated_s: self.world.time_ns() as f64 * 1e-9,
             commands_rejected: self.rejected.clone(),
+            commands_link_lost: self.link_lost.clone(),
         }
     }
 }

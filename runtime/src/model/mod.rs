@@ -3,6 +3,7 @@
 //! without iceoryx2.
 
 pub mod faults;
+pub mod link;
 pub mod metrics;
 pub mod progress;
 pub mod scenario;

@@ -201,6 +201,9 @@ pub struct PlantStats {
     /// Per robot: commands the world rejected, per reason (docs/MODEL.md §8.7).
     #[serde(default)]
     pub commands_rejected: Vec<CommandRejections>,
+    /// Per robot: commands the link lost (`[link]`), taken as `FLAG_NO_COMMAND`.
+    #[serde(default)]
+    pub commands_link_lost: Vec<u64>,
 }
 
 /// Commands of one robot the world rejected (`swarm_world::task::CommandRejection`), per reason.
@@ -304,6 +307,9 @@ pub struct StreamCounters {
     pub stale: u64,
     /// Ticks at which the stream was not usable.
     pub unusable: u64,
+    /// Samples the link lost (`[link]`; odometry: those of control ticks), not offered.
+    #[serde(default)]
+    pub link_lost: u64,
 }
 
 impl StreamCounters {

@@ -132,6 +132,11 @@ impl<'a> Sim<'a> {
                 self.odom_stamps[i].stamp(&mut o.header, i as u32);
                 o
             });
+            // every step's odometry reaches the agent, as the process drains each one (a tick
+            // whose sample the link lost then uses the step's before it)
+            if let Some(o) = &self.odometry[i] {
+                self.agents[i].offer_odometry(o);
+            }
         }
         let truth = &self.samples.truth;
         if let Some(log) = self.log.as_mut() {
@@ -154,9 +159,6 @@ impl<'a> Sim<'a> {
                 });
             }
             for i in 0..n {
-                if let Some(o) = &self.odometry[i] {
-                    self.agents[i].offer_odometry(o);
-                }
                 self.commands[i] = None;
                 // the agent acts when its inputs announce tick t, as in the process
                 if self.agents[i].pending_tick() == Some(t) {
@@ -231,7 +233,7 @@ impl<'a> Sim<'a> {
         counters.add(self.sensor.counters());
         let mut events = self.plant.events().to_vec();
         for a in &self.agents {
-            counters.agent_stalled_ticks += a.counters().stalled_ticks;
+            counters.add(&a.fault_counters());
             events.extend_from_slice(a.events());
         }
         sort_events(&mut events);

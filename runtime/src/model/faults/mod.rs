@@ -225,12 +225,12 @@ fn splitmix(mut z: u64) -> u64 {
 }
 
 /// A 64-bit hash of the key words (order matters).
-fn hash(words: &[u64]) -> u64 {
+pub(crate) fn hash(words: &[u64]) -> u64 {
     words.iter().fold(0x243F_6A88_85A3_08D3, |h, &w| splitmix(h ^ w))
 }
 
 /// Uniform in [0, 1) from 53 bits.
-fn uniform(h: u64) -> f64 {
+pub(crate) fn uniform(h: u64) -> f64 {
     (h >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
@@ -402,6 +402,12 @@ pub struct FaultCounters {
     pub agent_restarts: u64,
     /// Commands the world rejected (non-finite, above a_max, for a tick that does not exist).
     pub commands_rejected: u64,
+    /// Commands the link lost (`[link]`), taken by the world as `FLAG_NO_COMMAND`.
+    pub link_lost_commands: u64,
+    /// Neighbour samples the link lost, taken by the agents as a placeholder.
+    pub link_lost_neighbors: u64,
+    /// Odometry samples of control ticks the link lost, taken by the agents as stale.
+    pub link_lost_odometry: u64,
 }
 
 impl FaultCounters {
@@ -418,6 +424,9 @@ impl FaultCounters {
         self.agent_deaths += o.agent_deaths;
         self.agent_restarts += o.agent_restarts;
         self.commands_rejected += o.commands_rejected;
+        self.link_lost_commands += o.link_lost_commands;
+        self.link_lost_neighbors += o.link_lost_neighbors;
+        self.link_lost_odometry += o.link_lost_odometry;
     }
 
     /// True if every counter is 0.

@@ -50,6 +50,7 @@ impl Scenario {
             watchdog: WatchdogSpec::default(),
             faults: FaultSpec::default(),
             streams: Vec::new(),
+            link: Default::default(),
         }
     }
 
@@ -98,6 +99,7 @@ impl Scenario {
             watchdog: WatchdogSpec::default(),
             faults: FaultSpec::default(),
             streams: Vec::new(),
+            link: Default::default(),
         }
     }
 

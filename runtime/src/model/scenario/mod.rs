@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::faults::{FaultSpec, WatchdogSpec};
+use crate::link::{Link, LinkSpec};
 use crate::tube::{CurveTube, HalfWidth};
 pub use crate::wire::topics::RobotTopic;
 use nalgebra::Vector2;
@@ -255,6 +256,10 @@ pub struct Scenario {
     /// all `sim`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub streams: Vec<StreamSpec>,
+    /// Link faults on the streams (`[link]`, [`crate::link`]): loss modelled by the receiving
+    /// tasks (and `swarm sim`), delay, jitter and bandwidth by a bridge in realtime.
+    #[serde(default, skip_serializing_if = "LinkSpec::is_empty")]
+    pub link: LinkSpec,
 }
 
 /// A scenario that failed to load or validate; `field` names the offending key.
@@ -291,6 +296,8 @@ pub struct Prepared {
     pub tube: CurveTube,
     /// Start position of each robot (m).
     pub starts: Vec<Vector2<f64>>,
+    /// The `[link]` table resolved: each stream's loss.
+    pub link: Link,
 }
 
 /// Longest simulated duration a scenario may ask for (s, ≈ 116 days).
@@ -435,6 +442,7 @@ impl Scenario {
     pub fn prepare(&self) -> Result<Prepared, ScenarioError> {
         self.validate_numbers()?;
         self.validate_feedforward()?;
+        self.link.validate(self.robots)?;
         let tube = self.build_tube()?;
         tube.check_curvature().map_err(|e| err(format!("tube.{}", e.field), e.message))?;
         validation::check_overlap(&tube)?;
@@ -467,7 +475,7 @@ impl Scenario {
                 }
             }
         }
-        Ok(Prepared { scenario: self.clone(), tube, starts })
+        Ok(Prepared { scenario: self.clone(), tube, starts, link: Link::new(&self.link, self.robots) })
     }
 
     fn start_positions(&self, tube: &CurveTube) -> Result<Vec<Vector2<f64>>, ScenarioError> {
