@@ -3,7 +3,7 @@
 //! stop messages.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -26,7 +26,8 @@ pub(crate) struct Shared {
     pub stop: AtomicBool,
     /// Exported services with a local publisher now (what the hello says).
     pub live: Mutex<Vec<String>>,
-    pub lost: AtomicU64,
+    /// Per exported service: (lost, delivered) samples of the link.
+    link: Mutex<Vec<(u64, u64)>>,
     out: Mutex<Vec<u64>>,
     inn: Mutex<Vec<u64>>,
     /// One-way hop of imported samples (sender's forward → local publish), converted with the
@@ -37,6 +38,13 @@ pub(crate) struct Shared {
 }
 
 impl Shared {
+    pub(crate) fn set_link_counts(&self, counts: &[(u64, u64)]) {
+        let mut c = self.link.lock().expect("counters");
+        if c[..] != counts[..] {
+            c.copy_from_slice(counts);
+        }
+    }
+
     pub(crate) fn count_out(&self, port: usize) {
         self.out.lock().expect("counters")[port] += 1;
     }
@@ -70,8 +78,10 @@ pub struct BridgeReport {
     pub sent: Vec<(String, u64)>,
     /// Per imported service: samples published locally.
     pub received: Vec<(String, u64)>,
-    /// Samples the link table dropped.
+    /// Samples the link table lost, all services.
     pub lost: u64,
+    /// Per exported service the link table applies to: samples lost and delivered.
+    pub link: Vec<crate::link::LinkCount>,
     /// One-way hop of the imported samples: p50, p99, max (µs) and count.
     pub hop_us: [f64; 3],
     pub hop_count: u64,
@@ -115,7 +125,7 @@ impl Bridge {
         let shared = Arc::new(Shared {
             stop: AtomicBool::new(false),
             live: Mutex::new(Vec::new()),
-            lost: AtomicU64::new(0),
+            link: Mutex::new(vec![(0, 0); n.0]),
             out: Mutex::new(vec![0; n.0]),
             inn: Mutex::new(vec![0; n.1]),
             hop: Mutex::new(Histogram::new()),
@@ -191,8 +201,8 @@ impl Bridge {
     pub fn start(&mut self) -> Result<(), BridgeError> {
         let d = self.cfg.domain.clone();
         if !self.cfg.export.is_empty() {
-            let (s, svc, link, sh) =
-                (self.session.clone(), self.cfg.export.clone(), self.cfg.link.clone(), self.shared.clone());
+            let (s, svc, sh) = (self.session.clone(), self.cfg.export.clone(), self.shared.clone());
+            let link = (self.cfg.link.clone(), self.cfg.modelled_loss);
             let doms = (d.clone(), self.cfg.key_domain.clone());
             self.threads.push(spawn("bridge-out", move || out_loop(doms, svc, s, link, sh)));
         }
@@ -325,6 +335,7 @@ impl Bridge {
         let d = &self.cfg.key_domain;
         let out = self.shared.out.lock().expect("counters").clone();
         let inn = self.shared.inn.lock().expect("counters").clone();
+        let link = self.shared.link.lock().expect("counters").clone();
         let hop = self.shared.hop.lock().expect("hop");
         let us = |q: f64| hop.quantile_ns(q) as f64 * 1e-3;
         BridgeReport {
@@ -332,7 +343,18 @@ impl Bridge {
             contract: contract_hash(),
             sent: self.cfg.export.iter().map(|s| s.key(d)).zip(out).collect(),
             received: self.cfg.import.iter().map(|s| s.key(d)).zip(inn).collect(),
-            lost: self.shared.lost.load(Ordering::Relaxed),
+            lost: link.iter().map(|c| c.0).sum(),
+            link: self
+                .cfg
+                .export
+                .iter()
+                .zip(link.iter())
+                .filter(|(s, _)| match **s {
+                    Service::Robot(t, i) => self.cfg.link.entry_for(t, i).is_some(),
+                    Service::Truth => false,
+                })
+                .map(|(s, c)| crate::link::LinkCount { service: s.key(d), lost: c.0, delivered: c.1 })
+                .collect(),
             hop_us: [us(0.5), us(0.99), us(1.0)],
             hop_count: hop.count(),
             clocks: self.clocks.clone(),

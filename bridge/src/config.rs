@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use crate::keys::Service;
-use crate::link::LinkTable;
+use crate::link::{self, LinkSpec};
 use crate::BridgeError;
 
 /// Zenoh session mode.
@@ -131,8 +131,11 @@ pub struct BridgeConfig {
     pub import: Vec<Service>,
     /// How long to wait for a peer bridge at connect.
     pub peer_timeout: Duration,
-    /// Injected link faults on the exported services.
-    pub link: LinkTable,
+    /// Injected link faults on the exported services (the scenario's `[link]`).
+    pub link: LinkSpec,
+    /// Lock-step: the receivers model the link's loss (a lost sample is forwarded, counted as
+    /// lost); realtime: a lost sample is not delivered.
+    pub modelled_loss: bool,
 }
 
 impl BridgeConfig {
@@ -142,6 +145,7 @@ impl BridgeConfig {
         swarm_runtime::ipc::validate_domain(&self.key_domain)
             .map_err(|e| BridgeError::Invalid(format!("Zenoh domain: {e}")))?;
         self.zenoh.validate()?;
+        link::validate(&self.link)?;
         if let Some(s) = self.export.iter().find(|s| self.import.contains(s)) {
             return Err(BridgeError::Invalid(format!(
                 "`{}` is both exported and imported: a service flows one way (its publisher is on one host)",

@@ -22,7 +22,7 @@ use zenoh::Wait;
 
 use crate::bridge::Shared;
 use crate::keys::Service;
-use crate::link::{LinkQueue, LinkTable};
+use crate::link::{LinkQueue, LinkSpec};
 use crate::ports::{open_export, open_import, ExportPort, ImportPort};
 use crate::BridgeError;
 
@@ -61,7 +61,7 @@ pub(crate) fn out_loop(
     (domain, key_domain): (String, String),
     services: Vec<Service>,
     session: zenoh::Session,
-    link: LinkTable,
+    (link, modelled): (LinkSpec, bool),
     shared: Arc<Shared>,
 ) -> Result<(), BridgeError> {
     let node = ipc::create_node(&ipc::domain_config(&domain)?, "swarm-bridge-out")?;
@@ -86,7 +86,7 @@ pub(crate) fn out_loop(
         .map(|p| ws.attach_notification(p.listener()))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| BridgeError::Zenoh(format!("attaching a listener to the WaitSet: {e:?}")))?;
-    let mut queue = LinkQueue::new(&link, &services);
+    let mut queue = LinkQueue::new(&link, &services, modelled);
     let mut next_live = 0u64;
     while !shared.stop.load(Ordering::SeqCst) {
         let now = ipc::monotonic_ns();
@@ -108,7 +108,7 @@ pub(crate) fn out_loop(
                 .map_err(|e| BridgeError::zenoh("forwarding a sample", e))?;
             shared.count_out(m.port);
         }
-        shared.lost.store(queue.lost, Ordering::Relaxed);
+        shared.set_link_counts(&queue.counts);
         if now >= next_live {
             next_live = now + 100_000_000;
             let live = services.iter().zip(&ports).filter(|(_, p)| p.publishers() > 0).map(|(s, _)| s.name()).collect();
@@ -123,14 +123,19 @@ pub(crate) fn out_loop(
 fn collect(p: &dyn ExportPort, k: usize, woke: bool, queue: &mut LinkQueue) -> Result<(), BridgeError> {
     let now = ipc::monotonic_ns();
     let mut pending: Option<Vec<u8>> = None;
+    let applies = queue.applies(k);
+    let push = |queue: &mut LinkQueue, b: Vec<u8>, notify: bool| {
+        let t = if applies { p.link_time(&b) } else { None };
+        queue.push(now, k, b, notify, t);
+    };
     p.drain(&mut |b| {
         if let Some(prev) = pending.replace(b.to_vec()) {
-            queue.push(now, k, prev, false);
+            push(queue, prev, false);
         }
     })?;
     match pending {
-        Some(b) => queue.push(now, k, b, woke),
-        None if woke => queue.push(now, k, Vec::new(), true),
+        Some(b) => push(queue, b, woke),
+        None if woke => queue.push(now, k, Vec::new(), true, None),
         None => {}
     }
     Ok(())

@@ -11,7 +11,8 @@
 //! * At connect, and then every [`hello::HELLO_EVERY`], bridges exchange hellos ([`hello`]):
 //!   contract hash (a peer of another contract is refused), live services and a clock sample
 //!   (NTP-style offset and uncertainty).
-//! * Link faults on the sending side ([`link`]).
+//! * Link faults on the sending side ([`link`]): the scenario's `[link]` table; its loss is the
+//!   runtime's pure function, modelled by the receivers in lock-step.
 
 #![warn(missing_docs)]
 #![allow(missing_docs)]
@@ -29,6 +30,6 @@ pub use bridge::{Bridge, BridgeReport, RunEvent};
 pub use config::{BridgeConfig, ZenohMode, ZenohOptions};
 pub use error::BridgeError;
 pub use keys::Service;
-pub use link::LinkTable;
+pub use link::{LinkCount, LinkSpec};
 /// The Zenoh crate this bridge is built on (for outside clients and tests).
 pub use zenoh;

@@ -1,96 +1,59 @@
-//! Injected link faults on what a bridge sends (the `[link]` table): delay, jitter, loss and a
-//! bandwidth limit, per direction (each bridge applies its table to the services it exports)
-//! and optionally only to some services; seeded, so a run is repeatable.
+//! Injected link faults on what a bridge sends: the scenario's `[link]` table
+//! ([`swarm_runtime::link`]; `--link FILE` takes the same table from a file), applied by each
+//! bridge to the services it exports — the stream fixes the direction. Seeded, so a run is
+//! repeatable.
 //!
-//! ```toml
-//! [link]
-//! seed = 7
-//! delay_s = 0.005      # added one-way delay
-//! jitter_s = 0.002     # uniform in ±jitter around the delay (order is kept)
-//! loss = 0.05          # probability that a sample is lost
-//! bandwidth_bps = 2e6  # serialisation time bytes·8/bandwidth, one sample after another
-//! services = ["command:0-4"]  # default: every exported service
-//! ```
-//!
-//! A lost sample loses its data; its wake-up still goes (as an empty message) so a lockstep
-//! receiver is never left waiting for a tick — the receiver then acts on its newest valid
-//! input, as its stream guards do for a silent stream.
+//! * **Loss** is the runtime's pure function of (seed, stream, robot, sample time). Realtime: a
+//!   lost sample loses its data; its wake-up still goes (as an empty message). Lock-step
+//!   (`modelled`): the sample is forwarded and counted as lost — the receiving task decides the
+//!   very same loss and takes it as "nothing for this tick", exactly as `swarm sim` does, so a
+//!   lock-step receiver is never left waiting and the run equals the simulation.
+//! * **Delay, jitter, bandwidth** hold each message back (order is kept); in lock-step they
+//!   cost wall time only.
 
 use std::collections::VecDeque;
 use std::path::Path;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
+pub use swarm_runtime::link::{LinkEntry, LinkSpec};
+use swarm_runtime::msg::MAX_ROBOTS;
 
-use crate::keys::{parse_services, Service};
+use crate::keys::Service;
 use crate::BridgeError;
 
-/// The `[link]` table.
-#[derive(Debug, Clone, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct LinkTable {
-    /// Seed of the loss and jitter draws.
-    #[serde(default)]
-    pub seed: u64,
-    /// Added one-way delay, s.
-    #[serde(default)]
-    pub delay_s: f64,
-    /// Jitter, s: the delay is drawn uniformly in `delay_s ± jitter_s` (at least 0).
-    #[serde(default)]
-    pub jitter_s: f64,
-    /// Probability that a sample is lost, in [0, 1].
-    #[serde(default)]
-    pub loss: f64,
-    /// Link rate, bit/s (0: unlimited).
-    #[serde(default)]
-    pub bandwidth_bps: f64,
-    /// Services the table applies to (empty: all exported ones).
-    #[serde(default)]
-    pub services: Vec<String>,
-}
-
 #[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
 struct LinkFile {
-    link: LinkTable,
+    link: LinkSpec,
 }
 
-impl LinkTable {
-    /// Reads the `[link]` table of a TOML file.
-    pub fn load(path: &Path) -> Result<Self, BridgeError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| BridgeError::Invalid(format!("cannot read the link table {}: {e}", path.display())))?;
-        let f: LinkFile =
-            toml::from_str(&text).map_err(|e| BridgeError::Invalid(format!("link table {}: {e}", path.display())))?;
-        f.link.validate()?;
-        Ok(f.link)
-    }
+/// Reads the `[link]` table of a TOML file (a scenario file works too: its other keys are not
+/// read) and validates it.
+pub fn load(path: &Path) -> Result<LinkSpec, BridgeError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| BridgeError::Invalid(format!("cannot read the link table {}: {e}", path.display())))?;
+    let f: LinkFile =
+        toml::from_str(&text).map_err(|e| BridgeError::Invalid(format!("link table {}: {e}", path.display())))?;
+    validate(&f.link).map_err(|e| BridgeError::Invalid(format!("link table {}: {e}", path.display())))?;
+    Ok(f.link)
+}
 
-    /// Refuses negative or non-finite times, a loss outside [0, 1], bad services.
-    pub fn validate(&self) -> Result<(), BridgeError> {
-        let bad = |k: &str, v: f64, want: &str| Err(BridgeError::Invalid(format!("[link] {k} = {v}: must be {want}")));
-        for (k, v) in [("delay_s", self.delay_s), ("jitter_s", self.jitter_s), ("bandwidth_bps", self.bandwidth_bps)] {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(k, v, "a finite number ≥ 0");
-            }
-        }
-        if !(self.loss.is_finite() && (0.0..=1.0).contains(&self.loss)) {
-            return bad("loss", self.loss, "a probability in [0, 1]");
-        }
-        parse_services(&self.services, usize::MAX)?;
-        Ok(())
-    }
+/// Validates a table for any run (robots below [`MAX_ROBOTS`]).
+pub fn validate(spec: &LinkSpec) -> Result<(), BridgeError> {
+    spec.validate(MAX_ROBOTS).map_err(|e| BridgeError::Invalid(e.to_string()))
+}
 
-    /// No fault at all.
-    pub fn is_clean(&self) -> bool {
-        self.delay_s == 0.0 && self.jitter_s == 0.0 && self.loss == 0.0 && self.bandwidth_bps == 0.0
-    }
-
-    /// Does the table apply to `s`?
-    pub fn applies_to(&self, s: Service) -> bool {
-        self.services.is_empty() || parse_services(&self.services, usize::MAX).is_ok_and(|v| v.contains(&s))
-    }
+/// What the link did to one exported service (`bridge.json` `link`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct LinkCount {
+    /// The Zenoh key expression.
+    pub service: String,
+    /// Samples the link lost (realtime: not delivered; lock-step: forwarded, the receiver takes
+    /// them as lost).
+    pub lost: u64,
+    /// Samples it delivered.
+    pub delivered: u64,
 }
 
 /// One message waiting on the link.
@@ -102,52 +65,88 @@ pub(crate) struct Pending {
     pub notify: bool,
 }
 
+/// One exported service's link: its entry and the stream whose loss it decides.
+#[derive(Debug, Clone)]
+struct PortLink {
+    entry: usize,
+    e: LinkEntry,
+    service: Service,
+}
+
 /// The link of one bridge's sending side: a FIFO of messages with their due times.
 pub(crate) struct LinkQueue {
-    table: LinkTable,
-    applies: Vec<bool>,
+    seed: u64,
+    /// Lock-step: the receiver models the loss; a lost sample is forwarded (and counted).
+    modelled: bool,
+    ports: Vec<Option<PortLink>>,
     rng: ChaCha8Rng,
     queue: VecDeque<Pending>,
     last_due_ns: u64,
-    busy_until_ns: u64,
-    pub lost: u64,
+    /// Per entry: the link is busy sending until then (bandwidth).
+    busy_until_ns: Vec<u64>,
+    /// Per port: samples lost, samples delivered.
+    pub counts: Vec<(u64, u64)>,
 }
 
 impl LinkQueue {
-    pub fn new(table: &LinkTable, services: &[Service]) -> Self {
+    pub fn new(spec: &LinkSpec, services: &[Service], modelled: bool) -> Self {
+        let port = |s: &Service| match *s {
+            Service::Robot(t, i) => spec.entry_for(t, i).filter(|(_, e)| !e.is_clean()).map(|(entry, e)| PortLink {
+                entry,
+                e: e.clone(),
+                service: *s,
+            }),
+            Service::Truth => None,
+        };
         LinkQueue {
-            table: table.clone(),
-            applies: services.iter().map(|&s| !table.is_clean() && table.applies_to(s)).collect(),
-            rng: ChaCha8Rng::seed_from_u64(table.seed),
+            seed: spec.seed,
+            modelled,
+            ports: services.iter().map(port).collect(),
+            rng: ChaCha8Rng::seed_from_u64(spec.seed),
             queue: VecDeque::new(),
             last_due_ns: 0,
-            busy_until_ns: 0,
-            lost: 0,
+            busy_until_ns: vec![0; spec.entries.len()],
+            counts: vec![(0, 0); services.len()],
         }
     }
 
+    /// Does the table apply to port `port`?
+    pub fn applies(&self, port: usize) -> bool {
+        self.ports[port].is_some()
+    }
+
     /// Puts a message on the link at `now_ns` (lost, delayed, rate-limited as the table says).
-    pub fn push(&mut self, now_ns: u64, port: usize, mut bytes: Vec<u8>, notify: bool) {
-        let mut due = now_ns;
-        if self.applies[port] {
-            let t = &self.table;
-            if t.loss > 0.0 && !bytes.is_empty() && self.rng.random::<f64>() < t.loss {
-                self.lost += 1;
-                bytes.clear();
-                if !notify {
-                    return;
+    /// `link_time`: the sample time its loss is decided by (`None`: nothing to lose, e.g. a
+    /// wake-up alone or a lock-step placeholder).
+    pub fn push(&mut self, now_ns: u64, port: usize, mut bytes: Vec<u8>, notify: bool, link_time: Option<u64>) {
+        let Some(pl) = &self.ports[port] else {
+            self.queue.push_back(Pending { due_ns: now_ns, port, bytes, notify });
+            return;
+        };
+        let e = &pl.e;
+        if let (Some(t), Service::Robot(topic, robot)) = (link_time, pl.service) {
+            if swarm_runtime::link::is_lost(self.seed, topic, robot, t, e.loss) {
+                self.counts[port].0 += 1;
+                if !self.modelled {
+                    bytes.clear();
+                    if !notify {
+                        return;
+                    }
                 }
+            } else {
+                self.counts[port].1 += 1;
             }
-            let jitter = if t.jitter_s > 0.0 { self.rng.random_range(-t.jitter_s..=t.jitter_s) } else { 0.0 };
-            due += ((t.delay_s + jitter).max(0.0) * 1e9) as u64;
-            if t.bandwidth_bps > 0.0 {
-                let tx = (bytes.len() as f64 * 8.0 / t.bandwidth_bps * 1e9) as u64;
-                self.busy_until_ns = self.busy_until_ns.max(now_ns) + tx;
-                due = due.max(self.busy_until_ns);
-            }
-            due = due.max(self.last_due_ns);
-            self.last_due_ns = due;
         }
+        let jitter = if e.jitter_s > 0.0 { self.rng.random_range(-e.jitter_s..=e.jitter_s) } else { 0.0 };
+        let mut due = now_ns + ((e.delay_s + jitter).max(0.0) * 1e9) as u64;
+        if e.bandwidth_bps > 0.0 {
+            let tx = (bytes.len() as f64 * 8.0 / e.bandwidth_bps * 1e9) as u64;
+            let busy = &mut self.busy_until_ns[pl.entry];
+            *busy = (*busy).max(now_ns) + tx;
+            due = due.max(*busy);
+        }
+        due = due.max(self.last_due_ns);
+        self.last_due_ns = due;
         self.queue.push_back(Pending { due_ns: due, port, bytes, notify });
     }
 
@@ -173,38 +172,77 @@ mod tests {
     use super::*;
     use swarm_runtime::ipc::RobotTopic;
 
-    #[test]
-    fn bad_tables_are_refused_by_key() {
-        for (t, key) in [
-            (LinkTable { loss: 1.5, ..Default::default() }, "loss"),
-            (LinkTable { delay_s: -1.0, ..Default::default() }, "delay_s"),
-            (LinkTable { jitter_s: f64::NAN, ..Default::default() }, "jitter_s"),
-        ] {
-            assert!(t.validate().unwrap_err().to_string().contains(key));
+    fn spec(services: &[&str], e: LinkEntry) -> LinkSpec {
+        LinkSpec {
+            seed: 1,
+            entries: vec![LinkEntry { services: services.iter().map(|s| s.to_string()).collect(), ..e }],
         }
-        let t: LinkFile = toml::from_str("[link]\nloss = 0.1\nseed = 3\nservices = [\"command:0-1\"]").unwrap();
-        assert!(t.link.applies_to(Service::Robot(RobotTopic::Command, 1)));
-        assert!(!t.link.applies_to(Service::Robot(RobotTopic::Command, 2)));
-        assert!(toml::from_str::<LinkFile>("[link]\nlos = 0.1").is_err());
     }
 
     #[test]
-    fn loss_is_seeded_and_keeps_wakeups_and_delay_keeps_order() {
+    fn bad_tables_are_refused_by_field() {
+        let dir = std::env::temp_dir().join(format!("swarm-link-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("l.toml");
+        std::fs::write(&f, "[link]\nseed = 3\n[[link.entry]]\nservices = [\"command:0-1\"]\nloss = 1.5\n").unwrap();
+        let e = load(&f).unwrap_err().to_string();
+        assert!(e.contains("link.entry[0].loss"), "{e}");
+        std::fs::write(&f, "[link]\n[[link.entry]]\nservices = [\"command:0\"]\nlos = 0.1\n").unwrap();
+        assert!(load(&f).unwrap_err().to_string().contains("los"));
+        std::fs::write(
+            &f,
+            "name = \"x\"\n[link]\nseed = 3\n[[link.entry]]\nservices = [\"command:0-1\"]\nloss = 0.1\n",
+        )
+        .unwrap();
+        let t = load(&f).unwrap();
+        assert_eq!(t.entry_for(RobotTopic::Command, 1).map(|e| e.0), Some(0));
+        assert!(t.entry_for(RobotTopic::Command, 2).is_none());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn realtime_loss_drops_the_data_and_keeps_wakeups_and_delay_keeps_order() {
         let s = [Service::Robot(RobotTopic::Command, 0)];
-        let t = LinkTable { seed: 1, loss: 0.5, delay_s: 0.01, jitter_s: 0.005, ..Default::default() };
+        let t = spec(&["command:0"], LinkEntry { loss: 0.5, delay_s: 0.01, jitter_s: 0.005, ..Default::default() });
         let run = || {
-            let mut q = LinkQueue::new(&t, &s);
+            let mut q = LinkQueue::new(&t, &s, false);
             for k in 0..200 {
-                q.push(k * 1000, 0, vec![1; 8], true);
+                q.push(k * 1000, 0, vec![1; 8], true, Some(k * 20_000_000));
             }
             let out: Vec<Pending> = q.take_due(u64::MAX).collect();
-            (q.lost, out)
+            (q.counts[0], out)
         };
-        let (lost, out) = run();
-        assert_eq!(lost, run().0, "seeded");
+        let ((lost, delivered), out) = run();
+        assert_eq!(lost, run().0 .0, "seeded");
         assert!((60..140).contains(&lost), "{lost}");
+        assert_eq!(lost + delivered, 200);
         assert_eq!(out.len(), 200, "every wake-up goes");
+        assert_eq!(out.iter().filter(|p| p.bytes.is_empty()).count() as u64, lost);
         assert!(out.windows(2).all(|w| w[0].due_ns <= w[1].due_ns));
         assert!(out.iter().all(|p| p.due_ns >= 5_000_000));
+        // the same samples as the runtime's loss function says
+        let lost_k: Vec<u64> = (0..200)
+            .filter(|&k| swarm_runtime::link::is_lost(1, RobotTopic::Command, 0, k * 20_000_000, 0.5))
+            .collect();
+        assert_eq!(lost_k.len() as u64, lost);
+    }
+
+    #[test]
+    fn lockstep_forwards_lost_samples_and_counts_them() {
+        let s = [Service::Robot(RobotTopic::Neighbors, 2), Service::Truth];
+        let t = spec(&["neighbors:2"], LinkEntry { loss: 0.3, ..Default::default() });
+        let mut q = LinkQueue::new(&t, &s, true);
+        assert!(q.applies(0) && !q.applies(1));
+        for k in 0..100 {
+            q.push(0, 0, vec![1; 8], false, Some(k * 20_000_000));
+            q.push(0, 1, vec![2; 8], false, None);
+        }
+        q.push(0, 0, vec![1; 8], false, None); // a placeholder: nothing to lose
+        let out: Vec<Pending> = q.take_due(0).collect();
+        assert_eq!(out.len(), 201);
+        assert!(out.iter().all(|p| !p.bytes.is_empty()), "the receiver decides");
+        let (lost, delivered) = q.counts[0];
+        assert!(lost > 10 && lost + delivered == 100, "{lost} {delivered}");
+        assert_eq!(q.counts[1], (0, 0));
     }
 }

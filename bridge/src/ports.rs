@@ -8,6 +8,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::ipc::Service as IpcService;
 use iceoryx2::service::port_factory::PortFactory;
 use swarm_runtime::ipc::{self, IpcError, Message, PubSubFactory, RobotTopic, TopicPublisher, TopicSubscriber};
+use swarm_runtime::link::LinkSample;
 use swarm_runtime::schema::{as_bytes, from_bytes};
 
 use crate::keys::Service;
@@ -23,6 +24,8 @@ pub(crate) trait ExportPort {
     fn take_wakeups(&self) -> Result<bool, IpcError>;
     /// Local publishers of the service now.
     fn publishers(&self) -> usize;
+    /// The sample time the link's loss of this sample is decided by (`None`: nothing to lose).
+    fn link_time(&self, bytes: &[u8]) -> Option<u64>;
 }
 
 /// A local service the bridge publishes what Zenoh brings.
@@ -37,7 +40,7 @@ struct Export<T: Message> {
     factory: PubSubFactory<T>,
 }
 
-impl<T: Message + Default> ExportPort for Export<T> {
+impl<T: Message + Default + LinkSample> ExportPort for Export<T> {
     fn listener(&self) -> &Listener<IpcService> {
         self.sub.listener()
     }
@@ -49,6 +52,9 @@ impl<T: Message + Default> ExportPort for Export<T> {
     }
     fn publishers(&self) -> usize {
         self.factory.dynamic_config().number_of_publishers()
+    }
+    fn link_time(&self, bytes: &[u8]) -> Option<u64> {
+        from_bytes::<T>(bytes).and_then(|v| v.link_time())
     }
 }
 
@@ -83,7 +89,10 @@ impl<T: Message + Default> ImportPort for Import<T> {
     }
 }
 
-fn export<T: Message + Default>(sub: TopicSubscriber<T>, factory: PubSubFactory<T>) -> Box<dyn ExportPort> {
+fn export<T: Message + Default + LinkSample>(
+    sub: TopicSubscriber<T>,
+    factory: PubSubFactory<T>,
+) -> Box<dyn ExportPort> {
     Box::new(Export { sub, factory })
 }
 

@@ -64,7 +64,8 @@ pub fn run(a: AgentsArgs) -> anyhow::Result<()> {
         external: Vec::new(),
         set: a.set.clone(),
     };
-    let sc = sa.load()?;
+    let mut sc = sa.load()?;
+    a.zenoh.apply_link(&mut sc)?;
     let robots = keys::parse_robots(&a.robots, sc.robots).map_err(|e| anyhow::anyhow!("--robots: {e}"))?;
     let prep = sc.prepare()?;
     let out = a.out.unwrap_or_else(|| timestamped_run_dir(&format!("{}-agents", sc.name)));

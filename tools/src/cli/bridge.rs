@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use anyhow::{bail, Context};
 use clap::Args;
-use swarm_bridge::{keys, Bridge, BridgeConfig, LinkTable, RunEvent, ZenohMode, ZenohOptions};
+use swarm_bridge::{keys, link, Bridge, BridgeConfig, LinkSpec, RunEvent, ZenohMode, ZenohOptions};
 use swarm_runtime::latency::{self, HostClock};
 use swarm_runtime::launch;
 use swarm_runtime::msg::MAX_ROBOTS;
@@ -38,8 +38,10 @@ pub struct ZenohArgs {
     /// join hosts whose local iceoryx2 domains differ.
     #[arg(long, value_name = "NAME")]
     pub zenoh_domain: Option<String>,
-    /// A TOML file with a `[link]` table: injected delay, jitter, loss, bandwidth on what this
-    /// bridge sends.
+    /// A TOML file with a `[link]` table (the scenario's format; a scenario file works too):
+    /// injected loss, delay, jitter, bandwidth. Replaces the scenario's table: of the whole run
+    /// for `swarm run --remote-agents` and `swarm agents`, of what this bridge sends for
+    /// `swarm bridge`.
     #[arg(long, value_name = "FILE")]
     pub link: Option<PathBuf>,
 }
@@ -79,9 +81,7 @@ impl ZenohArgs {
         if let Some(f) = &self.zenoh_config {
             v.extend(["--zenoh-config".into(), f.display().to_string()]);
         }
-        if let Some(f) = &self.link {
-            v.extend(["--link".into(), f.display().to_string()]);
-        }
+        // (no --link: a child reads the run's table from the scenario it is given)
         if let Some(d) = &self.zenoh_domain {
             v.extend(["--zenoh-domain".into(), d.clone()]);
         }
@@ -96,7 +96,15 @@ impl ZenohArgs {
         }
         self.options().validate()?;
         if let Some(f) = &self.link {
-            LinkTable::load(f)?;
+            link::load(f)?;
+        }
+        Ok(())
+    }
+
+    /// `--link FILE` replaces the scenario's `[link]` table (validated with the scenario).
+    pub fn apply_link(&self, sc: &mut swarm_runtime::scenario::Scenario) -> anyhow::Result<()> {
+        if let Some(f) = &self.link {
+            sc.link = link::load(f)?;
         }
         Ok(())
     }
@@ -127,11 +135,14 @@ pub struct BridgeArgs {
     /// announced to the peers.
     #[arg(long, hide = true)]
     pub child: bool,
-    /// (launcher child arguments, accepted and unused)
+    /// The run's scenario: its `[link]` table applies unless --link is given.
     #[arg(long, hide = true)]
     pub scenario: Option<String>,
+    /// The run's mode: in lockstep the receivers model the link's loss, so a lost sample is
+    /// forwarded (and counted); otherwise it is not delivered.
     #[arg(long, hide = true)]
     pub mode: Option<String>,
+    /// (launcher child argument, accepted and unused)
     #[arg(long, hide = true)]
     pub run_dir: Option<PathBuf>,
 }
@@ -139,9 +150,10 @@ pub struct BridgeArgs {
 impl BridgeArgs {
     fn config(&self) -> anyhow::Result<BridgeConfig> {
         self.zenoh.validate()?;
-        let link = match &self.zenoh.link {
-            Some(f) => LinkTable::load(f)?,
-            None => LinkTable::default(),
+        let link = match (&self.zenoh.link, &self.scenario) {
+            (Some(f), _) => link::load(f)?,
+            (None, Some(sc)) => swarm_runtime::scenario::Scenario::load(sc)?.link,
+            (None, None) => LinkSpec::default(),
         };
         Ok(BridgeConfig {
             domain: self.domain.clone(),
@@ -151,6 +163,7 @@ impl BridgeArgs {
             import: keys::parse_services(&self.import, MAX_ROBOTS)?,
             peer_timeout: Duration::from_secs_f64(self.zenoh.peer_timeout),
             link,
+            modelled_loss: self.mode.as_deref() == Some("lockstep"),
         })
     }
 }

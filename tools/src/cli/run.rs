@@ -60,6 +60,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     let remote = a.remote.remote_agents(&sc)?;
     if let Some(r) = &remote {
         r.apply(&mut sc);
+        a.remote.zenoh.apply_link(&mut sc)?;
     }
     let prep = sc.prepare()?;
     let mode = a.mode;

@@ -160,6 +160,11 @@ pub fn input_report(stats: &[ProcessStats]) -> Vec<String> {
                 r.reasons().iter().filter(|(_, n)| *n > 0).map(|(k, n)| format!("{n} {k}")).collect();
             out.push(format!("robot {robot}: {} command(s) rejected by the world ({})", r.total, why.join(", ")));
         }
+        for (robot, n) in w.plant.commands_link_lost.iter().enumerate().filter(|(_, n)| **n > 0) {
+            out.push(format!(
+                "robot {robot}: {n} command(s) lost on the link (taken as no command; the watchdog ages the held one)"
+            ));
+        }
     }
     out
 }
@@ -180,6 +185,10 @@ fn agent_input_report(stats: &[ProcessStats]) -> Vec<String> {
                     .map(|(r, n)| format!("{n} {}", r.replace('_', " ")))
                     .collect();
                 parts.push(format!("{} {stream} sample(s) rejected ({})", st.rejected, why.join(", ")));
+            }
+            if st.link_lost > 0 {
+                parts
+                    .push(format!("{} {stream} sample(s) lost on the link ({} stale tick(s))", st.link_lost, st.stale));
             }
             if st.lost > 0 {
                 let first = st.lost_first_s.unwrap_or(f64::NAN);
@@ -228,11 +237,17 @@ mod tests {
         c.neighbors.lost = 1;
         c.neighbors.lost_first_s = Some(0.26);
         c.fallback_brake_ticks = 4;
+        c.neighbors.link_lost = 5;
+        c.neighbors.stale = 6;
         let s = ProcessStats::new("robot_agent-0", NodeStats::Agent(a));
         let quiet = ProcessStats::new("robot_agent-1", NodeStats::Agent(AgentStats::default()));
-        let world = ProcessStats::new("world", NodeStats::World(WorldStats::default()));
+        let mut w = WorldStats::default();
+        w.plant.commands_link_lost = vec![0, 0, 3];
+        let world = ProcessStats::new("world", NodeStats::World(w));
         let r = input_report(&[world, s, quiet]);
-        assert_eq!(r.len(), 1, "{r:?}");
+        assert_eq!(r.len(), 2, "{r:?}");
+        assert!(r[0].contains("5 neighbors sample(s) lost on the link (6 stale tick(s))"), "{}", r[0]);
+        assert!(r[1].starts_with("robot 2: 3 command(s) lost on the link"), "{}", r[1]);
         assert!(r[0].starts_with("robot 0: "), "{}", r[0]);
         assert!(r[0].contains("3 neighbors sample(s) rejected (2 nonfinite, 1 backwards)"), "{}", r[0]);
         assert!(r[0].contains("odometry went silent 1× (first at t = 0.500 s)"), "{}", r[0]);

@@ -114,7 +114,7 @@ pub fn run_agents(
         return Err(LaunchError::DomainInUse { domain: opts.domain.clone(), why: "live nodes found".into() });
     }
     let scenario_path = prepare_dir(&opts.out, &prep.scenario)?;
-    let (mut bridge, lines) = spawn_bridge(opts, robots, bridge_args)?;
+    let (mut bridge, lines) = spawn_bridge(opts, (robots, &scenario_path), bridge_args)?;
     let (tx, rx) = mpsc::channel();
     let mut procs = Vec::new();
     let why = spawn_agents(opts, robots, &scenario_path, &tx, &mut procs)
@@ -179,7 +179,7 @@ fn prepare_dir(dir: &Path, sc: &Scenario) -> Result<PathBuf, LaunchError> {
 /// The agents host's bridge, its stdout lines on a channel, its stderr in `logs/bridge.log`.
 fn spawn_bridge(
     opts: &RunOptions,
-    robots: &[usize],
+    (robots, scenario_path): (&[usize], &Path),
     args: &[String],
 ) -> Result<(Child, mpsc::Receiver<String>), LaunchError> {
     let log_path = opts.out.join("logs").join("bridge.log");
@@ -187,6 +187,8 @@ fn spawn_bridge(
         std::fs::File::create(&log_path).map_err(|error| LaunchError::RunDir { path: log_path.clone(), error })?;
     let mut c = Command::new(opts.bin_dir.join("swarm"));
     c.arg("bridge").arg("--follow-run").arg("--domain").arg(&opts.domain);
+    // the run's [link] table, and whether the receivers model its loss (lock-step)
+    c.arg("--scenario").arg(scenario_path).arg("--mode").arg(opts.mode.as_str());
     c.arg("--import").arg(format!("{};{}", service_list("odometry", robots), service_list("neighbors", robots)));
     c.arg("--export").arg(service_list("command", robots));
     c.arg("--report").arg(opts.out.join("bridge.json"));

@@ -435,7 +435,7 @@ impl FaultCounters {
     }
 
     /// `(name, value)` of every counter, in declaration order.
-    pub fn entries(&self) -> [(&'static str, u64); 11] {
+    pub fn entries(&self) -> [(&'static str, u64); 14] {
         [
             ("neighbor_samples_dropped", self.neighbor_samples_dropped),
             ("neighbor_samples_delayed", self.neighbor_samples_delayed),
@@ -448,6 +448,9 @@ impl FaultCounters {
             ("agent_deaths", self.agent_deaths),
             ("agent_restarts", self.agent_restarts),
             ("commands_rejected", self.commands_rejected),
+            ("link_lost_commands", self.link_lost_commands),
+            ("link_lost_neighbors", self.link_lost_neighbors),
+            ("link_lost_odometry", self.link_lost_odometry),
         ]
     }
 }

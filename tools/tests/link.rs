@@ -1,0 +1,213 @@
+//! The scenario's `[link]` table: its loss is a pure function decided where a sample is
+//! received, so `swarm sim`, a lock-step run on one host and a lock-step split run across a
+//! bridge lose the same samples and end bit-identical; the bridges and the receivers count the
+//! same losses; bad tables are refused by field.
+
+mod support;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use support::*;
+use swarm_runtime::faults::FaultCounters;
+use swarm_runtime::link::{LinkEntry, LinkSpec};
+use swarm_runtime::scenario::Scenario;
+
+/// Loss 0.1 on robots 0 and 1's neighbours, commands and odometry (the streams that cross the
+/// bridge when their agents run on the other host).
+fn lossy(seed: u64, loss: f64) -> LinkSpec {
+    LinkSpec {
+        seed,
+        entries: vec![LinkEntry {
+            services: vec!["neighbors:0-1".into(), "command:0-1".into(), "odometry:0-1".into()],
+            loss,
+            delay_s: 0.002,
+            jitter_s: 0.001,
+            ..Default::default()
+        }],
+    }
+}
+
+/// paper-sim with 4 robots for 2 s and the link table `link`.
+fn scenario(link: LinkSpec) -> Scenario {
+    let mut sc = Scenario::paper_sim();
+    sc.robots = 4;
+    sc.duration_s = 2.0;
+    sc.link = link;
+    sc
+}
+
+/// The simulation's digest and fault counters.
+fn sim(sc: &Scenario) -> (String, FaultCounters) {
+    let prep = sc.prepare().unwrap();
+    let (summary, _, report) = swarm_tools::sim::run_report(&prep, None, false).unwrap();
+    (summary.trajectory_digest, report.counters)
+}
+
+fn write_scenario(sc: &Scenario, tag: &str) -> PathBuf {
+    let path = temp_dir(tag).join("scenario.toml");
+    std::fs::write(&path, sc.to_toml()).unwrap();
+    path
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn faults(run_dir: &Path) -> FaultCounters {
+    serde_json::from_value(json(&run_dir.join("stats.json"))["faults"].clone()).unwrap()
+}
+
+/// Lost samples a bridge's `bridge.json` counts for the services whose key ends in `suffix`.
+fn bridge_lost(run_dir: &Path, suffix: &str) -> u64 {
+    let r = json(&run_dir.join("bridge.json"));
+    let link = r["link"].as_array().unwrap_or_else(|| panic!("no link counts: {r}"));
+    link.iter().filter(|c| c["service"].as_str().unwrap().ends_with(suffix)).map(|c| c["lost"].as_u64().unwrap()).sum()
+}
+
+#[test]
+fn the_simulation_models_link_loss_deterministically() {
+    let (clean, none) = sim(&scenario(LinkSpec::default()));
+    assert!(none.is_zero(), "{none:?}");
+    let (zero, c0) = sim(&scenario(lossy(3, 0.0)));
+    assert_eq!(zero, clean, "loss 0 (delay and jitter only) is no table");
+    assert!(c0.is_zero());
+    let (lossy_a, ca) = sim(&scenario(lossy(3, 0.1)));
+    assert_ne!(lossy_a, clean, "the loss changes the run");
+    assert!(ca.link_lost_commands > 0 && ca.link_lost_neighbors > 0 && ca.link_lost_odometry > 0, "{ca:?}");
+    // 2 robots · 100 ticks per stream at 0.1
+    assert!((5..50).contains(&ca.link_lost_neighbors), "{ca:?}");
+    let (again, cb) = sim(&scenario(lossy(3, 0.1)));
+    assert_eq!((again, cb), (lossy_a.clone(), ca), "same seed, same run");
+    let (other, _) = sim(&scenario(lossy(4, 0.1)));
+    assert_ne!(other, lossy_a, "another seed loses other samples");
+}
+
+#[test]
+fn bad_link_tables_are_refused_by_field() {
+    let mut sc = scenario(lossy(1, 1.5));
+    let path = write_scenario(&sc, "link-bad");
+    let o = swarm(&["scenario", "validate", path.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("link.entry[0].loss") && !stderr(&o).contains("panicked"), "{}", stderr(&o));
+    sc.link = lossy(1, 0.1);
+    sc.link.entries[0].services.push("command:9".into());
+    let path = write_scenario(&sc, "link-bad-robot");
+    let o = swarm(&["sim", path.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(e.contains("link.entry[0].services") && e.contains("robot 9 is out of range"), "{e}");
+    // the same table format for a bridge's --link
+    let file = temp_dir("link-bad-file").join("link.toml");
+    std::fs::write(&file, "[link]\n[[link.entry]]\nservices = [\"command:0\"]\njitter_s = -1\n").unwrap();
+    let o =
+        swarm(&["bridge", "--listen", "tcp/127.0.0.1:1", "--export", "command:0", "--link", file.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("link.entry[0].jitter_s"), "{}", stderr(&o));
+    let o = swarm(&["agents", "--robots", "0", "--listen", "tcp/127.0.0.1:1", "--link", file.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("link.entry[0].jitter_s") && !stderr(&o).contains("panicked"), "{}", stderr(&o));
+}
+
+#[test]
+fn lockstep_on_one_host_equals_the_simulation_under_link_loss() {
+    let sc = scenario(lossy(5, 0.1));
+    let (digest, want) = sim(&sc);
+    let path = write_scenario(&sc, "link-one");
+    let (d, out) = (domain("link-one"), run_dir("link-one"));
+    let o = swarm_command()
+        .args(["run", path.to_str().unwrap(), "--mode", "lockstep", "--domain", &d, "--json", "--no-record", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(summary["trajectory_digest"], digest.as_str(), "lockstep under loss differs from the simulation");
+    let got = faults(&out);
+    assert_eq!(
+        (got.link_lost_commands, got.link_lost_neighbors, got.link_lost_odometry),
+        (want.link_lost_commands, want.link_lost_neighbors, want.link_lost_odometry)
+    );
+    assert_clean(&d);
+}
+
+/// A TCP port nobody listens on now, below the ephemeral range (as tools/tests/bridge.rs).
+fn free_port() -> u16 {
+    let base = std::process::id().wrapping_mul(41);
+    (0..12_000u32)
+        .map(|k| 20_000 + (base.wrapping_add(k) % 12_000) as u16)
+        .find(|&p| std::net::TcpListener::bind(("127.0.0.1", p)).is_ok())
+        .expect("a free port")
+}
+
+/// Waits for a child, killing it (and failing) after `limit` (a hang guard, not a timing check).
+fn wait_child(mut c: Child, limit: Duration, what: &str) -> Output {
+    let t = Instant::now();
+    while c.try_wait().unwrap().is_none() {
+        if t.elapsed() > limit {
+            let _ = c.kill();
+            let o = c.wait_with_output().unwrap();
+            panic!("{what} did not end within {limit:?}; stderr:\n{}", stderr(&o));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    c.wait_with_output().unwrap()
+}
+
+/// A split run on loopback (`swarm run --remote-agents 0-1` with the table in its scenario,
+/// `swarm agents` given the same table with `--link`): lock-step equals `swarm sim` of the same
+/// scenario; the agents, the world and both bridges count the very losses the simulation has.
+#[test]
+fn a_lockstep_split_run_under_link_loss_equals_the_simulation() {
+    let _ = bin_dir();
+    let sc = scenario(lossy(9, 0.1));
+    let (digest, want) = sim(&sc);
+    assert!(want.link_lost_commands > 0 && want.link_lost_neighbors > 0, "{want:?}");
+    let path = write_scenario(&sc, "link-split");
+    let (dw, da, key) = (domain("link-w"), domain("link-a"), domain("link-k"));
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let (run_w, run_a) = (run_dir("link-w"), run_dir("link-a"));
+    let common = ["--duration", "2", "--mode", "lockstep", "--zenoh-domain", &key];
+    let agents = Command::new(env!("CARGO_BIN_EXE_swarm"))
+        .args(["agents", "paper-sim", "--robots", "0-1", "--count", "4", "--domain", &da, "--listen", &ep])
+        .args(["--link", path.to_str().unwrap()])
+        .args(common)
+        .arg("--out")
+        .arg(&run_a)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let world = Command::new(env!("CARGO_BIN_EXE_swarm"))
+        .args(["run", path.to_str().unwrap(), "--domain", &dw, "--remote-agents", "0-1", "--connect", &ep])
+        .args(common)
+        .args(["--json", "--no-record", "--out"])
+        .arg(&run_w)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let w = wait_child(world, Duration::from_secs(300), "the world host's run");
+    let a = wait_child(agents, Duration::from_secs(60), "swarm agents");
+    assert!(w.status.success(), "world host failed:\n{}", stderr(&w));
+    assert!(a.status.success(), "agents host failed:\n{}", stderr(&a));
+    let summary: serde_json::Value = serde_json::from_slice(&w.stdout).unwrap();
+    assert_eq!(summary["trajectory_digest"], digest.as_str(), "split lockstep under loss differs from the simulation");
+    // the world host: the world's lost commands; the agents host: the agents' lost neighbours
+    assert_eq!(faults(&run_w).link_lost_commands, want.link_lost_commands);
+    let lost_nbr: u64 = (0..2)
+        .map(|i| {
+            let s = child_stats(&run_a, &format!("robot_agent-{i}"));
+            assert_eq!(s["faults"]["link_lost_neighbors"], s["node"]["neighbors"]["link_lost"], "{s}");
+            s["faults"]["link_lost_neighbors"].as_u64().unwrap()
+        })
+        .sum();
+    assert_eq!(lost_nbr, want.link_lost_neighbors);
+    // each bridge counted what it sent as lost: the same samples
+    assert_eq!(bridge_lost(&run_a, "/command"), want.link_lost_commands);
+    assert_eq!(bridge_lost(&run_w, "/neighbors"), want.link_lost_neighbors);
+    assert!(bridge_lost(&run_w, "/odometry") > 0);
+    assert_clean(&dw);
+    assert_clean(&da);
+}
