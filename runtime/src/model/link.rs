@@ -1,4 +1,4 @@
-//! Link faults of a scenario (`[link]`, docs/MODEL.md §8.6): per stream of each robot, injected
+//! Link faults of a scenario (`[link]`, docs/MODEL.md §8.8): per stream of each robot, injected
 //! delay, jitter, loss and a bandwidth limit on the way from its publisher to its receiver, one
 //! seed for the whole table.
 //!
@@ -158,9 +158,16 @@ impl LinkSpec {
 
     /// The entry that names robot `robot`'s `topic` (of a validated table), with its index.
     pub fn entry_for(&self, topic: RobotTopic, robot: usize) -> Option<(usize, &LinkEntry)> {
-        self.entries.iter().enumerate().find(|(_, e)| {
-            e.services.iter().any(|s| parse_service(s, usize::MAX).is_ok_and(|v| v.contains(&(topic, robot))))
-        })
+        let names = |s: &String| {
+            s.trim().parse::<ExternalOverride>().is_ok_and(|o| {
+                o.stream == topic
+                    && match o.robots {
+                        RobotSet::All => true,
+                        RobotSet::List(l) => l.contains(&robot),
+                    }
+            })
+        };
+        self.entries.iter().enumerate().find(|(_, e)| e.services.iter().any(names))
     }
 }
 
