@@ -110,25 +110,36 @@ fn bad_link_tables_are_refused_by_field() {
     assert!(stderr(&o).contains("link.entry[0].jitter_s") && !stderr(&o).contains("panicked"), "{}", stderr(&o));
 }
 
+/// On one host the table is part of the model too: lock-step equals `swarm sim`, and the
+/// losses show in the report: the agents' stale ticks, the world's lost commands and, for robot
+/// 3 whose commands are mostly lost, the watchdog's fallback.
 #[test]
 fn lockstep_on_one_host_equals_the_simulation_under_link_loss() {
-    let sc = scenario(lossy(5, 0.1));
+    let mut link = lossy(5, 0.1);
+    link.entries.push(LinkEntry { services: vec!["command:3".into()], loss: 0.9, ..Default::default() });
+    let sc = scenario(link);
     let (digest, want) = sim(&sc);
+    assert!(want.fallbacks > 0 && want.fallback_steps > 0, "robot 3's watchdog: {want:?}");
     let path = write_scenario(&sc, "link-one");
     let (d, out) = (domain("link-one"), run_dir("link-one"));
     let o = swarm_command()
-        .args(["run", path.to_str().unwrap(), "--mode", "lockstep", "--domain", &d, "--json", "--no-record", "--out"])
+        .args(["run", path.to_str().unwrap(), "--mode", "lockstep", "--domain", &d, "--no-record", "--out"])
         .arg(&out)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
-    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let summary = json(&out.join("summary.json"));
     assert_eq!(summary["trajectory_digest"], digest.as_str(), "lockstep under loss differs from the simulation");
-    let got = faults(&out);
-    assert_eq!(
-        (got.link_lost_commands, got.link_lost_neighbors, got.link_lost_odometry),
-        (want.link_lost_commands, want.link_lost_neighbors, want.link_lost_odometry)
-    );
+    assert_eq!(faults(&out), want, "the run counts what the simulation counts");
+    let world = child_stats(&out, "world");
+    let per_robot: Vec<u64> =
+        world["node"]["commands_link_lost"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+    assert_eq!(per_robot.iter().sum::<u64>(), want.link_lost_commands, "{per_robot:?}");
+    assert!(per_robot[3] > per_robot[0] && per_robot[2] == 0, "{per_robot:?}");
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("robot 3: ") && text.contains("command(s) lost on the link"), "{text}");
+    assert!(text.contains("neighbors sample(s) lost on the link"), "{text}");
+    assert!(text.contains("link_lost_commands") && text.contains("fallbacks"), "{text}");
     assert_clean(&d);
 }
 
