@@ -9,8 +9,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+use iceoryx2::service::port_factory::PortFactory;
 use support::*;
 use swarm_runtime::faults::FaultCounters;
+use swarm_runtime::ipc::{self, RobotTopic};
 use swarm_runtime::link::{LinkEntry, LinkSpec};
 use swarm_runtime::scenario::Scenario;
 
@@ -221,4 +223,80 @@ fn a_lockstep_split_run_under_link_loss_equals_the_simulation() {
     assert!(bridge_lost(&run_w, "/odometry") > 0);
     assert_clean(&dw);
     assert_clean(&da);
+}
+
+fn bridge(args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_swarm"))
+        .arg("bridge")
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn stop(c: Child) -> Output {
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+    wait_child(c, Duration::from_secs(20), "a bridge")
+}
+
+/// Realtime (a stand-alone bridge): the samples the loss function picks are not delivered,
+/// their wake-ups are; the bridge counts them.
+#[test]
+fn a_realtime_bridge_does_not_deliver_the_lost_samples() {
+    let (d1, d2, key) = (domain("rt-a"), domain("rt-b"), domain("rt-k"));
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let table = temp_dir("link-rt").join("link.toml");
+    std::fs::write(&table, "[link]\nseed = 11\n[[link.entry]]\nservices = [\"command:0\"]\nloss = 0.4\n").unwrap();
+    let report = temp_dir("link-rt").join("bridge.json");
+    let node1 = ipc::create_node(&ipc::domain_config(&d1).unwrap(), "test-pub").unwrap();
+    let publ = ipc::command_publisher(&node1, 0).unwrap();
+    let out = bridge(&[
+        "--domain",
+        &d1,
+        "--zenoh-domain",
+        &key,
+        "--listen",
+        &ep,
+        "--export",
+        "command:0",
+        "--link",
+        table.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    let inn = bridge(&["--domain", &d2, "--zenoh-domain", &key, "--connect", &ep, "--import", "command:0"]);
+    let node2 = ipc::create_node(&ipc::domain_config(&d2).unwrap(), "test-sub").unwrap();
+    let t = Instant::now();
+    while ipc::open_command(&node2, 0).unwrap().dynamic_config().number_of_publishers() == 0 {
+        assert!(t.elapsed() < Duration::from_secs(60), "the bridge never published in {d2}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let sub = ipc::command_subscriber(&node2, 0).unwrap();
+    let (n, period) = (30u64, 20_000_000u64);
+    let mut got = Vec::new();
+    for k in 0..n {
+        let mut c = swarm_runtime::msg::Command { a_c: [k as f64, 0.0], ..Default::default() };
+        (c.header.sample_time_ns, c.header.seq) = (k * period, k);
+        publ.publish_raw(c).unwrap();
+        // one at a time: each sample's wake-up comes, with its data or without (lost)
+        let t = Instant::now();
+        while !sub.wait(Duration::from_millis(100)).unwrap() {
+            assert!(t.elapsed() < Duration::from_secs(60), "no wake-up for sample {k}");
+        }
+        sub.drain(|c| got.push(c.header.sample_time_ns)).unwrap();
+    }
+    let want: Vec<u64> = (0..n)
+        .map(|k| k * period)
+        .filter(|&t| !swarm_runtime::link::is_lost(11, RobotTopic::Command, 0, t, 0.4))
+        .collect();
+    assert!(want.len() < n as usize && !want.is_empty());
+    assert_eq!(got, want, "delivered exactly the samples the loss function keeps");
+    drop((sub, publ));
+    let (o1, o2) = (stop(out), stop(inn));
+    assert!(o1.status.success() && o2.status.success(), "{}\n{}", stderr(&o1), stderr(&o2));
+    let r = json(&report);
+    assert_eq!(r["link"][0]["lost"].as_u64().unwrap(), n - want.len() as u64, "{r}");
+    assert_eq!(r["link"][0]["delivered"].as_u64().unwrap(), want.len() as u64, "{r}");
 }
