@@ -205,6 +205,8 @@ pub struct StreamGuard<T: Input> {
     pub stale_ticks: u64,
     /// Ticks at which the stream was not usable (rejected, silent or missing).
     pub unusable_ticks: u64,
+    /// Samples the link lost (counted by the agent, never offered).
+    pub link_lost: u64,
 }
 
 impl<T: Input> StreamGuard<T> {
@@ -227,6 +229,7 @@ impl<T: Input> StreamGuard<T> {
             timed_out: 0,
             stale_ticks: 0,
             unusable_ticks: 0,
+            link_lost: 0,
         }
     }
 
@@ -378,6 +381,7 @@ impl<T: Input> StreamGuard<T> {
             timed_out: self.timed_out,
             stale: self.stale_ticks,
             unusable: self.unusable_ticks,
+            link_lost: self.link_lost,
         }
     }
 }

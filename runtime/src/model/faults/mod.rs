@@ -225,12 +225,12 @@ fn splitmix(mut z: u64) -> u64 {
 }
 
 /// A 64-bit hash of the key words (order matters).
-fn hash(words: &[u64]) -> u64 {
+pub(crate) fn hash(words: &[u64]) -> u64 {
     words.iter().fold(0x243F_6A88_85A3_08D3, |h, &w| splitmix(h ^ w))
 }
 
 /// Uniform in [0, 1) from 53 bits.
-fn uniform(h: u64) -> f64 {
+pub(crate) fn uniform(h: u64) -> f64 {
     (h >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
@@ -412,6 +412,12 @@ pub struct FaultCounters {
     pub agent_restarts: u64,
     /// Commands the world rejected (non-finite, above a_max, for a tick that does not exist).
     pub commands_rejected: u64,
+    /// Commands the link lost (`[link]`), taken by the world as `FLAG_NO_COMMAND`.
+    pub link_lost_commands: u64,
+    /// Neighbour samples the link lost, taken by the agents as a placeholder.
+    pub link_lost_neighbors: u64,
+    /// Odometry samples of control ticks the link lost, taken by the agents as stale.
+    pub link_lost_odometry: u64,
 }
 
 impl FaultCounters {
@@ -428,6 +434,9 @@ impl FaultCounters {
         self.agent_deaths += o.agent_deaths;
         self.agent_restarts += o.agent_restarts;
         self.commands_rejected += o.commands_rejected;
+        self.link_lost_commands += o.link_lost_commands;
+        self.link_lost_neighbors += o.link_lost_neighbors;
+        self.link_lost_odometry += o.link_lost_odometry;
     }
 
     /// True if every counter is 0.
@@ -436,7 +445,7 @@ impl FaultCounters {
     }
 
     /// `(name, value)` of every counter, in declaration order.
-    pub fn entries(&self) -> [(&'static str, u64); 11] {
+    pub fn entries(&self) -> [(&'static str, u64); 14] {
         [
             ("neighbor_samples_dropped", self.neighbor_samples_dropped),
             ("neighbor_samples_delayed", self.neighbor_samples_delayed),
@@ -449,6 +458,9 @@ impl FaultCounters {
             ("agent_deaths", self.agent_deaths),
             ("agent_restarts", self.agent_restarts),
             ("commands_rejected", self.commands_rejected),
+            ("link_lost_commands", self.link_lost_commands),
+            ("link_lost_neighbors", self.link_lost_neighbors),
+            ("link_lost_odometry", self.link_lost_odometry),
         ]
     }
 }
