@@ -21,18 +21,21 @@
 //!
 //! # Projection
 //!
-//! `project(p)` finds the nearest point of the (extended) curve: a uniform grid built once maps
-//! each cell to the few table chunks (8 table intervals, with a bounding circle) that may hold the nearest
+//! `project(p)` finds the nearest point of the (extended) curve: a uniform grid (each cell's
+//! list computed the first time a point falls into it, then kept) maps each cell to the few table chunks (8 table intervals, with a bounding circle) that may hold the nearest
 //! sample of any point of the cell; those are scanned (pruned by their bounding circles), every
 //! discrete local minimum within Δs of the best sample is refined by a safeguarded Newton
 //! iteration on the continuous spline (foot of the perpendicular, to ~1e-12 m), and for an open
 //! tube the two straight extensions are tested analytically. Points outside the grid (more than
 //! 2·r_max + 1 m beyond the curve's bounding box) fall back to a scan of all chunks pruned through
 //! bounding circles of 16-chunk groups (slower, still exact). `project` is a pure function of
-//! `&self`: no interior caches, no randomness, no threads.
+//! `&self` and p: the lazily filled grid cells and the per-thread memo ([`memo`]) only keep
+//! values that are pure functions of the tube (and of p), so they change no bit of a result;
+//! no randomness, no threads.
 
 use nalgebra::Vector2;
 use std::fmt;
+use std::sync::OnceLock;
 
 /// Half-width r_t(s) of the tube.
 #[derive(Debug, Clone, PartialEq)]
@@ -111,15 +114,21 @@ use spline::profile_eval;
 use spline::Seg;
 
 /// Uniform grid: cell → candidate chunks (sorted by distance from the cell centre).
+///
+/// A cell's list is computed the first time a point falls into it ([`CurveTube::cell_items`]):
+/// it is a pure function of the tube and the cell, so when it is computed changes no result,
+/// and a process that projects few points (an agent, a validation) builds few cells.
 #[derive(Clone)]
 struct Grid {
     x0: f64,
     y0: f64,
+    /// Cell size (m) and its inverse.
+    cs: f64,
     inv_cs: f64,
     nx: usize,
     ny: usize,
-    start: Vec<u32>,
-    items: Vec<u32>,
+    /// Row-major, nx · ny cells.
+    cells: Vec<OnceLock<Box<[u32]>>>,
 }
 
 /// A curve virtual tube.

@@ -38,10 +38,19 @@ impl Minima {
     }
 }
 
+/// γ(u) and γ'(u) as evaluated at chord parameter u (spline segment hint of the table entry).
+#[derive(Clone, Copy)]
+pub(super) struct Eval {
+    u: f64,
+    q: Vector2<f64>,
+    d1: Vector2<f64>,
+}
+
 /// Result of the nearest-point search.
 pub(super) enum Foot {
-    /// On the spline at chord parameter u (wrapped into [0, U] for a closed tube).
-    Curve(f64, usize),
+    /// On the spline at chord parameter u (wrapped into [0, U] for a closed tube), near table
+    /// entry k, with γ(u), γ'(u) when already evaluated at this very u.
+    Curve(f64, usize, Option<Eval>),
     /// On a straight extension of an open tube, at arc length s.
     Ray(f64),
 }
@@ -74,8 +83,36 @@ impl CurveTube {
     }
 
     /// Scans the samples of chunk c, updating the best squared distance and the local minima.
+    ///
+    /// A chunk away from the table's ends takes a branch-free path: the squared distances of its
+    /// samples and of their two outer neighbours first, then the same tests in the same order
+    /// as [`Self::scan_chunk_edge`] (the same values, pushes and updates, bit for bit).
     #[inline]
     fn scan_chunk(&self, p: &Vector2<f64>, c: usize, best_f: &mut f64, mins: &mut Minima) {
+        let lo = self.ch_lo[c] as usize;
+        let hi = self.ch_hi[c] as usize;
+        if lo == 0 || hi + 1 >= self.tab_x.len() {
+            return self.scan_chunk_edge(p, c, best_f, mins);
+        }
+        let (xs, ys) = (&self.tab_x[lo - 1..=hi + 1], &self.tab_y[lo - 1..=hi + 1]);
+        let mut f = [0.0f64; CHUNK + 3];
+        for ((fi, x), y) in f.iter_mut().zip(xs).zip(ys) {
+            let (dx, dy) = (x - p.x, y - p.y);
+            *fi = dx * dx + dy * dy;
+        }
+        for i in 1..xs.len() - 1 {
+            let cur = f[i];
+            if cur <= f[i - 1] && cur <= f[i + 1] {
+                mins.push(lo + i - 1, cur);
+            }
+            if cur < *best_f {
+                *best_f = cur;
+            }
+        }
+    }
+
+    /// [`Self::scan_chunk`] for a chunk at an end of the table (wrap or open end).
+    fn scan_chunk_edge(&self, p: &Vector2<f64>, c: usize, best_f: &mut f64, mins: &mut Minima) {
         let lo = self.ch_lo[c] as usize;
         let hi = self.ch_hi[c] as usize;
         let last = self.tab_x.len() - 1;
@@ -96,9 +133,10 @@ impl CurveTube {
     }
 
     /// Minimises ‖γ(u) − p‖² around table sample k, on [u_{k−1}, u_{k+1}], by a safeguarded
-    /// Newton iteration on g(u) = (γ(u) − p)·γ'(u). Returns (u, squared distance); u may lie
-    /// slightly outside [0, U] for a closed tube (wrap it).
-    fn refine(&self, p: &Vector2<f64>, k: usize) -> (f64, f64) {
+    /// Newton iteration on g(u) = (γ(u) − p)·γ'(u). Returns (u, squared distance, γ(u) and γ'(u)
+    /// when the iteration evaluated them at that very u); u may lie slightly outside [0, U] for a
+    /// closed tube (wrap it).
+    fn refine(&self, p: &Vector2<f64>, k: usize) -> (f64, f64, Option<Eval>) {
         let last = self.tab_u.len() - 1;
         let a = if k > 0 {
             self.tab_u[k - 1]
@@ -127,7 +165,7 @@ impl CurveTube {
             if fb < best.1 {
                 best = (b, fb);
             }
-            return best;
+            return (best.0, best.1, None);
         }
         let (mut lo, mut hi) = (a, b);
         let mut u = if uk > a && uk < b { uk } else { 0.5 * (a + b) };
@@ -159,12 +197,13 @@ impl CurveTube {
                 break;
             }
         }
-        let (_, _, f) = gfun(u);
-        (u, f)
+        let (q, d1, _) = self.eval_u_hint(u, hint);
+        let r = q - p;
+        (u, r.dot(&r), Some(Eval { u, q, d1 }))
     }
 
     /// Nearest point of the (extended) curve to p.
-    fn nearest(&self, p: &Vector2<f64>) -> Foot {
+    pub(super) fn nearest(&self, p: &Vector2<f64>) -> Foot {
         let mut best_f = f64::INFINITY;
         let mut mins = Minima { idx: [0; MAX_MINIMA], f: [0.0; MAX_MINIMA], n: 0 };
         match self.grid_cell(p) {
@@ -181,7 +220,7 @@ impl CurveTube {
 
     /// Index of the grid cell holding p, None when p is outside the grid.
     #[inline]
-    fn grid_cell(&self, p: &Vector2<f64>) -> Option<usize> {
+    pub(super) fn grid_cell(&self, p: &Vector2<f64>) -> Option<usize> {
         let gx = (p.x - self.grid.x0) * self.grid.inv_cs;
         let gy = (p.y - self.grid.y0) * self.grid.inv_cs;
         if gx >= 0.0 && gy >= 0.0 && gx < self.grid.nx as f64 && gy < self.grid.ny as f64 {
@@ -193,10 +232,9 @@ impl CurveTube {
 
     /// Scans the candidate chunks of grid cell `cell`, skipping those beyond the best sample so far.
     #[inline]
-    fn scan_cell(&self, p: &Vector2<f64>, cell: usize, best_f: &mut f64, mins: &mut Minima) {
-        let (s0, s1) = (self.grid.start[cell] as usize, self.grid.start[cell + 1] as usize);
+    pub(super) fn scan_cell(&self, p: &Vector2<f64>, cell: usize, best_f: &mut f64, mins: &mut Minima) {
         let mut best_d = f64::INFINITY;
-        for &c in &self.grid.items[s0..s1] {
+        for &c in self.cell_items(cell) {
             let c = c as usize;
             let (dx, dy) = (self.ch_cx[c] - p.x, self.ch_cy[c] - p.y);
             let lim = best_d + self.ch_r[c];
@@ -239,22 +277,24 @@ impl CurveTube {
     fn refine_minima(&self, p: &Vector2<f64>, best_f: f64, mins: &Minima) -> (Foot, f64) {
         let thr = best_f.sqrt() + self.ds_max;
         let thr2 = thr * thr;
-        let mut foot = Foot::Curve(0.0, 0);
+        let mut foot = Foot::Curve(0.0, 0, None);
         let mut foot_f = f64::INFINITY;
         let mut have = false;
         for k in 0..mins.n {
             if mins.f[k] > thr2 {
                 continue;
             }
-            let (u, f) = self.refine(p, mins.idx[k]);
+            let (u, f, e) = self.refine(p, mins.idx[k]);
             if !have || f < foot_f {
                 have = true;
                 foot_f = f;
-                foot = Foot::Curve(u, mins.idx[k]);
+                foot = Foot::Curve(u, mins.idx[k], e);
             }
         }
-        if let Foot::Curve(u, k) = foot {
-            foot = Foot::Curve(self.wrap_u(u).clamp(0.0, self.u_total), k);
+        if let Foot::Curve(u, k, e) = foot {
+            let w = self.wrap_u(u).clamp(0.0, self.u_total);
+            // The evaluation is reused only for the very same bits of u.
+            foot = Foot::Curve(w, k, e.filter(|e| e.u.to_bits() == w.to_bits()));
         }
         (foot, foot_f)
     }
@@ -297,9 +337,15 @@ impl CurveTube {
     /// [`CurveTube::project`] without the memo.
     pub fn project_uncached(&self, p: &Vector2<f64>) -> Projection {
         let (s, m, t_c) = match self.nearest(p) {
-            Foot::Curve(u, k) => {
+            Foot::Curve(u, k, e) => {
                 let last = self.tab_u.len() - 1;
-                let (m, d1, _) = self.eval_u_hint(u, self.tab_seg[k.min(last - 1)] as usize);
+                let (m, d1) = match e {
+                    Some(e) => (e.q, e.d1),
+                    None => {
+                        let (m, d1, _) = self.eval_u_hint(u, self.tab_seg[k.min(last - 1)] as usize);
+                        (m, d1)
+                    }
+                };
                 let s = self.wrap_s(self.s_of_u_hint(u, k));
                 (s, m, d1 / d1.norm())
             }

@@ -60,7 +60,7 @@ impl CurveTube {
         let Chunks { ch_lo, ch_hi, ch_cx, ch_cy, ch_r } = Self::build_chunks(&tab_x, &tab_y, ds_max);
         let r_max = Self::max_half_width(&half_width);
         let sup = Self::build_super(&ch_cx, &ch_cy, &ch_r);
-        let grid = Self::build_grid(&tab_x, &tab_y, &ch_lo, &ch_hi, &ch_cx, &ch_cy, &ch_r, &sup, ds_max, r_max);
+        let grid = Self::build_grid(&tab_x, &tab_y, r_max);
 
         Ok(CurveTube {
             waypoints: pts,
@@ -345,37 +345,49 @@ impl CurveTube {
         sup
     }
 
-    /// Uniform grid over the curve's bounding box grown by 2·r_max + 1 m; each cell lists the
-    /// chunks that can hold the nearest sample (or the nearest curve point) of any point in it.
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn build_grid(
-        xs: &[f64],
-        ys: &[f64],
-        ch_lo: &[u32],
-        ch_hi: &[u32],
-        ch_cx: &[f64],
-        ch_cy: &[f64],
-        ch_r: &[f64],
-        sup: &[(f64, f64, f64)],
-        ds_max: f64,
-        r_max: f64,
-    ) -> Grid {
+    /// Uniform grid over the curve's bounding box grown by 2·r_max + 1 m, every cell still empty:
+    /// [`CurveTube::cell_items`] fills a cell when a point first falls into it.
+    fn build_grid(xs: &[f64], ys: &[f64], r_max: f64) -> Grid {
         let (x0, y0, cs, nx, ny) = Self::grid_frame(xs, ys, r_max);
-        let hc = cs * std::f64::consts::FRAC_1_SQRT_2; // half-diagonal of a cell
-        let src = GridSrc { xs, ys, ch_lo, ch_hi, ch_cx, ch_cy, ch_r, sup, ds_max, hc };
-        let mut scratch = CellScratch { sdist: vec![0.0f64; sup.len()], near: Vec::new(), keep: Vec::new() };
-        let mut start = Vec::with_capacity(nx * ny + 1);
-        let mut items: Vec<u32> = Vec::new();
-        start.push(0u32);
-        for iy in 0..ny {
-            for ix in 0..nx {
-                let cx = x0 + (ix as f64 + 0.5) * cs;
-                let cy = y0 + (iy as f64 + 0.5) * cs;
-                src.cell_chunks(cx, cy, &mut scratch, &mut items);
-                start.push(items.len() as u32);
-            }
-        }
-        Grid { x0, y0, inv_cs: 1.0 / cs, nx, ny, start, items }
+        let cells = (0..nx * ny).map(|_| OnceLock::new()).collect();
+        Grid { x0, y0, cs, inv_cs: 1.0 / cs, nx, ny, cells }
+    }
+
+    /// The chunks of grid cell `cell` that can hold the nearest sample (or the nearest curve
+    /// point) of any point in it, sorted by distance from the cell centre; computed on first use.
+    #[inline]
+    pub(super) fn cell_items(&self, cell: usize) -> &[u32] {
+        self.grid.cells[cell].get_or_init(|| self.compute_cell(cell))
+    }
+
+    /// The list of [`CurveTube::cell_items`] for `cell`, computed from the samples and chunks.
+    fn compute_cell(&self, cell: usize) -> Box<[u32]> {
+        let g = &self.grid;
+        let (ix, iy) = (cell % g.nx, cell / g.nx);
+        let cx = g.x0 + (ix as f64 + 0.5) * g.cs;
+        let cy = g.y0 + (iy as f64 + 0.5) * g.cs;
+        let src = GridSrc {
+            xs: &self.tab_x,
+            ys: &self.tab_y,
+            ch_lo: &self.ch_lo,
+            ch_hi: &self.ch_hi,
+            ch_cx: &self.ch_cx,
+            ch_cy: &self.ch_cy,
+            ch_r: &self.ch_r,
+            sup: &self.sup,
+            ds_max: self.ds_max,
+            hc: g.cs * std::f64::consts::FRAC_1_SQRT_2, // half-diagonal of a cell
+        };
+        let mut scratch = CellScratch { sdist: vec![0.0f64; self.sup.len()], near: Vec::new(), keep: Vec::new() };
+        let mut items = Vec::new();
+        src.cell_chunks(cx, cy, &mut scratch, &mut items);
+        items.into_boxed_slice()
+    }
+
+    /// Number of grid cells computed so far (tests: the grid is filled lazily).
+    #[cfg(test)]
+    pub(super) fn cells_computed(&self) -> usize {
+        self.grid.cells.iter().filter(|c| c.get().is_some()).count()
     }
 
     /// Grid origin, cell size and cell counts (x0, y0, cs, nx, ny) with at most GRID_MAX_CELLS cells.
@@ -524,7 +536,7 @@ struct GridSrc<'a> {
     hc: f64,
 }
 
-/// Buffers of the grid build reused from cell to cell (super-chunk distances, candidate chunks).
+/// Buffers of a cell's computation (super-chunk distances, candidate chunks).
 struct CellScratch {
     sdist: Vec<f64>,
     near: Vec<(f64, u32)>,

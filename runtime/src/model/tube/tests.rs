@@ -588,3 +588,105 @@ fn the_projection_memo_returns_exactly_the_uncached_value_per_tube() {
         assert_eq!(a.clone().project(&p), a.project_uncached(&p));
     }
 }
+
+/// The hairpin of `near_ties_between_branches_pick_the_truly_nearest` (two branches 4 m apart).
+fn hairpin() -> CurveTube {
+    CurveTube::new(
+        &[v(0.0, 0.0), v(10.0, 0.3), v(12.0, 2.2), v(9.0, 4.0), v(0.0, 4.1)],
+        false,
+        HalfWidth::Constant(0.5),
+    )
+    .unwrap()
+}
+
+/// Points that exercise every path of the projection: uniform over the grid (and beyond it),
+/// just inside and just outside the walls, on the curve, and near the medial axis (where two
+/// branches of the curve are almost equally far: robotarium's centre line, the hairpin's middle).
+fn probe_points(t: &CurveTube, seed: u64, n: usize) -> Vec<Vector2<f64>> {
+    let mut rng = Lcg(seed);
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for q in t.samples() {
+        (x0, x1, y0, y1) = (x0.min(q.point.x), x1.max(q.point.x), y0.min(q.point.y), y1.max(q.point.y));
+    }
+    let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+    let mut pts = Vec::with_capacity(n);
+    for i in 0..n {
+        let s = t.length() * rng.next();
+        let (g, nrm, r) = (t.point(s), t.normal(s), t.half_width(s));
+        let p = match i % 6 {
+            // anywhere around the tube, up to 2 m beyond its bounding box
+            0 => v(x0 - 2.0 + (x1 - x0 + 4.0) * rng.next(), y0 - 2.0 + (y1 - y0 + 4.0) * rng.next()),
+            // inside the tube
+            1 => g + nrm * (r * (2.0 * rng.next() - 1.0)),
+            // within 1 mm of a wall
+            2 => g + nrm * ((r + 1e-3 * (2.0 * rng.next() - 1.0)) * if rng.next() < 0.5 { 1.0 } else { -1.0 }),
+            // far outside (beyond the grid)
+            3 => {
+                // (no sin/cos: the digest must not depend on the platform's libm)
+                let (dx, dy) = (2.0 * rng.next() - 1.0, 2.0 * rng.next() - 1.0 + 1e-3);
+                let rad = (10.0 + 40.0 * rng.next()) / (dx * dx + dy * dy).sqrt();
+                v(cx + rad * dx, cy + rad * dy)
+            }
+            // on the curve itself, up to 1 µm off
+            4 => g + nrm * (1e-6 * (2.0 * rng.next() - 1.0)),
+            // near the medial line through the middle of the bounding box
+            _ => v(x0 + (x1 - x0) * rng.next(), cy + 1e-3 * (2.0 * rng.next() - 1.0)),
+        };
+        pts.push(p);
+    }
+    pts
+}
+
+/// SHA-256 (hex, first 16 digits) of the bits of every field of every projection.
+fn projection_digest(t: &CurveTube, pts: &[Vector2<f64>]) -> String {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    for p in pts {
+        let pr = t.project_uncached(p);
+        for x in [pr.s, pr.t_c.x, pr.t_c.y, pr.n.x, pr.n.y, pr.m.x, pr.m.y, pr.r_t, pr.offset.x, pr.offset.y, pr.d_t] {
+            h.update(x.to_bits().to_le_bytes());
+        }
+    }
+    h.finalize().iter().take(8).map(|b| format!("{b:02x}")).collect()
+}
+
+#[test]
+fn projections_are_bit_identical_to_the_recorded_reference() {
+    // Digests recorded with the projection as it was before the lazy grid and the faster scan
+    // (commit abb5543): any change to any bit of any projection changes them.
+    let cases: [(&str, CurveTube, &str); 4] = [
+        ("paper-sim", paper_sim(), "5d9588324674a4d9"),
+        ("robotarium", robotarium(), "0751b74d670ea0c5"),
+        ("sine", sine_tube(), "eb0013a90f688cae"),
+        ("hairpin", hairpin(), "168803eb189fd846"),
+    ];
+    let mut got = Vec::new();
+    for (name, t, want) in cases {
+        let pts = probe_points(&t, 0x5eed, 60_000);
+        got.push((name, projection_digest(&t, &pts), want));
+    }
+    for (name, g, w) in &got {
+        eprintln!("{name}: {g} (want {w})");
+    }
+    assert!(got.iter().all(|(_, g, w)| g == w), "projection digests changed: {got:?}");
+}
+
+#[test]
+fn the_grid_is_filled_lazily_and_the_fill_order_changes_no_bit() {
+    let t = paper_sim();
+    assert_eq!(t.cells_computed(), 0, "a new tube computes no grid cell");
+    let p = t.point(3.0) + t.normal(3.0) * 0.4;
+    let first = t.project_uncached(&p);
+    assert_eq!(t.cells_computed(), 1);
+    assert_eq!(t.project_uncached(&p), first);
+    t.project_uncached(&v(500.0, -300.0)); // outside the grid: no cell
+    assert_eq!(t.cells_computed(), 1);
+    // Two tubes filling their cells in opposite orders return the same bits.
+    let u = paper_sim();
+    let pts = probe_points(&t, 77, 4000);
+    let fwd: Vec<_> = pts.iter().map(|q| t.project_uncached(q)).collect();
+    let mut bwd: Vec<_> = pts.iter().rev().map(|q| u.project_uncached(q)).collect();
+    bwd.reverse();
+    assert_eq!(fwd, bwd);
+    assert!(t.cells_computed() > 100, "{} cells", t.cells_computed());
+}
