@@ -1,5 +1,7 @@
-//! `CurveTube::project` on the `paper-sim` tube (open, r_t = 1 m, ≈ 21 m), for points spread
-//! inside the tube (s uniform on [0, L], lateral offset uniform on ±0.95 r_t).
+//! `CurveTube::project_uncached` on the `paper-sim` tube (open, r_t = 1 m, ≈ 21 m), for points
+//! spread inside the tube (s uniform on [0, L], lateral offset uniform on ±0.95 r_t) and far
+//! outside; `project` through the memo; `CurveTube::new` (the grid's cells are filled lazily,
+//! so this is the build a process pays at start-up).
 //! Run: `cargo bench -p swarm-runtime --bench tube`.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
@@ -32,17 +34,26 @@ fn bench_project(c: &mut Criterion) {
     let tube = paper_sim();
     let pts = points(&tube);
     let mut i = 0usize;
+    // Without the memo (1024 points cycling would partly hit it): the projection itself.
     c.bench_function("project/paper-sim/inside", |b| {
         b.iter(|| {
             i = (i + 1) & 1023;
-            black_box(tube.project(black_box(&pts[i])))
+            black_box(tube.project_uncached(black_box(&pts[i])))
         })
     });
     let far: Vec<_> = pts.iter().map(|p| p * 3.0 + Vector2::new(-20.0, 15.0)).collect();
     c.bench_function("project/paper-sim/outside-grid", |b| {
         b.iter(|| {
             i = (i + 1) & 1023;
-            black_box(tube.project(black_box(&far[i])))
+            black_box(tube.project_uncached(black_box(&far[i])))
+        })
+    });
+    // Through the memo, each point twice in a row (as a world step: finishing line, metrics).
+    c.bench_function("project/paper-sim/memo-twice", |b| {
+        b.iter(|| {
+            i = (i + 1) & 1023;
+            black_box(tube.project(black_box(&pts[i])));
+            black_box(tube.project(black_box(&pts[i])))
         })
     });
     c.bench_function("new/paper-sim", |b| b.iter(|| black_box(paper_sim())));

@@ -103,6 +103,7 @@ const GRID_MAX_CELLS: usize = 8_192;
 /// Most discrete local minima kept for refinement in one projection.
 const MAX_MINIMA: usize = 8;
 
+mod fast;
 mod memo;
 mod projection;
 mod spline;
@@ -128,7 +129,15 @@ struct Grid {
     nx: usize,
     ny: usize,
     /// Row-major, nx · ny cells.
-    cells: Vec<OnceLock<Box<[u32]>>>,
+    cells: Vec<OnceLock<Cell>>,
+}
+
+/// One grid cell: its candidate chunks, and the table sample nearest to its centre (where the
+/// certified fast path of [`CurveTube::project`] starts its descent, [`fast`]).
+#[derive(Clone)]
+struct Cell {
+    items: Box<[u32]>,
+    near: u32,
 }
 
 /// A curve virtual tube.
@@ -166,6 +175,8 @@ pub struct CurveTube {
     /// Super-chunks of SUPER chunks: bounding circle (x, y, radius) (m).
     sup: Vec<(f64, f64, f64)>,
     grid: Grid,
+    /// Per chunk, computed on first use: the certificates of its arc windows ([`fast`]).
+    windows: Vec<OnceLock<fast::Windows>>,
     /// Identity for the projection memo ([`memo`]).
     id: u64,
 }

@@ -60,7 +60,7 @@ impl CurveTube {
 
     /// Squared distance from p to table sample j, with the closed wrap / open ends (∞).
     #[inline]
-    fn f_at(&self, p: &Vector2<f64>, j: isize) -> f64 {
+    pub(super) fn f_at(&self, p: &Vector2<f64>, j: isize) -> f64 {
         let n = self.tab_x.len() as isize; // N + 1
         let j = if j < 0 {
             if self.closed {
@@ -202,15 +202,21 @@ impl CurveTube {
         (u, r.dot(&r), Some(Eval { u, q, d1 }))
     }
 
-    /// Nearest point of the (extended) curve to p.
-    pub(super) fn nearest(&self, p: &Vector2<f64>) -> Foot {
-        let mut best_f = f64::INFINITY;
-        let mut mins = Minima { idx: [0; MAX_MINIMA], f: [0.0; MAX_MINIMA], n: 0 };
-        match self.grid_cell(p) {
-            Some(cell) => self.scan_cell(p, cell, &mut best_f, &mut mins),
-            None => self.scan_all_chunks(p, &mut best_f, &mut mins),
-        }
-        let (foot, foot_f) = self.refine_minima(p, best_f, &mins);
+    /// Nearest point of the (extended) curve to p: through the certified fast path when
+    /// `try_fast` and it certifies ([`super::fast`]), else by the full scan; the same bits
+    /// either way.
+    pub(super) fn nearest(&self, p: &Vector2<f64>, try_fast: bool) -> Foot {
+        let cell = self.grid_cell(p);
+        let fast = if try_fast { cell.and_then(|c| self.nearest_fast(p, c)) } else { None };
+        let (foot, foot_f) = fast.unwrap_or_else(|| {
+            let mut best_f = f64::INFINITY;
+            let mut mins = Minima { idx: [0; MAX_MINIMA], f: [0.0; MAX_MINIMA], n: 0 };
+            match cell {
+                Some(cell) => self.scan_cell(p, cell, &mut best_f, &mut mins),
+                None => self.scan_all_chunks(p, &mut best_f, &mut mins),
+            }
+            self.refine_minima(p, best_f, &mins)
+        });
         if self.closed {
             foot
         } else {
@@ -274,7 +280,7 @@ impl CurveTube {
     /// Refines every discrete local minimum that can hold the global one; returns the best foot
     /// on the spline (u wrapped and clamped into [0, U]) and its squared distance.
     #[inline]
-    fn refine_minima(&self, p: &Vector2<f64>, best_f: f64, mins: &Minima) -> (Foot, f64) {
+    pub(super) fn refine_minima(&self, p: &Vector2<f64>, best_f: f64, mins: &Minima) -> (Foot, f64) {
         let thr = best_f.sqrt() + self.ds_max;
         let thr2 = thr * thr;
         let mut foot = Foot::Curve(0.0, 0, None);
@@ -336,7 +342,19 @@ impl CurveTube {
 
     /// [`CurveTube::project`] without the memo.
     pub fn project_uncached(&self, p: &Vector2<f64>) -> Projection {
-        let (s, m, t_c) = match self.nearest(p) {
+        self.project_with(p, true)
+    }
+
+    /// [`CurveTube::project_uncached`] by the full scan only (tests: the fast path's reference).
+    #[cfg(test)]
+    pub(super) fn project_full_scan(&self, p: &Vector2<f64>) -> Projection {
+        self.project_with(p, false)
+    }
+
+    /// The cross-section through p, trying the fast path if `try_fast`.
+    #[inline]
+    fn project_with(&self, p: &Vector2<f64>, try_fast: bool) -> Projection {
+        let (s, m, t_c) = match self.nearest(p, try_fast) {
             Foot::Curve(u, k, e) => {
                 let last = self.tab_u.len() - 1;
                 let (m, d1) = match e {

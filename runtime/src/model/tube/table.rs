@@ -58,6 +58,7 @@ impl CurveTube {
 
         // ---- chunks, super-chunks, grid ----
         let Chunks { ch_lo, ch_hi, ch_cx, ch_cy, ch_r } = Self::build_chunks(&tab_x, &tab_y, ds_max);
+        let nch = ch_lo.len();
         let r_max = Self::max_half_width(&half_width);
         let sup = Self::build_super(&ch_cx, &ch_cy, &ch_r);
         let grid = Self::build_grid(&tab_x, &tab_y, r_max);
@@ -86,6 +87,7 @@ impl CurveTube {
             ch_cy,
             ch_r,
             sup,
+            windows: (0..nch).map(|_| OnceLock::new()).collect(),
             grid,
             id: memo::new_id(),
         })
@@ -357,11 +359,18 @@ impl CurveTube {
     /// point) of any point in it, sorted by distance from the cell centre; computed on first use.
     #[inline]
     pub(super) fn cell_items(&self, cell: usize) -> &[u32] {
+        &self.cell(cell).items
+    }
+
+    /// Grid cell `cell`, computed on first use.
+    #[inline]
+    pub(super) fn cell(&self, cell: usize) -> &Cell {
         self.grid.cells[cell].get_or_init(|| self.compute_cell(cell))
     }
 
-    /// The list of [`CurveTube::cell_items`] for `cell`, computed from the samples and chunks.
-    fn compute_cell(&self, cell: usize) -> Box<[u32]> {
+    /// The list of [`CurveTube::cell_items`] for `cell`, computed from the samples and chunks,
+    /// and the sample nearest to the cell's centre.
+    fn compute_cell(&self, cell: usize) -> Cell {
         let g = &self.grid;
         let (ix, iy) = (cell % g.nx, cell / g.nx);
         let cx = g.x0 + (ix as f64 + 0.5) * g.cs;
@@ -381,7 +390,13 @@ impl CurveTube {
         let mut scratch = CellScratch { sdist: vec![0.0f64; self.sup.len()], near: Vec::new(), keep: Vec::new() };
         let mut items = Vec::new();
         src.cell_chunks(cx, cy, &mut scratch, &mut items);
-        items.into_boxed_slice()
+        // The first chunk holds the sample nearest to the centre (sorted by that distance).
+        let near = items.first().map_or(0, |&c| {
+            let c = c as usize;
+            let d2 = |j: &usize| (self.tab_x[*j] - cx).powi(2) + (self.tab_y[*j] - cy).powi(2);
+            (self.ch_lo[c] as usize..=self.ch_hi[c] as usize).min_by(|a, b| d2(a).total_cmp(&d2(b))).unwrap_or(0)
+        });
+        Cell { items: items.into_boxed_slice(), near: near as u32 }
     }
 
     /// Number of grid cells computed so far (tests: the grid is filled lazily).

@@ -690,3 +690,22 @@ fn the_grid_is_filled_lazily_and_the_fill_order_changes_no_bit() {
     assert_eq!(fwd, bwd);
     assert!(t.cells_computed() > 100, "{} cells", t.cells_computed());
 }
+
+#[test]
+fn the_certified_fast_path_equals_the_full_scan_bit_for_bit() {
+    // Random points of every kind (inside, at the walls, on the curve, far outside, near the
+    // medial line), on tubes with and without close branches: the result through the fast path
+    // is the full scan's, every bit; and the fast path does certify most points inside a tube.
+    for (name, t) in
+        [("paper-sim", paper_sim()), ("robotarium", robotarium()), ("sine", sine_tube()), ("hairpin", hairpin())]
+    {
+        let pts = probe_points(&t, 0xfa57, 60_000);
+        let mut fast = 0;
+        for p in &pts {
+            assert_eq!(t.project_uncached(p), t.project_full_scan(p), "{name}: p = {p:?}");
+            fast += t.grid_cell(p).and_then(|c| t.nearest_fast(p, c)).is_some() as usize;
+        }
+        // Inside-the-tube probes are a sixth of the points; most of them must certify.
+        assert!(fast * 10 > pts.len(), "{name}: only {fast} of {} certified", pts.len());
+    }
+}
