@@ -39,7 +39,7 @@
 #define SWARM_DEFAULT_DOMAIN "swarm"
 #define SWARM_MAX_DOMAIN_LEN 20u
 #define SWARM_DOMAIN_PREFIX_FMT "swarm_%s." /* domain name */
-#define SWARM_DOMAIN_ROOT_FMT "/tmp/iceoryx2/swarm_%s/" /* domain name */
+#define SWARM_DOMAIN_ROOT_FMT "/dev/shm/iox2/swarm_%s/" /* domain name */
 
 /* QoS: request exactly these (openers' values are minimums; safe overflow must match). */
 #define SWARM_TRUTH_QOS_MAX_PUBLISHERS 1u

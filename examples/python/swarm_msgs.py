@@ -295,7 +295,7 @@ def domain_prefix(domain: str) -> str:
 def domain_root(domain: str) -> str:
     """iceoryx2 global.root-path of a domain (node and service files, event sockets)."""
     validate_domain(domain)
-    return f"/tmp/iceoryx2/swarm_{domain}/"
+    return f"/dev/shm/iox2/swarm_{domain}/"
 
 
 def domain_config(domain: str):

@@ -1,6 +1,6 @@
 //! Two "hosts" on one machine: two network namespaces joined by a veth pair (addresses only in
 //! those namespaces), each process also in a private mount namespace with its own tmpfs on
-//! `/dev/shm` and `/tmp/iceoryx2`, so no shared memory can pass between the hosts. World,
+//! `/dev/shm` (where the iceoryx2 root directories live too), so no shared memory can pass between the hosts. World,
 //! sensor and two robots' agents on host A, the other robots' agents on host B, joined by the
 //! Zenoh bridges. Needs root (`ip netns`, `unshare`, `mount`); skipped with a message otherwise.
 //! The namespaces are removed whatever happens.
@@ -63,11 +63,10 @@ fn hosts(k: u8) -> Option<Hosts> {
 /// machines' clocks differ by their boot times.
 const B_AHEAD_S: u64 = 1000;
 
-/// `swarm args…` on host `ns`, with its own `/dev/shm` and `/tmp/iceoryx2`, its CLOCK_MONOTONIC
+/// `swarm args…` on host `ns`, with its own `/dev/shm` (and iceoryx2 roots), its CLOCK_MONOTONIC
 /// `ahead_s` ahead of this machine's.
 fn on_host(ns: &str, ahead_s: u64, args: &[&str], out: &Path) -> Child {
-    let script = "mount -t tmpfs swarm-shm /dev/shm && mkdir -p /tmp/iceoryx2 && \
-                  mount -t tmpfs swarm-ipc /tmp/iceoryx2 && exec \"$@\"";
+    let script = "mount -t tmpfs swarm-shm /dev/shm && exec \"$@\"";
     let ahead = ahead_s.to_string();
     Command::new("ip")
         .args(["netns", "exec", ns, "unshare", "--mount", "--propagation", "private"])

@@ -42,7 +42,7 @@ pub fn domain_prefix(domain: &str) -> String {
     format!("swarm_{domain}.")
 }
 
-/// The iceoryx2 root directory of `domain`: `/tmp/iceoryx2/swarm_<domain>/` (node and service
+/// The iceoryx2 root directory of `domain`: `/dev/shm/iox2/swarm_<domain>/` (node and service
 /// files, event sockets).
 pub fn domain_root(domain: &str) -> PathBuf {
     PathBuf::from(format!("{DOMAIN_ROOT_BASE}swarm_{domain}/"))

@@ -3,7 +3,7 @@
 //!
 //! # Domains
 //! A run lives in one *domain* ([`domain_config`]): its own shm prefix (`swarm_<domain>.`) and
-//! root directory (`/tmp/iceoryx2/swarm_<domain>/`), so two runs never see each other even with
+//! root directory (`/dev/shm/iox2/swarm_<domain>/`, on tmpfs), so two runs never see each other even with
 //! the same service names. [`domain_is_busy`] / [`cleanup_stale`] deal with living and dead
 //! nodes; [`remove_domain_files`] / [`leftover_files`] clean up after all processes exited.
 //!

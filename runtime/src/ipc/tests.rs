@@ -64,7 +64,7 @@ fn domain_names_are_validated() {
     assert!(!domain_prefix("a_b").starts_with(&domain_prefix("a")));
     let cfg = domain_config(DEFAULT_DOMAIN).unwrap();
     assert_eq!(iceoryx2::prelude::SemanticString::as_bytes(&cfg.global.prefix), b"swarm_swarm.");
-    assert_eq!(iceoryx2::prelude::SemanticString::as_bytes(cfg.global.root_path()), b"/tmp/iceoryx2/swarm_swarm/");
+    assert_eq!(iceoryx2::prelude::SemanticString::as_bytes(cfg.global.root_path()), b"/dev/shm/iox2/swarm_swarm/");
 }
 
 #[test]
@@ -619,7 +619,8 @@ fn shm_of_a_100_robot_run() {
         let prefix = domain_prefix(&d.name);
         let mut by_kind = std::collections::BTreeMap::<String, (usize, u64)>::new();
         let (mut shm_bytes, mut shm_files) = (0u64, 0usize);
-        for f in files.iter().filter(|f| f.starts_with(SHM_DIR)) {
+        // the shm objects sit in /dev/shm itself; the root tree (also on tmpfs) below it
+        for f in files.iter().filter(|f| f.parent() == Some(std::path::Path::new(SHM_DIR))) {
             let name = f.file_name().unwrap().to_string_lossy().to_string();
             assert!(name.starts_with(&prefix));
             let len = std::fs::metadata(f).unwrap().len();

@@ -212,5 +212,9 @@ pub const DEFAULT_DOMAIN: &str = "swarm";
 /// characters work and 22 fail with `ResourceCreationFailed` on the listener.
 pub const MAX_DOMAIN_LEN: usize = 20;
 
-/// Directory under which every domain's iceoryx2 root directory lives.
-pub const DOMAIN_ROOT_BASE: &str = "/tmp/iceoryx2/";
+/// Directory under which every domain's iceoryx2 root directory lives: on tmpfs (`/dev/shm`),
+/// because iceoryx2 writes and fsyncs a file per node and per service there, which on a disk
+/// (`/tmp` on ext4) cost a 128-robot run ~0.7 s of the world's and ~0.3 s of the sensor's
+/// start-up CPU and most of its 10 s wall time (docs/PERFORMANCE.md). As long as
+/// `/tmp/iceoryx2/`, so [`MAX_DOMAIN_LEN`] still holds.
+pub const DOMAIN_ROOT_BASE: &str = "/dev/shm/iox2/";

@@ -1,5 +1,5 @@
 //! One run per domain: the launcher takes an exclusive lock on the domain's lock file
-//! (`/tmp/iceoryx2/swarm_<domain>.lock`, beside the domain's iceoryx2 root) before it creates
+//! (`/dev/shm/iox2/swarm_<domain>.lock`, beside the domain's iceoryx2 root) before it creates
 //! anything, and holds it to the end. A second `swarm run` in the domain — started at the same
 //! instant or later — is refused at once, naming the holder.
 //!

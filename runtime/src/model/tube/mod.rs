@@ -28,7 +28,9 @@
 //! iteration on the continuous spline (foot of the perpendicular, to ~1e-12 m), and for an open
 //! tube the two straight extensions are tested analytically. Points outside the grid (more than
 //! 2·r_max + 1 m beyond the curve's bounding box) fall back to a scan of all chunks pruned through
-//! bounding circles of 16-chunk groups (slower, still exact). `project` is a pure function of
+//! bounding circles of 16-chunk groups (slower, still exact). Most points inside the grid skip
+//! the scan through a certified fast path with the very same result ([`fast`]). `project` is a
+//! pure function of
 //! `&self` and p: the lazily filled grid cells and the per-thread memo ([`memo`]) only keep
 //! values that are pure functions of the tube (and of p), so they change no bit of a result;
 //! no randomness, no threads.
