@@ -14,17 +14,18 @@ fn paper_sim() -> CurveTube {
     CurveTube::new(&wp, false, HalfWidth::Constant(1.0)).expect("paper-sim tube")
 }
 
-/// 1024 points inside the tube, from a fixed-seed LCG (deterministic).
-fn points(t: &CurveTube) -> Vec<Vector2<f64>> {
+/// `n` points inside the tube, lateral offset uniform on ±`frac`·r_t, from a fixed-seed LCG
+/// (deterministic).
+fn points(t: &CurveTube, n: usize, frac: f64) -> Vec<Vector2<f64>> {
     let mut state: u64 = 0x2545_f491_4f6c_dd1d;
     let mut next = move || {
         state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         (state >> 11) as f64 / (1u64 << 53) as f64
     };
-    (0..1024)
+    (0..n)
         .map(|_| {
             let s = t.length() * next();
-            let off = 0.95 * (2.0 * next() - 1.0);
+            let off = frac * (2.0 * next() - 1.0);
             t.point(s) + t.normal(s) * off
         })
         .collect()
@@ -32,7 +33,7 @@ fn points(t: &CurveTube) -> Vec<Vector2<f64>> {
 
 fn bench_project(c: &mut Criterion) {
     let tube = paper_sim();
-    let pts = points(&tube);
+    let pts = points(&tube, 1024, 0.95);
     let mut i = 0usize;
     // Without the memo (1024 points cycling would partly hit it): the projection itself.
     c.bench_function("project/paper-sim/inside", |b| {
@@ -48,12 +49,22 @@ fn bench_project(c: &mut Criterion) {
             black_box(tube.project_uncached(black_box(&far[i])))
         })
     });
-    // Through the memo, each point twice in a row (as a world step: finishing line, metrics).
-    c.bench_function("project/paper-sim/memo-twice", |b| {
+    // Within 0.3 r_t of the axis, where most points take the certified fast path.
+    let axis = points(&tube, 1024, 0.3);
+    c.bench_function("project/paper-sim/near-axis", |b| {
         b.iter(|| {
             i = (i + 1) & 1023;
-            black_box(tube.project(black_box(&pts[i])));
-            black_box(tube.project(black_box(&pts[i])))
+            black_box(tube.project_uncached(black_box(&axis[i])))
+        })
+    });
+    // Through the memo, each point twice in a row (as a world step: finishing line, metrics);
+    // 65 536 points, so the first call misses the 1024-slot memo.
+    let many = points(&tube, 1 << 16, 0.95);
+    c.bench_function("project/paper-sim/memo-twice", |b| {
+        b.iter(|| {
+            i = (i + 1) & 0xffff;
+            black_box(tube.project(black_box(&many[i])));
+            black_box(tube.project(black_box(&many[i])))
         })
     });
     c.bench_function("new/paper-sim", |b| b.iter(|| black_box(paper_sim())));
