@@ -205,7 +205,7 @@ impl CurveTube {
     /// Nearest point of the (extended) curve to p: through the certified fast path when
     /// `try_fast` and it certifies ([`super::fast`]), else by the full scan; the same bits
     /// either way.
-    pub(super) fn nearest(&self, p: &Vector2<f64>, try_fast: bool) -> Foot {
+    fn nearest(&self, p: &Vector2<f64>, try_fast: bool) -> Foot {
         let cell = self.grid_cell(p);
         let fast = if try_fast { cell.and_then(|c| self.nearest_fast(p, c)) } else { None };
         let (foot, foot_f) = fast.unwrap_or_else(|| {
@@ -238,7 +238,7 @@ impl CurveTube {
 
     /// Scans the candidate chunks of grid cell `cell`, skipping those beyond the best sample so far.
     #[inline]
-    pub(super) fn scan_cell(&self, p: &Vector2<f64>, cell: usize, best_f: &mut f64, mins: &mut Minima) {
+    fn scan_cell(&self, p: &Vector2<f64>, cell: usize, best_f: &mut f64, mins: &mut Minima) {
         let mut best_d = f64::INFINITY;
         for &c in self.cell_items(cell) {
             let c = c as usize;
