@@ -4,7 +4,7 @@
 
 mod support;
 
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use iceoryx2::service::port_factory::PortFactory;
@@ -110,22 +110,6 @@ fn a_service_with_a_local_publisher_is_not_imported() {
     failed_with(&o, &["refusing to forward `swarm/robot/0/command` into domain", "already publishes"]);
 }
 
-fn bridge(args: &[&str]) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_swarm"))
-        .arg("bridge")
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
-}
-
-fn stop(c: Child) -> Output {
-    // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
-    wait_child(c, Duration::from_secs(20), "a bridge")
-}
-
 /// Two domains joined by two bridges over loopback: every command sample arrives with its bytes
 /// unchanged, in order, and wakes the listener.
 #[test]
@@ -134,8 +118,8 @@ fn samples_cross_unchanged_with_their_wakeups() {
     let ep = format!("tcp/127.0.0.1:{}", free_port());
     let node1 = ipc::create_node(&ipc::domain_config(&d1).unwrap(), "test-pub").unwrap();
     let publ = ipc::command_publisher(&node1, 0).unwrap();
-    let out = bridge(&["--domain", &d1, "--zenoh-domain", &key, "--listen", &ep, "--export", "command:0"]);
-    let inn = bridge(&["--domain", &d2, "--zenoh-domain", &key, "--connect", &ep, "--import", "command:0"]);
+    let out = swarm_bridge(&["--domain", &d1, "--zenoh-domain", &key, "--listen", &ep, "--export", "command:0"]);
+    let inn = swarm_bridge(&["--domain", &d2, "--zenoh-domain", &key, "--connect", &ep, "--import", "command:0"]);
     let node2 = ipc::create_node(&ipc::domain_config(&d2).unwrap(), "test-sub").unwrap();
     // the importing bridge takes the publisher slot once the peer reports the live publisher
     let t = Instant::now();
@@ -166,7 +150,7 @@ fn samples_cross_unchanged_with_their_wakeups() {
     let bytes = |v: &[Cmd]| v.iter().flat_map(|c| swarm_runtime::schema::as_bytes(c).to_vec()).collect::<Vec<u8>>();
     assert_eq!(bytes(&got), bytes(&sent), "bytes changed on the way");
     drop((sub, publ));
-    let (o1, o2) = (stop(out), stop(inn));
+    let (o1, o2) = (stop_bridge(out), stop_bridge(inn));
     assert!(o1.status.success() && o2.status.success(), "{}\n{}", stderr(&o1), stderr(&o2));
     assert!(stderr(&o2).contains("received 20"), "{}", stderr(&o2));
 }
@@ -225,7 +209,7 @@ fn a_python_zenoh_client_decodes_the_bridged_truth() {
     let ep = format!("tcp/127.0.0.1:{port}");
     let node = ipc::create_node(&ipc::domain_config(&d).unwrap(), "test-world").unwrap();
     let publ = ipc::truth_publisher(&node).unwrap();
-    let out = bridge(&["--domain", &d, "--listen", &ep, "--export", "truth", "--peer-timeout", "0"]);
+    let out = swarm_bridge(&["--domain", &d, "--listen", &ep, "--export", "truth", "--peer-timeout", "0"]);
     let client = Command::new(py)
         .arg(repo().join("examples/python/zenoh_truth.py"))
         .args(["--connect", &ep, "--domain", &d, "--count", "3", "--wait", "60"])
@@ -264,6 +248,6 @@ fn a_python_zenoh_client_decodes_the_bridged_truth() {
         assert_eq!(v["notify"], true);
     }
     drop(publ);
-    let o = stop(out);
+    let o = stop_bridge(out);
     assert!(o.status.success(), "{}", stderr(&o));
 }

@@ -225,22 +225,6 @@ fn a_lockstep_split_run_under_link_loss_equals_the_simulation() {
     assert_clean(&da);
 }
 
-fn bridge(args: &[&str]) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_swarm"))
-        .arg("bridge")
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
-}
-
-fn stop(c: Child) -> Output {
-    // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
-    wait_child(c, Duration::from_secs(20), "a bridge")
-}
-
 /// Realtime (a stand-alone bridge): the samples the loss function picks are not delivered,
 /// their wake-ups are; the bridge counts them.
 #[test]
@@ -252,7 +236,7 @@ fn a_realtime_bridge_does_not_deliver_the_lost_samples() {
     let report = temp_dir("link-rt").join("bridge.json");
     let node1 = ipc::create_node(&ipc::domain_config(&d1).unwrap(), "test-pub").unwrap();
     let publ = ipc::command_publisher(&node1, 0).unwrap();
-    let out = bridge(&[
+    let out = swarm_bridge(&[
         "--domain",
         &d1,
         "--zenoh-domain",
@@ -266,7 +250,7 @@ fn a_realtime_bridge_does_not_deliver_the_lost_samples() {
         "--report",
         report.to_str().unwrap(),
     ]);
-    let inn = bridge(&["--domain", &d2, "--zenoh-domain", &key, "--connect", &ep, "--import", "command:0"]);
+    let inn = swarm_bridge(&["--domain", &d2, "--zenoh-domain", &key, "--connect", &ep, "--import", "command:0"]);
     let node2 = ipc::create_node(&ipc::domain_config(&d2).unwrap(), "test-sub").unwrap();
     let t = Instant::now();
     while ipc::open_command(&node2, 0).unwrap().dynamic_config().number_of_publishers() == 0 {
@@ -294,7 +278,7 @@ fn a_realtime_bridge_does_not_deliver_the_lost_samples() {
     assert!(want.len() < n as usize && !want.is_empty());
     assert_eq!(got, want, "delivered exactly the samples the loss function keeps");
     drop((sub, publ));
-    let (o1, o2) = (stop(out), stop(inn));
+    let (o1, o2) = (stop_bridge(out), stop_bridge(inn));
     assert!(o1.status.success() && o2.status.success(), "{}\n{}", stderr(&o1), stderr(&o2));
     let r = json(&report);
     assert_eq!(r["link"][0]["lost"].as_u64().unwrap(), n - want.len() as u64, "{r}");

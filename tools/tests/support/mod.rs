@@ -110,6 +110,24 @@ pub fn hil(sc: Scenario, stream: RobotTopic, robot: usize, domain: &str) -> Hil 
     Hil::builder(sc).replace(stream, robot).bin_dir(bin_dir()).domain(domain).launch().unwrap()
 }
 
+/// `swarm bridge ARGS…` started with its stdout and stderr piped.
+pub fn swarm_bridge(args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_swarm"))
+        .arg("bridge")
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// SIGTERM to a bridge started by [`swarm_bridge`]; its output once it ended (at most 20 s).
+pub fn stop_bridge(c: Child) -> Output {
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+    wait_child(c, Duration::from_secs(20), "a bridge")
+}
+
 /// Waits for a child, killing it (and failing) after `limit` (a hang guard, not a timing check).
 pub fn wait_child(mut c: Child, limit: Duration, what: &str) -> Output {
     let t = Instant::now();
