@@ -14,25 +14,6 @@ use swarm_bridge::zenoh::{self, Wait};
 use swarm_runtime::ipc;
 use swarm_runtime::msg::Command as Cmd;
 
-/// A TCP port nobody listens on now, below the ephemeral range (32768-60999 on Linux): a port
-/// the kernel handed out and took back (`bind(0)`) can go to any other process's outgoing
-/// connection (another test's Zenoh session) before our bridge listens on it.
-fn free_port() -> u16 {
-    use std::sync::atomic::{AtomicU32, Ordering};
-    static NEXT: AtomicU32 = AtomicU32::new(0);
-    let base = std::process::id().wrapping_mul(37);
-    loop {
-        let port = 20_000 + (base.wrapping_add(NEXT.fetch_add(1, Ordering::Relaxed)) % 12_000) as u16;
-        if std::net::TcpListener::bind(("127.0.0.1", port)).is_ok() {
-            return port;
-        }
-    }
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
 fn failed_with(o: &Output, want: &[&str]) {
     let e = stderr(o);
     assert!(!o.status.success(), "should fail: {e}");
@@ -159,44 +140,18 @@ fn samples_cross_unchanged_with_their_wakeups() {
 /// domain): lockstep equals `swarm sim`; the agents host stops when the run ends.
 #[test]
 fn a_split_run_on_loopback_equals_the_simulation() {
-    // the process binaries first: building them (minutes after a change, on a loaded machine)
-    // while the agents host already waits for its peer outlasted its 30 s peer timeout
-    let _ = bin_dir();
-    let (dw, da, key) = (domain("split-w"), domain("split-a"), domain("split-k"));
-    let ep = format!("tcp/127.0.0.1:{}", free_port());
-    let (run_w, run_a) = (run_dir("split-w"), run_dir("split-a"));
-    let common = ["--duration", "2", "--mode", "lockstep", "--zenoh-domain", &key];
-    let agents = Command::new(env!("CARGO_BIN_EXE_swarm"))
-        .args(["agents", "paper-sim", "--robots", "0-1", "--count", "4", "--domain", &da, "--listen", &ep])
-        .args(common)
-        .arg("--out")
-        .arg(&run_a)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let world = Command::new(env!("CARGO_BIN_EXE_swarm"))
-        .args(["run", "paper-sim", "--robots", "4", "--domain", &dw, "--remote-agents", "0-1", "--connect", &ep])
-        .args(common)
-        .args(["--json", "--no-record", "--out"])
-        .arg(&run_w)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let w = wait_child(world, Duration::from_secs(300), "the world host's run");
-    let a = wait_child(agents, Duration::from_secs(60), "swarm agents");
-    assert!(w.status.success(), "world host failed:\n{}", stderr(&w));
-    assert!(a.status.success(), "agents host failed:\n{}", stderr(&a));
-    let summary: serde_json::Value = serde_json::from_slice(&w.stdout).unwrap();
+    // the process binaries are built before the agents host waits for its peer (its 30 s peer
+    // timeout would not outlast a build on a loaded machine)
+    let r = split_lockstep_run("split", &["paper-sim", "--robots", "4"], &[]);
+    let (summary, run_w) = (r.summary(), &r.run_w);
     let sim = swarm(&["sim", "paper-sim", "--robots", "4", "--duration", "2", "--json"]);
     let sim: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
     assert_eq!(summary["trajectory_digest"], sim["trajectory_digest"], "split lockstep differs from the simulation");
-    assert!(String::from_utf8_lossy(&a.stdout).contains("the world host's run ended"));
+    assert!(String::from_utf8_lossy(&r.agents.stdout).contains("the world host's run ended"));
     let report = json(&run_w.join("bridge.json"));
     assert!(report["received"].as_array().unwrap().iter().all(|r| r[1].as_u64().unwrap() > 0), "{report}");
-    assert_clean(&dw);
-    assert_clean(&da);
+    assert_clean(&r.dw);
+    assert_clean(&r.da);
 }
 
 /// An outside Zenoh client in Python (PyPI `eclipse-zenoh`) subscribes to the bridged truth and

@@ -6,7 +6,6 @@
 mod support;
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use iceoryx2::service::port_factory::PortFactory;
@@ -51,10 +50,6 @@ fn write_scenario(sc: &Scenario, tag: &str) -> PathBuf {
     let path = temp_dir(tag).join("scenario.toml");
     std::fs::write(&path, sc.to_toml()).unwrap();
     path
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 fn faults(run_dir: &Path) -> FaultCounters {
@@ -145,29 +140,6 @@ fn lockstep_on_one_host_equals_the_simulation_under_link_loss() {
     assert_clean(&d);
 }
 
-/// A TCP port nobody listens on now, below the ephemeral range (as tools/tests/bridge.rs).
-fn free_port() -> u16 {
-    let base = std::process::id().wrapping_mul(41);
-    (0..12_000u32)
-        .map(|k| 20_000 + (base.wrapping_add(k) % 12_000) as u16)
-        .find(|&p| std::net::TcpListener::bind(("127.0.0.1", p)).is_ok())
-        .expect("a free port")
-}
-
-/// Waits for a child, killing it (and failing) after `limit` (a hang guard, not a timing check).
-fn wait_child(mut c: Child, limit: Duration, what: &str) -> Output {
-    let t = Instant::now();
-    while c.try_wait().unwrap().is_none() {
-        if t.elapsed() > limit {
-            let _ = c.kill();
-            let o = c.wait_with_output().unwrap();
-            panic!("{what} did not end within {limit:?}; stderr:\n{}", stderr(&o));
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    c.wait_with_output().unwrap()
-}
-
 /// A split run on loopback (`swarm run --remote-agents 0-1` with the table in its scenario,
 /// `swarm agents` given the same table with `--link`): lock-step equals `swarm sim` of the same
 /// scenario; the agents, the world and both bridges count the very losses the simulation has.
@@ -178,34 +150,9 @@ fn a_lockstep_split_run_under_link_loss_equals_the_simulation() {
     let (digest, want) = sim(&sc);
     assert!(want.link_lost_commands > 0 && want.link_lost_neighbors > 0, "{want:?}");
     let path = write_scenario(&sc, "link-split");
-    let (dw, da, key) = (domain("link-w"), domain("link-a"), domain("link-k"));
-    let ep = format!("tcp/127.0.0.1:{}", free_port());
-    let (run_w, run_a) = (run_dir("link-w"), run_dir("link-a"));
-    let common = ["--duration", "2", "--mode", "lockstep", "--zenoh-domain", &key];
-    let agents = Command::new(env!("CARGO_BIN_EXE_swarm"))
-        .args(["agents", "paper-sim", "--robots", "0-1", "--count", "4", "--domain", &da, "--listen", &ep])
-        .args(["--link", path.to_str().unwrap()])
-        .args(common)
-        .arg("--out")
-        .arg(&run_a)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let world = Command::new(env!("CARGO_BIN_EXE_swarm"))
-        .args(["run", path.to_str().unwrap(), "--domain", &dw, "--remote-agents", "0-1", "--connect", &ep])
-        .args(common)
-        .args(["--json", "--no-record", "--out"])
-        .arg(&run_w)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let w = wait_child(world, Duration::from_secs(300), "the world host's run");
-    let a = wait_child(agents, Duration::from_secs(60), "swarm agents");
-    assert!(w.status.success(), "world host failed:\n{}", stderr(&w));
-    assert!(a.status.success(), "agents host failed:\n{}", stderr(&a));
-    let summary: serde_json::Value = serde_json::from_slice(&w.stdout).unwrap();
+    let link = ["--link", path.to_str().unwrap()];
+    let r = split_lockstep_run("link", &[path.to_str().unwrap()], &link);
+    let (summary, run_w, run_a) = (r.summary(), r.run_w.clone(), r.run_a.clone());
     assert_eq!(summary["trajectory_digest"], digest.as_str(), "split lockstep under loss differs from the simulation");
     // the world host: the world's lost commands; the agents host: the agents' lost neighbours
     assert_eq!(faults(&run_w).link_lost_commands, want.link_lost_commands);
@@ -221,8 +168,8 @@ fn a_lockstep_split_run_under_link_loss_equals_the_simulation() {
     assert_eq!(bridge_lost(&run_a, "/command"), want.link_lost_commands);
     assert_eq!(bridge_lost(&run_w, "/neighbors"), want.link_lost_neighbors);
     assert!(bridge_lost(&run_w, "/odometry") > 0);
-    assert_clean(&dw);
-    assert_clean(&da);
+    assert_clean(&r.dw);
+    assert_clean(&r.da);
 }
 
 /// Realtime (a stand-alone bridge): the samples the loss function picks are not delivered,

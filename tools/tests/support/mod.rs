@@ -110,6 +110,77 @@ pub fn hil(sc: Scenario, stream: RobotTopic, robot: usize, domain: &str) -> Hil 
     Hil::builder(sc).replace(stream, robot).bin_dir(bin_dir()).domain(domain).launch().unwrap()
 }
 
+/// A TCP port nobody listens on now, below the ephemeral range (32768-60999 on Linux): a port
+/// the kernel handed out and took back (`bind(0)`) can go to any other process's outgoing
+/// connection (another test's Zenoh session) before our bridge listens on it.
+pub fn free_port() -> u16 {
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static NEXT: AtomicU32 = AtomicU32::new(0);
+    let base = std::process::id().wrapping_mul(37);
+    loop {
+        let port = 20_000 + (base.wrapping_add(NEXT.fetch_add(1, Ordering::Relaxed)) % 12_000) as u16;
+        if std::net::TcpListener::bind(("127.0.0.1", port)).is_ok() {
+            return port;
+        }
+    }
+}
+
+/// A child's stderr as text.
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// What [`split_lockstep_run`] leaves: both hosts' outputs, run directories and domains.
+pub struct SplitRun {
+    pub world: Output,
+    pub agents: Output,
+    pub run_w: PathBuf,
+    pub run_a: PathBuf,
+    pub dw: String,
+    pub da: String,
+}
+
+impl SplitRun {
+    /// The world host's summary (`--json`).
+    pub fn summary(&self) -> serde_json::Value {
+        serde_json::from_slice(&self.world.stdout).unwrap()
+    }
+}
+
+/// A lock-step split run of 2 simulated seconds on loopback, each host in a domain of its own:
+/// `swarm agents paper-sim --robots 0-1 --count 4 --listen EP AGENTS_EXTRA…` and `swarm run
+/// WORLD… --remote-agents 0-1 --connect EP --json --no-record`; both must succeed.
+pub fn split_lockstep_run(tag: &str, world: &[&str], agents_extra: &[&str]) -> SplitRun {
+    let _ = bin_dir(); // before the agents host waits for its peer (building may take minutes)
+    let (dw, da, key) = (domain(&format!("{tag}-w")), domain(&format!("{tag}-a")), domain(&format!("{tag}-k")));
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let (run_w, run_a) = (run_dir(&format!("{tag}-w")), run_dir(&format!("{tag}-a")));
+    let common = ["--duration", "2", "--mode", "lockstep", "--zenoh-domain", &key];
+    let spawn = |args: Vec<&str>, out: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_swarm"))
+            .args(args)
+            .args(common)
+            .arg("--out")
+            .arg(out)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let mut a = vec!["agents", "paper-sim", "--robots", "0-1", "--count", "4", "--domain", &da, "--listen", &ep];
+    a.extend(agents_extra);
+    let agents = spawn(a, &run_a);
+    let mut w = vec!["run"];
+    w.extend(world);
+    w.extend(["--domain", &dw, "--remote-agents", "0-1", "--connect", &ep, "--json", "--no-record"]);
+    let world = spawn(w, &run_w);
+    let world = wait_child(world, Duration::from_secs(300), "the world host's run");
+    let agents = wait_child(agents, Duration::from_secs(60), "swarm agents");
+    assert!(world.status.success(), "world host failed:\n{}", stderr(&world));
+    assert!(agents.status.success(), "agents host failed:\n{}", stderr(&agents));
+    SplitRun { world, agents, run_w, run_a, dw, da }
+}
+
 /// `swarm bridge ARGS…` started with its stdout and stderr piped.
 pub fn swarm_bridge(args: &[&str]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_swarm"))
