@@ -35,16 +35,27 @@ fn swarm_domain_is_the_default_domain_of_every_sub_command() {
     }
 }
 
-/// Output of `swarm ARGS` run while a swarm runs in `domain` (retried until the run's services
-/// are there).
-fn while_running(domain: &str, args: &[&str]) -> String {
+/// Output of `swarm ARGS` run while the swarm `run` runs in `domain` (retried until the run's
+/// services are there); fails at once, with the run's stderr (`run_err`), if the run ended.
+fn while_running(run: &mut std::process::Child, run_err: &std::path::Path, domain: &str, args: &[&str]) -> String {
     let t = Instant::now();
     loop {
         let o = swarm().args(args).args(["--domain", domain]).output().unwrap();
         if o.status.success() {
             return String::from_utf8_lossy(&o.stdout).into_owned();
         }
-        assert!(t.elapsed() < Duration::from_secs(60), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        if let Some(st) = run.try_wait().unwrap() {
+            panic!(
+                "the run ended ({st}) before {args:?} could read it: {}",
+                std::fs::read_to_string(run_err).unwrap_or_default()
+            );
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "{args:?}: {}\nthe run so far: {}",
+            String::from_utf8_lossy(&o.stderr),
+            std::fs::read_to_string(run_err).unwrap_or_default()
+        );
         std::thread::sleep(Duration::from_millis(200));
     }
 }
@@ -54,16 +65,22 @@ fn hz_bw_and_echo_field_read_a_running_swarm() {
     support::bin_dir();
     let domain = support::domain("hz");
     let out = support::run_dir("hz");
+    let run_err = std::env::temp_dir().join(format!("swarm-test-{}-hz.stderr", std::process::id()));
     let mut run = swarm()
         .args(["run", "--robots", "2", "--duration", "60", "--no-record", "--domain", &domain, "--out"])
         .arg(&out)
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
+        .stderr(std::fs::File::create(&run_err).unwrap())
         .spawn()
         .unwrap();
-    let hz = while_running(&domain, &["hz", "swarm/robot/0/command", "--count", "2"]);
-    let bw = while_running(&domain, &["bw", "swarm/world/truth", "--count", "1"]);
-    let seq = while_running(&domain, &["echo", "swarm/robot/1/odometry", "--field", "header.seq", "--count", "3"]);
+    let hz = while_running(&mut run, &run_err, &domain, &["hz", "swarm/robot/0/command", "--count", "2"]);
+    let bw = while_running(&mut run, &run_err, &domain, &["bw", "swarm/world/truth", "--count", "1"]);
+    let seq = while_running(
+        &mut run,
+        &run_err,
+        &domain,
+        &["echo", "swarm/robot/1/odometry", "--field", "header.seq", "--count", "3"],
+    );
     let bad = swarm()
         .args(["echo", "swarm/robot/1/odometry", "--field", "header.nope", "--count", "1", "--domain", &domain])
         .output()
