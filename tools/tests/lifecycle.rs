@@ -347,3 +347,21 @@ fn a_killed_agents_last_answer_is_no_resumption() {
     assert_eq!(w["node"]["commands_rejected"][victim]["total"], 0, "{}", w["node"]);
     assert_clean(&o.domain);
 }
+
+/// A monitor (any node that is not a run's process: `swarm hz`, `swarm echo`, a HIL test) already
+/// in the domain does not make `swarm run` refuse it as "in use by another run" (a `swarm hz`
+/// started a moment before the run made it refuse on a fresh clone).
+#[test]
+fn a_monitor_already_in_the_domain_does_not_block_a_run() {
+    let o = support::quiet_opts(swarm_tools::launcher::Mode::Lockstep, "monitor-first");
+    let monitor = ipc::create_node(&ipc::domain_config(&o.domain).unwrap(), "monitor").unwrap();
+    let mut sc = Scenario::paper_sim();
+    sc.duration_s = 0.2;
+    let out = swarm_tools::launcher::run(&sc.prepare().unwrap(), &o, &support::NO_STOP);
+    drop(monitor);
+    let out = out.expect("the run goes on beside the monitor");
+    assert!((out.summary.duration_s - 0.2).abs() < 1e-9, "{:?}", out.summary);
+    // files under a node still living at the end are left to it (the launcher said so); ours
+    ipc::remove_domain_files(&o.domain).unwrap();
+    assert_clean(&o.domain);
+}

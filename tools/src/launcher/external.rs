@@ -25,13 +25,11 @@ pub fn is_run_node(name: &str) -> bool {
         || name.strip_prefix("robot_agent-").is_some_and(|i| !i.is_empty() && i.bytes().all(|b| b.is_ascii_digit()))
 }
 
-/// Is the domain taken by another run? Without outside streams any living node counts (as
-/// [`ipc::domain_is_busy`]); with them only the nodes of a run's own processes do, so an outside
-/// program may join the domain before `swarm run` starts.
-pub fn domain_taken(cfg: &iceoryx2::config::Config, scenario: &Scenario) -> Result<Option<String>, IpcError> {
-    if scenario.external_streams().is_empty() {
-        return Ok(ipc::domain_is_busy(cfg)?.then(|| "live nodes found".to_string()));
-    }
+/// Is the domain taken by another run? Only the nodes of a run's own processes count: an outside
+/// program, a monitor (`swarm hz`, `swarm echo`) or a HIL test may be in the domain before
+/// `swarm run` starts (a monitor started a moment before the run made it refuse), and two runs
+/// are kept apart by the domain lock (`domain_lock`) anyway.
+pub fn domain_taken(cfg: &iceoryx2::config::Config) -> Result<Option<String>, IpcError> {
     let run: Vec<String> = ipc::alive_nodes(cfg)?
         .into_iter()
         .filter(|n| is_run_node(&n.name))

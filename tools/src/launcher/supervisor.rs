@@ -83,7 +83,7 @@ impl<'a> Supervisor<'a> {
             );
         }
         let stale = ipc::cleanup_stale(&cfg)?;
-        if let Some(why) = external::domain_taken(&cfg, sc)? {
+        if let Some(why) = external::domain_taken(&cfg)? {
             return Err(LaunchError::DomainInUse { domain: opts.domain.clone(), why });
         }
         check_binaries(opts, remote.is_some())?;
