@@ -158,20 +158,32 @@ fn act(agent: &mut Agent, t: u64, cmd: &TopicPublisher<Command>, m: &mut Meter) 
 /// Lock-step, event driven: a control tick starts when either stream brings a valid sample of a
 /// new tick time t; then each stream gets until its deadline to deliver what tick t needs.
 fn lockstep(io: &Ports, agent: &mut Agent, m: &mut Meter, sc: &Scenario, stop: &AtomicBool) -> anyhow::Result<()> {
-    let listeners = [io.odom.listener(), io.nbr.listener()];
     let i = agent.robot();
     let waits = Waits {
         timeout: Duration::from_secs_f64(sc.timing.lockstep_input_timeout_s),
         external_odometry: sc.is_external(RobotTopic::Odometry, i),
         external_neighbors: sc.is_external(RobotTopic::Neighbors, i),
     };
+    // A tick's simulated odometry is published before the truth its neighbours are computed
+    // from, so an agent fed by the world and the relative sensor sleeps on its neighbours alone:
+    // one wake-up per tick instead of two (the odometry's wake-ups are only consumed). With an
+    // outside stream either stream may start a tick (or be lost), so it wakes on both.
+    let simulated = !waits.external_odometry && !waits.external_neighbors;
+    let waitset = ipc::AnyWaitSet::new()?;
+    let any_input = match simulated {
+        true => waitset.attach(&[io.nbr.listener()])?,
+        false => waitset.attach(&[io.odom.listener(), io.nbr.listener()])?,
+    };
     // the world's clock as this agent knows it: its simulated streams, read again before each
     // sample of an outside stream is judged (see `ingest_after`)
     let odom_clock = |agent: &mut Agent| if waits.external_odometry { Ok(0) } else { ingest(&io.odom, agent) };
     let nbr_clock = |agent: &mut Agent| if waits.external_neighbors { Ok(0) } else { ingest(&io.nbr, agent) };
     while !stop.load(Ordering::SeqCst) {
-        ipc::wait_any(&listeners, Duration::from_millis(100))?;
+        any_input.wait(Duration::from_millis(100))?;
         let woke = ipc::monotonic_ns();
+        if simulated {
+            io.odom.wait(Duration::ZERO)?; // the odometry's wake-ups nobody slept on
+        }
         m.stats.received += waits.ingest(&io.odom, agent, &nbr_clock)? + waits.ingest(&io.nbr, agent, &odom_clock)?;
         m.announce(agent);
         let Some(t) = agent.pending_tick() else { continue };

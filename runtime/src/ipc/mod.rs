@@ -78,7 +78,7 @@ pub use services::{
 };
 pub use wait::{
     listener_timed_wait, wait_all_fired, wait_any, wait_for_sample_time, wait_until_all, wait_until_all_with_stop,
-    WaitAll,
+    AnyWaitSet, AttachedListeners, WaitAll,
 };
 
 #[cfg(test)]

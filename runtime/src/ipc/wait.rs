@@ -12,6 +12,7 @@ use std::time::Duration;
 
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetGuard;
 
 use super::error::{IpcError, IpcErrorKind};
 use super::pacing::{monotonic_ns, STOP_POLL};
@@ -173,38 +174,73 @@ pub fn wait_for_sample_time<T: Message>(
 /// Waits until at least one listener fires, or `timeout` passes (WaitSet over all of them,
 /// `SignalHandlingMode::Disabled`). Returns the indices of the listeners that fired, their
 /// notifications consumed; empty on timeout, on an interrupting signal or for no listeners.
-/// WaitSet timeouts have millisecond granularity (epoll).
+/// WaitSet timeouts have millisecond granularity (epoll). Builds a WaitSet for this one wait: a loop that waits again and again keeps one ([`AnyWaitSet`]).
 pub fn wait_any(listeners: &[&Listener<ipc::Service>], timeout: Duration) -> Result<Vec<usize>, IpcError> {
     if listeners.is_empty() {
         return Ok(Vec::new());
     }
-    let ws = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| IpcError::new(IpcErrorKind::Wait, "creating a WaitSet").caused_by(e))?;
-    let mut guards = Vec::with_capacity(listeners.len());
-    for (i, l) in listeners.iter().enumerate() {
-        let g = ws.attach_notification(*l).map_err(|e| {
-            IpcError::new(IpcErrorKind::Wait, format!("attaching listener #{i} to a WaitSet")).caused_by(e)
-        })?;
-        guards.push(g);
+    AnyWaitSet::new()?.attach(listeners)?.wait(timeout)
+}
+
+/// A WaitSet kept for a loop's life. Building one costs more than an iceoryx2 hop (an epoll
+/// instance, and iceoryx2 reads the epoll limit from `/proc/sys` at each attachment), so a loop
+/// that waits on the same listeners at every tick builds it once:
+/// `let ws = AnyWaitSet::new()?; let any = ws.attach(&listeners)?; loop { any.wait(t)?; … }`.
+pub struct AnyWaitSet {
+    ws: WaitSet<ipc::Service>,
+}
+
+/// Listeners attached to an [`AnyWaitSet`] (detached when dropped).
+pub struct AttachedListeners<'w, 'l> {
+    ws: &'w WaitSet<ipc::Service>,
+    listeners: Vec<&'l Listener<ipc::Service>>,
+    guards: Vec<WaitSetGuard<'w, 'l, ipc::Service>>,
+}
+
+impl AnyWaitSet {
+    /// A WaitSet that leaves signals to the process's own handler.
+    pub fn new() -> Result<Self, IpcError> {
+        let ws = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| IpcError::new(IpcErrorKind::Wait, "creating a WaitSet").caused_by(e))?;
+        Ok(Self { ws })
     }
-    let mut fired = Vec::new();
-    let run = ws.wait_and_process_once_with_timeout(
-        |id| {
-            for (i, g) in guards.iter().enumerate() {
-                if id.has_event_from(g) && !fired.contains(&i) {
-                    fired.push(i);
+
+    /// Attaches `listeners` (each at most once).
+    pub fn attach<'w, 'l>(&'w self, listeners: &[&'l Listener<ipc::Service>]) -> Result<AttachedListeners<'w, 'l>, IpcError> {
+        let mut guards = Vec::with_capacity(listeners.len());
+        for (i, l) in listeners.iter().enumerate() {
+            let g = self.ws.attach_notification(*l).map_err(|e| {
+                IpcError::new(IpcErrorKind::Wait, format!("attaching listener #{i} to a WaitSet")).caused_by(e)
+            })?;
+            guards.push(g);
+        }
+        Ok(AttachedListeners { ws: &self.ws, listeners: listeners.to_vec(), guards })
+    }
+}
+
+impl AttachedListeners<'_, '_> {
+    /// Waits until at least one listener fires (or `timeout` passes), consuming the pending
+    /// notifications of those that fired; returns their indices, ascending (empty on timeout).
+    pub fn wait(&self, timeout: Duration) -> Result<Vec<usize>, IpcError> {
+        let mut fired = Vec::new();
+        let run = self.ws.wait_and_process_once_with_timeout(
+            |id| {
+                for (i, g) in self.guards.iter().enumerate() {
+                    if id.has_event_from(g) && !fired.contains(&i) {
+                        fired.push(i);
+                    }
                 }
-            }
-            CallbackProgression::Continue
-        },
-        timeout,
-    );
-    run.map_err(|e| IpcError::new(IpcErrorKind::Wait, "waiting on a WaitSet").caused_by(e))?;
-    fired.sort_unstable();
-    for &i in &fired {
-        listeners[i].try_wait(|_| {}).map_err(|e| wait_err(i, e))?;
+                CallbackProgression::Continue
+            },
+            timeout,
+        );
+        run.map_err(|e| IpcError::new(IpcErrorKind::Wait, "waiting on a WaitSet").caused_by(e))?;
+        fired.sort_unstable();
+        for &i in &fired {
+            self.listeners[i].try_wait(|_| {}).map_err(|e| wait_err(i, e))?;
+        }
+        Ok(fired)
     }
-    Ok(fired)
 }
