@@ -301,9 +301,10 @@ fn ingest_after<T: Stream>(sub: &TopicSubscriber<T>, agent: &mut Agent, clock: C
     }
 }
 
-/// Realtime: paced on the control grid from the common start `t0`; at each wake-up the world
-/// publishes step k·T: wait (≤ 2 physics steps) for the neighbours computed from it, then act on
-/// the newest valid inputs.
+/// Realtime: paced on the control grid from the common start `t0`, half a physics step early
+/// (docs/MODEL.md §5.1); at each wake-up, for tick k·T: wait (until 2 physics steps after the tick) for
+/// the neighbours computed from the world's state of that tick, then act on the newest valid
+/// inputs.
 fn realtime(
     io: &Ports,
     agent: &mut Agent,
@@ -311,7 +312,12 @@ fn realtime(
     t0: u64,
     (period_ns, dt_ns): (u64, u64),
 ) -> anyhow::Result<()> {
-    let mut pacer = Pacer::new(t0, Duration::from_nanos(period_ns))?.with_policy(LatePolicy::Skip);
+    // the agent's grid runs half a physics step ahead of the world's: it is asleep on its
+    // neighbours before the world publishes the state they come from, and its timer's wake-up
+    // falls between two of the world's (and the sensor's), never competing with them for the CPU
+    let lead_ns = dt_ns / 2;
+    let start = t0.checked_sub(lead_ns).context("the start time lies before the agent's lead")?;
+    let mut pacer = Pacer::new(start, Duration::from_nanos(period_ns))?.with_policy(LatePolicy::Skip);
     let mut jitter_sum = 0u64;
     while let Some(tick) = pacer.wait_next() {
         let t = tick.index * period_ns;
@@ -327,7 +333,8 @@ fn realtime(
             // preempted on a loaded machine reads the world's newer samples, not the future
             let clock = |agent: &mut Agent| agent.set_clock(t.max(ipc::monotonic_ns().saturating_sub(t0)));
             let mut got = 0;
-            let w = ipc::wait_until_all(&[io.nbr.listener()], Duration::from_nanos(2 * dt_ns), |_| {
+            let wait = Duration::from_nanos(lead_ns + 2 * dt_ns);
+            let w = ipc::wait_until_all(&[io.nbr.listener()], wait, |_| {
                 clock(agent);
                 got += ingest(&io.nbr, agent)?;
                 Ok(<Neighbors as Stream>::ready(agent, t))
