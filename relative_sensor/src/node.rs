@@ -3,7 +3,6 @@
 //! wake-up latency and CPU, and writes the statistics.
 
 use std::sync::atomic::Ordering;
-use std::time::Duration;
 
 use anyhow::Context;
 use swarm_runtime::ipc;
@@ -40,8 +39,8 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
     // wake − truth publish time, late after one physics step (swarm_runtime::latency)
     let mut wake = WakeJitter::new(sc.timing.dt_ns());
     while !stop.load(Ordering::SeqCst) {
-        // sleep until a truth sample is announced (or check the stop flag every 100 ms)
-        truth_sub.wait(Duration::from_millis(100))?;
+        // sleep until a truth sample is announced (or check the stop flag every STOP_POLL)
+        truth_sub.wait(ipc::STOP_POLL)?;
         let woke = ipc::monotonic_ns();
         let mut newest = None;
         let got = truth_sub.drain(|t| newest = Some(t.header))?;

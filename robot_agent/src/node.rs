@@ -179,7 +179,7 @@ fn lockstep(io: &Ports, agent: &mut Agent, m: &mut Meter, sc: &Scenario, stop: &
     let odom_clock = |agent: &mut Agent| if waits.external_odometry { Ok(0) } else { ingest(&io.odom, agent) };
     let nbr_clock = |agent: &mut Agent| if waits.external_neighbors { Ok(0) } else { ingest(&io.nbr, agent) };
     while !stop.load(Ordering::SeqCst) {
-        any_input.wait(Duration::from_millis(100))?;
+        any_input.wait(ipc::STOP_POLL)?;
         let woke = ipc::monotonic_ns();
         if simulated {
             io.odom.wait(Duration::ZERO)?; // the odometry's wake-ups nobody slept on

@@ -6,8 +6,9 @@ use std::time::Duration;
 use super::error::{IpcError, IpcErrorKind};
 
 /// Longest single sleep: waits and pacing sleeps are cut into slices of at most this, so a stop
-/// request whose signal was delivered to another thread is noticed within this time.
-pub const STOP_POLL: Duration = Duration::from_millis(100);
+/// request whose signal was delivered to another thread is noticed within this time (a process
+/// told to stop by the launcher ends within it: the end of a run waits for the slowest).
+pub const STOP_POLL: Duration = Duration::from_millis(20);
 
 /// CLOCK_MONOTONIC now, in nanoseconds. The same clock on every process of the host, so
 /// timestamps of different processes compare (docs/MODEL.md §6 publish times).

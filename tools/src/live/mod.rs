@@ -127,7 +127,9 @@ impl Session {
     /// frame of the run it saw.
     pub fn finish(mut self) -> Option<Frame> {
         self.stop.store(true, Ordering::SeqCst);
-        self.handle.take().and_then(|h| h.join().ok().flatten())
+        let h = self.handle.take()?;
+        h.thread().unpark();
+        h.join().ok().flatten()
     }
 }
 
@@ -151,7 +153,7 @@ impl Worker {
                 next_status += STATUS_EVERY;
                 self.status();
             }
-            std::thread::sleep(FRAME_EVERY);
+            std::thread::park_timeout(FRAME_EVERY); // `finish` unparks it
         }
         if self.opts.verbose {
             self.print_logs();
