@@ -100,13 +100,18 @@ impl Metrics {
         if self.steps == 1 {
             self.progress.set_tube(tube.length(), tube.closed());
         }
-        let mut buf = [0u8; 32];
-        for r in robots {
-            buf[0..8].copy_from_slice(&r.p[0].to_le_bytes());
-            buf[8..16].copy_from_slice(&r.p[1].to_le_bytes());
-            buf[16..24].copy_from_slice(&r.v[0].to_le_bytes());
-            buf[24..32].copy_from_slice(&r.v[1].to_le_bytes());
-            self.digest.update(buf);
+        // The same bytes in the same order, handed to the hash a block of robots at a time
+        // (SHA-256 of a message does not depend on how its updates split it).
+        const PER_UPDATE: usize = 32;
+        let mut buf = [0u8; 32 * PER_UPDATE];
+        for group in robots.chunks(PER_UPDATE) {
+            for (r, b) in group.iter().zip(buf.chunks_exact_mut(32)) {
+                b[0..8].copy_from_slice(&r.p[0].to_le_bytes());
+                b[8..16].copy_from_slice(&r.p[1].to_le_bytes());
+                b[16..24].copy_from_slice(&r.v[0].to_le_bytes());
+                b[24..32].copy_from_slice(&r.v[1].to_le_bytes());
+            }
+            self.digest.update(&buf[..32 * group.len()]);
         }
         let mut dt_all = 0.0;
         let mut active = 0usize;
