@@ -20,6 +20,7 @@ pub(super) fn new_id() -> u64 {
     NEXT_ID.fetch_add(1, Ordering::Relaxed)
 }
 
+/// One slot: tube identity 0 (never given out) marks an empty one.
 #[derive(Clone, Copy)]
 struct Entry {
     tube: u64,
@@ -29,7 +30,8 @@ struct Entry {
 }
 
 thread_local! {
-    static MEMO: RefCell<Vec<Option<Entry>>> = RefCell::new(vec![None; SLOTS]);
+    /// Empty until the thread's first projection fills it with [`SLOTS`] empty entries.
+    static MEMO: RefCell<Vec<Entry>> = const { RefCell::new(Vec::new()) };
 }
 
 fn slot(tube: u64, x: u64, y: u64) -> usize {
@@ -39,14 +41,24 @@ fn slot(tube: u64, x: u64, y: u64) -> usize {
 
 /// The projection of `p` on tube `tube`, computed by `f` unless this thread computed it last
 /// time it filled the same slot.
+#[inline]
 pub(super) fn project(tube: u64, p: &Vector2<f64>, f: impl FnOnce() -> Projection) -> Projection {
     let (x, y) = (p.x.to_bits(), p.y.to_bits());
     let k = slot(tube, x, y);
-    let hit = MEMO.with(|m| m.borrow()[k].filter(|e| e.tube == tube && e.x == x && e.y == y).map(|e| e.value));
+    let hit = MEMO.with(|m| {
+        let m = m.borrow();
+        m.get(k).filter(|e| e.tube == tube && e.x == x && e.y == y).map(|e| e.value)
+    });
     if let Some(v) = hit {
         return v;
     }
     let value = f();
-    MEMO.with(|m| m.borrow_mut()[k] = Some(Entry { tube, x, y, value }));
+    MEMO.with(|m| {
+        let mut m = m.borrow_mut();
+        if m.is_empty() {
+            m.resize(SLOTS, Entry { tube: 0, x: 0, y: 0, value });
+        }
+        m[k] = Entry { tube, x, y, value };
+    });
     value
 }

@@ -37,6 +37,7 @@
 
 use nalgebra::Vector2;
 use std::fmt;
+use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 use std::sync::OnceLock;
 
 /// Half-width r_t(s) of the tube.
@@ -134,12 +135,22 @@ struct Grid {
     cells: Vec<OnceLock<Cell>>,
 }
 
-/// One grid cell: its candidate chunks, and the table sample nearest to its centre (where the
-/// certified fast path of [`CurveTube::project`] starts its descent, [`fast`]).
-#[derive(Clone)]
+/// One grid cell: its candidate chunks, the table sample nearest to its centre, and where the
+/// certified fast path of [`CurveTube::project`] starts its next descent in this cell ([`fast`]):
+/// the foot sample of the cell's last descent, at first `near`. That start is only a warm
+/// start: the certificate proves the sample the descent ends at is the one the full scan would
+/// refine whatever the descent started from, so it changes no bit of a result (a point far from
+/// the cell's last one takes a longer descent, or the full scan).
 struct Cell {
     items: Box<[u32]>,
     near: u32,
+    start: AtomicU32,
+}
+
+impl Clone for Cell {
+    fn clone(&self) -> Self {
+        Cell { items: self.items.clone(), near: self.near, start: AtomicU32::new(self.start.load(Relaxed)) }
+    }
 }
 
 /// A curve virtual tube.
@@ -179,6 +190,9 @@ pub struct CurveTube {
     grid: Grid,
     /// Per chunk, computed on first use: the certificates of its arc windows ([`fast`]).
     windows: Vec<OnceLock<fast::Windows>>,
+    /// Per group of CHUNK table entries, computed on first use: the spline evaluations the
+    /// refinement of each entry makes whatever the point ([`projection::NodeEvals`]).
+    nodes: Vec<OnceLock<Box<[projection::NodeEvals; CHUNK]>>>,
     /// Identity for the projection memo ([`memo`]).
     id: u64,
 }

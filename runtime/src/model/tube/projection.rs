@@ -46,6 +46,19 @@ pub(super) struct Eval {
     d1: Vector2<f64>,
 }
 
+/// γ, γ', γ'' as [`CurveTube::eval_u_hint`] gives them.
+type Ev3 = (Vector2<f64>, Vector2<f64>, Vector2<f64>);
+
+/// What the refinement of table entry k evaluates whatever the point: the spline at both ends
+/// of its bracket and at its start u_k, with k's segment hint. A pure function of the tube and
+/// k, kept so that a refinement does not evaluate them again: the very same bits.
+#[derive(Clone, Copy)]
+pub(super) struct NodeEvals {
+    a: Ev3,
+    b: Ev3,
+    k: Ev3,
+}
+
 /// Result of the nearest-point search.
 pub(super) enum Foot {
     /// On the spline at chord parameter u (wrapped into [0, U] for a closed tube), near table
@@ -132,11 +145,10 @@ impl CurveTube {
         }
     }
 
-    /// Minimises ‖γ(u) − p‖² around table sample k, on [u_{k−1}, u_{k+1}], by a safeguarded
-    /// Newton iteration on g(u) = (γ(u) − p)·γ'(u). Returns (u, squared distance, γ(u) and γ'(u)
-    /// when the iteration evaluated them at that very u); u may lie slightly outside [0, U] for a
-    /// closed tube (wrap it).
-    fn refine(&self, p: &Vector2<f64>, k: usize) -> (f64, f64, Option<Eval>) {
+    /// The bracket [a, b] = [u_{k−1}, u_{k+1}] of the refinement of table entry k (wrapping or
+    /// clamped at the ends) and its spline segment hint.
+    #[inline]
+    fn bracket(&self, k: usize) -> (f64, f64, usize) {
         let last = self.tab_u.len() - 1;
         let a = if k > 0 {
             self.tab_u[k - 1]
@@ -146,15 +158,42 @@ impl CurveTube {
             0.0
         };
         let b = if k < last { self.tab_u[k + 1] } else { self.u_total };
-        let hint = self.tab_seg[k.min(last - 1)] as usize;
-        let gfun = |u: f64| {
-            let (q, d1, d2) = self.eval_u_hint(u, hint);
+        (a, b, self.tab_seg[k.min(last - 1)] as usize)
+    }
+
+    /// The evaluations [`Self::refine`] of entry k makes whatever the point, computed for the
+    /// CHUNK entries of k's group on first use.
+    #[inline]
+    fn node_evals(&self, k: usize) -> &NodeEvals {
+        let group = self.nodes[k / CHUNK].get_or_init(|| {
+            Box::new(std::array::from_fn(|i| {
+                let k = ((k / CHUNK) * CHUNK + i).min(self.tab_u.len() - 1);
+                let (a, b, hint) = self.bracket(k);
+                NodeEvals {
+                    a: self.eval_u_hint(a, hint),
+                    b: self.eval_u_hint(b, hint),
+                    k: self.eval_u_hint(self.tab_u[k], hint),
+                }
+            }))
+        });
+        &group[k % CHUNK]
+    }
+
+    /// Minimises ‖γ(u) − p‖² around table sample k, on [u_{k−1}, u_{k+1}], by a safeguarded
+    /// Newton iteration on g(u) = (γ(u) − p)·γ'(u). Returns (u, squared distance, γ(u) and γ'(u)
+    /// when the iteration evaluated them at that very u); u may lie slightly outside [0, U] for a
+    /// closed tube (wrap it). The evaluations at a, b and u_k come from [`Self::node_evals`].
+    fn refine(&self, p: &Vector2<f64>, k: usize) -> (f64, f64, Option<Eval>) {
+        let (a, b, hint) = self.bracket(k);
+        let g_of = |(q, d1, d2): Ev3| {
             let r = q - p;
             (r.dot(&d1), d1.dot(&d1) + r.dot(&d2), r.dot(&r))
         };
+        let gfun = |u: f64| g_of(self.eval_u_hint(u, hint));
+        let nodes = self.node_evals(k);
         let uk = self.tab_u[k];
-        let (ga, _, fa) = gfun(a);
-        let (gb, _, fb) = gfun(b);
+        let (ga, _, fa) = g_of(nodes.a);
+        let (gb, _, fb) = g_of(nodes.b);
         if !(ga < 0.0 && gb > 0.0) {
             // No sign change: the minimum is at an end of the bracket (or f is flat there).
             let fk = self.f_at(p, k as isize);
@@ -168,9 +207,10 @@ impl CurveTube {
             return (best.0, best.1, None);
         }
         let (mut lo, mut hi) = (a, b);
-        let mut u = if uk > a && uk < b { uk } else { 0.5 * (a + b) };
-        for _ in 0..80 {
-            let (g, dg, _) = gfun(u);
+        let at_uk = uk > a && uk < b;
+        let mut u = if at_uk { uk } else { 0.5 * (a + b) };
+        for i in 0..80 {
+            let (g, dg, _) = if i == 0 && at_uk { g_of(nodes.k) } else { gfun(u) };
             if g == 0.0 {
                 break;
             }

@@ -62,6 +62,7 @@ impl CurveTube {
         let r_max = Self::max_half_width(&half_width);
         let sup = Self::build_super(&ch_cx, &ch_cy, &ch_r);
         let grid = Self::build_grid(&tab_x, &tab_y, r_max);
+        let n_nodes = tab_u.len();
 
         Ok(CurveTube {
             waypoints: pts,
@@ -88,6 +89,7 @@ impl CurveTube {
             ch_r,
             sup,
             windows: (0..nch).map(|_| OnceLock::new()).collect(),
+            nodes: (0..n_nodes.div_ceil(CHUNK)).map(|_| OnceLock::new()).collect(),
             grid,
             id: memo::new_id(),
         })
@@ -396,7 +398,7 @@ impl CurveTube {
             let d2 = |j: &usize| (self.tab_x[*j] - cx).powi(2) + (self.tab_y[*j] - cy).powi(2);
             (self.ch_lo[c] as usize..=self.ch_hi[c] as usize).min_by(|a, b| d2(a).total_cmp(&d2(b))).unwrap_or(0)
         });
-        Cell { items: items.into_boxed_slice(), near: near as u32 }
+        Cell { items: items.into_boxed_slice(), near: near as u32, start: AtomicU32::new(near as u32) }
     }
 
     /// Number of grid cells computed so far (tests: the grid is filled lazily).

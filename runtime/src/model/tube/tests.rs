@@ -709,3 +709,40 @@ fn the_certified_fast_path_equals_the_full_scan_bit_for_bit() {
         assert!(fast * 10 > pts.len(), "{name}: only {fast} of {} certified", pts.len());
     }
 }
+
+#[test]
+fn the_window_certificates_of_one_pass_equal_those_computed_one_by_one() {
+    for (name, t) in
+        [("paper-sim", paper_sim()), ("robotarium", robotarium()), ("sine", sine_tube()), ("hairpin", hairpin())]
+    {
+        assert!(t.windows_match_one_by_one(), "{name}");
+    }
+}
+
+#[test]
+fn the_warm_started_descent_along_trajectories_equals_the_full_scan_bit_for_bit() {
+    // Robots walking the tube as a simulation moves them (0.2–0.7 mm a step, weaving from wall
+    // to wall and out to 1.2 r_t, projected in turn): every descent starts where its cell's last
+    // one ended, often another robot's foot, and the result is still the full scan's, every bit.
+    for (name, t) in
+        [("paper-sim", paper_sim()), ("robotarium", robotarium()), ("sine", sine_tube()), ("hairpin", hairpin())]
+    {
+        let robots = 5;
+        let (mut fast, mut all) = (0, 0);
+        for k in 0..30_000 {
+            for r in 0..robots {
+                let s = 0.1 + 0.7 * r as f64 + k as f64 * (0.0002 + 0.0001 * r as f64);
+                let w = (k as f64 * (0.0003 + 0.00007 * r as f64)).fract();
+                let lateral = 1.2 * t.half_width(s) * (4.0 * (w - 0.5).abs() - 1.0);
+                let p = t.point(s) + t.normal(s) * lateral;
+                assert_eq!(t.project_uncached(&p), t.project_full_scan(&p), "{name}: robot {r}, step {k}, p = {p:?}");
+                fast += t.grid_cell(&p).and_then(|c| t.nearest_fast(&p, c)).is_some() as usize;
+                all += 1;
+            }
+        }
+        // The fast path must be exercised (robotarium's tight ellipse, walked out to 1.2 r_t,
+        // certifies about 40 % of its points, paper-sim most of them).
+        eprintln!("{name}: {fast} of {all} certified");
+        assert!(fast * 4 > all, "{name}: only {fast} of {all} certified");
+    }
+}
