@@ -28,7 +28,9 @@ pub(crate) struct Shared {
     pub live: Mutex<Vec<String>>,
     /// Per exported service: (lost, delivered) samples of the link.
     link: Mutex<Vec<(u64, u64)>>,
-    out: Mutex<Vec<u64>>,
+    /// Per exported service: (samples and wake-ups alone, Zenoh messages) sent.
+    out: Mutex<Vec<(u64, u64)>>,
+    /// Per imported service: samples published locally.
     inn: Mutex<Vec<u64>>,
     /// One-way hop of imported samples (sender's forward → local publish), converted with the
     /// clock offset.
@@ -45,16 +47,23 @@ impl Shared {
         }
     }
 
-    pub(crate) fn count_out(&self, port: usize) {
-        self.out.lock().expect("counters")[port] += 1;
+    /// One message of `samples` samples (0: a wake-up alone) sent on exported service `port`.
+    pub(crate) fn count_out(&self, port: usize, samples: usize) {
+        let c = &mut self.out.lock().expect("counters")[port];
+        c.0 += samples.max(1) as u64;
+        c.1 += 1;
     }
 
-    pub(crate) fn count_in(&self, port: usize, bytes: &[u8], sent_ns: u64) {
-        if !bytes.is_empty() {
-            self.inn.lock().expect("counters")[port] += 1;
+    /// `samples` samples of one message published on imported service `port`: each one's hop.
+    pub(crate) fn count_in(&self, port: usize, samples: usize, sent_ns: u64) {
+        if samples > 0 {
+            self.inn.lock().expect("counters")[port] += samples as u64;
             let sent_local = sent_ns as i128 - self.offset_ns.load(Ordering::Relaxed) as i128;
             let hop = (ipc::monotonic_ns() as i128 - sent_local).max(0) as u64;
-            self.hop.lock().expect("hop").record_ns(hop);
+            let mut h = self.hop.lock().expect("hop");
+            for _ in 0..samples {
+                h.record_ns(hop);
+            }
         }
     }
 }
@@ -74,8 +83,10 @@ pub enum RunEvent {
 pub struct BridgeReport {
     pub zid: String,
     pub contract: String,
-    /// Per exported service: samples and wake-ups sent.
+    /// Per exported service: samples and wake-ups alone sent.
     pub sent: Vec<(String, u64)>,
+    /// Per exported service: Zenoh messages sent (each 1..n samples, or a wake-up alone).
+    pub messages: Vec<(String, u64)>,
     /// Per imported service: samples published locally.
     pub received: Vec<(String, u64)>,
     /// Samples the link table lost, all services.
@@ -126,7 +137,7 @@ impl Bridge {
             stop: AtomicBool::new(false),
             live: Mutex::new(Vec::new()),
             link: Mutex::new(vec![(0, 0); n.0]),
-            out: Mutex::new(vec![0; n.0]),
+            out: Mutex::new(vec![(0, 0); n.0]),
             inn: Mutex::new(vec![0; n.1]),
             hop: Mutex::new(Histogram::new()),
             offset_ns: AtomicI64::new(0),
@@ -341,7 +352,8 @@ impl Bridge {
         BridgeReport {
             zid: self.zid.clone(),
             contract: contract_hash(),
-            sent: self.cfg.export.iter().map(|s| s.key(d)).zip(out).collect(),
+            sent: self.cfg.export.iter().map(|s| s.key(d)).zip(out.iter().map(|c| c.0)).collect(),
+            messages: self.cfg.export.iter().map(|s| s.key(d)).zip(out.iter().map(|c| c.1)).collect(),
             received: self.cfg.import.iter().map(|s| s.key(d)).zip(inn).collect(),
             lost: link.iter().map(|c| c.0).sum(),
             link: self

@@ -2,12 +2,16 @@
 //! are `!Send`): out (local subscribers → Zenoh publishers) and in (Zenoh samples → local
 //! publishers).
 //!
-//! Each Zenoh message carries one sample's payload bytes unchanged and a 9-byte attachment:
-//! `flags: u8` (bit 0: wake the listeners after publishing) and `sent_ns: u64` little-endian
-//! (the sending bridge's CLOCK_MONOTONIC when it forwarded). A message with an empty payload is a
-//! wake-up alone. The out loop forwards every sample of a service in order and sets the wake-up
-//! flag on the last one drained after the service's listener fired, so a receiver is woken
-//! exactly when a local one would be (a lockstep world wakes the agents only at control ticks).
+//! A Zenoh message carries what one wake-up of the out loop drained from one service: 1..n whole
+//! samples, their payload bytes unchanged and concatenated, oldest first (the receiver splits it
+//! by the contract's payload size), and a 9-byte attachment: `flags: u8` (bit 0: wake the
+//! listeners after publishing the last sample) and `sent_ns: u64` little-endian (the sending
+//! bridge's CLOCK_MONOTONIC when it forwarded). A message with an empty payload is a wake-up
+//! alone. The out loop sets the wake-up flag on a service's message when its listener fired, so
+//! a receiver is woken exactly when a local one would be (a lock-step world wakes the agents only
+//! at control ticks), once, after all the samples are there. Of the messages one wake-up sends,
+//! only the last is `express`: Zenoh packs the others into the same batch, so a control tick's
+//! odometry and neighbours of every robot usually cross as one TCP write.
 
 use std::sync::atomic::Ordering;
 use std::sync::mpsc;
@@ -30,6 +34,9 @@ use crate::BridgeError;
 pub const FLAG_NOTIFY: u8 = 1;
 /// Length of the attachment.
 pub const ATTACHMENT_LEN: usize = 9;
+/// Version of the message format above, part of the contract hash a peer must match (1: one
+/// sample per message; 2: 1..n samples).
+pub const WIRE_VERSION: u32 = 2;
 
 /// The attachment of a message.
 pub fn attachment(notify: bool, sent_ns: u64) -> [u8; ATTACHMENT_LEN] {
@@ -66,15 +73,19 @@ pub(crate) fn out_loop(
 ) -> Result<(), BridgeError> {
     let node = ipc::create_node(&ipc::domain_config(&domain)?, "swarm-bridge-out")?;
     let ports: Vec<Box<dyn ExportPort>> = services.iter().map(|&s| open_export(&node, s)).collect::<Result<_, _>>()?;
-    let mut pubs = Vec::new();
+    // per service: the publisher of a wake-up's last message (express: sent at once) and of the
+    // others (batched with what follows)
+    let (mut last, mut batched) = (Vec::new(), Vec::new());
     for s in &services {
-        let p = session
-            .declare_publisher(s.key(&key_domain))
-            .congestion_control(CongestionControl::Block)
-            .express(true)
-            .wait()
-            .map_err(|e| BridgeError::zenoh(&format!("declaring the publisher of {}", s.key(&key_domain)), e))?;
-        pubs.push(p);
+        for (express, pubs) in [(true, &mut last), (false, &mut batched)] {
+            let p = session
+                .declare_publisher(s.key(&key_domain))
+                .congestion_control(CongestionControl::Block)
+                .express(express)
+                .wait()
+                .map_err(|e| BridgeError::zenoh(&format!("declaring the publisher of {}", s.key(&key_domain)), e))?;
+            pubs.push(p);
+        }
     }
     // one WaitSet for the loop's life (building one per wait costs more than the hop)
     let ws = WaitSetBuilder::new()
@@ -87,6 +98,7 @@ pub(crate) fn out_loop(
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| BridgeError::Zenoh(format!("attaching a listener to the WaitSet: {e:?}")))?;
     let mut queue = LinkQueue::new(&link, &services, modelled);
+    let mut due = Vec::new();
     let mut next_live = 0u64;
     while !shared.stop.load(Ordering::SeqCst) {
         let now = ipc::monotonic_ns();
@@ -99,14 +111,16 @@ pub(crate) fn out_loop(
             collect(p.as_ref(), k, woke, &mut queue)?;
         }
         let now = ipc::monotonic_ns();
-        for m in queue.take_due(now) {
+        due.extend(queue.take_due(now));
+        let n = due.len();
+        for (j, m) in due.drain(..).enumerate() {
+            let publ = if j + 1 == n { &last[m.port] } else { &batched[m.port] };
             let att = attachment(m.notify, ipc::monotonic_ns());
-            pubs[m.port]
-                .put(m.bytes)
+            publ.put(m.bytes)
                 .attachment(att.to_vec())
                 .wait()
                 .map_err(|e| BridgeError::zenoh("forwarding a sample", e))?;
-            shared.count_out(m.port);
+            shared.count_out(m.port, m.samples);
         }
         shared.set_link_counts(&queue.counts);
         if now >= next_live {
@@ -118,25 +132,14 @@ pub(crate) fn out_loop(
     Ok(())
 }
 
-/// Every new sample of port `k` onto the link, the last one with the wake-up if `woke` (a
+/// Every new sample of port `k` onto the link as one message, with the wake-up if `woke` (a
 /// wake-up alone if there was no new sample).
 fn collect(p: &dyn ExportPort, k: usize, woke: bool, queue: &mut LinkQueue) -> Result<(), BridgeError> {
     let now = ipc::monotonic_ns();
-    let mut pending: Option<Vec<u8>> = None;
-    let applies = queue.applies(k);
-    let push = |queue: &mut LinkQueue, b: Vec<u8>, notify: bool| {
-        let t = if applies { p.link_time(&b) } else { None };
-        queue.push(now, k, b, notify, t);
-    };
-    p.drain(&mut |b| {
-        if let Some(prev) = pending.replace(b.to_vec()) {
-            push(queue, prev, false);
-        }
-    })?;
-    match pending {
-        Some(b) => push(queue, b, woke),
-        None if woke => queue.push(now, k, Vec::new(), true, None),
-        None => {}
+    let mut bytes = Vec::new();
+    p.drain(&mut |b| bytes.extend_from_slice(b))?;
+    if !bytes.is_empty() || woke {
+        queue.push(now, k, bytes, p.sample_len(), woke, &|b| p.link_time(b));
     }
     Ok(())
 }
@@ -163,8 +166,8 @@ pub(crate) fn in_loop(
             ports[port] = Some(open_import(&node, services[port], &domain)?);
         }
         if let Inbound::Data { port, bytes, notify, sent_ns } = m {
-            ports[port].as_ref().expect("opened above").publish(&bytes, notify)?;
-            shared.count_in(port, &bytes, sent_ns);
+            let n = ports[port].as_ref().expect("opened above").publish(&bytes, notify)?;
+            shared.count_in(port, n, sent_ns);
         }
     }
     Ok(())

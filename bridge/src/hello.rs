@@ -22,7 +22,8 @@ pub const HELLO_EVERY: Duration = Duration::from_millis(500);
 pub const PEER_LOST: Duration = Duration::from_secs(5);
 
 /// SHA-256 (hex, first 16 bytes) of the message contract: every payload's size, alignment and
-/// field offsets and the contract's constants, as the Rust types lay them out.
+/// field offsets and the contract's constants, as the Rust types lay them out, and the version
+/// of the bridges' message format ([`crate::forward::WIRE_VERSION`]).
 pub fn contract_hash() -> String {
     let mut h = Sha256::new();
     for line in swarm_runtime::contract::expected_layout_lines() {
@@ -32,6 +33,7 @@ pub fn contract_hash() -> String {
     for (name, value, _) in swarm_runtime::contract::constants() {
         h.update(format!("{name}={value}\n").as_bytes());
     }
+    h.update(format!("bridge_wire={}\n", crate::forward::WIRE_VERSION).as_bytes());
     h.finalize()[..16].iter().map(|b| format!("{b:02x}")).collect()
 }
 

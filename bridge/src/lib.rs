@@ -1,9 +1,9 @@
 //! `swarm_bridge`: forwards chosen swarm services between one host's iceoryx2 domain and a Zenoh
 //! session, so that agents, sensors and the world can run on different hosts.
 //!
-//! * Key expressions `swarm/<domain>/<service less "swarm/">` ([`keys`]); payload bytes exactly
-//!   as the message contract lays them out, with a 9-byte attachment (wake-up flag, send time;
-//!   [`forward`]).
+//! * Key expressions `swarm/<domain>/<service less "swarm/">` ([`keys`]); a message's payload
+//!   is 1..n whole samples, their bytes exactly as the message contract lays them out, with a
+//!   9-byte attachment (wake-up flag, send time; [`forward`]).
 //! * A service flows one way: exported (local subscriber → Zenoh) on the host of its publisher,
 //!   imported (Zenoh → local publisher) elsewhere. The bridge takes the exclusive publisher slot
 //!   of an imported service only once the peer reports a live publisher for it, and refuses if

@@ -3,13 +3,19 @@
 //! bridge to the services it exports — the stream fixes the direction. Seeded, so a run is
 //! repeatable.
 //!
-//! * **Loss** is the runtime's pure function of (seed, stream, robot, sample time). Realtime: a
-//!   lost sample loses its data; its wake-up still goes (as an empty message). Lock-step
-//!   (`modelled`): the sample is forwarded and counted as lost — the receiving task decides the
-//!   very same loss and takes it as "nothing for this tick", exactly as `swarm sim` does, so a
-//!   lock-step receiver is never left waiting and the run equals the simulation.
-//! * **Delay, jitter, bandwidth** hold each message back (order is kept); in lock-step they
-//!   cost wall time only.
+//! A message is what one wake-up of the out loop drained from one service: 1..n whole samples,
+//! oldest first (or none: a wake-up alone).
+//!
+//! * **Loss** is the runtime's pure function of (seed, stream, robot, sample time), decided per
+//!   sample. Realtime: a lost sample's bytes are cut out of its message; a message left with no
+//!   sample still goes if it carries the wake-up (as an empty message). Lock-step (`modelled`):
+//!   the sample is forwarded and counted as lost — the receiving task decides the very same loss
+//!   and takes it as "nothing for this tick", exactly as `swarm sim` does, so a lock-step
+//!   receiver is never left waiting and the run equals the simulation.
+//! * **Delay and jitter** hold each message back (one draw per message: its samples travel
+//!   together, as one radio frame would); **bandwidth** costs each message the time of its bytes
+//!   (so per byte, as if the samples went one by one). Order is kept; in lock-step they cost wall
+//!   time only.
 
 use std::collections::VecDeque;
 use std::path::Path;
@@ -56,12 +62,14 @@ pub struct LinkCount {
     pub delivered: u64,
 }
 
-/// One message waiting on the link.
+/// One message waiting on the link: whole samples of one service, oldest first.
 #[derive(Debug)]
 pub(crate) struct Pending {
     pub due_ns: u64,
     pub port: usize,
     pub bytes: Vec<u8>,
+    /// How many samples `bytes` holds.
+    pub samples: usize,
     pub notify: bool,
 }
 
@@ -111,30 +119,51 @@ impl LinkQueue {
     }
 
     /// Does the table apply to port `port`?
+    #[cfg(test)]
     pub fn applies(&self, port: usize) -> bool {
         self.ports[port].is_some()
     }
 
-    /// Puts a message on the link at `now_ns` (lost, delayed, rate-limited as the table says).
-    /// `link_time`: the sample time its loss is decided by (`None`: nothing to lose, e.g. a
-    /// wake-up alone or a lock-step placeholder).
-    pub fn push(&mut self, now_ns: u64, port: usize, mut bytes: Vec<u8>, notify: bool, link_time: Option<u64>) {
+    /// Puts a message on the link at `now_ns` (lost, delayed, rate-limited as the table says):
+    /// `bytes` holds whole samples of `sample_len` bytes each, oldest first (empty: a wake-up
+    /// alone), the listeners to be woken after the last if `notify`. `link_time`: the sample time
+    /// a sample's loss is decided by (`None`: nothing to lose, e.g. a lock-step placeholder).
+    pub fn push(
+        &mut self,
+        now_ns: u64,
+        port: usize,
+        mut bytes: Vec<u8>,
+        sample_len: usize,
+        notify: bool,
+        link_time: &dyn Fn(&[u8]) -> Option<u64>,
+    ) {
+        let samples = if sample_len == 0 { 0 } else { bytes.len() / sample_len };
         let Some(pl) = &self.ports[port] else {
-            self.queue.push_back(Pending { due_ns: now_ns, port, bytes, notify });
+            self.queue.push_back(Pending { due_ns: now_ns, port, bytes, samples, notify });
             return;
         };
         let e = &pl.e;
-        if let (Some(t), Service::Robot(topic, robot)) = (link_time, pl.service) {
-            if swarm_runtime::link::is_lost(self.seed, topic, robot, t, e.loss) {
-                self.counts[port].0 += 1;
-                if !self.modelled {
-                    bytes.clear();
-                    if !notify {
-                        return;
-                    }
+        let mut kept = samples;
+        if let Service::Robot(topic, robot) = pl.service {
+            // per sample: None (nothing to lose), Some(lost)
+            let fate: Vec<Option<bool>> = bytes
+                .chunks_exact(sample_len.max(1))
+                .map(|b| link_time(b).map(|t| swarm_runtime::link::is_lost(self.seed, topic, robot, t, e.loss)))
+                .collect();
+            let n_lost = fate.iter().filter(|f| **f == Some(true)).count();
+            self.counts[port].0 += n_lost as u64;
+            self.counts[port].1 += fate.iter().filter(|f| **f == Some(false)).count() as u64;
+            if n_lost > 0 && !self.modelled {
+                bytes = bytes
+                    .chunks_exact(sample_len)
+                    .zip(&fate)
+                    .filter(|(_, f)| **f != Some(true))
+                    .flat_map(|(b, _)| b.iter().copied())
+                    .collect();
+                kept = samples - n_lost;
+                if kept == 0 && !notify {
+                    return;
                 }
-            } else {
-                self.counts[port].1 += 1;
             }
         }
         let jitter = if e.jitter_s > 0.0 { self.rng.random_range(-e.jitter_s..=e.jitter_s) } else { 0.0 };
@@ -147,7 +176,7 @@ impl LinkQueue {
         }
         due = due.max(self.last_due_ns);
         self.last_due_ns = due;
-        self.queue.push_back(Pending { due_ns: due, port, bytes, notify });
+        self.queue.push_back(Pending { due_ns: due, port, bytes, samples: kept, notify });
     }
 
     /// When the next message is due.
@@ -207,7 +236,7 @@ mod tests {
         let run = || {
             let mut q = LinkQueue::new(&t, &s, false);
             for k in 0..200 {
-                q.push(k * 1000, 0, vec![1; 8], true, Some(k * 20_000_000));
+                q.push(k * 1000, 0, vec![1; 8], 8, true, &|_| Some(k * 20_000_000));
             }
             let out: Vec<Pending> = q.take_due(u64::MAX).collect();
             (q.counts[0], out)
@@ -234,15 +263,66 @@ mod tests {
         let mut q = LinkQueue::new(&t, &s, true);
         assert!(q.applies(0) && !q.applies(1));
         for k in 0..100 {
-            q.push(0, 0, vec![1; 8], false, Some(k * 20_000_000));
-            q.push(0, 1, vec![2; 8], false, None);
+            q.push(0, 0, vec![1; 8], 8, false, &|_| Some(k * 20_000_000));
+            q.push(0, 1, vec![2; 8], 8, false, &|_| None);
         }
-        q.push(0, 0, vec![1; 8], false, None); // a placeholder: nothing to lose
+        q.push(0, 0, vec![1; 8], 8, false, &|_| None); // a placeholder: nothing to lose
         let out: Vec<Pending> = q.take_due(0).collect();
         assert_eq!(out.len(), 201);
         assert!(out.iter().all(|p| !p.bytes.is_empty()), "the receiver decides");
         let (lost, delivered) = q.counts[0];
         assert!(lost > 10 && lost + delivered == 100, "{lost} {delivered}");
         assert_eq!(q.counts[1], (0, 0));
+    }
+
+    /// Samples whose 8 bytes are their sample time, `ks` in ms.
+    fn samples(ks: impl Iterator<Item = u64>) -> Vec<u8> {
+        ks.flat_map(|k| (k * 1_000_000).to_le_bytes()).collect()
+    }
+
+    fn time_of(b: &[u8]) -> Option<u64> {
+        Some(u64::from_le_bytes(b.try_into().unwrap()))
+    }
+
+    #[test]
+    fn a_message_of_many_samples_loses_them_one_by_one() {
+        let s = [Service::Robot(RobotTopic::Odometry, 1)];
+        let t = spec(&["odometry:1"], LinkEntry { loss: 0.3, delay_s: 0.001, ..Default::default() });
+        let is_lost = |k: u64| swarm_runtime::link::is_lost(1, RobotTopic::Odometry, 1, k * 1_000_000, 0.3);
+        // realtime: the lost samples are cut out of their message, the rest keep their order
+        let mut q = LinkQueue::new(&t, &s, false);
+        q.push(0, 0, samples(0..40), 8, false, &time_of);
+        let out: Vec<Pending> = q.take_due(u64::MAX).collect();
+        let kept: Vec<u64> = (0..40).filter(|&k| !is_lost(k)).collect();
+        assert!(kept.len() < 40 && !kept.is_empty());
+        assert_eq!(out.len(), 1);
+        assert_eq!(out[0].bytes, samples(kept.iter().copied()));
+        assert_eq!(out[0].samples, kept.len());
+        assert_eq!(q.counts[0], (40 - kept.len() as u64, kept.len() as u64));
+        // a message whose every sample is lost goes only for its wake-up
+        let lost: Vec<u64> = (0..200).filter(|&k| is_lost(k)).take(3).collect();
+        q.push(0, 0, samples(lost.iter().copied()), 8, false, &time_of);
+        assert_eq!(q.take_due(u64::MAX).count(), 0);
+        q.push(0, 0, samples(lost.iter().copied()), 8, true, &time_of);
+        let out: Vec<Pending> = q.take_due(u64::MAX).collect();
+        assert_eq!((out.len(), out[0].bytes.len(), out[0].samples, out[0].notify), (1, 0, 0, true));
+        // lock-step: all forwarded as they came, counted alike
+        let mut q = LinkQueue::new(&t, &s, true);
+        q.push(0, 0, samples(0..40), 8, true, &time_of);
+        let out: Vec<Pending> = q.take_due(u64::MAX).collect();
+        assert_eq!((out[0].bytes.clone(), out[0].samples), (samples(0..40), 40));
+        assert_eq!(q.counts[0], (40 - kept.len() as u64, kept.len() as u64));
+    }
+
+    #[test]
+    fn bandwidth_costs_a_message_the_time_of_its_bytes() {
+        let s = [Service::Robot(RobotTopic::Command, 0)];
+        // 8000 bit/s: one 8-byte sample takes 8 ms
+        let t = spec(&["command:0"], LinkEntry { bandwidth_bps: 8000.0, ..Default::default() });
+        let mut q = LinkQueue::new(&t, &s, true);
+        q.push(0, 0, samples(0..5), 8, true, &time_of);
+        q.push(0, 0, samples(5..6), 8, true, &time_of);
+        let due: Vec<u64> = q.take_due(u64::MAX).map(|p| p.due_ns).collect();
+        assert_eq!(due, vec![40_000_000, 48_000_000]);
     }
 }

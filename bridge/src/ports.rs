@@ -26,13 +26,16 @@ pub(crate) trait ExportPort {
     fn publishers(&self) -> usize;
     /// The sample time the link's loss of this sample is decided by (`None`: nothing to lose).
     fn link_time(&self, bytes: &[u8]) -> Option<u64>;
+    /// Bytes of one sample (the contract's payload size).
+    fn sample_len(&self) -> usize;
 }
 
 /// A local service the bridge publishes what Zenoh brings.
 pub(crate) trait ImportPort {
-    /// Publishes `bytes` as they are (no stamping); wakes the listeners if `notify`. Empty
-    /// `bytes`: only the wake-up.
-    fn publish(&self, bytes: &[u8], notify: bool) -> Result<(), BridgeError>;
+    /// Publishes the whole samples `bytes` holds, oldest first, as they are (no stamping); then
+    /// wakes the listeners once if `notify`. Empty `bytes`: only the wake-up. Returns how many
+    /// samples it published; refuses bytes that are not whole samples (publishing none).
+    fn publish(&self, bytes: &[u8], notify: bool) -> Result<usize, BridgeError>;
 }
 
 struct Export<T: Message> {
@@ -56,6 +59,9 @@ impl<T: Message + Default + LinkSample> ExportPort for Export<T> {
     fn link_time(&self, bytes: &[u8]) -> Option<u64> {
         from_bytes::<T>(bytes).and_then(|v| v.link_time())
     }
+    fn sample_len(&self) -> usize {
+        core::mem::size_of::<T>()
+    }
 }
 
 struct Import<T: Message> {
@@ -63,29 +69,31 @@ struct Import<T: Message> {
 }
 
 impl<T: Message + Default> ImportPort for Import<T> {
-    fn publish(&self, bytes: &[u8], notify: bool) -> Result<(), BridgeError> {
-        if !bytes.is_empty() {
-            let v: T = from_bytes(bytes).ok_or_else(|| {
-                BridgeError::Zenoh(format!(
-                    "a sample for {} has {} bytes, the contract's payload has {}",
-                    self.publ.service(),
-                    bytes.len(),
-                    core::mem::size_of::<T>()
-                ))
-            })?;
-            let p = self.publ.publisher();
-            let err = |e: &dyn std::fmt::Debug| {
-                IpcError::new(swarm_runtime::ipc::IpcErrorKind::Send, "forwarding a sample")
-                    .on_service(self.publ.service())
-                    .detail(format!("{e:?}"))
-            };
+    fn publish(&self, bytes: &[u8], notify: bool) -> Result<usize, BridgeError> {
+        let len = core::mem::size_of::<T>();
+        if bytes.len() % len != 0 {
+            return Err(BridgeError::Zenoh(format!(
+                "a message for {} has {} bytes, not a whole number of the contract's {}-byte payloads",
+                self.publ.service(),
+                bytes.len(),
+                len
+            )));
+        }
+        let p = self.publ.publisher();
+        let err = |e: &dyn std::fmt::Debug| {
+            IpcError::new(swarm_runtime::ipc::IpcErrorKind::Send, "forwarding a sample")
+                .on_service(self.publ.service())
+                .detail(format!("{e:?}"))
+        };
+        for b in bytes.chunks_exact(len) {
+            let v: T = from_bytes(b).expect("a whole payload");
             let sample = p.loan_uninit().map_err(|e| err(&e))?;
             sample.write_payload(v).send().map_err(|e| err(&e))?;
         }
         if notify {
             self.publ.notify()?;
         }
-        Ok(())
+        Ok(bytes.len() / len)
     }
 }
 

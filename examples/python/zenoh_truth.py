@@ -2,11 +2,13 @@
 """An outside Zenoh client of a swarm bridge, in Python (eclipse-zenoh 1.x from PyPI).
 
 It connects to a bridge's Zenoh endpoint, subscribes to the bridged truth
-(`swarm/<domain>/world/truth`), decodes each sample's payload with the contract's ctypes
-layouts (`swarm_msgs.Truth`, the same bytes as in shared memory) and prints one JSON line per
-sample: seq, sample time, robot count and every valid robot's position; the attachment's
-wake-up flag and the bridge's send time too. It stops after --count samples, or with an error
-after --wait seconds without one.
+(`swarm/<domain>/world/truth`) and decodes each message: its payload is 1..n whole samples,
+oldest first (what the bridge drained in one wake-up), each the contract's bytes as in shared
+memory (`swarm_msgs.Truth`); an empty payload is a wake-up alone. It prints one JSON line per
+sample: seq, sample time, robot count and every valid robot's position; the sample's place in
+its message, the wake-up flag (set on the last sample of a message that carries it) and the
+bridge's send time. It stops after --count samples, or with an error after --wait seconds
+without one.
 
     swarm bridge --domain demo --listen tcp/127.0.0.1:7447 --export truth --peer-timeout 0 &
     python3 examples/python/zenoh_truth.py --connect tcp/127.0.0.1:7447 --domain demo --count 5
@@ -50,18 +52,25 @@ def main() -> int:
             payload = s.payload.to_bytes()
             if not payload:
                 continue  # a wake-up alone
-            if len(payload) != ctypes.sizeof(m.Truth):
-                print(f"zenoh_truth: {len(payload)} bytes, Truth has {ctypes.sizeof(m.Truth)}", file=sys.stderr)
+            size = ctypes.sizeof(m.Truth)
+            if len(payload) % size != 0:
+                print(f"zenoh_truth: {len(payload)} bytes, not a whole number of {size}-byte Truth samples",
+                      file=sys.stderr)
                 return 1
-            t = m.Truth.from_buffer_copy(payload)
             att = s.attachment.to_bytes() if s.attachment is not None else b""
             flags, sent_ns = struct.unpack("<BQ", att) if len(att) == 9 else (None, None)
-            robots = [[t.robots[i].p[0], t.robots[i].p[1]] for i in range(t.count)]
-            print(json.dumps({"seq": t.header.seq, "sample_time_ns": t.header.sample_time_ns,
-                              "source": t.header.source, "count": t.count, "p": robots,
-                              "notify": bool(flags & 1) if flags is not None else None, "sent_ns": sent_ns}),
-                  flush=True)
-            printed += 1
+            n = len(payload) // size
+            for k in range(n):
+                if printed == a.count:
+                    break
+                t = m.Truth.from_buffer_copy(payload, k * size)
+                robots = [[t.robots[i].p[0], t.robots[i].p[1]] for i in range(t.count)]
+                notify = bool(flags & 1) and k == n - 1 if flags is not None else None
+                print(json.dumps({"seq": t.header.seq, "sample_time_ns": t.header.sample_time_ns,
+                                  "source": t.header.source, "count": t.count, "p": robots,
+                                  "index": k, "samples": n, "notify": notify, "sent_ns": sent_ns}),
+                      flush=True)
+                printed += 1
         sub.undeclare()
     return 0
 

@@ -155,7 +155,9 @@ fn a_split_run_on_loopback_equals_the_simulation() {
 }
 
 /// An outside Zenoh client in Python (PyPI `eclipse-zenoh`) subscribes to the bridged truth and
-/// decodes it with the published ctypes layouts (`examples/python/swarm_msgs.py`).
+/// decodes it with the published ctypes layouts (`examples/python/swarm_msgs.py`), messages of
+/// several samples too: the truth goes out in bursts of three, only the last one waking the
+/// listeners (as a lock-step world publishes), so the bridge drains a burst in one wake-up.
 #[test]
 fn a_python_zenoh_client_decodes_the_bridged_truth() {
     let py = python_with_zenoh();
@@ -167,7 +169,7 @@ fn a_python_zenoh_client_decodes_the_bridged_truth() {
     let out = swarm_bridge(&["--domain", &d, "--listen", &ep, "--export", "truth", "--peer-timeout", "0"]);
     let client = Command::new(py)
         .arg(repo().join("examples/python/zenoh_truth.py"))
-        .args(["--connect", &ep, "--domain", &d, "--count", "3", "--wait", "60"])
+        .args(["--connect", &ep, "--domain", &d, "--count", "9", "--wait", "60"])
         .env("PYTHONPATH", repo().join("examples/python"))
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -184,24 +186,35 @@ fn a_python_zenoh_client_decodes_the_bridged_truth() {
         for i in 0..3 {
             truth.robots[i].p = [i as f64 + 0.25, -(k as f64)];
         }
-        publ.publish(truth).unwrap();
+        publ.publish_with(truth, k % 3 == 2).unwrap();
+        if k % 3 == 2 {
+            std::thread::sleep(Duration::from_millis(20));
+        }
         k += 1;
-        std::thread::sleep(Duration::from_millis(20));
     }
     let o = client.take().unwrap().wait_with_output().unwrap();
     assert!(o.status.success(), "python client failed:\n{}", stderr(&o));
     let lines: Vec<serde_json::Value> =
         String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
-    assert_eq!(lines.len(), 3);
-    for v in &lines {
+    assert_eq!(lines.len(), 9);
+    for (j, v) in lines.iter().enumerate() {
         let seq = v["seq"].as_u64().unwrap();
         assert_eq!(v["count"], 3);
         assert_eq!(v["sample_time_ns"].as_u64().unwrap(), seq * 1_000_000, "{v}");
         assert_eq!(v["p"][2][0].as_f64().unwrap(), 2.25, "{v}");
         assert_eq!(v["p"][1][1].as_f64().unwrap(), -(seq as f64), "{v}");
         assert_eq!(v["source"].as_u64().unwrap(), u32::MAX as u64);
-        assert_eq!(v["notify"], true);
+        // every sample, in order, once; a wake-up only where the publisher woke
+        if j > 0 {
+            assert_eq!(seq, lines[j - 1]["seq"].as_u64().unwrap() + 1, "{v}");
+        }
+        if v["notify"] == true {
+            assert_eq!(seq % 3, 2, "{v}");
+        }
     }
+    // a burst's wake-up drains it whole: one message of several samples
+    assert!(lines.iter().any(|v| v["samples"].as_u64().unwrap() > 1), "no multi-sample message: {lines:?}");
+    assert!(lines.iter().any(|v| v["notify"] == true), "{lines:?}");
     drop(publ);
     let o = stop_bridge(out);
     assert!(o.status.success(), "{}", stderr(&o));
