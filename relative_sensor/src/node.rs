@@ -20,7 +20,7 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
     let sc = Scenario::load(&args.scenario)?;
     sc.prepare()?;
     let n = sc.robots;
-    let cfg = ipc::domain_config(&args.domain)?;
+    let cfg = args.ipc_config()?;
     let node = ipc::create_node(&cfg, "relative_sensor")?;
     let truth_sub = ipc::truth_subscriber(&node)?;
     let mut sensor = Sensor::new(&sc, args.lockstep);

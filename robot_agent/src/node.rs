@@ -34,7 +34,7 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
     let prep = sc.prepare()?;
     ensure!(i < sc.robots, "--robot {i} is out of range: the scenario has {} robots (0..{})", sc.robots, sc.robots);
     let name = format!("robot_agent-{i}");
-    let node = ipc::create_node(&ipc::domain_config(&args.domain)?, &name)?;
+    let node = ipc::create_node(&args.ipc_config()?, &name)?;
     let ports = Ports {
         odom: ipc::odometry_subscriber(&node, i)?,
         nbr: ipc::neighbors_subscriber(&node, i)?,

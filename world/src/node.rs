@@ -33,7 +33,7 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
     let stop = ipc::install_stop_handler()?;
     let prep = Scenario::load(&args.scenario)?.prepare()?;
     let sc = &prep.scenario;
-    let cfg = ipc::domain_config(&args.domain)?;
+    let cfg = args.ipc_config()?;
     let node = ipc::create_node(&cfg, "world")?;
     // (the node outlives the ports; they are opened here, where its iceoryx2 type need not be named)
     let ports = Ports {

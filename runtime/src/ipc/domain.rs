@@ -71,6 +71,19 @@ pub fn domain_config(domain: &str) -> Result<Config, IpcError> {
     Ok(cfg)
 }
 
+/// The configuration of a process the launcher started ([`domain_config`], iceoryx2's removal of
+/// dead nodes off): by default every node creation and every node drop lists all the domain's
+/// nodes and cleans the dead ones, which for a run of N processes is N² node inspections — with
+/// 128 agents, half of the run's CPU. In a launched run the launcher owns that cleanup: before a
+/// restarted agent starts, after a recorder died, and when the domain is removed at the end
+/// ([`cleanup_stale`]).
+pub fn launched_config(domain: &str) -> Result<Config, IpcError> {
+    let mut cfg = domain_config(domain)?;
+    cfg.global.node.cleanup_dead_nodes_on_creation = false;
+    cfg.global.node.cleanup_dead_nodes_on_destruction = false;
+    Ok(cfg)
+}
+
 /// What [`cleanup_stale`] found and did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct CleanupReport {

@@ -54,9 +54,9 @@ pub mod services;
 mod wait;
 
 pub use domain::{
-    alive_nodes, cleanup_stale, domain_config, domain_is_busy, domain_prefix, domain_root, leftover_files,
-    remove_domain_files, validate_domain, AliveNode, CleanupReport, DEFAULT_DOMAIN, DOMAIN_ROOT_BASE, MAX_DOMAIN_LEN,
-    SHM_DIR,
+    alive_nodes, cleanup_stale, domain_config, domain_is_busy, domain_prefix, domain_root, launched_config,
+    leftover_files, remove_domain_files, validate_domain, AliveNode, CleanupReport, DEFAULT_DOMAIN, DOMAIN_ROOT_BASE,
+    MAX_DOMAIN_LEN, SHM_DIR,
 };
 pub use error::{IpcError, IpcErrorKind};
 pub use node::{create_node, install_stop_handler, request_stop, stop_flag, stop_requested};

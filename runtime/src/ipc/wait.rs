@@ -208,7 +208,10 @@ impl AnyWaitSet {
     }
 
     /// Attaches `listeners` (each at most once).
-    pub fn attach<'w, 'l>(&'w self, listeners: &[&'l Listener<ipc::Service>]) -> Result<AttachedListeners<'w, 'l>, IpcError> {
+    pub fn attach<'w, 'l>(
+        &'w self,
+        listeners: &[&'l Listener<ipc::Service>],
+    ) -> Result<AttachedListeners<'w, 'l>, IpcError> {
         let mut guards = Vec::with_capacity(listeners.len());
         for (i, l) in listeners.iter().enumerate() {
             let g = self.ws.attach_notification(*l).map_err(|e| {

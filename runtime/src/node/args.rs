@@ -150,6 +150,16 @@ impl ChildArgs {
         Ok(())
     }
 
+    /// The iceoryx2 configuration of this process's node: launched, the launcher removes dead
+    /// nodes ([`crate::ipc::launched_config`]); standalone, iceoryx2 does as usual.
+    #[cfg(feature = "ipc")]
+    pub fn ipc_config(&self) -> Result<iceoryx2::config::Config, crate::ipc::IpcError> {
+        match self.standalone {
+            true => crate::ipc::domain_config(&self.domain),
+            false => crate::ipc::launched_config(&self.domain),
+        }
+    }
+
     /// Where this process writes its statistics.
     pub fn stats_path(&self, name: &str) -> PathBuf {
         self.run_dir.join("stats").join(format!("{name}.json"))
