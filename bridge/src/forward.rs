@@ -18,8 +18,6 @@ use std::sync::mpsc;
 use std::sync::Arc;
 use std::time::Duration;
 
-use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSetBuilder};
-use iceoryx2::service::ipc::Service as IpcService;
 use swarm_runtime::ipc;
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
@@ -88,39 +86,21 @@ pub(crate) fn out_loop(
         }
     }
     // one WaitSet for the loop's life (building one per wait costs more than the hop)
-    let ws = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<IpcService>()
-        .map_err(|e| BridgeError::Zenoh(format!("creating the WaitSet: {e:?}")))?;
-    let guards = ports
-        .iter()
-        .map(|p| ws.attach_notification(p.listener()))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| BridgeError::Zenoh(format!("attaching a listener to the WaitSet: {e:?}")))?;
-    let mut fired = vec![false; ports.len()];
+    let waitset = ipc::AnyWaitSet::new()?;
+    let listeners: Vec<_> = ports.iter().map(|p| p.listener()).collect();
+    let any = waitset.attach(&listeners)?;
     let mut queue = LinkQueue::new(&link, &services, modelled);
     let mut due = Vec::new();
     let mut next_live = 0u64;
     while !shared.stop.load(Ordering::SeqCst) {
         let now = ipc::monotonic_ns();
         let wait = queue.next_due().map_or(POLL, |d| Duration::from_nanos(d.saturating_sub(now)).min(POLL));
-        // the callback notes which listeners fired; their pending wake-ups are taken below (a
-        // wake-up that comes later leaves its listener ready for the next wait), every port is
-        // drained (its samples go with the next wake-up of any service)
-        fired.fill(false);
-        ws.wait_and_process_once_with_timeout(
-            |id| {
-                for (f, g) in fired.iter_mut().zip(&guards) {
-                    *f |= id.has_event_from(g);
-                }
-                CallbackProgression::Continue
-            },
-            wait,
-        )
-        .map_err(|e| BridgeError::Zenoh(format!("waiting on the WaitSet: {e:?}")))?;
+        // the listeners that fired (their pending wake-ups consumed; a wake-up that comes later
+        // leaves its listener ready for the next wait); every port is drained (its samples go
+        // with the next wake-up of any service)
+        let fired = any.wait(wait)?;
         for (k, p) in ports.iter().enumerate() {
-            let woke = fired[k] && p.take_wakeups()?;
-            collect(p.as_ref(), k, woke, &mut queue)?;
+            collect(p.as_ref(), k, fired.contains(&k), &mut queue)?;
         }
         let now = ipc::monotonic_ns();
         due.extend(queue.take_due(now));

@@ -20,8 +20,6 @@ pub(crate) trait ExportPort {
     fn listener(&self) -> &Listener<IpcService>;
     /// Every new sample's bytes, oldest first; how many there were.
     fn drain(&self, f: &mut dyn FnMut(&[u8])) -> Result<usize, IpcError>;
-    /// Waits for nothing: consumes the pending wake-ups; whether there were any.
-    fn take_wakeups(&self) -> Result<bool, IpcError>;
     /// Local publishers of the service now.
     fn publishers(&self) -> usize;
     /// The sample time the link's loss of this sample is decided by (`None`: nothing to lose).
@@ -49,9 +47,6 @@ impl<T: Message + Default + LinkSample> ExportPort for Export<T> {
     }
     fn drain(&self, f: &mut dyn FnMut(&[u8])) -> Result<usize, IpcError> {
         self.sub.drain(|s| f(as_bytes(s)))
-    }
-    fn take_wakeups(&self) -> Result<bool, IpcError> {
-        self.sub.wait(std::time::Duration::ZERO)
     }
     fn publishers(&self) -> usize {
         self.factory.dynamic_config().number_of_publishers()
