@@ -187,8 +187,7 @@ fn cmdline(pid: u32) -> String {
     std::fs::read(format!("/proc/{pid}/cmdline")).map(|b| text(&b).replace('\0', " ")).unwrap_or_default()
 }
 
-/// Starts a split run, kills the agents host's bridge once the run has been going for a
-/// second, and waits for both hosts: the world host finishes (status 0), the agents host fails
+/// Starts a split run, kills the agents host's bridge mid-run, and waits for both hosts: the world host finishes (status 0), the agents host fails
 /// naming its bridge. Returns the world host's run directory and its events.
 fn kill_the_agents_bridge(h: &Hosts, tag: &str, mode: &str, duration: &str) -> (Output, Output, serde_json::Value) {
     let s = split(h, tag, mode, duration);
@@ -198,11 +197,28 @@ fn kill_the_agents_bridge(h: &Hosts, tag: &str, mode: &str, duration: &str) -> (
         assert!(t.elapsed() < Duration::from_secs(120), "the world host never started");
         std::thread::sleep(Duration::from_millis(50));
     }
-    std::thread::sleep(Duration::from_secs(1));
+    // Lock-step runs as fast as the machine allows and ends once every robot passed: the world
+    // is frozen (SIGSTOP) while the bridge is killed, so the kill always comes mid-run however
+    // fast the run is; it goes on (SIGCONT) once the bridge is gone. Realtime runs for its
+    // duration of wall time: a second into it is mid-run.
+    let world = (mode == "lockstep").then(|| {
+        let w = children(s.world.id()).into_iter().find(|&c| cmdline(c).contains("/world "));
+        let w = w.expect("the world host's world process");
+        // SAFETY: kill(2) on a process this test started (through swarm run).
+        unsafe { libc::kill(w as i32, libc::SIGSTOP) };
+        w
+    });
+    if world.is_none() {
+        std::thread::sleep(Duration::from_secs(1));
+    }
     let bridge = children(s.agents.id()).into_iter().find(|&c| cmdline(c).contains(" bridge "));
     let bridge = bridge.expect("the agents host's bridge process");
     // SAFETY: kill(2) on a process this test started (through swarm agents).
     unsafe { libc::kill(bridge as i32, libc::SIGKILL) };
+    if let Some(w) = world {
+        // SAFETY: as above.
+        unsafe { libc::kill(w as i32, libc::SIGCONT) };
+    }
     let w = wait_child(s.world, Duration::from_secs(300), "the world host's run");
     let a = wait_child(s.agents, Duration::from_secs(120), "swarm agents");
     assert!(w.status.success(), "the world host's run must finish:\n{}", text(&w.stderr));
