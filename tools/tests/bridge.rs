@@ -154,6 +154,26 @@ fn a_split_run_on_loopback_equals_the_simulation() {
     assert_clean(&r.da);
 }
 
+/// A monitor already in the agents host's domain (any node that is not a run's process: `swarm
+/// hz`, `swarm echo`) does not make `swarm agents` refuse the domain as in use, and its files are
+/// left to it at the end; the split run still equals the simulation.
+#[test]
+fn a_monitor_in_the_agents_domain_does_not_block_swarm_agents() {
+    let da = domain("mon-a"); // the agents host's domain of split_lockstep_run("mon", …)
+    let monitor = ipc::create_node(&ipc::domain_config(&da).unwrap(), "monitor").unwrap();
+    let r = split_lockstep_run("mon", &["paper-sim", "--robots", "3"], &[]);
+    assert_eq!(r.da, da);
+    let agents_err = stderr(&r.agents);
+    assert!(agents_err.contains("monitor (pid"), "the files under the monitor are left with a warning:\n{agents_err}");
+    drop(monitor);
+    let sim = swarm(&["sim", "paper-sim", "--robots", "3", "--duration", "2", "--json"]);
+    let sim: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
+    assert_eq!(r.summary()["trajectory_digest"], sim["trajectory_digest"]);
+    ipc::remove_domain_files(&da).unwrap();
+    assert_clean(&r.dw);
+    assert_clean(&r.da);
+}
+
 /// An outside Zenoh client in Python (PyPI `eclipse-zenoh`) subscribes to the bridged truth and
 /// decodes it with the published ctypes layouts (`examples/python/swarm_msgs.py`), messages of
 /// several samples too: the truth goes out in bursts of three, only the last one waking the

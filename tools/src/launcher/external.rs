@@ -177,6 +177,18 @@ pub fn wait_until_domain_empty(domain: &str, timeout: Duration) -> Vec<ipc::Aliv
     }
 }
 
+/// Removes `domain`'s files once nobody is left in it (waiting at most `leave` for outside
+/// programs, which leave once the world is gone); files under a living node are never removed
+/// (a monitor or an echo tool may outlive the run): the error then names who stayed.
+pub fn remove_domain_files_when_empty(domain: &str, leave: Duration) -> std::io::Result<usize> {
+    let staying = wait_until_domain_empty(domain, leave);
+    if staying.is_empty() {
+        return ipc::remove_domain_files(domain);
+    }
+    let who: Vec<String> = staying.iter().map(|n| format!("{} (pid {})", n.name, n.pid)).collect();
+    Err(std::io::Error::other(format!("outside node(s) {} still in the domain; their files were left", who.join(", "))))
+}
+
 /// What the agents reported about their inputs, one line per robot with a problem: rejected
 /// samples per stream and reason, silent streams (and when), fallback ticks; then the commands
 /// the world rejected, one line per robot.

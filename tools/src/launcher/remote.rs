@@ -25,6 +25,10 @@ use swarm_runtime::scenario::{Prepared, Scenario, Source};
 use super::child::{how, send_start, spawn_child, Event, Proc, Role};
 use super::{LaunchError, RunOptions};
 
+/// How long `swarm agents` waits at the end for outside programs of its domain to leave before
+/// it leaves their files to them.
+const AGENTS_LEAVE: Duration = Duration::from_secs(3);
+
 /// The remote part of a split run, world host side.
 #[derive(Debug, Clone, Default)]
 pub struct RemoteAgents {
@@ -109,9 +113,13 @@ pub fn run_agents(
     stop: &AtomicBool,
 ) -> Result<AgentsOutcome, LaunchError> {
     let cfg = ipc::domain_config(&opts.domain)?;
+    // one run per domain on this host, as for `swarm run` (a dead holder's lock is taken over)
+    let (_lock, _dead) = super::domain_lock::DomainLock::take(&opts.domain, &opts.out)?;
     ipc::cleanup_stale(&cfg)?;
-    if ipc::domain_is_busy(&cfg)? {
-        return Err(LaunchError::DomainInUse { domain: opts.domain.clone(), why: "live nodes found".into() });
+    // only a run's own processes make the domain taken: a monitor (`swarm hz`, `swarm echo`)
+    // started before may stay beside the agents
+    if let Some(why) = super::external::domain_taken(&cfg)? {
+        return Err(LaunchError::DomainInUse { domain: opts.domain.clone(), why });
     }
     let scenario_path = prepare_dir(&opts.out, &prep.scenario)?;
     let (mut bridge, lines) = spawn_bridge(opts, (robots, &scenario_path), bridge_args)?;
@@ -134,8 +142,8 @@ pub fn run_agents(
         });
     super::stop::stop_all(&mut procs, opts.stop_grace);
     stop_bridge(&mut bridge, opts.stop_grace);
-    if ipc::remove_domain_files(&opts.domain).is_err() {
-        eprintln!("swarm agents: warning: could not remove every file of domain `{}`", opts.domain);
+    if let Err(e) = super::external::remove_domain_files_when_empty(&opts.domain, AGENTS_LEAVE) {
+        eprintln!("swarm agents: warning: could not remove every file of domain `{}`: {e}", opts.domain);
     }
     let (why, bridge_failed) = match why? {
         Watched::Ended(why) => (why, None),

@@ -7,7 +7,6 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use swarm_runtime::faults::{sort_events, FaultCounters, FaultEvent};
-use swarm_runtime::ipc;
 use swarm_runtime::launch::{self, ProcessStats};
 use swarm_runtime::metrics::Summary;
 
@@ -36,16 +35,7 @@ impl Supervisor<'_> {
         } else {
             self.opts.stop_grace.max(Duration::from_secs(5))
         };
-        let staying = external::wait_until_domain_empty(domain, leave);
-        let removed = if staying.is_empty() {
-            ipc::remove_domain_files(domain)
-        } else {
-            let who: Vec<String> = staying.iter().map(|n| format!("{} (pid {})", n.name, n.pid)).collect();
-            Err(std::io::Error::other(format!(
-                "outside node(s) {} still in the domain; their files were left",
-                who.join(", ")
-            )))
-        };
+        let removed = external::remove_domain_files_when_empty(domain, leave);
         if let Err(e) = removed {
             eprintln!("swarm: warning: could not remove every file of domain `{domain}`: {e}");
         }
