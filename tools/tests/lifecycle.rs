@@ -247,7 +247,7 @@ fn of_two_runs_started_at_once_in_one_domain_exactly_one_runs() {
     let outs: Vec<_> = runs.drain(..).map(|c| c.wait_with_output().unwrap()).collect();
     let err = |k: usize| String::from_utf8_lossy(&outs[k].stderr).into_owned();
     assert_eq!(outs[refused].status.code(), Some(1), "{}", err(refused));
-    let holder = format!("is in use by another run (swarm run pid {}", outs_pid(&dirs[running]));
+    let holder = format!("is in use by another run (launcher pid {}", outs_pid(&dirs[running]));
     assert!(err(refused).contains(&holder), "no `{holder}` in: {}", err(refused));
     assert!(err(refused).contains(&dirs[running].display().to_string()), "{}", err(refused));
     assert_eq!(outs[running].status.code(), Some(130), "{}", err(running));

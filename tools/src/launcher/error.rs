@@ -22,7 +22,7 @@ pub enum LaunchError {
         "iceoryx2 domain `{domain}` is in use by another run ({}); wait for it to end or pick another with --domain NAME",
         holder.as_ref().map_or_else(
             || format!("its lock {} is held", lock.display()),
-            |h| format!("swarm run pid {}, run directory {}", h.pid, h.run_dir.display())
+            |h| format!("launcher pid {}, run directory {}", h.pid, h.run_dir.display())
         )
     )]
     DomainLocked { domain: String, lock: PathBuf, holder: Option<super::domain_lock::Holder> },
