@@ -156,17 +156,41 @@ fn a_split_run_on_loopback_equals_the_simulation() {
 
 /// A monitor already in the agents host's domain (any node that is not a run's process: `swarm
 /// hz`, `swarm echo`) does not make `swarm agents` refuse the domain as in use, and its files are
-/// left to it at the end; the split run still equals the simulation.
+/// left to it at the end; it gets `swarm/run/info` there too (the run's parameters, the start on
+/// this host's clock); the split run still equals the simulation.
 #[test]
-fn a_monitor_in_the_agents_domain_does_not_block_swarm_agents() {
+fn a_monitor_in_the_agents_domain_does_not_block_swarm_agents_and_gets_the_run_info() {
     let da = domain("mon-a"); // the agents host's domain of split_lockstep_run("mon", …)
-    let monitor = ipc::create_node(&ipc::domain_config(&da).unwrap(), "monitor").unwrap();
-    let r = split_lockstep_run("mon", &["paper-sim", "--robots", "3"], &[]);
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let monitor = {
+        let (da, done) = (da.clone(), done.clone());
+        std::thread::spawn(move || {
+            let node = ipc::create_node(&ipc::domain_config(&da).unwrap(), "monitor").unwrap();
+            let sub = ipc::run_info_subscriber(&node).unwrap();
+            ready_tx.send(()).unwrap();
+            let mut got = None;
+            while !done.load(std::sync::atomic::Ordering::SeqCst) {
+                got = sub.latest().unwrap().or(got);
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            got
+        })
+    };
+    ready_rx.recv().unwrap();
+    let r = split_lockstep_run("mon", &["paper-sim", "--robots", "4"], &[]);
+    done.store(true, std::sync::atomic::Ordering::SeqCst);
+    let info = monitor.join().unwrap().expect("no swarm/run/info on the agents host");
     assert_eq!(r.da, da);
     let agents_err = stderr(&r.agents);
     assert!(agents_err.contains("monitor (pid"), "the files under the monitor are left with a warning:\n{agents_err}");
-    drop(monitor);
-    let sim = swarm(&["sim", "paper-sim", "--robots", "3", "--duration", "2", "--json"]);
+    assert_eq!((info.robots, info.mode, info.dt_ns), (4, swarm_runtime::msg::RUN_MODE_LOCKSTEP, 1_000_000));
+    assert_eq!(info.total_steps, 2000, "{info:?}"); // 2 s of 1 ms steps
+                                                    // one machine: the start converted to this host's clock is the world host's, within the
+                                                    // offset estimate's uncertainty (far below a millisecond on loopback)
+    let t0_w = json(&r.run_w.join("run.json"))["t0_ns"].as_u64().unwrap();
+    assert!(info.t0_ns.abs_diff(t0_w) < 50_000_000, "agents' t0 {} vs world's {t0_w}", info.t0_ns);
+    let sim = swarm(&["sim", "paper-sim", "--robots", "4", "--duration", "2", "--json"]);
     let sim: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
     assert_eq!(r.summary()["trajectory_digest"], sim["trajectory_digest"]);
     ipc::remove_domain_files(&da).unwrap();

@@ -128,7 +128,12 @@ pub fn run_agents(
     let why = spawn_agents(opts, robots, &scenario_path, &tx, &mut procs)
         .and_then(|()| wait_agents_ready(&mut procs, &rx, opts.ready_timeout, stop))
         .and_then(|()| wait_start(&mut bridge, &lines, &opts.out, stop))
-        .map(|t0| {
+        .and_then(|t0| {
+            // outside programs of this host learn the start as on the world host (its clock)
+            let lockstep = opts.mode == super::Mode::Lockstep;
+            Ok((t0, super::supervisor::RunInfoPort::publish(&cfg, &prep.scenario, t0, lockstep)?))
+        })
+        .map(|(t0, run_info)| {
             // the agents take their inputs from this host's bridge only
             let bridge_pid = Some(bridge.id());
             let inputs = swarm_runtime::launch::InputPids { odometry: bridge_pid, neighbors: bridge_pid };
@@ -138,7 +143,7 @@ pub fn run_agents(
                 }
             }
             eprintln!("swarm agents: started {} agent(s) at the world's start time", procs.len());
-            watch(&mut procs, &mut bridge, &lines, stop)
+            watch(&mut procs, &mut bridge, &lines, &run_info, stop)
         });
     super::stop::stop_all(&mut procs, opts.stop_grace);
     stop_bridge(&mut bridge, opts.stop_grace);
@@ -301,8 +306,15 @@ enum Watched {
 
 /// Until the world host's run ends (the bridge says `stop`), the bridge dies, every agent
 /// ended, or Ctrl-C.
-fn watch(procs: &mut [Proc], bridge: &mut Child, lines: &mpsc::Receiver<String>, stop: &AtomicBool) -> Watched {
+fn watch(
+    procs: &mut [Proc],
+    bridge: &mut Child,
+    lines: &mpsc::Receiver<String>,
+    run_info: &super::supervisor::RunInfoPort,
+    stop: &AtomicBool,
+) -> Watched {
     loop {
+        run_info.serve_late();
         if stop.load(Ordering::SeqCst) {
             return Watched::Ended("stopped by a signal".into());
         }

@@ -24,8 +24,7 @@ impl Supervisor<'_> {
             }
             self.start_reconnected();
             if let Some(r) = &self.run_info {
-                // a program that subscribed to swarm/run/info since gets it now
-                let _ = r.publisher.serve_late_subscribers();
+                r.serve_late();
             }
             if self.reap()? {
                 return Ok(());

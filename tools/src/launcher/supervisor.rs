@@ -61,6 +61,37 @@ pub(super) struct RunInfoPort {
     _node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
 }
 
+impl RunInfoPort {
+    /// Publishes `swarm/run/info` of a run of `sc` starting at `t0` (CLOCK_MONOTONIC ns of this
+    /// host) in the domain of `cfg`, from a launcher node; served to late subscribers by
+    /// [`Self::serve_late`] while the port lives.
+    pub(super) fn publish(
+        cfg: &iceoryx2::config::Config,
+        sc: &swarm_runtime::scenario::Scenario,
+        t0: u64,
+        lockstep: bool,
+    ) -> Result<Self, LaunchError> {
+        let node = ipc::create_node(cfg, external::LAUNCHER_NODE)?;
+        let publisher = ipc::run_info_publisher(&node)?;
+        publisher.publish(RunInfo {
+            header: Header::default(),
+            t0_ns: t0,
+            dt_ns: sc.timing.dt_ns(),
+            control_period_ns: sc.timing.dt_ns() * sc.timing.control_every(),
+            total_steps: sc.total_steps(),
+            r_d: sc.controller.r_d,
+            robots: sc.robots as u32,
+            mode: if lockstep { RUN_MODE_LOCKSTEP } else { RUN_MODE_REALTIME },
+        })?;
+        Ok(RunInfoPort { publisher, _node: node })
+    }
+
+    /// A program that subscribed since gets the sample now.
+    pub(super) fn serve_late(&self) {
+        let _ = self.publisher.serve_late_subscribers();
+    }
+}
+
 impl<'a> Supervisor<'a> {
     /// Preflight: the domain is free (stale nodes of crashed runs removed, leftover files of a
     /// domain nobody lives in removed) and every binary the run needs is there.
@@ -278,20 +309,8 @@ impl<'a> Supervisor<'a> {
     /// Publishes `swarm/run/info` (start time, step parameters) before the children start, so
     /// that an outside program knows tick 0's instant before it comes.
     fn publish_run_info(&mut self) -> Result<(), LaunchError> {
-        let node = ipc::create_node(&self.cfg, external::LAUNCHER_NODE)?;
-        let publisher = ipc::run_info_publisher(&node)?;
-        let (sc, lockstep) = (self.sc, self.opts.mode == super::Mode::Lockstep);
-        publisher.publish(RunInfo {
-            header: Header::default(),
-            t0_ns: self.t0,
-            dt_ns: sc.timing.dt_ns(),
-            control_period_ns: sc.timing.dt_ns() * sc.timing.control_every(),
-            total_steps: sc.total_steps(),
-            r_d: sc.controller.r_d,
-            robots: sc.robots as u32,
-            mode: if lockstep { RUN_MODE_LOCKSTEP } else { RUN_MODE_REALTIME },
-        })?;
-        self.run_info = Some(RunInfoPort { publisher, _node: node });
+        let lockstep = self.opts.mode == super::Mode::Lockstep;
+        self.run_info = Some(RunInfoPort::publish(&self.cfg, self.sc, self.t0, lockstep)?);
         Ok(())
     }
 
