@@ -142,7 +142,7 @@ impl Bridge {
             hop: Mutex::new(Histogram::new()),
             offset_ns: AtomicI64::new(0),
         });
-        let hello = declare_hello(&session, &cfg.key_domain, &zid, &shared)?;
+        let hello = declare_hello(&session, &cfg.key_domain, &zid, cfg.run.clone(), &shared)?;
         let (run_tx, run_rx) = mpsc::channel();
         let run_sub = session
             .declare_subscriber(run_key(&cfg.key_domain))
@@ -193,7 +193,14 @@ impl Bridge {
             let answers = query_peers(&self.session, &selector, &self.zid, Duration::from_millis(300))?;
             if let Some(first) = answers.first() {
                 let hello = first.hello.clone();
-                self.take(&answers)?;
+                if let Err(e) = self.take(&answers) {
+                    if matches!(e, BridgeError::RunMismatch { .. }) {
+                        // still answer the peer's next queries (every ~0.4 s while it waits),
+                        // so that its host is told why too, not only that we went silent
+                        std::thread::sleep(REFUSAL_LINGER);
+                    }
+                    return Err(e);
+                }
                 return Ok(hello);
             }
             if stop.load(Ordering::SeqCst) || Instant::now() >= deadline {
@@ -377,7 +384,7 @@ impl Bridge {
     /// loop.
     fn take(&mut self, answers: &[Answer]) -> Result<(), BridgeError> {
         for a in answers {
-            a.hello.check()?;
+            a.hello.check(self.cfg.run.as_deref())?;
             self.last_answer = Some(Instant::now());
             let c = self.clocks.entry(a.hello.zid.clone()).or_default();
             c.add(a);
@@ -418,6 +425,9 @@ fn spawn(
 
 /// The exclusive-publisher rule at the bridge's door: no imported service may have a local
 /// publisher.
+/// How long a bridge that refused its peer's run keeps answering before it exits.
+const REFUSAL_LINGER: Duration = Duration::from_millis(1500);
+
 fn check_local_owners(cfg: &BridgeConfig) -> Result<(), BridgeError> {
     if cfg.import.is_empty() {
         return Ok(());
@@ -435,6 +445,7 @@ fn declare_hello(
     session: &zenoh::Session,
     domain: &str,
     zid: &str,
+    run: Option<String>,
     shared: &Arc<Shared>,
 ) -> Result<zenoh::query::Queryable<()>, BridgeError> {
     let key = hello_key(domain, zid);
@@ -448,6 +459,7 @@ fn declare_hello(
                 zid: zid.clone(),
                 live: shared.live.lock().map(|l| l.clone()).unwrap_or_default(),
                 now_ns: ipc::monotonic_ns(),
+                run: run.clone(),
             };
             let _ = q.reply(reply_key.clone(), serde_json::to_vec(&hello).expect("hello serialises")).wait();
         })

@@ -136,6 +136,9 @@ pub struct BridgeConfig {
     /// Lock-step: the receivers model the link's loss (a lost sample is forwarded, counted as
     /// lost); realtime: a lost sample is not delivered.
     pub modelled_loss: bool,
+    /// A bridge of a split run: the run's scenario fingerprint, compared with the peer's at
+    /// connect (`swarm_runtime::scenario::Scenario::fingerprint`).
+    pub run: Option<String>,
 }
 
 impl BridgeConfig {

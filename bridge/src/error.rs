@@ -31,6 +31,11 @@ pub enum BridgeError {
         "refusing peer bridge {peer} (swarm {peer_version}): its message contract hash is {theirs}, ours (swarm {ours_version}) is {ours}; both hosts must run the same swarm build"
     )]
     ContractMismatch { peer: String, peer_version: String, theirs: String, ours: String, ours_version: String },
+    /// The peer bridge belongs to a run of another scenario or mode.
+    #[error(
+        "refusing peer bridge {peer}: its run is not this one (scenario fingerprint {theirs}, ours {ours}); both hosts must run the same scenario with the same --robots/--count, --seed, --controller, --duration, --set, [link] table and --mode"
+    )]
+    RunMismatch { peer: String, theirs: String, ours: String },
     /// A local publisher already owns a service the bridge was asked to bring in.
     #[error(
         "refusing to forward `{service}` into domain `{domain}`: a local process already publishes on it (each swarm service has exactly one publisher, also across hosts)"

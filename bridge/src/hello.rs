@@ -50,11 +50,16 @@ pub struct Hello {
     pub live: Vec<String>,
     /// Its CLOCK_MONOTONIC when it answered, ns.
     pub now_ns: u64,
+    /// The split run's [`swarm_runtime::scenario::Scenario::fingerprint`], for a bridge of a run
+    /// (`--scenario`); none for a stand-alone bridge.
+    #[serde(default)]
+    pub run: Option<String>,
 }
 
 impl Hello {
-    /// Refuses a peer of another contract.
-    pub fn check(&self) -> Result<(), BridgeError> {
+    /// Refuses a peer of another contract, and a peer of another run when both bridges belong
+    /// to runs (`run`: ours).
+    pub fn check(&self, run: Option<&str>) -> Result<(), BridgeError> {
         let ours = contract_hash();
         if self.contract != ours {
             return Err(BridgeError::ContractMismatch {
@@ -64,6 +69,15 @@ impl Hello {
                 ours,
                 ours_version: env!("CARGO_PKG_VERSION").to_string(),
             });
+        }
+        if let (Some(theirs), Some(ours)) = (self.run.as_deref(), run) {
+            if theirs != ours {
+                return Err(BridgeError::RunMismatch {
+                    peer: self.zid.clone(),
+                    theirs: theirs.into(),
+                    ours: ours.into(),
+                });
+            }
         }
         Ok(())
     }
@@ -150,8 +164,14 @@ mod tests {
     use super::*;
 
     fn answer(sent: u64, peer: u64, received: u64) -> Answer {
-        let hello =
-            Hello { contract: contract_hash(), version: "x".into(), zid: "p".into(), live: vec![], now_ns: peer };
+        let hello = Hello {
+            contract: contract_hash(),
+            version: "x".into(),
+            zid: "p".into(),
+            live: vec![],
+            now_ns: peer,
+            run: None,
+        };
         Answer { hello, sent_ns: sent, received_ns: received }
     }
 
@@ -168,10 +188,21 @@ mod tests {
     #[test]
     fn another_contract_is_refused_by_name() {
         let mut a = answer(0, 0, 0).hello;
-        assert!(a.check().is_ok());
+        assert!(a.check(None).is_ok());
         a.contract = "0000".into();
-        let e = a.check().unwrap_err().to_string();
+        let e = a.check(None).unwrap_err().to_string();
         assert!(e.contains("refusing peer bridge p") && e.contains("contract hash is 0000"), "{e}");
+    }
+
+    #[test]
+    fn another_run_is_refused_only_between_bridges_of_runs() {
+        let mut a = answer(0, 0, 0).hello;
+        assert!(a.check(Some("ours")).is_ok(), "a stand-alone peer (no run) is taken by a run's bridge");
+        a.run = Some("theirs".into());
+        assert!(a.check(None).is_ok(), "a stand-alone bridge takes any run's peer");
+        assert!(a.check(Some("theirs")).is_ok());
+        let e = a.check(Some("ours")).unwrap_err().to_string();
+        assert!(e.contains("refusing peer bridge p") && e.contains("fingerprint theirs, ours ours"), "{e}");
     }
 
     #[test]

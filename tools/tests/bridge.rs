@@ -70,6 +70,7 @@ fn a_peer_of_another_contract_is_refused() {
                 zid: "other".into(),
                 live: vec![],
                 now_ns: 1,
+                run: None,
             };
             q.reply(k2.clone(), serde_json::to_vec(&h).unwrap()).wait().unwrap();
         })
@@ -152,6 +153,61 @@ fn a_split_run_on_loopback_equals_the_simulation() {
     assert!(report["received"].as_array().unwrap().iter().all(|r| r[1].as_u64().unwrap() > 0), "{report}");
     assert_clean(&r.dw);
     assert_clean(&r.da);
+}
+
+/// The two hosts of a split run must run the same scenario: a world host of 3 robots and an
+/// agents host of 4 are refused at connect, both naming the scenario fingerprints (before, the
+/// run went on with mismatched swarms).
+#[test]
+fn a_split_run_of_two_scenarios_is_refused_at_connect() {
+    let _ = bin_dir();
+    let (dw, da, key) = (domain("mis-w"), domain("mis-a"), domain("mis-k"));
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let (run_w, run_a) = (run_dir("mis-w"), run_dir("mis-a"));
+    let common = ["--duration", "2", "--mode", "lockstep", "--zenoh-domain", &key, "--peer-timeout", "20"];
+    let spawn = |args: &[&str], out: &std::path::Path| {
+        Command::new(env!("CARGO_BIN_EXE_swarm"))
+            .args(args)
+            .args(common)
+            .arg("--out")
+            .arg(out)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let agents =
+        spawn(&["agents", "paper-sim", "--robots", "0-1", "--count", "4", "--domain", &da, "--listen", &ep], &run_a);
+    let world = spawn(
+        &[
+            "run",
+            "paper-sim",
+            "--robots",
+            "3",
+            "--domain",
+            &dw,
+            "--remote-agents",
+            "0-1",
+            "--connect",
+            &ep,
+            "--no-record",
+        ],
+        &run_w,
+    );
+    let world = wait_child(world, Duration::from_secs(300), "the world host's run");
+    let agents = wait_child(agents, Duration::from_secs(60), "swarm agents");
+    let mut told = 0;
+    for (o, log) in [(&world, run_w.join("logs/bridge.log")), (&agents, run_a.join("logs/bridge.log"))] {
+        assert!(!o.status.success(), "a host ran a mismatched split run:\n{}", stderr(o));
+        assert!(!stderr(o).contains("panicked"), "{}", stderr(o));
+        let log = std::fs::read_to_string(&log).unwrap_or_default();
+        told += format!("{}{log}", stderr(o)).contains("its run is not this one (scenario fingerprint") as usize;
+    }
+    // the bridge that queried first refuses; the other is told too unless its peer was gone
+    // before its next query (the refusing bridge answers for 1.5 s more)
+    assert!(told >= 1, "no host named the fingerprint refusal:\n{}\n{}", stderr(&world), stderr(&agents));
+    assert_clean(&dw);
+    assert_clean(&da);
 }
 
 /// A monitor already in the agents host's domain (any node that is not a run's process: `swarm

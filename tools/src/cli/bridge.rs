@@ -150,11 +150,17 @@ pub struct BridgeArgs {
 impl BridgeArgs {
     fn config(&self) -> anyhow::Result<BridgeConfig> {
         self.zenoh.validate()?;
-        let link = match (&self.zenoh.link, &self.scenario) {
+        let scenario = self.scenario.as_deref().map(swarm_runtime::scenario::Scenario::load).transpose()?;
+        let link = match (&self.zenoh.link, &scenario) {
             (Some(f), _) => link::load(f)?,
-            (None, Some(sc)) => swarm_runtime::scenario::Scenario::load(sc)?.link,
+            (None, Some(sc)) => sc.link.clone(),
             (None, None) => LinkSpec::default(),
         };
+        // a bridge of a run: what its peer's run must agree on (with the link table it applies)
+        let run = scenario.map(|sc| {
+            let sc = swarm_runtime::scenario::Scenario { link: link.clone(), ..sc };
+            sc.fingerprint(self.mode.as_deref().unwrap_or("realtime"))
+        });
         Ok(BridgeConfig {
             domain: self.domain.clone(),
             key_domain: self.zenoh.zenoh_domain.clone().unwrap_or_else(|| self.domain.clone()),
@@ -164,6 +170,7 @@ impl BridgeArgs {
             peer_timeout: Duration::from_secs_f64(self.zenoh.peer_timeout),
             link,
             modelled_loss: self.mode.as_deref() == Some("lockstep"),
+            run,
         })
     }
 }

@@ -346,6 +346,18 @@ impl Scenario {
         toml::to_string(self).expect("a scenario always serialises")
     }
 
+    /// What both hosts of a split run must agree on, as a hash (hex, 16 bytes of SHA-256): the
+    /// whole scenario as TOML but its stream sources (a host marks the streams it gets from
+    /// outside or from the other host external; that is its own business), and the run's `mode`.
+    pub fn fingerprint(&self, mode: &str) -> String {
+        use sha2::{Digest, Sha256};
+        let shared = Scenario { streams: Vec::new(), ..self.clone() };
+        let mut h = Sha256::new();
+        h.update(shared.to_toml().as_bytes());
+        h.update(format!("\nmode={mode}\n").as_bytes());
+        h.finalize()[..16].iter().map(|b| format!("{b:02x}")).collect()
+    }
+
     /// Applies command-line overrides.
     pub fn apply(&mut self, o: &Overrides) {
         if let Some(c) = o.controller {
