@@ -90,6 +90,9 @@ fn a_service_with_a_local_publisher_is_not_imported() {
     let ep = format!("tcp/127.0.0.1:{}", free_port());
     let o = swarm(&["bridge", "--domain", &d, "--listen", &ep, "--import", "command:0"]);
     failed_with(&o, &["refusing to forward `swarm/robot/0/command` into domain", "already publishes"]);
+    drop((_p, node));
+    ipc::remove_domain_files(&d).unwrap();
+    assert_clean(&d);
 }
 
 /// Two domains joined by two bridges over loopback: every command sample arrives with its bytes
@@ -135,6 +138,11 @@ fn samples_cross_unchanged_with_their_wakeups() {
     let (o1, o2) = (stop_bridge(out), stop_bridge(inn));
     assert!(o1.status.success() && o2.status.success(), "{}\n{}", stderr(&o1), stderr(&o2));
     assert!(stderr(&o2).contains("received 20"), "{}", stderr(&o2));
+    drop((node1, node2));
+    for d in [&d1, &d2] {
+        ipc::remove_domain_files(d).unwrap();
+        assert_clean(d);
+    }
 }
 
 /// `swarm run --remote-agents` and `swarm agents` on loopback (two iceoryx2 domains, one key
@@ -318,4 +326,7 @@ fn a_python_zenoh_client_decodes_the_bridged_truth() {
     drop(publ);
     let o = stop_bridge(out);
     assert!(o.status.success(), "{}", stderr(&o));
+    drop(node);
+    ipc::remove_domain_files(&d).unwrap();
+    assert_clean(&d);
 }

@@ -67,7 +67,10 @@ pub struct RemoteBench {
 /// Runs the measurements and writes `bench_remote.json`.
 pub fn run(o: &RemoteBenchOptions, stop: &AtomicBool) -> anyhow::Result<RemoteBench> {
     std::fs::create_dir_all(&o.out).with_context(|| format!("cannot create {}", o.out.display()))?;
-    let shm = Hop::of(&ipc_hop(&format!("{}-s", o.domain), &format!("{}-s", o.domain), o.samples)?);
+    let shm_domain = format!("{}-s", o.domain);
+    let shm = ipc_hop(&shm_domain, &shm_domain, o.samples);
+    clean(&shm_domain);
+    let shm = Hop::of(&shm?);
     let zenoh = Hop::of(&zenoh_hop(o.samples)?);
     let bridged = Hop::of(&bridged_hop(o)?);
     let (sim_s, wall_s) = split_lockstep(o, stop)?;
@@ -245,7 +248,16 @@ fn bridged_hop(o: &RemoteBenchOptions) -> anyhow::Result<Histogram> {
     })();
     end(out);
     end(inn);
+    clean(&d1);
+    clean(&d2);
     result
+}
+
+/// Removes the files of a domain this bench made once its nodes are gone (a warning if not).
+fn clean(domain: &str) {
+    if let Err(e) = crate::launcher::external::remove_domain_files_when_empty(domain, Duration::from_secs(3)) {
+        eprintln!("swarm bench: warning: could not remove every file of domain `{domain}`: {e}");
+    }
 }
 
 /// `paper-sim` in lock-step with every agent behind the bridge: (simulated s, wall s).
