@@ -78,8 +78,8 @@ mod tests {
             }
         }
         assert!(deferred.pending_steps() > 0);
-        let a = direct.summary("s", "c", 1, n, "m");
-        let b = deferred.finish(&prep.tube).summary("s", "c", 1, n, "m");
+        let a = direct.summary(&prep.tube, "s", "c", 1, n, "m");
+        let b = deferred.finish(&prep.tube).summary(&prep.tube, "s", "c", 1, n, "m");
         assert_eq!(a, b);
     }
 }

@@ -15,7 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use swarm_runtime::faults::{CommandWatchdog, FaultEvent};
 use swarm_runtime::msg::{RobotTruth, FLAG_ACTIVE};
 use swarm_runtime::scenario::Prepared;
-use swarm_runtime::tube::CurveTube;
+use swarm_runtime::tube::{CertifiedSkips, CurveTube};
 use swarm_runtime::Vector2;
 
 /// A per-robot stream of standard normal numbers with a specified algorithm: ChaCha8 (whose
@@ -84,6 +84,9 @@ pub struct World {
     /// Per robot: the commands that became visible inside the current step (realtime), in the
     /// order they did ([`World::set_command_at`]); cleared by every integration.
     switches: Vec<Vec<zoh::Switch>>,
+    /// The finishing-line test without a projection when certified not passed: the same
+    /// answers as [`CurveTube::has_passed`].
+    finish: CertifiedSkips,
 }
 
 impl World {
@@ -117,6 +120,7 @@ impl World {
             control_every: sc.timing.control_every(),
             step: 0,
             switches: vec![Vec::new(); prep.starts.len()],
+            finish: CertifiedSkips::new(prep.starts.len()),
         }
     }
 
@@ -209,12 +213,12 @@ impl World {
     pub fn integrate(&mut self, tube: &CurveTube) -> usize {
         let dt = self.dt;
         let mut retired = 0;
-        for (r, sw) in self.robots.iter_mut().zip(&mut self.switches) {
+        for (i, (r, sw)) in self.robots.iter_mut().zip(&mut self.switches).enumerate() {
             let dp = zoh::step(&mut r.p, &mut r.v, &mut r.a, sw, dt, self.dt_ns);
             sw.clear();
             // p̂ follows ṗ̂ = v + n_p; integrated exactly, so p̂ − p is a random walk of n_p·dt.
             r.p_hat += dp + r.n_p * dt;
-            if r.active && tube.has_passed(&r.p) {
+            if r.active && self.finish.has_passed(tube, i, &r.p) {
                 r.active = false;
                 r.a = Vector2::zeros();
                 retired += 1;

@@ -369,7 +369,9 @@ impl<'a> Plant<'a> {
     /// The summary of everything so far (pending steps included) for run mode `mode`.
     pub fn summary(&self, mode: &str) -> Summary {
         let sc = &self.prep.scenario;
-        let of = |m: &Metrics| m.summary(&sc.name, sc.controller.kind.as_str(), sc.seed, self.robots(), mode);
+        let of = |m: &Metrics| {
+            m.summary(&self.prep.tube, &sc.name, sc.controller.kind.as_str(), sc.seed, self.robots(), mode)
+        };
         if self.metrics.pending_steps() == 0 {
             of(self.metrics.observed())
         } else {
@@ -681,7 +683,7 @@ mod tests {
             world.truth_table(&mut table);
             metrics.observe(&table, &prep.tube);
         }
-        let expected = metrics.summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, "m");
+        let expected = metrics.summary(&prep.tube, &sc.name, sc.controller.kind.as_str(), sc.seed, n, "m");
         assert!(wd.counters().fallbacks > 0);
         for lockstep in [true, false] {
             let mut p = Plant::new(&prep, lockstep);
@@ -706,7 +708,7 @@ mod tests {
             // metrics(): lock-step leaves the steps since the last tick pending
             assert_eq!(p.pending_steps() > 0, lockstep);
             p.observe_pending();
-            let observed = p.metrics().summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, "m");
+            let observed = p.metrics().summary(&prep.tube, &sc.name, sc.controller.kind.as_str(), sc.seed, n, "m");
             assert_eq!(observed, expected);
         }
     }

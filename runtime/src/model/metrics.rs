@@ -1,12 +1,27 @@
 //! Run metrics (docs/MODEL.md §7), accumulated step by step from the true state. The reference simulation
 //! and the multi-process world feed the same accumulator, so their summaries are comparable.
+//!
+//! A robot's true position is projected on the tube only when its step needs it
+//! ([`CertifiedSkips`]): when d_t > r_s is not certified from the foot of its last projection
+//! (then the step's d_t counts), and at least every [`PROGRESS_EVERY`] steps for its progress.
+//! A certified step has no boundary violation and adds exactly +0.0 to d_t,all, so every figure
+//! but the progress is the one of a projection every step, bit for bit; the progress sums the
+//! increments of s over the projected steps instead of over every step (the same telescoping
+//! sum, so it differs in the last bits only, docs/MODEL.md §7.1).
 
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::msg::{RobotTruth, FLAG_ACTIVE};
 use crate::progress::{median, ProgressTracker, RobotProgress};
-use crate::tube::CurveTube;
+use crate::tube::{CertifiedSkips, CurveTube};
+use nalgebra::Vector2;
+
+/// Most steps between two projections of an active robot for its progress: the s of its true
+/// position is unwrapped over at most this many steps (20 ms at the 1 ms step, one control
+/// period of the built-in scenarios), valid while it moves less than L/2 along a closed tube in
+/// that time.
+pub const PROGRESS_EVERY: u64 = 20;
 
 /// The summary of a run: exactly the fields of docs/MODEL.md §7.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -68,6 +83,11 @@ pub struct Metrics {
     all_passed_at_s: Option<f64>,
     digest: Sha256,
     progress: ProgressTracker,
+    /// The feet of the robots' last projections and the certificates that skip one.
+    skips: CertifiedSkips,
+    /// Per robot: its newest observed position whose s the progress does not hold yet (the
+    /// steps after its last projection); folded in by [`Metrics::summary`].
+    unfolded: Vec<Option<Vector2<f64>>>,
     /// d_t,all after each step (kept only when asked for).
     series: Option<Vec<f64>>,
 }
@@ -90,6 +110,8 @@ impl Metrics {
             all_passed_at_s: None,
             digest: Sha256::new(),
             progress: ProgressTracker::new(robots),
+            skips: CertifiedSkips::new(robots),
+            unfolded: vec![None; robots],
             series: keep_series.then(Vec::new),
         }
     }
@@ -116,17 +138,32 @@ impl Metrics {
         let mut dt_all = 0.0;
         let mut active = 0usize;
         let now_s = self.steps as f64 * self.dt;
+        let for_progress = (self.steps - 1).is_multiple_of(PROGRESS_EVERY);
         for (i, r) in robots.iter().enumerate() {
             if r.active & FLAG_ACTIVE == 0 {
                 self.progress.inactive(i, now_s);
+                self.unfolded[i] = None;
                 continue;
             }
             active += 1;
-            let pr = tube.project(&r.p.into());
+            self.active_steps += 1;
+            let p = Vector2::from(r.p);
+            let pr = if for_progress {
+                Some(self.skips.project(tube, i, &p))
+            } else {
+                self.skips.unless_clear(tube, i, &p, self.r_s)
+            };
+            let Some(pr) = pr else {
+                // Certified d_t > r_s: no violation, and (d_t − r_s).min(0.0) would add +0.0 to
+                // d_t,all, which never is −0.0 (it starts at +0.0 and only negative terms move
+                // it), so skipping the addition changes no bit.
+                self.unfolded[i] = Some(p);
+                continue;
+            };
             self.progress.active(i, pr.s);
+            self.unfolded[i] = None;
             let d_t = pr.d_t;
             dt_all += (d_t - self.r_s).min(0.0);
-            self.active_steps += 1;
             if d_t < self.r_s {
                 self.violating_steps += 1;
             }
@@ -182,11 +219,27 @@ impl Metrics {
         self.series.as_deref()
     }
 
-    /// The summary; `scenario`, `controller`, `seed`, `robots`, `mode` describe the run.
-    pub fn summary(&self, scenario: &str, controller: &str, seed: u64, robots: usize, mode: &str) -> Summary {
+    /// The summary; `tube` is the one observed, `scenario`, `controller`, `seed`, `robots`,
+    /// `mode` describe the run. The progress includes the positions observed since each robot's
+    /// last projection (projected here).
+    pub fn summary(
+        &self,
+        tube: &CurveTube,
+        scenario: &str,
+        controller: &str,
+        seed: u64,
+        robots: usize,
+        mode: &str,
+    ) -> Summary {
         let hex: String = self.digest.clone().finalize().iter().map(|b| format!("{b:02x}")).collect();
         let duration_s = self.steps as f64 * self.dt;
-        let progress = self.progress.robots(duration_s);
+        let mut tracker = self.progress.clone();
+        for (i, p) in self.unfolded.iter().enumerate() {
+            if let Some(p) = p {
+                tracker.active(i, tube.project(p).s);
+            }
+        }
+        let progress = tracker.robots(duration_s);
         let of = |f: fn(&RobotProgress) -> f64| progress.iter().map(f).collect::<Vec<f64>>();
         let speeds = of(|p| p.mean_speed_mps);
         Summary {
@@ -216,6 +269,94 @@ impl Metrics {
             },
             progress,
             trajectory_digest: hex,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::Scenario;
+
+    /// Truth tables of robots weaving along `tube` (some beyond the wall, open tubes' robots
+    /// retiring past the line, a fast one), `steps` steps of 1 ms.
+    fn weaving(tube: &CurveTube, robots: usize, steps: usize) -> Vec<Vec<RobotTruth>> {
+        let mut passed = vec![false; robots];
+        (1..=steps)
+            .map(|k| {
+                (0..robots)
+                    .map(|i| {
+                        let speed = if i == robots - 1 { 3.0 } else { 0.6 + 0.1 * i as f64 };
+                        let s = 0.5 + speed * k as f64 * 1e-3;
+                        let amp = [0.0, 0.4, 0.75, 0.95, 1.2][i % 5];
+                        let off = amp * (1.7 * s + i as f64).sin() * tube.half_width(s);
+                        let p = tube.point(s) + tube.normal(s) * off;
+                        passed[i] |= tube.has_passed(&p);
+                        let active = if passed[i] { 0 } else { FLAG_ACTIVE };
+                        RobotTruth { p: [p.x, p.y], v: [speed, 0.0], active, ..Default::default() }
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The same accumulator with a projection of every active robot every step (the metrics
+    /// before the certified skips): d_t,all, violations, progress.
+    fn reference(tables: &[Vec<RobotTruth>], tube: &CurveTube, r_s: f64) -> (f64, f64, u64, Vec<RobotProgress>) {
+        let n = tables[0].len();
+        let mut progress = ProgressTracker::new(n);
+        progress.set_tube(tube.length(), tube.closed());
+        let (mut integral, mut min, mut violating) = (0.0f64, 0.0f64, 0u64);
+        for (k, t) in tables.iter().enumerate() {
+            let mut dt_all = 0.0;
+            for (i, r) in t.iter().enumerate() {
+                if r.active & FLAG_ACTIVE == 0 {
+                    progress.inactive(i, (k + 1) as f64 * 1e-3);
+                    continue;
+                }
+                let pr = tube.project_uncached(&r.p.into());
+                progress.active(i, pr.s);
+                dt_all += (pr.d_t - r_s).min(0.0);
+                violating += (pr.d_t < r_s) as u64;
+            }
+            progress.end_step();
+            integral += dt_all.abs() * 1e-3;
+            min = min.min(dt_all);
+        }
+        (integral, min, violating, progress.robots(tables.len() as f64 * 1e-3))
+    }
+
+    /// With the skips, every figure but the progress is bit for bit that of a projection every
+    /// step, and the progress within rounding; the skips did skip.
+    #[test]
+    fn skipped_projections_change_no_figure() {
+        for sc in [Scenario::paper_sim(), Scenario::robotarium()] {
+            let prep = sc.prepare().unwrap();
+            let tube = &prep.tube;
+            let r_s = sc.controller.r_s;
+            let steps = if tube.closed() { 12_000 } else { 40_000 };
+            let tables = weaving(tube, 7, steps);
+            let mut m = Metrics::new(7, r_s, 1e-3, true);
+            for t in &tables {
+                m.observe(t, tube);
+            }
+            let got = m.summary(tube, "s", "c", 1, 7, "m");
+            let (integral, min, violating, progress) = reference(&tables, tube, r_s);
+            assert!(violating > 0 && integral > 0.0, "{}: the robots never left the tube", sc.name);
+            assert_eq!(got.dt_all_integral.to_bits(), integral.to_bits(), "{}", sc.name);
+            assert_eq!(got.dt_all_min.to_bits(), min.to_bits(), "{}", sc.name);
+            assert_eq!(m.violating_steps, violating, "{}", sc.name);
+            assert_eq!(got.passed > 0, !tube.closed(), "{}", sc.name);
+            let projections = m.skips.projections();
+            assert!(projections * 3 < m.active_steps, "{}: {projections} in {} steps", sc.name, m.active_steps);
+            for (a, b) in got.progress.iter().zip(&progress) {
+                assert_eq!(a.passed_at_s, b.passed_at_s, "{}", sc.name);
+                assert!((a.progress_m - b.progress_m).abs() < 1e-9, "{}: {a:?} vs {b:?}", sc.name);
+                assert!((a.progress_m - b.progress_m).abs() <= 1e-12 * b.progress_m.abs().max(1.0));
+            }
+            // the fast robot's progress is that of its last position, not of its last projection
+            let last = &got.progress[6];
+            assert!(last.passed_at_s.is_some() || (last.progress_m - 3.0 * steps as f64 * 1e-3).abs() < 0.1);
         }
     }
 }

@@ -111,7 +111,7 @@ pub fn metrics_from_recording(rec: &Recording, prep: &Prepared, mode: &str) -> (
     for t in rec.truth.iter().skip(1) {
         m.observe(&t.robots, &prep.tube);
     }
-    let summary = m.summary(&sc.name, sc.controller.kind.as_str(), sc.seed, n, mode);
+    let summary = m.summary(&prep.tube, &sc.name, sc.controller.kind.as_str(), sc.seed, n, mode);
     (summary, m.series().map(<[f64]>::to_vec).unwrap_or_default())
 }
 

@@ -106,6 +106,7 @@ const GRID_MAX_CELLS: usize = 8_192;
 /// Most discrete local minima kept for refinement in one projection.
 const MAX_MINIMA: usize = 8;
 
+mod cert;
 mod fast;
 mod memo;
 mod projection;
@@ -114,6 +115,7 @@ mod table;
 #[cfg(test)]
 mod tests;
 
+pub use cert::CertifiedSkips;
 use spline::profile_eval;
 use spline::Seg;
 
@@ -160,6 +162,9 @@ pub struct CurveTube {
     waypoints: Vec<Vector2<f64>>,
     closed: bool,
     half_width: HalfWidth,
+    /// A lower bound of every half-width [`CurveTube::half_width`] returns, rounding included
+    /// (m; [`cert`]).
+    r_lo: f64,
     /// Spline segments, knots = their u0 plus `u_total`.
     segs: Vec<Seg>,
     knots: Vec<f64>,

@@ -60,6 +60,7 @@ impl CurveTube {
         let Chunks { ch_lo, ch_hi, ch_cx, ch_cy, ch_r } = Self::build_chunks(&tab_x, &tab_y, ds_max);
         let nch = ch_lo.len();
         let r_max = Self::max_half_width(&half_width);
+        let r_lo = Self::min_half_width_bound(&half_width);
         let sup = Self::build_super(&ch_cx, &ch_cy, &ch_r);
         let grid = Self::build_grid(&tab_x, &tab_y, r_max);
         let n_nodes = tab_u.len();
@@ -68,6 +69,7 @@ impl CurveTube {
             waypoints: pts,
             closed,
             half_width,
+            r_lo,
             segs,
             knots,
             u_total,
@@ -321,6 +323,19 @@ impl CurveTube {
     }
 
     /// Largest half-width (m): the constant, or the largest profile knot value.
+    /// A lower bound of every half-width the profile evaluates to, rounding included (m): the
+    /// least knot, less 8 ulp-widths of the largest (the smoothstep between two knots stays
+    /// between them up to a few roundings; outside the knots the profile is constant).
+    fn min_half_width_bound(half_width: &HalfWidth) -> f64 {
+        match half_width {
+            HalfWidth::Constant(r) => *r,
+            HalfWidth::Profile(k) => {
+                let lo = k.iter().map(|k| k.1).fold(f64::INFINITY, f64::min);
+                lo - 8.0 * f64::EPSILON * Self::max_half_width(half_width)
+            }
+        }
+    }
+
     fn max_half_width(half_width: &HalfWidth) -> f64 {
         match half_width {
             HalfWidth::Constant(r) => *r,
