@@ -274,6 +274,39 @@ mod tests {
         assert_eq!((first.x.to_bits(), first.y.to_bits()), (0xbfd179a6c502aaf5, 0x3fee2058ff347ce7));
     }
 
+    /// Retirement through the certified skips is the projection's `has_passed`, step by step:
+    /// robots driven along the tube and across the finishing line, one of them weaving.
+    #[test]
+    fn robots_retire_exactly_when_the_projection_says_they_passed() {
+        let prep = swarm_runtime::scenario::Scenario::paper_sim().prepare().unwrap();
+        let tube = &prep.tube;
+        let mut world = World::new(&prep);
+        let n = prep.starts.len();
+        let mut retired_at = vec![None; n];
+        for k in 0..40_000u64 {
+            world.begin_step();
+            for i in 0..n {
+                let r = world.robots()[i];
+                let pr = tube.project(&r.p);
+                // towards 1.2 m/s along the tube, robot 0 weaving across it
+                let side = if i == 0 { 0.8 * (k as f64 * 2e-3).sin() } else { 0.0 };
+                let v_c = pr.t_c * 1.2 + pr.n * side;
+                world.set_command(i, (v_c - r.v) * 2.0);
+            }
+            world.integrate(tube);
+            for (i, r) in world.robots().iter().enumerate() {
+                if retired_at[i].is_none() && tube.has_passed(&r.p) {
+                    retired_at[i] = Some(k);
+                }
+                assert_eq!(r.active, retired_at[i].is_none(), "robot {i} at step {k}");
+            }
+            if world.active_count() == 0 {
+                return;
+            }
+        }
+        panic!("not every robot passed: {retired_at:?}");
+    }
+
     #[test]
     fn noise_stream_is_standard_normal() {
         let mut s = NoiseStream::new(3, 2);

@@ -1,7 +1,9 @@
 //! A per-thread memo of the newest projections: [`CurveTube::project`] is a pure function of
-//! (tube, point), and a step projects the same true position twice (the world's finishing-line
-//! test, then the metrics' d_t). The memo returns the very value computed before for the same
-//! tube and the same bits of p, so results are bit-identical with or without it.
+//! (tube, point), and a step may project the same true position twice (the world's
+//! finishing-line test, then the metrics' d_t, when neither certificate of
+//! [`super::CertifiedSkips`] spares the projection). The memo returns the very value computed
+//! before for the same tube and the same bits of p, so results are bit-identical with or
+//! without it.
 
 use std::cell::RefCell;
 use std::sync::atomic::{AtomicU64, Ordering};
