@@ -34,6 +34,10 @@
 //! `&self` and p: the lazily filled grid cells and the per-thread memo ([`memo`]) only keep
 //! values that are pure functions of the tube (and of p), so they change no bit of a result;
 //! no randomness, no threads.
+//!
+//! [`CertifiedSkips`] answers the per-step questions of the world (has a robot passed?) and the
+//! metrics (is d_t > r_s?) from the foot of each robot's last projection when a certificate
+//! proves the projection's answer, and projects otherwise (`cert.rs`).
 
 use nalgebra::Vector2;
 use std::fmt;
