@@ -15,7 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use swarm_runtime::faults::{CommandWatchdog, FaultEvent};
 use swarm_runtime::msg::{RobotTruth, FLAG_ACTIVE};
 use swarm_runtime::scenario::Prepared;
-use swarm_runtime::tube::CurveTube;
+use swarm_runtime::tube::{CertifiedSkips, CurveTube};
 use swarm_runtime::Vector2;
 
 /// A per-robot stream of standard normal numbers with a specified algorithm: ChaCha8 (whose
@@ -84,6 +84,9 @@ pub struct World {
     /// Per robot: the commands that became visible inside the current step (realtime), in the
     /// order they did ([`World::set_command_at`]); cleared by every integration.
     switches: Vec<Vec<zoh::Switch>>,
+    /// The finishing-line test without a projection when certified not passed: the same
+    /// answers as [`CurveTube::has_passed`].
+    finish: CertifiedSkips,
 }
 
 impl World {
@@ -117,6 +120,7 @@ impl World {
             control_every: sc.timing.control_every(),
             step: 0,
             switches: vec![Vec::new(); prep.starts.len()],
+            finish: CertifiedSkips::new(prep.starts.len()),
         }
     }
 
@@ -209,12 +213,12 @@ impl World {
     pub fn integrate(&mut self, tube: &CurveTube) -> usize {
         let dt = self.dt;
         let mut retired = 0;
-        for (r, sw) in self.robots.iter_mut().zip(&mut self.switches) {
+        for (i, (r, sw)) in self.robots.iter_mut().zip(&mut self.switches).enumerate() {
             let dp = zoh::step(&mut r.p, &mut r.v, &mut r.a, sw, dt, self.dt_ns);
             sw.clear();
             // p̂ follows ṗ̂ = v + n_p; integrated exactly, so p̂ − p is a random walk of n_p·dt.
             r.p_hat += dp + r.n_p * dt;
-            if r.active && tube.has_passed(&r.p) {
+            if r.active && self.finish.has_passed(tube, i, &r.p) {
                 r.active = false;
                 r.a = Vector2::zeros();
                 retired += 1;
@@ -268,6 +272,39 @@ mod tests {
         // Pin the first value so a change of algorithm or dependency is noticed.
         let first = NoiseStream::new(1, 0).normal2();
         assert_eq!((first.x.to_bits(), first.y.to_bits()), (0xbfd179a6c502aaf5, 0x3fee2058ff347ce7));
+    }
+
+    /// Retirement through the certified skips is the projection's `has_passed`, step by step:
+    /// robots driven along the tube and across the finishing line, one of them weaving.
+    #[test]
+    fn robots_retire_exactly_when_the_projection_says_they_passed() {
+        let prep = swarm_runtime::scenario::Scenario::paper_sim().prepare().unwrap();
+        let tube = &prep.tube;
+        let mut world = World::new(&prep);
+        let n = prep.starts.len();
+        let mut retired_at = vec![None; n];
+        for k in 0..40_000u64 {
+            world.begin_step();
+            for i in 0..n {
+                let r = world.robots()[i];
+                let pr = tube.project(&r.p);
+                // towards 1.2 m/s along the tube, robot 0 weaving across it
+                let side = if i == 0 { 0.8 * (k as f64 * 2e-3).sin() } else { 0.0 };
+                let v_c = pr.t_c * 1.2 + pr.n * side;
+                world.set_command(i, (v_c - r.v) * 2.0);
+            }
+            world.integrate(tube);
+            for (i, r) in world.robots().iter().enumerate() {
+                if retired_at[i].is_none() && tube.has_passed(&r.p) {
+                    retired_at[i] = Some(k);
+                }
+                assert_eq!(r.active, retired_at[i].is_none(), "robot {i} at step {k}");
+            }
+            if world.active_count() == 0 {
+                return;
+            }
+        }
+        panic!("not every robot passed: {retired_at:?}");
     }
 
     #[test]

@@ -34,6 +34,10 @@
 //! `&self` and p: the lazily filled grid cells and the per-thread memo ([`memo`]) only keep
 //! values that are pure functions of the tube (and of p), so they change no bit of a result;
 //! no randomness, no threads.
+//!
+//! [`CertifiedSkips`] answers the per-step questions of the world (has a robot passed?) and the
+//! metrics (is d_t > r_s?) from the foot of each robot's last projection when a certificate
+//! proves the projection's answer, and projects otherwise (`cert.rs`).
 
 use nalgebra::Vector2;
 use std::fmt;
@@ -106,6 +110,7 @@ const GRID_MAX_CELLS: usize = 8_192;
 /// Most discrete local minima kept for refinement in one projection.
 const MAX_MINIMA: usize = 8;
 
+mod cert;
 mod fast;
 mod memo;
 mod projection;
@@ -114,6 +119,7 @@ mod table;
 #[cfg(test)]
 mod tests;
 
+pub use cert::CertifiedSkips;
 use spline::profile_eval;
 use spline::Seg;
 
@@ -160,6 +166,9 @@ pub struct CurveTube {
     waypoints: Vec<Vector2<f64>>,
     closed: bool,
     half_width: HalfWidth,
+    /// A lower bound of every half-width [`CurveTube::half_width`] returns, rounding included
+    /// (m; [`cert`]).
+    r_lo: f64,
     /// Spline segments, knots = their u0 plus `u_total`.
     segs: Vec<Seg>,
     knots: Vec<f64>,
