@@ -164,8 +164,8 @@ fn a_split_run_on_loopback_equals_the_simulation() {
 }
 
 /// The two hosts of a split run must run the same scenario: a world host of 3 robots and an
-/// agents host of 4 are refused at connect, both naming the scenario fingerprints (before, the
-/// run went on with mismatched swarms).
+/// agents host of 4 are refused at connect: both hosts exit non-zero, and the refusal names the
+/// scenario fingerprints (before, the run went on with mismatched swarms).
 #[test]
 fn a_split_run_of_two_scenarios_is_refused_at_connect() {
     let _ = bin_dir();
@@ -173,17 +173,7 @@ fn a_split_run_of_two_scenarios_is_refused_at_connect() {
     let ep = format!("tcp/127.0.0.1:{}", free_port());
     let (run_w, run_a) = (run_dir("mis-w"), run_dir("mis-a"));
     let common = ["--duration", "2", "--mode", "lockstep", "--zenoh-domain", &key, "--peer-timeout", "20"];
-    let spawn = |args: &[&str], out: &std::path::Path| {
-        Command::new(env!("CARGO_BIN_EXE_swarm"))
-            .args(args)
-            .args(common)
-            .arg("--out")
-            .arg(out)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
-    };
+    let spawn = |args: &[&str], out: &std::path::Path| swarm_piped(args, &common, out);
     let agents =
         spawn(&["agents", "paper-sim", "--robots", "0-1", "--count", "4", "--domain", &da, "--listen", &ep], &run_a);
     let world = spawn(

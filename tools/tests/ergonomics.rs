@@ -33,6 +33,8 @@ fn swarm_domain_is_the_default_domain_of_every_sub_command() {
         let all = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
         assert!(all.contains(&format!("`{d}`")), "{args:?} did not use SWARM_DOMAIN: {all}");
     }
+    // the monitors of a domain nobody runs in leave none of its files behind
+    support::assert_clean(&d);
 }
 
 /// Output of `swarm ARGS` run while the swarm `run` runs in `domain` (retried until the run's

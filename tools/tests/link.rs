@@ -230,4 +230,9 @@ fn a_realtime_bridge_does_not_deliver_the_lost_samples() {
     let r = json(&report);
     assert_eq!(r["link"][0]["lost"].as_u64().unwrap(), n - want.len() as u64, "{r}");
     assert_eq!(r["link"][0]["delivered"].as_u64().unwrap(), want.len() as u64, "{r}");
+    drop((node1, node2));
+    for d in [&d1, &d2] {
+        ipc::remove_domain_files(d).unwrap();
+        assert_clean(d);
+    }
 }

@@ -20,5 +20,7 @@ pub struct BwArgs {
 }
 
 pub fn run(a: BwArgs) -> anyhow::Result<()> {
-    measure(&a.service, &a.domain, Meter::Bandwidth, a.window, a.count)
+    let r = measure(&a.service, &a.domain, Meter::Bandwidth, a.window, a.count);
+    crate::launcher::external::tidy_after_monitor(&a.domain);
+    r
 }

@@ -39,8 +39,9 @@ pub struct EchoArgs {
 pub fn run(a: EchoArgs) -> anyhow::Result<()> {
     let stop = super::stop_flag()?;
     let o = EchoOptions { domain: a.domain, count: a.count, json: a.json, field: a.field };
-    echo(&a.service, &o, stop, &mut std::io::stdout().lock())?;
-    Ok(())
+    let r = echo(&a.service, &o, stop, &mut std::io::stdout().lock());
+    crate::launcher::external::tidy_after_monitor(&o.domain);
+    r.map(|_| ())
 }
 
 /// The payload a swarm service carries, from its name.

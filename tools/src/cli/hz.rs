@@ -138,7 +138,9 @@ pub fn measure(service: &str, domain: &str, meter: Meter, window: usize, count: 
 }
 
 pub fn run(a: HzArgs) -> anyhow::Result<()> {
-    measure(&a.service, &a.domain, Meter::Rate, a.window, a.count)
+    let r = measure(&a.service, &a.domain, Meter::Rate, a.window, a.count);
+    crate::launcher::external::tidy_after_monitor(&a.domain);
+    r
 }
 
 #[cfg(test)]

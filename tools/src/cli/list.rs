@@ -25,7 +25,9 @@ pub struct ListArgs {
 }
 
 pub fn run(a: ListArgs) -> anyhow::Result<()> {
-    let rows = list_services(&a.domain)?;
+    let rows = list_services(&a.domain);
+    crate::launcher::external::tidy_after_monitor(&a.domain);
+    let rows = rows?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&rows).expect("serialises"));
     } else if rows.is_empty() {

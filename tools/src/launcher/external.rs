@@ -189,6 +189,20 @@ pub fn remove_domain_files_when_empty(domain: &str, leave: Duration) -> std::io:
     Err(std::io::Error::other(format!("outside node(s) {} still in the domain; their files were left", who.join(", "))))
 }
 
+/// After a monitor (`swarm list`, `echo`, `hz`, `bw`) left `domain`: removes the files it made
+/// there when the domain has no run (no domain lock: `swarm run` and `swarm agents` take it
+/// before they create anything, and a crashed run's lock is kept for the next run to find) and
+/// nobody else lives in it; otherwise leaves everything. A monitor of an empty domain no longer
+/// leaves its directories and iceoryx2 management file behind.
+pub fn tidy_after_monitor(domain: &str) {
+    let lock = super::domain_lock::lock_path(domain);
+    let Ok(cfg) = ipc::domain_config(domain) else { return };
+    if lock.exists() || !ipc::alive_nodes(&cfg).is_ok_and(|a| a.is_empty()) || lock.exists() {
+        return;
+    }
+    let _ = ipc::remove_domain_files(domain);
+}
+
 /// What the agents reported about their inputs, one line per robot with a problem: rejected
 /// samples per stream and reason, silent streams (and when), fallback ticks; then the commands
 /// the world rejected, one line per robot.

@@ -156,17 +156,7 @@ pub fn split_lockstep_run(tag: &str, world: &[&str], agents_extra: &[&str]) -> S
     let ep = format!("tcp/127.0.0.1:{}", free_port());
     let (run_w, run_a) = (run_dir(&format!("{tag}-w")), run_dir(&format!("{tag}-a")));
     let common = ["--duration", "2", "--mode", "lockstep", "--zenoh-domain", &key];
-    let spawn = |args: Vec<&str>, out: &Path| {
-        Command::new(env!("CARGO_BIN_EXE_swarm"))
-            .args(args)
-            .args(common)
-            .arg("--out")
-            .arg(out)
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap()
-    };
+    let spawn = |args: Vec<&str>, out: &Path| swarm_piped(&args, &common, out);
     let mut a = vec!["agents", "paper-sim", "--robots", "0-1", "--count", "4", "--domain", &da, "--listen", &ep];
     a.extend(agents_extra);
     let agents = spawn(a, &run_a);
@@ -179,6 +169,19 @@ pub fn split_lockstep_run(tag: &str, world: &[&str], agents_extra: &[&str]) -> S
     assert!(world.status.success(), "world host failed:\n{}", stderr(&world));
     assert!(agents.status.success(), "agents host failed:\n{}", stderr(&agents));
     SplitRun { world, agents, run_w, run_a, dw, da }
+}
+
+/// `swarm ARGS… COMMON… --out OUT` started with its stdout and stderr piped.
+pub fn swarm_piped(args: &[&str], common: &[&str], out: &Path) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_swarm"))
+        .args(args)
+        .args(common)
+        .arg("--out")
+        .arg(out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
 }
 
 /// `swarm bridge ARGS…` started with its stdout and stderr piped.

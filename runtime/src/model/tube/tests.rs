@@ -1,16 +1,21 @@
 use super::*;
 use std::f64::consts::PI;
 
-fn v(x: f64, y: f64) -> Vector2<f64> {
+pub(super) fn v(x: f64, y: f64) -> Vector2<f64> {
     Vector2::new(x, y)
 }
 
 /// Deterministic pseudo-random numbers in [0, 1) (64-bit LCG, top 53 bits).
-struct Lcg(u64);
+pub(super) struct Lcg(pub(super) u64);
 impl Lcg {
-    fn next(&mut self) -> f64 {
+    pub(super) fn next(&mut self) -> f64 {
         self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Uniform in [a, b).
+    pub(super) fn range(&mut self, a: f64, b: f64) -> f64 {
+        a + (b - a) * self.next()
     }
 }
 
