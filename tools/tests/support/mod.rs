@@ -171,28 +171,25 @@ pub fn split_lockstep_run(tag: &str, world: &[&str], agents_extra: &[&str]) -> S
     SplitRun { world, agents, run_w, run_a, dw, da }
 }
 
-/// `swarm ARGS… COMMON… --out OUT` started with its stdout and stderr piped.
-pub fn swarm_piped(args: &[&str], common: &[&str], out: &Path) -> Child {
+/// `swarm ARGS…` started with its stdout and stderr piped.
+fn spawn_swarm<S: AsRef<std::ffi::OsStr>>(args: impl IntoIterator<Item = S>) -> Child {
     Command::new(env!("CARGO_BIN_EXE_swarm"))
         .args(args)
-        .args(common)
-        .arg("--out")
-        .arg(out)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap()
 }
 
+/// `swarm ARGS… COMMON… --out OUT` started with its stdout and stderr piped.
+pub fn swarm_piped(args: &[&str], common: &[&str], out: &Path) -> Child {
+    let tail = [std::ffi::OsStr::new("--out"), out.as_os_str()];
+    spawn_swarm(args.iter().chain(common).map(std::ffi::OsStr::new).chain(tail))
+}
+
 /// `swarm bridge ARGS…` started with its stdout and stderr piped.
 pub fn swarm_bridge(args: &[&str]) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_swarm"))
-        .arg("bridge")
-        .args(args)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap()
+    spawn_swarm(std::iter::once("bridge").chain(args.iter().copied()))
 }
 
 /// SIGTERM to a bridge started by [`swarm_bridge`]; its output once it ended (at most 20 s).
