@@ -16,6 +16,8 @@ use iceoryx2::service::port_factory::PortFactory;
 use serde::Serialize;
 use swarm_bridge::zenoh::{self, Wait};
 use swarm_runtime::ipc;
+
+use super::floor;
 use swarm_runtime::latency::Histogram;
 use swarm_runtime::msg::Command as Cmd;
 use swarm_runtime::scenario::Scenario;
@@ -69,7 +71,7 @@ pub fn run(o: &RemoteBenchOptions, stop: &AtomicBool) -> anyhow::Result<RemoteBe
     std::fs::create_dir_all(&o.out).with_context(|| format!("cannot create {}", o.out.display()))?;
     let shm_domain = format!("{}-s", o.domain);
     let shm = ipc_hop(&shm_domain, &shm_domain, o.samples);
-    clean(&shm_domain);
+    floor::clean(&shm_domain);
     let shm = Hop::of(&shm?);
     let zenoh = Hop::of(&zenoh_hop(o.samples)?);
     let bridged = Hop::of(&bridged_hop(o)?);
@@ -248,16 +250,9 @@ fn bridged_hop(o: &RemoteBenchOptions) -> anyhow::Result<Histogram> {
     })();
     end(out);
     end(inn);
-    clean(&d1);
-    clean(&d2);
+    floor::clean(&d1);
+    floor::clean(&d2);
     result
-}
-
-/// Removes the files of a domain this bench made once its nodes are gone (a warning if not).
-fn clean(domain: &str) {
-    if let Err(e) = crate::launcher::external::remove_domain_files_when_empty(domain, Duration::from_secs(3)) {
-        eprintln!("swarm bench: warning: could not remove every file of domain `{domain}`: {e}");
-    }
 }
 
 /// `paper-sim` in lock-step with every agent behind the bridge: (simulated s, wall s).

@@ -130,10 +130,16 @@ pub fn event_hop(swarm_bin: &Path, domain: &str, count: u64) -> Result<HopFloor,
     let cfg = ipc::domain_config(domain).map_err(err)?;
     let result = ping_echo(swarm_bin, domain, &cfg, count);
     // both processes' ports are gone: nothing of the domain stays behind
-    if !ipc::domain_is_busy(&cfg).unwrap_or(true) {
-        let _ = ipc::remove_domain_files(domain);
-    }
+    clean(domain);
     result
+}
+
+/// Removes the files of a domain a bench made once its nodes are gone (a warning if not).
+pub fn clean(domain: &str) {
+    let leave = std::time::Duration::from_secs(3);
+    if let Err(e) = crate::launcher::external::remove_domain_files_when_empty(domain, leave) {
+        eprintln!("swarm bench: warning: could not remove every file of domain `{domain}`: {e}");
+    }
 }
 
 fn ping_echo(
