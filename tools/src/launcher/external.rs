@@ -197,10 +197,15 @@ pub fn remove_domain_files_when_empty(domain: &str, leave: Duration) -> std::io:
 pub fn tidy_after_monitor(domain: &str) {
     let lock = super::domain_lock::lock_path(domain);
     let Ok(cfg) = ipc::domain_config(domain) else { return };
-    if lock.exists() || !ipc::alive_nodes(&cfg).is_ok_and(|a| a.is_empty()) || lock.exists() {
+    if lock.exists() || !ipc::alive_nodes(&cfg).is_ok_and(|a| a.is_empty()) {
         return;
     }
-    let _ = ipc::remove_domain_files(domain);
+    // once more just before: a run that took the lock during the look at the nodes is left alone
+    // (its children create their nodes only after its preflight; a run locking between this look
+    // and the removal below is not excluded)
+    if !lock.exists() {
+        let _ = ipc::remove_domain_files(domain);
+    }
 }
 
 /// What the agents reported about their inputs, one line per robot with a problem: rejected
