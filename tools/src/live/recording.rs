@@ -81,6 +81,12 @@ impl SceneRecorder {
         }
     }
 
+    /// Whether a truth sample of `sample_time_ns` is drawn ([`Self::truth`] writes nothing for
+    /// the others).
+    pub fn due(&self, sample_time_ns: u64) -> bool {
+        sample_time_ns >= self.next_ns
+    }
+
     /// Writes the scene and plot values of truth `t` when one is due; `log_ns` is its log time.
     pub fn truth<W: Write + Seek>(
         &mut self,
@@ -88,7 +94,7 @@ impl SceneRecorder {
         t: &Truth,
         log_ns: u64,
     ) -> Result<(), mcap::McapError> {
-        if t.header.sample_time_ns < self.next_ns {
+        if !self.due(t.header.sample_time_ns) {
             return Ok(());
         }
         self.next_ns = t.header.sample_time_ns + SCENE_EVERY_NS;

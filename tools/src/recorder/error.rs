@@ -26,6 +26,9 @@ pub enum RecordError {
     /// The recorder did not finish the file.
     #[error("{} has no summary section (the recorder did not finish it; was it killed?)", path.display())]
     NoSummary { path: PathBuf },
+    /// A truth sample's wire form that does not decode (its robot count is wrong).
+    #[error("a truth sample's wire form does not decode as {}", swarm_runtime::schema::TRUTH.name)]
+    BadTruth,
     /// A channel that is no topic of the contract.
     #[error("{}unknown channel {topic}", path.as_ref().map(|p| format!("{}: ", p.display())).unwrap_or_default())]
     UnknownChannel { path: Option<PathBuf>, topic: String },

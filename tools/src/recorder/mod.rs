@@ -15,7 +15,8 @@
 //! Keeping up: every queue it drains is latest-value with safe overflow, so the recorder never
 //! blocks a publisher. One thread drains the shared-memory queues (in realtime every
 //! [`REALTIME_DRAIN`]; the per-step queues hold 64 ms) into a queue of [`WRITE_QUEUE_S`] of the
-//! run's traffic, copying each sample out; a writer thread writes the file (Foxglove view, chunk
+//! run's traffic, copying each sample out (a truth sample in its wire form, the valid robots
+//! only) and handing them over in batches; a writer thread writes the file (Foxglove view, chunk
 //! compression, flushes), in realtime at a lowered CPU priority, so a writer held up by a busy
 //! machine or a slow disk does not let the shared-memory queues overflow. In lockstep the world
 //! waits for the drain thread's progress reports ([`swarm_runtime::ipc::RecorderGate`]) and a

@@ -19,7 +19,8 @@ use iceoryx2::prelude::ServiceName;
 use swarm_runtime::ipc::{self, services, Message, TopicPublisher, TopicSubscriber};
 use swarm_runtime::launch::stats::{NodeStats, RecorderStats};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
-use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, RecorderProgress, Truth};
+use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, RecorderProgress, RobotTruth, Truth};
+use swarm_runtime::schema;
 use swarm_runtime::scenario::Scenario;
 
 use super::{McapRecorder, RecordError, Topic, FLUSH_EVERY, REALTIME_DRAIN, REALTIME_NICE, RECORD_FILE, WRITE_QUEUE_S};
@@ -63,9 +64,11 @@ fn drain<T: Message>(
     Ok(n)
 }
 
-/// A sample copied out of shared memory for the writer thread (the large ones boxed).
+/// A sample copied out of shared memory for the writer thread: a truth sample in its wire form
+/// (the valid robots only, what the recording holds: not the whole 128-robot table), the
+/// neighbours boxed.
 enum Owned {
-    Truth(Box<Truth>),
+    Truth(Header, Vec<u8>),
     Odometry(usize, Odometry),
     Neighbors(usize, Box<Neighbors>),
     Command(usize, Command),
@@ -78,35 +81,85 @@ struct Written {
     lost: AtomicU64,
 }
 
-/// The receiving side's end of the queue to the writer thread. Lock-step: a full queue blocks
-/// the receiver (it then reports no progress, so the world waits: nothing is lost). Realtime: a
-/// full queue (the writer more than [`WRITE_QUEUE_S`] behind) drops the sample, which the writer
-/// then counts as lost from the gap in the publisher's sequence numbers.
+/// Samples handed to the writer thread at once: the drain thread sends its samples in batches
+/// of at most this many, a full batch at once and a partly filled one at the end of the first
+/// pass [`REALTIME_DRAIN`] after the last batch went, so that the writer is woken once a batch,
+/// not once a sample (in lock-step, a pass every control tick, once in several ticks).
+const BATCH: usize = 1024;
+
+/// The receiving side's end of the queue to the writer thread, filling one batch at a time.
+/// Lock-step: a full queue blocks the receiver (it then reports no progress, so the world waits:
+/// nothing is lost). Realtime: a full queue (the writer more than [`WRITE_QUEUE_S`] behind) drops
+/// the batch, which the writer then counts as lost from the gaps in the publishers' sequence
+/// numbers.
 struct ToWriter {
-    tx: SyncSender<Owned>,
+    tx: SyncSender<Vec<Owned>>,
     block: bool,
+    batch: Vec<Owned>,
+    /// When the last batch went (CLOCK_MONOTONIC ns).
+    sent_ns: u64,
 }
 
 impl ToWriter {
-    fn send(&self, s: Owned) -> anyhow::Result<()> {
+    fn new(tx: SyncSender<Vec<Owned>>, block: bool) -> Self {
+        ToWriter { tx, block, batch: Vec::with_capacity(BATCH), sent_ns: ipc::monotonic_ns() }
+    }
+
+    /// The end of a drain pass: the batch so far goes if the last one went [`REALTIME_DRAIN`]
+    /// ago or more.
+    fn pass_done(&mut self, now_ns: u64) -> anyhow::Result<()> {
+        if now_ns.saturating_sub(self.sent_ns) >= REALTIME_DRAIN.as_nanos() as u64 {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Adds `s` to the batch; a full batch goes to the writer.
+    fn send(&mut self, s: Owned) -> anyhow::Result<()> {
+        self.batch.push(s);
+        if self.batch.len() >= BATCH {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Hands the batch so far to the writer (the end of a drain pass).
+    fn flush(&mut self) -> anyhow::Result<()> {
+        if self.batch.is_empty() {
+            return Ok(());
+        }
+        self.sent_ns = ipc::monotonic_ns();
+        let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
         let gone = || anyhow!("the recorder's writer thread stopped");
         if self.block {
-            return self.tx.send(s).map_err(|_| gone());
+            return self.tx.send(batch).map_err(|_| gone());
         }
-        match self.tx.try_send(s) {
+        match self.tx.try_send(batch) {
             Ok(()) | Err(TrySendError::Full(_)) => Ok(()),
             Err(TrySendError::Disconnected(_)) => Err(gone()),
         }
     }
 }
 
-/// Queue length for [`WRITE_QUEUE_S`] of the run's traffic: per physics step one truth, one
-/// odometry and one neighbours sample per robot, and the commands of the control ticks.
+/// Queue length (samples) for [`WRITE_QUEUE_S`] of the run's traffic: per physics step one
+/// truth, one odometry and one neighbours sample per robot, and the commands of the control
+/// ticks.
 fn queue_len(sc: &Scenario) -> usize {
     let steps = (WRITE_QUEUE_S / sc.timing.physics_dt_s).ceil().max(1.0) as usize;
     let ticks = (WRITE_QUEUE_S / sc.timing.control_period_s).ceil().max(1.0) as usize;
     steps * (1 + 2 * sc.robots) + ticks * sc.robots
 }
+
+/// Batches the writer's queue holds: [`queue_len`] samples in full batches, and one partly
+/// filled batch for each [`REALTIME_DRAIN`] of [`WRITE_QUEUE_S`] (at most one goes that often),
+/// so that it holds at least [`WRITE_QUEUE_S`] of the run's traffic.
+fn queue_batches(sc: &Scenario) -> usize {
+    let passes = (WRITE_QUEUE_S / REALTIME_DRAIN.as_secs_f64()).ceil() as usize;
+    queue_len(sc).div_ceil(BATCH) + passes
+}
+
+/// Bytes of a truth sample's wire form before its robot table.
+const TRUTH_WIRE_HEAD: usize = std::mem::offset_of!(Truth, robots);
 
 /// The writer thread: writes every queued sample into the MCAP file, ends and flushes a chunk
 /// every [`FLUSH_EVERY`], until the receiving side hangs up; returns the recorder to finish.
@@ -115,7 +168,7 @@ fn queue_len(sc: &Scenario) -> usize {
 /// the draining of the shared-memory queues).
 fn spawn_writer(
     mut rec: FileRecorder,
-    rx: Receiver<Owned>,
+    rx: Receiver<Vec<Owned>>,
     written: Arc<Written>,
     nice: bool,
 ) -> std::io::Result<JoinHandle<anyhow::Result<FileRecorder>>> {
@@ -125,12 +178,14 @@ fn spawn_writer(
             unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, REALTIME_NICE) };
         }
         let mut next_flush = ipc::monotonic_ns() + FLUSH_EVERY.as_nanos() as u64;
-        let mut since_count = 0u32;
+        let mut since_count = 0usize;
         loop {
             match rx.recv_timeout(FLUSH_EVERY) {
-                Ok(s) => {
-                    write_owned(&mut rec, &s)?;
-                    since_count += 1;
+                Ok(batch) => {
+                    for s in &batch {
+                        write_owned(&mut rec, s)?;
+                    }
+                    since_count += batch.len();
                 }
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => break,
@@ -153,7 +208,7 @@ fn spawn_writer(
 
 fn write_owned(rec: &mut FileRecorder, s: &Owned) -> Result<(), RecordError> {
     match s {
-        Owned::Truth(t) => rec.write(Topic::Truth, t.as_ref()),
+        Owned::Truth(h, wire) => rec.write_truth_wire(h, wire),
         Owned::Odometry(i, m) => rec.write(Topic::Odometry(*i), m),
         Owned::Neighbors(i, m) => rec.write(Topic::Neighbors(*i), m.as_ref()),
         Owned::Command(i, m) => rec.write(Topic::Command(*i), m),
@@ -176,15 +231,15 @@ pub fn run_recorder(args: &ChildArgs) -> anyhow::Result<()> {
     let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
     rec.set_log_anchor(crate::live::unix_ns_at(t0));
     let written = Arc::new(Written::default());
-    let (tx, rx) = mpsc::sync_channel(queue_len(&sc));
+    let (tx, rx) = mpsc::sync_channel(queue_batches(&sc));
     let writer = spawn_writer(rec, rx, written.clone(), !args.lockstep)
         .map_err(|e| anyhow!("cannot start the recorder's writer thread: {e}"))?;
     let started = ipc::monotonic_ns();
     let mut stats = ProcessStats::new("recorder", NodeStats::Recorder(RecorderStats::default()));
     let timeout = if args.lockstep { ipc::STOP_POLL } else { REALTIME_DRAIN };
     let mut passes = Passes::default();
-    let to = ToWriter { tx, block: args.lockstep };
-    let received = ports.record_until(stop, timeout, &to, &written, &mut stats, &mut passes);
+    let mut to = ToWriter::new(tx, args.lockstep);
+    let received = ports.record_until(stop, timeout, &mut to, &written, &mut stats, &mut passes);
     drop(to); // the writer writes what is queued, then ends
     let rec = match writer.join() {
         Ok(r) => r.map_err(|e| on_file(e, &path))?,
@@ -219,7 +274,7 @@ impl Ports {
         &self,
         stop: &AtomicBool,
         timeout: Duration,
-        to: &ToWriter,
+        to: &mut ToWriter,
         written: &Written,
         stats: &mut ProcessStats,
         p: &mut Passes,
@@ -249,18 +304,20 @@ impl Ports {
                 p.reported = p.newest_truth;
             }
             if stopping {
-                return Ok(());
+                return to.flush();
             }
         }
     }
 
     /// One pass over every queue; returns how many samples it took.
-    fn pass(&self, to: &ToWriter, p: &mut Passes) -> anyhow::Result<u64> {
+    fn pass(&self, to: &mut ToWriter, p: &mut Passes) -> anyhow::Result<u64> {
         // truth first: a report for its newest sample time covers everything published before
         let newest = &mut p.newest_truth;
         let mut got = drain(self.truth.subscriber(), |t| {
             *newest = Some(t.header.sample_time_ns);
-            to.send(Owned::Truth(Box::new(*t)))
+            let mut wire = Vec::with_capacity(TRUTH_WIRE_HEAD + t.count as usize * size_of::<RobotTruth>());
+            schema::encode_truth(t, &mut wire);
+            to.send(Owned::Truth(t.header, wire))
         })?;
         p.truth_backlog_max = p.truth_backlog_max.max(got);
         for i in 0..self.odom.len() {
@@ -268,6 +325,7 @@ impl Ports {
             got += drain(self.nbrs[i].subscriber(), |m: &Neighbors| to.send(Owned::Neighbors(i, Box::new(*m))))?;
             got += drain(self.cmds[i].subscriber(), |m: &Command| to.send(Owned::Command(i, *m)))?;
         }
+        to.pass_done(ipc::monotonic_ns())?;
         Ok(got)
     }
 }
@@ -336,28 +394,53 @@ mod tests {
     }
 
     #[test]
-    fn realtime_drops_when_the_writer_is_behind_lockstep_waits() {
+    fn the_writer_queue_holds_half_a_second_in_batches() {
+        let mut sc = Scenario::paper_sim();
+        sc.robots = 10;
+        // 10 750 samples in full batches, and the partial batch of each of 50 drain periods
+        assert_eq!(queue_batches(&sc), 10_750usize.div_ceil(BATCH) + 50);
+    }
+
+    fn seqs(rx: &mpsc::Receiver<Vec<Owned>>) -> Vec<Vec<u64>> {
+        let seq = |s: &Owned| if let Owned::Odometry(_, o) = s { o.header.seq } else { 99 };
+        rx.try_iter().map(|b| b.iter().map(seq).collect()).collect()
+    }
+
+    #[test]
+    fn samples_go_in_batches_realtime_drops_when_the_writer_is_behind_lockstep_waits() {
         let (tx, rx) = mpsc::sync_channel(2);
-        let rt = ToWriter { tx, block: false };
-        for k in 0..5 {
-            rt.send(odom(k)).unwrap(); // the 3rd to 5th find the queue full: dropped, no error
+        let mut rt = ToWriter::new(tx, false);
+        rt.send(odom(0)).unwrap();
+        rt.send(odom(1)).unwrap();
+        assert!(seqs(&rx).is_empty(), "nothing goes before the pass ends or the batch is full");
+        rt.pass_done(rt.sent_ns + REALTIME_DRAIN.as_nanos() as u64 - 1).unwrap();
+        assert!(seqs(&rx).is_empty(), "a pass soon after the last batch keeps its samples");
+        rt.pass_done(rt.sent_ns + REALTIME_DRAIN.as_nanos() as u64).unwrap();
+        rt.flush().unwrap(); // an empty batch is not sent
+        assert_eq!(seqs(&rx), [vec![0, 1]]);
+        for k in 2..2 + 3 * BATCH as u64 {
+            rt.send(odom(k)).unwrap(); // the 3rd full batch finds the queue full: dropped, no error
         }
-        let seqs: Vec<u64> =
-            rx.try_iter().map(|s| if let Owned::Odometry(_, o) = s { o.header.seq } else { 99 }).collect();
-        assert_eq!(seqs, [0, 1], "the writer sees a gap: 3 lost");
+        let got = seqs(&rx);
+        assert_eq!(got.len(), 2, "{got:?}");
+        assert_eq!(got[0], (2..2 + BATCH as u64).collect::<Vec<_>>());
+        assert_eq!(got[1][0], 2 + BATCH as u64, "the writer sees a gap after it: a batch lost");
 
         let (tx, rx) = mpsc::sync_channel(1);
-        let ls = ToWriter { tx, block: true };
-        let reader = std::thread::spawn(move || rx.iter().count());
-        for k in 0..100 {
-            ls.send(odom(k)).unwrap(); // blocks until the writer took the previous one
+        let mut ls = ToWriter::new(tx, true);
+        let reader = std::thread::spawn(move || rx.iter().map(|b| b.len()).sum::<usize>());
+        for k in 0..10 * BATCH as u64 + 3 {
+            ls.send(odom(k)).unwrap(); // blocks until the writer took the previous batch
         }
+        ls.flush().unwrap();
         drop(ls);
-        assert_eq!(reader.join().unwrap(), 100, "lock-step loses nothing");
+        assert_eq!(reader.join().unwrap(), 10 * BATCH + 3, "lock-step loses nothing");
 
         let (tx, rx) = mpsc::sync_channel(1);
         drop(rx);
-        let err = ToWriter { tx, block: false }.send(odom(0)).unwrap_err();
+        let mut gone = ToWriter::new(tx, false);
+        gone.send(odom(0)).unwrap();
+        let err = gone.flush().unwrap_err();
         assert!(err.to_string().contains("writer thread stopped"), "{err}");
     }
 }

@@ -203,6 +203,20 @@ impl<W: Write + Seek> McapRecorder<W> {
         self.write_bytes(topic, v.header(), schema::as_bytes(v))
     }
 
+    /// Records one truth sample given in its wire form (`wire`, [`schema::encode_truth`]; `h` its
+    /// header): what [`Self::write`] records of the sample, without the whole sample at hand. It
+    /// is decoded only when the Foxglove scene draws it.
+    pub fn write_truth_wire(&mut self, h: &Header, wire: &[u8]) -> Result<(), RecordError> {
+        if let Some(scene) = self.scene.as_mut() {
+            if scene.due(h.sample_time_ns) {
+                let t = schema::decode_truth(wire).ok_or(RecordError::BadTruth)?;
+                let log = self.log_anchor_ns + h.sample_time_ns;
+                scene.truth(&mut self.writer, &t, log).map_err(mcap_err("writing the scene"))?;
+            }
+        }
+        self.write_bytes(Topic::Truth, h, wire)
+    }
+
     /// Ends the current chunk and hands it, and everything before it, to the file: a recorder
     /// killed later leaves all of it readable (see [`super::repair`]).
     pub fn flush(&mut self) -> Result<(), RecordError> {
