@@ -157,3 +157,33 @@ fn claim_c_lemma2_velocity_variance_ratio() {
         assert!((ratio / expected - 1.0).abs() < 0.15, "N = {n}: ratio {ratio} vs Lemma 2 {expected}");
     }
 }
+
+/// Beyond the paper (README, "Reproducing the paper" (d)): a narrowing to a half-width of 0.5 m
+/// (`examples/scenarios/narrowing.toml`, no noise, 60 s). `original` passes it safely; `robust`
+/// jams at its entrance, safe but never through, and without its cohesion term u4 it passes.
+/// A finding, pinned so that a change of the controllers that alters it updates the README.
+#[test]
+fn finding_the_cohesion_term_jams_robust_at_a_narrowing() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/scenarios/narrowing.toml");
+    let base = Scenario::load(path).unwrap();
+    let run = |kind: ControllerKind, u4: bool| {
+        let mut sc = base.clone();
+        sc.controller.kind = kind;
+        sc.controller.terms.u4 = u4;
+        sc.noise.enabled = false;
+        sim::run(&sc.prepare().unwrap(), None, false).unwrap().0
+    };
+    let original = run(ControllerKind::Original, false);
+    let robust = run(ControllerKind::Robust, true);
+    let robust_no_u4 = run(ControllerKind::Robust, false);
+    for (what, s) in [("original", &original), ("robust", &robust), ("robust without u4", &robust_no_u4)] {
+        eprintln!("{what}: passed {}, median progress {:.3}, collisions {}", s.passed, s.median_progress_fraction, s.collisions);
+        assert_eq!(s.collisions, 0, "{what} collided");
+        assert_eq!(s.dt_all_min, 0.0, "{what} touched the boundary");
+    }
+    assert_eq!(original.passed, 6, "original passes the narrowing");
+    assert_eq!(robust_no_u4.passed, 6, "robust without u4 passes the narrowing");
+    assert_eq!(robust.passed, 0, "robust jams");
+    // the narrowing begins at s = 10 m of the 26 m tube: the jam is at its entrance
+    assert!(robust.median_progress_fraction < 0.55, "robust got {:.3} of the way", robust.median_progress_fraction);
+}

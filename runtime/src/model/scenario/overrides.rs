@@ -13,6 +13,24 @@ use super::{err, Scenario, ScenarioError};
 /// How deep `base = …` may chain before it counts as a cycle.
 const MAX_BASE_DEPTH: usize = 8;
 
+/// Fields of which a scenario sets one: (table, one field, the other). An override that sets
+/// one of them replaces the other as well (`half_width_profile` over a base with `half_width`
+/// makes the tube's width that profile), instead of leaving both set.
+const ALTERNATIVES: [(&str, &str, &str); 1] = [("tube", "half_width", "half_width_profile")];
+
+/// Removes from `root` the alternative of every field that the override `over` sets.
+fn drop_alternatives(root: &mut Value, over: &toml::Table) {
+    for (table, a, b) in ALTERNATIVES {
+        let Some(Value::Table(set)) = over.get(table) else { continue };
+        let Some(Value::Table(base)) = root.get_mut(table) else { continue };
+        for (field, other) in [(a, b), (b, a)] {
+            if set.contains_key(field) && !set.contains_key(other) {
+                base.remove(other);
+            }
+        }
+    }
+}
+
 /// One `key=value` assignment: a dotted path and a TOML value.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Assignment {
@@ -63,6 +81,13 @@ impl Scenario {
         let mut root = Value::try_from(&*self).map_err(|e| err("scenario", e.to_string()))?;
         let mut out = self.clone();
         for a in sets {
+            if let Some((table, field)) = a.key.split_once('.') {
+                let over = toml::Table::from_iter([(
+                    table.to_string(),
+                    Value::Table(toml::Table::from_iter([(field.to_string(), a.value.clone())])),
+                )]);
+                drop_alternatives(&mut root, &over);
+            }
             set_path(&mut root, &a.key, a.value.clone())?;
             out = from_value(root.clone(), &a.key)?;
         }
@@ -71,7 +96,8 @@ impl Scenario {
     }
 
     /// Parses a scenario file's text; a file with `base = "NAME-OR-PATH"` starts from that
-    /// scenario and overrides what it lists (tables merge key by key, other values replace).
+    /// scenario and overrides what it lists (tables merge key by key, other values replace; a
+    /// field that has an alternative replaces it, see [`ALTERNATIVES`]).
     pub fn from_toml_with_base(text: &str, origin: &str) -> Result<Self, ScenarioError> {
         resolve(text, origin, 0)
     }
@@ -95,6 +121,7 @@ fn resolve(text: &str, origin: &str, depth: usize) -> Result<Scenario, ScenarioE
     let mut root = Value::try_from(&base_sc).map_err(|e| err(origin, e.to_string()))?;
     let mut overlay = table.clone();
     overlay.remove("base");
+    drop_alternatives(&mut root, &overlay);
     merge(&mut root, Value::Table(overlay));
     from_value(root, origin)
 }
@@ -181,6 +208,27 @@ mod tests {
         assert_eq!(sc.controller.kind, super::super::ControllerKind::Original);
         sc.apply_sets(&[set("controller.k_v=5")]).unwrap();
         assert_eq!(sc.controller.k_v, 5.0);
+    }
+
+    #[test]
+    fn a_half_width_profile_replaces_the_bases_half_width_and_back() {
+        let profile = "[[0.0, 1.0], [10.0, 1.0], [13.0, 0.5], [16.0, 0.5], [19.0, 1.0], [27.0, 1.0]]";
+        let text = format!("base = \"paper-sim\"\n[tube]\nhalf_width_profile = {profile}\n");
+        let sc = Scenario::from_toml_with_base(&text, "narrowing.toml").unwrap();
+        assert_eq!(sc.tube.half_width, None);
+        assert_eq!(sc.tube.half_width_profile.as_ref().map(Vec::len), Some(6));
+        sc.prepare().unwrap();
+
+        let mut set_sc = Scenario::paper_sim();
+        set_sc.apply_sets(&[set(&format!("tube.half_width_profile={profile}"))]).unwrap();
+        assert_eq!(set_sc, sc, "--set does what the partial file does");
+        set_sc.apply_sets(&[set("tube.half_width=0.8")]).unwrap();
+        assert_eq!((set_sc.tube.half_width, set_sc.tube.half_width_profile.is_none()), (Some(0.8), true));
+
+        // a file that sets both is still refused, naming the tube
+        let both = format!("{text}half_width = 1.0\n");
+        let e = Scenario::from_toml_with_base(&both, "x.toml").unwrap().prepare().unwrap_err();
+        assert!(e.to_string().contains("not both"), "{e}");
     }
 
     #[test]
