@@ -123,7 +123,8 @@ impl ToWriter {
         Ok(())
     }
 
-    /// Hands the batch so far to the writer (the end of a drain pass).
+    /// Hands the batch so far to the writer (a full batch, a due one at a pass's end, the last
+    /// one at the stop).
     fn flush(&mut self) -> anyhow::Result<()> {
         if self.batch.is_empty() {
             return Ok(());
