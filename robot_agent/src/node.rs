@@ -55,7 +55,8 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
     if args.lockstep {
         lockstep(&ports, &mut agent, &mut m, &sc, stop)?;
     } else {
-        realtime(&ports, &mut agent, &mut m, t0, (period_ns, sc.timing.dt_ns()))?;
+        let lead_ns = timer_lead_ns(sc.timing.dt_ns(), i, sc.robots);
+        realtime(&ports, &mut agent, &mut m, t0, (period_ns, sc.timing.dt_ns(), lead_ns))?;
     }
     let wall = (ipc::monotonic_ns() - started) as f64 * 1e-9;
     m.finish(&agent, &args.run_dir, launch::cpu_since(loop_cpu))?;
@@ -301,21 +302,30 @@ fn ingest_after<T: Stream>(sub: &TopicSubscriber<T>, agent: &mut Agent, clock: C
     }
 }
 
-/// Realtime: paced on the control grid from the common start `t0`, half a physics step early
-/// (docs/MODEL.md §5.1); at each wake-up, for tick k·T: wait (until 2 physics steps after the tick) for
-/// the neighbours computed from the world's state of that tick, then act on the newest valid
-/// inputs.
+/// How far (ns) robot `robot`'s realtime timer runs ahead of its control ticks, in a swarm of
+/// `robots`: the agents' wake-ups are spread evenly over the middle half of the physics step
+/// before each tick, dt/4 + robot·(dt/2)/robots, robot 0 last (docs/MODEL.md §5.1). Each agent is
+/// then asleep on its neighbours before the world publishes the state they come from; its
+/// timer's wake-up falls between two of the world's (and the sensor's), and not at the same
+/// instant as the other agents' (which would take the cores in turn, the last ones close to the
+/// tick).
+pub fn timer_lead_ns(dt_ns: u64, robot: usize, robots: usize) -> u64 {
+    let robots = robots.max(1) as u64;
+    let robot = (robot as u64).min(robots - 1);
+    dt_ns / 4 + robot * (dt_ns / 2) / robots
+}
+
+/// Realtime: paced on the control grid from the common start `t0`, `lead_ns` early
+/// ([`timer_lead_ns`]); at each wake-up, for tick k·T: wait (until 2 physics steps after the
+/// tick) for the neighbours computed from the world's state of that tick, then act on the newest
+/// valid inputs.
 fn realtime(
     io: &Ports,
     agent: &mut Agent,
     m: &mut Meter,
     t0: u64,
-    (period_ns, dt_ns): (u64, u64),
+    (period_ns, dt_ns, lead_ns): (u64, u64, u64),
 ) -> anyhow::Result<()> {
-    // the agent's grid runs half a physics step ahead of the world's: it is asleep on its
-    // neighbours before the world publishes the state they come from, and its timer's wake-up
-    // falls between two of the world's (and the sensor's), never competing with them for the CPU
-    let lead_ns = dt_ns / 2;
     let start = t0.checked_sub(lead_ns).context("the start time lies before the agent's lead")?;
     let mut pacer = Pacer::new(start, Duration::from_nanos(period_ns))?.with_policy(LatePolicy::Skip);
     let mut jitter_sum = 0u64;
@@ -436,8 +446,25 @@ fn ns(s: f64) -> u64 {
 
 #[cfg(test)]
 mod tests {
+    use super::timer_lead_ns;
     use crate::inputs::Rejection;
     use swarm_runtime::node::stats::StreamCounters;
+
+    #[test]
+    fn the_agents_timers_spread_over_the_middle_half_of_the_step_before_the_tick() {
+        let dt = 1_000_000;
+        let leads: Vec<u64> = (0..10).map(|i| timer_lead_ns(dt, i, 10)).collect();
+        assert_eq!(leads[0], 250_000);
+        assert_eq!(leads[9], 700_000);
+        assert!(leads.windows(2).all(|w| w[1] - w[0] == 50_000), "{leads:?}");
+        for n in [1, 2, 6, 128] {
+            for i in 0..n {
+                let l = timer_lead_ns(dt, i, n);
+                assert!((dt / 4..3 * dt / 4).contains(&l), "robot {i} of {n}: {l}");
+            }
+        }
+        assert_eq!(timer_lead_ns(dt, 0, 1), 250_000);
+    }
 
     #[test]
     fn statistics_name_rejections_as_the_guard_does() {
