@@ -264,11 +264,50 @@ pub fn child_stats(run_dir: &Path, name: &str) -> serde_json::Value {
 }
 
 /// A directory under the system's temporary directory for this test process and `tag`,
-/// created if needed (kept: several tests of the process may share it).
+/// created if needed (kept while the process lives: several of its tests may share it; removed
+/// when it exits, see [`remove_temp_dirs_at_exit`]).
 pub fn temp_dir(tag: &str) -> PathBuf {
+    remove_temp_dirs_at_exit();
     let d = temp_path(tag);
     std::fs::create_dir_all(&d).unwrap();
     d
+}
+
+/// Once per test process: removes the temporary directories that test processes no longer
+/// alive left behind (killed, or from before this clean-up existed), and has this process's
+/// removed when it exits (`atexit`: after the test harness's last test, passed or failed).
+fn remove_temp_dirs_at_exit() {
+    static ONCE: OnceLock<()> = OnceLock::new();
+    ONCE.get_or_init(|| {
+        for (path, pid) in temp_dirs() {
+            // SAFETY: kill(2) with signal 0 only checks whether the process exists.
+            if pid != std::process::id() && unsafe { libc::kill(pid as i32, 0) } != 0 {
+                let _ = std::fs::remove_dir_all(path);
+            }
+        }
+        extern "C" fn remove_own() {
+            for (path, pid) in temp_dirs() {
+                if pid == std::process::id() {
+                    let _ = std::fs::remove_dir_all(path);
+                }
+            }
+        }
+        // SAFETY: registers a plain function without arguments, run by exit(3).
+        unsafe { libc::atexit(remove_own) };
+    });
+}
+
+/// The test processes' temporary directories (`swarm-tmp-<pid>-<tag>`) with their pids.
+fn temp_dirs() -> Vec<(PathBuf, u32)> {
+    let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) else { return Vec::new() };
+    entries
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().into_string().ok()?;
+            let pid = name.strip_prefix("swarm-tmp-")?.split('-').next()?.parse().ok()?;
+            Some((e.path(), pid))
+        })
+        .collect()
 }
 
 /// Like [`temp_dir`], emptied first.
