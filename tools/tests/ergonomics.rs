@@ -67,7 +67,7 @@ fn hz_bw_and_echo_field_read_a_running_swarm() {
     support::bin_dir();
     let domain = support::domain("hz");
     let out = support::run_dir("hz");
-    let run_err = std::env::temp_dir().join(format!("swarm-test-{}-hz.stderr", std::process::id()));
+    let run_err = support::temp_file("hz.stderr");
     let mut run = swarm()
         .args(["run", "--robots", "2", "--duration", "60", "--no-record", "--domain", &domain, "--out"])
         .arg(&out)

@@ -177,7 +177,10 @@ fn finding_the_cohesion_term_jams_robust_at_a_narrowing() {
     let robust = run(ControllerKind::Robust, true);
     let robust_no_u4 = run(ControllerKind::Robust, false);
     for (what, s) in [("original", &original), ("robust", &robust), ("robust without u4", &robust_no_u4)] {
-        eprintln!("{what}: passed {}, median progress {:.3}, collisions {}", s.passed, s.median_progress_fraction, s.collisions);
+        eprintln!(
+            "{what}: passed {}, median progress {:.3}, collisions {}",
+            s.passed, s.median_progress_fraction, s.collisions
+        );
         assert_eq!(s.collisions, 0, "{what} collided");
         assert_eq!(s.dt_all_min, 0.0, "{what} touched the boundary");
     }

@@ -95,12 +95,16 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
     let done = |finished: usize, _| pb.set_position(finished as u64);
     let (rows, failure) = if a.processes {
         let ls = lockstep(&a, &sweep)?;
-        ls.check(&jobs)?;
-        let stop = super::stop_flag()?;
+        // its temporary directory goes only if empty: a failed run's directory stays
+        let tidy = |ls: &Lockstep| {
+            if !ls.keep {
+                let _ = std::fs::remove_dir(&ls.dir);
+            }
+        };
+        let checked = ls.check(&jobs).map_err(anyhow::Error::from).and_then(|()| super::stop_flag());
+        let stop = checked.inspect_err(|_| tidy(&ls))?;
         let out = execute(&jobs, threads, &|k, p| ls.run(k, p, stop), &done);
-        if !ls.keep {
-            let _ = std::fs::remove_dir(&ls.dir); // only if empty: a failed run's directory stays
-        }
+        tidy(&ls);
         super::exit::quiet_on_closed_stdout(); // every child is reaped
         finished(out, &jobs)
     } else {

@@ -20,8 +20,8 @@ use swarm_runtime::ipc::{self, services, Message, TopicPublisher, TopicSubscribe
 use swarm_runtime::launch::stats::{NodeStats, RecorderStats};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
 use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, RecorderProgress, RobotTruth, Truth};
-use swarm_runtime::schema;
 use swarm_runtime::scenario::Scenario;
+use swarm_runtime::schema;
 
 use super::{McapRecorder, RecordError, Topic, FLUSH_EVERY, REALTIME_DRAIN, REALTIME_NICE, RECORD_FILE, WRITE_QUEUE_S};
 

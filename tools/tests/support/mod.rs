@@ -273,22 +273,23 @@ pub fn temp_dir(tag: &str) -> PathBuf {
     d
 }
 
-/// Once per test process: removes the temporary directories that test processes no longer
-/// alive left behind (killed, or from before this clean-up existed), and has this process's
-/// removed when it exits (`atexit`: after the test harness's last test, passed or failed).
-fn remove_temp_dirs_at_exit() {
+/// Once per test process: removes the temporary directories and files that test processes no
+/// longer alive left behind (killed, or from before this clean-up existed), and has this
+/// process's removed when it exits (`atexit`: after the test harness's last test, passed or
+/// failed). Covers [`temp_dir`], [`fresh_dir`], [`run_dir`] and [`temp_file`].
+pub fn remove_temp_dirs_at_exit() {
     static ONCE: OnceLock<()> = OnceLock::new();
     ONCE.get_or_init(|| {
-        for (path, pid) in temp_dirs() {
+        for (path, pid) in temp_entries() {
             // SAFETY: kill(2) with signal 0 only checks whether the process exists.
             if pid != std::process::id() && unsafe { libc::kill(pid as i32, 0) } != 0 {
-                let _ = std::fs::remove_dir_all(path);
+                remove_entry(&path);
             }
         }
         extern "C" fn remove_own() {
-            for (path, pid) in temp_dirs() {
+            for (path, pid) in temp_entries() {
                 if pid == std::process::id() {
-                    let _ = std::fs::remove_dir_all(path);
+                    remove_entry(&path);
                 }
             }
         }
@@ -297,17 +298,30 @@ fn remove_temp_dirs_at_exit() {
     });
 }
 
-/// The test processes' temporary directories (`swarm-tmp-<pid>-<tag>`) with their pids.
-fn temp_dirs() -> Vec<(PathBuf, u32)> {
+fn remove_entry(path: &Path) {
+    let _ = if path.is_dir() { std::fs::remove_dir_all(path) } else { std::fs::remove_file(path) };
+}
+
+/// The test processes' temporary entries (`swarm-tmp-<pid>-<tag>`, `swarm-test-<pid>-<tag>`)
+/// with their pids.
+fn temp_entries() -> Vec<(PathBuf, u32)> {
     let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) else { return Vec::new() };
     entries
         .flatten()
         .filter_map(|e| {
             let name = e.file_name().into_string().ok()?;
-            let pid = name.strip_prefix("swarm-tmp-")?.split('-').next()?.parse().ok()?;
+            let rest = name.strip_prefix("swarm-tmp-").or_else(|| name.strip_prefix("swarm-test-"))?;
+            let pid = rest.split('-').next()?.parse().ok()?;
             Some((e.path(), pid))
         })
         .collect()
+}
+
+/// A file path under the system's temporary directory for this test process and `tag`
+/// (removed when the process exits).
+pub fn temp_file(tag: &str) -> PathBuf {
+    remove_temp_dirs_at_exit();
+    std::env::temp_dir().join(format!("swarm-test-{}-{tag}", std::process::id()))
 }
 
 /// Like [`temp_dir`], emptied first.
@@ -359,8 +373,9 @@ pub fn domain(tag: &str) -> String {
     format!("t{}-{:08x}", std::process::id(), h as u32)
 }
 
-/// A fresh run directory.
+/// A fresh run directory (removed when the test process exits).
 pub fn run_dir(tag: &str) -> PathBuf {
+    remove_temp_dirs_at_exit();
     let d = std::env::temp_dir().join(format!("swarm-test-{}-{tag}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     d
