@@ -189,13 +189,28 @@ fn cmdline(pid: u32) -> String {
 
 /// Starts a split run, kills the agents host's bridge mid-run, and waits for both hosts: the world host finishes (status 0), the agents host fails
 /// naming its bridge. Returns the world host's run directory and its events.
-fn kill_the_agents_bridge(h: &Hosts, tag: &str, mode: &str, duration: &str) -> (Output, Output, serde_json::Value) {
-    let s = split(h, tag, mode, duration);
+fn kill_the_agents_bridge(h: &Hosts, tag: &str, mode: &str, duration: &str) -> (Output, String, serde_json::Value) {
+    let mut s = split(h, tag, mode, duration);
+    let agents_stderr = read_lines(s.agents.stderr.take().expect("piped stderr"));
     let t = Instant::now();
     let run_json = s.run_a.join("run.json");
     while !std::fs::read_to_string(&run_json).is_ok_and(|t| t.contains("\"running\"")) {
         assert!(t.elapsed() < Duration::from_secs(120), "the world host never started");
         std::thread::sleep(Duration::from_millis(50));
+    }
+    // the agents host learns the start from its bridge, after the world host: a bridge killed
+    // before that fails the start instead (a different failure), so wait for its agents to start
+    loop {
+        match agents_stderr.lines.recv_timeout(Duration::from_millis(100)) {
+            Ok(l) if l.starts_with("swarm agents: started") => break,
+            Ok(_) => {}
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                assert!(t.elapsed() < Duration::from_secs(120), "the agents host never started its agents")
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                panic!("swarm agents ended before its agents started:\n{}", agents_stderr.all())
+            }
+        }
     }
     // Lock-step runs as fast as the machine allows and ends once every robot passed: the world
     // is frozen (SIGSTOP) while the bridge is killed, so the kill always comes mid-run however
@@ -221,12 +236,14 @@ fn kill_the_agents_bridge(h: &Hosts, tag: &str, mode: &str, duration: &str) -> (
     }
     let w = wait_child(s.world, Duration::from_secs(300), "the world host's run");
     let a = wait_child(s.agents, Duration::from_secs(120), "swarm agents");
+    let a_err = agents_stderr.all();
     assert!(w.status.success(), "the world host's run must finish:\n{}", text(&w.stderr));
-    assert_eq!(a.status.code(), Some(1), "the agents host must fail:\n{}", text(&a.stderr));
-    let e = text(&a.stderr);
-    assert!(e.contains("the bridge was killed by signal 9 during the run") && e.contains("fallback"), "{e}");
-    for (who, o) in [("world", &w), ("agents", &a)] {
-        let e = text(&o.stderr);
+    assert_eq!(a.status.code(), Some(1), "the agents host must fail:\n{a_err}");
+    assert!(
+        a_err.contains("the bridge was killed by signal 9 during the run") && a_err.contains("fallback"),
+        "{a_err}"
+    );
+    for (who, e) in [("world", text(&w.stderr)), ("agents", a_err.clone())] {
         assert!(!e.contains("could not remove every file") && !e.contains("panicked"), "{who}: {e}");
     }
     let we = text(&w.stderr);
@@ -234,7 +251,34 @@ fn kill_the_agents_bridge(h: &Hosts, tag: &str, mode: &str, duration: &str) -> (
     let log = std::fs::read_to_string(s.run_a.join("logs/bridge.log")).unwrap();
     assert!(log.contains("stopped answering"), "the world host's bridge must name the lost peer:\n{log}");
     let ev = json(&s.run_a.join("events.json"));
-    (w, a, ev)
+    (w, a_err, ev)
+}
+
+/// A child's output read line by line as it comes: each line on `lines`, all of it by `all`.
+struct Lines {
+    lines: std::sync::mpsc::Receiver<String>,
+    reader: std::cell::RefCell<Option<std::thread::JoinHandle<String>>>,
+}
+
+impl Lines {
+    /// Everything read, once the pipe closed (the child ended).
+    fn all(&self) -> String {
+        self.reader.borrow_mut().take().map(|r| r.join().unwrap()).unwrap_or_default()
+    }
+}
+
+fn read_lines(pipe: impl std::io::Read + Send + 'static) -> Lines {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        let mut all = String::new();
+        for line in std::io::BufRead::lines(std::io::BufReader::new(pipe)).map_while(Result::ok) {
+            all.push_str(&line);
+            all.push('\n');
+            let _ = tx.send(line);
+        }
+        all
+    });
+    Lines { lines: rx, reader: std::cell::RefCell::new(Some(reader)) }
 }
 
 fn has_event(ev: &serde_json::Value, robot: usize, kind: &str) -> bool {
