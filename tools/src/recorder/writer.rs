@@ -171,35 +171,30 @@ impl<W: Write + Seek> McapRecorder<W> {
         self.writer.write_to_known_channel(&header, bytes).map_err(mcap_err("writing a message"))
     }
 
-    /// Hands a sample to the Foxglove view channels.
-    fn view(&mut self, topic: Topic, v: &dyn std::any::Any) -> Result<(), RecordError> {
-        use swarm_runtime::msg::{Command, Odometry, Truth};
-        let Some(scene) = self.scene.as_mut() else { return Ok(()) };
+    /// Hands an odometry or command sample to the Foxglove view channels (a truth sample goes
+    /// through [`Self::write_truth_wire`]).
+    fn view(&mut self, topic: Topic, v: &dyn std::any::Any) {
+        use swarm_runtime::msg::{Command, Odometry};
+        let Some(scene) = self.scene.as_mut() else { return };
         match topic {
-            Topic::Truth => {
-                let t = v.downcast_ref::<Truth>().expect("truth on the truth channel");
-                let log = self.log_anchor_ns + t.header.sample_time_ns;
-                scene.truth(&mut self.writer, t, log).map_err(mcap_err("writing the scene"))?;
-            }
             Topic::Odometry(i) => scene.odometry(i, v.downcast_ref::<Odometry>().expect("odometry")),
             Topic::Command(i) => scene.command(i, v.downcast_ref::<Command>().expect("command")),
-            Topic::Neighbors(_) => {}
+            Topic::Truth | Topic::Neighbors(_) => {}
         }
-        Ok(())
     }
 
     /// Records one sample of `topic` (a truth sample in its compact wire form, the others as
     /// their bytes).
     pub fn write<T: Message>(&mut self, topic: Topic, v: &T) -> Result<(), RecordError> {
-        self.view(topic, v as &dyn std::any::Any)?;
         if let Some(t) = (v as &dyn std::any::Any).downcast_ref::<swarm_runtime::msg::Truth>() {
             let mut buf = std::mem::take(&mut self.scratch);
             buf.clear();
             schema::encode_truth(t, &mut buf);
-            let r = self.write_bytes(topic, v.header(), &buf);
+            let r = self.write_truth_wire(v.header(), &buf);
             self.scratch = buf;
             return r;
         }
+        self.view(topic, v as &dyn std::any::Any);
         self.write_bytes(topic, v.header(), schema::as_bytes(v))
     }
 

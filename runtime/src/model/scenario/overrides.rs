@@ -18,14 +18,28 @@ const MAX_BASE_DEPTH: usize = 8;
 /// makes the tube's width that profile), instead of leaving both set.
 const ALTERNATIVES: [(&str, &str, &str); 1] = [("tube", "half_width", "half_width_profile")];
 
-/// Removes from `root` the alternative of every field that the override `over` sets.
+/// Removes from `root` the alternative of `table.field` (if it has one): an override sets it.
+fn drop_alternative(root: &mut Value, table: &str, field: &str) {
+    for (t, a, b) in ALTERNATIVES.into_iter().filter(|(t, ..)| *t == table) {
+        let other = match field {
+            f if f == a => b,
+            f if f == b => a,
+            _ => continue,
+        };
+        if let Some(Value::Table(base)) = root.get_mut(t) {
+            base.remove(other);
+        }
+    }
+}
+
+/// Removes from `root` the alternative of every field that the override `over` sets (unless it
+/// sets both: then the scenario is refused as it reads).
 fn drop_alternatives(root: &mut Value, over: &toml::Table) {
     for (table, a, b) in ALTERNATIVES {
         let Some(Value::Table(set)) = over.get(table) else { continue };
-        let Some(Value::Table(base)) = root.get_mut(table) else { continue };
         for (field, other) in [(a, b), (b, a)] {
             if set.contains_key(field) && !set.contains_key(other) {
-                base.remove(other);
+                drop_alternative(root, table, field);
             }
         }
     }
@@ -82,11 +96,7 @@ impl Scenario {
         let mut out = self.clone();
         for a in sets {
             if let Some((table, field)) = a.key.split_once('.') {
-                let over = toml::Table::from_iter([(
-                    table.to_string(),
-                    Value::Table(toml::Table::from_iter([(field.to_string(), a.value.clone())])),
-                )]);
-                drop_alternatives(&mut root, &over);
+                drop_alternative(&mut root, table, field);
             }
             set_path(&mut root, &a.key, a.value.clone())?;
             out = from_value(root.clone(), &a.key)?;
