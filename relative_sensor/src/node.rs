@@ -9,6 +9,7 @@ use swarm_runtime::ipc;
 use swarm_runtime::latency::{ProcessLatency, WakeJitter};
 use swarm_runtime::launch::stats::{NodeStats, SensorStats};
 use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
+use swarm_runtime::model::Stepping;
 use swarm_runtime::scenario::Scenario;
 
 use crate::task::Sensor;
@@ -23,7 +24,7 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
     let cfg = args.ipc_config()?;
     let node = ipc::create_node(&cfg, "relative_sensor")?;
     let truth_sub = ipc::truth_subscriber(&node)?;
-    let mut sensor = Sensor::new(&sc, args.lockstep);
+    let mut sensor = Sensor::new(&sc, Stepping::from_lockstep(args.lockstep));
     // robots whose neighbours are external are skipped (the outside sensor owns their service)
     let pubs = (0..n)
         .map(|i| sensor.serves(i).then(|| ipc::neighbors_publisher(&node, i)).transpose())

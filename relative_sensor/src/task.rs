@@ -10,6 +10,7 @@
 //! the delay has nothing old enough yet, so the agent still learns that the tick has passed.
 
 use swarm_runtime::faults::{FaultCounters, SensorFaults};
+use swarm_runtime::model::Stepping;
 use swarm_runtime::msg::{Header, Neighbors, RobotTruth};
 use swarm_runtime::scenario::{RobotTopic, Scenario};
 
@@ -34,7 +35,8 @@ pub struct Sensor {
 impl Sensor {
     /// The sensor of scenario `sc` (already validated) in lock-step or realtime mode. It serves
     /// every robot whose neighbour stream is not external.
-    pub fn new(sc: &Scenario, lockstep: bool) -> Self {
+    pub fn new(sc: &Scenario, stepping: Stepping) -> Self {
+        let lockstep = stepping.is_lockstep();
         let n = sc.robots;
         let dt_ns = sc.timing.dt_ns();
         Self {
@@ -45,7 +47,7 @@ impl Sensor {
             served: (0..n).map(|i| !sc.is_external(RobotTopic::Neighbors, i)).collect(),
             last_t: None,
             lockstep,
-            control_period_ns: (dt_ns * sc.timing.control_every()).max(1),
+            control_period_ns: sc.timing.control_period_ns().max(1),
             end_ns: sc.total_steps() * dt_ns,
         }
     }
@@ -125,7 +127,7 @@ mod tests {
     }
 
     fn period(sc: &Scenario) -> u64 {
-        sc.timing.dt_ns() * sc.timing.control_every()
+        sc.timing.control_period_ns()
     }
 
     fn collect(s: &mut Sensor, t: u64, tab: &[RobotTruth]) -> Vec<(usize, Neighbors)> {
@@ -139,7 +141,7 @@ mod tests {
         let sc = scenario(|_| {});
         let tab = table(&sc);
         for lockstep in [false, true] {
-            let mut s = Sensor::new(&sc, lockstep);
+            let mut s = Sensor::new(&sc, Stepping::from_lockstep(lockstep));
             let t = 3 * period(&sc);
             let got = collect(&mut s, t, &tab);
             assert_eq!(got.iter().map(|g| g.0).collect::<Vec<_>>(), (0..sc.robots).collect::<Vec<_>>());
@@ -163,8 +165,8 @@ mod tests {
         let end = sc.total_steps() * dt;
         let tab = table(&sc);
 
-        let mut rt = Sensor::new(&sc, false);
-        let mut ls = Sensor::new(&sc, true);
+        let mut rt = Sensor::new(&sc, Stepping::Realtime);
+        let mut ls = Sensor::new(&sc, Stepping::Lockstep);
         for s in [&rt, &ls] {
             assert!(s.accepts(0) && s.accepts(p));
         }
@@ -184,7 +186,7 @@ mod tests {
         let sc = scenario(|sc| {
             sc.set_source(RobotTopic::Neighbors, 1, Source::External);
         });
-        let mut s = Sensor::new(&sc, true);
+        let mut s = Sensor::new(&sc, Stepping::Lockstep);
         assert!(s.serves(0) && !s.serves(1) && !s.serves(sc.robots));
         let got = collect(&mut s, 0, &table(&sc));
         assert!(got.iter().all(|g| g.0 != 1));
@@ -196,9 +198,9 @@ mod tests {
         let sc = scenario(|sc| sc.faults.sensor_dropout = 1.0);
         let tab = table(&sc);
         let t = 5 * period(&sc);
-        let got = collect(&mut Sensor::new(&sc, false), t, &tab);
+        let got = collect(&mut Sensor::new(&sc, Stepping::Realtime), t, &tab);
         assert!(got.is_empty(), "{got:?}");
-        let mut ls = Sensor::new(&sc, true);
+        let mut ls = Sensor::new(&sc, Stepping::Lockstep);
         let got = collect(&mut ls, t, &tab);
         assert_eq!(got.len(), sc.robots);
         for (i, nb) in &got {
@@ -215,7 +217,7 @@ mod tests {
         let sc = scenario(|sc| sc.faults.sensor_delay_s = 2.0 * sc.timing.control_period_s);
         assert_eq!(SensorFaults::new(&sc.faults, sc.seed, &sc.timing).delay_ns(), 2 * p);
         for lockstep in [false, true] {
-            let mut s = Sensor::new(&sc, lockstep);
+            let mut s = Sensor::new(&sc, Stepping::from_lockstep(lockstep));
             let tables: Vec<Vec<RobotTruth>> = (0..4)
                 .map(|k| {
                     let mut t = table(&sc);
@@ -256,7 +258,7 @@ mod tests {
         let sc = scenario(|sc| sc.faults.neighbor_noise_p_m = 0.1);
         let mut tab = table(&sc);
         tab[0].active = 0;
-        let mut s = Sensor::new(&sc, true);
+        let mut s = Sensor::new(&sc, Stepping::Lockstep);
         let got = collect(&mut s, 0, &tab);
         assert_eq!(got.len(), sc.robots);
         assert_eq!(got[0].1.count, 0);

@@ -36,9 +36,9 @@
 use std::collections::BTreeMap;
 
 use nalgebra::Vector2;
+use swarm_runtime::model::counters::StreamCounters;
 use swarm_runtime::msg::Message;
 use swarm_runtime::msg::{Neighbors, Odometry, NEIGHBOR_CAPACITY};
-use swarm_runtime::node::stats::StreamCounters;
 
 use crate::controller::ControlOutput;
 use crate::terms::TermValues;

@@ -12,17 +12,15 @@ use swarm_runtime::ipc::{self, IpcError, LatePolicy, Message, Pacer, PubSubFacto
 use swarm_runtime::latency::{ProcessLatency, WakeJitter};
 use swarm_runtime::launch::stats::{AgentStats, NodeStats};
 use swarm_runtime::launch::{self, ChildArgs, InputPids, ProcessStats};
+use swarm_runtime::model::Stepping;
 use swarm_runtime::msg::{Command, Neighbors, Odometry, FLAG_NO_COMMAND};
 use swarm_runtime::scenario::{RobotTopic, Scenario};
 
-use crate::task::Agent;
+use crate::task::{Agent, WaitAction, Wake};
 
 /// Lock-step: the wait for a simulated stream, which always comes (the world is the clock;
 /// the wait still ends on a stop request).
 const NO_DEADLINE: Duration = Duration::from_secs(24 * 3600);
-
-/// Lock-step: how often a wait for an outside stream checks that the stream's publisher lives.
-const LIVENESS_EVERY: Duration = Duration::from_millis(20);
 
 /// Runs robot `args.robot`'s agent until the run ends or a stop is requested, then writes its
 /// statistics and latency files.
@@ -49,14 +47,13 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
     let _inbox = (!args.standalone).then(launch::ControlInbox::spawn);
     let loop_cpu = launch::cpu_times();
     let started = ipc::monotonic_ns();
-    let period_ns = ns(sc.timing.control_period_s);
-    let mut agent = Agent::new(&prep, i, args.lockstep);
+    let period_ns = sc.timing.control_period_ns();
+    let mut agent = Agent::new(&prep, i, Stepping::from_lockstep(args.lockstep));
     let mut m = Meter::new(&name, period_ns, !args.standalone);
     if args.lockstep {
-        lockstep(&ports, &mut agent, &mut m, &sc, stop)?;
+        lockstep(&ports, &mut agent, &mut m, stop)?;
     } else {
-        let lead_ns = timer_lead_ns(sc.timing.dt_ns(), i, sc.robots);
-        realtime(&ports, &mut agent, &mut m, t0, (period_ns, sc.timing.dt_ns(), lead_ns))?;
+        realtime(&ports, &mut agent, &mut m, t0, period_ns)?;
     }
     let wall = (ipc::monotonic_ns() - started) as f64 * 1e-9;
     m.finish(&agent, &args.run_dir, launch::cpu_since(loop_cpu))?;
@@ -157,39 +154,30 @@ fn act(agent: &mut Agent, t: u64, cmd: &TopicPublisher<Command>, m: &mut Meter) 
 }
 
 /// Lock-step, event driven: a control tick starts when either stream brings a valid sample of a
-/// new tick time t; then each stream gets until its deadline to deliver what tick t needs.
-fn lockstep(io: &Ports, agent: &mut Agent, m: &mut Meter, sc: &Scenario, stop: &AtomicBool) -> anyhow::Result<()> {
-    let i = agent.robot();
-    let waits = Waits {
-        timeout: Duration::from_secs_f64(sc.timing.lockstep_input_timeout_s),
-        external_odometry: sc.is_external(RobotTopic::Odometry, i),
-        external_neighbors: sc.is_external(RobotTopic::Neighbors, i),
-    };
+/// new tick time t ([`Agent::pending_tick`]); then each stream is waited for as the agent says
+/// ([`wait_for`]).
+fn lockstep(io: &Ports, agent: &mut Agent, m: &mut Meter, stop: &AtomicBool) -> anyhow::Result<()> {
     // A tick's simulated odometry is published before the truth its neighbours are computed
     // from, so an agent fed by the world and the relative sensor sleeps on its neighbours alone:
     // one wake-up per tick instead of two (the odometry's wake-ups are only consumed). With an
     // outside stream either stream may start a tick (or be lost), so it wakes on both.
-    let simulated = !waits.external_odometry && !waits.external_neighbors;
+    let simulated = !agent.is_outside(RobotTopic::Odometry) && !agent.is_outside(RobotTopic::Neighbors);
     let waitset = ipc::AnyWaitSet::new()?;
     let any_input = match simulated {
         true => waitset.attach(&[io.nbr.listener()])?,
         false => waitset.attach(&[io.odom.listener(), io.nbr.listener()])?,
     };
-    // the world's clock as this agent knows it: its simulated streams, read again before each
-    // sample of an outside stream is judged (see `ingest_after`)
-    let odom_clock = |agent: &mut Agent| if waits.external_odometry { Ok(0) } else { ingest(&io.odom, agent) };
-    let nbr_clock = |agent: &mut Agent| if waits.external_neighbors { Ok(0) } else { ingest(&io.nbr, agent) };
     while !stop.load(Ordering::SeqCst) {
         any_input.wait(ipc::STOP_POLL)?;
         let woke = ipc::monotonic_ns();
         if simulated {
             io.odom.wait(Duration::ZERO)?; // the odometry's wake-ups nobody slept on
         }
-        m.stats.received += waits.ingest(&io.odom, agent, &nbr_clock)? + waits.ingest(&io.nbr, agent, &odom_clock)?;
+        m.stats.received += io.ingest(&io.odom, agent)? + io.ingest(&io.nbr, agent)?;
         m.announce(agent);
         let Some(t) = agent.pending_tick() else { continue };
-        let (n_o, stop_o) = waits.input(&io.odom, agent, t, &nbr_clock)?;
-        let (n_n, stop_n) = waits.input(&io.nbr, agent, t, &odom_clock)?;
+        let (n_o, stop_o) = wait_for(io, &io.odom, agent, t)?;
+        let (n_n, stop_n) = wait_for(io, &io.nbr, agent, t)?;
         m.stats.received += n_o + n_n;
         if stop_o || stop_n {
             break;
@@ -202,94 +190,51 @@ fn lockstep(io: &Ports, agent: &mut Agent, m: &mut Meter, sc: &Scenario, stop: &
     Ok(())
 }
 
-/// How long a lock-step tick waits for each input stream: a simulated one until it comes (the
-/// world is the clock); an outside one (a real sensor may die or hang) up to
-/// `lockstep_input_timeout_s`, and only while it has a living publisher (a lost stream is not
-/// waited for until a publisher is back). A living but silent one is waited for at every tick:
-/// its resumption could not be told from a slow sample otherwise (docs/CONTRACT.md).
-struct Waits {
-    timeout: Duration,
-    external_odometry: bool,
-    external_neighbors: bool,
+/// Lock-step: waits for what tick `t` needs of `sub`'s stream, as the agent says
+/// ([`Agent::begin_wait`], [`Agent::waited`]; an outside stream found without a living
+/// publisher is marked lost there, its `stream_lost` event going to the launcher with the tick's
+/// command). Returns the samples received and whether a stop was requested.
+fn wait_for<T: Stream>(io: &Ports, sub: &TopicSubscriber<T>, agent: &mut Agent, t: u64) -> anyhow::Result<(u64, bool)> {
+    let (w, mut next) = agent.begin_wait(T::TOPIC, t, || sub.publisher_alive());
+    let began = std::time::Instant::now();
+    let mut got = 0;
+    while let WaitAction::Wait { for_ns } = next {
+        let timeout = for_ns.map_or(NO_DEADLINE, Duration::from_nanos);
+        let (n, stopped) = wait_input(io, sub, agent, t, timeout)?;
+        got += n;
+        if stopped {
+            return Ok((got, true));
+        }
+        next = agent.waited(&w, began.elapsed().as_nanos() as u64, || sub.publisher_alive());
+    }
+    Ok((got, false))
 }
 
-impl Waits {
-    /// Waits for what tick `t` needs of `sub`'s stream. An outside stream found without a living
-    /// publisher is marked lost (its `stream_lost` event goes to the launcher with the tick's
-    /// command). Returns the samples received and whether a stop was requested.
-    /// `clock` reads the agent's other input stream if it is simulated ([`Waits::ingest`]).
-    fn input<T: Stream>(
-        &self,
-        sub: &TopicSubscriber<T>,
-        agent: &mut Agent,
-        t: u64,
-        clock: Clock,
-    ) -> anyhow::Result<(u64, bool)> {
-        if !self.is_external::<T>() {
-            return wait_input(sub, agent, t, NO_DEADLINE, None);
-        }
-        // lost and still without a living publisher: take what is there, no wait
-        let gone = agent.is_lost(T::TOPIC) && !sub.publisher_alive();
-        let timeout = if gone { Duration::ZERO } else { self.timeout };
-        let began = std::time::Instant::now();
-        let mut got = 0;
-        loop {
-            let left = timeout.saturating_sub(began.elapsed());
-            let (n, stopped) = wait_input(sub, agent, t, left.min(LIVENESS_EVERY), Some(clock))?;
-            got += n;
-            if stopped || T::ready(agent, t) {
-                return Ok((got, stopped));
-            }
-            if !sub.publisher_alive() {
-                agent.stream_lost(T::TOPIC, t);
-                return Ok((got, false));
-            }
-            if began.elapsed() >= timeout {
-                if !timeout.is_zero() {
-                    agent.input_timed_out(T::TOPIC);
-                }
-                return Ok((got, false));
-            }
-        }
-    }
-
-    /// Is `T`'s stream an outside one?
-    fn is_external<T: Stream>(&self) -> bool {
-        match T::TOPIC {
-            RobotTopic::Odometry => self.external_odometry,
-            _ => self.external_neighbors,
-        }
-    }
-
-    /// Offers every newly received sample of `sub`'s stream: an outside one through
-    /// [`ingest_after`] with `clock`, a simulated one as it comes.
-    fn ingest<T: Stream>(&self, sub: &TopicSubscriber<T>, agent: &mut Agent, clock: Clock) -> Result<u64, IpcError> {
-        if self.is_external::<T>() {
-            ingest_after(sub, agent, clock)
-        } else {
-            ingest(sub, agent)
+impl Ports {
+    /// Offers every newly received sample of `sub`'s stream; in lock-step an outside stream's
+    /// each after the agent's simulated stream was read ([`Agent::clock_stream`],
+    /// [`ingest_after`]). Returns how many samples of both streams were received.
+    fn ingest<T: Stream>(&self, sub: &TopicSubscriber<T>, agent: &mut Agent) -> Result<u64, IpcError> {
+        match agent.clock_stream(T::TOPIC) {
+            None => ingest(sub, agent),
+            Some(RobotTopic::Odometry) => ingest_after(sub, agent, &self.odom),
+            Some(_) => ingest_after(sub, agent, &self.nbr),
         }
     }
 }
 
-/// Reads the agent's simulated input stream (none: 0), the clock an outside stream's samples are
-/// judged against in lock-step.
-type Clock<'c> = &'c dyn Fn(&mut Agent) -> Result<u64, IpcError>;
-
-/// Lock-step, an outside stream: each of its samples is offered after `clock` has read the
-/// agent's simulated stream, so the stamp window (`Agent::horizon_ns`) is measured from the
-/// world's clock as it was when the sample arrived, not as it was when a preempted agent last
-/// looked. The world publishes a step's odometry before its truth, and an outside sensor answers
-/// the truth, so its sample of tick t never finds the agent without the odometry of t — which
-/// matters once the robot passed: the world no longer waits for its agent and may be ticks
-/// ahead of it. (An outside odometry stream is judged against the simulated neighbours, which
-/// the relative sensor publishes after the truth: that clock may lag by the sensor's latency.)
-/// Returns how many samples of both streams were received.
-fn ingest_after<T: Stream>(sub: &TopicSubscriber<T>, agent: &mut Agent, clock: Clock) -> Result<u64, IpcError> {
+/// Each sample of `sub` offered after `clock`'s new samples were (the agent's simulated
+/// stream, the world's clock as the agent knows it). Returns how many samples of both streams
+/// were received.
+fn ingest_after<T: Stream, C: Stream>(
+    sub: &TopicSubscriber<T>,
+    agent: &mut Agent,
+    clock: &TopicSubscriber<C>,
+) -> Result<u64, IpcError> {
     let mut ticked = 0;
     let mut failed = None;
     let n = sub.drain(|s| {
-        match clock(agent) {
+        match ingest(clock, agent) {
             Ok(k) => ticked += k,
             Err(e) => drop(failed.get_or_insert(e)),
         }
@@ -302,57 +247,35 @@ fn ingest_after<T: Stream>(sub: &TopicSubscriber<T>, agent: &mut Agent, clock: C
     }
 }
 
-/// How far (ns) robot `robot`'s realtime timer runs ahead of its control ticks, in a swarm of
-/// `robots`: the agents' wake-ups are spread evenly over the middle half of the physics step
-/// before each tick, dt/4 + robot·(dt/2)/robots, robot 0 last (docs/MODEL.md §5.1). Each agent is
-/// then asleep on its neighbours before the world publishes the state they come from; its
-/// timer's wake-up falls between two of the world's (and the sensor's), and not at the same
-/// instant as the other agents' (which would take the cores in turn, the last ones close to the
-/// tick).
-pub fn timer_lead_ns(dt_ns: u64, robot: usize, robots: usize) -> u64 {
-    let robots = robots.max(1) as u64;
-    let robot = (robot as u64).min(robots - 1);
-    dt_ns / 4 + robot * (dt_ns / 2) / robots
-}
-
-/// Realtime: paced on the control grid from the common start `t0`, `lead_ns` early
-/// ([`timer_lead_ns`]); at each wake-up, for tick k·T: wait (until 2 physics steps after the
-/// tick) for the neighbours computed from the world's state of that tick, then act on the newest
-/// valid inputs.
-fn realtime(
-    io: &Ports,
-    agent: &mut Agent,
-    m: &mut Meter,
-    t0: u64,
-    (period_ns, dt_ns, lead_ns): (u64, u64, u64),
-) -> anyhow::Result<()> {
-    let start = t0.checked_sub(lead_ns).context("the start time lies before the agent's lead")?;
+/// Realtime: paced on the control grid from the common start `t0`, the agent's timer lead
+/// early ([`Agent::timer_lead_ns`]); at each wake-up for tick k·T it does what the agent says
+/// ([`Agent::on_timer`]): nothing, act at once, or wait for the neighbours of the tick, read the
+/// odometry and act on the newest valid inputs.
+fn realtime(io: &Ports, agent: &mut Agent, m: &mut Meter, t0: u64, period_ns: u64) -> anyhow::Result<()> {
+    let start = t0.checked_sub(agent.timer_lead_ns()).context("the start time lies before the agent's lead")?;
     let mut pacer = Pacer::new(start, Duration::from_nanos(period_ns))?.with_policy(LatePolicy::Skip);
     let mut jitter_sum = 0u64;
     while let Some(tick) = pacer.wait_next() {
         let t = tick.index * period_ns;
-        // a tick at or past the end has no world step: the agent idles until it is stopped
-        if !agent.in_run(t) {
+        let wake = agent.on_timer(t);
+        if wake == Wake::Idle {
             continue;
         }
         jitter_sum += tick.jitter_ns;
         m.wake.hist.record_ns(tick.jitter_ns);
-        // a stalled agent does not even read its inputs
-        if !agent.is_stalled(t) {
-            // the stamp window is measured from the clock at each read: an agent woken late or
-            // preempted on a loaded machine reads the world's newer samples, not the future
-            let clock = |agent: &mut Agent| agent.set_clock(t.max(ipc::monotonic_ns().saturating_sub(t0)));
+        if let Wake::Read { for_ns } = wake {
+            // the agent's clock at each read (the stamp window is measured from it)
+            let since_start = || ipc::monotonic_ns().saturating_sub(t0);
             let mut got = 0;
-            let wait = Duration::from_nanos(lead_ns + 2 * dt_ns);
-            let w = ipc::wait_until_all(&[io.nbr.listener()], wait, |_| {
-                clock(agent);
+            let w = ipc::wait_until_all(&[io.nbr.listener()], Duration::from_nanos(for_ns), |_| {
+                agent.on_time(since_start());
                 got += ingest(&io.nbr, agent)?;
-                Ok(<Neighbors as Stream>::ready(agent, t))
+                Ok(agent.ready(RobotTopic::Neighbors, t))
             })?;
             if w.stopped {
                 break;
             }
-            clock(agent);
+            agent.on_time(since_start());
             m.stats.received += got + ingest(&io.odom, agent)?;
         }
         act(agent, t, &io.cmd, m)?;
@@ -374,11 +297,10 @@ fn put_pacing(m: &mut Meter, pacer: &Pacer, jitter_sum: u64) {
     m.skipped_ticks = pacer.skipped();
 }
 
-/// An input stream of the agent: how its samples reach the task and when a tick has them.
+/// An input stream of the agent: how its samples reach the task.
 trait Stream: Message {
     const TOPIC: RobotTopic;
     fn offer(agent: &mut Agent, s: &Self);
-    fn ready(agent: &Agent, t_ns: u64) -> bool;
 }
 
 impl Stream for Odometry {
@@ -386,18 +308,12 @@ impl Stream for Odometry {
     fn offer(agent: &mut Agent, s: &Self) {
         agent.offer_odometry(s)
     }
-    fn ready(agent: &Agent, t_ns: u64) -> bool {
-        agent.odometry_ready(t_ns)
-    }
 }
 
 impl Stream for Neighbors {
     const TOPIC: RobotTopic = RobotTopic::Neighbors;
     fn offer(agent: &mut Agent, s: &Self) {
         agent.offer_neighbors(s)
-    }
-    fn ready(agent: &Agent, t_ns: u64) -> bool {
-        agent.neighbors_ready(t_ns)
     }
 }
 
@@ -419,52 +335,27 @@ fn count_strangers<T: Stream>(sub: &TopicSubscriber<T>, agent: &mut Agent) {
 }
 
 /// Waits until `sub`'s stream has delivered what tick `t` needs (or a rejected sample), for at
-/// most `timeout` (a silent stream gets the full time, so a slow publisher is never skipped for
-/// being slow); an outside stream's samples are judged against `clock` ([`ingest_after`]).
-/// Returns the samples received and whether a stop was requested meanwhile.
+/// most `timeout`, offering its samples as they come ([`Ports::ingest`]). Returns the samples
+/// received and whether a stop was requested meanwhile.
 fn wait_input<T: Stream>(
+    io: &Ports,
     sub: &TopicSubscriber<T>,
     agent: &mut Agent,
     t: u64,
     timeout: Duration,
-    clock: Option<Clock>,
 ) -> anyhow::Result<(u64, bool)> {
     let mut got = 0;
     let w = ipc::wait_until_all(&[sub.listener()], timeout, |_| {
-        got += match clock {
-            Some(clock) => ingest_after(sub, agent, clock)?,
-            None => ingest(sub, agent)?,
-        };
-        Ok(T::ready(agent, t))
+        got += io.ingest(sub, agent)?;
+        Ok(agent.ready(T::TOPIC, t))
     })?;
     Ok((got, w.stopped))
 }
 
-fn ns(s: f64) -> u64 {
-    (s * 1e9).round() as u64
-}
-
 #[cfg(test)]
 mod tests {
-    use super::timer_lead_ns;
     use crate::inputs::Rejection;
-    use swarm_runtime::node::stats::StreamCounters;
-
-    #[test]
-    fn the_agents_timers_spread_over_the_middle_half_of_the_step_before_the_tick() {
-        let dt = 1_000_000;
-        let leads: Vec<u64> = (0..10).map(|i| timer_lead_ns(dt, i, 10)).collect();
-        assert_eq!(leads[0], 250_000);
-        assert_eq!(leads[9], 700_000);
-        assert!(leads.windows(2).all(|w| w[1] - w[0] == 50_000), "{leads:?}");
-        for n in [1, 2, 6, 128] {
-            for i in 0..n {
-                let l = timer_lead_ns(dt, i, n);
-                assert!((dt / 4..3 * dt / 4).contains(&l), "robot {i} of {n}: {l}");
-            }
-        }
-        assert_eq!(timer_lead_ns(dt, 0, 1), 250_000);
-    }
+    use swarm_runtime::model::counters::StreamCounters;
 
     #[test]
     fn statistics_name_rejections_as_the_guard_does() {

@@ -15,10 +15,11 @@ use swarm_runtime::ipc::{self, GateSync, Pacer, RecorderGate, TopicPublisher, To
 use swarm_runtime::latency::{ActuationLog, Histogram, ProcessLatency};
 use swarm_runtime::launch::stats::{NodeStats, WorldStats};
 use swarm_runtime::launch::{self, ChildArgs, Control, ControlInbox, FileWriter, ProcessStats};
+use swarm_runtime::model::Stepping;
 use swarm_runtime::msg::{Command, Odometry, Truth};
 use swarm_runtime::scenario::{Prepared, RobotTopic, Scenario};
 
-use crate::task::{CommandOutcome, Plant, StepSamples};
+use crate::task::{CommandOutcome, Plant, Runner, Schedule, StepSamples, StepSpan, Take};
 
 /// How long the world waits, once per process, for the launcher to register a publisher it does
 /// not know yet (a restarted agent whose first command overtook its registration).
@@ -92,8 +93,7 @@ struct WorldNode<'a> {
     jitter_sum_ns: u64,
     jitter: Histogram,
     actuation: Option<ActuationLog>,
-    /// Realtime, per robot: commands visible only after the step being integrated ended.
-    deferred: Vec<Vec<Command>>,
+    /// Realtime: the commands drained from one robot's subscriber (reused).
     scratch: Vec<Command>,
     writer: Option<FileWriter>,
     next_snapshot_ns: u64,
@@ -124,7 +124,7 @@ impl<'a> WorldNode<'a> {
             args,
             stop,
             ports,
-            plant: Plant::new(prep, args.lockstep),
+            plant: Plant::new(prep, stepping(args)),
             samples: StepSamples::default(),
             inbox,
             recording,
@@ -139,7 +139,6 @@ impl<'a> WorldNode<'a> {
             jitter_sum_ns: 0,
             jitter: Histogram::new(),
             actuation: Some(actuation),
-            deferred: vec![Vec::new(); sc.robots],
             scratch: Vec::new(),
             writer,
             // the first snapshot at once: it holds the room the summary takes at the end
@@ -149,11 +148,7 @@ impl<'a> WorldNode<'a> {
     }
 
     fn mode(&self) -> &'static str {
-        if self.args.lockstep {
-            "lockstep"
-        } else {
-            "realtime"
-        }
+        stepping(self.args).as_str()
     }
 
     /// Runs physics steps until the plant is done or the run is stopped.
@@ -174,7 +169,6 @@ impl<'a> WorldNode<'a> {
     fn step(&mut self) -> anyhow::Result<bool> {
         let went_on = if self.args.lockstep { self.lockstep_step()? } else { self.realtime_step()? };
         if went_on {
-            self.plant.end_step();
             self.stats.loops += 1;
             self.snapshot_if_due();
         }
@@ -192,32 +186,29 @@ impl<'a> WorldNode<'a> {
             return Ok(false);
         }
         self.realtime_commands()?;
+        self.plant.end_step();
         Ok(true)
     }
 
-    /// Lock-step step k: state k goes out; at a control tick the world waits for the awaited
-    /// agents and takes their commands (acting from the step's start). False if stopped.
+    /// Lock-step step k in the canonical order ([`Schedule`], the order `swarm sim` runs):
+    /// state k goes out; at a control tick the world waits for the awaited agents and takes
+    /// their commands (acting from the step's start). False if stopped.
     fn lockstep_step(&mut self) -> anyhow::Result<bool> {
         if !self.pace() {
             return Ok(false);
         }
         self.handle_control();
-        self.begin_and_publish(None)?;
+        Schedule::step(self)
+    }
+
+    /// Lock-step with a recorder: hands it the step just published (at a control tick it is
+    /// waited for). False if stopped while waiting.
+    fn sync_recorder(&mut self) -> anyhow::Result<bool> {
         let (t_ns, tick) = (self.samples.t_ns, self.samples.control_tick);
-        if tick {
-            // observe the metrics of the steps since the last tick while the others work
-            self.plant.observe_pending();
-        }
         if self.recording && self.ports.gate.sync(t_ns, tick)? == GateSync::Stopped {
             return Ok(false);
         }
         self.recorder_gone();
-        if tick {
-            if !self.wait_for_awaited()? {
-                return Ok(false);
-            }
-            self.lockstep_commands()?;
-        }
         Ok(true)
     }
 
@@ -235,10 +226,16 @@ impl<'a> WorldNode<'a> {
         }
     }
 
-    /// Canonical step 1 and the step's publications; the state describes the instant `state_wall`
-    /// (realtime: its grid time; lockstep: now, as it goes out).
+    /// Realtime: canonical step 1 and the step's publications; the state describes the instant
+    /// `state_wall` (its grid time).
     fn begin_and_publish(&mut self, state_wall_ns: Option<u64>) -> anyhow::Result<()> {
         self.plant.begin_step(&mut self.samples);
+        self.publish_step(state_wall_ns)
+    }
+
+    /// The step's publications, logged as published now; the state describes the instant
+    /// `state_wall` (realtime: its grid time; lockstep: now, as it goes out).
+    fn publish_step(&mut self, state_wall_ns: Option<u64>) -> anyhow::Result<()> {
         let now = ipc::monotonic_ns();
         let step = self.samples.step;
         self.actuation_log().step_published(step, state_wall_ns.unwrap_or(now), now);
@@ -319,35 +316,27 @@ impl<'a> WorldNode<'a> {
         Ok(())
     }
 
-    /// Realtime, at the end of step k: every command that became visible during it (publish
-    /// stamp in [t_k, t_{k+1}); an older stamp counts as t_k) acts from that instant on; one
-    /// visible after t_{k+1} (the world woke late) waits for its own step; a stamp later than
-    /// now (a foreign publisher's clock) acts from t_{k+1}.
+    /// Realtime, at the end of step k, [t_k, t_{k+1}]: drains every robot's commands and hands
+    /// them to the plant with the instant of the drain, which decides when each acts
+    /// ([`Plant::take_realtime`], docs/MODEL.md §5.1).
     fn realtime_commands(&mut self) -> anyhow::Result<()> {
         // a restarted agent's registration before its first command
         self.handle_control();
         let Some(pacer) = self.pacer.as_ref() else { return Ok(()) };
         let step = self.samples.step;
-        let (start, end) = (pacer.scheduled_ns(step), pacer.scheduled_ns(step + 1));
+        let span = StepSpan { start_ns: pacer.scheduled_ns(step), end_ns: pacer.scheduled_ns(step + 1) };
         for i in 0..self.ports.commands.len() {
-            let mut got = std::mem::take(&mut self.scratch);
-            got.clear();
-            got.append(&mut self.deferred[i]);
+            self.scratch.clear();
+            let got = &mut self.scratch;
             self.ports.commands[i].drain(|c| got.push(*c))?;
             self.count_refused(i);
             // after the drain: every stamp of a sample received is at most this
-            let now = ipc::monotonic_ns();
-            for c in &got {
-                let stamp = c.header.publish_time_ns;
-                if (end..=now).contains(&stamp) {
-                    self.deferred[i].push(*c);
-                    continue;
-                }
-                // a stamp in the future cannot be true: it acts from the end of this step
-                let visible = if stamp > now { end } else { stamp.max(start) };
-                self.apply(i, c, visible, visible - start)?;
-            }
-            self.scratch = got;
+            let drained_ns = ipc::monotonic_ns();
+            let log = self.actuation.as_mut().expect("the actuation log lives until finish");
+            let acted = |c: &Command, at_ns| {
+                log.applied(i, c, step, at_ns);
+            };
+            self.plant.take_realtime(i, &self.scratch, span, drained_ns, acted)?;
         }
         Ok(())
     }
@@ -372,9 +361,7 @@ impl<'a> WorldNode<'a> {
             }
             self.serve_late_subscribers()?;
             if ipc::monotonic_ns() >= deadline {
-                for k in w.missing() {
-                    self.plant.agent_unresponsive(waiting[k], self.lockstep_wait.as_secs_f64());
-                }
+                self.plant.wait_ran_out(w.missing().into_iter().map(|k| waiting[k]), self.lockstep_wait.as_secs_f64());
                 return Ok(true);
             }
         }
@@ -397,16 +384,15 @@ impl<'a> WorldNode<'a> {
         self.handle_control();
         let applied_ns = ipc::monotonic_ns();
         for i in 0..self.ports.commands.len() {
-            if !self.plant.world().robots()[i].active {
-                self.count_refused(i);
-                continue;
-            }
             let sub = &self.ports.commands[i];
-            // not waited for: take what is there (a restarted agent answers again)
-            let c = if self.plant.is_given_up(i) { sub.latest()?.or(sub.last()) } else { sub.last() };
+            let c = match self.plant.lockstep_take(i) {
+                Take::Nothing => None,
+                Take::Last => sub.last(),
+                Take::Newest => sub.latest()?.or(sub.last()),
+            };
             self.count_refused(i);
             if let Some(c) = c {
-                self.apply(i, &c, applied_ns, 0)?;
+                self.apply(i, &c, applied_ns)?;
             }
         }
         Ok(())
@@ -426,11 +412,11 @@ impl<'a> WorldNode<'a> {
         self.plant.unauthorised(i, r.strangers, &detail);
     }
 
-    /// Hands robot `i`'s command to the plant, acting `after_ns` into the step (at `applied_ns`
-    /// of wall time); logs its actuation latency if it carried one.
-    fn apply(&mut self, i: usize, c: &Command, applied_ns: u64, after_ns: u64) -> anyhow::Result<()> {
+    /// Lock-step: hands robot `i`'s command to the plant, acting from the step's start (at
+    /// `applied_ns` of wall time); logs its actuation latency if it carried one.
+    fn apply(&mut self, i: usize, c: &Command, applied_ns: u64) -> anyhow::Result<()> {
         let step = self.samples.step;
-        if let CommandOutcome::Applied | CommandOutcome::Stale = self.plant.command_at(i, c, after_ns)? {
+        if let CommandOutcome::Applied | CommandOutcome::Stale = self.plant.command(i, c)? {
             self.actuation_log().applied(i, c, step, applied_ns);
         }
         Ok(())
@@ -527,4 +513,33 @@ impl<'a> WorldNode<'a> {
         }
         stats.write(&self.args.stats_path("world")).context("cannot write statistics")
     }
+}
+
+/// The lock-step world process as a runner of the canonical step order: publications over
+/// iceoryx2 (and to the recorder), the wait for the agents, the commands from the subscribers.
+impl<'a> Runner<'a> for WorldNode<'a> {
+    type Error = anyhow::Error;
+
+    fn parts(&mut self) -> (&mut Plant<'a>, &mut StepSamples) {
+        (&mut self.plant, &mut self.samples)
+    }
+
+    fn publish(&mut self) -> anyhow::Result<bool> {
+        self.publish_step(None)?;
+        // at a control tick the recorder is waited for after the metrics (Schedule)
+        Ok(self.samples.control_tick || self.sync_recorder()?)
+    }
+
+    fn sense_and_act(&mut self) -> anyhow::Result<bool> {
+        Ok(self.sync_recorder()? && self.wait_for_awaited()?)
+    }
+
+    fn collect(&mut self) -> anyhow::Result<()> {
+        self.lockstep_commands()
+    }
+}
+
+/// The run's stepping, from the launcher's `--mode`.
+fn stepping(args: &ChildArgs) -> Stepping {
+    Stepping::from_lockstep(args.lockstep)
 }

@@ -1,6 +1,7 @@
 //! The in-process reference simulation (`swarm sim`): a scheduler, not a model. It wires the very
 //! task objects the processes run — the world's [`Plant`], the relative sensor's [`Sensor`] and
-//! one [`Agent`] per robot — in the canonical step order (docs/MODEL.md §5), passing them the
+//! one [`Agent`] per robot — in the canonical step order (docs/MODEL.md §5, the world's
+//! [`Schedule`], which the lock-step world process runs too), passing them the
 //! messages a lockstep run passes over iceoryx2. Every decision is a call into a task, so a
 //! lockstep run equals this simulation by construction.
 
@@ -12,9 +13,10 @@ use swarm_relative_sensor::task::Sensor;
 use swarm_robot_agent::task::Agent;
 use swarm_runtime::faults::{sort_events, FaultCounters, FaultEvent};
 use swarm_runtime::metrics::{Metrics, Summary};
+use swarm_runtime::model::Stepping;
 use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, Truth, SOURCE_SWARM};
 use swarm_runtime::scenario::Prepared;
-use swarm_world::task::{Plant, StepSamples};
+use swarm_world::task::{Plant, Runner, Schedule, StepSamples, Take};
 use swarm_world::World;
 
 /// Header of the `--trace` CSV (one row per robot per control tick).
@@ -85,9 +87,9 @@ impl<'a> Sim<'a> {
         let n = prep.starts.len();
         Self {
             prep,
-            plant: Plant::new(prep, true).keep_series(keep_series),
-            sensor: Sensor::new(&prep.scenario, true),
-            agents: (0..n).map(|i| Agent::new(prep, i, true)).collect(),
+            plant: Plant::new(prep, Stepping::Lockstep).keep_series(keep_series),
+            sensor: Sensor::new(&prep.scenario, Stepping::Lockstep),
+            agents: (0..n).map(|i| Agent::new(prep, i, Stepping::Lockstep)).collect(),
             samples: StepSamples::default(),
             odometry: vec![None; n],
             commands: vec![None; n],
@@ -121,66 +123,12 @@ impl<'a> Sim<'a> {
         self.plant.done()
     }
 
-    /// Runs one physics step in the canonical order; trace rows go to `trace` at control ticks.
+    /// Runs one physics step in the canonical order ([`Schedule`], the order of the lock-step
+    /// world); trace rows go to `trace` at control ticks.
     pub fn step(&mut self, trace: Option<&mut dyn Write>) -> Result<(), SimError> {
-        // 1. noise; the world's odometry and truth of this step
-        self.plant.begin_step(&mut self.samples);
-        let (t, n) = (self.samples.t_ns, self.agents.len());
-        self.truth_stamp.stamp(&mut self.samples.truth.header, SOURCE_SWARM);
-        for i in 0..n {
-            self.odometry[i] = self.samples.odometry[i].map(|mut o| {
-                self.odom_stamps[i].stamp(&mut o.header, i as u32);
-                o
-            });
-            // every step's odometry reaches the agent, as the process drains each one (a tick
-            // whose sample the link lost then uses the step's before it)
-            if let Some(o) = &self.odometry[i] {
-                self.agents[i].offer_odometry(o);
-            }
-        }
-        let truth = &self.samples.truth;
-        if let Some(log) = self.log.as_mut() {
-            log.truth.push(*truth);
-            for (i, o) in self.odometry.iter().enumerate() {
-                log.odometry[i].extend(o);
-            }
-        }
-        // 2. at a control tick: sense truth(t), each agent acts on odometry(t) and neighbours(t)
-        if self.samples.control_tick {
-            if self.sensor.accepts(t) {
-                let (agents, stamps, log) = (&mut self.agents, &mut self.nbr_stamps, &mut self.log);
-                self.sensor.tick(t, &truth.robots[..n], |i, nb| {
-                    let mut nb = *nb;
-                    stamps[i].stamp(&mut nb.header, i as u32);
-                    if let Some(log) = log.as_mut() {
-                        log.neighbors[i].push(nb);
-                    }
-                    agents[i].offer_neighbors(&nb);
-                });
-            }
-            for i in 0..n {
-                self.commands[i] = None;
-                // the agent acts when its inputs announce tick t, as in the process
-                if self.agents[i].pending_tick() == Some(t) {
-                    if let Some(c) = self.agents[i].tick(t) {
-                        let mut c = c;
-                        self.cmd_stamps[i].stamp(&mut c.header, i as u32);
-                        if let Some(log) = self.log.as_mut() {
-                            log.commands[i].push(c);
-                        }
-                        self.plant.command(i, &c)?;
-                        self.commands[i] = Some(c);
-                    }
-                }
-            }
-            if let Some(w) = trace {
-                self.trace_rows(w)?;
-            }
-        }
-        // 3. the world's watchdog, integration, retirement and metrics
-        self.plant.end_step();
-        self.plant.observe_pending();
+        Schedule::step(&mut InProcess { sim: self, trace })?;
         if self.plant.done() {
+            self.plant.observe_pending();
             if let (Some(last), Some(log)) = (self.plant.final_truth(), self.log.as_mut()) {
                 let mut last = last;
                 self.truth_stamp.stamp(&mut last.header, SOURCE_SWARM);
@@ -222,7 +170,8 @@ impl<'a> Sim<'a> {
         self.log.as_ref()
     }
 
-    /// The metrics so far.
+    /// The metrics observed so far: up to the last control tick, and all at the end of the run
+    /// (as the lock-step world observes them).
     pub fn metrics(&self) -> &Metrics {
         self.plant.metrics()
     }
@@ -243,6 +192,92 @@ impl<'a> Sim<'a> {
     /// The summary of the run so far.
     pub fn summary(&self, mode: &str) -> Summary {
         self.plant.summary(mode)
+    }
+}
+
+/// One step of a [`Sim`]: the tasks called in-process where the lock-step processes pass
+/// messages over iceoryx2.
+struct InProcess<'s, 'a, 't> {
+    sim: &'s mut Sim<'a>,
+    trace: Option<&'t mut dyn Write>,
+}
+
+impl<'a> Runner<'a> for InProcess<'_, 'a, '_> {
+    type Error = SimError;
+
+    fn parts(&mut self) -> (&mut Plant<'a>, &mut StepSamples) {
+        (&mut self.sim.plant, &mut self.sim.samples)
+    }
+
+    /// The world's odometry and truth of this step, stamped; every step's odometry reaches the
+    /// agent, as the process drains each one (a tick whose sample the link lost then uses the
+    /// step's before it).
+    fn publish(&mut self) -> Result<bool, SimError> {
+        let s = &mut *self.sim;
+        s.truth_stamp.stamp(&mut s.samples.truth.header, SOURCE_SWARM);
+        for i in 0..s.agents.len() {
+            s.odometry[i] = s.samples.odometry[i].map(|mut o| {
+                s.odom_stamps[i].stamp(&mut o.header, i as u32);
+                o
+            });
+            if let Some(o) = &s.odometry[i] {
+                s.agents[i].offer_odometry(o);
+            }
+        }
+        if let Some(log) = s.log.as_mut() {
+            log.truth.push(s.samples.truth);
+            for (i, o) in s.odometry.iter().enumerate() {
+                log.odometry[i].extend(o);
+            }
+        }
+        Ok(true)
+    }
+
+    /// The sensor senses truth(t); each agent acts when its inputs announce tick t, as in the
+    /// process.
+    fn sense_and_act(&mut self) -> Result<bool, SimError> {
+        let s = &mut *self.sim;
+        let (t, n) = (s.samples.t_ns, s.agents.len());
+        if s.sensor.accepts(t) {
+            let (agents, stamps, log) = (&mut s.agents, &mut s.nbr_stamps, &mut s.log);
+            s.sensor.tick(t, &s.samples.truth.robots[..n], |i, nb| {
+                let mut nb = *nb;
+                stamps[i].stamp(&mut nb.header, i as u32);
+                if let Some(log) = log.as_mut() {
+                    log.neighbors[i].push(nb);
+                }
+                agents[i].offer_neighbors(&nb);
+            });
+        }
+        for i in 0..n {
+            s.commands[i] = None;
+            if s.agents[i].pending_tick() != Some(t) {
+                continue;
+            }
+            if let Some(mut c) = s.agents[i].tick(t) {
+                s.cmd_stamps[i].stamp(&mut c.header, i as u32);
+                if let Some(log) = s.log.as_mut() {
+                    log.commands[i].push(c);
+                }
+                s.commands[i] = Some(c);
+            }
+        }
+        Ok(true)
+    }
+
+    /// The world takes each robot's command of the tick; then the trace rows.
+    fn collect(&mut self) -> Result<(), SimError> {
+        let s = &mut *self.sim;
+        for (i, c) in s.commands.iter().enumerate() {
+            // (no agent is given up in-process: each answers its tick)
+            if let (Take::Last | Take::Newest, Some(c)) = (s.plant.lockstep_take(i), c) {
+                s.plant.command(i, c)?;
+            }
+        }
+        if let Some(w) = self.trace.as_mut() {
+            s.trace_rows(&mut **w)?;
+        }
+        Ok(())
     }
 }
 

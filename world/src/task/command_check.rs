@@ -3,8 +3,9 @@
 //! counted per robot and reason and never applied; the robot stays on its last good command
 //! (which keeps ageing), then on the watchdog's fallback.
 
+use swarm_runtime::model::counters::CommandRejections;
+use swarm_runtime::model::Stepping;
 use swarm_runtime::msg::{Command, FLAG_NO_COMMAND};
-use swarm_runtime::node::stats::CommandRejections;
 use swarm_runtime::scenario::Scenario;
 
 /// Why the world rejected a command.
@@ -67,8 +68,9 @@ pub struct CommandCheck {
 
 impl CommandCheck {
     /// The checks of scenario `sc` in lock-step or realtime.
-    pub fn new(sc: &Scenario, lockstep: bool) -> Self {
-        let period_ns = (sc.timing.control_period_s * 1e9).round() as u64;
+    pub fn new(sc: &Scenario, stepping: Stepping) -> Self {
+        let lockstep = stepping.is_lockstep();
+        let period_ns = sc.timing.control_period_ns();
         Self {
             a_max: sc.watchdog.a_max_mps2,
             period_ns: period_ns.max(1),
@@ -123,8 +125,8 @@ mod tests {
     fn each_reason_is_found() {
         let sc = Scenario::paper_sim();
         let tick = 20_000_000;
-        let ls = CommandCheck::new(&sc, true);
-        let rt = CommandCheck::new(&sc, false);
+        let ls = CommandCheck::new(&sc, Stepping::Lockstep);
+        let rt = CommandCheck::new(&sc, Stepping::Realtime);
         let reason = |k: &CommandCheck, c: &Command, awaited| k.check(c, 2 * tick, awaited).err().map(|e| e.0);
         use CommandRejection::*;
         for (c, awaited, want_ls, want_rt) in [

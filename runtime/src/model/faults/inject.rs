@@ -143,7 +143,7 @@ impl SensorFaults {
             delay_ns: ns(spec.sensor_delay_s),
             noise_p: spec.neighbor_noise_p_m,
             noise_v: spec.neighbor_noise_v_mps,
-            period_ns: ns(timing.control_period_s).max(1),
+            period_ns: timing.control_period_ns().max(1),
             dt_ns: timing.dt_ns().max(1),
             ring: VecDeque::new(),
             spare: Vec::new(),

@@ -23,7 +23,7 @@ pub struct CommandWatchdog {
 impl CommandWatchdog {
     /// A watchdog for `robots` robots; `k_v` is the controller's velocity gain (brake).
     pub fn new(spec: &WatchdogSpec, timing: &Timing, k_v: f64, robots: usize) -> Self {
-        let period_ns = ns(timing.control_period_s);
+        let period_ns = timing.control_period_ns();
         Self {
             timeout_ns: period_ns * spec.command_timeout_periods.max(1) as u64,
             fallback: spec.fallback,

@@ -172,6 +172,12 @@ impl Timing {
     pub fn control_every(&self) -> u64 {
         (self.control_period_s / self.physics_dt_s).round() as u64
     }
+    /// The control period T in integer nanoseconds: the spacing of the control ticks on the
+    /// physics grid, [`Timing::control_every`] physics steps of [`Timing::dt_ns`] (validated
+    /// scenarios: T = dt·k exactly). Every task takes its period from here.
+    pub fn control_period_ns(&self) -> u64 {
+        self.dt_ns() * self.control_every()
+    }
     /// How long (wall clock) the lock-step world waits for an agent's command before it gives
     /// up: 10 s, or longer than an agent may spend waiting for two external input streams.
     pub fn lockstep_command_timeout(&self) -> std::time::Duration {
