@@ -188,4 +188,117 @@ mod tests {
         }
         assert_eq!(timer_lead_ns(dt, 0, 1), 250_000);
     }
+
+    use swarm_runtime::faults::Window;
+    use swarm_runtime::msg::{Header, Neighbors, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE};
+    use swarm_runtime::scenario::{Prepared, Scenario, Source};
+
+    use swarm_runtime::model::Stepping;
+
+    const T: u64 = 20_000_000;
+    const TIMEOUT_NS: u64 = 5_000_000_000; // paper-sim: timing.lockstep_input_timeout_s = 5
+
+    fn prep(edit: impl FnOnce(&mut Scenario)) -> Prepared {
+        let mut sc = Scenario::paper_sim();
+        edit(&mut sc);
+        sc.prepare().unwrap()
+    }
+
+    fn outside_neighbours() -> Prepared {
+        prep(|sc| sc.set_source(RobotTopic::Neighbors, 0, Source::External))
+    }
+
+    fn od(t: u64) -> Odometry {
+        let header = Header { sample_time_ns: t, ..Default::default() };
+        Odometry { header, flags: FLAG_ACTIVE, ..Default::default() }
+    }
+
+    fn nb(t: u64) -> Neighbors {
+        Neighbors { header: Header { sample_time_ns: t, ..Default::default() }, ..Default::default() }
+    }
+
+    #[test]
+    fn a_simulated_stream_is_waited_for_without_a_deadline() {
+        let p = prep(|_| {});
+        let mut a = Agent::new(&p, 0, Stepping::Lockstep);
+        let (w, first) =
+            a.begin_wait(RobotTopic::Neighbors, 0, || panic!("a simulated stream's publisher is not asked"));
+        assert_eq!(first, WaitAction::Wait { for_ns: None });
+        // a wait without a deadline ends with the sample (or a stop): done either way
+        assert_eq!(a.waited(&w, 10 * TIMEOUT_NS, || panic!("not asked")), WaitAction::Done);
+        assert_eq!(a.counters().neighbors.timed_out, 0);
+        assert!((a.clock_stream(RobotTopic::Odometry), a.clock_stream(RobotTopic::Neighbors)) == (None, None));
+    }
+
+    #[test]
+    fn an_outside_stream_is_waited_for_in_liveness_slices_until_the_timeout() {
+        let p = outside_neighbours();
+        let mut a = Agent::new(&p, 0, Stepping::Lockstep);
+        assert!(a.is_outside(RobotTopic::Neighbors) && !a.is_outside(RobotTopic::Odometry));
+        // its samples are judged against the simulated odometry, the world's clock
+        assert_eq!(a.clock_stream(RobotTopic::Neighbors), Some(RobotTopic::Odometry));
+        assert_eq!(a.clock_stream(RobotTopic::Odometry), None);
+        let (w, first) = a.begin_wait(RobotTopic::Neighbors, T, || panic!("not lost: not asked"));
+        assert_eq!(first, WaitAction::Wait { for_ns: Some(LIVENESS_EVERY_NS) });
+        let slice = |left: u64| WaitAction::Wait { for_ns: Some(left.min(LIVENESS_EVERY_NS)) };
+        assert_eq!(a.waited(&w, LIVENESS_EVERY_NS, || true), slice(TIMEOUT_NS - LIVENESS_EVERY_NS));
+        assert_eq!(a.waited(&w, TIMEOUT_NS - 5, || true), slice(5));
+        assert_eq!(a.waited(&w, TIMEOUT_NS, || true), WaitAction::Done);
+        assert_eq!(a.counters().neighbors.timed_out, 1, "the timeout is counted");
+        // the sample arrives: done at once
+        a.offer_neighbors(&nb(T));
+        let (w, _) = a.begin_wait(RobotTopic::Neighbors, T, || true);
+        assert_eq!(a.waited(&w, 0, || panic!("ready: not asked")), WaitAction::Done);
+        assert!(a.events().is_empty());
+    }
+
+    #[test]
+    fn an_outside_stream_without_a_living_publisher_is_lost_and_then_not_waited_for() {
+        let p = outside_neighbours();
+        let mut a = Agent::new(&p, 0, Stepping::Lockstep);
+        a.offer_odometry(&od(T));
+        let (w, _) = a.begin_wait(RobotTopic::Neighbors, T, || true);
+        assert_eq!(a.waited(&w, 1_000, || false), WaitAction::Done);
+        assert!(a.is_lost(RobotTopic::Neighbors));
+        assert_eq!(a.events()[0].event, swarm_runtime::faults::FaultKind::StreamLost);
+        // the tick closes with it silent: brake at once
+        assert_eq!(a.tick(T).unwrap().flags, FLAG_FALLBACK_BRAKE);
+        // next tick, still no publisher: take what is there, no wait, no timeout counted
+        a.offer_odometry(&od(2 * T));
+        let (w, first) = a.begin_wait(RobotTopic::Neighbors, 2 * T, || false);
+        assert_eq!(first, WaitAction::Wait { for_ns: Some(0) });
+        assert_eq!(a.waited(&w, 0, || true), WaitAction::Done);
+        assert_eq!(a.counters().neighbors.timed_out, 0);
+        // a publisher is back: the full wait again
+        let (_, first) = a.begin_wait(RobotTopic::Neighbors, 2 * T, || true);
+        assert_eq!(first, WaitAction::Wait { for_ns: Some(LIVENESS_EVERY_NS) });
+        assert_eq!(a.events().len(), 1, "one loss, one event");
+    }
+
+    #[test]
+    fn the_realtime_timer_idles_past_the_end_and_a_stalled_agent_acts_without_reading() {
+        let p = prep(|sc| {
+            sc.duration_s = 0.1;
+            sc.faults.agent_stall = vec![Window { robot: 3, start_s: 0.04, duration_s: 0.02 }];
+        });
+        let mut a = Agent::new(&p, 3, Stepping::Realtime);
+        let read = Wake::Read { for_ns: timer_lead_ns(1_000_000, 3, 6) + 2_000_000 };
+        let wakes: Vec<Wake> = (0..7).map(|k| a.on_timer(k * T)).collect();
+        assert_eq!(wakes, [read, read, Wake::Act, read, read, Wake::Idle, Wake::Idle]);
+        assert_eq!(a.timer_lead_ns(), timer_lead_ns(1_000_000, 3, 6));
+    }
+
+    #[test]
+    fn the_realtime_clock_is_never_before_the_tick_being_closed() {
+        let p = prep(|_| {});
+        let mut a = Agent::new(&p, 0, Stepping::Realtime);
+        assert_eq!(a.horizon_ns(false), None, "no clock yet: no window");
+        a.on_timer(3 * T);
+        // woken early (the timer's lead): the clock is the tick
+        a.on_time(3 * T - 400_000);
+        assert_eq!(a.horizon_ns(false), Some(4 * T));
+        // woken late, a loaded machine: the clock is now
+        a.on_time(3 * T + 7_000_000);
+        assert_eq!(a.horizon_ns(false), Some(4 * T + 7_000_000));
+    }
 }

@@ -298,3 +298,45 @@ fn the_metrics_equal_those_of_an_independently_stepped_world() {
         assert_eq!(observed, expected);
     }
 }
+
+#[test]
+fn a_realtime_command_visible_after_the_step_acts_in_its_own_step() {
+    let prep = prep(1.0);
+    let mut p = Plant::new(&prep, Stepping::Realtime);
+    let mut s = StepSamples::default();
+    let span = |k: u64| StepSpan { start_ns: 5_000_000 + k * 1_000_000, end_ns: 6_000_000 + k * 1_000_000 };
+    let at = |publish_ns: u64, seq: u64, a: [f64; 2]| {
+        let mut c = cmd(0, seq, a);
+        c.header.publish_time_ns = publish_ns;
+        c
+    };
+    p.begin_step(&mut s);
+    // step 0 spans [5, 6] ms, drained at 6.2 ms: one command inside, one after its end
+    let (inside, late) = (at(5_400_000, 1, [0.2, 0.0]), at(6_100_000, 2, [0.7, 0.0]));
+    let mut acted = Vec::new();
+    p.take_realtime(0, &[inside, late], span(0), 6_200_000, |c, t| acted.push((c.header.seq, t))).unwrap();
+    assert_eq!(acted, [(1, 5_400_000)]);
+    p.end_step();
+    assert_eq!(p.world().robots()[0].a, Vector2::new(0.2, 0.0), "acts from its instant on");
+    // step 1: the kept one acts from its instant, before what was drained now
+    p.begin_step(&mut s);
+    let future = at(u64::MAX, 3, [0.9, 0.0]);
+    p.take_realtime(0, &[future], span(1), 7_050_000, |c, t| acted.push((c.header.seq, t))).unwrap();
+    assert_eq!(acted, [(1, 5_400_000), (2, 6_100_000), (3, 7_000_000)], "a future stamp acts from the end");
+    p.end_step();
+    assert_eq!(p.world().robots()[0].a, Vector2::new(0.9, 0.0));
+    assert!(matches!(p.take_realtime(9, &[], span(1), 0, |_, _| {}), Err(PlantError::NoSuchRobot { robot: 9, .. })));
+}
+
+#[test]
+fn lockstep_takes_the_awaited_answer_a_given_up_agents_newest_and_nothing_of_a_passed_robot() {
+    let prep = prep(1.0);
+    let mut p = Plant::new(&prep, Stepping::Lockstep);
+    let mut s = StepSamples::default();
+    p.begin_step(&mut s);
+    assert_eq!(p.lockstep_take(0), Take::Last);
+    p.wait_ran_out([2, 4], 10.0);
+    assert_eq!((p.lockstep_take(2), p.lockstep_take(4), p.lockstep_take(3)), (Take::Newest, Take::Newest, Take::Last));
+    assert_eq!(p.events().iter().filter(|e| e.event == FaultKind::AgentUnresponsive).count(), 2);
+    assert_eq!(p.lockstep_take(99), Take::Nothing, "no such robot");
+}
