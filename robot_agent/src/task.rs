@@ -132,7 +132,7 @@ impl<'a> Agent<'a> {
 
     /// Realtime: the agent's own clock (simulated time since the common start) when it reads its
     /// inputs; the inputs' stamp window is measured from it.
-    pub fn set_clock(&mut self, t_ns: u64) {
+    pub(crate) fn set_clock(&mut self, t_ns: u64) {
         self.clock_ns = Some(t_ns);
     }
 
@@ -142,7 +142,7 @@ impl<'a> Agent<'a> {
     /// agent's clock ([`Agent::set_clock`]; no window without it); in lock-step, where the world
     /// is the clock, the newest tick the agent acted on or a simulated stream announced (0 before
     /// any). A simulated stream in lock-step is that clock and has no window.
-    pub fn horizon_ns(&self, sim: bool) -> Option<u64> {
+    pub(crate) fn horizon_ns(&self, sim: bool) -> Option<u64> {
         let now = match self.clock_ns {
             Some(t) => t,
             None if !self.lockstep || sim => return None,
@@ -211,7 +211,7 @@ impl<'a> Agent<'a> {
 
     /// Has the odometry stream brought a sample of tick `t_ns` (or later), a rejected one, or
     /// passed the tick with a sample the link lost?
-    pub fn odometry_ready(&self, t_ns: u64) -> bool {
+    pub(crate) fn odometry_ready(&self, t_ns: u64) -> bool {
         self.odometry.has_time(t_ns)
             || self.odometry.rejected_since_tick()
             || self.odom_lost_tick.is_some_and(|k| k >= t_ns)
@@ -220,7 +220,7 @@ impl<'a> Agent<'a> {
     /// Has the neighbours stream delivered what tick `t_ns` needs, or a rejected sample? In
     /// lock-step: it passed tick t (a sample of t − delay or a placeholder); realtime: it brought
     /// a sample of t − delay or later.
-    pub fn neighbors_ready(&self, t_ns: u64) -> bool {
+    pub(crate) fn neighbors_ready(&self, t_ns: u64) -> bool {
         let passed = if self.lockstep {
             self.nbr_tick.is_some_and(|k| k >= t_ns)
         } else {
@@ -240,7 +240,7 @@ impl<'a> Agent<'a> {
     /// brought nothing for tick `t_ns`: the tick closes with it silent, so the fallback applies
     /// from this tick (neighbours: brake; odometry: hold) until a valid sample of it comes
     /// again. Returns the `stream_lost` event when this starts a loss (None if already lost).
-    pub fn stream_lost(&mut self, stream: RobotTopic, t_ns: u64) -> Option<FaultEvent> {
+    pub(crate) fn stream_lost(&mut self, stream: RobotTopic, t_ns: u64) -> Option<FaultEvent> {
         let started = match stream {
             RobotTopic::Odometry => self.odometry.mark_lost(t_ns),
             RobotTopic::Neighbors => self.neighbors.mark_lost(t_ns),
@@ -258,7 +258,7 @@ impl<'a> Agent<'a> {
     }
 
     /// Lock-step: was `stream` found without a living publisher, no valid sample since?
-    pub fn is_lost(&self, stream: RobotTopic) -> bool {
+    pub(crate) fn is_lost(&self, stream: RobotTopic) -> bool {
         match stream {
             RobotTopic::Odometry => self.odometry.is_lost(),
             RobotTopic::Neighbors => self.neighbors.is_lost(),
@@ -301,7 +301,7 @@ impl<'a> Agent<'a> {
     }
 
     /// Lock-step: the wait for `stream` at this tick ran out the input timeout.
-    pub fn input_timed_out(&mut self, stream: RobotTopic) {
+    pub(crate) fn input_timed_out(&mut self, stream: RobotTopic) {
         match stream {
             RobotTopic::Odometry => self.odometry.timed_out += 1,
             RobotTopic::Neighbors => self.neighbors.timed_out += 1,
@@ -311,12 +311,12 @@ impl<'a> Agent<'a> {
 
     /// Is tick `t_ns` inside one of this agent's injected stall windows? (No state change; the
     /// process does not even read its inputs then, in realtime.)
-    pub fn is_stalled(&self, t_ns: u64) -> bool {
+    pub(crate) fn is_stalled(&self, t_ns: u64) -> bool {
         self.stalls.contains(self.robot, t_ns)
     }
 
     /// Is tick `t_ns` before the end of the run (the world still has a step for it)?
-    pub fn in_run(&self, t_ns: u64) -> bool {
+    pub(crate) fn in_run(&self, t_ns: u64) -> bool {
         t_ns < self.end_ns
     }
 
