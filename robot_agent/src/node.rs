@@ -269,14 +269,14 @@ fn realtime(io: &Ports, agent: &mut Agent, m: &mut Meter, t0: u64, period_ns: u6
             let mut got = 0;
             let w = ipc::wait_until_all(&[io.nbr.listener()], Duration::from_nanos(for_ns), |_| {
                 agent.on_time(since_start());
-                got += ingest(&io.nbr, agent)?;
+                got += io.ingest(&io.nbr, agent)?;
                 Ok(agent.ready(RobotTopic::Neighbors, t))
             })?;
             if w.stopped {
                 break;
             }
             agent.on_time(since_start());
-            m.stats.received += got + ingest(&io.odom, agent)?;
+            m.stats.received += got + io.ingest(&io.odom, agent)?;
         }
         act(agent, t, &io.cmd, m)?;
     }
