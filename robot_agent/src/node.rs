@@ -196,7 +196,8 @@ fn lockstep(io: &Ports, agent: &mut Agent, m: &mut Meter, stop: &AtomicBool) -> 
 /// command). Returns the samples received and whether a stop was requested.
 fn wait_for<T: Stream>(io: &Ports, sub: &TopicSubscriber<T>, agent: &mut Agent, t: u64) -> anyhow::Result<(u64, bool)> {
     let (w, mut next) = agent.begin_wait(T::TOPIC, t, || sub.publisher_alive());
-    let began = std::time::Instant::now();
+    // (the clock is read only for a wait with a deadline)
+    let began = matches!(next, WaitAction::Wait { for_ns: Some(_) }).then(std::time::Instant::now);
     let mut got = 0;
     while let WaitAction::Wait { for_ns } = next {
         let timeout = for_ns.map_or(NO_DEADLINE, Duration::from_nanos);
@@ -205,7 +206,8 @@ fn wait_for<T: Stream>(io: &Ports, sub: &TopicSubscriber<T>, agent: &mut Agent, 
         if stopped {
             return Ok((got, true));
         }
-        next = agent.waited(&w, began.elapsed().as_nanos() as u64, || sub.publisher_alive());
+        let waited_ns = began.map_or(0, |b| b.elapsed().as_nanos() as u64);
+        next = agent.waited(&w, waited_ns, || sub.publisher_alive());
     }
     Ok((got, false))
 }

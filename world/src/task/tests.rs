@@ -340,3 +340,65 @@ fn lockstep_takes_the_awaited_answer_a_given_up_agents_newest_and_nothing_of_a_p
     assert_eq!(p.events().iter().filter(|e| e.event == FaultKind::AgentUnresponsive).count(), 2);
     assert_eq!(p.lockstep_take(99), Take::Nothing, "no such robot");
 }
+
+/// A runner that records the order of the schedule's hooks and answers every awaited robot.
+struct Recorder<'a> {
+    plant: Plant<'a>,
+    samples: StepSamples,
+    calls: Vec<(&'static str, u64)>,
+    stop_at_ns: Option<u64>,
+}
+
+impl<'a> Runner<'a> for Recorder<'a> {
+    type Error = PlantError;
+
+    fn parts(&mut self) -> (&mut Plant<'a>, &mut StepSamples) {
+        (&mut self.plant, &mut self.samples)
+    }
+
+    fn publish(&mut self) -> Result<bool, PlantError> {
+        self.calls.push(("publish", self.samples.t_ns));
+        Ok(true)
+    }
+
+    fn sense_and_act(&mut self) -> Result<bool, PlantError> {
+        self.calls.push(("sense_and_act", self.samples.t_ns));
+        assert_eq!(self.plant.pending_steps(), 0, "the metrics are observed before the others compute");
+        Ok(self.stop_at_ns != Some(self.samples.t_ns))
+    }
+
+    fn collect(&mut self) -> Result<(), PlantError> {
+        self.calls.push(("collect", self.samples.t_ns));
+        let t = self.samples.t_ns;
+        for i in self.plant.awaited().collect::<Vec<_>>() {
+            self.plant.command(i, &cmd(t, t / TICK_NS, [0.5, 0.0]))?;
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn the_schedule_publishes_every_step_and_senses_acts_and_collects_at_control_ticks() {
+    let prep = prep(1.0);
+    let mut r = Recorder {
+        plant: Plant::new(&prep, Stepping::Lockstep),
+        samples: StepSamples::default(),
+        calls: Vec::new(),
+        stop_at_ns: None,
+    };
+    for _ in 0..21 {
+        assert_eq!(Schedule::step(&mut r), Ok(true));
+    }
+    let ms = 1_000_000;
+    let mut want = vec![("publish", 0), ("sense_and_act", 0), ("collect", 0)];
+    want.extend((1..20).map(|k| ("publish", k * ms)));
+    want.extend([("publish", TICK_NS), ("sense_and_act", TICK_NS), ("collect", TICK_NS)]);
+    assert_eq!(r.calls, want);
+    assert_eq!(r.plant.world().step(), 21, "every step ended");
+    assert!(r.plant.world().robots()[0].v.x > 0.0, "the commands of tick 0 acted from its step");
+    // a stop while the others compute: the step does not end
+    r.stop_at_ns = Some(2 * TICK_NS);
+    let stopped = (0..20).map(|_| Schedule::step(&mut r).unwrap()).collect::<Vec<_>>();
+    assert_eq!(stopped.iter().filter(|s| !**s).count(), 1);
+    assert!(!stopped[19] && r.plant.world().step() == 40, "stopped at t = 40 ms before its end");
+}
