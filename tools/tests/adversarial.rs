@@ -12,7 +12,7 @@ use support::assert_clean;
 use swarm_runtime::ipc::RobotTopic;
 use swarm_runtime::msg::{Command as Cmd, Header, Truth, FLAG_FALLBACK_BRAKE};
 use swarm_runtime::scenario::Scenario;
-use swarm_tools::hil::{Hil, HilOutcome};
+use swarm_hil::{Hil, HilOutcome};
 
 /// The table: `row => function`. Each row becomes a `#[test]` named after it.
 macro_rules! table {
@@ -423,7 +423,7 @@ mod recording {
     use std::time::{Duration, Instant};
 
     use super::*;
-    use swarm_tools::record::{repair, Recording, RECORD_FILE};
+    use swarm_record::{repair, Recording, RECORD_FILE};
 
     /// A realtime run whose recorder is paused (SIGSTOP) 1.5 s: its 64-sample queues overflow.
     fn paused_run(tag: &str, extra: &[&str]) -> std::process::Output {
@@ -523,7 +523,7 @@ mod recording {
 
     /// The run went on to its end after the kill, and record.mcap is a finished file holding
     /// the samples from the start until the kill (Rust and Python readers). Returns its truth.
-    fn went_on_and_file_is_finished(o: &Output, out: &Path, duration_s: f64) -> Vec<swarm_tools::record::TruthSample> {
+    fn went_on_and_file_is_finished(o: &Output, out: &Path, duration_s: f64) -> Vec<swarm_record::TruthSample> {
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!err.contains("panicked"), "{err}");
         assert!(err.contains("the recorder was killed by signal 9") && err.contains("the run goes on"), "{err}");

@@ -14,9 +14,8 @@ use swarm_runtime::msg::{
     Command as Cmd, Header, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE, FLAG_FALLBACK_HOLD, NEIGHBOR_CAPACITY,
 };
 use swarm_runtime::scenario::{Scenario, Source, StartSpec};
-use swarm_tools::hil::Hil;
-use swarm_tools::launcher::{self, Mode, RunOptions};
-use swarm_tools::sim;
+use swarm_hil::Hil;
+use swarm_launch::{Mode, RunOptions};
 
 fn opts(mode: Mode, tag: &str) -> RunOptions {
     RunOptions { external_timeout: Duration::from_secs(60), record: false, ..support::opts(mode, tag) }
@@ -32,14 +31,14 @@ fn python_sensor_drives_robot_0s_neighbours_in_lockstep_as_the_simulation_would(
     sc.noise.enabled = false;
     // a loaded machine may delay Python by seconds; lock-step must not depend on it
     sc.timing.lockstep_input_timeout_s = 60.0;
-    let (reference, _) = sim::run(&sc.prepare().unwrap(), None, false).unwrap();
+    let (reference, _) = swarm_sim::run(&sc.prepare().unwrap(), None, false).unwrap();
     sc.set_source(RobotTopic::Neighbors, 0, Source::External);
     let prep = sc.prepare().unwrap();
     let mut o = opts(Mode::Lockstep, "py-ls");
     o.record = true; // the recorder takes the Python sensor's samples like any other
                      // the sensor may come first: it waits for the world
     let mut sensor = python_sensor(&o.domain, 0);
-    let out = launcher::run(&prep, &o, &NO_STOP);
+    let out = swarm_launch::run(&prep, &o, &NO_STOP);
     let st = sensor.wait().unwrap(); // it leaves when the world's truth publisher does
     let mut err = String::new();
     std::io::Read::read_to_string(sensor.stderr.as_mut().unwrap(), &mut err).unwrap();
@@ -78,7 +77,7 @@ fn python_sensor_in_realtime_delivers_every_tick_without_rejections() {
     let prep = sc.prepare().unwrap();
     let o = opts(Mode::Realtime, "py-rt");
     let mut sensor = python_sensor(&o.domain, 0);
-    let out = launcher::run(&prep, &o, &NO_STOP);
+    let out = swarm_launch::run(&prep, &o, &NO_STOP);
     let st = sensor.wait().unwrap();
     let out = out.unwrap_or_else(|e| panic!("{e}"));
     assert!(st.success());
@@ -97,7 +96,7 @@ fn a_missing_external_publisher_fails_the_start_naming_the_service() {
     let prep = sc.prepare().unwrap();
     let mut o = opts(Mode::Lockstep, "missing");
     o.external_timeout = Duration::from_secs(1);
-    let err = launcher::run(&prep, &o, &NO_STOP).unwrap_err().to_string();
+    let err = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_err().to_string();
     assert!(err.contains("no publisher appeared on swarm/robot/2/neighbors"), "{err}");
     assert!(err.contains(&o.domain), "{err}");
     assert_clean(&o.domain);

@@ -16,9 +16,8 @@ use swarm_runtime::faults::{FaultCounters, FaultEvent, FaultKind};
 use swarm_runtime::ipc;
 use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::Scenario;
-use swarm_tools::launcher::{self, Mode, RunOptions, RunRecord};
-use swarm_tools::record::{Recording, RECORD_FILE};
-use swarm_tools::sim;
+use swarm_launch::{Mode, RunOptions, RunRecord};
+use swarm_record::{Recording, RECORD_FILE};
 
 fn opts(mode: Mode, tag: &str) -> RunOptions {
     support::quiet_opts(mode, tag)
@@ -60,7 +59,7 @@ fn a_killed_agent_in_lockstep_gets_the_fallback_and_the_run_goes_on() {
     let o = opts(Mode::Lockstep, "agent-ls");
     let dir = o.out.clone();
     let out = std::thread::scope(|s| {
-        let h = s.spawn(|| launcher::run(&prep, &o, &AtomicBool::new(false)));
+        let h = s.spawn(|| swarm_launch::run(&prep, &o, &AtomicBool::new(false)));
         // mid-run: once the world has saved a snapshot
         wait_for("the first snapshot", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t > 0.0));
         let pid = wait_for("agent 2", Duration::from_secs(10), || child_pid(&dir, "robot_agent-2"));
@@ -107,7 +106,7 @@ fn a_frozen_agent_in_lockstep_is_given_up_after_the_wall_time_cap_and_taken_back
     let o = opts(Mode::Lockstep, "agent-stop");
     let dir = o.out.clone();
     let out = std::thread::scope(|s| {
-        let h = s.spawn(|| launcher::run(&prep, &o, &AtomicBool::new(false)));
+        let h = s.spawn(|| swarm_launch::run(&prep, &o, &AtomicBool::new(false)));
         let t_stop =
             wait_for("the first snapshot", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t > 0.0));
         let pid = wait_for("agent 4", Duration::from_secs(10), || child_pid(&dir, "robot_agent-4"));
@@ -146,7 +145,7 @@ fn a_killed_agent_in_realtime_is_restarted_and_resumes_control() {
     o.restarts = 2;
     let dir = o.out.clone();
     let out = std::thread::scope(|s| {
-        let h = s.spawn(|| launcher::run(&prep, &o, &AtomicBool::new(false)));
+        let h = s.spawn(|| swarm_launch::run(&prep, &o, &AtomicBool::new(false)));
         wait_for("the world to reach 1 s", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t >= 1.0));
         let pid = wait_for("agent 1", Duration::from_secs(10), || child_pid(&dir, "robot_agent-1"));
         kill(pid, libc::SIGKILL);
@@ -177,7 +176,7 @@ fn a_killed_world_stops_the_run_and_keeps_the_results_so_far() {
     let o = opts(Mode::Realtime, "world-kill");
     let dir = o.out.clone();
     let err = std::thread::scope(|s| {
-        let h = s.spawn(|| launcher::run(&prep, &o, &AtomicBool::new(false)));
+        let h = s.spawn(|| swarm_launch::run(&prep, &o, &AtomicBool::new(false)));
         wait_for("the world to reach 1 s", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t >= 1.0));
         kill(child_pid(&dir, "world").unwrap(), libc::SIGKILL);
         h.join().unwrap()
@@ -208,7 +207,7 @@ fn a_killed_sensor_in_lockstep_stops_the_run_and_the_world_writes_its_summary() 
     let o = opts(Mode::Lockstep, "sensor-kill");
     let dir = o.out.clone();
     let err = std::thread::scope(|s| {
-        let h = s.spawn(|| launcher::run(&prep, &o, &AtomicBool::new(false)));
+        let h = s.spawn(|| swarm_launch::run(&prep, &o, &AtomicBool::new(false)));
         wait_for("the first snapshot", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t > 0.0));
         kill(child_pid(&dir, "relative_sensor").unwrap(), libc::SIGKILL);
         h.join().unwrap()
@@ -284,7 +283,7 @@ fn after_sigkill_of_the_launcher_the_children_go_and_the_next_run_starts_cleanly
     let mut sc = Scenario::paper_sim();
     sc.duration_s = 2.0;
     let prep = sc.prepare().unwrap();
-    let (reference, _) = sim::run(&prep, None, false).unwrap();
+    let (reference, _) = swarm_sim::run(&prep, None, false).unwrap();
     // (a) the children die with the launcher (PR_SET_PDEATHSIG); (b) they are frozen and killed
     // too, leaving stale nodes and files that the next run must clean up
     for (tag, freeze) in [("lk-a", false), ("lk-b", true)] {
@@ -320,7 +319,7 @@ fn after_sigkill_of_the_launcher_the_children_go_and_the_next_run_starts_cleanly
         // the next run in the same domain starts and is exact
         let mut o = opts(Mode::Lockstep, &format!("{tag}-next"));
         o.domain = domain.clone();
-        let out = launcher::run(&prep, &o, &AtomicBool::new(false)).unwrap_or_else(|e| panic!("{tag}: {e}"));
+        let out = swarm_launch::run(&prep, &o, &AtomicBool::new(false)).unwrap_or_else(|e| panic!("{tag}: {e}"));
         assert_eq!(out.summary.trajectory_digest, reference.trajectory_digest);
         let rec = RunRecord::read(&o.out).unwrap();
         assert!(rec.cleaned_files > 0, "{tag}: the next run found nothing to clean: {rec:?}");
@@ -335,9 +334,9 @@ fn faulty_scenario() -> Scenario {
 #[test]
 fn injected_faults_are_bit_identical_in_lockstep_and_sim_and_counted() {
     let prep = faulty_scenario().prepare().unwrap();
-    let (reference, _, report) = sim::run_report(&prep, None, false).unwrap();
+    let (reference, _, report) = swarm_sim::run_report(&prep, None, false).unwrap();
     let (clean, _) =
-        sim::run(&Scenario { duration_s: 6.0, ..Scenario::paper_sim() }.prepare().unwrap(), None, false).unwrap();
+        swarm_sim::run(&Scenario { duration_s: 6.0, ..Scenario::paper_sim() }.prepare().unwrap(), None, false).unwrap();
     assert_ne!(reference.trajectory_digest, clean.trajectory_digest, "the faults changed nothing");
     let c = &report.counters;
     assert!(c.neighbor_samples_dropped > 0 && c.neighbor_samples_delayed > 0 && c.neighbor_samples_noised > 0, "{c:?}");
@@ -357,7 +356,7 @@ fn injected_faults_are_bit_identical_in_lockstep_and_sim_and_counted() {
     }
 
     let o = opts(Mode::Lockstep, "faults-ls");
-    let out = launcher::run(&prep, &o, &AtomicBool::new(false)).unwrap_or_else(|e| panic!("{e}"));
+    let out = swarm_launch::run(&prep, &o, &AtomicBool::new(false)).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(out.summary.trajectory_digest, reference.trajectory_digest, "lockstep with faults differs from sim");
     assert_eq!(out.summary.dt_all_integral, reference.dt_all_integral);
     assert_eq!(&out.faults, c, "counters differ between the processes and sim");
@@ -372,7 +371,7 @@ fn injected_faults_show_in_a_realtime_run() {
     sc.duration_s = 4.0;
     let prep = sc.prepare().unwrap();
     let o = opts(Mode::Realtime, "faults-rt");
-    let out = launcher::run(&prep, &o, &AtomicBool::new(false)).unwrap_or_else(|e| panic!("{e}"));
+    let out = swarm_launch::run(&prep, &o, &AtomicBool::new(false)).unwrap_or_else(|e| panic!("{e}"));
     let f = faults(&o.out);
     assert_eq!(out.faults, f);
     assert!(f.neighbor_samples_dropped > 0 && f.neighbor_samples_delayed > 0 && f.neighbor_samples_noised > 0, "{f:?}");
@@ -412,7 +411,7 @@ fn a_second_publisher_is_refused_and_the_run_is_unaffected() {
     let dir = o.out.clone();
     let stop = AtomicBool::new(false);
     let out = std::thread::scope(|s| {
-        let h = s.spawn(|| launcher::run(&prep, &o, &stop));
+        let h = s.spawn(|| swarm_launch::run(&prep, &o, &stop));
         wait_for("the run to be under way", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t > 0.0));
         {
             // in-process: a node of our own in the running domain
@@ -456,7 +455,7 @@ fn a_second_publisher_is_refused_and_the_run_is_unaffected() {
     // unaffected: bit-identical to the simulation of the same length
     let mut same = prep.scenario.clone();
     same.duration_s = out.summary.duration_s;
-    let (reference, _) = sim::run(&same.prepare().unwrap(), None, false).unwrap();
+    let (reference, _) = swarm_sim::run(&same.prepare().unwrap(), None, false).unwrap();
     assert_eq!(out.summary.trajectory_digest, reference.trajectory_digest);
     assert_clean(&o.domain);
 }
@@ -471,7 +470,7 @@ fn a_short_soak_reports_memory_and_latency_per_window() {
         .arg(&dir)
         .output()
         .unwrap();
-    let report: swarm_tools::soak::SoakReport = serde_json::from_slice(&out.stdout).unwrap();
+    let report: swarm_analysis::soak::SoakReport = serde_json::from_slice(&out.stdout).unwrap();
     // exit 3 when the verdict is not `ok` (a loaded machine may drift)
     let want = if report.verdict == "ok" { 0 } else { 3 };
     assert_eq!(out.status.code(), Some(want), "{}", String::from_utf8_lossy(&out.stderr));

@@ -10,7 +10,7 @@ use std::process::Command;
 use support::{assert_clean, opts, NO_STOP};
 use swarm_runtime::latency::{Figures, Histogram, LatencyReport, APPLIED_HEADER, REPORT_KEYS};
 use swarm_runtime::scenario::Scenario;
-use swarm_tools::launcher::{self, Mode};
+use swarm_launch::{Mode};
 
 fn ordered(name: &str, f: &Figures) {
     assert!(
@@ -193,7 +193,7 @@ fn realtime_latency_figures_are_present_and_consistent() {
     sc.duration_s = 2.0;
     let prep = sc.prepare().unwrap();
     let o = opts(Mode::Realtime, "lat-rt");
-    let out = launcher::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
+    let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
     let (r, rows) = check_run(&out.run_dir, sc.robots);
     // realtime: the world paced every step boundary (t0 … t_2000); every agent's commands reached it
     assert_eq!(r.jitter["world"].count, 2001);
@@ -231,7 +231,7 @@ fn lockstep_counts_every_command_of_every_tick() {
     sc.duration_s = 1.0;
     let prep = sc.prepare().unwrap();
     let o = opts(Mode::Lockstep, "lat-ls");
-    let out = launcher::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
+    let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
     let (r, rows) = check_run(&out.run_dir, sc.robots);
     // 1 s at 20 ms: ticks at 0, 20, …, 980 ms, every robot active, one command each
     let ticks = 50;

@@ -17,7 +17,7 @@ use swarm_runtime::faults::FaultEvent;
 use swarm_runtime::ipc;
 use swarm_runtime::msg::{Command as Cmd, Header};
 use swarm_runtime::scenario::Scenario;
-use swarm_tools::launcher::{self, Mode, RunOptions, RunRecord};
+use swarm_launch::{Mode, RunOptions, RunRecord};
 
 fn opts(mode: Mode, tag: &str) -> RunOptions {
     support::quiet_opts(mode, tag)
@@ -38,7 +38,7 @@ fn unauthorised(dir: &Path, robot: usize) -> u64 {
 /// test, as a stranger, takes robot 2's command slot and drives it hard (3 m/s² sideways, within
 /// a_max) until the world has refused 5 of its commands — asserting on every truth sample that
 /// robot 2 never held that acceleration. Returns the run's outcome and options.
-fn stranger_after_kill(tag: &str, restarts: u32) -> (launcher::RunOutcome, RunOptions) {
+fn stranger_after_kill(tag: &str, restarts: u32) -> (swarm_launch::RunOutcome, RunOptions) {
     let mut sc = Scenario::paper_sim();
     sc.noise.enabled = false;
     sc.duration_s = 600.0;
@@ -49,7 +49,7 @@ fn stranger_after_kill(tag: &str, restarts: u32) -> (launcher::RunOutcome, RunOp
     let dir = o.out.clone();
     let stop = AtomicBool::new(false);
     let out = std::thread::scope(|s| {
-        let h = s.spawn(|| launcher::run(&prep, &o, &stop));
+        let h = s.spawn(|| swarm_launch::run(&prep, &o, &stop));
         wait_for("the first snapshot", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t > 0.0));
         let pid = wait_for("agent 2", Duration::from_secs(10), || child_pid(&dir, "robot_agent-2"));
         kill(pid, libc::SIGKILL);
@@ -178,7 +178,7 @@ fn a_killed_launchers_run_is_marked_abandoned_by_the_next_run() {
     let mut sc = Scenario::paper_sim();
     sc.duration_s = 0.2;
     let next = RunOptions { domain: domain.clone(), ..opts(Mode::Lockstep, "abandoned-next") };
-    launcher::run(&sc.prepare().unwrap(), &next, &AtomicBool::new(false)).unwrap();
+    swarm_launch::run(&sc.prepare().unwrap(), &next, &AtomicBool::new(false)).unwrap();
     let rec = RunRecord::read(&dir).unwrap();
     assert_eq!(rec.status, "abandoned");
     assert!(rec.error.unwrap().contains(&format!("the launcher (pid {})", first.id())));
@@ -285,7 +285,7 @@ fn a_killed_agents_last_answer_is_no_resumption() {
     let dir = o.out.clone();
     let stop = AtomicBool::new(false);
     let victim = std::thread::scope(|s| {
-        let h = s.spawn(|| launcher::run(&prep, &o, &stop));
+        let h = s.spawn(|| swarm_launch::run(&prep, &o, &stop));
         wait_for("the first snapshot", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t > 0.0));
         let cfg = ipc::domain_config(&o.domain).unwrap();
         let node = ipc::create_node(&cfg, "observer").unwrap();
@@ -353,11 +353,11 @@ fn a_killed_agents_last_answer_is_no_resumption() {
 /// started a moment before the run made it refuse on a fresh clone).
 #[test]
 fn a_monitor_already_in_the_domain_does_not_block_a_run() {
-    let o = support::quiet_opts(swarm_tools::launcher::Mode::Lockstep, "monitor-first");
+    let o = support::quiet_opts(swarm_launch::Mode::Lockstep, "monitor-first");
     let monitor = ipc::create_node(&ipc::domain_config(&o.domain).unwrap(), "monitor").unwrap();
     let mut sc = Scenario::paper_sim();
     sc.duration_s = 0.2;
-    let out = swarm_tools::launcher::run(&sc.prepare().unwrap(), &o, &support::NO_STOP);
+    let out = swarm_launch::run(&sc.prepare().unwrap(), &o, &support::NO_STOP);
     drop(monitor);
     let out = out.expect("the run goes on beside the monitor");
     assert!((out.summary.duration_s - 0.2).abs() < 1e-9, "{:?}", out.summary);

@@ -42,7 +42,7 @@ fn scenario(link: LinkSpec) -> Scenario {
 /// The simulation's digest and fault counters.
 fn sim(sc: &Scenario) -> (String, FaultCounters) {
     let prep = sc.prepare().unwrap();
-    let (summary, _, report) = swarm_tools::sim::run_report(&prep, None, false).unwrap();
+    let (summary, _, report) = swarm_sim::run_report(&prep, None, false).unwrap();
     (summary.trajectory_digest, report.counters)
 }
 

@@ -7,8 +7,7 @@ use std::time::Duration;
 use support::{assert_clean, opts, NO_STOP};
 use swarm_runtime::ipc;
 use swarm_runtime::scenario::{ControllerKind, Scenario};
-use swarm_tools::launcher::{self, Mode};
-use swarm_tools::sim;
+use swarm_launch::{Mode};
 
 #[test]
 fn lockstep_is_bit_identical_to_the_reference_simulation() {
@@ -19,10 +18,10 @@ fn lockstep_is_bit_identical_to_the_reference_simulation() {
             sc.seed = seed;
             sc.duration_s = 3.0;
             let prep = sc.prepare().unwrap();
-            let (reference, _) = sim::run(&prep, None, false).unwrap();
+            let (reference, _) = swarm_sim::run(&prep, None, false).unwrap();
             let tag = format!("ls-{}-{seed}", kind.as_str());
             let o = opts(Mode::Lockstep, &tag);
-            let out = launcher::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{tag}: {e}"));
+            let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{tag}: {e}"));
             assert_eq!(out.summary.mode, "lockstep");
             assert_eq!(out.summary.trajectory_digest, reference.trajectory_digest, "{tag}: lockstep differs from sim");
             assert_eq!(out.summary.dt_all_integral, reference.dt_all_integral);
@@ -38,7 +37,7 @@ fn realtime_without_noise_moves_down_the_tube_safely() {
     sc.duration_s = 4.0;
     let prep = sc.prepare().unwrap();
     let o = opts(Mode::Realtime, "rt");
-    let out = launcher::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
+    let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
     let s = &out.summary;
     assert_eq!(s.mode, "realtime");
     assert_eq!(s.collisions, 0);
@@ -66,7 +65,7 @@ fn realtime_without_noise_moves_down_the_tube_safely() {
     // As far as the reference simulation of the same 4 s goes, give or take what the realtime
     // schedule changes (late commands on a loaded machine): at least half of it.
     let progress = world["node"]["mean_progress_m"].as_f64().unwrap();
-    let (reference, _) = sim::run(&prep, None, false).unwrap();
+    let (reference, _) = swarm_sim::run(&prep, None, false).unwrap();
     let ref_mean = reference.progress.iter().map(|p| p.progress_m).sum::<f64>() / sc.robots as f64;
     assert!(ref_mean > 1.0, "the reference swarm itself advanced only {ref_mean} m");
     assert!(
@@ -81,12 +80,12 @@ fn two_domains_run_side_by_side_and_a_busy_domain_is_refused() {
     let mut sc = Scenario::paper_sim();
     sc.duration_s = 2.0;
     let prep = sc.prepare().unwrap();
-    let (reference, _) = sim::run(&prep, None, false).unwrap();
+    let (reference, _) = swarm_sim::run(&prep, None, false).unwrap();
     let a = opts(Mode::Lockstep, "dom-a");
     let b = opts(Mode::Lockstep, "dom-b");
     let (ra, rb) = std::thread::scope(|s| {
-        let ha = s.spawn(|| launcher::run(&prep, &a, &NO_STOP));
-        let hb = s.spawn(|| launcher::run(&prep, &b, &NO_STOP));
+        let ha = s.spawn(|| swarm_launch::run(&prep, &a, &NO_STOP));
+        let hb = s.spawn(|| swarm_launch::run(&prep, &b, &NO_STOP));
         (ha.join().unwrap(), hb.join().unwrap())
     });
     assert_eq!(ra.unwrap().summary.trajectory_digest, reference.trajectory_digest);
@@ -101,7 +100,7 @@ fn two_domains_run_side_by_side_and_a_busy_domain_is_refused() {
     let busy = opts(Mode::Realtime, "busy");
     let cfg = ipc::domain_config(&busy.domain).unwrap();
     std::thread::scope(|s| {
-        let h = s.spawn(|| launcher::run(&long, &busy, &NO_STOP));
+        let h = s.spawn(|| swarm_launch::run(&long, &busy, &NO_STOP));
         let t = std::time::Instant::now();
         while !ipc::domain_is_busy(&cfg).unwrap() {
             assert!(t.elapsed() < Duration::from_secs(30), "first run never came up");
@@ -109,7 +108,7 @@ fn two_domains_run_side_by_side_and_a_busy_domain_is_refused() {
         }
         let mut second = busy.clone();
         second.out = support::run_dir("busy-2");
-        let err = launcher::run(&prep, &second, &NO_STOP).unwrap_err().to_string();
+        let err = swarm_launch::run(&prep, &second, &NO_STOP).unwrap_err().to_string();
         assert!(err.contains("in use"), "{err}");
         h.join().unwrap().unwrap();
     });
@@ -133,7 +132,7 @@ fn a_child_that_cannot_start_fails_the_run_and_leaves_nothing() {
     let prep = Scenario::paper_sim().prepare().unwrap();
     let mut o = opts(Mode::Realtime, "nostart");
     o.bin_dir = dir;
-    let err = launcher::run(&prep, &o, &NO_STOP).unwrap_err().to_string();
+    let err = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_err().to_string();
     assert!(err.contains("robot_agent-") && err.contains("status 3"), "{err}");
     assert!(err.contains("cannot start"), "the child's reason is not shown: {err}");
     assert_clean(&o.domain);

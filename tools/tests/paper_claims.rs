@@ -1,7 +1,7 @@
 //! The paper's claims (docs/MODEL.md §4), reproduced with the in-process reference simulation.
 
 use swarm_runtime::scenario::{ControllerKind, FeedForward, Scenario, StartSpec, Terms};
-use swarm_tools::sim::{self, Sim};
+use swarm_sim::{self, Sim};
 
 fn paper(kind: ControllerKind, seed: u64, noise: bool) -> Scenario {
     let mut sc = Scenario::paper_sim();
@@ -17,7 +17,7 @@ fn claim_a_no_noise_all_pass_safely() {
     let mut passed_at = Vec::new();
     for kind in [ControllerKind::Original, ControllerKind::Robust] {
         let prep = paper(kind, 1, false).prepare().unwrap();
-        let (s, _) = sim::run(&prep, None, false).unwrap();
+        let (s, _) = swarm_sim::run(&prep, None, false).unwrap();
         eprintln!("{kind:?}: {s:?}");
         assert_eq!(s.collisions, 0, "{kind:?} collided");
         assert_eq!(s.dt_all_min, 0.0, "{kind:?} touched the boundary: d_t,all reached {}", s.dt_all_min);
@@ -49,7 +49,7 @@ fn ideal_case_is_safe_at_every_swarm_size() {
     }
     let summaries: Vec<_> = std::thread::scope(|s| {
         let hs: Vec<_> =
-            cases.iter().map(|sc| s.spawn(move || sim::run(&sc.prepare().unwrap(), None, false).unwrap().0)).collect();
+            cases.iter().map(|sc| s.spawn(move || swarm_sim::run(&sc.prepare().unwrap(), None, false).unwrap().0)).collect();
         hs.into_iter().map(|h| h.join().unwrap()).collect()
     });
     for (sc, s) in cases.iter().zip(&summaries) {
@@ -71,8 +71,8 @@ fn claim_b_robust_keeps_robots_inside_better() {
     let mut better = 0;
     let (mut sum_o, mut sum_r) = (0.0, 0.0);
     for seed in 1..=seeds {
-        let o = sim::run(&paper(ControllerKind::Original, seed, true).prepare().unwrap(), None, false).unwrap().0;
-        let r = sim::run(&paper(ControllerKind::Robust, seed, true).prepare().unwrap(), None, false).unwrap().0;
+        let o = swarm_sim::run(&paper(ControllerKind::Original, seed, true).prepare().unwrap(), None, false).unwrap().0;
+        let r = swarm_sim::run(&paper(ControllerKind::Robust, seed, true).prepare().unwrap(), None, false).unwrap().0;
         eprintln!("seed {seed}: original {:.4} robust {:.4}", o.dt_all_integral, r.dt_all_integral);
         sum_o += o.dt_all_integral;
         sum_r += r.dt_all_integral;
@@ -171,7 +171,7 @@ fn finding_the_cohesion_term_jams_robust_at_a_narrowing() {
         sc.controller.kind = kind;
         sc.controller.terms.u4 = u4;
         sc.noise.enabled = false;
-        sim::run(&sc.prepare().unwrap(), None, false).unwrap().0
+        swarm_sim::run(&sc.prepare().unwrap(), None, false).unwrap().0
     };
     let original = run(ControllerKind::Original, false);
     let robust = run(ControllerKind::Robust, true);

@@ -11,10 +11,9 @@ use std::time::Duration;
 use support::{assert_clean, swarm, NO_STOP};
 use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::{ControllerKind, Prepared, Scenario};
-use swarm_tools::launcher::{self, Mode, RunOptions};
-use swarm_tools::plot::metrics_from_recording;
-use swarm_tools::record::{for_each_flat, read_file, Recording, RECORD_FILE};
-use swarm_tools::sim;
+use swarm_launch::{Mode, RunOptions};
+use swarm_analysis::plot::metrics_from_recording;
+use swarm_record::{for_each_flat, read_file, Recording, RECORD_FILE};
 
 fn opts(mode: Mode, tag: &str) -> RunOptions {
     RunOptions { stop_grace: Duration::from_secs(5), ..support::opts(mode, tag) }
@@ -53,9 +52,9 @@ fn lockstep() -> &'static Fixture {
         // first at ~11 s with the default filtered feed-forward)
         sc.duration_s = 14.0;
         let prep = sc.prepare().unwrap();
-        let (reference, _) = sim::run(&prep, None, false).unwrap();
+        let (reference, _) = swarm_sim::run(&prep, None, false).unwrap();
         let o = opts(Mode::Lockstep, "rec-ls");
-        let out = launcher::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
+        let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
         assert_clean(&o.domain);
         let rec = Recording::read(&out.run_dir.join(RECORD_FILE), |_, _| {}).unwrap();
         Fixture { prep, reference, summary: out.summary, run_dir: out.run_dir, rec }
@@ -312,7 +311,7 @@ fn realtime_recording_accounts_for_every_sample() {
     sc.duration_s = 2.0;
     let prep = sc.prepare().unwrap();
     let o = opts(Mode::Realtime, "rec-rt");
-    let out = launcher::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
+    let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
     assert_clean(&o.domain);
     let rec = Recording::read(&out.run_dir.join(RECORD_FILE), |_, _| {}).unwrap();
     let st = stats(&out.run_dir);
@@ -342,7 +341,7 @@ fn no_record_leaves_no_recording_and_plot_says_why() {
     let prep = sc.prepare().unwrap();
     let mut o = opts(Mode::Lockstep, "norec");
     o.record = false;
-    let out = launcher::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
+    let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
     assert!(!out.run_dir.join(RECORD_FILE).exists());
     assert_clean(&o.domain);
     let r = swarm(&["plot", out.run_dir.to_str().unwrap()]);

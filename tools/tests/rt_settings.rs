@@ -13,7 +13,7 @@ use std::time::Duration;
 
 use swarm_runtime::launch::realtime::{allowed_cpus, scheduler_of, CpuList};
 use swarm_runtime::scenario::Scenario;
-use swarm_tools::launcher::{self, Mode, RealTime, RunOptions};
+use swarm_launch::{Mode, RealTime, RunOptions};
 
 /// `VmLck` of /proc/PID/status (kB).
 fn locked_kib(pid: u32) -> u64 {
@@ -56,7 +56,7 @@ fn world_and_sensor_run_under_sched_fifo_locked_on_the_cpus_asked() {
     };
     let stop = AtomicBool::new(false);
     std::thread::scope(|s| {
-        let run = s.spawn(|| launcher::run(&prep, &opts, &stop));
+        let run = s.spawn(|| swarm_launch::run(&prep, &opts, &stop));
         let record = running_record(&opts.out, &run);
         for name in ["world", "relative_sensor"] {
             let pid = pid_of(&record, name);
@@ -123,7 +123,7 @@ fn a_lockstep_run_with_rt_priority_and_cpus_succeeds_and_equals_sim() {
     let mut sc = Scenario::paper_sim();
     sc.robots = 2;
     sc.duration_s = 1.0;
-    let sim = swarm_tools::sim::run(&sc.prepare().unwrap(), None, false).unwrap().0;
+    let sim = swarm_sim::run(&sc.prepare().unwrap(), None, false).unwrap().0;
     assert_eq!(s["trajectory_digest"], sim.trajectory_digest, "the settings change no result");
     support::assert_clean(&domain);
 }

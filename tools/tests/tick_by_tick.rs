@@ -8,9 +8,9 @@ mod support;
 use std::sync::atomic::AtomicBool;
 
 use swarm_runtime::scenario::{ControllerKind, Scenario};
-use swarm_tools::launcher::{self, Mode, RunOptions};
-use swarm_tools::record::{Recording, RECORD_FILE};
-use swarm_tools::sim::{compare, Sim};
+use swarm_launch::{Mode, RunOptions};
+use swarm_record::{Recording, RECORD_FILE};
+use swarm_sim::{compare, Sim};
 
 fn scenario(kind: ControllerKind, faults: bool) -> Scenario {
     let mut sc = Scenario::paper_sim();
@@ -31,7 +31,7 @@ fn both_runners_agree(sc: Scenario, tag: &str) {
     }
     let log = sim.log().expect("kept");
     let o = RunOptions { record: true, ..support::opts(Mode::Lockstep, tag) };
-    let out = launcher::run(&prep, &o, &AtomicBool::new(false)).unwrap_or_else(|e| panic!("{e}"));
+    let out = swarm_launch::run(&prep, &o, &AtomicBool::new(false)).unwrap_or_else(|e| panic!("{e}"));
     support::assert_clean(&o.domain);
     let rec = Recording::read(&out.run_dir.join(RECORD_FILE), |_, _| {}).unwrap();
     // the comparison must have something to compare: every stream is there

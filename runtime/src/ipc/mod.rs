@@ -60,7 +60,7 @@ pub use domain::{
 };
 pub use error::{IpcError, IpcErrorKind};
 pub use node::{create_node, install_stop_handler, request_stop, stop_flag, stop_requested};
-pub use pacing::{monotonic_ns, set_min_timer_slack, sleep_until, LatePolicy, Pacer, Sleep, Tick, STOP_POLL};
+pub use pacing::{monotonic_ns, set_min_timer_slack, unix_ns_at, sleep_until, LatePolicy, Pacer, Sleep, Tick, STOP_POLL};
 pub use ports::{
     command_publisher, command_publisher_pids, command_subscriber, guarded_command_subscriber, neighbors_publisher,
     neighbors_subscriber, odometry_publisher, odometry_subscriber, publisher_pids, recorder_progress_publisher,

@@ -22,6 +22,13 @@ pub fn monotonic_ns() -> u64 {
     (ts.tv_sec as u64).saturating_mul(1_000_000_000).saturating_add(ts.tv_nsec as u64)
 }
 
+/// The Unix time (ns) of the CLOCK_MONOTONIC instant `mono_ns` (the wall clock now, shifted by
+/// how long ago or ahead `mono_ns` is).
+pub fn unix_ns_at(mono_ns: u64) -> u64 {
+    let unix_now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+    (unix_now + mono_ns).saturating_sub(monotonic_ns())
+}
+
 fn to_timespec(ns: u64) -> libc::timespec {
     libc::timespec { tv_sec: (ns / 1_000_000_000) as libc::time_t, tv_nsec: (ns % 1_000_000_000) as libc::c_long }
 }

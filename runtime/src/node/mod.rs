@@ -15,12 +15,13 @@
 //! * [`args`] — [`ChildArgs`], the command line of a process binary (clap);
 //! * [`control`] — the frames: [`ToChild`], [`FromChild`], [`write_frame`], [`read_frame`];
 //! * [`stats`] — [`ProcessStats`] and the per-kind [`NodeStats`], CPU and memory figures;
-//! * [`files`] — [`write_atomic`], [`FileWriter`];
+//! * [`files`] — [`write_atomic`], [`FileWriter`]; [`FileError`], a file operation that failed;
 //! * [`latency`] — latency histograms and the run's latency report;
 //! * [`realtime`] — SCHED_FIFO with `mlockall` and CPU pinning (`--rt-priority`, `--cpus`).
 
 pub mod args;
 pub mod control;
+mod file_error;
 pub mod files;
 #[cfg(feature = "ipc")]
 mod inbox;
@@ -34,6 +35,7 @@ pub use control::{
     ready_and_wait_world_start, wait_start, world_start_from, write_frame, Control, FrameError, FromChild, InputPids,
     StartError, ToChild,
 };
+pub use file_error::FileError;
 pub use files::{write_atomic, FileWriter};
 #[cfg(feature = "ipc")]
 pub use inbox::ControlInbox;

@@ -10,7 +10,7 @@ use swarm_runtime::scenario::{Assignment, ControllerKind};
 
 use super::bridge::ZenohArgs;
 use super::{timestamped_run_dir, ScenarioArgs};
-use crate::launcher::{self, Mode, RunOptions};
+use swarm_launch::{Mode, RunOptions};
 
 #[derive(Args)]
 pub struct AgentsArgs {
@@ -78,7 +78,7 @@ pub fn run(a: AgentsArgs) -> anyhow::Result<()> {
         opts.domain,
         opts.out.display()
     );
-    let o = launcher::remote::run_agents(&prep, &opts, &robots, &a.zenoh.to_args(), stop)?;
+    let o = swarm_launch::remote::run_agents(&prep, &opts, &robots, &a.zenoh.to_args(), stop)?;
     println!("swarm agents: {}", o.why);
     for e in &o.ended {
         println!("  {e}");

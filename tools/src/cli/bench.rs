@@ -5,8 +5,7 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::timestamped_run_dir;
-use crate::analysis::bench;
-use crate::launcher;
+use swarm_analysis::bench;
 
 #[derive(Args)]
 pub struct BenchArgs {
@@ -62,22 +61,22 @@ pub fn run(b: BenchArgs) -> anyhow::Result<()> {
         repeats: b.repeats,
         out: b.out.unwrap_or_else(|| timestamped_run_dir("bench")),
         domain: b.domain,
-        bin_dir: launcher::default_bin_dir(),
+        bin_dir: swarm_launch::default_bin_dir(),
         record: !b.no_record,
         floor_s: b.floor_duration,
         realtime: b.realtime.settings()?,
     };
     if let Some(m) = b.live_overhead {
-        let r = crate::analysis::live_bench::foxglove_overhead(&o, m, stop)?;
+        let r = swarm_analysis::live_bench::foxglove_overhead(&o, m, stop)?;
         if b.json {
             println!("{}", serde_json::to_string(&r).expect("serialises"));
         } else {
-            print!("{}", crate::analysis::live_bench::table(&r));
+            print!("{}", swarm_analysis::live_bench::table(&r));
         }
         return Ok(());
     }
     let watch =
-        crate::live::dirs::DirWatch::start(o.out.clone(), !b.json && crate::live::progress::stdout_is_terminal());
+        swarm_live::dirs::DirWatch::start(o.out.clone(), !b.json && swarm_live::progress::stdout_is_terminal());
     let r = bench::run(&o, stop);
     watch.finish();
     let r = r?;
@@ -92,11 +91,11 @@ pub fn run(b: BenchArgs) -> anyhow::Result<()> {
 
 /// `swarm bench --remote` (`analysis::bench_remote`).
 fn remote(b: BenchArgs, stop: &std::sync::atomic::AtomicBool) -> anyhow::Result<()> {
-    use crate::analysis::bench_remote;
+    use swarm_analysis::bench_remote;
     let o = bench_remote::RemoteBenchOptions {
         out: b.out.unwrap_or_else(|| timestamped_run_dir("bench-remote")),
         domain: b.domain,
-        bin_dir: launcher::default_bin_dir(),
+        bin_dir: swarm_launch::default_bin_dir(),
         samples: 2000,
         lockstep_duration_s: b.lockstep_duration,
     };
@@ -115,5 +114,5 @@ pub struct FloorEchoArgs {
 
 /// `swarm floor-echo` (hidden): the far end of the bench's hop floor.
 pub fn floor_echo(a: FloorEchoArgs) -> anyhow::Result<()> {
-    Ok(crate::analysis::floor::serve_echo(&a.domain)?)
+    Ok(swarm_analysis::floor::serve_echo(&a.domain)?)
 }

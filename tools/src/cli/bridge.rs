@@ -339,7 +339,7 @@ impl RemoteArgs {
     pub fn remote_agents(
         &self,
         sc: &swarm_runtime::scenario::Scenario,
-    ) -> anyhow::Result<Option<crate::launcher::remote::RemoteAgents>> {
+    ) -> anyhow::Result<Option<swarm_launch::remote::RemoteAgents>> {
         let Some(set) = &self.remote_agents else {
             let z = &self.zenoh;
             if !z.listen.is_empty() || !z.connect.is_empty() || z.zenoh_config.is_some() || z.link.is_some() {
@@ -349,6 +349,6 @@ impl RemoteArgs {
         };
         self.zenoh.validate()?;
         let robots = keys::parse_robots(set, sc.robots).map_err(|e| anyhow::anyhow!("--remote-agents: {e}"))?;
-        Ok(Some(crate::launcher::remote::RemoteAgents { robots, bridge_args: self.zenoh.to_args() }))
+        Ok(Some(swarm_launch::remote::RemoteAgents { robots, bridge_args: self.zenoh.to_args() }))
     }
 }

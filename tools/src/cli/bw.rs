@@ -2,7 +2,7 @@
 
 use clap::Args;
 
-use super::hz::{measure, Meter};
+use swarm_live::monitor::hz::{measure, Meter};
 
 #[derive(Args)]
 pub struct BwArgs {
@@ -20,7 +20,7 @@ pub struct BwArgs {
 }
 
 pub fn run(a: BwArgs) -> anyhow::Result<()> {
-    let r = measure(&a.service, &a.domain, Meter::Bandwidth, a.window, a.count);
-    crate::launcher::external::tidy_after_monitor(&a.domain);
+    let r = measure(&a.service, &a.domain, Meter::Bandwidth, a.window, a.count, super::stop_flag()?);
+    swarm_launch::external::tidy_after_monitor(&a.domain);
     r
 }

@@ -8,7 +8,6 @@ use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::{ControllerKind, Scenario};
 
 use super::ScenarioArgs;
-use crate::sim;
 
 #[derive(Args)]
 pub struct CompareArgs {
@@ -37,7 +36,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     let (rows, series) = simulate(&base, seeds, a.plot.is_some())?;
     if let (Some(dir), [o, r]) = (&a.plot, &series[..]) {
         let title = format!("{} · seed {} · {} robots", base.name, base.seed, base.robots);
-        let files = crate::analysis::plot::plot_compare(
+        let files = swarm_analysis::plot::plot_compare(
             (o, &rows[0][0]),
             (r, &rows[0][1]),
             base.timing.physics_dt_s,
@@ -77,7 +76,7 @@ fn simulate(base: &Scenario, seeds: u64, series: bool) -> anyhow::Result<Runs> {
             sc.seed = base.seed + k;
             sc.controller.kind = kind;
             let prep = sc.prepare()?;
-            let (s, d) = sim::run(&prep, None, series && k == 0)?;
+            let (s, d) = swarm_sim::run(&prep, None, series && k == 0)?;
             all_series.extend(d);
             pair.push(s);
             bar.inc(1);
@@ -149,11 +148,11 @@ fn paper_figures(base: &Scenario, dir: &std::path::Path, title: &str) -> anyhow:
         sc.controller.kind = kind;
         let prep = sc.prepare()?;
         let mut trace = Vec::new();
-        sim::run(&prep, Some(&mut trace), false)?;
-        tracks.push(crate::analysis::paper_figs::Track::from_trace(&String::from_utf8_lossy(&trace)));
+        swarm_sim::run(&prep, Some(&mut trace), false)?;
+        tracks.push(swarm_analysis::paper_figs::Track::from_trace(&String::from_utf8_lossy(&trace)));
     }
     let tube = base.build_tube()?;
-    let files = crate::analysis::paper_figs::plot_paper_figures(
+    let files = swarm_analysis::paper_figs::plot_paper_figures(
         &tracks[0],
         &tracks[1],
         &tube,

@@ -41,8 +41,8 @@ pub fn code_of(e: &anyhow::Error) -> u8 {
     if let Some(x) = e.downcast_ref::<ExitWith>() {
         return x.code;
     }
-    match e.downcast_ref::<crate::launcher::LaunchError>() {
-        Some(crate::launcher::LaunchError::Interrupted { .. }) => EXIT_INTERRUPTED,
+    match e.downcast_ref::<swarm_launch::LaunchError>() {
+        Some(swarm_launch::LaunchError::Interrupted { .. }) => EXIT_INTERRUPTED,
         _ => 1,
     }
 }

@@ -26,7 +26,7 @@ pub fn run(a: ExportArgs) -> anyhow::Result<()> {
     bar.set_style(
         indicatif::ProgressStyle::with_template("{spinner} {pos} messages  {elapsed}").expect("static template"),
     );
-    let files = crate::analysis::export::export_csv(&a.run_dir, &out, |n| bar.set_position(n))?;
+    let files = swarm_record::export::export_csv(&a.run_dir, &out, |n| bar.set_position(n))?;
     bar.finish_and_clear();
     for (f, rows) in files {
         println!("{}\t{rows} rows", f.display());

@@ -7,10 +7,10 @@ use anyhow::bail;
 use clap::Args;
 use swarm_runtime::scenario::Prepared;
 
-use crate::launcher::{RunOptions, RunOutcome};
-use crate::live::frame::{Frame, RobotState};
-use crate::live::{LiveOptions, Session};
-use crate::verdict::{self, Checked, Expectations, Unpassed};
+use swarm_launch::{RunOptions, RunOutcome};
+use swarm_record::view::frame::{Frame, RobotState};
+use swarm_live::{LiveOptions, Session};
+use swarm_launch::verdict::{self, Checked, Expectations, Unpassed};
 
 #[derive(Args, Clone, Default)]
 pub struct LiveArgs {
@@ -20,7 +20,7 @@ pub struct LiveArgs {
     /// Serve the run live over the Foxglove WebSocket protocol (default address
     /// 127.0.0.1:8765; port 0 picks a free one): the scene (tube, robots, p̂, v_c) and each
     /// robot's d_t, drift and latencies.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::live::foxglove::DEFAULT_ADDR)]
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = swarm_live::foxglove::DEFAULT_ADDR)]
     pub foxglove: Option<SocketAddr>,
     /// Exit non-zero unless every expectation holds: comma-separated FIELD OP NUMBER over the
     /// summary, latency and fault fields, e.g. `passed==6,collisions==0,end_to_end.p99_us<1500`.

@@ -1,5 +1,5 @@
-//! The `swarm` sub-commands, one file each, with the tables they print. `main.rs` parses the
-//! command line into these argument types and calls the sub-command's `run`.
+//! The `swarm` sub-commands, one file each: its arguments, parsed ([`command`]: the whole
+//! command line), and the call into the library that does the work.
 //!
 //! Every sub-command returns `anyhow::Result<()>`; `main` prints an error as
 //! `swarm: error: <message>` and exits 1.
@@ -8,6 +8,7 @@ pub mod agents;
 pub mod bench;
 pub mod bridge;
 pub mod bw;
+pub mod command;
 pub mod compare;
 pub mod completions;
 pub mod contract;

@@ -6,8 +6,8 @@ use anyhow::bail;
 use clap::Args;
 use swarm_runtime::scenario::Scenario;
 
-use crate::analysis::plot;
-use crate::recorder::{Recording, RECORD_FILE};
+use swarm_analysis::plot;
+use swarm_record::{Recording, RECORD_FILE};
 
 #[derive(Args)]
 pub struct PlotArgs {

@@ -13,5 +13,5 @@ pub struct RecordArgs {
 pub fn run(a: RecordArgs) -> anyhow::Result<()> {
     let args =
         ChildArgs::parse(a.args, false).map_err(|e| anyhow!("{e}\n{}", ChildArgs::usage("swarm record", false)))?;
-    crate::recorder::run_recorder(&args)
+    swarm_record::run_recorder(&args)
 }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use crate::analysis::report;
+use swarm_analysis::report;
 
 #[derive(Args)]
 pub struct ReportArgs {

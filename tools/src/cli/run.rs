@@ -7,7 +7,7 @@ use anyhow::bail;
 use clap::Args;
 
 use super::{print_faults, print_summary, timestamped_run_dir, ScenarioArgs};
-use crate::launcher::{self, Mode, RunOptions};
+use swarm_launch::{Mode, RunOptions};
 
 #[derive(Args)]
 pub struct RunArgs {
@@ -90,8 +90,8 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     }
     let session = a.live.start(&prep, &opts, a.json)?;
     let outcome = match &remote {
-        Some(r) => launcher::run_split(&prep, &opts, r, stop),
-        None => launcher::run(&prep, &opts, stop),
+        Some(r) => swarm_launch::run_split(&prep, &opts, r, stop),
+        None => swarm_launch::run(&prep, &opts, stop),
     };
     let last = session.finish();
     let outcome = outcome?;
@@ -103,7 +103,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         print_summary(&outcome.summary);
         print_faults(&outcome.faults, &outcome.events, ", see events.json");
         println!("  run directory       {}", outcome.run_dir.display());
-        let rec = outcome.run_dir.join(crate::recorder::RECORD_FILE);
+        let rec = outcome.run_dir.join(swarm_record::RECORD_FILE);
         if let Ok(m) = std::fs::metadata(&rec) {
             println!("  recording           {} ({:.1} MB)", rec.display(), m.len() as f64 * 1e-6);
         }
@@ -127,11 +127,11 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
 
 /// A recording that lost samples, or is incomplete (the recorder died): said on stderr, and
 /// exit code 4 unless `allowed`.
-fn recording_loss(outcome: &launcher::RunOutcome, allowed: bool) -> anyhow::Result<()> {
+fn recording_loss(outcome: &swarm_launch::RunOutcome, allowed: bool) -> anyhow::Result<()> {
     let msg = if let Some(why) = &outcome.recording_incomplete {
         format!("the recording is incomplete ({})", why.lines().next().unwrap_or(why))
     } else {
-        let loss = crate::recorder::loss_in(&outcome.run_dir).filter(|(lost, _)| *lost > 0);
+        let loss = swarm_record::loss_in(&outcome.run_dir).filter(|(lost, _)| *lost > 0);
         let Some((lost, got)) = loss else { return Ok(()) };
         let pct = 100.0 * lost as f64 / (lost + got) as f64;
         format!("the recording lost {lost} of {} samples ({pct:.1} %)", lost + got)
@@ -160,8 +160,8 @@ pub struct RealTimeArgs {
 
 impl RealTimeArgs {
     /// The launcher's settings, the CPUs checked against those this process may use.
-    pub fn settings(&self) -> anyhow::Result<launcher::RealTime> {
-        let rt = launcher::RealTime { priority: self.rt_priority, cpus: self.cpus.clone() };
+    pub fn settings(&self) -> anyhow::Result<swarm_launch::RealTime> {
+        let rt = swarm_launch::RealTime { priority: self.rt_priority, cpus: self.cpus.clone() };
         rt.check()?;
         Ok(rt)
     }

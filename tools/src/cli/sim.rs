@@ -7,7 +7,6 @@ use anyhow::anyhow;
 use clap::Args;
 
 use super::{print_faults, print_summary, ScenarioArgs};
-use crate::sim;
 
 #[derive(Args)]
 pub struct SimArgs {
@@ -31,7 +30,7 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
         None => None,
     };
     let started = std::time::Instant::now();
-    let (summary, _, report) = sim::run_report(&prep, file.as_mut().map(|f| f as &mut dyn Write), false)
+    let (summary, _, report) = swarm_sim::run_report(&prep, file.as_mut().map(|f| f as &mut dyn Write), false)
         .map_err(|e| anyhow!("writing the trace failed: {e}"))?;
     if let Some(mut f) = file {
         f.flush().map_err(|e| anyhow!("writing the trace failed: {e}"))?;

@@ -8,8 +8,8 @@ use clap::Args;
 use swarm_runtime::scenario::ControllerKind;
 
 use super::{timestamped_run_dir, ScenarioArgs};
-use crate::analysis::soak::{self, SoakReport, SoakWindow};
-use crate::launcher::{Mode, RunOptions, RunOutcome};
+use swarm_analysis::soak::{self, SoakReport, SoakWindow};
+use swarm_launch::{Mode, RunOptions, RunOutcome};
 
 #[derive(Args)]
 pub struct SoakArgs {
@@ -122,7 +122,7 @@ fn print_window(w: &SoakWindow) {
     let rss: u64 = w.memory.values().map(|m| m.rss_kib).sum();
     let anon: u64 = w.memory.values().map(|m| m.anon_kib).sum();
     // on a terminal the live status line is below: clear it, it is redrawn under the row
-    let clear = if crate::live::progress::stdout_is_terminal() { "\r\x1b[K" } else { "" };
+    let clear = if swarm_live::progress::stdout_is_terminal() { "\r\x1b[K" } else { "" };
     println!(
         "{clear}{:>8.1} {:>4}/{:<4} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>7.1} {:>6} {:>10.1} {:>10.1}",
         w.t_s,

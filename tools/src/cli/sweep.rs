@@ -8,10 +8,10 @@ use clap::Args;
 
 use super::exit::{ExitWith, EXIT_INTERRUPTED};
 use super::ScenarioArgs;
-use crate::analysis::plot::render;
-use crate::analysis::sweep::{describe, execute, grid, in_process, to_csv, to_json, Axis, Executed, Row, Sweep};
-use crate::analysis::sweep_lockstep::{Lockstep, LockstepError};
-use crate::analysis::sweep_plot::SweepFigure;
+use swarm_analysis::plot::render;
+use swarm_analysis::sweep::{describe, execute, grid, in_process, to_csv, to_json, Axis, Executed, Row, Sweep};
+use swarm_analysis::sweep_lockstep::{Lockstep, LockstepError};
+use swarm_analysis::sweep_plot::SweepFigure;
 
 #[derive(Args)]
 pub struct SweepArgs {
@@ -132,7 +132,7 @@ fn lockstep(a: &SweepArgs, sweep: &Sweep) -> anyhow::Result<Lockstep> {
     };
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     Ok(Lockstep {
-        bin_dir: crate::launcher::default_bin_dir(),
+        bin_dir: swarm_launch::default_bin_dir(),
         dir,
         domain_prefix: a.domain.clone().unwrap_or_else(Lockstep::default_prefix),
         record: a.record,
@@ -144,7 +144,7 @@ fn lockstep(a: &SweepArgs, sweep: &Sweep) -> anyhow::Result<Lockstep> {
 /// interrupted (the finished rows are still written).
 fn finished<E: Into<SweepFailure>>(
     out: Executed<E>,
-    jobs: &[(crate::analysis::sweep::Params, swarm_runtime::scenario::Prepared)],
+    jobs: &[(swarm_analysis::sweep::Params, swarm_runtime::scenario::Prepared)],
 ) -> (Vec<Row>, Option<anyhow::Error>) {
     let total = out.rows.len();
     let rows: Vec<Row> = out.rows.into_iter().flatten().collect();
@@ -207,7 +207,7 @@ fn print_table(rows: &[Row]) {
         let n = g.len() as f64;
         let mean = |f: &dyn Fn(&Row) -> f64| g.iter().map(f).sum::<f64>() / n;
         let params: Vec<String> =
-            rows[i].params.iter().map(|(k, v)| format!("{k}={}", crate::analysis::sweep::cell(v))).collect();
+            rows[i].params.iter().map(|(k, v)| format!("{k}={}", swarm_analysis::sweep::cell(v))).collect();
         println!(
             "{:<50} runs {:>3}  collisions {:>6.2}  passed {:>6.2}/{}  median progress {:>6.3}  ∫|d_t,all| {:>8.4}",
             params.join(" "),
@@ -223,7 +223,7 @@ fn print_table(rows: &[Row]) {
 }
 
 fn plot(a: &SweepArgs, sweep: &Sweep, rows: &[Row], metric: &str) -> anyhow::Result<()> {
-    if rows.first().and_then(|r| crate::analysis::sweep::metric(r, metric)).is_none() {
+    if rows.first().and_then(|r| swarm_analysis::sweep::metric(r, metric)).is_none() {
         bail!("--plot {metric}: not a numeric summary field (e.g. collisions, passed, median_progress_fraction)");
     }
     let keys: Vec<String> = match &a.plot_axes {

@@ -8,8 +8,7 @@ use std::time::{Duration, Instant};
 use swarm_runtime::ipc::{self, RobotTopic, TopicSubscriber};
 use swarm_runtime::msg::{Header, Neighbors, RunInfo, Truth, FLAG_FALLBACK_BRAKE, RUN_MODE_LOCKSTEP, SOURCE_SWARM};
 use swarm_runtime::scenario::{Scenario, Source};
-use swarm_tools::launcher::{self, Mode, RunOptions};
-use swarm_tools::sim;
+use swarm_launch::{Mode, RunOptions};
 
 use super::{quiet, support};
 
@@ -127,7 +126,7 @@ pub fn late_subscriber() {
     sc.noise.enabled = false;
     sc.duration_s = 1.0;
     sc.timing.lockstep_input_timeout_s = 10.0;
-    let (reference, _) = sim::run(&sc.prepare().unwrap(), None, false).unwrap();
+    let (reference, _) = swarm_sim::run(&sc.prepare().unwrap(), None, false).unwrap();
     sc.set_source(RobotTopic::Neighbors, 0, Source::External);
     let prep = sc.prepare().unwrap();
     let o = RunOptions { record: false, ..support::opts(Mode::Lockstep, "late-sub") };
@@ -138,7 +137,7 @@ pub fn late_subscriber() {
     let probe = ipc::truth_subscriber(&probe_node).unwrap();
     let node = ipc::create_node(&cfg, "late_sensor").unwrap();
     let publisher = ipc::neighbors_publisher(&node, 0).unwrap();
-    let run = std::thread::spawn(move || launcher::run(&prep, &o, &support::NO_STOP).map_err(|e| e.to_string()));
+    let run = std::thread::spawn(move || swarm_launch::run(&prep, &o, &support::NO_STOP).map_err(|e| e.to_string()));
     wait_for_time(&probe, 0, Duration::from_secs(120), "the world never published tick 0");
     drop((probe, probe_node));
     // now, late: the run's information and the truth
@@ -230,7 +229,7 @@ pub fn stranger_in_a_dead_sensors_slot() {
     let mut sensor = support::python_neighbor_sensor(&domain, 0, std::fs::File::create(&sensor_log).unwrap());
     let stop = AtomicBool::new(false);
     let (first_strange, cmds) = std::thread::scope(|s| {
-        let run = s.spawn(|| launcher::run(&prep, &o, &stop));
+        let run = s.spawn(|| swarm_launch::run(&prep, &o, &stop));
         if !probe_reaches(&truth, 500_000_000, Duration::from_secs(150)) {
             kill(&mut sensor);
             stop.store(true, Ordering::SeqCst);

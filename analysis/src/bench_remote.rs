@@ -1,0 +1,298 @@
+//! `swarm bench --remote`: the bridged path beside the shared-memory path, in the same run, on
+//! this machine's loopback: the one-way hop of a command sample over iceoryx2 alone, over
+//! iceoryx2 → bridge → Zenoh → bridge → iceoryx2, and Zenoh's own hop between two sessions of
+//! one process (same payload size, same publisher settings as the bridge); then the lock-step
+//! speed of `paper-sim` with every agent behind the bridge (`swarm agents` + `swarm run
+//! --remote-agents` in two domains).
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use iceoryx2::service::port_factory::PortFactory;
+use serde::Serialize;
+use swarm_bridge::zenoh::{self, Wait};
+use swarm_runtime::ipc;
+
+use super::floor;
+use swarm_runtime::latency::Histogram;
+use swarm_runtime::msg::Command as Cmd;
+use swarm_runtime::scenario::Scenario;
+
+use swarm_launch::{remote::RemoteAgents, Mode, RunOptions};
+
+/// What `swarm bench --remote` is told.
+#[derive(Debug, Clone)]
+pub struct RemoteBenchOptions {
+    pub out: PathBuf,
+    pub domain: String,
+    pub bin_dir: PathBuf,
+    /// Samples per hop measurement (one per millisecond).
+    pub samples: usize,
+    /// Simulated seconds of the lock-step run (default: the scenario's).
+    pub lockstep_duration_s: Option<f64>,
+}
+
+/// One hop's figures, µs.
+#[derive(Debug, Clone, Serialize)]
+pub struct Hop {
+    pub p50_us: f64,
+    pub p99_us: f64,
+    pub max_us: f64,
+    pub samples: u64,
+}
+
+impl Hop {
+    fn of(h: &Histogram) -> Self {
+        let us = |q| h.quantile_ns(q) as f64 * 1e-3;
+        Hop { p50_us: us(0.5), p99_us: us(0.99), max_us: us(1.0), samples: h.count() }
+    }
+}
+
+/// The figures of `swarm bench --remote`.
+#[derive(Debug, Clone, Serialize)]
+pub struct RemoteBench {
+    pub shm: Hop,
+    pub zenoh: Hop,
+    pub bridged: Hop,
+    /// (bridged − shm) p50 / zenoh p50: what the bridge adds, in Zenoh hops (aim ≤ 2).
+    pub added_over_zenoh_p50: f64,
+    pub lockstep_simulated_s: f64,
+    pub lockstep_wall_s: f64,
+    /// Simulated / wall seconds of the split lock-step run (aim ≥ 20).
+    pub lockstep_realtime_factor: f64,
+}
+
+/// Runs the measurements and writes `bench_remote.json`.
+pub fn run(o: &RemoteBenchOptions, stop: &AtomicBool) -> anyhow::Result<RemoteBench> {
+    std::fs::create_dir_all(&o.out).with_context(|| format!("cannot create {}", o.out.display()))?;
+    let shm_domain = format!("{}-s", o.domain);
+    let shm = ipc_hop(&shm_domain, &shm_domain, o.samples);
+    floor::clean(&shm_domain);
+    let shm = Hop::of(&shm?);
+    let zenoh = Hop::of(&zenoh_hop(o.samples)?);
+    let bridged = Hop::of(&bridged_hop(o)?);
+    let (sim_s, wall_s) = split_lockstep(o, stop)?;
+    let r = RemoteBench {
+        added_over_zenoh_p50: (bridged.p50_us - shm.p50_us) / zenoh.p50_us.max(1e-9),
+        shm,
+        zenoh,
+        bridged,
+        lockstep_simulated_s: sim_s,
+        lockstep_wall_s: wall_s,
+        lockstep_realtime_factor: sim_s / wall_s.max(1e-9),
+    };
+    let path = o.out.join("bench_remote.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&r)?)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(r)
+}
+
+/// The table `swarm bench --remote` prints.
+pub fn table(r: &RemoteBench) -> String {
+    let row = |name: &str, h: &Hop| {
+        format!("  {name:<34} {:>9.1} {:>9.1} {:>9.1} {:>7}\n", h.p50_us, h.p99_us, h.max_us, h.samples)
+    };
+    let mut s =
+        format!("  {:<34} {:>9} {:>9} {:>9} {:>7}\n", "one-way hop of a command (µs)", "p50", "p99", "max", "n");
+    s += &row("iceoryx2 (shared memory)", &r.shm);
+    s += &row("Zenoh alone (TCP loopback)", &r.zenoh);
+    s += &row("iceoryx2 → bridge → Zenoh → iceoryx2", &r.bridged);
+    s += &format!("  the bridge adds {:.2}× Zenoh's own p50 hop (aim ≤ 2)\n", r.added_over_zenoh_p50);
+    s += &format!(
+        "  lock-step, agents behind the bridge: {:.1} simulated s in {:.2} s wall = {:.1}× real time (aim ≥ 20)\n",
+        r.lockstep_simulated_s, r.lockstep_wall_s, r.lockstep_realtime_factor
+    );
+    s
+}
+
+/// One command per millisecond published in `pub_domain`, received in `sub_domain`: the hop
+/// from its header's publish time to the subscriber's wake-up.
+fn ipc_hop(pub_domain: &str, sub_domain: &str, n: usize) -> anyhow::Result<Histogram> {
+    let hist = Arc::new(Mutex::new(Histogram::new()));
+    let done = Arc::new(AtomicBool::new(false));
+    let ready = Arc::new(AtomicBool::new(false));
+    let (h2, d2, r2, sd) = (hist.clone(), done.clone(), ready.clone(), sub_domain.to_string());
+    let rx = std::thread::spawn(move || -> anyhow::Result<()> {
+        let node = ipc::create_node(&ipc::domain_config(&sd)?, "bench-sub")?;
+        let sub = ipc::command_subscriber(&node, 0)?;
+        r2.store(true, Ordering::SeqCst);
+        while !d2.load(Ordering::SeqCst) {
+            if sub.wait(Duration::from_millis(50))? {
+                let now = ipc::monotonic_ns();
+                sub.drain(|c| h2.lock().expect("hist").record_ns(now.saturating_sub(c.header.publish_time_ns)))?;
+            }
+        }
+        Ok(())
+    });
+    let node = ipc::create_node(&ipc::domain_config(pub_domain)?, "bench-pub")?;
+    let publ = ipc::command_publisher(&node, 0)?;
+    while !ready.load(Ordering::SeqCst) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // warm-up, then the measured samples
+    for k in 0..(n + 50) {
+        if k == 50 {
+            *hist.lock().expect("hist") = Histogram::new();
+        }
+        publ.publish(Cmd::default())?;
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    done.store(true, Ordering::SeqCst);
+    rx.join().map_err(|_| anyhow::anyhow!("the bench subscriber panicked"))??;
+    let h = hist.lock().expect("hist").clone();
+    Ok(h)
+}
+
+/// Zenoh alone: two peer sessions of this process over TCP loopback, 128-byte payloads (a
+/// command's size) carrying their send time.
+fn zenoh_hop(n: usize) -> anyhow::Result<Histogram> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
+    let session = |key: &str| -> anyhow::Result<zenoh::Session> {
+        let mut c = zenoh::Config::default();
+        let set = |c: &mut zenoh::Config, k: &str, v: &str| c.insert_json5(k, v).map_err(|e| anyhow::anyhow!("{e}"));
+        set(&mut c, "mode", "\"peer\"")?;
+        set(&mut c, "scouting/multicast/enabled", "false")?;
+        set(&mut c, key, &format!("[\"tcp/127.0.0.1:{port}\"]"))?;
+        zenoh::open(c).wait().map_err(|e| anyhow::anyhow!("{e}"))
+    };
+    let a = session("listen/endpoints")?;
+    let b = session("connect/endpoints")?;
+    let hist = Arc::new(Mutex::new(Histogram::new()));
+    let h2 = hist.clone();
+    let _sub = b
+        .declare_subscriber("bench/hop")
+        .callback(move |s| {
+            let now = ipc::monotonic_ns();
+            let p = s.payload().to_bytes();
+            if p.len() >= 8 {
+                let sent = u64::from_le_bytes(p[..8].try_into().expect("8 bytes"));
+                h2.lock().expect("hist").record_ns(now.saturating_sub(sent));
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let publ = a
+        .declare_publisher("bench/hop")
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .express(true)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    std::thread::sleep(Duration::from_millis(500));
+    for k in 0..(n + 50) {
+        if k == 50 {
+            *hist.lock().expect("hist") = Histogram::new();
+        }
+        let mut p = vec![0u8; core::mem::size_of::<Cmd>()];
+        p[..8].copy_from_slice(&ipc::monotonic_ns().to_le_bytes());
+        publ.put(p).wait().map_err(|e| anyhow::anyhow!("{e}"))?;
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    let h = hist.lock().expect("hist").clone();
+    Ok(h)
+}
+
+fn swarm_bridge(o: &RemoteBenchOptions, args: &[&str]) -> anyhow::Result<Child> {
+    Command::new(o.bin_dir.join("swarm"))
+        .arg("bridge")
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .context("cannot start swarm bridge")
+}
+
+fn end(mut c: Child) {
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+    let _ = c.wait();
+}
+
+/// Waits up to `limit` for a child that ends by itself, then stops it.
+fn wait_or_end(mut c: Child, limit: Duration) {
+    let t = Instant::now();
+    while t.elapsed() < limit {
+        if let Ok(Some(_)) = c.try_wait() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    end(c);
+}
+
+/// Through two bridges (two domains, one key domain, TCP loopback).
+fn bridged_hop(o: &RemoteBenchOptions) -> anyhow::Result<Histogram> {
+    let (d1, d2, key) = (format!("{}-b1", o.domain), format!("{}-b2", o.domain), format!("{}-bk", o.domain));
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let out = swarm_bridge(o, &["--domain", &d1, "--zenoh-domain", &key, "--listen", &ep, "--export", "command:0"])?;
+    let inn = swarm_bridge(o, &["--domain", &d2, "--zenoh-domain", &key, "--connect", &ep, "--import", "command:0"])?;
+    let result = (|| {
+        // the publisher must be there before the importing bridge takes its slot
+        let node = ipc::create_node(&ipc::domain_config(&d1)?, "bench-owner")?;
+        let _p = ipc::command_publisher(&node, 0)?;
+        let node2 = ipc::create_node(&ipc::domain_config(&d2)?, "bench-probe")?;
+        let t = Instant::now();
+        while ipc::open_command(&node2, 0)?.dynamic_config().number_of_publishers() == 0 {
+            if t.elapsed() > Duration::from_secs(30) {
+                bail!("the bridges did not connect within 30 s");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        drop(_p);
+        ipc_hop(&d1, &d2, o.samples)
+    })();
+    end(out);
+    end(inn);
+    floor::clean(&d1);
+    floor::clean(&d2);
+    result
+}
+
+/// `paper-sim` in lock-step with every agent behind the bridge: (simulated s, wall s).
+fn split_lockstep(o: &RemoteBenchOptions, stop: &AtomicBool) -> anyhow::Result<(f64, f64)> {
+    let mut sc = Scenario::load("paper-sim")?;
+    if let Some(d) = o.lockstep_duration_s {
+        sc.apply(&swarm_runtime::scenario::Overrides { duration_s: Some(d), ..Default::default() });
+    }
+    let robots: Vec<usize> = (0..sc.robots).collect();
+    let (dw, da, key) = (format!("{}-lw", o.domain), format!("{}-la", o.domain), format!("{}-lk", o.domain));
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let list = format!("0-{}", sc.robots - 1);
+    let mut agents = Command::new(o.bin_dir.join("swarm"));
+    agents.args(["agents", "paper-sim", "--robots", &list, "--mode", "lockstep", "--domain", &da]);
+    agents.args(["--zenoh-domain", &key, "--listen", &ep]);
+    if let Some(d) = o.lockstep_duration_s {
+        agents.args(["--duration", &d.to_string()]);
+    }
+    agents.arg("--out").arg(o.out.join("lockstep-agents"));
+    let agents = agents.stdout(Stdio::null()).stderr(Stdio::null()).spawn().context("cannot start swarm agents")?;
+    let args = ["--zenoh-domain", &key, "--connect", &ep].map(String::from).to_vec();
+    let remote = RemoteAgents { robots, bridge_args: args };
+    remote.apply(&mut sc);
+    let prep = sc.prepare()?;
+    let opts = RunOptions {
+        mode: Mode::Lockstep,
+        domain: dw,
+        out: o.out.join("lockstep-world"),
+        bin_dir: o.bin_dir.clone(),
+        record: false,
+        ..Default::default()
+    };
+    let t = Instant::now();
+    let outcome = swarm_launch::run_split(&prep, &opts, &remote, stop);
+    let wall = t.elapsed().as_secs_f64();
+    wait_or_end(agents, Duration::from_secs(30));
+    let outcome = outcome?;
+    let stats = std::fs::read_to_string(opts.out.join("stats.json")).unwrap_or_default();
+    let wall_s =
+        serde_json::from_str::<serde_json::Value>(&stats).ok().and_then(|v| v["wall_s"].as_f64()).unwrap_or(wall);
+    Ok((outcome.summary.duration_s, wall_s))
+}

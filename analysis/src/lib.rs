@@ -1,0 +1,17 @@
+//! Working with finished runs and measuring them: figures ([`plot`]), CSV export ([`export`]),
+//! a run directory's report ([`report`]), the benchmark ([`bench`]) with the machine's floor ([`floor`]) and the soak ([`soak`]).
+
+pub mod bench;
+pub mod bench_remote;
+mod error;
+pub mod floor;
+pub mod live_bench;
+pub mod paper_figs;
+pub mod plot;
+pub mod report;
+pub mod soak;
+pub mod sweep;
+pub mod sweep_lockstep;
+pub mod sweep_plot;
+
+pub use error::{BenchError, PlotError, ReportError, SoakError};

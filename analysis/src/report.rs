@@ -1,0 +1,192 @@
+//! `swarm report RUN_DIR`: what a run directory says, as tables: the swarm metrics
+//! (`summary.json`), the latency figures (`latency.json`) and per-process statistics
+//! (`stats.json`).
+
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+
+use swarm_runtime::latency::{self, Figures, LatencyReport, AGENTS};
+use swarm_runtime::launch::ProcessStats;
+use swarm_runtime::metrics::Summary;
+
+use super::ReportError;
+use swarm_runtime::node::FileError;
+
+/// A run directory, read.
+#[derive(Debug, Clone)]
+pub struct Run {
+    pub dir: PathBuf,
+    pub summary: Summary,
+    /// `None` for a run written before latency figures existed (or whose merge failed).
+    pub latency: Option<LatencyReport>,
+    /// Per-process statistics and the launcher's wall time, if `stats.json` is there.
+    pub processes: Vec<ProcessStats>,
+    pub wall_s: Option<f64>,
+}
+
+/// Reads a run directory. Fails with a clear message for a path that is not one.
+pub fn load(dir: &Path) -> Result<Run, ReportError> {
+    if !dir.exists() {
+        return Err(ReportError::NoSuchDirectory(dir.to_path_buf()));
+    }
+    if !dir.is_dir() {
+        return Err(ReportError::NotADirectory(dir.to_path_buf()));
+    }
+    let sp = dir.join("summary.json");
+    if !sp.is_file() {
+        return Err(ReportError::NotARunDirectory(dir.to_path_buf()));
+    }
+    let text = std::fs::read_to_string(&sp).map_err(FileError::to("cannot read", &sp))?;
+    let summary: Summary =
+        serde_json::from_str(&text).map_err(|error| ReportError::NotASummary { path: sp.clone(), error })?;
+    let latency = if dir.join("latency.json").is_file() { Some(latency::read_report(dir)?) } else { None };
+    let (mut processes, mut wall_s) = (Vec::new(), None);
+    let stp = dir.join("stats.json");
+    if stp.is_file() {
+        let text = std::fs::read_to_string(&stp).map_err(FileError::to("cannot read", &stp))?;
+        let v: serde_json::Value =
+            serde_json::from_str(&text).map_err(|error| ReportError::NotJson { path: stp.clone(), error })?;
+        wall_s = v["wall_s"].as_f64();
+        processes = serde_json::from_value(v["processes"].clone())
+            .map_err(|error| ReportError::BadProcesses { path: stp.clone(), error })?;
+    }
+    Ok(Run { dir: dir.to_path_buf(), summary, latency, processes, wall_s })
+}
+
+fn row(out: &mut String, name: &str, f: &Figures) {
+    let _ = writeln!(
+        out,
+        "  {name:<22} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>8}",
+        f.p50_us, f.p90_us, f.p99_us, f.p999_us, f.max_us, f.count
+    );
+}
+
+/// The latency table: swarm-wide figures, loop jitter, deadline misses, and per robot.
+pub fn latency_table(r: &LatencyReport) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "latency (µs)             {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}",
+        "p50", "p90", "p99", "p99.9", "max", "count"
+    );
+    row(&mut out, "sensor_to_command", &r.sensor_to_command);
+    row(&mut out, "command_to_actuation", &r.command_to_actuation);
+    row(&mut out, "end_to_end", &r.end_to_end);
+    row(&mut out, "end_to_state", &r.end_to_state);
+    row(&mut out, "compute", &r.compute);
+    for (p, f) in &r.jitter {
+        let name = if p == AGENTS { "jitter robot_agents".to_string() } else { format!("jitter {p}") };
+        row(&mut out, &name, f);
+    }
+    let misses: Vec<String> = r
+        .deadline_misses
+        .iter()
+        .map(|(p, n)| if p == AGENTS { format!("robot_agents {n}") } else { format!("{p} {n}") })
+        .collect();
+    let _ = writeln!(out, "  deadline misses: {}", misses.join(", "));
+    for c in &r.clocks {
+        let robots: Vec<String> = c.robots.iter().map(|r| r.to_string()).collect();
+        let _ = writeln!(
+            out,
+            "  clock of host {} (robots {}): offset {:+.3} ms ± {:.1} µs; their {} converted with it (± {:.1} µs, also in the swarm rows above){}",
+            c.host,
+            robots.join(","),
+            c.offset_ns as f64 * 1e-6,
+            c.uncertainty_ns as f64 * 1e-3,
+            c.figures.join(" and "),
+            c.uncertainty_ns as f64 * 1e-3,
+            if c.inconsistent > 0 {
+                format!("; {} of {} commands inconsistent with it", c.inconsistent, c.commands)
+            } else {
+                String::new()
+            }
+        );
+    }
+    if !r.robots.is_empty() {
+        let _ = writeln!(
+            out,
+            "per robot (µs)   e2e p50   e2e p99   e2e max  s→c p99  c→a p99  compute p99  jitter p99  misses  commands"
+        );
+        for x in &r.robots {
+            let remote = r.clocks.iter().find(|c| c.robots.contains(&x.robot));
+            let _ = writeln!(
+                out,
+                "  robot {:<5} {:>9.1} {:>9.1} {:>9.1} {:>8.1} {:>8.1} {:>12.1} {:>11.1} {:>7} {:>9}{}",
+                x.robot,
+                x.end_to_end.p50_us,
+                x.end_to_end.p99_us,
+                x.end_to_end.max_us,
+                x.sensor_to_command.p99_us,
+                x.command_to_actuation.p99_us,
+                x.compute.p99_us,
+                x.jitter.p99_us,
+                x.deadline_misses,
+                x.end_to_end.count,
+                remote.map_or(String::new(), |c| format!(
+                    "  s→c, c→a ± {:.1} (clock of {})",
+                    c.uncertainty_ns as f64 * 1e-3,
+                    c.host
+                ))
+            );
+        }
+    }
+    out
+}
+
+/// CPU seconds a process used (user + system).
+pub fn cpu_s(p: &ProcessStats) -> f64 {
+    p.cpu_user_s + p.cpu_sys_s
+}
+
+/// Per-process statistics: loops, misses, jitter, CPU (s and % of one core over its wall
+/// time), peak memory.
+pub fn process_table(processes: &[ProcessStats], wall_s: Option<f64>) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "processes           loops  misses  late  jitter mean/max µs   CPU s  CPU %core  RSS MiB  published  received"
+    );
+    let mut total = 0.0;
+    for p in processes {
+        let c = cpu_s(p);
+        total += c;
+        let pct = if p.wall_s > 0.0 { 100.0 * c / p.wall_s } else { 0.0 };
+        let _ = writeln!(
+            out,
+            "  {:<17} {:>6} {:>7} {:>5} {:>9.1} /{:>8.1} {:>7.3} {:>9.1} {:>8.1} {:>10} {:>9}",
+            p.name,
+            p.loops,
+            p.deadline_misses,
+            p.late,
+            p.jitter_mean_us,
+            p.jitter_max_us,
+            c,
+            pct,
+            p.max_rss_kib as f64 / 1024.0,
+            p.published,
+            p.received
+        );
+    }
+    let wall =
+        wall_s.map(|w| format!(" over {w:.2} s of wall time ({:.1} % of one core)", 100.0 * total / w.max(1e-9)));
+    let _ = writeln!(out, "  all processes: {total:.3} CPU s{}", wall.unwrap_or_default());
+    out
+}
+
+/// Everything but the summary (which `swarm` prints with its own summary printer).
+pub fn render(run: &Run) -> String {
+    let mut out = String::new();
+    match &run.latency {
+        Some(l) => out.push_str(&latency_table(l)),
+        None => {
+            let _ =
+                writeln!(out, "latency: no latency.json in {} (a run from before latency figures?)", run.dir.display());
+        }
+    }
+    if run.processes.is_empty() {
+        let _ = writeln!(out, "processes: no stats.json in {}", run.dir.display());
+    } else {
+        out.push_str(&process_table(&run.processes, run.wall_s));
+    }
+    out
+}

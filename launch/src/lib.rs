@@ -1,0 +1,207 @@
+//! `swarm run`: launches world, relative_sensor and one robot_agent per robot as separate
+//! processes in one iceoryx2 domain, starts them on a common start time, watches them, stops
+//! and reaps every child, and leaves no shared memory of the domain behind.
+//!
+//! Faults: an agent that dies is reported to the world (which stops waiting for it and, after
+//! the command timeout, applies the fallback) and, with [`RunOptions::restarts`], replaced by a
+//! new agent; a world or sensor that dies stops the run with an error naming it; a recorder
+//! that dies does not: the run goes on unrecorded (a lockstep world stops waiting for it once
+//! its ports are gone) and at the end the launcher finishes `record.mcap` from what the
+//! recorder had written ([`swarm_record::repair`]) and says the recording is incomplete. Whatever
+//! happens, the run directory says so in `run.json` (status, children, stop time) and keeps the
+//! results so far (`summary.json`, or the world's `summary.partial.json` snapshot), `stats.json`
+//! and `events.json`.
+//!
+//! The supervisor ([`supervisor`]) goes through its phases in order: preflight (domain and
+//! binaries), run directory, spawn, ready, outside publishers, start, supervise (with
+//! restarts), stop, domain cleanup, results. [`child`] holds the pieces that talk to one child
+//! (spawning it, its stdout reader, the control lines it is sent).
+
+pub mod child;
+pub mod verdict;
+pub mod domain_lock;
+mod error;
+pub mod external;
+mod realtime;
+pub mod remote;
+mod results;
+mod run_record;
+mod stop;
+mod supervise;
+mod supervisor;
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use swarm_runtime::faults::{FaultCounters, FaultEvent};
+use swarm_runtime::metrics::Summary;
+use swarm_runtime::scenario::Prepared;
+
+pub use error::LaunchError;
+pub use realtime::RealTime;
+pub use run_record::{ChildRecord, RunRecord};
+
+/// How the world is clocked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// Wall-clock time; commands apply when they arrive.
+    Realtime,
+    /// The world is the clock: each control tick waits for every active agent's command.
+    Lockstep,
+}
+
+impl Mode {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Mode::Realtime => "realtime",
+            Mode::Lockstep => "lockstep",
+        }
+    }
+}
+
+/// Options of one launch.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    pub mode: Mode,
+    /// iceoryx2 domain of the run.
+    pub domain: String,
+    /// Run directory (created).
+    pub out: PathBuf,
+    /// Where the process binaries are.
+    pub bin_dir: PathBuf,
+    /// How long children may take to connect.
+    pub ready_timeout: Duration,
+    /// How long children get to stop after SIGTERM before SIGKILL.
+    pub stop_grace: Duration,
+    /// How long the start waits for each outside publisher of the scenario's external streams.
+    pub external_timeout: Duration,
+    /// Record every topic to `record.mcap` (`swarm record` as one more child, stopped last).
+    pub record: bool,
+    /// How many times a robot's agent is restarted after it died (0: never; the world keeps the
+    /// robot on the fallback).
+    pub restarts: u32,
+    /// Real-time settings (SCHED_FIFO, mlockall, CPU pinning; none by default).
+    pub realtime: RealTime,
+}
+
+/// Default ready timeout of a launch (children connecting, a restarted agent reconnecting).
+pub const DEFAULT_READY_TIMEOUT: Duration = Duration::from_secs(30);
+/// Default grace children get between SIGTERM and SIGKILL.
+pub const DEFAULT_STOP_GRACE: Duration = Duration::from_millis(1000);
+
+impl Default for RunOptions {
+    /// What `swarm run` uses without options: realtime, the default domain, binaries next to
+    /// the running executable, recording on, no restarts; the run directory `runs/run`.
+    fn default() -> Self {
+        RunOptions {
+            mode: Mode::Realtime,
+            domain: swarm_runtime::ipc::DEFAULT_DOMAIN.to_string(),
+            out: PathBuf::from("runs").join("run"),
+            bin_dir: default_bin_dir(),
+            ready_timeout: DEFAULT_READY_TIMEOUT,
+            stop_grace: DEFAULT_STOP_GRACE,
+            external_timeout: external::DEFAULT_EXTERNAL_TIMEOUT,
+            record: true,
+            restarts: 0,
+            realtime: RealTime::default(),
+        }
+    }
+}
+
+/// Process name of the recorder child.
+pub use swarm_record::RECORDER;
+
+/// What a launch produced.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    pub summary: Summary,
+    pub run_dir: PathBuf,
+    /// `true` when the run was stopped early by a signal.
+    pub interrupted: bool,
+    /// Input problems the agents reported (rejected samples, silent streams, fallback ticks),
+    /// one line per robot; empty when every input was fine.
+    pub input_report: Vec<String>,
+    /// Fault events of the run (also in `events.json`), sorted by time.
+    pub events: Vec<FaultEvent>,
+    /// Fault counters summed over the processes and the launcher (also in `stats.json`).
+    pub faults: FaultCounters,
+    /// Why the recording is incomplete (the recorder died; what `record.mcap` holds now), if
+    /// it is.
+    pub recording_incomplete: Option<String>,
+}
+
+/// The directory of the running executable (where `swarm` finds its sibling binaries).
+pub fn default_bin_dir() -> PathBuf {
+    std::env::current_exe().ok().and_then(|p| p.parent().map(Path::to_path_buf)).unwrap_or_else(|| PathBuf::from("."))
+}
+
+/// Launches the run and blocks until it ends. `stop` is the launcher's stop flag (Ctrl-C).
+pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunOutcome, LaunchError> {
+    supervisor::Supervisor::preflight(prep, opts, None, stop)?.run()
+}
+
+/// [`run`] with some robots' agents on another host ([`remote::RemoteAgents`]: their commands
+/// are external, a bridge child forwards their streams).
+pub fn run_split(
+    prep: &Prepared,
+    opts: &RunOptions,
+    remote: &remote::RemoteAgents,
+    stop: &AtomicBool,
+) -> Result<RunOutcome, LaunchError> {
+    supervisor::Supervisor::preflight(prep, opts, Some(remote), stop)?.run()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::child::Role;
+    use super::*;
+
+    #[test]
+    fn default_options_are_those_of_swarm_run() {
+        let o = RunOptions::default();
+        assert_eq!(o.mode, Mode::Realtime);
+        assert_eq!(o.domain, swarm_runtime::ipc::DEFAULT_DOMAIN);
+        assert_eq!(
+            (o.ready_timeout, o.stop_grace, o.external_timeout),
+            (Duration::from_secs(30), Duration::from_secs(1), Duration::from_secs(30))
+        );
+        assert!(o.record);
+        assert_eq!(o.restarts, 0);
+        assert_eq!(o.bin_dir, default_bin_dir());
+    }
+
+    #[test]
+    fn children_are_named_and_called_as_the_processes_expect() {
+        assert_eq!(Role::Agent(3).name(), "robot_agent-3");
+        assert_eq!(Role::Recorder.name(), RECORDER);
+        let o = RunOptions {
+            mode: Mode::Lockstep,
+            domain: "d".into(),
+            out: "/r".into(),
+            bin_dir: "/b".into(),
+            ..Default::default()
+        };
+        let cmd = Role::Agent(2).command(&o, Path::new("/r/scenario.toml"));
+        assert_eq!(cmd.get_program(), "/b/robot_agent");
+        let args: Vec<_> = cmd.get_args().map(|a| a.to_string_lossy().into_owned()).collect();
+        assert_eq!(
+            args,
+            [
+                "--robot",
+                "2",
+                "--scenario",
+                "/r/scenario.toml",
+                "--domain",
+                "d",
+                "--mode",
+                "lockstep",
+                "--run-dir",
+                "/r"
+            ]
+        );
+        let rec = Role::Recorder.command(&o, Path::new("/r/scenario.toml"));
+        assert_eq!(rec.get_program(), "/b/swarm");
+        assert_eq!(rec.get_args().next().unwrap(), "record");
+    }
+}

@@ -1,0 +1,385 @@
+//! The supervisor of one run and its phases up to the start: preflight (domain, binaries,
+//! leftovers), run directory, spawn, ready, start. [`Supervisor::run`] goes through every phase
+//! in order; the later ones are in `supervise.rs` (watching, restarts) and `results.rs` (stop,
+//! cleanup, results).
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use iceoryx2::config::Config;
+use swarm_runtime::faults::{FaultCounters, FaultEvent};
+use swarm_runtime::ipc;
+use swarm_runtime::launch::{Control, InputPids};
+use swarm_runtime::msg::{Header, RunInfo, RUN_MODE_LOCKSTEP, RUN_MODE_REALTIME};
+use swarm_runtime::scenario::{Prepared, Scenario};
+
+use super::child::{children_record, describe, send_start, spawn_child, tell_world, Event, Proc, Role};
+use super::domain_lock::{self, DomainLock};
+use super::{external, LaunchError, RunOptions, RunOutcome, RunRecord};
+use swarm_runtime::node::FileError;
+
+/// One launch in progress: the options, the children, what `run.json` says, and the faults the
+/// launcher itself saw.
+pub(super) struct Supervisor<'a> {
+    pub(super) sc: &'a Scenario,
+    pub(super) opts: &'a RunOptions,
+    /// The launcher's stop flag (Ctrl-C).
+    pub(super) stop: &'a AtomicBool,
+    pub(super) cfg: Config,
+    /// `<run dir>/scenario.toml`, the scenario every child reads.
+    pub(super) scenario_path: PathBuf,
+    pub(super) record: RunRecord,
+    pub(super) procs: Vec<Proc>,
+    pub(super) tx: mpsc::Sender<Event>,
+    pub(super) rx: mpsc::Receiver<Event>,
+    /// Fault events and counters of the launcher (agent deaths, restarts, failed processes).
+    pub(super) events: Vec<FaultEvent>,
+    pub(super) faults: FaultCounters,
+    /// When the children were started (wall time and event times count from here).
+    pub(super) started: Instant,
+    /// The common start time (CLOCK_MONOTONIC ns).
+    pub(super) t0: u64,
+    /// Stopped early by the stop flag.
+    pub(super) interrupted: bool,
+    /// Robots whose agents run on another host (a split run), if any.
+    pub(super) remote: Option<&'a super::remote::RemoteAgents>,
+    /// How the recorder died during the run, if it did.
+    pub(super) recorder_death: Option<String>,
+    /// `swarm/run/info` from the start until the children are stopped.
+    pub(super) run_info: Option<RunInfoPort>,
+    /// Per robot, whose samples its agent takes (sent to it before its start, a restart's too).
+    pub(super) inputs: Vec<InputPids>,
+    /// The domain's lock, held to the end of the run (dropped last).
+    _lock: DomainLock,
+}
+
+/// The launcher's publisher of `swarm/run/info` and its node (dropped after the publisher).
+pub(super) struct RunInfoPort {
+    pub(super) publisher: ipc::TopicPublisher<RunInfo>,
+    _node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+}
+
+impl RunInfoPort {
+    /// Publishes `swarm/run/info` of a run of `sc` starting at `t0` (CLOCK_MONOTONIC ns of this
+    /// host) in the domain of `cfg`, from a launcher node; served to late subscribers by
+    /// [`Self::serve_late`] while the port lives.
+    pub(super) fn publish(
+        cfg: &iceoryx2::config::Config,
+        sc: &swarm_runtime::scenario::Scenario,
+        t0: u64,
+        lockstep: bool,
+    ) -> Result<Self, LaunchError> {
+        let node = ipc::create_node(cfg, external::LAUNCHER_NODE)?;
+        let publisher = ipc::run_info_publisher(&node)?;
+        publisher.publish(RunInfo {
+            header: Header::default(),
+            t0_ns: t0,
+            dt_ns: sc.timing.dt_ns(),
+            control_period_ns: sc.timing.dt_ns() * sc.timing.control_every(),
+            total_steps: sc.total_steps(),
+            r_d: sc.controller.r_d,
+            robots: sc.robots as u32,
+            mode: if lockstep { RUN_MODE_LOCKSTEP } else { RUN_MODE_REALTIME },
+        })?;
+        Ok(RunInfoPort { publisher, _node: node })
+    }
+
+    /// A program that subscribed since gets the sample now.
+    pub(super) fn serve_late(&self) {
+        let _ = self.publisher.serve_late_subscribers();
+    }
+}
+
+impl<'a> Supervisor<'a> {
+    /// Preflight: the domain is free (stale nodes of crashed runs removed, leftover files of a
+    /// domain nobody lives in removed) and every binary the run needs is there.
+    pub(super) fn preflight(
+        prep: &'a Prepared,
+        opts: &'a RunOptions,
+        remote: Option<&'a super::remote::RemoteAgents>,
+        stop: &'a AtomicBool,
+    ) -> Result<Self, LaunchError> {
+        let sc = &prep.scenario;
+        let cfg = ipc::domain_config(&opts.domain)?;
+        // before anything is created: one run per domain
+        let (lock, dead) = DomainLock::take(&opts.domain, &opts.out)?;
+        if let Some(dir) = dead.and_then(|d| domain_lock::mark_abandoned(&d, &opts.domain)) {
+            eprintln!(
+                "swarm: domain `{}`: the run in {} was abandoned (its launcher died); its run.json now says `{}`",
+                opts.domain,
+                dir.display(),
+                domain_lock::ABANDONED
+            );
+        }
+        let stale = ipc::cleanup_stale(&cfg)?;
+        if let Some(why) = external::domain_taken(&cfg)? {
+            return Err(LaunchError::DomainInUse { domain: opts.domain.clone(), why });
+        }
+        check_binaries(opts, remote.is_some())?;
+        // Nobody lives in the domain: whatever files it has are left from a run that crashed.
+        // (Outside programs of external streams may already be there: then nothing is removed.)
+        let cleaned_files = if ipc::domain_is_busy(&cfg)? {
+            0
+        } else {
+            ipc::remove_domain_files(&opts.domain)
+                .map_err(|error| LaunchError::StaleFiles { domain: opts.domain.clone(), error })?
+        };
+        if stale.cleaned > 0 || cleaned_files > 0 {
+            eprintln!(
+                "swarm: domain `{}`: removed {} stale node(s) and {cleaned_files} leftover file(s) of an earlier run",
+                opts.domain, stale.cleaned
+            );
+        }
+        let record = RunRecord {
+            status: "starting".into(),
+            scenario: sc.name.clone(),
+            mode: opts.mode.as_str().into(),
+            domain: opts.domain.clone(),
+            robots: sc.robots,
+            launcher_pid: std::process::id(),
+            cleaned_stale_nodes: stale.cleaned,
+            cleaned_files,
+            ..Default::default()
+        };
+        let (tx, rx) = mpsc::channel();
+        Ok(Supervisor {
+            sc,
+            opts,
+            stop,
+            cfg,
+            scenario_path: opts.out.join("scenario.toml"),
+            record,
+            procs: Vec::new(),
+            tx,
+            rx,
+            events: Vec::new(),
+            faults: FaultCounters::default(),
+            started: Instant::now(),
+            t0: 0,
+            interrupted: false,
+            remote,
+            recorder_death: None,
+            run_info: None,
+            inputs: Vec::new(),
+            _lock: lock,
+        })
+    }
+
+    /// Every phase, in order. Whatever fails after the run directory exists still stops and
+    /// reaps every child, cleans the domain and leaves the results so far.
+    pub(super) fn run(mut self) -> Result<RunOutcome, LaunchError> {
+        self.prepare_run_dir()?;
+        let result = self
+            .spawn_all()
+            .and_then(|()| self.wait_ready())
+            // outside publishers of external streams must be there before the start
+            .and_then(|()| {
+                external::wait_for_publishers(&self.opts.domain, self.sc, self.opts.external_timeout, self.stop)
+            });
+        // Common start time, a little ahead so every child is waiting on it.
+        self.started = Instant::now();
+        self.t0 = ipc::monotonic_ns() + 50_000_000;
+        let result =
+            result.and_then(|()| self.publish_run_info()).and_then(|()| self.start()).and_then(|()| self.supervise());
+        let stop_s = self.stop_children();
+        self.run_info = None;
+        let wall = self.started.elapsed().as_secs_f64();
+        self.cleanup_domain();
+        self.results(result, stop_s, wall)
+    }
+
+    /// Writes `run.json`.
+    pub(super) fn write_record(&self) {
+        self.record.write(&self.opts.out);
+    }
+
+    /// Writes the living children into `run.json`.
+    pub(super) fn record_children(&mut self) {
+        self.record.children = children_record(&self.procs);
+        self.write_record();
+    }
+
+    /// Seconds since the start.
+    pub(super) fn since_start(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
+    }
+
+    /// The run directory: `logs/`, `stats/`, `scenario.toml`, no results of an earlier run in
+    /// it, and `run.json` saying `starting`.
+    fn prepare_run_dir(&mut self) -> Result<(), LaunchError> {
+        let dir = &self.opts.out;
+        std::fs::create_dir_all(dir.join("logs")).map_err(|error| LaunchError::RunDir { path: dir.clone(), error })?;
+        std::fs::create_dir_all(dir.join("stats")).map_err(FileError::to("cannot create", &dir.join("stats")))?;
+        std::fs::write(&self.scenario_path, self.sc.to_toml())
+            .map_err(FileError::to("cannot write", &self.scenario_path))?;
+        swarm_runtime::latency::clear_run(dir);
+        let _ = std::fs::remove_file(dir.join(swarm_record::RECORD_FILE));
+        for f in ["summary.json", "summary.partial.json", "events.json", "stats.json"] {
+            let _ = std::fs::remove_file(dir.join(f));
+        }
+        if let Ok(rd) = std::fs::read_dir(dir.join("stats")) {
+            for e in rd.flatten() {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+        self.record.started_unix_s =
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+        self.write_record();
+        Ok(())
+    }
+
+    /// Spawns world, sensor, one agent per robot whose command is not external (an external
+    /// command means an outside controller) and the recorder; stops at the first that fails.
+    fn spawn_all(&mut self) -> Result<(), LaunchError> {
+        let sc = self.sc;
+        let mut roles = vec![Role::World, Role::Sensor];
+        roles.extend((0..sc.robots).filter(|&i| !sc.is_external(ipc::RobotTopic::Command, i)).map(Role::Agent));
+        roles.extend(self.remote.map(|_| Role::Bridge));
+        if self.opts.record {
+            roles.push(Role::Recorder);
+        }
+        let mut result = Ok(());
+        for (idx, role) in roles.into_iter().enumerate() {
+            if let Err(e) = self.spawn(idx, role) {
+                result = Err(e);
+                break;
+            }
+        }
+        self.record_children();
+        result
+    }
+
+    fn spawn(&mut self, idx: usize, role: Role) -> Result<(), LaunchError> {
+        let name = role.name();
+        let log = self.opts.out.join("logs").join(format!("{name}.log"));
+        let mut cmd = role.command(self.opts, &self.scenario_path);
+        if let (Role::Bridge, Some(r)) = (role, self.remote) {
+            super::remote::add_bridge_args(&mut cmd, self.opts, r);
+        }
+        let (child, stdin) = spawn_child(cmd, &name, &log, false, idx, 0, &self.tx)?;
+        self.procs.push(Proc {
+            name,
+            role,
+            child,
+            stdin,
+            status: None,
+            log,
+            generation: 0,
+            restarts: 0,
+            pending_since: None,
+        });
+        Ok(())
+    }
+
+    /// Waits until every child is connected (sends its `Ready` frame).
+    fn wait_ready(&mut self) -> Result<(), LaunchError> {
+        let mut ready = vec![false; self.procs.len()];
+        let deadline = Instant::now() + self.opts.ready_timeout;
+        while !ready.iter().all(|r| *r) {
+            if self.stop.load(Ordering::SeqCst) {
+                return Err(LaunchError::Interrupted { during: "before the start" });
+            }
+            match self.rx.recv_timeout(Duration::from_millis(50)) {
+                Ok(Event::Ready(i, _)) => ready[i] = true,
+                Ok(Event::Eof(i)) if !ready[i] => return Err(self.failed_to_start(i)),
+                Ok(Event::Eof(..)) => {}
+                Ok(Event::Fault(i, line)) => super::child::print_fault(&self.procs[i].name, &line),
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    if Instant::now() > deadline {
+                        let missing: Vec<_> =
+                            self.procs.iter().zip(&ready).filter(|(_, r)| !**r).map(|(p, _)| p.name.clone()).collect();
+                        return Err(LaunchError::ReadyTimeout { timeout: self.opts.ready_timeout, missing });
+                    }
+                }
+                Err(mpsc::RecvTimeoutError::Disconnected) => return Err(LaunchError::LostOutput),
+            }
+        }
+        Ok(())
+    }
+
+    /// Child `i` closed its stdout before its `Ready` frame: reaps it and says why it failed.
+    fn failed_to_start(&mut self, i: usize) -> LaunchError {
+        let p = &mut self.procs[i];
+        p.status = p.child.wait().ok();
+        LaunchError::FailedToStart { name: p.name.clone(), why: p.status.map(|st| describe(p, st)) }
+    }
+
+    /// Publishes `swarm/run/info` (start time, step parameters) before the children start, so
+    /// that an outside program knows tick 0's instant before it comes.
+    fn publish_run_info(&mut self) -> Result<(), LaunchError> {
+        let lockstep = self.opts.mode == super::Mode::Lockstep;
+        self.run_info = Some(RunInfoPort::publish(&self.cfg, self.sc, self.t0, lockstep)?);
+        Ok(())
+    }
+
+    /// Child `idx` ended (`st`) after it was ready but before the start.
+    fn died_before_start(&mut self, idx: usize, st: std::process::ExitStatus) -> LaunchError {
+        let p = &mut self.procs[idx];
+        p.status = Some(st);
+        LaunchError::DiedBeforeStart { name: p.name.clone(), why: describe(p, st) }
+    }
+
+    /// Sends the world whose commands it takes ([`external::command_owners`]) and every agent
+    /// whose inputs it takes ([`external::input_owners`]), then every child the common start
+    /// time; `run.json` then says `running`.
+    fn start(&mut self) -> Result<(), LaunchError> {
+        let pid_of = |role: Role| self.procs.iter().find(|p| p.role == role).map(|p| p.child.id());
+        let pids = external::command_owners(&self.opts.domain, self.sc, |i| pid_of(Role::Agent(i)))?;
+        self.inputs = external::input_owners(&self.opts.domain, self.sc, pid_of(Role::World), pid_of(Role::Sensor))?;
+        tell_world(&mut self.procs, &Control::CommandPublishers { pids });
+        // a child that ended while the others got ready or outside publishers were awaited:
+        // how it ended (not a broken pipe), and nobody starts
+        for idx in 0..self.procs.len() {
+            if let Ok(Some(st)) = self.procs[idx].child.try_wait() {
+                return Err(self.died_before_start(idx, st));
+            }
+        }
+        let mut result = Ok(());
+        for idx in 0..self.procs.len() {
+            let p = &mut self.procs[idx];
+            let inputs = match p.role {
+                Role::Agent(i) => self.inputs.get(i).copied(),
+                _ => None,
+            };
+            if let Some(s) = p.stdin.as_mut() {
+                if let Err(e) = send_start(s, inputs, self.t0) {
+                    result = Err(match exit_status_soon(&mut p.child) {
+                        Some(st) => self.died_before_start(idx, st),
+                        None => LaunchError::SendStart { name: p.name.clone(), error: e },
+                    });
+                    break;
+                }
+                // keep the pipe open: a child sees EOF only if the launcher dies
+            }
+        }
+        self.record.status = "running".into();
+        self.record.t0_ns = Some(self.t0);
+        self.write_record();
+        result
+    }
+}
+
+/// The exit status of `child` if it has ended or ends within 1 s (a closed stdin: it is dying).
+fn exit_status_soon(child: &mut std::process::Child) -> Option<std::process::ExitStatus> {
+    let deadline = Instant::now() + Duration::from_secs(1);
+    loop {
+        match child.try_wait() {
+            Ok(Some(st)) => return Some(st),
+            Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(5)),
+            _ => return None,
+        }
+    }
+}
+
+/// Every binary the run needs is in the bin directory.
+fn check_binaries(opts: &RunOptions, bridge: bool) -> Result<(), LaunchError> {
+    let bins = ["world", "relative_sensor", "robot_agent", "swarm"];
+    for b in bins.into_iter().filter(|b| opts.record || bridge || *b != "swarm") {
+        if !opts.bin_dir.join(b).is_file() {
+            return Err(LaunchError::MissingBinary { binary: b, dir: opts.bin_dir.clone() });
+        }
+    }
+    Ok(())
+}

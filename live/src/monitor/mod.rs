@@ -1,0 +1,9 @@
+//! The monitors of a running domain, like ROS 2's `topic` verbs: [`list`] (`swarm list`), [`echo`]
+//! (`swarm echo`: decoded samples), [`hz`] (`swarm hz`, `swarm bw`: rate and bandwidth). None of
+//! them creates a service.
+
+pub mod echo;
+pub mod hz;
+pub mod list;
+
+pub use echo::open_sub;
