@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use swarm_runtime::latency::LatencyError;
 use swarm_runtime::scenario::ScenarioError;
 
-use swarm_runtime::node::FileError;
 use swarm_launch::LaunchError;
+use swarm_runtime::node::FileError;
 use swarm_sim::SimError;
 
 /// Drawing a figure failed.

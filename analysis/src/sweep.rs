@@ -15,7 +15,6 @@ use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::{parse_value, Assignment, Prepared, Scenario, ScenarioError};
 use toml::Value;
 
-
 /// One swept field: its dotted key and the values it takes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Axis {

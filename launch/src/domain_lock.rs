@@ -171,6 +171,8 @@ mod tests {
         rec.write(&dir);
         // a launcher that was killed: its record stays in the file
         let dead = Holder { pid: 999_999, run_dir: dir.clone() };
+        // (the lock's directory exists once any launcher ran; on a fresh machine it may not yet)
+        std::fs::create_dir_all(lock_path(&domain).parent().unwrap()).unwrap();
         std::fs::write(lock_path(&domain), serde_json::to_vec(&dead).unwrap()).unwrap();
         let (_lock, found) = DomainLock::take(&domain, Path::new("/next")).unwrap();
         assert_eq!(found.as_ref(), Some(&dead));

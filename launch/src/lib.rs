@@ -18,7 +18,6 @@
 //! (spawning it, its stdout reader, the control lines it is sent).
 
 pub mod child;
-pub mod verdict;
 pub mod domain_lock;
 mod error;
 pub mod external;
@@ -29,6 +28,7 @@ mod run_record;
 mod stop;
 mod supervise;
 mod supervisor;
+pub mod verdict;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;

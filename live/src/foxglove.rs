@@ -11,12 +11,11 @@ use foxglove::{
 };
 
 use swarm_record::view::frame::Frame;
-use swarm_record::view::ROBOT_VALUES_SCHEMA;
 use swarm_record::view::scene::{robot_topic, SceneBase, SCENE_TOPIC, TUBE_TOPIC};
+use swarm_record::view::ROBOT_VALUES_SCHEMA;
 
 /// Default address of the live Foxglove server.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
-
 
 /// The schema of the robot value channels.
 pub fn robot_values_schema() -> Schema {

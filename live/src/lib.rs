@@ -24,10 +24,10 @@ use swarm_runtime::ipc::{self, unix_ns_at};
 use swarm_runtime::scenario::Prepared;
 
 use self::foxglove::FoxgloveLive;
-use swarm_record::view::frame::Frame;
 use self::progress::{EventFeed, Progress, StatusLine};
-use swarm_record::view::scene::SceneBase;
 use self::tap::Tap;
+use swarm_record::view::frame::Frame;
+use swarm_record::view::scene::SceneBase;
 
 /// What a session shows.
 #[derive(Debug, Clone, Default)]
@@ -240,4 +240,3 @@ pub fn init_tracing() {
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
 }
-

@@ -14,9 +14,9 @@ use iceoryx2::service::port_factory::PortFactory;
 use swarm_runtime::ipc::{self, TopicSubscriber};
 use swarm_runtime::msg::{Command, Odometry, RecorderProgress, Truth};
 
-use swarm_record::view::frame::Frame;
 use crate::monitor::open_sub;
 use swarm_launch::RunRecord;
+use swarm_record::view::frame::Frame;
 
 /// How long a tap opened on a truth service without a publisher waits for one before it takes
 /// the world for gone (the world creates the service and its publisher together).

@@ -16,8 +16,8 @@ use std::path::{Path, PathBuf};
 use swarm_runtime::schema::{Flat, Value};
 
 use crate::ExportError;
-use swarm_runtime::node::FileError;
 use crate::{for_each_flat, read_file};
+use swarm_runtime::node::FileError;
 
 /// CSV file name of a topic.
 pub fn csv_name(topic: &str) -> String {

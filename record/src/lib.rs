@@ -118,8 +118,7 @@ impl Topic {
 /// What the recording of the run in `run_dir` lost: (lost, recorded) samples, from the
 /// recorder's statistics (`None` without a recorder or its statistics).
 pub fn loss_in(run_dir: &std::path::Path) -> Option<(u64, u64)> {
-    let text =
-        std::fs::read_to_string(run_dir.join("stats").join(format!("{}.json", crate::RECORDER))).ok()?;
+    let text = std::fs::read_to_string(run_dir.join("stats").join(format!("{}.json", crate::RECORDER))).ok()?;
     let stats: swarm_runtime::launch::ProcessStats = serde_json::from_str(&text).ok()?;
     stats.recorder().map(|r| (r.recorded.lost, r.recorded.messages))
 }

@@ -158,8 +158,8 @@ pub fn first_difference(log: &Log, rec: &Recording) -> Option<Difference> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use swarm_record::TruthSample;
     use crate::Sim;
+    use swarm_record::TruthSample;
     use swarm_runtime::scenario::Scenario;
 
     /// A recording holding exactly what the simulation passed.

@@ -9,10 +9,10 @@ mod support;
 mod outside;
 
 use support::assert_clean;
+use swarm_hil::{Hil, HilOutcome};
 use swarm_runtime::ipc::RobotTopic;
 use swarm_runtime::msg::{Command as Cmd, Header, Truth, FLAG_FALLBACK_BRAKE};
 use swarm_runtime::scenario::Scenario;
-use swarm_hil::{Hil, HilOutcome};
 
 /// The table: `row => function`. Each row becomes a `#[test]` named after it.
 macro_rules! table {

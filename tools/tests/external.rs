@@ -9,13 +9,13 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use support::{assert_clean, NO_STOP};
+use swarm_hil::Hil;
+use swarm_launch::{Mode, RunOptions};
 use swarm_runtime::ipc::RobotTopic;
 use swarm_runtime::msg::{
     Command as Cmd, Header, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE, FLAG_FALLBACK_HOLD, NEIGHBOR_CAPACITY,
 };
 use swarm_runtime::scenario::{Scenario, Source, StartSpec};
-use swarm_hil::Hil;
-use swarm_launch::{Mode, RunOptions};
 
 fn opts(mode: Mode, tag: &str) -> RunOptions {
     RunOptions { external_timeout: Duration::from_secs(60), record: false, ..support::opts(mode, tag) }

@@ -12,12 +12,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use support::{assert_clean, events, json, kill, simulated_so_far, wait_for};
+use swarm_launch::{Mode, RunOptions, RunRecord};
+use swarm_record::{Recording, RECORD_FILE};
 use swarm_runtime::faults::{FaultCounters, FaultEvent, FaultKind};
 use swarm_runtime::ipc;
 use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::Scenario;
-use swarm_launch::{Mode, RunOptions, RunRecord};
-use swarm_record::{Recording, RECORD_FILE};
 
 fn opts(mode: Mode, tag: &str) -> RunOptions {
     support::quiet_opts(mode, tag)

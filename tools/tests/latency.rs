@@ -8,9 +8,9 @@ use std::path::Path;
 use std::process::Command;
 
 use support::{assert_clean, opts, NO_STOP};
+use swarm_launch::Mode;
 use swarm_runtime::latency::{Figures, Histogram, LatencyReport, APPLIED_HEADER, REPORT_KEYS};
 use swarm_runtime::scenario::Scenario;
-use swarm_launch::{Mode};
 
 fn ordered(name: &str, f: &Figures) {
     assert!(

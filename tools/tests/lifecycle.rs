@@ -13,11 +13,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use support::{assert_clean, child_pid, events, json, kill, simulated_so_far, wait_for};
+use swarm_launch::{Mode, RunOptions, RunRecord};
 use swarm_runtime::faults::FaultEvent;
 use swarm_runtime::ipc;
 use swarm_runtime::msg::{Command as Cmd, Header};
 use swarm_runtime::scenario::Scenario;
-use swarm_launch::{Mode, RunOptions, RunRecord};
 
 fn opts(mode: Mode, tag: &str) -> RunOptions {
     support::quiet_opts(mode, tag)

@@ -5,9 +5,9 @@ mod support;
 use std::time::Duration;
 
 use support::{assert_clean, opts, NO_STOP};
+use swarm_launch::Mode;
 use swarm_runtime::ipc;
 use swarm_runtime::scenario::{ControllerKind, Scenario};
-use swarm_launch::{Mode};
 
 #[test]
 fn lockstep_is_bit_identical_to_the_reference_simulation() {

@@ -48,8 +48,10 @@ fn ideal_case_is_safe_at_every_swarm_size() {
         }
     }
     let summaries: Vec<_> = std::thread::scope(|s| {
-        let hs: Vec<_> =
-            cases.iter().map(|sc| s.spawn(move || swarm_sim::run(&sc.prepare().unwrap(), None, false).unwrap().0)).collect();
+        let hs: Vec<_> = cases
+            .iter()
+            .map(|sc| s.spawn(move || swarm_sim::run(&sc.prepare().unwrap(), None, false).unwrap().0))
+            .collect();
         hs.into_iter().map(|h| h.join().unwrap()).collect()
     });
     for (sc, s) in cases.iter().zip(&summaries) {

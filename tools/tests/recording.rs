@@ -9,11 +9,11 @@ use std::sync::OnceLock;
 use std::time::Duration;
 
 use support::{assert_clean, swarm, NO_STOP};
+use swarm_analysis::plot::metrics_from_recording;
+use swarm_launch::{Mode, RunOptions};
+use swarm_record::{for_each_flat, read_file, Recording, RECORD_FILE};
 use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::{ControllerKind, Prepared, Scenario};
-use swarm_launch::{Mode, RunOptions};
-use swarm_analysis::plot::metrics_from_recording;
-use swarm_record::{for_each_flat, read_file, Recording, RECORD_FILE};
 
 fn opts(mode: Mode, tag: &str) -> RunOptions {
     RunOptions { stop_grace: Duration::from_secs(5), ..support::opts(mode, tag) }

@@ -11,9 +11,9 @@ use std::process::{Command, Output};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+use swarm_launch::{Mode, RealTime, RunOptions};
 use swarm_runtime::launch::realtime::{allowed_cpus, scheduler_of, CpuList};
 use swarm_runtime::scenario::Scenario;
-use swarm_launch::{Mode, RealTime, RunOptions};
 
 /// `VmLck` of /proc/PID/status (kB).
 fn locked_kib(pid: u32) -> u64 {

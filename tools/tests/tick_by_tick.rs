@@ -7,9 +7,9 @@ mod support;
 
 use std::sync::atomic::AtomicBool;
 
-use swarm_runtime::scenario::{ControllerKind, Scenario};
 use swarm_launch::{Mode, RunOptions};
 use swarm_record::{Recording, RECORD_FILE};
+use swarm_runtime::scenario::{ControllerKind, Scenario};
 use swarm_sim::{compare, Sim};
 
 fn scenario(kind: ControllerKind, faults: bool) -> Scenario {

@@ -11,9 +11,9 @@ use swarm_runtime::msg::{Command, Odometry, Truth, MAX_ROBOTS};
 use swarm_runtime::scenario::Prepared;
 
 use super::Frames;
-use swarm_record::view::frame::Frame;
-use swarm_record::view::channels::SCENE_EVERY_NS;
 use crate::tap::Tap;
+use swarm_record::view::channels::SCENE_EVERY_NS;
+use swarm_record::view::frame::Frame;
 use swarm_record::{Recording, RECORD_FILE};
 
 /// The newest sample of a robot's stream at or before a time, walking forward.

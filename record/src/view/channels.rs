@@ -12,9 +12,9 @@ use mcap::records::MessageHeader;
 use swarm_runtime::msg::{Command, Odometry, Truth};
 use swarm_runtime::tube::CurveTube;
 
-use super::ROBOT_VALUES_SCHEMA;
 use super::frame::Frame;
 use super::scene::{robot_topic, SceneBase, SCENE_TOPIC, TUBE_TOPIC};
+use super::ROBOT_VALUES_SCHEMA;
 
 /// Simulated time between two recorded scenes (25 per second).
 pub const SCENE_EVERY_NS: u64 = 40_000_000;

@@ -46,6 +46,7 @@
 
 mod domain;
 mod error;
+mod listener;
 mod node;
 mod pacing;
 mod ports;
@@ -59,8 +60,11 @@ pub use domain::{
     MAX_DOMAIN_LEN, SHM_DIR,
 };
 pub use error::{IpcError, IpcErrorKind};
+pub use listener::listener_timed_wait;
 pub use node::{create_node, install_stop_handler, request_stop, stop_flag, stop_requested};
-pub use pacing::{monotonic_ns, set_min_timer_slack, unix_ns_at, sleep_until, LatePolicy, Pacer, Sleep, Tick, STOP_POLL};
+pub use pacing::{
+    monotonic_ns, set_min_timer_slack, sleep_until, unix_ns_at, LatePolicy, Pacer, Sleep, Tick, STOP_POLL,
+};
 pub use ports::{
     command_publisher, command_publisher_pids, command_subscriber, guarded_command_subscriber, neighbors_publisher,
     neighbors_subscriber, odometry_publisher, odometry_subscriber, publisher_pids, recorder_progress_publisher,
@@ -77,8 +81,8 @@ pub use services::{
     RUN_INFO_QOS, RUN_INFO_SERVICE, STEP_TOPIC_BUFFER, TRUTH_QOS, TRUTH_SERVICE,
 };
 pub use wait::{
-    listener_timed_wait, wait_all_fired, wait_any, wait_for_sample_time, wait_until_all, wait_until_all_with_stop,
-    AnyWaitSet, AttachedListeners, WaitAll,
+    wait_all_fired, wait_any, wait_for_sample_time, wait_until_all, wait_until_all_with_stop, AnyWaitSet,
+    AttachedListeners, WaitAll,
 };
 
 #[cfg(test)]

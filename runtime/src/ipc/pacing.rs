@@ -25,7 +25,8 @@ pub fn monotonic_ns() -> u64 {
 /// The Unix time (ns) of the CLOCK_MONOTONIC instant `mono_ns` (the wall clock now, shifted by
 /// how long ago or ahead `mono_ns` is).
 pub fn unix_ns_at(mono_ns: u64) -> u64 {
-    let unix_now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+    let unix_now =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
     (unix_now + mono_ns).saturating_sub(monotonic_ns())
 }
 

@@ -381,7 +381,7 @@ impl<T: Message> TopicSubscriber<T> {
     /// pending) and consumes all pending ones. Returns whether any arrived. Does not receive data.
     /// A zero timeout only polls. An interrupting signal counts as "nothing arrived".
     pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
-        match super::wait::listener_timed_wait(&self.listener, timeout) {
+        match super::listener::listener_timed_wait(&self.listener, timeout) {
             Ok(n) => Ok(n > 0),
             Err(ListenerWaitError::InterruptSignal) => Ok(false),
             Err(e) => Err(self.err(IpcErrorKind::Wait, "waiting for a notification", e)),

@@ -15,6 +15,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetGuard;
 
 use super::error::{IpcError, IpcErrorKind};
+use super::listener::listener_timed_wait;
 use super::pacing::{monotonic_ns, STOP_POLL};
 use super::ports::{Message, TopicSubscriber};
 
@@ -43,18 +44,6 @@ impl WaitAll {
 
 fn wait_err(i: usize, e: impl std::fmt::Debug) -> IpcError {
     IpcError::new(IpcErrorKind::Wait, format!("waiting on listener #{i}")).caused_by(e)
-}
-
-/// `Listener::timed_wait` made safe for tiny timeouts: iceoryx2 0.10 turns the timeout into
-/// `SO_RCVTIMEO` with microsecond resolution, and a timeout below 1 µs (including
-/// `Duration::ZERO`) becomes `{0, 0}`, which means *block forever*. Below 1 µs this does a
-/// non-blocking `try_wait` instead. Consumes pending notifications; returns how many.
-pub fn listener_timed_wait(l: &Listener<ipc::Service>, timeout: Duration) -> Result<u64, ListenerWaitError> {
-    if timeout < Duration::from_micros(1) {
-        l.try_wait(|_| {})
-    } else {
-        l.timed_wait(|_| {}, timeout)
-    }
 }
 
 /// One bounded wait on `l`: returns the number of notifications consumed (0 on timeout or an

@@ -75,8 +75,7 @@ pub fn run(b: BenchArgs) -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    let watch =
-        swarm_live::dirs::DirWatch::start(o.out.clone(), !b.json && swarm_live::progress::stdout_is_terminal());
+    let watch = swarm_live::dirs::DirWatch::start(o.out.clone(), !b.json && swarm_live::progress::stdout_is_terminal());
     let r = bench::run(&o, stop);
     watch.finish();
     let r = r?;

@@ -3,8 +3,8 @@
 use std::io::Write;
 use std::process::ExitCode;
 
-use clap::{CommandFactory, Parser, Subcommand};
 use super::*;
+use clap::{CommandFactory, Parser, Subcommand};
 
 #[derive(Parser)]
 #[command(name = "swarm", version, about = "Zero-copy shared-memory runtime for robot swarms in a curve virtual tube")]
@@ -67,6 +67,10 @@ enum Cmd {
     Bw(bw::BwArgs),
     /// Draw a run in the browser: replay a run directory, or follow a live run (--live).
     View(view::ViewArgs),
+    /// Write the architecture pictures' Graphviz sources (docs/architecture-*.dot) from the
+    /// code; --check fails if the committed ones are stale.
+    #[command(hide = true)]
+    Architecture(architecture::ArchitectureArgs),
     /// Print the shell completion script (e.g. `swarm completions bash > /etc/bash_completion.d/swarm`).
     Completions(completions::CompletionsArgs),
     /// Print the man page (roff; `swarm man | man -l -`).
@@ -107,6 +111,7 @@ pub fn main() -> ExitCode {
         Cmd::Hz(a) => super::hz::run(a),
         Cmd::Bw(a) => super::bw::run(a),
         Cmd::View(a) => super::view::run(a),
+        Cmd::Architecture(a) => super::architecture::run(a),
         Cmd::Completions(a) => super::completions::completions(a, Cli::command()),
         Cmd::Man => super::completions::man(Cli::command()),
         Cmd::Scenario { cmd } => super::scenario::run(cmd),

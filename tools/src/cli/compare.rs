@@ -152,13 +152,7 @@ fn paper_figures(base: &Scenario, dir: &std::path::Path, title: &str) -> anyhow:
         tracks.push(swarm_analysis::paper_figs::Track::from_trace(&String::from_utf8_lossy(&trace)));
     }
     let tube = base.build_tube()?;
-    let files = swarm_analysis::paper_figs::plot_paper_figures(
-        &tracks[0],
-        &tracks[1],
-        &tube,
-        base.controller.r_s,
-        title,
-        dir,
-    )?;
+    let files =
+        swarm_analysis::paper_figs::plot_paper_figures(&tracks[0], &tracks[1], &tube, base.controller.r_s, title, dir)?;
     Ok(files)
 }

@@ -7,10 +7,10 @@ use anyhow::bail;
 use clap::Args;
 use swarm_runtime::scenario::Prepared;
 
-use swarm_launch::{RunOptions, RunOutcome};
-use swarm_record::view::frame::{Frame, RobotState};
-use swarm_live::{LiveOptions, Session};
 use swarm_launch::verdict::{self, Checked, Expectations, Unpassed};
+use swarm_launch::{RunOptions, RunOutcome};
+use swarm_live::{LiveOptions, Session};
+use swarm_record::view::frame::{Frame, RobotState};
 
 #[derive(Args, Clone, Default)]
 pub struct LiveArgs {

@@ -5,6 +5,7 @@
 //! `swarm: error: <message>` and exits 1.
 
 pub mod agents;
+pub mod architecture;
 pub mod bench;
 pub mod bridge;
 pub mod bw;

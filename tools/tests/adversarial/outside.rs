@@ -5,10 +5,10 @@ use std::process::{Child, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use swarm_launch::{Mode, RunOptions};
 use swarm_runtime::ipc::{self, RobotTopic, TopicSubscriber};
 use swarm_runtime::msg::{Header, Neighbors, RunInfo, Truth, FLAG_FALLBACK_BRAKE, RUN_MODE_LOCKSTEP, SOURCE_SWARM};
 use swarm_runtime::scenario::{Scenario, Source};
-use swarm_launch::{Mode, RunOptions};
 
 use super::{quiet, support};
 

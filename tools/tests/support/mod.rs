@@ -13,12 +13,12 @@ use std::sync::atomic::AtomicBool;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
+use swarm_hil::Hil;
+use swarm_launch::{Mode, RunOptions, RunRecord};
 use swarm_runtime::faults::{FaultEvent, Window};
 use swarm_runtime::ipc::{self, RobotTopic};
 use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::Scenario;
-use swarm_hil::Hil;
-use swarm_launch::{Mode, RunOptions, RunRecord};
 
 /// A stop flag that is never raised (for `launcher::run`).
 pub static NO_STOP: AtomicBool = AtomicBool::new(false);
