@@ -3,72 +3,27 @@
 //! stop messages.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
-use std::sync::{mpsc, Arc, Mutex};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 use swarm_runtime::ipc;
 use swarm_runtime::ipc::RobotTopic;
-use swarm_runtime::latency::{Histogram, HostClock};
+use swarm_runtime::latency::HostClock;
 use zenoh::Wait;
 
 use crate::config::BridgeConfig;
+use crate::config::{RunRole, ZenohMode};
 use crate::forward::{in_loop, out_loop, parse_attachment, Inbound};
 use crate::hello::{contract_hash, query_peers, Answer, Clocks, Hello, HELLO_EVERY, PEER_LOST};
 use crate::keys::{hello_key, hello_selector, run_key, Service};
 use crate::ports::local_publishers;
+use crate::shared::Shared;
 use crate::BridgeError;
 
-/// State the threads and callbacks share.
-pub(crate) struct Shared {
-    pub stop: AtomicBool,
-    /// Exported services with a local publisher now (what the hello says).
-    pub live: Mutex<Vec<String>>,
-    /// Per exported service: (lost, delivered) samples of the link.
-    link: Mutex<Vec<(u64, u64)>>,
-    /// Per exported service: (samples and wake-ups alone, Zenoh messages) sent.
-    out: Mutex<Vec<(u64, u64)>>,
-    /// Per imported service: samples published locally.
-    inn: Mutex<Vec<u64>>,
-    /// One-way hop of imported samples (sender's forward → local publish), converted with the
-    /// clock offset.
-    hop: Mutex<Histogram>,
-    /// Peer − local clock offset, ns.
-    offset_ns: AtomicI64,
-}
-
-impl Shared {
-    pub(crate) fn set_link_counts(&self, counts: &[(u64, u64)]) {
-        let mut c = self.link.lock().expect("counters");
-        if c[..] != counts[..] {
-            c.copy_from_slice(counts);
-        }
-    }
-
-    /// One message of `samples` samples (0: a wake-up alone) sent on exported service `port`.
-    pub(crate) fn count_out(&self, port: usize, samples: usize) {
-        let c = &mut self.out.lock().expect("counters")[port];
-        c.0 += samples.max(1) as u64;
-        c.1 += 1;
-    }
-
-    /// `samples` samples of one message published on imported service `port`: each one's hop.
-    pub(crate) fn count_in(&self, port: usize, samples: usize, sent_ns: u64) {
-        if samples > 0 {
-            self.inn.lock().expect("counters")[port] += samples as u64;
-            let sent_local = sent_ns as i128 - self.offset_ns.load(Ordering::Relaxed) as i128;
-            let hop = (ipc::monotonic_ns() as i128 - sent_local).max(0) as u64;
-            let mut h = self.hop.lock().expect("hop");
-            for _ in 0..samples {
-                h.record_ns(hop);
-            }
-        }
-    }
-}
-
-/// A run's start or stop, as one bridge tells the others on `swarm/<domain>/@run`.
+/// A run's news, as one bridge tells the others on `swarm/<domain>/@run`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum RunEvent {
     /// The run starts at `t0_ns` (the sender's CLOCK_MONOTONIC; converted to the local clock by
@@ -76,6 +31,11 @@ pub enum RunEvent {
     Start { t0_ns: u64, from: String },
     /// The run is over.
     Stop { from: String },
+    /// Robot `robot`'s agent on the sender's host ended (`how`): the world host applies its
+    /// fallback at once (a lock-step world stops waiting for it).
+    AgentDied { robot: usize, how: String, from: String },
+    /// The sender's launcher stopped its agents, or is gone, before the run's end (`how`).
+    Left { how: String, from: String },
 }
 
 /// What a bridge did, for `bridge.json` and its last line.
@@ -117,31 +77,28 @@ pub struct Bridge {
     /// Per peer: the robots whose commands it has exported to us (stamped by its clock).
     peer_robots: BTreeMap<String, BTreeSet<usize>>,
     live_sent: BTreeSet<usize>,
-    last_answer: Option<Instant>,
+    /// Per peer of the run: when it last answered. After the start no peer joins (a bridge
+    /// that comes late refuses itself, [`BridgeError::RunStarted`]), so a late one neither
+    /// hides the loss of a peer nor counts as lost itself; a peer that announced
+    /// [`RunEvent::Left`] is no longer watched.
+    last_answer: BTreeMap<String, Instant>,
     next_hello: Instant,
+    /// When [`Bridge::open`] began: the peer timeout counts from here.
+    opened_at: Instant,
 }
 
 impl Bridge {
     /// Checks the configuration and that no local process owns an imported service, opens the
     /// Zenoh session and answers hellos.
-    pub fn open(cfg: BridgeConfig) -> Result<Self, BridgeError> {
+    /// A client retries until the peer timeout (see [`open_session`]); `stop` ends the retries.
+    pub fn open(cfg: BridgeConfig, stop: &AtomicBool) -> Result<Self, BridgeError> {
+        let opened_at = Instant::now();
         cfg.validate()?;
         check_local_owners(&cfg)?;
-        let zcfg = cfg.zenoh.to_config()?;
-        let session = zenoh::open(zcfg)
-            .wait()
-            .map_err(|e| BridgeError::Open { endpoints: cfg.zenoh.describe(), why: e.to_string() })?;
+        let session = open_session(&cfg, opened_at + cfg.peer_timeout, stop)?;
         let zid = session.zid().to_string();
         let n = (cfg.export.len(), cfg.import.len());
-        let shared = Arc::new(Shared {
-            stop: AtomicBool::new(false),
-            live: Mutex::new(Vec::new()),
-            link: Mutex::new(vec![(0, 0); n.0]),
-            out: Mutex::new(vec![(0, 0); n.0]),
-            inn: Mutex::new(vec![0; n.1]),
-            hop: Mutex::new(Histogram::new()),
-            offset_ns: AtomicI64::new(0),
-        });
+        let shared = Arc::new(Shared::new(n));
         let hello = declare_hello(&session, &cfg.key_domain, &zid, cfg.run.clone(), &shared)?;
         let (run_tx, run_rx) = mpsc::channel();
         let run_sub = session
@@ -169,8 +126,9 @@ impl Bridge {
             clocks: Clocks::new(),
             peer_robots: BTreeMap::new(),
             live_sent: BTreeSet::new(),
-            last_answer: None,
+            last_answer: BTreeMap::new(),
             next_hello: Instant::now(),
+            opened_at,
         })
     }
 
@@ -187,12 +145,19 @@ impl Bridge {
     /// Waits until a peer bridge of the domain answers (`stop` ends the wait), refusing one of
     /// another contract. Returns its hello.
     pub fn wait_peer(&mut self, stop: &AtomicBool) -> Result<Hello, BridgeError> {
-        let deadline = Instant::now() + self.cfg.peer_timeout;
+        let deadline = self.opened_at + self.cfg.peer_timeout;
         let selector = hello_selector(&self.cfg.key_domain);
         loop {
             let answers = query_peers(&self.session, &selector, &self.zid, Duration::from_millis(300))?;
             if let Some(first) = answers.first() {
                 let hello = first.hello.clone();
+                if let (RunRole::AgentsHost, Some(a)) = (self.cfg.role, answers.iter().find(|a| a.hello.started)) {
+                    // our agents would wait for a start that went out before we came
+                    return Err(BridgeError::RunStarted {
+                        peer: a.hello.zid.clone(),
+                        domain: self.cfg.key_domain.clone(),
+                    });
+                }
                 if let Err(e) = self.take(&answers) {
                     if matches!(e, BridgeError::RunMismatch { .. }) {
                         // still answer the peer's next queries (every ~0.4 s while it waits),
@@ -267,29 +232,36 @@ impl Bridge {
             .into_iter()
             .map(|ev| match ev {
                 RunEvent::Start { t0_ns, from } => {
+                    self.shared.started.store(true, Ordering::SeqCst);
                     let t0 = self.clocks.get(&from).map_or(t0_ns, |c| c.to_local(t0_ns));
                     RunEvent::Start { t0_ns: t0, from }
                 }
-                e => e,
+                e => {
+                    if let RunEvent::Left { from, .. } = &e {
+                        self.last_answer.remove(from);
+                    }
+                    e
+                }
             })
             .collect())
     }
 
-    /// Seconds since a peer last answered (`None` before the first answer).
+    /// How long the quietest watched peer has been silent (`None` before the first answer).
     pub fn peer_silent_for(&self) -> Option<Duration> {
-        self.last_answer.map(|t| t.elapsed())
+        self.last_answer.values().map(|t| t.elapsed()).max()
     }
 
-    /// Refuses to go on once the peers have been silent for [`PEER_LOST`] (a split run whose
-    /// other host is gone). Nothing before the first answer.
+    /// Refuses to go on once a peer of the run has been silent for [`PEER_LOST`] (a split run
+    /// whose other host is gone). Nothing before the first answer, nothing for a peer that
+    /// announced that it left.
     pub fn check_peer(&self) -> Result<(), BridgeError> {
-        match (self.last_answer, self.clocks.keys().last()) {
-            (Some(t), Some(peer)) if t.elapsed() > PEER_LOST => Err(BridgeError::PeerLost {
+        match self.last_answer.iter().find(|(_, t)| t.elapsed() > PEER_LOST) {
+            Some((peer, t)) => Err(BridgeError::PeerLost {
                 peer: peer.clone(),
                 domain: self.cfg.key_domain.clone(),
                 silent: t.elapsed(),
             }),
-            _ => Ok(()),
+            None => Ok(()),
         }
     }
 
@@ -299,8 +271,12 @@ impl Bridge {
         Ok(query_peers(&self.session, &selector, &self.zid, timeout)?.len())
     }
 
-    /// Tells the other bridges of the domain.
+    /// Tells the other bridges of the domain (after a [`RunEvent::Start`] this bridge's hello
+    /// says the run has started).
     pub fn announce(&self, ev: &RunEvent) -> Result<(), BridgeError> {
+        if matches!(ev, RunEvent::Start { .. }) {
+            self.shared.started.store(true, Ordering::SeqCst);
+        }
         let payload = serde_json::to_vec(ev).expect("event serialises");
         self.session
             .put(run_key(&self.cfg.key_domain), payload)
@@ -383,9 +359,18 @@ impl Bridge {
     /// Answers into clock estimates (refusing another contract) and live services into the in
     /// loop.
     fn take(&mut self, answers: &[Answer]) -> Result<(), BridgeError> {
+        let started = self.shared.started.load(Ordering::SeqCst);
         for a in answers {
             a.hello.check(self.cfg.run.as_deref())?;
-            self.last_answer = Some(Instant::now());
+            let zid = &a.hello.zid;
+            match self.last_answer.get_mut(zid) {
+                Some(t) => *t = Instant::now(),
+                // a newcomer after the start, or a peer that left, is not of this run now
+                None if started => continue,
+                None => {
+                    self.last_answer.insert(zid.clone(), Instant::now());
+                }
+            }
             let c = self.clocks.entry(a.hello.zid.clone()).or_default();
             c.add(a);
             self.shared.offset_ns.store(c.offset_ns, Ordering::Relaxed);
@@ -413,6 +398,35 @@ impl Bridge {
             return Err(BridgeError::Zenoh("a forwarding thread ended".into()));
         }
         Ok(())
+    }
+}
+
+/// How often a client retries to reach its router or peer.
+const OPEN_RETRY: Duration = Duration::from_millis(500);
+
+/// Opens the Zenoh session. A client cannot open one until its router or peer listens (Zenoh
+/// gives up at once), so it retries every [`OPEN_RETRY`] until `deadline` (the peer timeout):
+/// either host of a split run may start first. A peer listens or connects in the background.
+fn open_session(cfg: &BridgeConfig, deadline: Instant, stop: &AtomicBool) -> Result<zenoh::Session, BridgeError> {
+    let mut said = false;
+    loop {
+        let why = match zenoh::open(cfg.zenoh.to_config()?).wait() {
+            Ok(session) => return Ok(session),
+            Err(e) => e.to_string(),
+        };
+        let retry = cfg.zenoh.mode == ZenohMode::Client && !stop.load(Ordering::SeqCst);
+        if !retry || Instant::now() + OPEN_RETRY >= deadline {
+            return Err(BridgeError::Open { endpoints: cfg.zenoh.describe(), why });
+        }
+        if !said {
+            eprintln!(
+                "swarm bridge: cannot reach {} yet ({why}); retrying until the peer timeout ({:.1} s)",
+                cfg.zenoh.describe(),
+                cfg.peer_timeout.as_secs_f64()
+            );
+            said = true;
+        }
+        std::thread::sleep(OPEN_RETRY);
     }
 }
 
@@ -460,6 +474,7 @@ fn declare_hello(
                 live: shared.live.lock().map(|l| l.clone()).unwrap_or_default(),
                 now_ns: ipc::monotonic_ns(),
                 run: run.clone(),
+                started: shared.started.load(Ordering::SeqCst),
             };
             let _ = q.reply(reply_key.clone(), serde_json::to_vec(&hello).expect("hello serialises")).wait();
         })

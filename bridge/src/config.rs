@@ -116,6 +116,20 @@ fn check_endpoint(ep: &str) -> Result<(), BridgeError> {
     Ok(())
 }
 
+/// What a bridge is in a run: its process loop ([`crate::node`]) and what it refuses.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum RunRole {
+    /// `swarm bridge` on its own: forwards until stopped.
+    #[default]
+    Standalone,
+    /// The child of `swarm run --remote-agents`: hands the launcher's start, stop and agents'
+    /// deaths to the peers and the agents host's news to the launcher.
+    WorldHost,
+    /// The child of `swarm agents`: hands the world host's start and end to its launcher and
+    /// its agents' deaths to the world host; refuses a world host whose run already started.
+    AgentsHost,
+}
+
 /// Everything a bridge needs.
 #[derive(Debug, Clone)]
 pub struct BridgeConfig {
@@ -139,6 +153,8 @@ pub struct BridgeConfig {
     /// A bridge of a split run: the run's scenario fingerprint, compared with the peer's at
     /// connect (`swarm_runtime::scenario::Scenario::fingerprint`).
     pub run: Option<String>,
+    /// What the bridge is in a run.
+    pub role: RunRole,
 }
 
 impl BridgeConfig {

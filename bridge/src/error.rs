@@ -36,6 +36,15 @@ pub enum BridgeError {
         "refusing peer bridge {peer}: its run is not this one (scenario fingerprint {theirs}, ours {ours}); both hosts must run the same scenario with the same --robots/--count, --seed, --controller, --duration, --set, [link] table and --mode"
     )]
     RunMismatch { peer: String, theirs: String, ours: String },
+    /// An agents host's bridge met a world host whose run has already started (`swarm agents`
+    /// restarted during a split run): it cannot join.
+    #[error(
+        "refusing to join: the world host's run (bridge {peer}, domain `{domain}`) has already started, and a split run's agents host cannot rejoin a running run (a restarted `swarm agents`); the world host keeps those robots on the fallback: start both hosts again for a new run"
+    )]
+    RunStarted { peer: String, domain: String },
+    /// The bridge process's own side failed: its launcher's control channel, its files.
+    #[error("{0}")]
+    Process(String),
     /// A local publisher already owns a service the bridge was asked to bring in.
     #[error(
         "refusing to forward `{service}` into domain `{domain}`: a local process already publishes on it (each swarm service has exactly one publisher, also across hosts)"

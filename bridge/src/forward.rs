@@ -22,10 +22,10 @@ use swarm_runtime::ipc;
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
-use crate::bridge::Shared;
 use crate::keys::Service;
 use crate::link::{LinkQueue, LinkSpec};
 use crate::ports::{open_export, open_import, ExportPort, ImportPort};
+use crate::shared::Shared;
 use crate::BridgeError;
 
 /// Bit 0 of the attachment's flags: wake the listeners.

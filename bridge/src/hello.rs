@@ -54,6 +54,10 @@ pub struct Hello {
     /// (`--scenario`); none for a stand-alone bridge.
     #[serde(default)]
     pub run: Option<String>,
+    /// Its run has started (it announced or heard the start): an agents host's bridge that
+    /// meets such a peer first came too late and refuses to join.
+    #[serde(default)]
+    pub started: bool,
 }
 
 impl Hello {

@@ -24,10 +24,12 @@ pub mod forward;
 pub mod hello;
 pub mod keys;
 pub mod link;
+pub mod node;
 mod ports;
+mod shared;
 
 pub use bridge::{Bridge, BridgeReport, RunEvent};
-pub use config::{BridgeConfig, ZenohMode, ZenohOptions};
+pub use config::{BridgeConfig, RunRole, ZenohMode, ZenohOptions};
 pub use error::BridgeError;
 pub use keys::Service;
 pub use link::{LinkCount, LinkSpec};

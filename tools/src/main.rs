@@ -83,7 +83,9 @@ fn main() -> ExitCode {
     swarm_tools::live::init_tracing();
     let cmd = Cli::parse().cmd;
     let launches = matches!(&cmd, Cmd::Sweep(a) if a.processes);
-    if !launches && !matches!(cmd, Cmd::Run(_) | Cmd::Soak(_) | Cmd::Bench(_) | Cmd::Record(_) | Cmd::View(_)) {
+    if !launches
+        && !matches!(cmd, Cmd::Run(_) | Cmd::Agents(_) | Cmd::Soak(_) | Cmd::Bench(_) | Cmd::Record(_) | Cmd::View(_))
+    {
         // no child process: a closed stdout may end us (the launchers do this once reaped)
         cli::exit::quiet_on_closed_stdout();
     }

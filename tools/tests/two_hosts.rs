@@ -13,16 +13,23 @@ use std::time::{Duration, Instant};
 
 use support::*;
 
-/// The two namespaces; removed on drop.
+/// The two namespaces; removed on drop, every process still in them killed first (a test that
+/// failed half-way leaves none behind).
 struct Hosts {
     a: String,
     b: String,
+    addr_a: String,
     addr_b: String,
 }
 
 impl Drop for Hosts {
     fn drop(&mut self) {
         for ns in [&self.a, &self.b] {
+            let pids = Command::new("ip").args(["netns", "pids", ns]).output().map(|o| o.stdout).unwrap_or_default();
+            for pid in text(&pids).split_whitespace().filter_map(|p| p.parse::<i32>().ok()) {
+                // SAFETY: kill(2) on a process inside this test's own network namespace.
+                unsafe { libc::kill(pid, libc::SIGKILL) };
+            }
             let _ = Command::new("ip").args(["netns", "del", ns]).status();
         }
     }
@@ -43,7 +50,12 @@ fn hosts(k: u8) -> Option<Hosts> {
     require_tool("ip");
     require_tool("unshare");
     let tag = format!("{}{k}", std::process::id() % 100_000);
-    let h = Hosts { a: format!("swa{tag}"), b: format!("swb{tag}"), addr_b: format!("10.213.{k}.2") };
+    let h = Hosts {
+        a: format!("swa{tag}"),
+        b: format!("swb{tag}"),
+        addr_a: format!("10.213.{k}.1"),
+        addr_b: format!("10.213.{k}.2"),
+    };
     let (va, vb) = (format!("va{tag}"), format!("vb{tag}"));
     ip(&["netns", "add", &h.a]);
     ip(&["netns", "add", &h.b]);
@@ -92,21 +104,69 @@ struct Split {
     run_a: std::path::PathBuf,
 }
 
+/// How a split run is set up: mode, simulated duration, more arguments for both hosts (the
+/// same on both: the scenario fingerprint must match), and who listens.
+struct Spec<'a> {
+    tag: &'a str,
+    mode: &'a str,
+    duration: &'a str,
+    both: &'a [&'a str],
+    /// The agents host is a Zenoh client connecting to the world host (which listens); by
+    /// default the agents host listens and the world host connects (peers).
+    agents_client: bool,
+}
+
+impl Spec<'_> {
+    fn endpoint(&self, h: &Hosts) -> String {
+        format!("tcp/{}:7447", if self.agents_client { &h.addr_a } else { &h.addr_b })
+    }
+
+    fn common(&self) -> Vec<String> {
+        let d = domain(self.tag);
+        let mut v: Vec<String> =
+            ["--duration", self.duration, "--mode", self.mode, "--domain", &d].map(String::from).into();
+        v.extend(self.both.iter().map(|s| s.to_string()));
+        v
+    }
+
+    /// `swarm agents` on host B, its run directory `out`.
+    fn agents(&self, h: &Hosts, out: &Path) -> Child {
+        let _ = bin_dir();
+        let ep = self.endpoint(h);
+        let mut args = vec!["agents", "paper-sim", "--robots", "0-1", "--count", "4"];
+        let zenoh = if self.agents_client {
+            ["--zenoh-mode", "client", "--connect"]
+        } else {
+            ["--zenoh-mode", "peer", "--listen"]
+        };
+        args.extend(zenoh);
+        args.push(&ep);
+        let common = self.common();
+        args.extend(common.iter().map(String::as_str));
+        on_host(&h.b, B_AHEAD_S, &args, out)
+    }
+
+    /// `swarm run --remote-agents 0-1` on host A.
+    fn world(&self, h: &Hosts, out: &Path) -> Child {
+        let ep = self.endpoint(h);
+        // no recording: a realtime recorder on a loaded machine may lose samples (exit 4), beside
+        // the point here
+        let mut args = vec!["run", "paper-sim", "--robots", "4", "--remote-agents", "0-1", "--json", "--no-record"];
+        args.extend([if self.agents_client { "--listen" } else { "--connect" }, &ep]);
+        let common = self.common();
+        args.extend(common.iter().map(String::as_str));
+        on_host(&h.a, 0, &args, out)
+    }
+}
+
 fn split(h: &Hosts, tag: &str, mode: &str, duration: &str) -> Split {
-    let _ = bin_dir();
-    let d = domain(tag);
-    let ep = format!("tcp/{}:7447", h.addr_b);
-    let (run_a, run_b) = (run_dir(&format!("{tag}-a")), run_dir(&format!("{tag}-b")));
-    let common = ["--duration", duration, "--mode", mode, "--domain", &d];
-    let mut args = vec!["agents", "paper-sim", "--robots", "0-1", "--count", "4", "--listen", &ep];
-    args.extend(common);
-    let agents = on_host(&h.b, B_AHEAD_S, &args, &run_b);
-    // no recording: a realtime recorder on a loaded machine may lose samples (exit 4), beside
-    // the point here
-    let mut args =
-        vec!["run", "paper-sim", "--robots", "4", "--remote-agents", "0-1", "--connect", &ep, "--json", "--no-record"];
-    args.extend(common);
-    let world = on_host(&h.a, 0, &args, &run_a);
+    split_with(h, &Spec { tag, mode, duration, both: &[], agents_client: false })
+}
+
+fn split_with(h: &Hosts, spec: &Spec) -> Split {
+    let (run_a, run_b) = (run_dir(&format!("{}-a", spec.tag)), run_dir(&format!("{}-b", spec.tag)));
+    let agents = spec.agents(h, &run_b);
+    let world = spec.world(h, &run_a);
     Split { world, agents, run_a }
 }
 
@@ -192,26 +252,7 @@ fn cmdline(pid: u32) -> String {
 fn kill_the_agents_bridge(h: &Hosts, tag: &str, mode: &str, duration: &str) -> (Output, String, serde_json::Value) {
     let mut s = split(h, tag, mode, duration);
     let agents_stderr = read_lines(s.agents.stderr.take().expect("piped stderr"));
-    let t = Instant::now();
-    let run_json = s.run_a.join("run.json");
-    while !std::fs::read_to_string(&run_json).is_ok_and(|t| t.contains("\"running\"")) {
-        assert!(t.elapsed() < Duration::from_secs(120), "the world host never started");
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    // the agents host learns the start from its bridge, after the world host: a bridge killed
-    // before that fails the start instead (a different failure), so wait for its agents to start
-    loop {
-        match agents_stderr.lines.recv_timeout(Duration::from_millis(100)) {
-            Ok(l) if l.starts_with("swarm agents: started") => break,
-            Ok(_) => {}
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
-                assert!(t.elapsed() < Duration::from_secs(120), "the agents host never started its agents")
-            }
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
-                panic!("swarm agents ended before its agents started:\n{}", agents_stderr.all())
-            }
-        }
-    }
+    wait_started(&s, &agents_stderr);
     // Lock-step runs as fast as the machine allows and ends once every robot passed: the world
     // is frozen (SIGSTOP) while the bridge is killed, so the kill always comes mid-run however
     // fast the run is; it goes on (SIGCONT) once the bridge is gone. Realtime runs for its
@@ -254,6 +295,19 @@ fn kill_the_agents_bridge(h: &Hosts, tag: &str, mode: &str, duration: &str) -> (
     (w, a_err, ev)
 }
 
+/// Waits until both hosts started: the world host's `run.json` says `running`, and the agents
+/// host started its agents (it learns the start from its bridge, after the world host: a kill
+/// before that fails the start instead, a different failure).
+fn wait_started(s: &Split, agents_stderr: &Lines) {
+    let t = Instant::now();
+    let run_json = s.run_a.join("run.json");
+    while !std::fs::read_to_string(&run_json).is_ok_and(|t| t.contains("\"running\"")) {
+        assert!(t.elapsed() < Duration::from_secs(120), "the world host never started");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    agents_stderr.wait_for("swarm agents: started", "the agents host starting its agents");
+}
+
 /// A child's output read line by line as it comes: each line on `lines`, all of it by `all`.
 struct Lines {
     lines: std::sync::mpsc::Receiver<String>,
@@ -264,6 +318,23 @@ impl Lines {
     /// Everything read, once the pipe closed (the child ended).
     fn all(&self) -> String {
         self.reader.borrow_mut().take().map(|r| r.join().unwrap()).unwrap_or_default()
+    }
+
+    /// Waits (at most 120 s) for a line that contains `needle`.
+    fn wait_for(&self, needle: &str, what: &str) {
+        let t = Instant::now();
+        loop {
+            match self.lines.recv_timeout(Duration::from_millis(100)) {
+                Ok(l) if l.contains(needle) => return,
+                Ok(_) => {}
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                    assert!(t.elapsed() < Duration::from_secs(120), "waited 120 s for {what} (`{needle}`)")
+                }
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                    panic!("the output ended before {what} (`{needle}`):\n{}", self.all())
+                }
+            }
+        }
     }
 }
 
@@ -313,4 +384,142 @@ fn killing_the_agents_bridge_in_lockstep_ends_the_wait_for_those_robots() {
     }
     let summary: serde_json::Value = serde_json::from_slice(&w.stdout).unwrap();
     assert_eq!(summary["mode"], "lockstep", "{summary}");
+}
+
+/// The pid of the child of `parent` whose command line contains every one of `needles`.
+fn child_with(parent: u32, needles: &[&str]) -> u32 {
+    let found = children(parent).into_iter().find(|&c| {
+        let line = cmdline(c);
+        needles.iter().all(|n| line.contains(n))
+    });
+    found.unwrap_or_else(|| panic!("no child of {parent} runs {needles:?}"))
+}
+
+/// The world process of the world host's run (a child of `swarm run`).
+fn world_process(s: &Split) -> u32 {
+    child_with(s.world.id(), &["/world "])
+}
+
+fn signal(pid: u32, sig: i32) {
+    // SAFETY: kill(2) on a process this test started (itself or through a launcher).
+    unsafe { libc::kill(pid as i32, sig) };
+}
+
+/// Gone: no such process any more, or a zombie nobody has reaped yet.
+fn gone(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map_or(true, |st| st.rsplit_once(')').is_some_and(|(_, rest)| rest.trim_start().starts_with('Z')))
+}
+
+/// A lock-step wait long enough to fail the test (its 300 s bound) if the world ever waits
+/// for a remote robot whose agent is gone: the news must reach it, not the deadline.
+const NO_DEADLINE: &[&str] = &["--set", "watchdog.lockstep_wait_s=3600"];
+
+fn detail_of(ev: &serde_json::Value, robot: usize, kind: &str) -> Option<String> {
+    ev.as_array().unwrap().iter().find(|e| e["robot"] == robot && e["event"] == kind).map(|e| e["detail"].to_string())
+}
+
+/// One remote agent dies (SIGKILL) mid-run: `swarm agents` tells the world host at once through
+/// the bridges — `agent_died` (not `agent_unresponsive` after `lockstep_wait_s`, which is an
+/// hour here), the robot on its fallback, lock-step going on — and `swarm agents` itself lives
+/// on (no SIGPIPE writing to the dead agent's pipe, exit 141 before), prints its outcome and
+/// ends with status 0 when the world host's run ends.
+#[test]
+fn a_dead_remote_agent_is_reported_at_once_and_swarm_agents_ends_cleanly() {
+    let Some(h) = hosts(5) else { return };
+    let spec = Spec { tag: "2h-agentdie", mode: "lockstep", duration: "40", both: NO_DEADLINE, agents_client: false };
+    let mut s = split_with(&h, &spec);
+    let agents_stderr = read_lines(s.agents.stderr.take().expect("piped stderr"));
+    wait_started(&s, &agents_stderr);
+    // the world frozen while the agent dies: the death always comes mid-run
+    let world = world_process(&s);
+    signal(world, libc::SIGSTOP);
+    signal(child_with(s.agents.id(), &["robot_agent", "--robot 0 "]), libc::SIGKILL);
+    signal(world, libc::SIGCONT);
+    let w = wait_child(s.world, Duration::from_secs(300), "the world host's run");
+    let a = wait_child(s.agents, Duration::from_secs(120), "swarm agents");
+    let (a_out, a_err) = (text(&a.stdout), agents_stderr.all());
+    assert!(w.status.success(), "the world host's run must finish:\n{}", text(&w.stderr));
+    assert_eq!(a.status.code(), Some(0), "swarm agents must end normally ({:?}):\n{a_err}\n{a_out}", a.status);
+    assert!(
+        a_out.contains("the world host's run ended") && a_out.contains("robot_agent-0 was killed by signal 9"),
+        "{a_out}"
+    );
+    assert!(a_err.contains("robot_agent-0 was killed by signal 9 during the run"), "{a_err}");
+    for (who, e) in [("world", text(&w.stderr)), ("agents", a_err.clone())] {
+        assert!(!e.contains("could not remove every file") && !e.contains("panicked"), "{who}: {e}");
+    }
+    let ev = json(&s.run_a.join("events.json"));
+    let died =
+        detail_of(&ev, 0, "agent_died").unwrap_or_else(|| panic!("robot 0's death never reached the world: {ev}"));
+    assert!(died.contains("on the agents host"), "{died}");
+    assert!(has_event(&ev, 0, "fallback"), "robot 0 was not put on the fallback: {ev}");
+    assert!(!has_event(&ev, 0, "agent_unresponsive"), "the world waited for robot 0: {ev}");
+    assert!(!has_event(&ev, 1, "agent_died"), "robot 1's agent lives: {ev}");
+}
+
+/// `swarm agents` killed with SIGKILL: every child of it dies too (the bridge included:
+/// `PR_SET_PDEATHSIG`), the bridge tells the world host on its way out, which puts those robots
+/// on the fallback at once; a `swarm agents` started again while the run goes on is refused
+/// with a clear message (a split run cannot be rejoined), and the world host's run finishes.
+#[test]
+fn killing_swarm_agents_kills_its_children_and_a_restarted_one_is_refused() {
+    let Some(h) = hosts(6) else { return };
+    let spec = Spec { tag: "2h-agentskill", mode: "lockstep", duration: "40", both: NO_DEADLINE, agents_client: false };
+    let mut s = split_with(&h, &spec);
+    let agents_stderr = read_lines(s.agents.stderr.take().expect("piped stderr"));
+    let world_stderr = read_lines(s.world.stderr.take().expect("piped stderr"));
+    wait_started(&s, &agents_stderr);
+    let kids = children(s.agents.id());
+    assert_eq!(kids.len(), 3, "two agents and the bridge: {kids:?}");
+    // the world frozen meanwhile: the run cannot end before the restart is tried
+    let world = world_process(&s);
+    signal(world, libc::SIGSTOP);
+    signal(s.agents.id(), libc::SIGKILL);
+    let killed = wait_child(s.agents, Duration::from_secs(60), "the killed swarm agents");
+    assert_eq!(std::os::unix::process::ExitStatusExt::signal(&killed.status), Some(libc::SIGKILL));
+    wait_for("every child of the killed swarm agents to die", Duration::from_secs(60), || {
+        kids.iter().all(|&k| gone(k)).then_some(())
+    });
+    world_stderr.wait_for("the agents host left the run", "the world host being told");
+    // the same `swarm agents` again, into a new directory
+    let again = spec.agents(&h, &run_dir("2h-agentskill-b2"));
+    let again = wait_child(again, Duration::from_secs(120), "the restarted swarm agents");
+    let again_err = text(&again.stderr);
+    assert_eq!(again.status.code(), Some(1), "the restarted swarm agents must be refused:\n{again_err}");
+    assert!(again_err.contains("has already started") && again_err.contains("cannot rejoin"), "{again_err}");
+    assert!(!again_err.contains("panicked"), "{again_err}");
+    signal(world, libc::SIGCONT);
+    let w = wait_child(s.world, Duration::from_secs(300), "the world host's run");
+    let w_err = world_stderr.all();
+    assert!(w.status.success(), "the world host's run must finish:\n{w_err}");
+    let ev = json(&s.run_a.join("events.json"));
+    for i in 0..2 {
+        let died = detail_of(&ev, i, "agent_died").unwrap_or_else(|| panic!("robot {i}: {ev}"));
+        assert!(died.contains("left the run"), "{died}");
+        assert!(has_event(&ev, i, "fallback"), "robot {i} was not put on the fallback: {ev}");
+        assert!(!has_event(&ev, i, "agent_unresponsive"), "the world waited for robot {i}: {ev}");
+    }
+}
+
+/// A Zenoh client gives up at once when nothing listens yet; the agents host's bridge in client
+/// mode retries until `--peer-timeout` instead, so `swarm agents` may start before the world
+/// host listens. The run is then the simulation's, bit for bit.
+#[test]
+fn client_mode_agents_host_waits_for_the_world_host_to_listen() {
+    let Some(h) = hosts(7) else { return };
+    let spec = Spec { tag: "2h-client", mode: "lockstep", duration: "3", both: &[], agents_client: true };
+    let (run_a, run_b) = (run_dir("2h-client-a"), run_dir("2h-client-b"));
+    let agents = spec.agents(&h, &run_b);
+    let log = run_b.join("logs/bridge.log");
+    wait_for("the agents host's bridge retrying", Duration::from_secs(120), || {
+        std::fs::read_to_string(&log).ok().filter(|t| t.contains("retrying until the peer timeout")).map(|_| ())
+    });
+    let world = spec.world(&h, &run_a);
+    let (w, a, _) = finish(Split { world, agents, run_a });
+    let summary: serde_json::Value = serde_json::from_slice(&w.stdout).unwrap();
+    let sim = swarm(&["sim", "paper-sim", "--robots", "4", "--duration", "3", "--json"]);
+    let sim: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
+    assert_eq!(summary["trajectory_digest"], sim["trajectory_digest"], "lockstep across hosts differs from sim");
+    assert!(text(&a.stdout).contains("the world host's run ended"), "{}", text(&a.stdout));
 }

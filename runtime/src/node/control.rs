@@ -29,6 +29,26 @@ pub enum FromChild {
     /// lost its publisher), for the launcher to print live. The event itself reaches
     /// `events.json` through the child's statistics at the end.
     Event(String),
+    /// A split run's bridge: the other host's news about the run, for its launcher
+    /// ([`PeerNews`]).
+    Peer(PeerNews),
+}
+
+/// What a split run's bridge child hears from the other host's bridge and hands its launcher
+/// (in [`FromChild::Peer`]); the launcher's news for the other host goes the other way as
+/// [`ToChild::AgentDied`] (the bridge announces it).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PeerNews {
+    /// The world host's run started at `t0_ns` (CLOCK_MONOTONIC ns of *this* host, converted
+    /// by the bridge's clock estimate). To the agents host's launcher.
+    Started { t0_ns: u64 },
+    /// The world host's run ended. To the agents host's launcher.
+    Ended,
+    /// Robot `robot`'s agent on the agents host ended (`how`). To the world host's launcher.
+    AgentDied { robot: usize, how: String },
+    /// The agents host's launcher is gone or stopped its agents (`how`) before the run's end:
+    /// none of its robots' agents runs any more. To the world host's launcher.
+    AgentsLeft { how: String },
 }
 
 /// A message from the launcher to a child (on the child's stdin).
@@ -178,6 +198,12 @@ pub fn announce_event(line: &str) -> io::Result<()> {
     write_frame(&mut io::stdout().lock(), &FromChild::Event(line.to_string()))
 }
 
+/// Hands the launcher a split run's news from the other host ([`FromChild::Peer`] on stdout; a
+/// bridge child).
+pub fn announce_peer(news: PeerNews) -> io::Result<()> {
+    write_frame(&mut io::stdout().lock(), &FromChild::Peer(news))
+}
+
 /// Blocks until the launcher sends the start time ([`ToChild::Start`], CLOCK_MONOTONIC ns).
 pub fn wait_start() -> Result<u64, StartError> {
     start_from(&mut io::stdin().lock())
@@ -307,6 +333,16 @@ mod tests {
         let event = FromChild::Event("t = 0.1 s robot 0 stream_lost".into());
         write_frame(&mut v, &event).unwrap();
         assert_eq!(read_frame::<_, FromChild>(&mut &v[..]).unwrap(), Some(event));
+        for news in [
+            PeerNews::Started { t0_ns: 5 },
+            PeerNews::Ended,
+            PeerNews::AgentDied { robot: 1, how: "was killed by signal 9".into() },
+            PeerNews::AgentsLeft { how: "its launcher is gone".into() },
+        ] {
+            let mut v = Vec::new();
+            write_frame(&mut v, &FromChild::Peer(news.clone())).unwrap();
+            assert_eq!(read_frame::<_, FromChild>(&mut &v[..]).unwrap(), Some(FromChild::Peer(news)));
+        }
     }
 
     #[test]

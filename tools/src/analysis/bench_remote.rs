@@ -275,7 +275,7 @@ fn split_lockstep(o: &RemoteBenchOptions, stop: &AtomicBool) -> anyhow::Result<(
     agents.arg("--out").arg(o.out.join("lockstep-agents"));
     let agents = agents.stdout(Stdio::null()).stderr(Stdio::null()).spawn().context("cannot start swarm agents")?;
     let args = ["--zenoh-domain", &key, "--connect", &ep].map(String::from).to_vec();
-    let remote = RemoteAgents { robots, bridge_args: args };
+    let remote = RemoteAgents { robots, bridge_args: args, ..Default::default() };
     remote.apply(&mut sc);
     let prep = sc.prepare()?;
     let opts = RunOptions {

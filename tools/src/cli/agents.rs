@@ -78,7 +78,8 @@ pub fn run(a: AgentsArgs) -> anyhow::Result<()> {
         opts.domain,
         opts.out.display()
     );
-    let o = launcher::remote::run_agents(&prep, &opts, &robots, &a.zenoh.to_args(), stop)?;
+    let o = launcher::remote::run_agents(&prep, &opts, &a.zenoh.split_part(robots), stop)?;
+    super::exit::quiet_on_closed_stdout(); // every child is reaped
     println!("swarm agents: {}", o.why);
     for e in &o.ended {
         println!("  {e}");

@@ -1,18 +1,15 @@
 //! `swarm bridge`: forwards chosen services between this host's iceoryx2 domain and a Zenoh
-//! session (see the `swarm_bridge` crate). Also the world host's bridge child of
-//! `swarm run --remote-agents` (`--child`) and the agents host's of `swarm agents`
-//! (`--follow-run`).
+//! session (see the `swarm_bridge` crate, whose `node` module holds the process loops). Also
+//! the bridge child of a split run's launchers (`--child world-host` of
+//! `swarm run --remote-agents`, `--child agents-host` of `swarm agents`).
 
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc;
+use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::{bail, Context};
+use anyhow::bail;
 use clap::Args;
-use swarm_bridge::{keys, link, Bridge, BridgeConfig, LinkSpec, RunEvent, ZenohMode, ZenohOptions};
-use swarm_runtime::latency::{self, HostClock};
-use swarm_runtime::launch;
+use swarm_bridge::node::NodeFiles;
+use swarm_bridge::{keys, link, BridgeConfig, LinkSpec, RunRole, ZenohMode, ZenohOptions};
 use swarm_runtime::msg::MAX_ROBOTS;
 
 /// The Zenoh side, shared by `swarm bridge`, `swarm run --remote-agents` and `swarm agents`.
@@ -101,6 +98,15 @@ impl ZenohArgs {
         Ok(())
     }
 
+    /// A split run's other half, these robots' agents, with the bridge child's Zenoh options.
+    pub fn split_part(&self, robots: Vec<usize>) -> crate::launcher::remote::RemoteAgents {
+        crate::launcher::remote::RemoteAgents {
+            robots,
+            bridge_args: self.to_args(),
+            peer_timeout: Duration::from_secs_f64(self.peer_timeout),
+        }
+    }
+
     /// `--link FILE` replaces the scenario's `[link]` table (validated with the scenario).
     pub fn apply_link(&self, sc: &mut swarm_runtime::scenario::Scenario) -> anyhow::Result<()> {
         if let Some(f) = &self.link {
@@ -124,17 +130,14 @@ pub struct BridgeArgs {
     /// Services to take from Zenoh and publish locally (same form).
     #[arg(long, value_name = "SERVICES")]
     pub import: Vec<String>,
-    /// Print `start <t0 ns>` (converted to this host's clock) and `stop` as the run starts and
-    /// ends; exit at the stop.
-    #[arg(long)]
-    pub follow_run: bool,
     /// Write what the bridge did (counts, hop, clock offsets) to this JSON file at exit.
     #[arg(long, value_name = "FILE")]
     pub report: Option<PathBuf>,
-    /// A child of `swarm run`: `Ready` after the peer answered, the run's start and stop
-    /// announced to the peers.
-    #[arg(long, hide = true)]
-    pub child: bool,
+    /// A child of a split run's launcher (`world-host`: of `swarm run --remote-agents`;
+    /// `agents-host`: of `swarm agents`): typed control frames with its launcher on stdin and
+    /// stdout (`swarm_bridge::node`).
+    #[arg(long, hide = true, value_enum, value_name = "ROLE")]
+    pub child: Option<ChildRole>,
     /// The run's scenario: its `[link]` table applies unless --link is given.
     #[arg(long, hide = true)]
     pub scenario: Option<String>,
@@ -142,14 +145,25 @@ pub struct BridgeArgs {
     /// forwarded (and counted); otherwise it is not delivered.
     #[arg(long, hide = true)]
     pub mode: Option<String>,
-    /// (launcher child argument, accepted and unused)
+    /// The run directory (a launcher child argument): the world host's bridge writes the
+    /// peers' clocks to `clocks.json` there.
     #[arg(long, hide = true)]
     pub run_dir: Option<PathBuf>,
+}
+
+/// What a bridge child is in its split run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ChildRole {
+    WorldHost,
+    AgentsHost,
 }
 
 impl BridgeArgs {
     fn config(&self) -> anyhow::Result<BridgeConfig> {
         self.zenoh.validate()?;
+        if self.child.is_some() && self.zenoh.peer_timeout <= 0.0 {
+            bail!("a bridge of a split run must wait for its peer: --peer-timeout must be > 0");
+        }
         let scenario = self.scenario.as_deref().map(swarm_runtime::scenario::Scenario::load).transpose()?;
         let link = match (&self.zenoh.link, &scenario) {
             (Some(f), _) => link::load(f)?,
@@ -171,156 +185,21 @@ impl BridgeArgs {
             link,
             modelled_loss: self.mode.as_deref() == Some("lockstep"),
             run,
+            role: match self.child {
+                None => RunRole::Standalone,
+                Some(ChildRole::WorldHost) => RunRole::WorldHost,
+                Some(ChildRole::AgentsHost) => RunRole::AgentsHost,
+            },
         })
     }
 }
 
+/// The bridge process: its loops are `swarm_bridge::node`'s.
 pub fn run(a: BridgeArgs) -> anyhow::Result<()> {
     let stop = super::stop_flag()?;
     let cfg = a.config()?;
-    let mut bridge = Bridge::open(cfg)?;
-    let (n_out, n_in) = (bridge.config().export.len(), bridge.config().import.len());
-    eprintln!(
-        "swarm bridge: domain `{}`, Zenoh {} ({}), {n_out} service(s) out, {n_in} in; waiting for a peer",
-        bridge.config().domain,
-        bridge.zid(),
-        bridge.config().zenoh.describe()
-    );
-    if a.zenoh.peer_timeout > 0.0 {
-        let peer = bridge.wait_peer(stop)?;
-        eprintln!("swarm bridge: peer {} (swarm {}, same contract {})", peer.zid, peer.version, peer.contract);
-    } else if a.child || a.follow_run {
-        bail!("a bridge of a split run must wait for its peer: --peer-timeout must be > 0");
-    }
-    bridge.start()?;
-    let result = if a.child {
-        child_loop(&mut bridge, stop, a.run_dir.as_deref())
-    } else {
-        follow_loop(&mut bridge, stop, a.follow_run)
-    };
-    let report = bridge.close();
-    // what it did is written also when it ends with an error (e.g. its peer was lost)
-    if let (Some(path), Ok(report)) = (&a.report, &report) {
-        let json = serde_json::to_string_pretty(report).expect("report serialises");
-        std::fs::write(path, json).with_context(|| format!("cannot write {}", path.display()))?;
-    }
-    let report = match (result, report) {
-        (Err(e), _) => return Err(e),
-        (Ok(()), r) => r?,
-    };
-    eprintln!(
-        "swarm bridge: sent {}, received {}, lost {}; hop p50 {:.0} µs p99 {:.0} µs",
-        report.sent.iter().map(|s| s.1).sum::<u64>(),
-        report.received.iter().map(|s| s.1).sum::<u64>(),
-        report.lost,
-        report.hop_us[0],
-        report.hop_us[1]
-    );
-    for (zid, c) in &report.clocks {
-        eprintln!(
-            "swarm bridge: clock of {zid}: offset {:+.3} ms ± {:.3} ms ({} samples)",
-            c.offset_ns as f64 * 1e-6,
-            c.uncertainty_ns as f64 * 1e-6,
-            c.samples
-        );
-    }
-    Ok(())
-}
-
-/// Stand-alone or following a split run: forward until stopped (or, following, until the run's
-/// stop).
-fn follow_loop(bridge: &mut Bridge, stop: &AtomicBool, follow: bool) -> anyhow::Result<()> {
-    use std::io::Write;
-    while !stop.load(Ordering::SeqCst) {
-        let events = bridge.tick(Duration::from_millis(50))?;
-        if follow {
-            bridge.check_peer()?;
-        }
-        for ev in events {
-            if !follow {
-                continue;
-            }
-            let mut out = std::io::stdout().lock();
-            match ev {
-                RunEvent::Start { t0_ns, .. } => writeln!(out, "start {t0_ns}")?,
-                RunEvent::Stop { .. } => {
-                    writeln!(out, "stop")?;
-                    out.flush()?;
-                    return Ok(());
-                }
-            }
-            out.flush()?;
-        }
-    }
-    Ok(())
-}
-
-/// The peers' clocks into `<run>/clocks.json` for the latency report, when they changed.
-struct ClockFile<'a> {
-    run_dir: Option<&'a Path>,
-    written: Vec<HostClock>,
-}
-
-impl ClockFile<'_> {
-    fn update(&mut self, bridge: &Bridge) -> anyhow::Result<()> {
-        let Some(dir) = self.run_dir else { return Ok(()) };
-        let now = bridge.host_clocks();
-        if now != self.written {
-            latency::write_clocks(dir, &now)?;
-            self.written = now;
-        }
-        Ok(())
-    }
-}
-
-/// The launcher's child: `Ready`, then the start time from the launcher announced to the peers,
-/// then forwarding until the launcher's stop, announced too. The peers' clocks go to
-/// `<run_dir>/clocks.json` as they are estimated.
-fn child_loop(bridge: &mut Bridge, stop: &AtomicBool, run_dir: Option<&Path>) -> anyhow::Result<()> {
-    let mut clocks = ClockFile { run_dir, written: Vec::new() };
-    launch::announce_ready().context("announcing readiness")?;
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        let _ = tx.send(launch::wait_start());
-    });
-    let t0 = loop {
-        if stop.load(Ordering::SeqCst) {
-            return Ok(());
-        }
-        bridge.tick(Duration::from_millis(5))?;
-        bridge.check_peer()?;
-        clocks.update(bridge)?;
-        match rx.try_recv() {
-            Ok(r) => break r.context("waiting for the start")?,
-            Err(mpsc::TryRecvError::Empty) => continue,
-            Err(mpsc::TryRecvError::Disconnected) => return Ok(()),
-        }
-    };
-    let from = bridge.zid().to_string();
-    bridge.announce(&RunEvent::Start { t0_ns: t0, from: from.clone() })?;
-    let _inbox = launch::ControlInbox::spawn();
-    while !stop.load(Ordering::SeqCst) {
-        bridge.tick(Duration::from_millis(50))?;
-        bridge.check_peer()?;
-        clocks.update(bridge)?;
-    }
-    announce_stop(bridge, &from)
-}
-
-/// How long the world host's bridge repeats the run's stop until its peers have left (well
-/// within the launcher's stop grace, so its report is still written).
-const STOP_LINGER: Duration = Duration::from_millis(500);
-
-/// The run's stop, repeated until no peer answers any more (a peer leaves when it hears it) or
-/// [`STOP_LINGER`]: one message could be lost as the session closes.
-fn announce_stop(bridge: &Bridge, from: &str) -> anyhow::Result<()> {
-    let until = std::time::Instant::now() + STOP_LINGER;
-    loop {
-        bridge.announce(&RunEvent::Stop { from: from.to_string() })?;
-        if bridge.peers_now(Duration::from_millis(100))? == 0 || std::time::Instant::now() >= until {
-            return Ok(());
-        }
-    }
+    let files = NodeFiles { report: a.report.clone(), run_dir: a.run_dir.clone() };
+    Ok(swarm_bridge::node::run(cfg, stop, &files)?)
 }
 
 /// `swarm run --remote-agents ROBOTS` and the bridge's Zenoh options.
@@ -349,6 +228,6 @@ impl RemoteArgs {
         };
         self.zenoh.validate()?;
         let robots = keys::parse_robots(set, sc.robots).map_err(|e| anyhow::anyhow!("--remote-agents: {e}"))?;
-        Ok(Some(crate::launcher::remote::RemoteAgents { robots, bridge_args: self.zenoh.to_args() }))
+        Ok(Some(self.zenoh.split_part(robots)))
     }
 }

@@ -9,6 +9,7 @@ use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
 use std::sync::mpsc;
 use std::time::Instant;
 
+use swarm_runtime::launch::control::PeerNews;
 use swarm_runtime::launch::{self, Control, FromChild, InputPids};
 
 use super::{ChildRecord, LaunchError, RunOptions, RECORDER};
@@ -52,7 +53,7 @@ impl Role {
                 r.arg("record");
                 r
             }
-            // its bridge arguments are added by `remote::add_bridge_args`
+            // its split-run arguments are added by `remote::add_bridge_args`
             Role::Bridge => {
                 let mut b = Command::new(opts.bin_dir.join("swarm"));
                 b.arg("bridge");
@@ -92,6 +93,8 @@ pub(super) enum Event {
     Ready(usize, u32),
     /// A fault event the child reports as it happens (its line), to print live.
     Fault(usize, String),
+    /// A split run's bridge hands on the other host's news.
+    Peer(PeerNews),
     Eof(usize),
 }
 
@@ -179,6 +182,9 @@ pub(super) fn spawn_child(
                 Ok(Some(FromChild::Event(line))) => {
                     let _ = tx.send(Event::Fault(idx, line));
                 }
+                Ok(Some(FromChild::Peer(news))) => {
+                    let _ = tx.send(Event::Peer(news));
+                }
                 Ok(None) => break,
                 Err(e) => {
                     // its stdout carries no control frames: ignore the rest of it
@@ -202,7 +208,17 @@ pub(super) fn print_fault(name: &str, line: &str) {
 
 /// Tells the world (its stdin) about an agent; a world that is gone does not mind.
 pub(super) fn tell_world(procs: &mut [Proc], c: &Control) {
-    if let Some(w) = procs.iter_mut().find(|p| p.role == Role::World) {
+    tell(procs, Role::World, c)
+}
+
+/// Tells a split run's bridge (its stdin), which tells the other host; a bridge that is gone
+/// does not mind.
+pub(super) fn tell_bridge(procs: &mut [Proc], c: &Control) {
+    tell(procs, Role::Bridge, c)
+}
+
+fn tell(procs: &mut [Proc], role: Role, c: &Control) {
+    if let Some(w) = procs.iter_mut().find(|p| p.role == role && p.status.is_none()) {
         if let Some(s) = w.stdin.as_mut() {
             let _ = launch::write_frame(s, c);
         }

@@ -12,15 +12,18 @@
 //! results so far (`summary.json`, or the world's `summary.partial.json` snapshot), `stats.json`
 //! and `events.json`.
 //!
-//! The supervisor ([`supervisor`]) goes through its phases in order: preflight (domain and
-//! binaries), run directory, spawn, ready, outside publishers, start, supervise (with
-//! restarts), stop, domain cleanup, results. [`child`] holds the pieces that talk to one child
-//! (spawning it, its stdout reader, the control lines it is sent).
+//! The supervisor ([`supervisor`]) goes through its phases ([`Phase`]) in order: preflight
+//! (lock, clean-up, binaries), run directory, spawn, ready, outside publishers, start,
+//! supervise (with restarts), stop, domain cleanup, results — the same lifecycle for `swarm
+//! run`, the world host of a split run and `swarm agents` (`lifecycle.rs`, [`remote`]).
+//! [`child`] holds the pieces that talk to one child (spawning it, its stdout reader, the
+//! control frames it is sent).
 
 pub mod child;
 pub mod domain_lock;
 mod error;
 pub mod external;
+mod lifecycle;
 mod realtime;
 pub mod remote;
 mod results;
@@ -38,6 +41,7 @@ use swarm_runtime::metrics::Summary;
 use swarm_runtime::scenario::Prepared;
 
 pub use error::LaunchError;
+pub use lifecycle::Phase;
 pub use realtime::RealTime;
 pub use run_record::{ChildRecord, RunRecord};
 
@@ -137,7 +141,7 @@ pub fn default_bin_dir() -> PathBuf {
 
 /// Launches the run and blocks until it ends. `stop` is the launcher's stop flag (Ctrl-C).
 pub fn run(prep: &Prepared, opts: &RunOptions, stop: &AtomicBool) -> Result<RunOutcome, LaunchError> {
-    supervisor::Supervisor::preflight(prep, opts, None, stop)?.run()
+    supervisor::Supervisor::preflight(prep, opts, lifecycle::Layout::Whole, stop)?.run()
 }
 
 /// [`run`] with some robots' agents on another host ([`remote::RemoteAgents`]: their commands
@@ -148,7 +152,7 @@ pub fn run_split(
     remote: &remote::RemoteAgents,
     stop: &AtomicBool,
 ) -> Result<RunOutcome, LaunchError> {
-    supervisor::Supervisor::preflight(prep, opts, Some(remote), stop)?.run()
+    supervisor::Supervisor::preflight(prep, opts, lifecycle::Layout::WorldHost(remote), stop)?.run()
 }
 
 #[cfg(test)]

@@ -145,7 +145,7 @@ the disk holding {} is full (no space left on device)",
     }
 
     /// `run.json` at the end: the children, how the run ended.
-    fn finish_record(&mut self, result: &Result<(), LaunchError>) {
+    pub(super) fn finish_record(&mut self, result: &Result<(), LaunchError>) {
         self.record.children = super::child::children_record(&self.procs);
         match result {
             Err(e) => {

@@ -1,5 +1,6 @@
-//! Supervising a started run: reaping children that end, telling the world about dead and
-//! restarted agents, restarting agents.
+//! Supervising a started run (the watch phase): reaping children that end, telling the world
+//! about dead and restarted agents (its own, and a split run's remote ones as the bridge hands
+//! their news on), restarting agents.
 
 use std::io::Write;
 use std::process::ExitStatus;
@@ -11,34 +12,38 @@ use swarm_runtime::ipc;
 use swarm_runtime::launch::Control;
 
 use super::child::{describe, how, print_fault, send_start, spawn_child, tell_world, Event, Role};
+use super::lifecycle::{Layout, Phase};
 use super::supervisor::Supervisor;
 use super::LaunchError;
 
 impl Supervisor<'_> {
-    /// Watches until the world ends, the world or the sensor fails, or we are told to stop.
+    /// Watches until the world ends (an agents host: until the world host's run ends, its
+    /// bridge dies or every agent ended), the world or the sensor fails, or we are told to stop.
     pub(super) fn supervise(&mut self) -> Result<(), LaunchError> {
+        self.phase = Phase::Watch;
         loop {
             if self.stop.load(Ordering::SeqCst) {
                 self.interrupted = true;
                 return Ok(());
             }
-            self.start_reconnected();
+            self.handle_event();
             if let Some(r) = &self.run_info {
                 r.serve_late();
             }
-            if self.reap()? {
+            if self.reap()? || self.ended.is_some() {
                 return Ok(());
             }
         }
     }
 
-    /// A restarted agent that connected gets the original start time (its pacer skips the
-    /// ticks it missed). Waits up to 20 ms for a child's event.
-    /// Fault events children report meanwhile are printed.
-    fn start_reconnected(&mut self) {
+    /// Waits up to 20 ms for a child's event: a restarted agent that connected gets the
+    /// original start time (its pacer skips the ticks it missed); fault events are printed;
+    /// the bridge's news of the other host is acted on ([`Self::peer_news`]).
+    fn handle_event(&mut self) {
         let (idx, generation) = match self.rx.recv_timeout(Duration::from_millis(20)) {
             Ok(Event::Ready(idx, generation)) => (idx, generation),
             Ok(Event::Fault(idx, line)) => return print_fault(&self.procs[idx].name, &line),
+            Ok(Event::Peer(news)) => return self.peer_news(news),
             _ => return,
         };
         let p = &mut self.procs[idx];
@@ -92,6 +97,14 @@ impl Supervisor<'_> {
         if changed {
             self.record_children();
         }
+        if let Layout::AgentsHost(_) = self.layout {
+            // no world here: the bridge's death, or every agent gone, ends this host's part
+            let agents_gone = self.procs.iter().all(|p| p.status.is_some() || p.role == Role::Bridge);
+            if agents_gone && self.ended.is_none() && self.bridge_failure.is_none() {
+                self.ended = Some("every agent ended".into());
+            }
+            world_done = self.bridge_failure.is_some() || self.ended.is_some();
+        }
         result.map(|()| world_done)
     }
 
@@ -129,9 +142,18 @@ impl Supervisor<'_> {
     /// agent is restarted while it has restarts left.
     fn agent_died(&mut self, idx: usize, i: usize, st: ExitStatus) {
         let what = how(st);
-        eprintln!("swarm: robot_agent-{i} {what} during the run; the world applies the fallback to robot {i}");
         self.faults.agent_deaths += 1;
-        tell_world(&mut self.procs, &Control::AgentDied { robot: i, how: what.clone() });
+        let died = Control::AgentDied { robot: i, how: what.clone() };
+        if let Layout::AgentsHost(_) = self.layout {
+            // the world is on the other host: the bridge tells it at once
+            eprintln!(
+                "swarm agents: robot_agent-{i} {what} during the run; the world host applies the fallback to robot {i}"
+            );
+            super::child::tell_bridge(&mut self.procs, &died);
+            return;
+        }
+        eprintln!("swarm: robot_agent-{i} {what} during the run; the world applies the fallback to robot {i}");
+        tell_world(&mut self.procs, &died);
         if self.procs[idx].restarts < self.opts.restarts {
             self.restart_agent(idx, i, &what);
         }

@@ -1,7 +1,7 @@
-//! The supervisor of one run and its phases up to the start: preflight (domain, binaries,
-//! leftovers), run directory, spawn, ready, start. [`Supervisor::run`] goes through every phase
-//! in order; the later ones are in `supervise.rs` (watching, restarts) and `results.rs` (stop,
-//! cleanup, results).
+//! The supervisor of one launch and its phases up to the start: preflight (lock, clean-up,
+//! binaries), run directory, spawn, ready, start. The order of the phases and what differs by
+//! [`Layout`] are in `lifecycle.rs`; the later phases in `supervise.rs` (watching, restarts)
+//! and `results.rs` (stop, cleanup, results).
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -17,6 +17,7 @@ use swarm_runtime::scenario::{Prepared, Scenario};
 
 use super::child::{children_record, describe, send_start, spawn_child, tell_world, Event, Proc, Role};
 use super::domain_lock::{self, DomainLock};
+use super::lifecycle::{Layout, Phase};
 use super::{external, LaunchError, RunOptions, RunOutcome, RunRecord};
 use crate::error::FileError;
 
@@ -43,8 +44,18 @@ pub(super) struct Supervisor<'a> {
     pub(super) t0: u64,
     /// Stopped early by the stop flag.
     pub(super) interrupted: bool,
-    /// Robots whose agents run on another host (a split run), if any.
-    pub(super) remote: Option<&'a super::remote::RemoteAgents>,
+    /// Which part of a run this launcher runs.
+    pub(super) layout: Layout<'a>,
+    /// The phase the launch is in.
+    pub(super) phase: Phase,
+    /// Remote robots (world host) whose agents were reported gone to the world.
+    pub(super) remote_dead: std::collections::BTreeSet<usize>,
+    /// Agents host: why the watch ended (the world host's run ended, …).
+    pub(super) ended: Option<String>,
+    /// Agents host: how its bridge ended during the run, if it did.
+    pub(super) bridge_failure: Option<String>,
+    /// The bridge's news that came before the start phase (handled there, in order).
+    pub(super) early_news: Vec<swarm_runtime::launch::control::PeerNews>,
     /// How the recorder died during the run, if it did.
     pub(super) recorder_death: Option<String>,
     /// `swarm/run/info` from the start until the children are stopped.
@@ -98,7 +109,7 @@ impl<'a> Supervisor<'a> {
     pub(super) fn preflight(
         prep: &'a Prepared,
         opts: &'a RunOptions,
-        remote: Option<&'a super::remote::RemoteAgents>,
+        layout: Layout<'a>,
         stop: &'a AtomicBool,
     ) -> Result<Self, LaunchError> {
         let sc = &prep.scenario;
@@ -117,7 +128,7 @@ impl<'a> Supervisor<'a> {
         if let Some(why) = external::domain_taken(&cfg)? {
             return Err(LaunchError::DomainInUse { domain: opts.domain.clone(), why });
         }
-        check_binaries(opts, remote.is_some())?;
+        check_binaries(opts, layout.split().is_some())?;
         // Nobody lives in the domain: whatever files it has are left from a run that crashed.
         // (Outside programs of external streams may already be there: then nothing is removed.)
         let cleaned_files = if ipc::domain_is_busy(&cfg)? {
@@ -159,7 +170,12 @@ impl<'a> Supervisor<'a> {
             started: Instant::now(),
             t0: 0,
             interrupted: false,
-            remote,
+            layout,
+            phase: Phase::CleanUp,
+            remote_dead: Default::default(),
+            ended: None,
+            bridge_failure: None,
+            early_news: Vec::new(),
             recorder_death: None,
             run_info: None,
             inputs: Vec::new(),
@@ -167,26 +183,9 @@ impl<'a> Supervisor<'a> {
         })
     }
 
-    /// Every phase, in order. Whatever fails after the run directory exists still stops and
-    /// reaps every child, cleans the domain and leaves the results so far.
+    /// `swarm run` (with or without remote agents): every phase, then the run's results.
     pub(super) fn run(mut self) -> Result<RunOutcome, LaunchError> {
-        self.prepare_run_dir()?;
-        let result = self
-            .spawn_all()
-            .and_then(|()| self.wait_ready())
-            // outside publishers of external streams must be there before the start
-            .and_then(|()| {
-                external::wait_for_publishers(&self.opts.domain, self.sc, self.opts.external_timeout, self.stop)
-            });
-        // Common start time, a little ahead so every child is waiting on it.
-        self.started = Instant::now();
-        self.t0 = ipc::monotonic_ns() + 50_000_000;
-        let result =
-            result.and_then(|()| self.publish_run_info()).and_then(|()| self.start()).and_then(|()| self.supervise());
-        let stop_s = self.stop_children();
-        self.run_info = None;
-        let wall = self.started.elapsed().as_secs_f64();
-        self.cleanup_domain();
+        let (result, stop_s, wall) = self.run_phases()?;
         self.results(result, stop_s, wall)
     }
 
@@ -208,7 +207,7 @@ impl<'a> Supervisor<'a> {
 
     /// The run directory: `logs/`, `stats/`, `scenario.toml`, no results of an earlier run in
     /// it, and `run.json` saying `starting`.
-    fn prepare_run_dir(&mut self) -> Result<(), LaunchError> {
+    pub(super) fn prepare_run_dir(&mut self) -> Result<(), LaunchError> {
         let dir = &self.opts.out;
         std::fs::create_dir_all(dir.join("logs")).map_err(|error| LaunchError::RunDir { path: dir.clone(), error })?;
         std::fs::create_dir_all(dir.join("stats")).map_err(FileError::to("cannot create", &dir.join("stats")))?;
@@ -216,7 +215,7 @@ impl<'a> Supervisor<'a> {
             .map_err(FileError::to("cannot write", &self.scenario_path))?;
         swarm_runtime::latency::clear_run(dir);
         let _ = std::fs::remove_file(dir.join(crate::recorder::RECORD_FILE));
-        for f in ["summary.json", "summary.partial.json", "events.json", "stats.json"] {
+        for f in ["summary.json", "summary.partial.json", "events.json", "stats.json", "bridge.json"] {
             let _ = std::fs::remove_file(dir.join(f));
         }
         if let Ok(rd) = std::fs::read_dir(dir.join("stats")) {
@@ -230,16 +229,11 @@ impl<'a> Supervisor<'a> {
         Ok(())
     }
 
-    /// Spawns world, sensor, one agent per robot whose command is not external (an external
-    /// command means an outside controller) and the recorder; stops at the first that fails.
-    fn spawn_all(&mut self) -> Result<(), LaunchError> {
-        let sc = self.sc;
-        let mut roles = vec![Role::World, Role::Sensor];
-        roles.extend((0..sc.robots).filter(|&i| !sc.is_external(ipc::RobotTopic::Command, i)).map(Role::Agent));
-        roles.extend(self.remote.map(|_| Role::Bridge));
-        if self.opts.record {
-            roles.push(Role::Recorder);
-        }
+    /// Spawns the layout's children ([`Layout::roles`]: world, sensor, one agent per robot
+    /// whose command is not external — an external command means an outside controller — the
+    /// bridge of a split run and the recorder); stops at the first that fails.
+    pub(super) fn spawn_all(&mut self) -> Result<(), LaunchError> {
+        let roles = self.layout.roles(self.sc, self.opts.record);
         let mut result = Ok(());
         for (idx, role) in roles.into_iter().enumerate() {
             if let Err(e) = self.spawn(idx, role) {
@@ -255,8 +249,8 @@ impl<'a> Supervisor<'a> {
         let name = role.name();
         let log = self.opts.out.join("logs").join(format!("{name}.log"));
         let mut cmd = role.command(self.opts, &self.scenario_path);
-        if let (Role::Bridge, Some(r)) = (role, self.remote) {
-            super::remote::add_bridge_args(&mut cmd, self.opts, r);
+        if role == Role::Bridge {
+            super::remote::add_bridge_args(&mut cmd, self.opts, self.layout);
         }
         let (child, stdin) = spawn_child(cmd, &name, &log, false, idx, 0, &self.tx)?;
         self.procs.push(Proc {
@@ -274,20 +268,25 @@ impl<'a> Supervisor<'a> {
     }
 
     /// Waits until every child is connected (sends its `Ready` frame).
-    fn wait_ready(&mut self) -> Result<(), LaunchError> {
+    pub(super) fn wait_ready(&mut self) -> Result<(), LaunchError> {
+        self.phase = Phase::Ready;
         let mut ready = vec![false; self.procs.len()];
-        let deadline = Instant::now() + self.opts.ready_timeout;
+        let began = Instant::now();
         while !ready.iter().all(|r| *r) {
             if self.stop.load(Ordering::SeqCst) {
-                return Err(LaunchError::Interrupted { during: "before the start" });
+                return Err(LaunchError::Interrupted { during: self.phase.during() });
             }
             match self.rx.recv_timeout(Duration::from_millis(50)) {
                 Ok(Event::Ready(i, _)) => ready[i] = true,
                 Ok(Event::Eof(i)) if !ready[i] => return Err(self.failed_to_start(i)),
                 Ok(Event::Eof(..)) => {}
                 Ok(Event::Fault(i, line)) => super::child::print_fault(&self.procs[i].name, &line),
+                // (an agents host: the world host may start while an agent's `Ready` is on its way)
+                Ok(Event::Peer(news)) => self.early_news.push(news),
                 Err(mpsc::RecvTimeoutError::Timeout) => {
-                    if Instant::now() > deadline {
+                    let (layout, timeout) = (self.layout, self.opts.ready_timeout);
+                    let late = |p: &Proc| began.elapsed() > timeout + layout.extra_ready_time(p.role);
+                    if self.procs.iter().zip(&ready).any(|(p, r)| !*r && late(p)) {
                         let missing: Vec<_> =
                             self.procs.iter().zip(&ready).filter(|(_, r)| !**r).map(|(p, _)| p.name.clone()).collect();
                         return Err(LaunchError::ReadyTimeout { timeout: self.opts.ready_timeout, missing });
@@ -308,7 +307,7 @@ impl<'a> Supervisor<'a> {
 
     /// Publishes `swarm/run/info` (start time, step parameters) before the children start, so
     /// that an outside program knows tick 0's instant before it comes.
-    fn publish_run_info(&mut self) -> Result<(), LaunchError> {
+    pub(super) fn publish_run_info(&mut self) -> Result<(), LaunchError> {
         let lockstep = self.opts.mode == super::Mode::Lockstep;
         self.run_info = Some(RunInfoPort::publish(&self.cfg, self.sc, self.t0, lockstep)?);
         Ok(())
@@ -324,11 +323,18 @@ impl<'a> Supervisor<'a> {
     /// Sends the world whose commands it takes ([`external::command_owners`]) and every agent
     /// whose inputs it takes ([`external::input_owners`]), then every child the common start
     /// time; `run.json` then says `running`.
-    fn start(&mut self) -> Result<(), LaunchError> {
+    pub(super) fn start(&mut self) -> Result<(), LaunchError> {
         let pid_of = |role: Role| self.procs.iter().find(|p| p.role == role).map(|p| p.child.id());
-        let pids = external::command_owners(&self.opts.domain, self.sc, |i| pid_of(Role::Agent(i)))?;
-        self.inputs = external::input_owners(&self.opts.domain, self.sc, pid_of(Role::World), pid_of(Role::Sensor))?;
-        tell_world(&mut self.procs, &Control::CommandPublishers { pids });
+        if let Layout::AgentsHost(_) = self.layout {
+            // no world here; the agents take their inputs from this host's bridge only
+            let bridge = pid_of(Role::Bridge);
+            self.inputs = vec![InputPids { odometry: bridge, neighbors: bridge }; self.sc.robots];
+        } else {
+            let pids = external::command_owners(&self.opts.domain, self.sc, |i| pid_of(Role::Agent(i)))?;
+            self.inputs =
+                external::input_owners(&self.opts.domain, self.sc, pid_of(Role::World), pid_of(Role::Sensor))?;
+            tell_world(&mut self.procs, &Control::CommandPublishers { pids });
+        }
         // a child that ended while the others got ready or outside publishers were awaited:
         // how it ended (not a broken pipe), and nobody starts
         for idx in 0..self.procs.len() {
@@ -357,6 +363,10 @@ impl<'a> Supervisor<'a> {
         self.record.status = "running".into();
         self.record.t0_ns = Some(self.t0);
         self.write_record();
+        if let (Layout::AgentsHost(_), Ok(())) = (self.layout, &result) {
+            let n = self.procs.iter().filter(|p| matches!(p.role, Role::Agent(_))).count();
+            eprintln!("swarm agents: started {n} agent(s) at the world's start time");
+        }
         result
     }
 }
