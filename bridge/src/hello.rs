@@ -175,6 +175,7 @@ mod tests {
             live: vec![],
             now_ns: peer,
             run: None,
+            started: false,
         };
         Answer { hello, sent_ns: sent, received_ns: received }
     }
@@ -196,6 +197,14 @@ mod tests {
         a.contract = "0000".into();
         let e = a.check(None).unwrap_err().to_string();
         assert!(e.contains("refusing peer bridge p") && e.contains("contract hash is 0000"), "{e}");
+    }
+
+    #[test]
+    fn a_hello_without_started_is_not_started() {
+        let mut v = serde_json::to_value(answer(0, 0, 0).hello).unwrap();
+        v.as_object_mut().unwrap().remove("started");
+        let h: Hello = serde_json::from_value(v).unwrap();
+        assert!(!h.started, "an older bridge's hello");
     }
 
     #[test]

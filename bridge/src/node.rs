@@ -111,8 +111,11 @@ fn world_host(bridge: &mut Bridge, stop: &AtomicBool, run_dir: Option<&Path>) ->
     let mut clocks = ClockFile { run_dir, written: Vec::new() };
     let inbox = ready()?;
     let from = bridge.zid().to_string();
+    let mut started = false;
     while !stop.load(Ordering::SeqCst) {
-        for ev in bridge.tick(Duration::from_millis(20))? {
+        // the launcher's start is 50 ms ahead: it goes on within 5 ms of its frame
+        let wait = Duration::from_millis(if started { 20 } else { 5 });
+        for ev in bridge.tick(wait)? {
             match ev {
                 RunEvent::AgentDied { robot, how, .. } => tell_launcher(PeerNews::AgentDied { robot, how })?,
                 RunEvent::Left { how, .. } => tell_launcher(PeerNews::AgentsLeft { how })?,
@@ -124,6 +127,7 @@ fn world_host(bridge: &mut Bridge, stop: &AtomicBool, run_dir: Option<&Path>) ->
         while let Some(c) = inbox.try_recv() {
             if let ToChild::Start { t0_ns } = c {
                 bridge.announce(&RunEvent::Start { t0_ns, from: from.clone() })?;
+                started = true;
             }
         }
     }

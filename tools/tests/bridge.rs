@@ -71,6 +71,7 @@ fn a_peer_of_another_contract_is_refused() {
                 live: vec![],
                 now_ns: 1,
                 run: None,
+                started: false,
             };
             q.reply(k2.clone(), serde_json::to_vec(&h).unwrap()).wait().unwrap();
         })

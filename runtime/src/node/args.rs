@@ -116,23 +116,44 @@ fn message(e: &clap::Error) -> ArgsError {
     }
 }
 
+/// Whether a process binary's command line needs `--robot I` (robot_agent) or not (world,
+/// relative_sensor, the recorder).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RobotArg {
+    Required,
+    Optional,
+}
+
+impl From<bool> for RobotArg {
+    /// `true`: required (the former `needs_robot` argument).
+    fn from(needs_robot: bool) -> Self {
+        if needs_robot {
+            RobotArg::Required
+        } else {
+            RobotArg::Optional
+        }
+    }
+}
+
 impl ChildArgs {
-    /// Usage text for `program`.
-    pub fn usage(program: &str, needs_robot: bool) -> String {
+    /// Usage text for `program` (`RobotArg` or, as before, `needs_robot: bool`).
+    pub fn usage(program: &str, robot: impl Into<RobotArg>) -> String {
         format!(
             "usage: {program}{} --scenario FILE|NAME [--domain NAME] [--mode realtime|lockstep] [--run-dir DIR] [--standalone]",
-            if needs_robot { " --robot I" } else { "" }
+            if robot.into() == RobotArg::Required { " --robot I" } else { "" }
         )
     }
 
-    /// Parses `args` (without the program name). The error is one line naming the flag (the
-    /// binaries print it with [`ChildArgs::usage`] and exit 2).
-    pub fn parse(args: impl IntoIterator<Item = String>, needs_robot: bool) -> Result<Self, ArgsError> {
+    /// Parses `args` (without the program name), e.g. `ChildArgs::parse(argv,
+    /// RobotArg::Required)` for an agent (a `bool` is still taken: `true` = required). The
+    /// error is one line naming the flag (the binaries print it with [`ChildArgs::usage`] and
+    /// exit 2).
+    pub fn parse(args: impl IntoIterator<Item = String>, robot: impl Into<RobotArg>) -> Result<Self, ArgsError> {
         let out = <Self as Parser>::try_parse_from(args).map_err(|e| message(&e))?;
         if out.scenario.is_empty() {
             return Err(ArgsError::Missing("--scenario".into()));
         }
-        if needs_robot && out.robot.is_none() {
+        if robot.into() == RobotArg::Required && out.robot.is_none() {
             return Err(ArgsError::Missing("--robot".into()));
         }
         Ok(out)
@@ -181,6 +202,19 @@ mod tests {
 
     fn err(s: &str, robot: bool) -> String {
         ChildArgs::parse(v(s), robot).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn the_robot_flag_is_typed() {
+        let a = ChildArgs::parse(v("--scenario s --robot 2"), RobotArg::Required).unwrap();
+        assert_eq!(a.robot, Some(2));
+        assert!(ChildArgs::parse(v("--scenario s"), RobotArg::Optional).is_ok());
+        assert_eq!(
+            ChildArgs::parse(v("--scenario s"), RobotArg::Required).unwrap_err().to_string(),
+            "--robot is required"
+        );
+        assert!(ChildArgs::usage("robot_agent", RobotArg::Required).contains("--robot I"));
+        assert_eq!(RobotArg::from(true), RobotArg::Required);
     }
 
     #[test]

@@ -134,17 +134,25 @@ pub(super) fn children_record(procs: &[Proc]) -> Vec<ChildRecord> {
         .collect()
 }
 
+/// What a child's log file gets: a fresh file, or the old one continued (a restarted agent).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum LogFile {
+    Fresh,
+    Continued,
+}
+
 /// Spawns one child in its own process group, dying with the launcher, its stdout (control
 /// frames) watched for `Ready` on a thread.
 pub(super) fn spawn_child(
     mut cmd: Command,
     name: &str,
     log: &Path,
-    append: bool,
+    log_file: LogFile,
     idx: usize,
     generation: u32,
     tx: &mpsc::Sender<Event>,
 ) -> Result<(Child, Option<ChildStdin>), LaunchError> {
+    let append = log_file == LogFile::Continued;
     let log_file = std::fs::OpenOptions::new()
         .create(true)
         .write(true)

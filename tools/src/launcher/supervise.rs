@@ -11,7 +11,7 @@ use swarm_runtime::faults::{FaultEvent, FaultKind};
 use swarm_runtime::ipc;
 use swarm_runtime::launch::Control;
 
-use super::child::{describe, how, print_fault, send_start, spawn_child, tell_world, Event, Role};
+use super::child::{describe, how, print_fault, send_start, spawn_child, tell_world, Event, LogFile, Role};
 use super::lifecycle::{Layout, Phase};
 use super::supervisor::Supervisor;
 use super::LaunchError;
@@ -169,7 +169,7 @@ impl Supervisor<'_> {
         }
         let generation = p.generation + 1;
         let cmd = p.role.command(self.opts, &self.scenario_path);
-        match spawn_child(cmd, &p.name, &p.log, true, idx, generation, &self.tx) {
+        match spawn_child(cmd, &p.name, &p.log, LogFile::Continued, idx, generation, &self.tx) {
             Ok((child, stdin)) => {
                 p.child = child;
                 p.stdin = stdin;

@@ -15,7 +15,7 @@ use swarm_runtime::launch::{Control, InputPids};
 use swarm_runtime::msg::{Header, RunInfo, RUN_MODE_LOCKSTEP, RUN_MODE_REALTIME};
 use swarm_runtime::scenario::{Prepared, Scenario};
 
-use super::child::{children_record, describe, send_start, spawn_child, tell_world, Event, Proc, Role};
+use super::child::{children_record, describe, send_start, spawn_child, tell_world, Event, LogFile, Proc, Role};
 use super::domain_lock::{self, DomainLock};
 use super::lifecycle::{Layout, Phase};
 use super::{external, LaunchError, RunOptions, RunOutcome, RunRecord};
@@ -80,7 +80,7 @@ impl RunInfoPort {
         cfg: &iceoryx2::config::Config,
         sc: &swarm_runtime::scenario::Scenario,
         t0: u64,
-        lockstep: bool,
+        mode: super::Mode,
     ) -> Result<Self, LaunchError> {
         let node = ipc::create_node(cfg, external::LAUNCHER_NODE)?;
         let publisher = ipc::run_info_publisher(&node)?;
@@ -92,7 +92,10 @@ impl RunInfoPort {
             total_steps: sc.total_steps(),
             r_d: sc.controller.r_d,
             robots: sc.robots as u32,
-            mode: if lockstep { RUN_MODE_LOCKSTEP } else { RUN_MODE_REALTIME },
+            mode: match mode {
+                super::Mode::Lockstep => RUN_MODE_LOCKSTEP,
+                super::Mode::Realtime => RUN_MODE_REALTIME,
+            },
         })?;
         Ok(RunInfoPort { publisher, _node: node })
     }
@@ -128,7 +131,7 @@ impl<'a> Supervisor<'a> {
         if let Some(why) = external::domain_taken(&cfg)? {
             return Err(LaunchError::DomainInUse { domain: opts.domain.clone(), why });
         }
-        check_binaries(opts, layout.split().is_some())?;
+        check_binaries(opts, layout)?;
         // Nobody lives in the domain: whatever files it has are left from a run that crashed.
         // (Outside programs of external streams may already be there: then nothing is removed.)
         let cleaned_files = if ipc::domain_is_busy(&cfg)? {
@@ -252,7 +255,7 @@ impl<'a> Supervisor<'a> {
         if role == Role::Bridge {
             super::remote::add_bridge_args(&mut cmd, self.opts, self.layout);
         }
-        let (child, stdin) = spawn_child(cmd, &name, &log, false, idx, 0, &self.tx)?;
+        let (child, stdin) = spawn_child(cmd, &name, &log, LogFile::Fresh, idx, 0, &self.tx)?;
         self.procs.push(Proc {
             name,
             role,
@@ -308,8 +311,7 @@ impl<'a> Supervisor<'a> {
     /// Publishes `swarm/run/info` (start time, step parameters) before the children start, so
     /// that an outside program knows tick 0's instant before it comes.
     pub(super) fn publish_run_info(&mut self) -> Result<(), LaunchError> {
-        let lockstep = self.opts.mode == super::Mode::Lockstep;
-        self.run_info = Some(RunInfoPort::publish(&self.cfg, self.sc, self.t0, lockstep)?);
+        self.run_info = Some(RunInfoPort::publish(&self.cfg, self.sc, self.t0, self.opts.mode)?);
         Ok(())
     }
 
@@ -384,7 +386,8 @@ fn exit_status_soon(child: &mut std::process::Child) -> Option<std::process::Exi
 }
 
 /// Every binary the run needs is in the bin directory.
-fn check_binaries(opts: &RunOptions, bridge: bool) -> Result<(), LaunchError> {
+fn check_binaries(opts: &RunOptions, layout: Layout) -> Result<(), LaunchError> {
+    let bridge = layout.split().is_some();
     let bins = ["world", "relative_sensor", "robot_agent", "swarm"];
     for b in bins.into_iter().filter(|b| opts.record || bridge || *b != "swarm") {
         if !opts.bin_dir.join(b).is_file() {
