@@ -299,13 +299,26 @@ fn kill_the_agents_bridge(h: &Hosts, tag: &str, mode: &str, duration: &str) -> (
 /// host started its agents (it learns the start from its bridge, after the world host: a kill
 /// before that fails the start instead, a different failure).
 fn wait_started(s: &Split, agents_stderr: &Lines) {
-    let t = Instant::now();
-    let run_json = s.run_a.join("run.json");
-    while !std::fs::read_to_string(&run_json).is_ok_and(|t| t.contains("\"running\"")) {
-        assert!(t.elapsed() < Duration::from_secs(120), "the world host never started");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_world_started(s);
     agents_stderr.wait_for("swarm agents: started", "the agents host starting its agents");
+}
+
+/// Waits until the world host's `run.json` says `running` (its start went out, 50 ms ahead).
+fn wait_world_started(s: &Split) {
+    let run_json = s.run_a.join("run.json");
+    wait_for("the world host's start", Duration::from_secs(120), || {
+        std::fs::read_to_string(&run_json).is_ok_and(|t| t.contains("\"running\"")).then_some(())
+    });
+}
+
+/// Both hosts started, the world frozen (SIGSTOP) from its start on, so whatever the test does
+/// next comes mid-run however fast lock-step runs. Returns the world's pid (SIGCONT it).
+fn started_and_frozen(s: &Split, agents_stderr: &Lines) -> u32 {
+    wait_world_started(s);
+    let world = world_process(s);
+    signal(world, libc::SIGSTOP);
+    agents_stderr.wait_for("swarm agents: started", "the agents host starting its agents");
+    world
 }
 
 /// A child's output read line by line as it comes: each line on `lines`, all of it by `all`.
@@ -407,8 +420,10 @@ fn signal(pid: u32, sig: i32) {
 
 /// Gone: no such process any more, or a zombie nobody has reaped yet.
 fn gone(pid: u32) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .map_or(true, |st| st.rsplit_once(')').is_some_and(|(_, rest)| rest.trim_start().starts_with('Z')))
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Err(_) => true,
+        Ok(st) => st.rsplit_once(')').is_some_and(|(_, rest)| rest.trim_start().starts_with('Z')),
+    }
 }
 
 /// A lock-step wait long enough to fail the test (its 300 s bound) if the world ever waits
@@ -430,10 +445,8 @@ fn a_dead_remote_agent_is_reported_at_once_and_swarm_agents_ends_cleanly() {
     let spec = Spec { tag: "2h-agentdie", mode: "lockstep", duration: "40", both: NO_DEADLINE, agents_client: false };
     let mut s = split_with(&h, &spec);
     let agents_stderr = read_lines(s.agents.stderr.take().expect("piped stderr"));
-    wait_started(&s, &agents_stderr);
     // the world frozen while the agent dies: the death always comes mid-run
-    let world = world_process(&s);
-    signal(world, libc::SIGSTOP);
+    let world = started_and_frozen(&s, &agents_stderr);
     signal(child_with(s.agents.id(), &["robot_agent", "--robot 0 "]), libc::SIGKILL);
     signal(world, libc::SIGCONT);
     let w = wait_child(s.world, Duration::from_secs(300), "the world host's run");
@@ -469,12 +482,10 @@ fn killing_swarm_agents_kills_its_children_and_a_restarted_one_is_refused() {
     let mut s = split_with(&h, &spec);
     let agents_stderr = read_lines(s.agents.stderr.take().expect("piped stderr"));
     let world_stderr = read_lines(s.world.stderr.take().expect("piped stderr"));
-    wait_started(&s, &agents_stderr);
+    // the world frozen meanwhile: the run cannot end before the restart is tried
+    let world = started_and_frozen(&s, &agents_stderr);
     let kids = children(s.agents.id());
     assert_eq!(kids.len(), 3, "two agents and the bridge: {kids:?}");
-    // the world frozen meanwhile: the run cannot end before the restart is tried
-    let world = world_process(&s);
-    signal(world, libc::SIGSTOP);
     signal(s.agents.id(), libc::SIGKILL);
     let killed = wait_child(s.agents, Duration::from_secs(60), "the killed swarm agents");
     assert_eq!(std::os::unix::process::ExitStatusExt::signal(&killed.status), Some(libc::SIGKILL));
@@ -508,7 +519,9 @@ fn killing_swarm_agents_kills_its_children_and_a_restarted_one_is_refused() {
 #[test]
 fn client_mode_agents_host_waits_for_the_world_host_to_listen() {
     let Some(h) = hosts(7) else { return };
-    let spec = Spec { tag: "2h-client", mode: "lockstep", duration: "3", both: &[], agents_client: true };
+    // (a generous peer timeout: the world host starts only once the agents host retries)
+    let both = &["--peer-timeout", "120"];
+    let spec = Spec { tag: "2h-client", mode: "lockstep", duration: "3", both, agents_client: true };
     let (run_a, run_b) = (run_dir("2h-client-a"), run_dir("2h-client-b"));
     let agents = spec.agents(&h, &run_b);
     let log = run_b.join("logs/bridge.log");
