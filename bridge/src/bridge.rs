@@ -361,16 +361,14 @@ impl Bridge {
     fn take(&mut self, answers: &[Answer]) -> Result<(), BridgeError> {
         let started = self.shared.started.load(Ordering::SeqCst);
         for a in answers {
-            a.hello.check(self.cfg.run.as_deref())?;
             let zid = &a.hello.zid;
-            match self.last_answer.get_mut(zid) {
-                Some(t) => *t = Instant::now(),
-                // a newcomer after the start, or a peer that left, is not of this run now
-                None if started => continue,
-                None => {
-                    self.last_answer.insert(zid.clone(), Instant::now());
-                }
+            // a newcomer after the start, or a peer that left, is not of this run now (and
+            // whatever it is, it does not end this bridge)
+            if started && !self.last_answer.contains_key(zid) {
+                continue;
             }
+            a.hello.check(self.cfg.run.as_deref())?;
+            self.last_answer.insert(zid.clone(), Instant::now());
             let c = self.clocks.entry(a.hello.zid.clone()).or_default();
             c.add(a);
             self.shared.offset_ns.store(c.offset_ns, Ordering::Relaxed);

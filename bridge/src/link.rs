@@ -137,7 +137,7 @@ impl LinkQueue {
         notify: bool,
         link_time: &dyn Fn(&[u8]) -> Option<u64>,
     ) {
-        let samples = if sample_len == 0 { 0 } else { bytes.len() / sample_len };
+        let samples = bytes.len().checked_div(sample_len).unwrap_or(0);
         let Some(pl) = &self.ports[port] else {
             self.queue.push_back(Pending { due_ns: now_ns, port, bytes, samples, notify });
             return;

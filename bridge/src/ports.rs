@@ -66,7 +66,7 @@ struct Import<T: Message> {
 impl<T: Message + Default> ImportPort for Import<T> {
     fn publish(&self, bytes: &[u8], notify: bool) -> Result<usize, BridgeError> {
         let len = core::mem::size_of::<T>();
-        if bytes.len() % len != 0 {
+        if !bytes.len().is_multiple_of(len) {
             return Err(BridgeError::Zenoh(format!(
                 "a message for {} has {} bytes, not a whole number of the contract's {}-byte payloads",
                 self.publ.service(),

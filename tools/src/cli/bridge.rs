@@ -28,7 +28,8 @@ pub struct ZenohArgs {
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
     /// Seconds to wait for the other host's bridge at connect (0: do not wait; forward to
-    /// whatever Zenoh subscribers there are, e.g. an outside client).
+    /// whatever Zenoh subscribers there are, e.g. an outside client); a client retries
+    /// reaching its router or peer until then too.
     #[arg(long, value_name = "S", default_value_t = 30.0)]
     pub peer_timeout: f64,
     /// The domain named in the key expressions (`swarm/<zenoh-domain>/…`; default: --domain), to

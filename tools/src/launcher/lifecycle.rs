@@ -144,14 +144,16 @@ impl Supervisor<'_> {
             return Ok(ipc::monotonic_ns() + 50_000_000);
         }
         eprintln!("swarm agents: agents ready; waiting for the world host's start");
-        let mut early = std::mem::take(&mut self.early_news).into_iter();
         loop {
             if self.stop.load(Ordering::SeqCst) {
                 return Err(LaunchError::Interrupted { during: "while waiting for the world host's start" });
             }
-            let event = match early.next() {
-                Some(news) => Ok(Event::Peer(news)),
-                None => self.rx.recv_timeout(Duration::from_millis(50)),
+            // news that came with the `Ready`s first, in order (what follows the start stays
+            // for the watch)
+            let event = if self.early_news.is_empty() {
+                self.rx.recv_timeout(Duration::from_millis(50))
+            } else {
+                Ok(Event::Peer(self.early_news.remove(0)))
             };
             match event {
                 Ok(Event::Peer(PeerNews::Started { t0_ns })) => return Ok(t0_ns),

@@ -21,7 +21,7 @@ impl Supervisor<'_> {
     /// bridge dies or every agent ended), the world or the sensor fails, or we are told to stop.
     pub(super) fn supervise(&mut self) -> Result<(), LaunchError> {
         self.phase = Phase::Watch;
-        // a world host: the other host's news that came before the start
+        // the other host's news that came before the watch
         for news in std::mem::take(&mut self.early_news) {
             self.peer_news(news);
         }
