@@ -100,8 +100,8 @@ impl ZenohArgs {
     }
 
     /// A split run's other half, these robots' agents, with the bridge child's Zenoh options.
-    pub fn split_part(&self, robots: Vec<usize>) -> crate::launcher::remote::RemoteAgents {
-        crate::launcher::remote::RemoteAgents {
+    pub fn split_part(&self, robots: Vec<usize>) -> swarm_launch::remote::RemoteAgents {
+        swarm_launch::remote::RemoteAgents {
             robots,
             bridge_args: self.to_args(),
             peer_timeout: Duration::from_secs_f64(self.peer_timeout),
@@ -219,7 +219,7 @@ impl RemoteArgs {
     pub fn remote_agents(
         &self,
         sc: &swarm_runtime::scenario::Scenario,
-    ) -> anyhow::Result<Option<crate::launcher::remote::RemoteAgents>> {
+    ) -> anyhow::Result<Option<swarm_launch::remote::RemoteAgents>> {
         let Some(set) = &self.remote_agents else {
             let z = &self.zenoh;
             if !z.listen.is_empty() || !z.connect.is_empty() || z.zenoh_config.is_some() || z.link.is_some() {
