@@ -87,7 +87,9 @@ pub fn main() -> ExitCode {
     swarm_live::init_tracing();
     let cmd = Cli::parse().cmd;
     let launches = matches!(&cmd, Cmd::Sweep(a) if a.processes);
-    if !launches && !matches!(cmd, Cmd::Run(_) | Cmd::Soak(_) | Cmd::Bench(_) | Cmd::Record(_) | Cmd::View(_)) {
+    if !launches
+        && !matches!(cmd, Cmd::Run(_) | Cmd::Agents(_) | Cmd::Soak(_) | Cmd::Bench(_) | Cmd::Record(_) | Cmd::View(_))
+    {
         // no child process: a closed stdout may end us (the launchers do this once reaped)
         super::exit::quiet_on_closed_stdout();
     }
