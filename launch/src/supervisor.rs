@@ -88,7 +88,7 @@ impl RunInfoPort {
             header: Header::default(),
             t0_ns: t0,
             dt_ns: sc.timing.dt_ns(),
-            control_period_ns: sc.timing.dt_ns() * sc.timing.control_every(),
+            control_period_ns: sc.timing.control_period_ns(),
             total_steps: sc.total_steps(),
             r_d: sc.controller.r_d,
             robots: sc.robots as u32,

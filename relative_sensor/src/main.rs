@@ -4,18 +4,18 @@
 use std::io::Write;
 use std::process::ExitCode;
 
-use swarm_runtime::launch::{self, ChildArgs};
+use swarm_runtime::launch::{self, ChildArgs, RobotArg};
 
 fn main() -> ExitCode {
     let argv: Vec<String> = std::env::args().skip(1).collect();
     if launch::wants_help(&argv) {
-        println!("{}", ChildArgs::usage("relative_sensor", false));
+        println!("{}", ChildArgs::usage("relative_sensor", RobotArg::Optional));
         return ExitCode::SUCCESS;
     }
-    let args = match ChildArgs::parse(argv, false) {
+    let args = match ChildArgs::parse(argv, RobotArg::Optional) {
         Ok(a) => a,
         Err(e) => {
-            eprintln!("relative_sensor: {e}\n{}", ChildArgs::usage("relative_sensor", false));
+            eprintln!("relative_sensor: {e}\n{}", ChildArgs::usage("relative_sensor", RobotArg::Optional));
             return ExitCode::from(2);
         }
     };

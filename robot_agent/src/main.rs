@@ -7,18 +7,18 @@
 use std::io::Write;
 use std::process::ExitCode;
 
-use swarm_runtime::launch::{self, ChildArgs};
+use swarm_runtime::launch::{self, ChildArgs, RobotArg};
 
 fn main() -> ExitCode {
     let argv: Vec<String> = std::env::args().skip(1).collect();
     if launch::wants_help(&argv) {
-        println!("{}", ChildArgs::usage("robot_agent", true));
+        println!("{}", ChildArgs::usage("robot_agent", RobotArg::Required));
         return ExitCode::SUCCESS;
     }
-    let args = match ChildArgs::parse(argv, true) {
+    let args = match ChildArgs::parse(argv, RobotArg::Required) {
         Ok(a) => a,
         Err(e) => {
-            eprintln!("robot_agent: {e}\n{}", ChildArgs::usage("robot_agent", true));
+            eprintln!("robot_agent: {e}\n{}", ChildArgs::usage("robot_agent", RobotArg::Required));
             return ExitCode::from(2);
         }
     };

@@ -66,3 +66,32 @@ fn the_processes_picture_shows_every_process_including_the_bridge() {
         assert!(titles.iter().any(|t| t == p), "process {p} is missing from docs/architecture-processes.svg");
     }
 }
+
+/// Every tracked Rust source of the workspace, as (path, lines), from git.
+fn sources() -> Vec<(String, usize)> {
+    let out = Command::new("git").args(["ls-files", "*.rs"]).current_dir(workspace()).output().expect("git runs");
+    assert!(out.status.success(), "git ls-files: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|p| std::fs::read_to_string(workspace().join(p)).ok().map(|t| (p.to_string(), t.lines().count())))
+        .collect()
+}
+
+/// Test code: integration tests, `tests.rs` modules and test support.
+fn is_test_file(path: &str) -> bool {
+    path.contains("/tests/") || path.ends_with("/tests.rs") || path.ends_with("test_support.rs")
+}
+
+#[test]
+fn no_source_file_is_over_600_lines() {
+    let long: Vec<_> = sources().into_iter().filter(|(p, n)| *n > 600 && !is_test_file(p)).collect();
+    assert!(long.is_empty(), "split these into modules (at most 600 lines each): {long:?}");
+}
+
+#[test]
+fn every_process_main_is_under_40_lines() {
+    let mains: Vec<_> = sources().into_iter().filter(|(p, _)| p.ends_with("src/main.rs")).collect();
+    assert!(mains.len() >= 4, "{mains:?}");
+    let long: Vec<_> = mains.into_iter().filter(|(_, n)| *n >= 40).collect();
+    assert!(long.is_empty(), "a process main parses its arguments and calls its library: {long:?}");
+}

@@ -3,18 +3,18 @@
 use std::io::Write;
 use std::process::ExitCode;
 
-use swarm_runtime::launch::{self, ChildArgs};
+use swarm_runtime::launch::{self, ChildArgs, RobotArg};
 
 fn main() -> ExitCode {
     let argv: Vec<String> = std::env::args().skip(1).collect();
     if launch::wants_help(&argv) {
-        println!("{}", ChildArgs::usage("world", false));
+        println!("{}", ChildArgs::usage("world", RobotArg::Optional));
         return ExitCode::SUCCESS;
     }
-    let args = match ChildArgs::parse(argv, false) {
+    let args = match ChildArgs::parse(argv, RobotArg::Optional) {
         Ok(a) => a,
         Err(e) => {
-            eprintln!("world: {e}\n{}", ChildArgs::usage("world", false));
+            eprintln!("world: {e}\n{}", ChildArgs::usage("world", RobotArg::Optional));
             return ExitCode::from(2);
         }
     };

@@ -124,23 +124,12 @@ pub enum RobotArg {
     Optional,
 }
 
-impl From<bool> for RobotArg {
-    /// `true`: required (the former `needs_robot` argument).
-    fn from(needs_robot: bool) -> Self {
-        if needs_robot {
-            RobotArg::Required
-        } else {
-            RobotArg::Optional
-        }
-    }
-}
-
 impl ChildArgs {
-    /// Usage text for `program` (`RobotArg` or, as before, `needs_robot: bool`).
-    pub fn usage(program: &str, robot: impl Into<RobotArg>) -> String {
+    /// Usage text for `program` .
+    pub fn usage(program: &str, robot: RobotArg) -> String {
         format!(
             "usage: {program}{} --scenario FILE|NAME [--domain NAME] [--mode realtime|lockstep] [--run-dir DIR] [--standalone]",
-            if robot.into() == RobotArg::Required { " --robot I" } else { "" }
+            if robot == RobotArg::Required { " --robot I" } else { "" }
         )
     }
 
@@ -148,12 +137,12 @@ impl ChildArgs {
     /// RobotArg::Required)` for an agent (a `bool` is still taken: `true` = required). The
     /// error is one line naming the flag (the binaries print it with [`ChildArgs::usage`] and
     /// exit 2).
-    pub fn parse(args: impl IntoIterator<Item = String>, robot: impl Into<RobotArg>) -> Result<Self, ArgsError> {
+    pub fn parse(args: impl IntoIterator<Item = String>, robot: RobotArg) -> Result<Self, ArgsError> {
         let out = <Self as Parser>::try_parse_from(args).map_err(|e| message(&e))?;
         if out.scenario.is_empty() {
             return Err(ArgsError::Missing("--scenario".into()));
         }
-        if robot.into() == RobotArg::Required && out.robot.is_none() {
+        if robot == RobotArg::Required && out.robot.is_none() {
             return Err(ArgsError::Missing("--robot".into()));
         }
         Ok(out)
@@ -200,7 +189,7 @@ mod tests {
         s.split_whitespace().map(String::from).collect()
     }
 
-    fn err(s: &str, robot: bool) -> String {
+    fn err(s: &str, robot: RobotArg) -> String {
         ChildArgs::parse(v(s), robot).unwrap_err().to_string()
     }
 
@@ -214,31 +203,35 @@ mod tests {
             "--robot is required"
         );
         assert!(ChildArgs::usage("robot_agent", RobotArg::Required).contains("--robot I"));
-        assert_eq!(RobotArg::from(true), RobotArg::Required);
     }
 
     #[test]
     fn parses_and_rejects() {
-        let a = ChildArgs::parse(v("--scenario x.toml --domain d1 --mode lockstep --robot 3"), true).unwrap();
+        let a =
+            ChildArgs::parse(v("--scenario x.toml --domain d1 --mode lockstep --robot 3"), RobotArg::Required).unwrap();
         assert_eq!((a.domain.as_str(), a.lockstep, a.robot), ("d1", true, Some(3)));
-        let a = ChildArgs::parse(v("--scenario s --standalone --run-dir /tmp/r"), false).unwrap();
+        let a = ChildArgs::parse(v("--scenario s --standalone --run-dir /tmp/r"), RobotArg::Optional).unwrap();
         assert_eq!((a.domain.as_str(), a.lockstep, a.standalone), (DEFAULT_DOMAIN, false, true));
         assert_eq!(a.stats_path("world"), PathBuf::from("/tmp/r/stats/world.json"));
-        let a = ChildArgs::parse(v("--scenario a --scenario b --mode lockstep --mode realtime"), false).unwrap();
+        let a = ChildArgs::parse(v("--scenario a --scenario b --mode lockstep --mode realtime"), RobotArg::Optional)
+            .unwrap();
         assert_eq!((a.scenario.as_str(), a.lockstep), ("b", false), "the last one wins");
-        assert_eq!(err("--scenario x --robot", true), "--robot needs a value");
-        assert_eq!(err("--scenario", true), "--scenario needs a value");
-        assert_eq!(err("--scenario --mode lockstep", false), "--scenario needs a value");
-        assert_eq!(err("--scenario x", true), "--robot is required");
-        assert_eq!(err("", false), "--scenario is required");
-        assert_eq!(err("--mode lockstep", false), "--scenario is required");
-        assert_eq!(err("--scenario x --mode fast", false), "--mode must be realtime or lockstep, got `fast`");
-        assert_eq!(err("--bogus", false), "unknown argument `--bogus`");
-        assert_eq!(err("--scenario x stray", false), "unknown argument `stray`");
-        assert_eq!(err("--scenario x --help", false), "unknown argument `--help`");
+        assert_eq!(err("--scenario x --robot", RobotArg::Required), "--robot needs a value");
+        assert_eq!(err("--scenario", RobotArg::Required), "--scenario needs a value");
+        assert_eq!(err("--scenario --mode lockstep", RobotArg::Optional), "--scenario needs a value");
+        assert_eq!(err("--scenario x", RobotArg::Required), "--robot is required");
+        assert_eq!(err("", RobotArg::Optional), "--scenario is required");
+        assert_eq!(err("--mode lockstep", RobotArg::Optional), "--scenario is required");
+        assert_eq!(
+            err("--scenario x --mode fast", RobotArg::Optional),
+            "--mode must be realtime or lockstep, got `fast`"
+        );
+        assert_eq!(err("--bogus", RobotArg::Optional), "unknown argument `--bogus`");
+        assert_eq!(err("--scenario x stray", RobotArg::Optional), "unknown argument `stray`");
+        assert_eq!(err("--scenario x --help", RobotArg::Optional), "unknown argument `--help`");
         for r in ["x", "-1", "1e3", "99999999999999999999999"] {
             assert_eq!(
-                err(&format!("--robot {r} --scenario s"), true),
+                err(&format!("--robot {r} --scenario s"), RobotArg::Required),
                 format!("--robot needs a robot index, got `{r}`")
             );
         }
@@ -247,18 +240,21 @@ mod tests {
 
     #[test]
     fn real_time_flags_parse_and_bad_values_are_refused() {
-        let a = ChildArgs::parse(v("--scenario s --rt-priority 5 --cpus 1,0"), false).unwrap();
+        let a = ChildArgs::parse(v("--scenario s --rt-priority 5 --cpus 1,0"), RobotArg::Optional).unwrap();
         assert_eq!((a.rt_priority, a.cpus), (Some(5), Some(CpuList(vec![1, 0]))));
-        let a = ChildArgs::parse(v("--scenario s"), false).unwrap();
+        let a = ChildArgs::parse(v("--scenario s"), RobotArg::Optional).unwrap();
         assert_eq!((a.rt_priority, a.cpus), (None, None));
         assert_eq!(
-            err("--scenario s --rt-priority 0", false),
+            err("--scenario s --rt-priority 0", RobotArg::Optional),
             "--rt-priority `0`: must be a number in 1..=99 (SCHED_FIFO priorities)"
         );
         assert_eq!(
-            err("--scenario s --cpus 3-1", false),
+            err("--scenario s --cpus 3-1", RobotArg::Optional),
             "--cpus `3-1`: range 3-1 runs backwards (a list such as 0, 0,1 or 0-3)"
         );
-        assert!(!ChildArgs::usage("world", false).contains("rt-priority"), "launcher-only flags stay out of the usage");
+        assert!(
+            !ChildArgs::usage("world", RobotArg::Optional).contains("rt-priority"),
+            "launcher-only flags stay out of the usage"
+        );
     }
 }

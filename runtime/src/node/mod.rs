@@ -29,7 +29,7 @@ pub mod latency;
 pub mod realtime;
 pub mod stats;
 
-pub use args::{wants_help, ArgsError, ChildArgs};
+pub use args::{wants_help, ArgsError, ChildArgs, RobotArg};
 pub use control::{
     agent_start_from, announce_event, announce_ready, read_frame, ready_and_wait_agent_start, ready_and_wait_start,
     ready_and_wait_world_start, wait_start, world_start_from, write_frame, Control, FrameError, FromChild, InputPids,

@@ -2,7 +2,7 @@
 
 use anyhow::anyhow;
 use clap::Args;
-use swarm_runtime::launch::ChildArgs;
+use swarm_runtime::launch::{ChildArgs, RobotArg};
 
 #[derive(Args)]
 pub struct RecordArgs {
@@ -11,7 +11,7 @@ pub struct RecordArgs {
 }
 
 pub fn run(a: RecordArgs) -> anyhow::Result<()> {
-    let args =
-        ChildArgs::parse(a.args, false).map_err(|e| anyhow!("{e}\n{}", ChildArgs::usage("swarm record", false)))?;
+    let args = ChildArgs::parse(a.args, RobotArg::Optional)
+        .map_err(|e| anyhow!("{e}\n{}", ChildArgs::usage("swarm record", RobotArg::Optional)))?;
     swarm_record::run_recorder(&args)
 }
