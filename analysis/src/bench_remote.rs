@@ -18,11 +18,12 @@ use swarm_bridge::zenoh::{self, Wait};
 use swarm_runtime::ipc;
 
 use super::floor;
-use swarm_runtime::latency::Histogram;
-use swarm_runtime::msg::Command as Cmd;
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::model::scenario::Scenario;
+use swarm_runtime::report::latency::Histogram;
+use swarm_runtime::wire::msg::Command as Cmd;
 
-use swarm_launch::{remote::RemoteAgents, Mode, RunOptions};
+use swarm_launch::{remote::RemoteAgents, RunOptions};
+use swarm_runtime::model::Stepping;
 
 /// What `swarm bench --remote` is told.
 #[derive(Debug, Clone)]
@@ -259,7 +260,7 @@ fn bridged_hop(o: &RemoteBenchOptions) -> anyhow::Result<Histogram> {
 fn split_lockstep(o: &RemoteBenchOptions, stop: &AtomicBool) -> anyhow::Result<(f64, f64)> {
     let mut sc = Scenario::load("paper-sim")?;
     if let Some(d) = o.lockstep_duration_s {
-        sc.apply(&swarm_runtime::scenario::Overrides { duration_s: Some(d), ..Default::default() });
+        sc.apply(&swarm_runtime::model::scenario::Overrides { duration_s: Some(d), ..Default::default() });
     }
     let robots: Vec<usize> = (0..sc.robots).collect();
     let (dw, da, key) = (format!("{}-lw", o.domain), format!("{}-la", o.domain), format!("{}-lk", o.domain));
@@ -279,7 +280,7 @@ fn split_lockstep(o: &RemoteBenchOptions, stop: &AtomicBool) -> anyhow::Result<(
     remote.apply(&mut sc);
     let prep = sc.prepare()?;
     let opts = RunOptions {
-        mode: Mode::Lockstep,
+        mode: Stepping::Lockstep,
         domain: dw,
         out: o.out.join("lockstep-world"),
         bin_dir: o.bin_dir.clone(),

@@ -3,11 +3,11 @@
 
 use std::path::PathBuf;
 
-use swarm_runtime::latency::LatencyError;
-use swarm_runtime::scenario::ScenarioError;
+use swarm_runtime::model::scenario::ScenarioError;
+use swarm_runtime::report::latency::LatencyError;
 
 use swarm_launch::LaunchError;
-use swarm_runtime::node::FileError;
+use swarm_runtime::report::FileError;
 use swarm_sim::SimError;
 
 /// Drawing a figure failed.

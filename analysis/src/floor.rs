@@ -16,8 +16,8 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 use swarm_runtime::ipc::{self, Pacer};
-use swarm_runtime::latency::Histogram;
-use swarm_runtime::msg::{Command, Header, Odometry};
+use swarm_runtime::report::latency::Histogram;
+use swarm_runtime::wire::msg::{Command, Header, Odometry};
 
 use super::BenchError;
 

@@ -23,7 +23,7 @@ pub struct LiveOverhead {
 }
 
 fn process_cpu_s() -> f64 {
-    let (u, s) = swarm_runtime::launch::cpu_times();
+    let (u, s) = swarm_runtime::report::cpu_times();
     u + s
 }
 

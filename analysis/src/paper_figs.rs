@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use swarm_runtime::tube::CurveTube;
+use swarm_runtime::model::tube::CurveTube;
 
 use super::plot::{de, extent, legend_strip, render, robot_color, thin, tick, tube_lines, Figure, FONT, LEGEND_W};
 use super::PlotError;

@@ -5,12 +5,12 @@
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
-use swarm_runtime::latency::{self, Figures, LatencyReport, AGENTS};
-use swarm_runtime::launch::ProcessStats;
-use swarm_runtime::metrics::Summary;
+use swarm_runtime::model::metrics::Summary;
+use swarm_runtime::report::latency::{self, Figures, LatencyReport, AGENTS};
+use swarm_runtime::report::ProcessStats;
 
 use super::ReportError;
-use swarm_runtime::node::FileError;
+use swarm_runtime::report::FileError;
 
 /// A run directory, read.
 #[derive(Debug, Clone)]

@@ -17,9 +17,9 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 use swarm_runtime::ipc;
-use swarm_runtime::launch::ProcessStats;
-use swarm_runtime::msg::FLAG_NO_COMMAND;
-use swarm_runtime::scenario::Prepared;
+use swarm_runtime::model::scenario::Prepared;
+use swarm_runtime::report::ProcessStats;
+use swarm_runtime::wire::msg::FLAG_NO_COMMAND;
 
 use super::SoakError;
 use swarm_launch::{RunOptions, RunOutcome, RunRecord};

@@ -11,8 +11,8 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use serde_json::{Map, Value as Json};
-use swarm_runtime::metrics::Summary;
-use swarm_runtime::scenario::{parse_value, Assignment, Prepared, Scenario, ScenarioError};
+use swarm_runtime::model::metrics::Summary;
+use swarm_runtime::model::scenario::{parse_value, Assignment, Prepared, Scenario, ScenarioError};
 use toml::Value;
 
 /// One swept field: its dotted key and the values it takes.

@@ -12,10 +12,11 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use swarm_runtime::ipc;
-use swarm_runtime::metrics::Summary;
-use swarm_runtime::scenario::Prepared;
+use swarm_runtime::model::metrics::Summary;
+use swarm_runtime::model::scenario::Prepared;
 
-use swarm_launch::{LaunchError, Mode, RunOptions};
+use swarm_launch::{LaunchError, RunOptions};
+use swarm_runtime::model::Stepping;
 
 /// How the runs of a sweep are launched.
 #[derive(Debug, Clone)]
@@ -70,7 +71,7 @@ impl Lockstep {
     /// The options of run `k`.
     pub fn options(&self, k: usize) -> RunOptions {
         RunOptions {
-            mode: Mode::Lockstep,
+            mode: Stepping::Lockstep,
             domain: self.domain(k),
             out: self.dir.join(format!("run-{k:04}")),
             bin_dir: self.bin_dir.clone(),

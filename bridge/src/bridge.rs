@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 use swarm_runtime::ipc;
 use swarm_runtime::ipc::RobotTopic;
-use swarm_runtime::latency::HostClock;
+use swarm_runtime::report::latency::HostClock;
 use zenoh::Wait;
 
 use crate::config::BridgeConfig;

@@ -151,7 +151,7 @@ pub struct BridgeConfig {
     /// lost); realtime: a lost sample is not delivered.
     pub modelled_loss: bool,
     /// A bridge of a split run: the run's scenario fingerprint, compared with the peer's at
-    /// connect (`swarm_runtime::scenario::Scenario::fingerprint`).
+    /// connect (`swarm_runtime::model::scenario::Scenario::fingerprint`).
     pub run: Option<String>,
     /// What the bridge is in a run.
     pub role: RunRole,

@@ -26,11 +26,11 @@ pub const PEER_LOST: Duration = Duration::from_secs(5);
 /// of the bridges' message format ([`crate::forward::WIRE_VERSION`]).
 pub fn contract_hash() -> String {
     let mut h = Sha256::new();
-    for line in swarm_runtime::contract::expected_layout_lines() {
+    for line in swarm_runtime::wire::contract::expected_layout_lines() {
         h.update(line.as_bytes());
         h.update(b"\n");
     }
-    for (name, value, _) in swarm_runtime::contract::constants() {
+    for (name, value, _) in swarm_runtime::wire::contract::constants() {
         h.update(format!("{name}={value}\n").as_bytes());
     }
     h.update(format!("bridge_wire={}\n", crate::forward::WIRE_VERSION).as_bytes());
@@ -50,7 +50,7 @@ pub struct Hello {
     pub live: Vec<String>,
     /// Its CLOCK_MONOTONIC when it answered, ns.
     pub now_ns: u64,
-    /// The split run's [`swarm_runtime::scenario::Scenario::fingerprint`], for a bridge of a run
+    /// The split run's [`swarm_runtime::model::scenario::Scenario::fingerprint`], for a bridge of a run
     /// (`--scenario`); none for a stand-alone bridge.
     #[serde(default)]
     pub run: Option<String>,

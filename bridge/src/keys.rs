@@ -4,7 +4,7 @@
 //! (hello, clock) and `swarm/<domain>/@run/` (start and stop of a split run).
 
 use swarm_runtime::ipc::{self, RobotTopic};
-use swarm_runtime::msg::MAX_ROBOTS;
+use swarm_runtime::wire::msg::MAX_ROBOTS;
 
 use crate::BridgeError;
 

@@ -1,5 +1,5 @@
 //! Injected link faults on what a bridge sends: the scenario's `[link]` table
-//! ([`swarm_runtime::link`]; `--link FILE` takes the same table from a file), applied by each
+//! ([`swarm_runtime::model::link`]; `--link FILE` takes the same table from a file), applied by each
 //! bridge to the services it exports — the stream fixes the direction. Seeded, so a run is
 //! repeatable.
 //!
@@ -23,8 +23,8 @@ use std::path::Path;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-pub use swarm_runtime::link::{LinkEntry, LinkSpec};
-use swarm_runtime::msg::MAX_ROBOTS;
+pub use swarm_runtime::model::link::{LinkEntry, LinkSpec};
+use swarm_runtime::wire::msg::MAX_ROBOTS;
 
 use crate::keys::Service;
 use crate::BridgeError;
@@ -148,7 +148,7 @@ impl LinkQueue {
             // per sample: None (nothing to lose), Some(lost)
             let fate: Vec<Option<bool>> = bytes
                 .chunks_exact(sample_len.max(1))
-                .map(|b| link_time(b).map(|t| swarm_runtime::link::is_lost(self.seed, topic, robot, t, e.loss)))
+                .map(|b| link_time(b).map(|t| swarm_runtime::model::link::is_lost(self.seed, topic, robot, t, e.loss)))
                 .collect();
             let n_lost = fate.iter().filter(|f| **f == Some(true)).count();
             self.counts[port].0 += n_lost as u64;
@@ -251,7 +251,7 @@ mod tests {
         assert!(out.iter().all(|p| p.due_ns >= 5_000_000));
         // the same samples as the runtime's loss function says
         let lost_k: Vec<u64> = (0..200)
-            .filter(|&k| swarm_runtime::link::is_lost(1, RobotTopic::Command, 0, k * 20_000_000, 0.5))
+            .filter(|&k| swarm_runtime::model::link::is_lost(1, RobotTopic::Command, 0, k * 20_000_000, 0.5))
             .collect();
         assert_eq!(lost_k.len() as u64, lost);
     }
@@ -288,7 +288,7 @@ mod tests {
     fn a_message_of_many_samples_loses_them_one_by_one() {
         let s = [Service::Robot(RobotTopic::Odometry, 1)];
         let t = spec(&["odometry:1"], LinkEntry { loss: 0.3, delay_s: 0.001, ..Default::default() });
-        let is_lost = |k: u64| swarm_runtime::link::is_lost(1, RobotTopic::Odometry, 1, k * 1_000_000, 0.3);
+        let is_lost = |k: u64| swarm_runtime::model::link::is_lost(1, RobotTopic::Odometry, 1, k * 1_000_000, 0.3);
         // realtime: the lost samples are cut out of their message, the rest keep their order
         let mut q = LinkQueue::new(&t, &s, false);
         q.push(0, 0, samples(0..40), 8, false, &time_of);

@@ -12,15 +12,16 @@
 //!   before the world host's run ended (its launcher stopped or died: `PR_SET_PDEATHSIG`) —
 //!   [`RunEvent::Left`] announced, so the world host puts those robots on the fallback at once.
 //!
-//! Every child's frames are the launcher's typed control channel (`swarm_runtime::launch`).
+//! Every child's frames are the launcher's typed control channel (`swarm_runtime::protocol`).
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use swarm_runtime::latency::{self, HostClock};
-use swarm_runtime::launch::control::{announce_peer, PeerNews};
-use swarm_runtime::launch::{self, ControlInbox, ToChild};
+use swarm_runtime::protocol;
+use swarm_runtime::protocol::control::{announce_peer, PeerNews};
+use swarm_runtime::protocol::{ControlInbox, ToChild};
+use swarm_runtime::report::latency::{self, HostClock};
 
 use crate::{Bridge, BridgeConfig, BridgeError, RunEvent, RunRole};
 
@@ -98,7 +99,7 @@ fn tell_launcher(news: PeerNews) -> Result<(), BridgeError> {
 }
 
 fn ready() -> Result<ControlInbox, BridgeError> {
-    launch::announce_ready()
+    protocol::announce_ready()
         .map_err(|e| BridgeError::Process(format!("cannot tell the launcher we are ready: {e}")))?;
     // the launcher's frames from now on (its start, agents' deaths, the stop; the end of stdin
     // without a stop: it is gone): all through the inbox, which turns a stop into a stop request

@@ -1,15 +1,15 @@
 //! The iceoryx2 side of a bridge: one typed port per forwarded service behind a byte-level
 //! trait, so the forwarding loops never name a payload type. Layouts, service names and QoS are
 //! the runtime's ([`swarm_runtime::ipc`]); payload bytes cross unchanged
-//! ([`swarm_runtime::schema::as_bytes`] / [`swarm_runtime::schema::from_bytes`]).
+//! ([`swarm_runtime::wire::schema::as_bytes`] / [`swarm_runtime::wire::schema::from_bytes`]).
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use iceoryx2::service::ipc::Service as IpcService;
 use iceoryx2::service::port_factory::PortFactory;
 use swarm_runtime::ipc::{self, IpcError, Message, PubSubFactory, RobotTopic, TopicPublisher, TopicSubscriber};
-use swarm_runtime::link::LinkSample;
-use swarm_runtime::schema::{as_bytes, from_bytes};
+use swarm_runtime::model::link::LinkSample;
+use swarm_runtime::wire::schema::{as_bytes, from_bytes};
 
 use crate::keys::Service;
 use crate::BridgeError;

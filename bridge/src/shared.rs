@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
 use std::sync::Mutex;
 
 use swarm_runtime::ipc;
-use swarm_runtime::latency::Histogram;
+use swarm_runtime::report::latency::Histogram;
 
 /// State the threads and callbacks share.
 pub(crate) struct Shared {

@@ -6,9 +6,10 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use swarm_launch::{Mode, RunOptions};
+use swarm_launch::RunOptions;
 use swarm_runtime::ipc::{self, RobotTopic};
-use swarm_runtime::scenario::{Scenario, Source};
+use swarm_runtime::model::scenario::{Scenario, Source};
+use swarm_runtime::model::Stepping;
 
 use crate::{default_bin_dir, Hil, HilError, Ports};
 
@@ -16,7 +17,7 @@ use crate::{default_bin_dir, Hil, HilError, Ports};
 #[derive(Debug, Clone)]
 pub struct HilBuilder {
     pub(crate) scenario: Scenario,
-    pub(crate) mode: Mode,
+    pub(crate) mode: Stepping,
     pub(crate) domain: Option<String>,
     pub(crate) out: Option<PathBuf>,
     pub(crate) bin_dir: Option<PathBuf>,
@@ -33,7 +34,7 @@ impl HilBuilder {
     }
 
     /// Lock-step (the default) or realtime.
-    pub fn mode(mut self, mode: Mode) -> Self {
+    pub fn mode(mut self, mode: Stepping) -> Self {
         self.mode = mode;
         self
     }
@@ -116,7 +117,7 @@ impl HilBuilder {
             out,
             temp_out,
             prep,
-            lockstep: self.mode == Mode::Lockstep,
+            lockstep: self.mode == Stepping::Lockstep,
             timeout: self.timeout,
             ports: Some(ports),
             node: Some(node),

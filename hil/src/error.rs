@@ -4,7 +4,7 @@ use std::time::Duration;
 
 use swarm_launch::LaunchError;
 use swarm_runtime::ipc;
-use swarm_runtime::scenario::ScenarioError;
+use swarm_runtime::model::scenario::ScenarioError;
 
 /// Why the harness failed. The messages name the domain, the tick or the service concerned.
 #[derive(Debug, thiserror::Error)]

@@ -4,8 +4,8 @@
 //!
 //! ```no_run
 //! use swarm_runtime::ipc::RobotTopic;
-//! use swarm_runtime::msg::FLAG_FALLBACK_BRAKE;
-//! use swarm_runtime::scenario::Scenario;
+//! use swarm_runtime::wire::msg::FLAG_FALLBACK_BRAKE;
+//! use swarm_runtime::model::scenario::Scenario;
 //! use swarm_hil::Hil;
 //!
 //! let hil = Hil::builder(Scenario::paper_sim())
@@ -50,11 +50,12 @@ use std::time::{Duration, Instant};
 use iceoryx2::node::Node;
 use iceoryx2::service::ipc::Service as IpcService;
 use swarm_runtime::ipc::{self, Message, RobotTopic, TopicPublisher, TopicSubscriber};
-use swarm_runtime::launch::ProcessStats;
-use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, Truth};
-use swarm_runtime::scenario::{Prepared, Scenario};
+use swarm_runtime::model::scenario::{Prepared, Scenario};
+use swarm_runtime::report::ProcessStats;
+use swarm_runtime::wire::msg::{Command, Header, Neighbors, Odometry, Truth};
 
-use swarm_launch::{LaunchError, Mode, RunOutcome};
+use swarm_launch::{LaunchError, RunOutcome};
+use swarm_runtime::model::Stepping;
 
 mod builder;
 mod error;
@@ -135,7 +136,7 @@ impl Hil {
     pub fn builder(scenario: Scenario) -> HilBuilder {
         HilBuilder {
             scenario,
-            mode: Mode::Lockstep,
+            mode: Stepping::Lockstep,
             domain: None,
             out: None,
             bin_dir: None,

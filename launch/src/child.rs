@@ -1,6 +1,6 @@
 //! One child of a run: its role and command line, spawning it (own process group, dying with
 //! the launcher, stdout watched for a `Ready` frame), and the typed control frames the launcher
-//! writes to its stdin (`Start`, `Stop`, the world's agent notices; `swarm_runtime::launch::control`).
+//! writes to its stdin (`Start`, `Stop`, the world's agent notices; `swarm_runtime::protocol::control`).
 
 use std::io::BufReader;
 use std::os::unix::process::CommandExt;
@@ -9,11 +9,12 @@ use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
 use std::sync::mpsc;
 use std::time::Instant;
 
-use swarm_runtime::launch::control::PeerNews;
-use swarm_runtime::launch::{self, Control, FromChild, InputPids};
+use swarm_runtime::protocol;
+use swarm_runtime::protocol::control::PeerNews;
+use swarm_runtime::protocol::{Control, FromChild, InputPids};
 
 use super::{ChildRecord, LaunchError, RunOptions, RECORDER};
-use swarm_runtime::node::FileError;
+use swarm_runtime::report::FileError;
 
 /// What a child is in the run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -183,7 +184,7 @@ pub(super) fn spawn_child(
     std::thread::spawn(move || {
         let mut r = BufReader::new(stdout);
         loop {
-            match launch::read_frame::<_, FromChild>(&mut r) {
+            match protocol::read_frame::<_, FromChild>(&mut r) {
                 Ok(Some(FromChild::Ready)) => {
                     let _ = tx.send(Event::Ready(idx, generation));
                 }
@@ -228,7 +229,7 @@ pub(super) fn tell_bridge(procs: &mut [Proc], c: &Control) {
 fn tell(procs: &mut [Proc], role: Role, c: &Control) {
     if let Some(w) = procs.iter_mut().find(|p| p.role == role && p.status.is_none()) {
         if let Some(s) = w.stdin.as_mut() {
-            let _ = launch::write_frame(s, c);
+            let _ = protocol::write_frame(s, c);
         }
     }
 }
@@ -237,13 +238,13 @@ fn tell(procs: &mut [Proc], role: Role, c: &Control) {
 /// pipe stays open: a child sees EOF only if the launcher dies).
 pub(super) fn send_start(s: &mut ChildStdin, inputs: Option<InputPids>, t0: u64) -> std::io::Result<()> {
     if let Some(p) = inputs {
-        launch::write_frame(s, &Control::InputPublishers(p))?;
+        protocol::write_frame(s, &Control::InputPublishers(p))?;
     }
-    launch::write_frame(s, &Control::Start { t0_ns: t0 })
+    protocol::write_frame(s, &Control::Start { t0_ns: t0 })
 }
 
 /// Tells a running child that the launcher stops it (then closes its stdin), so that it knows
 /// the launcher is not gone.
 pub(super) fn send_stop(mut s: ChildStdin) {
-    let _ = launch::write_frame(&mut s, &Control::Stop);
+    let _ = protocol::write_frame(&mut s, &Control::Stop);
 }

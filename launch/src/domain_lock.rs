@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::{LaunchError, RunRecord};
-use swarm_runtime::node::FileError;
+use swarm_runtime::report::FileError;
 
 /// The status a run whose launcher died gets in `run.json`.
 pub const ABANDONED: &str = "abandoned";

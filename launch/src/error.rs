@@ -4,9 +4,9 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use swarm_runtime::ipc::IpcError;
-use swarm_runtime::latency::LatencyError;
+use swarm_runtime::report::latency::LatencyError;
 
-use swarm_runtime::node::FileError;
+use swarm_runtime::report::FileError;
 
 /// Why a launch ([`super::run`]) failed.
 #[derive(Debug, thiserror::Error)]

@@ -10,8 +10,9 @@ use iceoryx2::service::ipc::Service as IpcService;
 use swarm_runtime::ipc::{self, IpcError, RobotTopic};
 
 use super::LaunchError;
-use swarm_runtime::launch::{InputPids, ProcessStats};
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::model::scenario::Scenario;
+use swarm_runtime::protocol::InputPids;
+use swarm_runtime::report::ProcessStats;
 
 /// How long `swarm run` waits by default for each outside publisher at start.
 pub const DEFAULT_EXTERNAL_TIMEOUT: Duration = Duration::from_secs(30);
@@ -272,7 +273,7 @@ fn agent_input_report(stats: &[ProcessStats]) -> Vec<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use swarm_runtime::launch::stats::{AgentStats, NodeStats, WorldStats};
+    use swarm_runtime::report::stats::{AgentStats, NodeStats, WorldStats};
 
     #[test]
     fn run_node_names() {

@@ -37,37 +37,20 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use swarm_runtime::faults::{FaultCounters, FaultEvent};
-use swarm_runtime::metrics::Summary;
-use swarm_runtime::scenario::Prepared;
+use swarm_runtime::model::faults::{FaultCounters, FaultEvent};
+use swarm_runtime::model::metrics::Summary;
+use swarm_runtime::model::scenario::Prepared;
+use swarm_runtime::model::Stepping;
 
 pub use error::LaunchError;
 pub use lifecycle::Phase;
 pub use realtime::RealTime;
 pub use run_record::{ChildRecord, RunRecord};
 
-/// How the world is clocked.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Mode {
-    /// Wall-clock time; commands apply when they arrive.
-    Realtime,
-    /// The world is the clock: each control tick waits for every active agent's command.
-    Lockstep,
-}
-
-impl Mode {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Mode::Realtime => "realtime",
-            Mode::Lockstep => "lockstep",
-        }
-    }
-}
-
 /// Options of one launch.
 #[derive(Debug, Clone)]
 pub struct RunOptions {
-    pub mode: Mode,
+    pub mode: Stepping,
     /// iceoryx2 domain of the run.
     pub domain: String,
     /// Run directory (created).
@@ -99,7 +82,7 @@ impl Default for RunOptions {
     /// the running executable, recording on, no restarts; the run directory `runs/run`.
     fn default() -> Self {
         RunOptions {
-            mode: Mode::Realtime,
+            mode: Stepping::Realtime,
             domain: swarm_runtime::ipc::DEFAULT_DOMAIN.to_string(),
             out: PathBuf::from("runs").join("run"),
             bin_dir: default_bin_dir(),
@@ -164,7 +147,7 @@ mod tests {
     #[test]
     fn default_options_are_those_of_swarm_run() {
         let o = RunOptions::default();
-        assert_eq!(o.mode, Mode::Realtime);
+        assert_eq!(o.mode, Stepping::Realtime);
         assert_eq!(o.domain, swarm_runtime::ipc::DEFAULT_DOMAIN);
         assert_eq!(
             (o.ready_timeout, o.stop_grace, o.external_timeout),
@@ -180,7 +163,7 @@ mod tests {
         assert_eq!(Role::Agent(3).name(), "robot_agent-3");
         assert_eq!(Role::Recorder.name(), RECORDER);
         let o = RunOptions {
-            mode: Mode::Lockstep,
+            mode: Stepping::Lockstep,
             domain: "d".into(),
             out: "/r".into(),
             bin_dir: "/b".into(),

@@ -16,13 +16,13 @@
 //!
 //! Every child, the bridge of a split run included, is spawned the same way (own process
 //! group, `PR_SET_PDEATHSIG`: it dies with the launcher) and talks the typed control frames
-//! (`swarm_runtime::launch::control`).
+//! (`swarm_runtime::protocol::control`).
 
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use swarm_runtime::ipc;
-use swarm_runtime::launch::control::PeerNews;
+use swarm_runtime::protocol::control::PeerNews;
 
 use super::child::{Event, Role};
 use super::remote::RemoteAgents;
@@ -77,7 +77,7 @@ impl<'a> Layout<'a> {
     }
 
     /// The children this launcher runs, in spawn order (`record`: the recorder too).
-    pub(super) fn roles(self, sc: &swarm_runtime::scenario::Scenario, record: bool) -> Vec<Role> {
+    pub(super) fn roles(self, sc: &swarm_runtime::model::scenario::Scenario, record: bool) -> Vec<Role> {
         let mut roles = match self {
             Layout::AgentsHost(r) => r.robots.iter().map(|&i| Role::Agent(i)).collect(),
             _ => {

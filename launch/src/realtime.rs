@@ -1,6 +1,6 @@
 //! Real-time settings of a launch (`swarm run --rt-priority N --cpus LIST`) and which child gets
 //! which share of them, as the hidden child flags `--rt-priority N` / `--cpus LIST` that each
-//! process applies at its start ([`swarm_runtime::launch::realtime`]):
+//! process applies at its start ([`swarm_runtime::protocol::realtime`]):
 //!
 //! | child | `--rt-priority N` | `--cpus LIST` = c0,c1,c2,… |
 //! |---|---|---|
@@ -9,7 +9,7 @@
 //! | robot_agent-i | — (time-shared) | c2,c3,… if the list has three or more CPUs, else not pinned |
 //! | recorder, bridge | — | not pinned |
 
-use swarm_runtime::launch::realtime::{self, CpuList, RtError};
+use swarm_runtime::protocol::realtime::{self, CpuList, RtError};
 
 use super::child::Role;
 

@@ -24,9 +24,9 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use swarm_runtime::ipc::RobotTopic;
-use swarm_runtime::launch::control::PeerNews;
-use swarm_runtime::launch::Control;
-use swarm_runtime::scenario::{Prepared, Scenario, Source};
+use swarm_runtime::model::scenario::{Prepared, Scenario, Source};
+use swarm_runtime::protocol::control::PeerNews;
+use swarm_runtime::protocol::Control;
 
 use super::child::{how, tell_world, Role};
 use super::lifecycle::Layout;
@@ -97,10 +97,10 @@ impl Supervisor<'_> {
             return;
         }
         eprintln!("swarm: the {what} during the run; the remote robots are put on the fallback (see logs/bridge.log)");
-        self.events.push(swarm_runtime::faults::FaultEvent {
+        self.events.push(swarm_runtime::model::faults::FaultEvent {
             t_s: self.since_start(),
             robot: None,
-            event: swarm_runtime::faults::FaultKind::ProcessFailed,
+            event: swarm_runtime::model::faults::FaultKind::ProcessFailed,
             detail: what.clone(),
         });
         self.remote_agents_gone(&format!("its host's bridge is gone ({what})"));

@@ -6,14 +6,15 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use swarm_runtime::faults::{sort_events, FaultCounters, FaultEvent};
-use swarm_runtime::launch::{self, ProcessStats};
-use swarm_runtime::metrics::Summary;
+use swarm_runtime::model::faults::{sort_events, FaultCounters, FaultEvent};
+use swarm_runtime::model::metrics::Summary;
+use swarm_runtime::report;
+use swarm_runtime::report::ProcessStats;
 
 use super::stop::stop_all;
 use super::supervisor::Supervisor;
 use super::{external, LaunchError, RunOutcome};
-use swarm_runtime::node::FileError;
+use swarm_runtime::report::FileError;
 
 impl Supervisor<'_> {
     /// Stop: every child at once (SIGTERM; the world writes its summary), SIGKILL after the
@@ -66,7 +67,7 @@ impl Supervisor<'_> {
         let written = (|| -> Result<(), LaunchError> {
             write_merged(&dir, wall, &faults, &all_stats, &events)?;
             // Merge the processes' latency histograms into latency.json.
-            swarm_runtime::latency::write_report(&dir, self.sc.robots)?;
+            swarm_runtime::report::latency::write_report(&dir, self.sc.robots)?;
             Ok(())
         })();
         let result = result.and(written);
@@ -175,9 +176,9 @@ fn write_merged(
 ) -> Result<(), FileError> {
     let all = serde_json::json!({ "wall_s": wall, "faults": faults, "processes": stats });
     let (s, e) = (dir.join("stats.json"), dir.join("events.json"));
-    launch::write_atomic(&s, serde_json::to_string_pretty(&all).expect("json").as_bytes())
+    report::write_atomic(&s, serde_json::to_string_pretty(&all).expect("json").as_bytes())
         .map_err(FileError::to("cannot write", &s))?;
-    launch::write_atomic(&e, serde_json::to_string_pretty(&events).expect("events serialise").as_bytes())
+    report::write_atomic(&e, serde_json::to_string_pretty(&events).expect("events serialise").as_bytes())
         .map_err(FileError::to("cannot write", &e))
 }
 

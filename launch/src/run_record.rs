@@ -3,10 +3,10 @@
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
-use swarm_runtime::launch;
+use swarm_runtime::report;
 
 use super::LaunchError;
-use swarm_runtime::node::FileError;
+use swarm_runtime::report::FileError;
 
 /// `run.json`: what the run is doing or how it ended, written whenever that changes.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -66,7 +66,7 @@ impl RunRecord {
     /// `running`.
     pub(super) fn write(&self, dir: &Path) {
         let path = dir.join("run.json");
-        let r = launch::write_atomic(&path, self.to_json().as_bytes()).or_else(|e| match e.raw_os_error() {
+        let r = report::write_atomic(&path, self.to_json().as_bytes()).or_else(|e| match e.raw_os_error() {
             Some(libc::ENOSPC) => self.write_in_place(&path),
             _ => Err(e),
         });

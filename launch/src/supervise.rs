@@ -7,9 +7,9 @@ use std::process::ExitStatus;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-use swarm_runtime::faults::{FaultEvent, FaultKind};
 use swarm_runtime::ipc;
-use swarm_runtime::launch::Control;
+use swarm_runtime::model::faults::{FaultEvent, FaultKind};
+use swarm_runtime::protocol::Control;
 
 use super::child::{describe, how, print_fault, send_start, spawn_child, tell_world, Event, LogFile, Role};
 use super::lifecycle::{Layout, Phase};

@@ -9,17 +9,18 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use iceoryx2::config::Config;
-use swarm_runtime::faults::{FaultCounters, FaultEvent};
 use swarm_runtime::ipc;
-use swarm_runtime::launch::{Control, InputPids};
-use swarm_runtime::msg::{Header, RunInfo, RUN_MODE_LOCKSTEP, RUN_MODE_REALTIME};
-use swarm_runtime::scenario::{Prepared, Scenario};
+use swarm_runtime::model::faults::{FaultCounters, FaultEvent};
+use swarm_runtime::model::scenario::{Prepared, Scenario};
+use swarm_runtime::model::Stepping;
+use swarm_runtime::protocol::{Control, InputPids};
+use swarm_runtime::wire::msg::{Header, RunInfo, RUN_MODE_LOCKSTEP, RUN_MODE_REALTIME};
 
 use super::child::{children_record, describe, send_start, spawn_child, tell_world, Event, LogFile, Proc, Role};
 use super::domain_lock::{self, DomainLock};
 use super::lifecycle::{Layout, Phase};
 use super::{external, LaunchError, RunOptions, RunOutcome, RunRecord};
-use swarm_runtime::node::FileError;
+use swarm_runtime::report::FileError;
 
 /// One launch in progress: the options, the children, what `run.json` says, and the faults the
 /// launcher itself saw.
@@ -55,7 +56,7 @@ pub(super) struct Supervisor<'a> {
     /// Agents host: how its bridge ended during the run, if it did.
     pub(super) bridge_failure: Option<String>,
     /// The bridge's news that came before the start phase (handled there, in order).
-    pub(super) early_news: Vec<swarm_runtime::launch::control::PeerNews>,
+    pub(super) early_news: Vec<swarm_runtime::protocol::control::PeerNews>,
     /// How the recorder died during the run, if it did.
     pub(super) recorder_death: Option<String>,
     /// `swarm/run/info` from the start until the children are stopped.
@@ -78,9 +79,9 @@ impl RunInfoPort {
     /// [`Self::serve_late`] while the port lives.
     pub(super) fn publish(
         cfg: &iceoryx2::config::Config,
-        sc: &swarm_runtime::scenario::Scenario,
+        sc: &swarm_runtime::model::scenario::Scenario,
         t0: u64,
-        mode: super::Mode,
+        mode: Stepping,
     ) -> Result<Self, LaunchError> {
         let node = ipc::create_node(cfg, external::LAUNCHER_NODE)?;
         let publisher = ipc::run_info_publisher(&node)?;
@@ -93,8 +94,8 @@ impl RunInfoPort {
             r_d: sc.controller.r_d,
             robots: sc.robots as u32,
             mode: match mode {
-                super::Mode::Lockstep => RUN_MODE_LOCKSTEP,
-                super::Mode::Realtime => RUN_MODE_REALTIME,
+                Stepping::Lockstep => RUN_MODE_LOCKSTEP,
+                Stepping::Realtime => RUN_MODE_REALTIME,
             },
         })?;
         Ok(RunInfoPort { publisher, _node: node })
@@ -216,7 +217,7 @@ impl<'a> Supervisor<'a> {
         std::fs::create_dir_all(dir.join("stats")).map_err(FileError::to("cannot create", &dir.join("stats")))?;
         std::fs::write(&self.scenario_path, self.sc.to_toml())
             .map_err(FileError::to("cannot write", &self.scenario_path))?;
-        swarm_runtime::latency::clear_run(dir);
+        swarm_runtime::report::latency::clear_run(dir);
         let _ = std::fs::remove_file(dir.join(swarm_record::RECORD_FILE));
         for f in ["summary.json", "summary.partial.json", "events.json", "stats.json", "bridge.json"] {
             let _ = std::fs::remove_file(dir.join(f));

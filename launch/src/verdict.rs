@@ -10,9 +10,9 @@ use std::fmt;
 use std::path::Path;
 
 use serde_json::{Map, Value};
-use swarm_runtime::faults::FaultCounters;
-use swarm_runtime::metrics::Summary;
-use swarm_runtime::scenario::{ControllerKind, Scenario};
+use swarm_runtime::model::faults::FaultCounters;
+use swarm_runtime::model::metrics::Summary;
+use swarm_runtime::model::scenario::{ControllerKind, Scenario};
 use thiserror::Error;
 
 /// A comparison of `--expect`.
@@ -170,7 +170,7 @@ pub fn run_figures(summary: &Summary, faults: &FaultCounters, run_dir: Option<&P
         Ok(Value::Object(m)) => m,
         _ => Map::new(),
     };
-    if let Some(rep) = run_dir.and_then(|d| swarm_runtime::latency::read_report(d).ok()) {
+    if let Some(rep) = run_dir.and_then(|d| swarm_runtime::report::latency::read_report(d).ok()) {
         if let Ok(Value::Object(l)) = serde_json::to_value(&rep) {
             for (k, v) in l.into_iter().filter(|(k, _)| k != "robots") {
                 m.insert(k, v);

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::model::scenario::Scenario;
 
 use super::progress::{EventFeed, Progress, StatusLine};
 use swarm_launch::RunRecord;

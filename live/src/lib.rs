@@ -21,7 +21,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use swarm_runtime::ipc::{self, unix_ns_at};
-use swarm_runtime::scenario::Prepared;
+use swarm_runtime::model::scenario::Prepared;
 
 use self::foxglove::FoxgloveLive;
 use self::progress::{EventFeed, Progress, StatusLine};

@@ -9,9 +9,9 @@ use std::collections::HashSet;
 use std::io::Write;
 use std::path::Path;
 
-use swarm_runtime::faults::FaultEvent;
-use swarm_runtime::metrics::Summary;
-use swarm_runtime::node::stats::ProcessStats;
+use swarm_runtime::model::faults::FaultEvent;
+use swarm_runtime::model::metrics::Summary;
+use swarm_runtime::report::stats::ProcessStats;
 
 /// What the status line shows: the run's figures so far.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -188,7 +188,7 @@ mod tests {
 
     #[test]
     fn events_are_fresh_once() {
-        let e = FaultEvent::at(1_000_000_000, Some(2), swarm_runtime::faults::FaultKind::Fallback, "x");
+        let e = FaultEvent::at(1_000_000_000, Some(2), swarm_runtime::model::faults::FaultKind::Fallback, "x");
         let mut f = EventFeed::default();
         assert_eq!(f.fresh(std::slice::from_ref(&e)).len(), 1);
         assert!(f.fresh(&[e]).is_empty());

@@ -12,7 +12,7 @@ use iceoryx2::node::Node;
 use iceoryx2::service::ipc::Service as IpcService;
 use iceoryx2::service::port_factory::PortFactory;
 use swarm_runtime::ipc::{self, TopicSubscriber};
-use swarm_runtime::msg::{Command, Odometry, RecorderProgress, Truth};
+use swarm_runtime::wire::msg::{Command, Odometry, RecorderProgress, Truth};
 
 use crate::monitor::open_sub;
 use swarm_launch::RunRecord;

@@ -2,9 +2,9 @@
 
 use std::path::PathBuf;
 
-use swarm_runtime::schema::DecodeError;
+use swarm_runtime::wire::schema::DecodeError;
 
-use swarm_runtime::node::FileError;
+use swarm_runtime::report::FileError;
 
 /// Writing or reading an MCAP recording failed.
 #[derive(Debug, thiserror::Error)]
@@ -27,7 +27,7 @@ pub enum RecordError {
     #[error("{} has no summary section (the recorder did not finish it; was it killed?)", path.display())]
     NoSummary { path: PathBuf },
     /// A truth sample's wire form that does not decode (its robot count is wrong).
-    #[error("a truth sample's wire form does not decode as {}", swarm_runtime::schema::TRUTH.name)]
+    #[error("a truth sample's wire form does not decode as {}", swarm_runtime::wire::schema::TRUTH.name)]
     BadTruth,
     /// A channel that is no topic of the contract.
     #[error("{}unknown channel {topic}", path.as_ref().map(|p| format!("{}: ", p.display())).unwrap_or_default())]

@@ -13,11 +13,11 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use swarm_runtime::schema::{Flat, Value};
+use swarm_runtime::wire::schema::{Flat, Value};
 
 use crate::ExportError;
 use crate::{for_each_flat, read_file};
-use swarm_runtime::node::FileError;
+use swarm_runtime::report::FileError;
 
 /// CSV file name of a topic.
 pub fn csv_name(topic: &str) -> String {

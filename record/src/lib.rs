@@ -3,7 +3,7 @@
 //! The recorder (`swarm record`, started by `swarm run` like the other children) subscribes to
 //! truth and to every robot's odometry, neighbours and command, and writes each sample's bytes
 //! into the MCAP chunk: encoding `ros1`, schemas `ros1msg` from
-//! [`swarm_runtime::schema`], one channel per service (topic = service name). A message's
+//! [`swarm_runtime::wire::schema`], one channel per service (topic = service name). A message's
 //! `log_time` is the run's wall-clock start (Unix ns) plus the sample time (simulated ns since
 //! the start), so a viewer's timeline reads as the date of the run; its `publish_time` the
 //! publisher's CLOCK_MONOTONIC stamp and its `sequence` the publisher's sequence number. Beside
@@ -43,7 +43,7 @@ pub mod writer;
 use std::time::Duration;
 
 use swarm_runtime::ipc::services;
-use swarm_runtime::schema::{self, MsgDef};
+use swarm_runtime::wire::schema::{self, MsgDef};
 
 pub use error::{ExportError, RecordError};
 pub use process::run_recorder;
@@ -119,6 +119,6 @@ impl Topic {
 /// recorder's statistics (`None` without a recorder or its statistics).
 pub fn loss_in(run_dir: &std::path::Path) -> Option<(u64, u64)> {
     let text = std::fs::read_to_string(run_dir.join("stats").join(format!("{}.json", crate::RECORDER))).ok()?;
-    let stats: swarm_runtime::launch::ProcessStats = serde_json::from_str(&text).ok()?;
+    let stats: swarm_runtime::report::ProcessStats = serde_json::from_str(&text).ok()?;
     stats.recorder().map(|r| (r.recorded.lost, r.recorded.messages))
 }

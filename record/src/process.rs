@@ -17,11 +17,13 @@ use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ServiceName;
 use swarm_runtime::ipc::{self, services, Message, TopicPublisher, TopicSubscriber};
-use swarm_runtime::launch::stats::{NodeStats, RecorderStats};
-use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
-use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, RecorderProgress, RobotTruth, Truth};
-use swarm_runtime::scenario::Scenario;
-use swarm_runtime::schema;
+use swarm_runtime::model::scenario::Scenario;
+use swarm_runtime::protocol;
+use swarm_runtime::protocol::ChildArgs;
+use swarm_runtime::report::stats::{NodeStats, RecorderStats};
+use swarm_runtime::report::ProcessStats;
+use swarm_runtime::wire::msg::{Command, Header, Neighbors, Odometry, RecorderProgress, RobotTruth, Truth};
+use swarm_runtime::wire::schema;
 
 use super::{McapRecorder, RecordError, Topic, FLUSH_EVERY, REALTIME_DRAIN, REALTIME_NICE, RECORD_FILE, WRITE_QUEUE_S};
 
@@ -223,23 +225,23 @@ pub fn run_recorder(args: &ChildArgs) -> anyhow::Result<()> {
     sc.prepare()?;
     let n = sc.robots;
     let ports = Ports::open(&args.domain, n)?;
-    let mode = if args.lockstep { "lockstep" } else { "realtime" };
+    let mode = if args.stepping.is_lockstep() { "lockstep" } else { "realtime" };
     let path = args.run_dir.join(RECORD_FILE);
     let file = File::create(&path).map_err(|err| anyhow!("cannot create {}: {err}", path.display()))?;
     let mut rec = McapRecorder::new(BufWriter::with_capacity(1 << 20, file), &sc, n, mode)?;
     tracing::info!("recording {} robots' topics to {}", n, path.display());
 
-    let t0 = launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    let t0 = protocol::ready_and_wait_start(args, ipc::monotonic_ns)?;
     rec.set_log_anchor(swarm_runtime::ipc::unix_ns_at(t0));
     let written = Arc::new(Written::default());
     let (tx, rx) = mpsc::sync_channel(queue_batches(&sc));
-    let writer = spawn_writer(rec, rx, written.clone(), !args.lockstep)
+    let writer = spawn_writer(rec, rx, written.clone(), !args.stepping.is_lockstep())
         .map_err(|e| anyhow!("cannot start the recorder's writer thread: {e}"))?;
     let started = ipc::monotonic_ns();
     let mut stats = ProcessStats::new("recorder", NodeStats::Recorder(RecorderStats::default()));
-    let timeout = if args.lockstep { ipc::STOP_POLL } else { REALTIME_DRAIN };
+    let timeout = if args.stepping.is_lockstep() { ipc::STOP_POLL } else { REALTIME_DRAIN };
     let mut passes = Passes::default();
-    let mut to = ToWriter::new(tx, args.lockstep);
+    let mut to = ToWriter::new(tx, args.stepping.is_lockstep());
     let received = ports.record_until(stop, timeout, &mut to, &written, &mut stats, &mut passes);
     drop(to); // the writer writes what is queued, then ends
     let rec = match writer.join() {

@@ -4,11 +4,11 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, RobotTruth};
-use swarm_runtime::schema;
+use swarm_runtime::wire::msg::{Command, Header, Neighbors, Odometry, RobotTruth};
+use swarm_runtime::wire::schema;
 
 use super::{RecordError, Topic};
-use swarm_runtime::node::FileError;
+use swarm_runtime::report::FileError;
 
 /// One truth sample as recorded: the stamps and the valid robots.
 #[derive(Debug, Clone, PartialEq)]

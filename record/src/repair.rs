@@ -18,7 +18,7 @@ use mcap::records::Record;
 
 use super::writer::write_options;
 use super::RecordError;
-use swarm_runtime::node::FileError;
+use swarm_runtime::report::FileError;
 
 /// What [`finish_unfinished`] recovered.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -137,7 +137,7 @@ fn err(what: &'static str) -> impl Fn(mcap::McapError) -> RecordError {
 
 /// Replaces `path` by `bytes`: atomically when there is room for both, else in place.
 fn replace(path: &Path, bytes: &[u8]) -> Result<(), RecordError> {
-    match swarm_runtime::launch::write_atomic(path, bytes) {
+    match swarm_runtime::report::write_atomic(path, bytes) {
         Ok(()) => Ok(()),
         Err(e) if e.raw_os_error() == Some(libc::ENOSPC) => {
             let mut f = std::fs::OpenOptions::new()

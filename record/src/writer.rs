@@ -6,10 +6,10 @@ use std::io::{Seek, Write};
 
 use mcap::records::MessageHeader;
 use swarm_runtime::ipc::Message;
-use swarm_runtime::msg::Header;
-use swarm_runtime::node::stats::{RecordedCounts, TopicCounts};
-use swarm_runtime::scenario::Scenario;
-use swarm_runtime::schema;
+use swarm_runtime::model::scenario::Scenario;
+use swarm_runtime::report::stats::{RecordedCounts, TopicCounts};
+use swarm_runtime::wire::msg::Header;
+use swarm_runtime::wire::schema;
 
 use super::{RecordError, Topic};
 
@@ -90,9 +90,9 @@ impl<W: Write + Seek> McapRecorder<W> {
                 .map_err(mcap_err("writing a channel"))?;
             let own = match topic {
                 Topic::Truth => true,
-                Topic::Odometry(i) => !sc.is_external(swarm_runtime::scenario::RobotTopic::Odometry, i),
-                Topic::Neighbors(i) => !sc.is_external(swarm_runtime::scenario::RobotTopic::Neighbors, i),
-                Topic::Command(i) => !sc.is_external(swarm_runtime::scenario::RobotTopic::Command, i),
+                Topic::Odometry(i) => !sc.is_external(swarm_runtime::model::scenario::RobotTopic::Odometry, i),
+                Topic::Neighbors(i) => !sc.is_external(swarm_runtime::model::scenario::RobotTopic::Neighbors, i),
+                Topic::Command(i) => !sc.is_external(swarm_runtime::model::scenario::RobotTopic::Command, i),
             };
             Ok(ChannelState { id, own, dt_ns, ..Default::default() })
         };
@@ -174,7 +174,7 @@ impl<W: Write + Seek> McapRecorder<W> {
     /// Hands an odometry or command sample to the Foxglove view channels (a truth sample goes
     /// through [`Self::write_truth_wire`]).
     fn view(&mut self, topic: Topic, v: &dyn std::any::Any) {
-        use swarm_runtime::msg::{Command, Odometry};
+        use swarm_runtime::wire::msg::{Command, Odometry};
         let Some(scene) = self.scene.as_mut() else { return };
         match topic {
             Topic::Odometry(i) => scene.odometry(i, v.downcast_ref::<Odometry>().expect("odometry")),
@@ -186,7 +186,7 @@ impl<W: Write + Seek> McapRecorder<W> {
     /// Records one sample of `topic` (a truth sample in its compact wire form, the others as
     /// their bytes).
     pub fn write<T: Message>(&mut self, topic: Topic, v: &T) -> Result<(), RecordError> {
-        if let Some(t) = (v as &dyn std::any::Any).downcast_ref::<swarm_runtime::msg::Truth>() {
+        if let Some(t) = (v as &dyn std::any::Any).downcast_ref::<swarm_runtime::wire::msg::Truth>() {
             let mut buf = std::mem::take(&mut self.scratch);
             buf.clear();
             schema::encode_truth(t, &mut buf);

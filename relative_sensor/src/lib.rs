@@ -10,8 +10,8 @@
 pub mod node;
 pub mod task;
 
-use swarm_runtime::faults::SensorFaults;
-use swarm_runtime::msg::{NeighborRel, Neighbors, RobotTruth, FLAG_ACTIVE, NEIGHBOR_CAPACITY};
+use swarm_runtime::model::faults::SensorFaults;
+use swarm_runtime::wire::msg::{NeighborRel, Neighbors, RobotTruth, FLAG_ACTIVE, NEIGHBOR_CAPACITY};
 
 /// Robot i's neighbour sample at time `t_ns` under the sensor faults (dropout, delay, noise):
 /// `false` if nothing is delivered (dropped, or `t_ns` is before the delay); else `out` is filled

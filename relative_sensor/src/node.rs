@@ -6,11 +6,13 @@ use std::sync::atomic::Ordering;
 
 use anyhow::Context;
 use swarm_runtime::ipc;
-use swarm_runtime::latency::{ProcessLatency, WakeJitter};
-use swarm_runtime::launch::stats::{NodeStats, SensorStats};
-use swarm_runtime::launch::{self, ChildArgs, ProcessStats};
-use swarm_runtime::model::Stepping;
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::model::scenario::Scenario;
+use swarm_runtime::protocol;
+use swarm_runtime::protocol::ChildArgs;
+use swarm_runtime::report;
+use swarm_runtime::report::latency::{ProcessLatency, WakeJitter};
+use swarm_runtime::report::stats::{NodeStats, SensorStats};
+use swarm_runtime::report::ProcessStats;
 
 use crate::task::Sensor;
 
@@ -24,20 +26,20 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
     let cfg = args.ipc_config()?;
     let node = ipc::create_node(&cfg, "relative_sensor")?;
     let truth_sub = ipc::truth_subscriber(&node)?;
-    let mut sensor = Sensor::new(&sc, Stepping::from_lockstep(args.lockstep));
+    let mut sensor = Sensor::new(&sc, args.stepping);
     // robots whose neighbours are external are skipped (the outside sensor owns their service)
     let pubs = (0..n)
         .map(|i| sensor.serves(i).then(|| ipc::neighbors_publisher(&node, i)).transpose())
         .collect::<Result<Vec<_>, _>>()?;
 
-    launch::ready_and_wait_start(args, ipc::monotonic_ns)?;
-    let _inbox = (!args.standalone).then(launch::ControlInbox::spawn);
-    let loop_cpu = launch::cpu_times();
+    protocol::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    let _inbox = (!args.standalone).then(protocol::ControlInbox::spawn);
+    let loop_cpu = report::cpu_times();
     let started = ipc::monotonic_ns();
     let mut stats = ProcessStats::new("relative_sensor", NodeStats::Sensor(SensorStats::default()));
     let (mut lat_sum, mut lat_max) = (0u64, 0u64);
     let mut skipped = 0u64;
-    // wake − truth publish time, late after one physics step (swarm_runtime::latency)
+    // wake − truth publish time, late after one physics step (swarm_runtime::report::latency)
     let mut wake = WakeJitter::new(sc.timing.dt_ns());
     while !stop.load(Ordering::SeqCst) {
         // sleep until a truth sample is announced (or check the stop flag every STOP_POLL)
@@ -87,7 +89,7 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
         stats.jitter_max_us = lat_max as f64 * 1e-3;
     }
     stats.faults = *sensor.counters();
-    let loop_cpu_s = launch::cpu_since(loop_cpu);
+    let loop_cpu_s = report::cpu_since(loop_cpu);
     stats.node = NodeStats::Sensor(SensorStats { truth_samples_skipped: skipped, loop_cpu_s });
     stats.deadline_misses = wake.misses;
     ProcessLatency::new("relative_sensor", &wake.hist, wake.misses).write(&args.run_dir)?;

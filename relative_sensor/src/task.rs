@@ -9,10 +9,10 @@
 //! sample under an injected delay), or — in lock-step — a placeholder when the faults drop it or
 //! the delay has nothing old enough yet, so the agent still learns that the tick has passed.
 
-use swarm_runtime::faults::{FaultCounters, SensorFaults};
+use swarm_runtime::model::faults::{FaultCounters, SensorFaults};
+use swarm_runtime::model::scenario::{RobotTopic, Scenario};
 use swarm_runtime::model::Stepping;
-use swarm_runtime::msg::{Header, Neighbors, RobotTruth};
-use swarm_runtime::scenario::{RobotTopic, Scenario};
+use swarm_runtime::wire::msg::{Header, Neighbors, RobotTruth};
 
 use crate::sense_faulty;
 
@@ -109,8 +109,8 @@ impl Sensor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use swarm_runtime::msg::FLAG_ACTIVE;
-    use swarm_runtime::scenario::Source;
+    use swarm_runtime::model::scenario::Source;
+    use swarm_runtime::wire::msg::FLAG_ACTIVE;
 
     fn scenario(f: impl FnOnce(&mut Scenario)) -> Scenario {
         let mut sc = Scenario::load("paper-sim").unwrap();

@@ -3,9 +3,9 @@
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::Vector2;
 use swarm_robot_agent::Controller;
-use swarm_runtime::msg::NeighborRel;
-use swarm_runtime::scenario::{ControllerParams, Scenario};
-use swarm_runtime::tube::Projection;
+use swarm_runtime::model::scenario::{ControllerParams, Scenario};
+use swarm_runtime::model::tube::Projection;
+use swarm_runtime::wire::msg::NeighborRel;
 
 fn paper_sim() -> ControllerParams {
     Scenario::paper_sim().controller

@@ -7,9 +7,9 @@
 //! history → bit-identical outputs).
 
 use nalgebra::{Matrix2, Vector2};
-use swarm_runtime::msg::NeighborRel;
-use swarm_runtime::scenario::{ControllerParams, FeedForward};
-use swarm_runtime::tube::Projection;
+use swarm_runtime::model::scenario::{ControllerParams, FeedForward};
+use swarm_runtime::model::tube::Projection;
+use swarm_runtime::wire::msg::NeighborRel;
 
 use crate::terms::{terms, velocity_command, TermValues};
 

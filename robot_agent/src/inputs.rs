@@ -37,8 +37,8 @@ use std::collections::BTreeMap;
 
 use nalgebra::Vector2;
 use swarm_runtime::model::counters::StreamCounters;
-use swarm_runtime::msg::Message;
-use swarm_runtime::msg::{Neighbors, Odometry, NEIGHBOR_CAPACITY};
+use swarm_runtime::wire::msg::Message;
+use swarm_runtime::wire::msg::{Neighbors, Odometry, NEIGHBOR_CAPACITY};
 
 use crate::controller::ControlOutput;
 use crate::terms::TermValues;
@@ -423,7 +423,7 @@ pub fn hold() -> ControlOutput {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use swarm_runtime::msg::{Header, NeighborRel};
+    use swarm_runtime::wire::msg::{Header, NeighborRel};
 
     fn nb(robot: u32, t: u64, count: u32) -> Neighbors {
         let mut n = Neighbors {

@@ -29,8 +29,8 @@ pub use potential::{dv_a_ij, dv_m_ij, dv_t_i, v_a_ij, v_m_ij, v_t_i, Barrier};
 pub use smooth::{ddelta, delta, ds, dsigma, s, sat, sigma};
 pub use terms::{d_t_floor, dist_floor, terms, velocity_command, TermValues, DIST_FLOOR_REL, D_T_FLOOR_REL};
 
-use swarm_runtime::msg::NeighborRel;
-use swarm_runtime::tube::CurveTube;
+use swarm_runtime::model::tube::CurveTube;
+use swarm_runtime::wire::msg::NeighborRel;
 use swarm_runtime::Vector2;
 
 /// One control tick of robot i, as both the `robot_agent` process and the reference simulation

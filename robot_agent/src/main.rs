@@ -7,11 +7,12 @@
 use std::io::Write;
 use std::process::ExitCode;
 
-use swarm_runtime::launch::{self, ChildArgs, RobotArg};
+use swarm_runtime::protocol;
+use swarm_runtime::protocol::{ChildArgs, RobotArg};
 
 fn main() -> ExitCode {
     let argv: Vec<String> = std::env::args().skip(1).collect();
-    if launch::wants_help(&argv) {
+    if protocol::wants_help(&argv) {
         println!("{}", ChildArgs::usage("robot_agent", RobotArg::Required));
         return ExitCode::SUCCESS;
     }

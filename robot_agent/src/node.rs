@@ -7,14 +7,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{ensure, Context};
-use swarm_runtime::faults::FaultKind;
 use swarm_runtime::ipc::{self, IpcError, LatePolicy, Message, Pacer, PubSubFactory, TopicPublisher, TopicSubscriber};
-use swarm_runtime::latency::{ProcessLatency, WakeJitter};
-use swarm_runtime::launch::stats::{AgentStats, NodeStats};
-use swarm_runtime::launch::{self, ChildArgs, InputPids, ProcessStats};
-use swarm_runtime::model::Stepping;
-use swarm_runtime::msg::{Command, Neighbors, Odometry, FLAG_NO_COMMAND};
-use swarm_runtime::scenario::{RobotTopic, Scenario};
+use swarm_runtime::model::faults::FaultKind;
+use swarm_runtime::model::scenario::{RobotTopic, Scenario};
+use swarm_runtime::protocol;
+use swarm_runtime::protocol::{ChildArgs, InputPids};
+use swarm_runtime::report;
+use swarm_runtime::report::latency::{ProcessLatency, WakeJitter};
+use swarm_runtime::report::stats::{AgentStats, NodeStats};
+use swarm_runtime::report::ProcessStats;
+use swarm_runtime::wire::msg::{Command, Neighbors, Odometry, FLAG_NO_COMMAND};
 
 use crate::task::{Agent, WaitAction, Wake};
 
@@ -38,25 +40,25 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
         nbr: ipc::neighbors_subscriber(&node, i)?,
         cmd: ipc::command_publisher(&node, i)?,
     };
-    let (t0, publishers) = launch::ready_and_wait_agent_start(args, ipc::monotonic_ns)?;
+    let (t0, publishers) = protocol::ready_and_wait_agent_start(args, ipc::monotonic_ns)?;
     // launched: each input stream only from the process the launcher registered for it
     let ports = match publishers {
         Some(p) => ports.guarded(p, ipc::open_odometry(&node, i)?, ipc::open_neighbors(&node, i)?),
         None => ports,
     };
-    let _inbox = (!args.standalone).then(launch::ControlInbox::spawn);
-    let loop_cpu = launch::cpu_times();
+    let _inbox = (!args.standalone).then(protocol::ControlInbox::spawn);
+    let loop_cpu = report::cpu_times();
     let started = ipc::monotonic_ns();
     let period_ns = sc.timing.control_period_ns();
-    let mut agent = Agent::new(&prep, i, Stepping::from_lockstep(args.lockstep));
+    let mut agent = Agent::new(&prep, i, args.stepping);
     let mut m = Meter::new(&name, period_ns, !args.standalone);
-    if args.lockstep {
+    if args.stepping.is_lockstep() {
         lockstep(&ports, &mut agent, &mut m, stop)?;
     } else {
         realtime(&ports, &mut agent, &mut m, t0, period_ns)?;
     }
     let wall = (ipc::monotonic_ns() - started) as f64 * 1e-9;
-    m.finish(&agent, &args.run_dir, launch::cpu_since(loop_cpu))?;
+    m.finish(&agent, &args.run_dir, report::cpu_since(loop_cpu))?;
     m.stats.finish(wall);
     m.stats.write(&args.stats_path(&name)).context("cannot write statistics")?;
     Ok(())
@@ -110,7 +112,7 @@ impl Meter {
         let live = [FaultKind::StreamLost, FaultKind::StreamSilent, FaultKind::InputRejected];
         for e in new.iter().filter(|e| self.live && live.contains(&e.event)) {
             // stdout is the launcher's channel; a launcher gone does not matter here
-            let _ = launch::announce_event(&e.to_string());
+            let _ = protocol::announce_event(&e.to_string());
         }
     }
 

@@ -10,7 +10,7 @@
 //! the floors that keep the control terms finite are applied by the caller (`terms`).
 //! Require ε_m, ε_t > 0 (else the denominator vanishes on a whole interval), r_s < r_a, r_c < r_d.
 
-use swarm_runtime::scenario::ControllerParams;
+use swarm_runtime::model::scenario::ControllerParams;
 
 use crate::smooth::{ddelta, delta, ds, dsigma, s, sigma};
 

@@ -16,19 +16,19 @@
 //! publisher's. No iceoryx2, no clock, no files.
 //!
 //! The scenario's `[link]` loss is decided here, where a sample is received
-//! ([`swarm_runtime::link`]): a lost sample is counted and never offered to the guard; it only
+//! ([`swarm_runtime::model::link`]): a lost sample is counted and never offered to the guard; it only
 //! says that its stream passed its tick (a lost neighbour set as a placeholder, a lost odometry
 //! sample leaves the tick stale). A bridge in realtime does not deliver it at all; the decision
 //! is the same.
 
 use std::time::Duration;
-use swarm_runtime::faults::{FaultCounters, FaultEvent, FaultKind, Windows};
-use swarm_runtime::link::Link;
-use swarm_runtime::msg::{
+use swarm_runtime::model::faults::{FaultCounters, FaultEvent, FaultKind, Windows};
+use swarm_runtime::model::link::Link;
+use swarm_runtime::model::scenario::{Prepared, RobotTopic};
+use swarm_runtime::model::tube::CurveTube;
+use swarm_runtime::wire::msg::{
     Command, Header, Neighbors, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE, FLAG_FALLBACK_HOLD, FLAG_NO_COMMAND,
 };
-use swarm_runtime::scenario::{Prepared, RobotTopic};
-use swarm_runtime::tube::CurveTube;
 
 use crate::inputs::{self, Decision, StreamGuard, StreamState};
 use crate::{control_tick, ControlOutput, Controller};

@@ -27,9 +27,9 @@
 //! exceeds ~1e308), and v_c is finite with ‖v_c‖ ≤ v_m.
 
 use nalgebra::Vector2;
-use swarm_runtime::msg::NeighborRel;
-use swarm_runtime::scenario::ControllerParams;
-use swarm_runtime::tube::Projection;
+use swarm_runtime::model::scenario::ControllerParams;
+use swarm_runtime::model::tube::Projection;
+use swarm_runtime::wire::msg::NeighborRel;
 
 use crate::potential::{dv_a_ij, Barrier};
 use crate::smooth::{norm, sat, unit};
@@ -154,7 +154,7 @@ mod tests {
     use super::*;
     use crate::potential::{dv_t_i, v_a_ij, v_m_ij, v_t_i};
     use crate::test_support::{paper_sim, rel, robotarium, rotated_frame, sources_sanity, straight_frame};
-    use swarm_runtime::scenario::{ControllerKind, Terms};
+    use swarm_runtime::model::scenario::{ControllerKind, Terms};
 
     fn v2(x: f64, y: f64) -> Vector2<f64> {
         Vector2::new(x, y)

@@ -1,20 +1,23 @@
 //! Parameter sets and hand-built tube frames shared by the unit tests.
 
 use nalgebra::Vector2;
-use swarm_runtime::msg::NeighborRel;
-use swarm_runtime::scenario::{ControllerParams, Scenario};
-use swarm_runtime::tube::Projection;
+use swarm_runtime::model::scenario::{ControllerParams, Scenario};
+use swarm_runtime::model::tube::Projection;
+use swarm_runtime::wire::msg::NeighborRel;
 
 /// The paper's simulation parameters (docs/MODEL.md §4) from the built-in scenario, robust controller,
 /// k_v = 2, with the feed-forward on (the tests exercise it).
 pub fn paper_sim() -> ControllerParams {
-    ControllerParams { feedforward: swarm_runtime::scenario::FeedForward::Backward, ..Scenario::paper_sim().controller }
+    ControllerParams {
+        feedforward: swarm_runtime::model::scenario::FeedForward::Backward,
+        ..Scenario::paper_sim().controller
+    }
 }
 
 /// The paper's Robotarium parameters (docs/MODEL.md §4) from the built-in scenario, feed-forward on.
 pub fn robotarium() -> ControllerParams {
     ControllerParams {
-        feedforward: swarm_runtime::scenario::FeedForward::Backward,
+        feedforward: swarm_runtime::model::scenario::FeedForward::Backward,
         ..Scenario::robotarium().controller
     }
 }

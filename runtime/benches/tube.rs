@@ -5,7 +5,7 @@
 //! Run: `cargo bench -p swarm-runtime --bench tube`.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use swarm_runtime::tube::{CurveTube, HalfWidth};
+use swarm_runtime::model::tube::{CurveTube, HalfWidth};
 use swarm_runtime::Vector2;
 
 fn paper_sim() -> CurveTube {

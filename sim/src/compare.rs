@@ -5,7 +5,7 @@
 
 use std::fmt;
 
-use swarm_runtime::msg::{Command, Header, Neighbors, Odometry};
+use swarm_runtime::wire::msg::{Command, Header, Neighbors, Odometry};
 
 use super::Log;
 use swarm_record::Recording;
@@ -160,7 +160,7 @@ mod tests {
     use super::*;
     use crate::Sim;
     use swarm_record::TruthSample;
-    use swarm_runtime::scenario::Scenario;
+    use swarm_runtime::model::scenario::Scenario;
 
     /// A recording holding exactly what the simulation passed.
     fn as_recording(log: &Log) -> Recording {

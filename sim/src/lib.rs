@@ -11,11 +11,11 @@ use std::io::Write;
 
 use swarm_relative_sensor::task::Sensor;
 use swarm_robot_agent::task::Agent;
-use swarm_runtime::faults::{sort_events, FaultCounters, FaultEvent};
-use swarm_runtime::metrics::{Metrics, Summary};
+use swarm_runtime::model::faults::{sort_events, FaultCounters, FaultEvent};
+use swarm_runtime::model::metrics::{Metrics, Summary};
+use swarm_runtime::model::scenario::Prepared;
 use swarm_runtime::model::Stepping;
-use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, Truth, SOURCE_SWARM};
-use swarm_runtime::scenario::Prepared;
+use swarm_runtime::wire::msg::{Command, Header, Neighbors, Odometry, Truth, SOURCE_SWARM};
 use swarm_world::task::{Plant, Runner, Schedule, StepSamples, Take};
 use swarm_world::World;
 

@@ -11,8 +11,8 @@ mod outside;
 use support::assert_clean;
 use swarm_hil::{Hil, HilOutcome};
 use swarm_runtime::ipc::RobotTopic;
-use swarm_runtime::msg::{Command as Cmd, Header, Truth, FLAG_FALLBACK_BRAKE};
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::model::scenario::Scenario;
+use swarm_runtime::wire::msg::{Command as Cmd, Header, Truth, FLAG_FALLBACK_BRAKE};
 
 /// The table: `row => function`. Each row becomes a `#[test]` named after it.
 macro_rules! table {
@@ -216,7 +216,7 @@ mod config {
     use std::time::{Duration, Instant};
 
     use super::support;
-    use swarm_runtime::scenario::Scenario;
+    use swarm_runtime::model::scenario::Scenario;
 
     /// `swarm run --mode lockstep` of `args` (a domain and run directory of its own), at most
     /// 60 s: it must fail at once with a message containing every one of `want`, no panic,

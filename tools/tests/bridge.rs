@@ -12,7 +12,7 @@ use support::*;
 use swarm_bridge::hello::Hello;
 use swarm_bridge::zenoh::{self, Wait};
 use swarm_runtime::ipc;
-use swarm_runtime::msg::Command as Cmd;
+use swarm_runtime::wire::msg::Command as Cmd;
 
 fn failed_with(o: &Output, want: &[&str]) {
     let e = stderr(o);
@@ -133,7 +133,8 @@ fn samples_cross_unchanged_with_their_wakeups() {
             }
         }
     }
-    let bytes = |v: &[Cmd]| v.iter().flat_map(|c| swarm_runtime::schema::as_bytes(c).to_vec()).collect::<Vec<u8>>();
+    let bytes =
+        |v: &[Cmd]| v.iter().flat_map(|c| swarm_runtime::wire::schema::as_bytes(c).to_vec()).collect::<Vec<u8>>();
     assert_eq!(bytes(&got), bytes(&sent), "bytes changed on the way");
     drop((sub, publ));
     let (o1, o2) = (stop_bridge(out), stop_bridge(inn));
@@ -239,7 +240,7 @@ fn a_monitor_in_the_agents_domain_does_not_block_swarm_agents_and_gets_the_run_i
     assert_eq!(r.da, da);
     let agents_err = stderr(&r.agents);
     assert!(agents_err.contains("monitor (pid"), "the files under the monitor are left with a warning:\n{agents_err}");
-    assert_eq!((info.robots, info.mode, info.dt_ns), (4, swarm_runtime::msg::RUN_MODE_LOCKSTEP, 1_000_000));
+    assert_eq!((info.robots, info.mode, info.dt_ns), (4, swarm_runtime::wire::msg::RUN_MODE_LOCKSTEP, 1_000_000));
     assert_eq!(info.total_steps, 2000, "{info:?}"); // 2 s of 1 ms steps
                                                     // one machine: the start converted to this host's clock is the world host's, within the
                                                     // offset estimate's uncertainty (far below a millisecond on loopback)
@@ -280,7 +281,7 @@ fn a_python_zenoh_client_decodes_the_bridged_truth() {
     let mut client = Some(client);
     while client.as_mut().unwrap().try_wait().unwrap().is_none() {
         assert!(t.elapsed() < Duration::from_secs(120), "the Python client got nothing");
-        let mut truth = swarm_runtime::msg::Truth { count: 3, ..Default::default() };
+        let mut truth = swarm_runtime::wire::msg::Truth { count: 3, ..Default::default() };
         truth.header.sample_time_ns = k * 1_000_000;
         for i in 0..3 {
             truth.robots[i].p = [i as f64 + 0.25, -(k as f64)];

@@ -7,7 +7,7 @@ mod support;
 use std::process::Command;
 
 use support::{fresh_dir, repo, require_tool};
-use swarm_runtime::contract;
+use swarm_runtime::wire::contract;
 
 #[test]
 fn committed_files_are_the_generators_output() {
@@ -109,7 +109,7 @@ fn python_ctypes_sees_the_rust_layout() {
 #[test]
 fn the_layout_lines_come_from_the_rust_types() {
     use core::mem::{offset_of, size_of};
-    use swarm_runtime::msg::*;
+    use swarm_runtime::wire::msg::*;
     let l = contract::expected_layout_lines();
     assert!(l.contains(&format!("Truth {} 8", size_of::<Truth>())));
     assert!(l.contains(&format!("Neighbors.rel {} {}", offset_of!(Neighbors, rel), 32 * NEIGHBOR_CAPACITY)));

@@ -95,7 +95,7 @@ fn hz_bw_and_echo_field_read_a_running_swarm() {
     // rates depend on the machine's load: only their form is checked
     assert_eq!(hz.matches("average rate: ").count(), 2, "{hz}");
     assert!(hz.contains("min: ") && hz.contains("std dev: "), "{hz}");
-    let size = std::mem::size_of::<swarm_runtime::msg::Truth>();
+    let size = std::mem::size_of::<swarm_runtime::wire::msg::Truth>();
     assert!(bw.contains("B/s from ") && bw.contains(&format!("message size: {size} B")), "{bw}");
     let seqs: Vec<u64> = seq.lines().map(|l| l.parse().unwrap()).collect();
     assert_eq!(seqs.len(), 3, "{seq}");

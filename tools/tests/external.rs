@@ -10,14 +10,15 @@ use std::time::Duration;
 
 use support::{assert_clean, NO_STOP};
 use swarm_hil::Hil;
-use swarm_launch::{Mode, RunOptions};
+use swarm_launch::RunOptions;
 use swarm_runtime::ipc::RobotTopic;
-use swarm_runtime::msg::{
+use swarm_runtime::model::scenario::{Scenario, Source, StartSpec};
+use swarm_runtime::model::Stepping;
+use swarm_runtime::wire::msg::{
     Command as Cmd, Header, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE, FLAG_FALLBACK_HOLD, NEIGHBOR_CAPACITY,
 };
-use swarm_runtime::scenario::{Scenario, Source, StartSpec};
 
-fn opts(mode: Mode, tag: &str) -> RunOptions {
+fn opts(mode: Stepping, tag: &str) -> RunOptions {
     RunOptions { external_timeout: Duration::from_secs(60), record: false, ..support::opts(mode, tag) }
 }
 
@@ -34,7 +35,7 @@ fn python_sensor_drives_robot_0s_neighbours_in_lockstep_as_the_simulation_would(
     let (reference, _) = swarm_sim::run(&sc.prepare().unwrap(), None, false).unwrap();
     sc.set_source(RobotTopic::Neighbors, 0, Source::External);
     let prep = sc.prepare().unwrap();
-    let mut o = opts(Mode::Lockstep, "py-ls");
+    let mut o = opts(Stepping::Lockstep, "py-ls");
     o.record = true; // the recorder takes the Python sensor's samples like any other
                      // the sensor may come first: it waits for the world
     let mut sensor = python_sensor(&o.domain, 0);
@@ -75,7 +76,7 @@ fn python_sensor_in_realtime_delivers_every_tick_without_rejections() {
     sc.duration_s = 3.0;
     sc.set_source(RobotTopic::Neighbors, 0, Source::External);
     let prep = sc.prepare().unwrap();
-    let o = opts(Mode::Realtime, "py-rt");
+    let o = opts(Stepping::Realtime, "py-rt");
     let mut sensor = python_sensor(&o.domain, 0);
     let out = swarm_launch::run(&prep, &o, &NO_STOP);
     let st = sensor.wait().unwrap();
@@ -94,7 +95,7 @@ fn a_missing_external_publisher_fails_the_start_naming_the_service() {
     let mut sc = Scenario::paper_sim();
     sc.set_source(RobotTopic::Neighbors, 2, Source::External);
     let prep = sc.prepare().unwrap();
-    let mut o = opts(Mode::Lockstep, "missing");
+    let mut o = opts(Stepping::Lockstep, "missing");
     o.external_timeout = Duration::from_secs(1);
     let err = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_err().to_string();
     assert!(err.contains("no publisher appeared on swarm/robot/2/neighbors"), "{err}");

@@ -12,14 +12,15 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use support::{assert_clean, events, json, kill, simulated_so_far, wait_for};
-use swarm_launch::{Mode, RunOptions, RunRecord};
+use swarm_launch::{RunOptions, RunRecord};
 use swarm_record::{Recording, RECORD_FILE};
-use swarm_runtime::faults::{FaultCounters, FaultEvent, FaultKind};
 use swarm_runtime::ipc;
-use swarm_runtime::metrics::Summary;
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::model::faults::{FaultCounters, FaultEvent, FaultKind};
+use swarm_runtime::model::metrics::Summary;
+use swarm_runtime::model::scenario::Scenario;
+use swarm_runtime::model::Stepping;
 
-fn opts(mode: Mode, tag: &str) -> RunOptions {
+fn opts(mode: Stepping, tag: &str) -> RunOptions {
     support::quiet_opts(mode, tag)
 }
 
@@ -56,7 +57,7 @@ fn a_killed_agent_in_lockstep_gets_the_fallback_and_the_run_goes_on() {
     let mut sc = Scenario::robotarium();
     sc.duration_s = 120.0;
     let prep = sc.prepare().unwrap();
-    let o = opts(Mode::Lockstep, "agent-ls");
+    let o = opts(Stepping::Lockstep, "agent-ls");
     let dir = o.out.clone();
     let out = std::thread::scope(|s| {
         let h = s.spawn(|| swarm_launch::run(&prep, &o, &AtomicBool::new(false)));
@@ -103,7 +104,7 @@ fn a_frozen_agent_in_lockstep_is_given_up_after_the_wall_time_cap_and_taken_back
     // that only the frozen one is given up; it costs the test once
     sc.watchdog.lockstep_wait_s = 3.0;
     let prep = sc.prepare().unwrap();
-    let o = opts(Mode::Lockstep, "agent-stop");
+    let o = opts(Stepping::Lockstep, "agent-stop");
     let dir = o.out.clone();
     let out = std::thread::scope(|s| {
         let h = s.spawn(|| swarm_launch::run(&prep, &o, &AtomicBool::new(false)));
@@ -141,7 +142,7 @@ fn a_killed_agent_in_realtime_is_restarted_and_resumes_control() {
     sc.noise.enabled = false;
     sc.duration_s = 6.0;
     let prep = sc.prepare().unwrap();
-    let mut o = opts(Mode::Realtime, "agent-rt");
+    let mut o = opts(Stepping::Realtime, "agent-rt");
     o.restarts = 2;
     let dir = o.out.clone();
     let out = std::thread::scope(|s| {
@@ -173,7 +174,7 @@ fn a_killed_world_stops_the_run_and_keeps_the_results_so_far() {
     let mut sc = Scenario::paper_sim();
     sc.duration_s = 60.0;
     let prep = sc.prepare().unwrap();
-    let o = opts(Mode::Realtime, "world-kill");
+    let o = opts(Stepping::Realtime, "world-kill");
     let dir = o.out.clone();
     let err = std::thread::scope(|s| {
         let h = s.spawn(|| swarm_launch::run(&prep, &o, &AtomicBool::new(false)));
@@ -204,7 +205,7 @@ fn a_killed_sensor_in_lockstep_stops_the_run_and_the_world_writes_its_summary() 
     let mut sc = Scenario::robotarium();
     sc.duration_s = 200.0;
     let prep = sc.prepare().unwrap();
-    let o = opts(Mode::Lockstep, "sensor-kill");
+    let o = opts(Stepping::Lockstep, "sensor-kill");
     let dir = o.out.clone();
     let err = std::thread::scope(|s| {
         let h = s.spawn(|| swarm_launch::run(&prep, &o, &AtomicBool::new(false)));
@@ -317,7 +318,7 @@ fn after_sigkill_of_the_launcher_the_children_go_and_the_next_run_starts_cleanly
             assert_eq!(r.alive, 0);
         }
         // the next run in the same domain starts and is exact
-        let mut o = opts(Mode::Lockstep, &format!("{tag}-next"));
+        let mut o = opts(Stepping::Lockstep, &format!("{tag}-next"));
         o.domain = domain.clone();
         let out = swarm_launch::run(&prep, &o, &AtomicBool::new(false)).unwrap_or_else(|e| panic!("{tag}: {e}"));
         assert_eq!(out.summary.trajectory_digest, reference.trajectory_digest);
@@ -355,7 +356,7 @@ fn injected_faults_are_bit_identical_in_lockstep_and_sim_and_counted() {
         assert!(names.contains(&want), "{want:?} missing from {names:?}");
     }
 
-    let o = opts(Mode::Lockstep, "faults-ls");
+    let o = opts(Stepping::Lockstep, "faults-ls");
     let out = swarm_launch::run(&prep, &o, &AtomicBool::new(false)).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(out.summary.trajectory_digest, reference.trajectory_digest, "lockstep with faults differs from sim");
     assert_eq!(out.summary.dt_all_integral, reference.dt_all_integral);
@@ -370,7 +371,7 @@ fn injected_faults_show_in_a_realtime_run() {
     let mut sc = faulty_scenario();
     sc.duration_s = 4.0;
     let prep = sc.prepare().unwrap();
-    let o = opts(Mode::Realtime, "faults-rt");
+    let o = opts(Stepping::Realtime, "faults-rt");
     let out = swarm_launch::run(&prep, &o, &AtomicBool::new(false)).unwrap_or_else(|e| panic!("{e}"));
     let f = faults(&o.out);
     assert_eq!(out.faults, f);
@@ -407,7 +408,7 @@ fn a_second_publisher_is_refused_and_the_run_is_unaffected() {
     sc.duration_s = 600.0;
     let prep = sc.prepare().unwrap();
     let n = sc.robots;
-    let o = opts(Mode::Lockstep, "intruder");
+    let o = opts(Stepping::Lockstep, "intruder");
     let dir = o.out.clone();
     let stop = AtomicBool::new(false);
     let out = std::thread::scope(|s| {

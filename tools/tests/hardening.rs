@@ -8,9 +8,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use support::set_toml_line as set;
-use swarm_runtime::faults::Window;
 use swarm_runtime::ipc;
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::model::faults::Window;
+use swarm_runtime::model::scenario::Scenario;
 
 fn tmp_dir() -> PathBuf {
     support::temp_dir("hardening")
@@ -245,7 +245,7 @@ fn a_scenario_with_faults_validates_shows_and_round_trips() {
     let swarm = env!("CARGO_BIN_EXE_swarm");
     let f = struct_file("faults-ok", |s| {
         s.watchdog.command_timeout_periods = 3;
-        s.watchdog.fallback = swarm_runtime::faults::Fallback::Coast;
+        s.watchdog.fallback = swarm_runtime::model::faults::Fallback::Coast;
         s.faults.sensor_dropout = 0.1;
         s.faults.sensor_delay_s = 0.04;
         s.faults.agent_stall = vec![Window { robot: 1, start_s: 0.5, duration_s: 0.2 }];

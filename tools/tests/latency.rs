@@ -8,9 +8,9 @@ use std::path::Path;
 use std::process::Command;
 
 use support::{assert_clean, opts, NO_STOP};
-use swarm_launch::Mode;
-use swarm_runtime::latency::{Figures, Histogram, LatencyReport, APPLIED_HEADER, REPORT_KEYS};
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::model::scenario::Scenario;
+use swarm_runtime::model::Stepping;
+use swarm_runtime::report::latency::{Figures, Histogram, LatencyReport, APPLIED_HEADER, REPORT_KEYS};
 
 fn ordered(name: &str, f: &Figures) {
     assert!(
@@ -192,7 +192,7 @@ fn realtime_latency_figures_are_present_and_consistent() {
     sc.noise.enabled = false;
     sc.duration_s = 2.0;
     let prep = sc.prepare().unwrap();
-    let o = opts(Mode::Realtime, "lat-rt");
+    let o = opts(Stepping::Realtime, "lat-rt");
     let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
     let (r, rows) = check_run(&out.run_dir, sc.robots);
     // realtime: the world paced every step boundary (t0 … t_2000); every agent's commands reached it
@@ -230,7 +230,7 @@ fn lockstep_counts_every_command_of_every_tick() {
     let mut sc = Scenario::paper_sim();
     sc.duration_s = 1.0;
     let prep = sc.prepare().unwrap();
-    let o = opts(Mode::Lockstep, "lat-ls");
+    let o = opts(Stepping::Lockstep, "lat-ls");
     let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
     let (r, rows) = check_run(&out.run_dir, sc.robots);
     // 1 s at 20 ms: ticks at 0, 20, …, 980 ms, every robot active, one command each

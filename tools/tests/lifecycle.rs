@@ -13,13 +13,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use support::{assert_clean, child_pid, events, json, kill, simulated_so_far, wait_for};
-use swarm_launch::{Mode, RunOptions, RunRecord};
-use swarm_runtime::faults::FaultEvent;
+use swarm_launch::{RunOptions, RunRecord};
 use swarm_runtime::ipc;
-use swarm_runtime::msg::{Command as Cmd, Header};
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::model::faults::FaultEvent;
+use swarm_runtime::model::scenario::Scenario;
+use swarm_runtime::model::Stepping;
+use swarm_runtime::wire::msg::{Command as Cmd, Header};
 
-fn opts(mode: Mode, tag: &str) -> RunOptions {
+fn opts(mode: Stepping, tag: &str) -> RunOptions {
     support::quiet_opts(mode, tag)
 }
 
@@ -44,7 +45,7 @@ fn stranger_after_kill(tag: &str, restarts: u32) -> (swarm_launch::RunOutcome, R
     sc.duration_s = 600.0;
     let prep = sc.prepare().unwrap();
     // a restart is tried in realtime (a lock-step world may give a restarted agent up first)
-    let mode = if restarts > 0 { Mode::Realtime } else { Mode::Lockstep };
+    let mode = if restarts > 0 { Stepping::Realtime } else { Stepping::Lockstep };
     let o = RunOptions { restarts, ..opts(mode, tag) };
     let dir = o.out.clone();
     let stop = AtomicBool::new(false);
@@ -177,7 +178,7 @@ fn a_killed_launchers_run_is_marked_abandoned_by_the_next_run() {
     // files alive past its cleanup, a matter of its own)
     let mut sc = Scenario::paper_sim();
     sc.duration_s = 0.2;
-    let next = RunOptions { domain: domain.clone(), ..opts(Mode::Lockstep, "abandoned-next") };
+    let next = RunOptions { domain: domain.clone(), ..opts(Stepping::Lockstep, "abandoned-next") };
     swarm_launch::run(&sc.prepare().unwrap(), &next, &AtomicBool::new(false)).unwrap();
     let rec = RunRecord::read(&dir).unwrap();
     assert_eq!(rec.status, "abandoned");
@@ -281,7 +282,7 @@ fn a_killed_agents_last_answer_is_no_resumption() {
     sc.duration_s = 600.0;
     sc.watchdog.lockstep_wait_s = 600.0;
     let prep = sc.prepare().unwrap();
-    let o = opts(Mode::Lockstep, "last-answer");
+    let o = opts(Stepping::Lockstep, "last-answer");
     let dir = o.out.clone();
     let stop = AtomicBool::new(false);
     let victim = std::thread::scope(|s| {
@@ -353,7 +354,7 @@ fn a_killed_agents_last_answer_is_no_resumption() {
 /// started a moment before the run made it refuse on a fresh clone).
 #[test]
 fn a_monitor_already_in_the_domain_does_not_block_a_run() {
-    let o = support::quiet_opts(swarm_launch::Mode::Lockstep, "monitor-first");
+    let o = support::quiet_opts(Stepping::Lockstep, "monitor-first");
     let monitor = ipc::create_node(&ipc::domain_config(&o.domain).unwrap(), "monitor").unwrap();
     let mut sc = Scenario::paper_sim();
     sc.duration_s = 0.2;

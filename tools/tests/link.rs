@@ -10,10 +10,10 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::service::port_factory::PortFactory;
 use support::*;
-use swarm_runtime::faults::FaultCounters;
 use swarm_runtime::ipc::{self, RobotTopic};
-use swarm_runtime::link::{LinkEntry, LinkSpec};
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::model::faults::FaultCounters;
+use swarm_runtime::model::link::{LinkEntry, LinkSpec};
+use swarm_runtime::model::scenario::Scenario;
 
 /// Loss 0.1 on robots 0 and 1's neighbours, commands and odometry (the streams that cross the
 /// bridge when their agents run on the other host).
@@ -208,7 +208,7 @@ fn a_realtime_bridge_does_not_deliver_the_lost_samples() {
     let (n, period) = (30u64, 20_000_000u64);
     let mut got = Vec::new();
     for k in 0..n {
-        let mut c = swarm_runtime::msg::Command { a_c: [k as f64, 0.0], ..Default::default() };
+        let mut c = swarm_runtime::wire::msg::Command { a_c: [k as f64, 0.0], ..Default::default() };
         (c.header.sample_time_ns, c.header.seq) = (k * period, k);
         publ.publish_raw(c).unwrap();
         // one at a time: each sample's wake-up comes, with its data or without (lost)
@@ -220,7 +220,7 @@ fn a_realtime_bridge_does_not_deliver_the_lost_samples() {
     }
     let want: Vec<u64> = (0..n)
         .map(|k| k * period)
-        .filter(|&t| !swarm_runtime::link::is_lost(11, RobotTopic::Command, 0, t, 0.4))
+        .filter(|&t| !swarm_runtime::model::link::is_lost(11, RobotTopic::Command, 0, t, 0.4))
         .collect();
     assert!(want.len() < n as usize && !want.is_empty());
     assert_eq!(got, want, "delivered exactly the samples the loss function keeps");

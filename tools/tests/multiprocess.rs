@@ -5,9 +5,9 @@ mod support;
 use std::time::Duration;
 
 use support::{assert_clean, opts, NO_STOP};
-use swarm_launch::Mode;
 use swarm_runtime::ipc;
-use swarm_runtime::scenario::{ControllerKind, Scenario};
+use swarm_runtime::model::scenario::{ControllerKind, Scenario};
+use swarm_runtime::model::Stepping;
 
 #[test]
 fn lockstep_is_bit_identical_to_the_reference_simulation() {
@@ -20,7 +20,7 @@ fn lockstep_is_bit_identical_to_the_reference_simulation() {
             let prep = sc.prepare().unwrap();
             let (reference, _) = swarm_sim::run(&prep, None, false).unwrap();
             let tag = format!("ls-{}-{seed}", kind.as_str());
-            let o = opts(Mode::Lockstep, &tag);
+            let o = opts(Stepping::Lockstep, &tag);
             let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{tag}: {e}"));
             assert_eq!(out.summary.mode, "lockstep");
             assert_eq!(out.summary.trajectory_digest, reference.trajectory_digest, "{tag}: lockstep differs from sim");
@@ -36,7 +36,7 @@ fn realtime_without_noise_moves_down_the_tube_safely() {
     sc.noise.enabled = false;
     sc.duration_s = 4.0;
     let prep = sc.prepare().unwrap();
-    let o = opts(Mode::Realtime, "rt");
+    let o = opts(Stepping::Realtime, "rt");
     let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
     let s = &out.summary;
     assert_eq!(s.mode, "realtime");
@@ -81,8 +81,8 @@ fn two_domains_run_side_by_side_and_a_busy_domain_is_refused() {
     sc.duration_s = 2.0;
     let prep = sc.prepare().unwrap();
     let (reference, _) = swarm_sim::run(&prep, None, false).unwrap();
-    let a = opts(Mode::Lockstep, "dom-a");
-    let b = opts(Mode::Lockstep, "dom-b");
+    let a = opts(Stepping::Lockstep, "dom-a");
+    let b = opts(Stepping::Lockstep, "dom-b");
     let (ra, rb) = std::thread::scope(|s| {
         let ha = s.spawn(|| swarm_launch::run(&prep, &a, &NO_STOP));
         let hb = s.spawn(|| swarm_launch::run(&prep, &b, &NO_STOP));
@@ -97,7 +97,7 @@ fn two_domains_run_side_by_side_and_a_busy_domain_is_refused() {
     let mut long = Scenario::paper_sim();
     long.duration_s = 6.0;
     let long = long.prepare().unwrap();
-    let busy = opts(Mode::Realtime, "busy");
+    let busy = opts(Stepping::Realtime, "busy");
     let cfg = ipc::domain_config(&busy.domain).unwrap();
     std::thread::scope(|s| {
         let h = s.spawn(|| swarm_launch::run(&long, &busy, &NO_STOP));
@@ -130,7 +130,7 @@ fn a_child_that_cannot_start_fails_the_run_and_leaves_nothing() {
     std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
 
     let prep = Scenario::paper_sim().prepare().unwrap();
-    let mut o = opts(Mode::Realtime, "nostart");
+    let mut o = opts(Stepping::Realtime, "nostart");
     o.bin_dir = dir;
     let err = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_err().to_string();
     assert!(err.contains("robot_agent-") && err.contains("status 3"), "{err}");

@@ -1,6 +1,6 @@
 //! The paper's claims (docs/MODEL.md §4), reproduced with the in-process reference simulation.
 
-use swarm_runtime::scenario::{ControllerKind, FeedForward, Scenario, StartSpec, Terms};
+use swarm_runtime::model::scenario::{ControllerKind, FeedForward, Scenario, StartSpec, Terms};
 use swarm_sim::{self, Sim};
 
 fn paper(kind: ControllerKind, seed: u64, noise: bool) -> Scenario {

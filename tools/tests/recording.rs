@@ -10,12 +10,13 @@ use std::time::Duration;
 
 use support::{assert_clean, swarm, NO_STOP};
 use swarm_analysis::plot::metrics_from_recording;
-use swarm_launch::{Mode, RunOptions};
+use swarm_launch::RunOptions;
 use swarm_record::{for_each_flat, read_file, Recording, RECORD_FILE};
-use swarm_runtime::metrics::Summary;
-use swarm_runtime::scenario::{ControllerKind, Prepared, Scenario};
+use swarm_runtime::model::metrics::Summary;
+use swarm_runtime::model::scenario::{ControllerKind, Prepared, Scenario};
+use swarm_runtime::model::Stepping;
 
-fn opts(mode: Mode, tag: &str) -> RunOptions {
+fn opts(mode: Stepping, tag: &str) -> RunOptions {
     RunOptions { stop_grace: Duration::from_secs(5), ..support::opts(mode, tag) }
 }
 
@@ -53,7 +54,7 @@ fn lockstep() -> &'static Fixture {
         sc.duration_s = 14.0;
         let prep = sc.prepare().unwrap();
         let (reference, _) = swarm_sim::run(&prep, None, false).unwrap();
-        let o = opts(Mode::Lockstep, "rec-ls");
+        let o = opts(Stepping::Lockstep, "rec-ls");
         let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
         assert_clean(&o.domain);
         let rec = Recording::read(&out.run_dir.join(RECORD_FILE), |_, _| {}).unwrap();
@@ -310,7 +311,7 @@ fn realtime_recording_accounts_for_every_sample() {
     let mut sc = Scenario::paper_sim();
     sc.duration_s = 2.0;
     let prep = sc.prepare().unwrap();
-    let o = opts(Mode::Realtime, "rec-rt");
+    let o = opts(Stepping::Realtime, "rec-rt");
     let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
     assert_clean(&o.domain);
     let rec = Recording::read(&out.run_dir.join(RECORD_FILE), |_, _| {}).unwrap();
@@ -339,7 +340,7 @@ fn no_record_leaves_no_recording_and_plot_says_why() {
     let mut sc = Scenario::paper_sim();
     sc.duration_s = 0.5;
     let prep = sc.prepare().unwrap();
-    let mut o = opts(Mode::Lockstep, "norec");
+    let mut o = opts(Stepping::Lockstep, "norec");
     o.record = false;
     let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
     assert!(!out.run_dir.join(RECORD_FILE).exists());

@@ -11,9 +11,10 @@ use std::process::{Command, Output};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use swarm_launch::{Mode, RealTime, RunOptions};
-use swarm_runtime::launch::realtime::{allowed_cpus, scheduler_of, CpuList};
-use swarm_runtime::scenario::Scenario;
+use swarm_launch::{RealTime, RunOptions};
+use swarm_runtime::model::scenario::Scenario;
+use swarm_runtime::model::Stepping;
+use swarm_runtime::protocol::realtime::{allowed_cpus, scheduler_of, CpuList};
 
 /// `VmLck` of /proc/PID/status (kB).
 fn locked_kib(pid: u32) -> u64 {
@@ -52,7 +53,7 @@ fn world_and_sensor_run_under_sched_fifo_locked_on_the_cpus_asked() {
     let opts = RunOptions {
         record: false,
         realtime: RealTime { priority: Some(1), cpus: Some(CpuList(vec![0])) },
-        ..support::opts(Mode::Realtime, "rt-fifo")
+        ..support::opts(Stepping::Realtime, "rt-fifo")
     };
     let stop = AtomicBool::new(false);
     std::thread::scope(|s| {

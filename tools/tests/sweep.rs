@@ -6,7 +6,7 @@ mod support;
 use std::process::Command;
 
 use swarm_analysis::sweep::{grid, to_csv, to_json, Axis, Sweep};
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::model::scenario::Scenario;
 
 fn small() -> Sweep {
     let mut base = Scenario::paper_sim();

@@ -7,9 +7,10 @@ mod support;
 
 use std::sync::atomic::AtomicBool;
 
-use swarm_launch::{Mode, RunOptions};
+use swarm_launch::RunOptions;
 use swarm_record::{Recording, RECORD_FILE};
-use swarm_runtime::scenario::{ControllerKind, Scenario};
+use swarm_runtime::model::scenario::{ControllerKind, Scenario};
+use swarm_runtime::model::Stepping;
 use swarm_sim::{compare, Sim};
 
 fn scenario(kind: ControllerKind, faults: bool) -> Scenario {
@@ -30,7 +31,7 @@ fn both_runners_agree(sc: Scenario, tag: &str) {
         sim.step(None).unwrap();
     }
     let log = sim.log().expect("kept");
-    let o = RunOptions { record: true, ..support::opts(Mode::Lockstep, tag) };
+    let o = RunOptions { record: true, ..support::opts(Stepping::Lockstep, tag) };
     let out = swarm_launch::run(&prep, &o, &AtomicBool::new(false)).unwrap_or_else(|e| panic!("{e}"));
     support::assert_clean(&o.domain);
     let rec = Recording::read(&out.run_dir.join(RECORD_FILE), |_, _| {}).unwrap();

@@ -3,9 +3,9 @@
 //! agents' commands (time it would otherwise spend asleep), instead of on the critical path of
 //! every physics step. The summary is identical: the same tables in the same order.
 
-use swarm_runtime::metrics::Metrics;
-use swarm_runtime::msg::RobotTruth;
-use swarm_runtime::tube::CurveTube;
+use swarm_runtime::model::metrics::Metrics;
+use swarm_runtime::model::tube::CurveTube;
+use swarm_runtime::wire::msg::RobotTruth;
 
 /// A [`Metrics`] accumulator with a buffer of not yet observed truth tables.
 #[derive(Debug, Clone)]
@@ -55,7 +55,7 @@ impl DeferredMetrics {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use swarm_runtime::scenario::Scenario;
+    use swarm_runtime::model::scenario::Scenario;
 
     #[test]
     fn deferred_observation_gives_the_same_summary() {

@@ -12,10 +12,10 @@ pub use deferred::DeferredMetrics;
 
 use rand_chacha::rand_core::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use swarm_runtime::faults::{CommandWatchdog, FaultEvent};
-use swarm_runtime::msg::{RobotTruth, FLAG_ACTIVE};
-use swarm_runtime::scenario::Prepared;
-use swarm_runtime::tube::{CertifiedSkips, CurveTube};
+use swarm_runtime::model::faults::{CommandWatchdog, FaultEvent};
+use swarm_runtime::model::scenario::Prepared;
+use swarm_runtime::model::tube::{CertifiedSkips, CurveTube};
+use swarm_runtime::wire::msg::{RobotTruth, FLAG_ACTIVE};
 use swarm_runtime::Vector2;
 
 /// A per-robot stream of standard normal numbers with a specified algorithm: ChaCha8 (whose
@@ -278,7 +278,7 @@ mod tests {
     /// robots driven along the tube and across the finishing line, one of them weaving.
     #[test]
     fn robots_retire_exactly_when_the_projection_says_they_passed() {
-        let prep = swarm_runtime::scenario::Scenario::paper_sim().prepare().unwrap();
+        let prep = swarm_runtime::model::scenario::Scenario::paper_sim().prepare().unwrap();
         let tube = &prep.tube;
         let mut world = World::new(&prep);
         let n = prep.starts.len();

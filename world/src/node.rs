@@ -10,14 +10,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::Context;
-use swarm_runtime::faults::{FaultEvent, FaultKind};
 use swarm_runtime::ipc::{self, GateSync, Pacer, RecorderGate, TopicPublisher, TopicSubscriber};
-use swarm_runtime::latency::{ActuationLog, Histogram, ProcessLatency};
-use swarm_runtime::launch::stats::{NodeStats, WorldStats};
-use swarm_runtime::launch::{self, ChildArgs, Control, ControlInbox, FileWriter, ProcessStats};
-use swarm_runtime::model::Stepping;
-use swarm_runtime::msg::{Command, Odometry, Truth};
-use swarm_runtime::scenario::{Prepared, RobotTopic, Scenario};
+use swarm_runtime::model::faults::{FaultEvent, FaultKind};
+use swarm_runtime::model::scenario::{Prepared, RobotTopic, Scenario};
+use swarm_runtime::protocol;
+use swarm_runtime::protocol::{ChildArgs, Control, ControlInbox};
+use swarm_runtime::report;
+use swarm_runtime::report::latency::{ActuationLog, Histogram, ProcessLatency};
+use swarm_runtime::report::stats::{NodeStats, WorldStats};
+use swarm_runtime::report::{FileWriter, ProcessStats};
+use swarm_runtime::wire::msg::{Command, Odometry, Truth};
 
 use crate::task::{CommandOutcome, Plant, Runner, Schedule, StepSamples, StepSpan, Take};
 
@@ -51,7 +53,7 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
             .collect::<Result<_, _>>()?,
         gate: RecorderGate::create(&node, sc.timing.dt_ns())?,
     };
-    let (t0, publishers) = launch::ready_and_wait_world_start(args, ipc::monotonic_ns)?;
+    let (t0, publishers) = protocol::ready_and_wait_world_start(args, ipc::monotonic_ns)?;
     for (i, sub) in ports.commands.iter().enumerate() {
         sub.admit(publishers.as_ref().and_then(|p| p.get(i).copied().flatten()));
     }
@@ -110,9 +112,9 @@ impl<'a> WorldNode<'a> {
     ) -> anyhow::Result<Self> {
         let sc = &prep.scenario;
         let inbox = (!args.standalone).then(ControlInbox::spawn);
-        let loop_cpu = launch::cpu_times();
-        let recording = args.lockstep && ports.gate.detect();
-        let pacer = match args.lockstep {
+        let loop_cpu = report::cpu_times();
+        let recording = args.stepping.is_lockstep() && ports.gate.detect();
+        let pacer = match args.stepping.is_lockstep() {
             true => None,
             false => Some(Pacer::new(t0, Duration::from_nanos(sc.timing.dt_ns()))?),
         };
@@ -124,7 +126,7 @@ impl<'a> WorldNode<'a> {
             args,
             stop,
             ports,
-            plant: Plant::new(prep, stepping(args)),
+            plant: Plant::new(prep, args.stepping),
             samples: StepSamples::default(),
             inbox,
             recording,
@@ -148,13 +150,13 @@ impl<'a> WorldNode<'a> {
     }
 
     fn mode(&self) -> &'static str {
-        stepping(self.args).as_str()
+        self.args.stepping.as_str()
     }
 
     /// Runs physics steps until the plant is done or the run is stopped.
     fn run_steps(&mut self) -> anyhow::Result<()> {
         // realtime: state 0 goes out at t0, each later one at the end of its step
-        let started = self.args.lockstep || self.pace();
+        let started = self.args.stepping.is_lockstep() || self.pace();
         while started && !self.plant.done() {
             if !self.step()? {
                 self.stopped_early = true;
@@ -167,7 +169,7 @@ impl<'a> WorldNode<'a> {
 
     /// One physics step; false if the run was stopped during it.
     fn step(&mut self) -> anyhow::Result<bool> {
-        let went_on = if self.args.lockstep { self.lockstep_step()? } else { self.realtime_step()? };
+        let went_on = if self.args.stepping.is_lockstep() { self.lockstep_step()? } else { self.realtime_step()? };
         if went_on {
             self.stats.loops += 1;
             self.snapshot_if_due();
@@ -311,7 +313,7 @@ impl<'a> WorldNode<'a> {
                 self.stats.published += 1;
             }
         }
-        self.ports.truth.publish_with(s.truth, !self.args.lockstep || s.control_tick)?;
+        self.ports.truth.publish_with(s.truth, !self.args.stepping.is_lockstep() || s.control_tick)?;
         self.stats.published += 1;
         Ok(())
     }
@@ -475,7 +477,7 @@ impl<'a> WorldNode<'a> {
         let path = self.args.run_dir.join("summary.json");
         let json = serde_json::to_string_pretty(&self.plant.summary(self.mode())).expect("summary serialises");
         let _ = std::fs::remove_file(&self.partial_path);
-        launch::write_atomic(&path, json.as_bytes()).with_context(|| format!("cannot write {}", path.display()))?;
+        report::write_atomic(&path, json.as_bytes()).with_context(|| format!("cannot write {}", path.display()))?;
         self.write_stats()
     }
 
@@ -486,7 +488,7 @@ impl<'a> WorldNode<'a> {
         let (step, now) = (self.plant.world().step(), ipc::monotonic_ns());
         let grid_ns = self.pacer.as_ref().map_or(now, |p| p.scheduled_ns(step));
         self.actuation_log().step_published(step, grid_ns, now);
-        self.ports.truth.publish_with(truth, !self.args.lockstep)?;
+        self.ports.truth.publish_with(truth, !self.args.stepping.is_lockstep())?;
         self.stats.published += 1;
         if self.recording {
             self.ports.gate.sync(truth.header.sample_time_ns, true)?;
@@ -509,7 +511,7 @@ impl<'a> WorldNode<'a> {
         actuation.finish(&mut lat, ipc::monotonic_ns())?;
         lat.write(&self.args.run_dir)?;
         if let NodeStats::World(w) = &mut stats.node {
-            w.loop_cpu_s = launch::cpu_since(self.loop_cpu);
+            w.loop_cpu_s = report::cpu_since(self.loop_cpu);
         }
         stats.write(&self.args.stats_path("world")).context("cannot write statistics")
     }
@@ -537,9 +539,4 @@ impl<'a> Runner<'a> for WorldNode<'a> {
     fn collect(&mut self) -> anyhow::Result<()> {
         self.lockstep_commands()
     }
-}
-
-/// The run's stepping, from the launcher's `--mode`.
-fn stepping(args: &ChildArgs) -> Stepping {
-    Stepping::from_lockstep(args.lockstep)
 }

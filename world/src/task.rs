@@ -15,10 +15,10 @@
 //! [`Plant::agent_restarted`] and [`Plant::agent_unresponsive`]. The task never touches
 //! iceoryx2, clocks, threads or files: wall-clock waits are the caller's, and it reports them.
 
-use swarm_runtime::faults::{CommandWatchdog, FaultCounters, FaultEvent, FaultKind, OdometryFaults};
-use swarm_runtime::metrics::{Metrics, Summary};
-use swarm_runtime::msg::{Command, Header, Odometry, RobotTruth, Truth, FLAG_ACTIVE, FLAG_NO_COMMAND};
-use swarm_runtime::scenario::{Prepared, RobotTopic};
+use swarm_runtime::model::faults::{CommandWatchdog, FaultCounters, FaultEvent, FaultKind, OdometryFaults};
+use swarm_runtime::model::metrics::{Metrics, Summary};
+use swarm_runtime::model::scenario::{Prepared, RobotTopic};
+use swarm_runtime::wire::msg::{Command, Header, Odometry, RobotTruth, Truth, FLAG_ACTIVE, FLAG_NO_COMMAND};
 
 use crate::{DeferredMetrics, World};
 

@@ -9,13 +9,14 @@ use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
-use swarm_runtime::latency;
-use swarm_runtime::scenario::{Prepared, Scenario};
+use swarm_runtime::model::scenario::{Prepared, Scenario};
+use swarm_runtime::report::latency;
 
 use crate::floor::{self, Floor};
 use crate::{report, BenchError};
-use swarm_launch::{Mode, RunOptions};
-use swarm_runtime::node::FileError;
+use swarm_launch::RunOptions;
+use swarm_runtime::model::Stepping;
+use swarm_runtime::report::FileError;
 
 /// Swarm sizes of a default bench.
 pub const DEFAULT_ROBOTS: [usize; 6] = [1, 6, 10, 25, 50, 100];
@@ -128,7 +129,7 @@ pub struct RealtimeRow {
 
 /// Start-up CPU of the swarm's processes (ms): (mean, max, name of the max). The recorder, which
 /// measures no loop, is left out.
-fn startup_cpu(processes: &[swarm_runtime::launch::ProcessStats]) -> (f64, f64, String) {
+fn startup_cpu(processes: &[swarm_runtime::report::ProcessStats]) -> (f64, f64, String) {
     let costs: Vec<(f64, &str)> = processes
         .iter()
         .filter(|p| p.node.loop_cpu_s() > 0.0)
@@ -255,7 +256,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// Run `tag` (`rt<M>`, `ls<k>`) goes to domain `<prefix>-<tag>` (kept short: iceoryx2's event
 /// socket paths grow with the domain name) and directory `<out>/<tag>`.
-fn run_opts(o: &BenchOptions, mode: Mode, tag: &str) -> RunOptions {
+fn run_opts(o: &BenchOptions, mode: Stepping, tag: &str) -> RunOptions {
     RunOptions {
         mode,
         domain: format!("{}-{tag}", o.domain),
@@ -273,7 +274,7 @@ fn run_opts(o: &BenchOptions, mode: Mode, tag: &str) -> RunOptions {
 /// One realtime run of `m` robots.
 pub fn realtime_row(o: &BenchOptions, m: usize, stop: &AtomicBool) -> Result<RealtimeRow, BenchError> {
     let prep = bench_scenario(m, o.duration_s)?;
-    let opts = run_opts(o, Mode::Realtime, &format!("rt{m}"));
+    let opts = run_opts(o, Stepping::Realtime, &format!("rt{m}"));
     let load_average = floor::load_average();
     let t = Instant::now();
     let out = swarm_launch::run(&prep, &opts, stop).map_err(|error| BenchError::RealtimeRun { robots: m, error })?;
@@ -331,7 +332,7 @@ pub fn lockstep_speed(o: &BenchOptions, stop: &AtomicBool) -> Result<LockstepSpe
         let t = Instant::now();
         let (reference, _) = swarm_sim::run(&prep, None, false)?;
         sim_walls.push(t.elapsed().as_secs_f64());
-        let opts = run_opts(o, Mode::Lockstep, &format!("ls{k}"));
+        let opts = run_opts(o, Stepping::Lockstep, &format!("ls{k}"));
         let t = Instant::now();
         let out = swarm_launch::run(&prep, &opts, stop).map_err(BenchError::LockstepRun)?;
         run_walls.push(t.elapsed().as_secs_f64());

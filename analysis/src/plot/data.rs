@@ -2,9 +2,9 @@
 //! run metrics recomputed from the recorded truth.
 
 use swarm_record::Recording;
-use swarm_runtime::metrics::{Metrics, Summary};
-use swarm_runtime::msg::{Command, FLAG_ACTIVE};
-use swarm_runtime::scenario::Prepared;
+use swarm_runtime::model::metrics::{Metrics, Summary};
+use swarm_runtime::model::scenario::Prepared;
+use swarm_runtime::wire::msg::{Command, FLAG_ACTIVE};
 
 /// What the run figures need, taken from a recording and its scenario.
 pub struct RunData {

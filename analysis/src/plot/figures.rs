@@ -3,7 +3,7 @@
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use swarm_runtime::tube::CurveTube;
+use swarm_runtime::model::tube::CurveTube;
 use swarm_runtime::Vector2;
 
 use super::data::RunData;

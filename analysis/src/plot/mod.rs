@@ -20,9 +20,9 @@ pub mod render;
 use std::path::{Path, PathBuf};
 
 use plotters::style::RGBColor;
-use swarm_runtime::metrics::Summary;
-use swarm_runtime::node::FileError;
-use swarm_runtime::tube::CurveTube;
+use swarm_runtime::model::metrics::Summary;
+use swarm_runtime::model::tube::CurveTube;
+use swarm_runtime::report::FileError;
 
 pub use data::{metrics_from_recording, sensor_to_command_ns, RunData};
 pub(crate) use figures::{extent, legend_strip, thin, tube_lines, LEGEND_W};

@@ -12,7 +12,7 @@ use iceoryx2::service::port_factory::PortFactory;
 use serde_json::{json, Value};
 use swarm_runtime::ipc::services;
 use swarm_runtime::ipc::{self, Message, TopicSubscriber};
-use swarm_runtime::msg::{Command, Header, Neighbors, Odometry, Truth, MAX_ROBOTS, NEIGHBOR_CAPACITY};
+use swarm_runtime::wire::msg::{Command, Header, Neighbors, Odometry, Truth, MAX_ROBOTS, NEIGHBOR_CAPACITY};
 
 use super::list::qos_for;
 

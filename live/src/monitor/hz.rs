@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use swarm_runtime::ipc::{self, Message};
-use swarm_runtime::msg::{Command, Neighbors, Odometry, Truth};
+use swarm_runtime::wire::msg::{Command, Neighbors, Odometry, Truth};
 
 use super::echo::{open_sub, ServiceKind};
 

@@ -11,7 +11,7 @@ use iceoryx2::service::Service as _;
 use serde::Serialize;
 use swarm_runtime::ipc::services::{self, PubSubQos};
 use swarm_runtime::ipc::{self, Message, ROBOT_TOPIC_QOS, TRUTH_QOS};
-use swarm_runtime::msg::{Command, Neighbors, Odometry, RecorderProgress, RunInfo, Truth};
+use swarm_runtime::wire::msg::{Command, Neighbors, Odometry, RecorderProgress, RunInfo, Truth};
 
 /// One service of a domain.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]

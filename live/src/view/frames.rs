@@ -7,8 +7,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context;
-use swarm_runtime::msg::{Command, Odometry, Truth, MAX_ROBOTS};
-use swarm_runtime::scenario::Prepared;
+use swarm_runtime::model::scenario::Prepared;
+use swarm_runtime::wire::msg::{Command, Odometry, Truth, MAX_ROBOTS};
 
 use super::Frames;
 use crate::tap::Tap;

@@ -15,7 +15,7 @@ use std::time::Duration;
 
 use anyhow::{bail, Context};
 use serde_json::json;
-use swarm_runtime::scenario::{Prepared, Scenario};
+use swarm_runtime::model::scenario::{Prepared, Scenario};
 
 use swarm_record::view::frame::Frame;
 

@@ -9,8 +9,8 @@ use std::io::{Seek, Write};
 use foxglove::schemas::SceneUpdate;
 use foxglove::Encode;
 use mcap::records::MessageHeader;
-use swarm_runtime::msg::{Command, Odometry, Truth};
-use swarm_runtime::tube::CurveTube;
+use swarm_runtime::model::tube::CurveTube;
+use swarm_runtime::wire::msg::{Command, Odometry, Truth};
 
 use super::frame::Frame;
 use super::scene::{robot_topic, SceneBase, SCENE_TOPIC, TUBE_TOPIC};

@@ -4,7 +4,9 @@
 //! recording.
 
 use serde::Serialize;
-use swarm_runtime::msg::{Command, Odometry, Truth, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE, FLAG_FALLBACK_HOLD, MAX_ROBOTS};
+use swarm_runtime::wire::msg::{
+    Command, Odometry, Truth, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE, FLAG_FALLBACK_HOLD, MAX_ROBOTS,
+};
 
 /// What a robot is doing, for its colour.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

@@ -8,7 +8,7 @@ use foxglove::schemas::{
     SceneUpdate, SpherePrimitive, Timestamp, Vector3,
 };
 use serde_json::json;
-use swarm_runtime::tube::CurveTube;
+use swarm_runtime::model::tube::CurveTube;
 
 use super::frame::{Frame, RobotState, RobotView};
 
@@ -169,7 +169,7 @@ mod tests {
 
     #[test]
     fn a_scene_has_the_tube_and_every_robot() {
-        let prep = swarm_runtime::scenario::Scenario::load("paper-sim").unwrap().prepare().unwrap();
+        let prep = swarm_runtime::model::scenario::Scenario::load("paper-sim").unwrap().prepare().unwrap();
         let base = SceneBase::new(&prep.tube, prep.scenario.controller.r_s);
         let r = RobotView {
             p: [1.0, 2.0],

@@ -1,9 +1,9 @@
 //! The agent task's unit tests.
 
 use super::*;
-use swarm_runtime::faults::Window;
-use swarm_runtime::msg::NeighborRel;
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::model::faults::Window;
+use swarm_runtime::model::scenario::Scenario;
+use swarm_runtime::wire::msg::NeighborRel;
 
 const T: u64 = 20_000_000;
 
@@ -136,7 +136,7 @@ fn silent_odometry_holds_and_rejected_neighbours_brake() {
 
 #[test]
 fn a_lost_outside_stream_brakes_from_the_tick_it_is_found_lost() {
-    let p = prep(|sc| sc.set_source(RobotTopic::Neighbors, 0, swarm_runtime::scenario::Source::External));
+    let p = prep(|sc| sc.set_source(RobotTopic::Neighbors, 0, swarm_runtime::model::scenario::Source::External));
     let mut a = Agent::new(&p, 0, Stepping::Lockstep);
     assert_eq!(step(&mut a, &p, 0).unwrap().flags, 0);
     a.offer_odometry(&od(&p, 0, T, true));
@@ -159,7 +159,7 @@ fn a_lost_outside_stream_brakes_from_the_tick_it_is_found_lost() {
 
 #[test]
 fn a_strangers_samples_are_counted_evented_once_per_process_and_brake() {
-    let p = prep(|sc| sc.set_source(RobotTopic::Neighbors, 0, swarm_runtime::scenario::Source::External));
+    let p = prep(|sc| sc.set_source(RobotTopic::Neighbors, 0, swarm_runtime::model::scenario::Source::External));
     let mut a = Agent::new(&p, 0, Stepping::Lockstep);
     assert_eq!(step(&mut a, &p, 0).unwrap().flags, 0);
     let e = a.unauthorised(RobotTopic::Neighbors, 2, Some(77), Some(5)).expect("the first refusal is evented");
@@ -278,7 +278,7 @@ fn the_sensor_delay_shifts_the_neighbours_tick() {
     // an external neighbours stream has no simulated delay
     let q = prep(|sc| {
         sc.faults.sensor_delay_s = 0.04;
-        sc.set_source(RobotTopic::Neighbors, 0, swarm_runtime::scenario::Source::External);
+        sc.set_source(RobotTopic::Neighbors, 0, swarm_runtime::model::scenario::Source::External);
     });
     let mut e = Agent::new(&q, 0, Stepping::Lockstep);
     e.offer_neighbors(&nb(0, 0));

@@ -15,7 +15,7 @@
 //!   [`timer_lead_ns`] + 2·dt for the neighbours of t, reading its clock before each read
 //!   ([`Agent::on_time`]).
 
-use swarm_runtime::scenario::RobotTopic;
+use swarm_runtime::model::scenario::RobotTopic;
 
 use super::Agent;
 
@@ -189,9 +189,9 @@ mod tests {
         assert_eq!(timer_lead_ns(dt, 0, 1), 250_000);
     }
 
-    use swarm_runtime::faults::Window;
-    use swarm_runtime::msg::{Header, Neighbors, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE};
-    use swarm_runtime::scenario::{Prepared, Scenario, Source};
+    use swarm_runtime::model::faults::Window;
+    use swarm_runtime::model::scenario::{Prepared, Scenario, Source};
+    use swarm_runtime::wire::msg::{Header, Neighbors, Odometry, FLAG_ACTIVE, FLAG_FALLBACK_BRAKE};
 
     use swarm_runtime::model::Stepping;
 
@@ -260,7 +260,7 @@ mod tests {
         let (w, _) = a.begin_wait(RobotTopic::Neighbors, T, || true);
         assert_eq!(a.waited(&w, 1_000, || false), WaitAction::Done);
         assert!(a.is_lost(RobotTopic::Neighbors));
-        assert_eq!(a.events()[0].event, swarm_runtime::faults::FaultKind::StreamLost);
+        assert_eq!(a.events()[0].event, swarm_runtime::model::faults::FaultKind::StreamLost);
         // the tick closes with it silent: brake at once
         assert_eq!(a.tick(T).unwrap().flags, FLAG_FALLBACK_BRAKE);
         // next tick, still no publisher: take what is there, no wait, no timeout counted

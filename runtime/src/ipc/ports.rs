@@ -20,7 +20,7 @@ use iceoryx2::prelude::*;
 use super::error::{IpcError, IpcErrorKind};
 use super::pacing::monotonic_ns;
 use super::services::{self, EventFactory, PubSubFactory, RobotTopic};
-use crate::msg::{Command, Neighbors, Odometry, RecorderProgress, RunInfo, Truth, SOURCE_SWARM};
+use crate::wire::msg::{Command, Neighbors, Odometry, RecorderProgress, RunInfo, Truth, SOURCE_SWARM};
 
 pub use crate::wire::msg::Message;
 

@@ -38,7 +38,7 @@ use super::pacing::{monotonic_ns, STOP_POLL};
 use super::ports::{self, TopicSubscriber};
 use super::services::{self, PubSubFactory, RECORDER_WINDOW_STEPS};
 use super::wait::wait_until_all;
-use crate::msg::RecorderProgress;
+use crate::wire::msg::RecorderProgress;
 
 /// How long a lockstep world waits for one recorder report before failing the run.
 pub const RECORDER_TIMEOUT: Duration = Duration::from_secs(10);

@@ -11,7 +11,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use super::error::{IpcError, IpcErrorKind};
-use crate::msg::{Command, Neighbors, Odometry, RecorderProgress, RunInfo, Truth, MAX_ROBOTS};
+use crate::wire::msg::{Command, Neighbors, Odometry, RecorderProgress, RunInfo, Truth, MAX_ROBOTS};
 pub use crate::wire::topics::{
     data_segment_bytes, estimated_shm_bytes, robot_service_str, sample_bytes, EventQos, PubSubQos, RobotTopic,
     EVENT_QOS, NEIGHBORS_QOS, ODOMETRY_QOS, PUBLISHER_MAX_LOANED_SAMPLES, RECORDER_PROGRESS_QOS,

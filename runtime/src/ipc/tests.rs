@@ -6,7 +6,7 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use super::*;
-use crate::msg::{Command, Neighbors, Odometry, Truth, FLAG_ACTIVE, MAX_ROBOTS, SOURCE_SWARM};
+use crate::wire::msg::{Command, Neighbors, Odometry, Truth, FLAG_ACTIVE, MAX_ROBOTS, SOURCE_SWARM};
 
 /// A domain name unique to this test process and test.
 fn test_domain(tag: &str) -> String {
@@ -656,7 +656,7 @@ fn a_guarded_subscriber_takes_only_the_admitted_process_and_forgets_a_retired_on
         let sub = guarded_command_subscriber(&node, 0).unwrap();
         let me = std::process::id();
         let cmd = |t: u64| Command {
-            header: crate::msg::Header { sample_time_ns: t, ..Default::default() },
+            header: crate::wire::msg::Header { sample_time_ns: t, ..Default::default() },
             ..Default::default()
         };
         // nobody admitted yet: a stranger (this process)

@@ -1,5 +1,5 @@
 //! The counters the tasks keep (the world's plant, a robot agent, one of its input streams):
-//! pure model types, which the statistics files (`swarm_runtime::node::stats`) embed and the
+//! pure model types, which the statistics files (`swarm_runtime::report::stats`) embed and the
 //! tools read, so that the task writing them and the tools reading them share one definition.
 
 use serde::{Deserialize, Serialize};

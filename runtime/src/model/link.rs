@@ -24,9 +24,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::faults::{hash, uniform};
-use crate::msg::{Command, Neighbors, Odometry, Truth, FLAG_NO_COMMAND};
-use crate::scenario::{ExternalOverride, RobotSet, RobotTopic, ScenarioError};
+use crate::model::faults::{hash, uniform};
+use crate::model::scenario::{ExternalOverride, RobotSet, RobotTopic, ScenarioError};
+use crate::wire::msg::{Command, Neighbors, Odometry, Truth, FLAG_NO_COMMAND};
 
 /// Most entries of a `[link]` table.
 pub const MAX_LINK_ENTRIES: usize = 64;

@@ -12,9 +12,9 @@
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::msg::{RobotTruth, FLAG_ACTIVE};
-use crate::progress::{median, ProgressTracker, RobotProgress};
-use crate::tube::{CertifiedSkips, CurveTube};
+use crate::model::progress::{median, ProgressTracker, RobotProgress};
+use crate::model::tube::{CertifiedSkips, CurveTube};
+use crate::wire::msg::{RobotTruth, FLAG_ACTIVE};
 use nalgebra::Vector2;
 
 /// Most steps between two projections of an active robot for its progress: the s of its true
@@ -276,7 +276,7 @@ impl Metrics {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario::Scenario;
+    use crate::model::scenario::Scenario;
 
     /// Truth tables of robots weaving along `tube` (some beyond the wall, open tubes' robots
     /// retiring past the line, a fast one), `steps` steps of 1 ms.

@@ -13,13 +13,13 @@ pub mod tube;
 /// How a run is clocked (docs/MODEL.md §5), one type for every task: the world is the clock
 /// (lock-step, and `swarm sim`, which runs the tasks as a lock-step run does), or every loop
 /// follows the wall clock (realtime).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Stepping {
+    /// Wall-clock time: each command acts from the instant it became visible.
+    Realtime,
     /// The world is the clock: each control tick waits for the awaited agents' commands, a
     /// command acts from its tick's step.
     Lockstep,
-    /// Wall-clock time: each command acts from the instant it became visible.
-    Realtime,
 }
 
 impl Stepping {

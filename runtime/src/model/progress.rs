@@ -2,7 +2,7 @@
 //! that a run in which nothing moves and a run that almost finished do not look the same.
 //!
 //! Per robot, from the arc length s of its true position (the tube projections the metrics make:
-//! at least every [`crate::metrics::PROGRESS_EVERY`] steps, and at the end of the run):
+//! at least every [`crate::model::metrics::PROGRESS_EVERY`] steps, and at the end of the run):
 //! progress = s − s_start, unwrapped across the seam of a closed tube (laps), frozen at
 //! L − s_start once the robot passed the finishing line of an open tube.
 

@@ -1,11 +1,11 @@
 //! The layout table of the message contract, written once.
 //!
-//! Every payload struct of [`crate::msg`] is declared through [`payload!`], which defines the
+//! Every payload struct of [`crate::wire::msg`] is declared through [`payload!`], which defines the
 //! `#[repr(C)]` struct *and* its [`Layout`] (the [`Payload::LAYOUT`] constant) from the same
 //! declaration: field names and types, offsets (`offset_of!`), sizes, the iceoryx2 type name, and
 //! the documentation (the doc comments), units, frames and clocks of the contract. From that one
 //! table come the compile-time size/offset guards, the ROS 1 schemas of the recordings
-//! ([`crate::schema`]) and every generated contract output ([`crate::contract`]: the C header, the
+//! ([`crate::wire::schema`]) and every generated contract output ([`crate::wire::contract`]: the C header, the
 //! Python module, the Markdown tables).
 
 use core::mem::size_of;

@@ -1,5 +1,5 @@
 //! Self-describing schemas of the payloads, for recordings: ROS 1 message definitions
-//! (`ros1msg`), produced from the layout table ([`crate::wire::layout`]) of [`crate::msg`].
+//! (`ros1msg`), produced from the layout table ([`crate::wire::layout`]) of [`crate::wire::msg`].
 //!
 //! The payloads are `#[repr(C)]`, little-endian, with explicit padding fields and no implicit
 //! padding, so their bytes *are* the ROS 1 serialization of a definition with fixed-size arrays
@@ -9,7 +9,7 @@
 //!
 //! One exception keeps recordings small: [`TRUTH`] carries its robot table as a variable-length
 //! array (`swarm/RobotTruth[] robots`) of the `count` valid entries instead of all
-//! [`MAX_ROBOTS`](crate::msg::MAX_ROBOTS). ROS 1 puts a `uint32` length in front of such an
+//! [`MAX_ROBOTS`](crate::wire::msg::MAX_ROBOTS). ROS 1 puts a `uint32` length in front of such an
 //! array; the payload's 4-byte `_pad` slot sits exactly there, so the wire form is the payload's
 //! first `40 + 72 · count` bytes with `_pad` replaced by `count` ([`encode_truth`]).
 //!

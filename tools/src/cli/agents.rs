@@ -6,11 +6,12 @@ use std::path::PathBuf;
 
 use clap::Args;
 use swarm_bridge::keys;
-use swarm_runtime::scenario::{Assignment, ControllerKind};
+use swarm_runtime::model::scenario::{Assignment, ControllerKind};
 
 use super::bridge::ZenohArgs;
 use super::{timestamped_run_dir, ScenarioArgs};
-use swarm_launch::{Mode, RunOptions};
+use swarm_launch::RunOptions;
+use swarm_runtime::model::Stepping;
 
 #[derive(Args)]
 pub struct AgentsArgs {
@@ -39,8 +40,8 @@ pub struct AgentsArgs {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<Assignment>,
     /// The world host's mode.
-    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
-    pub mode: Mode,
+    #[arg(long, value_enum, default_value_t = Stepping::Realtime)]
+    pub mode: Stepping,
     /// This host's iceoryx2 domain; the key expressions carry it, so it is the world host's too.
     #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN)]
     pub domain: String,

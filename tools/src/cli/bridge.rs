@@ -10,7 +10,7 @@ use anyhow::bail;
 use clap::Args;
 use swarm_bridge::node::NodeFiles;
 use swarm_bridge::{keys, link, BridgeConfig, LinkSpec, RunRole, ZenohMode, ZenohOptions};
-use swarm_runtime::msg::MAX_ROBOTS;
+use swarm_runtime::wire::msg::MAX_ROBOTS;
 
 /// The Zenoh side, shared by `swarm bridge`, `swarm run --remote-agents` and `swarm agents`.
 #[derive(Args, Clone, Debug, Default)]
@@ -109,7 +109,7 @@ impl ZenohArgs {
     }
 
     /// `--link FILE` replaces the scenario's `[link]` table (validated with the scenario).
-    pub fn apply_link(&self, sc: &mut swarm_runtime::scenario::Scenario) -> anyhow::Result<()> {
+    pub fn apply_link(&self, sc: &mut swarm_runtime::model::scenario::Scenario) -> anyhow::Result<()> {
         if let Some(f) = &self.link {
             sc.link = link::load(f)?;
         }
@@ -165,7 +165,7 @@ impl BridgeArgs {
         if self.child.is_some() && self.zenoh.peer_timeout <= 0.0 {
             bail!("a bridge of a split run must wait for its peer: --peer-timeout must be > 0");
         }
-        let scenario = self.scenario.as_deref().map(swarm_runtime::scenario::Scenario::load).transpose()?;
+        let scenario = self.scenario.as_deref().map(swarm_runtime::model::scenario::Scenario::load).transpose()?;
         let link = match (&self.zenoh.link, &scenario) {
             (Some(f), _) => link::load(f)?,
             (None, Some(sc)) => sc.link.clone(),
@@ -173,7 +173,7 @@ impl BridgeArgs {
         };
         // a bridge of a run: what its peer's run must agree on (with the link table it applies)
         let run = scenario.map(|sc| {
-            let sc = swarm_runtime::scenario::Scenario { link: link.clone(), ..sc };
+            let sc = swarm_runtime::model::scenario::Scenario { link: link.clone(), ..sc };
             sc.fingerprint(self.mode.as_deref().unwrap_or("realtime"))
         });
         Ok(BridgeConfig {
@@ -218,7 +218,7 @@ impl RemoteArgs {
     /// The split run's remote part for scenario `sc` (`None`: everything on this host).
     pub fn remote_agents(
         &self,
-        sc: &swarm_runtime::scenario::Scenario,
+        sc: &swarm_runtime::model::scenario::Scenario,
     ) -> anyhow::Result<Option<swarm_launch::remote::RemoteAgents>> {
         let Some(set) = &self.remote_agents else {
             let z = &self.zenoh;

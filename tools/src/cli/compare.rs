@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::bail;
 use clap::Args;
-use swarm_runtime::metrics::Summary;
-use swarm_runtime::scenario::{ControllerKind, Scenario};
+use swarm_runtime::model::metrics::Summary;
+use swarm_runtime::model::scenario::{ControllerKind, Scenario};
 
 use super::ScenarioArgs;
 

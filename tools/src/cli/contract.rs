@@ -2,7 +2,7 @@
 
 use anyhow::bail;
 use clap::Args;
-use swarm_runtime::contract;
+use swarm_runtime::wire::contract;
 
 #[derive(Args)]
 pub struct ContractArgs {

@@ -5,7 +5,7 @@ use std::net::SocketAddr;
 
 use anyhow::bail;
 use clap::Args;
-use swarm_runtime::scenario::Prepared;
+use swarm_runtime::model::scenario::Prepared;
 
 use swarm_launch::verdict::{self, Checked, Expectations, Unpassed};
 use swarm_launch::{RunOptions, RunOutcome};

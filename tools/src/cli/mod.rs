@@ -32,9 +32,9 @@ pub mod view;
 use std::path::PathBuf;
 
 use clap::Args;
-use swarm_runtime::faults::{FaultCounters, FaultEvent};
-use swarm_runtime::metrics::Summary;
-use swarm_runtime::scenario::{Assignment, ControllerKind, ExternalOverride, Overrides, Scenario};
+use swarm_runtime::model::faults::{FaultCounters, FaultEvent};
+use swarm_runtime::model::metrics::Summary;
+use swarm_runtime::model::scenario::{Assignment, ControllerKind, ExternalOverride, Overrides, Scenario};
 
 /// Scenario selection and overrides shared by every sub-command that runs a swarm.
 #[derive(Args, Clone)]

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::bail;
 use clap::Args;
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::model::scenario::Scenario;
 
 use swarm_analysis::plot;
 use swarm_record::{Recording, RECORD_FILE};

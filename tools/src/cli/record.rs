@@ -2,7 +2,7 @@
 
 use anyhow::anyhow;
 use clap::Args;
-use swarm_runtime::launch::{ChildArgs, RobotArg};
+use swarm_runtime::protocol::{ChildArgs, RobotArg};
 
 #[derive(Args)]
 pub struct RecordArgs {

@@ -7,7 +7,8 @@ use anyhow::bail;
 use clap::Args;
 
 use super::{print_faults, print_summary, timestamped_run_dir, ScenarioArgs};
-use swarm_launch::{Mode, RunOptions};
+use swarm_launch::RunOptions;
+use swarm_runtime::model::Stepping;
 
 #[derive(Args)]
 pub struct RunArgs {
@@ -15,8 +16,8 @@ pub struct RunArgs {
     pub sc: ScenarioArgs,
     /// realtime: wall clock, commands apply when they arrive; lockstep: the world waits
     /// for every agent each control tick (deterministic, bit-identical to `swarm sim`).
-    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
-    pub mode: Mode,
+    #[arg(long, value_enum, default_value_t = Stepping::Realtime)]
+    pub mode: Stepping,
     /// iceoryx2 domain of the run (outside programs join it by this name).
     #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN, env = "SWARM_DOMAIN")]
     pub domain: String,
@@ -52,7 +53,7 @@ pub struct RunArgs {
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<()> {
-    if let Err(m) = swarm_runtime::scenario::check_wait_s(a.external_timeout) {
+    if let Err(m) = swarm_runtime::model::scenario::check_wait_s(a.external_timeout) {
         bail!("--external-timeout {m}");
     }
     let stop = super::stop_flag()?;
@@ -150,12 +151,12 @@ fn recording_loss(outcome: &swarm_launch::RunOutcome, allowed: bool) -> anyhow::
 pub struct RealTimeArgs {
     /// Run the world and the relative sensor under SCHED_FIFO at priority N (1..=99) with every
     /// page locked (mlockall). Needs root, CAP_SYS_NICE + CAP_IPC_LOCK, or rtprio/memlock limits.
-    #[arg(long, value_name = "N", value_parser = swarm_runtime::launch::realtime::parse_priority)]
+    #[arg(long, value_name = "N", value_parser = swarm_runtime::protocol::realtime::parse_priority)]
     pub rt_priority: Option<u8>,
     /// Pin to CPUs (e.g. 0, 0,1, 2-5): the world on the first, the relative sensor on the second
     /// (the first if one is given), the agents on the rest if three or more are given.
     #[arg(long, value_name = "LIST")]
-    pub cpus: Option<swarm_runtime::launch::realtime::CpuList>,
+    pub cpus: Option<swarm_runtime::protocol::realtime::CpuList>,
 }
 
 impl RealTimeArgs {

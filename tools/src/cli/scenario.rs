@@ -1,7 +1,7 @@
 //! `swarm scenario show | validate | list`.
 
 use clap::Subcommand;
-use swarm_runtime::scenario::{Scenario, BUILTIN_NAMES};
+use swarm_runtime::model::scenario::{Scenario, BUILTIN_NAMES};
 
 use super::ScenarioArgs;
 

@@ -5,11 +5,12 @@ use std::time::Duration;
 
 use anyhow::bail;
 use clap::Args;
-use swarm_runtime::scenario::ControllerKind;
+use swarm_runtime::model::scenario::ControllerKind;
 
 use super::{timestamped_run_dir, ScenarioArgs};
 use swarm_analysis::soak::{self, SoakReport, SoakWindow};
-use swarm_launch::{Mode, RunOptions, RunOutcome};
+use swarm_launch::{RunOptions, RunOutcome};
+use swarm_runtime::model::Stepping;
 
 #[derive(Args)]
 pub struct SoakArgs {
@@ -67,14 +68,14 @@ impl SoakArgs {
 
 pub fn run(a: SoakArgs) -> anyhow::Result<()> {
     let every = a.every;
-    if let Err(m) = swarm_runtime::scenario::check_wait_s(every) {
+    if let Err(m) = swarm_runtime::model::scenario::check_wait_s(every) {
         bail!("--every {m}");
     }
     let stop = super::stop_flag()?;
     let sc = a.scenario_args().load()?;
     let prep = sc.prepare()?;
     let out = a.out.unwrap_or_else(|| timestamped_run_dir("soak"));
-    let opts = RunOptions { mode: Mode::Realtime, domain: a.domain, out, record: a.record, ..Default::default() };
+    let opts = RunOptions { mode: Stepping::Realtime, domain: a.domain, out, record: a.record, ..Default::default() };
     let json = a.json;
     if !json {
         eprintln!(

@@ -144,7 +144,7 @@ fn lockstep(a: &SweepArgs, sweep: &Sweep) -> anyhow::Result<Lockstep> {
 /// interrupted (the finished rows are still written).
 fn finished<E: Into<SweepFailure>>(
     out: Executed<E>,
-    jobs: &[(swarm_analysis::sweep::Params, swarm_runtime::scenario::Prepared)],
+    jobs: &[(swarm_analysis::sweep::Params, swarm_runtime::model::scenario::Prepared)],
 ) -> (Vec<Row>, Option<anyhow::Error>) {
     let total = out.rows.len();
     let rows: Vec<Row> = out.rows.into_iter().flatten().collect();

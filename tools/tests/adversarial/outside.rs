@@ -5,10 +5,13 @@ use std::process::{Child, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use swarm_launch::{Mode, RunOptions};
+use swarm_launch::RunOptions;
 use swarm_runtime::ipc::{self, RobotTopic, TopicSubscriber};
-use swarm_runtime::msg::{Header, Neighbors, RunInfo, Truth, FLAG_FALLBACK_BRAKE, RUN_MODE_LOCKSTEP, SOURCE_SWARM};
-use swarm_runtime::scenario::{Scenario, Source};
+use swarm_runtime::model::scenario::{Scenario, Source};
+use swarm_runtime::model::Stepping;
+use swarm_runtime::wire::msg::{
+    Header, Neighbors, RunInfo, Truth, FLAG_FALLBACK_BRAKE, RUN_MODE_LOCKSTEP, SOURCE_SWARM,
+};
 
 use super::{quiet, support};
 
@@ -129,7 +132,7 @@ pub fn late_subscriber() {
     let (reference, _) = swarm_sim::run(&sc.prepare().unwrap(), None, false).unwrap();
     sc.set_source(RobotTopic::Neighbors, 0, Source::External);
     let prep = sc.prepare().unwrap();
-    let o = RunOptions { record: false, ..support::opts(Mode::Lockstep, "late-sub") };
+    let o = RunOptions { record: false, ..support::opts(Stepping::Lockstep, "late-sub") };
     let domain = o.domain.clone();
     let cfg = ipc::domain_config(&domain).unwrap();
     // the probe proves tick 0 went out before the sensor subscribes
@@ -218,8 +221,11 @@ pub fn stranger_in_a_dead_sensors_slot() {
     let mut sc = quiet(600.0);
     sc.set_source(RobotTopic::Neighbors, 0, Source::External);
     let prep = sc.prepare().unwrap();
-    let o =
-        RunOptions { record: false, external_timeout: Duration::from_secs(120), ..support::opts(Mode::Lockstep, tag) };
+    let o = RunOptions {
+        record: false,
+        external_timeout: Duration::from_secs(120),
+        ..support::opts(Stepping::Lockstep, tag)
+    };
     let (domain, dir) = (o.domain.clone(), o.out.clone());
     let cfg = ipc::domain_config(&domain).unwrap();
     let probe_node = ipc::create_node(&cfg, "probe").unwrap();

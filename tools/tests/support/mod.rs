@@ -14,11 +14,12 @@ use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use swarm_hil::Hil;
-use swarm_launch::{Mode, RunOptions, RunRecord};
-use swarm_runtime::faults::{FaultEvent, Window};
+use swarm_launch::{RunOptions, RunRecord};
 use swarm_runtime::ipc::{self, RobotTopic};
-use swarm_runtime::metrics::Summary;
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::model::faults::{FaultEvent, Window};
+use swarm_runtime::model::metrics::Summary;
+use swarm_runtime::model::scenario::Scenario;
+use swarm_runtime::model::Stepping;
 
 /// A stop flag that is never raised (for `launcher::run`).
 pub static NO_STOP: AtomicBool = AtomicBool::new(false);
@@ -36,7 +37,7 @@ pub fn swarm(args: &[&str]) -> std::process::Output {
 /// Launcher options of a test run in `mode`, in a domain and run directory of its own named
 /// after `tag`: generous start-up (60 s ready, 30 s for outside publishers), 2 s stop grace,
 /// recording on, no restarts. Tests change single fields with `RunOptions { …, ..opts(m, tag) }`.
-pub fn opts(mode: Mode, tag: &str) -> RunOptions {
+pub fn opts(mode: Stepping, tag: &str) -> RunOptions {
     RunOptions {
         mode,
         domain: domain(tag),
@@ -53,7 +54,7 @@ pub fn opts(mode: Mode, tag: &str) -> RunOptions {
 
 /// Launcher options of a run that a test stops itself: [`opts`] without recording, 1 s stop
 /// grace.
-pub fn quiet_opts(mode: Mode, tag: &str) -> RunOptions {
+pub fn quiet_opts(mode: Stepping, tag: &str) -> RunOptions {
     RunOptions { stop_grace: Duration::from_secs(1), record: false, ..opts(mode, tag) }
 }
 
@@ -444,7 +445,7 @@ fn python_venv(name: &str, packages: &[&str], check: Option<&str>) -> PathBuf {
 pub fn python_with_iceoryx2() -> PathBuf {
     static PY: OnceLock<PathBuf> = OnceLock::new();
     PY.get_or_init(|| {
-        let version = swarm_runtime::contract::ICEORYX2_VERSION;
+        let version = swarm_runtime::wire::contract::ICEORYX2_VERSION;
         let check = format!("import iceoryx2, importlib.metadata as m; assert m.version('iceoryx2') == '{version}'");
         python_venv(&format!("py-iceoryx2-{version}"), &[&format!("iceoryx2=={version}")], Some(&check))
     })

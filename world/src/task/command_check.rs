@@ -4,9 +4,9 @@
 //! (which keeps ageing), then on the watchdog's fallback.
 
 use swarm_runtime::model::counters::CommandRejections;
+use swarm_runtime::model::scenario::Scenario;
 use swarm_runtime::model::Stepping;
-use swarm_runtime::msg::{Command, FLAG_NO_COMMAND};
-use swarm_runtime::scenario::Scenario;
+use swarm_runtime::wire::msg::{Command, FLAG_NO_COMMAND};
 
 /// Why the world rejected a command.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -115,7 +115,7 @@ impl CommandCheck {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use swarm_runtime::msg::Header;
+    use swarm_runtime::wire::msg::Header;
 
     fn cmd(t: u64, a: [f64; 2]) -> Command {
         Command { header: Header { sample_time_ns: t, ..Default::default() }, a_c: a, ..Default::default() }

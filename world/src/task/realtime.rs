@@ -5,7 +5,7 @@
 //! belongs to; one later than the drain (a foreign publisher's clock is off) acts from the end of
 //! the step. The wall-clock wait is the process's; it tells the task when it drained.
 
-use swarm_runtime::msg::Command;
+use swarm_runtime::wire::msg::Command;
 
 use super::{CommandOutcome, Plant, PlantError};
 

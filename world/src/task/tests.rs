@@ -1,8 +1,8 @@
 //! The plant task's unit tests.
 
 use super::*;
-use swarm_runtime::faults::CommandWatchdog;
-use swarm_runtime::scenario::{Scenario, Source};
+use swarm_runtime::model::faults::CommandWatchdog;
+use swarm_runtime::model::scenario::{Scenario, Source};
 use swarm_runtime::Vector2;
 
 const TICK_NS: u64 = 20_000_000; // paper-sim: 20 ms control period, 1 ms physics step

@@ -17,8 +17,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::msg::{Neighbors, RobotTruth};
-use crate::scenario::Timing;
+use crate::model::scenario::Timing;
+use crate::wire::msg::{Neighbors, RobotTruth};
 
 mod inject;
 #[cfg(test)]
@@ -158,7 +158,7 @@ pub fn validate_watchdog(w: &WatchdogSpec) -> Result<(), FieldError> {
         return Err(("watchdog.command_timeout_periods".into(), "must be at least 1".into()));
     }
     // bounded: `Duration::from_secs_f64` panics on huge values
-    crate::scenario::check_wait_s(w.lockstep_wait_s).map_err(|m| ("watchdog.lockstep_wait_s".to_string(), m))?;
+    crate::model::scenario::check_wait_s(w.lockstep_wait_s).map_err(|m| ("watchdog.lockstep_wait_s".to_string(), m))?;
     if !(w.a_max_mps2.is_finite() && w.a_max_mps2 > 0.0) {
         return Err(("watchdog.a_max_mps2".into(), format!("must be a positive number, got {}", w.a_max_mps2)));
     }

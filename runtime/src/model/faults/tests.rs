@@ -1,5 +1,5 @@
 use super::*;
-use crate::msg::NeighborRel;
+use crate::wire::msg::NeighborRel;
 
 fn timing() -> Timing {
     Timing { physics_dt_s: 0.001, control_period_s: 0.02, noise_period_s: 0.02, lockstep_input_timeout_s: 1.0 }

@@ -3,9 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::faults::{FaultSpec, WatchdogSpec};
-use crate::link::{Link, LinkSpec};
-use crate::tube::{CurveTube, HalfWidth};
+use crate::model::faults::{FaultSpec, WatchdogSpec};
+use crate::model::link::{Link, LinkSpec};
+use crate::model::tube::{CurveTube, HalfWidth};
 pub use crate::wire::topics::RobotTopic;
 use nalgebra::Vector2;
 
@@ -262,7 +262,7 @@ pub struct Scenario {
     /// all `sim`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub streams: Vec<StreamSpec>,
-    /// Link faults on the streams (`[link]`, [`crate::link`]): loss modelled by the receiving
+    /// Link faults on the streams (`[link]`, [`crate::model::link`]): loss modelled by the receiving
     /// tasks (and `swarm sim`), delay, jitter and bandwidth by a bridge in realtime.
     #[serde(default, skip_serializing_if = "LinkSpec::is_empty")]
     pub link: LinkSpec,

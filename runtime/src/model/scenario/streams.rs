@@ -93,13 +93,13 @@ pub enum ExternalOverrideError {
     #[error("`{spec}`: `{part}` is not a robot index or range ({})", EXTERNAL_USAGE)]
     BadRobots { spec: String, part: String },
     /// A robot index no run can have (≥ `MAX_ROBOTS`).
-    #[error("`{spec}`: robot {robot} does not exist: a run has at most {} robots (0..{})", crate::msg::MAX_ROBOTS, crate::msg::MAX_ROBOTS - 1)]
+    #[error("`{spec}`: robot {robot} does not exist: a run has at most {} robots (0..{})", crate::wire::msg::MAX_ROBOTS, crate::wire::msg::MAX_ROBOTS - 1)]
     RobotOutOfRange { spec: String, robot: usize },
 }
 
 /// `robot` if a run can have it (so a range never allocates more than `MAX_ROBOTS` entries).
 fn in_range(spec: &str, robot: usize) -> Result<usize, ExternalOverrideError> {
-    if robot >= crate::msg::MAX_ROBOTS {
+    if robot >= crate::wire::msg::MAX_ROBOTS {
         return Err(ExternalOverrideError::RobotOutOfRange { spec: spec.to_string(), robot });
     }
     Ok(robot)

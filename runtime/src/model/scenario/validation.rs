@@ -65,10 +65,10 @@ impl Scenario {
         if self.robots == 0 {
             return Err(err("robots", "must be at least 1"));
         }
-        if self.robots > crate::msg::MAX_ROBOTS {
+        if self.robots > crate::wire::msg::MAX_ROBOTS {
             return Err(err(
                 "robots",
-                format!("at most {} robots are supported, got {}", crate::msg::MAX_ROBOTS, self.robots),
+                format!("at most {} robots are supported, got {}", crate::wire::msg::MAX_ROBOTS, self.robots),
             ));
         }
         if self.seed > i64::MAX as u64 {
@@ -188,8 +188,8 @@ impl Scenario {
                 pos(&format!("tube.half_width_profile[{i}]"), k[1])?;
             }
         }
-        crate::faults::validate_watchdog(&self.watchdog).map_err(|(f, m)| err(f, m))?;
-        crate::faults::validate_faults(&self.faults, self.robots, &self.timing).map_err(|(f, m)| err(f, m))?;
+        crate::model::faults::validate_watchdog(&self.watchdog).map_err(|(f, m)| err(f, m))?;
+        crate::model::faults::validate_faults(&self.faults, self.robots, &self.timing).map_err(|(f, m)| err(f, m))?;
         Ok(())
     }
 }

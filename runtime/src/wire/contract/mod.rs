@@ -1,4 +1,4 @@
-//! The message contract as data and its generators: every payload of [`crate::msg`] with each
+//! The message contract as data and its generators: every payload of [`crate::wire::msg`] with each
 //! field's type, offset, size, unit, frame and clock — the layout table of [`crate::wire::layout`],
 //! written once with the payload structs — plus the constants, service names, QoS and domain
 //! naming of [`crate::wire::topics`]. Generators: the C header (`contract/swarm_msgs.h`, [`c`]), the

@@ -41,7 +41,7 @@ impl HostClock {
 pub fn write_clocks(run_dir: &Path, clocks: &[HostClock]) -> Result<(), LatencyError> {
     let p = run_dir.join(CLOCKS_FILE);
     let text = serde_json::to_vec_pretty(clocks).expect("serialises");
-    crate::node::write_atomic(&p, &text).map_err(|e| LatencyError::Write { path: p, error: e })
+    crate::report::write_atomic(&p, &text).map_err(|e| LatencyError::Write { path: p, error: e })
 }
 
 /// Reads `<run>/clocks.json`; none when the file is absent (a run on one host).

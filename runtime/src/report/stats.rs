@@ -6,8 +6,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::faults::{FaultCounters, FaultEvent};
 use crate::model::counters::{AgentCounters, PlantStats};
+use crate::model::faults::{FaultCounters, FaultEvent};
 
 /// CPU time this process used so far: (user, system) seconds.
 #[cfg(feature = "ipc")]

@@ -1,5 +1,4 @@
-//! The child side of the launcher protocol shared by `swarm run` and the process binaries, and
-//! what a process writes about itself (statistics, latency files).
+//! The child side of the launcher protocol shared by `swarm run` and the process binaries.
 //!
 //! A child creates its node and every port it needs, then sends [`FromChild::Ready`] on stdout
 //! (a frame of the typed control channel, [`control`]; a launched child writes nothing else to
@@ -14,20 +13,15 @@
 //!
 //! * [`args`] — [`ChildArgs`], the command line of a process binary (clap);
 //! * [`control`] — the frames: [`ToChild`], [`FromChild`], [`write_frame`], [`read_frame`];
-//! * [`stats`] — [`ProcessStats`] and the per-kind [`NodeStats`], CPU and memory figures;
-//! * [`files`] — [`write_atomic`], [`FileWriter`]; [`FileError`], a file operation that failed;
-//! * [`latency`] — latency histograms and the run's latency report;
 //! * [`realtime`] — SCHED_FIFO with `mlockall` and CPU pinning (`--rt-priority`, `--cpus`).
+//!
+//! What a process writes about itself at the end (statistics, latency) is [`crate::report`].
 
 pub mod args;
 pub mod control;
-mod file_error;
-pub mod files;
 #[cfg(feature = "ipc")]
 mod inbox;
-pub mod latency;
 pub mod realtime;
-pub mod stats;
 
 pub use args::{wants_help, ArgsError, ChildArgs, RobotArg};
 pub use control::{
@@ -35,10 +29,5 @@ pub use control::{
     ready_and_wait_world_start, wait_start, world_start_from, write_frame, Control, FrameError, FromChild, InputPids,
     StartError, ToChild,
 };
-pub use file_error::FileError;
-pub use files::{write_atomic, FileWriter};
 #[cfg(feature = "ipc")]
 pub use inbox::ControlInbox;
-#[cfg(feature = "ipc")]
-pub use stats::{cpu_since, cpu_times, max_rss_kib};
-pub use stats::{NodeStats, ProcessStats};

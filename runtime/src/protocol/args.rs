@@ -6,6 +6,7 @@ use clap::error::{ContextKind, ContextValue, ErrorKind};
 use clap::{ArgAction, Parser};
 
 use super::realtime::{self, CpuList};
+use crate::model::Stepping;
 use crate::wire::topics::DEFAULT_DOMAIN;
 
 /// Command line of a process binary (world, relative_sensor, robot_agent), as the launcher
@@ -19,7 +20,7 @@ pub struct ChildArgs {
     /// iceoryx2 domain.
     #[arg(long, value_name = "NAME", default_value = DEFAULT_DOMAIN)]
     pub domain: String,
-    /// `true` for lockstep, `false` for realtime (`--mode realtime|lockstep`).
+    /// How the run is clocked (`--mode realtime|lockstep`).
     #[arg(
         long = "mode",
         value_name = "realtime|lockstep",
@@ -27,7 +28,7 @@ pub struct ChildArgs {
         value_parser = parse_mode,
         action = ArgAction::Set
     )]
-    pub lockstep: bool,
+    pub stepping: Stepping,
     /// Run directory (statistics go to `<run-dir>/stats/`).
     #[arg(long = "run-dir", value_name = "DIR", default_value = ".")]
     pub run_dir: PathBuf,
@@ -68,10 +69,10 @@ pub enum ArgsError {
     Invalid(String),
 }
 
-fn parse_mode(v: &str) -> Result<bool, ArgsError> {
+fn parse_mode(v: &str) -> Result<Stepping, ArgsError> {
     match v {
-        "lockstep" => Ok(true),
-        "realtime" => Ok(false),
+        "lockstep" => Ok(Stepping::Lockstep),
+        "realtime" => Ok(Stepping::Realtime),
         other => Err(ArgsError::BadMode(other.to_string())),
     }
 }
@@ -209,13 +210,13 @@ mod tests {
     fn parses_and_rejects() {
         let a =
             ChildArgs::parse(v("--scenario x.toml --domain d1 --mode lockstep --robot 3"), RobotArg::Required).unwrap();
-        assert_eq!((a.domain.as_str(), a.lockstep, a.robot), ("d1", true, Some(3)));
+        assert_eq!((a.domain.as_str(), a.stepping, a.robot), ("d1", Stepping::Lockstep, Some(3)));
         let a = ChildArgs::parse(v("--scenario s --standalone --run-dir /tmp/r"), RobotArg::Optional).unwrap();
-        assert_eq!((a.domain.as_str(), a.lockstep, a.standalone), (DEFAULT_DOMAIN, false, true));
+        assert_eq!((a.domain.as_str(), a.stepping, a.standalone), (DEFAULT_DOMAIN, Stepping::Realtime, true));
         assert_eq!(a.stats_path("world"), PathBuf::from("/tmp/r/stats/world.json"));
         let a = ChildArgs::parse(v("--scenario a --scenario b --mode lockstep --mode realtime"), RobotArg::Optional)
             .unwrap();
-        assert_eq!((a.scenario.as_str(), a.lockstep), ("b", false), "the last one wins");
+        assert_eq!((a.scenario.as_str(), a.stepping), ("b", Stepping::Realtime), "the last one wins");
         assert_eq!(err("--scenario x --robot", RobotArg::Required), "--robot needs a value");
         assert_eq!(err("--scenario", RobotArg::Required), "--scenario needs a value");
         assert_eq!(err("--scenario --mode lockstep", RobotArg::Optional), "--scenario needs a value");

@@ -1,5 +1,5 @@
 use super::*;
-use crate::msg::Header;
+use crate::wire::msg::Header;
 
 #[test]
 fn figures_are_ordered_and_exact_enough() {

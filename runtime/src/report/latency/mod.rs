@@ -53,7 +53,7 @@ use base64::Engine;
 use hdrhistogram::serialization::{Deserializer, Serializer, V2Serializer};
 use serde::{Deserialize, Serialize};
 
-use crate::msg::Command;
+use crate::wire::msg::Command;
 
 /// Significant decimal digits every histogram keeps (0.1 % resolution).
 pub const SIGFIG: u8 = 3;
