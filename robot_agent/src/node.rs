@@ -18,7 +18,7 @@ use swarm_runtime::report::stats::{AgentStats, NodeStats};
 use swarm_runtime::report::ProcessStats;
 use swarm_runtime::wire::msg::{Command, Neighbors, Odometry, FLAG_NO_COMMAND};
 
-use crate::task::{Agent, WaitAction, Wake};
+use crate::task::{Agent, Input, WaitAction, Wake};
 
 /// Lock-step: the wait for a simulated stream, which always comes (the world is the clock;
 /// the wait still ends on a stop request).
@@ -310,14 +310,14 @@ trait Stream: Message {
 impl Stream for Odometry {
     const TOPIC: RobotTopic = RobotTopic::Odometry;
     fn offer(agent: &mut Agent, s: &Self) {
-        agent.offer_odometry(s)
+        agent.offer(Input::Odometry(s))
     }
 }
 
 impl Stream for Neighbors {
     const TOPIC: RobotTopic = RobotTopic::Neighbors;
     fn offer(agent: &mut Agent, s: &Self) {
-        agent.offer_neighbors(s)
+        agent.offer(Input::Neighbors(s))
     }
 }
 
@@ -334,7 +334,7 @@ fn count_strangers<T: Stream>(sub: &TopicSubscriber<T>, agent: &mut Agent) {
     let r = sub.take_refused();
     let n = r.strangers + r.retired;
     if n > 0 {
-        agent.unauthorised(T::TOPIC, n, r.stranger_pid, sub.admitted());
+        agent.offer(Input::Strangers { stream: T::TOPIC, count: n, pid: r.stranger_pid, owner: sub.admitted() });
     }
 }
 

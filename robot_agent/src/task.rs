@@ -2,11 +2,18 @@
 //! way by the `robot_agent` process ([`crate::node`]) and by the in-process simulation
 //! (`swarm sim`).
 //!
-//! The caller offers every received odometry and neighbours sample ([`Agent::offer_odometry`],
-//! [`Agent::offer_neighbors`]) and calls [`Agent::tick`] once per control tick t. When to read
-//! and how long to wait for the inputs is the task's too (`task/waits.rs`: [`Agent::begin_wait`],
-//! [`Agent::waited`] in lock-step, [`Agent::on_timer`], [`Agent::on_time`] in realtime); the
-//! process only sleeps, wakes, drains and publishes as told. The task
+//! Its runner tells it what happened and does what it answers:
+//!
+//! - everything that reaches the agent comes in by one door, [`Agent::offer`] with an [`Input`]:
+//!   a sample of a stream, or a stranger's samples a guarded subscriber set aside;
+//! - [`Agent::tick`] at a control tick t answers the command to publish (or none);
+//! - when to read and how long to wait for the inputs (`task/waits.rs`): in lock-step
+//!   [`Agent::pending_tick`] says a tick is due, then `begin_wait`/`waited` answer "wait for
+//!   stream S for at most T" until done; in realtime `on_timer` answers idle, act or read, and
+//!   `on_time` takes the clock before each read.
+//!
+//! The process only sleeps, wakes, drains and publishes as told; `swarm sim` offers the samples
+//! and ticks the agent in the canonical order. The task
 //! validates the inputs ([`crate::inputs::StreamGuard`]), applies the simulated sensor's delay
 //! (a neighbour set of sample time s stands for tick s + delay; a lock-step placeholder only says
 //! that the stream passed a tick), the injected agent stalls, decides control / brake / hold
@@ -38,6 +45,19 @@ pub use waits::{timer_lead_ns, InputWait, WaitAction, Wake, LIVENESS_EVERY_NS};
 
 use swarm_runtime::model::counters::AgentCounters;
 use swarm_runtime::model::Stepping;
+
+/// What reached the agent on one of its input streams ([`Agent::offer`]).
+#[derive(Debug, Clone, Copy)]
+pub enum Input<'s> {
+    /// An odometry sample of its robot.
+    Odometry(&'s Odometry),
+    /// A neighbours sample of its robot (a lock-step placeholder included).
+    Neighbors(&'s Neighbors),
+    /// `count` samples of `stream` came from process `pid` (`None`: already gone when looked
+    /// at), not from `owner`, the publisher the launcher registered; the subscriber set them
+    /// aside unread.
+    Strangers { stream: RobotTopic, count: u64, pid: Option<u32>, owner: Option<u32> },
+}
 
 /// Robot `robot`'s agent: controller, input guards, neighbour delay, stalls, counters.
 #[derive(Debug, Clone)]
@@ -155,10 +175,22 @@ impl<'a> Agent<'a> {
         Some(now.saturating_add(inputs::AHEAD_PERIODS * self.period_ns))
     }
 
+    /// What reached the agent: a sample is validated and kept (or counted as rejected or lost
+    /// on the link); a stranger's samples are counted as `unauthorised`, never used.
+    pub fn offer(&mut self, input: Input<'_>) {
+        match input {
+            Input::Odometry(o) => self.offer_odometry(o),
+            Input::Neighbors(n) => self.offer_neighbors(n),
+            Input::Strangers { stream, count, pid, owner } => {
+                self.unauthorised(stream, count, pid, owner);
+            }
+        }
+    }
+
     /// A received odometry sample: validated by the guard (a rejection is counted, never used).
     /// One the link lost is not offered; lost at a control tick, it is counted and says that the
     /// stream passed that tick (which then finds the odometry stale).
-    pub fn offer_odometry(&mut self, o: &Odometry) {
+    fn offer_odometry(&mut self, o: &Odometry) {
         let h = self.horizon_ns(self.sim_odometry);
         if self.link.loses(RobotTopic::Odometry, self.robot, o) {
             let t = o.header.sample_time_ns;
@@ -175,7 +207,7 @@ impl<'a> Agent<'a> {
     /// sample, or its delay has nothing yet) and a sample the link lost (counted) are not offered
     /// to the guard; every kind advances
     /// the newest tick the stream has passed (a sample of sample time s stands for s + delay).
-    pub fn offer_neighbors(&mut self, n: &Neighbors) {
+    fn offer_neighbors(&mut self, n: &Neighbors) {
         let h = self.horizon_ns(self.sim_neighbors);
         let ahead = |t: u64| h.is_some_and(|h| t > h);
         let t = if n.is_placeholder() {
@@ -231,7 +263,7 @@ impl<'a> Agent<'a> {
 
     /// The newest valid neighbour set if it is the one tick `t_ns` is computed from (sample time
     /// t − delay).
-    pub fn neighbors_of_tick(&self, t_ns: u64) -> Option<&Neighbors> {
+    pub(crate) fn neighbors_of_tick(&self, t_ns: u64) -> Option<&Neighbors> {
         let t_n = t_ns.saturating_sub(self.nbr_delay_ns);
         self.neighbors.newest().filter(|n| n.header.sample_time_ns == t_n)
     }
@@ -271,13 +303,7 @@ impl<'a> Agent<'a> {
     /// counted; they never reach the stream's guard, so they neither set its reference nor
     /// close or announce a tick. Returns the `input_rejected` event the first time a process
     /// is refused on the stream.
-    pub fn unauthorised(
-        &mut self,
-        stream: RobotTopic,
-        n: u64,
-        pid: Option<u32>,
-        owner: Option<u32>,
-    ) -> Option<FaultEvent> {
+    fn unauthorised(&mut self, stream: RobotTopic, n: u64, pid: Option<u32>, owner: Option<u32>) -> Option<FaultEvent> {
         match stream {
             RobotTopic::Odometry => self.odometry.refuse_unauthorised(n),
             RobotTopic::Neighbors => self.neighbors.refuse_unauthorised(n),

@@ -10,7 +10,7 @@ pub mod compare;
 use std::io::Write;
 
 use swarm_relative_sensor::task::Sensor;
-use swarm_robot_agent::task::Agent;
+use swarm_robot_agent::task::{Agent, Input};
 use swarm_runtime::model::faults::{sort_events, FaultCounters, FaultEvent};
 use swarm_runtime::model::metrics::{Metrics, Summary};
 use swarm_runtime::model::scenario::Prepared;
@@ -221,7 +221,7 @@ impl<'a> Runner<'a> for InProcess<'_, 'a, '_> {
                 o
             });
             if let Some(o) = &s.odometry[i] {
-                s.agents[i].offer_odometry(o);
+                s.agents[i].offer(Input::Odometry(o));
             }
         }
         if let Some(log) = s.log.as_mut() {
@@ -246,7 +246,7 @@ impl<'a> Runner<'a> for InProcess<'_, 'a, '_> {
                 if let Some(log) = log.as_mut() {
                     log.neighbors[i].push(nb);
                 }
-                agents[i].offer_neighbors(&nb);
+                agents[i].offer(Input::Neighbors(&nb));
             });
         }
         for i in 0..n {

@@ -25,6 +25,7 @@ fn ordered(name: &str, f: &Figures) {
 }
 
 /// One row of applied_commands.csv.
+#[derive(Debug)]
 struct Applied {
     robot: usize,
     s2c: u64,
@@ -164,7 +165,14 @@ fn per_sample(rows: &[Applied]) {
         // the causal chain: actuation ≥ command publish ≥ input publish ≥ the state's time
         assert!(a.applied >= a.cmd_pub, "actuation {} before the command's publish {}", a.applied, a.cmd_pub);
         assert!(a.cmd_pub >= a.odom_pub.max(a.nbr_pub), "command published before its inputs");
-        assert!(a.odom_pub.min(a.nbr_pub) >= a.state_wall, "an input published before its state's time");
+        assert!(
+            a.odom_pub.min(a.nbr_pub) >= a.state_wall,
+            "an input published before its state's time: odometry {} (of {}), neighbours {}, state {}: {a:?}",
+            a.odom_pub,
+            a.odom_sample,
+            a.nbr_pub,
+            a.state_wall
+        );
         // the first state reflecting it goes out after it acted
         assert!(a.state_pub >= a.applied && a.e2s >= a.e2e, "end_to_state {} < end_to_end {}", a.e2s, a.e2e);
         assert_eq!(a.e2s, a.state_pub - a.state_wall);

@@ -21,7 +21,7 @@ use swarm_runtime::report::stats::{NodeStats, WorldStats};
 use swarm_runtime::report::{FileWriter, ProcessStats};
 use swarm_runtime::wire::msg::{Command, Odometry, Truth};
 
-use crate::task::{CommandOutcome, Plant, Runner, Schedule, StepSamples, StepSpan, Take};
+use crate::task::{CommandOutcome, Plant, RealtimeRunner, Runner, Schedule, StepSamples, StepSpan, Take};
 
 /// How long the world waits, once per process, for the launcher to register a publisher it does
 /// not know yet (a restarted agent whose first command overtook its registration).
@@ -177,19 +177,12 @@ impl<'a> WorldNode<'a> {
         Ok(went_on)
     }
 
-    /// Realtime step k (docs/MODEL.md §5.1): the world woke at t_k, so state k goes out; then
-    /// the step passes: wait for its end, take the commands that became visible during it, each
-    /// acting from its instant (the integration that follows is split there). False if stopped.
+    /// Realtime step k in the order [`Schedule::realtime_step`] writes (docs/MODEL.md §5.1):
+    /// state k goes out at t_k, the step passes, the commands that became visible during it act
+    /// from their instants. False if stopped.
     fn realtime_step(&mut self) -> anyhow::Result<bool> {
         self.handle_control();
-        let grid_ns = self.pacer.as_ref().map(|p| p.scheduled_ns(self.plant.world().step()));
-        self.begin_and_publish(grid_ns)?;
-        if !self.pace() {
-            return Ok(false);
-        }
-        self.realtime_commands()?;
-        self.plant.end_step();
-        Ok(true)
+        Schedule::realtime_step(self)
     }
 
     /// Lock-step step k in the canonical order ([`Schedule`], the order `swarm sim` runs):
@@ -226,13 +219,6 @@ impl<'a> WorldNode<'a> {
                 "world: the recorder is gone at t = {t_s:.3} s; the run goes on without it"
             );
         }
-    }
-
-    /// Realtime: canonical step 1 and the step's publications; the state describes the instant
-    /// `state_wall` (its grid time).
-    fn begin_and_publish(&mut self, state_wall_ns: Option<u64>) -> anyhow::Result<()> {
-        self.plant.begin_step(&mut self.samples);
-        self.publish_step(state_wall_ns)
     }
 
     /// The step's publications, logged as published now; the state describes the instant
@@ -538,5 +524,28 @@ impl<'a> Runner<'a> for WorldNode<'a> {
 
     fn collect(&mut self) -> anyhow::Result<()> {
         self.lockstep_commands()
+    }
+}
+
+/// The realtime world process as a runner of the realtime step order: publications over
+/// iceoryx2, the pacer's absolute deadlines, the commands drained at the step's end.
+impl<'a> RealtimeRunner<'a> for WorldNode<'a> {
+    type Error = anyhow::Error;
+
+    fn parts(&mut self) -> (&mut Plant<'a>, &mut StepSamples) {
+        (&mut self.plant, &mut self.samples)
+    }
+
+    fn publish(&mut self) -> anyhow::Result<()> {
+        let grid_ns = self.pacer.as_ref().map(|p| p.scheduled_ns(self.samples.step));
+        self.publish_step(grid_ns)
+    }
+
+    fn wait_step_end(&mut self) -> bool {
+        self.pace()
+    }
+
+    fn take_commands(&mut self) -> anyhow::Result<()> {
+        self.realtime_commands()
     }
 }

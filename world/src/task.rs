@@ -27,7 +27,7 @@ mod realtime;
 mod schedule;
 pub use command_check::{CommandCheck, CommandRejection};
 pub use realtime::{visibility, StepSpan, Visibility};
-pub use schedule::{Runner, Schedule, Take};
+pub use schedule::{RealtimeRunner, Runner, Schedule, Take};
 use swarm_runtime::model::counters::{CommandRejections, PlantStats};
 use swarm_runtime::model::Stepping;
 

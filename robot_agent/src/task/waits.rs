@@ -73,7 +73,7 @@ pub enum Wake {
 
 impl Agent<'_> {
     /// Has `stream` delivered what tick `t_ns` needs (or a rejected sample)?
-    pub fn ready(&self, stream: RobotTopic, t_ns: u64) -> bool {
+    pub(crate) fn ready(&self, stream: RobotTopic, t_ns: u64) -> bool {
         match stream {
             RobotTopic::Odometry => self.odometry_ready(t_ns),
             _ => self.neighbors_ready(t_ns),
@@ -81,7 +81,7 @@ impl Agent<'_> {
     }
 
     /// Does `stream` come from an outside publisher (not the run's world or relative sensor)?
-    pub fn is_outside(&self, stream: RobotTopic) -> bool {
+    pub(crate) fn is_outside(&self, stream: RobotTopic) -> bool {
         match stream {
             RobotTopic::Odometry => !self.sim_odometry,
             _ => !self.sim_neighbors,
@@ -97,7 +97,7 @@ impl Agent<'_> {
     /// once the robot passed: the world no longer waits for its agent and may be ticks ahead of
     /// it. (An outside odometry stream is judged against the simulated neighbours, which the
     /// relative sensor publishes after the truth: that clock may lag by the sensor's latency.)
-    pub fn clock_stream(&self, stream: RobotTopic) -> Option<RobotTopic> {
+    pub(crate) fn clock_stream(&self, stream: RobotTopic) -> Option<RobotTopic> {
         let other = match stream {
             RobotTopic::Odometry => RobotTopic::Neighbors,
             _ => RobotTopic::Odometry,
@@ -109,7 +109,12 @@ impl Agent<'_> {
     /// publisher lives (asked only of a lost outside stream). Returns the wait and its first
     /// action (always a [`WaitAction::Wait`], of 0 ns for a lost stream still without a
     /// publisher: what is there is taken, no wait).
-    pub fn begin_wait(&self, stream: RobotTopic, t_ns: u64, alive: impl FnOnce() -> bool) -> (InputWait, WaitAction) {
+    pub(crate) fn begin_wait(
+        &self,
+        stream: RobotTopic,
+        t_ns: u64,
+        alive: impl FnOnce() -> bool,
+    ) -> (InputWait, WaitAction) {
         let timeout_ns = match self.is_outside(stream) {
             false => None,
             true if self.is_lost(stream) && !alive() => Some(0),
@@ -123,7 +128,7 @@ impl Agent<'_> {
     /// began. Ready: done. An outside stream without a living publisher (`alive`, asked only
     /// then) is lost: done ([`Agent::stream_lost`]). Out of time: done, the timeout counted.
     /// Otherwise: wait on, the next slice.
-    pub fn waited(&mut self, w: &InputWait, waited_ns: u64, alive: impl FnOnce() -> bool) -> WaitAction {
+    pub(crate) fn waited(&mut self, w: &InputWait, waited_ns: u64, alive: impl FnOnce() -> bool) -> WaitAction {
         let Some(timeout_ns) = w.timeout_ns else { return WaitAction::Done };
         if self.ready(w.stream, w.t_ns) {
             return WaitAction::Done;
@@ -142,12 +147,12 @@ impl Agent<'_> {
     }
 
     /// How far (ns) this agent's realtime timer runs ahead of its ticks ([`timer_lead_ns`]).
-    pub fn timer_lead_ns(&self) -> u64 {
+    pub(crate) fn timer_lead_ns(&self) -> u64 {
         timer_lead_ns(self.dt_ns, self.robot, self.robots)
     }
 
     /// Realtime: the timer woke the agent for tick `t_ns`: what to do ([`Wake`]).
-    pub fn on_timer(&mut self, t_ns: u64) -> Wake {
+    pub(crate) fn on_timer(&mut self, t_ns: u64) -> Wake {
         if !self.in_run(t_ns) {
             return Wake::Idle;
         }
@@ -164,7 +169,7 @@ impl Agent<'_> {
     /// never before the tick it is closing ([`Agent::on_timer`]): an agent woken late or
     /// preempted on a loaded machine reads the world's newer samples, which are not from the
     /// future.
-    pub fn on_time(&mut self, since_start_ns: u64) {
+    pub(crate) fn on_time(&mut self, since_start_ns: u64) {
         self.set_clock(self.timer_tick_ns.max(since_start_ns));
     }
 }

@@ -18,8 +18,17 @@
 //! 3. **end step** ([`Plant::end_step`]): watchdog, integration over dt, retirement, and the new
 //!    state for the metrics.
 //!
-//! The realtime world follows the wall clock instead (docs/MODEL.md §5.1,
-//! [`Plant::take_realtime`]).
+//! The realtime world follows the wall clock instead (docs/MODEL.md §5.1):
+//! [`Schedule::realtime_step`] writes its order once too, with a [`RealtimeRunner`] (the realtime
+//! `world` process) for the sleeping and the draining:
+//!
+//! 1. **begin step** k at t_k ([`Plant::begin_step`]); [`RealtimeRunner::publish`]: the state
+//!    of t_k goes out (odometry, then truth);
+//! 2. the step passes ([`RealtimeRunner::wait_step_end`]: sleep to the absolute deadline
+//!    t_{k+1});
+//! 3. [`RealtimeRunner::take_commands`]: every command that became visible during
+//!    [t_k, t_{k+1}], each acting from its instant ([`Plant::take_realtime`]);
+//! 4. **end step** ([`Plant::end_step`]), the integration split at those instants.
 
 use super::{Plant, StepSamples};
 
@@ -46,7 +55,27 @@ pub trait Runner<'a> {
     fn collect(&mut self) -> Result<(), Self::Error>;
 }
 
-/// The canonical order of a lock-step physics step (see the module documentation).
+/// What happens during a realtime physics step, for [`Schedule::realtime_step`]: the runner owns
+/// the plant and the step's scratch ([`RealtimeRunner::parts`]), sleeps and drains.
+pub trait RealtimeRunner<'a> {
+    type Error;
+
+    /// The plant and the scratch of the current step.
+    fn parts(&mut self) -> (&mut Plant<'a>, &mut StepSamples);
+
+    /// Step 1's publications at t_k: every robot's odometry (those the world publishes), then
+    /// the truth, describing the step's grid instant.
+    fn publish(&mut self) -> Result<(), Self::Error>;
+
+    /// Sleeps until the step's end, t_{k+1} (an absolute deadline). False to stop.
+    fn wait_step_end(&mut self) -> bool;
+
+    /// Every robot's commands that became visible during the step, handed to
+    /// [`Plant::take_realtime`] with the instant each became visible.
+    fn take_commands(&mut self) -> Result<(), Self::Error>;
+}
+
+/// The canonical order of a physics step (see the module documentation).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Schedule;
 
@@ -68,6 +97,20 @@ impl Schedule {
             }
             runner.collect()?;
         }
+        runner.parts().0.end_step();
+        Ok(true)
+    }
+
+    /// Runs one realtime physics step with `runner`. False if the run was stopped while the step
+    /// passed (it then does not end: nothing is integrated).
+    pub fn realtime_step<'a, R: RealtimeRunner<'a>>(runner: &mut R) -> Result<bool, R::Error> {
+        let (plant, samples) = runner.parts();
+        plant.begin_step(samples);
+        runner.publish()?;
+        if !runner.wait_step_end() {
+            return Ok(false);
+        }
+        runner.take_commands()?;
         runner.parts().0.end_step();
         Ok(true)
     }
