@@ -404,7 +404,7 @@ fn a_second_publisher_is_refused_and_list_and_echo_show_the_run() {
 
 #[test]
 fn hil_can_be_robot_0s_agent() {
-    // README example: the test is robot 0's controller (it brakes), the rest is simulated
+    // docs/FAULTS.md's example: the test is robot 0's controller (it brakes), the rest is simulated
     let domain = support::domain("hil-agent");
     let hil = support::hil(quiet_scenario(3.0), RobotTopic::Command, 0, &domain);
     let start = hil.prepared().starts[0];
@@ -439,7 +439,7 @@ fn hil_can_be_robot_0s_agent() {
 
 #[test]
 fn readme_hil_example() {
-    // the README's example, with this suite's binaries and a domain of its own
+    // docs/FAULTS.md's example, with this suite's binaries and a domain of its own
     let hil = support::hil(Scenario::paper_sim(), RobotTopic::Neighbors, 0, &support::domain("readme"));
     let commands = hil.command_subscriber(0).unwrap(); // before the start: sees every sample
     for k in 0..10 {

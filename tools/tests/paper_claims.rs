@@ -160,10 +160,10 @@ fn claim_c_lemma2_velocity_variance_ratio() {
     }
 }
 
-/// Beyond the paper (README, "Reproducing the paper" (d)): a narrowing to a half-width of 0.5 m
+/// Beyond the paper (docs/PAPER.md (d)): a narrowing to a half-width of 0.5 m
 /// (`examples/scenarios/narrowing.toml`, no noise, 60 s). `original` passes it safely; `robust`
 /// jams at its entrance, safe but never through, and without its cohesion term u4 it passes.
-/// A finding, pinned so that a change of the controllers that alters it updates the README.
+/// A finding, pinned so that a change of the controllers that alters it updates docs/PAPER.md.
 #[test]
 fn finding_the_cohesion_term_jams_robust_at_a_narrowing() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/scenarios/narrowing.toml");

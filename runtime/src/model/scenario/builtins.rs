@@ -7,7 +7,7 @@ impl Scenario {
     /// of 26.8 m. The feed-forward is the filtered backward difference (τ = 0.2 s): the plain
     /// backward difference feeds −k5·N·a back into a_c through u5 (a discrete recursion with gain
     /// k5·N ≥ 1, the robust controller chatters), and without feed-forward the robust swarm
-    /// collides at M = 10 (docs/MODEL.md §4.6, README "Reproducing the paper").
+    /// collides at M = 10 (docs/MODEL.md §4.6, docs/PAPER.md).
     pub fn paper_sim() -> Self {
         Scenario {
             name: "paper-sim".into(),

@@ -75,7 +75,7 @@ impl TryFrom<FeedForwardRepr> for FeedForward {
 }
 
 /// Default time constant τ of the filtered feed-forward (s), chosen from the measurements in the
-/// README ("Reproducing the paper").
+/// docs/PAPER.md.
 pub fn default_tau_s() -> f64 {
     0.2
 }

@@ -1,5 +1,5 @@
 //! Validation of a scenario's numbers: every error names the offending field. Every number has
-//! a bound, named below and listed in the README's Faults section, so that no value of a file
+//! a bound, named below and listed in docs/FAULTS.md, so that no value of a file
 //! or a command line can make a process panic, allocate without bound or run without end.
 
 use super::*;
