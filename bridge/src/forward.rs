@@ -157,7 +157,9 @@ pub(crate) fn in_loop(
         if ports[port].is_none() {
             ports[port] = Some(open_import(&node, services[port], &domain)?);
         }
-        if let Inbound::Data { port, bytes, notify, sent_ns } = m {
+        if let Inbound::Data { port, mut bytes, notify, sent_ns } = m {
+            // a command's publish stamp onto this host's clock (docs/MODEL.md §5.1)
+            crate::stamps::to_local(services[port], &mut bytes, shared.offset_ns.load(Ordering::Relaxed));
             let n = ports[port].as_ref().expect("opened above").publish(&bytes, notify)?;
             shared.count_in(port, n, sent_ns);
         }

@@ -27,6 +27,7 @@ pub mod link;
 pub mod node;
 mod ports;
 mod shared;
+pub mod stamps;
 
 pub use bridge::{Bridge, BridgeReport, RunEvent};
 pub use config::{BridgeConfig, RunRole, ZenohMode, ZenohOptions};

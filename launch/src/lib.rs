@@ -31,6 +31,7 @@ mod run_record;
 mod stop;
 mod supervise;
 mod supervisor;
+mod time_base;
 pub mod verdict;
 
 use std::path::{Path, PathBuf};

@@ -6,13 +6,15 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use swarm_runtime::model::faults::{sort_events, FaultCounters, FaultEvent};
+use swarm_runtime::ipc;
+use swarm_runtime::model::faults::{FaultCounters, FaultEvent};
 use swarm_runtime::model::metrics::Summary;
 use swarm_runtime::report;
 use swarm_runtime::report::ProcessStats;
 
 use super::stop::stop_all;
 use super::supervisor::Supervisor;
+use super::time_base::{sort_entries, EventEntry, TimeBase};
 use super::{external, LaunchError, RunOutcome};
 use swarm_runtime::report::FileError;
 
@@ -53,19 +55,31 @@ impl Supervisor<'_> {
         let dir = self.opts.out.clone();
         let all_stats = self.collect_stats();
         let mut faults = std::mem::take(&mut self.faults);
-        let mut events = std::mem::take(&mut self.events);
+        // events.json on one time base, simulated time (time_base.rs): the launcher's events
+        // were noted at wall time since `started`
+        let base = TimeBase::of(&dir, self.t0, self.opts.mode);
+        let started_ns = ipc::monotonic_ns().saturating_sub(self.started.elapsed().as_nanos() as u64);
+        let at = |e: &FaultEvent| started_ns.saturating_add((e.t_s.max(0.0) * 1e9) as u64);
+        let mut entries: Vec<EventEntry> = std::mem::take(&mut self.events)
+            .into_iter()
+            .map(|e| {
+                let m = at(&e);
+                base.launcher_event(e, m)
+            })
+            .collect();
         for s in &all_stats {
             faults.add(&s.faults);
-            events.extend(s.events.iter().cloned());
+            entries.extend(s.events.iter().cloned().map(|e| base.process_event(e)));
         }
-        sort_events(&mut events);
+        sort_entries(&mut entries);
+        let events: Vec<FaultEvent> = entries.iter().map(|e| e.event.clone()).collect();
         remove_temporaries(&dir);
         let recording_incomplete = self.finish_recording();
         // the merged files are written whatever the run's result (a failed run keeps what its
         // processes reported); a run whose results cannot be written failed (a full disk:
         // ENOSPC named), unless it had already failed for its own reason
         let written = (|| -> Result<(), LaunchError> {
-            write_merged(&dir, wall, &faults, &all_stats, &events)?;
+            write_merged(&dir, wall, &faults, &all_stats, &entries)?;
             // Merge the processes' latency histograms into latency.json.
             swarm_runtime::report::latency::write_report(&dir, self.sc.robots)?;
             Ok(())
@@ -166,13 +180,14 @@ fn ns_s(t: u64, t0: u64) -> f64 {
     t.saturating_sub(t0) as f64 * 1e-9
 }
 
-/// `stats.json` (wall time, fault counters, every process's statistics) and `events.json`.
+/// `stats.json` (wall time, fault counters, every process's statistics) and `events.json`
+/// (simulated time, wall time beside it: [`TimeBase`]).
 fn write_merged(
     dir: &Path,
     wall: f64,
     faults: &FaultCounters,
     stats: &[ProcessStats],
-    events: &[FaultEvent],
+    events: &[EventEntry],
 ) -> Result<(), FileError> {
     let all = serde_json::json!({ "wall_s": wall, "faults": faults, "processes": stats });
     let (s, e) = (dir.join("stats.json"), dir.join("events.json"));

@@ -26,7 +26,7 @@ mod command_check;
 mod realtime;
 mod schedule;
 pub use command_check::{CommandCheck, CommandRejection};
-pub use realtime::{visibility, StepSpan, Visibility};
+pub use realtime::{visibility, visible_stamp, StepSpan, Visibility};
 pub use schedule::{Runner, Schedule, Take};
 use swarm_runtime::model::counters::{CommandRejections, PlantStats};
 use swarm_runtime::model::Stepping;

@@ -3,7 +3,11 @@
 //! instant, its publish stamp: a stamp before the step counts as its start; one after the
 //! step's end but not after the world's drain (the world woke late) waits for the step it
 //! belongs to; one later than the drain (a foreign publisher's clock is off) acts from the end of
-//! the step. The wall-clock wait is the process's; it tells the task when it drained.
+//! the step. A command of another host arrives with its stamp already on this host's clock (the
+//! importing bridge converted it with its offset estimate); its visible instant is that stamp,
+//! but not before the newest input the command used was published ([`visible_stamp`]): on one
+//! host a no-op, across hosts it keeps the estimate's error from letting a command act before
+//! it could exist. The wall-clock wait is the process's; it tells the task when it drained.
 
 use swarm_runtime::wire::msg::Command;
 
@@ -23,6 +27,12 @@ pub enum Visibility {
     At { at_ns: u64 },
     /// In a later step: it became visible after this one ended (kept for its own step).
     Later,
+}
+
+/// The instant command `c` became visible as far as its stamps tell: its publish stamp, but not
+/// before the newest input it used was published (causality; docs/MODEL.md §5.1).
+pub fn visible_stamp(c: &Command) -> u64 {
+    c.header.publish_time_ns.max(c.odom_publish_time_ns).max(c.nbr_publish_time_ns)
 }
 
 /// Where a command published at `stamp_ns` acts in step `span`, the world having drained its
@@ -58,7 +68,7 @@ impl Plant<'_> {
         let earlier = std::mem::replace(&mut self.deferred[robot], std::mem::take(&mut self.deferred_spare));
         let mut result = Ok(());
         for c in earlier.iter().chain(received) {
-            match visibility(c.header.publish_time_ns, span, drained_ns) {
+            match visibility(visible_stamp(c), span, drained_ns) {
                 Visibility::Later => self.deferred[robot].push(*c),
                 Visibility::At { at_ns } if result.is_ok() => match self.command_at(robot, c, at_ns - span.start_ns) {
                     Ok(CommandOutcome::Applied | CommandOutcome::Stale) => acted(c, at_ns),
@@ -98,6 +108,18 @@ mod tests {
         assert_eq!(visibility(2_050_000, SPAN, 2_050_000), Visibility::Later);
         let next = StepSpan { start_ns: 2_000_000, end_ns: 3_000_000 };
         assert_eq!(visibility(2_050_000, next, 3_010_000), Visibility::At { at_ns: 2_050_000 });
+    }
+
+    #[test]
+    fn a_command_is_not_visible_before_its_inputs() {
+        let mut c = Command::default();
+        (c.header.publish_time_ns, c.odom_publish_time_ns, c.nbr_publish_time_ns) = (1_300_000, 1_100_000, 1_200_000);
+        assert_eq!(visible_stamp(&c), 1_300_000, "after its inputs: its stamp");
+        c.header.publish_time_ns = 1_150_000; // a converted stamp a little early
+        assert_eq!(visible_stamp(&c), 1_200_000);
+        assert_eq!(visibility(visible_stamp(&c), SPAN, 2_050_000), Visibility::At { at_ns: 1_200_000 });
+        c.nbr_publish_time_ns = 0;
+        assert_eq!(visible_stamp(&c), 1_150_000);
     }
 
     #[test]

@@ -254,7 +254,9 @@ fn ns(s: f64) -> u64 {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FaultEvent {
     /// When (s): simulated time for events of the world, sensor and agents; for events only the
-    /// launcher saw (a process failing), wall-clock seconds since the common start.
+    /// launcher saw (a process failing), wall-clock seconds since the children started until the
+    /// launcher writes `events.json`, where every entry carries simulated time (and `wall_s`
+    /// beside it; docs/MODEL.md §5.1, `launch/src/time_base.rs`).
     pub t_s: f64,
     /// The robot concerned, if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -1,11 +1,13 @@
 //! Stamps of other hosts' clocks in a split run (agents on another host, over the Zenoh
-//! bridge). A remote agent's command carries its own host's CLOCK_MONOTONIC in
-//! `header.publish_time_ns`, beside the world host's stamps of the inputs it used. The world
-//! host's bridge estimates each peer's offset and writes it to `<run>/clocks.json`
-//! ([`HostClock`]); the report converts the remote commands' publish stamps with it before the
-//! figures that compare them with this host's stamps (`sensor_to_command`,
-//! `command_to_actuation`), and prints the offset's uncertainty beside them
-//! ([`ClockConversion`]).
+//! bridge). A remote agent publishes its command with its own host's CLOCK_MONOTONIC in
+//! `header.publish_time_ns`, beside the world host's stamps of the inputs it used; the world
+//! host's bridge converts that stamp onto the world host's clock with its estimate of the
+//! peer's offset as it imports the command (docs/MODEL.md §5.1), so the world decides when the
+//! command acts, and computes every figure, on one clock. The bridge also writes its estimate to
+//! `<run>/clocks.json` ([`HostClock`]); the report checks the converted stamps of those robots
+//! against causality and prints the offset's uncertainty beside the figures that compare a
+//! converted stamp with a local one (`sensor_to_command`, `command_to_actuation`;
+//! [`ClockConversion`]).
 
 use super::*;
 
@@ -68,16 +70,22 @@ pub struct ClockConversion {
     pub figures: Vec<String>,
     /// Commands converted (rows of `applied_commands.csv`).
     pub commands: u64,
-    /// Commands whose converted publish lies before the publish of the newest input they used
-    /// by more than the uncertainty: impossible with a right estimate (0 then).
+    /// Commands whose converted stamp lay outside causality — before the publish of the newest
+    /// input they used, or after their actuation — and which the world bounded into it
+    /// ([`super::causal_publish_ns`]): within the uncertainty, the estimate's error.
+    #[serde(default)]
+    pub bounded: u64,
+    /// Of those, the commands outside causality by more than the uncertainty: impossible with a
+    /// right estimate (0 then; otherwise the estimate is off, e.g. the clocks drifted apart).
     pub inconsistent: u64,
 }
 
-/// One row of `applied_commands.csv`, the columns the conversion needs.
+/// One row of `applied_commands.csv`, the columns the check of the conversion needs.
 struct AppliedRow {
     robot: usize,
-    cmd: Command,
-    state_wall_ns: u64,
+    /// The publish stamp as the world received it (converted by the bridge).
+    stamp_ns: u64,
+    newest_input_ns: u64,
     applied_ns: u64,
 }
 
@@ -92,30 +100,21 @@ fn read_applied(run_dir: &Path) -> Result<Vec<AppliedRow>, LatencyError> {
         if v.len() != cols.len() {
             continue; // a row cut short by a killed world
         }
-        let mut cmd = Command::default();
-        cmd.header.publish_time_ns = v[at("command_publish_ns")];
-        cmd.odom_publish_time_ns = v[at("odom_publish_ns")];
-        cmd.nbr_publish_time_ns = v[at("nbr_publish_ns")];
-        cmd.odom_sample_time_ns = v[at("odom_sample_ns")];
-        cmd.nbr_sample_time_ns = v[at("nbr_sample_ns")];
-        cmd.compute_ns = v[at("compute_ns")];
         rows.push(AppliedRow {
             robot: v[at("robot")] as usize,
-            cmd,
-            state_wall_ns: v[at("state_wall_ns")],
+            stamp_ns: v[at("command_stamp_ns")],
+            newest_input_ns: v[at("odom_publish_ns")].max(v[at("nbr_publish_ns")]),
             applied_ns: v[at("applied_ns")],
         });
     }
     Ok(rows)
 }
 
-/// Recomputes the [`CROSSING_KINDS`] histograms of each remote robot in `per_robot` from
-/// `applied_commands.csv`, its commands' publish stamps converted with its host's clock.
-pub(super) fn convert(
-    run_dir: &Path,
-    clocks: &[HostClock],
-    per_robot: &mut [[Histogram; 5]],
-) -> Result<Vec<ClockConversion>, LatencyError> {
+/// How each other host's commands were converted, checked against `applied_commands.csv`: the
+/// world host's bridge converted their publish stamps on import (docs/MODEL.md §5.1), so the
+/// world's figures are on one clock already and nothing is recomputed here; each converted stamp
+/// is checked against causality (after the newest input it used, not after it acted).
+pub(super) fn convert(run_dir: &Path, clocks: &[HostClock]) -> Result<Vec<ClockConversion>, LatencyError> {
     if clocks.is_empty() {
         return Ok(Vec::new());
     }
@@ -130,20 +129,14 @@ pub(super) fn convert(
             figures: CROSSING_KINDS.iter().map(|s| s.to_string()).collect(),
             ..Default::default()
         };
-        let n = per_robot.len();
-        for &r in c.robots.iter().filter(|&&r| r < n) {
-            let hs = &mut per_robot[r];
-            (hs[0], hs[1]) = (Histogram::new(), Histogram::new());
-            for row in rows.iter().filter(|row| row.robot == r) {
-                let mut cmd = row.cmd;
-                cmd.header.publish_time_ns = c.to_local(cmd.header.publish_time_ns);
-                let l = CommandLatency::of(&cmd, row.state_wall_ns, row.applied_ns);
-                hs[0].record_ns(l.sensor_to_command_ns);
-                hs[1].record_ns(l.command_to_actuation_ns);
-                let newest_input = cmd.odom_publish_time_ns.max(cmd.nbr_publish_time_ns);
-                conv.commands += 1;
-                conv.inconsistent += (cmd.header.publish_time_ns + c.uncertainty_ns < newest_input) as u64;
-            }
+        for row in rows.iter().filter(|row| c.robots.contains(&row.robot)) {
+            let u = c.uncertainty_ns;
+            let early = row.stamp_ns < row.newest_input_ns;
+            let late = row.stamp_ns > row.applied_ns;
+            conv.commands += 1;
+            conv.bounded += (early || late) as u64;
+            conv.inconsistent += (row.stamp_ns.saturating_add(u) < row.newest_input_ns
+                || row.stamp_ns > row.applied_ns.saturating_add(u)) as u64;
         }
         out.push(conv);
     }

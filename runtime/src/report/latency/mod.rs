@@ -77,12 +77,27 @@ pub const REPORT_KEYS: [&str; 9] = [
     "clocks",
 ];
 
-/// Header of `applied_commands.csv`: one row per command the world applied. `applied_ns` is the
-/// actuation instant; `step_wall_ns` the wall time of the start of the step it acted in
-/// (realtime: its grid time); `state_published_ns` when the first state reflecting it went out.
+/// Header of `applied_commands.csv`: one row per command the world applied, every stamp on the
+/// world host's CLOCK_MONOTONIC (a remote command's publish stamp converted by the bridge that
+/// imported it, docs/MODEL.md §5.1). `applied_ns` is the actuation instant; `step_wall_ns` the
+/// wall time of the start of the step it acted in (realtime: its grid time);
+/// `state_published_ns` when the first state reflecting it went out. `command_stamp_ns` is the
+/// command's publish stamp as the world received it, `command_publish_ns` the publish instant
+/// the figures use: that stamp bounded by causality ([`causal_publish_ns`]; equal on one host).
 pub const APPLIED_HEADER: &str = "robot,cmd_seq,odom_seq,nbr_seq,odom_sample_ns,nbr_sample_ns,odom_publish_ns,\
 nbr_publish_ns,command_publish_ns,compute_ns,state_wall_ns,applied_step,applied_ns,\
-sensor_to_command_ns,command_to_actuation_ns,end_to_end_ns,step_wall_ns,state_published_ns,end_to_state_ns";
+sensor_to_command_ns,command_to_actuation_ns,end_to_end_ns,step_wall_ns,state_published_ns,end_to_state_ns,\
+command_stamp_ns";
+
+/// The publish instant of `cmd`, applied at `applied_ns`, bounded by causality: not before the
+/// newest input it used was published, not after it acted. On one host every stamp already lies
+/// there; a command of another host lies there to within its clock conversion's error, and this
+/// bound keeps that error out of the figures' order (`end_to_end ≥ sensor_to_command +
+/// command_to_actuation` per command). The bound wins over the newest input when they cross.
+pub fn causal_publish_ns(cmd: &Command, applied_ns: u64) -> u64 {
+    let newest_input = cmd.odom_publish_time_ns.max(cmd.nbr_publish_time_ns);
+    cmd.header.publish_time_ns.max(newest_input).min(applied_ns)
+}
 
 /// A latency histogram of nanosecond values (HdrHistogram, [`SIGFIG`] digits, grows as needed).
 #[derive(Debug, Clone)]
@@ -279,6 +294,8 @@ struct Pending {
     state_wall_ns: u64,
     applied_ns: u64,
     latency: CommandLatency,
+    /// The publish stamp as received ([`APPLIED_HEADER`] `command_stamp_ns`).
+    stamp_ns: u64,
 }
 
 /// The world's side: notes every applied command, keeps per-robot histograms of the
@@ -288,6 +305,8 @@ struct Pending {
 #[derive(Debug)]
 pub struct ActuationLog {
     clock: StepClock,
+    dt_ns: u64,
+    sim_clock: SimClock,
     per_robot: Vec<[Histogram; 5]>,
     applied: Vec<u64>,
     pending: Vec<Pending>,
@@ -311,6 +330,8 @@ impl ActuationLog {
         };
         Ok(Self {
             clock: StepClock::new(dt_ns),
+            dt_ns,
+            sim_clock: SimClock::new(),
             per_robot: (0..robots).map(|_| Default::default()).collect(),
             applied: vec![0; robots],
             pending: Vec::new(),
@@ -324,6 +345,7 @@ impl ActuationLog {
     /// lockstep: `published_ns`). Completes the commands of the steps before.
     pub fn step_published(&mut self, step: u64, state_wall_ns: u64, published_ns: u64) {
         self.clock.note(step, state_wall_ns);
+        self.sim_clock.point(step.saturating_mul(self.dt_ns), published_ns);
         // pushed in step order: the completed ones are a prefix
         let done = self.pending.iter().take_while(|p| p.step < step).count();
         for k in 0..done {
@@ -334,19 +356,23 @@ impl ActuationLog {
     }
 
     /// The world applied `cmd` of `robot` at step `step`, acting from `applied_ns` (module doc:
-    /// actuation). Records its latencies and returns them (`end_to_state` follows with the
-    /// next published step).
+    /// actuation). Records its latencies, its publish stamp bounded by causality
+    /// ([`causal_publish_ns`]), and returns them (`end_to_state` follows with the next
+    /// published step).
     pub fn applied(&mut self, robot: usize, cmd: &Command, step: u64, applied_ns: u64) -> CommandLatency {
-        let state_wall_ns = self.clock.state_wall_of(cmd);
+        let stamp_ns = cmd.header.publish_time_ns;
+        let mut cmd = *cmd;
+        cmd.header.publish_time_ns = causal_publish_ns(&cmd, applied_ns);
+        let state_wall_ns = self.clock.state_wall_of(&cmd);
         let step_wall_ns = self.clock.ring_wall(step).unwrap_or(applied_ns);
-        let latency = CommandLatency::of(cmd, state_wall_ns, applied_ns);
+        let latency = CommandLatency::of(&cmd, state_wall_ns, applied_ns);
         let h = &mut self.per_robot[robot];
         h[0].record_ns(latency.sensor_to_command_ns);
         h[1].record_ns(latency.command_to_actuation_ns);
         h[2].record_ns(latency.end_to_end_ns);
         h[4].record_ns(latency.compute_ns);
         self.applied[robot] += 1;
-        self.pending.push(Pending { robot, cmd: *cmd, step, step_wall_ns, state_wall_ns, applied_ns, latency });
+        self.pending.push(Pending { robot, cmd, step, step_wall_ns, state_wall_ns, applied_ns, latency, stamp_ns });
         latency
     }
 
@@ -358,7 +384,7 @@ impl ActuationLog {
         let (c, l) = (&p.cmd, &p.latency);
         let r = writeln!(
             w,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{published_ns},{end_to_state}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{published_ns},{end_to_state},{}",
             p.robot,
             c.header.seq,
             c.odom_seq,
@@ -376,6 +402,7 @@ impl ActuationLog {
             l.command_to_actuation_ns,
             l.end_to_end_ns,
             p.step_wall_ns,
+            p.stamp_ns,
         );
         if let Err(e) = r {
             self.csv_error.get_or_insert(e.to_string());
@@ -405,6 +432,7 @@ impl ActuationLog {
                 out.histograms.insert(format!("robot/{i}/{kind}"), h.encode());
             }
         }
+        out.sim_clock = self.sim_clock.points().to_vec();
         if let Some(mut w) = self.csv.take() {
             w.flush().map_err(|e| LatencyError::AppliedCsv(e.to_string()))?;
         }
@@ -468,8 +496,10 @@ impl WakeJitter {
 }
 mod clocks;
 mod report;
+mod sim_clock;
 #[cfg(test)]
 mod tests;
 
 pub use clocks::*;
 pub use report::*;
+pub use sim_clock::*;

@@ -12,6 +12,9 @@ pub struct ProcessLatency {
     /// Histograms by name ([`Histogram::encode`]): `jitter`, and from the world
     /// `robot/{i}/{kind}` for each of [`COMMAND_KINDS`].
     pub histograms: BTreeMap<String, String>,
+    /// The world's [`SimClock`] points: (simulated time, CLOCK_MONOTONIC of its publish), ns.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sim_clock: Vec<[u64; 2]>,
 }
 
 impl ProcessLatency {
@@ -19,7 +22,7 @@ impl ProcessLatency {
     pub fn new(process: &str, jitter: &Histogram, deadline_misses: u64) -> Self {
         let mut histograms = BTreeMap::new();
         histograms.insert("jitter".to_string(), jitter.encode());
-        Self { process: process.to_string(), deadline_misses, histograms }
+        Self { process: process.to_string(), deadline_misses, histograms, sim_clock: Vec::new() }
     }
 
     /// Where `process` writes in `run_dir`.
@@ -117,7 +120,7 @@ pub fn build_report(run_dir: &Path, robots: usize) -> Result<LatencyReport, Late
             }
         }
     }
-    let clocks = convert(run_dir, &read_clocks(run_dir)?, &mut hists)?;
+    let clocks = convert(run_dir, &read_clocks(run_dir)?)?;
     let mut totals: [Histogram; 5] = Default::default();
     let mut agents_jitter = Histogram::new();
     let mut agents_misses = 0;

@@ -102,9 +102,9 @@ fn actuation_log_counts_and_writes_rows() {
     assert_eq!(row.len(), APPLIED_HEADER.split(',').count());
     // robot 1: state at 1000, acting at 1200 in step 0 (grid 1000); state 1 out at 1_001_030
     assert_eq!(row[..3], ["1", "0", "0"]);
-    assert_eq!(row[row.len() - 5..], ["0", "200", "1000", "1001030", "1000030"]);
+    assert_eq!(row[row.len() - 6..], ["0", "200", "1000", "1001030", "1000030", "1200"]);
     let last: Vec<&str> = text.lines().nth(3).unwrap().split(',').collect();
-    assert_eq!(last[last.len() - 5..], ["0", "1049000", "2001000", "3000000", "1999000"]);
+    assert_eq!(last[last.len() - 6..], ["0", "1049000", "2001000", "3000000", "1999000", "2050000"]);
     let r = build_report(&dir, 2).unwrap();
     assert_eq!(r.end_to_end.count, 3);
     assert_eq!(r.end_to_state.count, 3);
@@ -128,45 +128,59 @@ fn wake_jitter_counts_late_wakes() {
     assert_eq!((w.hist.count(), w.misses), (3, 1));
 }
 
-/// Robot 1's commands come from a host whose clock is 1 s ahead: the report converts their
-/// publish stamps with the estimated offset; robot 0's (local) stay as they were.
 #[test]
-fn remote_stamps_are_converted_with_the_host_clock() {
+fn a_publish_instant_is_bounded_by_causality() {
+    let c = |p| cmd(0, 0, 1_010, 1_050, p);
+    assert_eq!(causal_publish_ns(&c(1_200), 1_300), 1_200, "inside: unchanged");
+    assert_eq!(causal_publish_ns(&c(1_040), 1_300), 1_050, "not before its newest input");
+    assert_eq!(causal_publish_ns(&c(1_400), 1_300), 1_300, "not after it acted");
+    assert_eq!(causal_publish_ns(&c(0), 1_000), 1_000, "acting before its input: the actuation wins");
+}
+
+/// Robot 1's commands come from another host: the bridge converted their publish stamps with its
+/// estimate (30 ns off, 40 ns uncertainty) before the world saw them. The world's figures are
+/// final (the report recomputes nothing); stamps outside causality are bounded, counted, and
+/// those beyond the uncertainty called inconsistent; per command end_to_end ≥ sensor_to_command
+/// + command_to_actuation.
+#[test]
+fn remote_stamps_converted_on_import_are_checked_against_causality() {
     let dir = std::env::temp_dir().join(format!("swarm-latency-clocks-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    const AHEAD: u64 = 1_000_000_000;
-    let mut log = ActuationLog::new(2, 1_000_000, Some(&dir.join("applied_commands.csv"))).unwrap();
+    let csv = dir.join("applied_commands.csv");
+    let mut log = ActuationLog::new(2, 1_000_000, Some(&csv)).unwrap();
     log.step_published(0, 1_000, 1_040);
     log.applied(0, &cmd(0, 0, 1_010, 1_050, 1_200), 0, 1_300);
-    // published at 1_250 on this host's clock, stamped 1 s later by its own
-    log.applied(1, &cmd(0, 0, 1_010, 1_050, 1_250 + AHEAD), 0, 1_400);
+    // published at 1_250 of this host's clock, converted 30 ns early
+    log.applied(1, &cmd(0, 0, 1_010, 1_050, 1_220), 0, 1_400);
+    // converted 10 ns before its input (within the uncertainty), and 100 ns after it acted
+    log.applied(1, &cmd(0, 0, 1_010, 1_050, 1_040), 0, 1_500);
+    log.applied(1, &cmd(0, 0, 1_010, 1_050, 1_700), 0, 1_600);
     log.step_published(1, 1_001_000, 1_001_030);
     let mut out = ProcessLatency::new("world", &Histogram::new(), 0);
     log.finish(&mut out, 2_000_000).unwrap();
     out.write(&dir).unwrap();
-    let raw = build_report(&dir, 2).unwrap();
-    assert!(raw.clocks.is_empty());
-    assert!(raw.robots[1].sensor_to_command.p50_us > 0.9e6, "unconverted: a second");
-    // the estimate is 30 ns off, within its 40 ns uncertainty
+    let before = build_report(&dir, 2).unwrap();
+    assert!(before.clocks.is_empty(), "no clocks.json: a run on one host");
     let clock =
-        HostClock { host: "b".into(), robots: vec![1], offset_ns: AHEAD as i64 + 30, uncertainty_ns: 40, samples: 3 };
+        HostClock { host: "b".into(), robots: vec![1], offset_ns: 1_000_000_030, uncertainty_ns: 40, samples: 3 };
     write_clocks(&dir, std::slice::from_ref(&clock)).unwrap();
     assert_eq!(read_clocks(&dir).unwrap(), vec![clock.clone()]);
     let r = build_report(&dir, 2).unwrap();
+    assert_eq!(r.robots, before.robots, "the world's figures are final");
     let ns = |f: &Figures| (f.max_us * 1e3).round() as u64;
-    assert_eq!(ns(&r.robots[1].sensor_to_command), 1_250 - 30 - 1_050);
-    assert_eq!(ns(&r.robots[1].command_to_actuation), 1_400 - (1_250 - 30));
-    assert_eq!(r.robots[0], raw.robots[0], "a local robot is not converted");
-    assert_eq!(r.robots[1].end_to_end, raw.robots[1].end_to_end, "end_to_end has only local stamps");
-    assert_eq!(r.sensor_to_command.count, 2);
-    assert!(r.sensor_to_command.max_us < 1.0, "the swarm rows merge the converted figures");
+    assert_eq!(ns(&r.robots[1].sensor_to_command), 1_600 - 1_050);
+    assert_eq!(ns(&r.robots[1].command_to_actuation), 1_500 - 1_050, "the bounded one: from its input on");
     let c = &r.clocks[0];
-    assert_eq!((c.host.as_str(), c.uncertainty_ns, c.commands, c.inconsistent), ("b", 40, 1, 0));
+    assert_eq!((c.host.as_str(), c.uncertainty_ns, c.commands, c.bounded, c.inconsistent), ("b", 40, 3, 2, 1));
     assert_eq!(c.figures, CROSSING_KINDS);
-    // an estimate far off puts the command before its input: counted
-    let wrong = HostClock { offset_ns: AHEAD as i64 + 1_000, ..clock };
-    write_clocks(&dir, &[wrong]).unwrap();
-    assert_eq!(build_report(&dir, 2).unwrap().clocks[0].inconsistent, 1);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let cols: Vec<&str> = APPLIED_HEADER.split(',').collect();
+    let at = |name: &str| cols.iter().position(|c| *c == name).unwrap();
+    for line in text.lines().skip(1) {
+        let v: Vec<u64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        let (s2c, c2a, e2e) = (v[at("sensor_to_command_ns")], v[at("command_to_actuation_ns")], v[at("end_to_end_ns")]);
+        assert!(e2e >= s2c + c2a, "{line}");
+    }
     std::fs::write(dir.join(CLOCKS_FILE), "{").unwrap();
     assert!(build_report(&dir, 2).unwrap_err().to_string().contains("not a list of host clocks"));
     std::fs::remove_dir_all(&dir).unwrap();
