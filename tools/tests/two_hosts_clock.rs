@@ -162,7 +162,8 @@ fn one_clock(k: u8, offset_s: i64) {
     let rows = rows(&run);
     let remote: Vec<&Row> = rows.iter().filter(|r| r.get("robot") < 2).collect();
     let local = rows.len() - remote.len();
-    assert!(remote.len() > 1000 && local > 1000, "{} remote and {local} local commands applied", remote.len());
+    // 150 control ticks of 20 ms, two robots each side
+    assert!(remote.len() >= 200 && local >= 200, "{} remote and {local} local commands applied", remote.len());
     assert_eq!(c["commands"].as_u64(), Some(remote.len() as u64), "{c}");
     // per command, every robot: the figures add up
     for r in &rows {

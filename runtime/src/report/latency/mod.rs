@@ -13,7 +13,11 @@
 //!   joins; the step is split there, exactly); lockstep: CLOCK_MONOTONIC right after the world
 //!   took the tick's commands (it acts from that step's start). The step index is noted with it;
 //! * `command_to_actuation` = actuation − command publish (realtime: 0 unless the stamp lay
-//!   outside the step, e.g. a publisher's clock is off);
+//!   outside the step, e.g. a publisher's clock is off). The command publish of every figure is
+//!   its stamp bounded by causality into [newest input publish, actuation]
+//!   ([`causal_publish_ns`]): a no-op on one host; a remote command's stamp arrives converted to
+//!   the world host's clock by the importing bridge (docs/MODEL.md §5.1), right to within the
+//!   offset estimate's error, which the bound keeps out of the figures' order;
 //! * `end_to_end` = actuation − the wall time of the physical state the command was computed
 //!   from: sample → actuation, as the robot's actuator feels it. That state is the *oldest*
 //!   input sample (`min(odom_sample_time_ns, nbr_sample_time_ns)`, step k = sample time / dt);

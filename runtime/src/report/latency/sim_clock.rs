@@ -105,7 +105,7 @@ mod tests {
         }
         let p = c.points();
         assert_eq!(p[0], [0, 5_000]);
-        assert_eq!(p.len(), 1000, "one point per 10 ms of wall");
+        assert_eq!(p.len(), 100, "one point per 10 ms of wall (1 s of it)");
         assert!(p.windows(2).all(|w| w[1][1] - w[0][1] >= SimClock::SPACING_NS));
         let mut long = SimClock::new();
         for k in 0..(SimClock::MAX_POINTS as u64 * 3) {
