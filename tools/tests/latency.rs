@@ -116,7 +116,9 @@ fn check_run(dir: &Path, robots: usize) -> (LatencyReport, Vec<Applied>) {
         serde_json::from_str(&std::fs::read_to_string(dir.join("stats.json")).unwrap()).unwrap();
     let procs = stats["processes"].as_array().unwrap();
     let world = procs.iter().find(|p| p["name"] == "world").unwrap();
-    assert_eq!(world["node"]["commands_applied"].as_f64().unwrap() as u64, n);
+    // (a command naming no input sample, a hold before the first odometry, has no figures)
+    let without_inputs = world["node"]["commands_without_inputs"].as_u64().unwrap();
+    assert_eq!(world["node"]["commands_applied"].as_f64().unwrap() as u64, n + without_inputs);
     assert_eq!(
         r.jitter["relative_sensor"].count,
         procs.iter().find(|p| p["name"] == "relative_sensor").unwrap()["loops"].as_u64().unwrap()

@@ -489,6 +489,7 @@ impl<'a> WorldNode<'a> {
         let world = WorldStats {
             stopped_early: self.stopped_early,
             commands_applied: actuation.applied_counts().iter().sum(),
+            commands_without_inputs: actuation.without_inputs(),
             recorder_waits: self.ports.gate.waits(),
             ..Default::default()
         };

@@ -181,6 +181,9 @@ pub struct WorldStats {
     pub stopped_early: bool,
     /// Commands applied to the plant (at the end of the run).
     pub commands_applied: u64,
+    /// Of those, commands that named no input sample (no latency figures; docs/USE.md, Latency).
+    #[serde(default)]
+    pub commands_without_inputs: u64,
     /// Lock-step with a recorder: times the world waited for it (at the end of the run).
     pub recorder_waits: u64,
     /// CPU seconds of the stepping loop (at the end of the run).

@@ -313,6 +313,9 @@ pub struct ActuationLog {
     sim_clock: SimClock,
     per_robot: Vec<[Histogram; 5]>,
     applied: Vec<u64>,
+    /// Applied commands that name no input (a fallback of an agent that never received a
+    /// sample): applied, but without latency figures.
+    without_inputs: u64,
     pending: Vec<Pending>,
     csv: Option<std::io::BufWriter<std::fs::File>>,
     csv_error: Option<String>,
@@ -338,6 +341,7 @@ impl ActuationLog {
             sim_clock: SimClock::new(),
             per_robot: (0..robots).map(|_| Default::default()).collect(),
             applied: vec![0; robots],
+            without_inputs: 0,
             pending: Vec::new(),
             csv,
             csv_error: None,
@@ -363,7 +367,13 @@ impl ActuationLog {
     /// actuation). Records its latencies, its publish stamp bounded by causality
     /// ([`causal_publish_ns`]), and returns them (`end_to_state` follows with the next
     /// published step).
-    pub fn applied(&mut self, robot: usize, cmd: &Command, step: u64, applied_ns: u64) -> CommandLatency {
+    pub fn applied(&mut self, robot: usize, cmd: &Command, step: u64, applied_ns: u64) -> Option<CommandLatency> {
+        self.applied[robot] += 1;
+        if cmd.odom_publish_time_ns == 0 && cmd.nbr_publish_time_ns == 0 {
+            // computed from no sample (a hold before the first odometry): no latency to measure
+            self.without_inputs += 1;
+            return None;
+        }
         let stamp_ns = cmd.header.publish_time_ns;
         let mut cmd = *cmd;
         cmd.header.publish_time_ns = causal_publish_ns(&cmd, applied_ns);
@@ -375,9 +385,13 @@ impl ActuationLog {
         h[1].record_ns(latency.command_to_actuation_ns);
         h[2].record_ns(latency.end_to_end_ns);
         h[4].record_ns(latency.compute_ns);
-        self.applied[robot] += 1;
         self.pending.push(Pending { robot, cmd, step, step_wall_ns, state_wall_ns, applied_ns, latency, stamp_ns });
-        latency
+        Some(latency)
+    }
+
+    /// Applied commands without latency figures: they name no input sample.
+    pub fn without_inputs(&self) -> u64 {
+        self.without_inputs
     }
 
     /// `end_to_state` of `p` and its CSV row, the reflecting state published at `published_ns`.

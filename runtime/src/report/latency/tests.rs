@@ -185,3 +185,14 @@ fn remote_stamps_converted_on_import_are_checked_against_causality() {
     assert!(build_report(&dir, 2).unwrap_err().to_string().contains("not a list of host clocks"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_command_naming_no_input_is_counted_without_figures() {
+    let mut log = ActuationLog::new(1, 1_000_000, None).unwrap();
+    log.step_published(0, 1_000, 1_040);
+    // a hold before the agent's first odometry: no input sample, nothing to measure from
+    assert_eq!(log.applied(0, &cmd(0, 0, 0, 0, 60_000_000), 0, 60_000_100), None);
+    assert!(log.applied(0, &cmd(0, 0, 1_010, 1_050, 1_200), 0, 1_300).is_some());
+    assert_eq!((log.applied_counts(), log.without_inputs()), (&[2][..], 1));
+    assert_eq!(log.histograms(0)[2].count(), 1, "only the command with inputs has an end_to_end");
+}
