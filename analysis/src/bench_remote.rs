@@ -3,7 +3,9 @@
 //! iceoryx2 → bridge → Zenoh → bridge → iceoryx2, and Zenoh's own hop between two sessions of
 //! one process (same payload size, same publisher settings as the bridge); then the lock-step
 //! speed of `paper-sim` with every agent behind the bridge (`swarm agents` + `swarm run
-//! --remote-agents` in two domains).
+//! --remote-agents` in two domains). Both the bridged hop and the lock-step run are measured
+//! over plain TCP and over mutual TLS (certificates made by `swarm_bridge::certs` under the
+//! output directory), in the same run.
 
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -59,12 +61,37 @@ pub struct RemoteBench {
     pub shm: Hop,
     pub zenoh: Hop,
     pub bridged: Hop,
+    /// The same through two bridges over mutual TLS.
+    pub bridged_tls: Hop,
     /// (bridged − shm) p50 / zenoh p50: what the bridge adds, in Zenoh hops (aim ≤ 2).
     pub added_over_zenoh_p50: f64,
+    /// bridged_tls p50 / bridged p50 (aim ≤ 1.3).
+    pub tls_over_tcp_p50: f64,
     pub lockstep_simulated_s: f64,
     pub lockstep_wall_s: f64,
     /// Simulated / wall seconds of the split lock-step run (aim ≥ 20).
     pub lockstep_realtime_factor: f64,
+    /// The same run behind bridges over mutual TLS.
+    pub lockstep_tls_wall_s: f64,
+    pub lockstep_tls_realtime_factor: f64,
+}
+
+/// The endpoint and trust flags of one side (`me`, its peer `peer`) on loopback port `port`:
+/// plain tcp, or mutual TLS with the certificates in `tls`.
+fn side(tls: Option<&std::path::Path>, port: u16, me: &str, peer: &str) -> (String, Vec<String>) {
+    let Some(dir) = tls else { return (format!("tcp/127.0.0.1:{port}"), Vec::new()) };
+    let f = |n: String| dir.join(n).display().to_string();
+    let args = [
+        "--tls-cert".into(),
+        f(format!("{me}.pem")),
+        "--tls-key".into(),
+        f(format!("{me}.key")),
+        "--tls-ca".into(),
+        f("ca.pem".into()),
+        "--peer-name".into(),
+        peer.into(),
+    ];
+    (format!("tls/127.0.0.1:{port}"), args.to_vec())
 }
 
 /// Runs the measurements and writes `bench_remote.json`.
@@ -75,16 +102,24 @@ pub fn run(o: &RemoteBenchOptions, stop: &AtomicBool) -> anyhow::Result<RemoteBe
     floor::clean(&shm_domain);
     let shm = Hop::of(&shm?);
     let zenoh = Hop::of(&zenoh_hop(o.samples)?);
-    let bridged = Hop::of(&bridged_hop(o)?);
-    let (sim_s, wall_s) = split_lockstep(o, stop)?;
+    let certs = o.out.join("certs");
+    swarm_bridge::certs::make(&certs, &["a".into(), "b".into()], 1, true)?;
+    let bridged = Hop::of(&bridged_hop(o, None)?);
+    let bridged_tls = Hop::of(&bridged_hop(o, Some(&certs))?);
+    let (sim_s, wall_s) = split_lockstep(o, stop, None)?;
+    let (_, tls_wall_s) = split_lockstep(o, stop, Some(&certs))?;
     let r = RemoteBench {
         added_over_zenoh_p50: (bridged.p50_us - shm.p50_us) / zenoh.p50_us.max(1e-9),
+        tls_over_tcp_p50: bridged_tls.p50_us / bridged.p50_us.max(1e-9),
         shm,
         zenoh,
         bridged,
+        bridged_tls,
         lockstep_simulated_s: sim_s,
         lockstep_wall_s: wall_s,
         lockstep_realtime_factor: sim_s / wall_s.max(1e-9),
+        lockstep_tls_wall_s: tls_wall_s,
+        lockstep_tls_realtime_factor: sim_s / tls_wall_s.max(1e-9),
     };
     let path = o.out.join("bench_remote.json");
     std::fs::write(&path, serde_json::to_string_pretty(&r)?)
@@ -102,10 +137,16 @@ pub fn table(r: &RemoteBench) -> String {
     s += &row("iceoryx2 (shared memory)", &r.shm);
     s += &row("Zenoh alone (TCP loopback)", &r.zenoh);
     s += &row("iceoryx2 → bridge → Zenoh → iceoryx2", &r.bridged);
+    s += &row("the same over mutual TLS", &r.bridged_tls);
     s += &format!("  the bridge adds {:.2}× Zenoh's own p50 hop (aim ≤ 2)\n", r.added_over_zenoh_p50);
+    s += &format!("  TLS / plain TCP bridged hop p50: {:.2}× (aim ≤ 1.3)\n", r.tls_over_tcp_p50);
     s += &format!(
         "  lock-step, agents behind the bridge: {:.1} simulated s in {:.2} s wall = {:.1}× real time (aim ≥ 20)\n",
         r.lockstep_simulated_s, r.lockstep_wall_s, r.lockstep_realtime_factor
+    );
+    s += &format!(
+        "  the same behind mutual TLS: {:.2} s wall = {:.1}× real time (aim ≥ 20)\n",
+        r.lockstep_tls_wall_s, r.lockstep_tls_realtime_factor
     );
     s
 }
@@ -227,13 +268,17 @@ fn wait_or_end(mut c: Child, limit: Duration) {
     end(c);
 }
 
-/// Through two bridges (two domains, one key domain, TCP loopback).
-fn bridged_hop(o: &RemoteBenchOptions) -> anyhow::Result<Histogram> {
+/// Through two bridges (two domains, one key domain, loopback; mutual TLS with `tls`).
+fn bridged_hop(o: &RemoteBenchOptions, tls: Option<&std::path::Path>) -> anyhow::Result<Histogram> {
     let (d1, d2, key) = (format!("{}-b1", o.domain), format!("{}-b2", o.domain), format!("{}-bk", o.domain));
     let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let out = swarm_bridge(o, &["--domain", &d1, "--zenoh-domain", &key, "--listen", &ep, "--export", "command:0"])?;
-    let inn = swarm_bridge(o, &["--domain", &d2, "--zenoh-domain", &key, "--connect", &ep, "--import", "command:0"])?;
+    let (ep, ta) = side(tls, port, "a", "b");
+    let (_, tb) = side(tls, port, "b", "a");
+    let with = |v: &[&str], t: &[String]| v.iter().map(|s| s.to_string()).chain(t.iter().cloned()).collect::<Vec<_>>();
+    let a = with(&["--domain", &d1, "--zenoh-domain", &key, "--listen", &ep, "--export", "command:0"], &ta);
+    let b = with(&["--domain", &d2, "--zenoh-domain", &key, "--connect", &ep, "--import", "command:0"], &tb);
+    let out = swarm_bridge(o, &a.iter().map(String::as_str).collect::<Vec<_>>())?;
+    let inn = swarm_bridge(o, &b.iter().map(String::as_str).collect::<Vec<_>>())?;
     let result = (|| {
         // the publisher must be there before the importing bridge takes its slot
         let node = ipc::create_node(&ipc::domain_config(&d1)?, "bench-owner")?;
@@ -256,8 +301,14 @@ fn bridged_hop(o: &RemoteBenchOptions) -> anyhow::Result<Histogram> {
     result
 }
 
-/// `paper-sim` in lock-step with every agent behind the bridge: (simulated s, wall s).
-fn split_lockstep(o: &RemoteBenchOptions, stop: &AtomicBool) -> anyhow::Result<(f64, f64)> {
+/// `paper-sim` in lock-step with every agent behind the bridge (mutual TLS with `tls`):
+/// (simulated s, wall s).
+fn split_lockstep(
+    o: &RemoteBenchOptions,
+    stop: &AtomicBool,
+    tls: Option<&std::path::Path>,
+) -> anyhow::Result<(f64, f64)> {
+    let tag = if tls.is_some() { "-tls" } else { "" };
     let mut sc = Scenario::load("paper-sim")?;
     if let Some(d) = o.lockstep_duration_s {
         sc.apply(&swarm_runtime::model::scenario::Overrides { duration_s: Some(d), ..Default::default() });
@@ -265,24 +316,26 @@ fn split_lockstep(o: &RemoteBenchOptions, stop: &AtomicBool) -> anyhow::Result<(
     let robots: Vec<usize> = (0..sc.robots).collect();
     let (dw, da, key) = (format!("{}-lw", o.domain), format!("{}-la", o.domain), format!("{}-lk", o.domain));
     let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
-    let ep = format!("tcp/127.0.0.1:{port}");
+    let (ep, ta) = side(tls, port, "a", "b");
+    let (_, tw) = side(tls, port, "b", "a");
     let list = format!("0-{}", sc.robots - 1);
     let mut agents = Command::new(o.bin_dir.join("swarm"));
     agents.args(["agents", "paper-sim", "--robots", &list, "--mode", "lockstep", "--domain", &da]);
-    agents.args(["--zenoh-domain", &key, "--listen", &ep]);
+    agents.args(["--zenoh-domain", &key, "--listen", &ep]).args(&ta);
     if let Some(d) = o.lockstep_duration_s {
         agents.args(["--duration", &d.to_string()]);
     }
-    agents.arg("--out").arg(o.out.join("lockstep-agents"));
+    agents.arg("--out").arg(o.out.join(format!("lockstep-agents{tag}")));
     let agents = agents.stdout(Stdio::null()).stderr(Stdio::null()).spawn().context("cannot start swarm agents")?;
-    let args = ["--zenoh-domain", &key, "--connect", &ep].map(String::from).to_vec();
+    let mut args = ["--zenoh-domain", &key, "--connect", &ep].map(String::from).to_vec();
+    args.extend(tw);
     let remote = RemoteAgents { robots, bridge_args: args, ..Default::default() };
     remote.apply(&mut sc);
     let prep = sc.prepare()?;
     let opts = RunOptions {
         mode: Stepping::Lockstep,
         domain: dw,
-        out: o.out.join("lockstep-world"),
+        out: o.out.join(format!("lockstep-world{tag}")),
         bin_dir: o.bin_dir.clone(),
         record: false,
         ..Default::default()

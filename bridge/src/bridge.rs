@@ -17,9 +17,9 @@ use zenoh::Wait;
 use crate::config::BridgeConfig;
 use crate::config::{RunRole, ZenohMode};
 use crate::forward::{in_loop, out_loop, parse_attachment, Inbound};
-use crate::hello::{contract_hash, query_peers, Answer, Clocks, Hello, HELLO_EVERY, PEER_LOST};
+use crate::hello::{contract_hash, query_peers, Answer, Clocks, Hello, HELLO_EVERY, MAX_HELLO_BYTES, PEER_LOST};
 use crate::keys::{hello_key, hello_selector, run_key, Service};
-use crate::ports::local_publishers;
+use crate::ports::{local_publishers, sample_len};
 use crate::shared::Shared;
 use crate::BridgeError;
 
@@ -58,6 +58,11 @@ pub struct BridgeReport {
     pub hop_count: u64,
     /// Clock estimate of each peer.
     pub clocks: Clocks,
+    /// The peer pinned at the first hello (a bridge of a split run).
+    pub peer: Option<String>,
+    /// Messages dropped, per key expression, per reason (malformed, replayed, flood, from a
+    /// stranger, a second start, …).
+    pub dropped: crate::shared::Dropped,
 }
 
 /// A running bridge.
@@ -85,6 +90,11 @@ pub struct Bridge {
     next_hello: Instant,
     /// When [`Bridge::open`] began: the peer timeout counts from here.
     opened_at: Instant,
+    /// The peer accepted at the first hello (a bridge of a split run): hellos and run events
+    /// from any other are dropped and counted.
+    peer: Option<String>,
+    /// A start was handed on: another one is dropped.
+    start_seen: bool,
 }
 
 impl Bridge {
@@ -101,11 +111,16 @@ impl Bridge {
         let shared = Arc::new(Shared::new(n));
         let hello = declare_hello(&session, &cfg.key_domain, &zid, cfg.run.clone(), &shared)?;
         let (run_tx, run_rx) = mpsc::channel();
+        let (sh, rk) = (shared.clone(), run_key(&cfg.key_domain));
         let run_sub = session
             .declare_subscriber(run_key(&cfg.key_domain))
             .callback(move |s| {
-                if let Ok(ev) = serde_json::from_slice::<RunEvent>(&s.payload().to_bytes()) {
-                    let _ = run_tx.send(ev);
+                let ev = (s.payload().len() <= MAX_HELLO_BYTES)
+                    .then(|| serde_json::from_slice::<RunEvent>(&s.payload().to_bytes()).ok())
+                    .flatten();
+                match ev {
+                    Some(ev) => drop(run_tx.send(ev)),
+                    None => sh.drop_msg(&rk, "not a run event"),
                 }
             })
             .wait()
@@ -129,6 +144,8 @@ impl Bridge {
             last_answer: BTreeMap::new(),
             next_hello: Instant::now(),
             opened_at,
+            peer: None,
+            start_seen: false,
         })
     }
 
@@ -147,8 +164,17 @@ impl Bridge {
     pub fn wait_peer(&mut self, stop: &AtomicBool) -> Result<Hello, BridgeError> {
         let deadline = self.opened_at + self.cfg.peer_timeout;
         let selector = hello_selector(&self.cfg.key_domain);
+        // a peer of another contract is skipped (a stranger's hello must not end the wait),
+        // and named if no peer of ours came
+        let mut other: Option<Hello> = None;
         loop {
-            let answers = query_peers(&self.session, &selector, &self.zid, Duration::from_millis(300))?;
+            let answers = self.query(Duration::from_millis(300))?;
+            let (answers, theirs): (Vec<Answer>, Vec<Answer>) =
+                answers.into_iter().partition(|a| a.hello.contract == contract_hash());
+            for a in theirs {
+                self.shared.drop_msg(&hello_key(&self.cfg.key_domain, &a.hello.zid), "another contract");
+                other = Some(a.hello);
+            }
             if let Some(first) = answers.first() {
                 let hello = first.hello.clone();
                 if let (RunRole::AgentsHost, Some(a)) = (self.cfg.role, answers.iter().find(|a| a.hello.started)) {
@@ -169,6 +195,9 @@ impl Bridge {
                 return Ok(hello);
             }
             if stop.load(Ordering::SeqCst) || Instant::now() >= deadline {
+                if let Some(Err(e)) = other.map(|h| h.check(None)) {
+                    return Err(e);
+                }
                 return Err(BridgeError::NoPeer {
                     domain: self.cfg.domain.clone(),
                     key: selector,
@@ -196,19 +225,33 @@ impl Bridge {
         }
         for (port, s) in self.cfg.import.iter().enumerate() {
             let tx = self.import_tx.clone();
+            let key = s.key(&self.cfg.key_domain);
+            let (sh, len, k) = (self.shared.clone(), sample_len(*s), key.clone());
+            let mut last_sent = 0u64;
             let sub = self
                 .session
-                .declare_subscriber(s.key(&self.cfg.key_domain))
-                .callback(move |sample| {
+                .declare_subscriber(key.clone())
+                .callback_mut(move |sample| {
                     let Some((notify, sent_ns)) = sample.attachment().and_then(|a| parse_attachment(&a.to_bytes()))
                     else {
-                        return;
+                        return sh.drop_msg(&k, "bad attachment");
                     };
+                    let n = sample.payload().len();
+                    if !n.is_multiple_of(len) {
+                        return sh.drop_msg(&k, "partial sample");
+                    }
+                    if n / len > MAX_SAMPLES_PER_MESSAGE {
+                        return sh.drop_msg(&k, "flood");
+                    }
+                    if sent_ns <= last_sent {
+                        return sh.drop_msg(&k, "replay");
+                    }
+                    last_sent = sent_ns;
                     let bytes = sample.payload().to_bytes().into_owned();
                     let _ = tx.send(Inbound::Data { port, bytes, notify, sent_ns });
                 })
                 .wait()
-                .map_err(|e| BridgeError::zenoh(&format!("subscribing to {}", s.key(&self.cfg.key_domain)), e))?;
+                .map_err(|e| BridgeError::zenoh(&format!("subscribing to {key}"), e))?;
             self.subs.push(sub);
         }
         Ok(())
@@ -219,8 +262,7 @@ impl Bridge {
     /// that arrived, start times converted to the local clock.
     pub fn tick(&mut self, wait: Duration) -> Result<Vec<RunEvent>, BridgeError> {
         if Instant::now() >= self.next_hello {
-            let selector = hello_selector(&self.cfg.key_domain);
-            let answers = query_peers(&self.session, &selector, &self.zid, Duration::from_millis(300))?;
+            let answers = self.query(Duration::from_millis(300))?;
             self.take(&answers)?;
             self.next_hello = Instant::now() + HELLO_EVERY;
         }
@@ -228,6 +270,7 @@ impl Bridge {
         let wait = wait.min(self.next_hello.saturating_duration_since(Instant::now()));
         let mut events: Vec<RunEvent> = self.run_rx.recv_timeout(wait).into_iter().collect();
         events.extend(self.run_rx.try_iter());
+        events.retain(|ev| self.accept(ev));
         Ok(events
             .into_iter()
             .map(|ev| match ev {
@@ -267,8 +310,46 @@ impl Bridge {
 
     /// How many peer bridges answer now (within `timeout`).
     pub fn peers_now(&self, timeout: Duration) -> Result<usize, BridgeError> {
+        Ok(self.query(timeout)?.iter().filter(|a| self.peer.as_ref().is_none_or(|p| *p == a.hello.zid)).count())
+    }
+
+    /// One round of hellos (answers that are not hellos counted and skipped).
+    fn query(&self, timeout: Duration) -> Result<Vec<Answer>, BridgeError> {
         let selector = hello_selector(&self.cfg.key_domain);
-        Ok(query_peers(&self.session, &selector, &self.zid, timeout)?.len())
+        let sh = self.shared.clone();
+        query_peers(&self.session, &selector, &self.zid, timeout, &|k: &str| sh.drop_msg(k, "not a hello"))
+    }
+
+    /// The peer this bridge accepted at its first hello (a bridge of a split run pins it).
+    pub fn peer(&self) -> Option<&str> {
+        self.peer.as_deref()
+    }
+
+    /// A run event from the pinned peer that can still apply (a second start, anything from
+    /// another sender, dropped and counted).
+    fn accept(&mut self, ev: &RunEvent) -> bool {
+        let from = match ev {
+            RunEvent::Start { from, .. }
+            | RunEvent::Stop { from }
+            | RunEvent::AgentDied { from, .. }
+            | RunEvent::Left { from, .. } => from,
+        };
+        if *from == self.zid {
+            return false; // our own announcement, as Zenoh delivers it locally too
+        }
+        let run = run_key(&self.cfg.key_domain);
+        if self.cfg.role != RunRole::Standalone && self.peer.as_deref() != Some(from.as_str()) {
+            self.shared.drop_msg(&run, "not from the pinned peer");
+            return false;
+        }
+        if matches!(ev, RunEvent::Start { .. }) && self.start_seen {
+            self.shared.drop_msg(&run, "start after the start");
+            return false;
+        }
+        if matches!(ev, RunEvent::Start { .. }) {
+            self.start_seen = true;
+        }
+        true
     }
 
     /// Tells the other bridges of the domain (after a [`RunEvent::Start`] this bridge's hello
@@ -353,6 +434,8 @@ impl Bridge {
             hop_us: [us(0.5), us(0.99), us(1.0)],
             hop_count: hop.count(),
             clocks: self.clocks.clone(),
+            peer: self.peer.clone(),
+            dropped: self.shared.dropped.lock().expect("counters").clone(),
         }
     }
 
@@ -367,7 +450,19 @@ impl Bridge {
             if started && !self.last_answer.contains_key(zid) {
                 continue;
             }
+            let key = hello_key(&self.cfg.key_domain, zid);
+            if self.peer.as_ref().is_some_and(|p| p != zid) {
+                self.shared.drop_msg(&key, "not the pinned peer");
+                continue;
+            }
+            if a.hello.contract != contract_hash() {
+                self.shared.drop_msg(&key, "another contract");
+                continue;
+            }
             a.hello.check(self.cfg.run.as_deref())?;
+            if self.cfg.role != RunRole::Standalone && self.peer.is_none() {
+                self.peer = Some(zid.clone());
+            }
             self.last_answer.insert(zid.clone(), Instant::now());
             let c = self.clocks.entry(a.hello.zid.clone()).or_default();
             c.add(a);
@@ -399,6 +494,10 @@ impl Bridge {
     }
 }
 
+/// Most samples one message may carry: more than any subscriber's buffer is a flood (the
+/// legitimate out loop drains at most a buffer's worth per wake-up).
+const MAX_SAMPLES_PER_MESSAGE: usize = 64;
+
 /// How often a client retries to reach its router or peer.
 const OPEN_RETRY: Duration = Duration::from_millis(500);
 
@@ -408,7 +507,7 @@ const OPEN_RETRY: Duration = Duration::from_millis(500);
 fn open_session(cfg: &BridgeConfig, deadline: Instant, stop: &AtomicBool) -> Result<zenoh::Session, BridgeError> {
     let mut said = false;
     loop {
-        let why = match zenoh::open(cfg.zenoh.to_config()?).wait() {
+        let why = match zenoh::open(cfg.zenoh_config()?).wait() {
             Ok(session) => return Ok(session),
             Err(e) => e.to_string(),
         };

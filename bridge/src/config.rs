@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use crate::keys::Service;
 use crate::link::{self, LinkSpec};
+use crate::trust::{self, AclKeys, PeerSubject, TlsFiles};
 use crate::BridgeError;
 
 /// Zenoh session mode.
@@ -38,6 +39,13 @@ pub struct ZenohOptions {
     pub connect: Vec<String>,
     /// A Zenoh JSON5 configuration file (the options above then override its keys).
     pub config_file: Option<PathBuf>,
+    /// Certificate, key and CA for mutual TLS (`tls/` endpoints).
+    pub tls: TlsFiles,
+    /// The peer's certificate common name: with mutual TLS, only that peer may connect to the
+    /// bridge's keys (Zenoh access control).
+    pub peer_name: Option<String>,
+    /// Accept plain `tcp/` endpoints off this host (not authenticated, not encrypted).
+    pub insecure: bool,
 }
 
 impl ZenohOptions {
@@ -60,23 +68,34 @@ impl ZenohOptions {
         }
     }
 
-    /// Checks each endpoint's form (`proto/address:port`, tcp only in this build).
+    /// Checks each endpoint's form and the trust policy ([`crate::trust`]): the Zenoh
+    /// configuration is built (the file read) and thrown away.
     pub fn validate(&self) -> Result<(), BridgeError> {
+        self.to_config().map(drop)
+    }
+
+    /// The Zenoh configuration: the file (if any), then mode, endpoints (none to listen on
+    /// unless asked), no scouting (multicast or gossip), the TLS files with mutual TLS; every
+    /// endpoint checked against the trust policy.
+    pub fn to_config(&self) -> Result<zenoh::Config, BridgeError> {
         for ep in self.listen.iter().chain(&self.connect) {
             check_endpoint(ep)?;
         }
         if self.listen.is_empty() && self.connect.is_empty() && self.config_file.is_none() {
             return Err(BridgeError::Invalid(
-                "a bridge needs --listen or --connect endpoints (e.g. tcp/127.0.0.1:7447) or --zenoh-config FILE"
+                "a bridge needs --listen or --connect endpoints (e.g. tcp/127.0.0.1:7447 or tls/HOST:7447) or --zenoh-config FILE"
                     .into(),
             ));
         }
-        Ok(())
-    }
-
-    /// The Zenoh configuration: the file (if any), then mode, endpoints, no multicast scouting.
-    pub fn to_config(&self) -> Result<zenoh::Config, BridgeError> {
-        self.validate()?;
+        self.tls.check()?;
+        if let Some(n) = &self.peer_name {
+            if n.is_empty() || !self.tls.any() {
+                return Err(BridgeError::Invalid(
+                    "--peer-name NAME names the peer's certificate: give a non-empty name and --tls-cert/--tls-key/--tls-ca"
+                        .into(),
+                ));
+            }
+        }
         let mut cfg = match &self.config_file {
             Some(f) => zenoh::Config::from_file(f).map_err(|e| BridgeError::Config(format!("{}: {e}", f.display())))?,
             None => zenoh::Config::default(),
@@ -87,25 +106,67 @@ impl ZenohOptions {
         let list = |v: &[String]| serde_json::to_string(v).expect("strings serialise");
         if self.config_file.is_none() || !self.listen.is_empty() || !self.connect.is_empty() {
             set(&mut cfg, "mode", format!("\"{}\"", self.mode.as_str()))?;
-            set(&mut cfg, "scouting/multicast/enabled", "false".into())?;
         }
+        set(&mut cfg, "scouting/multicast/enabled", "false".into())?;
+        set(&mut cfg, "scouting/gossip/enabled", "false".into())?;
+        let default = zenoh::Config::default();
         if !self.listen.is_empty() {
             set(&mut cfg, "listen/endpoints", list(&self.listen))?;
+        } else if trust::get(&cfg, "listen/endpoints") == trust::get(&default, "listen/endpoints") {
+            // a peer told nothing would listen on tcp/[::]:0, every interface
+            set(&mut cfg, "listen/endpoints", "[]".into())?;
         }
         if !self.connect.is_empty() {
             set(&mut cfg, "connect/endpoints", list(&self.connect))?;
         }
+        let path = |p: &Option<PathBuf>| {
+            serde_json::to_string(&p.as_ref().expect("checked").display().to_string()).expect("a string")
+        };
+        if self.tls.any() {
+            let tls = "transport/link/tls";
+            set(&mut cfg, &format!("{tls}/root_ca_certificate"), path(&self.tls.ca))?;
+            for side in ["listen", "connect"] {
+                set(&mut cfg, &format!("{tls}/{side}_certificate"), path(&self.tls.cert))?;
+                set(&mut cfg, &format!("{tls}/{side}_private_key"), path(&self.tls.key))?;
+            }
+            // the peer's name is checked by its certificate's common name (access control),
+            // not by the address it is reached at
+            set(&mut cfg, &format!("{tls}/verify_name_on_connect"), "false".into())?;
+        }
+        let (mut listen, mut connect) = (Vec::new(), Vec::new());
+        trust::strings(&trust::get(&cfg, "listen/endpoints"), &mut listen);
+        trust::strings(&trust::get(&cfg, "connect/endpoints"), &mut connect);
+        if listen.iter().chain(&connect).any(|e| e.starts_with("tls/")) {
+            set(&mut cfg, "transport/link/tls/enable_mtls", "true".into())?;
+        }
+        let lt = listen.iter().any(|e| e.starts_with("tls/"));
+        let ct = connect.iter().any(|e| e.starts_with("tls/"));
+        let have_tls = trust::has_tls(&cfg, lt, ct);
+        for ep in listen.iter().chain(&connect) {
+            trust::check_endpoint_policy(ep, have_tls, self.insecure)?;
+        }
         Ok(cfg)
+    }
+
+    /// The protocols of the configuration's endpoints (`tcp`, `tls`).
+    pub(crate) fn protocols(cfg: &zenoh::Config) -> Vec<String> {
+        let mut eps = Vec::new();
+        trust::strings(&trust::get(cfg, "listen/endpoints"), &mut eps);
+        trust::strings(&trust::get(cfg, "connect/endpoints"), &mut eps);
+        let mut p: Vec<String> = eps.iter().filter_map(|e| e.split_once('/').map(|p| p.0.to_string())).collect();
+        p.sort();
+        p.dedup();
+        p
     }
 }
 
 fn check_endpoint(ep: &str) -> Result<(), BridgeError> {
     let bad = |why: &str| {
-        BridgeError::Invalid(format!("endpoint `{ep}`: {why} (write e.g. tcp/127.0.0.1:7447 or tcp/[::1]:7447)"))
+        BridgeError::Invalid(format!("endpoint `{ep}`: {why} (write e.g. tcp/127.0.0.1:7447 or tls/10.0.0.1:7447)"))
     };
     let (proto, addr) = ep.split_once('/').ok_or_else(|| bad("no protocol"))?;
-    if proto != "tcp" {
-        return Err(bad(&format!("protocol `{proto}` is not built in (this bridge speaks tcp)")));
+    if proto != "tcp" && proto != "tls" {
+        return Err(bad(&format!("protocol `{proto}` is not built in (this bridge speaks tcp and tls)")));
     }
     let addr = addr.split('#').next().unwrap_or(addr);
     let (host, port) = addr.rsplit_once(':').ok_or_else(|| bad("no port"))?;
@@ -158,6 +219,36 @@ pub struct BridgeConfig {
 }
 
 impl BridgeConfig {
+    /// The Zenoh configuration ([`ZenohOptions::to_config`]) with access control: default
+    /// deny, the peer may put only what this bridge imports, receive only what it exports
+    /// (and both the run's `@run` and the hellos) — unless the configuration file has its own
+    /// `access_control` enabled.
+    pub fn zenoh_config(&self) -> Result<zenoh::Config, BridgeError> {
+        let mut cfg = self.zenoh.to_config()?;
+        if trust::get(&cfg, "access_control/enabled") == serde_json::Value::Bool(true) {
+            return Ok(cfg);
+        }
+        let d = &self.key_domain;
+        let run = crate::keys::run_key(d);
+        let hello = crate::keys::hello_selector(d);
+        let keys = |s: &[Service]| s.iter().map(|s| s.key(d)).chain([run.clone()]).collect::<Vec<_>>();
+        let acl = AclKeys {
+            ingress_put: keys(&self.import),
+            egress_put: keys(&self.export),
+            declare: self.import.iter().chain(&self.export).map(|s| s.key(d)).chain([run.clone(), hello]).collect(),
+        };
+        let subject = match &self.zenoh.peer_name {
+            Some(cn) => PeerSubject::CommonName(cn.clone()),
+            None => PeerSubject::Links(ZenohOptions::protocols(&cfg)),
+        };
+        if matches!(&subject, PeerSubject::Links(l) if l.is_empty()) {
+            return Ok(cfg);
+        }
+        let json = trust::acl_json(&acl, &subject).to_string();
+        cfg.insert_json5("access_control", &json).map_err(|e| BridgeError::Config(format!("access_control: {e}")))?;
+        Ok(cfg)
+    }
+
     /// Refuses a service forwarded both ways, and an empty bridge.
     pub fn validate(&self) -> Result<(), BridgeError> {
         swarm_runtime::ipc::validate_domain(&self.domain).map_err(|e| BridgeError::Invalid(e.to_string()))?;
@@ -187,6 +278,8 @@ mod tests {
         for (ep, why) in [
             ("127.0.0.1:7447", "no protocol"),
             ("udp/127.0.0.1:7447", "protocol `udp`"),
+            ("tcp/10.1.2.3:7447", "plain tcp off this host"),
+            ("tls/10.1.2.3:7447", "tls needs a certificate"),
             ("tcp/127.0.0.1", "no port"),
             ("tcp/127.0.0.1:99999", "port `99999`"),
             ("tcp/:7447", "no host"),

@@ -92,6 +92,8 @@ pub(crate) fn out_loop(
     let mut queue = LinkQueue::new(&link, &services, modelled);
     let mut due = Vec::new();
     let mut next_live = 0u64;
+    // every message's send stamp advances (a receiver drops one that does not: a replay)
+    let mut last_sent = 0u64;
     while !shared.stop.load(Ordering::SeqCst) {
         let now = ipc::monotonic_ns();
         let wait = queue.next_due().map_or(POLL, |d| Duration::from_nanos(d.saturating_sub(now)).min(POLL));
@@ -107,7 +109,8 @@ pub(crate) fn out_loop(
         let n = due.len();
         for (j, m) in due.drain(..).enumerate() {
             let publ = if j + 1 == n { &last[m.port] } else { &batched[m.port] };
-            let att = attachment(m.notify, ipc::monotonic_ns());
+            last_sent = ipc::monotonic_ns().max(last_sent + 1);
+            let att = attachment(m.notify, last_sent);
             publ.put(m.bytes)
                 .attachment(att.to_vec())
                 .wait()
@@ -159,6 +162,9 @@ pub(crate) fn in_loop(
         }
         if let Inbound::Data { port, bytes, notify, sent_ns } = m {
             let n = ports[port].as_ref().expect("opened above").publish(&bytes, notify)?;
+            if n < bytes.len() / crate::ports::sample_len(services[port]) {
+                shared.drop_msg(&services[port].name(), "invalid sample");
+            }
             shared.count_in(port, n, sent_ns);
         }
     }

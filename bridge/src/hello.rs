@@ -87,6 +87,9 @@ impl Hello {
     }
 }
 
+/// Largest hello accepted, bytes.
+pub const MAX_HELLO_BYTES: usize = 64 * 1024;
+
 /// One answer with the local send and receive times around it.
 #[derive(Debug, Clone)]
 pub struct Answer {
@@ -95,12 +98,14 @@ pub struct Answer {
     pub received_ns: u64,
 }
 
-/// Queries every other bridge of `domain` once (answers within `timeout`).
+/// Queries every other bridge of `domain` once (answers within `timeout`). An answer that is
+/// not a hello is skipped and handed to `bad` (its key), never fatal.
 pub fn query_peers(
     session: &zenoh::Session,
     selector: &str,
     own_zid: &str,
     timeout: Duration,
+    bad: &dyn Fn(&str),
 ) -> Result<Vec<Answer>, BridgeError> {
     let sent_ns = swarm_runtime::ipc::monotonic_ns();
     let replies =
@@ -109,10 +114,16 @@ pub fn query_peers(
     while let Ok(reply) = replies.recv() {
         let received_ns = swarm_runtime::ipc::monotonic_ns();
         let Ok(sample) = reply.result() else { continue };
+        // a hello is a few hundred bytes: a larger answer is not one
+        if sample.payload().len() > MAX_HELLO_BYTES {
+            bad(sample.key_expr().as_str());
+            continue;
+        }
         let bytes = sample.payload().to_bytes();
-        let hello: Hello = serde_json::from_slice(&bytes).map_err(|e| {
-            BridgeError::Zenoh(format!("a peer's hello on {} is not understood: {e}", sample.key_expr()))
-        })?;
+        let Ok(hello) = serde_json::from_slice::<Hello>(&bytes) else {
+            bad(sample.key_expr().as_str());
+            continue;
+        };
         if hello.zid != own_zid {
             out.push(Answer { hello, sent_ns, received_ns });
         }

@@ -18,6 +18,7 @@
 #![allow(missing_docs)]
 
 mod bridge;
+pub mod certs;
 pub mod config;
 mod error;
 pub mod forward;
@@ -27,11 +28,13 @@ pub mod link;
 pub mod node;
 mod ports;
 mod shared;
+pub mod trust;
 
 pub use bridge::{Bridge, BridgeReport, RunEvent};
 pub use config::{BridgeConfig, RunRole, ZenohMode, ZenohOptions};
 pub use error::BridgeError;
 pub use keys::Service;
 pub use link::{LinkCount, LinkSpec};
+pub use trust::TlsFiles;
 /// The Zenoh crate this bridge is built on (for outside clients and tests).
 pub use zenoh;

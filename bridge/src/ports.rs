@@ -32,7 +32,8 @@ pub(crate) trait ExportPort {
 pub(crate) trait ImportPort {
     /// Publishes the whole samples `bytes` holds, oldest first, as they are (no stamping); then
     /// wakes the listeners once if `notify`. Empty `bytes`: only the wake-up. Returns how many
-    /// samples it published; refuses bytes that are not whole samples (publishing none).
+    /// samples it published (a sample whose bytes are not a valid payload is skipped); refuses
+    /// bytes that are not whole samples (publishing none).
     fn publish(&self, bytes: &[u8], notify: bool) -> Result<usize, BridgeError>;
 }
 
@@ -80,15 +81,17 @@ impl<T: Message + Default> ImportPort for Import<T> {
                 .on_service(self.publ.service())
                 .detail(format!("{e:?}"))
         };
+        let mut n = 0;
         for b in bytes.chunks_exact(len) {
-            let v: T = from_bytes(b).expect("a whole payload");
+            let Some(v) = from_bytes::<T>(b) else { continue };
+            n += 1;
             let sample = p.loan_uninit().map_err(|e| err(&e))?;
             sample.write_payload(v).send().map_err(|e| err(&e))?;
         }
         if notify {
             self.publ.notify()?;
         }
-        Ok(bytes.len() / len)
+        Ok(n)
     }
 }
 
@@ -149,4 +152,15 @@ pub(crate) fn open_import(
     };
     // a local publisher that came between the check and the creation
     port.map_err(|e| if e.to_string().contains("ExceedsMaxSupportedPublishers") { owner() } else { e.into() })
+}
+
+/// Bytes of one sample of `s` (the contract's payload size).
+pub(crate) fn sample_len(s: Service) -> usize {
+    use swarm_runtime::wire::msg::{Command, Neighbors, Odometry, Truth};
+    match s {
+        Service::Truth => core::mem::size_of::<Truth>(),
+        Service::Robot(RobotTopic::Odometry, _) => core::mem::size_of::<Odometry>(),
+        Service::Robot(RobotTopic::Neighbors, _) => core::mem::size_of::<Neighbors>(),
+        Service::Robot(RobotTopic::Command, _) => core::mem::size_of::<Command>(),
+    }
 }

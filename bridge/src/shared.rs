@@ -2,6 +2,7 @@
 //! hello lists, the counters of its report and the clock offset of its hops. Below
 //! [`crate::bridge`] and [`crate::forward`], which both use it.
 
+use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
 use std::sync::Mutex;
 
@@ -26,7 +27,12 @@ pub(crate) struct Shared {
     pub hop: Mutex<Histogram>,
     /// Peer − local clock offset, ns.
     pub offset_ns: AtomicI64,
+    /// What was dropped, per key, per reason (`bridge.json` `dropped`).
+    pub dropped: Mutex<Dropped>,
 }
+
+/// Per key expression, per reason: messages dropped.
+pub type Dropped = BTreeMap<String, BTreeMap<String, u64>>;
 
 impl Shared {
     /// Counters for `n.0` exported and `n.1` imported services.
@@ -40,6 +46,20 @@ impl Shared {
             inn: Mutex::new(vec![0; n.1]),
             hop: Mutex::new(Histogram::new()),
             offset_ns: AtomicI64::new(0),
+            dropped: Mutex::new(BTreeMap::new()),
+        }
+    }
+
+    /// One message on `key` dropped for `why` (counted; the first drop on a key is printed).
+    pub(crate) fn drop_msg(&self, key: &str, why: &str) {
+        let mut d = self.dropped.lock().expect("counters");
+        let first = !d.contains_key(key);
+        *d.entry(key.to_string()).or_default().entry(why.to_string()).or_default() += 1;
+        drop(d);
+        if first {
+            eprintln!(
+                "swarm bridge: dropped a message on {key} ({why}); further drops on this key are only counted (bridge.json `dropped`)"
+            );
         }
     }
 

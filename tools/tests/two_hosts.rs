@@ -114,11 +114,26 @@ struct Spec<'a> {
     /// The agents host is a Zenoh client connecting to the world host (which listens); by
     /// default the agents host listens and the world host connects (peers).
     agents_client: bool,
+    /// Mutual TLS with the certificates of `swarm certs DIR --host world --host agents` (else
+    /// plain tcp with --insecure: the namespaces' addresses are not loopback).
+    tls: Option<&'a Path>,
 }
 
 impl Spec<'_> {
     fn endpoint(&self, h: &Hosts) -> String {
-        format!("tcp/{}:7447", if self.agents_client { &h.addr_a } else { &h.addr_b })
+        let proto = if self.tls.is_some() { "tls" } else { "tcp" };
+        format!("{proto}/{}:7447", if self.agents_client { &h.addr_a } else { &h.addr_b })
+    }
+
+    /// The trust flags of host `me` (its peer is the other).
+    fn trust(&self, me: &str, peer: &str) -> Vec<String> {
+        let Some(dir) = self.tls else { return vec!["--insecure".into()] };
+        let f = |n: &str| dir.join(n).display().to_string();
+        ["--tls-cert", &f(&format!("{me}.pem")), "--tls-key", &f(&format!("{me}.key")), "--tls-ca", &f("ca.pem")]
+            .into_iter()
+            .map(String::from)
+            .chain(["--peer-name".into(), peer.into()])
+            .collect()
     }
 
     fn common(&self) -> Vec<String> {
@@ -141,6 +156,8 @@ impl Spec<'_> {
         };
         args.extend(zenoh);
         args.push(&ep);
+        let trust = self.trust("agents", "world");
+        args.extend(trust.iter().map(String::as_str));
         let common = self.common();
         args.extend(common.iter().map(String::as_str));
         on_host(&h.b, B_AHEAD_S, &args, out)
@@ -153,6 +170,8 @@ impl Spec<'_> {
         // the point here
         let mut args = vec!["run", "paper-sim", "--robots", "4", "--remote-agents", "0-1", "--json", "--no-record"];
         args.extend([if self.agents_client { "--listen" } else { "--connect" }, &ep]);
+        let trust = self.trust("world", "agents");
+        args.extend(trust.iter().map(String::as_str));
         let common = self.common();
         args.extend(common.iter().map(String::as_str));
         on_host(&h.a, 0, &args, out)
@@ -160,7 +179,7 @@ impl Spec<'_> {
 }
 
 fn split(h: &Hosts, tag: &str, mode: &str, duration: &str) -> Split {
-    split_with(h, &Spec { tag, mode, duration, both: &[], agents_client: false })
+    split_with(h, &Spec { tag, mode, duration, both: &[], agents_client: false, tls: None })
 }
 
 fn split_with(h: &Hosts, spec: &Spec) -> Split {
@@ -442,7 +461,14 @@ fn detail_of(ev: &serde_json::Value, robot: usize, kind: &str) -> Option<String>
 #[test]
 fn a_dead_remote_agent_is_reported_at_once_and_swarm_agents_ends_cleanly() {
     let Some(h) = hosts(5) else { return };
-    let spec = Spec { tag: "2h-agentdie", mode: "lockstep", duration: "40", both: NO_DEADLINE, agents_client: false };
+    let spec = Spec {
+        tag: "2h-agentdie",
+        mode: "lockstep",
+        duration: "40",
+        both: NO_DEADLINE,
+        agents_client: false,
+        tls: None,
+    };
     let mut s = split_with(&h, &spec);
     let agents_stderr = read_lines(s.agents.stderr.take().expect("piped stderr"));
     // the world frozen while the agent dies: the death always comes mid-run
@@ -478,7 +504,14 @@ fn a_dead_remote_agent_is_reported_at_once_and_swarm_agents_ends_cleanly() {
 #[test]
 fn killing_swarm_agents_kills_its_children_and_a_restarted_one_is_refused() {
     let Some(h) = hosts(6) else { return };
-    let spec = Spec { tag: "2h-agentskill", mode: "lockstep", duration: "40", both: NO_DEADLINE, agents_client: false };
+    let spec = Spec {
+        tag: "2h-agentskill",
+        mode: "lockstep",
+        duration: "40",
+        both: NO_DEADLINE,
+        agents_client: false,
+        tls: None,
+    };
     let mut s = split_with(&h, &spec);
     let agents_stderr = read_lines(s.agents.stderr.take().expect("piped stderr"));
     let world_stderr = read_lines(s.world.stderr.take().expect("piped stderr"));
@@ -521,7 +554,7 @@ fn client_mode_agents_host_waits_for_the_world_host_to_listen() {
     let Some(h) = hosts(7) else { return };
     // (a generous peer timeout: the world host starts only once the agents host retries)
     let both = &["--peer-timeout", "120"];
-    let spec = Spec { tag: "2h-client", mode: "lockstep", duration: "3", both, agents_client: true };
+    let spec = Spec { tag: "2h-client", mode: "lockstep", duration: "3", both, agents_client: true, tls: None };
     let (run_a, run_b) = (run_dir("2h-client-a"), run_dir("2h-client-b"));
     let agents = spec.agents(&h, &run_b);
     let log = run_b.join("logs/bridge.log");
@@ -535,4 +568,157 @@ fn client_mode_agents_host_waits_for_the_world_host_to_listen() {
     let sim: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
     assert_eq!(summary["trajectory_digest"], sim["trajectory_digest"], "lockstep across hosts differs from sim");
     assert!(text(&a.stdout).contains("the world host's run ended"), "{}", text(&a.stdout));
+}
+
+/// What a stranger does ([`stranger_client`], run in a namespace by [`stranger`]).
+const STRANGER_ENV: &str = "SWARM_TEST_STRANGER";
+
+/// A stranger on host `ns`: a stock Zenoh client (the bridge's own `zenoh` crate) that connects
+/// to `endpoint` (with `tls`: (cert, key, ca) of a certificate the lab CA signed, else none)
+/// and, once connected, forges what a robot's agent and the bridges send, until killed.
+fn stranger(ns: &str, endpoint: &str, domain: &str, tls: Option<(&Path, &Path, &Path)>) -> Child {
+    let tls = tls.map(|(c, k, a)| [c, k, a].map(|p| p.display().to_string()).to_vec()).unwrap_or_default();
+    let job = serde_json::json!({ "endpoint": endpoint, "domain": domain, "tls": tls });
+    Command::new("ip")
+        .args(["netns", "exec", ns])
+        .arg(std::env::current_exe().unwrap())
+        .args(["stranger_client", "--exact", "--ignored", "--nocapture"])
+        .env(STRANGER_ENV, job.to_string())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// The stranger's body (run only by [`stranger`], through the environment).
+#[test]
+#[ignore = "run by the trust tests inside a namespace"]
+fn stranger_client() {
+    use swarm_bridge::zenoh::{self, Wait};
+    let Ok(job) = std::env::var(STRANGER_ENV) else { return };
+    let job: serde_json::Value = serde_json::from_str(&job).unwrap();
+    let (ep, d) = (job["endpoint"].as_str().unwrap(), job["domain"].as_str().unwrap());
+    let mut cfg = zenoh::Config::default();
+    let set = |cfg: &mut zenoh::Config, k: &str, v: String| cfg.insert_json5(k, &v).unwrap();
+    set(&mut cfg, "mode", "\"client\"".into());
+    set(&mut cfg, "connect/endpoints", serde_json::json!([ep]).to_string());
+    set(&mut cfg, "scouting/multicast/enabled", "false".into());
+    if let Some(t) = job["tls"].as_array().filter(|t| t.len() == 3) {
+        let tls = "transport/link/tls";
+        set(&mut cfg, &format!("{tls}/root_ca_certificate"), t[2].to_string());
+        set(&mut cfg, &format!("{tls}/connect_certificate"), t[0].to_string());
+        set(&mut cfg, &format!("{tls}/connect_private_key"), t[1].to_string());
+        set(&mut cfg, &format!("{tls}/verify_name_on_connect"), "false".into());
+    }
+    let session = loop {
+        match zenoh::open(cfg.clone()).wait() {
+            Ok(s) => break s,
+            Err(e) => println!("STRANGER no session: {e}"),
+        }
+        std::thread::sleep(Duration::from_millis(300));
+    };
+    println!("STRANGER connected");
+    let heard = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    // what the agents host imports (the stranger puts none of these itself)
+    let subs: Vec<_> = [format!("swarm/{d}/robot/*/neighbors"), format!("swarm/{d}/world/**")]
+        .into_iter()
+        .map(|k| {
+            let h = heard.clone();
+            session
+                .declare_subscriber(k)
+                .callback(move |_| {
+                    h.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                })
+                .wait()
+                .unwrap()
+        })
+        .collect();
+    let cmd_len = std::mem::size_of::<swarm_runtime::wire::msg::Command>();
+    let odo_len = std::mem::size_of::<swarm_runtime::wire::msg::Odometry>();
+    for k in 1u64..=1_000_000 {
+        // forged commands (a huge a_c where the first field after the header would be) and
+        // odometry, with a valid attachment whose send stamp always advances
+        let mut att = vec![1u8];
+        att.extend((u64::MAX / 2 + k).to_le_bytes());
+        for i in 0..2 {
+            let mut c = vec![0u8; cmd_len];
+            c[cmd_len / 2..cmd_len / 2 + 8].copy_from_slice(&900f64.to_le_bytes());
+            let _ = session.put(format!("swarm/{d}/robot/{i}/command"), c).attachment(att.clone()).wait();
+            let _ =
+                session.put(format!("swarm/{d}/robot/{i}/odometry"), vec![7u8; odo_len]).attachment(att.clone()).wait();
+            let _ = session.put(format!("swarm/{d}/robot/{i}/command"), vec![1u8]).attachment(att.clone()).wait();
+        }
+        for ev in [r#"{"Stop":{"from":"x"}}"#, r#"{"Start":{"t0_ns":1,"from":"x"}}"#, "garbage"] {
+            let _ = session.put(format!("swarm/{d}/@run"), ev).wait();
+        }
+        let replies = session.get(format!("swarm/{d}/@bridge/*")).timeout(Duration::from_millis(50)).wait().unwrap();
+        let answers = std::iter::from_fn(|| replies.recv().ok()).filter(|r| r.result().is_ok()).count();
+        if k % 20 == 0 || answers > 0 {
+            println!("STRANGER heard {} answers {answers}", heard.load(std::sync::atomic::Ordering::Relaxed));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    drop(subs);
+}
+
+/// The stranger's output once killed.
+fn stranger_output(mut c: Child) -> String {
+    let _ = c.kill();
+    let o = c.wait_with_output().unwrap();
+    format!("{}{}", text(&o.stdout), text(&o.stderr))
+}
+
+/// With mutual TLS and each bridge pinned to its peer's certificate name, a lock-step split
+/// run is the simulation bit for bit while two strangers try their worst: one without a
+/// certificate (never connects), one over plain tcp (never connects), one with a certificate
+/// the lab CA signed for another name (whether it connects or not, it hears nothing, gets no
+/// hello, and its forged commands, odometry, hellos, Start and Stop change nothing).
+#[test]
+fn mtls_split_run_equals_the_simulation_whatever_strangers_send() {
+    let Some(h) = hosts(8) else { return };
+    let certs = fresh_dir("2h-mtls-certs");
+    let c = swarm(&["certs", certs.to_str().unwrap(), "--host", "world", "--host", "agents", "--host", "stranger"]);
+    assert!(c.status.success(), "{}", text(&c.stderr));
+    let f = |n: &str| certs.join(n);
+    let mode = std::fs::metadata(f("agents.key")).unwrap().permissions();
+    assert_eq!(std::os::unix::fs::PermissionsExt::mode(&mode) & 0o777, 0o600);
+    let spec =
+        Spec { tag: "2h-mtls", mode: "lockstep", duration: "30", both: &[], agents_client: false, tls: Some(&certs) };
+    let d = domain(spec.tag);
+    let ep = spec.endpoint(&h);
+    let strangers = [
+        stranger(&h.a, &ep, &d, None),
+        stranger(&h.a, &ep, &d, Some((&f("stranger.pem"), &f("stranger.key"), &f("ca.pem")))),
+        stranger(&h.a, &ep.replace("tls/", "tcp/"), &d, None),
+    ];
+    let s = split_with(&h, &spec);
+    let (w, a, run_a) = finish(s);
+    let outs: Vec<String> = strangers.into_iter().map(stranger_output).collect();
+    assert!(!outs[0].contains("STRANGER connected"), "a stranger without a certificate connected:\n{}", outs[0]);
+    assert!(!outs[2].contains("STRANGER connected"), "a plain tcp stranger connected:\n{}", outs[2]);
+    for line in outs[1].lines().filter(|l| l.starts_with("STRANGER heard")) {
+        assert_eq!(line, "STRANGER heard 0 answers 0", "the stranger read the run:\n{}", outs[1]);
+    }
+    let summary: serde_json::Value = serde_json::from_slice(&w.stdout).unwrap();
+    let sim = swarm(&["sim", "paper-sim", "--robots", "4", "--duration", "30", "--json"]);
+    let sim: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
+    assert_eq!(summary["trajectory_digest"], sim["trajectory_digest"], "a stranger changed the run");
+    assert!(text(&a.stdout).contains("the world host's run ended"), "{}", text(&a.stdout));
+    let report = json(&run_a.join("bridge.json"));
+    assert!(report["peer"].is_string(), "the world host's bridge pinned no peer: {report}");
+}
+
+/// Without a certificate, key and CA a tls endpoint is refused; plain tcp off the host is
+/// refused without --insecure; each refusal names the fix (before any process starts).
+#[test]
+fn untrusted_endpoints_are_refused_with_the_fix() {
+    let o = swarm(&["agents", "paper-sim", "--robots", "0", "--count", "2", "--listen", "tls/10.0.0.1:7447"]);
+    assert!(!o.status.success());
+    assert!(text(&o.stderr).contains("--tls-cert FILE --tls-key FILE --tls-ca FILE"), "{}", text(&o.stderr));
+    let o = swarm(&["run", "paper-sim", "--remote-agents", "0", "--connect", "tcp/10.0.0.1:7447"]);
+    assert!(!o.status.success());
+    let e = text(&o.stderr);
+    assert!(e.contains("use tls/10.0.0.1:7447") && e.contains("--insecure"), "{e}");
+    let o = swarm(&["run", "paper-sim", "--tls-ca", "x.pem"]);
+    assert!(!o.status.success() && text(&o.stderr).contains("give --remote-agents ROBOTS too"), "{}", text(&o.stderr));
 }

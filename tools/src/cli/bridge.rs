@@ -27,6 +27,24 @@ pub struct ZenohArgs {
     /// A Zenoh JSON5 configuration file (--listen/--connect override its endpoints).
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
+    /// This host's certificate (PEM, signed by --tls-ca; `swarm certs` makes one): `tls/`
+    /// endpoints are mutual TLS.
+    #[arg(long, value_name = "FILE")]
+    pub tls_cert: Option<PathBuf>,
+    /// This host's private key (PEM; keep it mode 0600).
+    #[arg(long, value_name = "FILE")]
+    pub tls_key: Option<PathBuf>,
+    /// The lab CA's certificate (PEM): the peer must present a certificate it signed.
+    #[arg(long, value_name = "FILE")]
+    pub tls_ca: Option<PathBuf>,
+    /// The peer's certificate common name (its `--host` name in `swarm certs`): only that peer
+    /// may read or write this bridge's keys (default: any certificate the CA signed).
+    #[arg(long, value_name = "NAME")]
+    pub peer_name: Option<String>,
+    /// Allow plain tcp/ endpoints off this host: NOT authenticated, NOT encrypted — anyone on
+    /// the network can read every stream and drive the robots. Only on a network you trust.
+    #[arg(long)]
+    pub insecure: bool,
     /// Seconds to wait for the other host's bridge at connect (0: do not wait; forward to
     /// whatever Zenoh subscribers there are, e.g. an outside client); a client retries
     /// reaching its router or peer until then too.
@@ -63,7 +81,27 @@ impl ZenohArgs {
             listen: self.listen.clone(),
             connect: self.connect.clone(),
             config_file: self.zenoh_config.clone(),
+            tls: swarm_bridge::TlsFiles {
+                cert: self.tls_cert.clone(),
+                key: self.tls_key.clone(),
+                ca: self.tls_ca.clone(),
+            },
+            peer_name: self.peer_name.clone(),
+            insecure: self.insecure,
         }
+    }
+
+    /// Any of the network flags (they belong to a split run or a bridge).
+    pub fn any_network(&self) -> bool {
+        !self.listen.is_empty()
+            || !self.connect.is_empty()
+            || self.zenoh_config.is_some()
+            || self.link.is_some()
+            || self.tls_cert.is_some()
+            || self.tls_key.is_some()
+            || self.tls_ca.is_some()
+            || self.peer_name.is_some()
+            || self.insecure
     }
 
     /// The arguments that hand the same options to a `swarm bridge` child.
@@ -79,6 +117,17 @@ impl ZenohArgs {
         if let Some(f) = &self.zenoh_config {
             v.extend(["--zenoh-config".into(), f.display().to_string()]);
         }
+        for (flag, f) in [("--tls-cert", &self.tls_cert), ("--tls-key", &self.tls_key), ("--tls-ca", &self.tls_ca)] {
+            if let Some(f) = f {
+                v.extend([flag.into(), f.display().to_string()]);
+            }
+        }
+        if let Some(n) = &self.peer_name {
+            v.extend(["--peer-name".into(), n.clone()]);
+        }
+        if self.insecure {
+            v.push("--insecure".into());
+        }
         // (no --link: a child reads the run's table from the scenario it is given)
         if let Some(d) = &self.zenoh_domain {
             v.extend(["--zenoh-domain".into(), d.clone()]);
@@ -87,8 +136,20 @@ impl ZenohArgs {
         v
     }
 
-    /// Refuses bad values before any process starts.
+    /// Refuses bad values before any process starts; warns once (here, not in the bridge
+    /// child it starts) that --insecure is neither authenticated nor encrypted.
     pub fn validate(&self) -> anyhow::Result<()> {
+        self.check()?;
+        if self.insecure {
+            eprintln!(
+                "swarm: WARNING --insecure: plain tcp is neither authenticated nor encrypted; anyone who reaches the endpoint can read every stream and drive the robots (docs/SECURITY.md)"
+            );
+        }
+        Ok(())
+    }
+
+    /// [`ZenohArgs::validate`] without the warning.
+    pub fn check(&self) -> anyhow::Result<()> {
         if !(self.peer_timeout.is_finite() && self.peer_timeout >= 0.0) {
             bail!("--peer-timeout must be a number of seconds ≥ 0, got {}", self.peer_timeout);
         }
@@ -161,7 +222,11 @@ pub enum ChildRole {
 
 impl BridgeArgs {
     fn config(&self) -> anyhow::Result<BridgeConfig> {
-        self.zenoh.validate()?;
+        if self.child.is_some() {
+            self.zenoh.check()?; // its launcher warned
+        } else {
+            self.zenoh.validate()?;
+        }
         if self.child.is_some() && self.zenoh.peer_timeout <= 0.0 {
             bail!("a bridge of a split run must wait for its peer: --peer-timeout must be > 0");
         }
@@ -200,7 +265,23 @@ pub fn run(a: BridgeArgs) -> anyhow::Result<()> {
     let stop = super::stop_flag()?;
     let cfg = a.config()?;
     let files = NodeFiles { report: a.report.clone(), run_dir: a.run_dir.clone() };
-    Ok(swarm_bridge::node::run(cfg, stop, &files)?)
+    let result = swarm_bridge::node::run(cfg, stop, &files);
+    if a.child.is_none() {
+        remove_files_if_idle(&a.domain);
+    }
+    Ok(result?)
+}
+
+/// A stand-alone bridge's domain files go when it was the last process of the domain (a
+/// split run's launchers remove theirs; files of a domain others still use stay).
+fn remove_files_if_idle(domain: &str) {
+    use swarm_runtime::ipc;
+    let idle = ipc::domain_config(domain).and_then(|c| ipc::domain_is_busy(&c)).is_ok_and(|busy| !busy);
+    if idle {
+        if let Err(e) = ipc::remove_domain_files(domain) {
+            eprintln!("swarm bridge: cannot remove the files of domain `{domain}`: {e}");
+        }
+    }
 }
 
 /// `swarm run --remote-agents ROBOTS` and the bridge's Zenoh options.
@@ -221,9 +302,8 @@ impl RemoteArgs {
         sc: &swarm_runtime::model::scenario::Scenario,
     ) -> anyhow::Result<Option<swarm_launch::remote::RemoteAgents>> {
         let Some(set) = &self.remote_agents else {
-            let z = &self.zenoh;
-            if !z.listen.is_empty() || !z.connect.is_empty() || z.zenoh_config.is_some() || z.link.is_some() {
-                bail!("--listen, --connect, --zenoh-config and --link belong to a split run: give --remote-agents ROBOTS too");
+            if self.zenoh.any_network() {
+                bail!("--listen, --connect, --zenoh-config, --link, --tls-*, --peer-name and --insecure belong to a split run: give --remote-agents ROBOTS too");
             }
             return Ok(None);
         };

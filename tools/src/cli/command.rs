@@ -55,6 +55,8 @@ enum Cmd {
     /// Forward chosen services between this host's iceoryx2 domain and a Zenoh session
     /// (key expressions swarm/<domain>/<service>), refusing a peer of another contract.
     Bridge(bridge::BridgeArgs),
+    /// A lab CA and one certificate per host for the bridges' mutual TLS.
+    Certs(certs::CertsArgs),
     /// The agents host of a split run: the chosen robots' agents and a bridge to the world
     /// host (`swarm run --remote-agents` there).
     Agents(agents::AgentsArgs),
@@ -108,6 +110,7 @@ pub fn main() -> ExitCode {
         Cmd::Report(a) => super::report::run(a),
         Cmd::Bench(a) => super::bench::run(a),
         Cmd::Bridge(a) => super::bridge::run(a),
+        Cmd::Certs(a) => super::certs::run(a),
         Cmd::Agents(a) => super::agents::run(a),
         Cmd::FloorEcho(a) => super::bench::floor_echo(a),
         Cmd::Hz(a) => super::hz::run(a),

@@ -9,6 +9,7 @@ pub mod architecture;
 pub mod bench;
 pub mod bridge;
 pub mod bw;
+pub mod certs;
 pub mod command;
 pub mod compare;
 pub mod completions;
