@@ -55,10 +55,11 @@ fn range(raw: &str) -> Option<Result<Vec<Value>, String>> {
     if !(step > 0.0 && step.is_finite() && a.is_finite() && b.is_finite() && b >= a) {
         return Some(Err(format!("range {raw}: needs START ≤ STOP and STEP > 0")));
     }
-    let n = ((b - a) / step + 1e-6).floor() as usize + 1;
-    if n > 10_000 {
-        return Some(Err(format!("range {raw} has {n} values (at most 10000)")));
+    let count = ((b - a) / step + 1e-6).floor() + 1.0; // finite, ≥ 1, compared before any cast
+    if count > MAX_AXIS_VALUES as f64 {
+        return Some(Err(format!("range {raw} has {count:.0} values (at most {MAX_AXIS_VALUES}); use a larger STEP")));
     }
+    let n = count as usize;
     let ints = parts.iter().all(|p| p.trim().parse::<i64>().is_ok());
     Some(Ok((0..n)
         .map(|k| {
@@ -89,6 +90,11 @@ impl Axis {
     }
 }
 
+/// Most values of one axis.
+pub const MAX_AXIS_VALUES: usize = 10_000;
+/// Most runs of one sweep (axes × seeds): every run's prepared scenario is held at once.
+pub const MAX_RUNS: u64 = 100_000;
+
 /// A sweep: a base scenario, the axes, and how many seeds per combination.
 #[derive(Debug, Clone)]
 pub struct Sweep {
@@ -118,9 +124,40 @@ pub fn cell(v: &Value) -> String {
 }
 
 impl Sweep {
-    /// How many runs.
+    /// How many runs (saturating: [`Sweep::check`] refuses more than [`MAX_RUNS`]).
     pub fn len(&self) -> usize {
-        self.axes.iter().map(|a| a.values.len()).product::<usize>() * self.seeds as usize
+        self.runs().map_or(usize::MAX, |n| usize::try_from(n).unwrap_or(usize::MAX))
+    }
+
+    /// Axes × seeds, None if it does not fit in a u64.
+    fn runs(&self) -> Option<u64> {
+        self.axes.iter().try_fold(self.seeds, |n, a| n.checked_mul(a.values.len() as u64))
+    }
+
+    /// Refuses a sweep of no or more than [`MAX_RUNS`] runs, or whose seeds run past the largest
+    /// seed; the message names the fix.
+    pub fn check(&self) -> Result<u64, String> {
+        if self.seeds == 0 {
+            return Err("--seeds must be at least 1".into());
+        }
+        if self.base.seed.checked_add(self.seeds - 1).is_none() {
+            return Err(format!(
+                "seeds {} + {} runs past the largest seed {}; use a smaller --seeds or a smaller --set seed=…",
+                self.base.seed,
+                self.seeds,
+                u64::MAX
+            ));
+        }
+        let shape: Vec<String> =
+            self.axes.iter().map(|a| a.values.len().to_string()).chain([format!("{} seeds", self.seeds)]).collect();
+        match self.runs() {
+            Some(n) if n <= MAX_RUNS => Ok(n),
+            n => Err(format!(
+                "the sweep has {} runs ({}), at most {MAX_RUNS} are run at once; use fewer values or seeds, or split it into several sweeps",
+                n.map_or_else(|| "more than 2^64".to_string(), |n| n.to_string()),
+                shape.join(" × ")
+            )),
+        }
     }
 
     pub fn is_empty(&self) -> bool {

@@ -66,6 +66,8 @@ pub enum ExpectError {
     UnknownField { field: String, known: String },
     #[error("--expect: `{field}` is {what}, not a number")]
     NotNumber { field: String, what: String },
+    #[error("--expect: no expectation given; give FIELD OP NUMBER, e.g. `--expect passed==6,collisions==0`, or leave --expect out")]
+    Empty,
 }
 
 /// The result of one expectation.
@@ -91,9 +93,65 @@ pub struct Expectations(pub Vec<Expectation>);
 impl std::str::FromStr for Expectations {
     type Err = ExpectError;
 
+    /// Parses and checks every field against the figures a run has ([`figures_template`]), so
+    /// a typo is refused before the run starts; an empty list is refused.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let e = Self::parse_unchecked(s)?;
+        if e.0.is_empty() {
+            return Err(ExpectError::Empty);
+        }
+        let template = figures_template();
+        for x in &e.0 {
+            check_one(x, &template)?;
+        }
+        Ok(e)
+    }
+}
+
+impl Expectations {
+    /// Parses without checking the fields.
+    pub fn parse_unchecked(s: &str) -> Result<Self, ExpectError> {
         s.split(',').map(str::trim).filter(|i| !i.is_empty()).map(parse_one).collect::<Result<_, _>>().map(Expectations)
     }
+}
+
+/// Every figure a run can have, with placeholder values: the shape [`run_figures`] gives a run
+/// of the realtime launcher (summary, latency report, fault counters).
+pub fn figures_template() -> Value {
+    let summary = Summary {
+        scenario: String::new(),
+        controller: String::new(),
+        seed: 0,
+        robots: 0,
+        duration_s: 0.0,
+        mode: String::new(),
+        dt_all_integral: 0.0,
+        dt_all_min: 0.0,
+        min_separation_m: None,
+        collisions: 0,
+        boundary_violation_fraction: 0.0,
+        passed: 0,
+        all_passed_at_s: None,
+        median_progress_m: 0.0,
+        median_progress_fraction: 0.0,
+        mean_speed_along_tube_mps: 0.0,
+        progress: Vec::new(),
+        trajectory_digest: String::new(),
+    };
+    let mut v = run_figures(&summary, &FaultCounters::default(), None);
+    let f = serde_json::to_value(swarm_runtime::report::latency::Figures::default()).unwrap_or(Value::Null);
+    let processes = ["world", "relative_sensor", swarm_runtime::report::latency::AGENTS];
+    if let Value::Object(m) = &mut v {
+        for k in ["sensor_to_command", "command_to_actuation", "end_to_end", "end_to_state", "compute"] {
+            m.insert(k.into(), f.clone());
+        }
+        m.insert("jitter".into(), Value::Object(processes.iter().map(|p| (p.to_string(), f.clone())).collect()));
+        m.insert(
+            "deadline_misses".into(),
+            Value::Object(processes.iter().map(|p| (p.to_string(), 0.into())).collect()),
+        );
+    }
+    v
 }
 
 fn parse_one(item: &str) -> Result<Expectation, ExpectError> {
@@ -268,11 +326,25 @@ mod tests {
             assert!(matches!(bad.parse::<Expectations>(), Err(ExpectError::Syntax(_))), "{bad}");
         }
         assert!(matches!("passed==six".parse::<Expectations>(), Err(ExpectError::Number { .. })));
-        let e: Expectations = "pased==6".parse().unwrap();
+        let e = Expectations::parse_unchecked("pased==6").unwrap();
         let err = e.check(&figures()).unwrap_err().to_string();
         assert!(err.contains("no field `pased`") && err.contains("end_to_end.p99_us"), "{err}");
-        let e: Expectations = "end_to_end==1".parse().unwrap();
+        let e = Expectations::parse_unchecked("end_to_end==1").unwrap();
         assert!(matches!(e.check(&figures()), Err(ExpectError::NotNumber { .. })));
+    }
+
+    #[test]
+    fn empty_and_unknown_expectations_are_refused_when_parsed() {
+        for empty in ["", " ", ",", " , ,"] {
+            let err = empty.parse::<Expectations>().unwrap_err();
+            assert_eq!(err, ExpectError::Empty, "{empty:?}");
+            assert!(err.to_string().contains("e.g. `--expect passed==6"), "{err}");
+        }
+        let err = "passed==6,robot==2".parse::<Expectations>().unwrap_err().to_string();
+        assert!(err.contains("no field `robot`") && err.contains("collisions"), "{err}");
+        assert!(matches!("end_to_end<5".parse::<Expectations>(), Err(ExpectError::NotNumber { .. })));
+        let ok = "passed==6,end_to_end.p99_us<1500,jitter.world.p99_us<100,deadline_misses.world==0,faults.agent_deaths==0,all_passed_at_s<60";
+        assert_eq!(ok.parse::<Expectations>().unwrap().0.len(), 6);
     }
 
     #[test]

@@ -10,6 +10,7 @@ pub mod logs;
 pub mod monitor;
 pub mod progress;
 pub mod tap;
+mod term;
 pub mod view;
 
 use std::io::Write;
@@ -234,9 +235,15 @@ impl Worker {
 }
 
 /// Logging of the `swarm` process through `tracing`, on stderr, at the level `RUST_LOG` says
-/// (`RUST_LOG=info`, `RUST_LOG=swarm_live=debug`; default: warnings).
+/// (`RUST_LOG=info`, `RUST_LOG=swarm_live=debug`; default: warnings), one line per event with
+/// control characters escaped and at most 20 a second (a Foxglove
+/// client's text is logged through here).
 pub fn init_tracing() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_ansi(false)
+        .with_writer(term::SafeStderr::default)
+        .try_init();
 }

@@ -29,6 +29,12 @@ pub enum RecordError {
     /// A truth sample's wire form that does not decode (its robot count is wrong).
     #[error("a truth sample's wire form does not decode as {}", swarm_runtime::wire::schema::TRUTH.name)]
     BadTruth,
+    /// A channel of a robot the recording cannot have (index ≥ its robot count or the cap).
+    #[error("{}channel {topic}: robot index out of range: the recording has {robots} robot(s) (0..{}); the file is damaged or not a swarm recording", path.as_ref().map(|p| format!("{}: ", p.display())).unwrap_or_default(), robots.saturating_sub(1))]
+    RobotIndex { path: Option<PathBuf>, topic: String, robots: usize },
+    /// A recording whose metadata gives a robot count no run can have.
+    #[error("{}: the metadata says {robots} robots, but a run has at most {max}; the file is damaged or not a swarm recording", path.display())]
+    RobotCount { path: PathBuf, robots: String, max: usize },
     /// A channel that is no topic of the contract.
     #[error("{}unknown channel {topic}", path.as_ref().map(|p| format!("{}: ", p.display())).unwrap_or_default())]
     UnknownChannel { path: Option<PathBuf>, topic: String },

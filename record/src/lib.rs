@@ -43,6 +43,7 @@ pub mod writer;
 use std::time::Duration;
 
 use swarm_runtime::ipc::services;
+use swarm_runtime::wire::msg::MAX_ROBOTS;
 use swarm_runtime::wire::schema::{self, MsgDef};
 
 pub use error::{ExportError, RecordError};
@@ -95,7 +96,7 @@ impl Topic {
         }
         let rest = name.strip_prefix("swarm/robot/")?;
         let (i, kind) = rest.split_once('/')?;
-        let i: usize = i.parse().ok()?;
+        let i: usize = i.parse().ok().filter(|&i| i < MAX_ROBOTS)?;
         match kind {
             "odometry" => Some(Topic::Odometry(i)),
             "neighbors" => Some(Topic::Neighbors(i)),

@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use swarm_runtime::wire::msg::{Command, Header, Neighbors, Odometry, RobotTruth};
+use swarm_runtime::wire::msg::{Command, Header, Neighbors, Odometry, RobotTruth, MAX_ROBOTS};
 use swarm_runtime::wire::schema;
 
 use super::{RecordError, Topic};
@@ -63,6 +63,8 @@ impl Recording {
                 }
             }
         }
+        // every robot index in the file is checked against this before anything is allocated for it
+        let robots = rec.checked_robots(path)?;
         let total = buf.len() as u64;
         fn grow<T>(v: &mut Vec<Vec<T>>, i: usize) {
             if v.len() <= i {
@@ -74,10 +76,7 @@ impl Recording {
             if is_view_channel(&m.channel.topic) {
                 continue;
             }
-            let topic = Topic::parse(&m.channel.topic).ok_or_else(|| RecordError::UnknownChannel {
-                path: Some(path.to_path_buf()),
-                topic: m.channel.topic.clone(),
-            })?;
+            let topic = parse_topic(&m.channel.topic, robots, Some(path))?;
             let wrong = || RecordError::Undecodable {
                 path: path.to_path_buf(),
                 topic: m.channel.topic.clone(),
@@ -109,13 +108,44 @@ impl Recording {
         Ok(rec)
     }
 
-    /// Number of robots (from the metadata, else from the channels seen).
+    /// Number of robots (from the metadata, else from the channels seen; at most `MAX_ROBOTS`).
     pub fn robots(&self) -> usize {
         self.metadata
             .get("swarm")
             .and_then(|m| m.get("robots"))
             .and_then(|r| r.parse().ok())
             .unwrap_or_else(|| self.truth.first().map_or(self.odometry.len(), |t| t.robots.len()))
+            .min(MAX_ROBOTS)
+    }
+
+    /// The robot count the metadata gives (`MAX_ROBOTS` without one); an error if no run can
+    /// have it.
+    fn checked_robots(&self, path: &Path) -> Result<usize, RecordError> {
+        let Some(r) = self.metadata.get("swarm").and_then(|m| m.get("robots")) else { return Ok(MAX_ROBOTS) };
+        match r.parse::<usize>() {
+            Ok(n) if n <= MAX_ROBOTS => Ok(n),
+            _ => Err(RecordError::RobotCount {
+                path: path.to_path_buf(),
+                robots: r.chars().take(40).collect(),
+                max: MAX_ROBOTS,
+            }),
+        }
+    }
+}
+
+/// The topic of channel `name`, a robot's only if its index is below `robots`.
+fn parse_topic(name: &str, robots: usize, path: Option<&Path>) -> Result<Topic, RecordError> {
+    let path = path.map(Path::to_path_buf);
+    let out_of_range = |topic: &str| RecordError::RobotIndex { path: path.clone(), topic: topic.to_string(), robots };
+    let robot_index = name.strip_prefix("swarm/robot/").and_then(|r| r.split_once('/')).map(|(i, _)| i);
+    match Topic::parse(name) {
+        Some(Topic::Odometry(i) | Topic::Neighbors(i) | Topic::Command(i)) if i >= robots => Err(out_of_range(name)),
+        Some(t) => Ok(t),
+        // an index of digits that does not parse below the cap
+        None if robot_index.is_some_and(|i| !i.is_empty() && i.bytes().all(|b| b.is_ascii_digit())) => {
+            Err(out_of_range(&name.chars().take(200).collect::<String>()))
+        }
+        None => Err(RecordError::UnknownChannel { path, topic: name.chars().take(200).collect() }),
     }
 }
 
@@ -138,8 +168,7 @@ pub fn for_each_flat(
         if is_view_channel(&m.channel.topic) {
             continue;
         }
-        let topic = Topic::parse(&m.channel.topic)
-            .ok_or_else(|| RecordError::UnknownChannel { path: None, topic: m.channel.topic.clone() })?;
+        let topic = parse_topic(&m.channel.topic, MAX_ROBOTS, None)?;
         let def = topic.def();
         if let Some(s) = &m.channel.schema {
             if s.name != def.name || s.encoding != schema::SCHEMA_ENCODING {

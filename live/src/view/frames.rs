@@ -6,7 +6,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use anyhow::Context;
 use swarm_runtime::model::scenario::Prepared;
 use swarm_runtime::wire::msg::{Command, Odometry, Truth, MAX_ROBOTS};
 
@@ -33,8 +32,8 @@ impl Cursor {
 /// The frames of `run_dir/record.mcap`, [`SCENE_EVERY_NS`] apart in simulated time.
 pub fn from_recording(run_dir: &Path, prep: &Prepared) -> anyhow::Result<Vec<Frame>> {
     let path = run_dir.join(RECORD_FILE);
-    let rec = Recording::read(&path, |_, _| {})
-        .with_context(|| format!("cannot replay {} (was the run recorded?)", path.display()))?;
+    // the cause in the one line: a damaged file says what is wrong with it
+    let rec = Recording::read(&path, |_, _| {}).map_err(|e| anyhow::anyhow!("cannot replay the run: {e}"))?;
     let n = rec.robots();
     let mut oc: Vec<Cursor> = (0..n).map(|_| Cursor { next: 0 }).collect();
     let mut cc: Vec<Cursor> = (0..n).map(|_| Cursor { next: 0 }).collect();
@@ -48,7 +47,7 @@ pub fn from_recording(run_dir: &Path, prep: &Prepared) -> anyhow::Result<Vec<Fra
         if s.header.sample_time_ns < next_ns && k != last {
             continue;
         }
-        next_ns = s.header.sample_time_ns + SCENE_EVERY_NS;
+        next_ns = s.header.sample_time_ns.saturating_add(SCENE_EVERY_NS);
         let ts = s.header.sample_time_ns;
         let odom: Vec<_> = (0..n)
             .map(|i| oc[i].at(rec.odometry.get(i).unwrap_or(&empty_o), ts, |o| o.header.sample_time_ns))

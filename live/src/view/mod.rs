@@ -1,13 +1,14 @@
 //! The browser view (`swarm view [RUN_DIR | --live [DOMAIN]]`): one self-contained web page (embedded in the
 //! binary: no build step, no CDN) that draws the tube and the robots moving, replaying a
-//! recording or following a running swarm, with a time slider. The server is plain HTTP on
-//! std's TcpListener: `/` the page, `/scene.json` the tube and r_s, `/frames.json?after=T` the
+//! recording or following a running swarm, with a time slider. The server ([`http`]) is plain
+//! HTTP, bounded and loopback by default: `/` the page, `/scene.json` the tube and r_s, `/frames.json?after=T` the
 //! frames after simulated time T (and whether there will be more).
 
 mod frames;
+mod http;
 
-use std::io::{BufRead, BufReader, Write};
-use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::io::Write;
+use std::net::{SocketAddr, TcpListener};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -121,51 +122,16 @@ pub fn scene_json(prep: &Prepared, title: &str, live: bool) -> String {
 }
 
 fn serve(listener: TcpListener, scene: Arc<String>, data: Arc<Frames>, stop: &AtomicBool) -> anyhow::Result<()> {
-    listener.set_nonblocking(true)?;
-    while !stop.load(Ordering::SeqCst) {
-        match listener.accept() {
-            Ok((stream, _)) => {
-                let (scene, data) = (scene.clone(), data.clone());
-                std::thread::spawn(move || {
-                    let _ = answer(stream, &scene, &data);
-                });
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::thread::sleep(Duration::from_millis(20)),
-            Err(e) => return Err(e.into()),
-        }
-    }
-    Ok(())
-}
-
-/// Answers one HTTP request.
-fn answer(mut stream: TcpStream, scene: &str, data: &Frames) -> std::io::Result<()> {
-    stream.set_nonblocking(false)?;
-    stream.set_read_timeout(Some(Duration::from_secs(5)))?;
-    let mut reader = BufReader::new(stream.try_clone()?);
-    let mut request = String::new();
-    reader.read_line(&mut request)?;
-    let mut line = String::new();
-    while reader.read_line(&mut line)? > 2 {
-        line.clear();
-    }
-    let target = request.split_whitespace().nth(1).unwrap_or("/");
-    let (path, query) = target.split_once('?').unwrap_or((target, ""));
-    let (status, kind, body) = match path {
+    http::serve(listener, stop, move |req| match req.path.as_str() {
         "/" | "/index.html" => ("200 OK", "text/html; charset=utf-8", PAGE.to_string()),
         "/scene.json" => ("200 OK", "application/json", scene.to_string()),
         "/frames.json" => {
-            let after = after(query);
-            wait_for_frame(data, after);
-            ("200 OK", "application/json", frames_json(data, after))
+            let after = after(&req.query);
+            wait_for_frame(&data, after);
+            ("200 OK", "application/json", frames_json(&data, after))
         }
-        _ => ("404 Not Found", "text/plain", format!("no {path} here\n")),
-    };
-    write!(
-        stream,
-        "HTTP/1.1 {status}\r\nContent-Type: {kind}\r\nContent-Length: {}\r\nCache-Control: no-store\r\nConnection: close\r\n\r\n{body}",
-        body.len()
-    )?;
-    stream.flush()
+        path => ("404 Not Found", "text/plain", format!("no {path} here\n")),
+    })
 }
 
 /// Long poll: waits up to [`LONG_POLL`] until there is a frame after `after` or no more will come.

@@ -14,7 +14,8 @@ pub use crate::wire::topics::{DEFAULT_DOMAIN, DOMAIN_ROOT_BASE, MAX_DOMAIN_LEN};
 /// Where POSIX shared memory objects appear on Linux.
 pub const SHM_DIR: &str = "/dev/shm/";
 
-/// Checks a domain name: 1..=32 characters out of ASCII letters, digits, `-` and `_`.
+/// Checks a domain name: 1..=32 characters out of ASCII letters, digits, `-` and `_`, not
+/// starting with `-`.
 pub fn validate_domain(domain: &str) -> Result<(), IpcError> {
     let bad = |why: String| {
         Err(IpcError::new(IpcErrorKind::InvalidDomain, format!("validating domain name {domain:?}")).detail(why))
@@ -30,6 +31,9 @@ pub fn validate_domain(domain: &str) -> Result<(), IpcError> {
     }
     if let Some(c) = domain.chars().find(|c| !(c.is_ascii_alphanumeric() || *c == '-' || *c == '_')) {
         return bad(format!("character {c:?} is not allowed (only ASCII letters, digits, '-', '_')"));
+    }
+    if domain.starts_with('-') {
+        return bad("the name starts with '-' (it would read as an option on a command line); start it with a letter, digit or '_'".into());
     }
     Ok(())
 }

@@ -58,6 +58,11 @@ fn domain_names_are_validated() {
         assert!(e.to_string().contains("domain name"), "{e}");
     }
     assert!(domain_config("a.b").unwrap_err().to_string().contains("'.'"));
+    for dash in ["-", "-a", "--help"] {
+        let e = validate_domain(dash).expect_err(dash).to_string();
+        assert!(e.contains("starts with '-'") && e.contains("start it with a letter"), "{e}");
+    }
+    assert!(validate_domain("a-").is_ok() && validate_domain("_-x").is_ok());
     assert!(remove_domain_files("../etc").is_err());
     assert!(leftover_files("../etc").is_empty());
     // prefixes of different domains are never prefixes of each other

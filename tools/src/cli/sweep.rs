@@ -66,10 +66,11 @@ fn sweep_of(a: &SweepArgs) -> anyhow::Result<Sweep> {
     let sets = std::mem::take(&mut args.set);
     let base = args.load()?;
     let axes: Vec<Axis> = sets.iter().map(|s| Axis::parse(&s.to_string())).collect::<Result<_, _>>()?;
-    if a.seeds == 0 {
-        bail!("--seeds must be at least 1");
+    let sweep = Sweep { base, axes, seeds: a.seeds };
+    if let Err(e) = sweep.check() {
+        bail!("{e}");
     }
-    Ok(Sweep { base, axes, seeds: a.seeds })
+    Ok(sweep)
 }
 
 fn bar(total: usize) -> indicatif::ProgressBar {
