@@ -60,7 +60,7 @@ mod tests {
     #[test]
     fn a_command_publish_stamp_moves_to_the_local_clock_and_nothing_else_changes() {
         let s = Service::Robot(RobotTopic::Command, 1);
-        let (a, b) = (cmd(1_000_500_000_000, 600_000, 610_000), cmd(1_000_501_000_000, 700_000, 720_000));
+        let (a, b) = (cmd(1_000_500_000_000, 600_000, 610_000), cmd(1_001_000_000_000, 700_000, 720_000));
         let mut bytes = [as_bytes(&a), as_bytes(&b)].concat();
         // the peer is 1000 s ahead
         assert_eq!(to_local(s, &mut bytes, 1_000_000_000_000), 2);
