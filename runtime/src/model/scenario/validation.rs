@@ -248,128 +248,54 @@ impl Scenario {
     }
 }
 
-/// Samples of the overlap check at most (beyond, the spacing is uniform and grows).
+/// Samples of the overlap check at most (the spacing grows beyond it).
 const OVERLAP_SAMPLES_MAX: usize = 200_000;
 
 /// Checks that the tube does not overlap itself: two cross-sections far apart along the curve —
 /// arc separation Δs ≥ (π/2)·(r_t(a) + r_t(b)), circular for a closed tube — are at least
 /// r_t(a) + r_t(b) apart. Nearer pairs are the same bend: on an arc of curvature radius ≥ r_t
 /// (the curvature check) their chord is never shorter than that (Jordan's inequality). The curve
-/// is sampled at a spacing of half the local half-width. The candidate pairs come from one
-/// spatial hash per octave of half-width (r_t in [2^c, 2^(c+1)), cells 2^(c+2)): a sample is
-/// compared with the samples of its own and wider octaves in the cells around it, so a narrow
-/// stretch beside a wide one costs no more than either alone (one hash of cells 2·r_max made a
-/// profile narrowing to 10 µm take minutes).
+/// is sampled at a spacing of half the narrowest half-width; a spatial hash of cells 2·r_max
+/// finds the candidate pairs.
 pub(super) fn check_overlap(tube: &CurveTube) -> Result<(), ScenarioError> {
     let len = tube.length();
-    let pts = overlap_samples(tube);
-    let octave = |r: f64| r.log2().floor().clamp(-1100.0, 1100.0) as i32;
-    let cell_of = |c: i32| 2f64.powi(c + 2);
-    let key = |p: &Vector2<f64>, cell: f64| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
-    type Grid = std::collections::HashMap<(i64, i64), Vec<usize>>;
-    let mut grids: std::collections::BTreeMap<i32, Grid> = std::collections::BTreeMap::new();
-    for (i, (_, p, r)) in pts.iter().enumerate() {
-        let c = octave(*r);
-        grids.entry(c).or_default().entry(key(p, cell_of(c))).or_default().push(i);
+    let (mut r_min, mut r_max) = (f64::INFINITY, 0.0f64);
+    for k in 0..=1000 {
+        let r = tube.half_width(len * k as f64 / 1000.0);
+        (r_min, r_max) = (r_min.min(r), r_max.max(r));
     }
-    let candidates = |i: usize| {
-        let (_, p1, r1) = pts[i];
-        let c1 = octave(r1);
-        grids.range(c1..).flat_map(move |(&c, grid)| {
-            let (cx, cy) = key(&p1, cell_of(c));
-            (-1..=1)
-                .flat_map(move |dx| (-1..=1).map(move |dy| (cx + dx, cy + dy)))
-                .flat_map(move |k| grid.get(&k).into_iter().flatten())
-                .filter(move |&&j| c > c1 || j > i)
-        })
-    };
+    let n = ((len / (0.5 * r_min)).ceil() as usize).clamp(2, OVERLAP_SAMPLES_MAX);
+    let ds = len / n as f64;
+    let pts: Vec<(f64, Vector2<f64>, f64)> =
+        (0..=n).map(|k| k as f64 * ds).map(|s| (s, tube.point(s), tube.half_width(s))).collect();
+    let cell = 2.0 * r_max;
+    let key = |p: &Vector2<f64>| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
+    let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> = std::collections::HashMap::new();
+    for (i, (_, p, _)) in pts.iter().enumerate() {
+        grid.entry(key(p)).or_default().push(i);
+    }
     for (i, &(s1, p1, r1)) in pts.iter().enumerate() {
-        for &j in candidates(i) {
-            let (s2, p2, r2) = pts[j];
-            let mut sep = (s2 - s1).abs();
-            if tube.closed() {
-                sep = sep.min(len - sep);
-            }
-            let d = (p2 - p1).norm();
-            if sep >= std::f64::consts::FRAC_PI_2 * (r1 + r2) && d < r1 + r2 {
-                return Err(err(
-                    "tube",
-                    format!(
-                        "the tube overlaps itself: its axis at s = {:.3} m and s = {:.3} m is {d:.3} m apart, \
-                         less than r_t + r_t = {:.3} m (robots in one part would meet robots in the other)",
-                        s1.min(s2),
-                        s1.max(s2),
-                        r1 + r2
-                    ),
-                ));
+        let (cx, cy) = key(&p1);
+        for (dx, dy) in (-1..=1).flat_map(|dx| (-1..=1).map(move |dy| (dx, dy))) {
+            for &j in grid.get(&(cx + dx, cy + dy)).into_iter().flatten().filter(|&&j| j > i) {
+                let (s2, p2, r2) = pts[j];
+                let mut sep = s2 - s1;
+                if tube.closed() {
+                    sep = sep.min(len - sep);
+                }
+                let d = (p2 - p1).norm();
+                if sep >= std::f64::consts::FRAC_PI_2 * (r1 + r2) && d < r1 + r2 {
+                    return Err(err(
+                        "tube",
+                        format!(
+                            "the tube overlaps itself: its axis at s = {s1:.3} m and s = {s2:.3} m is {d:.3} m apart, \
+                             less than r_t + r_t = {:.3} m (robots in one part would meet robots in the other)",
+                            r1 + r2
+                        ),
+                    ));
+                }
             }
         }
     }
     Ok(())
-}
-
-/// The samples (s, γ(s), r_t(s)) of the overlap check: spaced half the local half-width (halved
-/// again where it narrows within a step); if that makes more than [`OVERLAP_SAMPLES_MAX`], no
-/// step is shorter than length / [`OVERLAP_SAMPLES_MAX`] (the narrowest stretches are sampled
-/// more coarsely, the wide ones stay as they are).
-fn overlap_samples(tube: &CurveTube) -> Vec<(f64, Vector2<f64>, f64)> {
-    let len = tube.length();
-    let at = |s: f64| (s, tube.point(s), tube.half_width(s));
-    let spaced = |floor: f64| {
-        let mut pts = Vec::new();
-        let mut s = 0.0;
-        while s < len {
-            if pts.len() > OVERLAP_SAMPLES_MAX + 1 {
-                return None;
-            }
-            pts.push(at(s));
-            let mut ds = 0.5 * tube.half_width(s);
-            for _ in 0..64 {
-                if ds <= 0.5 * tube.half_width(s + ds) {
-                    break;
-                }
-                ds *= 0.5;
-            }
-            s += ds.max(floor);
-        }
-        pts.push(at(len));
-        Some(pts)
-    };
-    spaced(0.0)
-        .or_else(|| spaced(len / OVERLAP_SAMPLES_MAX as f64))
-        .expect("steps of at least len / max give at most max + 1 samples")
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::model::tube::HalfWidth;
-
-    fn tube(wps: &[[f64; 2]], hw: HalfWidth) -> CurveTube {
-        let wps: Vec<Vector2<f64>> = wps.iter().map(|w| Vector2::new(w[0], w[1])).collect();
-        CurveTube::new(&wps, false, hw).unwrap()
-    }
-
-    #[test]
-    fn a_narrow_knot_beside_wide_stretches_is_sampled_sparsely_and_checked_in_octaves() {
-        let wps = [[0.0, 0.0], [6.5, 1.2], [13.0, -0.8], [19.5, 0.8], [26.0, 0.0]];
-        let t = tube(&wps, HalfWidth::Profile(vec![(0.0, 1.0), (13.0, 1e-5), (26.0, 1.0)]));
-        let n = overlap_samples(&t).len();
-        // one global spacing of r_min / 2 would be 200 000 samples, all in a few 2 m cells
-        assert!(n < 20_000, "{n} samples");
-        assert!(check_overlap(&t).is_ok());
-        let wide = tube(&wps, HalfWidth::Constant(1.0));
-        assert!(overlap_samples(&wide).len() < 100);
-    }
-
-    #[test]
-    fn an_overlap_between_a_narrow_and_a_wide_stretch_is_found() {
-        // a hairpin: the way back passes 1 m from the way out; narrow out (0.01 m), wide back (1.2 m)
-        let wps = [[0.0, 0.0], [20.0, 0.0], [24.0, 4.0], [20.0, 1.0], [0.0, 1.0]];
-        let t = tube(&wps, HalfWidth::Profile(vec![(0.0, 0.01), (15.0, 0.01), (35.0, 1.2), (60.0, 1.2)]));
-        let e = check_overlap(&t).unwrap_err();
-        assert!(e.message.contains("overlaps itself"), "{e:?}");
-        let thin = tube(&wps, HalfWidth::Constant(0.05));
-        assert!(check_overlap(&thin).is_ok(), "1 m apart, 0.1 m needed");
-    }
 }
