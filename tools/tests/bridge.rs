@@ -119,7 +119,7 @@ fn samples_cross_unchanged_with_their_wakeups() {
         let mut c = Cmd { a_c: [k as f64, -0.5], odom_seq: k * 3, ..Default::default() };
         c.header.sample_time_ns = k * 100_000_000;
         c.header.seq = k;
-        c.header.publish_time_ns = 1_000 + k;
+        c.header.publish_time_ns = ipc::monotonic_ns();
         c.header.source = 0;
         publ.publish_raw(c).unwrap();
         sent.push(c);
@@ -133,9 +133,22 @@ fn samples_cross_unchanged_with_their_wakeups() {
             }
         }
     }
-    let bytes =
-        |v: &[Cmd]| v.iter().flat_map(|c| swarm_runtime::wire::schema::as_bytes(c).to_vec()).collect::<Vec<u8>>();
-    assert_eq!(bytes(&got), bytes(&sent), "bytes changed on the way");
+    // the importing bridge moves a command's publish stamp onto its own clock (docs/MODEL.md
+    // §5.1, across hosts): one host, one clock, so it stays within the offset estimate's error
+    for (g, s) in got.iter().zip(&sent) {
+        let moved = g.header.publish_time_ns.abs_diff(s.header.publish_time_ns);
+        assert!(moved < 50_000_000, "publish stamp moved by {moved} ns on one host");
+    }
+    let unstamped = |v: &[Cmd]| {
+        v.iter()
+            .flat_map(|c| {
+                let mut c = *c;
+                c.header.publish_time_ns = 0;
+                swarm_runtime::wire::schema::as_bytes(&c).to_vec()
+            })
+            .collect::<Vec<u8>>()
+    };
+    assert_eq!(unstamped(&got), unstamped(&sent), "bytes other than the publish stamp changed on the way");
     drop((sub, publ));
     let (o1, o2) = (stop_bridge(out), stop_bridge(inn));
     assert!(o1.status.success() && o2.status.success(), "{}\n{}", stderr(&o1), stderr(&o2));
