@@ -112,11 +112,12 @@ fn realtime_split(h: &Hosts, tag: &str, offset_s: i64, duration: &str) -> std::p
     let ep = format!("tcp/{}:7447", h.addr_b);
     let common = ["--duration", duration, "--mode", "realtime", "--domain", &d];
     let mut agents = vec!["agents", "paper-sim", "--robots", "0-1", "--count", "4", "--zenoh-mode", "peer"];
-    agents.extend(["--listen", &ep]);
+    // (the test network is two namespaces of this machine: plain tcp, said so)
+    agents.extend(["--listen", &ep, "--insecure"]);
     agents.extend(common);
     let agents = on_host(&h.b, offset_s, &agents, &run_b);
     let mut world = vec!["run", "paper-sim", "--robots", "4", "--remote-agents", "0-1", "--json", "--no-record"];
-    world.extend(["--connect", &ep]);
+    world.extend(["--connect", &ep, "--insecure"]);
     world.extend(common);
     let world = on_host(&h.a, 0, &world, &run_a);
     let w = wait_child(world, Duration::from_secs(300), "the world host's run");
