@@ -4,8 +4,8 @@
 //! one process (same payload size, same publisher settings as the bridge); then the lock-step
 //! speed of `paper-sim` with every agent behind the bridge (`swarm agents` + `swarm run
 //! --remote-agents` in two domains). Both the bridged hop and the lock-step run are measured
-//! over plain TCP and over mutual TLS (certificates made by `swarm_bridge::certs` under the
-//! output directory), in the same run.
+//! over plain TCP and over mutual TLS on QUIC, the documented transport off the host
+//! (certificates made by `swarm_bridge::certs` under the output directory), in the same run.
 
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -91,7 +91,7 @@ fn side(tls: Option<&std::path::Path>, port: u16, me: &str, peer: &str) -> (Stri
         "--peer-name".into(),
         peer.into(),
     ];
-    (format!("tls/127.0.0.1:{port}"), args.to_vec())
+    (format!("quic/127.0.0.1:{port}"), args.to_vec())
 }
 
 /// Runs the measurements and writes `bench_remote.json`.
@@ -137,9 +137,9 @@ pub fn table(r: &RemoteBench) -> String {
     s += &row("iceoryx2 (shared memory)", &r.shm);
     s += &row("Zenoh alone (TCP loopback)", &r.zenoh);
     s += &row("iceoryx2 → bridge → Zenoh → iceoryx2", &r.bridged);
-    s += &row("the same over mutual TLS", &r.bridged_tls);
+    s += &row("the same over mutual TLS (QUIC)", &r.bridged_tls);
     s += &format!("  the bridge adds {:.2}× Zenoh's own p50 hop (aim ≤ 2)\n", r.added_over_zenoh_p50);
-    s += &format!("  TLS / plain TCP bridged hop p50: {:.2}× (aim ≤ 1.3)\n", r.tls_over_tcp_p50);
+    s += &format!("  mutual TLS (QUIC) / plain TCP bridged hop p50: {:.2}× (aim ≤ 1.3)\n", r.tls_over_tcp_p50);
     s += &format!(
         "  lock-step, agents behind the bridge: {:.1} simulated s in {:.2} s wall = {:.1}× real time (aim ≥ 20)\n",
         r.lockstep_simulated_s, r.lockstep_wall_s, r.lockstep_realtime_factor

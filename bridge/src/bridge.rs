@@ -38,6 +38,10 @@ pub enum RunEvent {
     Left { how: String, from: String },
 }
 
+/// The longest [`Bridge::close`] waits for the Zenoh session to close (well within the
+/// launcher's stop grace of 1 s, after the run's stop has lingered).
+const CLOSE_WAIT: Duration = Duration::from_millis(300);
+
 /// What a bridge did, for `bridge.json` and its last line.
 #[derive(Debug, Clone, Serialize)]
 pub struct BridgeReport {
@@ -402,7 +406,16 @@ impl Bridge {
         }
         let report = self.report();
         self.subs.clear();
-        let _ = self.session.close().wait();
+        // a QUIC session may take seconds to close (its peer already gone, the connection waits
+        // out its close timer); what the bridge did is known, so it waits no longer than
+        // CLOSE_WAIT and leaves the rest to the process's exit
+        let (tx, rx) = mpsc::channel();
+        let session = self.session.clone();
+        std::thread::spawn(move || {
+            let _ = session.close().wait();
+            let _ = tx.send(());
+        });
+        let _ = rx.recv_timeout(CLOSE_WAIT);
         result.map(|()| report)
     }
 

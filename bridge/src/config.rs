@@ -83,7 +83,7 @@ impl ZenohOptions {
         }
         if self.listen.is_empty() && self.connect.is_empty() && self.config_file.is_none() {
             return Err(BridgeError::Invalid(
-                "a bridge needs --listen or --connect endpoints (e.g. tcp/127.0.0.1:7447 or tls/HOST:7447) or --zenoh-config FILE"
+                "a bridge needs --listen or --connect endpoints (e.g. tcp/127.0.0.1:7447 or quic/HOST:7447) or --zenoh-config FILE"
                     .into(),
             ));
         }
@@ -136,11 +136,11 @@ impl ZenohOptions {
         let (mut listen, mut connect) = (Vec::new(), Vec::new());
         trust::strings(&trust::get(&cfg, "listen/endpoints"), &mut listen);
         trust::strings(&trust::get(&cfg, "connect/endpoints"), &mut connect);
-        if listen.iter().chain(&connect).any(|e| e.starts_with("tls/")) {
+        if listen.iter().chain(&connect).any(|e| trust::is_tls(e)) {
             set(&mut cfg, "transport/link/tls/enable_mtls", "true".into())?;
         }
-        let lt = listen.iter().any(|e| e.starts_with("tls/"));
-        let ct = connect.iter().any(|e| e.starts_with("tls/"));
+        let lt = listen.iter().any(|e| trust::is_tls(e));
+        let ct = connect.iter().any(|e| trust::is_tls(e));
         let have_tls = trust::has_tls(&cfg, lt, ct);
         for ep in listen.iter().chain(&connect) {
             trust::check_endpoint_policy(ep, have_tls, self.insecure)?;
@@ -162,11 +162,11 @@ impl ZenohOptions {
 
 fn check_endpoint(ep: &str) -> Result<(), BridgeError> {
     let bad = |why: &str| {
-        BridgeError::Invalid(format!("endpoint `{ep}`: {why} (write e.g. tcp/127.0.0.1:7447 or tls/10.0.0.1:7447)"))
+        BridgeError::Invalid(format!("endpoint `{ep}`: {why} (write e.g. tcp/127.0.0.1:7447 or quic/10.0.0.1:7447)"))
     };
     let (proto, addr) = ep.split_once('/').ok_or_else(|| bad("no protocol"))?;
-    if proto != "tcp" && proto != "tls" {
-        return Err(bad(&format!("protocol `{proto}` is not built in (this bridge speaks tcp and tls)")));
+    if !["tcp", "tls", "quic"].contains(&proto) {
+        return Err(bad(&format!("protocol `{proto}` is not built in (this bridge speaks tcp, quic and tls)")));
     }
     let addr = addr.split('#').next().unwrap_or(addr);
     let (host, port) = addr.rsplit_once(':').ok_or_else(|| bad("no port"))?;

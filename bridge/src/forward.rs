@@ -22,6 +22,7 @@ use swarm_runtime::ipc;
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
+use crate::gate::CommandGate;
 use crate::keys::Service;
 use crate::link::{LinkQueue, LinkSpec};
 use crate::ports::{open_export, open_import, ExportPort, ImportPort};
@@ -148,6 +149,7 @@ pub(crate) fn in_loop(
 ) -> Result<(), BridgeError> {
     let node = ipc::create_node(&ipc::domain_config(&domain)?, "swarm-bridge-in")?;
     let mut ports: Vec<Option<Box<dyn ImportPort>>> = services.iter().map(|_| None).collect();
+    let mut gates: Vec<CommandGate> = services.iter().map(|_| CommandGate::default()).collect();
     while !shared.stop.load(Ordering::SeqCst) {
         let m = match rx.recv_timeout(POLL) {
             Ok(m) => m,
@@ -161,6 +163,10 @@ pub(crate) fn in_loop(
             ports[port] = Some(open_import(&node, services[port], &domain)?);
         }
         if let Inbound::Data { port, mut bytes, notify, sent_ns } = m {
+            // at most one command per message and tick (the world's queue holds 16)
+            for _ in 0..gates[port].admit(services[port], &mut bytes) {
+                shared.drop_msg(&services[port].name(), "past tick");
+            }
             // a command's publish stamp onto this host's clock (docs/MODEL.md §5.1)
             crate::stamps::to_local(services[port], &mut bytes, shared.offset_ns.load(Ordering::Relaxed));
             let n = ports[port].as_ref().expect("opened above").publish(&bytes, notify)?;

@@ -22,6 +22,7 @@ pub mod certs;
 pub mod config;
 mod error;
 pub mod forward;
+mod gate;
 pub mod hello;
 pub mod keys;
 pub mod link;

@@ -75,15 +75,20 @@ pub fn is_loopback(host: &str) -> bool {
 pub(crate) fn check_endpoint_policy(ep: &str, have_tls: bool, insecure: bool) -> Result<(), BridgeError> {
     let Some((proto, host)) = split_endpoint(ep) else { return Ok(()) };
     match proto {
-        "tls" if !have_tls => Err(BridgeError::Invalid(format!(
-            "endpoint `{ep}`: tls needs a certificate, a key and a CA: give --tls-cert FILE --tls-key FILE --tls-ca FILE (make them with `swarm certs DIR --host NAME`) or set transport/link/tls in --zenoh-config"
+        "tls" | "quic" if !have_tls => Err(BridgeError::Invalid(format!(
+            "endpoint `{ep}`: {proto} needs a certificate, a key and a CA: give --tls-cert FILE --tls-key FILE --tls-ca FILE (make them with `swarm certs DIR --host NAME`) or set transport/link/tls in --zenoh-config"
         ))),
         "tcp" if !is_loopback(host) && !insecure => Err(BridgeError::Invalid(format!(
-            "endpoint `{ep}`: plain tcp off this host is neither authenticated nor encrypted (anyone on the network can read every stream and drive the robots): use tls/{} with --tls-cert/--tls-key/--tls-ca (`swarm certs`), or give --insecure on a network you trust",
+            "endpoint `{ep}`: plain tcp off this host is neither authenticated nor encrypted (anyone on the network can read every stream and drive the robots): use quic/{} with --tls-cert/--tls-key/--tls-ca (`swarm certs`), or give --insecure on a network you trust",
             ep.split_once('/').map_or(ep, |p| p.1)
         ))),
         _ => Ok(()),
     }
+}
+
+/// Is `ep` an endpoint of a TLS-secured link (`quic/` or `tls/`: mutual TLS, the same files)?
+pub(crate) fn is_tls(ep: &str) -> bool {
+    ep.starts_with("tls/") || ep.starts_with("quic/")
 }
 
 /// Every string in a JSON value (endpoints may be a list or a mode-dependent object of lists).
@@ -181,11 +186,14 @@ mod tests {
     fn plain_tcp_off_the_host_and_tls_without_files_are_refused_with_the_fix() {
         assert!(check_endpoint_policy("tcp/127.0.0.1:7447", false, false).is_ok());
         let e = check_endpoint_policy("tcp/10.0.0.1:7447", false, false).unwrap_err().to_string();
-        assert!(e.contains("use tls/10.0.0.1:7447") && e.contains("--insecure"), "{e}");
+        assert!(e.contains("use quic/10.0.0.1:7447") && e.contains("--insecure"), "{e}");
         assert!(check_endpoint_policy("tcp/10.0.0.1:7447", false, true).is_ok());
         let e = check_endpoint_policy("tls/10.0.0.1:7447", false, true).unwrap_err().to_string();
         assert!(e.contains("--tls-cert FILE --tls-key FILE --tls-ca FILE") && e.contains("swarm certs"), "{e}");
         assert!(check_endpoint_policy("tls/10.0.0.1:7447", true, false).is_ok());
+        let e = check_endpoint_policy("quic/10.0.0.1:7447", false, true).unwrap_err().to_string();
+        assert!(e.contains("quic needs a certificate") && e.contains("--tls-ca FILE"), "{e}");
+        assert!(check_endpoint_policy("quic/10.0.0.1:7447", true, false).is_ok());
     }
 
     #[test]

@@ -11,34 +11,8 @@ use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+use support::netns::{on_host, veth_hosts, Hosts};
 use support::*;
-
-/// The two namespaces; removed on drop, every process still in them killed first (a test that
-/// failed half-way leaves none behind).
-struct Hosts {
-    a: String,
-    b: String,
-    addr_a: String,
-    addr_b: String,
-}
-
-impl Drop for Hosts {
-    fn drop(&mut self) {
-        for ns in [&self.a, &self.b] {
-            let pids = Command::new("ip").args(["netns", "pids", ns]).output().map(|o| o.stdout).unwrap_or_default();
-            for pid in text(&pids).split_whitespace().filter_map(|p| p.parse::<i32>().ok()) {
-                // SAFETY: kill(2) on a process inside this test's own network namespace.
-                unsafe { libc::kill(pid, libc::SIGKILL) };
-            }
-            let _ = Command::new("ip").args(["netns", "del", ns]).status();
-        }
-    }
-}
-
-fn ip(args: &[&str]) {
-    let o = Command::new("ip").args(args).output().expect("ip runs");
-    assert!(o.status.success(), "ip {}: {}", args.join(" "), String::from_utf8_lossy(&o.stderr));
-}
 
 /// Two namespaces `k`: A 10.213.k.1/30, B 10.213.k.2/30; `None` (test skipped) without root.
 fn hosts(k: u8) -> Option<Hosts> {
@@ -49,49 +23,12 @@ fn hosts(k: u8) -> Option<Hosts> {
     }
     require_tool("ip");
     require_tool("unshare");
-    let tag = format!("{}{k}", std::process::id() % 100_000);
-    let h = Hosts {
-        a: format!("swa{tag}"),
-        b: format!("swb{tag}"),
-        addr_a: format!("10.213.{k}.1"),
-        addr_b: format!("10.213.{k}.2"),
-    };
-    let (va, vb) = (format!("va{tag}"), format!("vb{tag}"));
-    ip(&["netns", "add", &h.a]);
-    ip(&["netns", "add", &h.b]);
-    ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb]);
-    ip(&["link", "set", &va, "netns", &h.a]);
-    ip(&["link", "set", &vb, "netns", &h.b]);
-    ip(&["-n", &h.a, "addr", "add", &format!("10.213.{k}.1/30"), "dev", &va]);
-    ip(&["-n", &h.b, "addr", "add", &format!("10.213.{k}.2/30"), "dev", &vb]);
-    for (ns, v) in [(&h.a, &va), (&h.b, &vb)] {
-        ip(&["-n", ns, "link", "set", v, "up"]);
-        ip(&["-n", ns, "link", "set", "lo", "up"]);
-    }
-    Some(h)
+    Some(veth_hosts("sw", 213, k))
 }
 
 /// Host B's CLOCK_MONOTONIC runs this far ahead of host A's (a time namespace), as two
 /// machines' clocks differ by their boot times.
-const B_AHEAD_S: u64 = 1000;
-
-/// `swarm args…` on host `ns`, with its own `/dev/shm` (and iceoryx2 roots), its CLOCK_MONOTONIC
-/// `ahead_s` ahead of this machine's.
-fn on_host(ns: &str, ahead_s: u64, args: &[&str], out: &Path) -> Child {
-    let script = "mount -t tmpfs swarm-shm /dev/shm && exec \"$@\"";
-    let ahead = ahead_s.to_string();
-    Command::new("ip")
-        .args(["netns", "exec", ns, "unshare", "--mount", "--propagation", "private"])
-        .args(["--time", "--monotonic", &ahead, "sh", "-c", script, "sh"])
-        .arg(env!("CARGO_BIN_EXE_swarm"))
-        .args(args)
-        .arg("--out")
-        .arg(out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
-}
+const B_AHEAD_S: i64 = 1000;
 
 fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
@@ -114,14 +51,14 @@ struct Spec<'a> {
     /// The agents host is a Zenoh client connecting to the world host (which listens); by
     /// default the agents host listens and the world host connects (peers).
     agents_client: bool,
-    /// Mutual TLS with the certificates of `swarm certs DIR --host world --host agents` (else
+    /// Mutual TLS over QUIC with the certificates of `swarm certs DIR --host world --host agents` (else
     /// plain tcp with --insecure: the namespaces' addresses are not loopback).
     tls: Option<&'a Path>,
 }
 
 impl Spec<'_> {
     fn endpoint(&self, h: &Hosts) -> String {
-        let proto = if self.tls.is_some() { "tls" } else { "tcp" };
+        let proto = if self.tls.is_some() { "quic" } else { "tcp" };
         format!("{proto}/{}:7447", if self.agents_client { &h.addr_a } else { &h.addr_b })
     }
 
@@ -668,13 +605,13 @@ fn stranger_output(mut c: Child) -> String {
     format!("{}{}", text(&o.stdout), text(&o.stderr))
 }
 
-/// With mutual TLS and each bridge pinned to its peer's certificate name, a lock-step split
-/// run is the simulation bit for bit while two strangers try their worst: one without a
-/// certificate (never connects), one over plain tcp (never connects), one with a certificate
+/// With mutual TLS (over QUIC, the documented transport: zenoh's `tls/` link can stall a
+/// lock-step run under load, docs/SECURITY.md) and each bridge pinned to its peer's certificate
+/// name, a lock-step split run is the simulation bit for bit while three strangers try their
+/// worst: one without a certificate (never connects), one over plain tcp (never connects), one with a certificate
 /// the lab CA signed for another name (whether it connects or not, it hears nothing, gets no
 /// hello, and its forged commands, odometry, hellos, Start and Stop change nothing).
 #[test]
-#[ignore = "open bug (issue 22): after the merges of 2026-12-24 the digest of this mTLS split run differs from swarm sim and from run to run; cause not found yet — run with --ignored"]
 fn mtls_split_run_equals_the_simulation_whatever_strangers_send() {
     let Some(h) = hosts(8) else { return };
     let certs = fresh_dir("2h-mtls-certs");
@@ -690,7 +627,7 @@ fn mtls_split_run_equals_the_simulation_whatever_strangers_send() {
     let strangers = [
         stranger(&h.a, &ep, &d, None),
         stranger(&h.a, &ep, &d, Some((&f("stranger.pem"), &f("stranger.key"), &f("ca.pem")))),
-        stranger(&h.a, &ep.replace("tls/", "tcp/"), &d, None),
+        stranger(&h.a, &ep.replace("quic/", "tcp/"), &d, None),
     ];
     let s = split_with(&h, &spec);
     let (w, a, run_a) = finish(s);
@@ -703,8 +640,18 @@ fn mtls_split_run_equals_the_simulation_whatever_strangers_send() {
     let summary: serde_json::Value = serde_json::from_slice(&w.stdout).unwrap();
     let sim = swarm(&["sim", "paper-sim", "--robots", "4", "--duration", "30", "--json"]);
     let sim: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
-    assert_eq!(summary["trajectory_digest"], sim["trajectory_digest"], "a stranger changed the run");
+    let why = || {
+        let ev = std::fs::read_to_string(run_a.join("events.json")).unwrap_or_default();
+        let br = std::fs::read_to_string(run_a.join("bridge.json")).unwrap_or_default();
+        let run_b = run_a.to_string_lossy().replace("2h-mtls-a", "2h-mtls-b");
+        let br_b = std::fs::read_to_string(Path::new(&run_b).join("bridge.json")).unwrap_or_default();
+        let world = std::fs::read_to_string(run_a.join("stats/world.json")).unwrap_or_default();
+        let br = format!("{br}\nagents host bridge: {br_b}\nworld.json: {world}");
+        format!("events: {ev}\nbridge: {br}\nworld stderr: {}\nagents stderr: {}", text(&w.stderr), text(&a.stderr))
+    };
+    assert_eq!(summary["trajectory_digest"], sim["trajectory_digest"], "a stranger changed the run:\n{}", why());
     assert!(text(&a.stdout).contains("the world host's run ended"), "{}", text(&a.stdout));
+    assert!(run_a.join("bridge.json").exists(), "no bridge.json:\n{}", why());
     let report = json(&run_a.join("bridge.json"));
     assert!(report["peer"].is_string(), "the world host's bridge pinned no peer: {report}");
 }
@@ -719,7 +666,7 @@ fn untrusted_endpoints_are_refused_with_the_fix() {
     let o = swarm(&["run", "paper-sim", "--remote-agents", "0", "--connect", "tcp/10.0.0.1:7447"]);
     assert!(!o.status.success());
     let e = text(&o.stderr);
-    assert!(e.contains("use tls/10.0.0.1:7447") && e.contains("--insecure"), "{e}");
+    assert!(e.contains("use quic/10.0.0.1:7447") && e.contains("--insecure"), "{e}");
     let o = swarm(&["run", "paper-sim", "--tls-ca", "x.pem"]);
     assert!(!o.status.success() && text(&o.stderr).contains("give --remote-agents ROBOTS too"), "{}", text(&o.stderr));
 }

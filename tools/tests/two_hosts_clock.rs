@@ -11,36 +11,12 @@
 mod support;
 
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
+use support::netns::{on_host, veth_hosts, Hosts};
 use support::*;
 use swarm_runtime::report::latency::APPLIED_HEADER;
-
-/// The two namespaces; removed on drop, every process still in them killed first.
-struct Hosts {
-    a: String,
-    b: String,
-    addr_b: String,
-}
-
-impl Drop for Hosts {
-    fn drop(&mut self) {
-        for ns in [&self.a, &self.b] {
-            let pids = Command::new("ip").args(["netns", "pids", ns]).output().map(|o| o.stdout).unwrap_or_default();
-            for pid in String::from_utf8_lossy(&pids).split_whitespace().filter_map(|p| p.parse::<i32>().ok()) {
-                // SAFETY: kill(2) on a process inside this test's own network namespace.
-                unsafe { libc::kill(pid, libc::SIGKILL) };
-            }
-            let _ = Command::new("ip").args(["netns", "del", ns]).status();
-        }
-    }
-}
-
-fn ip(args: &[&str]) {
-    let o = Command::new("ip").args(args).output().expect("ip runs");
-    assert!(o.status.success(), "ip {}: {}", args.join(" "), String::from_utf8_lossy(&o.stderr));
-}
 
 /// Can this machine give a child a CLOCK_MONOTONIC `offset_s` away from its own?
 fn time_namespaces(offset_s: i64) -> Result<(), String> {
@@ -69,38 +45,7 @@ fn hosts(k: u8, offset_s: i64) -> Option<Hosts> {
         eprintln!("two_hosts_clock: SKIPPED: no time namespace with a {offset_s} s offset here ({why})");
         return None;
     }
-    let tag = format!("{}{k}", std::process::id() % 100_000);
-    let h = Hosts { a: format!("swca{tag}"), b: format!("swcb{tag}"), addr_b: format!("10.214.{k}.2") };
-    let (va, vb) = (format!("vca{tag}"), format!("vcb{tag}"));
-    ip(&["netns", "add", &h.a]);
-    ip(&["netns", "add", &h.b]);
-    ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb]);
-    ip(&["link", "set", &va, "netns", &h.a]);
-    ip(&["link", "set", &vb, "netns", &h.b]);
-    ip(&["-n", &h.a, "addr", "add", &format!("10.214.{k}.1/30"), "dev", &va]);
-    ip(&["-n", &h.b, "addr", "add", &format!("10.214.{k}.2/30"), "dev", &vb]);
-    for (ns, v) in [(&h.a, &va), (&h.b, &vb)] {
-        ip(&["-n", ns, "link", "set", v, "up"]);
-        ip(&["-n", ns, "link", "set", "lo", "up"]);
-    }
-    Some(h)
-}
-
-/// `swarm args…` on host `ns`, with its own `/dev/shm`, its CLOCK_MONOTONIC `offset_s` from
-/// this machine's.
-fn on_host(ns: &str, offset_s: i64, args: &[&str], out: &Path) -> Child {
-    let script = "mount -t tmpfs swarm-shm /dev/shm && exec \"$@\"";
-    Command::new("ip")
-        .args(["netns", "exec", ns, "unshare", "--mount", "--propagation", "private"])
-        .args(["--time", "--monotonic", &offset_s.to_string(), "sh", "-c", script, "sh"])
-        .arg(env!("CARGO_BIN_EXE_swarm"))
-        .args(args)
-        .arg("--out")
-        .arg(out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
+    Some(veth_hosts("swc", 214, k))
 }
 
 /// A realtime split run of `duration` s, the agents host's clock `offset_s` from the world

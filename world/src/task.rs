@@ -51,7 +51,8 @@ pub struct StepSamples {
 pub enum CommandOutcome {
     /// Set as the robot's command (held until the next one).
     Applied,
-    /// Older than the newest command the watchdog applied: counted, not set.
+    /// Older than the newest command the watchdog applied (a past tick): counted
+    /// (`commands_past_tick`), not set.
     Stale,
     /// The command already taken (same sequence number and publish time); ignored.
     Duplicate,
@@ -110,6 +111,8 @@ pub struct Plant<'a> {
     last_rejected_id: Vec<Option<(u64, u64)>>,
     /// Per robot: commands the link lost.
     link_lost: Vec<u64>,
+    /// Per robot: commands of a past tick ([`CommandOutcome::Stale`]).
+    past_tick: Vec<u64>,
     /// Realtime, per robot: commands visible only after the step being integrated ended
     /// ([`Plant::take_realtime`]), and the buffer they swap with.
     deferred: Vec<Vec<Command>>,
@@ -142,6 +145,7 @@ impl<'a> Plant<'a> {
             rejected: vec![CommandRejections::default(); n],
             last_rejected_id: vec![None; n],
             link_lost: vec![0; n],
+            past_tick: vec![0; n],
             deferred: vec![Vec::new(); n],
             deferred_spare: Vec::new(),
         }
@@ -279,6 +283,7 @@ impl<'a> Plant<'a> {
             self.world.set_command_at(robot, c.a_c.into(), self.visible_after_ns);
             Ok(CommandOutcome::Applied)
         } else {
+            self.past_tick[robot] += 1;
             Ok(CommandOutcome::Stale)
         }
     }
@@ -418,6 +423,7 @@ impl<'a> Plant<'a> {
             simulated_s: self.world.time_ns() as f64 * 1e-9,
             commands_rejected: self.rejected.clone(),
             commands_link_lost: self.link_lost.clone(),
+            commands_past_tick: self.past_tick.clone(),
         }
     }
 }

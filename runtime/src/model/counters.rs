@@ -23,6 +23,10 @@ pub struct PlantStats {
     /// Per robot: commands the link lost (`[link]`), taken as `FLAG_NO_COMMAND`.
     #[serde(default)]
     pub commands_link_lost: Vec<u64>,
+    /// Per robot, realtime: commands for a tick older than the newest one the watchdog took (a
+    /// past tick: superseded before the world saw them): counted, not applied.
+    #[serde(default)]
+    pub commands_past_tick: Vec<u64>,
 }
 
 /// Commands of one robot the world rejected (`swarm_world::task::CommandRejection`), per reason.

@@ -18,7 +18,7 @@ pub struct ZenohArgs {
     /// Zenoh session mode: peer (no router needed) or client.
     #[arg(long, value_enum, default_value_t = ZMode::Peer)]
     pub zenoh_mode: ZMode,
-    /// Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable).
+    /// Endpoint to listen on, e.g. tcp/127.0.0.1:7447 or quic/10.0.0.2:7447 (repeatable).
     #[arg(long, value_name = "ENDPOINT")]
     pub listen: Vec<String>,
     /// Endpoint of the other host's bridge to connect to (repeatable).
@@ -27,8 +27,8 @@ pub struct ZenohArgs {
     /// A Zenoh JSON5 configuration file (--listen/--connect override its endpoints).
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
-    /// This host's certificate (PEM, signed by --tls-ca; `swarm certs` makes one): `tls/`
-    /// endpoints are mutual TLS.
+    /// This host's certificate (PEM, signed by --tls-ca; `swarm certs` makes one): `quic/` and
+    /// `tls/` endpoints are mutual TLS.
     #[arg(long, value_name = "FILE")]
     pub tls_cert: Option<PathBuf>,
     /// This host's private key (PEM; keep it mode 0600).
@@ -137,12 +137,18 @@ impl ZenohArgs {
     }
 
     /// Refuses bad values before any process starts; warns once (here, not in the bridge
-    /// child it starts) that --insecure is neither authenticated nor encrypted.
+    /// child it starts) that --insecure is neither authenticated nor encrypted, and that Zenoh's
+    /// tls link is not sound under two-way traffic.
     pub fn validate(&self) -> anyhow::Result<()> {
         self.check()?;
         if self.insecure {
             eprintln!(
                 "swarm: WARNING --insecure: plain tcp is neither authenticated nor encrypted; anyone who reaches the endpoint can read every stream and drive the robots (docs/SECURITY.md)"
+            );
+        }
+        if self.listen.iter().chain(&self.connect).any(|e| e.starts_with("tls/")) {
+            eprintln!(
+                "swarm: WARNING tls/: Zenoh 1.10's tls link reads and writes one TLS stream from two tasks at once (eclipse-zenoh/zenoh#2557); under load a lock-step split run over it stalls now and then (waits, fallbacks): use quic/HOST:PORT, with the same certificates (docs/SECURITY.md)"
             );
         }
         Ok(())

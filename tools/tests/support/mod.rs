@@ -7,6 +7,8 @@
 //! installs them, and a test whose tool is missing fails saying so ([`require_tool`]).
 #![allow(dead_code)]
 
+pub mod netns;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output};
 use std::sync::atomic::AtomicBool;
