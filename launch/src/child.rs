@@ -39,13 +39,14 @@ impl Role {
         }
     }
 
-    /// Its command line: the binary and the child arguments every child takes.
-    pub(super) fn command(self, opts: &RunOptions, scenario_path: &Path) -> Command {
+    /// Its command line: the binary and the child arguments every child takes. An agent runs
+    /// `agent_bin` (the scenario's `[agent] bin`, [`agent_binary`]).
+    pub(super) fn command(self, opts: &RunOptions, agent_bin: &Path, scenario_path: &Path) -> Command {
         let mut cmd = match self {
             Role::World => Command::new(opts.bin_dir.join("world")),
             Role::Sensor => Command::new(opts.bin_dir.join("relative_sensor")),
             Role::Agent(i) => {
-                let mut a = Command::new(opts.bin_dir.join("robot_agent"));
+                let mut a = Command::new(agent_bin);
                 a.arg("--robot").arg(i.to_string());
                 a
             }
@@ -72,6 +73,12 @@ impl Role {
             .args(opts.realtime.child_flags(self));
         cmd
     }
+}
+
+/// The binary of every robot's agent: the scenario's `[agent] bin` (`swarm run --agent-bin`),
+/// else the built-in `robot_agent` of the bin directory.
+pub(super) fn agent_binary(opts: &RunOptions, sc: &swarm_runtime::model::scenario::Scenario) -> PathBuf {
+    sc.agent.bin.as_ref().map_or_else(|| opts.bin_dir.join("robot_agent"), PathBuf::from)
 }
 
 /// A spawned child.

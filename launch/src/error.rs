@@ -35,6 +35,12 @@ pub enum LaunchError {
         dir.display()
     )]
     MissingBinary { binary: &'static str, dir: PathBuf },
+    /// The scenario's `[agent] bin` (`--agent-bin`) is not a file.
+    #[error(
+        "agent binary {} not found (`--agent-bin` / the scenario's `[agent] bin`): build it first, e.g. `cargo build --release -p swarm-my-controller`, and give its path",
+        path.display()
+    )]
+    MissingAgentBinary { path: PathBuf },
     /// The run directory could not be created.
     #[error("cannot create run directory {}: {error}", path.display())]
     RunDir { path: PathBuf, error: std::io::Error },

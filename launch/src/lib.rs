@@ -170,8 +170,14 @@ mod tests {
             bin_dir: "/b".into(),
             ..Default::default()
         };
-        let cmd = Role::Agent(2).command(&o, Path::new("/r/scenario.toml"));
+        let sc = swarm_runtime::model::scenario::Scenario::paper_sim();
+        let cmd = Role::Agent(2).command(&o, &child::agent_binary(&o, &sc), Path::new("/r/scenario.toml"));
         assert_eq!(cmd.get_program(), "/b/robot_agent");
+        let mine = swarm_runtime::model::scenario::Scenario {
+            agent: swarm_runtime::model::scenario::AgentSpec { bin: Some("/x/my_controller".into()) },
+            ..sc.clone()
+        };
+        assert_eq!(child::agent_binary(&o, &mine), Path::new("/x/my_controller"));
         let args: Vec<_> = cmd.get_args().map(|a| a.to_string_lossy().into_owned()).collect();
         assert_eq!(
             args,
@@ -188,7 +194,7 @@ mod tests {
                 "/r"
             ]
         );
-        let rec = Role::Recorder.command(&o, Path::new("/r/scenario.toml"));
+        let rec = Role::Recorder.command(&o, Path::new("/b/robot_agent"), Path::new("/r/scenario.toml"));
         assert_eq!(rec.get_program(), "/b/swarm");
         assert_eq!(rec.get_args().next().unwrap(), "record");
     }

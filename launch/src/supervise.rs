@@ -172,7 +172,7 @@ impl Supervisor<'_> {
             let _ = writeln!(f, "--- swarm: robot_agent-{i} {what}; restarting it ---");
         }
         let generation = p.generation + 1;
-        let cmd = p.role.command(self.opts, &self.scenario_path);
+        let cmd = p.role.command(self.opts, &super::child::agent_binary(self.opts, self.sc), &self.scenario_path);
         match spawn_child(cmd, &p.name, &p.log, LogFile::Continued, idx, generation, &self.tx) {
             Ok((child, stdin)) => {
                 p.child = child;

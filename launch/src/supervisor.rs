@@ -16,7 +16,9 @@ use swarm_runtime::model::Stepping;
 use swarm_runtime::protocol::{Control, InputPids};
 use swarm_runtime::wire::msg::{Header, RunInfo, RUN_MODE_LOCKSTEP, RUN_MODE_REALTIME};
 
-use super::child::{children_record, describe, send_start, spawn_child, tell_world, Event, LogFile, Proc, Role};
+use super::child::{
+    agent_binary, children_record, describe, send_start, spawn_child, tell_world, Event, LogFile, Proc, Role,
+};
 use super::domain_lock::{self, DomainLock};
 use super::lifecycle::{Layout, Phase};
 use super::{external, LaunchError, RunOptions, RunOutcome, RunRecord};
@@ -132,7 +134,7 @@ impl<'a> Supervisor<'a> {
         if let Some(why) = external::domain_taken(&cfg)? {
             return Err(LaunchError::DomainInUse { domain: opts.domain.clone(), why });
         }
-        check_binaries(opts, layout)?;
+        check_binaries(opts, sc, layout)?;
         // Nobody lives in the domain: whatever files it has are left from a run that crashed.
         // (Outside programs of external streams may already be there: then nothing is removed.)
         let cleaned_files = if ipc::domain_is_busy(&cfg)? {
@@ -252,7 +254,7 @@ impl<'a> Supervisor<'a> {
     fn spawn(&mut self, idx: usize, role: Role) -> Result<(), LaunchError> {
         let name = role.name();
         let log = self.opts.out.join("logs").join(format!("{name}.log"));
-        let mut cmd = role.command(self.opts, &self.scenario_path);
+        let mut cmd = role.command(self.opts, &agent_binary(self.opts, self.sc), &self.scenario_path);
         if role == Role::Bridge {
             super::remote::add_bridge_args(&mut cmd, self.opts, self.layout);
         }
@@ -386,11 +388,21 @@ fn exit_status_soon(child: &mut std::process::Child) -> Option<std::process::Exi
     }
 }
 
-/// Every binary the run needs is in the bin directory.
-fn check_binaries(opts: &RunOptions, layout: Layout) -> Result<(), LaunchError> {
+/// Every binary the run needs is in the bin directory, and the agent binary (the scenario's
+/// `[agent] bin`, if it names one) is a file.
+fn check_binaries(opts: &RunOptions, sc: &Scenario, layout: Layout) -> Result<(), LaunchError> {
     let bridge = layout.split().is_some();
+    if sc.agent.bin.is_some() {
+        let path = agent_binary(opts, sc);
+        if !path.is_file() {
+            return Err(LaunchError::MissingAgentBinary { path });
+        }
+    }
+    let own_agent = sc.agent.bin.is_none();
     let bins = ["world", "relative_sensor", "robot_agent", "swarm"];
-    for b in bins.into_iter().filter(|b| opts.record || bridge || *b != "swarm") {
+    for b in
+        bins.into_iter().filter(|b| opts.record || bridge || *b != "swarm").filter(|b| own_agent || *b != "robot_agent")
+    {
         if !opts.bin_dir.join(b).is_file() {
             return Err(LaunchError::MissingBinary { binary: b, dir: opts.bin_dir.clone() });
         }

@@ -241,6 +241,50 @@ pub fn run_figures(summary: &Summary, faults: &FaultCounters, run_dir: Option<&P
     Value::Object(m)
 }
 
+/// The `--expect` gate as JUnit XML (`swarm run --junit FILE`): one `<testsuite>` named
+/// `swarm.<suite>` (e.g. the scenario), one `<testcase>` per expectation in the order given,
+/// named `FIELD OP VALUE`, with a `<failure>` saying the actual value when it did not hold.
+pub fn junit_xml(suite: &str, checked: &[Checked]) -> String {
+    let failures = checked.iter().filter(|c| !c.holds).count();
+    let suite = xml_escape(&format!("swarm.{suite}"));
+    let mut out = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    out.push_str(&format!(
+        "<testsuites tests=\"{n}\" failures=\"{failures}\" errors=\"0\">\n  <testsuite name=\"{suite}\" tests=\"{n}\" failures=\"{failures}\" errors=\"0\" skipped=\"0\">\n",
+        n = checked.len()
+    ));
+    for c in checked {
+        let e = &c.expectation;
+        let name = xml_escape(&format!("{} {} {}", e.field, e.op.as_str(), e.value));
+        out.push_str(&format!("    <testcase classname=\"{suite}.expect\" name=\"{name}\""));
+        if c.holds {
+            out.push_str(&format!("><system-out>is {}</system-out></testcase>\n", c.actual));
+        } else {
+            let msg = xml_escape(&format!("{} is {}, expected {} {}", e.field, c.actual, e.op.as_str(), e.value));
+            out.push_str(&format!("><failure message=\"{msg}\" type=\"expectation\">{msg}</failure></testcase>\n"));
+        }
+    }
+    out.push_str("  </testsuite>\n</testsuites>\n");
+    out
+}
+
+/// `s` with the five XML special characters escaped and control characters (not allowed in
+/// XML 1.0) replaced by U+FFFD.
+fn xml_escape(s: &str) -> String {
+    let mut o = String::with_capacity(s.len());
+    for ch in s.chars() {
+        match ch {
+            '&' => o.push_str("&amp;"),
+            '<' => o.push_str("&lt;"),
+            '>' => o.push_str("&gt;"),
+            '"' => o.push_str("&quot;"),
+            '\'' => o.push_str("&apos;"),
+            c if (c as u32) < 0x20 && !matches!(c, '\t' | '\n' | '\r') => o.push('\u{fffd}'),
+            c => o.push(c),
+        }
+    }
+    o
+}
+
 /// Where the robots that did not pass are at the end: (robot, fraction of the tube's length
 /// reached, 0..1), if known.
 pub type Unpassed = Vec<(usize, f64)>;
@@ -345,6 +389,28 @@ mod tests {
         assert!(matches!("end_to_end<5".parse::<Expectations>(), Err(ExpectError::NotNumber { .. })));
         let ok = "passed==6,end_to_end.p99_us<1500,jitter.world.p99_us<100,deadline_misses.world==0,faults.agent_deaths==0,all_passed_at_s<60";
         assert_eq!(ok.parse::<Expectations>().unwrap().0.len(), 6);
+    }
+
+    #[test]
+    fn junit_has_one_testcase_per_expectation_and_a_failure_for_each_that_failed() {
+        let e: Expectations = "passed==6,end_to_end.p99_us<1000,collisions<=0".parse().unwrap();
+        let checked = e.check(&figures()).unwrap();
+        let x = junit_xml("paper-sim<&>", &checked);
+        assert!(
+            x.starts_with("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<testsuites tests=\"3\" failures=\"1\""),
+            "{x}"
+        );
+        assert!(x.contains("<testsuite name=\"swarm.paper-sim&lt;&amp;&gt;\" tests=\"3\" failures=\"1\""), "{x}");
+        assert_eq!(x.matches("<testcase ").count(), 3, "{x}");
+        assert_eq!(x.matches("<failure ").count(), 1, "{x}");
+        assert!(x.contains("name=\"passed == 6\"><system-out>is 6</system-out></testcase>"), "{x}");
+        assert!(x.contains("name=\"collisions &lt;= 0\"><system-out>is 0</system-out>"), "{x}");
+        assert!(
+            x.contains("name=\"end_to_end.p99_us &lt; 1000\"><failure message=\"end_to_end.p99_us is 1200, expected &lt; 1000\""),
+            "{x}"
+        );
+        assert!(x.ends_with("  </testsuite>\n</testsuites>\n"));
+        assert_eq!(xml_escape("a\u{1b}b'\""), "a\u{fffd}b&apos;&quot;");
     }
 
     #[test]

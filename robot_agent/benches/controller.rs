@@ -1,8 +1,8 @@
-//! One `Controller::step` with 10 neighbours, paper-sim parameters, robust controller.
+//! One `VectorField::step` with 10 neighbours, paper-sim parameters, robust controller.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::Vector2;
-use swarm_robot_agent::Controller;
+use swarm_robot_agent::VectorField;
 use swarm_runtime::model::scenario::{ControllerParams, Scenario};
 use swarm_runtime::model::tube::Projection;
 use swarm_runtime::wire::msg::NeighborRel;
@@ -31,7 +31,7 @@ fn bench_step(c: &mut Criterion) {
             NeighborRel { p: [r * a.cos(), r * a.sin()], v: [0.1 * a.sin(), -0.05 * a.cos()] }
         })
         .collect();
-    let mut ctrl = Controller::new(paper_sim(), 0.02);
+    let mut ctrl = VectorField::new(paper_sim(), 0.02);
     let v_hat = Vector2::new(0.8, -0.1);
     c.bench_function("controller_step_10_neighbors", |b| {
         b.iter(|| ctrl.step(black_box(&frame), black_box(v_hat), black_box(&neighbors), black_box(true)))

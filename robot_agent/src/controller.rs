@@ -3,7 +3,7 @@
 //! (docs/MODEL.md §4.6): off, backward difference, filtered backward difference, or implicit
 //! (the algebraic loop through u5 solved).
 //!
-//! `Controller::step` is pure computation: no I/O, no allocation, deterministic (same inputs and
+//! `VectorField::step` is pure computation: no I/O, no allocation, deterministic (same inputs and
 //! history → bit-identical outputs).
 
 use nalgebra::{Matrix2, Vector2};
@@ -40,7 +40,7 @@ struct History {
 
 /// One robot's controller: parameters, control period and the previous tick's history.
 #[derive(Debug, Clone)]
-pub struct Controller {
+pub struct VectorField {
     params: ControllerParams,
     /// Control period T (s), the step of the backward difference v̇_c = (v_c − v_c,prev)/T.
     control_period_s: f64,
@@ -48,7 +48,7 @@ pub struct Controller {
     prev: Option<History>,
 }
 
-impl Controller {
+impl VectorField {
     /// A controller with the given parameters and control period T (s, finite and > 0).
     pub fn new(params: ControllerParams, control_period_s: f64) -> Self {
         assert!(
@@ -137,7 +137,7 @@ mod tests {
     fn first_tick_has_no_feedforward_and_the_second_has_the_difference() {
         let p = paper_sim();
         let t = 0.02;
-        let mut c = Controller::new(p, t);
+        let mut c = VectorField::new(p, t);
         let v_hat = v2(0.2, 0.1);
         let f1 = straight_frame(v2(0.0, 0.0), 1.0);
         let o1 = c.step(&f1, v_hat, &[], true);
@@ -159,7 +159,7 @@ mod tests {
     #[test]
     fn feedforward_off_means_none() {
         let p = ControllerParams { feedforward: FeedForward::Off, ..paper_sim() };
-        let mut c = Controller::new(p, 0.02);
+        let mut c = VectorField::new(p, 0.02);
         let v_hat = v2(-0.3, 0.0);
         c.step(&straight_frame(v2(0.0, 0.0), 1.0), v_hat, &[], true);
         let o = c.step(&straight_frame(v2(0.0, -0.75), 1.0), v_hat, &[], true);
@@ -172,7 +172,7 @@ mod tests {
         let tau = 0.1;
         let p = ControllerParams { feedforward: FeedForward::Filtered, feedforward_tau_s: tau, ..paper_sim() };
         let t = 0.02;
-        let mut c = Controller::new(p, t);
+        let mut c = VectorField::new(p, t);
         let v_hat = v2(0.2, 0.1);
         let o1 = c.step(&straight_frame(v2(0.0, 0.0), 1.0), v_hat, &[], true);
         assert_eq!(o1.v_c_dot, Vector2::zeros());
@@ -191,7 +191,7 @@ mod tests {
         // one neighbour moving with relative velocity ṽ: u5 = k5·ṽ, N = 1, unsaturated
         let p = ControllerParams { feedforward: FeedForward::Implicit, v_m: 1e6, ..paper_sim() };
         let t = 0.02;
-        let mut c = Controller::new(p, t);
+        let mut c = VectorField::new(p, t);
         let frame = straight_frame(v2(0.0, 0.0), 1.0);
         let (v1, v2_) = (v2(0.1, 0.0), v2(0.3, 0.0));
         let o1 = c.step(&frame, v1, &[rel(v2(1.5, 0.0), v1)], true);
@@ -205,7 +205,7 @@ mod tests {
     #[test]
     fn inactive_robot_runs_only_u1() {
         let p = paper_sim();
-        let mut c = Controller::new(p, 0.02);
+        let mut c = VectorField::new(p, 0.02);
         let frame = straight_frame(v2(0.0, 0.9), 1.0);
         let nbs = [rel(v2(0.3, 0.0), v2(1.0, 0.0)), rel(v2(-1.5, 0.0), v2(0.0, 1.0))];
         let o = c.step(&frame, Vector2::zeros(), &nbs, false);
@@ -221,7 +221,7 @@ mod tests {
     fn step_is_deterministic_and_finite() {
         let p = paper_sim();
         let run = || {
-            let mut c = Controller::new(p, 0.02);
+            let mut c = VectorField::new(p, 0.02);
             let mut out = Vec::new();
             for k in 0..50 {
                 let y = -1.5 + 0.06 * k as f64;

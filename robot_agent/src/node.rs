@@ -3,6 +3,8 @@
 //! a process measures (compute time, wake jitter, pacing, CPU) into `stats/robot_agent-<i>.json`
 //! and `latency/`.
 
+use std::io::Write;
+use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
@@ -11,22 +13,55 @@ use swarm_runtime::ipc::{self, IpcError, LatePolicy, Message, Pacer, PubSubFacto
 use swarm_runtime::model::faults::FaultKind;
 use swarm_runtime::model::scenario::{RobotTopic, Scenario};
 use swarm_runtime::protocol;
-use swarm_runtime::protocol::{ChildArgs, InputPids};
+use swarm_runtime::protocol::{ChildArgs, InputPids, RobotArg};
 use swarm_runtime::report;
 use swarm_runtime::report::latency::{ProcessLatency, WakeJitter};
 use swarm_runtime::report::stats::{AgentStats, NodeStats};
 use swarm_runtime::report::ProcessStats;
 use swarm_runtime::wire::msg::{Command, Neighbors, Odometry, FLAG_NO_COMMAND};
 
+use crate::law::Factory;
 use crate::task::{Agent, Input, WaitAction, Wake};
 
 /// Lock-step: the wait for a simulated stream, which always comes (the world is the clock;
 /// the wait still ends on a stop request).
 const NO_DEADLINE: Duration = Duration::from_secs(24 * 3600);
 
-/// Runs robot `args.robot`'s agent until the run ends or a stop is requested, then writes its
-/// statistics and latency files.
+/// The whole `main` of an agent binary named `bin` whose control law `make` builds (the built-in
+/// `robot_agent`: [`crate::law::builtin`]; a controller of one's own: `examples/my_controller/`):
+/// parses the child arguments the launcher passes, runs the agent, and turns an error into one
+/// line on stderr and a non-zero exit status.
+pub fn main(bin: &str, make: Factory) -> ExitCode {
+    let argv: Vec<String> = std::env::args().skip(1).collect();
+    if protocol::wants_help(&argv) {
+        println!("{}", ChildArgs::usage(bin, RobotArg::Required));
+        return ExitCode::SUCCESS;
+    }
+    let args = match ChildArgs::parse(argv, RobotArg::Required) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("{bin}: {e}\n{}", ChildArgs::usage(bin, RobotArg::Required));
+            return ExitCode::from(2);
+        }
+    };
+    match run_with(&args, make) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // (stderr may be a log on a full disk: a failed write must not panic)
+            let _ = writeln!(std::io::stderr(), "{bin} {}: error: {e:#}", args.robot.unwrap_or(0));
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs robot `args.robot`'s agent with the scenario's built-in controller until the run ends
+/// or a stop is requested, then writes its statistics and latency files.
 pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
+    run_with(args, crate::law::builtin)
+}
+
+/// [`run`] with the control law `make` builds.
+pub fn run_with(args: &ChildArgs, make: Factory) -> anyhow::Result<()> {
     args.apply_realtime(&format!("robot_agent {}", args.robot.unwrap_or(0)))?; // before any thread: every thread inherits it
     let stop = ipc::install_stop_handler()?;
     let i = args.robot.context("--robot is required")?;
@@ -50,7 +85,9 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
     let loop_cpu = report::cpu_times();
     let started = ipc::monotonic_ns();
     let period_ns = sc.timing.control_period_ns();
-    let mut agent = Agent::new(&prep, i, args.stepping);
+    let mut agent = Agent::with_controller(&prep, i, args.stepping, make(&prep, i));
+    // (stderr is the agent's log: a failed write must not fail the run)
+    let _ = writeln!(std::io::stderr(), "{name}: control law `{}`", agent.controller_name());
     let mut m = Meter::new(&name, period_ns, !args.standalone);
     if args.stepping.is_lockstep() {
         lockstep(&ports, &mut agent, &mut m, stop)?;

@@ -38,7 +38,7 @@ use swarm_runtime::wire::msg::{
 };
 
 use crate::inputs::{self, Decision, StreamGuard, StreamState};
-use crate::{control_tick, ControlOutput, Controller};
+use crate::law::{self, Action, Controller, Tick};
 
 mod waits;
 pub use waits::{timer_lead_ns, InputWait, WaitAction, Wake, LIVENESS_EVERY_NS};
@@ -60,11 +60,12 @@ pub enum Input<'s> {
 }
 
 /// Robot `robot`'s agent: controller, input guards, neighbour delay, stalls, counters.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Agent<'a> {
     robot: usize,
+    prep: &'a Prepared,
     tube: &'a CurveTube,
-    ctrl: Controller,
+    ctrl: Box<dyn Controller>,
     k_v: f64,
     lockstep: bool,
     period_ns: u64,
@@ -106,16 +107,24 @@ pub struct Agent<'a> {
 }
 
 impl<'a> Agent<'a> {
-    /// Robot `robot`'s agent for the prepared scenario, nothing received yet. `lockstep`: the
-    /// world is the clock (every tick is answered, a stall answers `FLAG_NO_COMMAND`).
+    /// Robot `robot`'s agent for the prepared scenario with the scenario's built-in controller
+    /// ([`law::builtin`]), nothing received yet. `lockstep`: the world is the clock (every tick
+    /// is answered, a stall answers `FLAG_NO_COMMAND`).
     pub fn new(prep: &'a Prepared, robot: usize, stepping: Stepping) -> Self {
+        Self::with_controller(prep, robot, stepping, law::builtin(prep, robot))
+    }
+
+    /// [`Agent::new`] around the control law `ctrl` (everything else — guards, fallbacks,
+    /// stalls, stamping, counters — unchanged).
+    pub fn with_controller(prep: &'a Prepared, robot: usize, stepping: Stepping, ctrl: Box<dyn Controller>) -> Self {
         let sc = &prep.scenario;
         let lockstep = stepping.is_lockstep();
         let external = sc.is_external(RobotTopic::Neighbors, robot);
         Self {
             robot,
+            prep,
             tube: &prep.tube,
-            ctrl: Controller::new(sc.controller, sc.timing.control_period_s),
+            ctrl,
             k_v: sc.controller.k_v,
             lockstep,
             period_ns: sc.timing.control_period_ns(),
@@ -148,6 +157,11 @@ impl<'a> Agent<'a> {
     /// The robot this agent controls.
     pub fn robot(&self) -> usize {
         self.robot
+    }
+
+    /// The name of its control law ([`Controller::name`]).
+    pub fn controller_name(&self) -> &str {
+        self.ctrl.name()
     }
 
     /// Realtime: the agent's own clock (simulated time since the common start) when it reads its
@@ -399,7 +413,7 @@ impl<'a> Agent<'a> {
             self.idle = true;
             return None;
         }
-        let (out, flags) = self.output(decision, &od, &nb, active);
+        let (out, flags) = self.output(t_ns, decision, &od, &nb, active);
         Some(stamp(t_ns, &out, flags, &od, &nb))
     }
 
@@ -416,20 +430,34 @@ impl<'a> Agent<'a> {
     }
 
     /// The controller's output, or the fallback's (which resets the controller's history).
-    fn output(&mut self, decision: Decision, od: &Odometry, nb: &Neighbors, active: bool) -> (ControlOutput, u32) {
+    fn output(&mut self, t_ns: u64, decision: Decision, od: &Odometry, nb: &Neighbors, active: bool) -> (Action, u32) {
         match decision {
             Decision::Control => {
-                (control_tick(&mut self.ctrl, self.tube, od.p_hat.into(), od.v_hat.into(), nb.valid(), active), 0)
+                let p_hat = od.p_hat.into();
+                let frame = self.tube.project(&p_hat);
+                let tick = Tick {
+                    robot: self.robot,
+                    t_ns,
+                    p_hat,
+                    v_hat: od.v_hat.into(),
+                    frame: &frame,
+                    neighbors: nb.valid(),
+                    active,
+                    prep: self.prep,
+                };
+                (self.ctrl.step(&tick), 0)
             }
             Decision::Brake => {
                 self.brakes += 1;
                 self.ctrl.reset();
-                (inputs::brake(self.k_v, od.v_hat.into()), FLAG_FALLBACK_BRAKE)
+                let out = inputs::brake(self.k_v, od.v_hat.into());
+                (Action { a_c: out.a_c, v_c: out.v_c }, FLAG_FALLBACK_BRAKE)
             }
             Decision::Hold => {
                 self.holds += 1;
                 self.ctrl.reset();
-                (inputs::hold(), FLAG_FALLBACK_HOLD)
+                let out = inputs::hold();
+                (Action { a_c: out.a_c, v_c: out.v_c }, FLAG_FALLBACK_HOLD)
             }
         }
     }
@@ -465,7 +493,7 @@ impl<'a> Agent<'a> {
 }
 
 /// The command of tick `t_ns`, naming the inputs it was computed from.
-fn stamp(t_ns: u64, out: &ControlOutput, flags: u32, od: &Odometry, nb: &Neighbors) -> Command {
+fn stamp(t_ns: u64, out: &Action, flags: u32, od: &Odometry, nb: &Neighbors) -> Command {
     Command {
         header: Header { sample_time_ns: t_ns, ..Default::default() },
         a_c: [out.a_c.x, out.a_c.y],

@@ -48,6 +48,10 @@ pub struct AgentsArgs {
     /// Directory for the agents' logs, statistics and the bridge's report.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Run the agents from this binary, one built around a controller of your own (as
+    /// `swarm run --agent-bin`).
+    #[arg(long, value_name = "PATH")]
+    pub agent_bin: Option<PathBuf>,
     #[command(flatten)]
     pub zenoh: ZenohArgs,
 }
@@ -66,6 +70,7 @@ pub fn run(a: AgentsArgs) -> anyhow::Result<()> {
         set: a.set.clone(),
     };
     let mut sc = sa.load()?;
+    super::run::set_agent_bin(&mut sc, a.agent_bin.as_deref())?;
     a.zenoh.apply_link(&mut sc)?;
     let robots = keys::parse_robots(&a.robots, sc.robots).map_err(|e| anyhow::anyhow!("--robots: {e}"))?;
     let prep = sc.prepare()?;

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::bail;
+use anyhow::{bail, Context};
 use clap::Args;
 
 use super::{print_faults, print_summary, timestamped_run_dir, ScenarioArgs};
@@ -44,6 +44,14 @@ pub struct RunArgs {
     /// With --restart: restarts per robot at most.
     #[arg(long, default_value_t = 3, value_name = "N")]
     pub max_restarts: u32,
+    /// Run every robot's agent from this binary: one built around a controller of your own
+    /// (template: examples/my_controller/; sets the scenario's `[agent] bin`).
+    #[arg(long, value_name = "PATH")]
+    pub agent_bin: Option<PathBuf>,
+    /// Also write the --expect gate's result as JUnit XML to FILE (one test case per
+    /// expectation), for CI.
+    #[arg(long, value_name = "FILE", requires = "expect")]
+    pub junit: Option<PathBuf>,
     #[command(flatten)]
     pub realtime: RealTimeArgs,
     #[command(flatten)]
@@ -58,6 +66,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     }
     let stop = super::stop_flag()?;
     let mut sc = a.sc.load()?;
+    set_agent_bin(&mut sc, a.agent_bin.as_deref())?;
     let remote = a.remote.remote_agents(&sc)?;
     if let Some(r) = &remote {
         r.apply(&mut sc);
@@ -97,6 +106,10 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     let last = session.finish();
     let outcome = outcome?;
     let checked = a.live.check(&outcome)?;
+    if let Some(file) = &a.junit {
+        let xml = swarm_launch::verdict::junit_xml(&sc.name, &checked);
+        std::fs::write(file, xml).with_context(|| format!("--junit: cannot write {}", file.display()))?;
+    }
     super::exit::quiet_on_closed_stdout(); // every child is reaped
     if a.json {
         println!("{}", serde_json::to_string(&outcome.summary).expect("summary serialises"));
@@ -124,6 +137,18 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     }
     super::live::expectations_hold(&checked)?;
     recording_loss(&outcome, a.allow_loss)
+}
+
+/// `--agent-bin PATH`: the scenario's `[agent] bin`, made absolute (the children start elsewhere).
+pub fn set_agent_bin(
+    sc: &mut swarm_runtime::model::scenario::Scenario,
+    bin: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    let Some(bin) = bin else { return Ok(()) };
+    let abs = std::path::absolute(bin).with_context(|| format!("--agent-bin {}", bin.display()))?;
+    let Some(path) = abs.to_str() else { bail!("--agent-bin {}: the path must be UTF-8", bin.display()) };
+    sc.agent.bin = Some(path.to_string());
+    Ok(())
 }
 
 /// A recording that lost samples, or is incomplete (the recorder died): said on stderr, and

@@ -51,6 +51,7 @@ impl Scenario {
             faults: FaultSpec::default(),
             streams: Vec::new(),
             link: Default::default(),
+            agent: AgentSpec::default(),
         }
     }
 
@@ -100,6 +101,7 @@ impl Scenario {
             faults: FaultSpec::default(),
             streams: Vec::new(),
             link: Default::default(),
+            agent: AgentSpec::default(),
         }
     }
 

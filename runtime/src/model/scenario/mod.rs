@@ -266,7 +266,31 @@ pub struct Scenario {
     /// tasks (and `swarm sim`), delay, jitter and bandwidth by a bridge in realtime.
     #[serde(default, skip_serializing_if = "LinkSpec::is_empty")]
     pub link: LinkSpec,
+    /// The agent binary every robot runs (`[agent]`): the built-in `robot_agent` by default.
+    #[serde(default, skip_serializing_if = "AgentSpec::is_default")]
+    pub agent: AgentSpec,
 }
+
+/// Which program runs each robot's agent (`[agent]`; `swarm run --agent-bin PATH` sets it).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentSpec {
+    /// Path of an agent binary built around a controller of one's own (the template:
+    /// `examples/my_controller/`), absolute or relative to the directory `swarm run` starts in;
+    /// none: the built-in `robot_agent` beside `swarm`. A host-local choice: not part of the
+    /// scenario's fingerprint.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bin: Option<String>,
+}
+
+impl AgentSpec {
+    pub fn is_default(&self) -> bool {
+        self.bin.is_none()
+    }
+}
+
+/// Longest `[agent] bin` path (bytes).
+pub const MAX_AGENT_BIN_LEN: usize = 4096;
 
 /// A scenario that failed to load or validate; `field` names the offending key.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -357,7 +381,7 @@ impl Scenario {
     /// outside or from the other host external; that is its own business), and the run's `mode`.
     pub fn fingerprint(&self, mode: &str) -> String {
         use sha2::{Digest, Sha256};
-        let shared = Scenario { streams: Vec::new(), ..self.clone() };
+        let shared = Scenario { streams: Vec::new(), agent: AgentSpec::default(), ..self.clone() };
         let mut h = Sha256::new();
         h.update(shared.to_toml().as_bytes());
         h.update(format!("\nmode={mode}\n").as_bytes());
@@ -459,6 +483,14 @@ impl Scenario {
     /// Validates every parameter, builds the tube and resolves the start positions.
     pub fn prepare(&self) -> Result<Prepared, ScenarioError> {
         self.validate_numbers()?;
+        if let Some(b) = &self.agent.bin {
+            if b.is_empty() || b.len() > MAX_AGENT_BIN_LEN || b.contains('\0') {
+                return Err(err(
+                    "agent.bin",
+                    format!("must be a path of 1 to {MAX_AGENT_BIN_LEN} bytes without NUL (an agent binary)"),
+                ));
+            }
+        }
         self.validate_feedforward()?;
         self.link.validate(self.robots)?;
         let tube = self.build_tube()?;
