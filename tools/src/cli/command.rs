@@ -35,6 +35,10 @@ enum Cmd {
     Plot(plot::PlotArgs),
     /// Export a run's recording.
     Export(export::ExportArgs),
+    /// Compare two recordings stream by stream (run directories or record.mcap): the first
+    /// difference per stream, counts, largest differences, results side by side. Exit 0 equal,
+    /// 1 different, 2 an input unusable.
+    Diff(diff::DiffArgs),
     /// Record a run's topics to <run-dir>/record.mcap (started by `swarm run`; takes the
     /// process arguments --scenario --domain --mode --run-dir [--standalone]).
     #[command(hide = true)]
@@ -90,7 +94,10 @@ pub fn main() -> ExitCode {
     let cmd = Cli::parse().cmd;
     let launches = matches!(&cmd, Cmd::Sweep(a) if a.processes);
     if !launches
-        && !matches!(cmd, Cmd::Run(_) | Cmd::Agents(_) | Cmd::Soak(_) | Cmd::Bench(_) | Cmd::Record(_) | Cmd::View(_))
+        && !matches!(
+            cmd,
+            Cmd::Run(_) | Cmd::Agents(_) | Cmd::Soak(_) | Cmd::Bench(_) | Cmd::Record(_) | Cmd::View(_) | Cmd::Play(_)
+        )
     {
         // no child process: a closed stdout may end us (the launchers do this once reaped)
         super::exit::quiet_on_closed_stdout();
@@ -103,6 +110,7 @@ pub fn main() -> ExitCode {
         Cmd::Sweep(a) => super::sweep::run(a),
         Cmd::Plot(a) => super::plot::run(a),
         Cmd::Export(a) => super::export::run(a),
+        Cmd::Diff(a) => super::diff::run(a),
         Cmd::Record(a) => super::record::run(a),
         Cmd::List(a) => super::list::run(a),
         Cmd::Echo(a) => super::echo::run(a),

@@ -5,7 +5,8 @@
 //! |---|---|
 //! | 0 | success |
 //! | 1 | an error (`swarm: error: <message>` on stderr) |
-//! | 2 | a command-line usage error (clap) |
+//! | 2 | a command-line usage error (clap); `swarm diff`: an input is unusable (missing, cut, damaged, repaired) |
+//! | 1 | `swarm diff`: the two recordings differ (no `error:` line) |
 //! | 3 | `swarm soak`: the run finished but its verdict is not `ok` |
 //! | 4 | `swarm run`: the run finished but lost recorded samples, or its recording is incomplete (the recorder died), without `--allow-loss` |
 //! | 130 | stopped by Ctrl-C / SIGINT / SIGTERM (the results so far are written) |
@@ -15,6 +16,10 @@
 
 /// Stopped by a signal (128 + SIGINT, the shell's convention).
 pub const EXIT_INTERRUPTED: u8 = 130;
+/// `swarm diff`: the recordings differ.
+pub const EXIT_DIFFERENT: u8 = 1;
+/// `swarm diff`: an input is unusable (the usage-error code: the input cannot be compared).
+pub const EXIT_UNUSABLE: u8 = 2;
 /// `swarm soak`: the verdict is not `ok`.
 pub const EXIT_VERDICT: u8 = 3;
 /// `swarm run`: recorded samples were lost, or the recording is incomplete.

@@ -14,6 +14,7 @@ pub mod command;
 pub mod compare;
 pub mod completions;
 pub mod contract;
+pub mod diff;
 pub mod echo;
 pub mod exit;
 pub mod export;
