@@ -8,6 +8,7 @@
 
 pub mod diff;
 mod error;
+pub mod play;
 pub mod source;
 
 pub use error::ReplayError;

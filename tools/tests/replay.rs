@@ -175,7 +175,146 @@ fn diff_refuses_cut_damaged_and_repaired_recordings_with_exit_2() {
     assert!(err.contains("has no recording"), "{err}");
 }
 
-#[allow(dead_code)]
-fn controllers() -> [ControllerKind; 2] {
-    [ControllerKind::Original, ControllerKind::Robust]
+/// `swarm play RUN --lockstep --agents` into a domain of its own: today's agents against the
+/// recorded inputs; returns the replay's run directory.
+fn replay_with_agents(run: &Path, tag: &str) -> PathBuf {
+    let out = support::run_dir(tag);
+    let domain = support::domain(tag);
+    let o = support::swarm(&[
+        "play",
+        run.to_str().unwrap(),
+        "--lockstep",
+        "--agents",
+        "--domain",
+        &domain,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}\n{}", support::stderr(&o));
+    assert!(text.contains("commands received") && text.contains("replay recording"), "{text}");
+    support::assert_clean(&domain);
+    out
+}
+
+/// The controller regression: the recorded inputs played tick by tick into today's agents give
+/// the recorded commands back bit for bit (every stream equal, no tolerance).
+fn regression(kind: ControllerKind, faults: bool, tag: &str) {
+    let mut sc = Scenario { duration_s: 1.6, ..Scenario::paper_sim() };
+    sc.controller.kind = kind;
+    if faults {
+        // the windows of every injected fault lie before 2.3 s
+        sc = Scenario { duration_s: 2.6, ..support::with_injected_faults(sc) };
+    }
+    let run = recorded(sc, &format!("{tag}-rec"));
+    let out = replay_with_agents(&run, &format!("{tag}-play"));
+    let (code, text, err) = diff(&run, &out, &[]);
+    assert_eq!(code, 0, "the replayed commands differ from the recorded ones:\n{text}\n{err}");
+    assert!(text.contains("streams: 19 compared, 0 differ"), "{text}");
+    // the replay did run today's agents: their statistics are in the replay's run directory
+    let stats = support::child_stats(&out, "robot_agent-2");
+    assert!(stats["published"].as_u64().unwrap() > 50, "{stats}");
+}
+
+#[test]
+fn play_agents_original_controller_gives_the_recorded_commands() {
+    regression(ControllerKind::Original, false, "reg-o");
+}
+
+#[test]
+fn play_agents_robust_controller_with_faults_gives_the_recorded_commands() {
+    regression(ControllerKind::Robust, true, "reg-rf");
+}
+
+#[test]
+fn play_agents_original_controller_with_faults_gives_the_recorded_commands() {
+    regression(ControllerKind::Original, true, "reg-of");
+}
+
+#[test]
+fn play_agents_of_the_chosen_robots_only() {
+    let r = runs();
+    let out = support::run_dir("reg-k");
+    let domain = support::domain("reg-k");
+    let o = support::swarm(&[
+        "play",
+        r.one.to_str().unwrap(),
+        "--lockstep",
+        "--agents",
+        "--robots",
+        "0-2",
+        "--domain",
+        &domain,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    support::assert_clean(&domain);
+    let (code, out_text, _) = diff(&r.one, &out, &["--json"]);
+    assert_eq!(code, 1, "robots 3-5 were not played: {out_text}");
+    let j = json(&out_text);
+    let streams = j["streams"].as_array().unwrap();
+    let differs = |name: &str| streams.iter().find(|s| s["stream"] == name).map(|s| !s["first"].is_null());
+    // robots 0-2 were played and answered as recorded; 3-5 have no stream in the replay
+    assert_eq!(differs("robot/1/command"), Some(false), "{out_text}");
+    assert_eq!(differs("robot/4/command"), Some(true), "{out_text}");
+    assert_eq!(differs("world/truth"), Some(false), "{out_text}");
+}
+
+#[test]
+fn play_refuses_a_domain_where_a_service_has_a_live_publisher() {
+    let r = runs();
+    let domain = support::domain("play-taken");
+    let cfg = swarm_runtime::ipc::domain_config(&domain).unwrap();
+    let node = swarm_runtime::ipc::create_node(&cfg, "taken").unwrap();
+    let _p = swarm_runtime::ipc::neighbors_publisher(&node, 3).unwrap();
+    let o = support::swarm(&["play", r.one.to_str().unwrap(), "--domain", &domain, "--rate", "0"]);
+    let err = support::stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("swarm/robot/3/neighbors already has a live publisher")
+            && err.contains(&format!("(process {})", std::process::id())),
+        "{err}"
+    );
+    // nothing was published: no truth publisher came and went
+    use iceoryx2::service::port_factory::PortFactory as _;
+    let truth = swarm_runtime::ipc::open_truth(&node).unwrap();
+    assert_eq!(truth.dynamic_config().number_of_publishers(), 0);
+}
+
+#[test]
+fn play_realtime_publishes_the_recorded_samples_in_order_within_the_span() {
+    use swarm_runtime::ipc;
+    let r = runs();
+    let rec = swarm_record::Recording::read(&r.one.join("record.mcap"), |_, _| {}).unwrap();
+    let domain = support::domain("play-rt");
+    let cfg = ipc::domain_config(&domain).unwrap();
+    let node = ipc::create_node(&cfg, "probe").unwrap();
+    let sub = ipc::neighbors_subscriber(&node, 2).unwrap();
+    let mut child = support::swarm_command()
+        .args(["play", r.one.to_str().unwrap(), "--domain", &domain, "--rate", "2", "--topics", "neighbors"])
+        .args(["--robots", "2", "--start", "0.5", "--end", "1.2"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut got = Vec::new();
+    let t = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        sub.drain(|n| got.push(*n)).unwrap();
+        assert!(t.elapsed() < std::time::Duration::from_secs(60), "swarm play did not end");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    sub.drain(|n| got.push(*n)).unwrap();
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let want: Vec<_> =
+        rec.neighbors[2].iter().filter(|n| (500_000_000..=1_200_000_000).contains(&n.header.sample_time_ns)).collect();
+    assert_eq!(got.len(), want.len(), "every neighbour set of 0.5–1.2 s, once");
+    for (g, w) in got.iter().zip(want) {
+        let mut g = *g;
+        assert!(g.header.publish_time_ns > w.header.publish_time_ns, "re-stamped on the replay's clock");
+        g.header.publish_time_ns = w.header.publish_time_ns;
+        assert_eq!(&g, w, "as recorded");
+    }
 }

@@ -105,6 +105,20 @@ impl<T: Message> TopicPublisher<T> {
         Ok(n)
     }
 
+    /// Publishes a recorded `value` as its original publisher did (`swarm play`): its `seq`,
+    /// `source` and `sample_time_ns` as recorded, `publish_time_ns` re-stamped with
+    /// CLOCK_MONOTONIC now (the replay's clock); wakes the listeners only if `notify`. Returns
+    /// the new publish stamp.
+    pub fn publish_replayed(&self, mut value: T, notify: bool) -> Result<u64, IpcError> {
+        let now = monotonic_ns();
+        value.header_mut().publish_time_ns = now;
+        self.send(value)?;
+        if notify {
+            self.notify()?;
+        }
+        Ok(now)
+    }
+
     fn send(&self, value: T) -> Result<usize, IpcError> {
         // the send connects every subscriber there is (delivering its history): they are served
         // (listed again only when their number changed: a send must stay cheap)

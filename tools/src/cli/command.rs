@@ -39,6 +39,10 @@ enum Cmd {
     /// difference per stream, counts, largest differences, results side by side. Exit 0 equal,
     /// 1 different, 2 an input unusable.
     Diff(diff::DiffArgs),
+    /// Publish a recording's streams into a live domain as their original publishers did
+    /// (realtime at --rate, or --lockstep tick by tick against live controllers; --agents starts
+    /// today's robot_agent processes and records their commands for `swarm diff`).
+    Play(play::PlayArgs),
     /// Record a run's topics to <run-dir>/record.mcap (started by `swarm run`; takes the
     /// process arguments --scenario --domain --mode --run-dir [--standalone]).
     #[command(hide = true)]
@@ -111,6 +115,7 @@ pub fn main() -> ExitCode {
         Cmd::Plot(a) => super::plot::run(a),
         Cmd::Export(a) => super::export::run(a),
         Cmd::Diff(a) => super::diff::run(a),
+        Cmd::Play(a) => super::play::run(a),
         Cmd::Record(a) => super::record::run(a),
         Cmd::List(a) => super::list::run(a),
         Cmd::Echo(a) => super::echo::run(a),

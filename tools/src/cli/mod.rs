@@ -21,6 +21,7 @@ pub mod export;
 pub mod hz;
 pub mod list;
 pub mod live;
+pub mod play;
 pub mod plot;
 pub mod record;
 pub mod report;

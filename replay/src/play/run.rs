@@ -1,0 +1,449 @@
+//! The replay itself: options checked against the recording, ports made, the events published
+//! in realtime or tick by tick ([`super`] says how).
+
+use std::collections::{BTreeSet, HashSet};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::ipc::Service as Ipc;
+use iceoryx2::prelude::Node;
+use swarm_record::{McapRecorder, Topic};
+use swarm_runtime::ipc::{self, Sleep, TopicPublisher, TopicSubscriber};
+use swarm_runtime::model::scenario::Scenario;
+use swarm_runtime::wire::msg::{Command, Message, Truth};
+
+use super::agents::{self, AgentProc};
+use super::keys::{hold, Keys};
+use super::plan::{self, Event, Kind, Selection};
+use super::ports::{self, Publishers};
+use super::PlayError;
+use crate::Source;
+
+/// What to play and how.
+#[derive(Debug, Clone)]
+pub struct PlayOptions {
+    pub domain: String,
+    /// Realtime speed (1 = as recorded; 0 = without pacing).
+    pub rate: f64,
+    pub lockstep: bool,
+    /// Topics played (`None`: truth, odometry, neighbours, and the commands unless lock-step).
+    pub kinds: Option<BTreeSet<Kind>>,
+    /// Robots whose streams are played (`None`: all).
+    pub robots: Option<BTreeSet<usize>>,
+    pub start_s: f64,
+    pub end_s: Option<f64>,
+    pub looped: bool,
+    /// Start today's agents (lock-step).
+    pub agents: bool,
+    /// Robots whose controller is an outside program (lock-step).
+    pub external: Vec<usize>,
+    /// Where `robot_agent` is.
+    pub bin_dir: PathBuf,
+    /// The replay's run directory (lock-step: its recording, the agents' logs).
+    pub out: Option<PathBuf>,
+    /// Longest wait for a tick's command (lock-step); a command still missing then is counted.
+    pub tick_timeout: Duration,
+}
+
+/// What a replay did.
+#[derive(Debug, Clone, Default)]
+pub struct PlayOutcome {
+    pub published: u64,
+    pub ticks: u64,
+    /// Commands received from the live controllers (lock-step).
+    pub commands: u64,
+    /// (robot, tick time in ns) of commands waited for in vain.
+    pub missing: Vec<(usize, u64)>,
+    /// Simulated time played (s) and the wall time it took (s).
+    pub simulated_s: f64,
+    pub wall_s: f64,
+    pub recording: Option<PathBuf>,
+    /// Agents that did not end cleanly.
+    pub agent_ends: Vec<String>,
+}
+
+fn usage(s: impl Into<String>) -> PlayError {
+    PlayError::Usage(s.into())
+}
+
+/// The recording's scenario (its attachment).
+fn scenario(src: &Source) -> Result<Scenario, PlayError> {
+    let text = src
+        .rec
+        .scenario_toml
+        .as_deref()
+        .ok_or_else(|| PlayError::Scenario(format!("{} has no scenario.toml attachment", src.path.display())))?;
+    Scenario::from_toml_str(text, "record.mcap attachment").map_err(|e| PlayError::Scenario(e.to_string()))
+}
+
+fn check(src: &Source, o: &PlayOptions, robots: usize) -> Result<Selection, PlayError> {
+    if !(o.rate.is_finite() && o.rate >= 0.0) {
+        return Err(usage(format!("--rate {}: give a finite speed ≥ 0 (1 = as recorded, 0 = unpaced)", o.rate)));
+    }
+    if (o.agents || !o.external.is_empty()) && !o.lockstep {
+        return Err(usage("--agents and --external take --lockstep (a controller regression is tick by tick)"));
+    }
+    if o.looped && o.lockstep {
+        return Err(usage("--loop is for realtime replays: a lock-step agent takes no tick twice"));
+    }
+    let end_s = o.end_s.unwrap_or(f64::MAX);
+    if !(o.start_s >= 0.0 && o.start_s.is_finite() && end_s > o.start_s) {
+        return Err(usage(format!("--start {} --end {end_s}: give 0 ≤ start < end (seconds)", o.start_s)));
+    }
+    for &i in o.robots.iter().flatten().chain(&o.external) {
+        if i >= robots {
+            return Err(usage(format!(
+                "robot {i}: the recording has {robots} robots (0..{})",
+                robots.saturating_sub(1)
+            )));
+        }
+    }
+    let mut kinds = o.kinds.clone().unwrap_or_else(|| Kind::ALL.into());
+    if o.lockstep {
+        if o.kinds.as_ref().is_some_and(|k| k.contains(&Kind::Command)) {
+            return Err(usage(
+                "--topics command with --lockstep: the commands of a lock-step replay are the live controllers'",
+            ));
+        }
+        kinds.remove(&Kind::Command);
+    }
+    let ns = |s: f64| if s >= u64::MAX as f64 * 1e-9 { u64::MAX } else { (s * 1e9).round() as u64 };
+    let sel = Selection { kinds, robots: o.robots.clone(), start_ns: ns(o.start_s), end_ns: ns(end_s) };
+    let _ = src;
+    Ok(sel)
+}
+
+struct Player<'a> {
+    src: &'a Source,
+    pubs: Publishers,
+    period_ns: u64,
+    out: Option<McapRecorder<BufWriter<File>>>,
+    published: u64,
+}
+
+impl Player<'_> {
+    /// Publishes `e` (and records it as published); wakes the listeners when `notify`.
+    fn publish(&mut self, e: &Event, notify: bool) -> Result<(), PlayError> {
+        let rec = &self.src.rec;
+        let (pubs, out) = (&self.pubs, &mut self.out);
+        let sent = match e.kind {
+            Kind::Truth => {
+                let s = &rec.truth[e.index];
+                let mut t = Truth { header: s.header, count: s.robots.len() as u32, ..Default::default() };
+                t.robots[..s.robots.len()].copy_from_slice(&s.robots);
+                send(&pubs.truth, out, Topic::Truth, t, notify)?
+            }
+            Kind::Odometry => {
+                send(&pubs.odometry[e.robot], out, Topic::Odometry(e.robot), rec.odometry[e.robot][e.index], notify)?
+            }
+            Kind::Neighbors => {
+                send(&pubs.neighbors[e.robot], out, Topic::Neighbors(e.robot), rec.neighbors[e.robot][e.index], notify)?
+            }
+            Kind::Command => {
+                send(&pubs.commands[e.robot], out, Topic::Command(e.robot), rec.commands[e.robot][e.index], notify)?
+            }
+        };
+        self.published += sent as u64;
+        Ok(())
+    }
+
+    /// Whether `e` wakes its listeners in realtime: truth, neighbours and commands every sample,
+    /// odometry at control ticks (as the world does).
+    fn wakes(&self, e: &Event) -> bool {
+        e.kind != Kind::Odometry || e.at_ns % self.period_ns == 0
+    }
+}
+
+/// Publishes `v` on `p` (if the stream is played) and records the published copy in `out`.
+fn send<T: Message>(
+    p: &Option<TopicPublisher<T>>,
+    out: &mut Option<McapRecorder<BufWriter<File>>>,
+    topic: Topic,
+    mut v: T,
+    notify: bool,
+) -> Result<bool, PlayError> {
+    let Some(p) = p else { return Ok(false) };
+    v.header_mut().publish_time_ns = p.publish_replayed(v, notify).map_err(PlayError::Ipc)?;
+    if let Some(w) = out.as_mut() {
+        w.write(topic, &v)?;
+    }
+    Ok(true)
+}
+
+/// Plays `src` as `o` says; `keys`: the terminal's pause and step keys, if any. At the end the
+/// domain's files are removed once no process of it lives any more (as `swarm run` does).
+pub fn play(src: &Source, o: &PlayOptions, stop: &AtomicBool, keys: Option<&Keys>) -> Result<PlayOutcome, PlayError> {
+    let r = play_in(src, o, stop, keys);
+    if let Ok(cfg) = ipc::domain_config(&o.domain) {
+        if ipc::domain_is_busy(&cfg).is_ok_and(|busy| !busy) {
+            let _ = ipc::remove_domain_files(&o.domain);
+        }
+    }
+    r
+}
+
+fn play_in(src: &Source, o: &PlayOptions, stop: &AtomicBool, keys: Option<&Keys>) -> Result<PlayOutcome, PlayError> {
+    let robots = src.rec.robots();
+    let sel = check(src, o, robots)?;
+    let sc = scenario(src);
+    let period_ns = match &sc {
+        Ok(s) => s.timing.control_period_ns(),
+        Err(_) => 20_000_000,
+    };
+    let events = plan::events(&src.rec, &sel);
+    if events.is_empty() {
+        return Err(usage("nothing to play: no recorded message of the chosen topics, robots and time span"));
+    }
+    ipc::validate_domain(&o.domain).map_err(PlayError::Ipc)?;
+    let cfg = ipc::domain_config(&o.domain).map_err(PlayError::Ipc)?;
+    ipc::cleanup_stale(&cfg).map_err(PlayError::Ipc)?;
+    let node = ipc::create_node(&cfg, "swarm_play").map_err(PlayError::Ipc)?;
+    let on: Vec<bool> = (0..robots).map(|i| sel.robots.as_ref().is_none_or(|r| r.contains(&i))).collect();
+    let kinds: Vec<Kind> = sel.kinds.iter().copied().collect();
+    let pubs = Publishers::create(&node, &o.domain, &kinds, &on)?;
+    let mut outcome = PlayOutcome::default();
+    let mut p = Player { src, pubs, period_ns, out: None, published: 0 };
+    let began = Instant::now();
+    if o.lockstep {
+        let sc = sc?;
+        let out = o.out.clone().ok_or_else(|| usage("a lock-step replay needs its run directory (--out)"))?;
+        lockstep(&mut p, &node, &sc, &events, o, &out, stop, keys, &mut outcome)?;
+    } else {
+        realtime(&mut p, &events, o, stop, keys)?;
+    }
+    outcome.published = p.published;
+    outcome.wall_s = began.elapsed().as_secs_f64();
+    let (first, last) = (events[0].at_ns, events[events.len() - 1].at_ns);
+    outcome.simulated_s = (last - first) as f64 * 1e-9;
+    Ok(outcome)
+}
+
+fn realtime(
+    p: &mut Player<'_>,
+    events: &[Event],
+    o: &PlayOptions,
+    stop: &AtomicBool,
+    keys: Option<&Keys>,
+) -> Result<(), PlayError> {
+    let first = events[0].at_ns;
+    loop {
+        let mut t0 = ipc::monotonic_ns();
+        let mut tick = None;
+        for e in events {
+            let boundary = tick != Some(e.at_ns / p.period_ns);
+            tick = Some(e.at_ns / p.period_ns);
+            let paused_at = ipc::monotonic_ns();
+            if !hold(keys, stop, boundary) {
+                return Ok(());
+            }
+            // time spent paused does not count
+            t0 += ipc::monotonic_ns() - paused_at;
+            if o.rate > 0.0 {
+                let due = t0 + ((e.at_ns - first) as f64 / o.rate) as u64;
+                if ipc::sleep_until(due, stop) == Sleep::Stopped {
+                    return Ok(());
+                }
+            }
+            let wake = p.wakes(e);
+            p.publish(e, wake)?;
+        }
+        if !o.looped {
+            return Ok(());
+        }
+    }
+}
+
+/// The tick (index) an event belongs to in lock-step: the first control tick at or after its
+/// instant.
+fn tick_of(e: &Event, period_ns: u64) -> u64 {
+    e.at_ns.div_ceil(period_ns)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn lockstep(
+    p: &mut Player<'_>,
+    node: &Node<Ipc>,
+    sc: &Scenario,
+    events: &[Event],
+    o: &PlayOptions,
+    out: &Path,
+    stop: &AtomicBool,
+    keys: Option<&Keys>,
+    outcome: &mut PlayOutcome,
+) -> Result<(), PlayError> {
+    let file_err = |path: &Path| {
+        let path = path.to_path_buf();
+        move |e: std::io::Error| PlayError::File { path: path.clone(), error: e.to_string() }
+    };
+    std::fs::create_dir_all(out).map_err(file_err(out))?;
+    let sc_path = out.join("scenario.toml");
+    std::fs::write(&sc_path, sc.to_toml()).map_err(file_err(&sc_path))?;
+    let rec_path = out.join(swarm_record::RECORD_FILE);
+    let file = File::create(&rec_path).map_err(file_err(&rec_path))?;
+    let robots = p.src.rec.robots();
+    let mut w = McapRecorder::new(BufWriter::with_capacity(1 << 20, file), sc, robots, "lockstep")?;
+    w.set_log_anchor(ipc::unix_ns_at(ipc::monotonic_ns()));
+    p.out = Some(w);
+    let selected = |i: &usize| o.robots.as_ref().is_none_or(|r| r.contains(i));
+    // the controllers: today's agents, outside programs, and any that publishes already
+    let mut procs: Vec<AgentProc> = Vec::new();
+    if o.agents {
+        for i in (0..robots).filter(|i| selected(i) && !o.external.contains(i)) {
+            procs.push(agents::spawn(&o.bin_dir, &sc_path, &o.domain, out, i)?);
+        }
+    }
+    let mut waited: BTreeSet<usize> = procs.iter().map(|a| a.robot).collect();
+    waited.extend(o.external.iter().copied());
+    for i in (0..robots).filter(|i| selected(i)) {
+        if !waited.contains(&i) && !ipc::command_publisher_pids(node, i).map_err(PlayError::Ipc)?.is_empty() {
+            waited.insert(i);
+        }
+    }
+    let waited: Vec<usize> = waited.into_iter().collect();
+    let subs = ports::command_subscribers(node, &waited)?;
+    for a in &mut procs {
+        a.wait_ready(out)?;
+    }
+    for &i in &o.external {
+        let t = Instant::now();
+        while ipc::command_publisher_pids(node, i).map_err(PlayError::Ipc)?.is_empty() {
+            if t.elapsed() > Duration::from_secs(30) || ipc::stop_requested() {
+                return Err(usage(format!("no outside controller publishes on swarm/robot/{i}/command (waited 30 s)")));
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+    let t0 = ipc::monotonic_ns();
+    for a in &mut procs {
+        a.start(t0)?;
+    }
+    let recorded: Vec<Option<HashSet<u64>>> = (0..robots)
+        .map(|i| {
+            let c = p.src.rec.commands.get(i).filter(|c| !c.is_empty())?;
+            Some(c.iter().map(|c| c.header.sample_time_ns).collect())
+        })
+        .collect();
+    let result = ticks(p, events, &subs, &recorded, &mut procs, o, stop, keys, outcome);
+    for a in procs {
+        let robot = a.robot;
+        if let Some(how) = a.stop() {
+            outcome.agent_ends.push(format!("robot_agent-{robot} {how}"));
+        }
+    }
+    result?;
+    let w = p.out.take().expect("made above");
+    w.finish(Default::default())?;
+    outcome.recording = Some(rec_path);
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn ticks(
+    p: &mut Player<'_>,
+    events: &[Event],
+    subs: &[(usize, TopicSubscriber<Command>)],
+    recorded: &[Option<HashSet<u64>>],
+    procs: &mut [AgentProc],
+    o: &PlayOptions,
+    stop: &AtomicBool,
+    keys: Option<&Keys>,
+    outcome: &mut PlayOutcome,
+) -> Result<(), PlayError> {
+    let mut k = 0;
+    while k < events.len() {
+        let tick = tick_of(&events[k], p.period_ns);
+        if !hold(keys, stop, true) {
+            return Ok(());
+        }
+        let end = k + events[k..].iter().take_while(|e| tick_of(e, p.period_ns) == tick).count();
+        // the tick's samples, then one wake-up per service (as the world wakes at control ticks)
+        for e in &events[k..end] {
+            p.publish(e, false)?;
+        }
+        let mut woken = BTreeSet::new();
+        for e in &events[k..end] {
+            if woken.insert((e.kind, e.robot)) {
+                notify(p, e)?;
+            }
+        }
+        let t = tick * p.period_ns;
+        outcome.ticks += 1;
+        wait_commands(p, subs, recorded, procs, t, o, stop, outcome)?;
+        k = end;
+    }
+    Ok(())
+}
+
+fn notify(p: &Player<'_>, e: &Event) -> Result<(), PlayError> {
+    let r = match e.kind {
+        Kind::Truth => p.pubs.truth.as_ref().map(|x| x.notify()),
+        Kind::Odometry => p.pubs.odometry[e.robot].as_ref().map(|x| x.notify()),
+        Kind::Neighbors => p.pubs.neighbors[e.robot].as_ref().map(|x| x.notify()),
+        Kind::Command => p.pubs.commands[e.robot].as_ref().map(|x| x.notify()),
+    };
+    r.transpose().map_err(PlayError::Ipc).map(drop)
+}
+
+/// Waits for the command of tick `t` of every waited robot that has one in the recording (all
+/// of them without recorded commands), recording what arrives.
+#[allow(clippy::too_many_arguments)]
+fn wait_commands(
+    p: &mut Player<'_>,
+    subs: &[(usize, TopicSubscriber<Command>)],
+    recorded: &[Option<HashSet<u64>>],
+    procs: &mut [AgentProc],
+    t: u64,
+    o: &PlayOptions,
+    stop: &AtomicBool,
+    outcome: &mut PlayOutcome,
+) -> Result<(), PlayError> {
+    let mut need: Vec<bool> =
+        subs.iter().map(|(i, _)| recorded.get(*i).and_then(|r| r.as_ref()).is_none_or(|r| r.contains(&t))).collect();
+    let began = Instant::now();
+    let listeners: Vec<_> = subs.iter().map(|(_, s)| s.listener()).collect();
+    while need.iter().any(|n| *n) {
+        if stop.load(std::sync::atomic::Ordering::SeqCst) {
+            return Ok(());
+        }
+        for (k, (i, s)) in subs.iter().enumerate() {
+            let mut got = Vec::new();
+            s.drain(|c| got.push(*c)).map_err(PlayError::Ipc)?;
+            for c in got {
+                if c.header.sample_time_ns == t {
+                    need[k] = false;
+                }
+                outcome.commands += 1;
+                if let Some(w) = p.out.as_mut() {
+                    w.write(Topic::Command(*i), &c)?;
+                }
+            }
+        }
+        if !need.iter().any(|n| *n) {
+            break;
+        }
+        for a in procs.iter_mut() {
+            if let Some(how) = a.ended() {
+                return Err(PlayError::Agent { robot: a.robot, what: format!("{how} during the replay"), log: None });
+            }
+        }
+        if began.elapsed() > o.tick_timeout {
+            let late: Vec<usize> = (0..subs.len()).filter(|k| need[*k]).collect();
+            for k in late {
+                let i = &subs[k].0;
+                eprintln!(
+                    "swarm play: no command of robot {i} for t = {:.3} s within {:?}",
+                    t as f64 * 1e-9,
+                    o.tick_timeout
+                );
+                outcome.missing.push((*i, t));
+                need[k] = false;
+            }
+            break;
+        }
+        ipc::wait_any(&listeners, ipc::STOP_POLL).map_err(PlayError::Ipc)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,147 @@
+//! `swarm play RUN_DIR`: a recording's streams published into a live domain (realtime or
+//! lock-step, optionally against today's agents).
+
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::bail;
+use clap::Args;
+use swarm_replay::play::{self, keys::Keys, plan::Kind, PlayOptions};
+use swarm_replay::Source;
+use swarm_runtime::model::scenario::{ExternalOverride, RobotSet, RobotTopic};
+
+use super::exit::{ExitWith, EXIT_UNUSABLE};
+
+#[derive(Args)]
+pub struct PlayArgs {
+    /// The run directory (or its record.mcap).
+    pub run_dir: PathBuf,
+    /// iceoryx2 domain to play into (it must have no publisher of the played services).
+    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN, env = "SWARM_DOMAIN")]
+    pub domain: String,
+    /// Realtime speed: 1 = as recorded, 2 = twice as fast, 0 = without pacing.
+    #[arg(long, default_value_t = 1.0)]
+    pub rate: f64,
+    /// Tick by tick: publish each control tick's recorded inputs, then wait for the live
+    /// controllers' commands of that tick (deterministic); records the replay to --out.
+    #[arg(long)]
+    pub lockstep: bool,
+    /// Topics to play (comma-separated): truth, odometry, neighbors, command (default: all;
+    /// with --lockstep all but command).
+    #[arg(long, value_delimiter = ',')]
+    pub topics: Option<Vec<Kind>>,
+    /// Robots whose streams are played: 0 | 0,2 | 1-3 | all.
+    #[arg(long)]
+    pub robots: Option<String>,
+    /// Start at this simulated time (s).
+    #[arg(long, default_value_t = 0.0)]
+    pub start: f64,
+    /// End at this simulated time (s; default: the end of the recording).
+    #[arg(long)]
+    pub end: Option<f64>,
+    /// Play again from the start when the end is reached (realtime; until Ctrl-C).
+    #[arg(long = "loop")]
+    pub looped: bool,
+    /// Start paused (a terminal's space resumes, s steps one control tick).
+    #[arg(long)]
+    pub pause: bool,
+    /// Start today's robot_agent for every played robot against the replayed inputs
+    /// (--lockstep); `swarm diff RUN_DIR OUT` then compares their commands with the recorded ones.
+    #[arg(long)]
+    pub agents: bool,
+    /// Robot I's controller is an outside program (command:I, repeatable; --lockstep): the
+    /// player waits for its publisher and its commands instead of starting an agent.
+    #[arg(long, value_name = "command:ROBOTS")]
+    pub external: Vec<ExternalOverride>,
+    /// The replay's run directory (--lockstep; default: runs/<run>-play-<unix time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Longest wait for a tick's command (s, --lockstep); a command missing then is reported.
+    #[arg(long, default_value_t = 10.0)]
+    pub tick_timeout: f64,
+}
+
+fn robot_set(s: &str) -> anyhow::Result<Option<BTreeSet<usize>>> {
+    let o: ExternalOverride = format!("command:{s}")
+        .parse()
+        .map_err(|_| anyhow::anyhow!("--robots {s:?}: expected all, an index, a list (0,2) or a range (1-3)"))?;
+    Ok(match o.robots {
+        RobotSet::All => None,
+        RobotSet::List(v) => Some(v.into_iter().collect()),
+    })
+}
+
+pub fn run(a: PlayArgs) -> anyhow::Result<()> {
+    if !(a.tick_timeout.is_finite() && a.tick_timeout > 0.0 && a.tick_timeout < 86_400.0) {
+        bail!("--tick-timeout {}: give seconds, more than 0 and less than a day", a.tick_timeout);
+    }
+    let mut external = Vec::new();
+    for e in &a.external {
+        if e.stream != RobotTopic::Command {
+            bail!("--external takes command:ROBOTS (the replay plays the inputs; only a controller can be outside)");
+        }
+        match &e.robots {
+            RobotSet::All => {
+                bail!("--external command:all: name the robots (without agents there is nothing to regress)")
+            }
+            RobotSet::List(v) => external.extend(v.iter().copied()),
+        }
+    }
+    let src = Source::open(&a.run_dir).map_err(|e| ExitWith::new(EXIT_UNUSABLE, format!("error: {e}")))?;
+    let stop = super::stop_flag()?;
+    let keys = match Keys::on_terminal(a.pause) {
+        Some(k) => Some(k),
+        None if a.pause => bail!("--pause needs a terminal (its keys resume and step the replay)"),
+        None => None,
+    };
+    let name = a.run_dir.file_name().map_or("run".into(), |n| n.to_string_lossy().into_owned());
+    let out = a.lockstep.then(|| a.out.clone().unwrap_or_else(|| super::timestamped_run_dir(&format!("{name}-play"))));
+    let o = PlayOptions {
+        domain: a.domain.clone(),
+        rate: a.rate,
+        lockstep: a.lockstep,
+        kinds: a.topics.map(|t| t.into_iter().collect()),
+        robots: a.robots.as_deref().map(robot_set).transpose()?.flatten(),
+        start_s: a.start,
+        end_s: a.end,
+        looped: a.looped,
+        agents: a.agents,
+        external,
+        bin_dir: swarm_launch::default_bin_dir(),
+        out,
+        tick_timeout: Duration::from_secs_f64(a.tick_timeout),
+    };
+    eprintln!("swarm play: {} ({}) into domain `{}`", src.path.display(), src.describe(), a.domain);
+    let r = play::play(&src, &o, stop, keys.as_ref())?;
+    drop(keys);
+    let speed = if r.wall_s > 0.0 { r.simulated_s / r.wall_s } else { 0.0 };
+    println!(
+        "played {} messages: {:.3} s of the recording in {:.3} s ({speed:.1}× real time)",
+        r.published, r.simulated_s, r.wall_s
+    );
+    if o.lockstep {
+        println!("  control ticks       {}", r.ticks);
+        println!("  commands received   {}", r.commands);
+    }
+    if let Some(p) = &r.recording {
+        println!(
+            "  replay recording    {}  (compare: swarm diff {} {})",
+            p.display(),
+            a.run_dir.display(),
+            p.parent().unwrap_or(p).display()
+        );
+    }
+    for e in &r.agent_ends {
+        eprintln!("swarm play: {e}");
+    }
+    if !r.missing.is_empty() {
+        bail!(
+            "{} command(s) never came (first: robot {} at t = {:.3} s)",
+            r.missing.len(),
+            r.missing[0].0,
+            r.missing[0].1 as f64 * 1e-9
+        );
+    }
+    Ok(())
+}
