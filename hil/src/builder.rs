@@ -106,6 +106,7 @@ impl HilBuilder {
             record: self.record,
             restarts: 0,
             realtime: Default::default(),
+            ros2: None,
         };
         let stop = Arc::new(AtomicBool::new(false));
         let run = {

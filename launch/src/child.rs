@@ -13,7 +13,7 @@ use swarm_runtime::protocol;
 use swarm_runtime::protocol::control::PeerNews;
 use swarm_runtime::protocol::{Control, FromChild, InputPids};
 
-use super::{ChildRecord, LaunchError, RunOptions, RECORDER};
+use super::{ChildRecord, LaunchError, RunOptions, RECORDER, ROS2};
 use swarm_runtime::report::FileError;
 
 /// What a child is in the run.
@@ -25,6 +25,8 @@ pub(super) enum Role {
     Recorder,
     /// The bridge of a split run (`remote`).
     Bridge,
+    /// The ROS 2 bridge (`swarm run --ros2`: `swarm ros2`).
+    Ros2,
 }
 
 impl Role {
@@ -36,6 +38,7 @@ impl Role {
             Role::Agent(i) => format!("robot_agent-{i}"),
             Role::Recorder => RECORDER.to_string(),
             Role::Bridge => super::remote::BRIDGE.to_string(),
+            Role::Ros2 => ROS2.to_string(),
         }
     }
 
@@ -58,6 +61,21 @@ impl Role {
             Role::Bridge => {
                 let mut b = Command::new(opts.bin_dir.join("swarm"));
                 b.arg("bridge");
+                b
+            }
+            Role::Ros2 => {
+                let mut b = Command::new(opts.bin_dir.join("swarm"));
+                b.arg("ros2");
+                if let Some(r) = &opts.ros2 {
+                    b.arg("--ros2-rate").arg(r.rate_hz.to_string());
+                    b.arg("--ros-domain-id").arg(r.ros_domain_id.to_string());
+                    for i in &r.dds_interfaces {
+                        b.arg("--dds-interface").arg(i);
+                    }
+                    for e in &r.externals {
+                        b.arg("--ros2-external").arg(e);
+                    }
+                }
                 b
             }
         };

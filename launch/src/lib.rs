@@ -71,7 +71,27 @@ pub struct RunOptions {
     pub restarts: u32,
     /// Real-time settings (SCHED_FIFO, mlockall, CPU pinning; none by default).
     pub realtime: RealTime,
+    /// Publish the run as ROS 2 topics (`swarm run --ros2`: `swarm ros2` as one more child;
+    /// none by default).
+    pub ros2: Option<Ros2Child>,
 }
+
+/// The ROS 2 bridge child of a run (`swarm run --ros2`, docs/ROS2.md).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ros2Child {
+    /// `--ros2-rate` (Hz) of the state topics.
+    pub rate_hz: f64,
+    /// The DDS domain (`ROS_DOMAIN_ID`).
+    pub ros_domain_id: u16,
+    /// `--dds-interface` addresses (none: loopback only; `all`: every interface).
+    pub dds_interfaces: Vec<String>,
+    /// `--ros2-external` values (STREAM:ROBOTS): streams the bridge publishes from ROS 2
+    /// (the scenario must have them external).
+    pub externals: Vec<String>,
+}
+
+/// Process name of the ROS 2 bridge child (`logs/ros2.log`, `stats/ros2.json`).
+pub use swarm_ros2::ROS2;
 
 /// Default ready timeout of a launch (children connecting, a restarted agent reconnecting).
 pub const DEFAULT_READY_TIMEOUT: Duration = Duration::from_secs(30);
@@ -93,6 +113,7 @@ impl Default for RunOptions {
             record: true,
             restarts: 0,
             realtime: RealTime::default(),
+            ros2: None,
         }
     }
 }

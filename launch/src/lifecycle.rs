@@ -76,8 +76,9 @@ impl<'a> Layout<'a> {
         }
     }
 
-    /// The children this launcher runs, in spawn order (`record`: the recorder too).
-    pub(super) fn roles(self, sc: &swarm_runtime::model::scenario::Scenario, record: bool) -> Vec<Role> {
+    /// The children this launcher runs, in spawn order (`record`: the recorder too; `ros2`:
+    /// the ROS 2 bridge too, not on an agents host).
+    pub(super) fn roles(self, sc: &swarm_runtime::model::scenario::Scenario, record: bool, ros2: bool) -> Vec<Role> {
         let mut roles = match self {
             Layout::AgentsHost(r) => r.robots.iter().map(|&i| Role::Agent(i)).collect(),
             _ => {
@@ -89,6 +90,9 @@ impl<'a> Layout<'a> {
         roles.extend(self.split().map(|_| Role::Bridge));
         if record && !matches!(self, Layout::AgentsHost(_)) {
             roles.push(Role::Recorder);
+        }
+        if ros2 && !matches!(self, Layout::AgentsHost(_)) {
+            roles.push(Role::Ros2);
         }
         roles
     }

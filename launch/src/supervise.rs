@@ -96,6 +96,7 @@ impl Supervisor<'_> {
                 Role::Agent(i) => self.agent_died(idx, i, st),
                 Role::Recorder => self.recorder_died(idx, st),
                 Role::Bridge => self.bridge_died(idx, st),
+                Role::Ros2 => self.ros2_died(idx, st),
             }
         }
         if changed {
@@ -126,6 +127,17 @@ impl Supervisor<'_> {
         let detail = format!("{} {what}; the run went on unrecorded", self.procs[idx].name);
         self.events.push(FaultEvent { t_s, robot: None, event: FaultKind::ProcessFailed, detail });
         self.recorder_death = Some(format!("the recorder {what} {t_s:.1} s after the start"));
+    }
+
+    /// The ROS 2 bridge (child `idx`) ended with `st` during the run: the run goes on without
+    /// it (nothing of the run depends on it).
+    fn ros2_died(&mut self, idx: usize, st: ExitStatus) {
+        let what = how(st);
+        let t_s = self.since_start();
+        eprintln!("swarm: the ROS 2 bridge {what} {t_s:.1} s after the start; the run goes on without it");
+        let _ = ipc::cleanup_stale(&self.cfg);
+        let detail = format!("{} {what}; the run went on without ROS 2", self.procs[idx].name);
+        self.events.push(FaultEvent { t_s, robot: None, event: FaultKind::ProcessFailed, detail });
     }
 
     /// World or sensor `idx` ended with `st`: the launcher's event and the run's error.

@@ -237,7 +237,7 @@ impl<'a> Supervisor<'a> {
     /// whose command is not external — an external command means an outside controller — the
     /// bridge of a split run and the recorder); stops at the first that fails.
     pub(super) fn spawn_all(&mut self) -> Result<(), LaunchError> {
-        let roles = self.layout.roles(self.sc, self.opts.record);
+        let roles = self.layout.roles(self.sc, self.opts.record, self.opts.ros2.is_some());
         let mut result = Ok(());
         for (idx, role) in roles.into_iter().enumerate() {
             if let Err(e) = self.spawn(idx, role) {

@@ -268,6 +268,7 @@ fn run_opts(o: &BenchOptions, mode: Stepping, tag: &str) -> RunOptions {
         record: o.record,
         restarts: 0,
         realtime: o.realtime.clone(),
+        ros2: None,
     }
 }
 

@@ -26,6 +26,22 @@ pub fn robot_topic(i: usize) -> String {
     format!("/swarm/robot/{i}/live")
 }
 
+/// The tube's left wall γ + r_t·n, right wall γ − r_t·n and centre line γ, at most
+/// [`WALL_POINTS`] points each (world frame, m): what every view draws of the tube.
+pub fn tube_lines(tube: &CurveTube) -> [Vec<[f64; 2]>; 3] {
+    let samples: Vec<_> = tube.samples().collect();
+    let step = samples.len().div_ceil(WALL_POINTS).max(1);
+    let mut walls = [Vec::new(), Vec::new(), Vec::new()];
+    for s in samples.iter().step_by(step).chain(samples.last()) {
+        let r_t = tube.half_width(s.s);
+        for (k, side) in [1.0, -1.0, 0.0].into_iter().enumerate() {
+            let p = s.point + s.normal * (side * r_t);
+            walls[k].push([p.x, p.y]);
+        }
+    }
+    walls
+}
+
 /// What does not change during a run: the tube lines and the safety radius.
 pub struct SceneBase {
     tube: SceneEntity,
@@ -76,17 +92,8 @@ fn stamp(log_ns: u64) -> Timestamp {
 impl SceneBase {
     /// The tube's walls γ ± r_t·n and centre line γ, and r_s (m).
     pub fn new(tube: &CurveTube, r_s: f64) -> Self {
-        let samples: Vec<_> = tube.samples().collect();
-        let step = samples.len().div_ceil(WALL_POINTS).max(1);
-        let mut walls = [Vec::new(), Vec::new(), Vec::new()];
-        for s in samples.iter().step_by(step).chain(samples.last()) {
-            let r_t = tube.half_width(s.s);
-            for (k, side) in [1.0, -1.0, 0.0].into_iter().enumerate() {
-                let p = s.point + s.normal * (side * r_t);
-                walls[k].push(Point3 { x: p.x, y: p.y, z: 0.0 });
-            }
-        }
-        let [left, right, centre] = walls;
+        let [left, right, centre] =
+            tube_lines(tube).map(|l| l.into_iter().map(|[x, y]| Point3 { x, y, z: 0.0 }).collect());
         let wall = color(0.25, 0.25, 0.25, 1.0);
         let entity = SceneEntity {
             frame_id: FRAME_ID.into(),

@@ -39,6 +39,9 @@ enum Cmd {
     /// process arguments --scenario --domain --mode --run-dir [--standalone]).
     #[command(hide = true)]
     Record(record::RecordArgs),
+    /// Publish a run as ROS 2 topics on DDS (no ROS installation; started by `swarm run
+    /// --ros2`; docs/ROS2.md).
+    Ros2(ros2::Ros2Args),
     /// List the services of a domain with their publishers and subscribers (like
     /// `ros2 topic list -v`).
     List(list::ListArgs),
@@ -90,7 +93,10 @@ pub fn main() -> ExitCode {
     let cmd = Cli::parse().cmd;
     let launches = matches!(&cmd, Cmd::Sweep(a) if a.processes);
     if !launches
-        && !matches!(cmd, Cmd::Run(_) | Cmd::Agents(_) | Cmd::Soak(_) | Cmd::Bench(_) | Cmd::Record(_) | Cmd::View(_))
+        && !matches!(
+            cmd,
+            Cmd::Run(_) | Cmd::Agents(_) | Cmd::Soak(_) | Cmd::Bench(_) | Cmd::Record(_) | Cmd::Ros2(_) | Cmd::View(_)
+        )
     {
         // no child process: a closed stdout may end us (the launchers do this once reaped)
         super::exit::quiet_on_closed_stdout();
@@ -104,6 +110,7 @@ pub fn main() -> ExitCode {
         Cmd::Plot(a) => super::plot::run(a),
         Cmd::Export(a) => super::export::run(a),
         Cmd::Record(a) => super::record::run(a),
+        Cmd::Ros2(a) => super::ros2::run(a),
         Cmd::List(a) => super::list::run(a),
         Cmd::Echo(a) => super::echo::run(a),
         Cmd::Contract(a) => super::contract::run(a),

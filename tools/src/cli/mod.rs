@@ -23,6 +23,7 @@ pub mod live;
 pub mod plot;
 pub mod record;
 pub mod report;
+pub mod ros2;
 pub mod run;
 pub mod scenario;
 pub mod sim;

@@ -50,6 +50,8 @@ pub struct RunArgs {
     pub remote: super::bridge::RemoteArgs,
     #[command(flatten)]
     pub live: super::live::LiveArgs,
+    #[command(flatten)]
+    pub ros2: super::ros2::Ros2RunArgs,
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<()> {
@@ -58,6 +60,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     }
     let stop = super::stop_flag()?;
     let mut sc = a.sc.load()?;
+    a.ros2.apply(&mut sc)?;
     let remote = a.remote.remote_agents(&sc)?;
     if let Some(r) = &remote {
         r.apply(&mut sc);
@@ -76,6 +79,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         record: !a.no_record,
         restarts: if a.restart { a.max_restarts } else { 0 },
         realtime: a.realtime.settings()?,
+        ros2: a.ros2.child(sc.timing.physics_dt_s)?,
         ..Default::default()
     };
     if !a.json {

@@ -49,6 +49,7 @@ pub fn opts(mode: Stepping, tag: &str) -> RunOptions {
         record: true,
         restarts: 0,
         realtime: Default::default(),
+        ros2: None,
     }
 }
 
@@ -489,4 +490,19 @@ pub fn python_with_zenoh() -> PathBuf {
 pub fn python_with_websockets() -> PathBuf {
     static PY: OnceLock<PathBuf> = OnceLock::new();
     PY.get_or_init(|| python_venv("py-websockets", &["websockets==15.0.1"], Some("import websockets"))).clone()
+}
+
+/// A Python interpreter with the PyPI packages a ROS 2 peer test uses — `cyclonedds` (Eclipse
+/// Cyclone DDS, the DDS under ROS 2's `rmw_cyclonedds_cpp`), `rosbags` (a rosbag2 reader) and
+/// `mcap-ros2-support` — in the venv `target/py-ros2` (made once).
+pub fn python_with_ros2_peer() -> PathBuf {
+    static PY: OnceLock<PathBuf> = OnceLock::new();
+    PY.get_or_init(|| {
+        python_venv(
+            "py-ros2",
+            &["cyclonedds==11.0.1", "rosbags==0.11.9", "mcap==1.6.0", "mcap-ros2-support==0.6.0"],
+            Some("import cyclonedds.domain, rosbags.rosbag2, mcap_ros2.decoder"),
+        )
+    })
+    .clone()
 }

@@ -1,0 +1,457 @@
+//! ROS 2 without ROS: `swarm run --ros2` publishes the run on DDS, and an independent ROS 2
+//! peer — Eclipse Cyclone DDS from Python (PyPI `cyclonedds`, the DDS under ROS 2's
+//! `rmw_cyclonedds_cpp`), with its own IDL types written from the ROS 2 message definitions
+//! (`tools/tests/ros2/ros2_types.py`) and ROS 2's DDS names — receives it. Each test has its own
+//! iceoryx2 domain and its own ROS 2 domain id; DDS stays on loopback.
+
+mod support;
+
+use std::collections::HashMap;
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+
+use serde_json::Value;
+use support::{assert_clean, NO_STOP};
+use swarm_launch::{Ros2Child, RunOptions};
+use swarm_record::Recording;
+use swarm_runtime::model::scenario::Scenario;
+use swarm_runtime::model::Stepping;
+
+fn script(name: &str) -> std::path::PathBuf {
+    support::repo().join("tools/tests/ros2").join(name)
+}
+
+/// The Cyclone DDS listener in ROS 2 domain `id`, once its readers exist.
+fn listener(id: u16, robots: usize, out: &Path) -> Child {
+    let mut c = Command::new(support::python_with_ros2_peer())
+        .arg(script("ros2_listen.py"))
+        .args([id.to_string(), robots.to_string()])
+        .arg(out)
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("the Python listener starts");
+    let mut line = String::new();
+    BufReader::new(c.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
+    assert_eq!(line.trim(), "ready", "the listener did not start");
+    c
+}
+
+fn ros2(id: u16) -> Option<Ros2Child> {
+    Some(Ros2Child { rate_hz: 50.0, ros_domain_id: id, dds_interfaces: Vec::new(), externals: Vec::new() })
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+fn xy(v: &Value) -> [f64; 2] {
+    [f(&v[0]), f(&v[1])]
+}
+
+fn t_of(v: &Value) -> u64 {
+    v["t"].as_u64().unwrap()
+}
+
+#[test]
+fn a_cyclone_dds_node_receives_odometry_markers_and_clock_as_recorded() {
+    const ID: u16 = 41;
+    let mut sc = Scenario::paper_sim();
+    sc.duration_s = 3.0;
+    let n = sc.robots;
+    let r_s = sc.controller.r_s;
+    let prep = sc.prepare().unwrap();
+    let o = RunOptions { ros2: ros2(ID), ..support::opts(Stepping::Realtime, "ros2-topics") };
+    let got_path = o.out.with_extension("ros2.json");
+    let mut py = listener(ID, n, &got_path);
+    let out = swarm_launch::run(&prep, &o, &NO_STOP).expect("the run");
+    assert!(py.wait().unwrap().success(), "the listener failed");
+    let got: HashMap<String, Vec<Value>> = serde_json::from_str(&std::fs::read_to_string(&got_path).unwrap()).unwrap();
+    let rec = Recording::read(&out.run_dir.join("record.mcap"), |_, _| {}).unwrap();
+    let truth: HashMap<u64, _> = rec.truth.iter().map(|t| (t.header.sample_time_ns, t)).collect();
+    let period = 20_000_000u64;
+    let due = rec.truth.iter().filter(|t| t.header.sample_time_ns % period == 0).count();
+    assert!(due > 100, "{due} truth samples at multiples of 20 ms recorded");
+
+    // /clock: the run's simulated time at the decimated rate, in order
+    let clock: Vec<u64> = got["clock"].iter().map(t_of).collect();
+    assert!(clock.len() * 3 > due, "{} of {due} clock messages", clock.len());
+    assert!(clock.windows(2).all(|w| w[0] < w[1]), "{clock:?}");
+    assert!(clock.iter().all(|t| t % period == 0 && truth.contains_key(t)), "{clock:?}");
+
+    let mut matched = 0;
+    for i in 0..n {
+        // truth odometry: world frame, robot_<i>, exactly the recorded p and v
+        let odom = &got[&format!("odom/{i}")];
+        assert!(odom.len() * 3 > due, "robot {i}: {} of {due} odom messages", odom.len());
+        for m in odom {
+            let t = t_of(m);
+            assert_eq!(t % period, 0);
+            assert_eq!((m["frame"].as_str(), m["child"].as_str()), (Some("world"), Some(&*format!("robot_{i}"))));
+            let q: Vec<f64> = m["q"].as_array().unwrap().iter().map(f).collect();
+            assert_eq!((f(&m["z"]), q), (0.0, vec![0.0, 0.0, 0.0, 1.0]));
+            if let Some(s) = truth.get(&t) {
+                assert_eq!((xy(&m["p"]), xy(&m["v"])), (s.robots[i].p, s.robots[i].v), "robot {i} at {t}");
+                matched += 1;
+            }
+        }
+        // the estimate: the recorded odometry p̂, v̂ of that sample time
+        let est: HashMap<u64, _> = rec.odometry[i].iter().map(|o| (o.header.sample_time_ns, o)).collect();
+        let e = &got[&format!("odom_estimate/{i}")];
+        assert!(e.len() * 3 > due, "robot {i}: {} estimates", e.len());
+        for m in e {
+            if let Some(o) = est.get(&t_of(m)) {
+                assert_eq!((xy(&m["p"]), xy(&m["v"])), (o.p_hat, o.v_hat), "robot {i} estimate at {}", t_of(m));
+                matched += 1;
+            }
+        }
+        // commands: a_c of the recorded command of that tick
+        let cmds: HashMap<u64, _> = rec.commands[i].iter().map(|c| (c.header.sample_time_ns, c)).collect();
+        let c = &got[&format!("cmd/{i}")];
+        assert!(c.len() * 3 > due, "robot {i}: {} commands", c.len());
+        for m in c {
+            let rc = cmds.get(&t_of(m)).unwrap_or_else(|| panic!("robot {i}: no recorded command at {}", t_of(m)));
+            assert_eq!(xy(&m["a"]), rc.a_c);
+            matched += 1;
+        }
+        // neighbours: swarm_msgs/Neighbors, the recorded set
+        let nb: HashMap<u64, _> = rec.neighbors[i].iter().map(|x| (x.header.sample_time_ns, x)).collect();
+        for m in &got[&format!("neighbors/{i}")] {
+            if let Some(x) = nb.get(&t_of(m)) {
+                assert_eq!((m["robot"].as_u64(), m["truncated"].as_u64()), (Some(i as u64), Some(x.truncated as u64)));
+                let rel = m["rel"].as_array().unwrap();
+                assert_eq!(rel.len(), x.count as usize);
+                for (k, r) in rel.iter().enumerate() {
+                    assert_eq!((xy(&r[0]), xy(&r[1])), (x.rel[k].p, x.rel[k].v));
+                }
+                matched += 1;
+            }
+        }
+    }
+    assert!(matched > 0);
+
+    // /tf: world → robot_<i> at the truth
+    for m in &got["tf"] {
+        let t = m["t"][0].as_u64().unwrap();
+        assert_eq!(m["parent"].as_array().unwrap().len(), n);
+        for i in 0..n {
+            assert_eq!(m["parent"][i], "world");
+            assert_eq!(m["child"][i].as_str(), Some(&*format!("robot_{i}")));
+            if let Some(s) = truth.get(&t) {
+                assert_eq!(xy(&m["p"][i]), s.robots[i].p);
+            }
+        }
+    }
+    assert!(!got["tf"].is_empty());
+
+    // /swarm/markers: the tube's three lines, each robot a disc of 2 r_s at its true position
+    let markers = &got["markers"];
+    assert!(markers.len() >= 10, "{} markers messages in 3 s", markers.len());
+    for m in markers {
+        let t = t_of(m);
+        assert_eq!(t % 100_000_000, 0, "markers at 10 Hz");
+        let ms = m["markers"].as_array().unwrap();
+        let tube: Vec<_> = ms.iter().filter(|x| x["ns"] == "tube").collect();
+        assert_eq!(tube.len(), 3);
+        assert!(tube.iter().all(|x| x["type"] == 4 && x["points"].as_u64().unwrap() > 10 && x["frame"] == "world"));
+        let robots: Vec<_> = ms.iter().filter(|x| x["ns"] == "robots").collect();
+        assert_eq!(robots.len(), n);
+        for (i, x) in robots.iter().enumerate() {
+            assert_eq!((x["type"].as_i64(), x["id"].as_i64()), (Some(3), Some(i as i64)));
+            assert_eq!(xy(&x["scale"]), [2.0 * r_s, 2.0 * r_s]);
+            assert!(["active", "passed", "colliding", "fallback"].contains(&x["text"].as_str().unwrap()));
+            if let Some(s) = truth.get(&t) {
+                assert_eq!(xy(&x["p"]), s.robots[i].p);
+            }
+        }
+    }
+
+    // the bridge's counts per topic: every due clock sample went out, nothing failed
+    let stats: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.run_dir.join("stats/ros2.json")).unwrap()).unwrap();
+    assert_eq!(stats["ros_domain_id"], ID);
+    let published = |topic: &str| stats["topics"][topic]["published"].as_u64().unwrap_or(0);
+    assert!(published("/clock") as usize >= due * 9 / 10, "{stats}");
+    assert!(published("/clock") as usize >= clock.len());
+    assert_eq!(published("/swarm/robot_0/odom"), published("/clock"));
+    for (topic, c) in stats["topics"].as_object().unwrap() {
+        assert_eq!(c["failed"], 0, "{topic}: {c}");
+    }
+    assert!(out.run_dir.join("logs/ros2.log").is_file());
+    assert_clean(&o.domain);
+}
+
+#[test]
+fn ros2_flags_need_ros2_and_bad_values_are_refused_in_one_line() {
+    for (args, want) in [
+        (&["run", "--ros2-rate", "10"][..], "need --ros2"),
+        (&["run", "--ros2", "--ros2-rate", "0"][..], "--ros2-rate 0"),
+        (&["run", "--ros2", "--ros-domain-id", "233"][..], "out of range"),
+        (&["run", "--ros2", "--dds-interface", "eth0"][..], "--dds-interface \"eth0\""),
+    ] {
+        let o = support::swarm(args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?}");
+        assert!(err.contains(want), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
+
+fn externals(id: u16, ext: &[&str]) -> Option<Ros2Child> {
+    Some(Ros2Child { externals: ext.iter().map(|s| s.to_string()).collect(), ..ros2(id).unwrap() })
+}
+
+/// The Cyclone DDS sensor node for robot `robot` (`extra`: its test flags), once ready.
+fn sensor(id: u16, robots: usize, robot: usize, r_d: f64, extra: &[&str]) -> Child {
+    let mut c = Command::new(support::python_with_ros2_peer())
+        .arg(script("ros2_sensor.py"))
+        .args([id.to_string(), robots.to_string(), robot.to_string(), r_d.to_string()])
+        .args(extra)
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the Python sensor starts");
+    let mut line = String::new();
+    BufReader::new(c.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
+    assert_eq!(line.trim(), "ready", "the sensor did not start");
+    c
+}
+
+fn stderr_of(c: &mut Child) -> String {
+    let mut s = String::new();
+    if let Some(e) = c.stderr.as_mut() {
+        let _ = std::io::Read::read_to_string(e, &mut s);
+    }
+    s
+}
+
+fn ros2_stats(run_dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(run_dir.join("stats/ros2.json")).expect("stats/ros2.json")).unwrap()
+}
+
+/// The scenario with robot 0's neighbours from a ROS 2 node: paper-sim for 4 s (no robot
+/// passes that soon: the standard odometry carries no "passed" flag for the node).
+fn sensor_scenario(duration_s: f64) -> Scenario {
+    let mut sc = Scenario::paper_sim();
+    sc.duration_s = duration_s;
+    sc.timing.lockstep_input_timeout_s = 60.0; // a loaded machine may delay Python by seconds
+    sc
+}
+
+#[test]
+fn a_cyclone_dds_sensor_node_in_lockstep_gives_the_simulations_run() {
+    const ID: u16 = 42;
+    let sc = sensor_scenario(4.0);
+    let (reference, _) = swarm_sim::run(&sc.prepare().unwrap(), None, false).unwrap();
+    let mut ext = sc.clone();
+    ext.set_source(swarm_runtime::ipc::RobotTopic::Neighbors, 0, swarm_runtime::model::scenario::Source::External);
+    let prep = ext.prepare().unwrap();
+    let o = RunOptions {
+        record: false,
+        ros2: externals(ID, &["neighbors:0"]),
+        ..support::opts(Stepping::Lockstep, "ros2-ls")
+    };
+    let mut node = sensor(ID, sc.robots, 0, sc.controller.r_d, &[]);
+    let out = swarm_launch::run(&prep, &o, &NO_STOP);
+    let _ = node.kill();
+    let err = stderr_of(&mut node);
+    let out = out.unwrap_or_else(|e| panic!("{e}\nsensor: {err}"));
+    assert_eq!(
+        out.summary.trajectory_digest, reference.trajectory_digest,
+        "the ROS 2 node's run differs from swarm sim"
+    );
+    assert!(out.input_report.is_empty(), "{:?}", out.input_report);
+    let a0 = support::child_stats(&out.run_dir, "robot_agent-0");
+    assert_eq!(a0["node"]["neighbors"]["rejected"], 0.0, "{a0}");
+    assert_eq!(a0["node"]["fallback_brake_ticks"], 0.0, "{a0}");
+    let s = ros2_stats(&out.run_dir);
+    let sub = &s["substitutes"][0];
+    assert_eq!(sub["topic"], "/swarm/robot_0/neighbors_in");
+    assert!(sub["forwarded"].as_u64().unwrap() >= 200, "{s}"); // one per tick of 4 s
+    assert_eq!(sub["rejected"], serde_json::json!({}), "{s}");
+    assert_clean(&o.domain);
+}
+
+#[test]
+fn a_cyclone_dds_controller_node_drives_robot_1_in_realtime() {
+    const ID: u16 = 43;
+    let mut sc = Scenario::paper_sim();
+    sc.duration_s = 3.0;
+    sc.set_source(swarm_runtime::ipc::RobotTopic::Command, 1, swarm_runtime::model::scenario::Source::External);
+    let prep = sc.prepare().unwrap();
+    let o = RunOptions { ros2: externals(ID, &["command:1"]), ..support::opts(Stepping::Realtime, "ros2-ctl") };
+    let mut node = Command::new(support::python_with_ros2_peer())
+        .arg(script("ros2_controller.py"))
+        .args([ID.to_string(), "1".into()])
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(node.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
+    assert_eq!(line.trim(), "ready");
+    let out = swarm_launch::run(&prep, &o, &NO_STOP);
+    let st = node.wait().unwrap();
+    let err = stderr_of(&mut node);
+    let out = out.unwrap_or_else(|e| panic!("{e}\ncontroller: {err}"));
+    assert!(st.success(), "{err}");
+    // no agent for robot 1: the world applied the ROS 2 node's commands, as recorded
+    assert!(!out.run_dir.join("logs/robot_agent-1.log").exists());
+    let w = support::child_stats(&out.run_dir, "world");
+    let applied = w["node"]["commands_from"][1].as_f64().unwrap();
+    assert!(applied >= 50.0, "{applied} commands of robot 1 applied: {w}");
+    let s = ros2_stats(&out.run_dir);
+    let forwarded = s["substitutes"][0]["forwarded"].as_u64().unwrap();
+    assert!(forwarded as f64 >= applied, "{s}");
+    let rec = Recording::read(&out.run_dir.join("record.mcap"), |_, _| {}).unwrap();
+    let cmds = &rec.commands[1];
+    assert!(cmds.len() >= 50, "{} commands of robot 1 recorded", cmds.len());
+    // each one the node's: a = K (V - v̂) of the estimate of its tick, stamped with that tick
+    let est: HashMap<u64, _> = rec.odometry[1].iter().map(|o| (o.header.sample_time_ns, o)).collect();
+    let mut checked = 0;
+    for c in cmds {
+        assert_eq!(c.header.sample_time_ns % 20_000_000, 0);
+        if let Some(e) = est.get(&c.header.sample_time_ns) {
+            assert_eq!(c.a_c, [2.0 * (0.5 - e.v_hat[0]), -2.0 * e.v_hat[1]]);
+            checked += 1;
+        }
+    }
+    assert!(checked > 0);
+    assert_clean(&o.domain);
+}
+
+#[test]
+fn bad_ros2_input_is_rejected_and_counted_and_the_bridge_runs_on() {
+    const ID: u16 = 44;
+    let mut sc = sensor_scenario(5.0);
+    sc.set_source(swarm_runtime::ipc::RobotTopic::Neighbors, 0, swarm_runtime::model::scenario::Source::External);
+    let prep = sc.prepare().unwrap();
+    let o = RunOptions {
+        record: false,
+        ros2: externals(ID, &["neighbors:0"]),
+        ..support::opts(Stepping::Realtime, "ros2-bad")
+    };
+    // the admitted node sends NaN, stamps 1 s ahead, a wrong robot and 33 neighbours among good
+    // samples, then dies after 100; a second node publishes on the same topic all along
+    let r_d = sc.controller.r_d.to_string();
+    let mut node = sensor(ID, sc.robots, 0, sc.controller.r_d, &["--mode", "mixed", "--stop-after", "100"]);
+    let run = std::thread::spawn(move || swarm_launch::run(&prep, &o, &NO_STOP).map(|out| (out, o)));
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    let mut second = sensor(ID, sc.robots, 0, sc.controller.r_d, &[]);
+    let (out, o) = run.join().unwrap().expect("the run goes on");
+    let _ = second.kill();
+    let _ = node.wait();
+    let s = ros2_stats(&out.run_dir);
+    let sub = &s["substitutes"][0];
+    let rejected = |why: &str| sub["rejected"][why].as_u64().unwrap_or(0);
+    assert!(rejected("second_publisher") >= 1, "{s}");
+    assert_eq!(sub["lost"], true, "the dead node's stream is lost: {s}");
+    // what the contract carries, the agent rejects as it rejects any outside sample
+    let a0 = support::child_stats(&out.run_dir, "robot_agent-0");
+    let n = &a0["node"]["neighbors"];
+    for why in ["rejected_nonfinite", "rejected_ahead", "rejected_wrong_source", "rejected_over_capacity"] {
+        assert!(n[why].as_f64().unwrap_or(0.0) >= 1.0, "{why}: {n}");
+    }
+    assert!(a0["node"]["fallback_brake_ticks"].as_f64().unwrap() > 0.0, "{a0}");
+    assert!(n["silent"].as_f64().unwrap() >= 1.0, "the stream went silent once the node died: {n}");
+    // the bridge ran to the end of the run and published throughout
+    assert!(s["topics"]["/clock"]["published"].as_u64().unwrap() >= 200, "{s}");
+    let _ = r_d;
+    assert_clean(&o.domain);
+}
+
+#[test]
+fn export_rosbag2_is_read_back_by_rosbags_and_mcap_ros2() {
+    let mut sc = Scenario::paper_sim();
+    sc.duration_s = 1.0;
+    let prep = sc.prepare().unwrap();
+    let o = support::opts(Stepping::Lockstep, "ros2-bag");
+    let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap();
+    let bag = out.run_dir.join("bag");
+    let _ = std::fs::remove_dir_all(&bag);
+    let e = support::swarm(&["export", "--rosbag2", out.run_dir.to_str().unwrap(), bag.to_str().unwrap()]);
+    assert!(e.status.success(), "{}", String::from_utf8_lossy(&e.stderr));
+    let again = support::swarm(&["export", "--rosbag2", out.run_dir.to_str().unwrap(), bag.to_str().unwrap()]);
+    assert!(!again.status.success() && String::from_utf8_lossy(&again.stderr).contains("exists already"));
+    let json = out.run_dir.join("bag.json");
+    let r = Command::new(support::python_with_ros2_peer())
+        .arg(script("read_bag.py"))
+        .arg(&bag)
+        .arg(support::repo().join("ros2/swarm_msgs/msg"))
+        .arg(&json)
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let got: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(got["profile"], "ros2");
+    let rec = Recording::read(&out.run_dir.join("record.mcap"), |_, _| {}).unwrap();
+    let n = sc.robots;
+    let ticks = rec.truth.iter().filter(|t| t.header.sample_time_ns % 20_000_000 == 0).count() as u64;
+    let topics = got["topics"].as_object().unwrap();
+    assert_eq!(topics.len(), 4 * n + 3, "{:?}", topics.keys().collect::<Vec<_>>());
+    let types = [
+        ("/clock", "rosgraph_msgs/msg/Clock"),
+        ("/tf", "tf2_msgs/msg/TFMessage"),
+        ("/swarm/markers", "visualization_msgs/msg/MarkerArray"),
+        ("/swarm/robot_0/odom", "nav_msgs/msg/Odometry"),
+        ("/swarm/robot_0/odom_estimate", "nav_msgs/msg/Odometry"),
+        ("/swarm/robot_0/cmd", "geometry_msgs/msg/AccelStamped"),
+        ("/swarm/robot_0/neighbors", "swarm_msgs/msg/Neighbors"),
+    ];
+    for (t, ty) in types {
+        assert_eq!(topics[t]["type"], ty, "{t}");
+        // every message decoded again by mcap-ros2-support from the bag's own ros2msg schema
+        let m = &got["mcap_ros2"][t];
+        assert_eq!(
+            (m["schema"].as_str(), m["encoding"].as_str(), m["message_encoding"].as_str()),
+            (Some(ty), Some("ros2msg"), Some("cdr"))
+        );
+        assert_eq!(m["count"], topics[t]["count"], "{t}");
+        assert_eq!(
+            m["messages"],
+            topics[t]["messages"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| {
+                    let mut x = x.clone();
+                    x.as_object_mut().unwrap().remove("log_time");
+                    x
+                })
+                .collect::<Vec<_>>()
+                .into_iter()
+                .collect::<Value>(),
+            "{t}: rosbags and mcap-ros2 read different values"
+        );
+    }
+    assert_eq!(topics["/clock"]["count"], ticks);
+    assert_eq!(topics["/tf"]["depth"], 100);
+    let truth: HashMap<u64, _> = rec.truth.iter().map(|t| (t.header.sample_time_ns, t)).collect();
+    for i in 0..n {
+        let odom = topics[&format!("/swarm/robot_{i}/odom")]["messages"].as_array().unwrap();
+        assert_eq!(odom.len() as u64, ticks);
+        for m in odom {
+            let s = truth[&t_of(m)];
+            assert_eq!((xy(&m["p"]), xy(&m["v"])), (s.robots[i].p, s.robots[i].v));
+        }
+        let cmds = topics[&format!("/swarm/robot_{i}/cmd")]["messages"].as_array().unwrap();
+        assert_eq!(cmds.len(), rec.commands[i].len());
+        for (m, c) in cmds.iter().zip(&rec.commands[i]) {
+            assert_eq!((t_of(m), xy(&m["a"])), (c.header.sample_time_ns, c.a_c));
+        }
+        let nb = topics[&format!("/swarm/robot_{i}/neighbors")]["messages"].as_array().unwrap();
+        assert_eq!(nb.len() as u64, ticks);
+    }
+    let markers = topics["/swarm/markers"]["messages"].as_array().unwrap();
+    assert!(markers.iter().all(|m| m["n"] == 3 + n as u64 && m["ns"] == serde_json::json!(["robots", "tube"])));
+    // a bag's log times are the run's dates: start + the sample time
+    let clock = topics["/clock"]["messages"].as_array().unwrap();
+    let d = clock[1]["log_time"].as_u64().unwrap() - clock[0]["log_time"].as_u64().unwrap();
+    assert_eq!(d, t_of(&clock[1]) - t_of(&clock[0]));
+    assert!(bag.join("metadata.yaml").is_file());
+    assert_clean(&o.domain);
+}
