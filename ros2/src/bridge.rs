@@ -203,7 +203,7 @@ pub fn run_bridge(args: &ChildArgs, o: &BridgeOptions) -> anyhow::Result<()> {
         }
         ports.pass(&mut mapper, &pubs, &mut stats)?;
         for s in &mut subs {
-            s.pass(&node);
+            s.pass(&ctx);
         }
         // the end rule: the world that published the truth has left
         let alive = ports.truth.publisher_alive();

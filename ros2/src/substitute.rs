@@ -9,13 +9,14 @@
 //! The bridge itself refuses only what the contract cannot carry, and counts it per reason:
 //! `undecodable` (not the topic's type), `bad_stamp` (a negative or malformed header stamp), `second_publisher` (a DDS writer other than the first
 //! one heard: one registered publisher per stream, as iceoryx2's `max_publishers = 1`). When the
-//! admitted DDS writer is gone (DDS discovery no longer lists a writer on the topic), the bridge
+//! admitted DDS writer is gone (DDS discovery no longer lists it), the bridge
 //! drops its iceoryx2 publisher for good: the stream is *lost* for the agent (fallback, no
 //! stall), as for an outside iceoryx2 publisher that died; a later writer is a stranger.
 
 use std::collections::BTreeMap;
 
 use ros2_client::{Gid, Node, Subscription};
+
 use serde::Serialize;
 use swarm_runtime::ipc::{self, RobotTopic, TopicPublisher};
 use swarm_runtime::model::scenario::ExternalOverride;
@@ -152,8 +153,8 @@ impl Substitute {
     }
 
     /// Takes every sample DDS holds, forwards the good ones; then checks that the admitted
-    /// writer is still there (`node`: the bridge's, whose discovery lists the writers).
-    pub fn pass(&mut self, node: &Node) {
+    /// writer is still there (`ctx`: the bridge's, whose discovery lists the writers).
+    pub fn pass(&mut self, ctx: &ros2_client::Context) {
         loop {
             let got = match &self.port {
                 Port::Neighbors(sub, _) => take(sub).map(|o| o.map(|(m, g)| (Sample::Neighbors(m), g))),
@@ -177,8 +178,13 @@ impl Substitute {
                 self.reject(why);
             }
         }
-        if self.writer.is_some() && !self.count.lost {
-            if node.publisher_count(&self.count.topic) == 0 {
+        if let (Some(w), false) = (self.writer, self.count.lost) {
+            let alive = ctx
+                .domain_participant()
+                .discovered_writers()
+                .iter()
+                .any(|d| Gid::from(d.writer_proxy.remote_writer_guid) == w);
+            if !alive {
                 self.gone_passes += 1;
             } else {
                 self.gone_passes = 0;

@@ -444,7 +444,8 @@ fn export_rosbag2_is_read_back_by_rosbags_and_mcap_ros2() {
             assert_eq!((t_of(m), xy(&m["a"])), (c.header.sample_time_ns, c.a_c));
         }
         let nb = topics[&format!("/swarm/robot_{i}/neighbors")]["messages"].as_array().unwrap();
-        assert_eq!(nb.len() as u64, ticks);
+        let recorded = rec.neighbors[i].iter().filter(|x| x.header.sample_time_ns % 20_000_000 == 0).count();
+        assert_eq!(nb.len(), recorded);
     }
     let markers = topics["/swarm/markers"]["messages"].as_array().unwrap();
     assert!(markers.iter().all(|m| m["n"] == 3 + n as u64 && m["ns"] == serde_json::json!(["robots", "tube"])));
