@@ -220,7 +220,8 @@ def stamp_ns(t):
     return t.sec * 1_000_000_000 + t.nanosec
 
 
-# Cyclone DDS on this host's loopback only (no multicast: unicast discovery to 127.0.0.1)
+# Cyclone DDS on this host's loopback only (no multicast: unicast discovery to 127.0.0.1); a
+# participant lease of 1 s, so that a node that dies is forgotten by its peers within about 1 s
 LOOPBACK_CONFIG = """<CycloneDDS><Domain><General><Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces>
 <AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto</ParticipantIndex>
-<MaxAutoParticipantIndex>40</MaxAutoParticipantIndex><Peers><Peer address="127.0.0.1"/></Peers></Discovery></Domain></CycloneDDS>"""
+<MaxAutoParticipantIndex>40</MaxAutoParticipantIndex><LeaseDuration>1s</LeaseDuration><Peers><Peer address="127.0.0.1"/></Peers></Discovery></Domain></CycloneDDS>"""
