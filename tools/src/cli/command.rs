@@ -47,6 +47,9 @@ enum Cmd {
     /// process arguments --scenario --domain --mode --run-dir [--standalone]).
     #[command(hide = true)]
     Record(record::RecordArgs),
+    /// Publish a run as ROS 2 topics on DDS (no ROS installation; started by `swarm run
+    /// --ros2`; docs/ROS2.md).
+    Ros2(ros2::Ros2Args),
     /// List the services of a domain with their publishers and subscribers (like
     /// `ros2 topic list -v`).
     List(list::ListArgs),
@@ -100,7 +103,7 @@ pub fn main() -> ExitCode {
     if !launches
         && !matches!(
             cmd,
-            Cmd::Run(_) | Cmd::Agents(_) | Cmd::Soak(_) | Cmd::Bench(_) | Cmd::Record(_) | Cmd::View(_) | Cmd::Play(_)
+            Cmd::Run(_) | Cmd::Agents(_) | Cmd::Soak(_) | Cmd::Bench(_) | Cmd::Record(_) | Cmd::View(_) | Cmd::Play(_) | Cmd::Ros2(_)
         )
     {
         // no child process: a closed stdout may end us (the launchers do this once reaped)
@@ -117,6 +120,7 @@ pub fn main() -> ExitCode {
         Cmd::Diff(a) => super::diff::run(a),
         Cmd::Play(a) => super::play::run(a),
         Cmd::Record(a) => super::record::run(a),
+        Cmd::Ros2(a) => super::ros2::run(a),
         Cmd::List(a) => super::list::run(a),
         Cmd::Echo(a) => super::echo::run(a),
         Cmd::Contract(a) => super::contract::run(a),

@@ -25,6 +25,7 @@ pub mod play;
 pub mod plot;
 pub mod record;
 pub mod report;
+pub mod ros2;
 pub mod run;
 pub mod scenario;
 pub mod sim;
