@@ -103,7 +103,14 @@ pub fn main() -> ExitCode {
     if !launches
         && !matches!(
             cmd,
-            Cmd::Run(_) | Cmd::Agents(_) | Cmd::Soak(_) | Cmd::Bench(_) | Cmd::Record(_) | Cmd::View(_) | Cmd::Play(_) | Cmd::Ros2(_)
+            Cmd::Run(_)
+                | Cmd::Agents(_)
+                | Cmd::Soak(_)
+                | Cmd::Bench(_)
+                | Cmd::Record(_)
+                | Cmd::View(_)
+                | Cmd::Play(_)
+                | Cmd::Ros2(_)
         )
     {
         // no child process: a closed stdout may end us (the launchers do this once reaped)
