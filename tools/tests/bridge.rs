@@ -28,7 +28,7 @@ fn bad_endpoints_are_refused_by_name() {
     for (ep, why) in [
         ("127.0.0.1:7447", "no protocol"),
         ("tcp/127.0.0.1:notaport", "port `notaport`"),
-        ("quic/h:1", "protocol `quic`"),
+        ("udp/h:1", "protocol `udp`"),
     ] {
         let o = swarm(&["bridge", "--connect", ep, "--export", "command:0"]);
         failed_with(&o, &[&format!("endpoint `{ep}`"), why]);
