@@ -151,9 +151,10 @@ fn diff_refuses_cut_damaged_and_repaired_recordings_with_exit_2() {
     let (code, out, err) = diff(&cut, &r.one, &[]);
     assert_eq!(code, 2, "{out}\n{err}");
     assert!(err.contains("cut.mcap is unusable: ") && err.lines().count() == 1, "{err}");
+    // damaged records after the magic (a flip inside an unchecked chunk's message bytes would be
+    // read as different data, exit 1: where it lands depends on the file's layout)
     let mut bad = good.clone();
-    let mid = bad.len() / 3;
-    for b in &mut bad[mid..mid + 64] {
+    for b in &mut bad[8..8 + 64] {
         *b ^= 0x5a;
     }
     let damaged = write("damaged.mcap", &bad);
