@@ -301,9 +301,12 @@ fn after_sigkill_of_the_launcher_the_children_go_and_the_next_run_starts_cleanly
         if freeze {
             pids.iter().for_each(|&p| kill(p, libc::SIGKILL));
         }
+        // gone = reaped, not only without a command line: a dying process loses its memory (and
+        // its cmdline) before it closes its files, and its node's lock goes with its files
         wait_for("the children to end", Duration::from_secs(30), || {
             pids.iter().for_each(|&p| reap(p));
-            support::processes_mentioning(&format!("--domain {domain}")).is_empty().then_some(())
+            let reaped = pids.iter().all(|p| !Path::new(&format!("/proc/{p}")).exists());
+            (reaped && support::processes_mentioning(&format!("--domain {domain}")).is_empty()).then_some(())
         });
         if !freeze {
             // the world noticed and stopped cleanly, saying why

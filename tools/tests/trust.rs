@@ -48,7 +48,7 @@ fn malformed_replayed_and_flooded_input_is_dropped_counted_and_the_bridge_goes_o
     put(vec![0; len], Some(vec![1, 2, 3])); // not an attachment
     put(vec![0; len], good(10)); // a replay
     put(vec![0; len * 65], good(13)); // a flood in one message
-    // valid: the next control tick's command (the importing bridge keeps one command per tick)
+                                      // valid: the next control tick's command (the importing bridge keeps one command per tick)
     let mut next = vec![0; len];
     next[8..16].copy_from_slice(&20_000_000u64.to_le_bytes());
     put(next, good(14));
