@@ -2,7 +2,7 @@
 //! ([`crate::map::Mapper`]) and publishes it on DDS as ROS 2 topics; writes
 //! `stats/ros2.json` (counts per topic) at the end.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashSet};
 use std::net::IpAddr;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
@@ -12,13 +12,14 @@ use ros2_client::{Node, Publisher};
 use serde::Serialize;
 use swarm_runtime::ipc::{self, TopicSubscriber};
 use swarm_runtime::model::scenario::Scenario;
+use swarm_runtime::model::Stepping;
 use swarm_runtime::protocol::{self, ChildArgs};
 use swarm_runtime::wire::msg as wire;
 
 use crate::dds::{self, QosKind};
 use crate::map::{robot_topic, Mapper, Out, Rates};
 use crate::msg::{self, RosMessage};
-use crate::substitute::{Stream, Substitute, SubstituteCount};
+use crate::substitute::{dds_name, Stream, Substitute, SubstituteCount};
 
 /// The bridge's name among the run's processes (`ros2.log`, `stats/ros2.json`).
 pub const ROS2: &str = "ros2";
@@ -71,6 +72,8 @@ struct Pubs {
     tf: Publisher<msg::TFMessage>,
     clock: Publisher<msg::Clock>,
     markers: Publisher<msg::MarkerArray>,
+    /// The DDS names of every topic above.
+    dds_names: HashSet<String>,
 }
 
 fn per_robot<M: RosMessage>(node: &mut Node, n: usize, leaf: &str, k: QosKind) -> anyhow::Result<Vec<Publisher<M>>> {
@@ -79,7 +82,12 @@ fn per_robot<M: RosMessage>(node: &mut Node, n: usize, leaf: &str, k: QosKind) -
 
 impl Pubs {
     fn create(node: &mut Node, n: usize) -> anyhow::Result<Self> {
+        let leaves = ["odom", "odom_estimate", "cmd", "neighbors"];
+        let mut dds_names: HashSet<String> =
+            (0..n).flat_map(|i| leaves.map(|l| dds_name(&robot_topic(i, l)))).collect();
+        dds_names.extend(["/tf", "/clock", "/swarm/markers"].map(dds_name));
         Ok(Pubs {
+            dds_names,
             odom: per_robot(node, n, "odom", QosKind::State)?,
             estimate: per_robot(node, n, "odom_estimate", QosKind::State)?,
             cmd: per_robot(node, n, "cmd", QosKind::Default)?,
@@ -171,11 +179,15 @@ pub fn run_bridge(args: &ChildArgs, o: &BridgeOptions) -> anyhow::Result<()> {
     let ctx = dds::context(o.ros_domain_id, &o.interfaces)?;
     let mut node = dds::node(&ctx)?;
     let pubs = Pubs::create(&mut node, n)?;
-    let mut subs = o
-        .substitutes
-        .iter()
-        .map(|&s| Substitute::open(s, &mut node, &ports.node))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut subs = o.substitutes.iter().map(|&s| Substitute::open(s, &mut node)).collect::<anyhow::Result<Vec<_>>>()?;
+    let ours = pubs.dds_names.clone();
+    let lockstep = args.stepping == Stepping::Lockstep;
+    let open = |subs: &mut Vec<Substitute>| -> anyhow::Result<()> {
+        for s in subs.iter_mut() {
+            s.open_publisher(&ctx, &ports.node, &ours, lockstep)?;
+        }
+        Ok(())
+    };
     let wait = if subs.is_empty() { PASS_WAIT } else { SUBSTITUTE_PASS_WAIT };
     let mut mapper = Mapper::new(rates, n, &prep.tube, sc.controller.r_s);
     eprintln!(
@@ -193,7 +205,7 @@ pub fn run_bridge(args: &ChildArgs, o: &BridgeOptions) -> anyhow::Result<()> {
         markers_period_ns: rates.markers_ns,
         ..Default::default()
     };
-    protocol::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    ready_and_wait_start(args, || open(&mut subs))?;
     let started = ipc::monotonic_ns();
     let mut seen_world = false;
     loop {
@@ -202,6 +214,7 @@ pub fn run_bridge(args: &ChildArgs, o: &BridgeOptions) -> anyhow::Result<()> {
             ports.truth.wait(wait)?;
         }
         ports.pass(&mut mapper, &pubs, &mut stats)?;
+        open(&mut subs)?; // standalone: no start to wait for
         for s in &mut subs {
             s.pass(&ctx);
         }
@@ -215,6 +228,25 @@ pub fn run_bridge(args: &ChildArgs, o: &BridgeOptions) -> anyhow::Result<()> {
     stats.wall_s = (ipc::monotonic_ns() - started) as f64 * 1e-9;
     stats.substitutes = subs.into_iter().map(|s| s.count).collect();
     write_stats(&args.stats_path(ROS2), &stats)
+}
+
+/// How often the substitutes' ROS 2 nodes are looked for while the start is awaited.
+const DISCOVERY_POLL: Duration = Duration::from_millis(5);
+
+/// Ready, then the start — and meanwhile `open` (the substitutes' iceoryx2 publishers, which
+/// the launcher waits for before it sends the start) every [`DISCOVERY_POLL`].
+fn ready_and_wait_start(args: &ChildArgs, mut open: impl FnMut() -> anyhow::Result<()>) -> anyhow::Result<()> {
+    if args.standalone {
+        return Ok(());
+    }
+    protocol::announce_ready().map_err(|e| anyhow!("telling the launcher we are ready: {e}"))?;
+    let start = std::thread::spawn(protocol::wait_start);
+    while !start.is_finished() {
+        open()?;
+        std::thread::sleep(DISCOVERY_POLL);
+    }
+    start.join().map_err(|_| anyhow!("the thread waiting for the start panicked"))??;
+    Ok(())
 }
 
 fn write_stats(path: &std::path::Path, s: &BridgeStats) -> anyhow::Result<()> {

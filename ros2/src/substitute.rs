@@ -1,8 +1,9 @@
 //! ROS 2 publishers as substitutes (`--ros2-external STREAM:ROBOT`): the bridge reads
 //! `/swarm/robot_<i>/{neighbors_in, odom_in, cmd_in}` and publishes each sample on robot i's
 //! iceoryx2 service as the stream's one outside publisher — under exactly the rules of
-//! docs/CONTRACT.md "Rules for an outside publisher": the launcher waits for the bridge's
-//! publisher and registers the bridge's process for the stream, the agent (or, for commands, the
+//! docs/CONTRACT.md "Rules for an outside publisher": the bridge opens that publisher once DDS
+//! discovery shows the ROS 2 node (in lock-step: with a reader of the bridge's topics), the
+//! launcher waits for the publisher and registers the bridge's process for the stream, the agent (or, for commands, the
 //! world) checks every sample as it checks any outside sample (source, NaN, stamps, ticks) and
 //! counts what it rejects, the lock-step barrier waits for it as for any outside stream.
 //!
@@ -13,7 +14,7 @@
 //! drops its iceoryx2 publisher for good: the stream is *lost* for the agent (fallback, no
 //! stall), as for an outside iceoryx2 publisher that died; a later writer is a stranger.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashSet};
 
 use ros2_client::{Gid, Node, Subscription};
 
@@ -38,6 +39,11 @@ impl Stream {
     pub fn topic(&self) -> String {
         robot_topic(self.robot, in_leaf(self.stream))
     }
+}
+
+/// The DDS topic name of the ROS 2 topic `topic` (`/…`): ROS 2's `rt` prefix.
+pub fn dds_name(topic: &str) -> String {
+    format!("rt{topic}")
 }
 
 /// `neighbors_in`, `odom_in`, `cmd_in`.
@@ -113,24 +119,69 @@ fn reader<M: RosMessage>(node: &mut Node, topic: &str) -> anyhow::Result<Subscri
 }
 
 impl Substitute {
-    /// Its DDS reader on `node` and its iceoryx2 publisher on `ipc_node` (before the bridge is
-    /// ready: the launcher waits for this publisher).
-    pub fn open(
-        s: Stream,
-        node: &mut Node,
-        ipc_node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
-    ) -> anyhow::Result<Self> {
+    /// Its DDS reader on `node`; its iceoryx2 publisher comes later ([`Self::open_publisher`]).
+    pub fn open(s: Stream, node: &mut Node) -> anyhow::Result<Self> {
         let topic = s.topic();
-        let i = s.robot;
         let port = match s.stream {
-            RobotTopic::Neighbors => {
-                Port::Neighbors(reader(node, &topic)?, Some(ipc::neighbors_publisher(ipc_node, i)?))
-            }
-            RobotTopic::Odometry => Port::Odometry(reader(node, &topic)?, Some(ipc::odometry_publisher(ipc_node, i)?)),
-            RobotTopic::Command => Port::Command(reader(node, &topic)?, Some(ipc::command_publisher(ipc_node, i)?)),
+            RobotTopic::Neighbors => Port::Neighbors(reader(node, &topic)?, None),
+            RobotTopic::Odometry => Port::Odometry(reader(node, &topic)?, None),
+            RobotTopic::Command => Port::Command(reader(node, &topic)?, None),
         };
         let count = SubstituteCount { topic, ..Default::default() };
         Ok(Substitute { s, port, writer: None, seq: 0, gone_passes: 0, count })
+    }
+
+    /// Does the iceoryx2 publisher exist (opened and not lost)?
+    fn has_publisher(&self) -> bool {
+        match &self.port {
+            Port::Neighbors(_, p) => p.is_some(),
+            Port::Odometry(_, p) => p.is_some(),
+            Port::Command(_, p) => p.is_some(),
+        }
+    }
+
+    /// Opens the iceoryx2 publisher on `ipc_node` once a ROS 2 node is there to feed it: DDS
+    /// discovery (`ctx`) lists a writer on the substitute's topic and — in lock-step
+    /// (`lockstep`) — that writer's participant has a reader on one of the topics the bridge
+    /// writes (`ours`: their DDS names), so that the node hears the first tick's inputs (a
+    /// volatile reader discovered after they were written would never get them, and the tick
+    /// would wait for an answer that cannot come). The launcher waits for this publisher before
+    /// the start, as for any outside publisher, so the wait for DDS discovery is its
+    /// `--external-timeout`. Returns whether the publisher exists (false: not yet, or lost).
+    pub fn open_publisher(
+        &mut self,
+        ctx: &ros2_client::Context,
+        ipc_node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
+        ours: &HashSet<String>,
+        lockstep: bool,
+    ) -> anyhow::Result<bool> {
+        if self.has_publisher() || self.count.lost {
+            return Ok(self.has_publisher());
+        }
+        let dp = ctx.domain_participant();
+        let name = dds_name(&self.count.topic);
+        let peers: HashSet<_> = dp
+            .discovered_writers()
+            .iter()
+            .filter(|w| *w.publication_topic_data.topic_name() == name)
+            .map(|w| w.writer_proxy.remote_writer_guid.prefix)
+            .collect();
+        let ready = !peers.is_empty()
+            && (!lockstep
+                || dp.discovered_readers().iter().any(|r| {
+                    peers.contains(&r.reader_proxy.remote_reader_guid.prefix)
+                        && ours.contains(r.subscription_topic_data.topic_name())
+                }));
+        if !ready {
+            return Ok(false);
+        }
+        let i = self.s.robot;
+        match &mut self.port {
+            Port::Neighbors(_, p) => *p = Some(ipc::neighbors_publisher(ipc_node, i)?),
+            Port::Odometry(_, p) => *p = Some(ipc::odometry_publisher(ipc_node, i)?),
+            Port::Command(_, p) => *p = Some(ipc::command_publisher(ipc_node, i)?),
+        }
+        Ok(true)
     }
 
     fn reject(&mut self, why: &str) {
@@ -155,6 +206,9 @@ impl Substitute {
     /// Takes every sample DDS holds, forwards the good ones; then checks that the admitted
     /// writer is still there (`ctx`: the bridge's, whose discovery lists the writers).
     pub fn pass(&mut self, ctx: &ros2_client::Context) {
+        if !self.has_publisher() && !self.count.lost {
+            return; // not open yet: the samples wait in the DDS reader
+        }
         loop {
             let got = match &self.port {
                 Port::Neighbors(sub, _) => take(sub).map(|o| o.map(|(m, g)| (Sample::Neighbors(m), g))),

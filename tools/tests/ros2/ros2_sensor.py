@@ -10,7 +10,7 @@ usage: ros2_sensor.py DOMAIN_ID ROBOTS ROBOT R_D [--timeout S] [--quiet S] [--mo
 MODE (test (d)): good (default); mixed (tick k: k % 5 = 0 good, 1 NaN in a neighbour, 2 the
 stamp 1 s ahead, 3 the robot field R+1, 4 thirty-three neighbours). --stop-after K: the node
 leaves (dies) after K samples.
-Prints `ready` once its reader and writer exist; ends when no odometry came for --quiet s."""
+Prints `ready` once its reader and writer exist, `published the first` after its first sample; ends when no odometry came for --quiet s."""
 
 import argparse
 import math
@@ -104,6 +104,8 @@ while time.monotonic() - start < a.timeout:
             msg.neighbors = [r.Neighbor(p=[1.0, 1.0], v=[0.0, 0.0])] * 33
         out.write(msg)
         sent += 1
+        if sent == 1:
+            print("published the first", flush=True)
         if a.stop_after and sent >= a.stop_after:
             print(f"dying after {sent}", file=sys.stderr, flush=True)
             os._exit(0)
