@@ -128,6 +128,7 @@ fn implicit_a_c(s: &Vector2<f64>, v_m: f64, own: f64, tracking: Vector2<f64>, s0
 mod tests {
     use super::*;
     use crate::test_support::{paper_sim, rel, straight_frame};
+    use swarm_runtime::model::scenario::{ControllerKind, Scenario, Terms};
 
     fn v2(x: f64, y: f64) -> Vector2<f64> {
         Vector2::new(x, y)
@@ -184,6 +185,39 @@ mod tests {
         let o3 = c.step(&straight_frame(v2(0.1, 0.78), 1.0), v_hat, &[], true);
         assert_eq!(o3.v_c, o2.v_c);
         assert_eq!(o3.v_c_dot, y2 * tau / (tau + t));
+    }
+
+    /// docs/MODEL.md §4.6: with only u5 acting, unsaturated, N neighbours at rest, the filtered
+    /// feed-forward's loop (robot velocity v, filter state y; v[k+1] = v[k] + T·a_c) is stable
+    /// exactly while k5·N < (2τ+T)(2 − k_v·T)/(T·(2 + k_v·(2τ+T))) — 14.49 at the defaults
+    /// (τ = 0.2 s, k_v = 2, T = 20 ms), not the 1/0.09 ≈ 11 of the loop through u5 alone.
+    #[test]
+    fn the_filtered_loop_through_u5_is_stable_up_to_the_bound_with_k_v() {
+        let base = Scenario::paper_sim().controller;
+        let terms = Terms { u1: false, u2: false, u3: false, u4: false, u5: true };
+        let p = ControllerParams { kind: ControllerKind::Robust, terms, v_m: 1e9, ..base };
+        assert_eq!(p.feedforward, FeedForward::Filtered);
+        let (t, tau, k_v) = (0.02, p.feedforward_tau_s, p.k_v);
+        let bound = (2.0 * tau + t) * (2.0 - k_v * t) / (t * (2.0 + k_v * (2.0 * tau + t))) / p.k5;
+        assert!((bound - 14.49).abs() < 0.01, "{bound}");
+        let growth = |n: usize| {
+            let mut c = VectorField::new(p, t);
+            let frame = straight_frame(v2(0.0, 0.0), 1.0);
+            let v0 = v2(0.01, 0.0);
+            let mut v = v0;
+            for _ in 0..600 {
+                // neighbours at rest within r_d: each relative velocity is the robot's own
+                let nbs: Vec<_> = (0..n).map(|j| rel(v2(0.1 + 0.01 * j as f64, 0.0), v)).collect();
+                v += c.step(&frame, v, &nbs, true).a_c * t;
+            }
+            v.norm() / v0.norm()
+        };
+        for n in [1, 6, 10, 14] {
+            assert!(growth(n) < 1e-3, "N = {n} below the bound {bound:.2}: |v| grew by {}", growth(n));
+        }
+        for n in [15, 20] {
+            assert!(growth(n) > 1e3, "N = {n} above the bound {bound:.2}: |v| grew only by {}", growth(n));
+        }
     }
 
     #[test]

@@ -113,8 +113,16 @@ fn velocity_variance(sc: &Scenario, burn_in_s: f64) -> f64 {
 
 /// The variance ratio robust/original of Lemma 2 with `n` robots: (measured, predicted).
 fn lemma2_ratio(n: usize) -> (f64, f64) {
+    lemma2_ratio_seed(n, Scenario::paper_sim().seed, None)
+}
+
+fn lemma2_ratio_seed(n: usize, seed: u64, r_d: Option<f64>) -> (f64, f64) {
     let mut base = Scenario::paper_sim();
     base.name = "lemma2".into();
+    base.seed = seed;
+    if let Some(r) = r_d {
+        base.controller.r_d = r;
+    }
     base.robots = n;
     base.duration_s = 400.0;
     base.noise.sigma_p = 0.0;
@@ -191,4 +199,23 @@ fn finding_the_cohesion_term_jams_robust_at_a_narrowing() {
     assert_eq!(robust.passed, 0, "robust jams");
     // the narrowing begins at s = 10 m of the 26 m tube: the jam is at its entrance
     assert!(robust.median_progress_fraction < 0.55, "robust got {:.3} of the way", robust.median_progress_fraction);
+}
+
+#[test]
+#[ignore]
+fn probe_lemma2_seeds() {
+    for r_d in [None, Some(1e3)] {
+        for n in [2usize, 4, 10] {
+            let rs: Vec<String> = std::thread::scope(|s| {
+                let hs: Vec<_> = (1..=10u64).map(|seed| s.spawn(move || lemma2_ratio_seed(n, seed, r_d))).collect();
+                hs.into_iter()
+                    .map(|h| {
+                        let (r, e) = h.join().unwrap();
+                        format!("{:.3}", r / e)
+                    })
+                    .collect()
+            });
+            eprintln!("PROBE r_d {r_d:?} N {n}: ratio/expected {rs:?}");
+        }
+    }
 }
