@@ -455,8 +455,9 @@ pub fn python_with_iceoryx2() -> PathBuf {
     .clone()
 }
 
-/// The example outside neighbour sensor (`examples/python/neighbor_sensor.py`) for robot
-/// `robot` in `domain`, waiting up to 120 s for the world, its stderr to `stderr`.
+/// The example outside neighbour sensor (`examples/python/neighbor_sensor.py`, on the
+/// `swarm-client` package of `python/`, imported from the source tree) for robot `robot` in
+/// `domain`, waiting up to 120 s for the world, its stderr to `stderr`.
 pub fn python_neighbor_sensor(
     domain: &str,
     robot: usize,
@@ -466,11 +467,38 @@ pub fn python_neighbor_sensor(
         .arg(repo().join("examples/python/neighbor_sensor.py"))
         // r_d from the run (swarm/run/info)
         .args(["--domain", domain, "--robot", &robot.to_string(), "--wait", "120"])
-        .env("PYTHONPATH", repo().join("examples/python"))
+        .env("PYTHONPATH", repo().join("python"))
         .env("PYTHONDONTWRITEBYTECODE", "1")
         .stderr(stderr)
         .spawn()
         .expect("the Python sensor starts")
+}
+
+/// A Python interpreter with the `swarm-client` package of `python/` installed (`pip install
+/// ./python`, again on every first use in a test process: the source may have changed) over
+/// the runtime's exact `iceoryx2`, and `pytest` with `pytest-xdist`, in the venv
+/// `target/py-swarm-client`.
+pub fn python_with_swarm_client() -> PathBuf {
+    static PY: OnceLock<PathBuf> = OnceLock::new();
+    PY.get_or_init(|| {
+        let version = swarm_runtime::wire::contract::ICEORYX2_VERSION;
+        let iceoryx2 = format!("iceoryx2=={version}");
+        let check = format!(
+            "import iceoryx2, pytest, xdist, setuptools, importlib.metadata as m; assert m.version('iceoryx2') == '{version}'"
+        );
+        let pkgs = [iceoryx2.as_str(), "pytest==9.2.0", "pytest-xdist==3.9.0", "setuptools==80.9.0"];
+        let py = python_venv("py-swarm-client", &pkgs, Some(&check));
+        // --no-build-isolation: the venv's setuptools builds it (no second download per run)
+        let st = Command::new(&py)
+            .args(["-m", "pip", "install", "--disable-pip-version-check", "-q", "--no-deps", "--no-build-isolation"])
+            .args(["--force-reinstall"])
+            .arg(repo().join("python"))
+            .status()
+            .expect("pip runs");
+        assert!(st.success(), "pip install ./python failed");
+        py
+    })
+    .clone()
 }
 
 /// A Python interpreter with the PyPI packages `mcap` and `mcap-ros1-support`, in the venv
