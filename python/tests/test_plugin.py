@@ -3,7 +3,6 @@ test, no process of the run and no file of its domain is left (inner pytest sess
 pytester in a subprocess)."""
 
 import json
-import os
 
 import pytest
 
@@ -38,9 +37,9 @@ def swarm_binary():
         ("raise KeyboardInterrupt", "interrupted"),
     ],
 )
-def test_a_run_is_stopped_and_cleaned_up(request, pytester, swarm_binary, tmp_path, body, outcome):
+def test_a_run_is_stopped_and_cleaned_up(request, pytester, monkeypatch, swarm_binary, tmp_path, body, outcome):
     probe = tmp_path / "probe.json"
-    os.environ["SWARM_PLUGIN_PROBE"] = str(probe)
+    monkeypatch.setenv("SWARM_PLUGIN_PROBE", str(probe))
     pytester.makepyfile(INNER.format(body=body))
     # installed, the plugin loads by its entry point; from the source tree, by name
     load = [] if request.config.pluginmanager.has_plugin("swarm") else ["-p", "swarm_client.pytest_plugin"]
