@@ -249,7 +249,9 @@ fn sigint_and_sigterm_end_every_child_and_finish_the_files() {
         let domain = support::domain(tag);
         let dir = support::run_dir(tag);
         let mut child = swarm_run(&domain, &dir, &[]);
-        wait_for("the run to be under way", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t > 0.0));
+        // far enough that every agent has sent commands (on a loaded machine the first partial
+        // summary may come 40 ms in, before some agents' first command was recorded)
+        wait_for("the run to be under way", Duration::from_secs(60), || simulated_so_far(&dir).filter(|t| *t >= 0.5));
         let pids: Vec<u32> = RunRecord::read(&dir).unwrap().children.iter().map(|c| c.pid).collect();
         assert_eq!(pids.len(), 9, "world, relative_sensor, 6 agents, recorder");
         kill(child.id(), sig);
