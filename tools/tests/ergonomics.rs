@@ -28,7 +28,12 @@ fn completions_and_the_man_page_come_from_the_command_line() {
 #[test]
 fn swarm_domain_is_the_default_domain_of_every_sub_command() {
     let d = support::domain("env-domain");
-    for args in [&["list"][..], &["echo", "swarm/world/truth", "--count", "1"][..], &["hz", "swarm/world/truth"][..]] {
+    // (echo and hz wait for their service: here at most 0.2 s)
+    for args in [
+        &["list"][..],
+        &["echo", "swarm/world/truth", "--count", "1", "--timeout", "0.2"][..],
+        &["hz", "swarm/world/truth", "--timeout", "0.2"][..],
+    ] {
         let o = swarm().args(args).env("SWARM_DOMAIN", &d).output().unwrap();
         let all = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
         assert!(all.contains(&format!("`{d}`")), "{args:?} did not use SWARM_DOMAIN: {all}");

@@ -1,15 +1,14 @@
 //! `swarm hz` and `swarm bw` (like `ros2 topic hz`, `bw`): the rate a service's samples are published at,
-//! from their publish stamps, once a second over a sliding window. [`measure`] is shared with
-//! `swarm bw`.
+//! from their publish stamps, once a second over a sliding window; a second without new samples
+//! is reported as such, never as the last rate. [`measure`] is shared with `swarm bw`.
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use swarm_runtime::ipc::{self, Message};
-use swarm_runtime::wire::msg::{Command, Neighbors, Odometry, Truth};
+use swarm_runtime::ipc::Message;
 
-use super::echo::{open_sub, ServiceKind};
+use super::echo::{join, PayloadVisitor, ServiceKind};
 
 /// What a report shows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -82,49 +81,89 @@ pub fn report(meter: Meter, w: &Window, bytes: usize) -> String {
     }
 }
 
-fn measure_loop<T: Message>(
-    service: &str,
-    domain: &str,
-    robot: Option<usize>,
-    meter: Meter,
-    window: usize,
-    count: Option<u64>,
-    stop: &AtomicBool,
-) -> anyhow::Result<()> {
-    let cfg = ipc::domain_config(domain)?;
-    let node = ipc::create_node(&cfg, "swarm-hz")?;
-    let sub = open_sub::<T>(&node, service, domain, robot)?;
-    let mut w = Window::new(window);
-    let mut next = Instant::now() + Duration::from_secs(1);
-    let mut reports = 0;
-    while !stop.load(Ordering::SeqCst) && count.is_none_or(|c| reports < c) {
-        sub.wait(Duration::from_millis(50))?;
-        sub.drain(|s| w.push(s.header().publish_time_ns))?;
-        if Instant::now() >= next {
-            next += Duration::from_secs(1);
-            println!("{}", report(meter, &w, std::mem::size_of::<T>()));
-            reports += 1;
-        }
-    }
-    Ok(())
+/// A report of a second without new samples (`ros2 topic hz` says "no new messages"): how long
+/// since the last one (or since the monitor joined), and whether the publisher is gone.
+pub fn silence(for_s: u64, publisher: bool) -> String {
+    let gone = if publisher { "" } else { " (no publisher)" };
+    format!("no new messages for {for_s} s{gone}")
 }
 
-/// Measures `service` in `domain` until `count` reports or the stop flag.
+/// Options of `swarm hz` and `swarm bw`.
+#[derive(Debug, Clone)]
+pub struct MeterOptions {
+    pub domain: String,
+    pub meter: Meter,
+    /// Samples in the sliding window.
+    pub window: usize,
+    /// Stop after this many reports.
+    pub count: Option<u64>,
+    /// End (successfully) when the publisher leaves.
+    pub until_gone: bool,
+    /// Wait at most this long for the service to appear (`None`: until stopped).
+    pub timeout: Option<Duration>,
+}
+
+struct MeasureVisit<'a> {
+    service: &'a str,
+    o: &'a MeterOptions,
+    stop: &'a AtomicBool,
+    out: &'a mut dyn std::io::Write,
+}
+
+impl PayloadVisitor for MeasureVisit<'_> {
+    type Out = anyhow::Result<u64>;
+    fn visit<T: Message>(self, robot: Option<usize>) -> Self::Out {
+        let Self { service, o, stop, out } = self;
+        let who = if o.meter == Meter::Rate { "swarm hz" } else { "swarm bw" };
+        let Some((_node, sub)) = join::<T>(who, &o.domain, service, robot, o.timeout, stop)? else {
+            return Ok(0);
+        };
+        let mut w = Window::new(o.window);
+        let mut next = Instant::now() + Duration::from_secs(1);
+        let mut last_sample = Instant::now();
+        let (mut fresh, mut reports, mut had_publisher) = (0usize, 0u64, false);
+        while !stop.load(Ordering::SeqCst) && o.count.is_none_or(|c| reports < c) {
+            sub.wait(Duration::from_millis(50))?;
+            let n = sub.drain(|s| w.push(s.header().publish_time_ns))?;
+            if n > 0 {
+                fresh += n;
+                last_sample = Instant::now();
+            }
+            let alive = sub.publisher_alive();
+            had_publisher |= alive;
+            if o.until_gone && had_publisher && !alive {
+                eprintln!("{who}: the publisher of {service} left");
+                break;
+            }
+            if Instant::now() >= next {
+                // a second after this report (not a catch-up burst after a stall)
+                next = Instant::now() + Duration::from_secs(1);
+                let line = if fresh > 0 {
+                    report(o.meter, &w, std::mem::size_of::<T>())
+                } else {
+                    silence(last_sample.elapsed().as_secs(), alive)
+                };
+                if let Err(e) = writeln!(out, "{line}").and_then(|_| out.flush()) {
+                    return if e.kind() == std::io::ErrorKind::BrokenPipe { Ok(reports) } else { Err(e.into()) };
+                }
+                fresh = 0;
+                reports += 1;
+            }
+        }
+        Ok(reports)
+    }
+}
+
+/// Measures `service` once it exists until `count` reports, the stop flag, or (with
+/// `until_gone`) its publisher leaving; one report a second on `out`: the window's figures when
+/// samples came in that second, else how long nothing came ([`silence`]). Returns the reports.
 pub fn measure(
     service: &str,
-    domain: &str,
-    meter: Meter,
-    window: usize,
-    count: Option<u64>,
+    o: &MeterOptions,
     stop: &AtomicBool,
-) -> anyhow::Result<()> {
-    let kind = ServiceKind::of(service)?;
-    match kind {
-        ServiceKind::Truth => measure_loop::<Truth>(service, domain, None, meter, window, count, stop),
-        ServiceKind::Odometry(i) => measure_loop::<Odometry>(service, domain, Some(i), meter, window, count, stop),
-        ServiceKind::Neighbors(i) => measure_loop::<Neighbors>(service, domain, Some(i), meter, window, count, stop),
-        ServiceKind::Command(i) => measure_loop::<Command>(service, domain, Some(i), meter, window, count, stop),
-    }
+    out: &mut dyn std::io::Write,
+) -> anyhow::Result<u64> {
+    ServiceKind::of(service)?.visit(MeasureVisit { service, o, stop, out })
 }
 
 #[cfg(test)]
@@ -143,5 +182,7 @@ mod tests {
         assert!((hz - 1.0 / 0.0075).abs() < 1e-9 && (min - 0.005).abs() < 1e-12 && (max - 0.01).abs() < 1e-12);
         assert!(report(Meter::Rate, &w, 8).starts_with("average rate: 133.333 Hz"));
         assert!(report(Meter::Bandwidth, &w, 9000).starts_with("1.20 MB/s from 3 messages"));
+        assert_eq!(silence(3, true), "no new messages for 3 s");
+        assert_eq!(silence(0, false), "no new messages for 0 s (no publisher)");
     }
 }

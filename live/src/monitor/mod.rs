@@ -2,8 +2,10 @@
 //! (`swarm echo`: decoded samples), [`hz`] (`swarm hz`, `swarm bw`: rate and bandwidth). None of
 //! them creates a service.
 
+pub mod decode;
 pub mod echo;
 pub mod hz;
 pub mod list;
+pub mod wait;
 
 pub use echo::open_sub;

@@ -1,26 +1,16 @@
 //! `swarm bw SERVICE` (like `ros2 topic bw`): the bytes per second a service carries.
 
 use clap::Args;
+use swarm_live::monitor::hz::Meter;
 
-use swarm_live::monitor::hz::{measure, Meter};
+use super::hz::MeterArgs;
 
 #[derive(Args)]
 pub struct BwArgs {
-    /// swarm/world/truth or swarm/robot/I/odometry|neighbors|command.
-    pub service: String,
-    /// The run's domain.
-    #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN, env = "SWARM_DOMAIN")]
-    pub domain: String,
-    /// Samples in the sliding window.
-    #[arg(long, default_value_t = 1000, value_name = "N")]
-    pub window: usize,
-    /// Stop after this many reports (one a second).
-    #[arg(long, value_name = "N")]
-    pub count: Option<u64>,
+    #[command(flatten)]
+    pub m: MeterArgs,
 }
 
 pub fn run(a: BwArgs) -> anyhow::Result<()> {
-    let r = measure(&a.service, &a.domain, Meter::Bandwidth, a.window, a.count, super::stop_flag()?);
-    swarm_launch::external::tidy_after_monitor(&a.domain);
-    r
+    a.m.run(Meter::Bandwidth)
 }

@@ -1,5 +1,5 @@
-//! `swarm list`: the services of a domain with their publishers and subscribers, or notifiers
-//! and listeners (like `ros2 topic list -v`). Creates no service.
+//! `swarm list`: the services of a domain with the processes (node name, pid) that publish and
+//! subscribe on each (like `ros2 topic info -v` for every topic). Creates no service.
 
 use clap::Args;
 use swarm_live::monitor::list::{format_list, list_services};
@@ -12,6 +12,9 @@ pub struct ListArgs {
     /// Print the list as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Show the event service of each topic too (its notifiers and listeners).
+    #[arg(long)]
+    pub events: bool,
 }
 
 pub fn run(a: ListArgs) -> anyhow::Result<()> {
@@ -23,7 +26,7 @@ pub fn run(a: ListArgs) -> anyhow::Result<()> {
     } else if rows.is_empty() {
         println!("no services in domain `{}` (no run there?)", a.domain);
     } else {
-        print!("{}", format_list(&rows));
+        print!("{}", format_list(&rows, a.events));
     }
     Ok(())
 }
