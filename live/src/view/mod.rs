@@ -81,7 +81,10 @@ fn live_scenario(name: Option<&str>, domain: &str) -> anyhow::Result<Scenario> {
         return Ok(Scenario::load(n)?);
     }
     let Some(dir) = newest_run_in(Path::new("runs"), domain) else {
-        bail!("no run directory under runs/ is running in domain `{domain}`; name its scenario with --scenario")
+        bail!(
+            "no run directory under runs/ is running in domain `{domain}`: start one (`swarm run --domain {domain}`), \
+             pick the domain with `--live DOMAIN` or SWARM_DOMAIN, or name the run's scenario with --scenario"
+        )
     };
     Ok(Scenario::load(&dir.join("scenario.toml").to_string_lossy())?)
 }
