@@ -52,7 +52,6 @@ impl DirWatch {
 fn watch(parent: &Path, stop: &AtomicBool) {
     let mut line = StatusLine::default();
     let mut events = EventFeed::default();
-    let mut out = std::io::stdout();
     while !stop.load(Ordering::SeqCst) {
         std::thread::sleep(Duration::from_millis(250));
         let Some(dir) = running_dir(parent) else { continue };
@@ -60,11 +59,11 @@ fn watch(parent: &Path, stop: &AtomicBool) {
         let mut p = Progress { duration_s: sc.duration_s, robots: sc.robots, ..Default::default() };
         if let Some(world) = p.update_from(&dir) {
             for e in events.fresh(&world.events) {
-                line.print_above(&mut out, &format!("  event  {e}"));
+                line.print_above(&format!("  event  {e}"));
             }
         }
         let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        line.draw(&mut out, &format!("{name} · {}", p.line()));
+        line.draw(&format!("{name} · {}", p.line()));
     }
-    line.finish(&mut out);
+    line.finish();
 }

@@ -161,7 +161,7 @@ impl Worker {
         drop(tap);
         if self.opts.status {
             self.status();
-            self.line.finish(&mut std::io::stdout());
+            self.line.finish();
         }
         if let Some(f) = self.fox.take() {
             f.stop();
@@ -208,29 +208,26 @@ impl Worker {
     }
 
     fn status(&mut self) {
-        let mut out = std::io::stdout().lock();
         if let Some(world) = self.progress.update_from(&self.run_dir) {
             for e in self.events.fresh(&world.events) {
-                self.line.print_above(&mut out, &format!("  event  {e}"));
+                self.line.print_above(&format!("  event  {e}"));
             }
         }
-        self.line.draw(&mut out, &self.progress.line());
+        self.line.draw(&self.progress.line());
     }
 
+    /// The children's new log lines on stderr, the status line out of their way.
     fn print_logs(&mut self) {
         let lines = self.logs.fresh();
         if lines.is_empty() {
             return;
         }
-        if self.opts.status {
-            let mut out = std::io::stdout();
-            let _ = write!(out, "\r\x1b[K");
-            let _ = out.flush();
-        }
-        let mut err = std::io::stderr().lock();
-        for (name, l) in lines {
-            let _ = writeln!(err, "[{name}] {l}");
-        }
+        self.line.suspend(|| {
+            let mut err = std::io::stderr().lock();
+            for (name, l) in lines {
+                let _ = writeln!(err, "[{name}] {l}");
+            }
+        });
     }
 }
 

@@ -6,7 +6,6 @@
 //! one more field and one more entry in [`Progress::segments`].
 
 use std::collections::HashSet;
-use std::io::Write;
 use std::path::Path;
 
 use swarm_runtime::model::faults::FaultEvent;
@@ -123,40 +122,57 @@ impl EventFeed {
     }
 }
 
-/// Writes a refreshing status line to a terminal: `\r`, the line, clear to the end of line.
-#[derive(Debug, Default)]
+/// The refreshing status line on the terminal (stdout), drawn by `indicatif`: other output
+/// goes above it ([`Self::print_above`]) or is written with the line out of the way
+/// ([`Self::suspend`]), so the two never mix on one line.
 pub struct StatusLine {
+    bar: indicatif::ProgressBar,
     shown: bool,
+}
+
+impl Default for StatusLine {
+    fn default() -> Self {
+        let bar = indicatif::ProgressBar::with_draw_target(None, indicatif::ProgressDrawTarget::stdout());
+        bar.set_style(indicatif::ProgressStyle::with_template("{msg}").expect("static template"));
+        StatusLine { bar, shown: false }
+    }
 }
 
 impl StatusLine {
     /// Redraws the line.
-    pub fn draw(&mut self, out: &mut dyn Write, line: &str) {
-        let _ = write!(out, "\r{line}\x1b[K");
-        let _ = out.flush();
+    pub fn draw(&mut self, line: &str) {
+        self.bar.set_message(line.to_string());
         self.shown = true;
     }
 
-    /// Prints `text` above the line (the line is redrawn on the next [`Self::draw`]).
-    pub fn print_above(&mut self, out: &mut dyn Write, text: &str) {
-        let _ = if self.shown { writeln!(out, "\r{text}\x1b[K") } else { writeln!(out, "{text}") };
-        let _ = out.flush();
+    /// Prints `text` on stdout above the line.
+    pub fn print_above(&mut self, text: &str) {
+        if self.shown {
+            self.bar.println(text);
+        } else {
+            println!("{text}");
+        }
+    }
+
+    /// Runs `f` (which writes to the terminal) with the line cleared, and redraws it after.
+    pub fn suspend<R>(&self, f: impl FnOnce() -> R) -> R {
+        self.bar.suspend(f)
     }
 
     /// Leaves the last line on the terminal and moves to the next.
-    pub fn finish(&mut self, out: &mut dyn Write) {
+    pub fn finish(&mut self) {
         if self.shown {
-            let _ = writeln!(out);
-            let _ = out.flush();
+            self.bar.abandon();
+            println!();
             self.shown = false;
         }
     }
 }
 
-/// `true` when file descriptor 1 is a terminal.
+/// `true` when standard output is a terminal.
 pub fn stdout_is_terminal() -> bool {
-    // SAFETY: isatty(3) only inspects the descriptor.
-    unsafe { libc::isatty(1) == 1 }
+    use std::io::IsTerminal;
+    std::io::stdout().is_terminal()
 }
 
 #[cfg(test)]
