@@ -112,17 +112,14 @@ fn velocity_variance(sc: &Scenario, burn_in_s: f64) -> f64 {
 }
 
 /// The variance ratio robust/original of Lemma 2 with `n` robots: (measured, predicted).
-fn lemma2_ratio(n: usize) -> (f64, f64) {
-    lemma2_ratio_seed(n, Scenario::paper_sim().seed, None)
-}
-
-fn lemma2_ratio_seed(n: usize, seed: u64, r_d: Option<f64>) -> (f64, f64) {
+/// Lemma 2's precondition — every robot within r_d of every other, all the time — holds by
+/// construction: r_d = 1 km (with the default 2 m, random-walking pairs at N = 2 were beyond r_d
+/// 25–70 % of the time on some seeds, and the ratio drifted towards 1).
+fn lemma2_ratio(n: usize, seed: u64) -> (f64, f64) {
     let mut base = Scenario::paper_sim();
     base.name = "lemma2".into();
     base.seed = seed;
-    if let Some(r) = r_d {
-        base.controller.r_d = r;
-    }
+    base.controller.r_d = 1e3;
     base.robots = n;
     base.duration_s = 400.0;
     base.noise.sigma_p = 0.0;
@@ -155,16 +152,17 @@ fn lemma2_ratio_seed(n: usize, seed: u64, r_d: Option<f64>) -> (f64, f64) {
 
 /// Claim (c), Lemma 2: with only u5 acting (no feedforward, no position noise, saturation never
 /// engaged), N robots all within r_d: var(robust)/var(original) = (k5+1)/(k5·N+1), for every N
-/// of {2, 4, 6, 10} (the swarm sizes run on parallel threads).
+/// of {2, 4, 6, 10} and every seed of 1–3 (the runs on parallel threads).
 #[test]
 fn claim_c_lemma2_velocity_variance_ratio() {
-    let ns = [2usize, 4, 6, 10];
+    let cases: Vec<(usize, u64)> =
+        [2usize, 4, 6, 10].iter().flat_map(|&n| (1..=3).map(move |seed| (n, seed))).collect();
     let results: Vec<(f64, f64)> = std::thread::scope(|s| {
-        let hs: Vec<_> = ns.iter().map(|&n| s.spawn(move || lemma2_ratio(n))).collect();
+        let hs: Vec<_> = cases.iter().map(|&(n, seed)| s.spawn(move || lemma2_ratio(n, seed))).collect();
         hs.into_iter().map(|h| h.join().unwrap()).collect()
     });
-    for (n, (ratio, expected)) in ns.iter().zip(results) {
-        assert!((ratio / expected - 1.0).abs() < 0.15, "N = {n}: ratio {ratio} vs Lemma 2 {expected}");
+    for ((n, seed), (ratio, expected)) in cases.iter().zip(results) {
+        assert!((ratio / expected - 1.0).abs() < 0.15, "N = {n}, seed {seed}: ratio {ratio} vs Lemma 2 {expected}");
     }
 }
 
@@ -199,23 +197,4 @@ fn finding_the_cohesion_term_jams_robust_at_a_narrowing() {
     assert_eq!(robust.passed, 0, "robust jams");
     // the narrowing begins at s = 10 m of the 26 m tube: the jam is at its entrance
     assert!(robust.median_progress_fraction < 0.55, "robust got {:.3} of the way", robust.median_progress_fraction);
-}
-
-#[test]
-#[ignore]
-fn probe_lemma2_seeds() {
-    for r_d in [None, Some(1e3)] {
-        for n in [2usize, 4, 10] {
-            let rs: Vec<String> = std::thread::scope(|s| {
-                let hs: Vec<_> = (1..=10u64).map(|seed| s.spawn(move || lemma2_ratio_seed(n, seed, r_d))).collect();
-                hs.into_iter()
-                    .map(|h| {
-                        let (r, e) = h.join().unwrap();
-                        format!("{:.3}", r / e)
-                    })
-                    .collect()
-            });
-            eprintln!("PROBE r_d {r_d:?} N {n}: ratio/expected {rs:?}");
-        }
-    }
 }
