@@ -62,6 +62,8 @@ pub enum ExpectError {
     Syntax(String),
     #[error("--expect: `{value}` in `{item}` is not a number")]
     Number { item: String, value: String },
+    #[error("--expect: `{value}` in `{item}` is not a finite number; compare with a finite bound, e.g. `end_to_end.p99_us<1e6`")]
+    NotFinite { item: String, value: String },
     #[error("--expect: the run has no field `{field}`; fields: {known}")]
     UnknownField { field: String, known: String },
     #[error("--expect: `{field}` is {what}, not a number")]
@@ -171,6 +173,9 @@ fn parse_one(item: &str) -> Result<Expectation, ExpectError> {
         "false" => 0.0,
         v => v.parse::<f64>().map_err(|_| ExpectError::Number { item: item.into(), value: v.into() })?,
     };
+    if !value.is_finite() {
+        return Err(ExpectError::NotFinite { item: item.into(), value: item[at + op_str.len()..].trim().into() });
+    }
     Ok(Expectation { field: field.into(), op, value })
 }
 
@@ -289,14 +294,30 @@ fn xml_escape(s: &str) -> String {
 /// reached, 0..1), if known.
 pub type Unpassed = Vec<(usize, f64)>;
 
-/// One or two plain sentences saying what `s` means for scenario `sc`.
-pub fn verdict(s: &Summary, sc: &Scenario, unpassed: &Unpassed) -> Vec<String> {
+/// How a run ended, for [`verdict`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ending {
+    /// It ran its duration, or until every robot passed.
+    Finished,
+    /// Ctrl-C, SIGINT or SIGTERM stopped it early.
+    Stopped,
+}
+
+/// One or two plain sentences saying what `s` means for scenario `sc`. A run that was
+/// [`Ending::Stopped`] says so first and is not judged against the scenario's duration (no
+/// "expected by design").
+pub fn verdict(s: &Summary, sc: &Scenario, unpassed: &Unpassed, ending: Ending) -> Vec<String> {
     let mut out = Vec::new();
     let r_s = sc.controller.r_s;
     let all = s.passed == s.robots;
+    let stopped = ending == Ending::Stopped;
     let mut first = match (all, s.all_passed_at_s) {
         (true, Some(t)) => format!("All {} robots passed the finishing line, the last at {t:.1} s", s.robots),
         (true, None) => format!("All {} robots passed the finishing line", s.robots),
+        _ if stopped => format!(
+            "The run was stopped by a signal after {:.1} s of the {:.1} s planned: {} of {} robots had passed the finishing line",
+            s.duration_s, sc.duration_s, s.passed, s.robots
+        ),
         _ => format!("{} of {} robots passed the finishing line in {:.1} s", s.passed, s.robots, s.duration_s),
     };
     if !unpassed.is_empty() {
@@ -324,7 +345,7 @@ pub fn verdict(s: &Summary, sc: &Scenario, unpassed: &Unpassed) -> Vec<String> {
         ));
     }
     let noisy = sc.noise.enabled && sc.noise.sigma_p > 0.0;
-    if !all && sc.controller.kind == ControllerKind::Robust && noisy {
+    if !all && !stopped && sc.controller.kind == ControllerKind::Robust && noisy {
         second.push(format!(
             "not passing yet is expected here: the robust controller under odometry noise σ_p = {} trades speed for safety by design (the paper's Remark 2)",
             sc.noise.sigma_p
@@ -370,6 +391,14 @@ mod tests {
             assert!(matches!(bad.parse::<Expectations>(), Err(ExpectError::Syntax(_))), "{bad}");
         }
         assert!(matches!("passed==six".parse::<Expectations>(), Err(ExpectError::Number { .. })));
+        for bad in ["passed===6", "passed=<6", "passed<<6", "passed==6==7", "passed<6>"] {
+            assert!(bad.parse::<Expectations>().is_err(), "{bad}");
+        }
+        for bad in ["passed==nan", "passed<inf", "end_to_end.p99_us<1e999", "collisions>-infinity"] {
+            let err = bad.parse::<Expectations>().unwrap_err();
+            assert!(matches!(err, ExpectError::NotFinite { .. }), "{bad}: {err}");
+            assert!(err.to_string().contains("not a finite number"), "{err}");
+        }
         let e = Expectations::parse_unchecked("pased==6").unwrap();
         let err = e.check(&figures()).unwrap_err().to_string();
         assert!(err.contains("no field `pased`") && err.contains("end_to_end.p99_us"), "{err}");
@@ -436,14 +465,19 @@ mod tests {
             progress: Vec::new(),
             trajectory_digest: String::new(),
         };
-        let v = verdict(&s, &sc, &vec![(2, 0.5)]);
+        let v = verdict(&s, &sc, &vec![(2, 0.5)], Ending::Finished);
         assert!(v[0].starts_with("0 of 6 robots passed") && v[0].contains("robot 2 at 50 %"), "{v:?}");
         assert!(v[1].contains("1 collision") && v[1].contains("closest 0.150 m"), "{v:?}");
         if sc.controller.kind == ControllerKind::Robust && sc.noise.enabled {
             assert!(v[1].contains("Remark 2"), "{v:?}");
         }
+        let stopped = Summary { duration_s: 4.25, collisions: 0, ..s.clone() };
+        let v = verdict(&stopped, &sc, &vec![(2, 0.1)], Ending::Stopped);
+        assert!(v[0].starts_with("The run was stopped by a signal after 4.2 s of the 33.0 s planned: 0 of 6"), "{v:?}");
+        assert!(v[0].contains("robot 2 at 10 %"), "{v:?}");
+        assert!(v.iter().all(|l| !l.contains("expected") && !l.contains("Remark 2")), "{v:?}");
         let ok = Summary { passed: 6, collisions: 0, all_passed_at_s: Some(41.0), ..s };
-        let v = verdict(&ok, &sc, &vec![]);
+        let v = verdict(&ok, &sc, &vec![], Ending::Finished);
         assert!(v[0].starts_with("All 6 robots passed") && v[1].starts_with("No collision"), "{v:?}");
     }
 }

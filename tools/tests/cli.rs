@@ -127,3 +127,136 @@ fn unreadable_file_and_unknown_name_fail_cleanly() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("built-in"));
 }
+
+/// The exit code of `o` and its stderr.
+fn code_and_err(o: &std::process::Output) -> (Option<i32>, String) {
+    (o.status.code(), String::from_utf8_lossy(&o.stderr).into_owned())
+}
+
+#[test]
+fn an_unusable_expect_gate_exits_2_before_anything_starts_and_a_failed_one_exits_1() {
+    let domain = support::domain("expect-gate");
+    let bad = [
+        ("", "no expectation given"),
+        (",", "no expectation given"),
+        ("passed", "is not FIELD OP NUMBER"),
+        ("passed=6", "is not FIELD OP NUMBER"),
+        ("passed=<6", "is not FIELD OP NUMBER"),
+        ("passed===6", "is not a number"),
+        ("passed==six", "is not a number"),
+        ("passed==nan", "not a finite number"),
+        ("end_to_end.p99_us<inf", "not a finite number"),
+        ("passed==6,robot==2", "no field `robot`"),
+        ("end_to_end<5", "not a number"),
+    ];
+    for (sub, extra) in [("run", &["--mode", "lockstep"][..]), ("soak", &["--every", "1"][..])] {
+        for (expect, want) in bad {
+            let out = support::run_dir("expect-gate");
+            let o = support::swarm_command()
+                .args([sub, "--robots", "2", "--duration", "1", "--domain", &domain, "--expect", expect, "--out"])
+                .arg(&out)
+                .args(extra)
+                .output()
+                .unwrap();
+            let (code, err) = code_and_err(&o);
+            assert_eq!(code, Some(2), "swarm {sub} --expect {expect:?}: {err}");
+            assert!(err.contains(want) && err.contains("--expect"), "swarm {sub} --expect {expect:?}: {err}");
+            assert!(!err.contains("panicked"), "{err}");
+            assert!(!out.exists(), "swarm {sub} made its run directory before refusing --expect {expect:?}");
+        }
+    }
+    support::assert_clean(&domain);
+
+    // a usable gate that fails: exit 1, after the run, naming the expectation
+    let out = support::run_dir("expect-gate-fail");
+    let o = support::swarm_command()
+        .args(["run", "--robots", "2", "--duration", "1", "--mode", "lockstep", "--no-record", "--domain", &domain])
+        .args(["--expect", "robots==2,collisions==0,passed>2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let (code, err) = code_and_err(&o);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("1 expectation(s) failed: FAIL passed > 2"), "{err}");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("ok   robots == 2") && stdout.contains("ok   collisions == 0"), "{stdout}");
+    assert!(out.join("summary.json").is_file());
+}
+
+#[test]
+fn the_exit_status_table_is_the_same_in_help_and_in_use_md() {
+    let o = swarm(&["--help"]);
+    let help = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success() && help.contains("Exit status:"), "{help}");
+    let in_help: Vec<String> = help
+        .split("Exit status:")
+        .nth(1)
+        .unwrap()
+        .lines()
+        .filter_map(|l| l.split_whitespace().next().filter(|w| w.parse::<u8>().is_ok()).map(str::to_string))
+        .collect();
+    let doc = std::fs::read_to_string(support::repo().join("docs/USE.md")).unwrap();
+    let table = doc.split("## Exit status").nth(1).expect("docs/USE.md has an `## Exit status` section");
+    let in_doc: Vec<String> = table
+        .lines()
+        .skip_while(|l| !l.starts_with('|'))
+        .take_while(|l| l.starts_with('|'))
+        .filter_map(|l| l.split('|').nth(1).map(|c| c.trim().to_string()).filter(|c| c.parse::<u8>().is_ok()))
+        .collect();
+    assert_eq!(in_help, ["0", "1", "2", "3", "4", "130"]);
+    assert_eq!(in_doc, in_help, "docs/USE.md's exit status table differs from `swarm --help`");
+    assert!(help.contains("unusable `--expect` gate"), "{help}");
+}
+
+#[test]
+fn after_a_signal_the_verdict_says_the_run_was_stopped() {
+    let domain = support::domain("stopped");
+    let out = support::run_dir("stopped");
+    let mut run = support::swarm_command()
+        .args(["run", "--robots", "2", "--duration", "120", "--no-record", "--domain", &domain, "--out"])
+        .arg(&out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    support::wait_until_stepping(&out, &mut run);
+    support::kill(run.id(), libc::SIGTERM);
+    let o = run.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("The run was stopped by a signal after ") && text.contains("of the 120.0 s planned"),
+        "{text}"
+    );
+    assert!(!text.contains("expected here") && !text.contains("by design"), "{text}");
+    support::assert_clean(&domain);
+}
+
+#[test]
+fn a_partial_scenario_and_its_run_are_named_after_its_file() {
+    let dir = support::fresh_dir("partial-name");
+    let file = dir.join("my-narrow.toml");
+    std::fs::write(&file, "base = \"paper-sim\"\nrobots = 2\nduration_s = 1.0\n").unwrap();
+    let shown = swarm(&["scenario", "show", file.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&shown.stdout);
+    assert!(shown.status.success() && text.contains("name = \"my-narrow\""), "{text}");
+    let domain = support::domain("partial-name");
+    let o = support::swarm_command()
+        .current_dir(&dir)
+        .args(["run", file.to_str().unwrap(), "--mode", "lockstep", "--no-record", "--json", "--domain", &domain])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["scenario"], "my-narrow");
+    let runs: Vec<String> = std::fs::read_dir(dir.join("runs"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(runs.len(), 1, "{runs:?}");
+    assert!(runs[0].starts_with("my-narrow-robust-lockstep-"), "{runs:?}");
+    // a name the file gives is kept
+    std::fs::write(&file, "base = \"paper-sim\"\nname = \"chosen\"\n").unwrap();
+    let shown = swarm(&["scenario", "show", file.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&shown.stdout).contains("name = \"chosen\""));
+}

@@ -7,7 +7,12 @@ use super::*;
 use clap::{CommandFactory, Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "swarm", version, about = "Zero-copy shared-memory runtime for robot swarms in a curve virtual tube")]
+#[command(
+    name = "swarm",
+    version,
+    about = "Zero-copy shared-memory runtime for robot swarms in a curve virtual tube",
+    after_long_help = super::exit::exit_status_help()
+)]
 pub struct Cli {
     #[command(subcommand)]
     cmd: Cmd,

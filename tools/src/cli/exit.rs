@@ -1,24 +1,34 @@
 //! How `swarm` ends: the exit codes beyond 0 (success) and 1 (`swarm: error: …`), and a closed
-//! standard output.
-//!
-//! | code | meaning |
-//! |---|---|
-//! | 0 | success |
-//! | 1 | an error (`swarm: error: <message>` on stderr) |
-//! | 2 | a command-line usage error (clap); `swarm diff`: an input is unusable (missing, cut, damaged, repaired) |
-//! | 1 | `swarm diff`: the two recordings differ (no `error:` line) |
-//! | 3 | `swarm soak`: the run finished but its verdict is not `ok` |
-//! | 4 | `swarm run`: the run finished but lost recorded samples, or its recording is incomplete (the recorder died), without `--allow-loss` |
-//! | 130 | stopped by Ctrl-C / SIGINT / SIGTERM (the results so far are written) |
+//! standard output. [`EXIT_STATUS`] is the one table of them: `swarm --help` and the man
+//! pages' EXIT STATUS print it, docs/USE.md has it too (tools/tests/docs.rs compares).
 //!
 //! A closed standard output (`swarm sim | head -1`) ends the process quietly (SIGPIPE's default
 //! action) instead of panicking in `println!`.
+
+/// Every exit status of `swarm`: (code, meaning).
+pub const EXIT_STATUS: &[(u8, &str)] = &[
+    (0, "success; `swarm run --expect`: every expectation held"),
+    (1, "an error (`swarm: error: <message>` on stderr); `swarm run/soak --expect`: an expectation failed; `swarm diff`: the recordings differ"),
+    (2, "a command-line usage error, including an unusable `--expect` gate (empty, malformed, an unknown field, a value that is not a finite number: refused before anything starts); `swarm diff`: an input is unusable"),
+    (3, "`swarm soak`: the run finished but its verdict is not `ok`"),
+    (4, "`swarm run`: the run finished but lost recorded samples, or its recording is incomplete (the recorder died), without `--allow-loss`"),
+    (130, "stopped by Ctrl-C / SIGINT / SIGTERM (the results so far are written; the verdict says the run was stopped)"),
+];
+
+/// [`EXIT_STATUS`] as the text under `swarm --help`.
+pub fn exit_status_help() -> String {
+    let mut s = String::from("Exit status:\n");
+    for (code, what) in EXIT_STATUS {
+        s.push_str(&format!("  {code:>3}  {what}\n"));
+    }
+    s
+}
 
 /// Stopped by a signal (128 + SIGINT, the shell's convention).
 pub const EXIT_INTERRUPTED: u8 = 130;
 /// `swarm diff`: the recordings differ.
 pub const EXIT_DIFFERENT: u8 = 1;
-/// `swarm diff`: an input is unusable (the usage-error code: the input cannot be compared).
+/// `swarm diff`: an input is unusable; `--expect`: the gate is unusable (the usage-error code).
 pub const EXIT_UNUSABLE: u8 = 2;
 /// `swarm soak`: the verdict is not `ok`.
 pub const EXIT_VERDICT: u8 = 3;

@@ -22,8 +22,11 @@ pub struct LiveArgs {
     /// robot's d_t, drift and latencies.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = swarm_live::foxglove::DEFAULT_ADDR)]
     pub foxglove: Option<SocketAddr>,
-    /// Exit non-zero unless every expectation holds: comma-separated FIELD OP NUMBER over the
-    /// summary, latency and fault fields, e.g. `passed==6,collisions==0,end_to_end.p99_us<1500`.
+    /// Exit 1 unless every expectation holds: comma-separated FIELD OP NUMBER (OP one of == !=
+    /// < <= > >=) over the summary, latency and fault fields, e.g.
+    /// `passed==6,collisions==0,end_to_end.p99_us<1500`. An unusable gate (empty, malformed, an
+    /// unknown field, a value that is not a finite number) is refused before anything starts,
+    /// exit 2.
     #[arg(long, value_name = "EXPR")]
     pub expect: Option<Expectations>,
 }
@@ -35,11 +38,14 @@ impl LiveArgs {
         Session::start(prep, opts.out.clone(), &opts.domain, lo)
     }
 
-    /// Checks `--expect` against the outcome (an unknown field is an error).
+    /// Checks `--expect` against the outcome. A field the run's figures lack (checked against
+    /// [`verdict::figures_template`] when parsed, so only if the run wrote no latency report)
+    /// makes the gate unusable: exit 2, like a gate refused when parsed.
     pub fn check(&self, o: &RunOutcome) -> anyhow::Result<Vec<Checked>> {
         let Some(e) = &self.expect else { return Ok(Vec::new()) };
         let figures = verdict::run_figures(&o.summary, &o.faults, Some(&o.run_dir));
-        Ok(e.check(&figures)?)
+        e.check(&figures)
+            .map_err(|err| super::exit::ExitWith::new(super::exit::EXIT_UNUSABLE, format!("error: {err}")).into())
     }
 }
 
@@ -57,18 +63,28 @@ pub fn unpassed(prep: &Prepared, last: Option<&Frame>) -> Unpassed {
 
 /// The verdict sentences and the expectations' results, under the summary.
 pub fn print_verdict(prep: &Prepared, o: &RunOutcome, last: Option<&Frame>, checked: &[Checked]) {
-    let mut un = unpassed(prep, last);
-    if un.len() > 8 {
-        un.clear();
-    }
-    for s in verdict::verdict(&o.summary, &prep.scenario, &un) {
-        println!("{s}");
-    }
+    print_verdict_lines(prep, o, last);
+    print_checked(checked);
+}
+
+/// The expectations' results, one line each, under `expectations:`.
+pub fn print_checked(checked: &[Checked]) {
     if !checked.is_empty() {
         println!("expectations:");
         for c in checked {
             println!("  {c}");
         }
+    }
+}
+
+fn print_verdict_lines(prep: &Prepared, o: &RunOutcome, last: Option<&Frame>) {
+    let mut un = unpassed(prep, last);
+    if un.len() > 8 {
+        un.clear();
+    }
+    let ending = if o.interrupted { verdict::Ending::Stopped } else { verdict::Ending::Finished };
+    for s in verdict::verdict(&o.summary, &prep.scenario, &un, ending) {
+        println!("{s}");
     }
 }
 

@@ -96,16 +96,19 @@ pub fn run(a: SoakArgs) -> anyhow::Result<()> {
     });
     session.finish();
     let (report, outcome) = result?;
+    let checked = a.live.check(&outcome)?;
     super::exit::quiet_on_closed_stdout(); // every child is reaped
     if json {
         println!("{}", serde_json::to_string(&report).expect("report serialises"));
     } else {
         print_verdict(&report, &outcome);
+        super::live::print_checked(&checked);
     }
     use super::exit::{ExitWith, EXIT_INTERRUPTED, EXIT_VERDICT};
     if outcome.interrupted {
         return Err(ExitWith::new(EXIT_INTERRUPTED, "").into());
     }
+    super::live::expectations_hold(&checked)?;
     if report.verdict != "ok" {
         return Err(ExitWith::new(EXIT_VERDICT, format!("soak verdict: {}", report.verdict)).into());
     }

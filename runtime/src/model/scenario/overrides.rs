@@ -131,9 +131,31 @@ fn resolve(text: &str, origin: &str, depth: usize) -> Result<Scenario, ScenarioE
     let mut root = Value::try_from(&base_sc).map_err(|e| err(origin, e.to_string()))?;
     let mut overlay = table.clone();
     overlay.remove("base");
+    if !overlay.contains_key("name") {
+        // a partial file is its own scenario: named after its file, not its base
+        overlay.insert("name".into(), Value::String(name_of_file(origin)));
+    }
     drop_alternatives(&mut root, &overlay);
     merge(&mut root, Value::Table(overlay));
     from_value(root, origin)
+}
+
+/// A scenario name ([`super::check_name`]) from a file's path: its stem, every other character
+/// than ASCII letters, digits, `_`, `-` and `.` made `_`, no leading `.`, at most
+/// [`super::MAX_NAME_LEN`] bytes; `scenario` if nothing is left.
+fn name_of_file(path: &str) -> String {
+    let stem = std::path::Path::new(path).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let clean: String = stem
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.') { c } else { '_' })
+        .skip_while(|c| *c == '.')
+        .take(super::MAX_NAME_LEN)
+        .collect();
+    if clean.is_empty() {
+        "scenario".into()
+    } else {
+        clean
+    }
 }
 
 fn load_base(base: &str, origin: &str, depth: usize) -> Result<Scenario, ScenarioError> {
@@ -261,9 +283,22 @@ mod tests {
         let text = "base = \"paper-sim\"\nrobots = 10\n[controller]\nk4 = 0.5\n";
         let sc = Scenario::from_toml_with_base(text, "x.toml").unwrap();
         let mut want = Scenario::paper_sim();
+        want.name = "x".into();
         want.robots = 10;
         want.controller.k4 = 0.5;
         assert_eq!(sc, want);
+        let named = Scenario::from_toml_with_base("base = \"paper-sim\"\nname = \"mine\"\n", "x.toml").unwrap();
+        assert_eq!(named.name, "mine", "a name the file gives is kept");
+        for (path, name) in [
+            ("dir/narrow ing.toml", "narrow_ing"),
+            ("/a/b/.hidden.toml", "hidden"),
+            ("über.toml", "_ber"),
+            ("...", "scenario"),
+        ] {
+            let sc = Scenario::from_toml_with_base("base = \"paper-sim\"\n", path).unwrap();
+            assert_eq!(sc.name, name, "{path}");
+            assert!(super::super::check_name(&sc.name).is_ok(), "{path}: {}", sc.name);
+        }
         let e = Scenario::from_toml_with_base("base = \"nope\"\n", "x.toml").unwrap_err();
         assert!(e.field.contains("base") && e.message.contains("nope"), "{e}");
         let e = Scenario::from_toml_with_base("base = \"robotarium\"\n[controller]\nkx = 1\n", "x.toml").unwrap_err();
