@@ -103,3 +103,86 @@ fn hz_bw_and_echo_field_read_a_running_swarm() {
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(!bad.status.success() && err.contains("no `nope`") && err.contains("seq"), "{err}");
 }
+
+#[test]
+fn man_writes_one_page_per_sub_command_with_environment_and_exit_status() {
+    let dir = support::fresh_dir("man");
+    let o = support::swarm(&["man", "--out", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut pages: Vec<String> =
+        std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    pages.sort();
+    for want in ["swarm.1", "swarm-run.1", "swarm-view.1", "swarm-hz.1", "swarm-scenario.1", "swarm-scenario-show.1"] {
+        assert!(pages.iter().any(|p| p == want), "no {want} in {pages:?}");
+    }
+    for hidden in ["swarm-record.1", "swarm-floor-echo.1", "swarm-architecture.1", "swarm-help.1"] {
+        assert!(!pages.iter().any(|p| p == hidden), "{hidden} written: {pages:?}");
+    }
+    // every page the top page refers to exists
+    let top = std::fs::read_to_string(dir.join("swarm.1")).unwrap();
+    for p in &pages {
+        let text = std::fs::read_to_string(dir.join(p)).unwrap();
+        assert!(text.contains(".SH EXIT STATUS") && text.contains("130"), "{p} has no EXIT STATUS");
+        assert!(text.contains(".SH ENVIRONMENT") && text.contains("RUST_LOG"), "{p} has no ENVIRONMENT");
+    }
+    let run = std::fs::read_to_string(dir.join("swarm-run.1")).unwrap();
+    assert!(run.contains(".TH swarm-run 1") && run.contains("SWARM_DOMAIN") && run.contains("ROS_DOMAIN_ID"));
+    let scenario = std::fs::read_to_string(dir.join("swarm-scenario-show.1")).unwrap();
+    assert!(!scenario.contains("SWARM_DOMAIN"), "scenario show reads no domain");
+    assert!(top.contains("swarm\\-run(1)") || top.contains("swarm-run(1)"), "{top}");
+    assert!(top.contains("SWARM_DOMAIN"));
+    // one page to stdout, the top one by default
+    let o = support::swarm(&["man", "run"]);
+    assert_eq!(String::from_utf8_lossy(&o.stdout), run);
+    let o = support::swarm(&["man"]);
+    assert_eq!(String::from_utf8_lossy(&o.stdout), top);
+    let o = support::swarm(&["man", "nope"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("no man page `swarm-nope`") && err.contains("run"), "{err}");
+}
+
+/// The words the bash completion offers for the last of `words` (a bash running the generated
+/// script's function as `complete -F` would).
+fn bash_complete(script: &std::path::Path, words: &[&str]) -> Vec<String> {
+    let quoted: Vec<String> = words.iter().map(|w| format!("'{w}'")).collect();
+    let cmd = format!(
+        "source '{}'; COMP_WORDS=({}); COMP_CWORD={}; COMP_LINE='{}'; COMP_POINT=${{#COMP_LINE}}; \
+         _swarm swarm '{}' '{}' 2>/dev/null; printf '%s\\n' \"${{COMPREPLY[@]}}\"",
+        script.display(),
+        quoted.join(" "),
+        words.len() - 1,
+        words.join(" "),
+        words[words.len() - 1],
+        words[words.len() - 2],
+    );
+    let o = std::process::Command::new("bash").arg("-c").arg(cmd).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).lines().map(str::to_string).filter(|l| !l.is_empty()).collect()
+}
+
+#[test]
+fn completions_offer_values_and_no_hidden_sub_commands() {
+    let o = support::swarm(&["completions", "bash"]);
+    assert!(o.status.success());
+    let script = support::temp_file("swarm.bash");
+    std::fs::write(&script, &o.stdout).unwrap();
+    let top = bash_complete(&script, &["swarm", ""]);
+    for sub in ["run", "sim", "view", "hz", "man", "scenario"] {
+        assert!(top.iter().any(|w| w == sub), "no `{sub}` in {top:?}");
+    }
+    for hidden in ["record", "floor-echo", "architecture"] {
+        assert!(!top.iter().any(|w| w == hidden), "hidden `{hidden}` offered: {top:?}");
+    }
+    assert_eq!(bash_complete(&script, &["swarm", "run", "--controller", ""]), ["original", "robust"]);
+    assert_eq!(bash_complete(&script, &["swarm", "run", "--mode", ""]), ["realtime", "lockstep"]);
+    let sc = bash_complete(&script, &["swarm", "sim", ""]);
+    assert!(sc.iter().any(|w| w == "paper-sim") && sc.iter().any(|w| w == "robotarium"), "{sc:?}");
+    assert_eq!(bash_complete(&script, &["swarm", "sim", "rob"]), ["robotarium"]);
+    // zsh and fish list the values too
+    for shell in ["zsh", "fish"] {
+        let o = support::swarm(&["completions", shell]);
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(text.contains("original") && text.contains("paper-sim"), "{shell}: {text}");
+        assert!(!text.contains("floor-echo"), "{shell} offers a hidden sub-command");
+    }
+}

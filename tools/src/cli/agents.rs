@@ -16,7 +16,7 @@ use swarm_runtime::model::Stepping;
 #[derive(Args)]
 pub struct AgentsArgs {
     /// Built-in scenario name or a TOML file: the same as the world host's.
-    #[arg(default_value = "paper-sim")]
+    #[arg(default_value = "paper-sim", value_parser = super::ScenarioName, hide_possible_values = true)]
     pub scenario: String,
     /// The robots whose agents run here, e.g. `0-4` or `0,2,5`.
     #[arg(long, value_name = "ROBOTS")]

@@ -91,8 +91,9 @@ enum Cmd {
     Architecture(architecture::ArchitectureArgs),
     /// Print the shell completion script (e.g. `swarm completions bash > /etc/bash_completion.d/swarm`).
     Completions(completions::CompletionsArgs),
-    /// Print the man page (roff; `swarm man | man -l -`).
-    Man,
+    /// Print a man page (roff; `swarm man | man -l -`, `swarm man run`), or write one per
+    /// sub-command with --out DIR.
+    Man(completions::ManArgs),
     /// Print or check a scenario.
     Scenario {
         #[command(subcommand)]
@@ -147,7 +148,7 @@ pub fn main() -> ExitCode {
         Cmd::View(a) => super::view::run(a),
         Cmd::Architecture(a) => super::architecture::run(a),
         Cmd::Completions(a) => super::completions::completions(a, Cli::command()),
-        Cmd::Man => super::completions::man(Cli::command()),
+        Cmd::Man(a) => super::completions::man(a, Cli::command()),
         Cmd::Scenario { cmd } => super::scenario::run(cmd),
     };
     match result {

@@ -44,7 +44,7 @@ use swarm_runtime::model::scenario::{Assignment, ControllerKind, ExternalOverrid
 #[derive(Args, Clone)]
 pub struct ScenarioArgs {
     /// Built-in scenario name (paper-sim, robotarium) or a TOML file.
-    #[arg(default_value = "paper-sim")]
+    #[arg(default_value = "paper-sim", value_parser = ScenarioName, hide_possible_values = true)]
     pub scenario: String,
     /// Controller: original (u1+u2+u3) or robust (u1..u5).
     #[arg(long)]
@@ -71,6 +71,30 @@ pub struct ScenarioArgs {
     /// `--set controller.k4=0.5 --set robots=10 --set controller.feedforward=filtered`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<Assignment>,
+}
+
+/// A scenario argument: any text (a built-in name or a file, [`Scenario::load`] tells them
+/// apart), with the built-in names as the values shell completion offers (bash falls back to
+/// file names when none matches).
+#[derive(Clone)]
+pub struct ScenarioName;
+
+impl clap::builder::TypedValueParser for ScenarioName {
+    type Value = String;
+
+    fn parse_ref(
+        &self,
+        cmd: &clap::Command,
+        arg: Option<&clap::Arg>,
+        value: &std::ffi::OsStr,
+    ) -> Result<String, clap::Error> {
+        clap::builder::StringValueParser::new().parse_ref(cmd, arg, value)
+    }
+
+    fn possible_values(&self) -> Option<Box<dyn Iterator<Item = clap::builder::PossibleValue> + '_>> {
+        let names = swarm_runtime::model::scenario::BUILTIN_NAMES.iter();
+        Some(Box::new(names.map(|n| clap::builder::PossibleValue::new(*n))))
+    }
 }
 
 impl ScenarioArgs {

@@ -15,7 +15,7 @@ use swarm_runtime::model::Stepping;
 #[derive(Args)]
 pub struct SoakArgs {
     /// Built-in scenario name or a TOML file (a closed tube keeps every robot running).
-    #[arg(default_value = "robotarium")]
+    #[arg(default_value = "robotarium", value_parser = super::ScenarioName, hide_possible_values = true)]
     pub scenario: String,
     /// Controller: original or robust.
     #[arg(long)]

@@ -22,7 +22,7 @@ pub use streams::{ExternalOverride, RobotSet, Source, StreamSpec};
 pub use validation::{check_name, check_wait_s, MAX_COORD_M, MAX_NAME_LEN, MAX_TUBE_PATH_M, MAX_WAIT_S, MAX_WAYPOINTS};
 
 /// Which of the paper's controllers runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum ControllerKind {
     /// u1 + u2 + u3 (the paper's eq. VelNoVA).
