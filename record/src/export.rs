@@ -1,7 +1,9 @@
-//! `swarm export RUN_DIR --csv`: one plain CSV per recorded channel.
+//! `swarm export RUN_DIR --csv`: one plain CSV per recorded channel, written by the `csv` crate.
 //!
 //! Every message is decoded through its channel's `ros1msg` definition (the path a foreign reader
-//! takes). Columns are the primitive fields in order, nested fields joined with `.`
+//! takes). The first column is `log_time_ns`, the message's MCAP log time (Unix ns: the run's
+//! wall-clock start + its sample time, the time Foxglove's timeline shows); then the primitive
+//! fields in order, nested fields joined with `.`
 //! (`header.seq`), 2-vectors split into `_x`/`_y`, padding (`pad`) left out. A message with an array of
 //! nested messages (truth's robots, neighbours' table) gives one row per valid element, with
 //! `<array>.index` and the element's fields after the message's own columns (a message whose
@@ -10,7 +12,6 @@
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use swarm_runtime::wire::schema::{Flat, Value};
@@ -24,23 +25,27 @@ pub fn csv_name(topic: &str) -> String {
     format!("{}.csv", topic.trim_start_matches("swarm/").replace('/', "_"))
 }
 
-fn io(p: &Path) -> impl Fn(std::io::Error) -> FileError + '_ {
-    FileError::each("writing", p)
+fn io(p: &Path) -> impl Fn(csv::Error) -> FileError + '_ {
+    move |e| FileError::each("writing", p)(std::io::Error::other(e))
 }
+
+/// The first column: the message's MCAP log time.
+pub const LOG_TIME_COLUMN: &str = "log_time_ns";
 
 fn keep(name: &str) -> bool {
     !(name == "pad" || name.ends_with(".pad"))
 }
 
 struct Sheet {
-    out: BufWriter<File>,
+    out: csv::Writer<File>,
     path: PathBuf,
     rows: u64,
     columns: usize,
 }
 
 fn header(flat: &Flat) -> Vec<String> {
-    let mut cols: Vec<String> = flat.scalars.iter().map(|(k, _)| k.clone()).filter(|k| keep(k)).collect();
+    let mut cols = vec![LOG_TIME_COLUMN.to_string()];
+    cols.extend(flat.scalars.iter().map(|(k, _)| k.clone()).filter(|k| keep(k)));
     if let Some(a) = &flat.array {
         cols.push(format!("{a}.index"));
         // element columns come from the definition, so they exist even if this message has none
@@ -51,19 +56,21 @@ fn header(flat: &Flat) -> Vec<String> {
 }
 
 fn write_row(
-    w: &mut impl Write,
+    w: &mut csv::Writer<File>,
+    log_time: u64,
     scalars: &[&Value],
     index: Option<usize>,
     elem: &[(String, Value)],
     width: usize,
-) -> std::io::Result<()> {
-    let mut cells: Vec<String> = scalars.iter().map(|v| v.to_string()).collect();
+) -> csv::Result<()> {
+    let mut cells: Vec<String> =
+        std::iter::once(log_time.to_string()).chain(scalars.iter().map(|v| v.to_string())).collect();
     if width > cells.len() {
         cells.push(index.map(|i| i.to_string()).unwrap_or_default());
         cells.extend(elem.iter().filter(|(k, _)| keep(k)).map(|(_, v)| v.to_string()));
         cells.resize(width, String::new());
     }
-    writeln!(w, "{}", cells.join(","))
+    w.write_record(&cells)
 }
 
 /// Writes one CSV per channel of `RUN_DIR/record.mcap` into `out` (created). Returns the files
@@ -81,13 +88,13 @@ pub fn export_csv(
     std::fs::create_dir_all(out).map_err(FileError::to("cannot create", out))?;
     let mut sheets: BTreeMap<String, Sheet> = BTreeMap::new();
     let mut n = 0u64;
-    for_each_flat(&buf, |topic, _log_time, flat| {
+    for_each_flat(&buf, |topic, log_time, flat| {
         if !sheets.contains_key(topic) {
             let p = out.join(csv_name(topic));
             let f = File::create(&p).map_err(FileError::to("cannot create", &p))?;
-            let mut w = BufWriter::new(f);
+            let mut w = csv::Writer::from_writer(f);
             let cols = header(flat);
-            writeln!(w, "{}", cols.join(",")).map_err(io(&p))?;
+            w.write_record(&cols).map_err(io(&p))?;
             sheets.insert(topic.to_string(), Sheet { out: w, path: p, rows: 0, columns: cols.len() });
         }
         let sheet = sheets.get_mut(topic).expect("inserted");
@@ -95,11 +102,11 @@ pub fn export_csv(
         let p = sheet.path.clone();
         if flat.array.is_some() && !flat.rows.is_empty() {
             for (i, row) in flat.rows.iter().enumerate() {
-                write_row(&mut sheet.out, &scalars, Some(i), row, sheet.columns).map_err(io(&p))?;
+                write_row(&mut sheet.out, log_time, &scalars, Some(i), row, sheet.columns).map_err(io(&p))?;
                 sheet.rows += 1;
             }
         } else {
-            write_row(&mut sheet.out, &scalars, None, &[], sheet.columns).map_err(io(&p))?;
+            write_row(&mut sheet.out, log_time, &scalars, None, &[], sheet.columns).map_err(io(&p))?;
             sheet.rows += 1;
         }
         n += 1;

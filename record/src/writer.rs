@@ -57,10 +57,16 @@ pub struct McapRecorder<W: Write + Seek> {
     log_anchor_ns: u64,
 }
 
-/// The MCAP options of a recording (and of a repaired one): profile `ros1`, zstd chunks.
+/// The MCAP profile of a recording: none. The contract channels are `ros1`-encoded, but the
+/// Foxglove view channels beside them are protobuf and JSON, and the MCAP `ros1` profile
+/// requires every channel to be `ros1`; readers (Foxglove, the `mcap` libraries) decode each
+/// channel by its own message encoding, which an empty profile leaves them to.
+pub const PROFILE: &str = "";
+
+/// The MCAP options of a recording (and of a repaired one): [`PROFILE`], zstd chunks.
 pub(super) fn write_options() -> mcap::WriteOptions {
     mcap::WriteOptions::new()
-        .profile("ros1")
+        .profile(PROFILE)
         .library(format!("swarm {}", env!("CARGO_PKG_VERSION")))
         .compression(Some(mcap::Compression::Zstd))
         .compression_level(1)

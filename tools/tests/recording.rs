@@ -176,6 +176,8 @@ from mcap_ros1.decoder import DecoderFactory
 counts, last = {}, None
 with open(sys.argv[1], "rb") as fh:
     reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+    profile = reader.get_header().profile
+    encodings = sorted({c.message_encoding for c in reader.get_summary().channels.values()})
     # the contract channels (ros1msg); the Foxglove view channels (/swarm/…, protobuf and JSON) are skipped
     topics = [c.topic for c in reader.get_summary().channels.values() if not c.topic.startswith("/")]
     for schema, channel, message, m in reader.iter_decoded_messages(topics=topics):
@@ -187,11 +189,15 @@ with open(sys.argv[1], "rb") as fh:
             assert len(m.rel) == 32 and m.count <= 32
         elif channel.topic.endswith("/command"):
             assert m.header.source == int(channel.topic.split("/")[2])
-print(json.dumps({"counts": counts, "last": last}))
+print(json.dumps({"counts": counts, "last": last, "profile": profile, "encodings": encodings}))
 "#;
     let out = Command::new(&py).arg("-c").arg(script).arg(f.run_dir.join(RECORD_FILE)).output().unwrap();
     assert!(out.status.success(), "python reader failed:\n{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    // ros1 contract channels beside protobuf and JSON view channels: no profile (the MCAP `ros1`
+    // profile would promise ros1 channels only)
+    assert_eq!(v["encodings"], serde_json::json!(["json", "protobuf", "ros1"]), "{v}");
+    assert_eq!(v["profile"], "", "{v}");
     let counts: BTreeMap<String, u64> = serde_json::from_value(v["counts"].clone()).unwrap();
     assert_eq!(counts, f.rec.channel_counts);
     let last = f.rec.truth.last().unwrap();
@@ -221,6 +227,7 @@ fn csv_export_writes_one_plain_csv_per_channel() {
     assert_eq!(
         header,
         [
+            "log_time_ns",
             "header.seq",
             "header.sample_time_ns",
             "header.publish_time_ns",
@@ -244,13 +251,19 @@ fn csv_export_writes_one_plain_csv_per_channel() {
     let last = rows.last().unwrap();
     let t = f.rec.truth.last().unwrap();
     let r = t.robots.last().unwrap();
-    assert_eq!(last[1].parse::<u64>().unwrap(), t.header.sample_time_ns);
-    assert_eq!(last[5], (n - 1).to_string());
-    assert_eq!(last[6].parse::<f64>().unwrap(), r.p[0]);
-    assert_eq!(last[13].parse::<f64>().unwrap(), r.drift[1]);
+    assert_eq!(last[2].parse::<u64>().unwrap(), t.header.sample_time_ns);
+    assert_eq!(last[6], (n - 1).to_string());
+    assert_eq!(last[7].parse::<f64>().unwrap(), r.p[0]);
+    assert_eq!(last[14].parse::<f64>().unwrap(), r.drift[1]);
+    // the log time is the run's wall-clock start + the sample time: the same offset on every row
+    let start = |row: &Vec<&str>| row[0].parse::<u64>().unwrap() - row[2].parse::<u64>().unwrap();
+    let first_row = &rows[0];
+    assert!(start(first_row) > 1_600_000_000_000_000_000, "log time is Unix ns: {first_row:?}");
+    assert!(rows.iter().all(|row| start(row) == start(first_row)), "log time - sample time varies");
 
     let cmd = std::fs::read_to_string(out.join("robot_2_command.csv")).unwrap();
     let header = cmd.lines().next().unwrap();
+    assert!(cmd.starts_with("log_time_ns,header.seq,"), "{}", cmd.lines().next().unwrap());
     for col in ["header.seq", "a_c_x", "v_c_y", "odom_seq", "nbr_publish_time_ns", "compute_ns", "flags"] {
         assert!(header.split(',').any(|c| c == col), "command CSV lacks {col}: {header}");
     }
