@@ -126,7 +126,8 @@ fn man_writes_one_page_per_sub_command_with_environment_and_exit_status() {
         assert!(text.contains(".SH ENVIRONMENT") && text.contains("RUST_LOG"), "{p} has no ENVIRONMENT");
     }
     let run = std::fs::read_to_string(dir.join("swarm-run.1")).unwrap();
-    assert!(run.contains(".TH swarm-run 1") && run.contains("SWARM_DOMAIN") && run.contains("ROS_DOMAIN_ID"));
+    let titled = run.contains(".TH swarm-run 1") || run.contains(".TH swarm\\-run 1");
+    assert!(titled && run.contains("SWARM_DOMAIN") && run.contains("ROS_DOMAIN_ID"), "{run}");
     let scenario = std::fs::read_to_string(dir.join("swarm-scenario-show.1")).unwrap();
     assert!(!scenario.contains("SWARM_DOMAIN"), "scenario show reads no domain");
     assert!(top.contains("swarm\\-run(1)") || top.contains("swarm-run(1)"), "{top}");

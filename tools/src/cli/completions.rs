@@ -53,19 +53,25 @@ fn without_hidden(cmd: &Command) -> Command {
     let groups = cmd.get_groups().map(|g| {
         clap::ArgGroup::new(g.get_id().clone())
             .args(g.get_args().filter(|id| shown(id)).cloned())
-            .multiple(g.is_multiple())
+            .multiple(g.clone().is_multiple())
     });
-    let mut c = Command::new(cmd.get_name().to_string())
+    let mut c = Command::new(leak(cmd.get_name()))
         .args(cmd.get_arguments().filter(|a| !a.is_hide_set()).cloned())
         .groups(groups)
         .subcommands(cmd.get_subcommands().filter(|s| !s.is_hide_set()).map(without_hidden));
     if let Some(v) = cmd.get_version() {
-        c = c.version(v.to_string());
+        c = c.version(leak(v));
     }
     if let Some(a) = cmd.get_about() {
         c = c.about(a.clone());
     }
     c
+}
+
+/// `s` for the life of the process (clap builds a command from `&'static str` without its
+/// `string` feature); `swarm completions` prints its script and exits, so a few dozen names leak.
+fn leak(s: &str) -> &'static str {
+    Box::leak(s.to_string().into_boxed_str())
 }
 
 /// Writes the completion script of `cmd` for `shell` to stdout.

@@ -251,7 +251,8 @@ mod tests {
         assert_eq!(sc.tube.half_width_profile.as_ref().map(Vec::len), Some(6));
         sc.prepare().unwrap();
 
-        let mut set_sc = Scenario::paper_sim();
+        assert_eq!(sc.name, "narrowing", "a partial file is named after its file");
+        let mut set_sc = Scenario { name: "narrowing".into(), ..Scenario::paper_sim() };
         set_sc.apply_sets(&[set(&format!("tube.half_width_profile={profile}"))]).unwrap();
         assert_eq!(set_sc, sc, "--set does what the partial file does");
         set_sc.apply_sets(&[set("tube.half_width=0.8")]).unwrap();
