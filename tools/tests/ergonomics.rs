@@ -127,7 +127,9 @@ fn man_writes_one_page_per_sub_command_with_environment_and_exit_status() {
     let top = std::fs::read_to_string(dir.join("swarm.1")).unwrap();
     for p in &pages {
         let text = std::fs::read_to_string(dir.join(p)).unwrap();
-        assert!(text.contains(".SH EXIT STATUS") && text.contains("130"), "{p} has no EXIT STATUS");
+        // (roff quotes a heading with a space)
+        let exit = text.contains(".SH EXIT STATUS") || text.contains(".SH \"EXIT STATUS\"");
+        assert!(exit && text.contains("130"), "{p} has no EXIT STATUS");
         assert!(text.contains(".SH ENVIRONMENT") && text.contains("RUST_LOG"), "{p} has no ENVIRONMENT");
     }
     let run = std::fs::read_to_string(dir.join("swarm-run.1")).unwrap();
