@@ -313,35 +313,58 @@ fn build_report(robots: usize, every: Duration, windows: Vec<SoakWindow>) -> Soa
     r
 }
 
+/// Columns of `soak.csv`, in order.
+pub const CSV_HEADER: [&str; 17] = [
+    "t_s",
+    "process",
+    "rss_kib",
+    "anon_kib",
+    "commands",
+    "expected",
+    "latency_mean_us",
+    "latency_p50_us",
+    "latency_p99_us",
+    "latency_max_us",
+    "lag_mean_us",
+    "lag_p50_us",
+    "lag_max_us",
+    "compute_mean_us",
+    "cpu_percent",
+    "world_misses",
+    "world_late",
+];
+
 /// One CSV row per window and process.
 pub fn to_csv(r: &SoakReport) -> String {
-    let mut out = String::from(
-        "t_s,process,rss_kib,anon_kib,commands,expected,latency_mean_us,latency_p50_us,latency_p99_us,latency_max_us,lag_mean_us,lag_p50_us,lag_max_us,compute_mean_us,cpu_percent,world_misses,world_late\n",
-    );
+    let mut out = csv::Writer::from_writer(Vec::new());
+    let ok = "writing to memory does not fail";
+    out.write_record(CSV_HEADER).expect(ok);
     for w in &r.windows {
         for (name, m) in &w.memory {
-            out.push_str(&format!(
-                "{:.3},{name},{},{},{},{},{:.1},{:.1},{:.1},{:.1},{:.1},{:.1},{:.1},{:.2},{:.1},{},{}\n",
-                w.t_s,
-                m.rss_kib,
-                m.anon_kib,
-                w.commands,
-                w.expected,
-                w.latency_mean_us,
-                w.latency_p50_us,
-                w.latency_p99_us,
-                w.latency_max_us,
-                w.lag_mean_us,
-                w.lag_p50_us,
-                w.lag_max_us,
-                w.compute_mean_us,
-                w.cpu_percent,
-                w.world_misses,
-                w.world_late
-            ));
+            let f1 = |x: f64| format!("{x:.1}");
+            out.write_record([
+                format!("{:.3}", w.t_s),
+                name.clone(),
+                m.rss_kib.to_string(),
+                m.anon_kib.to_string(),
+                w.commands.to_string(),
+                w.expected.to_string(),
+                f1(w.latency_mean_us),
+                f1(w.latency_p50_us),
+                f1(w.latency_p99_us),
+                f1(w.latency_max_us),
+                f1(w.lag_mean_us),
+                f1(w.lag_p50_us),
+                f1(w.lag_max_us),
+                format!("{:.2}", w.compute_mean_us),
+                f1(w.cpu_percent),
+                w.world_misses.to_string(),
+                w.world_late.to_string(),
+            ])
+            .expect(ok);
         }
     }
-    out
+    String::from_utf8(out.into_inner().expect(ok)).expect("cells are UTF-8")
 }
 
 #[cfg(test)]

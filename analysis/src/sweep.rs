@@ -324,7 +324,7 @@ pub fn to_json(rows: &[Row]) -> Json {
 }
 
 fn csv_cell(v: &Json) -> String {
-    let s = match v {
+    match v {
         Json::Null => String::new(),
         Json::String(s) => s.clone(),
         Json::Array(a) => a
@@ -333,11 +333,6 @@ fn csv_cell(v: &Json) -> String {
             .collect::<Vec<_>>()
             .join(";"),
         v => v.to_string(),
-    };
-    if s.contains([',', '"', '\n']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s
     }
 }
 
@@ -349,14 +344,14 @@ pub fn to_csv(rows: &[Row]) -> String {
         _ => unreachable!(),
     };
     let Some(Json::Object(first)) = objs.first() else { return String::new() };
-    let cols: Vec<String> = first.keys().cloned().collect();
-    let mut out = cols.join(",") + "\n";
-    for o in &objs {
-        let line: Vec<String> = cols.iter().map(|c| csv_cell(o.get(c).unwrap_or(&Json::Null))).collect();
-        out += &line.join(",");
-        out.push('\n');
+    let cols: Vec<&String> = first.keys().collect();
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let rows = std::iter::once(cols.iter().map(|c| c.to_string()).collect::<Vec<_>>())
+        .chain(objs.iter().map(|o| cols.iter().map(|c| csv_cell(o.get(c.as_str()).unwrap_or(&Json::Null))).collect()));
+    for r in rows {
+        w.write_record(&r).expect("writing to memory does not fail");
     }
-    out
+    String::from_utf8(w.into_inner().expect("writing to memory does not fail")).expect("cells are UTF-8")
 }
 
 /// A metric of a row by summary field name (numbers; booleans and null as 0/1 and NaN).

@@ -29,6 +29,8 @@ pub enum SimError {
     Plant(#[from] swarm_world::task::PlantError),
     #[error("writing the trace: {0}")]
     Trace(#[from] std::io::Error),
+    #[error("writing the trace: {0}")]
+    TraceCsv(#[from] csv::Error),
 }
 
 /// Stamps one stream's messages as its publisher does (sequence number, source robot); the
@@ -138,30 +140,17 @@ impl<'a> Sim<'a> {
         Ok(())
     }
 
-    fn trace_rows(&self, w: &mut dyn Write) -> std::io::Result<()> {
+    fn trace_rows(&self, w: &mut dyn Write) -> Result<(), SimError> {
+        let mut out = csv::WriterBuilder::new().has_headers(false).from_writer(w);
         let t = self.samples.t_ns as f64 * 1e-9;
         for (i, r) in self.plant.world().robots().iter().enumerate() {
             let (p_hat, v_hat) = self.odometry[i].map_or(([0.0; 2], [0.0; 2]), |o| (o.p_hat, o.v_hat));
             let (v_c, a_c) = self.commands[i].map_or(([0.0; 2], [0.0; 2]), |c| (c.v_c, c.a_c));
             let d_t = self.prep.tube.project(&r.p).d_t;
-            writeln!(
-                w,
-                "{t},{i},{},{},{},{},{},{},{},{},{},{},{},{},{},{d_t}",
-                r.active as u8,
-                r.p.x,
-                r.p.y,
-                r.v.x,
-                r.v.y,
-                p_hat[0],
-                p_hat[1],
-                v_hat[0],
-                v_hat[1],
-                v_c[0],
-                v_c[1],
-                a_c[0],
-                a_c[1]
-            )?;
+            let row = (t, i, r.active as u8, [r.p.x, r.p.y, r.v.x, r.v.y], p_hat, v_hat, v_c, a_c, d_t);
+            out.serialize(row)?;
         }
+        out.flush()?;
         Ok(())
     }
 
@@ -297,7 +286,9 @@ pub fn run_report(
     keep_series: bool,
 ) -> Result<(Summary, Option<Vec<f64>>, FaultReport), SimError> {
     if let Some(w) = trace.as_deref_mut() {
-        writeln!(w, "{TRACE_HEADER}")?;
+        let mut out = csv::Writer::from_writer(w);
+        out.write_record(TRACE_HEADER.split(','))?;
+        out.flush()?;
     }
     let mut sim = Sim::new(prep, keep_series);
     while !sim.done() {

@@ -50,7 +50,6 @@
 //! `<run>/latency.json` ([`LatencyReport`], [`write_report`]).
 
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use base64::Engine;
@@ -317,7 +316,7 @@ pub struct ActuationLog {
     /// sample): applied, but without latency figures.
     without_inputs: u64,
     pending: Vec<Pending>,
-    csv: Option<std::io::BufWriter<std::fs::File>>,
+    csv: Option<csv::Writer<std::fs::File>>,
     csv_error: Option<String>,
 }
 
@@ -329,8 +328,9 @@ impl ActuationLog {
             Some(p) => {
                 let f =
                     std::fs::File::create(p).map_err(|e| LatencyError::Create { path: p.to_path_buf(), error: e })?;
-                let mut w = std::io::BufWriter::with_capacity(1 << 16, f);
-                writeln!(w, "{APPLIED_HEADER}").map_err(|e| LatencyError::Write { path: p.to_path_buf(), error: e })?;
+                let mut w = csv::WriterBuilder::new().buffer_capacity(1 << 16).from_writer(f);
+                w.write_record(APPLIED_HEADER.split(','))
+                    .map_err(|e| LatencyError::Write { path: p.to_path_buf(), error: e.into() })?;
                 Some(w)
             }
             None => None,
@@ -400,10 +400,8 @@ impl ActuationLog {
         self.per_robot[p.robot][3].record_ns(end_to_state);
         let Some(w) = self.csv.as_mut() else { return };
         let (c, l) = (&p.cmd, &p.latency);
-        let r = writeln!(
-            w,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{published_ns},{end_to_state},{}",
-            p.robot,
+        let r = w.serialize([
+            p.robot as u64,
             c.header.seq,
             c.odom_seq,
             c.nbr_seq,
@@ -420,8 +418,10 @@ impl ActuationLog {
             l.command_to_actuation_ns,
             l.end_to_end_ns,
             p.step_wall_ns,
+            published_ns,
+            end_to_state,
             p.stamp_ns,
-        );
+        ]);
         if let Err(e) = r {
             self.csv_error.get_or_insert(e.to_string());
             self.csv = None;
