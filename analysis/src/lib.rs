@@ -13,5 +13,6 @@ pub mod soak;
 pub mod sweep;
 pub mod sweep_lockstep;
 pub mod sweep_plot;
+mod table;
 
 pub use error::{BenchError, PlotError, ReportError, SoakError};

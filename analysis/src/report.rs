@@ -9,7 +9,7 @@ use swarm_runtime::model::metrics::Summary;
 use swarm_runtime::report::latency::{self, Figures, LatencyReport, AGENTS};
 use swarm_runtime::report::ProcessStats;
 
-use super::ReportError;
+use super::{table, ReportError};
 use swarm_runtime::report::FileError;
 
 /// A run directory, read.
@@ -53,31 +53,32 @@ pub fn load(dir: &Path) -> Result<Run, ReportError> {
     Ok(Run { dir: dir.to_path_buf(), summary, latency, processes, wall_s })
 }
 
-fn row(out: &mut String, name: &str, f: &Figures) {
-    let _ = writeln!(
-        out,
-        "  {name:<22} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>8}",
-        f.p50_us, f.p90_us, f.p99_us, f.p999_us, f.max_us, f.count
-    );
+fn row(t: &mut comfy_table::Table, name: &str, f: &Figures) {
+    let n = |x: f64| format!("{x:.1}");
+    t.add_row([
+        name.to_string(),
+        n(f.p50_us),
+        n(f.p90_us),
+        n(f.p99_us),
+        n(f.p999_us),
+        n(f.max_us),
+        f.count.to_string(),
+    ]);
 }
 
 /// The latency table: swarm-wide figures, loop jitter, deadline misses, and per robot.
 pub fn latency_table(r: &LatencyReport) -> String {
-    let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "latency (µs)             {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}",
-        "p50", "p90", "p99", "p99.9", "max", "count"
-    );
-    row(&mut out, "sensor_to_command", &r.sensor_to_command);
-    row(&mut out, "command_to_actuation", &r.command_to_actuation);
-    row(&mut out, "end_to_end", &r.end_to_end);
-    row(&mut out, "end_to_state", &r.end_to_state);
-    row(&mut out, "compute", &r.compute);
+    let mut t = table::new(["latency (µs)", "p50", "p90", "p99", "p99.9", "max", "count"]);
+    row(&mut t, "sensor_to_command", &r.sensor_to_command);
+    row(&mut t, "command_to_actuation", &r.command_to_actuation);
+    row(&mut t, "end_to_end", &r.end_to_end);
+    row(&mut t, "end_to_state", &r.end_to_state);
+    row(&mut t, "compute", &r.compute);
     for (p, f) in &r.jitter {
         let name = if p == AGENTS { "jitter robot_agents".to_string() } else { format!("jitter {p}") };
-        row(&mut out, &name, f);
+        row(&mut t, &name, f);
     }
+    let mut out = table::render(t, 1..);
     let misses: Vec<String> = r
         .deadline_misses
         .iter()
@@ -103,34 +104,47 @@ pub fn latency_table(r: &LatencyReport) -> String {
         );
     }
     if !r.robots.is_empty() {
-        let _ = writeln!(
-            out,
-            "per robot (µs)   e2e p50   e2e p99   e2e max  s→c p99  c→a p99  compute p99  jitter p99  misses  commands"
-        );
-        for x in &r.robots {
-            let remote = r.clocks.iter().find(|c| c.robots.contains(&x.robot));
-            let _ = writeln!(
-                out,
-                "  robot {:<5} {:>9.1} {:>9.1} {:>9.1} {:>8.1} {:>8.1} {:>12.1} {:>11.1} {:>7} {:>9}{}",
-                x.robot,
-                x.end_to_end.p50_us,
-                x.end_to_end.p99_us,
-                x.end_to_end.max_us,
-                x.sensor_to_command.p99_us,
-                x.command_to_actuation.p99_us,
-                x.compute.p99_us,
-                x.jitter.p99_us,
-                x.deadline_misses,
-                x.end_to_end.count,
-                remote.map_or(String::new(), |c| format!(
-                    "  s→c, c→a ± {:.1} (clock of {})",
-                    c.uncertainty_ns as f64 * 1e-3,
-                    c.host
-                ))
-            );
-        }
+        out.push_str(&robot_table(r));
     }
     out
+}
+
+/// Per robot: end-to-end figures, the parts' p99, jitter, misses, commands (and, for a robot on
+/// another host, the uncertainty of its converted figures).
+fn robot_table(r: &LatencyReport) -> String {
+    let mut t = table::new([
+        "per robot (µs)",
+        "e2e p50",
+        "e2e p99",
+        "e2e max",
+        "s→c p99",
+        "c→a p99",
+        "compute p99",
+        "jitter p99",
+        "misses",
+        "commands",
+        "",
+    ]);
+    let n = |x: f64| format!("{x:.1}");
+    for x in &r.robots {
+        let remote = r.clocks.iter().find(|c| c.robots.contains(&x.robot));
+        t.add_row([
+            format!("robot {}", x.robot),
+            n(x.end_to_end.p50_us),
+            n(x.end_to_end.p99_us),
+            n(x.end_to_end.max_us),
+            n(x.sensor_to_command.p99_us),
+            n(x.command_to_actuation.p99_us),
+            n(x.compute.p99_us),
+            n(x.jitter.p99_us),
+            x.deadline_misses.to_string(),
+            x.end_to_end.count.to_string(),
+            remote.map_or(String::new(), |c| {
+                format!("s→c, c→a ± {:.1} (clock of {})", c.uncertainty_ns as f64 * 1e-3, c.host)
+            }),
+        ]);
+    }
+    table::render(t, 1..10)
 }
 
 /// CPU seconds a process used (user + system).
@@ -141,32 +155,37 @@ pub fn cpu_s(p: &ProcessStats) -> f64 {
 /// Per-process statistics: loops, misses, jitter, CPU (s and % of one core over its wall
 /// time), peak memory.
 pub fn process_table(processes: &[ProcessStats], wall_s: Option<f64>) -> String {
-    let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "processes           loops  misses  late  jitter mean/max µs   CPU s  CPU %core  RSS MiB  published  received"
-    );
+    let mut t = table::new([
+        "processes",
+        "loops",
+        "misses",
+        "late",
+        "jitter mean/max µs",
+        "CPU s",
+        "CPU %core",
+        "RSS MiB",
+        "published",
+        "received",
+    ]);
     let mut total = 0.0;
     for p in processes {
         let c = cpu_s(p);
         total += c;
         let pct = if p.wall_s > 0.0 { 100.0 * c / p.wall_s } else { 0.0 };
-        let _ = writeln!(
-            out,
-            "  {:<17} {:>6} {:>7} {:>5} {:>9.1} /{:>8.1} {:>7.3} {:>9.1} {:>8.1} {:>10} {:>9}",
-            p.name,
-            p.loops,
-            p.deadline_misses,
-            p.late,
-            p.jitter_mean_us,
-            p.jitter_max_us,
-            c,
-            pct,
-            p.max_rss_kib as f64 / 1024.0,
-            p.published,
-            p.received
-        );
+        t.add_row([
+            p.name.clone(),
+            p.loops.to_string(),
+            p.deadline_misses.to_string(),
+            p.late.to_string(),
+            format!("{:.1} / {:.1}", p.jitter_mean_us, p.jitter_max_us),
+            format!("{c:.3}"),
+            format!("{pct:.1}"),
+            format!("{:.1}", p.max_rss_kib as f64 / 1024.0),
+            p.published.to_string(),
+            p.received.to_string(),
+        ]);
     }
+    let mut out = table::render(t, 1..);
     let wall =
         wall_s.map(|w| format!(" over {w:.2} s of wall time ({:.1} % of one core)", 100.0 * total / w.max(1e-9)));
     let _ = writeln!(out, "  all processes: {total:.3} CPU s{}", wall.unwrap_or_default());

@@ -354,6 +354,31 @@ pub fn to_csv(rows: &[Row]) -> String {
     String::from_utf8(w.into_inner().expect("writing to memory does not fail")).expect("cells are UTF-8")
 }
 
+/// One line per combination of parameters (rows of one combination are adjacent): the
+/// parameters, then the runs and, over their seeds, mean collisions, passed, median progress
+/// fraction and ∫|d_t,all|, as an aligned table.
+pub fn summary_table(rows: &[Row]) -> String {
+    let mut t = crate::table::new(["parameters", "runs", "collisions", "passed", "median progress", "∫|d_t,all|"]);
+    let mut i = 0;
+    while i < rows.len() {
+        let j = (i..rows.len()).find(|&j| rows[j].params != rows[i].params).unwrap_or(rows.len());
+        let g = &rows[i..j];
+        let n = g.len() as f64;
+        let mean = |f: &dyn Fn(&Row) -> f64| g.iter().map(f).sum::<f64>() / n;
+        let params: Vec<String> = rows[i].params.iter().map(|(k, v)| format!("{k}={}", cell(v))).collect();
+        t.add_row([
+            params.join(" "),
+            g.len().to_string(),
+            format!("{:.2}", mean(&|r| r.summary.collisions as f64)),
+            format!("{:.2}/{}", mean(&|r| r.summary.passed as f64), rows[i].summary.robots),
+            format!("{:.3}", mean(&|r| r.summary.median_progress_fraction)),
+            format!("{:.4}", mean(&|r| r.summary.dt_all_integral)),
+        ]);
+        i = j;
+    }
+    crate::table::render(t, 1..)
+}
+
 /// A metric of a row by summary field name (numbers; booleans and null as 0/1 and NaN).
 pub fn metric(row: &Row, name: &str) -> Option<f64> {
     let m = summary_object(&row.summary);

@@ -232,7 +232,7 @@ fn realtime_latency_figures_are_present_and_consistent() {
     ] {
         assert!(text.contains(needle), "`swarm report` lacks {needle}:\n{text}");
     }
-    assert!(text.contains(&format!("{:>8}", r.end_to_end.count)), "count not shown:\n{text}");
+    assert!(text.split_whitespace().any(|w| w == r.end_to_end.count.to_string()), "count not shown:\n{text}");
 }
 
 #[test]

@@ -201,26 +201,7 @@ fn write_table(a: &SweepArgs, rows: &[Row]) -> anyhow::Result<()> {
 /// One line per combination: the parameters, then mean collisions, passed, median progress and
 /// ∫|d_t,all| over the seeds.
 fn print_table(rows: &[Row]) {
-    let mut i = 0;
-    while i < rows.len() {
-        let j = (i..rows.len()).find(|&j| rows[j].params != rows[i].params).unwrap_or(rows.len());
-        let g = &rows[i..j];
-        let n = g.len() as f64;
-        let mean = |f: &dyn Fn(&Row) -> f64| g.iter().map(f).sum::<f64>() / n;
-        let params: Vec<String> =
-            rows[i].params.iter().map(|(k, v)| format!("{k}={}", swarm_analysis::sweep::cell(v))).collect();
-        println!(
-            "{:<50} runs {:>3}  collisions {:>6.2}  passed {:>6.2}/{}  median progress {:>6.3}  ∫|d_t,all| {:>8.4}",
-            params.join(" "),
-            g.len(),
-            mean(&|r| r.summary.collisions as f64),
-            mean(&|r| r.summary.passed as f64),
-            rows[i].summary.robots,
-            mean(&|r| r.summary.median_progress_fraction),
-            mean(&|r| r.summary.dt_all_integral),
-        );
-        i = j;
-    }
+    print!("{}", swarm_analysis::sweep::summary_table(rows));
 }
 
 fn plot(a: &SweepArgs, sweep: &Sweep, rows: &[Row], metric: &str) -> anyhow::Result<()> {
