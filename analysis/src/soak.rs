@@ -83,31 +83,22 @@ pub struct SoakReport {
 
 /// Memory figures of process `pid`, if it exists.
 pub fn memory_of(pid: u32) -> Option<Memory> {
-    let text = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let field = |name: &str| {
-        text.lines()
-            .find(|l| l.starts_with(name))
-            .and_then(|l| l.split_whitespace().nth(1))
-            .and_then(|v| v.parse::<u64>().ok())
-            .unwrap_or(0)
-    };
-    Some(Memory { rss_kib: field("VmRSS:"), anon_kib: field("RssAnon:") })
+    let st = process(pid)?.status().ok()?;
+    Some(Memory { rss_kib: st.vmrss.unwrap_or(0), anon_kib: st.rssanon.unwrap_or(0) })
+}
+
+fn process(pid: u32) -> Option<procfs::process::Process> {
+    procfs::process::Process::new(i32::try_from(pid).ok()?).ok()
 }
 
 /// CPU time (user + system) of process `pid` in clock ticks.
 fn cpu_ticks(pid: u32) -> Option<u64> {
-    let text = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    let rest = &text[text.rfind(')')? + 1..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    // fields after the command: state(3) … utime(14) stime(15), 1-based over the whole line
-    Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
+    let st = process(pid)?.stat().ok()?;
+    Some(st.utime + st.stime)
 }
 
 fn alive(pid: u32) -> bool {
-    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        Ok(t) => t.rfind(')').and_then(|i| t[i + 1..].split_whitespace().next()).is_some_and(|s| s != "Z"),
-        Err(_) => false,
-    }
+    process(pid).and_then(|p| p.stat().ok()).is_some_and(|st| st.state != 'Z')
 }
 
 fn slope_per_min(points: &[(f64, f64)]) -> f64 {
@@ -211,7 +202,7 @@ pub fn soak(
         let mut next = started + every;
         let mut last_cpu: BTreeMap<u32, u64> = BTreeMap::new();
         let mut last_world = (0u64, 0u64);
-        let tck = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+        let tck = procfs::ticks_per_second().max(1) as f64;
         let mut window_start = started;
         loop {
             let done = !alive(world_pid) || run.is_finished() || stop.load(Ordering::SeqCst);
