@@ -5,7 +5,7 @@
 //! renewed or a host added without touching the others) unless `new_ca`.
 
 use std::io::Write;
-use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
+use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 
 use rcgen::{
@@ -53,20 +53,19 @@ fn validity(p: &mut CertificateParams, days: u32) {
     p.not_after = now + time::Duration::days(days.into());
 }
 
-/// Writes `text` to `path`, replacing it; `secret`: mode 0600 from its creation.
+/// Writes `text` to `path` atomically (a new temporary file in the same directory, then
+/// renamed over it); `secret`: mode 0600 from its creation, else 0644.
 fn write(path: &Path, text: &str, secret: bool) -> Result<(), BridgeError> {
-    let tmp = path.with_extension("tmp");
-    let _ = std::fs::remove_file(&tmp);
-    let mut f = std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .mode(if secret { 0o600 } else { 0o644 })
-        .open(&tmp)
-        .map_err(|e| err(&format!("cannot write {}", tmp.display()), e))?;
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let mode = std::fs::Permissions::from_mode(if secret { 0o600 } else { 0o644 });
+    let mut f = tempfile::Builder::new()
+        .permissions(mode)
+        .tempfile_in(dir)
+        .map_err(|e| err(&format!("cannot write a temporary file in {}", dir.display()), e))?;
     f.write_all(text.as_bytes())
-        .and_then(|()| f.sync_all())
-        .map_err(|e| err(&format!("writing {}", tmp.display()), e))?;
-    std::fs::rename(&tmp, path).map_err(|e| err(&format!("cannot write {}", path.display()), e))
+        .and_then(|()| f.as_file().sync_all())
+        .map_err(|e| err(&format!("writing {}", f.path().display()), e))?;
+    f.persist(path).map(drop).map_err(|e| err(&format!("cannot write {}", path.display()), e.error))
 }
 
 /// Makes (or reuses) the CA in `dir` and one certificate per host, valid `days`.

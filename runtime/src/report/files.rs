@@ -2,21 +2,26 @@
 
 use serde::Serialize;
 
-/// Writes `bytes` to `path` atomically (a temporary file in the same directory, then rename):
+/// Writes `bytes` to `path` atomically (a new temporary file in the same directory, `tempfile`'s,
+/// then renamed over `path`: [`tempfile::NamedTempFile::persist`]):
 /// a reader never sees a half-written file, even if the writer is killed. Creates the parent.
 /// On any error (a full disk: `ENOSPC`) the temporary file is removed and `path` is unchanged.
 pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
-    if let Some(d) = path.parent() {
-        if !d.as_os_str().is_empty() {
+    use std::io::Write;
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => {
             std::fs::create_dir_all(d)?;
+            d
         }
-    }
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(format!(".tmp{}", std::process::id()));
-    let tmp = std::path::PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, path)).inspect_err(|_| {
-        let _ = std::fs::remove_file(&tmp);
-    })
+        _ => std::path::Path::new("."),
+    };
+    let mut b = tempfile::Builder::new();
+    // the mode std::fs::write gives (0666 less the umask), not tempfile's private 0600
+    #[cfg(unix)]
+    b.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
+    let mut tmp = b.tempfile_in(dir)?;
+    tmp.write_all(bytes)?;
+    tmp.persist(path).map(drop).map_err(|e| e.error)
 }
 
 /// Writes files on a background thread, so a realtime loop can save snapshots without blocking
