@@ -1,4 +1,5 @@
-//! One run per domain: the launcher takes an exclusive lock on the domain's lock file
+//! One run per domain: the launcher takes an exclusive lock ([`File::try_lock`], flock(2) on
+//! Linux) on the domain's lock file
 //! (`/dev/shm/iox2/swarm_<domain>.lock`, beside the domain's iceoryx2 root) before it creates
 //! anything, and holds it to the end. A second `swarm run` in the domain — started at the same
 //! instant or later — is refused at once, naming the holder.
@@ -10,7 +11,6 @@
 
 use std::fs::File;
 use std::io::{Read, Seek, Write};
-use std::os::fd::AsRawFd;
 use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
 use std::path::{Path, PathBuf};
 
@@ -61,14 +61,13 @@ impl DomainLock {
                 .mode(0o600)
                 .open(&path)
                 .map_err(FileError::to("cannot open", &path))?;
-            // SAFETY: flock(2) on a descriptor we own.
-            if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
-                let err = std::io::Error::last_os_error();
-                if err.raw_os_error() == Some(libc::EWOULDBLOCK) {
+            match file.try_lock() {
+                Ok(()) => {}
+                Err(std::fs::TryLockError::WouldBlock) => {
                     let holder = wait_for_holder(&file);
                     return Err(LaunchError::DomainLocked { domain: domain.to_string(), lock: path, holder });
                 }
-                return Err(FileError::to("cannot lock", &path)(err).into());
+                Err(std::fs::TryLockError::Error(e)) => return Err(FileError::to("cannot lock", &path)(e).into()),
             }
             // the holder before us may have removed the file between our open and our lock:
             // then we locked a file nobody else will see; start again on the path's file
