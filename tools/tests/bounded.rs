@@ -1,7 +1,7 @@
 //! The local servers and file readers against hostile input (issue 22): an idle Foxglove
 //! connection and half a WebSocket handshake do not keep `swarm run` from exiting; `swarm view`
-//! refuses an endless request line, a wrong Host and more connections than it has descriptors,
-//! and lives on; crafted recordings, huge sweeps and bad `--expect`, domain and tube values are
+//! refuses an endless request line, a wrong Host, more connections than it has descriptors, a
+//! malformed request, too many headers and methods other than GET/HEAD, and lives on; crafted recordings, huge sweeps and bad `--expect`, domain and tube values are
 //! refused with a message naming the fix, within bounded memory (the peak resident size of the
 //! process is measured: `wait4`'s ru_maxrss for one that ends, VmHWM for one that serves).
 
@@ -181,6 +181,29 @@ fn the_view_refuses_an_endless_request_line_a_wrong_host_and_a_descriptor_flood_
         a.starts_with("HTTP/1.1 200").then_some(a)
     });
     assert!(back.contains("<canvas"), "{back}");
+    let _ = view.kill();
+    let _ = view.wait();
+}
+
+#[test]
+fn the_view_answers_a_malformed_request_400_too_many_headers_431_and_other_methods_405() {
+    let dir = recorded_run("view-malformed");
+    let (mut view, port) = start_view(&dir, 256);
+    let here = format!("127.0.0.1:{port}");
+    let bad = ask(port, "NOT HTTP AT ALL\r\n\r\n");
+    assert!(bad.starts_with("HTTP/1.1 400"), "{bad}");
+    let headers: String = (0..100).map(|i| format!("X-{i}: y\r\n")).collect();
+    let many = ask(port, &format!("GET / HTTP/1.1\r\nHost: {here}\r\n{headers}\r\n"));
+    assert!(many.starts_with("HTTP/1.1 431"), "{many}");
+    let post = ask(port, &format!("POST / HTTP/1.1\r\nHost: {here}\r\nContent-Length: 3\r\n\r\nabc"));
+    assert!(post.starts_with("HTTP/1.1 405"), "{post}");
+    let missing = ask(port, &format!("GET /nothing HTTP/1.1\r\nHost: {here}\r\n\r\n"));
+    assert!(missing.starts_with("HTTP/1.1 404"), "{missing}");
+    let scene = ask(port, &format!("GET /scene.json HTTP/1.1\r\nHost: {here}\r\n\r\n"));
+    assert!(scene.starts_with("HTTP/1.1 200") && scene.contains("\"r_s\""), "{scene}");
+    let head = ask(port, &format!("HEAD / HTTP/1.1\r\nHost: {here}\r\n\r\n"));
+    assert!(head.starts_with("HTTP/1.1 200") && !head.contains("<canvas"), "a HEAD answer has no body: {head}");
+    assert!(view.try_wait().unwrap().is_none(), "the view lives on");
     let _ = view.kill();
     let _ = view.wait();
 }

@@ -1,18 +1,27 @@
-//! The view's HTTP server: the request head parsed by `httparse` from a buffer of at most
-//! [`MAX_HEAD`] bytes (a longer request line or head is answered 431 and closed, never read
-//! further), at most [`MAX_CONNECTIONS`] connections at once (more are answered 503), a refused
-//! accept (EMFILE, ENFILE) waited out rather than fatal, and the `Host` header checked against
-//! the address the server is bound to (a page of another name — DNS rebinding — gets 421).
+//! The view's HTTP server: `hyper` (HTTP/1.1, one request per connection) on a small tokio
+//! runtime. Bounded: a request head of at most [`MAX_HEAD`] bytes and [`MAX_HEADERS`] headers
+//! (hyper answers a longer one 431 and reads no further, a malformed one 400), the head within
+//! [`HEAD_TIMEOUT`] (else the connection is closed), a connection done within
+//! [`CONNECTION_TIMEOUT`], at most [`MAX_CONNECTIONS`] connections at once (more are answered 503
+//! and closed), a refused accept (EMFILE, ENFILE) waited out rather than fatal; only GET and
+//! HEAD, no request body is read; and the `Host` header checked against the address the server
+//! is bound to (a page of another name — DNS rebinding — gets 421).
 //! (`tiny_http` 0.12 was tried first: its request line reader grows without bound, it starts
 //! a thread per connection without limit and its accept thread ends at the first EMFILE.)
 
-use std::io::{Read, Write};
-use std::net::{IpAddr, SocketAddr, TcpListener, TcpStream};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::convert::Infallible;
+use std::net::{IpAddr, SocketAddr, TcpListener};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Largest request head (request line and headers).
+use http_body_util::Full;
+use hyper::body::{Bytes, Incoming};
+use hyper::header::{CACHE_CONTROL, CONTENT_TYPE, HOST};
+use hyper::{Method, Response, StatusCode};
+use hyper_util::rt::{TokioIo, TokioTimer};
+
+/// Largest request head (request line and headers); hyper's smallest read buffer.
 pub const MAX_HEAD: usize = 8 * 1024;
 /// Most connections served at once.
 pub const MAX_CONNECTIONS: usize = 64;
@@ -20,6 +29,10 @@ pub const MAX_CONNECTIONS: usize = 64;
 const MAX_HEADERS: usize = 32;
 /// Time a client has to send its request head.
 const HEAD_TIMEOUT: Duration = Duration::from_secs(5);
+/// Time a connection may take in all (head, the answer's long poll, its reading).
+const CONNECTION_TIMEOUT: Duration = Duration::from_secs(30);
+/// How often the accept loop looks at the stop flag.
+const STOP_POLL: Duration = Duration::from_millis(100);
 
 /// One request: its path (without the query) and query.
 pub struct Request {
@@ -27,38 +40,40 @@ pub struct Request {
     pub query: String,
 }
 
-/// An answer: status line text, content type, body.
-pub type Answer = (&'static str, &'static str, String);
+/// An answer: status, content type, body.
+pub type Answer = (StatusCode, &'static str, String);
 
-/// Serves `listener` until `stop` is set, answering each well-formed request with `handle`.
+/// Serves `listener` until `stop` is set, answering each well-formed request with `handle` (on
+/// a blocking thread: it may wait).
 pub fn serve<H>(listener: TcpListener, stop: &AtomicBool, handle: H) -> anyhow::Result<()>
 where
     H: Fn(&Request) -> Answer + Send + Sync + 'static,
 {
-    let bound = listener.local_addr()?;
     listener.set_nonblocking(true)?;
-    let handle = Arc::new(handle);
-    let open = Arc::new(AtomicUsize::new(0));
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .max_blocking_threads(MAX_CONNECTIONS)
+        .thread_name("swarm-view-http")
+        .enable_all()
+        .build()?;
+    rt.block_on(accept(listener, stop, Arc::new(handle)))
+}
+
+async fn accept<H>(listener: TcpListener, stop: &AtomicBool, handle: Arc<H>) -> anyhow::Result<()>
+where
+    H: Fn(&Request) -> Answer + Send + Sync + 'static,
+{
+    let bound = listener.local_addr()?;
+    let listener = tokio::net::TcpListener::from_std(listener)?;
+    let slots = Arc::new(tokio::sync::Semaphore::new(MAX_CONNECTIONS));
     let mut last_warning: Option<Instant> = None;
     while !stop.load(Ordering::SeqCst) {
-        match listener.accept() {
-            Ok((mut stream, _)) => {
-                if open.load(Ordering::SeqCst) >= MAX_CONNECTIONS {
-                    let _ = stream.set_nonblocking(true);
-                    let _ = write_answer(&mut stream, ("503 Service Unavailable", "text/plain", busy()));
-                    continue;
-                }
-                open.fetch_add(1, Ordering::SeqCst);
-                let (handle, open2) = (handle.clone(), open.clone());
-                let spawned = std::thread::Builder::new().name("swarm-view-http".into()).spawn(move || {
-                    let _ = answer(stream, bound, &*handle);
-                    open2.fetch_sub(1, Ordering::SeqCst);
-                });
-                if spawned.is_err() {
-                    open.fetch_sub(1, Ordering::SeqCst); // no thread: the connection is dropped
-                }
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::thread::sleep(Duration::from_millis(20)),
+        let accepted = tokio::select! {
+            a = listener.accept() => a,
+            () = tokio::time::sleep(STOP_POLL) => continue,
+        };
+        let stream = match accepted {
+            Ok((stream, _)) => stream,
             Err(e) => {
                 // out of file descriptors or the like: this connection is lost, the server is not
                 if last_warning.is_none_or(|t| t.elapsed() > Duration::from_secs(10)) {
@@ -67,74 +82,73 @@ where
                     );
                     last_warning = Some(Instant::now());
                 }
-                std::thread::sleep(Duration::from_millis(100));
+                tokio::time::sleep(STOP_POLL).await;
+                continue;
             }
-        }
+        };
+        let Ok(slot) = slots.clone().try_acquire_owned() else {
+            // as much of the refusal as the socket takes now; then closed
+            let _ = stream.try_write(busy().as_bytes());
+            continue;
+        };
+        let handle = handle.clone();
+        tokio::spawn(async move {
+            let service = hyper::service::service_fn(move |req| answer(req, bound, handle.clone()));
+            let conn = hyper::server::conn::http1::Builder::new()
+                .timer(TokioTimer::new())
+                .header_read_timeout(HEAD_TIMEOUT)
+                .max_buf_size(MAX_HEAD)
+                .max_header_size(MAX_HEAD)
+                .max_headers(MAX_HEADERS)
+                .keep_alive(false)
+                .serve_connection(TokioIo::new(stream), service);
+            let _ = tokio::time::timeout(CONNECTION_TIMEOUT, conn).await;
+            drop(slot);
+        });
     }
     Ok(())
 }
 
 fn busy() -> String {
-    format!("too many connections (at most {MAX_CONNECTIONS}); close some and retry\n")
+    let body = format!("too many connections (at most {MAX_CONNECTIONS}); close some and retry\n");
+    format!(
+        "HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        body.len()
+    )
 }
 
-/// Reads one request head from `stream` and answers it.
-fn answer(mut stream: TcpStream, bound: SocketAddr, handle: &dyn Fn(&Request) -> Answer) -> std::io::Result<()> {
-    stream.set_nonblocking(false)?;
-    stream.set_write_timeout(Some(HEAD_TIMEOUT))?;
-    // the whole head within HEAD_TIMEOUT, however slowly it trickles in
-    let deadline = Instant::now() + HEAD_TIMEOUT;
-    let mut buf = vec![0u8; MAX_HEAD];
-    let mut len = 0;
-    let answer = loop {
-        if len == MAX_HEAD {
-            break too_large();
-        }
-        let left = deadline.saturating_duration_since(Instant::now());
-        if left.is_zero() {
-            return Ok(());
-        }
-        stream.set_read_timeout(Some(left))?;
-        let n = stream.read(&mut buf[len..])?;
-        if n == 0 {
-            return Ok(());
-        }
-        len += n;
-        let mut headers = [httparse::EMPTY_HEADER; MAX_HEADERS];
-        let mut req = httparse::Request::new(&mut headers);
-        match req.parse(&buf[..len]) {
-            Ok(httparse::Status::Complete(_)) => break respond(&req, bound, handle),
-            Ok(httparse::Status::Partial) => continue,
-            Err(httparse::Error::TooManyHeaders) => break too_large(),
-            Err(e) => break ("400 Bad Request", "text/plain", format!("not an HTTP request: {e}\n")),
+/// The answer to a request whose head hyper parsed within the bounds.
+async fn answer<H>(
+    req: hyper::Request<Incoming>,
+    bound: SocketAddr,
+    handle: Arc<H>,
+) -> Result<Response<Full<Bytes>>, Infallible>
+where
+    H: Fn(&Request) -> Answer + Send + Sync + 'static,
+{
+    let (status, kind, body) = if req.method() != Method::GET && req.method() != Method::HEAD {
+        (StatusCode::METHOD_NOT_ALLOWED, "text/plain", "only GET is served here\n".into())
+    } else {
+        let host = req.headers().get(HOST).and_then(|h| h.to_str().ok()).unwrap_or("");
+        if !host_matches(host, bound) {
+            let shown: String = host.chars().filter(|c| c.is_ascii_graphic()).take(100).collect();
+            let body = format!(
+                "Host `{shown}` is not this server; open http://{bound}/ (or http://localhost:{}/)\n",
+                bound.port()
+            );
+            (StatusCode::MISDIRECTED_REQUEST, "text/plain", body)
+        } else {
+            let r = Request { path: req.uri().path().to_string(), query: req.uri().query().unwrap_or("").to_string() };
+            tokio::task::spawn_blocking(move || handle(&r)).await.unwrap_or_else(|e| {
+                (StatusCode::INTERNAL_SERVER_ERROR, "text/plain", format!("the answer failed: {e}\n"))
+            })
         }
     };
-    write_answer(&mut stream, answer)
-}
-
-fn too_large() -> Answer {
-    let body = format!("request head longer than {MAX_HEAD} bytes or more than {MAX_HEADERS} headers\n");
-    ("431 Request Header Fields Too Large", "text/plain", body)
-}
-
-/// The answer to a parsed request.
-fn respond(req: &httparse::Request, bound: SocketAddr, handle: &dyn Fn(&Request) -> Answer) -> Answer {
-    if req.method != Some("GET") && req.method != Some("HEAD") {
-        return ("405 Method Not Allowed", "text/plain", "only GET is served here\n".into());
-    }
-    let host = req.headers.iter().find(|h| h.name.eq_ignore_ascii_case("host")).map(|h| h.value);
-    let host = host.and_then(|h| std::str::from_utf8(h).ok()).unwrap_or("");
-    if !host_matches(host, bound) {
-        let shown: String = host.chars().filter(|c| c.is_ascii_graphic()).take(100).collect();
-        let body = format!(
-            "Host `{shown}` is not this server; open http://{bound}/ (or http://localhost:{}/)\n",
-            bound.port()
-        );
-        return ("421 Misdirected Request", "text/plain", body);
-    }
-    let target = req.path.unwrap_or("/");
-    let (path, query) = target.split_once('?').unwrap_or((target, ""));
-    handle(&Request { path: path.to_string(), query: query.to_string() })
+    let mut res = Response::new(Full::new(Bytes::from(body)));
+    *res.status_mut() = status;
+    res.headers_mut().insert(CONTENT_TYPE, hyper::header::HeaderValue::from_static(kind));
+    res.headers_mut().insert(CACHE_CONTROL, hyper::header::HeaderValue::from_static("no-store"));
+    Ok(res)
 }
 
 /// Whether `host` (a Host header: `name[:port]`) names the server bound to `bound`: its port,
@@ -156,15 +170,6 @@ pub fn host_matches(host: &str, bound: SocketAddr) -> bool {
         Ok(ip) => ip == bound.ip() || bound.ip().is_unspecified() || (ip.is_loopback() && bound.ip().is_loopback()),
         Err(_) => false,
     }
-}
-
-fn write_answer(stream: &mut TcpStream, (status, kind, body): Answer) -> std::io::Result<()> {
-    write!(
-        stream,
-        "HTTP/1.1 {status}\r\nContent-Type: {kind}\r\nContent-Length: {}\r\nCache-Control: no-store\r\nConnection: close\r\n\r\n{body}",
-        body.len()
-    )?;
-    stream.flush()
 }
 
 #[cfg(test)]

@@ -1,7 +1,7 @@
 //! The browser view (`swarm view [RUN_DIR | --live [DOMAIN]]`): one self-contained web page (embedded in the
 //! binary: no build step, no CDN) that draws the tube and the robots moving, replaying a
-//! recording or following a running swarm, with a time slider. The server ([`http`]) is plain
-//! HTTP, bounded and loopback by default: `/` the page, `/scene.json` the tube and r_s, `/frames.json?after=T` the
+//! recording or following a running swarm, with a time slider. The server ([`http`], on
+//! `hyper`) is plain HTTP, read-only, bounded and loopback by default: `/` the page, `/scene.json` the tube and r_s, `/frames.json?after=T` the
 //! frames after simulated time T (and whether there will be more).
 
 mod frames;
@@ -15,6 +15,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::{bail, Context};
+use hyper::StatusCode;
 use serde_json::json;
 use swarm_runtime::model::scenario::{Prepared, Scenario};
 
@@ -126,14 +127,14 @@ pub fn scene_json(prep: &Prepared, title: &str, live: bool) -> String {
 
 fn serve(listener: TcpListener, scene: Arc<String>, data: Arc<Frames>, stop: &AtomicBool) -> anyhow::Result<()> {
     http::serve(listener, stop, move |req| match req.path.as_str() {
-        "/" | "/index.html" => ("200 OK", "text/html; charset=utf-8", PAGE.to_string()),
-        "/scene.json" => ("200 OK", "application/json", scene.to_string()),
+        "/" | "/index.html" => (StatusCode::OK, "text/html; charset=utf-8", PAGE.to_string()),
+        "/scene.json" => (StatusCode::OK, "application/json", scene.to_string()),
         "/frames.json" => {
             let after = after(&req.query);
             wait_for_frame(&data, after);
-            ("200 OK", "application/json", frames_json(&data, after))
+            (StatusCode::OK, "application/json", frames_json(&data, after))
         }
-        path => ("404 Not Found", "text/plain", format!("no {path} here\n")),
+        path => (StatusCode::NOT_FOUND, "text/plain", format!("no {path} here\n")),
     })
 }
 
