@@ -268,7 +268,7 @@ fn a_monitor_in_the_agents_domain_does_not_block_swarm_agents_and_gets_the_run_i
 }
 
 /// An outside Zenoh client in Python (PyPI `eclipse-zenoh`) subscribes to the bridged truth and
-/// decodes it with the published ctypes layouts (`examples/python/swarm_msgs.py`), messages of
+/// decodes it with the published ctypes layouts (`python/swarm_client/msgs.py`), messages of
 /// several samples too: the truth goes out in bursts of three, only the last one waking the
 /// listeners (as a lock-step world publishes), so the bridge drains a burst in one wake-up.
 #[test]
@@ -283,7 +283,6 @@ fn a_python_zenoh_client_decodes_the_bridged_truth() {
     let client = Command::new(py)
         .arg(repo().join("examples/python/zenoh_truth.py"))
         .args(["--connect", &ep, "--domain", &d, "--count", "9", "--wait", "60"])
-        .env("PYTHONPATH", repo().join("examples/python"))
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()

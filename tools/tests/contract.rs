@@ -9,6 +9,9 @@ use std::process::Command;
 use support::{fresh_dir, repo, require_tool};
 use swarm_runtime::wire::contract;
 
+/// The generated Python module (the swarm_client package's `msgs`).
+const PY_MODULE: &str = "python/swarm_client/msgs.py";
+
 #[test]
 fn committed_files_are_the_generators_output() {
     let h = std::fs::read_to_string(repo().join("contract/swarm_msgs.h")).unwrap();
@@ -16,11 +19,8 @@ fn committed_files_are_the_generators_output() {
         h == contract::c_header(),
         "contract/swarm_msgs.h is stale: run `swarm contract --c > contract/swarm_msgs.h`"
     );
-    let py = std::fs::read_to_string(repo().join("examples/python/swarm_msgs.py")).unwrap();
-    assert!(
-        py == contract::python_module(),
-        "examples/python/swarm_msgs.py is stale: run `swarm contract --python > examples/python/swarm_msgs.py`"
-    );
+    let py = std::fs::read_to_string(repo().join(PY_MODULE)).unwrap();
+    assert!(py == contract::python_module(), "{PY_MODULE} is stale: run `swarm contract --python > {PY_MODULE}`");
     let doc = std::fs::read_to_string(repo().join("docs/CONTRACT.md")).unwrap();
     let (_, rest) = doc.split_once(contract::MARKDOWN_BEGIN).expect("docs/CONTRACT.md has the BEGIN marker");
     let (block, _) = rest.split_once(contract::MARKDOWN_END).expect("docs/CONTRACT.md has the END marker");
@@ -84,18 +84,20 @@ fn gcc_sees_the_rust_layout() {
 fn python_ctypes_sees_the_rust_layout() {
     require_tool("python3");
     let dir = fresh_dir("py");
-    std::fs::write(dir.join("probe.py"), contract::python_layout_probe()).unwrap();
+    std::fs::write(dir.join("probe.py"), contract::python_layout_probe("msgs")).unwrap();
+    // the module alone, from its directory (the package around it needs PyPI's iceoryx2)
+    let module_dir = repo().join("python/swarm_client");
     let out = Command::new("python3")
         .arg(dir.join("probe.py"))
-        .env("PYTHONPATH", repo().join("examples/python"))
+        .env("PYTHONPATH", &module_dir)
         .env("PYTHONDONTWRITEBYTECODE", "1")
         .output()
         .expect("python3 runs");
     assert_eq!(lines(out, "the Python probe"), contract::expected_layout_lines());
     // the module's own check agrees, and its type names are the Rust ones
     let out = Command::new("python3")
-        .args(["-c", "import swarm_msgs as m; m.check_layout(); print(m.Truth.type_name(), m.Neighbors.type_name(), m.Odometry.type_name(), m.Command.type_name())"])
-        .env("PYTHONPATH", repo().join("examples/python"))
+        .args(["-c", "import msgs as m; m.check_layout(); print(m.Truth.type_name(), m.Neighbors.type_name(), m.Odometry.type_name(), m.Command.type_name())"])
+        .env("PYTHONPATH", &module_dir)
         .env("PYTHONDONTWRITEBYTECODE", "1")
         .output()
         .unwrap();

@@ -15,17 +15,12 @@ use swarm_runtime::model::scenario::{Scenario, Source};
 use swarm_runtime::model::Stepping;
 use swarm_runtime::wire::contract;
 
+/// (That the module is the generator's output: tools/tests/contract.rs.)
 #[test]
-fn the_packages_layouts_are_the_generators_output() {
-    let py = std::fs::read_to_string(repo().join("python/swarm_client/msgs.py")).unwrap();
-    assert!(
-        py == contract::python_module(),
-        "python/swarm_client/msgs.py is stale: run `swarm contract --python > python/swarm_client/msgs.py`"
-    );
-    // and this interpreter's ctypes sees the Rust layout through the package
+fn the_package_sees_the_rust_layout() {
+    // this interpreter's ctypes sees the Rust layout through the installed package
     let dir = support::fresh_dir("py-client-probe");
-    std::fs::write(dir.join("probe.py"), contract::python_layout_probe().replace("swarm_msgs", "swarm_client.msgs"))
-        .unwrap();
+    std::fs::write(dir.join("probe.py"), contract::python_layout_probe("swarm_client.msgs")).unwrap();
     let out = Command::new(support::python_with_swarm_client())
         .arg(dir.join("probe.py"))
         .env("PYTHONDONTWRITEBYTECODE", "1")

@@ -9,7 +9,7 @@ pub struct ContractArgs {
     /// The C/C++ header (contract/swarm_msgs.h).
     #[arg(long = "c", group = "format")]
     pub c: bool,
-    /// The Python ctypes module (python/swarm_client/msgs.py, examples/python/swarm_msgs.py).
+    /// The Python ctypes module (python/swarm_client/msgs.py).
     #[arg(long, group = "format")]
     pub python: bool,
     /// The tables of docs/CONTRACT.md.

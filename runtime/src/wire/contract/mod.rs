@@ -2,7 +2,7 @@
 //! field's type, offset, size, unit, frame and clock — the layout table of [`crate::wire::layout`],
 //! written once with the payload structs — plus the constants, service names, QoS and domain
 //! naming of [`crate::wire::topics`]. Generators: the C header (`contract/swarm_msgs.h`, [`c`]), the
-//! Python `ctypes` module (`examples/python/swarm_msgs.py`, [`python`]) and the tables of
+//! Python `ctypes` module (`python/swarm_client/msgs.py`, the `swarm_client` package's `msgs`, [`python`]) and the tables of
 //! `docs/CONTRACT.md` ([`markdown`]) (`swarm contract --c | --python | --markdown`).
 //!
 //! The generated files are committed; a test checks that they equal the generator's output and
@@ -104,10 +104,11 @@ pub fn c_layout_probe() -> String {
     o
 }
 
-/// A Python program (importing `swarm_msgs` from its directory) that prints the same lines as
+/// A Python program (importing the generated module by the name `module`: `msgs` from its
+/// directory, or `swarm_client.msgs` from the installed package) that prints the same lines as
 /// [`c_layout_probe`] from `ctypes`.
-pub fn python_layout_probe() -> String {
-    let mut o = String::from("import ctypes\nimport swarm_msgs as m\n");
+pub fn python_layout_probe(module: &str) -> String {
+    let mut o = format!("import ctypes\nimport {module} as m\n");
     for p in payloads() {
         let _ = writeln!(o, "print(\"{0}\", ctypes.sizeof(m.{0}), ctypes.alignment(m.{0}))", p.name);
         for f in p.fields {

@@ -1,4 +1,4 @@
-//! The Python module `examples/python/swarm_msgs.py`.
+//! The Python module `python/swarm_client/msgs.py` (the `swarm_client` package's `msgs`).
 
 use std::fmt::Write as _;
 
@@ -8,7 +8,7 @@ use crate::wire::topics::{
     RUN_INFO_SERVICE, TRUTH_SERVICE,
 };
 
-/// The Python module `examples/python/swarm_msgs.py`: ctypes structures with `type_name()`,
+/// The Python module `python/swarm_client/msgs.py`: ctypes structures with `type_name()`,
 /// the constants, service names, QoS, and the domain config and service openers for the
 /// `iceoryx2` Python package (imported only when those are called).
 pub fn python_module() -> String {
