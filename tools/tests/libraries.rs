@@ -146,7 +146,7 @@ fn the_cpp_sensor_built_with_cmake_gives_the_simulations_digest_in_lockstep() {
 #[test]
 fn the_c_controller_built_with_pkg_config_commands_its_robot_every_tick() {
     let controller = c_controller();
-    brakes_robot_0("c-ctrl", "brake_controller: sent ", |domain| {
+    support::controller::brakes_robot_0("c-ctrl", "brake_controller: sent ", |domain| {
         let mut c = Command::new(&controller);
         c.args([domain, "0"]);
         c
@@ -156,39 +156,9 @@ fn the_c_controller_built_with_pkg_config_commands_its_robot_every_tick() {
 #[test]
 fn the_cpp_controller_built_with_cmake_commands_its_robot_every_tick() {
     let controller = cmake_build("controller", "brake_controller");
-    brakes_robot_0("cpp-ctrl", "brake_controller (C++): sent ", |domain| {
+    support::controller::brakes_robot_0("cpp-ctrl", "brake_controller (C++): sent ", |domain| {
         let mut c = Command::new(&controller);
         c.args(["--domain", domain, "--robot", "0", "--wait", "120"]);
         c
     });
-}
-
-/// A lock-step run whose robot 0 is commanded by the outside controller `controller(domain)`
-/// (which says `<sent>N commands` at the end): it answered every tick, the world applied its
-/// brake commands (robot 0 stayed where it started) while the other robots went on.
-fn brakes_robot_0(tag: &str, sent: &str, controller: impl Fn(&str) -> Command) {
-    let mut sc = Scenario::paper_sim();
-    sc.duration_s = 4.0;
-    sc.noise.enabled = false; // exact odometry: braking from rest keeps robot 0 where it is
-    sc.timing.lockstep_input_timeout_s = 60.0;
-    sc.set_source(RobotTopic::Command, 0, Source::External);
-    let prep = sc.prepare().unwrap();
-    let o = opts(tag);
-    let child = controller(&o.domain).stderr(Stdio::piped()).spawn().unwrap();
-    let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap();
-    let err = finish(child, "the controller");
-    // it answered every tick of the run (200 in 4 s; lock-step, the world waited for each)
-    let sent: u64 = err
-        .lines()
-        .find_map(|l| l.strip_prefix(sent))
-        .and_then(|l| l.split_whitespace().next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or_else(|| panic!("{err}"));
-    assert!(sent >= 199, "{sent}: {err}");
-    assert_eq!(out.faults.commands_rejected, 0, "{:?}", out.input_report);
-    assert!(out.input_report.is_empty(), "{:?}", out.input_report);
-    let p = &out.summary.progress;
-    assert!(p[0].progress_m.abs() < 1e-9, "{p:?}");
-    assert!(p[1..].iter().all(|r| r.progress_m > 0.3), "{p:?}");
-    assert_clean(&o.domain);
 }

@@ -5,14 +5,9 @@
 
 mod support;
 
-use std::process::{Command, Stdio};
-use std::time::Duration;
+use std::process::Command;
 
-use support::{assert_clean, repo, NO_STOP};
-use swarm_launch::RunOptions;
-use swarm_runtime::ipc::RobotTopic;
-use swarm_runtime::model::scenario::{Scenario, Source};
-use swarm_runtime::model::Stepping;
+use support::repo;
 use swarm_runtime::wire::contract;
 
 /// (That the module is the generator's output: tools/tests/contract.rs.)
@@ -70,44 +65,11 @@ fn the_packages_tests_and_the_pytest_examples_pass_two_at_a_time() {
 #[test]
 fn the_python_controller_commands_its_robot_every_tick() {
     let py = support::python_with_swarm_client();
-    let mut sc = Scenario::paper_sim();
-    sc.duration_s = 4.0;
-    sc.noise.enabled = false; // exact odometry: braking from rest keeps robot 0 where it is
-    sc.timing.lockstep_input_timeout_s = 60.0;
-    sc.set_source(RobotTopic::Command, 0, Source::External);
-    let prep = sc.prepare().unwrap();
-    let o = RunOptions {
-        external_timeout: Duration::from_secs(60),
-        record: false,
-        ..support::opts(Stepping::Lockstep, "py-ctrl")
-    };
-    let mut child = Command::new(&py)
-        .arg(repo().join("examples/python/brake_controller.py"))
-        .args(["--domain", &o.domain, "--robot", "0", "--wait", "120"])
-        .env("PYTHONDONTWRITEBYTECODE", "1")
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let out = swarm_launch::run(&prep, &o, &NO_STOP);
-    let st = child.wait().unwrap();
-    let mut err = String::new();
-    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
-    let out = out.unwrap_or_else(|e| panic!("{e}\ncontroller: {err}"));
-    assert!(st.success(), "the Python controller failed: {err}");
-    // it answered every tick of the run (200 in 4 s; lock-step, the world waited for each)
-    let sent: u64 = err
-        .lines()
-        .find_map(|l| l.strip_prefix("brake_controller: sent "))
-        .and_then(|l| l.split_whitespace().next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or_else(|| panic!("{err}"));
-    assert!(sent >= 199, "{sent}: {err}");
-    assert_eq!(out.faults.commands_rejected, 0, "{:?}", out.input_report);
-    assert!(out.input_report.is_empty(), "{:?}", out.input_report);
-    // robot 0 stayed where it started (the world applied the brake commands) while the
-    // others, on their built-in agents, went on
-    let p = &out.summary.progress;
-    assert!(p[0].progress_m.abs() < 1e-9, "{p:?}");
-    assert!(p[1..].iter().all(|r| r.progress_m > 0.3), "{p:?}");
-    assert_clean(&o.domain);
+    support::controller::brakes_robot_0("py-ctrl", "brake_controller: sent ", |domain| {
+        let mut c = Command::new(&py);
+        c.arg(repo().join("examples/python/brake_controller.py"))
+            .args(["--domain", domain, "--robot", "0", "--wait", "120"])
+            .env("PYTHONDONTWRITEBYTECODE", "1");
+        c
+    });
 }

@@ -7,6 +7,7 @@
 //! installs them, and a test whose tool is missing fails saying so ([`require_tool`]).
 #![allow(dead_code)]
 
+pub mod controller;
 pub mod netns;
 
 use std::path::{Path, PathBuf};
