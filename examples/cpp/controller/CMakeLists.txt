@@ -4,12 +4,5 @@
 cmake_minimum_required(VERSION 3.16)
 project(swarm_brake_controller LANGUAGES CXX)
 
-set(CMAKE_CXX_STANDARD 17)
-set(CMAKE_CXX_STANDARD_REQUIRED ON)
-set(CMAKE_CXX_EXTENSIONS OFF)
-
-find_package(Swarm 0.1 REQUIRED CONFIG)
-
-add_executable(brake_controller brake_controller.cpp)
-target_compile_options(brake_controller PRIVATE -Wall -Wextra -Werror)
-target_link_libraries(brake_controller PRIVATE Swarm::swarm)
+include(${CMAKE_CURRENT_LIST_DIR}/../common/SwarmExample.cmake)
+swarm_example(brake_controller brake_controller.cpp)

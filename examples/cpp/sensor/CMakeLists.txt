@@ -4,12 +4,5 @@
 cmake_minimum_required(VERSION 3.16)
 project(swarm_neighbor_sensor LANGUAGES CXX)
 
-set(CMAKE_CXX_STANDARD 17)
-set(CMAKE_CXX_STANDARD_REQUIRED ON)
-set(CMAKE_CXX_EXTENSIONS OFF)
-
-find_package(Swarm 0.1 REQUIRED CONFIG)
-
-add_executable(neighbor_sensor neighbor_sensor.cpp)
-target_compile_options(neighbor_sensor PRIVATE -Wall -Wextra -Werror)
-target_link_libraries(neighbor_sensor PRIVATE Swarm::swarm)
+include(${CMAKE_CURRENT_LIST_DIR}/../common/SwarmExample.cmake)
+swarm_example(neighbor_sensor neighbor_sensor.cpp)

@@ -12,35 +12,18 @@
 //
 // Put a real sensor driver where sense() is.
 
-#include <swarm.h>
+#include "swarm_example.hpp"
 
 #include <algorithm>
-#include <csignal>
 #include <cstdio>
-#include <cstdlib>
 #include <cstring>
-#include <memory>
-#include <stdexcept>
 #include <string>
 #include <utility>
 #include <vector>
 
 namespace {
 
-volatile std::sig_atomic_t g_stop = 0;
-
-void on_signal(int) { g_stop = 1; }
-
-// A failed libswarm call as an exception: its status name and message.
-void check(SwarmStatus s, const char* what) {
-    if (s != SWARM_STATUS_OK) {
-        throw std::runtime_error(std::string(what) + ": " + swarm_status_name(s) + ": " + swarm_last_error());
-    }
-}
-
-struct CloseDomain { void operator()(SwarmDomain* d) const { swarm_domain_close(d); } };
-struct DestroyPublisher { void operator()(SwarmPublisher* p) const { swarm_publisher_destroy(p); } };
-struct DestroySubscriber { void operator()(SwarmSubscriber* s) const { swarm_subscriber_destroy(s); } };
+using namespace swarm_example;
 
 // Robot i's neighbour set from the truth, as relative_sensor::sense computes it (the same float
 // operations in the same order: squared distance, ties by robot index).
@@ -71,53 +54,10 @@ void sense(const SwarmTruth& truth, uint32_t i, double r_d, SwarmNeighbors& out)
     }
 }
 
-struct Args {
-    std::string domain = SWARM_DEFAULT_DOMAIN;
-    uint32_t robot = 0;
-    double wait_s = 60.0;
-};
-
-Args parse(int argc, char** argv) {
-    Args a;
-    for (int k = 1; k < argc; ++k) {
-        const std::string flag = argv[k];
-        if (k + 1 >= argc) throw std::invalid_argument("usage: neighbor_sensor [--domain D] [--robot I] [--wait S]");
-        const std::string value = argv[++k];
-        char* end = nullptr;
-        if (flag == "--domain") {
-            a.domain = value;
-        } else if (flag == "--robot") {
-            const unsigned long r = std::strtoul(value.c_str(), &end, 10);
-            if (*end != '\0' || r >= SWARM_MAX_ROBOTS) throw std::invalid_argument("--robot must be 0.." + std::to_string(SWARM_MAX_ROBOTS - 1));
-            a.robot = static_cast<uint32_t>(r);
-        } else if (flag == "--wait") {
-            a.wait_s = std::strtod(value.c_str(), &end);
-            if (*end != '\0' || !(a.wait_s > 0.0)) throw std::invalid_argument("--wait must be a positive number of seconds");
-        } else {
-            throw std::invalid_argument("unknown option " + flag + " (--domain, --robot, --wait)");
-        }
-    }
-    return a;
-}
-
 int run(const Args& a) {
     const std::string name = "neighbor_sensor_cpp-" + std::to_string(a.robot);
-    SwarmDomain* raw_domain = nullptr;
-    check(swarm_domain_open(a.domain.c_str(), name.c_str(), &raw_domain), "joining the domain");
-    std::unique_ptr<SwarmDomain, CloseDomain> domain(raw_domain);
-
-    // the publisher first: swarm run starts (and publishes swarm/run/info) once it exists
-    SwarmPublisher* raw_pub = nullptr;
-    check(swarm_publisher_create(domain.get(), SWARM_STREAM_NEIGHBORS, a.robot, &raw_pub), "creating the publisher");
-    std::unique_ptr<SwarmPublisher, DestroyPublisher> pub(raw_pub);
-    SwarmSubscriber* raw_truth = nullptr;
-    check(swarm_subscriber_create(domain.get(), SWARM_STREAM_TRUTH, 0, &raw_truth), "subscribing to the truth");
-    std::unique_ptr<SwarmSubscriber, DestroySubscriber> truth_sub(raw_truth);
-
-    SwarmRunInfo info{};
-    const uint64_t wait_ns = static_cast<uint64_t>(a.wait_s * 1e9);
-    check(swarm_wait_run_info(domain.get(), wait_ns, &info, sizeof info), "waiting for swarm/run/info");
-    if (a.robot >= info.robots) throw std::invalid_argument("robot " + std::to_string(a.robot) + " does not exist (the run has " + std::to_string(info.robots) + ")");
+    const Joined j = join(a, name, SWARM_STREAM_NEIGHBORS, SWARM_STREAM_TRUTH, 0);
+    const SwarmRunInfo& info = j.info;
     std::fprintf(stderr, "neighbor_sensor (C++): run of %u robots, %s, T = %.1f ms, r_d = %g m; publishing swarm/robot/%u/neighbors\n",
                  info.robots, info.mode == SWARM_RUN_MODE_LOCKSTEP ? "lockstep" : "realtime",
                  static_cast<double>(info.control_period_ns) / 1e6, info.r_d, a.robot);
@@ -126,13 +66,13 @@ int run(const Args& a) {
     static SwarmNeighbors out;
     uint64_t published = 0;
     while (!g_stop) {
-        const SwarmStatus s = swarm_wait_tick(truth_sub.get(), info.control_period_ns, 100000000ull, &truth, sizeof truth);
+        const SwarmStatus s = swarm_wait_tick(j.sub.get(), info.control_period_ns, 100000000ull, &truth, sizeof truth);
         if (s == SWARM_STATUS_TIMEOUT) continue;
         if (s == SWARM_STATUS_ENDED) break;  // the world left: the run is over
         check(s, "waiting for the truth of a tick");
         sense(truth, a.robot, info.r_d, out);
         out.header.sample_time_ns = truth.header.sample_time_ns;  // the time of the truth sensed
-        check(swarm_publish(pub.get(), &out, sizeof out), "publishing the neighbours");
+        check(swarm_publish(j.pub.get(), &out, sizeof out), "publishing the neighbours");
         ++published;
     }
     std::fprintf(stderr, "neighbor_sensor (C++): published %llu samples\n", static_cast<unsigned long long>(published));
@@ -141,16 +81,4 @@ int run(const Args& a) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
-    std::signal(SIGINT, on_signal);
-    std::signal(SIGTERM, on_signal);
-    try {
-        return run(parse(argc, argv));
-    } catch (const std::invalid_argument& e) {
-        std::fprintf(stderr, "neighbor_sensor: %s\n", e.what());
-        return 2;
-    } catch (const std::exception& e) {
-        std::fprintf(stderr, "neighbor_sensor: %s\n", e.what());
-        return 1;
-    }
-}
+int main(int argc, char** argv) { return main_of(argc, argv, "neighbor_sensor", run); }
