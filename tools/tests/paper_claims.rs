@@ -111,11 +111,40 @@ fn velocity_variance(sc: &Scenario, burn_in_s: f64) -> f64 {
     sum2 / n as f64 - mean * mean
 }
 
-/// The variance ratio robust/original of Lemma 2 with `n` robots: (measured, predicted).
-/// Lemma 2's precondition — every robot within r_d of every other, all the time — holds by
-/// construction: r_d = 1 km (with the default 2 m, random-walking pairs at N = 2 were beyond r_d
-/// 25–70 % of the time on some seeds, and the ratio drifted towards 1).
-fn lemma2_ratio(n: usize, seed: u64) -> (f64, f64) {
+/// The stationary per-axis velocity variance that the sampled loop of this test must show, from
+/// its closed form (docs/PAPER.md (c)), independent of the controller code: one velocity mode of
+/// loop gain `g` (g = 1: the original law a = −k_v·v̂, and the swarm's mean velocity under u5;
+/// g = 1 + k5·N: the N − 1 other modes of the complete neighbour graph) is the AR(1) recursion
+/// v ← (1 − k_v·T·g)·v − k_v·T·n per control period T, the noise n of variance `sigma_v` held
+/// over the period, whose stationary variance at the ticks is P = k_v·T·σ_v / (g·(2 − k_v·T·g));
+/// sampled after each physics step s = dt, 2·dt, …, T into the period (as the test samples),
+/// v(s) = (1 − s·k_v·g)·v − s·k_v·n. T → 0 gives P ∝ 1/(2g), and with it Lemma 2's ratio.
+fn sampled_mode_variance(g: f64, k_v: f64, period: f64, dt: f64, sigma_v: f64) -> f64 {
+    let p = k_v * period * sigma_v / (g * (2.0 - k_v * period * g));
+    let steps = (period / dt).round() as u32;
+    let sum: f64 = (1..=steps)
+        .map(|m| {
+            let s = m as f64 * dt;
+            (1.0 - s * k_v * g).powi(2) * p + (s * k_v).powi(2) * sigma_v
+        })
+        .sum();
+    sum / steps as f64
+}
+
+/// One Lemma 2 case with `n` robots: the measured variances and the sampled loop's closed form.
+struct Lemma2 {
+    var_original: f64,
+    var_robust: f64,
+    /// The closed form of the sampled loop (`sampled_mode_variance`): original, robust.
+    exact: (f64, f64),
+    /// Lemma 2's continuous-time ratio (k5+1)/(k5·N+1).
+    lemma: f64,
+}
+
+/// Lemma 2's case with `n` robots. Its precondition — every robot within r_d of every other, all
+/// the time — holds by construction: r_d = 1 km (with the default 2 m, random-walking pairs at
+/// N = 2 were beyond r_d 25–70 % of the time on some seeds, and the ratio drifted towards 1).
+fn lemma2(n: usize, seed: u64) -> Lemma2 {
     let mut base = Scenario::paper_sim();
     base.name = "lemma2".into();
     base.seed = seed;
@@ -142,27 +171,58 @@ fn lemma2_ratio(n: usize, seed: u64) -> (f64, f64) {
     let mut robust = base.clone();
     robust.controller.kind = ControllerKind::Robust;
     robust.controller.terms = Terms { u1: false, u2: false, u3: false, u4: false, u5: true };
-    let var_o = velocity_variance(&original, 10.0);
-    let var_r = velocity_variance(&robust, 10.0);
-    let k5 = base.controller.k5;
-    let expected = (k5 + 1.0) / (k5 * n as f64 + 1.0);
-    eprintln!("N = {n}: var original {var_o:.5}, robust {var_r:.5}, ratio {:.4}, Lemma 2 {expected:.4}", var_r / var_o);
-    (var_r / var_o, expected)
+    let (k5, k_v) = (base.controller.k5, base.controller.k_v);
+    let (period, dt, sigma_v) = (base.timing.control_period_s, base.timing.physics_dt_s, base.noise.sigma_v);
+    let mode = |g: f64| sampled_mode_variance(g, k_v, period, dt, sigma_v);
+    let exact_o = mode(1.0);
+    let exact_r = (mode(1.0) + (n as f64 - 1.0) * mode(1.0 + k5 * n as f64)) / n as f64;
+    let case = Lemma2 {
+        var_original: velocity_variance(&original, 10.0),
+        var_robust: velocity_variance(&robust, 10.0),
+        exact: (exact_o, exact_r),
+        lemma: (k5 + 1.0) / (k5 * n as f64 + 1.0),
+    };
+    eprintln!(
+        "N = {n}, seed {seed}: var original {:.5} (sampled loop {:.5}), robust {:.5} ({:.5}); ratio {:.4}, \
+         sampled loop {:.4}, Lemma 2 {:.4}",
+        case.var_original,
+        exact_o,
+        case.var_robust,
+        exact_r,
+        case.var_robust / case.var_original,
+        exact_r / exact_o,
+        case.lemma
+    );
+    case
 }
 
 /// Claim (c), Lemma 2: with only u5 acting (no feedforward, no position noise, saturation never
-/// engaged), N robots all within r_d: var(robust)/var(original) = (k5+1)/(k5·N+1), for every N
-/// of {2, 4, 6, 10} and every seed of 1–3 (the runs on parallel threads).
+/// engaged), N robots all within r_d: var(robust)/var(original) = (k5+1)/(k5·N+1) in continuous
+/// time. The controller runs sampled (T = 20 ms, zero-order hold), which raises the ratio by a
+/// known amount (+0.4 % at N = 2 to +3.9 % at N = 10, docs/PAPER.md (c)): each measured
+/// variance and ratio must match the sampled loop's closed form within 10 % (the spread of a
+/// 390 s estimate is a few per cent), for every N of {2, 4, 6, 10} and every seed of 1–3 (the
+/// runs on parallel threads); the closed form itself must tend to Lemma 2 (within 5 % here).
 #[test]
 fn claim_c_lemma2_velocity_variance_ratio() {
     let cases: Vec<(usize, u64)> =
         [2usize, 4, 6, 10].iter().flat_map(|&n| (1..=3).map(move |seed| (n, seed))).collect();
-    let results: Vec<(f64, f64)> = std::thread::scope(|s| {
-        let hs: Vec<_> = cases.iter().map(|&(n, seed)| s.spawn(move || lemma2_ratio(n, seed))).collect();
+    let results: Vec<Lemma2> = std::thread::scope(|s| {
+        let hs: Vec<_> = cases.iter().map(|&(n, seed)| s.spawn(move || lemma2(n, seed))).collect();
         hs.into_iter().map(|h| h.join().unwrap()).collect()
     });
-    for ((n, seed), (ratio, expected)) in cases.iter().zip(results) {
-        assert!((ratio / expected - 1.0).abs() < 0.15, "N = {n}, seed {seed}: ratio {ratio} vs Lemma 2 {expected}");
+    let near = |measured: f64, expected: f64, tol: f64| (measured / expected - 1.0).abs() < tol;
+    for ((n, seed), c) in cases.iter().zip(results) {
+        let (ratio, exact_ratio) = (c.var_robust / c.var_original, c.exact.1 / c.exact.0);
+        assert!(
+            near(c.var_original, c.exact.0, 0.10),
+            "N = {n}, seed {seed}: original {} vs {}",
+            c.var_original,
+            c.exact.0
+        );
+        assert!(near(c.var_robust, c.exact.1, 0.10), "N = {n}, seed {seed}: robust {} vs {}", c.var_robust, c.exact.1);
+        assert!(near(ratio, exact_ratio, 0.10), "N = {n}, seed {seed}: ratio {ratio} vs sampled loop {exact_ratio}");
+        assert!(near(exact_ratio, c.lemma, 0.05), "N = {n}: sampled loop {exact_ratio} vs Lemma 2 {}", c.lemma);
     }
 }
 
