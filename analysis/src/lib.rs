@@ -1,7 +1,8 @@
 //! Working with finished runs and measuring them: figures ([`plot`]), CSV export ([`export`]),
-//! a run directory's report ([`report`]), the benchmark ([`bench`]) with the machine's floor ([`floor`]) and the soak ([`soak`]).
+//! a run directory's report ([`report`]), the benchmark ([`bench`]) with the machine's floor ([`floor`]), the replay's ([`bench_play`]) and the soak ([`soak`]).
 
 pub mod bench;
+pub mod bench_play;
 pub mod bench_remote;
 mod error;
 pub mod floor;

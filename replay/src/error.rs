@@ -17,6 +17,9 @@ pub enum ReplayError {
     /// A recording repaired after its recorder died.
     #[error("{} is an incomplete recording: {why}", path.display())]
     Incomplete { path: PathBuf, why: String },
+    /// A rosbag2 directory that cannot be played.
+    #[error("rosbag2 {}: {why}", dir.display())]
+    Bag { dir: PathBuf, why: String },
     /// An MCAP file without the swarm's run metadata.
     #[error("{} is not a swarm recording (it has no `swarm` metadata record)", .0.display())]
     NotSwarm(PathBuf),

@@ -3,11 +3,13 @@
 //! [`swarm_record::Recording`] (which bounds every robot index and count against the file's
 //! metadata before it allocates), and refused with the reason when it cannot be trusted whole:
 //! not MCAP, cut (no summary section), damaged (a chunk that does not decode), or repaired after
-//! its recorder died (the `recorder` metadata says `incomplete`).
+//! its recorder died (the `recorder` metadata says `incomplete`). A rosbag2 directory is read by
+//! [`crate::rosbag2`] when the run's scenario is given.
 
 use std::path::{Path, PathBuf};
 
 use swarm_record::{Recording, RECORD_FILE};
+use swarm_runtime::model::scenario::Scenario;
 
 use crate::ReplayError;
 
@@ -25,6 +27,22 @@ impl Source {
     /// Opens `path` (a run directory or an MCAP file); see the module documentation for what
     /// is refused.
     pub fn open(path: &Path) -> Result<Self, ReplayError> {
+        Self::open_with(path, None)
+    }
+
+    /// Like [`Source::open`], and a rosbag2 directory ([`crate::rosbag2`]) of a run of `bag_scenario`
+    /// (a bag carries no scenario: without one it is refused, saying so).
+    pub fn open_with(path: &Path, bag_scenario: Option<&Scenario>) -> Result<Self, ReplayError> {
+        if crate::rosbag2::is_bag(path) {
+            let Some(sc) = bag_scenario else {
+                return Err(ReplayError::Bag {
+                    dir: path.to_path_buf(),
+                    why: "a bag carries no scenario: give the run's (--scenario FILE|NAME) to play it".into(),
+                });
+            };
+            let rec = crate::rosbag2::read(path, sc)?;
+            return Ok(Source { path: path.to_path_buf(), run_dir: None, rec });
+        }
         let (file, run_dir) = if path.is_dir() {
             let f = path.join(RECORD_FILE);
             if !f.is_file() {

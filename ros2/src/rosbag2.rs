@@ -30,6 +30,14 @@ pub fn cdr<M: Serialize>(m: &M) -> anyhow::Result<Vec<u8>> {
     Ok(out)
 }
 
+/// The inverse of [`cdr`] after its encapsulation header: a little-endian CDR body decoded as
+/// `M` (what `swarm play` reads from a bag).
+pub fn from_cdr_body<M: serde::de::DeserializeOwned>(body: &[u8]) -> Result<M, String> {
+    rustdds::cdr_encoding::from_bytes::<M, byteorder::LittleEndian>(body)
+        .map(|(m, _)| m)
+        .map_err(|e| format!("CDR: {e}"))
+}
+
 /// What the export wrote.
 #[derive(Debug, Clone, Default)]
 pub struct Exported {

@@ -319,3 +319,424 @@ fn play_realtime_publishes_the_recorded_samples_in_order_within_the_span() {
         assert_eq!(&g, w, "as recorded");
     }
 }
+
+fn plot_compare(a: &Path, b: &Path, out: &Path) -> (i32, String, String) {
+    let o = support::swarm(&[
+        "plot",
+        "--compare",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    (o.status.code().unwrap_or(-1), String::from_utf8_lossy(&o.stdout).into(), support::stderr(&o))
+}
+
+/// The largest command difference `swarm plot --compare` reports (m/s²).
+fn largest(text: &str) -> f64 {
+    let l = text.lines().find_map(|l| l.strip_prefix("largest command difference: ")).expect(text);
+    l.split(' ').next().unwrap().parse().unwrap_or_else(|e| panic!("{e}: {l}"))
+}
+
+#[test]
+fn plot_compare_overlays_two_runs_and_their_command_difference() {
+    let r = runs();
+    let out = support::fresh_dir("plot-compare");
+    let (code, text, err) = plot_compare(&r.one, &r.two, &out);
+    assert_eq!(code, 0, "{text}\n{err}");
+    for f in ["compare_trajectories", "compare_dt_all", "compare_command"] {
+        for ext in ["png", "svg"] {
+            let p = out.join(format!("{f}.{ext}"));
+            assert!(std::fs::metadata(&p).map(|m| m.len() > 1000).unwrap_or(false), "{} not drawn", p.display());
+            assert!(text.contains(&p.display().to_string()), "{text}");
+        }
+    }
+    let svg = std::fs::read_to_string(out.join("compare_trajectories.svg")).unwrap();
+    assert!(svg.contains("A (solid)") && svg.contains("B (dashed)") && svg.contains("robot 5"), "legend");
+    // another seed: other noise, other commands from the first tick on; every tick paired
+    assert!(largest(&text) > 1e-6, "{text}");
+    assert!(text.contains("commands without a tick of the other run: A 0, B 0"), "{text}");
+    // the same seed twice: no command differs (a record.mcap works like its run directory)
+    let (code, text, err) = plot_compare(&r.one.join("record.mcap"), &r.one_again, &support::fresh_dir("plot-same"));
+    assert_eq!(code, 0, "{text}\n{err}");
+    assert_eq!(largest(&text), 0.0, "{text}");
+    // a fault: equal until robot 1's odometry freezes at 1.0 s
+    let (code, text, _) = plot_compare(&r.one, &r.fault, &support::fresh_dir("plot-fault"));
+    assert_eq!(code, 0);
+    let at: f64 = text.split("t = ").nth(1).and_then(|s| s.split(' ').next()).unwrap().parse().unwrap();
+    assert!(largest(&text) > 0.0 && at >= 1.0, "{text}");
+}
+
+#[test]
+fn plot_compare_refuses_unusable_inputs_with_exit_2() {
+    let r = runs();
+    let dir = support::fresh_dir("plot-compare-bad");
+    let good = std::fs::read(r.one.join("record.mcap")).unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &good[..good.len() / 3]).unwrap();
+    let out = dir.join("out");
+    for (a, b, want) in [
+        (cut.clone(), r.one.clone(), "cut.mcap is unusable: "),
+        (r.one.clone(), dir.join("nothing"), "does not exist"),
+        (r.one.clone(), dir.clone(), "has no recording"),
+    ] {
+        let (code, text, err) = plot_compare(&a, &b, &out);
+        assert_eq!(code, 2, "{text}\n{err}");
+        assert!(err.contains(want) && err.lines().count() == 1, "{err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    assert!(!out.exists(), "nothing drawn from an unusable input");
+    // one run only, or --compare with a plain run: usage errors
+    let o = support::swarm(&["plot", "--compare", r.one.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", support::stderr(&o));
+    let o = support::swarm(&[
+        "plot",
+        r.one.to_str().unwrap(),
+        "--compare",
+        r.one.to_str().unwrap(),
+        r.two.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", support::stderr(&o));
+}
+
+/// `swarm play` as a child, `f` probing the domain while it plays (until it returns true or the
+/// child ends); returns the child's output.
+fn play_while(args: &[&str], mut f: impl FnMut() -> bool) -> std::process::Output {
+    let mut child = support::swarm_command()
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if f() {
+            support::kill(child.id(), libc::SIGINT);
+            break;
+        }
+        assert!(t.elapsed() < std::time::Duration::from_secs(120), "swarm play did not end");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    f();
+    support::wait_child(child, std::time::Duration::from_secs(60), "swarm play")
+}
+
+/// A received sample equals the recorded one but for its publish stamp (the replay's clock).
+fn as_recorded<T: swarm_runtime::wire::msg::Message + PartialEq + std::fmt::Debug>(got: &T, want: &T) {
+    let mut g = *got;
+    assert!(g.header().publish_time_ns > want.header().publish_time_ns, "re-stamped on the replay's clock");
+    g.header_mut().publish_time_ns = want.header().publish_time_ns;
+    assert_eq!(&g, want, "as recorded");
+}
+
+#[test]
+fn play_at_rate_1_publishes_two_streams_whole_and_in_order() {
+    use swarm_runtime::ipc;
+    let r = runs();
+    let rec = swarm_record::Recording::read(&r.one.join("record.mcap"), |_, _| {}).unwrap();
+    let domain = support::domain("play-rate1");
+    let node = ipc::create_node(&ipc::domain_config(&domain).unwrap(), "probe").unwrap();
+    let (odo, nbr) = (ipc::odometry_subscriber(&node, 0).unwrap(), ipc::neighbors_subscriber(&node, 0).unwrap());
+    let (mut go, mut gn) = (Vec::new(), Vec::new());
+    let args = ["play", r.one.to_str().unwrap(), "--domain", &domain, "--rate", "1"];
+    let o = play_while(
+        &[&args[..], &["--topics", "odometry,neighbors", "--robots", "0", "--start", "0.2", "--end", "0.6"]].concat(),
+        || {
+            odo.drain(|s| go.push(*s)).unwrap();
+            nbr.drain(|s| gn.push(*s)).unwrap();
+            false
+        },
+    );
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let span = 200_000_000..=600_000_000;
+    let wo: Vec<_> = rec.odometry[0].iter().filter(|s| span.contains(&s.header.sample_time_ns)).collect();
+    assert_eq!(go.len(), wo.len(), "every odometry sample of 0.2–0.6 s, once");
+    go.iter().zip(wo).for_each(|(g, w)| as_recorded(g, w));
+    // a neighbour set goes out at the instant its recorded publish fell in (its delay kept)
+    use swarm_replay::play::plan::{self, Kind, Selection};
+    let sel = Selection {
+        kinds: [Kind::Neighbors].into(),
+        robots: Some([0].into()),
+        start_ns: 2e8 as u64,
+        end_ns: 6e8 as u64,
+    };
+    let wn: Vec<_> = plan::events(&rec, &sel).iter().map(|e| rec.neighbors[0][e.index]).collect();
+    assert!(wn.len() >= 19, "{}", wn.len());
+    assert_eq!(gn.len(), wn.len(), "every neighbour set going out in 0.2–0.6 s, once");
+    gn.iter().zip(&wn).for_each(|(g, w)| as_recorded(g, w));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains(&format!("played {} messages", go.len() + gn.len())), "{text}");
+}
+
+#[test]
+fn play_loop_plays_the_span_again_and_again_until_stopped() {
+    use swarm_runtime::ipc;
+    let r = runs();
+    let rec = swarm_record::Recording::read(&r.one.join("record.mcap"), |_, _| {}).unwrap();
+    let want: Vec<_> = rec.neighbors[2].iter().filter(|n| n.header.sample_time_ns <= 100_000_000).collect();
+    assert!(want.len() >= 5, "{}", want.len());
+    let domain = support::domain("play-loop");
+    let node = ipc::create_node(&ipc::domain_config(&domain).unwrap(), "probe").unwrap();
+    let sub = ipc::neighbors_subscriber(&node, 2).unwrap();
+    let mut got = Vec::new();
+    let passes = 3;
+    let args = ["play", r.one.to_str().unwrap(), "--domain", &domain, "--topics", "neighbors", "--robots", "2"];
+    let o = play_while(&[&args[..], &["--end", "0.1", "--loop"]].concat(), || {
+        sub.drain(|n| got.push(*n)).unwrap();
+        got.len() > passes * want.len()
+    });
+    assert!(o.status.success(), "Ctrl-C ends a loop: {}", support::stderr(&o));
+    support::assert_clean(&domain);
+    assert!(got.iter().all(|n| n.header.sample_time_ns <= 100_000_000), "--end 0.1 holds");
+    assert!(got.len() > passes * want.len(), "{} samples", got.len());
+    for (k, g) in got.iter().take(passes * want.len()).enumerate() {
+        as_recorded(g, want[k % want.len()]);
+    }
+}
+
+/// The commands of a replay's recording, robot by robot.
+fn replay_commands(out: &Path) -> Vec<Vec<swarm_runtime::wire::msg::Command>> {
+    swarm_record::Recording::read(&out.join("record.mcap"), |_, _| {}).unwrap().commands
+}
+
+#[test]
+fn play_agents_in_realtime_records_every_agents_commands() {
+    let r = runs();
+    let rec = swarm_record::Recording::read(&r.one.join("record.mcap"), |_, _| {}).unwrap();
+    let out = support::run_dir("rt-agents");
+    let domain = support::domain("rt-agents");
+    let args = ["play", r.one.to_str().unwrap(), "--agents", "--domain", &domain, "--out", out.to_str().unwrap()];
+    let o = support::swarm(&args);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}\n{}", support::stderr(&o));
+    support::assert_clean(&domain);
+    let m = swarm_record::Recording::read(&out.join("record.mcap"), |_, _| {}).unwrap();
+    assert_eq!(m.metadata["swarm"]["mode"], "realtime");
+    // every input published (and recorded as published), every agent answered on the control grid
+    assert_eq!(m.truth.len(), rec.truth.len());
+    assert_eq!(m.odometry[3].len(), rec.odometry[3].len());
+    let end = rec.truth.last().unwrap().header.sample_time_ns;
+    let mut total = 0;
+    for (i, c) in m.commands.iter().enumerate() {
+        assert!(!c.is_empty(), "robot {i} sent no command");
+        assert!(c.iter().all(|c| c.header.source == i as u32 && c.header.sample_time_ns % 20_000_000 == 0));
+        assert!(c.iter().all(|c| c.header.sample_time_ns <= end + 20_000_000), "robot {i}: a tick after the end");
+        assert!(c.windows(2).all(|w| w[0].header.sample_time_ns < w[1].header.sample_time_ns), "robot {i}: order");
+        total += c.len();
+    }
+    assert!(text.contains(&format!("commands received   {total}")), "{text}");
+    for i in 0..6 {
+        assert!(support::child_stats(&out, &format!("robot_agent-{i}"))["published"].as_u64().unwrap() > 0);
+    }
+    // the replay is a recording `swarm diff` takes (realtime commands depend on the wake-ups:
+    // equal or not, the verdict is 0 or 1, never unusable)
+    let (code, _, err) = diff(&r.one, &out, &[]);
+    assert!(code == 0 || code == 1, "{err}");
+    // realtime controllers keep real time: other rates, a later start and --loop are refused
+    for extra in [&["--rate", "2"][..], &["--start", "0.5"], &["--loop"]] {
+        let o = support::swarm(&[&args[..], extra].concat());
+        assert_eq!(o.status.code(), Some(1), "{extra:?}");
+        let err = support::stderr(&o);
+        assert!(err.lines().count() == 1 && !err.contains("panicked"), "{err}");
+    }
+}
+
+/// An outside controller for robot `robot`: today's agent binary started by hand (standalone,
+/// not by the player), in `mode`.
+fn outside_agent(run: &Path, domain: &str, robot: usize, mode: &str, dir: &Path) -> std::process::Child {
+    std::process::Command::new(support::bin_dir().join("robot_agent"))
+        .args(["--robot", &robot.to_string(), "--scenario", run.join("scenario.toml").to_str().unwrap()])
+        .args(["--domain", domain, "--mode", mode, "--standalone", "--run-dir", dir.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+#[test]
+fn play_external_controller_in_lockstep_gives_the_recorded_commands() {
+    let r = runs();
+    let out = support::run_dir("ext-ls");
+    let domain = support::domain("ext-ls");
+    let ext_dir = support::fresh_dir("ext-ls-agent");
+    let ext = outside_agent(&r.one, &domain, 1, "lockstep", &ext_dir);
+    let o = support::swarm(&[
+        "play",
+        r.one.to_str().unwrap(),
+        "--lockstep",
+        "--agents",
+        "--external",
+        "command:1",
+        "--domain",
+        &domain,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    support::kill(ext.id(), libc::SIGTERM);
+    let e = support::wait_child(ext, std::time::Duration::from_secs(30), "the outside agent");
+    assert!(o.status.success(), "{}\noutside agent: {}", support::stderr(&o), support::stderr(&e));
+    support::assert_clean(&domain);
+    // robot 1's commands came from the outside program (the player started no agent for it)
+    assert!(!out.join("logs").join("robot_agent-1.log").exists());
+    assert!(out.join("logs").join("robot_agent-0.log").exists());
+    let (code, text, err) = diff(&r.one, &out, &[]);
+    assert_eq!(code, 0, "the outside controller's commands differ:\n{text}\n{err}");
+    assert!(!replay_commands(&out)[1].is_empty());
+}
+
+#[test]
+fn play_external_controller_in_realtime_is_recorded() {
+    let r = runs();
+    let out = support::run_dir("ext-rt");
+    let domain = support::domain("ext-rt");
+    let ext_dir = support::fresh_dir("ext-rt-agent");
+    let ext = outside_agent(&r.one, &domain, 4, "realtime", &ext_dir);
+    let o = support::swarm(&[
+        "play",
+        r.one.to_str().unwrap(),
+        "--external",
+        "command:4",
+        "--robots",
+        "4",
+        "--domain",
+        &domain,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    support::kill(ext.id(), libc::SIGTERM);
+    let e = support::wait_child(ext, std::time::Duration::from_secs(30), "the outside agent");
+    assert!(o.status.success(), "{}\noutside agent: {}", support::stderr(&o), support::stderr(&e));
+    let cmds = replay_commands(&out);
+    assert!(!cmds[4].is_empty(), "the outside controller's commands are recorded");
+    assert!(cmds.iter().enumerate().all(|(i, c)| i == 4 || c.is_empty()), "only robot 4 was played");
+    assert!(!out.join("logs").exists(), "no agent started");
+}
+
+/// `swarm export --rosbag2 RUN BAG [--ros2-rate HZ]`; returns the bag directory.
+fn export_bag(run: &Path, tag: &str, rate: &str) -> PathBuf {
+    let bag = support::fresh_dir(tag).join("bag");
+    let o = support::swarm(&["export", "--rosbag2", run.to_str().unwrap(), bag.to_str().unwrap(), "--ros2-rate", rate]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    bag
+}
+
+fn play_bag(bag: &Path, scenario: &Path, tag: &str) -> (std::process::Output, PathBuf) {
+    let out = support::run_dir(tag);
+    let domain = support::domain(tag);
+    let o = support::swarm(&[
+        "play",
+        bag.to_str().unwrap(),
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--lockstep",
+        "--agents",
+        "--domain",
+        &domain,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    support::assert_clean(&domain);
+    (o, out)
+}
+
+#[test]
+fn play_a_rosbag2_export_drives_todays_agents_to_the_recorded_commands() {
+    let r = runs();
+    // every physics step in the bag: the odometry sequence numbers are the world's
+    let bag = export_bag(&r.one, "bag-1k", "1000");
+    let (o, out) = play_bag(&bag, &r.one.join("scenario.toml"), "bag-1k-play");
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}\n{}", support::stderr(&o));
+    let (code, out_text, err) = diff(&r.one, &out, &["--json"]);
+    assert_eq!(code, 1, "the truth lacks what ROS 2 does not carry: {out_text}\n{err}");
+    let j = json(&out_text);
+    for s in j["streams"].as_array().unwrap() {
+        let name = s["stream"].as_str().unwrap();
+        if name == "world/truth" {
+            // p and v are in the bag (/swarm/robot_<i>/odom); a and drift are not
+            let fields: Vec<&str> = s["max_abs"].as_object().unwrap().keys().map(String::as_str).collect();
+            assert!(fields.iter().all(|f| f.contains(".a_") || f.contains(".drift_")), "{fields:?}");
+            assert_eq!(s["messages_a"], s["messages_b"]);
+        } else {
+            assert!(s["first"].is_null(), "{name} differs: {s}");
+        }
+    }
+    // at the default 50 Hz the agents' inputs are the same samples, numbered by the bag: only
+    // the odometry's sequence numbers (and the commands' odom_seq naming them) differ
+    let bag = export_bag(&r.one, "bag-50", "50");
+    let (o, out) = play_bag(&bag, &r.one.join("scenario.toml"), "bag-50-play");
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let (code, out_text, _) = diff(&r.one, &out, &["--json"]);
+    assert_eq!(code, 1);
+    let j = json(&out_text);
+    for s in j["streams"].as_array().unwrap() {
+        let name = s["stream"].as_str().unwrap();
+        if name.ends_with("/command") {
+            let fields: Vec<&str> = s["max_abs"].as_object().unwrap().keys().map(String::as_str).collect();
+            assert!(fields.iter().all(|f| *f == "odom_seq"), "{name}: {fields:?}");
+            assert_eq!(s["messages_a"], s["messages_b"], "{name}");
+        }
+        if name.ends_with("/neighbors") {
+            assert!(s["first"].is_null(), "{name} differs: {s}");
+        }
+    }
+}
+
+#[test]
+fn play_refuses_unusable_rosbag2_directories_with_exit_2() {
+    let r = runs();
+    let bag = export_bag(&r.one, "bag-bad", "50");
+    let sc = r.one.join("scenario.toml");
+    let mcap = std::fs::read_dir(&bag)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .unwrap();
+    let good = std::fs::read(&mcap).unwrap();
+    let meta = std::fs::read_to_string(bag.join("metadata.yaml")).unwrap();
+    let variant = |tag: &str, meta_text: &str, bytes: &[u8]| {
+        let d = support::fresh_dir(tag).join("bag");
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(d.join("metadata.yaml"), meta_text).unwrap();
+        std::fs::write(d.join(mcap.file_name().unwrap()), bytes).unwrap();
+        d
+    };
+    let refused = |dir: &Path, scenario: Option<&Path>, want: &str| {
+        let mut args = vec!["play", dir.to_str().unwrap(), "--lockstep", "--rate", "0"];
+        if let Some(s) = scenario {
+            args.extend(["--scenario", s.to_str().unwrap()]);
+        }
+        let domain = support::domain(want);
+        args.extend(["--domain", &domain]);
+        let o = support::swarm(&args);
+        let err = support::stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{want}: {err}");
+        assert!(err.contains(want) && err.lines().count() == 1 && !err.contains("panicked"), "{want}: {err}");
+    };
+    refused(&bag, None, "a bag carries no scenario");
+    refused(&variant("bag-cut", &meta, &good[..good.len() / 2]), Some(&sc), "is cut: it has no summary section");
+    let sqlite = meta.replace("storage_identifier: mcap", "storage_identifier: sqlite3");
+    refused(&variant("bag-sqlite", &sqlite, &good), Some(&sc), "only MCAP bags play");
+    let escape = meta.replace(&format!("- {}", mcap.file_name().unwrap().to_str().unwrap()), "- ../../etc/passwd");
+    refused(&variant("bag-escape", &escape, &good), Some(&sc), "a bag's files lie beside it");
+    // a swarm topic under another type
+    let mut w = mcap::Writer::new(std::io::Cursor::new(Vec::new())).unwrap();
+    let schema = w.add_schema("std_msgs/msg/String", "ros2msg", b"string data\n").unwrap();
+    let ch = w.add_channel(schema, "/swarm/robot_0/neighbors", "cdr", &Default::default()).unwrap();
+    let h = mcap::records::MessageHeader { channel_id: ch, sequence: 0, log_time: 1, publish_time: 1 };
+    w.write_to_known_channel(&h, &[0, 1, 0, 0, 1, 0, 0, 0, 0]).unwrap();
+    w.finish().unwrap();
+    let wrong = w.into_inner().into_inner();
+    refused(
+        &variant("bag-schema", &meta, &wrong),
+        Some(&sc),
+        "is `std_msgs/msg/String` in `cdr`: the swarm's topic is `swarm_msgs/msg/Neighbors`",
+    );
+    // a bag of other topics only: the recording of a run is no bag of the swarm's topics
+    let other = support::fresh_dir("bag-other").join("bag");
+    std::fs::create_dir_all(&other).unwrap();
+    std::fs::write(other.join("metadata.yaml"), meta.replace(mcap.file_name().unwrap().to_str().unwrap(), "x.mcap"))
+        .unwrap();
+    std::fs::copy(r.one.join("record.mcap"), other.join("x.mcap")).unwrap();
+    refused(&other, Some(&sc), "it holds none of the swarm's input topics");
+}

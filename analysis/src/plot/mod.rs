@@ -11,10 +11,13 @@
 //! * `latency` — histogram and CDF of what the command stamps tell: `sensor_to_command` (newest
 //!   input's publish → command publish) and `compute` (controller step);
 //! * `compare_dt_all` — d_t,all of the original and the robust controller (the paper's
-//!   comparison figure).
+//!   comparison figure);
+//! * [`overlay`] — `swarm plot --compare RUN_A RUN_B`: two runs' trajectories, d_t,all and
+//!   command difference over time.
 
 pub mod data;
 pub mod figures;
+pub mod overlay;
 pub mod render;
 
 use std::path::{Path, PathBuf};
@@ -27,6 +30,7 @@ use swarm_runtime::report::FileError;
 pub use data::{metrics_from_recording, sensor_to_command_ns, RunData};
 pub(crate) use figures::{extent, legend_strip, thin, tube_lines, LEGEND_W};
 pub use figures::{tick, Latency, Snapshots, TimeSeries};
+pub use overlay::{plot_overlay, CommandDifference};
 pub(crate) use render::{de, robot_color, FONT};
 pub use render::{register_fonts, render, Figure};
 

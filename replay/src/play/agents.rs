@@ -26,14 +26,15 @@ pub struct AgentProc {
     ready: std::sync::mpsc::Receiver<bool>,
 }
 
-/// Starts robot `robot`'s agent from `bin_dir` on `scenario` in `domain`, lock-step, writing
-/// into `run_dir`.
+/// Starts robot `robot`'s agent from `bin_dir` on `scenario` in `domain`, in `mode`
+/// (`lockstep`, `realtime`), writing into `run_dir`.
 pub fn spawn(
     bin_dir: &Path,
     scenario: &Path,
     domain: &str,
     run_dir: &Path,
     robot: usize,
+    mode: &str,
 ) -> Result<AgentProc, PlayError> {
     let bin = bin_dir.join("robot_agent");
     let logs = run_dir.join("logs");
@@ -49,7 +50,7 @@ pub fn spawn(
         .arg("--domain")
         .arg(domain)
         .arg("--mode")
-        .arg("lockstep")
+        .arg(mode)
         .arg("--run-dir")
         .arg(run_dir)
         .stdin(Stdio::piped())

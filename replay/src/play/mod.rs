@@ -21,6 +21,7 @@
 //! published ([`ports`]).
 
 pub mod agents;
+mod controllers;
 pub mod keys;
 pub mod plan;
 pub mod ports;

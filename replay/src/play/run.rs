@@ -11,14 +11,14 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::ipc::Service as Ipc;
 use iceoryx2::prelude::Node;
 use swarm_record::{McapRecorder, Topic};
-use swarm_runtime::ipc::{self, Sleep, TopicPublisher, TopicSubscriber};
+use swarm_runtime::ipc::{self, Sleep, TopicPublisher};
 use swarm_runtime::model::scenario::Scenario;
-use swarm_runtime::wire::msg::{Command, Message, Truth};
+use swarm_runtime::wire::msg::{Message, Truth};
 
-use super::agents::{self, AgentProc};
+use super::controllers::Controllers;
 use super::keys::{hold, Keys};
 use super::plan::{self, Event, Kind, Selection};
-use super::ports::{self, Publishers};
+use super::ports::Publishers;
 use super::PlayError;
 use crate::Source;
 
@@ -46,6 +46,13 @@ pub struct PlayOptions {
     pub out: Option<PathBuf>,
     /// Longest wait for a tick's command (lock-step); a command still missing then is counted.
     pub tick_timeout: Duration,
+}
+
+impl PlayOptions {
+    /// Whether live controllers answer the replay (`--agents`, `--external`).
+    pub fn controlled(&self) -> bool {
+        self.agents || !self.external.is_empty()
+    }
 }
 
 /// What a replay did.
@@ -83,11 +90,21 @@ fn check(src: &Source, o: &PlayOptions, robots: usize) -> Result<Selection, Play
     if !(o.rate.is_finite() && o.rate >= 0.0) {
         return Err(usage(format!("--rate {}: give a finite speed ≥ 0 (1 = as recorded, 0 = unpaced)", o.rate)));
     }
-    if (o.agents || !o.external.is_empty()) && !o.lockstep {
-        return Err(usage("--agents and --external take --lockstep (a controller regression is tick by tick)"));
+    if o.controlled() && !o.lockstep {
+        if o.rate != 1.0 {
+            return Err(usage(format!(
+                "--rate {} with --agents/--external in realtime: the controllers keep real time (--rate 1), or use --lockstep",
+                o.rate
+            )));
+        }
+        if o.start_s != 0.0 {
+            return Err(usage(
+                "--start with --agents/--external in realtime: the controllers' clock starts at the recording's t = 0 (use --lockstep to start later)",
+            ));
+        }
     }
-    if o.looped && o.lockstep {
-        return Err(usage("--loop is for realtime replays: a lock-step agent takes no tick twice"));
+    if o.looped && (o.lockstep || o.controlled()) {
+        return Err(usage("--loop is for realtime replays without controllers: an agent takes no tick twice"));
     }
     let end_s = o.end_s.unwrap_or(f64::MAX);
     if !(o.start_s >= 0.0 && o.start_s.is_finite() && end_s > o.start_s) {
@@ -102,10 +119,10 @@ fn check(src: &Source, o: &PlayOptions, robots: usize) -> Result<Selection, Play
         }
     }
     let mut kinds = o.kinds.clone().unwrap_or_else(|| Kind::ALL.into());
-    if o.lockstep {
+    if o.lockstep || o.controlled() {
         if o.kinds.as_ref().is_some_and(|k| k.contains(&Kind::Command)) {
             return Err(usage(
-                "--topics command with --lockstep: the commands of a lock-step replay are the live controllers'",
+                "--topics command with --lockstep, --agents or --external: the replay's commands are the live controllers'",
             ));
         }
         kinds.remove(&Kind::Command);
@@ -207,12 +224,13 @@ fn play_in(src: &Source, o: &PlayOptions, stop: &AtomicBool, keys: Option<&Keys>
     let mut outcome = PlayOutcome::default();
     let mut p = Player { src, pubs, period_ns, out: None, published: 0 };
     let began = Instant::now();
-    if o.lockstep {
+    if o.lockstep || o.controlled() {
         let sc = sc?;
-        let out = o.out.clone().ok_or_else(|| usage("a lock-step replay needs its run directory (--out)"))?;
-        lockstep(&mut p, &node, &sc, &events, o, &out, stop, keys, &mut outcome)?;
+        let out = o.out.clone().ok_or_else(|| usage("a regression replay needs its run directory (--out)"))?;
+        regression(&mut p, &node, &sc, &events, o, &out, stop, keys, &mut outcome)?;
     } else {
-        realtime(&mut p, &events, o, stop, keys)?;
+        let t0 = ipc::monotonic_ns();
+        realtime(&mut p, &events, o, stop, keys, t0, None)?;
     }
     outcome.published = p.published;
     outcome.wall_s = began.elapsed().as_secs_f64();
@@ -221,18 +239,23 @@ fn play_in(src: &Source, o: &PlayOptions, stop: &AtomicBool, keys: Option<&Keys>
     Ok(outcome)
 }
 
+/// Realtime: each event at its instant from `t0` (CLOCK_MONOTONIC), `--rate` times as fast;
+/// with `ctl`, the live controllers' commands drained into the replay's recording as they come.
+#[allow(clippy::too_many_arguments)]
 fn realtime(
     p: &mut Player<'_>,
     events: &[Event],
     o: &PlayOptions,
     stop: &AtomicBool,
     keys: Option<&Keys>,
+    t0: u64,
+    mut ctl: Option<(&mut Controllers, &mut PlayOutcome)>,
 ) -> Result<(), PlayError> {
     let first = events[0].at_ns;
+    let mut t0 = t0;
     loop {
-        let mut t0 = ipc::monotonic_ns();
         let mut tick = None;
-        for e in events {
+        for (k, e) in events.iter().enumerate() {
             let boundary = tick != Some(e.at_ns / p.period_ns);
             tick = Some(e.at_ns / p.period_ns);
             let paused_at = ipc::monotonic_ns();
@@ -249,10 +272,30 @@ fn realtime(
             }
             let wake = p.wakes(e);
             p.publish(e, wake)?;
+            let instant_done = events.get(k + 1).is_none_or(|n| n.at_ns != e.at_ns);
+            if let (Some((c, outcome)), true) = (ctl.as_mut(), instant_done) {
+                c.drain(&mut p.out, outcome, |_, _| {})?;
+                c.check_alive()?;
+            }
+        }
+        if let Some((c, outcome)) = ctl {
+            // the commands of the last tick (or of the newest tick an agent did not skip)
+            let last = events[events.len() - 1].at_ns / p.period_ns * p.period_ns;
+            let mut newest: Vec<u64> = vec![0; c.subs.len()];
+            let began = Instant::now();
+            while newest.iter().any(|&t| t < last) && began.elapsed() < o.tick_timeout {
+                c.drain(&mut p.out, outcome, |k, cmd| newest[k] = newest[k].max(cmd.header.sample_time_ns))?;
+                if stop.load(std::sync::atomic::Ordering::SeqCst) {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            return Ok(());
         }
         if !o.looped {
             return Ok(());
         }
+        t0 = ipc::monotonic_ns();
     }
 }
 
@@ -262,8 +305,13 @@ fn tick_of(e: &Event, period_ns: u64) -> u64 {
     e.at_ns.div_ceil(period_ns)
 }
 
+/// How long realtime agents get between their start message and the replay's t = 0.
+const REALTIME_LEAD: Duration = Duration::from_millis(200);
+
+/// A replay answered by live controllers (lock-step, or realtime at `--rate 1`): their commands
+/// and the published inputs recorded into `out/record.mcap`.
 #[allow(clippy::too_many_arguments)]
-fn lockstep(
+fn regression(
     p: &mut Player<'_>,
     node: &Node<Ipc>,
     sc: &Scenario,
@@ -278,61 +326,33 @@ fn lockstep(
         let path = path.to_path_buf();
         move |e: std::io::Error| PlayError::File { path: path.clone(), error: e.to_string() }
     };
+    let mode = if o.lockstep { "lockstep" } else { "realtime" };
     std::fs::create_dir_all(out).map_err(file_err(out))?;
     let sc_path = out.join("scenario.toml");
     std::fs::write(&sc_path, sc.to_toml()).map_err(file_err(&sc_path))?;
     let rec_path = out.join(swarm_record::RECORD_FILE);
     let file = File::create(&rec_path).map_err(file_err(&rec_path))?;
     let robots = p.src.rec.robots();
-    let mut w = McapRecorder::new(BufWriter::with_capacity(1 << 20, file), sc, robots, "lockstep")?;
+    let mut w = McapRecorder::new(BufWriter::with_capacity(1 << 20, file), sc, robots, mode)?;
     w.set_log_anchor(ipc::unix_ns_at(ipc::monotonic_ns()));
     p.out = Some(w);
-    let selected = |i: &usize| o.robots.as_ref().is_none_or(|r| r.contains(i));
-    // the controllers: today's agents, outside programs, and any that publishes already
-    let mut procs: Vec<AgentProc> = Vec::new();
-    if o.agents {
-        for i in (0..robots).filter(|i| selected(i) && !o.external.contains(i)) {
-            procs.push(agents::spawn(&o.bin_dir, &sc_path, &o.domain, out, i)?);
-        }
-    }
-    let mut waited: BTreeSet<usize> = procs.iter().map(|a| a.robot).collect();
-    waited.extend(o.external.iter().copied());
-    for i in (0..robots).filter(|i| selected(i)) {
-        if !waited.contains(&i) && !ipc::command_publisher_pids(node, i).map_err(PlayError::Ipc)?.is_empty() {
-            waited.insert(i);
-        }
-    }
-    let waited: Vec<usize> = waited.into_iter().collect();
-    let subs = ports::command_subscribers(node, &waited)?;
-    for a in &mut procs {
-        a.wait_ready(out)?;
-    }
-    for &i in &o.external {
-        let t = Instant::now();
-        while ipc::command_publisher_pids(node, i).map_err(PlayError::Ipc)?.is_empty() {
-            if t.elapsed() > Duration::from_secs(30) || ipc::stop_requested() {
-                return Err(usage(format!("no outside controller publishes on swarm/robot/{i}/command (waited 30 s)")));
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-    let t0 = ipc::monotonic_ns();
-    for a in &mut procs {
-        a.start(t0)?;
-    }
-    let recorded: Vec<Option<HashSet<u64>>> = (0..robots)
-        .map(|i| {
-            let c = p.src.rec.commands.get(i).filter(|c| !c.is_empty())?;
-            Some(c.iter().map(|c| c.header.sample_time_ns).collect())
+    let mut ctl = Controllers::setup(node, &sc_path, o, out, robots, mode)?;
+    let result = if o.lockstep {
+        ctl.start(ipc::monotonic_ns()).and_then(|_| {
+            let recorded: Vec<Option<HashSet<u64>>> = (0..robots)
+                .map(|i| {
+                    let c = p.src.rec.commands.get(i).filter(|c| !c.is_empty())?;
+                    Some(c.iter().map(|c| c.header.sample_time_ns).collect())
+                })
+                .collect();
+            ticks(p, events, &mut ctl, &recorded, o, stop, keys, outcome)
         })
-        .collect();
-    let result = ticks(p, events, &subs, &recorded, &mut procs, o, stop, keys, outcome);
-    for a in procs {
-        let robot = a.robot;
-        if let Some(how) = a.stop() {
-            outcome.agent_ends.push(format!("robot_agent-{robot} {how}"));
-        }
-    }
+    } else {
+        // the agents' clock and the replay's: t = 0 of the recording at t0
+        let t0 = ipc::monotonic_ns() + REALTIME_LEAD.as_nanos() as u64;
+        ctl.start(t0).and_then(|_| realtime(p, events, o, stop, None, t0, Some((&mut ctl, &mut *outcome))))
+    };
+    ctl.stop(outcome);
     result?;
     let w = p.out.take().expect("made above");
     w.finish(Default::default())?;
@@ -344,9 +364,8 @@ fn lockstep(
 fn ticks(
     p: &mut Player<'_>,
     events: &[Event],
-    subs: &[(usize, TopicSubscriber<Command>)],
+    ctl: &mut Controllers,
     recorded: &[Option<HashSet<u64>>],
-    procs: &mut [AgentProc],
     o: &PlayOptions,
     stop: &AtomicBool,
     keys: Option<&Keys>,
@@ -371,7 +390,7 @@ fn ticks(
         }
         let t = tick * p.period_ns;
         outcome.ticks += 1;
-        wait_commands(p, subs, recorded, procs, t, o, stop, outcome)?;
+        wait_commands(p, ctl, recorded, t, o, stop, outcome)?;
         k = end;
     }
     Ok(())
@@ -389,60 +408,52 @@ fn notify(p: &Player<'_>, e: &Event) -> Result<(), PlayError> {
 
 /// Waits for the command of tick `t` of every waited robot that has one in the recording (all
 /// of them without recorded commands), recording what arrives.
-#[allow(clippy::too_many_arguments)]
+
+/// Waits for the command of tick `t` of every waited robot that has one in the recording (all
+/// of them without recorded commands), recording what arrives.
 fn wait_commands(
     p: &mut Player<'_>,
-    subs: &[(usize, TopicSubscriber<Command>)],
+    ctl: &mut Controllers,
     recorded: &[Option<HashSet<u64>>],
-    procs: &mut [AgentProc],
     t: u64,
     o: &PlayOptions,
     stop: &AtomicBool,
     outcome: &mut PlayOutcome,
 ) -> Result<(), PlayError> {
-    let mut need: Vec<bool> =
-        subs.iter().map(|(i, _)| recorded.get(*i).and_then(|r| r.as_ref()).is_none_or(|r| r.contains(&t))).collect();
+    let mut need: Vec<bool> = ctl
+        .subs
+        .iter()
+        .map(|(i, _)| recorded.get(*i).and_then(|r| r.as_ref()).is_none_or(|r| r.contains(&t)))
+        .collect();
     let began = Instant::now();
-    let listeners: Vec<_> = subs.iter().map(|(_, s)| s.listener()).collect();
     while need.iter().any(|n| *n) {
         if stop.load(std::sync::atomic::Ordering::SeqCst) {
             return Ok(());
         }
-        for (k, (i, s)) in subs.iter().enumerate() {
-            let mut got = Vec::new();
-            s.drain(|c| got.push(*c)).map_err(PlayError::Ipc)?;
-            for c in got {
-                if c.header.sample_time_ns == t {
-                    need[k] = false;
-                }
-                outcome.commands += 1;
-                if let Some(w) = p.out.as_mut() {
-                    w.write(Topic::Command(*i), &c)?;
-                }
+        ctl.drain(&mut p.out, outcome, |k, c| {
+            if c.header.sample_time_ns == t {
+                need[k] = false;
             }
-        }
+        })?;
         if !need.iter().any(|n| *n) {
             break;
         }
-        for a in procs.iter_mut() {
-            if let Some(how) = a.ended() {
-                return Err(PlayError::Agent { robot: a.robot, what: format!("{how} during the replay"), log: None });
-            }
-        }
+        ctl.check_alive()?;
         if began.elapsed() > o.tick_timeout {
-            let late: Vec<usize> = (0..subs.len()).filter(|k| need[*k]).collect();
+            let late: Vec<usize> = (0..need.len()).filter(|k| need[*k]).collect();
             for k in late {
-                let i = &subs[k].0;
+                let i = ctl.subs[k].0;
                 eprintln!(
                     "swarm play: no command of robot {i} for t = {:.3} s within {:?}",
                     t as f64 * 1e-9,
                     o.tick_timeout
                 );
-                outcome.missing.push((*i, t));
+                outcome.missing.push((i, t));
                 need[k] = false;
             }
             break;
         }
+        let listeners: Vec<_> = ctl.subs.iter().map(|(_, s)| s.listener()).collect();
         ipc::wait_any(&listeners, ipc::STOP_POLL).map_err(PlayError::Ipc)?;
     }
     Ok(())

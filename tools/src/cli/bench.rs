@@ -47,12 +47,32 @@ pub struct BenchArgs {
     /// every agent behind the bridge, on loopback.
     #[arg(long)]
     pub remote: bool,
+    /// Instead: the replay's speed and timing (swarm play of a recorded paper-sim run, 6 robots):
+    /// lock-step with 6 live agents (× real time; --lockstep-duration sets the run's length), and
+    /// a realtime --rate 1 replay's inter-sample error beside the 1 kHz floor (docs/REPLAY.md).
+    #[arg(long)]
+    pub play: bool,
 }
 
 pub fn run(b: BenchArgs) -> anyhow::Result<()> {
     let stop = super::stop_flag()?;
     if b.remote {
         return remote(b, stop);
+    }
+    if b.play {
+        let out = b.out.unwrap_or_else(|| timestamped_run_dir("bench-play"));
+        let o = swarm_analysis::bench_play::PlayBenchOptions {
+            duration_s: b.lockstep_duration,
+            out,
+            domain: b.domain,
+            bin_dir: swarm_launch::default_bin_dir(),
+        };
+        let r = swarm_analysis::bench_play::run(&o, stop)?;
+        match b.json {
+            true => println!("{}", serde_json::to_string(&r)?),
+            false => print!("{}", swarm_analysis::bench_play::table(&r)),
+        }
+        return Ok(());
     }
     let o = bench::BenchOptions {
         robots: b.robots,

@@ -9,14 +9,18 @@ use anyhow::bail;
 use clap::Args;
 use swarm_replay::play::{self, keys::Keys, plan::Kind, PlayOptions};
 use swarm_replay::Source;
-use swarm_runtime::model::scenario::{ExternalOverride, RobotSet, RobotTopic};
+use swarm_runtime::model::scenario::{ExternalOverride, RobotSet, RobotTopic, Scenario};
 
 use super::exit::{ExitWith, EXIT_UNUSABLE};
 
 #[derive(Args)]
 pub struct PlayArgs {
-    /// The run directory (or its record.mcap).
+    /// The run directory (or its record.mcap), or a rosbag2 directory of the swarm's ROS 2
+    /// topics (with --scenario).
     pub run_dir: PathBuf,
+    /// The scenario of a rosbag2 directory's run (FILE or built-in NAME; a bag carries none).
+    #[arg(long, value_name = "FILE|NAME")]
+    pub scenario: Option<String>,
     /// iceoryx2 domain to play into (it must have no publisher of the played services).
     #[arg(long, default_value = swarm_runtime::ipc::DEFAULT_DOMAIN, env = "SWARM_DOMAIN")]
     pub domain: String,
@@ -46,15 +50,17 @@ pub struct PlayArgs {
     /// Start paused (a terminal's space resumes, s steps one control tick).
     #[arg(long)]
     pub pause: bool,
-    /// Start today's robot_agent for every played robot against the replayed inputs
-    /// (--lockstep); `swarm diff RUN_DIR OUT` then compares their commands with the recorded ones.
+    /// Start today's robot_agent for every played robot against the replayed inputs (lock-step,
+    /// or realtime at --rate 1); `swarm diff RUN_DIR OUT` then compares their commands with the
+    /// recorded ones.
     #[arg(long)]
     pub agents: bool,
-    /// Robot I's controller is an outside program (command:I, repeatable; --lockstep): the
-    /// player waits for its publisher and its commands instead of starting an agent.
+    /// Robot I's controller is an outside program (command:I, repeatable): the player waits for
+    /// its publisher and records its commands instead of starting an agent.
     #[arg(long, value_name = "command:ROBOTS")]
     pub external: Vec<ExternalOverride>,
-    /// The replay's run directory (--lockstep; default: runs/<run>-play-<unix time>).
+    /// The replay's run directory (--lockstep, --agents, --external; default:
+    /// runs/<run>-play-<unix time>).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Longest wait for a tick's command (s, --lockstep); a command missing then is reported.
@@ -88,15 +94,30 @@ pub fn run(a: PlayArgs) -> anyhow::Result<()> {
             RobotSet::List(v) => external.extend(v.iter().copied()),
         }
     }
-    let src = Source::open(&a.run_dir).map_err(|e| ExitWith::new(EXIT_UNUSABLE, format!("error: {e}")))?;
+    let controlled = a.agents || !external.is_empty();
+    if a.pause && controlled && !a.lockstep {
+        bail!("--pause with --agents/--external in realtime: the controllers keep their own clock (use --lockstep to pause and step)");
+    }
+    let bag = swarm_replay::rosbag2::is_bag(&a.run_dir);
+    let sc = match &a.scenario {
+        Some(_) if !bag => bail!(
+            "--scenario is for a rosbag2 directory: {} is a recording, which carries its own",
+            a.run_dir.display()
+        ),
+        Some(s) => Some(Scenario::load(s).and_then(|sc| sc.prepare().map(|_| sc))?),
+        None => None,
+    };
+    let src =
+        Source::open_with(&a.run_dir, sc.as_ref()).map_err(|e| ExitWith::new(EXIT_UNUSABLE, format!("error: {e}")))?;
     let stop = super::stop_flag()?;
-    let keys = match Keys::on_terminal(a.pause) {
+    let keys = match Keys::on_terminal(a.pause).filter(|_| a.lockstep || !controlled) {
         Some(k) => Some(k),
         None if a.pause => bail!("--pause needs a terminal (its keys resume and step the replay)"),
         None => None,
     };
     let name = a.run_dir.file_name().map_or("run".into(), |n| n.to_string_lossy().into_owned());
-    let out = a.lockstep.then(|| a.out.clone().unwrap_or_else(|| super::timestamped_run_dir(&format!("{name}-play"))));
+    let out = (a.lockstep || controlled)
+        .then(|| a.out.clone().unwrap_or_else(|| super::timestamped_run_dir(&format!("{name}-play"))));
     let o = PlayOptions {
         domain: a.domain.clone(),
         rate: a.rate,
@@ -122,6 +143,8 @@ pub fn run(a: PlayArgs) -> anyhow::Result<()> {
     );
     if o.lockstep {
         println!("  control ticks       {}", r.ticks);
+    }
+    if o.lockstep || controlled {
         println!("  commands received   {}", r.commands);
     }
     if let Some(p) = &r.recording {
