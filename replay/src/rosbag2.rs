@@ -113,8 +113,8 @@ struct Streams {
 }
 
 /// The contract's header of the `seq`-th message of a stream, logged at `log_ns`.
-fn stamped(h: Header, seq: usize, log_ns: u64, source: Option<u32>) -> Header {
-    Header { seq: seq as u64, publish_time_ns: log_ns, source: source.unwrap_or(h.source), ..h }
+fn stamped(h: Header, seq: usize, log_ns: u64, source: u32) -> Header {
+    Header { seq: seq as u64, publish_time_ns: log_ns, source, ..h }
 }
 
 /// Reads the rosbag2 directory `dir` of a run of scenario `sc` (see the module documentation).
@@ -163,8 +163,12 @@ fn read_file(dir: &Path, file: &Path, n: usize, s: &mut Streams) -> Result<(), R
     }
     let buf = std::fs::read(file).map_err(|e| bad(dir, format!("{name}: {e}")))?;
     let unusable = |e: mcap::McapError| bad(dir, format!("{name} is unusable: {e}"));
-    if mcap::Summary::read(&buf).map_err(unusable)?.is_none() {
-        return Err(bad(dir, format!("{name} is cut: it has no summary section (the recorder did not finish it)")));
+    match mcap::Summary::read(&buf) {
+        Ok(Some(_)) => {}
+        Ok(None) => {
+            return Err(bad(dir, format!("{name} is cut: it has no summary section (its recorder did not finish it)")))
+        }
+        Err(e) => return Err(bad(dir, format!("{name} is cut or damaged (no whole MCAP footer and summary): {e}"))),
     }
     for m in mcap::MessageStream::new(&buf).map_err(unusable)? {
         let m = m.map_err(unusable)?;
@@ -203,17 +207,19 @@ fn read_file(dir: &Path, file: &Path, n: usize, s: &mut Streams) -> Result<(), R
             }
             "odom_estimate" => {
                 let mut w = odometry_in(&decode(&m.data).map_err(undecodable)?).map_err(dead)?;
-                w.header = stamped(w.header, s.odometry[i].len(), log, Some(i as u32));
+                w.header = stamped(w.header, s.odometry[i].len(), log, i as u32);
                 s.odometry[i].push(w);
             }
             "neighbors" => {
-                let mut w = neighbors_in(&decode(&m.data).map_err(undecodable)?).map_err(dead)?;
-                w.header = stamped(w.header, s.neighbors[i].len(), log, None);
+                let msg: ros::Neighbors = decode(&m.data).map_err(undecodable)?;
+                let mut w = neighbors_in(&msg).map_err(dead)?;
+                // the sensing robot, as the bridge's substitute stamps it
+                w.header = stamped(w.header, s.neighbors[i].len(), log, msg.robot);
                 s.neighbors[i].push(w);
             }
             _ => {
                 let mut w = command_in(&decode(&m.data).map_err(undecodable)?).map_err(dead)?;
-                w.header = stamped(w.header, s.commands[i].len(), log, Some(i as u32));
+                w.header = stamped(w.header, s.commands[i].len(), log, i as u32);
                 s.commands[i].push(w);
             }
         }
