@@ -17,7 +17,7 @@ use swarm_runtime::protocol::{self, ChildArgs};
 use swarm_runtime::wire::msg as wire;
 
 use crate::dds::{self, QosKind};
-use crate::map::{robot_topic, Mapper, Out, Rates};
+use crate::map::{robot_states, robot_topic, Mapper, Out, Rates, ROBOT_STATES_TOPIC};
 use crate::msg::{self, RosMessage};
 use crate::substitute::{dds_name, Stream, Substitute, SubstituteCount};
 
@@ -72,6 +72,7 @@ struct Pubs {
     tf: Publisher<msg::TFMessage>,
     clock: Publisher<msg::Clock>,
     markers: Publisher<msg::MarkerArray>,
+    states: Publisher<msg::RobotStates>,
     /// The DDS names of every topic above.
     dds_names: HashSet<String>,
 }
@@ -85,7 +86,7 @@ impl Pubs {
         let leaves = ["odom", "odom_estimate", "cmd", "neighbors"];
         let mut dds_names: HashSet<String> =
             (0..n).flat_map(|i| leaves.map(|l| dds_name(&robot_topic(i, l)))).collect();
-        dds_names.extend(["/tf", "/clock", "/swarm/markers"].map(dds_name));
+        dds_names.extend(["/tf", "/clock", "/swarm/markers", ROBOT_STATES_TOPIC].map(dds_name));
         Ok(Pubs {
             dds_names,
             odom: per_robot(node, n, "odom", QosKind::State)?,
@@ -95,13 +96,23 @@ impl Pubs {
             tf: dds::publisher(node, "/tf", QosKind::Tf)?,
             clock: dds::publisher(node, "/clock", QosKind::Clock)?,
             markers: dds::publisher(node, "/swarm/markers", QosKind::Default)?,
+            states: dds::publisher(node, ROBOT_STATES_TOPIC, QosKind::State)?,
         })
     }
 
     /// Writes `out`; counts it under its topic.
     fn publish(&self, out: Out, topics: &mut BTreeMap<String, TopicCount>) {
         let topic = out.topic();
-        let ok = match out {
+        count(topic, self.write(out), topics);
+    }
+
+    /// Writes the robots' states (not an [`Out`]: the mapping's outputs stay as the export reads them).
+    fn publish_states(&self, m: msg::RobotStates, topics: &mut BTreeMap<String, TopicCount>) {
+        count(ROBOT_STATES_TOPIC.into(), self.states.publish(m).is_ok(), topics);
+    }
+
+    fn write(&self, out: Out) -> bool {
+        match out {
             Out::Odom(i, m) => self.odom[i].publish(m).is_ok(),
             Out::Estimate(i, m) => self.estimate[i].publish(m).is_ok(),
             Out::Cmd(i, m) => self.cmd[i].publish(m).is_ok(),
@@ -109,13 +120,16 @@ impl Pubs {
             Out::Tf(m) => self.tf.publish(m).is_ok(),
             Out::Clock(m) => self.clock.publish(m).is_ok(),
             Out::Markers(m) => self.markers.publish(m).is_ok(),
-        };
-        let c = topics.entry(topic).or_default();
-        if ok {
-            c.published += 1;
-        } else {
-            c.failed += 1;
         }
+    }
+}
+
+fn count(topic: String, ok: bool, topics: &mut BTreeMap<String, TopicCount>) {
+    let c = topics.entry(topic).or_default();
+    if ok {
+        c.published += 1;
+    } else {
+        c.failed += 1;
     }
 }
 
@@ -144,8 +158,14 @@ impl Ports {
     /// One pass: every waiting sample through the mapper, out to DDS.
     fn pass(&self, m: &mut Mapper, pubs: &Pubs, stats: &mut BridgeStats) -> anyhow::Result<()> {
         let mut outs = Vec::new();
+        let mut states = Vec::new();
         let mut push = |o: Out| outs.push(o);
-        let got = self.truth.drain(|t| m.truth(t, &mut push))?;
+        let got = self.truth.drain(|t| {
+            if m.rates().due(t.header.sample_time_ns) {
+                states.push(robot_states(t));
+            }
+            m.truth(t, &mut push)
+        })?;
         *stats.received.entry("truth".into()).or_default() += got as u64;
         for i in 0..self.odom.len() {
             let got = self.odom[i].drain(|o| m.odometry(i, o, &mut push))?;
@@ -155,6 +175,10 @@ impl Ports {
             let got = self.cmds[i].drain(|o| m.command(i, o, &mut push))?;
             *stats.received.entry("command".into()).or_default() += got as u64;
         }
+        // the states first: a node that waits for them and every robot's odometry of a time
+        for st in states {
+            pubs.publish_states(st, &mut stats.topics);
+        }
         for o in outs {
             pubs.publish(o, &mut stats.topics);
         }
@@ -162,7 +186,7 @@ impl Ports {
     }
 }
 
-/// How long the bridge sleeps on the truth's wake-up between passes at most (with substitutes:
+/// How long the bridge sleeps on the truth's or a command's wake-up between passes at most (with substitutes:
 /// how long a ROS 2 sample may wait for the bridge).
 const PASS_WAIT: Duration = Duration::from_millis(5);
 const SUBSTITUTE_PASS_WAIT: Duration = Duration::from_millis(1);
@@ -208,10 +232,16 @@ pub fn run_bridge(args: &ChildArgs, o: &BridgeOptions) -> anyhow::Result<()> {
     ready_and_wait_start(args, || open(&mut subs))?;
     let started = ipc::monotonic_ns();
     let mut seen_world = false;
+    // woken by the truth and by every command (a command goes out at once, not at the next
+    // truth: `swarm bench --ros2` measures that hop)
+    let mut listeners = vec![ports.truth.listener()];
+    listeners.extend(ports.cmds.iter().map(|c| c.listener()));
+    let waitset = ipc::AnyWaitSet::new()?;
+    let woken = waitset.attach(&listeners)?;
     loop {
         let stopping = stop.load(Ordering::SeqCst);
         if !stopping {
-            ports.truth.wait(wait)?;
+            woken.wait(wait)?;
         }
         ports.pass(&mut mapper, &pubs, &mut stats)?;
         open(&mut subs)?; // standalone: no start to wait for

@@ -96,6 +96,21 @@ pub fn tf(t_ns: u64, robots: &[wire::RobotTruth]) -> TFMessage {
     TFMessage { transforms }
 }
 
+/// `/swarm/robot_states` (`swarm_msgs/RobotStates`): which robots of a truth sample are active
+/// (have not passed the finishing line), what the standard odometry cannot carry — so that a
+/// ROS 2 sensor node applies the neighbour rule exactly for the whole run. Goes out with the
+/// truth's other topics (the bridge calls it at [`Rates::due`] sample times).
+pub const ROBOT_STATES_TOPIC: &str = "/swarm/robot_states";
+
+/// The [`ROBOT_STATES_TOPIC`] message of the truth sample `t`.
+pub fn robot_states(t: &wire::Truth) -> RobotStates {
+    let n = (t.count as usize).min(wire::MAX_ROBOTS);
+    RobotStates {
+        header: header(t.header.sample_time_ns, WORLD_FRAME),
+        active: t.robots[..n].iter().map(|r| r.active & wire::FLAG_ACTIVE != 0).collect(),
+    }
+}
+
 /// `/clock`: the run's simulated time.
 pub fn clock(t_ns: u64) -> Clock {
     Clock { clock: Time::from_ns(t_ns) }

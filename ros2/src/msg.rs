@@ -362,6 +362,14 @@ pub struct Neighbors {
 }
 ros_msg!(Neighbors, "swarm_msgs", include_str!("../swarm_msgs/msg/Neighbors.msg"), [Header, Neighbor]);
 
+/// swarm_msgs/RobotStates (`ros2/swarm_msgs/msg/RobotStates.msg`).
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct RobotStates {
+    pub header: Header,
+    pub active: Vec<bool>,
+}
+ros_msg!(RobotStates, "swarm_msgs", include_str!("../swarm_msgs/msg/RobotStates.msg"), [Header]);
+
 /// The rosbag2 `ros2msg` schema text of `M`: its definition, then every dependency's after a
 /// line of 80 `=` and `MSG: pkg/Name` (as rosbag2 writes it).
 pub fn schema_text<M: RosMessage>() -> String {

@@ -195,10 +195,12 @@ fn check_against_definition<M: RosMessage + std::fmt::Debug>() {
 fn swarm_msgs_rust_types_match_the_msg_files_field_by_field() {
     check_against_definition::<msg::Neighbor>();
     check_against_definition::<msg::Neighbors>();
+    check_against_definition::<msg::RobotStates>();
     // the files themselves are what the Rust types were checked against
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("swarm_msgs/msg");
     assert_eq!(std::fs::read_to_string(dir.join("Neighbors.msg")).unwrap(), msg::Neighbors::DEF);
     assert_eq!(std::fs::read_to_string(dir.join("Neighbor.msg")).unwrap(), msg::Neighbor::DEF);
+    assert_eq!(std::fs::read_to_string(dir.join("RobotStates.msg")).unwrap(), msg::RobotStates::DEF);
 }
 
 #[test]

@@ -8,6 +8,7 @@ find_package(std_msgs REQUIRED)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Neighbor.msg"
   "msg/Neighbors.msg"
+  "msg/RobotStates.msg"
   DEPENDENCIES std_msgs
 )
 

@@ -149,6 +149,22 @@ fn a_cyclone_dds_node_receives_odometry_markers_and_clock_as_recorded() {
     }
     assert!(!got["tf"].is_empty());
 
+    // /swarm/robot_states: each robot's active flag of the truth of that time
+    let states = &got["robot_states"];
+    let mut compared = 0;
+    assert!(states.len() * 3 > due, "{} of {due} robot states", states.len());
+    for m in states {
+        assert_eq!((t_of(m) % period, m["frame"].as_str()), (0, Some("world")));
+        let active: Vec<bool> = m["active"].as_array().unwrap().iter().map(|b| b.as_bool().unwrap()).collect();
+        assert_eq!(active.len(), n);
+        if let Some(s) = truth.get(&t_of(m)) {
+            let want: Vec<bool> = s.robots[..n].iter().map(|r| r.active & 1 != 0).collect();
+            assert_eq!(active, want, "at {}", t_of(m));
+            compared += 1;
+        }
+    }
+    assert!(compared > 0);
+
     // /swarm/markers: the tube's three lines, each robot a disc of 2 r_s at its true position
     let markers = &got["markers"];
     assert!(markers.len() >= 10, "{} markers messages in 3 s", markers.len());
@@ -235,8 +251,7 @@ fn ros2_stats(run_dir: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(run_dir.join("stats/ros2.json")).expect("stats/ros2.json")).unwrap()
 }
 
-/// The scenario with robot 0's neighbours from a ROS 2 node: paper-sim for 4 s (no robot
-/// passes that soon: the standard odometry carries no "passed" flag for the node).
+/// The scenario with robot 0's neighbours from a ROS 2 node: paper-sim for `duration_s`.
 fn sensor_scenario(duration_s: f64) -> Scenario {
     let mut sc = Scenario::paper_sim();
     sc.duration_s = duration_s;
@@ -248,12 +263,19 @@ fn sensor_scenario(duration_s: f64) -> Scenario {
 /// bridge opens robot 0's iceoryx2 publisher (which the launcher waits for) only when DDS
 /// discovery shows the node with its readers, so the node hears tick 0 (before: the run
 /// started at once and tick 0's odometry went out before the node was discovered: it never
-/// answered, the tick waited 60 s and robot 0 braked).
+/// answered, the tick waited 60 s and robot 0 braked). The WHOLE run, until every robot has
+/// passed (paper-sim at 70 s ends at 53.5 s): the node reads who is active from
+/// `/swarm/robot_states` (before: the odometry alone, exact only until the first robot passed,
+/// so the test stopped at 4 s).
 #[test]
 fn a_cyclone_dds_sensor_node_started_after_the_bridge_gives_the_simulations_run_in_lockstep() {
     const ID: u16 = 42;
-    let sc = sensor_scenario(4.0);
+    let sc = sensor_scenario(70.0);
     let (reference, _) = swarm_sim::run(&sc.prepare().unwrap(), None, false).unwrap();
+    // the reference run: robots pass one after another, the last well before the duration
+    let all_passed = reference.all_passed_at_s.expect("every robot passes in swarm sim");
+    assert_eq!(reference.passed, sc.robots);
+    assert!(all_passed < 65.0, "{all_passed}");
     let mut ext = sc.clone();
     ext.set_source(swarm_runtime::ipc::RobotTopic::Neighbors, 0, swarm_runtime::model::scenario::Source::External);
     let prep = ext.prepare().unwrap();
@@ -285,12 +307,16 @@ fn a_cyclone_dds_sensor_node_started_after_the_bridge_gives_the_simulations_run_
         "the ROS 2 node's run differs from swarm sim\nsensor: {err}\nagent 0: {}\nbridge: {s}",
         a0["node"]
     );
+    assert_eq!((out.summary.passed, out.summary.all_passed_at_s), (sc.robots, Some(all_passed)));
     assert!(out.input_report.is_empty(), "{:?}", out.input_report);
     assert_eq!(a0["node"]["neighbors"]["rejected"], 0.0, "{a0}");
     assert_eq!(a0["node"]["fallback_brake_ticks"], 0.0, "{a0}");
     let sub = &s["substitutes"][0];
     assert_eq!(sub["topic"], "/swarm/robot_0/neighbors_in");
-    assert!(sub["forwarded"].as_u64().unwrap() >= 200, "{s}"); // one per tick of 4 s
+    // one per tick of the whole run, also after robot 0 and the others passed
+    let ticks = (all_passed / 0.02) as u64;
+    assert!(sub["forwarded"].as_u64().unwrap() >= ticks, "{ticks} ticks: {s}");
+    assert!(s["topics"]["/swarm/robot_states"]["published"].as_u64().unwrap() >= ticks, "{s}");
     assert_eq!(sub["rejected"], serde_json::json!({}), "{s}");
     assert_clean(&o.domain);
 }

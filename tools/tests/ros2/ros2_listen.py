@@ -43,6 +43,7 @@ for i in range(a.robots):
         readers.append((leaf, i, DataReader(dp, Topic(dp, f"rt/swarm/robot_{i}/{leaf}", typ), qos=qos)))
 readers.append(("clock", None, DataReader(dp, Topic(dp, "rt/clock", r.Clock), qos=best_effort)))
 readers.append(("tf", None, DataReader(dp, Topic(dp, "rt/tf", r.TFMessage), qos=reliable)))
+readers.append(("robot_states", None, DataReader(dp, Topic(dp, "rt/swarm/robot_states", r.RobotStates), qos=best_effort)))
 readers.append(("markers", None, DataReader(dp, Topic(dp, "rt/swarm/markers", r.MarkerArray), qos=reliable)))
 print("ready", flush=True)
 
@@ -72,6 +73,8 @@ while time.monotonic() - start < a.timeout:
                               "rel": [[list(n.p), list(n.v)] for n in s.neighbors]})
             elif kind == "cmd":
                 add(kind, i, {"t": r.stamp_ns(s.header.stamp), "a": xy(s.accel.linear)})
+            elif kind == "robot_states":
+                add(kind, None, {"t": r.stamp_ns(s.header.stamp), "frame": s.header.frame_id, "active": list(s.active)})
             elif kind == "clock":
                 add(kind, None, {"t": r.stamp_ns(s.clock)})
             elif kind == "tf":

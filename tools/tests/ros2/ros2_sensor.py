@@ -3,8 +3,9 @@ from every robot's `/swarm/robot_<j>/odom` (nav_msgs/Odometry, the truth) the wa
 relative sensor does (docs/CONTRACT.md, "The neighbour rule": every other robot within r_d,
 squared distance <= r_d^2, nearest first, ties by index, at most 32, i minus j) and publishes
 swarm_msgs/Neighbors on `/swarm/robot_R/neighbors_in`, stamped with the odometry's time: the
-tick it answers. (The standard odometry carries no "passed the finishing line" flag: the node
-treats every robot as active, right until the first robot passes.)
+tick it answers. Which robots are active (have not passed the finishing line: an inactive robot
+neither senses nor is sensed) it reads from `/swarm/robot_states` (swarm_msgs/RobotStates) of
+the same time, so it is exact for the whole run.
 
 usage: ros2_sensor.py DOMAIN_ID ROBOTS ROBOT R_D [--timeout S] [--quiet S] [--mode MODE]
 MODE (test (d)): good (default); mixed (tick k: k % 5 = 0 good, 1 NaN in a neighbour, 2 the
@@ -45,20 +46,22 @@ a = ap.parse_args()
 dp = DomainParticipant(a.domain_id)
 reliable = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(64))
 odom = [DataReader(dp, Topic(dp, f"rt/swarm/robot_{j}/odom", r.Odometry), qos=reliable) for j in range(a.robots)]
+active = DataReader(dp, Topic(dp, "rt/swarm/robot_states", r.RobotStates), qos=reliable)
 out = DataWriter(dp, Topic(dp, f"rt/swarm/robot_{a.robot}/neighbors_in", r.Neighbors), qos=reliable)
 print("ready", flush=True)
 
 states = {}  # t -> {j: (p, v)}
+actives = {}  # t -> [bool per robot]
 sent = 0
 start = time.monotonic()
 last = None
 
 
-def neighbours(t, s):
+def neighbours(t, s, act):
     me = s[a.robot]
     found = []
     for j in range(a.robots):
-        if j == a.robot:
+        if j == a.robot or not act[a.robot] or not act[j]:
             continue
         dx = me[0][0] - s[j][0][0]
         dy = me[0][1] - s[j][0][1]
@@ -83,15 +86,20 @@ while time.monotonic() - start < a.timeout:
             t = r.stamp_ns(m.header.stamp)
             states.setdefault(t, {})[j] = ((m.pose.pose.position.x, m.pose.pose.position.y),
                                           (m.twist.twist.linear.x, m.twist.twist.linear.y))
+    for m in active.take(N=64):
+        if isinstance(m, InvalidSample):
+            continue
+        got += 1
+        actives[r.stamp_ns(m.header.stamp)] = list(m.active)
     now = time.monotonic()
     if got:
         last = now
     elif last is not None and now - last > a.quiet:
         break
     for t in sorted(states):
-        if len(states[t]) < a.robots:
+        if len(states[t]) < a.robots or t not in actives:
             continue
-        msg = neighbours(t, states.pop(t))
+        msg = neighbours(t, states.pop(t), actives.pop(t))
         bad = sent % 5 if a.mode == "mixed" else 0
         if bad == 1:
             msg.neighbors = msg.neighbors or [r.Neighbor(p=[0.5, 0.0], v=[0.0, 0.0])]

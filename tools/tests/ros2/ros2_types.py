@@ -216,6 +216,13 @@ class Neighbors(IdlStruct, typename=_t("swarm_msgs", "Neighbors")):
     neighbors: sequence[Neighbor] = field(default_factory=list)
 
 
+@dataclass
+@annotate.final
+class RobotStates(IdlStruct, typename=_t("swarm_msgs", "RobotStates")):
+    header: Header = field(default_factory=Header)
+    active: sequence[bool] = field(default_factory=list)
+
+
 def stamp_ns(t):
     return t.sec * 1_000_000_000 + t.nanosec
 
