@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod bench_remote;
+pub mod bench_ros2;
 mod error;
 pub mod floor;
 pub mod live_bench;

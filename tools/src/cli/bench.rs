@@ -47,12 +47,20 @@ pub struct BenchArgs {
     /// every agent behind the bridge, on loopback.
     #[arg(long)]
     pub remote: bool,
+    /// Instead: the ROS 2 bridge against its floors (a command's hop into Cyclone DDS vs a bare
+    /// DDS hop; lock-step with a Cyclone DDS sensor node; realtime 10 robots with and without
+    /// --ros2), in ROS 2 domain ROS_DOMAIN_ID (else 0); docs/ROS2.md.
+    #[arg(long)]
+    pub ros2: bool,
 }
 
 pub fn run(b: BenchArgs) -> anyhow::Result<()> {
     let stop = super::stop_flag()?;
     if b.remote {
         return remote(b, stop);
+    }
+    if b.ros2 {
+        return super::ros2::bench(b.out, b.domain, b.lockstep_duration, b.duration, !b.no_record, stop);
     }
     let o = bench::BenchOptions {
         robots: b.robots,

@@ -96,6 +96,30 @@ impl Ros2RunArgs {
     }
 }
 
+/// `swarm agents --ros2` / `--ros2-external`: refused, naming the layout that works.
+pub const NOT_ON_AGENTS_HOST: &str = "swarm agents: --ros2 and --ros2-external are not taken on the agents host: the ROS 2 \
+bridge runs beside the world. Give them to `swarm run --remote-agents …` on the world host (also for the remote robots' \
+neighbours and odometry) and let a ROS 2 node on this host reach that bridge over DDS: `--dds-interface <world host's \
+address>` there, the same ROS_DOMAIN_ID here (docs/ROS2.md, \"Split runs\")";
+
+impl Ros2RunArgs {
+    /// A split run (`--remote-agents`): a ROS 2 controller (`command:i`) cannot drive a robot
+    /// whose agent runs on the other host.
+    pub fn check_split(&self, remote: &[usize], robots: usize) -> anyhow::Result<()> {
+        for s in swarm_ros2::substitute::streams(&self.ros2_external, robots).map_err(|e| anyhow!(e))? {
+            if s.stream == swarm_runtime::ipc::RobotTopic::Command && remote.contains(&s.robot) {
+                anyhow::bail!(
+                    "--ros2-external command:{0}: robot {0}'s agent runs on the agents host (--remote-agents): a ROS 2 \
+                     controller can drive only a robot of this host; leave robot {0} out of --remote-agents \
+                     (docs/ROS2.md, \"Split runs\")",
+                    s.robot
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
 /// `neighbors:0,2` again (the child's `--ros2-external` value).
 fn external_arg(e: &ExternalOverride) -> String {
     use swarm_runtime::model::scenario::RobotSet;
@@ -104,4 +128,30 @@ fn external_arg(e: &ExternalOverride) -> String {
         RobotSet::List(v) => v.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(","),
     };
     format!("{}:{robots}", e.stream.suffix())
+}
+
+/// `swarm bench --ros2` (`swarm_analysis::bench_ros2`).
+pub fn bench(
+    out: Option<std::path::PathBuf>,
+    domain: String,
+    lockstep_duration_s: Option<f64>,
+    realtime_duration_s: f64,
+    record: bool,
+    stop: &std::sync::atomic::AtomicBool,
+) -> anyhow::Result<()> {
+    use swarm_analysis::bench_ros2;
+    let o = bench_ros2::Ros2BenchOptions {
+        out: out.unwrap_or_else(|| super::timestamped_run_dir("bench-ros2")),
+        domain,
+        bin_dir: swarm_launch::default_bin_dir(),
+        ros_domain_id: swarm_ros2::dds::ros_domain_id(None)?,
+        samples: 2000,
+        lockstep_duration_s,
+        realtime_duration_s,
+        record,
+    };
+    let r = bench_ros2::run(&o, stop)?;
+    print!("{}", bench_ros2::table(&r));
+    println!("\nwritten: {}", o.out.join("bench.json").display());
+    Ok(())
 }
