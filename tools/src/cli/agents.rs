@@ -54,9 +54,18 @@ pub struct AgentsArgs {
     pub agent_bin: Option<PathBuf>,
     #[command(flatten)]
     pub zenoh: ZenohArgs,
+    /// Refused here: the ROS 2 bridge runs beside the world (docs/ROS2.md, "Split runs").
+    #[arg(long, hide = true)]
+    pub ros2: bool,
+    /// Refused here, as --ros2.
+    #[arg(long = "ros2-external", hide = true, value_name = "STREAM:ROBOTS")]
+    pub ros2_external: Vec<String>,
 }
 
 pub fn run(a: AgentsArgs) -> anyhow::Result<()> {
+    if a.ros2 || !a.ros2_external.is_empty() {
+        anyhow::bail!("{}", super::ros2::NOT_ON_AGENTS_HOST);
+    }
     a.zenoh.validate()?;
     let stop = super::stop_flag()?;
     let sa = ScenarioArgs {

@@ -72,6 +72,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     a.ros2.apply(&mut sc)?;
     let remote = a.remote.remote_agents(&sc)?;
     if let Some(r) = &remote {
+        a.ros2.check_split(&r.robots, sc.robots)?;
         r.apply(&mut sc);
         a.remote.zenoh.apply_link(&mut sc)?;
     }
