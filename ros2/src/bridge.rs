@@ -190,6 +190,8 @@ impl Ports {
 /// how long a ROS 2 sample may wait for the bridge).
 const PASS_WAIT: Duration = Duration::from_millis(5);
 const SUBSTITUTE_PASS_WAIT: Duration = Duration::from_millis(1);
+/// How long the substitutes' publishers outlive the world at most, for their readers to leave.
+const LINGER: Duration = Duration::from_secs(5);
 
 /// The `swarm ros2` process (see the module documentation).
 pub fn run_bridge(args: &ChildArgs, o: &BridgeOptions) -> anyhow::Result<()> {
@@ -254,6 +256,19 @@ pub fn run_bridge(args: &ChildArgs, o: &BridgeOptions) -> anyhow::Result<()> {
         if stopping || (seen_world && !alive) {
             break;
         }
+    }
+    // the world left (the run ended, e.g. every robot passed): an agent may still be at its
+    // last tick, reading a substitute's stream — leave only once its readers have (at most
+    // LINGER), or the agent would take the end for a lost outside publisher
+    let until = std::time::Instant::now() + LINGER;
+    while !stop.load(Ordering::SeqCst)
+        && subs.iter().any(|s| s.readers() > 0)
+        && std::time::Instant::now() < until
+    {
+        for s in &mut subs {
+            s.pass(&ctx);
+        }
+        std::thread::sleep(SUBSTITUTE_PASS_WAIT);
     }
     stats.wall_s = (ipc::monotonic_ns() - started) as f64 * 1e-9;
     stats.substitutes = subs.into_iter().map(|s| s.count).collect();

@@ -132,6 +132,17 @@ impl Substitute {
     }
 
     /// Does the iceoryx2 publisher exist (opened and not lost)?
+    /// Readers of its iceoryx2 publisher (0 before it opened or once it dropped it): the
+    /// agent (commands: the world) and the recorder, while they still run.
+    pub fn readers(&self) -> usize {
+        match &self.port {
+            Port::Neighbors(_, Some(p)) => p.subscribers(),
+            Port::Odometry(_, Some(p)) => p.subscribers(),
+            Port::Command(_, Some(p)) => p.subscribers(),
+            _ => 0,
+        }
+    }
+
     fn has_publisher(&self) -> bool {
         match &self.port {
             Port::Neighbors(_, p) => p.is_some(),
