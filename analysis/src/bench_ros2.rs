@@ -244,7 +244,8 @@ fn bridged_hop(o: &Ros2BenchOptions, p: &Peers, n: usize) -> anyhow::Result<Hist
     let log = std::fs::File::create(o.out.join("hop-bridge.log")).context("cannot create hop-bridge.log")?;
     let bridge = Command::new(o.bin_dir.join("swarm"))
         .args(["ros2", "--ros-domain-id", &o.ros_domain_id.to_string()])
-        .args(["--scenario", "paper-sim", "--domain", &domain, "--standalone"])
+        .args(["--scenario", "paper-sim", "--domain", &domain, "--standalone", "--run-dir"])
+        .arg(o.out.join("hop")) // its stats/ros2.json there, not in the working directory
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(log)
