@@ -261,10 +261,7 @@ pub fn run_bridge(args: &ChildArgs, o: &BridgeOptions) -> anyhow::Result<()> {
     // last tick, reading a substitute's stream — leave only once its readers have (at most
     // LINGER), or the agent would take the end for a lost outside publisher
     let until = std::time::Instant::now() + LINGER;
-    while !stop.load(Ordering::SeqCst)
-        && subs.iter().any(|s| s.readers() > 0)
-        && std::time::Instant::now() < until
-    {
+    while !stop.load(Ordering::SeqCst) && subs.iter().any(|s| s.readers() > 0) && std::time::Instant::now() < until {
         for s in &mut subs {
             s.pass(&ctx);
         }

@@ -52,6 +52,11 @@ pub struct BenchArgs {
     /// --ros2), in ROS 2 domain ROS_DOMAIN_ID (else 0); docs/ROS2.md.
     #[arg(long)]
     pub ros2: bool,
+    /// Instead: the replay's speed and timing (swarm play of a recorded paper-sim run, 6 robots):
+    /// lock-step with 6 live agents (× real time; --lockstep-duration sets the run's length), and
+    /// a realtime --rate 1 replay's inter-sample error beside the 1 kHz floor (docs/REPLAY.md).
+    #[arg(long)]
+    pub play: bool,
 }
 
 pub fn run(b: BenchArgs) -> anyhow::Result<()> {
@@ -61,6 +66,21 @@ pub fn run(b: BenchArgs) -> anyhow::Result<()> {
     }
     if b.ros2 {
         return super::ros2::bench(b.out, b.domain, b.lockstep_duration, b.duration, !b.no_record, stop);
+    }
+    if b.play {
+        let out = b.out.unwrap_or_else(|| timestamped_run_dir("bench-play"));
+        let o = swarm_analysis::bench_play::PlayBenchOptions {
+            duration_s: b.lockstep_duration,
+            out,
+            domain: b.domain,
+            bin_dir: swarm_launch::default_bin_dir(),
+        };
+        let r = swarm_analysis::bench_play::run(&o, stop)?;
+        match b.json {
+            true => println!("{}", serde_json::to_string(&r)?),
+            false => print!("{}", swarm_analysis::bench_play::table(&r)),
+        }
+        return Ok(());
     }
     let o = bench::BenchOptions {
         robots: b.robots,
