@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod bench_play;
 pub mod bench_remote;
+pub mod bench_ros2;
 mod error;
 pub mod floor;
 pub mod live_bench;
