@@ -29,6 +29,9 @@ pub enum LaunchError {
     /// Preflight: the leftover files of a dead domain could not be removed.
     #[error("cannot remove the stale files of domain `{domain}`: {error}")]
     StaleFiles { domain: String, error: std::io::Error },
+    /// Preflight: the run does not fit this host's limits (open files, processes, /dev/shm).
+    #[error(transparent)]
+    Limits(#[from] super::limits::LimitError),
     /// Preflight: a process binary is missing.
     #[error(
         "cannot find the `{binary}` binary in {}; build the workspace first: cargo build --release --workspace",

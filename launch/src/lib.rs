@@ -24,6 +24,7 @@ pub mod domain_lock;
 mod error;
 pub mod external;
 mod lifecycle;
+mod limits;
 mod realtime;
 pub mod remote;
 mod results;
@@ -44,6 +45,7 @@ use swarm_runtime::model::scenario::Prepared;
 use swarm_runtime::model::Stepping;
 
 pub use error::LaunchError;
+pub use limits::LimitError;
 pub use lifecycle::Phase;
 pub use realtime::RealTime;
 pub use run_record::{ChildRecord, RunRecord};

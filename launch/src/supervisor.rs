@@ -135,6 +135,10 @@ impl<'a> Supervisor<'a> {
             return Err(LaunchError::DomainInUse { domain: opts.domain.clone(), why });
         }
         check_binaries(opts, sc, layout)?;
+        // what the run needs of this host against its limits, before anything is spawned
+        let children = layout.roles(sc, opts.record, opts.ros2.is_some()).len();
+        let world_here = !matches!(layout, Layout::AgentsHost(_));
+        super::limits::preflight(&super::limits::Need { robots: sc.robots, children, world_here })?;
         // Nobody lives in the domain: whatever files it has are left from a run that crashed.
         // (Outside programs of external streams may already be there: then nothing is removed.)
         let cleaned_files = if ipc::domain_is_busy(&cfg)? {

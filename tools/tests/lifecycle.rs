@@ -366,3 +366,43 @@ fn a_monitor_already_in_the_domain_does_not_block_a_run() {
     ipc::remove_domain_files(&o.domain).unwrap();
     assert_clean(&o.domain);
 }
+
+/// `swarm run` under a shell whose open-file limit is `ulimit` (e.g. `-n 64`: soft and hard).
+fn run_with_ulimit(ulimit: &str, tag: &str, robots: &str) -> (std::path::PathBuf, String, std::process::Output) {
+    let domain = support::domain(tag);
+    let out = support::run_dir(tag);
+    let swarm = support::swarm_command().get_program().to_owned();
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg(format!("ulimit {ulimit} && exec \"$0\" \"$@\""))
+        .arg(&swarm)
+        .args(["run", "--mode", "lockstep", "--robots", robots, "--duration", "0.2", "--no-record", "--domain", &domain])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    (out, domain, o)
+}
+
+/// Issue 26, deliverable 4: a run that needs more open files than the hard limit allows is
+/// refused before anything is spawned, with exit code 2 and a message naming `ulimit -n`.
+#[test]
+fn a_too_low_open_file_limit_is_refused_before_anything_starts() {
+    let (out, domain, o) = run_with_ulimit("-n 64", "ulimit-low", "10");
+    let err = support::stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("open-file limit is 64 (hard limit 64)") && err.contains("ulimit -n"), "{err}");
+    assert_eq!(err.lines().filter(|l| l.contains("error")).count(), 1, "one error line: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(!out.join("logs").exists(), "nothing was spawned, no log exists");
+    assert_clean(&domain);
+}
+
+/// A soft open-file limit below the need (the hard one above it) is raised by the launcher,
+/// for itself and its children: the run goes through.
+#[test]
+fn a_low_soft_open_file_limit_is_raised() {
+    let (_out, domain, o) = run_with_ulimit("-Sn 64", "ulimit-soft", "10");
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    assert_clean(&domain);
+}

@@ -9,7 +9,7 @@
 pub const EXIT_STATUS: &[(u8, &str)] = &[
     (0, "success; `swarm run --expect`: every expectation held"),
     (1, "an error (`swarm: error: <message>` on stderr); `swarm run/soak --expect`: an expectation failed; `swarm diff`: the recordings differ"),
-    (2, "a command-line usage error, including an unusable `--expect` gate (empty, malformed, an unknown field, a value that is not a finite number: refused before anything starts); `swarm diff`: an input is unusable"),
+    (2, "a command-line usage error, including an unusable `--expect` gate (empty, malformed, an unknown field, a value that is not a finite number: refused before anything starts); `swarm run`: the run does not fit the host's limits (open files, processes, /dev/shm; refused before anything starts); `swarm diff`: an input is unusable"),
     (3, "`swarm soak`: the run finished but its verdict is not `ok`"),
     (4, "`swarm run`: the run finished but lost recorded samples, or its recording is incomplete (the recorder died), without `--allow-loss`"),
     (130, "stopped by Ctrl-C / SIGINT / SIGTERM (the results so far are written; the verdict says the run was stopped)"),
@@ -58,6 +58,8 @@ pub fn code_of(e: &anyhow::Error) -> u8 {
     }
     match e.downcast_ref::<swarm_launch::LaunchError>() {
         Some(swarm_launch::LaunchError::Interrupted { .. }) => EXIT_INTERRUPTED,
+        // the run does not fit the host's limits: refused before anything started
+        Some(swarm_launch::LaunchError::Limits(_)) => EXIT_UNUSABLE,
         _ => 1,
     }
 }
