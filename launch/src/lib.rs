@@ -45,8 +45,8 @@ use swarm_runtime::model::scenario::Prepared;
 use swarm_runtime::model::Stepping;
 
 pub use error::LaunchError;
-pub use limits::LimitError;
 pub use lifecycle::Phase;
+pub use limits::LimitError;
 pub use realtime::RealTime;
 pub use run_record::{ChildRecord, RunRecord};
 

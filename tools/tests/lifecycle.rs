@@ -376,7 +376,18 @@ fn run_with_ulimit(ulimit: &str, tag: &str, robots: &str) -> (std::path::PathBuf
         .arg("-c")
         .arg(format!("ulimit {ulimit} && exec \"$0\" \"$@\""))
         .arg(&swarm)
-        .args(["run", "--mode", "lockstep", "--robots", robots, "--duration", "0.2", "--no-record", "--domain", &domain])
+        .args([
+            "run",
+            "--mode",
+            "lockstep",
+            "--robots",
+            robots,
+            "--duration",
+            "0.2",
+            "--no-record",
+            "--domain",
+            &domain,
+        ])
         .arg("--out")
         .arg(&out)
         .output()
