@@ -66,9 +66,12 @@ impl RunRecord {
     /// `running`.
     pub(super) fn write(&self, dir: &Path) {
         let path = dir.join("run.json");
-        let r = report::write_atomic(&path, self.to_json().as_bytes()).or_else(|e| match e.raw_os_error() {
-            Some(libc::ENOSPC) => self.write_in_place(&path),
-            _ => Err(e),
+        let r = report::write_atomic(&path, self.to_json().as_bytes()).or_else(|e| {
+            if e.raw_os_error() == Some(libc::ENOSPC) || e.kind() == std::io::ErrorKind::StorageFull {
+                self.write_in_place(&path)
+            } else {
+                Err(e)
+            }
         });
         if let Err(e) = r {
             eprintln!("swarm: warning: cannot write {}: {e}", path.display());

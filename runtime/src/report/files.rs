@@ -19,9 +19,21 @@ pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()>
     // the mode std::fs::write gives (0666 less the umask), not tempfile's private 0600
     #[cfg(unix)]
     b.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
-    let mut tmp = b.tempfile_in(dir)?;
-    tmp.write_all(bytes)?;
+    // tempfile wraps its errors with the path (no raw OS error left, the kind kept); the write
+    // goes to the plain file, so a full disk stays `ENOSPC` for the callers that fall back on it
+    let mut tmp = b.tempfile_in(dir).map_err(os_error)?;
+    tmp.as_file_mut().write_all(bytes)?;
     tmp.persist(path).map(drop).map_err(|e| e.error)
+}
+
+/// The OS error inside one of tempfile's path-annotated errors (`ENOSPC` stays `ENOSPC`, with
+/// its usual message), else the error as it is.
+fn os_error(e: std::io::Error) -> std::io::Error {
+    let code = e.get_ref().and_then(|inner| inner.source()).and_then(|s| s.downcast_ref::<std::io::Error>());
+    match code.and_then(std::io::Error::raw_os_error) {
+        Some(code) => std::io::Error::from_raw_os_error(code),
+        None => e,
+    }
 }
 
 /// Writes files on a background thread, so a realtime loop can save snapshots without blocking
