@@ -135,7 +135,9 @@ fn one_clock(k: u8, offset_s: i64) {
             r.get("robot")
         );
         early_late += (stamp < newest || stamp > applied) as u64;
-        assert!(r.get("sensor_to_command_ns") < SANE_NS, "{}", r.get("sensor_to_command_ns"));
+        // converted, not the 1000 s offset (a bound on the conversion, not on scheduling: a
+        // loaded CI machine delayed one command 25.7 ms, more than a control period)
+        assert!(r.get("sensor_to_command_ns") < 1_000_000_000, "{}", r.get("sensor_to_command_ns"));
     }
     assert_eq!(c["bounded"].as_u64(), Some(early_late), "{c}");
     // not a stamp bounded into causality as a rule, but a measured one: a controller's output
