@@ -37,7 +37,7 @@ impl Source {
             let Some(sc) = bag_scenario else {
                 return Err(ReplayError::Bag {
                     dir: path.to_path_buf(),
-                    why: "a bag carries no scenario: give the run's (--scenario FILE|NAME) to play it".into(),
+                    why: "a bag carries no scenario: give the run's (--scenario FILE|NAME) to read it".into(),
                 });
             };
             let rec = crate::rosbag2::read(path, sc)?;

@@ -176,26 +176,30 @@ fn diff_refuses_cut_damaged_and_repaired_recordings_with_exit_2() {
     assert!(err.contains("has no recording"), "{err}");
 }
 
-/// `swarm play RUN --lockstep --agents` into a domain of its own: today's agents against the
-/// recorded inputs; returns the replay's run directory.
-fn replay_with_agents(run: &Path, tag: &str) -> PathBuf {
+/// `swarm play INPUT ARGS…` into the domain of `tag` (its own), the replay's run directory
+/// that of `tag`; returns the output and that directory.
+fn play_to(input: &Path, tag: &str, args: &[&str]) -> (std::process::Output, PathBuf) {
     let out = support::run_dir(tag);
     let domain = support::domain(tag);
-    let o = support::swarm(&[
-        "play",
-        run.to_str().unwrap(),
-        "--lockstep",
-        "--agents",
-        "--domain",
-        &domain,
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let place = ["--domain", &domain, "--out", out.to_str().unwrap()];
+    let o = support::swarm(&[&["play", input.to_str().unwrap()][..], args, &place].concat());
+    (o, out)
+}
+
+/// [`play_to`] that must succeed and leave the domain clean; returns the replay's run directory.
+fn played(input: &Path, tag: &str, args: &[&str]) -> PathBuf {
+    let (o, out) = play_to(input, tag, args);
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{text}\n{}", support::stderr(&o));
     assert!(text.contains("commands received") && text.contains("replay recording"), "{text}");
-    support::assert_clean(&domain);
+    support::assert_clean(&support::domain(tag));
     out
+}
+
+/// `swarm play RUN --lockstep --agents` into a domain of its own: today's agents against the
+/// recorded inputs; returns the replay's run directory.
+fn replay_with_agents(run: &Path, tag: &str) -> PathBuf {
+    played(run, tag, &["--lockstep", "--agents"])
 }
 
 /// The controller regression: the recorded inputs played tick by tick into today's agents give
@@ -235,22 +239,7 @@ fn play_agents_original_controller_with_faults_gives_the_recorded_commands() {
 #[test]
 fn play_agents_of_the_chosen_robots_only() {
     let r = runs();
-    let out = support::run_dir("reg-k");
-    let domain = support::domain("reg-k");
-    let o = support::swarm(&[
-        "play",
-        r.one.to_str().unwrap(),
-        "--lockstep",
-        "--agents",
-        "--robots",
-        "0-2",
-        "--domain",
-        &domain,
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", support::stderr(&o));
-    support::assert_clean(&domain);
+    let out = played(&r.one, "reg-k", &["--lockstep", "--agents", "--robots", "0-2"]);
     let (code, out_text, _) = diff(&r.one, &out, &["--json"]);
     assert_eq!(code, 1, "robots 3-5 were not played: {out_text}");
     let j = json(&out_text);
@@ -485,7 +474,7 @@ fn play_loop_plays_the_span_again_and_again_until_stopped() {
         sub.drain(|n| got.push(*n)).unwrap();
         got.len() > passes * want.len()
     });
-    assert!(o.status.success(), "Ctrl-C ends a loop: {}", support::stderr(&o));
+    assert_eq!(o.status.code(), Some(130), "Ctrl-C ends a loop, exit 130: {}", support::stderr(&o));
     assert!(got.iter().all(|n| n.header.sample_time_ns <= 100_000_000), "--end 0.1 holds");
     assert!(got.len() > passes * want.len(), "{} samples", got.len());
     for (k, g) in got.iter().take(passes * want.len()).enumerate() {
@@ -502,13 +491,10 @@ fn replay_commands(out: &Path) -> Vec<Vec<swarm_runtime::wire::msg::Command>> {
 fn play_agents_in_realtime_records_every_agents_commands() {
     let r = runs();
     let rec = swarm_record::Recording::read(&r.one.join("record.mcap"), |_, _| {}).unwrap();
-    let out = support::run_dir("rt-agents");
-    let domain = support::domain("rt-agents");
-    let args = ["play", r.one.to_str().unwrap(), "--agents", "--domain", &domain, "--out", out.to_str().unwrap()];
-    let o = support::swarm(&args);
+    let (o, out) = play_to(&r.one, "rt-agents", &["--agents"]);
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{text}\n{}", support::stderr(&o));
-    support::assert_clean(&domain);
+    support::assert_clean(&support::domain("rt-agents"));
     let m = swarm_record::Recording::read(&out.join("record.mcap"), |_, _| {}).unwrap();
     assert_eq!(m.metadata["swarm"]["mode"], "realtime");
     // every input published (and recorded as published), every agent answered on the control grid
@@ -533,7 +519,7 @@ fn play_agents_in_realtime_records_every_agents_commands() {
     assert!(code == 0 || code == 1, "{err}");
     // realtime controllers keep real time: other rates, a later start and --loop are refused
     for extra in [&["--rate", "2"][..], &["--start", "0.5"], &["--loop"]] {
-        let o = support::swarm(&[&args[..], extra].concat());
+        let (o, _) = play_to(&r.one, "rt-agents-refused", &[&["--agents"][..], extra].concat());
         assert_eq!(o.status.code(), Some(1), "{extra:?}");
         let err = support::stderr(&o);
         let last = err.lines().last().unwrap_or_default();
@@ -541,41 +527,33 @@ fn play_agents_in_realtime_records_every_agents_commands() {
     }
 }
 
-/// An outside controller for robot `robot`: today's agent binary started by hand (standalone,
-/// not by the player), in `mode`.
-fn outside_agent(run: &Path, domain: &str, robot: usize, mode: &str, dir: &Path) -> std::process::Child {
-    std::process::Command::new(support::bin_dir().join("robot_agent"))
+/// `swarm play RUN --external command:ROBOT ARGS…` (as [`play_to`] with `tag`) against an
+/// outside controller for robot `robot`: today's agent binary started by hand (standalone, not
+/// by the player) in `mode`, stopped once the replay ended; returns the replay's run directory.
+fn play_outside(run: &Path, tag: &str, robot: usize, mode: &str, args: &[&str]) -> PathBuf {
+    let domain = support::domain(tag);
+    let dir = support::fresh_dir(&format!("{tag}-agent"));
+    let ext = std::process::Command::new(support::bin_dir().join("robot_agent"))
         .args(["--robot", &robot.to_string(), "--scenario", run.join("scenario.toml").to_str().unwrap()])
-        .args(["--domain", domain, "--mode", mode, "--standalone", "--run-dir", dir.to_str().unwrap()])
+        .args(["--domain", &domain, "--mode", mode, "--standalone", "--run-dir", dir.to_str().unwrap()])
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
         .spawn()
-        .unwrap()
+        .unwrap();
+    let external = format!("command:{robot}");
+    let (o, out) = play_to(run, tag, &[&["--external", &external][..], args].concat());
+    support::kill(ext.id(), libc::SIGTERM);
+    let e = support::wait_child(ext, std::time::Duration::from_secs(30), "the outside agent");
+    assert!(o.status.success(), "{}\noutside agent: {}", support::stderr(&o), support::stderr(&e));
+    out
 }
 
 #[test]
 fn play_external_controller_in_lockstep_gives_the_recorded_commands() {
     let r = runs();
-    let out = support::run_dir("ext-ls");
-    let domain = support::domain("ext-ls");
-    let ext_dir = support::fresh_dir("ext-ls-agent");
-    let ext = outside_agent(&r.one, &domain, 1, "lockstep", &ext_dir);
-    let o = support::swarm(&[
-        "play",
-        r.one.to_str().unwrap(),
-        "--lockstep",
-        "--agents",
-        "--external",
-        "command:1",
-        "--domain",
-        &domain,
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    support::kill(ext.id(), libc::SIGTERM);
-    let e = support::wait_child(ext, std::time::Duration::from_secs(30), "the outside agent");
-    assert!(o.status.success(), "{}\noutside agent: {}", support::stderr(&o), support::stderr(&e));
+    let out = play_outside(&r.one, "ext-ls", 1, "lockstep", &["--lockstep", "--agents"]);
     // (the player leaves the domain's files while the outside agent lives)
+    let domain = support::domain("ext-ls");
     swarm_runtime::ipc::remove_domain_files(&domain).unwrap();
     support::assert_clean(&domain);
     // robot 1's commands came from the outside program (the player started no agent for it)
@@ -589,25 +567,7 @@ fn play_external_controller_in_lockstep_gives_the_recorded_commands() {
 #[test]
 fn play_external_controller_in_realtime_is_recorded() {
     let r = runs();
-    let out = support::run_dir("ext-rt");
-    let domain = support::domain("ext-rt");
-    let ext_dir = support::fresh_dir("ext-rt-agent");
-    let ext = outside_agent(&r.one, &domain, 4, "realtime", &ext_dir);
-    let o = support::swarm(&[
-        "play",
-        r.one.to_str().unwrap(),
-        "--external",
-        "command:4",
-        "--robots",
-        "4",
-        "--domain",
-        &domain,
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    support::kill(ext.id(), libc::SIGTERM);
-    let e = support::wait_child(ext, std::time::Duration::from_secs(30), "the outside agent");
-    assert!(o.status.success(), "{}\noutside agent: {}", support::stderr(&o), support::stderr(&e));
+    let out = play_outside(&r.one, "ext-rt", 4, "realtime", &["--robots", "4"]);
     let cmds = replay_commands(&out);
     assert!(!cmds[4].is_empty(), "the outside controller's commands are recorded");
     assert!(cmds.iter().enumerate().all(|(i, c)| i == 4 || c.is_empty()), "only robot 4 was played");
@@ -622,23 +582,8 @@ fn export_bag(run: &Path, tag: &str, rate: &str) -> PathBuf {
     bag
 }
 
-fn play_bag(bag: &Path, scenario: &Path, tag: &str) -> (std::process::Output, PathBuf) {
-    let out = support::run_dir(tag);
-    let domain = support::domain(tag);
-    let o = support::swarm(&[
-        "play",
-        bag.to_str().unwrap(),
-        "--scenario",
-        scenario.to_str().unwrap(),
-        "--lockstep",
-        "--agents",
-        "--domain",
-        &domain,
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    support::assert_clean(&domain);
-    (o, out)
+fn play_bag(bag: &Path, scenario: &Path, tag: &str) -> PathBuf {
+    played(bag, tag, &["--scenario", scenario.to_str().unwrap(), "--lockstep", "--agents"])
 }
 
 #[test]
@@ -646,9 +591,7 @@ fn play_a_rosbag2_export_drives_todays_agents_to_the_recorded_commands() {
     let r = runs();
     // every physics step in the bag: the odometry sequence numbers are the world's
     let bag = export_bag(&r.one, "bag-1k", "1000");
-    let (o, out) = play_bag(&bag, &r.one.join("scenario.toml"), "bag-1k-play");
-    let text = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{text}\n{}", support::stderr(&o));
+    let out = play_bag(&bag, &r.one.join("scenario.toml"), "bag-1k-play");
     let (code, out_text, err) = diff(&r.one, &out, &["--json"]);
     assert_eq!(code, 1, "the truth lacks what ROS 2 does not carry: {out_text}\n{err}");
     let j = json(&out_text);
@@ -668,8 +611,7 @@ fn play_a_rosbag2_export_drives_todays_agents_to_the_recorded_commands() {
     // at the default 50 Hz the agents' inputs are the same samples, numbered by the bag: only
     // the odometry's sequence numbers (and the commands' odom_seq naming them) differ
     let bag = export_bag(&r.one, "bag-50", "50");
-    let (o, out) = play_bag(&bag, &r.one.join("scenario.toml"), "bag-50-play");
-    assert!(o.status.success(), "{}", support::stderr(&o));
+    let out = play_bag(&bag, &r.one.join("scenario.toml"), "bag-50-play");
     let (code, out_text, _) = diff(&r.one, &out, &["--json"]);
     assert_eq!(code, 1);
     let j = json(&out_text);
@@ -684,6 +626,181 @@ fn play_a_rosbag2_export_drives_todays_agents_to_the_recorded_commands() {
             assert!(s["first"].is_null(), "{name} differs: {s}");
         }
     }
+}
+
+/// `swarm diff` reads a rosbag2 directory as `swarm play` does (the same reader, the run's
+/// scenario given): against the run it was exported from, what ROS 2 carries is equal and only
+/// what it does not carry differs; a bag against itself is equal.
+#[test]
+fn diff_a_rosbag2_bag_against_its_run_differs_only_where_ros2_carries_nothing() {
+    let r = runs();
+    let bag = export_bag(&r.one, "diff-bag", "1000");
+    let sc = r.one.join("scenario.toml");
+    let (code, out, err) = diff(&r.one, &bag, &["--scenario", sc.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 1, "{out}\n{err}");
+    let j = json(&out);
+    assert_eq!(j["streams_compared"], 19, "{out}");
+    for s in j["streams"].as_array().unwrap() {
+        let name = s["stream"].as_str().unwrap();
+        let fields: Vec<&str> = s["max_abs"].as_object().unwrap().keys().map(String::as_str).collect();
+        assert_eq!(s["messages_a"], s["messages_b"], "{name}: every message is in the bag");
+        if name == "world/truth" {
+            // p and v come from /swarm/robot_<i>/odom; a, drift and the world's id do not
+            let lost = |f: &&str| f.contains(".a_") || f.contains(".drift_") || *f == "header.source";
+            assert!(!fields.is_empty() && fields.iter().all(lost), "{fields:?}");
+        } else if name.ends_with("/command") {
+            // geometry_msgs/AccelStamped carries the stamp and a_c, nothing else
+            assert!(s["first"]["field"].is_string(), "{name}: {s}");
+            assert!(
+                fields.iter().all(|f| !f.starts_with("a_c") && *f != "header.sample_time_ns"),
+                "{name}: {fields:?}"
+            );
+        } else {
+            assert!(s["first"].is_null(), "{name} differs: {s}");
+        }
+    }
+    // a bag against itself, and in either place of the pair
+    let (code, out, err) = diff(&bag, &bag, &["--scenario", sc.to_str().unwrap()]);
+    assert_eq!(code, 0, "{out}\n{err}");
+    assert!(out.contains("streams: 19 compared, 0 differ"), "{out}");
+    let (code, _, err) = diff(&bag, &r.one, &["--scenario", "paper-sim"]);
+    assert_eq!(code, 1, "{err}");
+    // without the scenario, or a scenario for two recordings: unusable, exit 2, one line
+    for (a, b, extra, want) in [
+        (&bag, &r.one, &[][..], "a bag carries no scenario: give the run's (--scenario FILE|NAME)"),
+        (&r.one, &r.two, &["--scenario", "paper-sim"][..], "--scenario is for a rosbag2 directory"),
+        (&r.one, &bag, &["--scenario", "no-such-scenario"][..], "built-in"),
+    ] {
+        let (code, out, err) = diff(a, b, extra);
+        assert_eq!(code, 2, "{want}: {out}\n{err}");
+        assert!(err.contains(want) && err.lines().count() == 1 && !err.contains("panicked"), "{want}: {err}");
+    }
+}
+
+/// A recording whose robot 0 neighbours came from an outside program (this test through the HIL
+/// harness: a "real" sensor with a 2 cm bias, not the simulated one) replays like any other:
+/// today's agents, given it back, answer as they did, bit for bit.
+#[test]
+fn a_recording_with_a_substituted_sensor_replays_to_the_recorded_commands() {
+    use swarm_runtime::model::scenario::RobotTopic;
+    let r = runs();
+    let tag = "subst-rec";
+    let (domain, run) = (support::domain(tag), support::run_dir(tag));
+    let hil = swarm_hil::Hil::builder(short(1))
+        .replace(RobotTopic::Neighbors, 0)
+        .bin_dir(support::bin_dir())
+        .domain(domain.clone())
+        .out(&run)
+        .record(true)
+        .launch()
+        .unwrap();
+    let mut ticks = 0;
+    loop {
+        let truth = match hil.next_tick() {
+            Ok(t) => t,
+            Err(swarm_hil::HilError::RunEnded { .. }) => break,
+            Err(e) => panic!("{e}"),
+        };
+        let mut n = hil.sense(&truth, 0);
+        for rel in &mut n.rel[..n.count as usize] {
+            rel.p[0] += 0.02;
+        }
+        hil.publish_neighbors(0, n).unwrap();
+        ticks += 1;
+    }
+    drop(hil);
+    let _ = swarm_runtime::ipc::remove_domain_files(&domain);
+    support::assert_clean(&domain);
+    assert!(ticks >= 80, "{ticks} ticks");
+    // the outside sensor's samples are what the run recorded (not the simulated sensor's)
+    let (code, out, err) = diff(&r.one, &run, &["--json"]);
+    assert_eq!(code, 1, "{out}\n{err}");
+    let f = firsts(&json(&out));
+    let first = f.iter().min_by_key(|d| (d.2, d.0 != "robot/0/neighbors")).expect("a difference");
+    assert_eq!((first.0.as_str(), first.2), ("robot/0/neighbors", 0), "{f:?}");
+    assert!(first.3.starts_with("rel[0].p_x"), "{f:?}");
+    let replay = replay_with_agents(&run, "subst-play");
+    let (code, text, err) = diff(&run, &replay, &[]);
+    assert_eq!(code, 0, "the replayed commands differ from the recorded ones:\n{text}\n{err}");
+}
+
+/// Ctrl-C (SIGINT) ends `swarm play` with exit 130, as the exit table says, after writing what
+/// it played.
+#[test]
+fn play_stopped_by_sigint_exits_130_and_writes_what_it_played() {
+    use swarm_runtime::ipc;
+    let r = runs();
+    // realtime (at a fifth of the recorded pace: 8 s): stopped once robot 2's first neighbour
+    // sets came
+    let domain = support::domain("play-int");
+    let node = ipc::create_node(&ipc::domain_config(&domain).unwrap(), "probe").unwrap();
+    let sub = ipc::neighbors_subscriber(&node, 2).unwrap();
+    let mut got = 0;
+    let o = play_while(&["play", r.one.to_str().unwrap(), "--domain", &domain, "--rate", "0.2"], || {
+        sub.drain(|_| got += 1).unwrap();
+        got >= 3
+    });
+    let (text, err) = (String::from_utf8_lossy(&o.stdout), support::stderr(&o));
+    assert_eq!(o.status.code(), Some(130), "{text}\n{err}");
+    assert!(text.contains("played ") && text.contains(" messages"), "{text}");
+    let last = err.lines().last().unwrap_or_default();
+    assert!(last.starts_with("swarm: stopped by a signal at t = "), "{err}");
+    // what it played is the span up to the stop, not the whole recording
+    let played: f64 =
+        text.split(" s of the recording").next().and_then(|s| s.rsplit(' ').next()).unwrap().parse().unwrap();
+    assert!(played < 1.5, "{text}");
+    assert!(!err.contains("panicked"), "{err}");
+    drop((sub, node));
+    // (the player leaves the domain's files while another process of the domain lives)
+    ipc::remove_domain_files(&domain).unwrap();
+    support::assert_clean(&domain);
+    // a lock-step regression whose outside controller of robot 1 (this test's publisher) never
+    // answers: the replay waits at its first tick until Ctrl-C; its recording so far is whole
+    let tag = "play-int-ls";
+    let (domain, out) = (support::domain(tag), support::run_dir(tag));
+    let node = ipc::create_node(&ipc::domain_config(&domain).unwrap(), "silent-controller").unwrap();
+    let silent = ipc::command_publisher(&node, 1).unwrap();
+    let truth = ipc::truth_subscriber(&node).unwrap();
+    let mut got = 0;
+    let args = ["play", r.one.to_str().unwrap(), "--lockstep", "--agents", "--external", "command:1"];
+    let place = ["--tick-timeout", "600", "--domain", &domain, "--out", out.to_str().unwrap()];
+    let o = play_while(&[&args[..], &place].concat(), || {
+        truth.drain(|_| got += 1).unwrap();
+        got > 0
+    });
+    let err = support::stderr(&o);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(err.contains("stopped by a signal at t = 0.000 s") && err.contains("its recording so far: "), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    drop((truth, silent, node));
+    // (the player leaves the domain's files while another process of the domain lives)
+    ipc::remove_domain_files(&domain).unwrap();
+    support::assert_clean(&domain);
+    let rec = swarm_record::Recording::read(&out.join("record.mcap"), |_, _| {}).expect("a whole recording");
+    assert!(rec.metadata.get("recorder").is_none_or(|m| m.get("incomplete").is_none()), "{:?}", rec.metadata);
+    assert!(!rec.truth.is_empty() && rec.truth.iter().all(|t| t.header.sample_time_ns == 0), "tick 0 only");
+    // stopped while waiting for an outside controller to appear: exit 130 too
+    let tag = "play-int-ext";
+    let domain = support::domain(tag);
+    let mut child = support::swarm_command()
+        .args(["play", r.one.to_str().unwrap(), "--lockstep", "--external", "command:1", "--domain", &domain])
+        .args(["--out", support::run_dir(tag).to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // (the player's node appears once it waits)
+    let cfg = ipc::domain_config(&domain).unwrap();
+    let t = std::time::Instant::now();
+    while !swarm_runtime::ipc::domain_is_busy(&cfg).unwrap_or(false) {
+        assert!(t.elapsed() < std::time::Duration::from_secs(60) && child.try_wait().unwrap().is_none());
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    support::kill(child.id(), libc::SIGINT);
+    let o = support::wait_child(child, std::time::Duration::from_secs(60), "swarm play");
+    let err = support::stderr(&o);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(!err.contains("no outside controller") && !err.contains("panicked"), "{err}");
 }
 
 #[test]

@@ -60,7 +60,10 @@ impl Controllers {
         for &i in &o.external {
             let t = Instant::now();
             while ipc::command_publisher_pids(node, i).map_err(PlayError::Ipc)?.is_empty() {
-                if t.elapsed() > EXTERNAL_WAIT || ipc::stop_requested() {
+                if ipc::stop_requested() {
+                    return Err(PlayError::Stopped);
+                }
+                if t.elapsed() > EXTERNAL_WAIT {
                     return Err(PlayError::Usage(format!(
                         "no outside controller publishes on swarm/robot/{i}/command (waited {EXTERNAL_WAIT:?})"
                     )));

@@ -26,11 +26,12 @@ impl Keys {
     /// Starts reading keys if standard input is a terminal (`None` otherwise); `paused`: start
     /// paused.
     pub fn on_terminal(paused: bool) -> Option<Keys> {
-        // SAFETY: isatty and tcgetattr/tcsetattr on fd 0 with a termios we own.
+        use std::io::IsTerminal;
+        if !std::io::stdin().is_terminal() {
+            return None;
+        }
+        // SAFETY: tcgetattr/tcsetattr on fd 0 (a terminal) with a termios we own.
         let saved = unsafe {
-            if libc::isatty(0) != 1 {
-                return None;
-            }
             let mut t: libc::termios = std::mem::zeroed();
             if libc::tcgetattr(0, &mut t) != 0 {
                 return None;

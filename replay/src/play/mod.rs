@@ -56,4 +56,7 @@ pub enum PlayError {
     Record(#[from] swarm_record::RecordError),
     #[error("the recording's scenario: {0}")]
     Scenario(String),
+    /// Stopped by a signal before the first tick (while waiting for an outside controller).
+    #[error("stopped by a signal before the replay started")]
+    Stopped,
 }

@@ -64,9 +64,13 @@ pub struct PlayOutcome {
     pub commands: u64,
     /// (robot, tick time in ns) of commands waited for in vain.
     pub missing: Vec<(usize, u64)>,
-    /// Simulated time played (s) and the wall time it took (s).
+    /// Simulated time played (s: from the first message to the last one published) and the
+    /// wall time it took (s).
     pub simulated_s: f64,
     pub wall_s: f64,
+    /// The recording's instant (s) of the last message published (where a stopped replay
+    /// stopped).
+    pub last_s: f64,
     pub recording: Option<PathBuf>,
     /// Agents that did not end cleanly.
     pub agent_ends: Vec<String>,
@@ -139,6 +143,8 @@ struct Player<'a> {
     period_ns: u64,
     out: Option<McapRecorder<BufWriter<File>>>,
     published: u64,
+    /// The instant of the last event published (ns).
+    last_ns: u64,
 }
 
 impl Player<'_> {
@@ -164,6 +170,7 @@ impl Player<'_> {
             }
         };
         self.published += sent as u64;
+        self.last_ns = e.at_ns;
         Ok(())
     }
 
@@ -222,7 +229,7 @@ fn play_in(src: &Source, o: &PlayOptions, stop: &AtomicBool, keys: Option<&Keys>
     let kinds: Vec<Kind> = sel.kinds.iter().copied().collect();
     let pubs = Publishers::create(&node, &o.domain, &kinds, &on)?;
     let mut outcome = PlayOutcome::default();
-    let mut p = Player { src, pubs, period_ns, out: None, published: 0 };
+    let mut p = Player { src, pubs, period_ns, out: None, published: 0, last_ns: 0 };
     let began = Instant::now();
     if o.lockstep || o.controlled() {
         let sc = sc?;
@@ -233,8 +240,10 @@ fn play_in(src: &Source, o: &PlayOptions, stop: &AtomicBool, keys: Option<&Keys>
         realtime(&mut p, &events, o, stop, keys, t0, None)?;
     }
     outcome.published = p.published;
+    outcome.last_s = p.last_ns as f64 * 1e-9;
     outcome.wall_s = began.elapsed().as_secs_f64();
-    let (first, last) = (events[0].at_ns, events[events.len() - 1].at_ns);
+    // (a replay stopped or ended by its key: up to where it stopped)
+    let (first, last) = (events[0].at_ns, p.last_ns.max(events[0].at_ns));
     outcome.simulated_s = (last - first) as f64 * 1e-9;
     Ok(outcome)
 }
@@ -405,9 +414,6 @@ fn notify(p: &Player<'_>, e: &Event) -> Result<(), PlayError> {
     };
     r.transpose().map_err(PlayError::Ipc).map(drop)
 }
-
-/// Waits for the command of tick `t` of every waited robot that has one in the recording (all
-/// of them without recorded commands), recording what arrives.
 
 /// Waits for the command of tick `t` of every waited robot that has one in the recording (all
 /// of them without recorded commands), recording what arrives.

@@ -2,7 +2,7 @@
 //! lock-step, optionally against today's agents).
 
 use std::collections::BTreeSet;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::bail;
@@ -11,7 +11,7 @@ use swarm_replay::play::{self, keys::Keys, plan::Kind, PlayOptions};
 use swarm_replay::Source;
 use swarm_runtime::model::scenario::{ExternalOverride, RobotSet, RobotTopic, Scenario};
 
-use super::exit::{ExitWith, EXIT_UNUSABLE};
+use super::exit::{ExitWith, EXIT_INTERRUPTED, EXIT_UNUSABLE};
 
 #[derive(Args)]
 pub struct PlayArgs {
@@ -68,6 +68,22 @@ pub struct PlayArgs {
     pub tick_timeout: f64,
 }
 
+/// The scenario `--scenario` names for the rosbag2 directories among `inputs` (a bag carries
+/// none; [`Source::open_with`] refuses a bag without it); refused when no input is a bag (a
+/// recording carries its own).
+pub(super) fn bag_scenario(scenario: Option<&str>, inputs: &[&Path]) -> anyhow::Result<Option<Scenario>> {
+    let Some(s) = scenario else { return Ok(None) };
+    if !inputs.iter().any(|p| swarm_replay::rosbag2::is_bag(p)) {
+        let names: Vec<String> = inputs.iter().map(|p| p.display().to_string()).collect();
+        bail!(
+            "--scenario is for a rosbag2 directory: {} {} a recording, which carries its own",
+            names.join(" and "),
+            if names.len() == 1 { "is" } else { "are each" }
+        );
+    }
+    Ok(Some(Scenario::load(s).and_then(|sc| sc.prepare().map(|_| sc))?))
+}
+
 fn robot_set(s: &str) -> anyhow::Result<Option<BTreeSet<usize>>> {
     let o: ExternalOverride = format!("command:{s}")
         .parse()
@@ -98,15 +114,7 @@ pub fn run(a: PlayArgs) -> anyhow::Result<()> {
     if a.pause && controlled && !a.lockstep {
         bail!("--pause with --agents/--external in realtime: the controllers keep their own clock (use --lockstep to pause and step)");
     }
-    let bag = swarm_replay::rosbag2::is_bag(&a.run_dir);
-    let sc = match &a.scenario {
-        Some(_) if !bag => bail!(
-            "--scenario is for a rosbag2 directory: {} is a recording, which carries its own",
-            a.run_dir.display()
-        ),
-        Some(s) => Some(Scenario::load(s).and_then(|sc| sc.prepare().map(|_| sc))?),
-        None => None,
-    };
+    let sc = bag_scenario(a.scenario.as_deref(), &[&a.run_dir])?;
     let src =
         Source::open_with(&a.run_dir, sc.as_ref()).map_err(|e| ExitWith::new(EXIT_UNUSABLE, format!("error: {e}")))?;
     let stop = super::stop_flag()?;
@@ -134,7 +142,12 @@ pub fn run(a: PlayArgs) -> anyhow::Result<()> {
         tick_timeout: Duration::from_secs_f64(a.tick_timeout),
     };
     eprintln!("swarm play: {} ({}) into domain `{}`", src.path.display(), src.describe(), a.domain);
-    let r = play::play(&src, &o, stop, keys.as_ref())?;
+    let r = match play::play(&src, &o, stop, keys.as_ref()) {
+        Err(play::PlayError::Stopped) => {
+            return Err(ExitWith::new(EXIT_INTERRUPTED, "stopped by a signal before the replay started").into())
+        }
+        r => r?,
+    };
     drop(keys);
     let speed = if r.wall_s > 0.0 { r.simulated_s / r.wall_s } else { 0.0 };
     println!(
@@ -157,6 +170,16 @@ pub fn run(a: PlayArgs) -> anyhow::Result<()> {
     }
     for e in &r.agent_ends {
         eprintln!("swarm play: {e}");
+    }
+    if stop.load(std::sync::atomic::Ordering::SeqCst) {
+        // Ctrl-C / SIGINT / SIGTERM: what was played (and the replay's recording) is written
+        let written =
+            r.recording.as_ref().map_or(String::new(), |p| format!("; its recording so far: {}", p.display()));
+        return Err(ExitWith::new(
+            EXIT_INTERRUPTED,
+            format!("stopped by a signal at t = {:.3} s of the recording{written}", r.last_s),
+        )
+        .into());
     }
     if !r.missing.is_empty() {
         bail!(
