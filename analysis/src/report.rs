@@ -147,6 +147,51 @@ fn robot_table(r: &LatencyReport) -> String {
     table::render(t, 1..10)
 }
 
+/// `swarm compare`'s table: per seed each controller's ∫|d_t,all| dt, collisions, boundary
+/// violation and when all passed (or how many did), whether robust did better (a smaller
+/// ∫|d_t,all| dt); then the mean row. `rows` per seed `[original, robust]`.
+pub fn compare_table(scenario: &str, rows: &[Vec<Summary>]) -> String {
+    let mut out = format!(
+        "{scenario} · {} seeds · ∫|d_t,all| dt (m·s), collisions, boundary violation %, all passed at (s)\n",
+        rows.len()
+    );
+    let mut t =
+        table::new(["seed", "original", "col", "viol%", "passed", "robust", "col", "viol%", "passed", "robust better"]);
+    let at = |s: &Summary| {
+        s.all_passed_at_s.map(|x| format!("{x:.2}")).unwrap_or_else(|| format!("{}/{}", s.passed, s.robots))
+    };
+    let cells = |s: &Summary| {
+        [
+            format!("{:.4}", s.dt_all_integral),
+            s.collisions.to_string(),
+            format!("{:.2}", 100.0 * s.boundary_violation_fraction),
+            at(s),
+        ]
+    };
+    let (mut better, mut mo, mut mr) = (0, 0.0, 0.0);
+    for p in rows {
+        let (o, r) = (&p[0], &p[1]);
+        let b = r.dt_all_integral < o.dt_all_integral;
+        better += b as usize;
+        mo += o.dt_all_integral;
+        mr += r.dt_all_integral;
+        let mut row = vec![o.seed.to_string()];
+        row.extend(cells(o));
+        row.extend(cells(r));
+        row.push(if b { "yes" } else { "no" }.to_string());
+        t.add_row(row);
+    }
+    let n = rows.len().max(1) as f64;
+    let mean = |x: f64| format!("{:.4}", x / n);
+    t.add_row(
+        ["mean".to_string(), mean(mo), "".into(), "".into(), "".into(), mean(mr), "".into(), "".into(), "".into()]
+            .into_iter()
+            .chain([format!("{better}/{}", rows.len())]),
+    );
+    out.push_str(&table::render(t, 0..9));
+    out
+}
+
 /// CPU seconds a process used (user + system).
 pub fn cpu_s(p: &ProcessStats) -> f64 {
     p.cpu_user_s + p.cpu_sys_s
@@ -208,4 +253,56 @@ pub fn render(run: &Run) -> String {
         out.push_str(&process_table(&run.processes, run.wall_s));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn summary(seed: u64, dt_all: f64, passed_at: Option<f64>) -> Summary {
+        Summary {
+            scenario: "s".into(),
+            controller: "robust".into(),
+            seed,
+            robots: 6,
+            duration_s: 33.0,
+            mode: "sim".into(),
+            dt_all_integral: dt_all,
+            dt_all_min: 0.0,
+            min_separation_m: None,
+            collisions: 2,
+            boundary_violation_fraction: 0.0123,
+            passed: 4,
+            all_passed_at_s: passed_at,
+            median_progress_m: 0.0,
+            median_progress_fraction: 0.0,
+            mean_speed_along_tube_mps: 0.0,
+            progress: Vec::new(),
+            trajectory_digest: String::new(),
+        }
+    }
+
+    #[test]
+    fn the_compare_table_aligns_its_columns_and_counts_robust_wins() {
+        let rows = vec![
+            vec![summary(1, 0.5, Some(30.25)), summary(1, 0.25, None)],
+            vec![summary(12, 0.125, None), summary(12, 1.5, Some(9.5))],
+        ];
+        let text = compare_table("paper-sim", &rows);
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(
+            lines[0],
+            "paper-sim · 2 seeds · ∫|d_t,all| dt (m·s), collisions, boundary violation %, all passed at (s)"
+        );
+        assert_eq!(lines.len(), 5, "{text}");
+        let words = |l: &str| l.split_whitespace().map(str::to_string).collect::<Vec<_>>();
+        assert_eq!(words(lines[2]), ["1", "0.5000", "2", "1.23", "30.25", "0.2500", "2", "1.23", "4/6", "yes"]);
+        assert_eq!(words(lines[3]), ["12", "0.1250", "2", "1.23", "4/6", "1.5000", "2", "1.23", "9.50", "no"]);
+        assert_eq!(words(lines[4]), ["mean", "0.3125", "0.8750", "1/2"]);
+        // right-aligned numbers: every row's cells end where the header's do
+        let end = |l: &str, w: &str| l.find(w).map(|i| i + w.len());
+        assert_eq!(end(lines[1], "seed"), end(lines[3], "12"));
+        assert_eq!(end(lines[1], "original"), end(lines[2], "0.5000"));
+        assert_eq!(end(lines[2], "30.25"), end(lines[3], "4/6"));
+    }
 }

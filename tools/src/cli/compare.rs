@@ -52,7 +52,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&v).expect("serialises"));
         return Ok(());
     }
-    print_table(&base, seeds, &rows);
+    print!("{}", swarm_analysis::report::compare_table(&base.name, &rows));
     Ok(())
 }
 
@@ -85,58 +85,6 @@ fn simulate(base: &Scenario, seeds: u64, series: bool) -> anyhow::Result<Runs> {
     }
     bar.finish_and_clear();
     Ok((rows, all_series))
-}
-
-/// The per-seed table and its mean row.
-fn print_table(base: &Scenario, seeds: u64, rows: &[Vec<Summary>]) {
-    println!(
-        "{} · {} seeds · ∫|d_t,all| dt (m·s), collisions, boundary violation %, all passed at (s)",
-        base.name, seeds
-    );
-    println!(
-        "{:>6} | {:>10} {:>4} {:>7} {:>8} | {:>10} {:>4} {:>7} {:>8} | robust better",
-        "seed", "original", "col", "viol%", "passed", "robust", "col", "viol%", "passed"
-    );
-    let mut better = 0;
-    let (mut mo, mut mr) = (0.0, 0.0);
-    let at = |s: &Summary| {
-        s.all_passed_at_s.map(|x| format!("{x:.2}")).unwrap_or_else(|| format!("{}/{}", s.passed, s.robots))
-    };
-    for p in rows {
-        let (o, r) = (&p[0], &p[1]);
-        let b = r.dt_all_integral < o.dt_all_integral;
-        better += b as u64;
-        mo += o.dt_all_integral;
-        mr += r.dt_all_integral;
-        println!(
-            "{:>6} | {:>10.4} {:>4} {:>7.2} {:>8} | {:>10.4} {:>4} {:>7.2} {:>8} | {}",
-            o.seed,
-            o.dt_all_integral,
-            o.collisions,
-            100.0 * o.boundary_violation_fraction,
-            at(o),
-            r.dt_all_integral,
-            r.collisions,
-            100.0 * r.boundary_violation_fraction,
-            at(r),
-            if b { "yes" } else { "no" }
-        );
-    }
-    let n = seeds as f64;
-    println!(
-        "{:>6} | {:>10.4} {:>4} {:>7} {:>8} | {:>10.4} {:>4} {:>7} {:>8} | {}/{}",
-        "mean",
-        mo / n,
-        "",
-        "",
-        "",
-        mr / n,
-        "",
-        "",
-        "",
-        better,
-        seeds
-    );
 }
 
 /// The side-by-side snapshots and the drift/velocity-error figure of the first seed, from the

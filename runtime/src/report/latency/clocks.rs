@@ -81,31 +81,75 @@ pub struct ClockConversion {
 }
 
 /// One row of `applied_commands.csv`, the columns the check of the conversion needs.
-struct AppliedRow {
-    robot: usize,
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct AppliedRow {
+    pub robot: usize,
     /// The publish stamp as the world received it (converted by the bridge).
-    stamp_ns: u64,
-    newest_input_ns: u64,
-    applied_ns: u64,
+    pub stamp_ns: u64,
+    pub newest_input_ns: u64,
+    pub applied_ns: u64,
 }
 
-fn read_applied(run_dir: &Path) -> Result<Vec<AppliedRow>, LatencyError> {
+/// The rows of `<run>/applied_commands.csv` (the `csv` crate; columns by their header names).
+/// A last row cut short — the file does not end with a line break, as a killed world leaves
+/// it — is left out; any other row that is not whole numbers in every column is refused,
+/// naming the file, the line and the column.
+pub(super) fn read_applied(run_dir: &Path) -> Result<Vec<AppliedRow>, LatencyError> {
+    use std::io::{Read, Seek, SeekFrom};
     let p = run_dir.join("applied_commands.csv");
-    let text = std::fs::read_to_string(&p).map_err(|e| LatencyError::Read { path: p.clone(), error: e })?;
-    let cols: Vec<&str> = APPLIED_HEADER.split(',').collect();
-    let at = |name: &str| cols.iter().position(|c| *c == name).expect("a column of APPLIED_HEADER");
+    let read = |e: std::io::Error| LatencyError::Read { path: p.clone(), error: e };
+    let mut f = std::fs::File::open(&p).map_err(read)?;
+    let len = f.metadata().map_err(read)?.len();
+    let mut last = [0u8];
+    if len > 0 {
+        f.seek(SeekFrom::End(-1)).and_then(|_| f.read_exact(&mut last)).map_err(read)?;
+        f.rewind().map_err(read)?;
+    }
+    let cut = len > 0 && last[0] != b'\n';
+    let bad = |line: u64, why: String| LatencyError::BadApplied { path: p.clone(), line, why };
+    let mut r = csv::ReaderBuilder::new().flexible(true).from_reader(std::io::BufReader::new(f));
+    let header = match r.headers() {
+        Ok(h) => h.clone(),
+        Err(e) => return Err(bad(1, format!("its header does not read: {e}"))),
+    };
+    let mut records = r.into_records().peekable();
+    if len == 0 || (cut && records.peek().is_none()) {
+        return Ok(Vec::new()); // the world was killed before its header was whole
+    }
+    let want = ["robot", "command_stamp_ns", "odom_publish_ns", "nbr_publish_ns", "applied_ns"];
+    let mut at = [0; 5];
+    for (k, name) in want.iter().enumerate() {
+        at[k] = header
+            .iter()
+            .position(|c| c == *name)
+            .ok_or_else(|| bad(1, format!("its header has no column `{name}` (expected {APPLIED_HEADER})")))?;
+    }
     let mut rows = Vec::new();
-    for line in text.lines().skip(1) {
-        let v: Vec<u64> = line.split(',').map_while(|x| x.parse().ok()).collect();
-        if v.len() != cols.len() {
-            continue; // a row cut short by a killed world
+    while let Some(rec) = records.next() {
+        let is_last = records.peek().is_none();
+        let rec = match rec {
+            Ok(rec) => rec,
+            Err(_) if cut && is_last => break,
+            Err(e) => {
+                let line = e.position().map_or(0, |p| p.line());
+                return Err(bad(line, format!("does not read as CSV: {e}")));
+            }
+        };
+        if cut && is_last {
+            break; // a row cut short by a killed world
         }
-        rows.push(AppliedRow {
-            robot: v[at("robot")] as usize,
-            stamp_ns: v[at("command_stamp_ns")],
-            newest_input_ns: v[at("odom_publish_ns")].max(v[at("nbr_publish_ns")]),
-            applied_ns: v[at("applied_ns")],
-        });
+        let line = rec.position().map_or(0, |p| p.line());
+        if rec.len() != header.len() {
+            return Err(bad(line, format!("{} columns where the header has {}", rec.len(), header.len())));
+        }
+        let mut v = [0u64; 5];
+        for (k, &i) in at.iter().enumerate() {
+            let cell = &rec[i];
+            v[k] =
+                cell.parse().map_err(|_| bad(line, format!("column `{}` is {cell:?}, not a whole number", want[k])))?;
+        }
+        let robot = usize::try_from(v[0]).map_err(|_| bad(line, format!("robot {} is out of range", v[0])))?;
+        rows.push(AppliedRow { robot, stamp_ns: v[1], newest_input_ns: v[2].max(v[3]), applied_ns: v[4] });
     }
     Ok(rows)
 }

@@ -478,6 +478,9 @@ pub enum LatencyError {
     Write { path: PathBuf, error: std::io::Error },
     #[error("cannot read {}: {error}", .path.display())]
     Read { path: PathBuf, error: std::io::Error },
+    /// A row (or the header) of `applied_commands.csv` that does not read.
+    #[error("{} line {line}: {why}", .path.display())]
+    BadApplied { path: PathBuf, line: u64, why: String },
     /// Writing `applied_commands.csv` failed (the first error while the run went on).
     #[error("cannot write applied_commands.csv: {0}")]
     AppliedCsv(String),

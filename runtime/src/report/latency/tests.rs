@@ -196,3 +196,55 @@ fn a_command_naming_no_input_is_counted_without_figures() {
     assert_eq!((log.applied_counts(), log.without_inputs()), (&[2][..], 1));
     assert_eq!(log.histograms(0)[2].count(), 1, "only the command with inputs has an end_to_end");
 }
+
+/// `applied_commands.csv` read with the csv crate: columns found by name, a last row cut short
+/// (no final line break: a killed world) left out, any other bad row refused naming the file,
+/// the line and the column.
+#[test]
+fn applied_commands_rows_are_read_by_name_and_a_bad_row_is_named() {
+    let dir = std::env::temp_dir().join(format!("swarm-latency-applied-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cols: Vec<&str> = APPLIED_HEADER.split(',').collect();
+    let row = |robot: u64, stamp: u64, applied: u64| {
+        let v: Vec<String> = cols
+            .iter()
+            .map(|c| match *c {
+                "robot" => robot.to_string(),
+                "command_stamp_ns" => stamp.to_string(),
+                "odom_publish_ns" => "100".into(),
+                "nbr_publish_ns" => "150".into(),
+                "applied_ns" => applied.to_string(),
+                _ => "7".into(),
+            })
+            .collect();
+        v.join(",")
+    };
+    let read = |text: &str| {
+        std::fs::write(dir.join("applied_commands.csv"), text).unwrap();
+        super::clocks::read_applied(&dir)
+    };
+    let want =
+        |robot, stamp_ns, applied_ns| super::clocks::AppliedRow { robot, stamp_ns, newest_input_ns: 150, applied_ns };
+    let (a, b) = (row(1, 200, 300), row(0, 210, 320));
+    let whole = format!("{APPLIED_HEADER}\n{a}\n{b}\n");
+    assert_eq!(read(&whole).unwrap(), vec![want(1, 200, 300), want(0, 210, 320)]);
+    // cut inside its last row (even inside a number that still parses): that row is left out
+    let cut = &whole[..whole.len() - 3];
+    assert_eq!(read(cut).unwrap(), vec![want(1, 200, 300)]);
+    assert_eq!(read("").unwrap(), vec![], "killed before the header");
+    assert_eq!(read(&APPLIED_HEADER[..30]).unwrap(), vec![], "killed inside the header");
+    // the columns are found by their names, in any order
+    let mut rev: Vec<&str> = cols.clone();
+    rev.reverse();
+    let a_rev: Vec<String> = a.split(',').rev().map(str::to_string).collect();
+    assert_eq!(read(&format!("{}\n{}\n", rev.join(","), a_rev.join(","))).unwrap(), vec![want(1, 200, 300)]);
+    let path = dir.join("applied_commands.csv").display().to_string();
+    let err = |text: &str| read(text).unwrap_err().to_string();
+    let e = err(&format!("{APPLIED_HEADER}\n{a}\n{}\n{b}\n", row(2, 5, 6).replace(",6,", ",x,")));
+    assert!(e.starts_with(&format!("{path} line 3: column `applied_ns` is \"x\", not a whole number")), "{e}");
+    let e = err(&format!("{APPLIED_HEADER}\n1,2,3\n{b}\n"));
+    assert_eq!(e, format!("{path} line 2: 3 columns where the header has {}", cols.len()));
+    let e = err(&format!("{}\n{a}\n", APPLIED_HEADER.replace("applied_ns", "acted_ns")));
+    assert!(e.starts_with(&format!("{path} line 1: its header has no column `applied_ns`")), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
