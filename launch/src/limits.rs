@@ -146,20 +146,15 @@ impl Host {
         }
         use procfs::Current;
         let system_tasks = procfs::LoadAverage::current().map(|l| l.max as u64).unwrap_or(0);
-        let read_sys = |name: &str| {
-            std::fs::read_to_string(format!("/proc/sys/kernel/{name}"))
-                .ok()
-                .and_then(|s| s.trim().parse::<u64>().ok())
-                .unwrap_or(u64::MAX)
-        };
+        let known = |v: Option<u64>| v.unwrap_or(u64::MAX);
         let (shm_free, shm_size) = statvfs(ipc::SHM_DIR).unwrap_or((u64::MAX, u64::MAX));
         Host {
             nofile: rlimit(libc::RLIMIT_NOFILE),
             nproc,
             user_tasks,
             system_tasks,
-            pid_max: read_sys("pid_max"),
-            threads_max: read_sys("threads-max"),
+            pid_max: known(procfs::sys::kernel::pid_max().ok().and_then(|v| u64::try_from(v).ok())),
+            threads_max: known(procfs::sys::kernel::threads_max().ok().map(u64::from)),
             shm_free,
             shm_size,
         }
@@ -168,7 +163,22 @@ impl Host {
 
 /// A round figure above `need` to suggest.
 fn suggest(need: u64) -> u64 {
-    (need * 2).next_power_of_two()
+    need.saturating_mul(2).checked_next_power_of_two().unwrap_or(u64::MAX)
+}
+
+/// Whether `more` tasks fit beside the `running` ones under `limit`; if not, the error `refuse`
+/// makes of `running` and the limit to suggest.
+fn tasks_fit(
+    running: u64,
+    more: u64,
+    limit: u64,
+    refuse: impl FnOnce(u64, u64) -> LimitError,
+) -> Result<(), LimitError> {
+    let total = running.saturating_add(more);
+    if total > limit {
+        return Err(refuse(running, suggest(total)));
+    }
+    Ok(())
 }
 
 /// Checks `need` against `host` (no side effects). Ok if it fits, or if only the soft open-file
@@ -185,29 +195,25 @@ pub fn check(need: &Need, host: &Host) -> Result<(), LimitError> {
             suggest: suggest(files),
         });
     }
-    let tasks = need.tasks();
+    let need_tasks = need.tasks();
     if let Some(limit) = host.nproc {
-        if host.user_tasks.saturating_add(tasks) > limit {
-            return Err(LimitError::Processes {
-                robots,
-                need: tasks,
-                running: host.user_tasks,
-                limit,
-                suggest: suggest(host.user_tasks + tasks),
-            });
-        }
+        tasks_fit(host.user_tasks, need_tasks, limit, |running, suggest| LimitError::Processes {
+            robots,
+            need: need_tasks,
+            running,
+            limit,
+            suggest,
+        })?;
     }
     for (which, limit) in [("kernel.pid_max", host.pid_max), ("kernel.threads-max", host.threads_max)] {
-        if host.system_tasks.saturating_add(tasks) > limit {
-            return Err(LimitError::SystemTasks {
-                robots,
-                need: tasks,
-                running: host.system_tasks,
-                limit,
-                which,
-                suggest: suggest(host.system_tasks + tasks),
-            });
-        }
+        tasks_fit(host.system_tasks, need_tasks, limit, |running, suggest| LimitError::SystemTasks {
+            robots,
+            need: need_tasks,
+            running,
+            limit,
+            which,
+            suggest,
+        })?;
     }
     if host.shm_free < need.shm_bytes() {
         let mb = |b: u64| b.div_ceil(1 << 20);
@@ -295,6 +301,23 @@ mod tests {
         assert_eq!(check(&run(100), &Host { nproc: None, user_tasks: 150, ..roomy() }), Ok(()));
         let host = Host { system_tasks: 32700, ..roomy() };
         assert!(matches!(check(&run(100), &host), Err(LimitError::SystemTasks { which: "kernel.pid_max", .. })));
+        // both task checks name what runs, the limit and a round figure above the total
+        let host = Host { nproc: Some(200), user_tasks: 150, ..roomy() };
+        let want = LimitError::Processes { robots: 100, need: 515, running: 150, limit: 200, suggest: 2048 };
+        assert_eq!(check(&run(100), &host), Err(want));
+        let host = Host { threads_max: 1000, system_tasks: 700, ..roomy() };
+        let e = check(&run(100), &host).unwrap_err();
+        let want = LimitError::SystemTasks {
+            robots: 100,
+            need: 515,
+            running: 700,
+            limit: 1000,
+            which: "kernel.threads-max",
+            suggest: 4096,
+        };
+        assert_eq!(e, want);
+        assert!(e.to_string().contains("sysctl -w kernel.threads-max=4096"), "{e}");
+        assert_eq!(suggest(u64::MAX), u64::MAX, "no overflow");
         let host = Host { shm_free: 1 << 20, shm_size: 64 << 20, ..roomy() };
         let msg = check(&run(100), &host).unwrap_err().to_string();
         assert!(msg.contains("/dev/shm") && msg.contains("--shm-size"), "{msg}");

@@ -27,6 +27,25 @@ pub(crate) fn tube_lines(tube: &CurveTube) -> [Vec<(f64, f64)>; 3] {
     out
 }
 
+/// A chart in metres on both axes.
+pub(crate) type XyChart<'a, DB> =
+    ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>;
+
+/// The axes of a map in metres, then the tube over them: both boundaries and the generating
+/// curve (dashed), from [`tube_lines`].
+pub(crate) fn draw_tube<DB: DrawingBackend>(
+    chart: &mut XyChart<'_, DB>,
+    lines: &[Vec<(f64, f64)>; 3],
+) -> Result<(), PlotError> {
+    chart.configure_mesh().disable_mesh().x_desc("x (m)").y_desc("y (m)").label_style((FONT, 14)).draw().map_err(de)?;
+    let grey = RGBColor(90, 90, 90);
+    chart.draw_series(LineSeries::new(lines[0].iter().copied(), grey.stroke_width(2))).map_err(de)?;
+    chart.draw_series(LineSeries::new(lines[1].iter().copied(), grey.stroke_width(2))).map_err(de)?;
+    let centre = lines[2].iter().copied();
+    chart.draw_series(DashedLineSeries::new(centre, 8, 6, RGBColor(170, 170, 170).into())).map_err(de)?;
+    Ok(())
+}
+
 /// The paper's snapshot figure: three panels at the given truth-sample indices.
 pub struct Snapshots<'a> {
     pub data: &'a RunData,
@@ -80,20 +99,7 @@ impl Figure for Snapshots<'_> {
                 .y_label_area_size(50)
                 .build_cartesian_2d(x0..x1, y0..y1)
                 .map_err(de)?;
-            chart
-                .configure_mesh()
-                .disable_mesh()
-                .x_desc("x (m)")
-                .y_desc("y (m)")
-                .label_style((FONT, 14))
-                .draw()
-                .map_err(de)?;
-            let grey = RGBColor(90, 90, 90);
-            chart.draw_series(LineSeries::new(lines[0].iter().copied(), grey.stroke_width(2))).map_err(de)?;
-            chart.draw_series(LineSeries::new(lines[1].iter().copied(), grey.stroke_width(2))).map_err(de)?;
-            chart
-                .draw_series(DashedLineSeries::new(lines[2].iter().copied(), 8, 6, RGBColor(160, 160, 160).into()))
-                .map_err(de)?;
+            draw_tube(&mut chart, &lines)?;
             for i in 0..n {
                 let c = robot_color(i);
                 // thin the trajectory to at most ~2000 points

@@ -13,7 +13,7 @@ use swarm_runtime::model::tube::CurveTube;
 use swarm_runtime::report::FileError;
 
 use super::data::RunData;
-use super::figures::{extent, legend_strip, thin, tube_lines, TimeSeries, LEGEND_W};
+use super::figures::{draw_tube, extent, legend_strip, thin, tube_lines, TimeSeries, LEGEND_W};
 use super::render::{de, render, robot_color, Figure, FONT};
 use crate::PlotError;
 
@@ -109,20 +109,7 @@ impl Figure for Overlay<'_> {
             .y_label_area_size(60)
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(de)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("x (m)")
-            .y_desc("y (m)")
-            .label_style((FONT, 14))
-            .draw()
-            .map_err(de)?;
-        let lines = tube_lines(self.tube);
-        let grey = RGBColor(90, 90, 90);
-        chart.draw_series(LineSeries::new(lines[0].iter().copied(), grey.stroke_width(2))).map_err(de)?;
-        chart.draw_series(LineSeries::new(lines[1].iter().copied(), grey.stroke_width(2))).map_err(de)?;
-        let centre = lines[2].iter().copied();
-        chart.draw_series(DashedLineSeries::new(centre, 8, 6, RGBColor(190, 190, 190).into())).map_err(de)?;
+        draw_tube(&mut chart, &tube_lines(self.tube))?;
         for i in 0..n {
             let c = robot_color(i);
             chart.draw_series(LineSeries::new(trajectory(self.a, i), c.stroke_width(2))).map_err(de)?;
