@@ -180,7 +180,11 @@ fn ipc_hop(pub_domain: &str, sub_domain: &str, n: usize) -> anyhow::Result<Histo
         if k == 50 {
             *hist.lock().expect("hist") = Histogram::new();
         }
-        publ.publish(Cmd::default())?;
+        // one command per control tick, ticks advancing: a bridge keeps only the newest
+        // command per tick (bridge/src/gate.rs), so commands of one tick would be dropped
+        let mut c = Cmd::default();
+        c.header.sample_time_ns = (k as u64 + 1) * 20_000_000;
+        publ.publish(c)?;
         std::thread::sleep(Duration::from_millis(1));
     }
     std::thread::sleep(Duration::from_millis(200));
@@ -292,7 +296,17 @@ fn bridged_hop(o: &RemoteBenchOptions, tls: Option<&std::path::Path>) -> anyhow:
             std::thread::sleep(Duration::from_millis(20));
         }
         drop(_p);
-        ipc_hop(&d1, &d2, o.samples)
+        let h = ipc_hop(&d1, &d2, o.samples)?;
+        // a bridge that forwards nothing must not read as a 0 µs hop
+        if h.count() < (o.samples / 2) as u64 {
+            bail!(
+                "the bridged hop{} delivered {} of {} commands; the bridges dropped the rest (run the two `swarm bridge` commands by hand to see their counters)",
+                if tls.is_some() { " over mutual TLS" } else { "" },
+                h.count(),
+                o.samples
+            );
+        }
+        Ok(h)
     })();
     end(out);
     end(inn);

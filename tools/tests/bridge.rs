@@ -334,3 +334,33 @@ fn a_python_zenoh_client_decodes_the_bridged_truth() {
     ipc::remove_domain_files(&d).unwrap();
     assert_clean(&d);
 }
+
+#[test]
+fn bench_remote_measures_every_bridged_hop() {
+    // the bridges keep only the newest command per tick: a bench sending commands of one tick
+    // measured no bridged sample and printed a 0 µs hop (fixed; it now fails instead)
+    bin_dir();
+    let dir = run_dir("bench-remote");
+    let domain = support::domain("br");
+    let o = swarm(&[
+        "bench",
+        "--remote",
+        "--lockstep-duration",
+        "0.5",
+        "--domain",
+        &domain,
+        "--out",
+        dir.to_str().expect("utf-8 path"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("bench_remote.json")).expect("bench_remote.json"))
+            .expect("json");
+    for hop in ["shm", "zenoh", "bridged", "bridged_tls"] {
+        let n = v[hop]["samples"].as_u64().expect("samples");
+        assert!(n >= 1000, "{hop}: {n} of 2000 samples");
+        assert!(v[hop]["p50_us"].as_f64().expect("p50") > 0.0, "{hop}");
+    }
+    assert!(v["lockstep_realtime_factor"].as_f64().expect("factor") > 0.0);
+    assert!(v["lockstep_tls_realtime_factor"].as_f64().expect("factor") > 0.0);
+}
