@@ -96,6 +96,8 @@ impl Supervisor<'_> {
                 Role::Agent(i) => self.agent_died(idx, i, st),
                 Role::Recorder => self.recorder_died(idx, st),
                 Role::Bridge => self.bridge_died(idx, st),
+                // it leaves by itself with success only once the world has left (its end rule)
+                Role::Ros2 if st.success() => {}
                 Role::Ros2 => self.ros2_died(idx, st),
             }
         }
