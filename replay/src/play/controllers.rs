@@ -85,9 +85,19 @@ impl Controllers {
         &self,
         out: &mut Option<McapRecorder<BufWriter<File>>>,
         outcome: &mut PlayOutcome,
+        got: impl FnMut(usize, &Command),
+    ) -> Result<(), PlayError> {
+        Self::drain_subs(&self.subs, out, outcome, got)
+    }
+
+    /// [`Controllers::drain`] of `subs` (beside a borrow of the agents).
+    pub fn drain_subs(
+        subs: &[(usize, TopicSubscriber<Command>)],
+        out: &mut Option<McapRecorder<BufWriter<File>>>,
+        outcome: &mut PlayOutcome,
         mut got: impl FnMut(usize, &Command),
     ) -> Result<(), PlayError> {
-        for (k, (i, s)) in self.subs.iter().enumerate() {
+        for (k, (i, s)) in subs.iter().enumerate() {
             let mut cmds = Vec::new();
             s.drain(|c| cmds.push(*c)).map_err(PlayError::Ipc)?;
             for c in cmds {
@@ -103,7 +113,12 @@ impl Controllers {
 
     /// An agent that ended during the replay, as an error.
     pub fn check_alive(&mut self) -> Result<(), PlayError> {
-        for a in self.procs.iter_mut() {
+        Self::check_procs(&mut self.procs)
+    }
+
+    /// [`Controllers::check_alive`] of `procs` (beside a borrow of the subscribers).
+    pub fn check_procs(procs: &mut [AgentProc]) -> Result<(), PlayError> {
+        for a in procs.iter_mut() {
             if let Some(how) = a.ended() {
                 return Err(PlayError::Agent { robot: a.robot, what: format!("{how} during the replay"), log: None });
             }

@@ -11,10 +11,11 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::ipc::Service as Ipc;
 use iceoryx2::prelude::Node;
 use swarm_record::{McapRecorder, Topic};
-use swarm_runtime::ipc::{self, Sleep, TopicPublisher};
+use swarm_runtime::ipc::{self, Sleep, TopicPublisher, TopicSubscriber};
 use swarm_runtime::model::scenario::Scenario;
-use swarm_runtime::wire::msg::{Message, Truth};
+use swarm_runtime::wire::msg::{Command, Message, Truth};
 
+use super::agents::AgentProc;
 use super::controllers::Controllers;
 use super::keys::{hold, Keys};
 use super::plan::{self, Event, Kind, Selection};
@@ -380,6 +381,10 @@ fn ticks(
     keys: Option<&Keys>,
     outcome: &mut PlayOutcome,
 ) -> Result<(), PlayError> {
+    // one WaitSet for the whole replay: building one costs more than a hop
+    let ws = ipc::AnyWaitSet::new().map_err(PlayError::Ipc)?;
+    let listeners: Vec<_> = ctl.subs.iter().map(|(_, s)| s.listener()).collect();
+    let commands = ws.attach(&listeners).map_err(PlayError::Ipc)?;
     let mut k = 0;
     while k < events.len() {
         let tick = tick_of(&events[k], p.period_ns);
@@ -399,7 +404,7 @@ fn ticks(
         }
         let t = tick * p.period_ns;
         outcome.ticks += 1;
-        wait_commands(p, ctl, recorded, t, o, stop, outcome)?;
+        wait_commands(p, (&ctl.subs, &mut ctl.procs), &commands, recorded, t, o, stop, outcome)?;
         k = end;
     }
     Ok(())
@@ -417,26 +422,25 @@ fn notify(p: &Player<'_>, e: &Event) -> Result<(), PlayError> {
 
 /// Waits for the command of tick `t` of every waited robot that has one in the recording (all
 /// of them without recorded commands), recording what arrives.
+#[allow(clippy::too_many_arguments)]
 fn wait_commands(
     p: &mut Player<'_>,
-    ctl: &mut Controllers,
+    (subs, procs): (&[(usize, TopicSubscriber<Command>)], &mut [AgentProc]),
+    commands: &ipc::AttachedListeners<'_, '_>,
     recorded: &[Option<HashSet<u64>>],
     t: u64,
     o: &PlayOptions,
     stop: &AtomicBool,
     outcome: &mut PlayOutcome,
 ) -> Result<(), PlayError> {
-    let mut need: Vec<bool> = ctl
-        .subs
-        .iter()
-        .map(|(i, _)| recorded.get(*i).and_then(|r| r.as_ref()).is_none_or(|r| r.contains(&t)))
-        .collect();
+    let mut need: Vec<bool> =
+        subs.iter().map(|(i, _)| recorded.get(*i).and_then(|r| r.as_ref()).is_none_or(|r| r.contains(&t))).collect();
     let began = Instant::now();
     while need.iter().any(|n| *n) {
         if stop.load(std::sync::atomic::Ordering::SeqCst) {
             return Ok(());
         }
-        ctl.drain(&mut p.out, outcome, |k, c| {
+        Controllers::drain_subs(subs, &mut p.out, outcome, |k, c| {
             if c.header.sample_time_ns == t {
                 need[k] = false;
             }
@@ -444,11 +448,11 @@ fn wait_commands(
         if !need.iter().any(|n| *n) {
             break;
         }
-        ctl.check_alive()?;
+        Controllers::check_procs(procs)?;
         if began.elapsed() > o.tick_timeout {
             let late: Vec<usize> = (0..need.len()).filter(|k| need[*k]).collect();
             for k in late {
-                let i = ctl.subs[k].0;
+                let i = subs[k].0;
                 eprintln!(
                     "swarm play: no command of robot {i} for t = {:.3} s within {:?}",
                     t as f64 * 1e-9,
@@ -459,8 +463,7 @@ fn wait_commands(
             }
             break;
         }
-        let listeners: Vec<_> = ctl.subs.iter().map(|(_, s)| s.listener()).collect();
-        ipc::wait_any(&listeners, ipc::STOP_POLL).map_err(PlayError::Ipc)?;
+        commands.wait(ipc::STOP_POLL).map_err(PlayError::Ipc)?;
     }
     Ok(())
 }
