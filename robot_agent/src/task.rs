@@ -378,7 +378,21 @@ impl<'a> Agent<'a> {
             });
         }
         self.ticks += 1;
+        if self.passed() {
+            // retired for good (docs/MODEL.md §2.5): the agent idles and its streams are no
+            // longer judged. In lock-step the world no longer waits for it, so it may lag behind
+            // an outside stream's ticks and find no new odometry for them (the world ran ahead,
+            // or ended): judged, those ticks made the odometry silent and the agent "hold"
+            self.idle = true;
+            return None;
+        }
         self.act(t_ns)
+    }
+
+    /// Has the robot passed the finishing line (its newest valid odometry is not active)? An
+    /// open tube's robot never comes back, so this is for good.
+    fn passed(&self) -> bool {
+        self.odometry.newest().is_some_and(|o| o.flags & FLAG_ACTIVE == 0)
     }
 
     /// Observes the stall windows at tick `t_ns` (events at their start and end); lock-step

@@ -213,6 +213,30 @@ fn a_passed_robot_idles() {
     assert_eq!(a.counters().ticks, 2);
 }
 
+/// Lock-step, robot 0's neighbours from an outside sensor: once its robot passed the world no
+/// longer waits for the agent, which may lag behind the sensor's ticks — and, once the world
+/// ended (every robot passed), get the sensor's last ticks with no new odometry for any of
+/// them. It idles through them: no stale or silent odometry, no holding commands, no events.
+#[test]
+fn a_passed_robot_lagging_behind_an_outside_stream_idles_without_judging_its_streams() {
+    let p = prep(|sc| sc.set_source(RobotTopic::Neighbors, 0, swarm_runtime::model::scenario::Source::External));
+    let mut a = Agent::new(&p, 0, Stepping::Lockstep);
+    step(&mut a, &p, 0).unwrap();
+    // the world's last odometry: robot 0 passed, the world went on (and ended) at 10 T
+    a.offer_odometry(&od(&p, 0, T, false));
+    a.offer_odometry(&od(&p, 0, 10 * T - 1_000_000, false));
+    for k in 1..=10 {
+        a.offer_neighbors(&nb(0, k * T));
+        assert_eq!(a.pending_tick(), Some(k * T));
+        assert!(a.tick(k * T).is_none(), "tick {k}: the agent of a passed robot sends nothing");
+    }
+    let c = a.counters();
+    assert!(c.idle_at_end);
+    assert_eq!((c.fallback_hold_ticks, c.fallback_brake_ticks), (0, 0));
+    assert_eq!((c.odometry.silent, c.neighbors.silent, c.odometry.stale + c.neighbors.stale), (0, 0, 0));
+    assert!(a.events().is_empty(), "{:?}", a.events());
+}
+
 #[test]
 fn a_placeholder_passes_the_tick_without_being_used() {
     let p = prep(|_| {});
