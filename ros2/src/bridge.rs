@@ -14,10 +14,11 @@ use swarm_runtime::ipc::{self, TopicSubscriber};
 use swarm_runtime::model::scenario::Scenario;
 use swarm_runtime::model::Stepping;
 use swarm_runtime::protocol::{self, ChildArgs};
+use swarm_runtime::report;
 use swarm_runtime::wire::msg as wire;
 
 use crate::dds::{self, QosKind};
-use crate::map::{robot_states, robot_topic, Mapper, Out, Rates, ROBOT_STATES_TOPIC};
+use crate::map::{robot_topic, Mapper, Out, Rates, ROBOT_STATES_TOPIC};
 use crate::msg::{self, RosMessage};
 use crate::substitute::{dds_name, Stream, Substitute, SubstituteCount};
 
@@ -60,7 +61,13 @@ pub struct BridgeStats {
     pub topics: BTreeMap<String, TopicCount>,
     /// Per substitute (`--ros2-external`).
     pub substitutes: Vec<SubstituteCount>,
+    /// Wall time from the start to the end of the loop (s).
     pub wall_s: f64,
+    /// CPU (user + system, every thread: the DDS ones included) of the bridge process from the
+    /// start to the end of the loop (s): what the run cost it (`swarm bench --ros2`).
+    pub loop_cpu_s: f64,
+    /// CPU (user + system, every thread) of the bridge process over its whole life (s).
+    pub cpu_s: f64,
 }
 
 /// The DDS publishers, one per topic.
@@ -106,11 +113,6 @@ impl Pubs {
         count(topic, self.write(out), topics);
     }
 
-    /// Writes the robots' states (not an [`Out`]: the mapping's outputs stay as the export reads them).
-    fn publish_states(&self, m: msg::RobotStates, topics: &mut BTreeMap<String, TopicCount>) {
-        count(ROBOT_STATES_TOPIC.into(), self.states.publish(m).is_ok(), topics);
-    }
-
     fn write(&self, out: Out) -> bool {
         match out {
             Out::Odom(i, m) => self.odom[i].publish(m).is_ok(),
@@ -120,6 +122,7 @@ impl Pubs {
             Out::Tf(m) => self.tf.publish(m).is_ok(),
             Out::Clock(m) => self.clock.publish(m).is_ok(),
             Out::Markers(m) => self.markers.publish(m).is_ok(),
+            Out::States(m) => self.states.publish(m).is_ok(),
         }
     }
 }
@@ -158,14 +161,8 @@ impl Ports {
     /// One pass: every waiting sample through the mapper, out to DDS.
     fn pass(&self, m: &mut Mapper, pubs: &Pubs, stats: &mut BridgeStats) -> anyhow::Result<()> {
         let mut outs = Vec::new();
-        let mut states = Vec::new();
         let mut push = |o: Out| outs.push(o);
-        let got = self.truth.drain(|t| {
-            if m.rates().due(t.header.sample_time_ns) {
-                states.push(robot_states(t));
-            }
-            m.truth(t, &mut push)
-        })?;
+        let got = self.truth.drain(|t| m.truth(t, &mut push))?;
         *stats.received.entry("truth".into()).or_default() += got as u64;
         for i in 0..self.odom.len() {
             let got = self.odom[i].drain(|o| m.odometry(i, o, &mut push))?;
@@ -175,10 +172,7 @@ impl Ports {
             let got = self.cmds[i].drain(|o| m.command(i, o, &mut push))?;
             *stats.received.entry("command".into()).or_default() += got as u64;
         }
-        // the states first: a node that waits for them and every robot's odometry of a time
-        for st in states {
-            pubs.publish_states(st, &mut stats.topics);
-        }
+        // in the mapper's order: a truth's robot states before its odometry
         for o in outs {
             pubs.publish(o, &mut stats.topics);
         }
@@ -233,6 +227,7 @@ pub fn run_bridge(args: &ChildArgs, o: &BridgeOptions) -> anyhow::Result<()> {
     };
     ready_and_wait_start(args, || open(&mut subs))?;
     let started = ipc::monotonic_ns();
+    let loop_cpu = report::cpu_times();
     let mut seen_world = false;
     // woken by the truth and by every command (a command goes out at once, not at the next
     // truth: `swarm bench --ros2` measures that hop)
@@ -268,6 +263,8 @@ pub fn run_bridge(args: &ChildArgs, o: &BridgeOptions) -> anyhow::Result<()> {
         std::thread::sleep(SUBSTITUTE_PASS_WAIT);
     }
     stats.wall_s = (ipc::monotonic_ns() - started) as f64 * 1e-9;
+    stats.loop_cpu_s = report::cpu_since(loop_cpu);
+    stats.cpu_s = report::cpu_since((0.0, 0.0));
     stats.substitutes = subs.into_iter().map(|s| s.count).collect();
     write_stats(&args.stats_path(ROS2), &stats)
 }

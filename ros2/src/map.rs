@@ -99,7 +99,7 @@ pub fn tf(t_ns: u64, robots: &[wire::RobotTruth]) -> TFMessage {
 /// `/swarm/robot_states` (`swarm_msgs/RobotStates`): which robots of a truth sample are active
 /// (have not passed the finishing line), what the standard odometry cannot carry — so that a
 /// ROS 2 sensor node applies the neighbour rule exactly for the whole run. Goes out with the
-/// truth's other topics (the bridge calls it at [`Rates::due`] sample times).
+/// truth's other topics ([`Out::States`], at [`Rates::due`] sample times), live and in a bag.
 pub const ROBOT_STATES_TOPIC: &str = "/swarm/robot_states";
 
 /// The [`ROBOT_STATES_TOPIC`] message of the truth sample `t`.
@@ -227,6 +227,8 @@ pub enum Out {
     Tf(TFMessage),
     Clock(Clock),
     Markers(MarkerArray),
+    /// [`ROBOT_STATES_TOPIC`].
+    States(RobotStates),
 }
 
 impl Out {
@@ -240,6 +242,7 @@ impl Out {
             Out::Tf(_) => "/tf".into(),
             Out::Clock(_) => "/clock".into(),
             Out::Markers(_) => "/swarm/markers".into(),
+            Out::States(_) => ROBOT_STATES_TOPIC.into(),
         }
     }
 }
@@ -264,13 +267,15 @@ impl Mapper {
         self.rates
     }
 
-    /// A truth sample: odom per robot, `/tf`, `/clock` when due, markers when theirs is.
+    /// A truth sample: the robots' states first (a sensor node waits for them and every robot's
+    /// odometry of a time), then `/clock`, odom per robot, `/tf` when due, markers when theirs is.
     pub fn truth(&self, t: &wire::Truth, out: &mut impl FnMut(Out)) {
         let t_ns = t.header.sample_time_ns;
         if !self.rates.due(t_ns) {
             return;
         }
         let n = (t.count as usize).min(wire::MAX_ROBOTS).min(self.odom.len());
+        out(Out::States(robot_states(t)));
         out(Out::Clock(clock(t_ns)));
         for (i, r) in t.robots[..n].iter().enumerate() {
             out(Out::Odom(i, truth_odometry(i, t_ns, r)));

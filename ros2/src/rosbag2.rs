@@ -117,6 +117,7 @@ impl<W: Write + std::io::Seek> Bag<W> {
             Out::Tf(m) => self.write(&topic, QosKind::Tf, m, log_ns),
             Out::Clock(m) => self.write(&topic, QosKind::Clock, m, log_ns),
             Out::Markers(m) => self.write(&topic, QosKind::Default, m, log_ns),
+            Out::States(m) => self.write(&topic, QosKind::State, m, log_ns),
         }
     }
 }

@@ -16,6 +16,35 @@ fn rates_round_to_whole_physics_steps() {
     }
 }
 
+/// A due truth sample maps to the robots' states first (each robot's active flag: a robot that
+/// passed is false), then `/clock`, the odometry and `/tf` — one mapping, live and in a bag.
+#[test]
+fn a_truth_sample_gives_the_robot_states_first_a_passed_robot_inactive() {
+    use crate::map::{Mapper, Out, ROBOT_STATES_TOPIC};
+    use swarm_runtime::wire::msg as wire;
+    let prep = swarm_runtime::model::scenario::Scenario::paper_sim().prepare().unwrap();
+    let m = Mapper::new(Rates::new(50.0, 1_000_000).unwrap(), 3, &prep.tube, 0.1);
+    let mut t = wire::Truth { count: 3, ..Default::default() };
+    t.header.sample_time_ns = 40_000_000;
+    for (i, r) in t.robots[..3].iter_mut().enumerate() {
+        r.active = if i == 1 { 0 } else { wire::FLAG_ACTIVE };
+    }
+    let mut outs = Vec::new();
+    m.truth(&t, &mut |o| outs.push(o));
+    let topics: Vec<String> = outs.iter().map(Out::topic).collect();
+    assert_eq!(topics[..2], [ROBOT_STATES_TOPIC.to_string(), "/clock".into()]);
+    let Out::States(s) = &outs[0] else { panic!("{outs:?}") };
+    assert_eq!(
+        (s.active.clone(), s.header.stamp.to_ns(), s.header.frame_id.as_str()),
+        (vec![true, false, true], Some(40_000_000), "world")
+    );
+    // not due (41 ms at 50 Hz): nothing
+    t.header.sample_time_ns = 41_000_000;
+    outs.clear();
+    m.truth(&t, &mut |o| outs.push(o));
+    assert!(outs.is_empty());
+}
+
 // ---- every Rust message type against its `.msg` definition, field by field ----
 //
 // From the definition alone (the `.msg` text: `ros2/swarm_msgs/msg/*.msg` for swarm_msgs, the

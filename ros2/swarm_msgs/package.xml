@@ -3,7 +3,7 @@
 <package format="3">
   <name>swarm_msgs</name>
   <version>0.1.0</version>
-  <description>Messages of the swarm runtime's ROS 2 bridge: a robot's neighbour set (docs/ROS2.md)</description>
+  <description>Messages of the swarm runtime's ROS 2 bridge: a robot's neighbour set, the robots' active flags (docs/ROS2.md)</description>
   <maintainer email="swarm@example.invalid">swarm</maintainer>
   <license>Apache-2.0</license>
 
