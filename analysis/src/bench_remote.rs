@@ -39,21 +39,7 @@ pub struct RemoteBenchOptions {
     pub lockstep_duration_s: Option<f64>,
 }
 
-/// One hop's figures, µs.
-#[derive(Debug, Clone, Serialize)]
-pub struct Hop {
-    pub p50_us: f64,
-    pub p99_us: f64,
-    pub max_us: f64,
-    pub samples: u64,
-}
-
-impl Hop {
-    fn of(h: &Histogram) -> Self {
-        let us = |q| h.quantile_ns(q) as f64 * 1e-3;
-        Hop { p50_us: us(0.5), p99_us: us(0.99), max_us: us(1.0), samples: h.count() }
-    }
-}
+pub use super::bench::Hop;
 
 /// The figures of `swarm bench --remote`.
 #[derive(Debug, Clone, Serialize)]
@@ -129,15 +115,16 @@ pub fn run(o: &RemoteBenchOptions, stop: &AtomicBool) -> anyhow::Result<RemoteBe
 
 /// The table `swarm bench --remote` prints.
 pub fn table(r: &RemoteBench) -> String {
-    let row = |name: &str, h: &Hop| {
-        format!("  {name:<34} {:>9.1} {:>9.1} {:>9.1} {:>7}\n", h.p50_us, h.p99_us, h.max_us, h.samples)
-    };
-    let mut s =
-        format!("  {:<34} {:>9} {:>9} {:>9} {:>7}\n", "one-way hop of a command (µs)", "p50", "p99", "max", "n");
-    s += &row("iceoryx2 (shared memory)", &r.shm);
-    s += &row("Zenoh alone (TCP loopback)", &r.zenoh);
-    s += &row("iceoryx2 → bridge → Zenoh → iceoryx2", &r.bridged);
-    s += &row("the same over mutual TLS (QUIC)", &r.bridged_tls);
+    let mut s = super::bench::hop_table(
+        "one-way hop of a command (µs)",
+        34,
+        &[
+            ("iceoryx2 (shared memory)", &r.shm),
+            ("Zenoh alone (TCP loopback)", &r.zenoh),
+            ("iceoryx2 → bridge → Zenoh → iceoryx2", &r.bridged),
+            ("the same over mutual TLS (QUIC)", &r.bridged_tls),
+        ],
+    );
     s += &format!("  the bridge adds {:.2}× Zenoh's own p50 hop (aim ≤ 2)\n", r.added_over_zenoh_p50);
     s += &format!("  mutual TLS (QUIC) / plain TCP bridged hop p50: {:.2}× (aim ≤ 1.3)\n", r.tls_over_tcp_p50);
     s += &format!(

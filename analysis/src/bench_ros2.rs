@@ -30,16 +30,12 @@ use swarm_runtime::model::Stepping;
 use swarm_runtime::report::latency::Histogram;
 use swarm_runtime::wire::msg::Command as Cmd;
 
-use super::bench_remote::Hop;
+use super::bench::{bench_run_options, hop_table, Hop};
 use super::{floor, report};
 
-fn hop(h: &Histogram) -> Hop {
-    let us = |q| h.quantile_ns(q) as f64 * 1e-3;
-    Hop { p50_us: us(0.5), p99_us: us(0.99), max_us: us(1.0), samples: h.count() }
-}
-
-const PEERS: [(&str, &str); 3] = [
+const PEERS: [(&str, &str); 4] = [
     ("ros2_types.py", include_str!("../../tools/tests/ros2/ros2_types.py")),
+    ("ros2_node.py", include_str!("../../tools/tests/ros2/ros2_node.py")),
     ("ros2_sensor.py", include_str!("../../tools/tests/ros2/ros2_sensor.py")),
     ("ros2_hop.py", include_str!("../../tools/tests/ros2/ros2_hop.py")),
 ];
@@ -89,8 +85,9 @@ pub struct RealtimeRos2Row {
     pub world_deadline_misses: u64,
     /// Loop CPU of the swarm's processes (world, sensor, agents, recorder; not the bridge), s.
     pub loop_cpu_s: f64,
-    /// The bridge's own CPU (s; 0 without it).
-    pub bridge_cpu_s: f64,
+    /// The bridge's own CPU over the run (s; user + system of its process, every thread, from
+    /// the start to its end: `loop_cpu_s` of its `stats/ros2.json`); none without it.
+    pub bridge_cpu_s: Option<f64>,
     pub load_average: f64,
 }
 
@@ -304,15 +301,10 @@ fn bridged_hop(o: &Ros2BenchOptions, p: &Peers, n: usize) -> anyhow::Result<Hist
 
 fn opts(o: &Ros2BenchOptions, mode: Stepping, tag: &str, ros2: Option<Ros2Child>, record: bool) -> RunOptions {
     RunOptions {
-        mode,
-        domain: format!("{}-{tag}", o.domain),
-        out: o.out.join(tag),
-        bin_dir: o.bin_dir.clone(),
-        ready_timeout: Duration::from_secs(120),
+        // DDS discovery of the Python node is part of the wait for outside publishers
         external_timeout: Duration::from_secs(120),
-        record,
         ros2,
-        ..Default::default()
+        ..bench_run_options(&o.out, &o.domain, &o.bin_dir, mode, tag, record)
     }
 }
 
@@ -382,8 +374,8 @@ fn realtime(o: &Ros2BenchOptions, with_ros2: bool, stop: &AtomicBool) -> anyhow:
     let out = swarm_launch::run(&prep, &ro, stop)?;
     let run = report::load(&out.run_dir)?;
     let lat = run.latency.ok_or_else(|| anyhow!("{}: no latency.json", out.run_dir.display()))?;
-    let swarm = run.processes.iter().filter(|p| p.name != "ros2");
-    let bridge_cpu_s = run.processes.iter().filter(|p| p.name == "ros2").map(report::cpu_s).sum();
+    let swarm = run.processes.iter().filter(|p| p.name != swarm_launch::ROS2);
+    let bridge_cpu_s = if with_ros2 { Some(bridge_cpu(&out.run_dir)?) } else { None };
     Ok(RealtimeRos2Row {
         simulated_s: out.summary.duration_s,
         world_deadline_misses: lat.deadline_misses.get("world").copied().unwrap_or(0),
@@ -391,6 +383,20 @@ fn realtime(o: &Ros2BenchOptions, with_ros2: bool, stop: &AtomicBool) -> anyhow:
         bridge_cpu_s,
         load_average,
     })
+}
+
+/// The bridge's CPU over a run (`loop_cpu_s` of the run's `stats/ros2.json`, which the bridge
+/// writes at its end; its process is not among the swarm's statistics).
+fn bridge_cpu(run_dir: &Path) -> anyhow::Result<f64> {
+    let path = run_dir.join("stats").join(format!("{}.json", swarm_launch::ROS2));
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("no statistics of the ROS 2 bridge: cannot read {}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
+    v["loop_cpu_s"]
+        .as_f64()
+        .filter(|c| c.is_finite() && *c >= 0.0)
+        .ok_or_else(|| anyhow!("{} has no loop_cpu_s (a bridge older than this bench?)", path.display()))
 }
 
 /// Runs the three measurements and writes `<out>/bench.json`.
@@ -407,9 +413,9 @@ pub fn run(o: &Ros2BenchOptions, stop: &AtomicBool) -> anyhow::Result<Ros2Bench>
     let p = Peers { python, dir, ros_domain_id: o.ros_domain_id };
     let load_average = floor::load_average();
     eprintln!("swarm bench --ros2: a bare Cyclone DDS hop, {} samples …", o.samples);
-    let dds = hop(&dds_hop(&p, o.samples)?);
+    let dds = Hop::of(&dds_hop(&p, o.samples)?);
     eprintln!("swarm bench --ros2: iceoryx2 → bridge → DDS → Cyclone DDS, {} samples …", o.samples);
-    let bridged = hop(&bridged_hop(o, &p, o.samples)?);
+    let bridged = Hop::of(&bridged_hop(o, &p, o.samples)?);
     eprintln!("swarm bench --ros2: lock-step, robot 0's neighbours from a Cyclone DDS node …");
     let lockstep = lockstep(o, &p, stop)?;
     eprintln!("swarm bench --ros2: realtime, {REALTIME_ROBOTS} robots, without and with --ros2 …");
@@ -437,13 +443,11 @@ pub fn run(o: &Ros2BenchOptions, stop: &AtomicBool) -> anyhow::Result<Ros2Bench>
 
 /// The table `swarm bench --ros2` prints.
 pub fn table(r: &Ros2Bench) -> String {
-    let row = |name: &str, h: &Hop| {
-        format!("  {name:<44} {:>9.1} {:>9.1} {:>9.1} {:>7}\n", h.p50_us, h.p99_us, h.max_us, h.samples)
-    };
-    let mut s =
-        format!("  {:<44} {:>9} {:>9} {:>9} {:>7}\n", "one-way hop of a command (µs)", "p50", "p99", "max", "n");
-    s += &row("floor: Cyclone DDS → Cyclone DDS", &r.dds);
-    s += &row("iceoryx2 → bridge → DDS → Cyclone DDS", &r.bridged);
+    let mut s = hop_table(
+        "one-way hop of a command (µs)",
+        44,
+        &[("floor: Cyclone DDS → Cyclone DDS", &r.dds), ("iceoryx2 → bridge → DDS → Cyclone DDS", &r.bridged)],
+    );
     s += &format!("  bridged / bare DDS p50: {:.2}× (aim ≤ 1.5)\n", r.bridged_over_dds_p50);
     let l = &r.lockstep;
     s += &format!(
@@ -470,7 +474,8 @@ pub fn table(r: &Ros2Bench) -> String {
         "    loop CPU of the swarm (s)        {:>9.3} {:>13.3}   {:.2}\n",
         a.loop_cpu_s, b.loop_cpu_s, r.loop_cpu_ratio
     );
-    s += &format!("    the bridge's own CPU (s)         {:>9} {:>13.3}\n", "—", b.bridge_cpu_s);
+    let cpu = |c: Option<f64>| c.map_or("—".to_string(), |c| format!("{c:.3}"));
+    s += &format!("    the bridge's own CPU (s)         {:>9} {:>13}\n", cpu(a.bridge_cpu_s), cpu(b.bridge_cpu_s));
     s += &format!("  load average at the start: {:.2}\n", r.load_average);
     s
 }

@@ -408,8 +408,10 @@ pub fn run(o: &BenchOptions, stop: &AtomicBool) -> Result<BenchReport, BenchErro
     Ok(r)
 }
 
+mod common;
 mod markdown;
 
+pub use common::{bench_run_options, hop_table, Hop};
 pub use markdown::{floor_table, table};
 
 #[cfg(test)]
