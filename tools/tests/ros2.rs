@@ -7,35 +7,20 @@
 mod support;
 
 use std::collections::HashMap;
-use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 
 use serde_json::Value;
+use support::ros2::stderr_of;
 use support::{assert_clean, NO_STOP};
 use swarm_launch::{Ros2Child, RunOptions};
 use swarm_record::Recording;
 use swarm_runtime::model::scenario::Scenario;
 use swarm_runtime::model::Stepping;
 
-fn script(name: &str) -> std::path::PathBuf {
-    support::repo().join("tools/tests/ros2").join(name)
-}
-
 /// The Cyclone DDS listener in ROS 2 domain `id`, once its readers exist.
 fn listener(id: u16, robots: usize, out: &Path) -> Child {
-    let mut c = Command::new(support::python_with_ros2_peer())
-        .arg(script("ros2_listen.py"))
-        .args([id.to_string(), robots.to_string()])
-        .arg(out)
-        .env("PYTHONDONTWRITEBYTECODE", "1")
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("the Python listener starts");
-    let mut line = String::new();
-    BufReader::new(c.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
-    assert_eq!(line.trim(), "ready", "the listener did not start");
-    c
+    support::ros2::node("ros2_listen.py", &[id.to_string(), robots.to_string(), out.display().to_string()])
 }
 
 fn ros2(id: u16) -> Option<Ros2Child> {
@@ -78,8 +63,9 @@ fn a_cyclone_dds_node_receives_odometry_markers_and_clock_as_recorded() {
     let clock: Vec<u64> = got["clock"].iter().map(t_of).collect();
     assert!(clock.len() * 3 > due, "{} of {due} clock messages", clock.len());
     assert!(clock.windows(2).all(|w| w[0] < w[1]), "{clock:?}");
-    // (a sample time the recorder missed on a loaded machine is still a step of the run)
-    let last = rec.truth.iter().map(|t| t.header.sample_time_ns).max().unwrap();
+    // (a sample time the recorder missed on a loaded machine — the last ones too — is still a
+    // step of the run: bounded by the run's duration, not by the recording)
+    let last = (sc.duration_s * 1e9).round() as u64;
     assert!(clock.iter().all(|t| t % period == 0 && *t <= last), "{clock:?}");
     assert!(clock.iter().any(|t| truth.contains_key(t)), "{clock:?}");
 
@@ -198,6 +184,10 @@ fn a_cyclone_dds_node_receives_odometry_markers_and_clock_as_recorded() {
     for (topic, c) in stats["topics"].as_object().unwrap() {
         assert_eq!(c["failed"], 0, "{topic}: {c}");
     }
+    // its own CPU over the run (getrusage of its process, every thread): what swarm bench --ros2
+    // reports beside the swarm's; some, and no more than over its whole life
+    let (cpu, life) = (f(&stats["loop_cpu_s"]), f(&stats["cpu_s"]));
+    assert!(cpu > 0.0 && cpu <= life, "{stats}");
     assert!(out.run_dir.join("logs/ros2.log").is_file());
     assert_clean(&o.domain);
 }
@@ -224,27 +214,9 @@ fn externals(id: u16, ext: &[&str]) -> Option<Ros2Child> {
 
 /// The Cyclone DDS sensor node for robot `robot` (`extra`: its test flags), once ready.
 fn sensor(id: u16, robots: usize, robot: usize, r_d: f64, extra: &[&str]) -> Child {
-    let mut c = Command::new(support::python_with_ros2_peer())
-        .arg(script("ros2_sensor.py"))
-        .args([id.to_string(), robots.to_string(), robot.to_string(), r_d.to_string()])
-        .args(extra)
-        .env("PYTHONDONTWRITEBYTECODE", "1")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("the Python sensor starts");
-    let mut line = String::new();
-    BufReader::new(c.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
-    assert_eq!(line.trim(), "ready", "the sensor did not start");
-    c
-}
-
-fn stderr_of(c: &mut Child) -> String {
-    let mut s = String::new();
-    if let Some(e) = c.stderr.as_mut() {
-        let _ = std::io::Read::read_to_string(e, &mut s);
-    }
-    s
+    let mut args = vec![id.to_string(), robots.to_string(), robot.to_string(), r_d.to_string()];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    support::ros2::node("ros2_sensor.py", &args)
 }
 
 fn ros2_stats(run_dir: &Path) -> Value {
@@ -266,9 +238,11 @@ fn sensor_scenario(duration_s: f64) -> Scenario {
 /// answered, the tick waited 60 s and robot 0 braked). The WHOLE run, until every robot has
 /// passed (paper-sim at 70 s ends at 53.5 s): the node reads who is active from
 /// `/swarm/robot_states` (before: the odometry alone, exact only until the first robot passed,
-/// so the test stopped at 4 s).
+/// so the test stopped at 4 s). Once robot 0 has passed, the world no longer waits for its agent,
+/// which may lag behind the node's ticks and, when the world ends, get the node's last ones with
+/// no new odometry: its agent idles through them (before, it judged them and reported its
+/// odometry silent with holding ticks near the end).
 #[test]
-#[ignore = "known bug at the end of the whole-run variant: on a quiet machine agent 0 reports its odometry silent ~0.26 s before the last robot passes (5 holding ticks; digest still = swarm sim), and the bridge forwards 2 ticks fewer than the run has; run with --ignored"]
 fn a_cyclone_dds_sensor_node_started_after_the_bridge_gives_the_simulations_run_in_lockstep() {
     const ID: u16 = 42;
     let sc = sensor_scenario(70.0);
@@ -283,8 +257,12 @@ fn a_cyclone_dds_sensor_node_started_after_the_bridge_gives_the_simulations_run_
     let o = RunOptions {
         record: false,
         ros2: externals(ID, &["neighbors:0"]),
+        // the node starts only after the bridge, and a loaded machine may take long to start
+        // Python and to discover it: not what this test is about
+        external_timeout: std::time::Duration::from_secs(300),
         ..support::opts(Stepping::Lockstep, "ros2-ls")
     };
+    support::python_with_ros2_peer(); // the venv made before the run, not while it waits
     let log = o.out.join("logs/ros2.log");
     let (robots, r_d) = (sc.robots, sc.controller.r_d);
     let late = std::thread::spawn(move || {
@@ -333,17 +311,7 @@ fn a_cyclone_dds_controller_node_drives_robot_1_in_realtime() {
     sc.set_source(swarm_runtime::ipc::RobotTopic::Command, 1, swarm_runtime::model::scenario::Source::External);
     let prep = sc.prepare().unwrap();
     let o = RunOptions { ros2: externals(ID, &["command:1"]), ..support::opts(Stepping::Realtime, "ros2-ctl") };
-    let mut node = Command::new(support::python_with_ros2_peer())
-        .arg(script("ros2_controller.py"))
-        .args([ID.to_string(), "1".into()])
-        .env("PYTHONDONTWRITEBYTECODE", "1")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(node.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
-    assert_eq!(line.trim(), "ready");
+    let mut node = support::ros2::node("ros2_controller.py", &[ID.to_string(), "1".into()]);
     let out = swarm_launch::run(&prep, &o, &NO_STOP);
     let st = node.wait().unwrap();
     let err = stderr_of(&mut node);
@@ -392,9 +360,8 @@ fn bad_ros2_input_is_rejected_and_counted_and_the_bridge_runs_on() {
     let run = std::thread::spawn(move || swarm_launch::run(&prep, &o, &NO_STOP).map(|out| (out, o)));
     // the second node starts once the first has published (so the first is the one admitted),
     // not after a fixed time: on a loaded machine the first may not have started by then
-    let mut first = String::new();
-    BufReader::new(node.stdout.as_mut().unwrap()).read_line(&mut first).unwrap();
-    assert_eq!(first.trim(), "published the first", "the first node did not publish");
+    let first = support::ros2::line_of(&mut node);
+    assert_eq!(first, "published the first", "the first node did not publish");
     let mut second = sensor(ID, sc.robots, 0, sc.controller.r_d, &[]);
     let (out, o) = run.join().unwrap().expect("the run goes on");
     let _ = second.kill();
@@ -433,7 +400,7 @@ fn export_rosbag2_is_read_back_by_rosbags_and_mcap_ros2() {
     assert!(!again.status.success() && String::from_utf8_lossy(&again.stderr).contains("exists already"));
     let json = out.run_dir.join("bag.json");
     let r = Command::new(support::python_with_ros2_peer())
-        .arg(script("read_bag.py"))
+        .arg(support::ros2::script("read_bag.py"))
         .arg(&bag)
         .arg(support::repo().join("ros2/swarm_msgs/msg"))
         .arg(&json)
@@ -447,7 +414,7 @@ fn export_rosbag2_is_read_back_by_rosbags_and_mcap_ros2() {
     let n = sc.robots;
     let ticks = rec.truth.iter().filter(|t| t.header.sample_time_ns % 20_000_000 == 0).count() as u64;
     let topics = got["topics"].as_object().unwrap();
-    assert_eq!(topics.len(), 4 * n + 3, "{:?}", topics.keys().collect::<Vec<_>>());
+    assert_eq!(topics.len(), 4 * n + 4, "{:?}", topics.keys().collect::<Vec<_>>());
     let types = [
         ("/clock", "rosgraph_msgs/msg/Clock"),
         ("/tf", "tf2_msgs/msg/TFMessage"),
@@ -456,6 +423,7 @@ fn export_rosbag2_is_read_back_by_rosbags_and_mcap_ros2() {
         ("/swarm/robot_0/odom_estimate", "nav_msgs/msg/Odometry"),
         ("/swarm/robot_0/cmd", "geometry_msgs/msg/AccelStamped"),
         ("/swarm/robot_0/neighbors", "swarm_msgs/msg/Neighbors"),
+        ("/swarm/robot_states", "swarm_msgs/msg/RobotStates"),
     ];
     for (t, ty) in types {
         assert_eq!(topics[t]["type"], ty, "{t}");
@@ -486,6 +454,14 @@ fn export_rosbag2_is_read_back_by_rosbags_and_mcap_ros2() {
     assert_eq!(topics["/clock"]["count"], ticks);
     assert_eq!(topics["/tf"]["depth"], 100);
     let truth: HashMap<u64, _> = rec.truth.iter().map(|t| (t.header.sample_time_ns, t)).collect();
+    // /swarm/robot_states, as live: each robot's active flag of the truth of that time
+    let states = topics["/swarm/robot_states"]["messages"].as_array().unwrap();
+    assert_eq!((states.len() as u64, &topics["/swarm/robot_states"]["depth"]), (ticks, &serde_json::json!(5)));
+    for m in states {
+        let want: Vec<bool> = truth[&t_of(m)].robots[..n].iter().map(|r| r.active & 1 != 0).collect();
+        let active: Vec<bool> = m["active"].as_array().unwrap().iter().map(|b| b.as_bool().unwrap()).collect();
+        assert_eq!((active, m["frame"].as_str()), (want, Some("world")), "at {}", t_of(m));
+    }
     for i in 0..n {
         let odom = topics[&format!("/swarm/robot_{i}/odom")]["messages"].as_array().unwrap();
         assert_eq!(odom.len() as u64, ticks);

@@ -7,7 +7,6 @@
 
 mod support;
 
-use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -45,17 +44,8 @@ fn a_ros2_sensor_node_gives_a_remote_robots_neighbours_in_a_split_lockstep_run()
         .spawn()
         .unwrap();
 
-    let mut node = Command::new(support::python_with_ros2_peer())
-        .arg(support::repo().join("tools/tests/ros2/ros2_sensor.py"))
-        .args([ID.to_string(), sc.robots.to_string(), "0".into(), sc.controller.r_d.to_string()])
-        .env("PYTHONDONTWRITEBYTECODE", "1")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(node.stdout.as_mut().unwrap()).read_line(&mut line).unwrap();
-    assert_eq!(line.trim(), "ready", "the sensor did not start");
+    let args = [ID.to_string(), sc.robots.to_string(), "0".into(), sc.controller.r_d.to_string()];
+    let mut node = support::ros2::node("ros2_sensor.py", &args);
 
     let mut ext = sc.clone();
     ext.set_source(RobotTopic::Neighbors, 0, Source::External);
@@ -86,8 +76,7 @@ fn a_ros2_sensor_node_gives_a_remote_robots_neighbours_in_a_split_lockstep_run()
     let mut agents_err = String::new();
     let _ = std::io::Read::read_to_string(agents.stderr.as_mut().unwrap(), &mut agents_err);
     let _ = node.kill();
-    let mut node_err = String::new();
-    let _ = std::io::Read::read_to_string(node.stderr.as_mut().unwrap(), &mut node_err);
+    let node_err = support::ros2::stderr_of(&mut node);
     let _ = node.wait();
     let out = out.unwrap_or_else(|e| panic!("{e}\nagents host: {agents_err}\nsensor: {node_err}"));
     assert!(agents_ok, "agents host: {agents_err}");

@@ -18,7 +18,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 bag, msg_dir, out = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3]
 store = get_typestore(Stores.ROS2_JAZZY)
 types = {}
-for name in ("Neighbor", "Neighbors"):
+for name in ("Neighbor", "Neighbors", "RobotStates"):
     types.update(get_types_from_msg((msg_dir / f"{name}.msg").read_text(), f"swarm_msgs/msg/{name}"))
 store.register(types)
 
@@ -36,6 +36,8 @@ def values(topic, m):
     if topic.endswith("/neighbors"):
         return {"t": ns(m.header.stamp), "robot": m.robot, "truncated": m.truncated,
                 "rel": [[list(map(float, x.p)), list(map(float, x.v))] for x in m.neighbors]}
+    if topic == "/swarm/robot_states":
+        return {"t": ns(m.header.stamp), "frame": m.header.frame_id, "active": [bool(x) for x in m.active]}
     if topic == "/clock":
         return {"t": ns(m.clock)}
     if topic == "/tf":

@@ -12,17 +12,10 @@ import sys
 import time
 
 sys.path.insert(0, os.path.dirname(__file__))
+import ros2_node as dds  # noqa: E402 (sets CYCLONEDDS_URI before cyclonedds loads)
 import ros2_types as r  # noqa: E402
+from ros2_node import InvalidSample  # noqa: E402
 
-os.environ.setdefault("CYCLONEDDS_URI", r.LOOPBACK_CONFIG)
-
-from cyclonedds.core import Policy, Qos  # noqa: E402
-from cyclonedds.domain import DomainParticipant  # noqa: E402
-from cyclonedds.internal import InvalidSample  # noqa: E402
-from cyclonedds.pub import DataWriter  # noqa: E402
-from cyclonedds.sub import DataReader  # noqa: E402
-from cyclonedds.topic import Topic  # noqa: E402
-from cyclonedds.util import duration  # noqa: E402
 
 ap = argparse.ArgumentParser()
 ap.add_argument("domain_id", type=int)
@@ -33,10 +26,9 @@ ap.add_argument("--quiet", type=float, default=3.0)
 ap.add_argument("--timeout", type=float, default=300.0)
 a = ap.parse_args()
 
-dp = DomainParticipant(a.domain_id)
-reliable = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(16))
-est = DataReader(dp, Topic(dp, f"rt/swarm/robot_{a.robot}/odom_estimate", r.Odometry), qos=reliable)
-out = DataWriter(dp, Topic(dp, f"rt/swarm/robot_{a.robot}/cmd_in", r.AccelStamped), qos=reliable)
+dp = dds.participant(a.domain_id)
+est = dds.reader(dp, f"/swarm/robot_{a.robot}/odom_estimate", r.Odometry, dds.reliable(16))
+out = dds.writer(dp, f"/swarm/robot_{a.robot}/cmd_in", r.AccelStamped, dds.reliable(16))
 print("ready", flush=True)
 
 sent, last, start = 0, None, time.monotonic()

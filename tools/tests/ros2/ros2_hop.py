@@ -17,17 +17,10 @@ import sys
 import time
 
 sys.path.insert(0, os.path.dirname(__file__))
+import ros2_node as dds  # noqa: E402 (sets CYCLONEDDS_URI before cyclonedds loads)
 import ros2_types as r  # noqa: E402
+from ros2_node import InvalidSample  # noqa: E402
 
-os.environ.setdefault("CYCLONEDDS_URI", r.LOOPBACK_CONFIG)
-
-from cyclonedds.core import Policy, Qos  # noqa: E402
-from cyclonedds.domain import DomainParticipant  # noqa: E402
-from cyclonedds.internal import InvalidSample  # noqa: E402
-from cyclonedds.pub import DataWriter  # noqa: E402
-from cyclonedds.sub import DataReader  # noqa: E402
-from cyclonedds.topic import Topic  # noqa: E402
-from cyclonedds.util import duration  # noqa: E402
 
 ap = argparse.ArgumentParser()
 ap.add_argument("domain_id", type=int)
@@ -39,25 +32,23 @@ ap.add_argument("--quiet", type=float, default=2.0)
 ap.add_argument("--timeout", type=float, default=300.0)
 a = ap.parse_args()
 
-dp = DomainParticipant(a.domain_id)
-topic = Topic(dp, "rt" + a.topic, r.AccelStamped)
+dp = dds.participant(a.domain_id)
 # the bridge writes commands reliable, keep last 10 (docs/ROS2.md, QoS)
-qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(100))
+qos = dds.reliable(100)
 
 
 def stamp(ns, frame):
-    return r.AccelStamped(header=r.Header(stamp=r.Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000),
-                                          frame_id=frame))
+    return r.AccelStamped(header=r.Header(stamp=dds.stamp(ns), frame_id=frame))
 
 
 if a.role == "sub":
-    rd = DataReader(dp, topic, qos=qos)
+    rd = dds.reader(dp, a.topic, r.AccelStamped, qos)
     print("ready", flush=True)
     got = []
     start = time.monotonic()
     last = None
     while time.monotonic() - start < a.timeout:
-        for m in rd.take_iter(timeout=duration(milliseconds=100)):
+        for m in rd.take_iter(timeout=dds.duration(milliseconds=100)):
             now = time.monotonic_ns()
             if isinstance(m, InvalidSample):
                 continue
@@ -71,7 +62,7 @@ if a.role == "sub":
     print("\n".join(f"{s} {t}" for s, t in got))
     print("done", flush=True)
 else:
-    wr = DataWriter(dp, topic, qos=qos)
+    wr = dds.writer(dp, a.topic, r.AccelStamped, qos)
     t0 = time.monotonic()
     while not wr.get_matched_subscriptions():
         if time.monotonic() - t0 > a.timeout:

@@ -13,16 +13,10 @@ import sys
 import time
 
 sys.path.insert(0, os.path.dirname(__file__))
+import ros2_node as dds  # noqa: E402 (sets CYCLONEDDS_URI before cyclonedds loads)
 import ros2_types as r  # noqa: E402
+from ros2_node import InvalidSample  # noqa: E402
 
-os.environ.setdefault("CYCLONEDDS_URI", r.LOOPBACK_CONFIG)
-
-from cyclonedds.core import Qos, Policy  # noqa: E402
-from cyclonedds.domain import DomainParticipant  # noqa: E402
-from cyclonedds.internal import InvalidSample  # noqa: E402
-from cyclonedds.sub import DataReader  # noqa: E402
-from cyclonedds.topic import Topic  # noqa: E402
-from cyclonedds.util import duration  # noqa: E402
 
 ap = argparse.ArgumentParser()
 ap.add_argument("domain_id", type=int)
@@ -32,19 +26,19 @@ ap.add_argument("--quiet", type=float, default=3.0)
 ap.add_argument("--timeout", type=float, default=120.0)
 a = ap.parse_args()
 
-dp = DomainParticipant(a.domain_id)
-best_effort = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(100))
-reliable = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(100))
+dp = dds.participant(a.domain_id)
+best_effort = dds.best_effort(100)
+reliable = dds.reliable(100)
 
 readers = []  # (kind, robot, reader)
 for i in range(a.robots):
     for leaf, typ, qos in [("odom", r.Odometry, best_effort), ("odom_estimate", r.Odometry, best_effort),
                            ("neighbors", r.Neighbors, best_effort), ("cmd", r.AccelStamped, reliable)]:
-        readers.append((leaf, i, DataReader(dp, Topic(dp, f"rt/swarm/robot_{i}/{leaf}", typ), qos=qos)))
-readers.append(("clock", None, DataReader(dp, Topic(dp, "rt/clock", r.Clock), qos=best_effort)))
-readers.append(("tf", None, DataReader(dp, Topic(dp, "rt/tf", r.TFMessage), qos=reliable)))
-readers.append(("robot_states", None, DataReader(dp, Topic(dp, "rt/swarm/robot_states", r.RobotStates), qos=best_effort)))
-readers.append(("markers", None, DataReader(dp, Topic(dp, "rt/swarm/markers", r.MarkerArray), qos=reliable)))
+        readers.append((leaf, i, dds.reader(dp, f"/swarm/robot_{i}/{leaf}", typ, qos)))
+readers.append(("clock", None, dds.reader(dp, "/clock", r.Clock, best_effort)))
+readers.append(("tf", None, dds.reader(dp, "/tf", r.TFMessage, reliable)))
+readers.append(("robot_states", None, dds.reader(dp, "/swarm/robot_states", r.RobotStates, best_effort)))
+readers.append(("markers", None, dds.reader(dp, "/swarm/markers", r.MarkerArray, reliable)))
 print("ready", flush=True)
 
 got = {}

@@ -20,17 +20,10 @@ import sys
 import time
 
 sys.path.insert(0, os.path.dirname(__file__))
+import ros2_node as dds  # noqa: E402 (sets CYCLONEDDS_URI before cyclonedds loads)
 import ros2_types as r  # noqa: E402
+from ros2_node import InvalidSample  # noqa: E402
 
-os.environ.setdefault("CYCLONEDDS_URI", r.LOOPBACK_CONFIG)
-
-from cyclonedds.core import Policy, Qos  # noqa: E402
-from cyclonedds.domain import DomainParticipant  # noqa: E402
-from cyclonedds.internal import InvalidSample  # noqa: E402
-from cyclonedds.pub import DataWriter  # noqa: E402
-from cyclonedds.sub import DataReader  # noqa: E402
-from cyclonedds.topic import Topic  # noqa: E402
-from cyclonedds.util import duration  # noqa: E402
 
 ap = argparse.ArgumentParser()
 ap.add_argument("domain_id", type=int)
@@ -43,11 +36,11 @@ ap.add_argument("--mode", default="good")
 ap.add_argument("--stop-after", type=int, default=0)
 a = ap.parse_args()
 
-dp = DomainParticipant(a.domain_id)
-reliable = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(64))
-odom = [DataReader(dp, Topic(dp, f"rt/swarm/robot_{j}/odom", r.Odometry), qos=reliable) for j in range(a.robots)]
-active = DataReader(dp, Topic(dp, "rt/swarm/robot_states", r.RobotStates), qos=reliable)
-out = DataWriter(dp, Topic(dp, f"rt/swarm/robot_{a.robot}/neighbors_in", r.Neighbors), qos=reliable)
+dp = dds.participant(a.domain_id)
+reliable = dds.reliable(64)
+odom = [dds.reader(dp, f"/swarm/robot_{j}/odom", r.Odometry, reliable) for j in range(a.robots)]
+active = dds.reader(dp, "/swarm/robot_states", r.RobotStates, reliable)
+out = dds.writer(dp, f"/swarm/robot_{a.robot}/neighbors_in", r.Neighbors, reliable)
 print("ready", flush=True)
 
 states = {}  # t -> {j: (p, v)}
@@ -72,7 +65,7 @@ def neighbours(t, s, act):
     kept = found[:32]
     rel = [r.Neighbor(p=[me[0][0] - s[j][0][0], me[0][1] - s[j][0][1]],
                       v=[me[1][0] - s[j][1][0], me[1][1] - s[j][1][1]]) for _, j in kept]
-    return r.Neighbors(header=r.Header(stamp=r.Time(sec=t // 1_000_000_000, nanosec=t % 1_000_000_000), frame_id="world"),
+    return r.Neighbors(header=r.Header(stamp=dds.stamp(t), frame_id="world"),
                        robot=a.robot, truncated=len(found) - len(kept), neighbors=rel)
 
 

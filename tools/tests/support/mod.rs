@@ -9,6 +9,7 @@
 
 pub mod controller;
 pub mod netns;
+pub mod ros2;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output};
