@@ -17,7 +17,7 @@
 #endif
 
 #define SWARM_ICEORYX2_VERSION "0.10.0"
-#define SWARM_MAX_ROBOTS 128u /* robots a Truth sample can carry (size of its robot table) */
+#define SWARM_MAX_ROBOTS 1024u /* robots a Truth sample can carry (size of its robot table) */
 #define SWARM_NEIGHBOR_CAPACITY 32u /* neighbours a Neighbors sample can carry (nearest first) */
 #define SWARM_FLAG_ACTIVE 1u /* RobotTruth.active / Odometry.flags: the robot has not passed the finishing line */
 #define SWARM_FLAG_FALLBACK_BRAKE 4u /* Command.flags: fallback, not the controller's output: the neighbour set of this tick was rejected, missing or silent, so the agent brakes (v_c = 0, a_c = -k_v*v_hat) */
@@ -44,7 +44,7 @@
 /* QoS: request exactly these (openers' values are minimums; safe overflow must match). */
 #define SWARM_TRUTH_QOS_MAX_PUBLISHERS 1u
 #define SWARM_TRUTH_QOS_MAX_SUBSCRIBERS 8u
-#define SWARM_TRUTH_QOS_MAX_NODES 144u
+#define SWARM_TRUTH_QOS_MAX_NODES 1040u
 #define SWARM_TRUTH_QOS_HISTORY_SIZE 1u
 #define SWARM_TRUTH_QOS_SUBSCRIBER_MAX_BUFFER_SIZE 64u
 #define SWARM_TRUTH_QOS_SUBSCRIBER_MAX_BORROWED_SAMPLES 2u
@@ -84,7 +84,7 @@
 #define SWARM_RECORDER_PROGRESS_QOS_SAFE_OVERFLOW 1u
 #define SWARM_RUN_INFO_QOS_MAX_PUBLISHERS 1u
 #define SWARM_RUN_INFO_QOS_MAX_SUBSCRIBERS 16u
-#define SWARM_RUN_INFO_QOS_MAX_NODES 144u
+#define SWARM_RUN_INFO_QOS_MAX_NODES 1040u
 #define SWARM_RUN_INFO_QOS_HISTORY_SIZE 1u
 #define SWARM_RUN_INFO_QOS_SUBSCRIBER_MAX_BUFFER_SIZE 2u
 #define SWARM_RUN_INFO_QOS_SUBSCRIBER_MAX_BORROWED_SAMPLES 2u
@@ -92,7 +92,7 @@
 #define SWARM_RUN_INFO_QOS_SAFE_OVERFLOW 1u
 #define SWARM_EVENT_QOS_MAX_NOTIFIERS 8u
 #define SWARM_EVENT_QOS_MAX_LISTENERS 16u
-#define SWARM_EVENT_QOS_MAX_NODES 144u
+#define SWARM_EVENT_QOS_MAX_NODES 1040u
 #define SWARM_EVENT_QOS_EVENT_ID_MAX_VALUE 255u
 #define SWARM_PUBLISHER_MAX_LOANED_SAMPLES 2u
 /* publishers: backpressure strategy DiscardData; no user header ("()"). */
@@ -150,7 +150,7 @@ typedef struct SwarmTruth {
     uint32_t _pad; /* padding, 0 */
     SwarmRobotTruth robots[SWARM_MAX_ROBOTS]; /* robot table, index = robot index; entries at and past count are zero */
 } SwarmTruth;
-static_assert(sizeof(SwarmTruth) == 9256, "SwarmTruth: size");
+static_assert(sizeof(SwarmTruth) == 73768, "SwarmTruth: size");
 static_assert(SWARM_ALIGNOF(SwarmTruth) == 8, "SwarmTruth: alignment");
 static_assert(offsetof(SwarmTruth, header) == 0, "SwarmTruth.header: offset");
 static_assert(offsetof(SwarmTruth, count) == 32, "SwarmTruth.count: offset");

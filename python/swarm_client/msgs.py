@@ -8,7 +8,7 @@ import ctypes
 import re
 
 ICEORYX2_VERSION = "0.10.0"
-MAX_ROBOTS = 128  # robots a Truth sample can carry (size of its robot table)
+MAX_ROBOTS = 1024  # robots a Truth sample can carry (size of its robot table)
 NEIGHBOR_CAPACITY = 32  # neighbours a Neighbors sample can carry (nearest first)
 FLAG_ACTIVE = 1  # RobotTruth.active / Odometry.flags: the robot has not passed the finishing line
 FLAG_FALLBACK_BRAKE = 4  # Command.flags: fallback, not the controller's output: the neighbour set of this tick was rejected, missing or silent, so the agent brakes (v_c = 0, a_c = -k_v*v_hat)
@@ -40,7 +40,7 @@ def robot_service(robot: int, topic: str) -> str:
 TRUTH_QOS = dict(
     max_publishers=1,
     max_subscribers=8,
-    max_nodes=144,
+    max_nodes=1040,
     history_size=1,
     subscriber_max_buffer_size=64,
     subscriber_max_borrowed_samples=2,
@@ -90,7 +90,7 @@ RECORDER_PROGRESS_QOS = dict(
 RUN_INFO_QOS = dict(
     max_publishers=1,
     max_subscribers=16,
-    max_nodes=144,
+    max_nodes=1040,
     history_size=1,
     subscriber_max_buffer_size=2,
     subscriber_max_borrowed_samples=2,
@@ -100,7 +100,7 @@ RUN_INFO_QOS = dict(
 EVENT_QOS = dict(
     max_notifiers=8,
     max_listeners=16,
-    max_nodes=144,
+    max_nodes=1040,
     event_id_max_value=255,
 )
 # QoS by per-robot topic (last element of the service name)
@@ -259,7 +259,7 @@ class RunInfo(ctypes.Structure):
 LAYOUT = {
     "Header": (32, 8, {"seq": (0, 8), "sample_time_ns": (8, 8), "publish_time_ns": (16, 8), "source": (24, 4), "_pad": (28, 4)}),
     "RobotTruth": (72, 8, {"p": (0, 16), "v": (16, 16), "a": (32, 16), "drift": (48, 16), "active": (64, 4), "_pad": (68, 4)}),
-    "Truth": (9256, 8, {"header": (0, 32), "count": (32, 4), "_pad": (36, 4), "robots": (40, 9216)}),
+    "Truth": (73768, 8, {"header": (0, 32), "count": (32, 4), "_pad": (36, 4), "robots": (40, 73728)}),
     "Odometry": (72, 8, {"header": (0, 32), "p_hat": (32, 16), "v_hat": (48, 16), "flags": (64, 4), "_pad": (68, 4)}),
     "NeighborRel": (32, 8, {"p": (0, 16), "v": (16, 16)}),
     "Neighbors": (1064, 8, {"header": (0, 32), "count": (32, 4), "truncated": (36, 4), "rel": (40, 1024)}),

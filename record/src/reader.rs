@@ -84,8 +84,8 @@ impl Recording {
             };
             match topic {
                 Topic::Truth => {
-                    let t = schema::decode_truth(&m.data).ok_or_else(wrong)?;
-                    rec.truth.push(TruthSample { header: t.header, robots: t.robots[..t.count as usize].to_vec() });
+                    let (header, robots) = schema::decode_truth_sample(&m.data).ok_or_else(wrong)?;
+                    rec.truth.push(TruthSample { header, robots });
                 }
                 Topic::Odometry(i) => {
                     grow(&mut rec.odometry, i);

@@ -60,7 +60,7 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
         }
         skipped += got.saturating_sub(1) as u64;
         stats.received += got as u64;
-        let truth = truth_sub.last().expect("just received");
+        let truth = truth_sub.last_ref().expect("just received");
         let lat = wake.woke(h.publish_time_ns, woke);
         lat_sum += lat;
         lat_max = lat_max.max(lat);

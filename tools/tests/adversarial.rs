@@ -293,7 +293,7 @@ mod config {
     }
 
     pub fn external_range_huge() {
-        refused("cfg-ext-range", &["--external", "neighbors:0-99999999999"], &["99999999999", "at most 128 robots"]);
+        refused("cfg-ext-range", &["--external", "neighbors:0-99999999999"], &["99999999999", "at most 1024 robots"]);
     }
 
     fn waypoints(t: String, wps: &str) -> String {

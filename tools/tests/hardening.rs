@@ -156,7 +156,7 @@ fn swarm_rejects_bad_command_lines() {
         (args(&["run", "--mode", "fast"]), "--mode"),
         (args(&["run", "--robots", "abc"]), "--robots"),
         (args(&["run", "--robots", "0", "--domain", &d]), "robots"),
-        (args(&["run", "--robots", "129", "--domain", &d]), "robots"),
+        (args(&["run", "--robots", "1025", "--domain", &d]), "robots"),
         (args(&["run", "--domain", "bad/name"]), "domain"),
         (args(&["run", "--domain", &long]), "domain"),
         (args(&["run", "--domain", ""]), "domain"),

@@ -30,6 +30,22 @@ fn lockstep_is_bit_identical_to_the_reference_simulation() {
     }
 }
 
+/// Beyond the 128 robots the truth table once held: 200 robots of the thousand-robot example
+/// (`examples/scenarios/thousand.toml`) in lock-step, 0.2 s, equal `swarm sim` bit for bit.
+/// (The 1000-robot run itself is the manual command in docs/PERFORMANCE.md.)
+#[test]
+fn two_hundred_robots_in_lockstep_equal_the_reference_simulation() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/scenarios/thousand.toml");
+    let sc = Scenario { robots: 200, duration_s: 0.2, ..Scenario::load(path).unwrap() };
+    let prep = sc.prepare().unwrap();
+    let (reference, _) = swarm_sim::run(&prep, None, false).unwrap();
+    let o = support::quiet_opts(Stepping::Lockstep, "ls-200");
+    let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("200 robots: {e}"));
+    assert_eq!(out.summary.robots, 200);
+    assert_eq!(out.summary.trajectory_digest, reference.trajectory_digest, "200 robots: lockstep differs from sim");
+    assert_clean(&o.domain);
+}
+
 #[test]
 fn realtime_without_noise_moves_down_the_tube_safely() {
     let mut sc = Scenario::paper_sim();

@@ -299,7 +299,7 @@ impl<'a> WorldNode<'a> {
                 self.stats.published += 1;
             }
         }
-        self.ports.truth.publish_with(s.truth, !self.args.stepping.is_lockstep() || s.control_tick)?;
+        self.ports.truth.publish_ref(&s.truth, !self.args.stepping.is_lockstep() || s.control_tick)?;
         self.stats.published += 1;
         Ok(())
     }

@@ -62,7 +62,7 @@ int run(const Args& a) {
                  info.robots, info.mode == SWARM_RUN_MODE_LOCKSTEP ? "lockstep" : "realtime",
                  static_cast<double>(info.control_period_ns) / 1e6, info.r_d, a.robot);
 
-    static SwarmTruth truth;  // 9 KB: not on the stack
+    static SwarmTruth truth;  // 74 KB: not on the stack
     static SwarmNeighbors out;
     uint64_t published = 0;
     while (!g_stop) {

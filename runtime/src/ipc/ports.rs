@@ -24,6 +24,8 @@ use crate::wire::msg::{Command, Neighbors, Odometry, RecorderProgress, RunInfo, 
 
 pub use crate::wire::msg::Message;
 
+mod used;
+
 /// Publisher + notifier of one topic. [`TopicPublisher::publish`] stamps the header, sends,
 /// then wakes the topic's listeners.
 #[derive(Debug)]
@@ -36,6 +38,10 @@ pub struct TopicPublisher<T: Message> {
     seq: Cell<u64>,
     /// The service's subscribers at the last [`TopicPublisher::serve_late_subscribers`].
     served: RefCell<Vec<UniqueSubscriberId>>,
+    /// High-water mark of the bytes written into this publisher's chunks: past it every chunk
+    /// is still zero as iceoryx2 created it (a send writes only the used bytes,
+    /// [`Message::used_len`], and zeroes the rest up to this mark).
+    dirty: Cell<usize>,
 }
 
 impl<T: Message> TopicPublisher<T> {
@@ -67,7 +73,16 @@ impl<T: Message> TopicPublisher<T> {
                 .for_robot(robot)
                 .caused_by(e)
         })?;
-        Ok(Self { publisher, notifier, topic, service, robot, seq: Cell::new(0), served: RefCell::new(Vec::new()) })
+        Ok(Self {
+            publisher,
+            notifier,
+            topic,
+            service,
+            robot,
+            seq: Cell::new(0),
+            served: RefCell::new(Vec::new()),
+            dirty: Cell::new(0),
+        })
     }
 
     /// Publishes `value` with its header stamped: `seq` (this publisher's counter, from 0),
@@ -81,15 +96,21 @@ impl<T: Message> TopicPublisher<T> {
     /// [`Self::publish`], waking the listeners only if `notify` (a lock-step world publishes
     /// every physics step but wakes the other processes only at control ticks). The data is
     /// sent either way; a later notification makes it visible to waiters.
-    pub fn publish_with(&self, mut value: T, notify: bool) -> Result<usize, IpcError> {
+    pub fn publish_with(&self, value: T, notify: bool) -> Result<usize, IpcError> {
+        self.publish_ref(&value, notify)
+    }
+
+    /// [`Self::publish_with`] of a borrowed value: writes only its used bytes into the loaned
+    /// chunk ([`Message::used_len`]: a `Truth`'s header and `count` entries, not its whole
+    /// table) and stamps the header there.
+    pub fn publish_ref(&self, value: &T, notify: bool) -> Result<usize, IpcError> {
         let seq = self.seq.get();
-        {
-            let h = value.header_mut();
+        let source = self.robot.map_or(SOURCE_SWARM, |r| r as u32);
+        let n = self.send(value, |h| {
             h.seq = seq;
-            h.source = self.robot.map_or(SOURCE_SWARM, |r| r as u32);
+            h.source = source;
             h.publish_time_ns = monotonic_ns();
-        }
-        let n = self.send(value)?;
+        })?;
         self.seq.set(seq + 1);
         if notify {
             self.notify()?;
@@ -100,7 +121,7 @@ impl<T: Message> TopicPublisher<T> {
     /// Publishes `value` exactly as given (no stamping; for replays, foreign-publisher tests and
     /// tools), then notifies. Returns how many subscribers got it.
     pub fn publish_raw(&self, value: T) -> Result<usize, IpcError> {
-        let n = self.send(value)?;
+        let n = self.send(&value, |_| {})?;
         self.notify()?;
         Ok(n)
     }
@@ -109,24 +130,13 @@ impl<T: Message> TopicPublisher<T> {
     /// `source` and `sample_time_ns` as recorded, `publish_time_ns` re-stamped with
     /// CLOCK_MONOTONIC now (the replay's clock); wakes the listeners only if `notify`. Returns
     /// the new publish stamp.
-    pub fn publish_replayed(&self, mut value: T, notify: bool) -> Result<u64, IpcError> {
+    pub fn publish_replayed(&self, value: T, notify: bool) -> Result<u64, IpcError> {
         let now = monotonic_ns();
-        value.header_mut().publish_time_ns = now;
-        self.send(value)?;
+        self.send(&value, |h| h.publish_time_ns = now)?;
         if notify {
             self.notify()?;
         }
         Ok(now)
-    }
-
-    fn send(&self, value: T) -> Result<usize, IpcError> {
-        // the send connects every subscriber there is (delivering its history): they are served
-        // (listed again only when their number changed: a send must stay cheap)
-        if self.subscribers() != self.served.borrow().len() {
-            self.subscriber_ids(&mut self.served.borrow_mut());
-        }
-        let sample = self.publisher.loan_uninit().map_err(|e| self.err(IpcErrorKind::Send, "loaning a sample", e))?;
-        sample.write_payload(value).send().map_err(|e| self.err(IpcErrorKind::Send, "sending a sample", e))
     }
 
     /// The ids of the service's subscribers right now, into `ids` (cleared first).
@@ -183,8 +193,10 @@ impl<T: Message> TopicPublisher<T> {
         &self.service
     }
 
-    /// The underlying publisher.
+    /// The underlying publisher. What is written through it directly is not tracked: from
+    /// then on every send zeroes each chunk's unused bytes.
     pub fn publisher(&self) -> &Publisher<ipc::Service, T, ()> {
+        self.dirty.set(core::mem::size_of::<T>());
         &self.publisher
     }
 
@@ -264,7 +276,11 @@ pub struct TopicSubscriber<T: Message> {
     topic: PubSubFactory<T>,
     service: String,
     robot: Option<usize>,
-    last: Cell<Option<T>>,
+    /// The newest sample taken (valid if `has_last`); boxed, a `Truth` is 74 KB.
+    last: RefCell<Box<T>>,
+    has_last: Cell<bool>,
+    /// Bytes of `last` that may not be zero (past them it is zero).
+    last_dirty: Cell<usize>,
     guard: Option<Guard<T>>,
 }
 
@@ -285,7 +301,17 @@ impl<T: Message> TopicSubscriber<T> {
                 .for_robot(robot)
                 .caused_by(e)
         })?;
-        Ok(Self { subscriber, listener, topic, service, robot, last: Cell::new(None), guard: None })
+        Ok(Self {
+            subscriber,
+            listener,
+            topic,
+            service,
+            robot,
+            last: RefCell::new(Box::default()),
+            has_last: Cell::new(false),
+            last_dirty: Cell::new(core::mem::size_of::<T>()),
+            guard: None,
+        })
     }
 
     /// This subscriber guarded: it takes only samples whose publisher's node belongs to the
@@ -311,7 +337,7 @@ impl<T: Message> TopicSubscriber<T> {
         let Some(g) = &self.guard else { return };
         if let Some(old) = g.admitted.get().filter(|old| Some(*old) != pid) {
             g.retired.borrow_mut().push(old);
-            self.last.set(None);
+            self.has_last.set(false);
         }
         g.retired.borrow_mut().retain(|p| Some(*p) != pid);
         g.admitted.set(pid);
@@ -345,11 +371,13 @@ impl<T: Message> TopicSubscriber<T> {
                 Err(e) => return Err(self.err(IpcErrorKind::Receive, "receiving a sample", e)),
             }
         }
-        let v = newest.map(|s| *s.payload());
-        if v.is_some() {
-            self.last.set(v);
+        match newest {
+            Some(s) => {
+                self.keep(s.payload());
+                Ok(self.last())
+            }
+            None => Ok(None),
         }
-        Ok(v)
     }
 
     /// Calls `f` with every available sample, oldest first; returns how many there were. The
@@ -357,8 +385,9 @@ impl<T: Message> TopicSubscriber<T> {
     /// overwritten (safe overflow).
     pub fn drain<F: FnMut(&T)>(&self, mut f: F) -> Result<usize, IpcError> {
         let mut n = 0;
-        // Only the newest is copied into `last` (a truth sample is 9 KB): hold the previous
-        // sample until the next arrives, at most two borrowed at once.
+        // Only the newest is copied into `last` (a truth sample is up to 74 KB, its used bytes
+        // are copied): hold the previous sample until the next arrives, at most two borrowed at
+        // once.
         let mut newest = None;
         loop {
             match self.subscriber.receive() {
@@ -373,22 +402,16 @@ impl<T: Message> TopicSubscriber<T> {
             }
         }
         if let Some(s) = newest {
-            self.last.set(Some(*s.payload()));
+            self.keep(s.payload());
         }
         Ok(n)
-    }
-
-    /// Copy of the newest sample ever received through [`Self::latest`] / [`Self::drain`]
-    /// (does not receive).
-    pub fn last(&self) -> Option<T> {
-        self.last.get()
     }
 
     /// Receives what is available, then tells whether the newest sample so far has
     /// `header.sample_time_ns >= t_ns`.
     pub fn has_sample_time(&self, t_ns: u64) -> Result<bool, IpcError> {
         self.latest()?;
-        Ok(self.last.get().is_some_and(|v| v.header().sample_time_ns >= t_ns))
+        Ok(self.last_ref().is_some_and(|v| v.header().sample_time_ns >= t_ns))
     }
 
     /// Waits up to `timeout` for a wake-up notification on this topic (returns at once if one is

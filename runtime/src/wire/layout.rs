@@ -65,7 +65,7 @@ pub enum FieldType {
 }
 
 impl FieldType {
-    /// As written in the document (`f64[2]`, `RobotTruth[MAX_ROBOTS = 128]`).
+    /// As written in the document (`f64[2]`, `RobotTruth[MAX_ROBOTS = 1024]`).
     pub fn doc(&self) -> String {
         match *self {
             FieldType::Scalar(s) => s.rust().into(),

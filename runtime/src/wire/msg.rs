@@ -28,7 +28,7 @@ macro_rules! constants {
 
 constants! {
     /// robots a Truth sample can carry (size of its robot table)
-    pub const MAX_ROBOTS: usize = 128;
+    pub const MAX_ROBOTS: usize = 1024;
     /// neighbours a Neighbors sample can carry (nearest first)
     pub const NEIGHBOR_CAPACITY: usize = 32;
     /// RobotTruth.active / Odometry.flags: the robot has not passed the finishing line
@@ -305,22 +305,34 @@ payload! {
 /// [`RecorderProgress`]; with the `ipc` feature it is also iceoryx2's `ZeroCopySend` (the bound
 /// of the ports, `crate::ipc::Message` is this trait).
 #[cfg(feature = "ipc")]
-pub trait Message: std::fmt::Debug + Copy + Payload + ZeroCopySend + 'static {
+pub trait Message: std::fmt::Debug + Copy + Default + Payload + ZeroCopySend + 'static {
     /// The header.
     fn header(&self) -> &Header;
     /// The header, writable.
     fn header_mut(&mut self) -> &mut Header;
+    /// Bytes at the start of the payload that carry its content (at most its size); by the
+    /// contract every byte past them is zero (a [`Truth`]'s robot entries at and past `count`),
+    /// so writers and copies move only these.
+    fn used_len(&self) -> usize {
+        core::mem::size_of::<Self>()
+    }
 }
 
 /// A top-level payload of the message contract (one a service carries): starts with a
 /// [`Header`]. Implemented for [`Truth`], [`Odometry`], [`Neighbors`], [`Command`] and
 /// [`RecorderProgress`]; with the `ipc` feature it is also iceoryx2's `ZeroCopySend`.
 #[cfg(not(feature = "ipc"))]
-pub trait Message: std::fmt::Debug + Copy + Payload + 'static {
+pub trait Message: std::fmt::Debug + Copy + Default + Payload + 'static {
     /// The header.
     fn header(&self) -> &Header;
     /// The header, writable.
     fn header_mut(&mut self) -> &mut Header;
+    /// Bytes at the start of the payload that carry its content (at most its size); by the
+    /// contract every byte past them is zero (a [`Truth`]'s robot entries at and past `count`),
+    /// so writers and copies move only these.
+    fn used_len(&self) -> usize {
+        core::mem::size_of::<Self>()
+    }
 }
 
 macro_rules! impl_message {
@@ -331,7 +343,28 @@ macro_rules! impl_message {
         }
     )*};
 }
-impl_message!(Truth, Odometry, Neighbors, Command, RecorderProgress, RunInfo);
+impl_message!(Odometry, Neighbors, Command, RecorderProgress, RunInfo);
+
+impl Truth {
+    /// Bytes of a `Truth` whose first `count` robot entries are used: the header, `count`,
+    /// the padding and `count.min(MAX_ROBOTS)` entries (40 + 72·count).
+    pub const fn used_len_for(count: usize) -> usize {
+        core::mem::offset_of!(Truth, robots)
+            + (if count < MAX_ROBOTS { count } else { MAX_ROBOTS }) * core::mem::size_of::<RobotTruth>()
+    }
+}
+
+impl Message for Truth {
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
+    fn used_len(&self) -> usize {
+        Truth::used_len_for(self.count as usize)
+    }
+}
 
 /// Every payload of the contract, inner structs first.
 pub const PAYLOADS: [&super::layout::Layout; 9] = [
@@ -402,5 +435,17 @@ mod tests {
         n.count = 1000;
         assert_eq!(n.valid().len(), NEIGHBOR_CAPACITY);
         assert!(Neighbors::placeholder(20).is_placeholder());
+    }
+
+    #[test]
+    fn a_truth_uses_its_header_and_count_entries() {
+        assert_eq!(Truth::default().used_len(), 40);
+        assert_eq!(Truth { count: 10, ..Default::default() }.used_len(), 40 + 72 * 10);
+        let full = Truth { count: MAX_ROBOTS as u32, ..Default::default() };
+        assert_eq!(full.used_len(), core::mem::size_of::<Truth>());
+        // a count past the table (bad input) never reaches past it
+        assert_eq!(Truth { count: u32::MAX, ..Default::default() }.used_len(), core::mem::size_of::<Truth>());
+        assert_eq!(Odometry::default().used_len(), core::mem::size_of::<Odometry>());
+        assert_eq!(Neighbors::default().used_len(), core::mem::size_of::<Neighbors>());
     }
 }

@@ -185,6 +185,24 @@ pub fn decode_truth(bytes: &[u8]) -> Option<Truth> {
     Some(t)
 }
 
+/// A truth sample from its wire form as its header and its `count` robots (no `MAX_ROBOTS`
+/// table is built: a reader of a long recording copies what the file holds); `None` if the
+/// bytes are not a valid [`TRUTH`].
+pub fn decode_truth_sample(bytes: &[u8]) -> Option<(Header, Vec<RobotTruth>)> {
+    let start = offset_of!(Truth, robots);
+    if bytes.len() < start {
+        return None;
+    }
+    let n = u32::from_le_bytes(bytes[TRUTH_LEN_SLOT..start].try_into().ok()?) as usize;
+    if n > MAX_ROBOTS || bytes.len() != start + n * size_of::<RobotTruth>() {
+        return None;
+    }
+    let header = from_bytes::<Header>(&bytes[..size_of::<Header>()])?;
+    let robots: Option<Vec<RobotTruth>> =
+        bytes[start..].chunks_exact(size_of::<RobotTruth>()).map(from_bytes::<RobotTruth>).collect();
+    robots.map(|r| (header, r))
+}
+
 /// One decoded primitive value.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Value {
@@ -411,6 +429,11 @@ mod tests {
         assert_eq!(wire.len(), 40 + 3 * 72);
         assert_eq!(decode_truth(&wire), Some(t));
         assert_eq!(decode_truth(&wire[..wire.len() - 1]), None);
+        assert_eq!(decode_truth_sample(&wire), Some((t.header, t.robots[..3].to_vec())));
+        assert_eq!(decode_truth_sample(&wire[..wire.len() - 1]), None);
+        let mut too_many = wire.clone();
+        too_many[36..40].copy_from_slice(&(MAX_ROBOTS as u32 + 1).to_le_bytes());
+        assert_eq!(decode_truth_sample(&too_many), None);
         let f = flatten(&TRUTH, &wire).unwrap();
         assert_eq!(f.scalars[0], ("header.seq".to_string(), Value::U64(7)));
         assert_eq!(f.scalars[1], ("header.sample_time_ns".to_string(), Value::U64(20_000_000)));

@@ -67,7 +67,12 @@ fn shm_of_a_100_robot_run() {
         );
         assert_eq!(data_files, 1 + 3 * N, "one data segment per publisher");
         assert_eq!(data_bytes, est, "data segment model of iceoryx2 0.10.0");
-        assert!(shm_bytes < 64 << 20, "more than Docker's default /dev/shm");
+        // the truth segment alone is 39.2 MB since MAX_ROBOTS = 1024 (docs/CONTRACT.md, "What the
+        // larger truth table costs"): a 100-robot run no longer fits Docker's default 64 MB
+        // /dev/shm (`--shm-size 128m`; `swarm run` says so before it starts)
+        let truth = data_segment_bytes(&TRUTH_QOS, core::mem::size_of::<crate::wire::msg::Truth>()) as u64;
+        assert!(truth > 39 << 20 && truth < 40 << 20, "{truth}");
+        assert!(shm_bytes < 96 << 20, "a 100-robot run takes more shared memory than measured (87 MiB)");
     }
     d.finish();
 }

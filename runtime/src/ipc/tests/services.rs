@@ -35,7 +35,8 @@ fn service_names_follow_the_spec() {
     let e = command_service(MAX_ROBOTS).unwrap_err();
     assert_eq!(e.kind(), IpcErrorKind::InvalidArgument);
     assert_eq!(e.robot(), Some(MAX_ROBOTS));
-    assert!(e.to_string().contains("swarm/robot/128/command"), "{e}");
+    assert!(e.to_string().contains(&format!("swarm/robot/{MAX_ROBOTS}/command")), "{e}");
+    assert!(e.to_string().contains("swarm/robot/1024/command"), "{e}");
 }
 
 /// Publish before the subscriber exists; the late joiner gets the history sample, then new ones.

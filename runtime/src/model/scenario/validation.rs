@@ -299,3 +299,32 @@ pub(super) fn check_overlap(tube: &CurveTube) -> Result<(), ScenarioError> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wire::msg::MAX_ROBOTS;
+
+    #[test]
+    fn more_robots_than_a_truth_sample_carries_are_refused_naming_the_maximum() {
+        let sc = Scenario { robots: MAX_ROBOTS + 1, ..Scenario::paper_sim() };
+        let e = sc.validate_numbers().unwrap_err();
+        assert_eq!(e.field, "robots");
+        assert_eq!(e.message, format!("at most {MAX_ROBOTS} robots are supported, got {}", MAX_ROBOTS + 1));
+        assert!(e.message.contains("at most 1024 robots"), "{}", e.message);
+        // the maximum itself passes the numbers' check (its layout is the start's business)
+        Scenario { robots: MAX_ROBOTS, ..Scenario::paper_sim() }.validate_numbers().unwrap();
+    }
+
+    #[test]
+    fn the_thousand_robot_example_prepares_and_paper_sim_names_why_it_cannot() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/scenarios/thousand.toml");
+        let sc = Scenario::load(path).unwrap();
+        assert_eq!(sc.robots, 1000);
+        let prep = sc.prepare().unwrap();
+        assert_eq!(prep.starts.len(), 1000);
+        // paper-sim's own tube is too short for a thousand on its grid: a clear error, no panic
+        let e = Scenario { robots: 1000, ..Scenario::paper_sim() }.prepare().unwrap_err();
+        assert_eq!(e.field, "start", "{e:?}");
+    }
+}
