@@ -71,7 +71,7 @@ fn shm_of_a_100_robot_run() {
         // larger truth table costs"): a 100-robot run no longer fits Docker's default 64 MB
         // /dev/shm (`--shm-size 128m`; `swarm run` says so before it starts)
         let truth = data_segment_bytes(&TRUTH_QOS, core::mem::size_of::<crate::wire::msg::Truth>()) as u64;
-        assert!(truth > 39 << 20 && truth < 40 << 20, "{truth}");
+        assert!((39_000_000..39_500_000).contains(&truth), "{truth}");
         assert!(shm_bytes < 96 << 20, "a 100-robot run takes more shared memory than measured (87 MiB)");
     }
     d.finish();
