@@ -76,6 +76,8 @@ pub enum BenchError {
     /// Measuring the machine's floor failed.
     #[error("measuring the floor: {0}")]
     Floor(String),
+    #[error("--background-load {0}: at most {max} busy processes", max = crate::bench::MAX_BACKGROUND_LOAD)]
+    BadBackgroundLoad(usize),
     #[error(transparent)]
     File(#[from] FileError),
 }

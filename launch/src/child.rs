@@ -117,6 +117,8 @@ pub(super) struct Proc {
 /// What a child's stdout reader reports (child index, generation).
 pub(super) enum Event {
     Ready(usize, u32),
+    /// The child connected its ports when told to (`Connect`).
+    Armed(usize),
     /// A fault event the child reports as it happens (its line), to print live.
     Fault(usize, String),
     /// A split run's bridge hands on the other host's news.
@@ -212,6 +214,9 @@ pub(super) fn spawn_child(
             match protocol::read_frame::<_, FromChild>(&mut r) {
                 Ok(Some(FromChild::Ready)) => {
                     let _ = tx.send(Event::Ready(idx, generation));
+                }
+                Ok(Some(FromChild::Armed)) => {
+                    let _ = tx.send(Event::Armed(idx));
                 }
                 Ok(Some(FromChild::Event(line))) => {
                     let _ = tx.send(Event::Fault(idx, line));

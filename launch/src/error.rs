@@ -80,6 +80,9 @@ pub enum LaunchError {
     /// Sending the common start time to a child failed.
     #[error("cannot send the start time to {name}: {error}")]
     SendStart { name: String, error: std::io::Error },
+    /// Telling a ready child to connect its ports failed.
+    #[error("cannot tell {name} to connect its ports: {error}")]
+    SendConnect { name: String, error: std::io::Error },
     /// The world, the sensor or the recorder died during the run; `description` names it, says
     /// how and shows the end of its log.
     #[error("the run failed: {description}")]

@@ -121,6 +121,8 @@ impl Supervisor<'_> {
             .and_then(|()| {
                 super::external::wait_for_publishers(&self.opts.domain, self.sc, self.opts.external_timeout, self.stop)
             })
+            // every port exists now: the loops' processes connect theirs before the start
+            .and_then(|()| self.connect_all())
             .and_then(|()| self.start_time());
         self.started = Instant::now();
         let result = result
@@ -139,13 +141,15 @@ impl Supervisor<'_> {
         Ok((result, stop_s, wall))
     }
 
-    /// The common start time (CLOCK_MONOTONIC ns of this host): a little ahead of now, so that
-    /// every child is waiting on it — or, on an agents host, the world host's, as its bridge
-    /// hands it on (converted to this host's clock).
+    /// The common start time (CLOCK_MONOTONIC ns of this host), chosen once every child is
+    /// connected: a little ahead of now ([`super::supervisor::start_margin`]), so that every
+    /// child is waiting on it — or, on an agents host, the world host's, as its bridge hands it
+    /// on (converted to this host's clock).
     fn start_time(&mut self) -> Result<u64, LaunchError> {
         self.phase = Phase::Start;
         if !matches!(self.layout, Layout::AgentsHost(_)) {
-            return Ok(ipc::monotonic_ns() + 50_000_000);
+            let margin = super::supervisor::start_margin(self.procs.len());
+            return Ok(ipc::monotonic_ns() + margin.as_nanos() as u64);
         }
         eprintln!("swarm agents: agents ready; waiting for the world host's start");
         loop {

@@ -13,7 +13,7 @@ use swarm_runtime::ipc;
 use swarm_runtime::model::faults::{FaultCounters, FaultEvent};
 use swarm_runtime::model::scenario::{Prepared, Scenario};
 use swarm_runtime::model::Stepping;
-use swarm_runtime::protocol::{Control, InputPids};
+use swarm_runtime::protocol::{self, Control, InputPids};
 use swarm_runtime::wire::msg::{Header, RunInfo, RUN_MODE_LOCKSTEP, RUN_MODE_REALTIME};
 
 use super::child::{
@@ -289,7 +289,7 @@ impl<'a> Supervisor<'a> {
             match self.rx.recv_timeout(Duration::from_millis(50)) {
                 Ok(Event::Ready(i, _)) => ready[i] = true,
                 Ok(Event::Eof(i)) if !ready[i] => return Err(self.failed_to_start(i)),
-                Ok(Event::Eof(..)) => {}
+                Ok(Event::Eof(..)) | Ok(Event::Armed(..)) => {}
                 Ok(Event::Fault(i, line)) => super::child::print_fault(&self.procs[i].name, &line),
                 // (an agents host: the world host may start while an agent's `Ready` is on its way)
                 Ok(Event::Peer(news)) => self.early_news.push(news),
@@ -302,6 +302,49 @@ impl<'a> Supervisor<'a> {
                         return Err(LaunchError::ReadyTimeout { timeout: self.opts.ready_timeout, missing });
                     }
                 }
+                Err(mpsc::RecvTimeoutError::Disconnected) => return Err(LaunchError::LostOutput),
+            }
+        }
+        Ok(())
+    }
+
+    /// Every child is ready: tells the world, the relative sensor and the agents to connect
+    /// their ports to each other's (`Connect`) and waits, bounded by the ready timeout, until each
+    /// answered `Armed`. Then nothing is left to set up when the run starts: the first steps cost
+    /// what every step costs, however many robots there are (docs/CONTRACT.md, the start rule).
+    pub(super) fn connect_all(&mut self) -> Result<(), LaunchError> {
+        let mut armed: Vec<bool> = self.procs.iter().map(|p| !connects(p.role)).collect();
+        for p in self.procs.iter_mut().filter(|p| connects(p.role)) {
+            if let Some(s) = p.stdin.as_mut() {
+                protocol::write_frame(s, &Control::Connect)
+                    .map_err(|error| LaunchError::SendConnect { name: p.name.clone(), error })?;
+            }
+        }
+        let began = Instant::now();
+        while !armed.iter().all(|a| *a) {
+            if self.stop.load(Ordering::SeqCst) {
+                return Err(LaunchError::Interrupted { during: self.phase.during() });
+            }
+            match self.rx.recv_timeout(Duration::from_millis(50)) {
+                Ok(Event::Armed(i)) => armed[i] = true,
+                Ok(Event::Eof(i)) => {
+                    let p = &mut self.procs[i];
+                    let st = p.child.wait().ok();
+                    p.status = st;
+                    let why = st.map(|st| describe(p, st)).unwrap_or_else(|| "it ended".into());
+                    return Err(LaunchError::DiedBeforeStart { name: p.name.clone(), why });
+                }
+                Ok(Event::Fault(i, line)) => super::child::print_fault(&self.procs[i].name, &line),
+                Ok(Event::Peer(news)) => self.early_news.push(news),
+                Ok(Event::Ready(..)) => {}
+                Err(mpsc::RecvTimeoutError::Timeout) if began.elapsed() > self.opts.ready_timeout => {
+                    let missing = self.procs.iter().zip(&armed).filter(|(_, a)| !**a).map(|(p, _)| p.name.clone());
+                    return Err(LaunchError::ReadyTimeout {
+                        timeout: self.opts.ready_timeout,
+                        missing: missing.collect(),
+                    });
+                }
+                Err(mpsc::RecvTimeoutError::Timeout) => {}
                 Err(mpsc::RecvTimeoutError::Disconnected) => return Err(LaunchError::LostOutput),
             }
         }
@@ -378,6 +421,19 @@ impl<'a> Supervisor<'a> {
         }
         result
     }
+}
+
+/// Is a child of this role told to connect its ports before the start (`Connect`)? The world,
+/// the relative sensor and the agents: the processes of the run's loops.
+fn connects(role: Role) -> bool {
+    matches!(role, Role::World | Role::Sensor | Role::Agent(_))
+}
+
+/// How long before the common start the launcher sends it (every child is connected and only
+/// reads the frame and goes to sleep until then): 50 ms, and 0.5 ms more per child woken, so
+/// that on a loaded machine the last of a hundred agents still sleeps on the start before it.
+pub(super) fn start_margin(children: usize) -> Duration {
+    Duration::from_millis(50) + Duration::from_micros(500) * children as u32
 }
 
 /// The exit status of `child` if it has ended or ends within 1 s (a closed stdin: it is dying).

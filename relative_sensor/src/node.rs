@@ -32,7 +32,13 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
         .map(|i| sensor.serves(i).then(|| ipc::neighbors_publisher(&node, i)).transpose())
         .collect::<Result<Vec<_>, _>>()?;
 
-    protocol::ready_and_wait_start(args, ipc::monotonic_ns)?;
+    // told to connect (before the start): every port to its peers, so that the first truth
+    // sample costs no set-up
+    let mut connect = || -> Result<(), String> {
+        truth_sub.connect().map_err(|e| e.to_string())?;
+        pubs.iter().flatten().try_for_each(|p| p.connect()).map_err(|e| e.to_string())
+    };
+    protocol::ready_and_wait_start_armed(args, ipc::monotonic_ns, &mut connect)?;
     let _inbox = (!args.standalone).then(protocol::ControlInbox::spawn);
     let loop_cpu = report::cpu_times();
     let started = ipc::monotonic_ns();

@@ -14,7 +14,7 @@ use swarm_runtime::model::scenario::{RobotTopic, Scenario};
 use swarm_runtime::model::Stepping;
 use swarm_runtime::wire::msg::{Header, Neighbors, RobotTruth};
 
-use crate::sense_faulty;
+use crate::{sense_faulty, Near};
 
 /// The relative sensor of one run: radius, faults, the robots it serves and the last sample
 /// sensed.
@@ -23,6 +23,7 @@ pub struct Sensor {
     r_d: f64,
     faults: SensorFaults,
     scratch: Vec<(f64, usize)>,
+    near: Near,
     out: Neighbors,
     /// Per robot: does this sensor publish its neighbours (false: an outside sensor does)?
     served: Vec<bool>,
@@ -43,6 +44,7 @@ impl Sensor {
             r_d: sc.controller.r_d,
             faults: SensorFaults::new(&sc.faults, sc.seed, &sc.timing),
             scratch: Vec::with_capacity(n),
+            near: Near::default(),
             out: Neighbors::default(),
             served: (0..n).map(|i| !sc.is_external(RobotTopic::Neighbors, i)).collect(),
             last_t: None,
@@ -81,9 +83,12 @@ impl Sensor {
     /// [`Self::accepts`] takes.
     pub fn tick(&mut self, t_ns: u64, table: &[RobotTruth], mut out: impl FnMut(usize, &Neighbors)) {
         let source_t = self.faults.push_truth(t_ns, table);
+        // the table sensed (the delayed one under a delay), indexed once for every robot
+        self.near.index(self.faults.source().unwrap_or(table));
         let count = table.len().min(self.served.len());
         for i in (0..count).filter(|&i| self.served[i]) {
-            if sense_faulty(&mut self.faults, table, i, t_ns, self.r_d, &mut self.scratch, &mut self.out) {
+            let near = &self.near;
+            if sense_faulty(&mut self.faults, table, near, i, t_ns, self.r_d, &mut self.scratch, &mut self.out) {
                 self.out.header = Header { sample_time_ns: source_t.unwrap_or(t_ns), ..Default::default() };
                 out(i, &self.out);
             } else if self.lockstep {

@@ -75,17 +75,24 @@ pub fn run_with(args: &ChildArgs, make: Factory) -> anyhow::Result<()> {
         nbr: ipc::neighbors_subscriber(&node, i)?,
         cmd: ipc::command_publisher(&node, i)?,
     };
-    let (t0, publishers) = protocol::ready_and_wait_agent_start(args, ipc::monotonic_ns)?;
+    let mut connect = || -> Result<(), String> {
+        let r = ports.odom.connect().and_then(|()| ports.nbr.connect()).and_then(|()| ports.cmd.connect());
+        r.map_err(|e| e.to_string())
+    };
+    // everything that does not need the start is set up before it (the launcher chooses the
+    // start time once every process is connected and waits on nothing else)
+    let services = (ipc::open_odometry(&node, i)?, ipc::open_neighbors(&node, i)?);
+    let mut agent = Agent::with_controller(&prep, i, args.stepping, make(&prep, i));
+    let (t0, publishers) = protocol::ready_and_wait_agent_start(args, ipc::monotonic_ns, &mut connect)?;
     // launched: each input stream only from the process the launcher registered for it
     let ports = match publishers {
-        Some(p) => ports.guarded(p, ipc::open_odometry(&node, i)?, ipc::open_neighbors(&node, i)?),
+        Some(p) => ports.guarded(p, services.0, services.1),
         None => ports,
     };
     let _inbox = (!args.standalone).then(protocol::ControlInbox::spawn);
     let loop_cpu = report::cpu_times();
     let started = ipc::monotonic_ns();
     let period_ns = sc.timing.control_period_ns();
-    let mut agent = Agent::with_controller(&prep, i, args.stepping, make(&prep, i));
     // (stderr is the agent's log: a failed write must not fail the run)
     let _ = writeln!(std::io::stderr(), "{name}: control law `{}`", agent.controller_name());
     let mut m = Meter::new(&name, period_ns, !args.standalone);

@@ -235,6 +235,32 @@ fn realtime_latency_figures_are_present_and_consistent() {
     assert!(text.split_whitespace().any(|w| w == r.end_to_end.count.to_string()), "count not shown:\n{text}");
 }
 
+/// The start of a realtime run waits until every process has connected its ports (`Connect`,
+/// `Armed`), and the start time is chosen after that: the first ticks of 50 agents find their
+/// odometry and neighbours as every later tick does (before, the world spent the first steps
+/// connecting to 100 subscribers and publishers, and at 50 robots nearly every agent went
+/// silent at t = 40–60 ms).
+#[test]
+fn a_realtime_run_of_50_robots_starts_without_a_stall() {
+    let mut sc = Scenario::paper_sim();
+    sc.robots = 50;
+    sc.duration_s = 0.5;
+    let prep = sc.prepare().unwrap();
+    let o = support::quiet_opts(Stepping::Realtime, "start50");
+    let out = swarm_launch::run(&prep, &o, &NO_STOP).unwrap_or_else(|e| panic!("{e}"));
+    let silent: Vec<_> = support::events(&out.run_dir)
+        .into_iter()
+        .filter(|e| e.event == swarm_runtime::model::faults::FaultKind::StreamSilent && e.t_s <= 0.1)
+        .collect();
+    assert!(silent.is_empty(), "agents went silent in the first five ticks: {silent:?}");
+    // every agent acted on inputs from its first ticks on
+    for i in 0..sc.robots {
+        let a = support::child_stats(&out.run_dir, &format!("robot_agent-{i}"));
+        assert!(a["received"].as_u64().unwrap() > 0, "robot {i} received nothing: {a}");
+    }
+    assert_clean(&o.domain);
+}
+
 #[test]
 fn lockstep_counts_every_command_of_every_tick() {
     let mut sc = Scenario::paper_sim();
@@ -280,7 +306,7 @@ fn swarm_bench_writes_its_table_and_json() {
     let domain = support::domain("b");
     let out = Command::new(env!("CARGO_BIN_EXE_swarm"))
         .args(["bench", "--robots", "1,3", "--duration", "0.5", "--lockstep-duration", "1", "--repeats", "1"])
-        .args(["--floor-duration", "0.3"])
+        .args(["--floor-duration", "0.3", "--background-load", "1"])
         .arg("--out")
         .arg(&dir)
         .args(["--domain", &domain])
@@ -307,7 +333,15 @@ fn swarm_bench_writes_its_table_and_json() {
         assert!(row["startup_cpu_ms_max"].as_f64().unwrap() >= row["startup_cpu_ms_mean"].as_f64().unwrap());
         let who = row["startup_cpu_max_process"].as_str().unwrap();
         assert!(who == "world" || who == "relative_sensor" || who.starts_with("robot_agent-"), "{who}");
+        // each loop's CPU per iteration
+        for k in ["world_cpu_us_per_step", "sensor_cpu_us_per_step", "agent_cpu_us_per_tick"] {
+            assert!(row[k].as_f64().unwrap() > 0.0, "{k} of M = {m}");
+        }
     }
+    // the background load ran beside it, and is gone
+    assert_eq!(v["background_load"], 1);
+    let left = support::processes_mentioning("swarm busy");
+    assert!(left.is_empty(), "busy processes left behind: {left:?}");
     // the floor, measured in the same bench, and every realtime row against it
     let f = &v["floor"];
     for lp in ["loop_1khz", "loop_50hz"] {

@@ -53,11 +53,15 @@ pub fn run(args: &ChildArgs) -> anyhow::Result<()> {
             .collect::<Result<_, _>>()?,
         gate: RecorderGate::create(&node, sc.timing.dt_ns())?,
     };
-    let (t0, publishers) = protocol::ready_and_wait_world_start(args, ipc::monotonic_ns)?;
-    for (i, sub) in ports.commands.iter().enumerate() {
+    // everything but the pacer is set up before the start (the launcher chooses the start time
+    // once every process is connected and waits on nothing else)
+    let mut world = WorldNode::new(args, &prep, ports, stop)?;
+    let (t0, publishers) =
+        protocol::ready_and_wait_world_start(args, ipc::monotonic_ns, &mut || world.ports.connect())?;
+    for (i, sub) in world.ports.commands.iter().enumerate() {
         sub.admit(publishers.as_ref().and_then(|p| p.get(i).copied().flatten()));
     }
-    let mut world = WorldNode::new(args, &prep, ports, stop, t0)?;
+    world.begin(t0)?;
     world.run_steps()?;
     world.finish()
 }
@@ -71,6 +75,19 @@ struct Ports {
     gate: RecorderGate,
 }
 
+impl Ports {
+    /// Connects every port to its peers before the start (`ToChild::Connect`): the truth's and
+    /// the odometry's subscribers, the commands' publishers.
+    fn connect(&self) -> Result<(), String> {
+        let publishers =
+            std::iter::once(self.truth.connect()).chain(self.odometry.iter().flatten().map(|p| p.connect()));
+        publishers
+            .chain(self.commands.iter().map(|s| s.connect()))
+            .collect::<Result<(), _>>()
+            .map_err(|e| e.to_string())
+    }
+}
+
 /// The running process: the plant, its ports and the process-side measurements.
 struct WorldNode<'a> {
     args: &'a ChildArgs,
@@ -81,8 +98,9 @@ struct WorldNode<'a> {
     inbox: Option<ControlInbox>,
     /// Lock-step with a recorder: it must receive every sample (the recorder gate).
     recording: bool,
-    /// Realtime: absolute deadlines of the physics steps.
+    /// Realtime: absolute deadlines of the physics steps (from the start on).
     pacer: Option<Pacer>,
+    dt_ns: u64,
     lockstep_wait: Duration,
     stats: ProcessStats,
     /// Events only the process sees (the launcher gone).
@@ -103,21 +121,10 @@ struct WorldNode<'a> {
 }
 
 impl<'a> WorldNode<'a> {
-    fn new(
-        args: &'a ChildArgs,
-        prep: &'a Prepared,
-        mut ports: Ports,
-        stop: &'static AtomicBool,
-        t0: u64,
-    ) -> anyhow::Result<Self> {
+    /// The world of the run before its start ([`Self::begin`] starts it).
+    fn new(args: &'a ChildArgs, prep: &'a Prepared, ports: Ports, stop: &'static AtomicBool) -> anyhow::Result<Self> {
         let sc = &prep.scenario;
-        let inbox = (!args.standalone).then(ControlInbox::spawn);
         let loop_cpu = report::cpu_times();
-        let recording = args.stepping.is_lockstep() && ports.gate.detect();
-        let pacer = match args.stepping.is_lockstep() {
-            true => None,
-            false => Some(Pacer::new(t0, Duration::from_nanos(sc.timing.dt_ns()))?),
-        };
         let started_ns = ipc::monotonic_ns();
         let writer = Some(FileWriter::spawn());
         let csv = args.run_dir.join("applied_commands.csv");
@@ -128,9 +135,10 @@ impl<'a> WorldNode<'a> {
             ports,
             plant: Plant::new(prep, args.stepping),
             samples: StepSamples::default(),
-            inbox,
-            recording,
-            pacer,
+            inbox: None,
+            recording: false,
+            pacer: None,
+            dt_ns: sc.timing.dt_ns(),
             lockstep_wait: sc.lockstep_agent_wait(),
             stats: ProcessStats::new("world", NodeStats::World(WorldStats::default())),
             events: Vec::new(),
@@ -147,6 +155,21 @@ impl<'a> WorldNode<'a> {
             next_snapshot_ns: started_ns,
             partial_path: args.run_dir.join("summary.partial.json"),
         })
+    }
+
+    /// The start at `t0` (CLOCK_MONOTONIC ns): the launcher's inbox, the recorder gate, the
+    /// pacer (realtime), the loop's CPU and wall time from now.
+    fn begin(&mut self, t0: u64) -> anyhow::Result<()> {
+        let args = self.args;
+        self.inbox = (!args.standalone).then(ControlInbox::spawn);
+        self.loop_cpu = report::cpu_times();
+        self.recording = args.stepping.is_lockstep() && self.ports.gate.detect();
+        if !args.stepping.is_lockstep() {
+            self.pacer = Some(Pacer::new(t0, Duration::from_nanos(self.dt_ns))?);
+        }
+        self.started_ns = ipc::monotonic_ns();
+        self.next_snapshot_ns = self.started_ns;
+        Ok(())
     }
 
     fn mode(&self) -> &'static str {
@@ -262,8 +285,11 @@ impl<'a> WorldNode<'a> {
             }
             // a second start, publishers after the start, or a stop (the inbox turns that into a
             // stop request)
-            Control::Start { .. } | Control::CommandPublishers { .. } | Control::InputPublishers(_) | Control::Stop => {
-            }
+            Control::Start { .. }
+            | Control::Connect
+            | Control::CommandPublishers { .. }
+            | Control::InputPublishers(_)
+            | Control::Stop => {}
         }
     }
 

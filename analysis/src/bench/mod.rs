@@ -45,6 +45,9 @@ pub struct BenchOptions {
     /// Real-time settings of the swarm runs (`--rt-priority`, `--cpus`); the floor loops run
     /// without them.
     pub realtime: swarm_launch::RealTime,
+    /// CPU-bound busy processes of the bench's own beside the floor and every swarm run
+    /// (`--background-load N`; [`BackgroundLoad`]).
+    pub background_load: usize,
 }
 
 /// The machine the figures come from.
@@ -124,7 +127,26 @@ pub struct RealtimeRow {
     pub startup_cpu_max_process: String,
     /// 1-minute load average when the run started.
     pub load_average: f64,
+    /// CPU of each loop per iteration (µs; its `loop_cpu_s` / its loops): the world per
+    /// physics step, the relative sensor per truth sample sensed, the agents per control tick
+    /// (mean over the agents). 0 in bench files from before these were measured.
+    #[serde(default)]
+    pub world_cpu_us_per_step: f64,
+    #[serde(default)]
+    pub sensor_cpu_us_per_step: f64,
+    #[serde(default)]
+    pub agent_cpu_us_per_tick: f64,
     pub run_dir: PathBuf,
+}
+
+/// CPU per loop iteration (µs) of the processes `pick` takes, mean over them.
+fn cpu_per_loop_us(processes: &[swarm_runtime::report::ProcessStats], pick: impl Fn(&str) -> bool) -> f64 {
+    let per: Vec<f64> = processes
+        .iter()
+        .filter(|p| pick(&p.name) && p.loops > 0)
+        .map(|p| p.node.loop_cpu_s() / p.loops as f64 * 1e6)
+        .collect();
+    per.iter().sum::<f64>() / per.len().max(1) as f64
 }
 
 /// Start-up CPU of the swarm's processes (ms): (mean, max, name of the max). The recorder, which
@@ -234,6 +256,10 @@ pub struct BenchReport {
     /// The real-time settings of the swarm runs (`--rt-priority`, `--cpus`), or `none`.
     #[serde(default)]
     pub rt_settings: String,
+    /// CPU-bound busy processes of the bench's own that ran beside the floor and the swarms
+    /// (`--background-load N`).
+    #[serde(default)]
+    pub background_load: usize,
 }
 
 /// The realtime bench scenario: paper-sim with `robots` robots for `duration_s`. Its start grid
@@ -314,6 +340,9 @@ pub fn realtime_row(o: &BenchOptions, m: usize, stop: &AtomicBool) -> Result<Rea
         startup_cpu_ms_max,
         startup_cpu_max_process,
         load_average,
+        world_cpu_us_per_step: cpu_per_loop_us(&run.processes, |n| n == "world"),
+        sensor_cpu_us_per_step: cpu_per_loop_us(&run.processes, |n| n == "relative_sensor"),
+        agent_cpu_us_per_tick: cpu_per_loop_us(&run.processes, |n| n.starts_with("robot_agent")),
         run_dir: out.run_dir,
     })
 }
@@ -381,6 +410,11 @@ pub fn run(o: &BenchOptions, stop: &AtomicBool) -> Result<BenchReport, BenchErro
     }
     let machine = Machine::here();
     std::fs::create_dir_all(&o.out).map_err(FileError::to("cannot create", &o.out))?;
+    // the same load beside the floor and the swarms; killed when this function returns
+    let load = BackgroundLoad::start(&o.bin_dir.join("swarm"), o.background_load)?;
+    if !load.is_empty() {
+        eprintln!("swarm bench: {} CPU-bound busy process(es) run beside the floor and the swarms", load.len());
+    }
     eprintln!("swarm bench: the floor: bare 1 kHz and 50 Hz loops, iceoryx2 hops, {} s each …", o.floor_s);
     let fl = floor::measure(&o.bin_dir.join("swarm"), &format!("{}-fl", o.domain), o.floor_s)?;
     let mut rows = Vec::new();
@@ -401,15 +435,19 @@ pub fn run(o: &BenchOptions, stop: &AtomicBool) -> Result<BenchReport, BenchErro
         lockstep,
         floor: fl,
         rt_settings: o.realtime.to_string(),
+        background_load: load.len(),
     };
+    drop(load);
     let p = o.out.join("bench.json");
     std::fs::write(&p, serde_json::to_string_pretty(&r).expect("serialises"))
         .map_err(FileError::to("cannot write", &p))?;
     Ok(r)
 }
 
+mod load;
 mod markdown;
 
+pub use load::{busy, BackgroundLoad, MAX_BACKGROUND_LOAD};
 pub use markdown::{floor_table, table};
 
 #[cfg(test)]

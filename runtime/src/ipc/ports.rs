@@ -173,6 +173,20 @@ impl<T: Message> TopicPublisher<T> {
         self.publisher.update_connections().map_err(|e| self.err(IpcErrorKind::Send, "updating the connections", e))
     }
 
+    /// Connects this publisher to every subscriber and its notifier to every listener the
+    /// topic has now (shared-memory connections, data segments, event sockets), which the first
+    /// send and notify would otherwise do in the loop. Called before the start
+    /// ([`crate::protocol::ToChild::Connect`]): with M robots that set-up is the first steps'
+    /// largest cost.
+    pub fn connect(&self) -> Result<(), IpcError> {
+        self.update_connections()?;
+        self.notifier
+            .update_connections()
+            .map_err(|e| self.err(IpcErrorKind::Notify, "connecting the listeners", e))?;
+        self.subscriber_ids(&mut self.served.borrow_mut());
+        Ok(())
+    }
+
     /// Sequence number the next [`TopicPublisher::publish`] will stamp.
     pub fn next_seq(&self) -> u64 {
         self.seq.get()
@@ -376,6 +390,15 @@ impl<T: Message> TopicSubscriber<T> {
             self.last.set(Some(*s.payload()));
         }
         Ok(n)
+    }
+
+    /// Connects this subscriber to every publisher the topic has now (it maps their data
+    /// segments), which the first receive would otherwise do in the loop (see
+    /// [`TopicPublisher::connect`]).
+    pub fn connect(&self) -> Result<(), IpcError> {
+        self.subscriber
+            .update_connections()
+            .map_err(|e| self.err(IpcErrorKind::Receive, "connecting the publishers", e))
     }
 
     /// Copy of the newest sample ever received through [`Self::latest`] / [`Self::drain`]

@@ -23,8 +23,13 @@ pub const MAX_FRAME: u32 = 64 * 1024;
 /// A message from a child to the launcher (on the child's stdout).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub enum FromChild {
-    /// The child has its node and every port and waits for [`ToChild::Start`].
+    /// The child has its node and every port and waits for [`ToChild::Start`] (or first
+    /// [`ToChild::Connect`]).
     Ready,
+    /// The answer to [`ToChild::Connect`]: every port of the child is connected to its peers'
+    /// (the first sample on each goes out and comes in without set-up), it waits for
+    /// [`ToChild::Start`] with nothing left to do before its loop.
+    Armed,
     /// A fault event the moment it happens (its `Display` line, e.g. an agent's outside stream
     /// lost its publisher), for the launcher to print live. The event itself reaches
     /// `events.json` through the child's statistics at the end.
@@ -72,6 +77,12 @@ pub enum ToChild {
     /// The launcher ends the run (it closes stdin next). Without it, the end of stdin means the
     /// launcher died.
     Stop,
+    /// Every child is ready (every port of the run exists): connect your ports to the others'
+    /// now, before the start, and answer [`FromChild::Armed`]. Sent to the world, the relative
+    /// sensor and the agents after every `Ready` and before the registrations and the start, so
+    /// that the start time is chosen once nothing is left to set up (a child never told to
+    /// connect, such as a restarted agent, connects when its start comes).
+    Connect,
 }
 
 /// Per input stream of one agent, the process whose samples it takes: the world (simulated
@@ -133,6 +144,12 @@ pub enum StartError {
     /// Stdin does not carry frames.
     #[error("waiting for the start time: {0}")]
     Frame(FrameError),
+    /// Connecting the ports before the start failed ([`ToChild::Connect`]).
+    #[error("connecting the ports before the start: {0}")]
+    Connect(String),
+    /// Writing the `Armed` frame failed.
+    #[error("cannot tell the launcher we are connected: {0}")]
+    Armed(io::Error),
 }
 
 fn codec() -> impl Options {
@@ -229,72 +246,130 @@ pub fn ready_and_wait_start(args: &super::ChildArgs, now_ns: impl Fn() -> u64) -
     wait_start()
 }
 
+/// What a child does to connect its ports before the start ([`ToChild::Connect`]): called once,
+/// when told to connect, or at the start if it never was (standalone: at once).
+pub type Arm<'a> = &'a mut dyn FnMut() -> Result<(), String>;
+
+/// [`ready_and_wait_start`] for a child that connects its ports when told
+/// ([`ToChild::Connect`], answered with [`FromChild::Armed`]); `arm` connects them.
+pub fn ready_and_wait_start_armed(
+    args: &super::ChildArgs,
+    now_ns: impl Fn() -> u64,
+    arm: Arm<'_>,
+) -> Result<u64, StartError> {
+    let (t0, _) = ready_then(args, now_ns, arm, |r, w, arm| start_after::<_, _, ()>(r, w, arm, Err))?;
+    Ok(t0)
+}
+
 /// Per robot, the process whose commands the world takes ([`ToChild::CommandPublishers`]).
 pub type CommandPids = Vec<Option<u32>>;
 
-/// The world's start: like [`ready_and_wait_start`], but the launcher first sends
-/// [`ToChild::CommandPublishers`] (returned; `None` when standalone: no guard).
+/// The world's start: like [`ready_and_wait_start_armed`], but the launcher also sends
+/// [`ToChild::CommandPublishers`] before the start (returned; `None` when standalone: no guard).
 pub fn ready_and_wait_world_start(
     args: &super::ChildArgs,
     now_ns: impl Fn() -> u64,
+    arm: Arm<'_>,
 ) -> Result<(u64, Option<CommandPids>), StartError> {
-    ready_then(args, now_ns, world_start_from)
+    ready_then(args, now_ns, arm, world_start_armed)
 }
 
-/// The command publishers, then the start time, from `r` (see [`ready_and_wait_world_start`]).
+/// The command publishers, then the start time, from `r` (see [`ready_and_wait_world_start`];
+/// nothing to connect).
 pub fn world_start_from<R: Read + ?Sized>(r: &mut R) -> Result<(u64, Option<CommandPids>), StartError> {
-    start_after(r, |c| match c {
+    world_start_armed(r, &mut io::sink(), &mut || Ok(()))
+}
+
+/// [`world_start_from`], connecting with `arm` when told to (answered on `w`).
+pub fn world_start_armed<R: Read + ?Sized, W: Write + ?Sized>(
+    r: &mut R,
+    w: &mut W,
+    arm: Arm<'_>,
+) -> Result<(u64, Option<CommandPids>), StartError> {
+    start_after(r, w, arm, |c| match c {
         ToChild::CommandPublishers { pids } => Ok(pids),
         other => Err(other),
     })
 }
 
-/// An agent's start: like [`ready_and_wait_start`], but the launcher first sends
-/// [`ToChild::InputPublishers`] (returned; `None` when standalone or when the start came
-/// without it: no guard).
+/// An agent's start: like [`ready_and_wait_start_armed`], but the launcher also sends
+/// [`ToChild::InputPublishers`] before the start (returned; `None` when standalone or when the
+/// start came without it: no guard).
 pub fn ready_and_wait_agent_start(
     args: &super::ChildArgs,
     now_ns: impl Fn() -> u64,
+    arm: Arm<'_>,
 ) -> Result<(u64, Option<InputPids>), StartError> {
-    ready_then(args, now_ns, agent_start_from)
+    ready_then(args, now_ns, arm, agent_start_armed)
 }
 
-/// Standalone: now, nothing else; launched: `Ready`, then what `from` reads from stdin.
+/// Standalone: `arm`, then now, nothing else; launched: `Ready`, then what `from` reads from
+/// stdin (answering on stdout).
 fn ready_then<P>(
     args: &super::ChildArgs,
     now_ns: impl Fn() -> u64,
-    from: impl FnOnce(&mut io::StdinLock<'static>) -> Result<(u64, Option<P>), StartError>,
+    arm: Arm<'_>,
+    from: impl FnOnce(&mut io::StdinLock<'static>, &mut io::Stdout, Arm<'_>) -> Result<(u64, Option<P>), StartError>,
 ) -> Result<(u64, Option<P>), StartError> {
     if args.standalone {
+        arm().map_err(StartError::Connect)?;
         return Ok((now_ns(), None));
     }
     announce_ready().map_err(StartError::Ready)?;
-    from(&mut io::stdin().lock())
+    from(&mut io::stdin().lock(), &mut io::stdout(), arm)
 }
 
-/// The input publishers, then the start time, from `r` (see [`ready_and_wait_agent_start`]).
+/// The input publishers, then the start time, from `r` (see [`ready_and_wait_agent_start`];
+/// nothing to connect).
 pub fn agent_start_from<R: Read + ?Sized>(r: &mut R) -> Result<(u64, Option<InputPids>), StartError> {
-    start_after(r, |c| match c {
+    agent_start_armed(r, &mut io::sink(), &mut || Ok(()))
+}
+
+/// [`agent_start_from`], connecting with `arm` when told to (answered on `w`).
+pub fn agent_start_armed<R: Read + ?Sized, W: Write + ?Sized>(
+    r: &mut R,
+    w: &mut W,
+    arm: Arm<'_>,
+) -> Result<(u64, Option<InputPids>), StartError> {
+    start_after(r, w, arm, |c| match c {
         ToChild::InputPublishers(pids) => Ok(pids),
         other => Err(other),
     })
 }
 
-/// The start time from `r`, after an optional first message that `preamble` takes (it hands
-/// back any other message, which is unexpected).
-fn start_after<R: Read + ?Sized, P>(
+/// The start time from `r`, after an optional registration that `preamble` takes (it hands
+/// back any other message, which is unexpected) and an optional [`ToChild::Connect`] (in either
+/// order): told to connect, the child runs `arm` and answers [`FromChild::Armed`] on `w`; never
+/// told, it runs `arm` when the start comes.
+fn start_after<R: Read + ?Sized, W: Write + ?Sized, P>(
     r: &mut R,
-    preamble: impl FnOnce(ToChild) -> Result<P, ToChild>,
+    w: &mut W,
+    arm: Arm<'_>,
+    preamble: impl Fn(ToChild) -> Result<P, ToChild>,
 ) -> Result<(u64, Option<P>), StartError> {
-    match read_frame::<_, ToChild>(r) {
-        Ok(Some(ToChild::Start { t0_ns })) => Ok((t0_ns, None)),
-        Ok(Some(ToChild::Stop)) => Err(StartError::Stopped),
-        Ok(Some(other)) => match preamble(other) {
-            Ok(p) => start_from(r).map(|t0| (t0, Some(p))),
-            Err(other) => Err(StartError::Unexpected(other)),
-        },
-        Ok(None) => Err(StartError::Closed),
-        Err(e) => Err(StartError::Frame(e)),
+    let (mut registration, mut armed) = (None, false);
+    loop {
+        match read_frame::<_, ToChild>(r) {
+            Ok(Some(ToChild::Start { t0_ns })) => {
+                if !armed {
+                    arm().map_err(StartError::Connect)?;
+                }
+                return Ok((t0_ns, registration));
+            }
+            Ok(Some(ToChild::Connect)) if !armed => {
+                arm().map_err(StartError::Connect)?;
+                armed = true;
+                write_frame(w, &FromChild::Armed).map_err(StartError::Armed)?;
+            }
+            Ok(Some(ToChild::Stop)) => return Err(StartError::Stopped),
+            Ok(Some(other)) if registration.is_none() && !matches!(other, ToChild::Connect) => match preamble(other) {
+                Ok(p) => registration = Some(p),
+                Err(other) => return Err(StartError::Unexpected(other)),
+            },
+            Ok(Some(other)) => return Err(StartError::Unexpected(other)),
+            Ok(None) => return Err(StartError::Closed),
+            Err(e) => return Err(StartError::Frame(e)),
+        }
     }
 }
 
@@ -401,5 +476,39 @@ mod tests {
         let e = agent_start_from(&mut &frames(&[cmd, ToChild::Start { t0_ns: 1 }])[..]).unwrap_err();
         assert!(e.to_string().contains("expected the start"), "{e}");
         assert!(matches!(agent_start_from(&mut &frames(&[ToChild::Stop])[..]), Err(StartError::Stopped)));
+    }
+
+    #[test]
+    fn told_to_connect_a_child_connects_answers_armed_and_then_starts() {
+        let pids = InputPids { odometry: Some(5), neighbors: Some(6) };
+        for msgs in [
+            vec![ToChild::Connect, ToChild::InputPublishers(pids), ToChild::Start { t0_ns: 9 }],
+            vec![ToChild::InputPublishers(pids), ToChild::Connect, ToChild::Start { t0_ns: 9 }],
+        ] {
+            let (mut out, mut armed) = (Vec::new(), 0);
+            let got = agent_start_armed(&mut &frames(&msgs)[..], &mut out, &mut || {
+                armed += 1;
+                Ok(())
+            });
+            assert_eq!(got.unwrap(), (9, Some(pids)));
+            assert_eq!(armed, 1, "connected once, before the start");
+            assert_eq!(read_frame::<_, FromChild>(&mut &out[..]).unwrap(), Some(FromChild::Armed));
+        }
+        // never told (a restarted agent): connects at the start, answers nothing
+        let (mut out, mut armed) = (Vec::new(), 0);
+        let got = world_start_armed(&mut &frames(&[ToChild::Start { t0_ns: 4 }])[..], &mut out, &mut || {
+            armed += 1;
+            Ok(())
+        });
+        assert_eq!((got.unwrap(), armed, out.len()), ((4, None), 1, 0));
+        // a failed connect is the start's error; a second Connect is unexpected
+        let e = world_start_armed(&mut &frames(&[ToChild::Connect])[..], &mut Vec::new(), &mut || Err("no".into()))
+            .unwrap_err();
+        assert!(e.to_string().contains("connecting the ports before the start: no"), "{e}");
+        let twice = frames(&[ToChild::Connect, ToChild::Connect]);
+        let e = world_start_armed(&mut &twice[..], &mut Vec::new(), &mut || Ok(())).unwrap_err();
+        assert!(matches!(e, StartError::Unexpected(ToChild::Connect)), "{e}");
+        write_frame(&mut out, &FromChild::Armed).unwrap();
+        assert_eq!(read_frame::<_, FromChild>(&mut &out[..]).unwrap(), Some(FromChild::Armed));
     }
 }

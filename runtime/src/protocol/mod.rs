@@ -2,8 +2,10 @@
 //!
 //! A child creates its node and every port it needs, then sends [`FromChild::Ready`] on stdout
 //! (a frame of the typed control channel, [`control`]; a launched child writes nothing else to
-//! stdout). Once every child is ready the launcher sends [`ToChild::Start`] with the common start
-//! time (CLOCK_MONOTONIC) on each child's stdin; every loop then starts on it. The end of stdin
+//! stdout). Once every child is ready the launcher tells the world, the sensor and the agents to
+//! connect their ports ([`ToChild::Connect`], answered with [`FromChild::Armed`]), then sends
+//! [`ToChild::Start`] with the common start time (CLOCK_MONOTONIC), chosen after every answer,
+//! on each child's stdin; every loop then starts on it. The end of stdin
 //! before the start means the launcher is gone: the child exits. During the run the launcher
 //! stops a child with SIGTERM; the child finishes its loop, writes its statistics and exits 0.
 //!
@@ -25,9 +27,9 @@ pub mod realtime;
 
 pub use args::{wants_help, ArgsError, ChildArgs, RobotArg};
 pub use control::{
-    agent_start_from, announce_event, announce_ready, read_frame, ready_and_wait_agent_start, ready_and_wait_start,
-    ready_and_wait_world_start, wait_start, world_start_from, write_frame, Control, FrameError, FromChild, InputPids,
-    StartError, ToChild,
+    agent_start_armed, agent_start_from, announce_event, announce_ready, read_frame, ready_and_wait_agent_start,
+    ready_and_wait_start, ready_and_wait_start_armed, ready_and_wait_world_start, wait_start, world_start_armed,
+    world_start_from, write_frame, Arm, Control, FrameError, FromChild, InputPids, StartError, ToChild,
 };
 #[cfg(feature = "ipc")]
 pub use inbox::ControlInbox;

@@ -35,6 +35,10 @@ pub struct BenchArgs {
     pub floor_duration: f64,
     #[command(flatten)]
     pub realtime: super::run::RealTimeArgs,
+    /// Start N CPU-bound busy processes of the bench's own beside the floor and every swarm
+    /// run (killed at the end; bench.json records N): the figures under a known load.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub background_load: usize,
     /// Print the report as one JSON object (bench.json) instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -93,6 +97,7 @@ pub fn run(b: BenchArgs) -> anyhow::Result<()> {
         record: !b.no_record,
         floor_s: b.floor_duration,
         realtime: b.realtime.settings()?,
+        background_load: b.background_load,
     };
     if let Some(m) = b.live_overhead {
         let r = swarm_analysis::live_bench::foxglove_overhead(&o, m, stop)?;
@@ -137,6 +142,12 @@ pub struct FloorEchoArgs {
     /// iceoryx2 domain of the ping.
     #[arg(long)]
     pub domain: String,
+}
+
+/// `swarm busy` (hidden): one CPU-bound process of `swarm bench --background-load N`; runs until
+/// killed (or its parent dies).
+pub fn busy() -> anyhow::Result<()> {
+    bench::busy()
 }
 
 /// `swarm floor-echo` (hidden): the far end of the bench's hop floor.

@@ -79,6 +79,9 @@ enum Cmd {
     /// The second process of `swarm bench`'s iceoryx2 hop floor (answers pings in --domain).
     #[command(hide = true)]
     FloorEcho(bench::FloorEchoArgs),
+    /// One CPU-bound process of `swarm bench --background-load N` (runs until killed).
+    #[command(hide = true)]
+    Busy,
     /// The rate a service's samples are published at (like `ros2 topic hz`).
     Hz(hz::HzArgs),
     /// The bytes per second a service carries (like `ros2 topic bw`).
@@ -143,6 +146,7 @@ pub fn main() -> ExitCode {
         Cmd::Certs(a) => super::certs::run(a),
         Cmd::Agents(a) => super::agents::run(a),
         Cmd::FloorEcho(a) => super::bench::floor_echo(a),
+        Cmd::Busy => super::bench::busy(),
         Cmd::Hz(a) => super::hz::run(a),
         Cmd::Bw(a) => super::bw::run(a),
         Cmd::View(a) => super::view::run(a),
