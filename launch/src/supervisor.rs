@@ -314,10 +314,21 @@ impl<'a> Supervisor<'a> {
     /// what every step costs, however many robots there are (docs/CONTRACT.md, the start rule).
     pub(super) fn connect_all(&mut self) -> Result<(), LaunchError> {
         let mut armed: Vec<bool> = self.procs.iter().map(|p| !connects(p.role)).collect();
-        for p in self.procs.iter_mut().filter(|p| connects(p.role)) {
-            if let Some(s) = p.stdin.as_mut() {
-                protocol::write_frame(s, &Control::Connect)
-                    .map_err(|error| LaunchError::SendConnect { name: p.name.clone(), error })?;
+        for idx in 0..self.procs.len() {
+            // a child that ended while the others got ready or outside publishers were awaited:
+            // how it ended (not a broken pipe), and nobody starts
+            if let Ok(Some(st)) = self.procs[idx].child.try_wait() {
+                return Err(self.died_before_start(idx, st));
+            }
+        }
+        for idx in (0..self.procs.len()).filter(|&i| connects(self.procs[i].role)) {
+            let p = &mut self.procs[idx];
+            let Some(s) = p.stdin.as_mut() else { continue };
+            if let Err(error) = protocol::write_frame(s, &Control::Connect) {
+                return Err(match exit_status_soon(&mut p.child) {
+                    Some(st) => self.died_before_start(idx, st),
+                    None => LaunchError::SendConnect { name: p.name.clone(), error },
+                });
             }
         }
         let began = Instant::now();
