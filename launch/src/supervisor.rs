@@ -321,7 +321,8 @@ impl<'a> Supervisor<'a> {
                 return Err(self.died_before_start(idx, st));
             }
         }
-        for idx in (0..self.procs.len()).filter(|&i| connects(self.procs[i].role)) {
+        let told: Vec<usize> = (0..self.procs.len()).filter(|&i| connects(self.procs[i].role)).collect();
+        for idx in told {
             let p = &mut self.procs[idx];
             let Some(s) = p.stdin.as_mut() else { continue };
             if let Err(error) = protocol::write_frame(s, &Control::Connect) {
