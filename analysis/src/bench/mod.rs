@@ -444,9 +444,11 @@ pub fn run(o: &BenchOptions, stop: &AtomicBool) -> Result<BenchReport, BenchErro
     Ok(r)
 }
 
+mod common;
 mod load;
 mod markdown;
 
+pub use common::{bench_run_options, hop_table, Hop};
 pub use load::{busy, BackgroundLoad, MAX_BACKGROUND_LOAD};
 pub use markdown::{floor_table, table};
 
