@@ -58,6 +58,7 @@ pub fn bench_run_options(
         record,
         floor_s: 0.0,
         realtime: Default::default(),
+        background_load: 0,
     };
     super::run_opts(&o, mode, tag)
 }
