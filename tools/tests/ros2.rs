@@ -52,6 +52,9 @@ fn a_cyclone_dds_node_receives_odometry_markers_and_clock_as_recorded() {
     let mut py = listener(ID, n, &got_path);
     let out = swarm_launch::run(&prep, &o, &NO_STOP).expect("the run");
     assert!(py.wait().unwrap().success(), "the listener failed");
+    // the bridge leaves by itself once the world has left: the end of the run, not a death
+    let events = std::fs::read_to_string(out.run_dir.join("events.json")).unwrap();
+    assert!(!events.contains("process_failed"), "{events}");
     let got: HashMap<String, Vec<Value>> = serde_json::from_str(&std::fs::read_to_string(&got_path).unwrap()).unwrap();
     let rec = Recording::read(&out.run_dir.join("record.mcap"), |_, _| {}).unwrap();
     let truth: HashMap<u64, _> = rec.truth.iter().map(|t| (t.header.sample_time_ns, t)).collect();
