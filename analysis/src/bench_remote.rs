@@ -117,7 +117,6 @@ pub fn run(o: &RemoteBenchOptions, stop: &AtomicBool) -> anyhow::Result<RemoteBe
 pub fn table(r: &RemoteBench) -> String {
     let mut s = super::bench::hop_table(
         "one-way hop of a command (µs)",
-        34,
         &[
             ("iceoryx2 (shared memory)", &r.shm),
             ("Zenoh alone (TCP loopback)", &r.zenoh),

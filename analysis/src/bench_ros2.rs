@@ -445,7 +445,6 @@ pub fn run(o: &Ros2BenchOptions, stop: &AtomicBool) -> anyhow::Result<Ros2Bench>
 pub fn table(r: &Ros2Bench) -> String {
     let mut s = hop_table(
         "one-way hop of a command (µs)",
-        44,
         &[("floor: Cyclone DDS → Cyclone DDS", &r.dds), ("iceoryx2 → bridge → DDS → Cyclone DDS", &r.bridged)],
     );
     s += &format!("  bridged / bare DDS p50: {:.2}× (aim ≤ 1.5)\n", r.bridged_over_dds_p50);

@@ -80,8 +80,8 @@ fn thread_cpu_s() -> f64 {
 
 /// The 1-minute load average (0 if unreadable).
 pub fn load_average() -> f64 {
-    let text = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
-    text.split_whitespace().next().and_then(|x| x.parse().ok()).unwrap_or(0.0)
+    use procfs::Current;
+    procfs::LoadAverage::current().map_or(0.0, |l| (f64::from(l.one) * 100.0).round() / 100.0)
 }
 
 /// Runs a bare paced loop of `period` for `seconds` on the calling thread.

@@ -17,7 +17,7 @@ use std::io::Write;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -58,6 +58,8 @@ impl LiveOptions {
 pub struct Session {
     stop: Arc<AtomicBool>,
     handle: Option<JoinHandle<Option<Frame>>>,
+    /// Lines to print above the status line ([`Session::print_above`]), for its thread.
+    above: Arc<Mutex<Vec<String>>>,
 }
 
 /// How often the status line is redrawn and the pictures sent.
@@ -74,6 +76,8 @@ struct Worker {
     progress: Progress,
     events: EventFeed,
     line: StatusLine,
+    /// Lines the session's owner printed ([`Session::print_above`]).
+    above: Arc<Mutex<Vec<String>>>,
     logs: logs::LogTail,
     t0: Option<u64>,
     /// Unix ns of the start time t0: a sample at simulated time t is logged at anchor + t.
@@ -89,8 +93,9 @@ impl Session {
     /// so a taken address fails before the run starts).
     pub fn start(prep: &Prepared, run_dir: PathBuf, domain: &str, opts: LiveOptions) -> anyhow::Result<Self> {
         let stop = Arc::new(AtomicBool::new(false));
+        let above = Arc::new(Mutex::new(Vec::new()));
         if opts.idle() {
-            return Ok(Session { stop, handle: None });
+            return Ok(Session { stop, handle: None, above });
         }
         let sc = &prep.scenario;
         let fox = match opts.foxglove {
@@ -112,6 +117,7 @@ impl Session {
             fox,
             events: EventFeed::default(),
             line: StatusLine::default(),
+            above: above.clone(),
             t0: None,
             anchor_ns: 0,
             tap_done: false,
@@ -120,7 +126,18 @@ impl Session {
         };
         let s = stop.clone();
         let handle = std::thread::Builder::new().name("swarm-live".into()).spawn(move || w.run(&s))?;
-        Ok(Session { stop, handle: Some(handle) })
+        Ok(Session { stop, handle: Some(handle), above })
+    }
+
+    /// Prints `text` on stdout above the status line (at once without one), so that the line
+    /// and the caller's output do not overwrite each other.
+    pub fn print_above(&self, text: &str) {
+        let Some(h) = &self.handle else {
+            println!("{text}");
+            return;
+        };
+        self.above.lock().unwrap_or_else(|e| e.into_inner()).push(text.to_string());
+        h.thread().unpark();
     }
 
     /// Ends the session (the status line stays on the terminal as it last was); the last
@@ -145,6 +162,7 @@ impl Worker {
         // the tap's iceoryx2 ports belong to this thread
         let mut tap = None;
         while !stop.load(Ordering::SeqCst) {
+            self.print_above();
             self.poll_tap(&mut tap);
             if self.opts.verbose {
                 self.print_logs();
@@ -159,6 +177,7 @@ impl Worker {
             self.print_logs();
         }
         drop(tap);
+        self.print_above();
         if self.opts.status {
             self.status();
             self.line.finish();
@@ -204,6 +223,14 @@ impl Worker {
         if tap.world_left() {
             *slot = None;
             self.tap_done = true;
+        }
+    }
+
+    /// The owner's lines ([`Session::print_above`]) above the status line.
+    fn print_above(&mut self) {
+        let lines = std::mem::take(&mut *self.above.lock().unwrap_or_else(|e| e.into_inner()));
+        for l in lines {
+            self.line.print_above(&l);
         }
     }
 

@@ -496,3 +496,30 @@ fn a_short_soak_reports_memory_and_latency_per_window() {
     assert_eq!(RunRecord::read(&dir).unwrap().status, "finished");
     assert_clean(&domain);
 }
+
+#[test]
+fn a_soak_prints_one_row_per_window_in_the_order_of_its_json() {
+    // the rows go through the live session (above the status line on a terminal)
+    support::bin_dir();
+    let domain = support::domain("soakrows");
+    let dir = support::run_dir("soakrows");
+    let out = Command::new(env!("CARGO_BIN_EXE_swarm"))
+        .args(["soak", "--robots", "2", "--duration", "3", "--every", "1", "--domain", &domain, "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(matches!(out.status.code(), Some(0 | 3)), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(!text.contains('\x1b'), "no terminal escapes when stdout is not a terminal: {text:?}");
+    let report: swarm_analysis::soak::SoakReport = serde_json::from_value(json(&dir.join("soak.json"))).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let header = lines.iter().position(|l| l.contains("lat p50")).expect("the header row");
+    let rows: Vec<&str> = lines[header + 1..]
+        .iter()
+        .map_while(|l| l.split_whitespace().next().filter(|t| t.parse::<f64>().is_ok()))
+        .collect();
+    let want: Vec<String> = report.windows.iter().map(|w| format!("{:.1}", w.t_s)).collect();
+    assert_eq!(rows, want, "{text}");
+    assert!(text.contains("verdict:"), "{text}");
+    assert_clean(&domain);
+}

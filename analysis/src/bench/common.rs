@@ -26,14 +26,39 @@ impl Hop {
     }
 }
 
-/// A table of hops: the header line (`title`, p50, p99, max, n) and one line per `(name, hop)`,
-/// the names in a column `width` wide.
-pub fn hop_table(title: &str, width: usize, rows: &[(&str, &Hop)]) -> String {
-    let mut s = format!("  {title:<width$} {:>9} {:>9} {:>9} {:>7}\n", "p50", "p99", "max", "n");
+/// A table of hops (`comfy-table`, as the other reports): the header line (`title`, p50, p99,
+/// max, n) and one line per `(name, hop)`, every line indented by two spaces.
+pub fn hop_table(title: &str, rows: &[(&str, &Hop)]) -> String {
+    let mut t = crate::table::new([title, "p50", "p99", "max", "n"]);
     for (name, h) in rows {
-        s += &format!("  {name:<width$} {:>9.1} {:>9.1} {:>9.1} {:>7}\n", h.p50_us, h.p99_us, h.max_us, h.samples);
+        t.add_row([
+            name.to_string(),
+            format!("{:.1}", h.p50_us),
+            format!("{:.1}", h.p99_us),
+            format!("{:.1}", h.max_us),
+            h.samples.to_string(),
+        ]);
     }
-    s
+    crate::table::render(t, 1..).lines().map(|l| format!("  {l}\n")).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_hop_table_aligns_its_columns() {
+        let a = Hop { p50_us: 41.4, p99_us: 93.1, max_us: 374.8, samples: 2000 };
+        let b = Hop { p50_us: 2154.5, p99_us: 10575.9, max_us: 14213.1, samples: 7 };
+        let s = hop_table("one-way hop (µs)", &[("short", &a), ("a much longer name → here", &b)]);
+        let lines: Vec<&str> = s.lines().collect();
+        assert_eq!(lines.len(), 3, "{s}");
+        assert!(lines.iter().all(|l| l.starts_with("  ")), "{s}");
+        assert!(lines[1].contains("41.4") && lines[2].contains("14213.1"), "{s}");
+        // numbers right-aligned: every line ends at the same column (counted in chars)
+        let ends: Vec<usize> = lines.iter().map(|l| l.chars().count()).collect();
+        assert!(ends.windows(2).all(|w| w[0] == w[1]), "{s}");
+    }
 }
 
 /// The launcher options of run `tag` of a bench writing under `out`, its iceoryx2 domains

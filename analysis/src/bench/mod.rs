@@ -68,22 +68,16 @@ pub struct Machine {
 impl Machine {
     /// This machine.
     pub fn here() -> Self {
-        let read = |p: &str| std::fs::read_to_string(p).unwrap_or_default();
-        let cpuinfo = read("/proc/cpuinfo");
-        let cpu_model = cpuinfo
-            .lines()
-            .find_map(|l| l.strip_prefix("model name").map(|r| r.trim_start_matches([' ', '\t', ':']).trim()))
-            .unwrap_or("unknown")
-            .to_string();
+        use procfs::Current;
+        let cpu_model = procfs::CpuInfo::current()
+            .ok()
+            .and_then(|c| c.model_name(0).map(|m| m.trim().to_string()))
+            .unwrap_or_else(|| "unknown".into());
         let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-        let kernel = read("/proc/sys/kernel/osrelease").trim().to_string();
-        let memory_gib = read("/proc/meminfo")
-            .lines()
-            .find_map(|l| l.strip_prefix("MemTotal:"))
-            .and_then(|r| r.split_whitespace().next()?.parse::<f64>().ok())
-            .map_or(0.0, |kib| kib / (1024.0 * 1024.0));
-        let load_average_at_start =
-            read("/proc/loadavg").split_whitespace().next().and_then(|x| x.parse().ok()).unwrap_or(0.0);
+        // the release string as the kernel gives it (KernelVersion keeps only its numbers)
+        let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default().trim().to_string();
+        let memory_gib = procfs::Meminfo::current().map_or(0.0, |m| m.mem_total as f64 / (1024.0 * 1024.0 * 1024.0));
+        let load_average_at_start = crate::floor::load_average();
         Self { cpu_model, cores, kernel, memory_gib, load_average_at_start }
     }
 }

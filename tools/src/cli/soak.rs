@@ -91,7 +91,8 @@ pub fn run(a: SoakArgs) -> anyhow::Result<()> {
     let session = a.live.start(&prep, &opts, json)?;
     let result = soak::soak(&prep, &opts, stop, Duration::from_secs_f64(every), |w| {
         if !json {
-            print_window(w);
+            // above the live status line (indicatif), which is redrawn under the row
+            session.print_above(&window_row(w));
         }
     });
     session.finish();
@@ -122,13 +123,11 @@ fn print_window_header() {
     );
 }
 
-fn print_window(w: &SoakWindow) {
+fn window_row(w: &SoakWindow) -> String {
     let rss: u64 = w.memory.values().map(|m| m.rss_kib).sum();
     let anon: u64 = w.memory.values().map(|m| m.anon_kib).sum();
-    // on a terminal the live status line is below: clear it, it is redrawn under the row
-    let clear = if swarm_live::progress::stdout_is_terminal() { "\r\x1b[K" } else { "" };
-    println!(
-        "{clear}{:>8.1} {:>4}/{:<4} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>7.1} {:>6} {:>10.1} {:>10.1}",
+    format!(
+        "{:>8.1} {:>4}/{:<4} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>7.1} {:>6} {:>10.1} {:>10.1}",
         w.t_s,
         w.commands,
         w.expected,
@@ -140,7 +139,7 @@ fn print_window(w: &SoakWindow) {
         w.world_misses,
         rss as f64 / 1024.0,
         anon as f64 / 1024.0
-    );
+    )
 }
 
 fn print_verdict(report: &SoakReport, outcome: &RunOutcome) {
