@@ -461,20 +461,29 @@ pub fn table(r: &Ros2Bench) -> String {
         l.without_ros2_realtime_factor, l.without_ros2_wall_s, l.sim_realtime_factor
     );
     let (a, b) = (&r.realtime_without, &r.realtime_with);
-    s += &format!(
-        "  realtime, {} robots, {:.1} s          without    with --ros2   ratio (aim ≤ 1.1)\n",
-        r.realtime_robots, a.simulated_s
-    );
-    s += &format!(
-        "    world deadline misses            {:>9} {:>13}   {:.2}\n",
-        a.world_deadline_misses, b.world_deadline_misses, r.world_misses_ratio
-    );
-    s += &format!(
-        "    loop CPU of the swarm (s)        {:>9.3} {:>13.3}   {:.2}\n",
-        a.loop_cpu_s, b.loop_cpu_s, r.loop_cpu_ratio
-    );
     let cpu = |c: Option<f64>| c.map_or("—".to_string(), |c| format!("{c:.3}"));
-    s += &format!("    the bridge's own CPU (s)         {:>9} {:>13}\n", cpu(a.bridge_cpu_s), cpu(b.bridge_cpu_s));
+    let mut t = crate::table::new([
+        format!("realtime, {} robots, {:.1} s", r.realtime_robots, a.simulated_s),
+        "without".into(),
+        "with --ros2".into(),
+        "ratio (aim ≤ 1.1)".into(),
+    ]);
+    t.add_row([
+        "world deadline misses".to_string(),
+        a.world_deadline_misses.to_string(),
+        b.world_deadline_misses.to_string(),
+        format!("{:.2}", r.world_misses_ratio),
+    ]);
+    t.add_row([
+        "loop CPU of the swarm (s)".to_string(),
+        format!("{:.3}", a.loop_cpu_s),
+        format!("{:.3}", b.loop_cpu_s),
+        format!("{:.2}", r.loop_cpu_ratio),
+    ]);
+    t.add_row(["the bridge's own CPU (s)".to_string(), cpu(a.bridge_cpu_s), cpu(b.bridge_cpu_s), String::new()]);
+    for l in crate::table::render(t, 1..).lines() {
+        s += &format!("  {l}\n");
+    }
     s += &format!("  load average at the start: {:.2}\n", r.load_average);
     s
 }
