@@ -73,8 +73,9 @@ fn null_pointers_bad_names_and_streams_are_errors_with_a_message() {
     assert_eq!(swarm_publisher_create(dom.0, SWARM_STREAM_TRUTH, 0, &mut p), SwarmStatus::InvalidArgument);
     assert!(last_error().contains("cannot be published"), "{}", last_error());
     assert_eq!(swarm_publisher_create(dom.0, 99, 0, &mut p), SwarmStatus::InvalidArgument);
-    assert_eq!(swarm_publisher_create(dom.0, SWARM_STREAM_ODOMETRY, 128, &mut p), SwarmStatus::InvalidArgument);
-    assert!(last_error().contains("robot 128 is out of range"), "{}", last_error());
+    let beyond = swarm_runtime::wire::msg::MAX_ROBOTS as u32;
+    assert_eq!(swarm_publisher_create(dom.0, SWARM_STREAM_ODOMETRY, beyond, &mut p), SwarmStatus::InvalidArgument);
+    assert!(last_error().contains(&format!("robot {beyond} is out of range")), "{}", last_error());
     assert!(p.is_null());
     let mut s = null_mut();
     assert_eq!(swarm_subscriber_create(dom.0, 7, 0, &mut s), SwarmStatus::InvalidArgument);
