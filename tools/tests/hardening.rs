@@ -19,8 +19,16 @@ fn tmp_dir() -> PathBuf {
 /// The default scenario's TOML with `edit` applied, written to a file named after `tag`.
 fn scenario_file(tag: &str, edit: impl Fn(String) -> String) -> PathBuf {
     let p = tmp_dir().join(format!("{tag}.toml"));
-    std::fs::write(&p, edit(Scenario::paper_sim().to_toml())).unwrap();
+    put(&p, edit(Scenario::paper_sim().to_toml()).as_bytes());
     p
+}
+
+/// Writes `bytes` to `p` whole at once (a temporary file renamed): the tests of this file run
+/// in parallel and write the same files, so a reader must never see one half written.
+fn put(p: &Path, bytes: &[u8]) {
+    let t = p.with_extension(format!("{:?}.tmp", std::thread::current().id()));
+    std::fs::write(&t, bytes).unwrap();
+    std::fs::rename(&t, p).unwrap();
 }
 
 /// The default scenario with a field changed on the struct, written as TOML.
@@ -28,13 +36,13 @@ fn struct_file(tag: &str, edit: impl Fn(&mut Scenario)) -> PathBuf {
     let mut sc = Scenario::paper_sim();
     edit(&mut sc);
     let p = tmp_dir().join(format!("{tag}.toml"));
-    std::fs::write(&p, sc.to_toml()).unwrap();
+    put(&p, sc.to_toml().as_bytes());
     p
 }
 
 fn raw_file(tag: &str, bytes: &[u8]) -> PathBuf {
     let p = tmp_dir().join(format!("{tag}.toml"));
-    std::fs::write(&p, bytes).unwrap();
+    put(&p, bytes);
     p
 }
 

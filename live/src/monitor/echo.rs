@@ -210,6 +210,9 @@ mod tests {
             let e = ServiceKind::of(bad).unwrap_err().to_string();
             assert!(e.contains("not a swarm topic") && e.contains("swarm/run/info"), "{bad}: {e}");
         }
-        assert!(ServiceKind::of("swarm/robot/128/odometry").unwrap_err().to_string().contains("out of range"));
+        assert!(ServiceKind::of(&format!("swarm/robot/{MAX_ROBOTS}/odometry"))
+            .unwrap_err()
+            .to_string()
+            .contains("out of range"));
     }
 }

@@ -24,6 +24,7 @@ use crate::wire::msg::{Command, Neighbors, Odometry, RecorderProgress, RunInfo, 
 
 pub use crate::wire::msg::Message;
 
+mod connect;
 mod used;
 
 /// Publisher + notifier of one topic. [`TopicPublisher::publish`] stamps the header, sends,
@@ -181,20 +182,6 @@ impl<T: Message> TopicPublisher<T> {
     /// (done implicitly by every send).
     pub fn update_connections(&self) -> Result<(), IpcError> {
         self.publisher.update_connections().map_err(|e| self.err(IpcErrorKind::Send, "updating the connections", e))
-    }
-
-    /// Connects this publisher to every subscriber and its notifier to every listener the
-    /// topic has now (shared-memory connections, data segments, event sockets), which the first
-    /// send and notify would otherwise do in the loop. Called before the start
-    /// ([`crate::protocol::ToChild::Connect`]): with M robots that set-up is the first steps'
-    /// largest cost.
-    pub fn connect(&self) -> Result<(), IpcError> {
-        self.update_connections()?;
-        self.notifier
-            .update_connections()
-            .map_err(|e| self.err(IpcErrorKind::Notify, "connecting the listeners", e))?;
-        self.subscriber_ids(&mut self.served.borrow_mut());
-        Ok(())
     }
 
     /// Sequence number the next [`TopicPublisher::publish`] will stamp.
@@ -419,15 +406,6 @@ impl<T: Message> TopicSubscriber<T> {
             self.keep(s.payload());
         }
         Ok(n)
-    }
-
-    /// Connects this subscriber to every publisher the topic has now (it maps their data
-    /// segments), which the first receive would otherwise do in the loop (see
-    /// [`TopicPublisher::connect`]).
-    pub fn connect(&self) -> Result<(), IpcError> {
-        self.subscriber
-            .update_connections()
-            .map_err(|e| self.err(IpcErrorKind::Receive, "connecting the publishers", e))
     }
 
     /// Receives what is available, then tells whether the newest sample so far has
