@@ -166,16 +166,20 @@ pub fn encode_truth(t: &Truth, out: &mut Vec<u8>) {
     out.extend_from_slice(&bytes[start..start + n * size_of::<RobotTruth>()]);
 }
 
-/// A truth sample from its wire form; `None` if the bytes are not a valid [`TRUTH`].
-pub fn decode_truth(bytes: &[u8]) -> Option<Truth> {
+/// The robot count of a truth sample in its wire form, if the bytes are a valid [`TRUTH`]: a
+/// count slot, at most `MAX_ROBOTS`, and exactly that many robots after it.
+fn truth_wire_count(bytes: &[u8]) -> Option<usize> {
     let start = offset_of!(Truth, robots);
     if bytes.len() < start {
         return None;
     }
     let n = u32::from_le_bytes(bytes[TRUTH_LEN_SLOT..start].try_into().ok()?) as usize;
-    if n > MAX_ROBOTS || bytes.len() != start + n * size_of::<RobotTruth>() {
-        return None;
-    }
+    (n <= MAX_ROBOTS && bytes.len() == start + n * size_of::<RobotTruth>()).then_some(n)
+}
+
+/// A truth sample from its wire form; `None` if the bytes are not a valid [`TRUTH`].
+pub fn decode_truth(bytes: &[u8]) -> Option<Truth> {
+    truth_wire_count(bytes)?;
     let mut t = Truth::default();
     // SAFETY: as in from_bytes; the copy stays within both buffers (checked above).
     unsafe {
@@ -189,14 +193,8 @@ pub fn decode_truth(bytes: &[u8]) -> Option<Truth> {
 /// table is built: a reader of a long recording copies what the file holds); `None` if the
 /// bytes are not a valid [`TRUTH`].
 pub fn decode_truth_sample(bytes: &[u8]) -> Option<(Header, Vec<RobotTruth>)> {
+    truth_wire_count(bytes)?;
     let start = offset_of!(Truth, robots);
-    if bytes.len() < start {
-        return None;
-    }
-    let n = u32::from_le_bytes(bytes[TRUTH_LEN_SLOT..start].try_into().ok()?) as usize;
-    if n > MAX_ROBOTS || bytes.len() != start + n * size_of::<RobotTruth>() {
-        return None;
-    }
     let header = from_bytes::<Header>(&bytes[..size_of::<Header>()])?;
     let robots: Option<Vec<RobotTruth>> =
         bytes[start..].chunks_exact(size_of::<RobotTruth>()).map(from_bytes::<RobotTruth>).collect();
