@@ -146,6 +146,9 @@ struct Player<'a> {
     published: u64,
     /// The instant of the last event published (ns).
     last_ns: u64,
+    /// The truth sample being published, kept between events: a `Truth` holds a table of
+    /// `MAX_ROBOTS` entries (74 KB), too large to build and move for every 1 ms sample.
+    truth: Box<Truth>,
 }
 
 impl Player<'_> {
@@ -155,20 +158,37 @@ impl Player<'_> {
         let (pubs, out) = (&self.pubs, &mut self.out);
         let sent = match e.kind {
             Kind::Truth => {
-                let s = &rec.truth[e.index];
-                let mut t = Truth { header: s.header, count: s.robots.len() as u32, ..Default::default() };
-                t.robots[..s.robots.len()].copy_from_slice(&s.robots);
+                let (s, t) = (&rec.truth[e.index], &mut *self.truth);
+                let (n, was) = (s.robots.len(), t.count as usize);
+                t.header = s.header;
+                t.count = n as u32;
+                t.robots[..n].copy_from_slice(&s.robots);
+                if was > n {
+                    t.robots[n..was].fill(Default::default()); // the contract's unused entries are zero
+                }
                 send(&pubs.truth, out, Topic::Truth, t, notify)?
             }
-            Kind::Odometry => {
-                send(&pubs.odometry[e.robot], out, Topic::Odometry(e.robot), rec.odometry[e.robot][e.index], notify)?
-            }
-            Kind::Neighbors => {
-                send(&pubs.neighbors[e.robot], out, Topic::Neighbors(e.robot), rec.neighbors[e.robot][e.index], notify)?
-            }
-            Kind::Command => {
-                send(&pubs.commands[e.robot], out, Topic::Command(e.robot), rec.commands[e.robot][e.index], notify)?
-            }
+            Kind::Odometry => send(
+                &pubs.odometry[e.robot],
+                out,
+                Topic::Odometry(e.robot),
+                &mut { rec.odometry[e.robot][e.index] },
+                notify,
+            )?,
+            Kind::Neighbors => send(
+                &pubs.neighbors[e.robot],
+                out,
+                Topic::Neighbors(e.robot),
+                &mut { rec.neighbors[e.robot][e.index] },
+                notify,
+            )?,
+            Kind::Command => send(
+                &pubs.commands[e.robot],
+                out,
+                Topic::Command(e.robot),
+                &mut { rec.commands[e.robot][e.index] },
+                notify,
+            )?,
         };
         self.published += sent as u64;
         self.last_ns = e.at_ns;
@@ -187,13 +207,14 @@ fn send<T: Message>(
     p: &Option<TopicPublisher<T>>,
     out: &mut Option<McapRecorder<BufWriter<File>>>,
     topic: Topic,
-    mut v: T,
+    v: &mut T,
     notify: bool,
 ) -> Result<bool, PlayError> {
     let Some(p) = p else { return Ok(false) };
-    v.header_mut().publish_time_ns = p.publish_replayed(v, notify).map_err(PlayError::Ipc)?;
+    let stamp = p.publish_replayed(v, notify).map_err(PlayError::Ipc)?;
+    v.header_mut().publish_time_ns = stamp;
     if let Some(w) = out.as_mut() {
-        w.write(topic, &v)?;
+        w.write(topic, v)?;
     }
     Ok(true)
 }
@@ -230,7 +251,7 @@ fn play_in(src: &Source, o: &PlayOptions, stop: &AtomicBool, keys: Option<&Keys>
     let kinds: Vec<Kind> = sel.kinds.iter().copied().collect();
     let pubs = Publishers::create(&node, &o.domain, &kinds, &on)?;
     let mut outcome = PlayOutcome::default();
-    let mut p = Player { src, pubs, period_ns, out: None, published: 0, last_ns: 0 };
+    let mut p = Player { src, pubs, period_ns, out: None, published: 0, last_ns: 0, truth: Box::default() };
     let began = Instant::now();
     if o.lockstep || o.controlled() {
         let sc = sc?;

@@ -131,9 +131,9 @@ impl<T: Message> TopicPublisher<T> {
     /// `source` and `sample_time_ns` as recorded, `publish_time_ns` re-stamped with
     /// CLOCK_MONOTONIC now (the replay's clock); wakes the listeners only if `notify`. Returns
     /// the new publish stamp.
-    pub fn publish_replayed(&self, value: T, notify: bool) -> Result<u64, IpcError> {
+    pub fn publish_replayed(&self, value: &T, notify: bool) -> Result<u64, IpcError> {
         let now = monotonic_ns();
-        self.send(&value, |h| h.publish_time_ns = now)?;
+        self.send(value, |h| h.publish_time_ns = now)?;
         if notify {
             self.notify()?;
         }
